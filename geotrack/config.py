@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, replace
-from typing import Literal, get_args
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any, Literal, get_args
 
 from geotrack.sensor import Sensor
 
@@ -18,6 +19,8 @@ LOS_MODES: tuple[LosMode, ...] = get_args(LosMode)
 TARGET_MODELS: tuple[TargetModel, ...] = get_args(TargetModel)
 ALTITUDE_REFS: tuple[AltitudeRef, ...] = get_args(AltitudeRef)
 UNKNOWN_POLICIES: tuple[UnknownPolicy, ...] = get_args(UnknownPolicy)
+#: Cruise airspeed (m/s) of the UAVs: the plan's missions and the closed loop's aircraft.
+DEFAULT_AIRSPEED_MPS = 25.0
 
 
 @dataclass(frozen=True)
@@ -89,6 +92,9 @@ class PlanConfig:
         Road lines in the World CRS for ``target_model == "roads"``.
     seed : int
         Seed of every random draw of the plan (common random numbers).
+    airspeed_mps : float
+        Cruise airspeed of the UAVs (m/s): the speed their missions command
+        and the closed loop flies (:class:`geotrack.closedloop.flight.FixedWing`).
     """
 
     n_uavs: int = 1
@@ -117,6 +123,7 @@ class PlanConfig:
     no_fly: tuple | None = field(default=None, compare=False)
     roads: object | None = field(default=None, compare=False)
     seed: int = 0
+    airspeed_mps: float = DEFAULT_AIRSPEED_MPS
 
     @property
     def r_tgt_m(self) -> float:
@@ -139,3 +146,46 @@ class PlanConfig:
         d.pop("roads")
         d["max_range_m"] = self.sensor.max_range_m
         return d
+
+    def options(self) -> dict:
+        """The fields other than the geometry ones (``no_fly``, ``roads``), as they are
+        (``sensor`` a :class:`Sensor`): keyword arguments of ``PlanConfig``."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in _GEOMETRY}
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> PlanConfig:
+        """The PlanConfig of a :meth:`to_dict` (e.g. ``plan.json`` ``inputs.plan_config``).
+
+        ``sensor`` is a dict of the sensor's limits; without it (a plan made
+        before the sensor model) the sensor has the range ``max_range_m``.
+        Lists are read as tuples (JSON has no tuples).
+
+        Raises
+        ------
+        ValueError
+            Fields unknown to this version (named in the message).
+        TypeError
+            Malformed values.
+        InputError
+            Values a PlanConfig or a Sensor refuses.
+        """
+        known = {f.name for f in fields(cls)} - _GEOMETRY
+        unknown = sorted(set(values) - known - {"max_range_m"})
+        if unknown:
+            raise ValueError(
+                f"planner option(s) {', '.join(unknown)} unknown to this geotrack; update it"
+            )
+        d: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+        max_range_m = d.pop("max_range_m", None)
+        sensor = d.pop("sensor", None)
+        if isinstance(sensor, Mapping):
+            d["sensor"] = Sensor(**sensor)
+        elif sensor is None:
+            d["sensor"] = Sensor(max_range_m=max_range_m)
+        else:
+            raise TypeError(f"sensor must be a mapping of its limits, got {sensor!r}")
+        return cls(**d)
+
+
+#: The fields holding geometry (not in :meth:`PlanConfig.to_dict`).
+_GEOMETRY = frozenset({"no_fly", "roads"})

@@ -5,9 +5,13 @@
 stored values were written by this script at commit 2e3593e (before the
 architecture refactor of issue 10); since then only its imports followed the
 modules that moved, and the cost fields renamed by issue 10 are mapped in
-``tests/test_golden.py``.
+``tests/test_golden.py``. Issue 14 changed the missions on purpose (home on
+open ground, per-UAV entry points, the commanded airspeed, PX4 conventions):
+their digests, and only those, were re-recorded then.
 
-The fixtures (all on the demo city of ``data/``, target at its central square):
+The fixtures (all on the demo city of ``data/`` as it was then, kept in
+``tests/data/golden_city/`` since issue 14 gave ``data/`` a new demo city;
+target at its central square):
 
 - ``plans``: ``plan.json`` documents (timings removed) of the paper and the
   global method for 1 and 2 UAVs, the paper method with approximate LOS, and
@@ -31,9 +35,10 @@ from pathlib import Path
 import numpy as np
 
 import geotrack
+from geotrack.autopilot import plan_missions, qgc_plan
 from geotrack.closedloop import SimConfig, simulate
 from geotrack.closedloop.target import free_walk, orbit_margin_m
-from geotrack.export import orbits_geojson, qgc_plan
+from geotrack.export import orbits_geojson
 from geotrack.kml import plan_kml
 from geotrack.montecarlo import TIMING_COLUMNS, RunSpec, run_chunk, summarise
 from geotrack.planfile import plan_document
@@ -41,7 +46,11 @@ from geotrack.viewshed import visibility_raster
 
 HERE = Path(__file__).resolve().parent
 GOLDEN = HERE / "data" / "golden.json"
-DEMO = (HERE.parent / "data" / "demo_city.geojson", HERE.parent / "data" / "demo_dem.tif")
+#: The demo city as it was when the values were recorded (data/ holds a new one since issue 14).
+DEMO = (
+    HERE / "data" / "golden_city" / "demo_city.geojson",
+    HERE / "data" / "golden_city" / "demo_dem.tif",
+)
 TARGET_LONLAT = (-119.05, 40.85)
 PLANS = {
     "paper-1": {"method": "paper", "n_uavs": 1},
@@ -100,7 +109,7 @@ def plan_outputs(world) -> dict:
         out[name] = {
             "plan_json": without_timings(doc),
             "orbits_geojson": digest(orbits_geojson(p, world)),
-            "missions": [digest(qgc_plan(p, world, k)) for k in range(p.n_uavs)],
+            "missions": [digest(qgc_plan(plan_missions(p, world), k)) for k in range(p.n_uavs)],
             "kml": digest(plan_kml(p)),
             "visibility": digest(values.astype(np.float64)),
         }

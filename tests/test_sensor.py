@@ -225,3 +225,19 @@ def test_the_sensor_options_reach_plan_json_metrics_json_and_the_monte_carlo(tmp
     cfg = spec.plan_config(random_scenario(0, 0).config, method="global")
     assert cfg.sensor == Sensor(max_range_m=400.0) and cfg.n_ground == 100
     assert cfg.method == "global"
+
+
+def test_plan_config_read_back_from_its_dict() -> None:
+    config = PlanConfig(
+        n_uavs=2, unknown="open", radius_range_m=(100.0, 150.0),
+        sensor=Sensor(max_range_m=300.0, min_elevation_deg=10.0, max_elevation_deg=85.0),
+    )  # fmt: skip
+    as_json = json.loads(json.dumps(config.to_dict()))  # lists for tuples, a dict for the sensor
+    assert PlanConfig.from_dict(as_json) == config
+    assert config.options()["sensor"] is config.sensor and "roads" not in config.options()
+    before_the_sensor = {k: v for k, v in as_json.items() if k != "sensor"}
+    assert PlanConfig.from_dict(before_the_sensor).sensor == Sensor(max_range_m=300.0)
+    with pytest.raises(ValueError, match="planner option.s. zoom unknown"):
+        PlanConfig.from_dict({**as_json, "zoom": 2})
+    with pytest.raises(InputError, match="max_range_m must be a number > 0"):
+        PlanConfig.from_dict({**as_json, "sensor": {"max_range_m": -1.0}})

@@ -9,9 +9,14 @@
   ``--lod``, ``--bbox``, ``--crs``, ``--dem-crs``, ...); the decorated command receives a
   :class:`MapFiles` (its input files, and ``load()`` for the World).
 - :func:`plan_options`: the planner options (PlanConfig fields).
+- :func:`mission_options`: ``--home/--altitude-step/--firmware``; the
+  command receives a :class:`~geotrack.autopilot.MissionConfig`.
+- :func:`target_option`: ``--target LON,LAT``, given at most once.
 - :func:`out_option`: ``--out`` (a folder, or a file).
 - :func:`json_option` / :func:`echo_json`: ``--json`` machine-readable stdout.
-- :func:`progress`: a tqdm progress bar on stderr, off when stderr is not a TTY.
+- :func:`progress`: a tqdm progress bar on stderr, off when stderr is not a
+  terminal (pipes, CI) or with ``--quiet`` (:func:`quiet_option`);
+  :func:`activity`: a bar whose clock ticks through one long step.
 """
 
 from __future__ import annotations
@@ -19,8 +24,10 @@ from __future__ import annotations
 import functools
 import json
 import sys
+import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -32,6 +39,7 @@ from tqdm import tqdm
 from geotrack.errors import InputError
 from geotrack.heights import DEFAULT_HEIGHT_M, STOREY_HEIGHT_M
 from geotrack.limits import (
+    MAX_AIRSPEED_MPS,
     MAX_ALTITUDE_M,
     MAX_CLEARANCE_M,
     MAX_N_THETA,
@@ -81,6 +89,41 @@ class MapFiles:
     meshes: tuple[Path, ...] = ()
     vegetation: tuple[Path, ...] = ()
 
+    @classmethod
+    def recorded(cls, files: dict[str, Any], world_options: dict[str, Any]) -> MapFiles:
+        """The map files among a plan's checked input files, with its World options.
+
+        Parameters
+        ----------
+        files : dict
+            :meth:`geotrack.planfile.PlanInputs.checked_files`.
+        world_options : dict
+            :meth:`geotrack.planfile.PlanInputs.world_options`.
+        """
+        return cls(
+            files.get("buildings"), files.get("dem"), world_options, files.get("dsm"),
+            tuple(files.get("meshes") or ()), tuple(files.get("vegetation") or ()),
+        )  # fmt: skip
+
+    @classmethod
+    def of_plan(cls, doc: dict, name: str) -> MapFiles:
+        """The map files a ``plan.json`` records, re-opened and checked, with its World options.
+
+        Raises
+        ------
+        InputError
+            The plan records no inputs, or a file is missing or has changed.
+        """
+        from geotrack.planfile import PlanInputs
+
+        recorded = PlanInputs.from_document(doc, name)
+        return cls.recorded(recorded.checked_files(name), recorded.world_options())
+
+    @property
+    def given(self) -> bool:
+        """Whether a map file (buildings, DEM, DSM or mesh) is given."""
+        return any(p is not None for p in (self.buildings, self.dem, self.dsm)) or bool(self.meshes)
+
     @property
     def inputs(self) -> dict[str, Path | list[Path] | None]:
         """The input files by library parameter name (no output may replace them)."""
@@ -105,12 +148,15 @@ class MapFiles:
             No map file given (the message names the options), or anything the
             loaders reject.
         """
-        if self.buildings is None and self.dem is None and self.dsm is None and not self.meshes:
+        if not self.given:
             raise InputError("give --buildings FILE, --dem FILE, --dsm FILE and/or --mesh FILE")
         from geotrack.world import World  # deferred: Open3D is slow to import
 
+        files = [self.buildings, self.dem, self.dsm, *self.meshes, *self.vegetation]
+        names = ", ".join(p.name for p in files if p is not None)
         start = time.perf_counter()
-        world = World.from_files(**self.world_arguments())
+        with activity(f"loading {names}"):
+            world = World.from_files(**self.world_arguments())
         return world, time.perf_counter() - start
 
 
@@ -292,7 +338,8 @@ def plan_options(*, exclude: tuple[str, ...] = (), **defaults: Any) -> Callable:
             show_default=True, metavar="M",
             help="Minimum clearance of the orbit over buildings and terrain (m)."),
         "max_range_m": click.option(
-            "--max-range", "max_range_m", type=POSITIVE, metavar="M",
+            "--max-range", "max_range_m", type=POSITIVE, metavar="M", default=d.max_range_m,
+            show_default=d.max_range_m is not None,
             help="Sensor range (m): longer lines of sight count as blocked."),
         "min_separation_deg": click.option(
             "--min-separation", "min_separation_deg", type=finite(0, 360, min_open=True),
@@ -301,6 +348,11 @@ def plan_options(*, exclude: tuple[str, ...] = (), **defaults: Any) -> Callable:
                  "[default: 360 / (4 x --uavs)]."),
         "seed": click.option("--seed", type=SEED, default=d.seed, show_default=True,
                              help="Seed of every random draw (same seed, same plan)."),
+        "airspeed_mps": click.option(
+            "--airspeed", "airspeed_mps", type=finite(0, MAX_AIRSPEED_MPS, min_open=True),
+            default=d.airspeed_mps,
+            show_default=True, metavar="MPS",
+            help="UAV cruise airspeed (m/s): the missions' speed and the closed loop's."),
     }  # fmt: skip
     decorators = [add for name, add in options.items() if name not in exclude]
 
@@ -310,6 +362,70 @@ def plan_options(*, exclude: tuple[str, ...] = (), **defaults: Any) -> Callable:
         return command
 
     return decorate
+
+
+def mission_options(command: Callable) -> Callable:
+    """Decorator adding the mission options; the command receives ``mission``.
+
+    Adds ``--home LON,LAT``, ``--altitude-step M`` and ``--firmware
+    px4|ardupilot`` and calls the command with
+    ``mission=<geotrack.autopilot.MissionConfig>`` in place of those options.
+    """
+    from geotrack.autopilot import FIRMWARES, MissionConfig
+
+    @functools.wraps(command)
+    def wrapper(
+        *args: Any,
+        home: tuple[float, float] | None,
+        altitude_step: float,
+        firmware: Any,
+        **kwargs: Any,
+    ) -> Any:
+        mission = MissionConfig(firmware=firmware, altitude_step_m=altitude_step, home_lonlat=home)
+        return command(*args, mission=mission, **kwargs)
+
+    decorators = [
+        click.option("--home", type=LONLAT,
+                     help="Home / launch point LON,LAT [default: the open ground nearest the "
+                          "orbit centre, clear of buildings and no-fly zones]."),
+        click.option("--altitude-step", type=finite(0, MAX_ALTITUDE_M), default=0.0,
+                     show_default=True, metavar="M",
+                     help="Vertical separation: UAV k flies k x M metres higher."),
+        click.option("--firmware", type=click.Choice(FIRMWARES), default=FIRMWARES[0],
+                     show_default=True, help="Autopilot of the QGroundControl missions."),
+    ]  # fmt: skip
+    for decorate in reversed(decorators):
+        wrapper = decorate(wrapper)
+    return wrapper
+
+
+def _one_target(ctx: click.Context, param: click.Parameter, value: tuple[str, ...]) -> str | None:
+    """The one ``--target`` given (None when absent); several are a usage error."""
+    if len(value) > 1:
+        raise click.BadParameter(
+            f"given {len(value)} times: planning for several targets is not supported yet, "
+            "give one",
+            ctx,
+            param,
+        )
+    return value[0] if value else None
+
+
+def target_option(*, required: bool, help: str) -> Callable:
+    """Decorator adding ``--target LON,LAT`` (parameter ``target``, a str or None).
+
+    A repeated ``--target`` is a usage error (exit 2): one target per run
+    until several can be planned for.
+    """
+    return click.option(
+        "--target",
+        "target",
+        multiple=True,
+        required=required,
+        metavar="LON,LAT",
+        callback=_one_target,
+        help=help,
+    )
 
 
 def out_option(
@@ -367,8 +483,38 @@ def echo_json(obj: Any) -> None:
     click.echo(to_json(obj))
 
 
+#: Key of the ``--quiet`` flag in the click context's ``meta``.
+QUIET = "geotrack.quiet"
+#: Seconds between two redraws of an :func:`activity` bar.
+ACTIVITY_REFRESH_S = 0.5
+
+
+def _set_quiet(ctx: click.Context, param: click.Parameter, value: bool) -> None:
+    if value:
+        ctx.meta[QUIET] = True
+
+
+def quiet_option(command: Callable) -> Callable:
+    """Decorator adding ``--quiet`` / ``-q``: no progress bars (kept in the click context)."""
+    return click.option(
+        "--quiet",
+        "-q",
+        is_flag=True,
+        expose_value=False,
+        callback=_set_quiet,
+        help="No progress bars (they are shown only on a terminal anyway).",
+    )(command)
+
+
+def progress_enabled() -> bool:
+    """Whether progress bars are shown: stderr is a terminal and ``--quiet`` was not given."""
+    ctx = click.get_current_context(silent=True)
+    quiet = ctx is not None and bool(ctx.meta.get(QUIET))
+    return sys.stderr.isatty() and not quiet
+
+
 def progress(iterable: Iterable | None = None, *, total: int | None = None, desc: str = "") -> tqdm:
-    """A tqdm progress bar on stderr, disabled when stderr is not a terminal.
+    """A tqdm progress bar on stderr, shown only when :func:`progress_enabled`.
 
     Parameters
     ----------
@@ -389,10 +535,46 @@ def progress(iterable: Iterable | None = None, *, total: int | None = None, desc
         total=total,
         desc=desc,
         file=sys.stderr,
-        disable=not sys.stderr.isatty(),
+        disable=not progress_enabled(),
         dynamic_ncols=True,
         leave=False,
     )
+
+
+@contextmanager
+def activity(desc: str) -> Iterator[tqdm]:
+    """A bar for one long step of unknown length: its label and a clock that ticks.
+
+    The bar is redrawn every :data:`ACTIVITY_REFRESH_S` seconds by a helper
+    thread (the step itself reports nothing) and removed when the step ends.
+    """
+    with progress(total=1, desc=desc) as bar:
+        done = threading.Event()
+
+        def tick() -> None:
+            while not done.wait(ACTIVITY_REFRESH_S):
+                bar.refresh()
+
+        clock = threading.Thread(target=tick, daemon=True)
+        if not bar.disable:
+            clock.start()
+        try:
+            yield bar
+        finally:
+            done.set()
+            if clock.is_alive():
+                clock.join()
+        bar.update(1)
+
+
+def frame_counter(bar: tqdm) -> Callable[[int, int], None]:
+    """A ``progress_callback(i, n)`` (matplotlib's animation writers) advancing ``bar``."""
+
+    def advance(i: int, n: int) -> None:
+        bar.total = n
+        bar.update(1)
+
+    return advance
 
 
 __all__ = [
@@ -403,12 +585,18 @@ __all__ = [
     "ORIGIN",
     "POSITIVE",
     "MapFiles",
+    "activity",
     "echo_json",
+    "frame_counter",
     "json_option",
+    "mission_options",
     "out_option",
     "parse_coordinates",
     "plan_options",
     "progress",
+    "progress_enabled",
+    "quiet_option",
+    "target_option",
     "to_json",
     "world_options",
 ]

@@ -22,17 +22,20 @@ from geotrack_cli.options import (
     MapFiles,
     echo_json,
     finite,
+    frame_counter,
     json_option,
     out_option,
     parse_coordinates,
     plan_options,
     progress,
+    quiet_option,
+    target_option,
     world_options,
 )
 from geotrack_cli.plan import target_xy
 
 from geotrack.closedloop import STRATEGIES, SimConfig, Simulation, simulate, write_outputs
-from geotrack.closedloop.flight import MAX_AIRSPEED_MPS, FixedWing
+from geotrack.closedloop.flight import FixedWing
 from geotrack.closedloop.mission import (
     DEFAULT_DURATION_S,
     default_start,
@@ -41,7 +44,7 @@ from geotrack.closedloop.mission import (
     target_motion,
 )
 from geotrack.config import PlanConfig
-from geotrack.limits import MAX_DT_S, MAX_DURATION_S, MAX_RADIUS_M, MAX_SIM_STEPS
+from geotrack.limits import MAX_AIRSPEED_MPS, MAX_DT_S, MAX_DURATION_S, MAX_RADIUS_M, MAX_SIM_STEPS
 from geotrack.outputs import OutputFolder
 from geotrack.planner.checks import check_resources
 
@@ -99,10 +102,9 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
     metavar="MPS",
     help="Constant speed (m/s) along --target-track (ignores its timestamps).",
 )
-@click.option(
-    "--target",
-    metavar="LON,LAT",
-    help="Start of the target [default: open ground nearest the map centre].",
+@target_option(
+    required=False,
+    help="Start of the target [default: open ground nearest the map centre]; once.",
 )
 @click.option(
     "--duration",
@@ -123,14 +125,6 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
     show_default=True,
     metavar="E,N",
     help="Steady wind (m/s) blowing towards east, north.",
-)
-@click.option(
-    "--airspeed",
-    type=finite(0, MAX_AIRSPEED_MPS, min_open=True),
-    default=FixedWing.airspeed_mps,
-    show_default=True,
-    metavar="MPS",
-    help="UAV cruise airspeed (m/s).",
 )
 @click.option(
     "--turn-radius",
@@ -166,6 +160,7 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
 @plan_options(exclude=("method",))
 @out_option("geotrack-simulate")
 @json_option
+@quiet_option
 def simulate_command(
     map_files: MapFiles,
     roads: Path | None,
@@ -175,7 +170,6 @@ def simulate_command(
     duration: float | None,
     strategies: str,
     wind: str,
-    airspeed: float,
     turn_radius: float,
     climb_rate: float,
     dt_s: float,
@@ -207,7 +201,7 @@ def simulate_command(
         dt_s=dt_s,
         wind_xy=parse_wind(wind),
         motion_aware=motion_aware,
-        aircraft=FixedWing(airspeed, turn_radius, climb_rate),
+        aircraft=FixedWing(config.airspeed_mps, turn_radius, climb_rate),
     )
     inputs = {**map_files.inputs, "roads": roads, "target_track": target_track}
     with OutputFolder(out, inputs=inputs) as folder:
@@ -229,8 +223,16 @@ def simulate_command(
         length = mission_length(duration, track, from_file=target_track is not None)
         sim_config = dataclasses.replace(sim_config, duration_s=length)
         with progress(total=round(length * len(names)), desc="simulating") as bar:
-            sim = simulate(world, track, config, sim_config, names, progress=bar.update)
-        files = write_outputs(sim, world, folder, animation=gif)
+
+            def advance(seconds: float) -> None:  # strategies run one after the other
+                bar.update(seconds)
+                bar.set_description(
+                    f"simulating {names[min(int(bar.n // length), len(names) - 1)]}"
+                )
+
+            sim = simulate(world, track, config, sim_config, names, progress=advance)
+        with progress(desc="writing the animation" if gif else "writing outputs") as bar:
+            files = write_outputs(sim, world, folder, animation=gif, progress=frame_counter(bar))
     if as_json:
         echo_json(sim.metrics())
     else:

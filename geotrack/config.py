@@ -8,6 +8,7 @@ from typing import Literal, get_args
 
 from geotrack.errors import InputError
 from geotrack.limits import (
+    MAX_AIRSPEED_MPS,
     MAX_ALTITUDE_M,
     MAX_CLEARANCE_M,
     MAX_N_THETA,
@@ -30,6 +31,8 @@ METHODS: tuple[Method, ...] = get_args(Method)
 LOS_MODES: tuple[LosMode, ...] = get_args(LosMode)
 TARGET_MODELS: tuple[TargetModel, ...] = get_args(TargetModel)
 ALTITUDE_REFS: tuple[AltitudeRef, ...] = get_args(AltitudeRef)
+#: Cruise airspeed (m/s) of the UAVs: the plan's missions and the closed loop's aircraft.
+DEFAULT_AIRSPEED_MPS = 25.0
 
 
 @dataclass(frozen=True)
@@ -95,6 +98,10 @@ class PlanConfig:
         Road lines in the World CRS for ``target_model == "roads"``.
     seed : int
         Seed of every random draw of the plan (common random numbers), >= 0.
+    airspeed_mps : float
+        Cruise airspeed of the UAVs (m/s, at most ``MAX_AIRSPEED_MPS``): the speed
+        their missions command and the closed loop flies
+        (:class:`geotrack.closedloop.flight.FixedWing`).
 
     Raises
     ------
@@ -130,6 +137,7 @@ class PlanConfig:
     no_fly: tuple | None = field(default=None, compare=False)
     roads: object | None = field(default=None, compare=False)
     seed: int = 0
+    airspeed_mps: float = DEFAULT_AIRSPEED_MPS
 
     def __post_init__(self) -> None:
         for name, low, high in (
@@ -161,6 +169,7 @@ class PlanConfig:
             ("max_range_m", {**positive, "optional": True}),
             ("search_radius_m", {**positive, "high": MAX_RADIUS_M, "optional": True}),
             ("min_separation_deg", {**positive, "high": 360.0, "optional": True}),
+            ("airspeed_mps", {**positive, "high": MAX_AIRSPEED_MPS}),
         ):
             check_number(name, getattr(self, name), **kw)  # type: ignore[arg-type]
         if not self.r_tgt_m <= MAX_RADIUS_M:

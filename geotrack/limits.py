@@ -44,6 +44,8 @@ MAX_N_THETA = 3_600
 MAX_SAMPLES = 1_000_000
 #: Most line-search steps of the paper's method.
 MAX_STEPS = 10_000
+#: Largest airspeed and climb rate (m/s) a UAV type may declare.
+MAX_AIRSPEED_MPS = 200.0
 #: Longest closed-loop mission (s): one day.
 MAX_DURATION_S = 86_400.0
 #: Longest closed-loop time step (s).

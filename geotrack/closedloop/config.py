@@ -6,9 +6,10 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal, get_args
 
-from geotrack.closedloop.flight import MAX_AIRSPEED_MPS, FixedWing, Guidance
+from geotrack.closedloop.flight import FixedWing, Guidance
 from geotrack.errors import InputError
 from geotrack.limits import (
+    MAX_AIRSPEED_MPS,
     MAX_DT_S,
     MAX_DURATION_S,
     MAX_SIM_STEPS,

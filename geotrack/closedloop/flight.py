@@ -35,12 +35,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from geotrack.config import DEFAULT_AIRSPEED_MPS
 from geotrack.errors import InputError
-from geotrack.limits import MAX_RADIUS_M, check_number
+from geotrack.limits import MAX_AIRSPEED_MPS, MAX_RADIUS_M, check_number
 from geotrack.orbit import Orbit
-
-#: Largest airspeed and climb rate (m/s) a UAV type may declare.
-MAX_AIRSPEED_MPS = 200.0
 
 
 @dataclass(frozen=True)
@@ -60,7 +58,7 @@ class FixedWing:
         ``0.8 V`` and ``1.2 V``.
     """
 
-    airspeed_mps: float = 25.0
+    airspeed_mps: float = DEFAULT_AIRSPEED_MPS
     min_turn_radius_m: float = 100.0
     climb_rate_mps: float = 5.0
     min_airspeed_mps: float | None = None

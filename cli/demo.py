@@ -17,6 +17,7 @@ from typing import Any
 import click
 from geotrack_cli.options import (
     MapFiles,
+    finite,
     json_option,
     out_option,
     plan_options,
@@ -28,6 +29,7 @@ from geotrack_cli.plan import run_plan
 import geotrack
 from geotrack.demo_story import DemoStory, track_both
 from geotrack.errors import InputError
+from geotrack.limits import MAX_DURATION_S
 
 #: The demo map, relative to the folder holding the ``geotrack`` package.
 DEMO_FILES = ("data/demo_city.geojson", "data/demo_dem.tif")
@@ -71,7 +73,7 @@ def demo_files() -> tuple[Path, Path]:
 @click.option(
     "--loop",
     "loop_s",
-    type=click.FloatRange(min=0),
+    type=finite(0, MAX_DURATION_S),
     default=DEMO_LOOP_S,
     show_default=True,
     metavar="S",

@@ -17,9 +17,9 @@ import click
 from geotrack_cli.options import (
     EXISTING_FILE,
     LONLAT,
-    POSITIVE,
     MapFiles,
     echo_json,
+    finite,
     json_option,
     mission_options,
     out_option,
@@ -34,6 +34,7 @@ from geotrack_cli.options import (
 from geotrack.autopilot import MissionConfig
 from geotrack.config import TARGET_MODELS, PlanConfig, TargetModel
 from geotrack.crs import transform_xy
+from geotrack.limits import MAX_RADIUS_M
 from geotrack.outputs import Inputs, OutputFolder
 from geotrack.planner.checks import check_resources, check_target
 from geotrack.roads import ROAD_TOLERANCE_M
@@ -103,6 +104,7 @@ def run_plan(
     off_road: bool = False,
     road_tolerance_m: float = ROAD_TOLERANCE_M,
     basemap: Path | None = None,
+    plan_file: Path | None = None,
     as_json: bool = False,
 ) -> tuple[Plan, World]:
     """Plan into ``out``, print the summary (or plan.json); for ``plan``, ``demo``, ``replan``.
@@ -133,6 +135,8 @@ def run_plan(
         Farthest a target may stand from the roads (m).
     basemap : Path, optional
         Local GeoTIFF drawn under the map of ``plan.png``.
+    plan_file : Path, optional
+        The plan.json planned again (``replan``): an input, so never in ``out``.
     as_json : bool
         Print ``plan.json`` on stdout instead of the summary.
 
@@ -154,7 +158,7 @@ def run_plan(
     check_resources(config)
     mission = MissionConfig() if mission is None else mission
     files = {**map_files.inputs, "roads": roads, "no_fly": no_fly, "basemap": basemap}
-    inputs: Inputs = dict(files)
+    inputs: Inputs = {**files, "PLAN_JSON": plan_file}
     with OutputFolder(out, inputs=inputs) as folder:
         record = PlanInputs.record(
             files,
@@ -258,7 +262,7 @@ def format_summary(plan: Plan, files: list[Path]) -> str:
 @click.option(
     "--road-tolerance",
     "road_tolerance_m",
-    type=POSITIVE,
+    type=finite(0, MAX_RADIUS_M),
     default=ROAD_TOLERANCE_M,
     show_default=True,
     metavar="M",

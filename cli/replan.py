@@ -13,7 +13,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-from geotrack_cli.options import EXISTING_FILE, MapFiles, json_option, out_option, quiet_option
+from geotrack_cli.options import (
+    EXISTING_FILE,
+    SEED,
+    MapFiles,
+    json_option,
+    out_option,
+    quiet_option,
+)
 from geotrack_cli.plan import run_plan
 
 from geotrack.planfile import PlanInputs, plan_target, read_plan_json
@@ -22,7 +29,7 @@ from geotrack.roads import ROAD_TOLERANCE_M
 
 @click.command("replan")
 @click.argument("plan_file", metavar="PLAN_JSON", type=EXISTING_FILE)
-@click.option("--seed", type=int, help="Seed of the new plan [default: the plan's].")
+@click.option("--seed", type=SEED, help="Seed of the new plan [default: the plan's].")
 @out_option("geotrack-replan")
 @json_option
 @quiet_option
@@ -53,5 +60,6 @@ def replan(plan_file: Path, seed: int | None, out: Path, as_json: bool) -> None:
         off_road=bool(recorded.options.get("off_road", False)),
         road_tolerance_m=float(recorded.options.get("road_tolerance_m", ROAD_TOLERANCE_M)),
         basemap=files.get("basemap"),
+        plan_file=plan_file,
         as_json=as_json,
     )

@@ -63,8 +63,8 @@ def track_both(
         of the target (bounded speed ``target_speed_mps``, seeded by the plan's seed).
     """
     config = plan.config
+    sim = SimConfig(duration_s=duration_s, aircraft=FixedWing(config.airspeed_mps))  # checked first
     track = target_motion(world, plan.target_xy, duration_s, config)
-    sim = SimConfig(duration_s=duration_s, aircraft=FixedWing(config.airspeed_mps))
     return simulate(world, track, config, sim, ("centred", config.method), progress=progress)
 
 

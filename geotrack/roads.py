@@ -21,6 +21,7 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
 from geotrack.errors import InputError
+from geotrack.limits import MAX_RADIUS_M, check_number
 
 #: Farthest (m) a target may stand from the road network before a road plan refuses it.
 ROAD_TOLERANCE_M = 15.0
@@ -274,8 +275,10 @@ class RoadNetwork:
         Raises
         ------
         InputError
-            The target is farther than ``tolerance_m`` from every road.
+            ``tolerance_m`` is not a finite distance in [0, ``MAX_RADIUS_M``], or
+            the target is farther than it from every road.
         """
+        check_number("road_tolerance_m", tolerance_m, low=0.0, high=MAX_RADIUS_M)
         _, _, gap = self.snap(x, y)
         if gap > tolerance_m:
             raise InputError(

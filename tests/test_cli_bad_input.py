@@ -138,7 +138,16 @@ def test_plan_refuses_bad_values_before_reading_anything(
 
 @pytest.mark.skipif(not DEMO_CITY.is_file(), reason="no demo data")
 @pytest.mark.parametrize(
-    "args", [["--radius", "1e-9"], ["--seed", "-1"], ["--clearance", "nan"], ["--uavs", "0"]]
+    "args",
+    [
+        ["--radius", "1e-9"],
+        ["--seed", "-1"],
+        ["--clearance", "nan"],
+        ["--uavs", "0"],
+        ["--loop", "nan"],
+        ["--loop", "inf"],
+        ["--airspeed", "nan"],
+    ],
 )
 def test_demo_refuses_what_it_used_to_write(tmp_path: Path, args: list[str]) -> None:
     out = tmp_path / "demo"

@@ -10,18 +10,27 @@ from __future__ import annotations
 
 import re
 
-from geotrack.errors import InputError
-
 #: Library parameter -> the option that sets it.
 FLAGS: dict[str, str] = {
+    "airspeed_mps": "--airspeed",
+    "altitude_m": "--altitude",
+    "altitude_range_m": "--altitude-range",
     "altitude_step_m": "--altitude-step",
     "basemap": "--basemap",
     "bbox": "--bbox",
     "buildings": "--buildings",
     "centre": "--centre",
+    "chunk_size": "--chunk",
+    "clearance_m": "--clearance",
+    "climb_rate_mps": "--climb-rate",
     "config": "--set",
     "coverage": "--coverage",
+    "crs": "--crs",
+    "default_height": "--default-height",
     "dem": "--dem",
+    "dem_crs": "--dem-crs",
+    "dt_s": "--dt",
+    "duration_s": "--duration",
     "firmware": "--firmware",
     "home_lonlat": "--home",
     "los": "--los",
@@ -29,6 +38,9 @@ FLAGS: dict[str, str] = {
     "max_range_m": "--max-range",
     "min_elevation_deg": "--min-elevation",
     "methods": "--methods",
+    "min_separation_deg": "--min-separation",
+    "min_turn_radius_m": "--turn-radius",
+    "n_ground": "--n-ground",
     "n_scenarios": "--scenarios",
     "n_theta": "--n-theta",
     "n_uavs": "--uavs",
@@ -38,29 +50,36 @@ FLAGS: dict[str, str] = {
     "out_dir": "--out",
     "phases_deg": "--phases",
     "plan": "--plan",
+    "radius_m": "--radius",
+    "radius_range_m": "--radius-range",
     "resume": "--resume",
     "road_tolerance_m": "--road-tolerance",
     "roads": "--roads",
     "scheduler": "--scheduler",
     "seed": "--seed",
+    "storey_height": "--storey-height",
+    "t_opt_s": "--t-opt",
     "target": "--target",
     "target_height_m": "--target-height",
+    "target_speed_mps": "--target-speed",
     "target_track": "--target-track",
     "terrain": "--terrain",
     "unknown": "--unknown",
+    "wind_xy": "--wind",
 }
 # a parameter name standing alone: not part of a word, a path, a file name or a quoted value
 _EDGE_BEFORE = r"(?<![\w/\\.'\"-])"
 _EDGE_AFTER = r"(?![\w/\\'\"-]|\.\w)"
 
 
-def cli_message(exc: InputError) -> str:
+def cli_message(exc: Exception) -> str:
     """``str(exc)`` with each parameter of ``exc.params`` replaced by its option.
 
     Parameters
     ----------
-    exc : InputError
-        The error raised by the library.
+    exc : Exception
+        The error raised by the library (an :class:`~geotrack.errors.InputError`),
+        or the warning it issued (a :class:`~geotrack.errors.GeotrackWarning`).
 
     Returns
     -------

@@ -1,10 +1,12 @@
 """Reusable pieces of the ``geotrack`` command line.
 
-- ``LONLAT``, ``BBOX``, ``ORIGIN``, ``FOLIAGE``: the click parameter types of
-  :mod:`geotrack_cli.params`, re-exported here.
+- ``LONLAT``, ``BBOX``, ``ORIGIN``, ``FOLIAGE``, :func:`finite`: the click
+  parameter types of :mod:`geotrack_cli.params`, re-exported here; ``FINITE``,
+  ``POSITIVE``, ``RADIUS`` (finite numbers: NaN and infinities are refused),
+  ``SEED``.
 - :func:`world_options`: the map options (``--buildings``, ``--dem``,
   ``--dsm``, ``--mesh`` and its georeference, ``--vegetation``, ``--foliage``,
-  ``--lod``, ``--bbox``, ``--crs``, ...); the decorated command receives a
+  ``--lod``, ``--bbox``, ``--crs``, ``--dem-crs``, ...); the decorated command receives a
   :class:`MapFiles` (its input files, and ``load()`` for the World).
 - :func:`plan_options`: the planner options (PlanConfig fields), the
   sensor's included.
@@ -42,16 +44,32 @@ from tqdm import tqdm
 
 from geotrack.errors import InputError
 from geotrack.heights import DEFAULT_HEIGHT_M, STOREY_HEIGHT_M
+from geotrack.limits import (
+    MAX_AIRSPEED_MPS,
+    MAX_ALTITUDE_M,
+    MAX_CLEARANCE_M,
+    MAX_N_THETA,
+    MAX_RADIUS_M,
+    MAX_SAMPLES,
+    MAX_TARGET_HEIGHT_M,
+    MIN_RADIUS_M,
+)
 
 if TYPE_CHECKING:
     from geotrack.sensor import Sensor
     from geotrack.world import World
-from geotrack_cli.params import BBOX, FOLIAGE, INTERVAL, LONLAT, ORIGIN, parse_coordinates
+from geotrack_cli.params import BBOX, FOLIAGE, INTERVAL, LONLAT, ORIGIN, finite, parse_coordinates
 
 #: Click type of an input file that must exist (a :class:`~pathlib.Path`).
 EXISTING_FILE = click.Path(exists=True, dir_okay=False, path_type=Path)
-#: Click type of a strictly positive number (metres, seconds, m/s).
-POSITIVE = click.FloatRange(min=0, min_open=True)
+#: Click type of any finite number.
+FINITE = finite()
+#: Click type of a finite, strictly positive number (metres, seconds, m/s).
+POSITIVE = finite(0, min_open=True)
+#: Click type of an orbit radius (m), within :mod:`geotrack.limits`.
+RADIUS = finite(MIN_RADIUS_M, MAX_RADIUS_M)
+#: Click type of a random seed: numpy's seeds are non-negative integers.
+SEED = click.IntRange(min=0)
 
 
 @dataclass(frozen=True)
@@ -67,7 +85,7 @@ class MapFiles:
     options : dict
         The other keyword arguments of :meth:`geotrack.world.World.from_files`
         (``mesh_crs``, ``mesh_origin``, ``mesh_up``, ``foliage``, ``lod``,
-        ``include_tunnels``, ``bbox``, ``bbox_crs``, ``crs``, ``around``,
+        ``include_tunnels``, ``bbox``, ``bbox_crs``, ``crs``, ``dem_crs``, ``around``,
         ``raster_resolution``, ``default_height``, ``storey_height``).
     """
 
@@ -159,7 +177,7 @@ def world_options(command: Callable) -> Callable:
     ``--dsm FILE``, ``--mesh FILE`` (repeatable) with ``--mesh-crs``,
     ``--mesh-origin`` and ``--mesh-up``, ``--vegetation FILE`` (repeatable),
     ``--foliage``, ``--lod``, ``--tunnels``, ``--bbox W,S,E,N``,
-    ``--bbox-crs CRS``, ``--crs CRS``, ``--raster-resolution M``,
+    ``--bbox-crs CRS``, ``--crs CRS``, ``--dem-crs CRS``, ``--raster-resolution M``,
     ``--default-height M``, ``--storey-height M`` and ``--coverage FILE``, and
     calls the command
     with ``map_files=<MapFiles>`` in place of those options: the command loads
@@ -185,6 +203,7 @@ def world_options(command: Callable) -> Callable:
         bbox: tuple[float, float, float, float] | None,
         bbox_crs: str,
         crs: str | None,
+        dem_crs: str | None,
         raster_resolution: float | None,
         default_height: float,
         storey_height: float,
@@ -201,6 +220,7 @@ def world_options(command: Callable) -> Callable:
             "bbox": bbox,
             "bbox_crs": bbox_crs,
             "crs": crs,
+            "dem_crs": dem_crs,
             "around": _lonlat_target(kwargs),
             "raster_resolution": raster_resolution,
             "default_height": default_height,
@@ -244,12 +264,14 @@ def world_options(command: Callable) -> Callable:
         click.option("--crs", metavar="CRS",
                      help="World CRS (projected, metres), also the CRS of inputs that have "
                           "none; default: local UTM zone."),
+        click.option("--dem-crs", metavar="CRS",
+                     help="CRS of a --dem that declares none [default: --crs; else refused]."),
         click.option("--raster-resolution", type=POSITIVE, metavar="M",
                      help="Read --dem/--dsm at this coarser cell size (m; overviews)."),
-        click.option("--default-height", type=click.FloatRange(min=0, min_open=True),
+        click.option("--default-height", type=finite(0, MAX_TARGET_HEIGHT_M, min_open=True),
                      default=DEFAULT_HEIGHT_M, show_default=True, metavar="M",
                      help="Height (m) of buildings with no usable height or levels."),
-        click.option("--storey-height", type=click.FloatRange(min=0, min_open=True),
+        click.option("--storey-height", type=finite(0, 100, min_open=True),
                      default=STOREY_HEIGHT_M, show_default=True, metavar="M",
                      help="Height (m) of one storey for building:levels."),
         click.option("--coverage", type=EXISTING_FILE,
@@ -329,12 +351,12 @@ def sensor_options(default: Sensor | None = None, *, plan_default: bool = False)
                          help=f"Sensor range (m): a longer line of sight is not seen. "
                               f"{range_help}."),
             click.option("--min-elevation", "min_elevation_deg",
-                         type=click.FloatRange(-90, 90), metavar="DEG",
+                         type=finite(-90, 90), metavar="DEG",
                          help="Lowest elevation (deg) of the UAV seen from the target "
                               f"(grazing limit, inclusive) [default: {where}"
                               f"{d.min_elevation_deg:g}]."),
             click.option("--max-elevation", "max_elevation_deg",
-                         type=click.FloatRange(-90, 90), metavar="DEG",
+                         type=finite(-90, 90), metavar="DEG",
                          help="Highest elevation (deg, inclusive; < 90: the gimbal cannot look "
                               f"straight down) [default: {where}{d.max_elevation_deg:g}]."),
         ]  # fmt: skip
@@ -368,13 +390,15 @@ def plan_options(*, exclude: tuple[str, ...] = (), **defaults: Any) -> Callable:
 
     d = PlanConfig(**defaults)
     options = {
-        "n_uavs": click.option("--uavs", "n_uavs", type=click.IntRange(min=1), default=d.n_uavs,
-                               show_default=True, metavar="N", help="Number of UAVs on the orbit."),
-        "radius_m": click.option("--radius", "radius_m", type=POSITIVE, default=d.radius_m,
+        "n_uavs": click.option("--uavs", "n_uavs", type=click.IntRange(1, MAX_N_THETA),
+                               default=d.n_uavs, show_default=True, metavar="N",
+                               help="Number of UAVs on the orbit (at most --n-theta)."),
+        "radius_m": click.option("--radius", "radius_m", type=RADIUS, default=d.radius_m,
                                  show_default=True, metavar="M",
                                  help="Orbit radius (m): minimum turn radius."),
-        "altitude_m": click.option("--altitude", "altitude_m", type=float, default=d.altitude_m,
-                                   show_default=True, metavar="M",
+        "altitude_m": click.option("--altitude", "altitude_m",
+                                   type=finite(-MAX_ALTITUDE_M, MAX_ALTITUDE_M),
+                                   default=d.altitude_m, show_default=True, metavar="M",
                                    help="Orbit altitude (m), see --altitude-ref."),
         "altitude_ref": click.option(
             "--altitude-ref", type=click.Choice(ALTITUDE_REFS), default=d.altitude_ref,
@@ -386,17 +410,20 @@ def plan_options(*, exclude: tuple[str, ...] = (), **defaults: Any) -> Callable:
         "t_opt_s": click.option("--t-opt", "t_opt_s", type=POSITIVE, default=d.t_opt_s,
                                 show_default=True, metavar="S",
                                 help="Planning horizon (s); target region radius t_opt x speed."),
-        "n_theta": click.option("--n-theta", type=click.IntRange(min=4), default=d.n_theta,
-                                show_default=True, metavar="K", help="Orbit waypoints."),
-        "n_ground": click.option("--n-ground", type=click.IntRange(min=1), default=d.n_ground,
-                                 show_default=True, metavar="N", help="Target-region samples."),
+        "n_theta": click.option("--n-theta", type=click.IntRange(4, MAX_N_THETA),
+                                default=d.n_theta, show_default=True, metavar="K",
+                                help="Orbit waypoints."),
+        "n_ground": click.option("--n-ground", type=click.IntRange(1, MAX_SAMPLES),
+                                 default=d.n_ground, show_default=True, metavar="N",
+                                 help="Target-region samples (with --n-theta, within the "
+                                      "memory budget: GEOTRACK_MEMORY_BUDGET, default 4 GiB)."),
         "method": click.option("--method", type=click.Choice(METHODS), default=d.method,
                                show_default=True, help="Orbit-centre optimiser."),
         "los": click.option("--los", type=click.Choice(LOS_MODES), default=d.los,
                             show_default=True,
                             help="Exact ray casting or the paper's roof-sample approximation."),
         "clearance_m": click.option(
-            "--clearance", "clearance_m", type=click.FloatRange(min=0), default=d.clearance_m,
+            "--clearance", "clearance_m", type=finite(0, MAX_CLEARANCE_M), default=d.clearance_m,
             show_default=True, metavar="M",
             help="Minimum clearance of the orbit over buildings and terrain (m)."),
         "radius_range_m": click.option(
@@ -411,10 +438,16 @@ def plan_options(*, exclude: tuple[str, ...] = (), **defaults: Any) -> Callable:
             show_default=True,
             help="A line of sight leaving the known map (its coverage): not seen (blocked), "
                  "or as the ray cast says (open: the space beyond the data is empty)."),
-        "seed": click.option("--seed", type=int, default=d.seed, show_default=True,
+        "min_separation_deg": click.option(
+            "--min-separation", "min_separation_deg", type=finite(0, 360, min_open=True),
+            metavar="DEG",
+            help="Smallest phase difference between two UAVs (degrees) "
+                 "[default: 360 / (4 x --uavs)]."),
+        "seed": click.option("--seed", type=SEED, default=d.seed, show_default=True,
                              help="Seed of every random draw (same seed, same plan)."),
         "airspeed_mps": click.option(
-            "--airspeed", "airspeed_mps", type=POSITIVE, default=d.airspeed_mps,
+            "--airspeed", "airspeed_mps", type=finite(0, MAX_AIRSPEED_MPS, min_open=True),
+            default=d.airspeed_mps,
             show_default=True, metavar="MPS",
             help="UAV cruise airspeed (m/s): the missions' speed and the closed loop's."),
     }  # fmt: skip
@@ -469,7 +502,7 @@ def mission_options(command: Callable) -> Callable:
         click.option("--home", type=LONLAT,
                      help="Home / launch point LON,LAT [default: the open ground nearest the "
                           "orbit centre, clear of buildings and no-fly zones]."),
-        click.option("--altitude-step", type=click.FloatRange(min=0), default=0.0,
+        click.option("--altitude-step", type=finite(0, MAX_ALTITUDE_M), default=0.0,
                      show_default=True, metavar="M",
                      help="Vertical separation: UAV k flies k x M metres higher."),
         click.option("--firmware", type=click.Choice(FIRMWARES), default=FIRMWARES[0],

@@ -1,4 +1,5 @@
-"""Click parameter types of the ``geotrack`` command line: coordinates, boxes, origins, foliage.
+"""Click parameter types of the ``geotrack`` command line: coordinates, boxes, origins, foliage,
+finite numbers (:class:`FiniteFloat`: NaN and infinities refused).
 
 :class:`LonLat` and :class:`BBox` take ``LON,LAT`` and ``W,S,E,N``. Negative
 (western / southern) values are accepted as typed: ``--target -73.95,40.77``
@@ -178,6 +179,34 @@ class Foliage(click.ParamType):
         if not (math.isfinite(k) and k > 0):
             self.fail(f"{value!r}: the extinction coefficient must be finite and > 0", param, ctx)
         return k
+
+
+class FiniteFloat(click.FloatRange):
+    """Click type of a finite number in a range: NaN and infinities are refused.
+
+    Click's own ``FloatRange`` lets ``nan`` through (every comparison with NaN
+    is false) and ``inf`` too when there is no upper bound; every float
+    option of geotrack uses this type instead.
+    """
+
+    name = "number"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        """Parse ``value`` as a float; refuse NaN and infinities, then check the range."""
+        number = click.FLOAT.convert(value, param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return super().convert(number, param, ctx)
+
+
+def finite(
+    min: float | None = None,  # noqa: A002 - click's own parameter names
+    max: float | None = None,  # noqa: A002
+    *,
+    min_open: bool = False,
+) -> FiniteFloat:
+    """A :class:`FiniteFloat` in ``[min, max]`` (``min_open``: ``min`` excluded)."""
+    return FiniteFloat(min=min, max=max, min_open=min_open)
 
 
 LONLAT = LonLat()

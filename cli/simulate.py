@@ -12,15 +12,16 @@ optimisers) and the :class:`~geotrack.closedloop.SimConfig`, run
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
 import click
 from geotrack_cli.options import (
     EXISTING_FILE,
-    POSITIVE,
     MapFiles,
     echo_json,
+    finite,
     frame_counter,
     json_option,
     out_option,
@@ -43,7 +44,9 @@ from geotrack.closedloop.mission import (
     target_motion,
 )
 from geotrack.config import PlanConfig
+from geotrack.limits import MAX_AIRSPEED_MPS, MAX_DT_S, MAX_DURATION_S, MAX_RADIUS_M, MAX_SIM_STEPS
 from geotrack.outputs import OutputFolder
+from geotrack.planner.checks import check_resources
 
 
 def parse_strategies(text: str) -> tuple[str, ...]:
@@ -95,7 +98,7 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
 )
 @click.option(
     "--track-speed",
-    type=POSITIVE,
+    type=finite(0, MAX_AIRSPEED_MPS, min_open=True),
     metavar="MPS",
     help="Constant speed (m/s) along --target-track (ignores its timestamps).",
 )
@@ -105,9 +108,10 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
 )
 @click.option(
     "--duration",
-    type=POSITIVE,
+    type=finite(0, MAX_DURATION_S, min_open=True),
     metavar="S",
-    help=f"Mission length (s) [default: the track's, else {DEFAULT_DURATION_S:g}].",
+    help=f"Mission length (s) [default: the track's, else {DEFAULT_DURATION_S:g}]; at most "
+    f"{MAX_DURATION_S:g} s and {MAX_SIM_STEPS:,} steps of --dt.",
 )
 @click.option(
     "--strategies",
@@ -124,7 +128,7 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
 )
 @click.option(
     "--turn-radius",
-    type=POSITIVE,
+    type=finite(0, MAX_RADIUS_M, min_open=True),
     default=FixedWing.min_turn_radius_m,
     show_default=True,
     metavar="M",
@@ -132,7 +136,7 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
 )
 @click.option(
     "--climb-rate",
-    type=POSITIVE,
+    type=finite(0, MAX_AIRSPEED_MPS, min_open=True),
     default=FixedWing.climb_rate_mps,
     show_default=True,
     metavar="MPS",
@@ -141,7 +145,7 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
 @click.option(
     "--dt",
     "dt_s",
-    type=POSITIVE,
+    type=finite(0, MAX_DT_S, min_open=True),
     default=SimConfig.dt_s,
     show_default=True,
     metavar="S",
@@ -190,12 +194,21 @@ def simulate_command(
     if track_speed is not None and target_track is None:
         raise click.UsageError("--track-speed needs --target-track")
     names = parse_strategies(strategies)
+    config = PlanConfig(**options)  # every option checked before anything is read
+    check_resources(config)
+    sim_config = SimConfig(
+        duration_s=duration or DEFAULT_DURATION_S,
+        dt_s=dt_s,
+        wind_xy=parse_wind(wind),
+        motion_aware=motion_aware,
+        aircraft=FixedWing(config.airspeed_mps, turn_radius, climb_rate),
+    )
     inputs = {**map_files.inputs, "roads": roads, "target_track": target_track}
     with OutputFolder(out, inputs=inputs) as folder:
         world, _ = map_files.load()
         network = map_road_network(roads, world) if roads is not None else None
-        config = PlanConfig(
-            **options, target_model="roads" if network is not None else "paper", roads=network
+        config = config.replace(
+            target_model="roads" if network is not None else "paper", roads=network
         )
         start = target_xy(world, target, None) if target is not None else default_start(world)
         track = target_motion(
@@ -208,13 +221,7 @@ def simulate_command(
             track_speed_mps=track_speed,
         )
         length = mission_length(duration, track, from_file=target_track is not None)
-        sim_config = SimConfig(
-            duration_s=length,
-            dt_s=dt_s,
-            wind_xy=parse_wind(wind),
-            motion_aware=motion_aware,
-            aircraft=FixedWing(config.airspeed_mps, turn_radius, climb_rate),
-        )
+        sim_config = dataclasses.replace(sim_config, duration_s=length)
         with progress(total=round(length * len(names)), desc="simulating") as bar:
 
             def advance(seconds: float) -> None:  # strategies run one after the other

@@ -13,6 +13,7 @@ on Dask (``--scheduler``, ``--workers``).
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -23,9 +24,11 @@ from geotrack_cli.options import (
     EXISTING_FILE,
     LONLAT,
     POSITIVE,
+    RADIUS,
     MapFiles,
     changed_sensor,
     echo_json,
+    finite,
     json_option,
     out_option,
     progress_enabled,
@@ -37,6 +40,7 @@ from geotrack_cli.options import (
 from geotrack.config import ALTITUDE_REFS, UNKNOWN_POLICIES, AltitudeRef, UnknownPolicy
 from geotrack.crs import crs_label
 from geotrack.errors import InputError
+from geotrack.limits import MAX_ALTITUDE_M, MAX_N_THETA, MAX_TARGET_HEIGHT_M
 from geotrack.mission_maps import MapSteps
 from geotrack.outputs import check_not_inputs
 from geotrack.planfile import read_plan_json
@@ -51,11 +55,14 @@ def parse_phases(text: str | None) -> list[float] | None:
     if text is None:
         return None
     try:
-        return [float(p) for p in text.split(",")]
+        phases = [float(p) for p in text.split(",")]
     except ValueError:
+        phases = [math.nan]
+    if not all(math.isfinite(p) for p in phases):
         raise click.BadParameter(
-            f"{text!r} is not a list of degrees like 0,120,240", param_hint="'--phases'"
-        ) from None
+            f"{text!r} is not a list of finite degrees like 0,120,240", param_hint="'--phases'"
+        )
+    return phases
 
 
 @click.command("visibility")
@@ -76,8 +83,13 @@ def parse_phases(text: str | None) -> list[float] | None:
 )
 @click.option("--strategy", help="The strategy of --tracks whose UAVs are mapped (e.g. global).")
 @click.option("--centre", type=LONLAT, help="Orbit centre LON,LAT (without --plan).")
-@click.option("--radius", type=POSITIVE, metavar="M", help="Orbit radius (m).")
-@click.option("--altitude", type=float, metavar="M", help="Orbit altitude (m), see --altitude-ref.")
+@click.option("--radius", type=RADIUS, metavar="M", help="Orbit radius (m).")
+@click.option(
+    "--altitude",
+    type=finite(-MAX_ALTITUDE_M, MAX_ALTITUDE_M),
+    metavar="M",
+    help="Orbit altitude (m), see --altitude-ref.",
+)
 @click.option(
     "--altitude-ref",
     type=click.Choice(ALTITUDE_REFS),
@@ -110,13 +122,13 @@ def parse_phases(text: str | None) -> list[float] | None:
 )
 @click.option(
     "--n-theta",
-    type=click.IntRange(min=1),
+    type=click.IntRange(1, MAX_N_THETA),
     metavar="K",
     help="Orbit waypoints (default: the plan's, else 72).",
 )
 @click.option(
     "--target-height",
-    type=click.FloatRange(min=0),
+    type=finite(0, MAX_TARGET_HEIGHT_M),
     metavar="M",
     help="Target height above the ground (m; default: the plan's, else 1.5).",
 )

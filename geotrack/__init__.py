@@ -25,6 +25,7 @@ _EXPORTS = {
     "Orbit": "geotrack.orbit",
     "Plan": "geotrack.result",
     "PlanConfig": "geotrack.config",
+    "Sensor": "geotrack.sensor",
     "World": "geotrack.world",
     "plan": "geotrack.planner",
 }
@@ -36,6 +37,7 @@ __all__ = [
     "Orbit",
     "Plan",
     "PlanConfig",
+    "Sensor",
     "World",
     "plan",
 ]
@@ -46,6 +48,7 @@ if TYPE_CHECKING:
     from geotrack.orbit import Orbit
     from geotrack.planner import plan
     from geotrack.result import Plan
+    from geotrack.sensor import Sensor
     from geotrack.world import World
 
 

@@ -57,6 +57,7 @@ import shapely
 
 from geotrack.closedloop.target import open_ground_near
 from geotrack.errors import InputError
+from geotrack.limits import MAX_ALTITUDE_M, check_choice, check_number
 from geotrack.result import Plan
 
 if TYPE_CHECKING:
@@ -113,16 +114,18 @@ class MissionConfig:
     home_lonlat: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
-        if self.firmware not in FIRMWARES:
-            raise InputError(
-                f"firmware {self.firmware!r} is not one of {', '.join(FIRMWARES)}",
-                params=("firmware",),
-            )
-        if not (math.isfinite(self.altitude_step_m) and self.altitude_step_m >= 0):
-            raise InputError(
-                f"altitude_step_m must be a number >= 0, got {self.altitude_step_m}",
-                params=("altitude_step_m",),
-            )
+        check_choice("firmware", self.firmware, FIRMWARES)
+        check_number("altitude_step_m", self.altitude_step_m, low=0.0, high=MAX_ALTITUDE_M)
+        if self.home_lonlat is not None:
+            try:
+                lon, lat = self.home_lonlat
+            except (TypeError, ValueError):
+                raise InputError(
+                    f"home_lonlat must be (lon, lat) in degrees, got {self.home_lonlat!r}",
+                    params=("home_lonlat",),
+                ) from None
+            check_number("home_lonlat", lon, low=-180.0, high=180.0, where="longitude of ")
+            check_number("home_lonlat", lat, low=-90.0, high=90.0, where="latitude of ")
 
     def to_dict(self) -> dict:
         """JSON-ready options."""
@@ -314,14 +317,19 @@ def default_home(plan: Plan, world: World) -> np.ndarray:
     -------
     ndarray (2,)
         Home (m, World CRS): on the map (and its DEM), at least
-        :data:`HOME_STANDOFF_M` from every footprint and no-fly zone.
+        :data:`HOME_STANDOFF_M` from every footprint and no-fly zone, and
+        where the map is known (its coverage) unless the plan takes the space
+        beyond it to be empty (``unknown="open"``).
 
     Raises
     ------
     InputError
         No such point within 1 km of the centre.
     """
-    return open_ground_near(world, plan.centre_xy, avoid=_no_fly(plan), standoff_m=HOME_STANDOFF_M)
+    return open_ground_near(
+        world, plan.centre_xy, avoid=_no_fly(plan), standoff_m=HOME_STANDOFF_M,
+        in_coverage=plan.config.unknown == "blocked",
+    )  # fmt: skip
 
 
 def _checked_home(plan: Plan, world: World, lonlat: tuple[float, float]) -> np.ndarray:

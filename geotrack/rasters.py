@@ -36,11 +36,9 @@ from geotrack.crs import (
     require_projected,
 )
 from geotrack.errors import InputError
+from geotrack.limits import memory_budget
 from geotrack.report import LoadReport
 from geotrack.terrain import Terrain
-
-#: Default memory budget (bytes) of one raster surface read into a World: 4 GiB.
-MEMORY_BUDGET_BYTES = 4 * 2**30
 
 #: Peak memory (bytes) per raster cell of a surface in a World: the float64 grid, its
 #: mesh, Open3D's float32 copies and Embree's BVH (measured 290-380 B per cell on DEMs
@@ -153,10 +151,12 @@ def read_surface(
     *,
     kind: str = "DEM",
     crs: object | None = None,
+    file_crs: object | None = None,
+    file_crs_params: tuple[str, ...] = ("file_crs",),
     bbox: tuple[float, float, float, float] | None = None,
     bbox_crs: object = "EPSG:4326",
     resolution: float | None = None,
-    max_bytes: int = MEMORY_BUDGET_BYTES,
+    max_bytes: int | None = None,
     resampling: Resampling = Resampling.bilinear,
     area: str | None = None,
     report: LoadReport | None = None,
@@ -179,7 +179,12 @@ def read_surface(
         What the raster is (``"DEM"`` or ``"DSM"``), for messages and notes.
     crs : CRS-like, optional
         Target CRS (projected, metres). Default: the UTM zone of the window's
-        lon/lat extent. When the file has no CRS, it is taken to be in ``crs``.
+        lon/lat extent.
+    file_crs : CRS-like, optional
+        The CRS of a file that declares none (a file that declares one keeps
+        it). A file with neither is refused: its CRS is never guessed.
+    file_crs_params : tuple of str
+        The parameters that say ``file_crs`` to the caller, named in that refusal.
     bbox : (west, south, east, north), optional
         Read only the cells over this box (in ``bbox_crs``) plus one cell of
         margin. Default: the whole raster.
@@ -188,8 +193,9 @@ def read_surface(
     resolution : float, optional
         Cell size (m) wanted when it is coarser than the file's: the window is
         read decimated with ``resampling``. Finer values are ignored.
-    max_bytes : int
-        Memory budget (bytes) of the surface (default :data:`MEMORY_BUDGET_BYTES`).
+    max_bytes : int, optional
+        Memory budget (bytes) of the surface (default
+        :func:`geotrack.limits.memory_budget`).
     resampling : rasterio.enums.Resampling
         Resampling of a decimated read and of the reprojection.
     area : str, optional
@@ -209,10 +215,12 @@ def read_surface(
     Raises
     ------
     InputError
-        Missing file, not a raster, no CRS and no ``crs``, coordinates that
-        contradict the CRS, a window over the memory budget, a hole too large
-        to fill, a ``bbox`` outside the raster, or fewer than 2 x 2 valid cells.
+        Missing file, not a raster, not georeferenced, no CRS and no
+        ``file_crs``, coordinates that contradict the CRS, a window over the
+        memory budget, a hole too large to fill, a ``bbox`` outside the raster,
+        or fewer than 2 x 2 valid cells.
     """
+    max_bytes = memory_budget() if max_bytes is None else max_bytes
     report = report if report is not None else LoadReport()
     name = str(path)
     if not Path(path).is_file():
@@ -224,9 +232,15 @@ def read_surface(
     except rasterio.errors.RasterioError:
         raise InputError(f"{name}: not a raster GDAL can read") from None
     with src:
-        if src.crs is None and crs is None:
-            raise InputError(f"{name}: {kind} has no CRS; say which CRS it is in")
-        src_crs = CRS.from_user_input(src.crs) if src.crs is not None else parse_crs(crs, name)
+        if src.crs is None and src.transform.is_identity and not src.gcps[0]:
+            raise InputError(f"{name}: {kind} is not georeferenced (no CRS, no geotransform)")
+        if src.crs is None and file_crs is None:
+            raise InputError(
+                f"{name}: {kind} has no CRS; say which it is in with "
+                f"{' or '.join(file_crs_params)}",
+                params=file_crs_params,
+            )
+        src_crs = CRS.from_user_input(src.crs) if src.crs is not None else parse_crs(file_crs, name)
         check_units(tuple(src.bounds), src_crs, name)
         window = _pixel_window(src, bbox, bbox_crs, src_crs, name, kind, area)
         window_bounds = rasterio.windows.bounds(window, src.transform)
@@ -297,10 +311,11 @@ def read_dem(
     path: str | os.PathLike,
     *,
     crs: object | None = None,
+    dem_crs: object | None = None,
     bbox: tuple[float, float, float, float] | None = None,
     bbox_crs: object = "EPSG:4326",
     resolution: float | None = None,
-    max_bytes: int = MEMORY_BUDGET_BYTES,
+    max_bytes: int | None = None,
     area: str | None = None,
     report: LoadReport | None = None,
 ) -> Terrain:
@@ -315,15 +330,16 @@ def read_dem(
         GeoTIFF of ground heights (m), any CRS; nodata aware.
     crs : CRS-like, optional
         Target CRS (projected, metres); default the UTM zone of the window.
-        When the file has no CRS, it is taken to be in ``crs``.
+    dem_crs : CRS-like, optional
+        The CRS of a file that declares none; without it such a file is refused.
     bbox : (west, south, east, north), optional
         Read only the cells over this box (in ``bbox_crs``) plus one cell.
     bbox_crs : CRS-like
         CRS of ``bbox`` (default lon/lat degrees).
     resolution : float, optional
         Coarser cell size (m) to read at (overviews when the file has them).
-    max_bytes : int
-        Memory budget (bytes), default :data:`MEMORY_BUDGET_BYTES`.
+    max_bytes : int, optional
+        Memory budget (bytes), default :func:`geotrack.limits.memory_budget`.
     area : str, optional
         What ``bbox`` is, for messages.
     report : LoadReport, optional
@@ -342,6 +358,8 @@ def read_dem(
         path,
         kind="DEM",
         crs=crs,
+        file_crs=dem_crs,
+        file_crs_params=("dem_crs", "crs"),
         bbox=bbox,
         bbox_crs=bbox_crs,
         resolution=resolution,

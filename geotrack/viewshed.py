@@ -25,7 +25,8 @@ from tqdm import tqdm
 
 from geotrack.config import UnknownPolicy
 from geotrack.cost import ExactLos
-from geotrack.errors import InputError
+from geotrack.errors import InputError, fmt_number
+from geotrack.limits import check_memory, memory_budget
 from geotrack.orbit import Orbit
 from geotrack.sampling import TargetSamples
 from geotrack.sensor import Sensor
@@ -48,6 +49,9 @@ DEFAULT_BATCH_RAYS = 1 << 20
 CELL_CHUNK = 1 << 18
 #: Refuse grids larger than this many cells (a typo in --resolution, usually).
 MAX_CELLS = 100_000_000
+#: Bytes per cell of a visibility map held in memory (cell centres, ground, footprint
+#: test, targets, values); tiled maps hold one tile at a time.
+BYTES_PER_CELL = 80
 
 
 def visibility_at_points(
@@ -150,13 +154,14 @@ def raster_grid(
         raise InputError(f"area must be (xmin, ymin, xmax, ymax) with max > min, got {area}")
     if not (np.isfinite(resolution_m) and resolution_m > 0):
         raise InputError(f"resolution must be a positive number of metres, got {resolution_m}")
-    cols = int(np.ceil((xmax - xmin) / resolution_m - 1e-9))
-    rows = int(np.ceil((ymax - ymin) / resolution_m - 1e-9))
-    if rows * cols > MAX_CELLS:
+    cols_f = np.ceil((xmax - xmin) / resolution_m - 1e-9)
+    rows_f = np.ceil((ymax - ymin) / resolution_m - 1e-9)
+    if rows_f * cols_f > MAX_CELLS:
         raise InputError(
-            f"area at {resolution_m} m resolution is {rows} x {cols} cells "
-            f"(more than {MAX_CELLS:,}); use a coarser resolution or a smaller area"
+            f"area at {fmt_number(resolution_m)} m resolution is {rows_f:.4g} x {cols_f:.4g} "
+            f"cells (more than {MAX_CELLS:,}); use a coarser resolution or a smaller area"
         )
+    rows, cols = int(rows_f), int(cols_f)
     x = xmin + (np.arange(cols) + 0.5) * resolution_m
     y = ymax - (np.arange(rows) + 0.5) * resolution_m
     return x, y, from_origin(xmin, ymax, resolution_m, resolution_m)
@@ -285,6 +290,12 @@ def waypoints_raster(
         Pixel → World CRS transform.
     """
     x, y, transform = raster_grid(area, resolution_m)
+    check_memory(
+        len(x) * len(y) * BYTES_PER_CELL,
+        f"a map of {len(y):,} x {len(x):,} cells in memory",
+        f"at most {memory_budget() // BYTES_PER_CELL:,} cells fit: use a coarser resolution "
+        "or a smaller area",
+    )
     values = grid_values(
         world, x, y, np.asarray(waypoints, dtype=float), target_height_m=target_height_m,
         mode=mode, sensor=sensor, unknown=unknown, method=method, batch=batch, progress=progress,

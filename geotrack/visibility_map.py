@@ -20,6 +20,7 @@ from affine import Affine
 from geotrack.config import PlanConfig, UnknownPolicy
 from geotrack.crs import LONLAT, bbox_in_crs
 from geotrack.errors import InputError
+from geotrack.limits import MAX_ALTITUDE_M, check_number
 from geotrack.orbit import AltitudeRef, Orbit, altitude_amsl
 from geotrack.planfile import orbit_in_world, plan_sensor
 from geotrack.sensor import Sensor
@@ -161,8 +162,11 @@ class MapOrbit:
         Raises
         ------
         InputError
-            ``n_uavs`` and ``phases_deg`` disagree, or the centre is outside the DEM.
+            ``n_uavs`` and ``phases_deg`` disagree, an altitude beyond
+            :data:`~geotrack.limits.MAX_ALTITUDE_M` (the planner's limit), or
+            the centre is outside the DEM.
         """
+        check_number("altitude_m", altitude_m, low=-MAX_ALTITUDE_M, high=MAX_ALTITUDE_M)
         if phases_deg is not None:
             deg = np.asarray(phases_deg, dtype=float)
             if n_uavs is not None and n_uavs != len(deg):

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from conftest import DEFAULT_ORIGIN, DEMO_CITY, DEMO_DEM, box_world, write_box_city, write_dem
+from conftest import DEFAULT_ORIGIN, box_world, write_box_city, write_dem
 from geotrack_cli.main import cli
 from pyproj import Transformer
 
@@ -28,6 +28,12 @@ ORIGIN = np.array(DEFAULT_ORIGIN)
 FAST = PlanConfig(n_ground=200, n_theta=36, unknown="open")
 # a street canyon: 40 m blocks west, north-east and south-east of the target
 CANYON = [(-60, -80, -20, 80, 40.0), (20, 40, 80, 70, 40.0), (20, -70, 80, -40, 40.0)]
+#: The earlier demo town (tests/data/golden_city/): a low open centre, where the paper's
+#: step 2 phases see less of the region than the evenly spaced initial ones.
+OPEN_TOWN = tuple(
+    Path(__file__).parent / "data" / "golden_city" / name
+    for name in ("demo_city.geojson", "demo_dem.tif")
+)
 
 
 def test_even_shifts_space_the_uavs_evenly() -> None:
@@ -92,9 +98,9 @@ def test_a_move_that_gains_is_made() -> None:
 
 
 def test_the_paper_methods_loss_of_visibility_is_said_and_explained() -> None:
-    # the demo city's square: the paper's step 2 picks the eq. 23 phases, which see less
+    # the open town's square: the paper's step 2 picks the eq. 23 phases, which see less
     # of the region (by at least one UAV) than the evenly spaced initial ones
-    world = World.from_files(DEMO_CITY, DEMO_DEM)
+    world = World.from_files(*OPEN_TOWN)
     target = world.to_local(-119.05, 40.85)
     p = plan(world, target, PlanConfig(n_uavs=2, n_ground=300))
     assert p.visibility_optimised < p.visibility_initial
@@ -132,7 +138,7 @@ def test_an_infeasible_initial_orbit_is_on_the_console(tmp_path: Path) -> None:
 
 
 def test_the_notes_are_on_the_plan_figure_too() -> None:
-    world = World.from_files(DEMO_CITY, DEMO_DEM)
+    world = World.from_files(*OPEN_TOWN)
     p = plan(world, world.to_local(-119.05, 40.85), PlanConfig(n_uavs=2, n_ground=300))
     assert p.notes
     title = plot_map(p, world).get_title().replace("\n", " ")

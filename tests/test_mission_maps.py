@@ -176,3 +176,11 @@ def test_cli_two_plans_make_a_fleet_map(tmp_path: Path, city: Path, known: Path)
         area = tuple(ds.bounds)
     fleet = np.concatenate(steps, axis=1)  # waypoint k of every UAV of both orbits
     np.testing.assert_array_equal(values, brute_force(world, fleet, area, 5.0))
+
+
+def test_an_orbit_map_refuses_an_altitude_beyond_the_planners_limit(city: Path) -> None:
+    world = World.from_files(city)
+    lonlat = tuple(float(v) for v in world.to_lonlat(*DEFAULT_ORIGIN))
+    MapOrbit.from_centre(world, lonlat, 100.0, 20_000.0)  # the limit itself is an orbit
+    with pytest.raises(InputError, match="altitude_m must be finite and >= -20000 and <= 20000"):
+        MapOrbit.from_centre(world, lonlat, 100.0, 1e308)

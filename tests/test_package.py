@@ -12,9 +12,10 @@ import geotrack
 
 def test_public_names_resolve_to_their_modules():
     from geotrack.planner import plan
+    from geotrack.sensor import Sensor
     from geotrack.world import World
 
-    assert geotrack.plan is plan and geotrack.World is World
+    assert geotrack.plan is plan and geotrack.World is World and geotrack.Sensor is Sensor
     assert set(geotrack.__all__) <= set(dir(geotrack))
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         geotrack.nope  # noqa: B018

@@ -407,9 +407,12 @@ def test_deterministic_for_a_seed():
 
 # ---------------------------------------------------------------------- bad input
 def test_target_outside_the_map():
+    # beyond both the data's box and the known-empty surroundings (whole_map: 50 km)
     with pytest.raises(InputError, match=r"outside the map") as err:
-        plan(wall_world(), ORIGIN + 5000.0, FAST)
+        plan(wall_world(), ORIGIN + 60_000.0, FAST)
     assert "\n" not in str(err.value)
+    inside_given = plan(wall_world(), ORIGIN + 5000.0, FAST)  # known empty: the map says so
+    assert inside_given.visibility_initial == 1.0
 
 
 def test_target_inside_a_building():
@@ -432,8 +435,11 @@ def test_target_inside_a_building():
     ],
 )
 def test_bad_config(change):
-    with pytest.raises(InputError, match="config"):
-        plan(wall_world(), ORIGIN, FAST.replace(**change))
+    # refused when the config is made (PlanConfig.__post_init__), naming the field
+    name = list(change)[-1]
+    with pytest.raises(InputError, match=name) as info:
+        FAST.replace(**change)
+    assert name in info.value.params
 
 
 # ---------------------------------------------------------------------- real GIS files

@@ -82,6 +82,17 @@ def test_open_ground_near_and_bad_starts(block_world):
         open_ground_near(block_world, ORIGIN + [10.0, 10.0], max_search_m=15.0)
 
 
+def test_open_ground_near_keeps_to_the_coverage_unless_told_not_to():
+    # two huts 300 m apart bound the map; it is known only west of x = -50
+    huts = box_polygons(np.array([[-150.0, -150.0, -140.0, -140.0], [140.0, 140.0, 150.0, 150.0]]))
+    gdf = gpd.GeoDataFrame({"height_m": [5.0, 5.0]}, geometry=huts, crs=DEFAULT_CRS)
+    known = shapely.box(*(ORIGIN - 150.0), *(ORIGIN + [-50.0, 150.0]))
+    world = World.from_geodataframe(gdf, coverage=known)
+    p = open_ground_near(world, ORIGIN)  # the nearest known open ground: 50 m west
+    assert world.covered(*p) and np.hypot(*(p - ORIGIN)) == pytest.approx(50.0)
+    np.testing.assert_array_equal(open_ground_near(world, ORIGIN, in_coverage=False), ORIGIN)
+
+
 def _grid_roads() -> gpd.GeoDataFrame:
     """A 3 x 3 road grid with 200 m spacing, a shared vertex at every junction."""
     c = np.array([-200.0, 0.0, 200.0])

@@ -22,8 +22,8 @@ from geotrack.cost import (
 from geotrack.crs import crs_label
 from geotrack.orbit import altitude_amsl, even_shifts
 from geotrack.planner.checks import (
-    check_config,
     check_coverage,
+    check_resources,
     check_target,
     coverage_warnings,
     infeasibility_reasons,
@@ -81,33 +81,37 @@ def plan(
     Raises
     ------
     InputError
-        Bad parameters; a target outside the map, outside the DEM or inside a
-        building; a target region without free ground.
+        A plan over the memory budget (:func:`~geotrack.planner.checks.check_resources`;
+        the fields themselves are checked by :class:`PlanConfig`); a target
+        outside the map, outside the DEM or inside a building; a target region
+        without free ground.
     InfeasibleError
         No orbit clears the obstacles (the message gives the lowest altitude
         that would) or avoids the no-fly zones.
 
     Examples
     --------
-    Two UAVs over the demo city of ``data/`` (run from the repository's root):
+    Two UAVs over the demo city of ``data/`` (run from the repository's root),
+    with the demo's camera (400 m range):
 
     >>> import geotrack
     >>> world = geotrack.World.from_files("data/demo_city.geojson", "data/demo_dem.tif")
-    >>> target = world.to_local(-119.05, 40.85)  # the central square
-    >>> p = plan(world, target, geotrack.PlanConfig(n_uavs=2, n_ground=300))
+    >>> target = world.to_local(-119.05, 40.85)  # the downtown square
+    >>> config = geotrack.PlanConfig(n_uavs=2, n_ground=300, sensor=geotrack.Sensor(400.0))
+    >>> p = plan(world, target, config)
     >>> p.n_uavs, p.to_dict()["cost"]["definition"]
     (2, 'eq23')
     >>> bool(p.cost_eq23_optimised <= p.cost_eq23_initial)  # what the paper's method minimises
     True
-    >>> p.notes[0].split(":")[0]  # but it is not the share seen by at least one UAV
-    'the optimised orbit sees less of the target region than the initial one (94.9% < 95.9%)'
-    >>> g = plan(world, target, geotrack.PlanConfig(n_uavs=2, n_ground=300, method="global"))
-    >>> bool(g.visibility_optimised >= g.visibility_initial), g.notes  # the joint cost
-    (True, [])
+    >>> f"seen {p.visibility_initial:.1%} -> {p.visibility_optimised:.1%}", p.notes
+    ('seen 76.5% -> 96.0%', [])
+    >>> g = plan(world, target, config.replace(method="global"))  # the joint cost
+    >>> f"seen {g.visibility_initial:.1%} -> {g.visibility_optimised:.1%}", g.notes
+    ('seen 76.5% -> 96.4%', [])
     """
     t0 = time.perf_counter()
     config = PlanConfig() if config is None else config
-    check_config(config)
+    check_resources(config)
     txy = check_target(world, target)
     check_coverage(world, txy, config)
     z0 = float(world.ground_z(txy[:1], txy[1:])[0])
@@ -233,8 +237,8 @@ def plan(
         cost_eq11_optimised=eq11["optimised"],
         cost_eq23_initial=eq23["initial"],
         cost_eq23_optimised=eq23["optimised"],
-        visibility_initial=1.0 - joint["initial"] / (2.0 * np.pi * r0),
-        visibility_optimised=1.0 - joint["optimised"] / (2.0 * np.pi * best.radius),
+        visibility_initial=_share(1.0 - joint["initial"] / (2.0 * np.pi * r0)),
+        visibility_optimised=_share(1.0 - joint["optimised"] / (2.0 * np.pi * best.radius)),
         clearance_m=float(clear[0]),
         timing_s={"load": float(load_s), "plan": time.perf_counter() - t0},
         extra=extra,
@@ -282,3 +286,9 @@ def _eq_cost(ev: LosEval, shifts: np.ndarray, objective: str, radius: float) -> 
     else:
         units = Eq23Cost(ev.fractions).cost(s)[0]
     return float(units * arc_length(radius, len(ev.blocked)))
+
+
+def _share(value: float) -> float:
+    """``value`` in [0, 1]: a share computed as ``1 - cost / length`` (rounding can leave
+    it a few ulps outside)."""
+    return min(max(float(value), 0.0), 1.0)

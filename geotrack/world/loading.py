@@ -16,6 +16,7 @@ import numpy as np
 import shapely
 from pyproj import CRS
 
+from geotrack import limits
 from geotrack.canopy import Canopy
 from geotrack.cityjson import horizontal_crs, is_cityjson_path, read_cityjson
 from geotrack.cityjson_model import model_ground, model_layers
@@ -39,7 +40,7 @@ from geotrack.gis import read_buildings
 from geotrack.heights import DEFAULT_HEIGHT_M, STOREY_HEIGHT_M
 from geotrack.layers import ObstacleLayer
 from geotrack.meshes import MESH_SUFFIXES, mesh_ground, mesh_layer
-from geotrack.rasters import MEMORY_BUDGET_BYTES, read_dem, surface_bytes
+from geotrack.rasters import read_dem, surface_bytes
 from geotrack.report import LoadReport
 from geotrack.terrain import Terrain
 from geotrack.vegetation import Foliage, Vegetation, parse_foliage, read_vegetation
@@ -172,7 +173,8 @@ def from_files(
     around: tuple[float, float] | None = None,
     raster_margin_m: float = RASTER_MARGIN_M,
     raster_resolution: float | None = None,
-    memory_budget: int = MEMORY_BUDGET_BYTES,
+    memory_budget: int | None = None,
+    dem_crs: object | None = None,
     coverage: str | os.PathLike | shapely.Geometry | None = None,
 ) -> World:
     """Build a World from a buildings file, a DEM and/or a DSM GeoTIFF.
@@ -248,9 +250,13 @@ def from_files(
         (default :data:`RASTER_MARGIN_M`).
     raster_resolution : float, optional
         Read the rasters at this coarser cell size (m); default the file's.
-    memory_budget : int
+    memory_budget : int, optional
         Bytes the rasters' surfaces may take (default
-        :data:`geotrack.rasters.MEMORY_BUDGET_BYTES`, 4 GiB).
+        :func:`geotrack.limits.memory_budget`: ``GEOTRACK_MEMORY_BUDGET``, else 4 GiB).
+    dem_crs : CRS-like, optional
+        CRS of a DEM file that declares none; default ``crs`` when given. A
+        raster without a CRS is refused otherwise (never taken to be in the
+        buildings' CRS); a DSM without one takes ``crs`` only.
     coverage : path or shapely geometry, optional
         Where the map is known, replacing the intersection of the sources'
         extents (:attr:`World.coverage`): any polygon file GDAL reads (several
@@ -337,9 +343,13 @@ def from_files(
         "report": report,
     }
     terrain = None
-    budget = memory_budget
+    budget = limits.memory_budget() if memory_budget is None else memory_budget
     if dem is not None:
-        terrain = _crop(read_dem(dem, crs=world_crs, max_bytes=budget, **rasters), rasters)
+        dem_file_crs = dem_crs if dem_crs is not None else crs
+        terrain = _crop(
+            read_dem(dem, crs=world_crs, dem_crs=dem_file_crs, max_bytes=budget, **rasters),
+            rasters,
+        )
         world_crs = terrain.crs
         budget -= surface_bytes(terrain.z.size)
     layers: list[ObstacleLayer] = []
@@ -350,7 +360,9 @@ def from_files(
         for layer in model_layers(model, box):
             (plants if layer.name == "vegetation" else layers).append(layer)
     if dsm is not None:
-        surface = _crop(read_dsm(dsm, crs=world_crs, max_bytes=budget, **rasters), rasters)
+        surface = _crop(
+            read_dsm(dsm, crs=world_crs, file_crs=crs, max_bytes=budget, **rasters), rasters
+        )
         world_crs = surface.crs
         base = node_ground(surface, terrain)
         mask = no_target_cells(surface, terrain, base)

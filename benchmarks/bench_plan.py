@@ -30,9 +30,11 @@ scenario, 2 UAVs, ``paper`` and ``global``, without a range limit and with
 each range, interleaved in this process; it prints the fraction of the
 target region seen by the initial (centred) orbit and by each method's
 orbit (mean over the scenarios with the standard deviation and a 95 %
-interval of the mean), and the plan time with the range limit against
-without it (median of the per-scenario ratios). The initial orbit is the
-same for both methods, so "centred" is one column.
+interval of the mean), the plan time with the range limit against
+without it (median of the per-scenario ratios), and the time of one
+``ExactLos.evaluate`` of the centred orbit (72 x 1000 segments, the planner's
+unit of work) with the range limit against without it (interleaved repeats).
+The initial orbit is the same for both methods, so "centred" is one column.
 
 Run: ``.venv/bin/python benchmarks/bench_plan.py [--scenarios 100] [--seed 0]
 [--check-global 10]`` or ``... --scenarios 20 --max-range 400 250``.
@@ -50,8 +52,16 @@ from scipy import stats
 
 import geotrack.planner.search as search
 from geotrack import plan
+from geotrack.config import PlanConfig
+from geotrack.cost import ExactLos
+from geotrack.orbit import Orbit, altitude_amsl
+from geotrack.sampling import sample_target
 from geotrack.scenario import random_scenario
 from geotrack.sensor import Sensor
+from geotrack.world import World
+
+#: Repeats of the interleaved ``ExactLos.evaluate`` timing of the sensor study.
+EVAL_REPEATS = 7
 
 RUNS = {
     "paper1": {"method": "paper", "n_uavs": 1},
@@ -182,15 +192,37 @@ def mean_spread(values: list[float]) -> str:
     return f"{v.mean():.3f} ± {sd:.3f} [{v.mean() - half:.3f}, {v.mean() + half:.3f}]"
 
 
+def evaluation_ms(world: World, cfg: PlanConfig, target_xy: np.ndarray, sensors: dict) -> dict:
+    """Median ms of one ``ExactLos.evaluate`` of the centred orbit (72 waypoints x n_ground
+    samples) per sensor, interleaved over :data:`EVAL_REPEATS` repeats (after a warm-up)."""
+    samples = sample_target(world, target_xy, cfg, np.random.default_rng(cfg.seed))
+    altitude = altitude_amsl(world, target_xy, cfg.altitude_m, cfg.altitude_ref)
+    centred = Orbit.initial(target_xy, cfg.radius_m, altitude, 1, 1)
+    uav = centred.waypoints(cfg.n_theta)[:, 0]  # (n_theta, 3): one UAV around the orbit
+    models = {name: ExactLos(world, samples, sensor) for name, sensor in sensors.items()}
+    times: dict[str, list[float]] = {name: [] for name in models}
+    for repeat in range(EVAL_REPEATS + 1):
+        for name, model in models.items():
+            t0 = time.perf_counter()
+            model.evaluate(uav)
+            if repeat:
+                times[name].append(1e3 * (time.perf_counter() - t0))
+    return {name: float(np.median(v)) for name, v in times.items()}
+
+
 def sensor_study(seed: int, n: int, ranges: list[float]) -> dict:
-    """Seen fractions and plan times without a range limit and with each of ``ranges`` (m)."""
+    """Seen fractions, plan times and evaluation times without a range limit and with each
+    of ``ranges`` (m)."""
     sensors = {"none": Sensor(), **{f"{r:g} m": Sensor(max_range_m=r) for r in ranges}}
     seen: dict[tuple[str, str], list[float]] = {}
     ms: dict[tuple[str, str], list[float]] = {}
+    evals: dict[str, list[float]] = {}
     for i in range(n):
         sc = random_scenario(seed, i)
         world = sc.world()
         cfg = sc.config.replace(n_ground=1000, n_theta=72, n_uavs=2)
+        for name, t in evaluation_ms(world, cfg, sc.target_xy, sensors).items():
+            evals.setdefault(name, []).append(t)
         for method in ("paper", "global"):
             for name, sensor in sensors.items():  # interleaved: same load for each
                 t0 = time.perf_counter()
@@ -200,6 +232,12 @@ def sensor_study(seed: int, n: int, ranges: list[float]) -> dict:
                     seen.setdefault(("centred", name), []).append(p.visibility_initial)
                 seen.setdefault((method, name), []).append(p.visibility_optimised)
     out: dict = {"n_scenarios": n, "seen": {}, "time_ratio_median": {}, "ms_median": {}}
+    out["evaluate_ms_median"] = {name: float(np.median(v)) for name, v in evals.items()}
+    out["evaluate_ratio_median"] = {
+        name: float(np.median(np.array(v) / np.array(evals["none"])))
+        for name, v in evals.items()
+        if name != "none"
+    }
     for (what, name), v in seen.items():
         out["seen"].setdefault(name, {})[what] = v
     for (method, name), v in ms.items():
@@ -228,6 +266,11 @@ def main() -> None:
         for key, r in s["time_ratio_median"].items():
             print(f"  plan time {key}: {r:.3f} x the time without a range limit (median)")
         print("  median ms:", json.dumps({k: round(v, 1) for k, v in s["ms_median"].items()}))
+        for key, r in s["evaluate_ratio_median"].items():
+            print(f"  one ExactLos.evaluate, {key}: {r:.3f} x without a range limit (median)")
+        print("  evaluate median ms:", json.dumps(
+            {k: round(v, 2) for k, v in s["evaluate_ms_median"].items()}
+        ))  # fmt: skip
         if args.json:
             with open(args.json, "w") as fh:
                 json.dump(s, fh, indent=1)

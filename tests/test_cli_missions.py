@@ -59,10 +59,12 @@ def test_shared_altitude_warning_on_stderr(
     assert result.exit_code == 0, result.output
     doc = json.loads((out / "plan.json").read_text())
     warned = [line for line in result.stderr.splitlines() if line.startswith("geotrack: warning:")]
-    assert len(warned) == 1 and "UAVs 0 and 1 share one altitude" in warned[0]
+    # the street canyon's orbit also leaves the buildings' hull (the coverage): its own warning
+    shared = [w for w in warned if "UAVs 0 and 1 share one altitude" in w]
+    assert len(shared) == 1 and len(warned) == len(result.stderr.splitlines())
     assert [w.removeprefix("geotrack: warning: ") for w in warned] == doc["warnings"]
     result = run(*plan_args(city, out, "--altitude-step", "10"))
-    assert result.exit_code == 0 and "warning" not in result.stderr
+    assert result.exit_code == 0 and "share one altitude" not in result.stderr
 
 
 def test_a_repeated_target_is_a_usage_error(city: dict[str, Path]) -> None:

@@ -212,30 +212,30 @@ class FlightLog:
     airspeed_mps: np.ndarray
 
 
-def field_direction(rel_xy: np.ndarray, radius_m: float) -> np.ndarray:
-    """Unit desired ground-velocity directions (N, 2) of the Lyapunov guidance field.
+def field_direction(rel_xy: np.ndarray, radius_m: float | np.ndarray) -> np.ndarray:
+    """Unit desired ground-velocity directions of the Lyapunov guidance field.
 
     Parameters
     ----------
-    rel_xy : ndarray (N, 2)
+    rel_xy : ndarray (..., 2)
         Positions relative to the orbit centre (m).
-    radius_m : float
+    radius_m : float or ndarray broadcasting with ``rel_xy[..., 0]``
         Standoff radius ``r_d`` (m).
 
     Returns
     -------
-    ndarray (N, 2)
+    ndarray (..., 2)
         ``g / |g|`` of Frew et al. (2008): inward far away, counter-clockwise
         tangent on the circle; ``(1, 0)`` at the centre itself.
     """
-    x, y = rel_xy[:, 0], rel_xy[:, 1]
+    x, y = rel_xy[..., 0], rel_xy[..., 1]
     r2 = x * x + y * y
     r = np.sqrt(r2)
-    rd = float(radius_m)
+    rd = np.asarray(radius_m, dtype=float)
     den = np.where(r > 0, r * (r2 + rd * rd), 1.0)
     gx = -(x * (r2 - rd * rd) + y * 2.0 * r * rd) / den
     gy = -(y * (r2 - rd * rd) - x * 2.0 * r * rd) / den
-    return np.column_stack([np.where(r > 0, gx, 1.0), np.where(r > 0, gy, 0.0)])
+    return np.stack([np.where(r > 0, gx, 1.0), np.where(r > 0, gy, 0.0)], axis=-1)
 
 
 def wind_corrected_heading(
@@ -245,18 +245,18 @@ def wind_corrected_heading(
 
     Parameters
     ----------
-    direction : ndarray (N, 2)
+    direction : ndarray (..., 2)
         Unit desired ground-track directions.
-    airspeed_mps : ndarray (N,)
+    airspeed_mps : ndarray (...)
         Airspeeds (m/s); must exceed the wind's cross-track component.
     wind_xy : ndarray (2,)
         Steady wind (m/s, east and north components: where the air moves to).
     """
     w_along = direction @ wind_xy
-    w_cross = wind_xy[None, :] - w_along[:, None] * direction
-    along = np.sqrt(np.maximum(airspeed_mps**2 - np.einsum("ij,ij->i", w_cross, w_cross), 0.0))
-    air = along[:, None] * direction - w_cross
-    return np.arctan2(air[:, 1], air[:, 0])
+    w_cross = wind_xy - w_along[..., None] * direction
+    along = np.sqrt(np.maximum(airspeed_mps**2 - np.sum(w_cross * w_cross, axis=-1), 0.0))
+    air = along[..., None] * direction - w_cross
+    return np.arctan2(air[..., 1], air[..., 0])
 
 
 def phase_errors(rel_xy: np.ndarray, phases_rad: np.ndarray) -> np.ndarray:
@@ -264,19 +264,19 @@ def phase_errors(rel_xy: np.ndarray, phases_rad: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    rel_xy : ndarray (n, 2)
+    rel_xy : ndarray (..., n, 2)
         UAV positions relative to the orbit centre (m).
-    phases_rad : ndarray (n,)
+    phases_rad : ndarray (..., n)
         Planned separation angles (rad).
 
     Returns
     -------
-    ndarray (n,)
+    ndarray (..., n)
         ``angle_i - phases_rad[i]`` minus their circular mean (the consensus
         phase), wrapped into (-pi, pi] (rad); positive = ahead.
     """
-    ang = np.arctan2(rel_xy[:, 1], rel_xy[:, 0]) - phases_rad
-    ref = np.angle(np.exp(1j * ang).mean())
+    ang = np.arctan2(rel_xy[..., 1], rel_xy[..., 0]) - phases_rad
+    ref = np.angle(np.exp(1j * ang).mean(axis=-1, keepdims=True))
     return _wrap(ang - ref)
 
 
@@ -330,51 +330,164 @@ def fly(
         When the wind is as fast as the slowest airspeed (the UAVs could not
         hold an orbit).
     """
+    wind = _check_wind(wind_xy, aircraft)
+    m = int(round(duration_s / dt_s))
+    h = dt_s / substeps
+    n = len(state.heading_rad)
+    xyz, psi = state.xyz.copy(), state.heading_rad.copy()
+    v, dist = state.airspeed_mps.copy(), state.distance_m.copy()
+    centre, radius = np.asarray(orbit.centre_xy, float), np.asarray(orbit.radius_m, float)
+    altitude, phases = np.asarray(orbit.altitude_m, float), np.asarray(orbit.phases_rad, float)
+    log_xyz, log_psi, log_v = np.empty((m, n, 3)), np.empty((m, n)), np.empty((m, n))
+    prev_cmd = None
+    for k in range(m):
+        for _ in range(substeps):
+            xyz, psi, v, prev_cmd, step = _advance(
+                xyz, psi, v, prev_cmd, centre, radius, altitude, phases, aircraft, guidance, wind, h
+            )
+            dist += step
+        log_xyz[k], log_psi[k], log_v[k] = xyz, psi, v
+    times = t0_s + dt_s * np.arange(1, m + 1)
+    return FlightState(xyz, psi, v, dist), FlightLog(times, log_xyz, log_psi, log_v)
+
+
+def rollout(
+    state: FlightState,
+    centres_xy: np.ndarray,
+    radii_m: np.ndarray,
+    altitudes_m: np.ndarray,
+    phases_rad: np.ndarray,
+    segment_s: float,
+    aircraft: FixedWing,
+    *,
+    guidance: Guidance = Guidance(),
+    wind_xy: np.ndarray | tuple[float, float] = (0.0, 0.0),
+    dt_s: float = 0.5,
+    substeps: int = 5,
+) -> np.ndarray:
+    """Fly ``M`` alternative futures of the same fleet at once: candidate orbits, one batch.
+
+    Future ``j`` starts from ``state`` and flies, like :func:`fly` called once
+    per segment, onto the orbit of centre ``centres_xy[j, k]`` during segment
+    ``k`` (``[k, k + 1) * segment_s`` seconds from now; the guidance's
+    feed-forward restarts at each segment, as in a replanning loop), radius
+    ``radii_m[j]``, altitude ``altitudes_m[j]`` and phases ``phases_rad[j]``.
+    The same model and the same integration step as :func:`fly`, vectorised
+    over the futures.
+
+    Parameters
+    ----------
+    state : FlightState
+        The fleet now (``n`` UAVs; not modified).
+    centres_xy : ndarray (M, K, 2)
+        Orbit centre of each future in each of ``K`` segments (m).
+    radii_m, altitudes_m : ndarray (M,)
+        Orbit radius (m) and altitude AMSL (m) of each future.
+    phases_rad : ndarray (M, n)
+        Separation angles of each future (rad).
+    segment_s : float
+        Length of a segment (s), a whole number of ``dt_s``.
+    aircraft : FixedWing
+        Limits.
+    guidance : Guidance
+        Gains.
+    wind_xy : array (2,)
+        Steady wind (m/s, east, north).
+    dt_s : float
+        Logging step (s).
+    substeps : int
+        Integration sub-steps per ``dt_s``.
+
+    Returns
+    -------
+    ndarray (M, K * round(segment_s / dt_s), n, 3)
+        UAV positions (m) every ``dt_s`` from ``dt_s`` on.
+
+    Raises
+    ------
+    InputError
+        When the wind is as fast as the slowest airspeed.
+    """
+    wind = _check_wind(wind_xy, aircraft)
+    centres = np.asarray(centres_xy, float)
+    n_fut, n_seg = centres.shape[:2]
+    per_seg = int(round(segment_s / dt_s))
+    h = dt_s / substeps
+    xyz = np.broadcast_to(state.xyz, (n_fut, *state.xyz.shape)).copy()
+    psi = np.broadcast_to(state.heading_rad, (n_fut, len(state.heading_rad))).copy()
+    v = np.broadcast_to(state.airspeed_mps, psi.shape).copy()
+    radius, altitude = np.asarray(radii_m, float), np.asarray(altitudes_m, float)
+    phases = np.asarray(phases_rad, float)
+    out = np.empty((n_fut, n_seg * per_seg, *state.xyz.shape))
+    for k in range(n_seg):
+        prev_cmd = None
+        for j in range(per_seg):
+            for _ in range(substeps):
+                xyz, psi, v, prev_cmd, _ = _advance(
+                    xyz, psi, v, prev_cmd, centres[:, k], radius, altitude, phases, aircraft,
+                    guidance, wind, h,
+                )  # fmt: skip
+            out[:, k * per_seg + j] = xyz
+    return out
+
+
+def _check_wind(wind_xy: np.ndarray | tuple[float, float], aircraft: FixedWing) -> np.ndarray:
+    """The wind (m/s) as an array; :class:`InputError` when no orbit could be held in it."""
     wind = np.asarray(wind_xy, dtype=float)
     if np.hypot(*wind) >= aircraft.v_min:
         raise InputError(
             f"wind {np.hypot(*wind):.1f} m/s is not slower than the minimum airspeed "
             f"{aircraft.v_min:.1f} m/s"
         )
-    m = int(round(duration_s / dt_s))
-    h = dt_s / substeps
-    n = len(state.heading_rad)
-    xyz, psi = state.xyz.copy(), state.heading_rad.copy()
-    v, dist = state.airspeed_mps.copy(), state.distance_m.copy()
-    log_xyz, log_psi, log_v = np.empty((m, n, 3)), np.empty((m, n)), np.empty((m, n))
-    prev_cmd = None
-    for k in range(m):
-        for _ in range(substeps):
-            rel = xyz[:, :2] - orbit.centre_xy
-            g = field_direction(rel, orbit.radius_m)
-            if n > 1:  # a UAV far ahead aims at zero ground speed, never at a negative one
-                v_ground = aircraft.airspeed_mps * np.maximum(
-                    1 - guidance.k_phase * phase_errors(rel, orbit.phases_rad), 0.0
-                )
-                v = np.clip(
-                    np.hypot(*(v_ground[:, None] * g - wind).T), aircraft.v_min, aircraft.v_max
-                )
-            cmd = wind_corrected_heading(g, v, wind)
-            ff = 0.0 if prev_cmd is None else _wrap(cmd - prev_cmd) / h
-            prev_cmd = cmd
-            w_max = v / aircraft.min_turn_radius_m
-            omega = np.clip(ff + guidance.k_heading * _wrap(cmd - psi), -w_max, w_max)
-            climb = np.clip(
-                guidance.k_altitude * (orbit.altitude_m - xyz[:, 2]),
-                -aircraft.climb_rate_mps,
-                aircraft.climb_rate_mps,
-            )
-            chord = v * h * np.sinc(omega * h / (2 * np.pi))
-            mid = psi + 0.5 * omega * h
-            step = np.column_stack(
-                [chord * np.cos(mid) + wind[0] * h, chord * np.sin(mid) + wind[1] * h, climb * h]
-            )
-            xyz += step
-            dist += np.sqrt(np.einsum("ij,ij->i", step, step))
-            psi = _wrap(psi + omega * h)
-        log_xyz[k], log_psi[k], log_v[k] = xyz, psi, v
-    times = t0_s + dt_s * np.arange(1, m + 1)
-    return FlightState(xyz, psi, v, dist), FlightLog(times, log_xyz, log_psi, log_v)
+    return wind
+
+
+def _advance(
+    xyz: np.ndarray,
+    psi: np.ndarray,
+    v: np.ndarray,
+    prev_cmd: np.ndarray | None,
+    centre: np.ndarray,
+    radius: np.ndarray,
+    altitude: np.ndarray,
+    phases: np.ndarray,
+    aircraft: FixedWing,
+    guidance: Guidance,
+    wind: np.ndarray,
+    h: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One integration sub-step of ``h`` seconds for fleets of shape ``(..., n)``.
+
+    ``xyz`` (..., n, 3), ``psi`` and ``v`` (..., n): positions (m), air
+    headings (rad), airspeeds (m/s); ``centre`` (..., 2), ``radius`` and
+    ``altitude`` (...) and ``phases`` (..., n): the orbit of each fleet (m,
+    rad). Returns the new positions, headings, airspeeds, the heading command
+    (the next sub-step's ``prev_cmd``) and the 3-D length of the step (m).
+    """
+    n = psi.shape[-1]
+    rel = xyz[..., :2] - centre[..., None, :]
+    g = field_direction(rel, radius[..., None])
+    if n > 1:  # a UAV far ahead aims at zero ground speed, never at a negative one
+        v_ground = aircraft.airspeed_mps * np.maximum(
+            1 - guidance.k_phase * phase_errors(rel, phases), 0.0
+        )
+        ground = v_ground[..., None] * g - wind
+        v = np.clip(np.hypot(ground[..., 0], ground[..., 1]), aircraft.v_min, aircraft.v_max)
+    cmd = wind_corrected_heading(g, v, wind)
+    ff = 0.0 if prev_cmd is None else _wrap(cmd - prev_cmd) / h
+    w_max = v / aircraft.min_turn_radius_m
+    omega = np.clip(ff + guidance.k_heading * _wrap(cmd - psi), -w_max, w_max)
+    climb = np.clip(
+        guidance.k_altitude * (altitude[..., None] - xyz[..., 2]),
+        -aircraft.climb_rate_mps,
+        aircraft.climb_rate_mps,
+    )
+    chord = v * h * np.sinc(omega * h / (2 * np.pi))
+    mid = psi + 0.5 * omega * h
+    step = np.stack(
+        [chord * np.cos(mid) + wind[0] * h, chord * np.sin(mid) + wind[1] * h, climb * h], axis=-1
+    )
+    return xyz + step, _wrap(psi + omega * h), v, cmd, np.sqrt(np.sum(step * step, axis=-1))
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:

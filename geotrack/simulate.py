@@ -37,6 +37,7 @@ from geotrack.crs import crs_label
 from geotrack.errors import InputError
 from geotrack.flight import FixedWing, FlightState, Guidance, Orbit, fly
 from geotrack.sampling import TargetSamples, sample_target
+from geotrack.sight import seen
 from geotrack.target import TargetTrack, check_on_map
 
 if TYPE_CHECKING:
@@ -281,7 +282,7 @@ def target_xyz(
 def line_of_sight(
     world: World, uav_xyz: np.ndarray, tgt_xyz: np.ndarray, max_range_m: float | None = None
 ) -> np.ndarray:
-    """Which UAVs see the target at each sample, in one batched :meth:`World.blocked` call.
+    """Which UAVs see the target at each sample (:func:`geotrack.sight.seen`, one Embree call).
 
     Parameters
     ----------
@@ -299,13 +300,7 @@ def line_of_sight(
     ndarray (m, n) of bool
         True where the segment UAV -> target is clear (and within range).
     """
-    m, n, _ = uav_xyz.shape
-    a = uav_xyz.reshape(-1, 3)
-    b = np.repeat(tgt_xyz, n, axis=0)
-    seen = ~world.blocked(a, b)
-    if max_range_m is not None:
-        seen &= np.linalg.norm(a - b, axis=1) <= max_range_m
-    return seen.reshape(m, n)
+    return seen(world, uav_xyz, tgt_xyz[:, None, :], max_range_m)
 
 
 def centred_orbit(world: World, target_xy: np.ndarray, config: PlanConfig) -> Orbit:

@@ -13,6 +13,7 @@ from geotrack.flight import (
     field_direction,
     fly,
     phase_errors,
+    rollout,
     wind_corrected_heading,
 )
 
@@ -168,3 +169,22 @@ def test_a_uav_far_ahead_slows_down_whatever_its_phase_error(wind):
         if e >= 0.8:  # at most 0.2 V = 5 m/s over the ground: below v_min in any such wind
             assert v[2] == pytest.approx(AIRCRAFT.v_min)
         assert v[2] < v[0] and v[2] < AIRCRAFT.airspeed_mps  # behind ones speed up, it slows
+
+
+def test_rollout_flies_each_future_as_fly_does_segment_by_segment():
+    """Futures batched in one rollout = fly() called once per segment with each centre."""
+    orbit = Orbit(np.array([40.0, -30.0]), 150.0, 150.0, np.radians([0.0, 100.0]))
+    start = FlightState.on_orbit(orbit, AIRCRAFT)
+    centres = np.array([[[0.0, 0.0], [120.0, 0.0]], [[-80.0, 60.0], [-80.0, 60.0]]])
+    radii, alts = np.array([150.0, 110.0]), np.array([150.0, 130.0])
+    phases = np.radians([[0.0, 100.0], [0.0, 180.0]])
+    got = rollout(start, centres, radii, alts, phases, 5.0, AIRCRAFT, wind_xy=(3.0, 1.0))
+    assert got.shape == (2, 20, 2, 3)
+    for j in range(2):
+        state, logs = start, []
+        for k in range(2):
+            o = Orbit(centres[j, k], radii[j], alts[j], phases[j])
+            state, log = fly(state, o, 5.0, AIRCRAFT, wind_xy=(3.0, 1.0))
+            logs.append(log.xyz)
+        np.testing.assert_allclose(got[j], np.concatenate(logs), atol=1e-9)
+    assert not np.allclose(got[0], got[1])

@@ -535,6 +535,34 @@ def plan(
     )
 
 
+def orbits_feasible(
+    world: World, config: PlanConfig, centres: ArrayLike, radii: ArrayLike, altitude_m: float
+) -> np.ndarray:
+    """Which circular orbits the planner would accept (its own feasibility test).
+
+    Parameters
+    ----------
+    world : World
+        Buildings and terrain.
+    config : PlanConfig
+        ``clearance_m`` (m) and ``no_fly``.
+    centres : array-like (M, 2)
+        Orbit centres (m, World CRS).
+    radii : array-like (M,) or float
+        Orbit radii (m).
+    altitude_m : float
+        Orbit altitude (m AMSL).
+
+    Returns
+    -------
+    ndarray (M,) of bool
+        True where the circle clears buildings and terrain by ``clearance_m``
+        everywhere, stays over the DEM and crosses no no-fly zone.
+    """
+    c = np.asarray(centres, dtype=float).reshape(-1, 2)
+    return _Problem(world, config, c[0], float(altitude_m), config.seed).feasible(c, radii)
+
+
 def _eq_cost(ev: LosEval, shifts: np.ndarray, objective: str, radius: float) -> float:
     """Cost (m) of given shifts: eq. 23 (= eq. 11 for one UAV) or joint."""
     s = np.asarray(shifts)[None]

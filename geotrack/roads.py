@@ -202,12 +202,17 @@ class RoadNetwork:
         return r.xy[r.u[e]] + (r.xy[r.v[e]] - r.xy[r.u[e]]) * frac
 
     def random_route(
-        self, start_xy: np.ndarray, length_m: float, rng: np.random.Generator
+        self,
+        start_xy: np.ndarray,
+        length_m: float,
+        rng: np.random.Generator,
+        heading_xy: np.ndarray | None = None,
     ) -> np.ndarray:
         """A random drive along the network from a start point.
 
-        The route leaves the start along its edge in a random direction, then
-        at every junction takes a random edge other than the one it arrived on
+        The route leaves the start along its edge in a random direction (with
+        ``heading_xy``: the direction along the edge closer to it), then at
+        every junction takes a random edge other than the one it arrived on
         (a U-turn only at dead ends), until it has covered ``length_m``.
 
         Parameters
@@ -218,6 +223,9 @@ class RoadNetwork:
             Length of the route (m).
         rng : numpy.random.Generator
             Random source.
+        heading_xy : array-like (2,), optional
+            Direction of travel at the start (e.g. an observed velocity); a
+            random direction when ``None`` or zero.
 
         Returns
         -------
@@ -228,7 +236,10 @@ class RoadNetwork:
         e, s0, _ = self.snap(float(start_xy[0]), float(start_xy[1]))
         a, b = self.edges[e]
         start = self.node_xy[a] + (self.node_xy[b] - self.node_xy[a]) * (s0 / self.length[e])
-        prev, node, leg = (a, b, self.length[e] - s0) if rng.random() < 0.5 else (b, a, s0)
+        ab = self.node_xy[b] - self.node_xy[a]
+        along = float(np.dot(ab, heading_xy)) if heading_xy is not None else 0.0
+        to_b = along > 0 if along != 0 else rng.random() < 0.5
+        prev, node, leg = (a, b, self.length[e] - s0) if to_b else (b, a, s0)
         pts = [start]
         left = float(length_m)
         indptr, nbrs, w = self.graph.indptr, self.graph.indices, self.graph.data

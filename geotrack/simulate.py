@@ -1,21 +1,26 @@
 """Closed-loop tracking of a moving target: replanning, flight, line of sight, metrics.
 
-Every ``t_opt`` seconds each strategy replans the orbit from the target's
-latest *observed* position (the last ``dt`` sample at which at least one UAV
-had a line of sight to it; the start is known). While the target is lost the
-target region grows with the time since it was last seen (``r_tgt = (t_opt +
-age) * v_tgt``, the age capped at :attr:`SimConfig.max_lost_s`). Between
-replans the fleet flies onto and along the planned orbit
+The fleet starts on the initial orbit (centred on the target's start, the
+configured radius and altitude, UAVs equally spaced) at its phases, or at a
+launch point (:attr:`SimConfig.start_xy`). Every ``t_opt`` seconds each
+strategy replans from its :class:`~geotrack.estimate.TargetEstimate`: the
+target's latest *observed* positions (the ``dt`` samples at which at least one
+UAV saw it, :func:`geotrack.sight.seen`; the start is known). While the target
+is lost the target region grows with the time since it was last seen (``r_tgt
+= (t_opt + age) * v_tgt``; :attr:`SimConfig.max_lost_s` can cap the age).
+Between replans the fleet flies onto and along the planned orbit
 (:func:`geotrack.flight.fly`); the true line of sight from each UAV to the
 target (at ``target_height_m`` above the ground) is evaluated on the World for
-every ``dt`` sample of the segment in one batched :meth:`World.blocked` call.
+every ``dt`` sample of the segment in one batched call.
 
 Strategies, all on the same target track:
 
 - ``"centred"``: the orbit centred on the observed target, UAVs equally spaced
   (no optimisation — the paper's initial orbit);
 - ``"paper"``: Kim & Kim's step 1 line search and step 2 phases;
-- ``"global"``: the planner's global optimiser.
+- ``"global"``: the planner's global optimiser;
+- ``"visibility-volume"``, ``"horizon"`` and the ``"oracle"`` reference:
+  :mod:`geotrack.strategies`.
 """
 
 from __future__ import annotations
@@ -31,10 +36,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 import shapely
 
+from geotrack import strategies
 from geotrack.atomic import atomic_path, write_json
 from geotrack.config import PlanConfig
 from geotrack.crs import crs_label
 from geotrack.errors import InputError
+from geotrack.estimate import TargetEstimate
 from geotrack.flight import FixedWing, FlightState, Guidance, Orbit, fly
 from geotrack.sampling import TargetSamples, sample_target
 from geotrack.sight import seen
@@ -46,12 +53,23 @@ if TYPE_CHECKING:
 
     from geotrack.world import World
 
-STRATEGIES = ("centred", "paper", "global")
+STRATEGIES = ("centred", "paper", "global", *strategies.NAMES)
 METRICS_JSON = "metrics.json"
 TRACKS_GEOJSON = "tracks.geojson"
 COMPARISON_PNG = "comparison.png"
 ANIMATION_GIF = "animation.gif"
-COLOURS = {"centred": "0.45", "paper": "#2166ac", "global": "#d6604d"}
+COLOURS = {
+    "centred": "0.45",
+    "paper": "#2166ac",
+    "global": "#d6604d",
+    "visibility-volume": "#762a83",
+    "horizon": "#1b7837",
+    "oracle": "#e08214",
+}
+#: A sighting must last this long (s) to end a loss in the re-acquisition metrics.
+REACQUIRE_HOLD_S = 2.0
+#: Losses longer than this (s) are counted apart in the metrics.
+LONG_LOSS_S = 30.0
 
 
 @dataclass(frozen=True)
@@ -72,8 +90,12 @@ class SimConfig:
     motion_aware : bool
         Plan on samples spread along the observed heading and speed instead of
         the paper's static disc (``paper`` and ``global`` only).
-    max_lost_s : float
-        Cap (s) on the growth of the target region while the target is lost.
+    max_lost_s : float or None
+        Cap (s) on the growth of the target region while the target is lost;
+        ``None``: it grows for as long as the target stays unseen.
+    start_xy : (float, float) or None
+        Launch point (m, World CRS): the UAVs start there at the orbit
+        altitude, heading for the target; ``None``: on the initial orbit.
     aircraft : FixedWing
         UAV performance.
     guidance : Guidance
@@ -85,7 +107,8 @@ class SimConfig:
     substeps: int = 5
     wind_xy: tuple[float, float] = (0.0, 0.0)
     motion_aware: bool = False
-    max_lost_s: float = 10.0
+    max_lost_s: float | None = None
+    start_xy: tuple[float, float] | None = None
     aircraft: FixedWing = field(default_factory=FixedWing)
     guidance: Guidance = field(default_factory=Guidance)
 
@@ -97,7 +120,8 @@ class SimConfig:
             "substeps": int(self.substeps),
             "wind_mps": [float(w) for w in self.wind_xy],
             "motion_aware": bool(self.motion_aware),
-            "max_lost_s": float(self.max_lost_s),
+            "max_lost_s": None if self.max_lost_s is None else float(self.max_lost_s),
+            "start_xy": None if self.start_xy is None else [float(v) for v in self.start_xy],
             "airspeed_mps": self.aircraft.airspeed_mps,
             "airspeed_range_mps": [self.aircraft.v_min, self.aircraft.v_max],
             "min_turn_radius_m": self.aircraft.min_turn_radius_m,
@@ -112,7 +136,7 @@ class StrategyRun:
     Attributes
     ----------
     strategy : str
-        ``"centred"``, ``"paper"`` or ``"global"``.
+        One of :data:`STRATEGIES`.
     times_s : ndarray (m,)
         Sample times (s), from 0 every ``dt``.
     target_xyz : ndarray (m, 3)
@@ -170,20 +194,30 @@ class StrategyRun:
         dict
             ``fraction_seen`` (by at least one UAV, 0..1), ``longest_loss_s``,
             ``n_losses``, ``mean_loss_s`` (s), ``per_uav_fraction_seen``,
-            ``distance_flown_m`` and ``min_clearance_m`` (m, per UAV), ``replan_time_s`` (mean wall
-            time per replan, s), ``replan_time_max_s``, ``n_replans``,
-            ``replan_failures``, ``mean_range_m`` (mean UAV-target distance, m).
+            ``n_losses_over_30s`` (losses longer than :data:`LONG_LOSS_S`),
+            ``reacquire_mean_s`` and ``reacquire_worst_s`` (:func:`reacquire_times`;
+            0 without a loss), ``distance_flown_m`` and ``min_clearance_m`` (m, per
+            UAV), ``replan_time_s`` (mean wall time per replan, s),
+            ``replan_time_p50_s``, ``replan_time_p95_s``, ``replan_time_max_s``,
+            ``n_replans``, ``replan_failures``, ``mean_range_m`` (mean UAV-target
+            distance, m).
         """
         losses = loss_durations(self.seen_any, dt_s)
+        again = reacquire_times(self.seen_any, dt_s)
         return {
             "fraction_seen": float(self.seen_any.mean()),
             "longest_loss_s": float(losses.max()) if len(losses) else 0.0,
             "n_losses": len(losses),
             "mean_loss_s": float(losses.mean()) if len(losses) else 0.0,
+            "n_losses_over_30s": int((losses > LONG_LOSS_S).sum()),
+            "reacquire_mean_s": float(again.mean()) if len(again) else 0.0,
+            "reacquire_worst_s": float(again.max()) if len(again) else 0.0,
             "per_uav_fraction_seen": [float(f) for f in self.seen.mean(axis=0)],
             "distance_flown_m": [float(d) for d in self.distance_m],
             "min_clearance_m": [float(c) for c in self.clearance_m],
             "replan_time_s": float(self.plan_time_s.mean()),
+            "replan_time_p50_s": float(np.percentile(self.plan_time_s, 50)),
+            "replan_time_p95_s": float(np.percentile(self.plan_time_s, 95)),
             "replan_time_max_s": float(self.plan_time_s.max()),
             "n_replans": len(self.plan_time_s),
             "replan_failures": int(self.replan_failures),
@@ -252,6 +286,41 @@ def loss_durations(seen_any: np.ndarray, dt_s: float) -> np.ndarray:
     """
     edges = np.diff(np.concatenate([[0], (~np.asarray(seen_any, bool)).astype(np.int8), [0]]))
     return (np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)) * float(dt_s)
+
+
+def reacquire_times(
+    seen_any: np.ndarray, dt_s: float, hold_s: float = REACQUIRE_HOLD_S
+) -> np.ndarray:
+    """Time (s) to re-acquire the target after each loss, in time order.
+
+    A loss ends when the target is seen again for at least ``hold_s`` seconds
+    in a row: a glimpse through a gap between buildings does not re-acquire
+    it (the glimpse counts in the loss). A sighting still going on at the end
+    of the mission counts whatever its length; a loss that lasts to the end
+    counts to the end. With ``hold_s <= dt_s`` these are the loss durations.
+
+    Parameters
+    ----------
+    seen_any : ndarray (m,) of bool
+        Target seen by at least one UAV, per sample.
+    dt_s : float
+        Time each sample stands for (s).
+    hold_s : float
+        Shortest sighting (s) that re-acquires the target.
+
+    Returns
+    -------
+    ndarray (n,)
+        From the first unseen sample of each loss to the first sample of the
+        sighting that ends it (s).
+    """
+    seen = np.asarray(seen_any, bool).copy()
+    edges = np.diff(np.concatenate([[0], seen.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    glimpse = ((ends - starts) * float(dt_s) < hold_s - 1e-9) & (ends < len(seen))
+    for a, b in zip(starts[glimpse], ends[glimpse], strict=True):
+        seen[a:b] = False
+    return loss_durations(seen, dt_s)
 
 
 def target_xyz(
@@ -345,8 +414,8 @@ def run_strategy(
         The scene.
     track : TargetTrack
         True target motion (m, s).
-    strategy : {"centred", "paper", "global"}
-        How each replan chooses the orbit.
+    strategy : str
+        How each replan chooses the orbit, one of :data:`STRATEGIES`.
     plan_config : PlanConfig
         Planner parameters; ``t_opt_s`` (s) is the replanning period.
     sim : SimConfig
@@ -376,26 +445,33 @@ def run_strategy(
         )
     n_steps = _n_steps(sim)
     n_seg = -(-n_steps // per_seg)
-    seen_t = [0.0]  # times (s) the target was observed, newest last
-    state, orbit, failures = None, None, 0
+    estimate = TargetEstimate.start(track.position(0.0))
+    orbit = centred_orbit(world, estimate.last_xy, plan_config)
+    state = initial_state(orbit, sim, estimate.last_xy)
+    custom = (
+        strategies.make(strategy, world, plan_config, sim, track)
+        if strategy in strategies.NAMES
+        else None
+    )
+    failures = 0
     times, uavs, tgts, seen, rt, pt, cs, obs = [], [], [], [], [], [], [], []
     for k in range(n_seg):
         t_k = k * period
         t0 = time.perf_counter()
         try:
-            orbit = _replan(world, strategy, track, seen_t, t_k, orbit, plan_config, sim)
+            if custom is not None:
+                orbit = custom.replan(strategies.Situation(t_k, estimate, state, orbit))
+            else:
+                orbit = _replan(world, strategy, estimate, t_k, orbit, plan_config, sim)
         except InputError:
-            if orbit is None:
+            if k == 0:
                 raise
             failures += 1
         pt.append(time.perf_counter() - t0)
         rt.append(t_k)
         cs.append(orbit.centre_xy)
-        obs.append(track.position(seen_t[-1]))
-        start_xyz = None
-        if state is None:
-            state = FlightState.on_orbit(orbit, sim.aircraft)
-            start_xyz = state.xyz[None].copy()
+        obs.append(estimate.last_xy)
+        start_xyz = state.xyz[None].copy() if k == 0 else None
         seg_s = min(per_seg, n_steps - k * per_seg) * sim.dt_s
         state, log = fly(
             state,
@@ -413,8 +489,8 @@ def run_strategy(
             seg_t, seg_uav = np.concatenate([[0.0], seg_t]), np.concatenate([start_xyz, seg_uav])
         seg_tgt = target_xyz(world, track, seg_t, plan_config.target_height_m)
         seg_seen = line_of_sight(world, seg_uav, seg_tgt, plan_config.max_range_m)
-        new_t = seg_t[seg_seen.any(axis=1)]
-        seen_t.extend(new_t[new_t > seen_t[-1]][-2:])
+        hit = seg_seen.any(axis=1)
+        estimate = estimate.observe(seg_t[hit], seg_tgt[hit, :2])
         times.append(seg_t)
         uavs.append(seg_uav)
         tgts.append(seg_tgt)
@@ -439,33 +515,38 @@ def run_strategy(
     )
 
 
-def _n_steps(sim: SimConfig) -> int:
-    """Length of the mission in ``dt`` steps (the duration rounded up)."""
-    return int(np.ceil(sim.duration_s / sim.dt_s - 1e-9))
-
-
-def observed_motion(track: TargetTrack, seen_t: list[float]) -> tuple[np.ndarray, np.ndarray]:
-    """Last observed position (m) and the velocity (m/s) between the last two observations.
+def initial_state(orbit: Orbit, sim: SimConfig, target_xy: np.ndarray) -> FlightState:
+    """Where the fleet starts: on ``orbit`` at its phases, or at the launch point.
 
     Parameters
     ----------
-    track : TargetTrack
-        True motion (observations are exact positions at the times seen).
-    seen_t : list of float
-        Times (s) the target was seen, oldest first; the velocity is zero
-        until there are two.
+    orbit : Orbit
+        The initial orbit (centred on the target's start).
+    sim : SimConfig
+        ``start_xy`` (m): launch point, or ``None`` to start on the orbit;
+        ``aircraft`` gives the airspeed.
+    target_xy : array (2,)
+        The target's start (m): UAVs launched elsewhere head for it.
 
     Returns
     -------
-    position : ndarray (2,)
-        Target position at the last observation (m, World CRS).
-    velocity : ndarray (2,)
-        Mean velocity between the last two observations (m/s).
+    FlightState
+        On the orbit (UAV 0 at angle 0, tangent, counter-clockwise), or every
+        UAV at the launch point at the orbit altitude, heading for the target.
     """
-    p = track.position(np.asarray(seen_t[-2:]))
-    if len(p) < 2:
-        return p[-1], np.zeros(2)
-    return p[-1], (p[-1] - p[0]) / (seen_t[-1] - seen_t[-2])
+    if sim.start_xy is None:
+        return FlightState.on_orbit(orbit, sim.aircraft)
+    n = len(orbit.phases_rad)
+    start = np.asarray(sim.start_xy, float)
+    to = np.asarray(target_xy, float) - start
+    heading = float(np.arctan2(to[1], to[0])) if np.any(to) else 0.0
+    xyz = np.tile([start[0], start[1], orbit.altitude_m], (n, 1))
+    return FlightState(xyz, np.full(n, heading), np.full(n, sim.aircraft.airspeed_mps), np.zeros(n))
+
+
+def _n_steps(sim: SimConfig) -> int:
+    """Length of the mission in ``dt`` steps (the duration rounded up)."""
+    return int(np.ceil(sim.duration_s / sim.dt_s - 1e-9))
 
 
 def motion_samples(
@@ -532,27 +613,26 @@ def motion_samples(
 def _replan(
     world: World,
     strategy: str,
-    track: TargetTrack,
-    seen_t: list[float],
+    estimate: TargetEstimate,
     t_now: float,
-    previous: Orbit | None,
+    previous: Orbit,
     config: PlanConfig,
     sim: SimConfig,
 ) -> Orbit:
-    """The orbit strategy ``strategy`` flies from ``t_now`` (s) on."""
-    obs_xy, velocity = observed_motion(track, seen_t)
+    """The orbit the planner's strategy ``strategy`` flies from ``t_now`` (s) on."""
+    obs_xy, velocity = estimate.last_xy, estimate.velocity_mps
     if strategy == "centred":
         return centred_orbit(world, obs_xy, config)
     from geotrack.planner import plan
 
-    age = min(t_now - seen_t[-1], sim.max_lost_s)
-    cfg = config.replace(method=strategy, t_opt_s=config.t_opt_s + age)
+    horizon = estimate.region_horizon_s(t_now, config.t_opt_s, sim.max_lost_s)
+    age = horizon - config.t_opt_s
+    cfg = config.replace(method=strategy, t_opt_s=horizon)
     samples = None
     if sim.motion_aware:
         rng = np.random.default_rng((config.seed, round(t_now / sim.dt_s)))
         samples = motion_samples(world, obs_xy, velocity, age, cfg, rng)
-    warm = previous.centre_xy if previous is not None else None
-    return Orbit.from_plan(plan(world, obs_xy, cfg, samples=samples, warm_start=warm))
+    return Orbit.from_plan(plan(world, obs_xy, cfg, samples=samples, warm_start=previous.centre_xy))
 
 
 def simulate(

@@ -171,7 +171,7 @@ def open_ground_near(world: World, xy: np.ndarray, max_search_m: float = 1000.0)
     xy = np.asarray(xy, dtype=float)
     r, a = np.meshgrid(np.arange(0.0, max_search_m, 1.0), np.radians(np.arange(0, 360, 5)))
     cand = xy + np.column_stack([(r * np.cos(a)).ravel(), (r * np.sin(a)).ravel()])
-    ok = _open(world, cand)
+    ok = open_ground(world, cand)
     if not ok.any():
         raise InputError(
             f"no open ground within {max_search_m:.0f} m of ({xy[0]:.1f}, {xy[1]:.1f})"
@@ -258,7 +258,7 @@ def free_walk(
         When the start is inside a building, off the map, or enclosed.
     """
     start = np.asarray(start_xy, dtype=float)
-    if not _open(world, start[None])[0]:
+    if not open_ground(world, start[None])[0]:
         raise InputError(
             f"target start ({start[0]:.1f}, {start[1]:.1f}) is inside a building or off the map"
         )
@@ -451,14 +451,28 @@ def _on_map(world: World, xy: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
     return (x >= xmin) & (x <= xmax) & (y >= ymin) & (y <= ymax) & np.isfinite(world.ground_z(x, y))
 
 
-def _open(world: World, xy: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
-    """True where the points (N, 2) are on the map (``margin_m`` inside) and outside buildings."""
+def open_ground(world: World, xy: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
+    """Where a ground target may be: on the map and outside every building footprint.
+
+    Parameters
+    ----------
+    world : World
+        The map (bounds, DEM extent, footprints).
+    xy : ndarray (N, 2)
+        Points (m, World CRS).
+    margin_m : float
+        Keep this far (m) inside the map's bounds.
+
+    Returns
+    -------
+    ndarray (N,) of bool
+    """
     return _on_map(world, xy, margin_m) & ~world.inside_building(xy[:, 0], xy[:, 1])
 
 
 def _first_bad_step(world: World, start: np.ndarray, prop: np.ndarray, margin_m: float) -> int:
     """Index of the first proposed step (start -> prop[0] -> ...) that is not open; len if none."""
-    bad = ~_open(world, prop, margin_m)
+    bad = ~open_ground(world, prop, margin_m)
     if len(world.buildings):
         seg = np.stack([np.vstack([start[None], prop[:-1]]), prop], axis=1)
         hit, _ = world.buildings.sindex.query(shapely.linestrings(seg), predicate="intersects")

@@ -22,13 +22,14 @@ from pyproj import Transformer
 
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
+from geotrack.estimate import TargetEstimate
 from geotrack.roads import RoadNetwork
 from geotrack.simulate import (
+    STRATEGIES,
     SimConfig,
     centred_orbit,
     loss_durations,
     motion_samples,
-    observed_motion,
     save_animation,
     simulate,
     tracks_geojson,
@@ -78,12 +79,18 @@ def test_loss_durations_by_hand():
     np.testing.assert_allclose(loss_durations(np.zeros(4, bool), 2.0), [8.0])
 
 
-def test_observed_motion_and_centred_orbit(box_world):
+def test_estimate_and_centred_orbit(box_world):
     tr = TargetTrack(np.array([0.0, 10.0]), ORIGIN + np.array([[0.0, 0.0], [100.0, 50.0]]))
-    p, v = observed_motion(tr, [0.0, 2.0, 6.0])
-    np.testing.assert_allclose(p - ORIGIN, [60.0, 30.0])
-    np.testing.assert_allclose(v, [10.0, 5.0])
-    np.testing.assert_allclose(observed_motion(tr, [0.0])[1], [0.0, 0.0])
+    est = TargetEstimate.start(tr.position(0.0))
+    np.testing.assert_allclose(est.velocity_mps, [0.0, 0.0])
+    t = np.array([2.0, 6.0])
+    est = est.observe(t, tr.position(t))
+    np.testing.assert_allclose(est.last_xy - ORIGIN, [60.0, 30.0])
+    np.testing.assert_allclose(est.velocity_mps, [10.0, 5.0])
+    assert est.observe(np.array([5.0]), ORIGIN[None]) is est  # older sightings change nothing
+    # unseen since t = 6 s: at t = 20 s the region covers t_opt + 14 s of motion (uncapped)
+    assert est.age_s(20.0) == 14.0 and est.region_horizon_s(20.0, 5.0, None) == 19.0
+    assert est.region_horizon_s(20.0, 5.0, 10.0) == 15.0
     orbit = centred_orbit(box_world, ORIGIN, PlanConfig(n_uavs=3, altitude_m=90.0))
     np.testing.assert_allclose(np.degrees(orbit.phases_rad), [0.0, 120.0, 240.0])
     assert orbit.altitude_m == 90.0 and np.all(orbit.centre_xy == ORIGIN)
@@ -132,7 +139,7 @@ def test_no_obstacles_every_strategy_sees_all_the_time(tmp_path):
         assert m["per_uav_fraction_seen"] == [1.0, 1.0]
         assert m["n_replans"] == 8
         np.testing.assert_allclose(m["min_clearance_m"], 120.0, atol=0.01)  # AGL over flat ground
-    assert set(sim.runs) == {"centred", "paper", "global"}
+    assert tuple(sim.runs) == STRATEGIES
 
 
 @pytest.fixture(scope="module")
@@ -186,21 +193,29 @@ def test_loop_los_on_building_files(tmp_path, source):
     assert run.seen.size == 61 * 2
 
 
-def test_street_canyon_global_beats_centred():
-    """A 20 m street between 60 m walls: seen from the orbit only near the street's axis."""
+def test_street_canyon_optimisers_beat_centred():
+    """A 20 m street between 60 m walls: seen from the orbit only near the street's axis.
+
+    Every strategy starts on the centred orbit, so the optimisers pay for their
+    first transition. ``global`` plans with the region capped at 10 s of
+    motion while the target is lost (uncapped, its region outgrows the street
+    in this mission of 86 % losses).
+    """
     rows = np.array([[-1100, 10, 1100, 120, 60.0], [-1100, -120, 1100, -10, 60.0]])
     world = _box_world(rows)
     track = TargetTrack.at_speed(ORIGIN + np.array([[-700.0, 0.0], [700.0, 0.0]]), 10.0)
     cfg = PlanConfig(n_uavs=2, target_speed_mps=10.0, n_ground=200, n_theta=36)
-    sim = simulate(world, track, cfg, SimConfig(duration_s=120.0), ("centred", "global"))
-    m = sim.metrics()["strategies"]
+    names = ("centred", "global", "horizon", "oracle")
+    sim = simulate(world, track, cfg, SimConfig(duration_s=120.0, max_lost_s=10.0), names)
+    m = {k: v["fraction_seen"] for k, v in sim.metrics()["strategies"].items()}
     # centred: |azimuth - street axis| < ~8 degrees (hand estimate), about 9 % for one UAV
-    assert m["centred"]["fraction_seen"] < 0.2
-    assert m["global"]["fraction_seen"] > 1.4 * m["centred"]["fraction_seen"]
-    assert m["global"]["fraction_seen"] > m["centred"]["fraction_seen"] + 0.05
+    assert m["centred"] < 0.2
+    assert m["global"] > 1.25 * m["centred"] and m["global"] > m["centred"] + 0.04
     # global moves the orbit off the street so that it passes over the street near the target
     run = sim.runs["global"]
     assert np.median(np.abs(run.centres_xy[:, 1] - ORIGIN[1])) > 80.0
+    assert m["horizon"] > 1.5 * m["centred"] and m["horizon"] > m["global"]
+    assert m["oracle"] >= m["horizon"] - 0.02
 
 
 def test_same_seed_same_mission(box_world):

@@ -1,0 +1,119 @@
+"""What a strategy knows about the target in the closed loop: :class:`TargetEstimate`.
+
+Every strategy keeps one estimate of the same kind, fed by its own UAVs'
+sightings: the target's last two observed positions (exact positions at the
+times it was seen — the sensor model decides *whether* it is seen, not how
+well it is located) and their times. From them:
+
+- the last observed position and the time since (:meth:`TargetEstimate.age_s`);
+- the observed velocity, the mean velocity between the last two observations;
+- the reachable region: while the target is unseen it can be anywhere within
+  ``v_tgt * (t_opt + age)`` of the last observation (on the road network:
+  within that network distance), so the region a planner plans for grows with
+  the time since the target was seen (:meth:`TargetEstimate.region_horizon_s`)
+  instead of staying around a stale point.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class TargetEstimate:
+    """The last observations of the target (immutable; :meth:`observe` returns a new one).
+
+    Parameters
+    ----------
+    times_s : ndarray (k,)
+        Times of the last ``k <= 2`` observations (s), oldest first.
+    xy : ndarray (k, 2)
+        Observed positions (m, World CRS).
+    """
+
+    times_s: np.ndarray
+    xy: np.ndarray
+
+    @classmethod
+    def start(cls, xy: np.ndarray, t_s: float = 0.0) -> TargetEstimate:
+        """The estimate at the start of a mission: the target's position is known.
+
+        Parameters
+        ----------
+        xy : array (2,)
+            Start position (m).
+        t_s : float
+            Its time (s).
+
+        Returns
+        -------
+        TargetEstimate
+        """
+        return cls(np.array([float(t_s)]), np.asarray(xy, float).reshape(1, 2))
+
+    def observe(self, times_s: np.ndarray, xy: np.ndarray) -> TargetEstimate:
+        """The estimate after sightings at ``times_s`` (later than the last one; others ignored).
+
+        Parameters
+        ----------
+        times_s : ndarray (m,)
+            Times the target was seen (s), increasing.
+        xy : ndarray (m, 2)
+            Its positions then (m).
+
+        Returns
+        -------
+        TargetEstimate
+            Keeps the two latest observations.
+        """
+        t = np.asarray(times_s, float)
+        new = t > self.last_t_s
+        if not new.any():
+            return self
+        times = np.concatenate([self.times_s, t[new]])[-2:]
+        pts = np.concatenate([self.xy, np.asarray(xy, float).reshape(-1, 2)[new]])[-2:]
+        return TargetEstimate(times, pts)
+
+    @property
+    def last_xy(self) -> np.ndarray:
+        """Last observed position (m)."""
+        return self.xy[-1]
+
+    @property
+    def last_t_s(self) -> float:
+        """Time of the last observation (s)."""
+        return float(self.times_s[-1])
+
+    @property
+    def velocity_mps(self) -> np.ndarray:
+        """Mean velocity between the last two observations (m/s); zero before the second."""
+        if len(self.times_s) < 2:
+            return np.zeros(2)
+        return (self.xy[-1] - self.xy[-2]) / (self.times_s[-1] - self.times_s[-2])
+
+    def age_s(self, t_s: float) -> float:
+        """Time since the last observation (s) at time ``t_s``."""
+        return max(0.0, float(t_s) - self.last_t_s)
+
+    def region_horizon_s(self, t_s: float, t_opt_s: float, max_lost_s: float | None) -> float:
+        """Time over which the target may have moved since it was seen, to ``t_s + t_opt_s``.
+
+        Parameters
+        ----------
+        t_s : float
+            Now (s).
+        t_opt_s : float
+            Planning horizon ahead of now (s).
+        max_lost_s : float or None
+            Cap on the age (s); ``None``: none (the region grows for as long
+            as the target stays unseen).
+
+        Returns
+        -------
+        float
+            ``t_opt + age`` (s): the reachable region has radius ``v_tgt`` times this.
+        """
+        age = self.age_s(t_s)
+        return float(t_opt_s) + (age if max_lost_s is None else min(age, float(max_lost_s)))

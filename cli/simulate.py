@@ -4,8 +4,10 @@ A thin layer: build the World (shared ``world_options``), the target's motion
 (free random walk, a random drive on ``--roads``, or ``--target-track``), the
 :class:`~geotrack.config.PlanConfig` (shared ``plan_options`` of ``geotrack
 plan``, without ``--method``: ``--strategies`` chooses the optimisers) and the
-:class:`~geotrack.simulate.SimConfig`, run :func:`geotrack.simulate.simulate`
-and write its outputs with :func:`geotrack.simulate.write_outputs`.
+:class:`~geotrack.simulate.SimConfig`; then either one mission
+(:func:`geotrack.simulate.simulate`, :func:`geotrack.simulate.write_outputs`)
+or, with ``--runs N``, the paired evaluation on Dask
+(:func:`geotrack.evaluate.evaluate`).
 """
 
 from __future__ import annotations
@@ -33,15 +35,8 @@ from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.flight import FixedWing
 from geotrack.simulate import STRATEGIES, SimConfig, Simulation, simulate, write_outputs
-from geotrack.target import (
-    TargetTrack,
-    check_on_map,
-    free_walk,
-    open_ground_near,
-    orbit_margin_m,
-    read_track,
-    road_walk,
-)
+from geotrack.strategies import REFERENCES
+from geotrack.target import open_ground_near, target_motion
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -71,66 +66,20 @@ def parse_wind(text: str) -> tuple[float, float]:
     return east, north
 
 
-def target_motion(
-    world: World,
-    start_xy: np.ndarray,
-    duration_s: float,
-    config: PlanConfig,
-    rng: np.random.Generator,
-    *,
-    roads: object | None = None,
-    track_file: Path | None = None,
-    track_speed_mps: float | None = None,
-) -> TargetTrack:
-    """The target's motion: the given track, a random drive on ``roads``, or a free walk.
-
-    Parameters
-    ----------
-    world : World
-        The map.
-    start_xy : ndarray (2,)
-        Start of generated motion (m, World CRS; snapped onto the roads).
-    duration_s : float
-        Length of generated motion (s).
-    config : PlanConfig
-        ``target_speed_mps`` bounds generated motion (m/s).
-    rng : numpy.random.Generator
-        Random source of generated motion.
-    roads : RoadNetwork, optional
-        Drive on this network.
-    track_file : Path, optional
-        Read the track from this GeoJSON / GPX file.
-    track_speed_mps : float, optional
-        Constant speed (m/s) along ``track_file`` (needed without timestamps).
-    """
-    if track_file is not None:
-        track = read_track(track_file, world.crs, speed_mps=track_speed_mps)
-        return check_on_map(world, track, str(track_file))
-    if roads is not None:
-        return road_walk(roads, start_xy, duration_s, config.target_speed_mps, rng)
-    return free_walk(
-        world,
-        start_xy,
-        duration_s,
-        config.target_speed_mps,
-        rng,
-        margin_m=orbit_margin_m(world, config),
-    )
-
-
 def format_summary(sim: Simulation, files: list[Path]) -> str:
     """One line per strategy (time seen, losses, replan time), then the files written."""
     m = sim.metrics()["strategies"]
     rows = [
-        f"{'strategy':<8} {'seen':>7} {'longest loss':>13} {'losses':>7} {'mean loss':>10}"
+        f"{'strategy':<29} {'seen':>7} {'longest loss':>13} {'losses':>7} {'mean loss':>10}"
         f" {'replan':>9}"
     ]
     for name, s in m.items():
+        label = f"{name} (reference)" if name in REFERENCES else name
         rows.append(
-            f"{name:<8} {s['fraction_seen']:>7.1%} {s['longest_loss_s']:>11.1f} s"
+            f"{label:<29} {s['fraction_seen']:>7.1%} {s['longest_loss_s']:>11.1f} s"
             f" {s['n_losses']:>7d} {s['mean_loss_s']:>8.1f} s {s['replan_time_s']:>7.3f} s"
         )
-    rows.append("wrote    " + ", ".join(str(f) for f in files))
+    rows.append("wrote " + ", ".join(str(f) for f in files))
     return "\n".join(rows)
 
 
@@ -172,7 +121,8 @@ def _without_method(command: click.Command) -> click.Command:
     "--strategies",
     default=",".join(STRATEGIES),
     show_default=True,
-    help="Comma-separated strategies: centred, paper, global.",
+    help="Comma-separated strategies: centred, paper, global, visibility-volume, horizon, "
+    "oracle (an upper reference that knows the target's future; not flyable).",
 )
 @click.option(
     "--wind",
@@ -219,7 +169,36 @@ def _without_method(command: click.Command) -> click.Command:
     is_flag=True,
     help="Plan on samples half of which lie ahead along the observed motion.",
 )
-@click.option("--gif", is_flag=True, help="Also write animation.gif.")
+@click.option("--gif", is_flag=True, help="Also write animation.gif (one mission only).")
+@click.option(
+    "--start",
+    metavar="LON,LAT",
+    help="Launch point of the UAVs (at the orbit altitude) [default: on the initial orbit].",
+)
+@click.option(
+    "--runs",
+    "n_runs",
+    type=click.IntRange(min=1),
+    help="Paired evaluation: N target motions (run i: seed + i), every strategy on each, on "
+    "Dask; writes runs.parquet, metrics.json (means, 95 % CIs, paired differences vs "
+    "centred), summary.md, comparison.png, tracks.geojson.",
+)
+@click.option(
+    "--scheduler",
+    metavar="ADDRESS",
+    help="With --runs: run on this Dask scheduler (tcp://host:8786) instead of a local cluster.",
+)
+@click.option(
+    "--workers",
+    "n_workers",
+    type=click.IntRange(min=1),
+    help="With --runs: worker processes of the local cluster [default: the CPU count].",
+)
+@click.option(
+    "--resume",
+    is_flag=True,
+    help="With --runs: continue the evaluation in --out, skipping checkpointed runs.",
+)
 @plan_options()
 @out_option("geotrack-simulate")
 @json_option
@@ -238,17 +217,25 @@ def simulate_command(
     dt_s: float,
     motion_aware: bool,
     gif: bool,
+    start: str | None,
+    n_runs: int | None,
+    scheduler: str | None,
+    n_workers: int | None,
+    resume: bool,
     out: Path,
     as_json: bool,
     **options: Any,
 ) -> None:
-    """Fly a whole mission against a moving target and compare strategies.
+    """Fly whole missions against a moving target and compare strategies.
 
-    Every --t-opt seconds each strategy replans from the target's last observed
-    position; fixed-wing UAVs fly onto the orbit (Lyapunov guidance, phase
-    keeping); the true line of sight is ray cast every --dt. Writes into --out:
-    metrics.json, tracks.geojson (EPSG:4326, z AMSL, times_s per vertex),
-    comparison.png (and animation.gif with --gif).
+    The UAVs start on the orbit centred on the target (or at --start); every
+    --t-opt seconds each strategy replans from its own observations of the
+    target; fixed-wing UAVs fly onto the orbit (Lyapunov guidance, phase
+    keeping); the true line of sight is ray cast every --dt. One mission writes
+    into --out: metrics.json, tracks.geojson (EPSG:4326, z AMSL, times_s per
+    vertex), comparison.png (and animation.gif with --gif). With --runs N, N
+    paired missions on Dask: runs.parquet, metrics.json, summary.md,
+    comparison.png, tracks.geojson (with a run property).
     """
     from geotrack.gis import read_roads
     from geotrack.roads import RoadNetwork
@@ -259,6 +246,12 @@ def simulate_command(
         raise click.UsageError("--target starts generated motion; --target-track has its own start")
     if track_speed is not None and target_track is None:
         raise click.UsageError("--track-speed needs --target-track")
+    if n_runs is None and (scheduler or n_workers or resume):
+        raise click.UsageError("--scheduler, --workers and --resume need --runs")
+    if scheduler is not None and n_workers is not None:
+        raise click.UsageError("--workers sizes the local cluster; not with --scheduler")
+    if n_runs is not None and gif:
+        raise click.UsageError("--gif animates one mission; not with --runs")
     names = parse_strategies(strategies)
     network = None
     if roads is not None:  # clipped to the map, so that random routes stay on it
@@ -272,17 +265,16 @@ def simulate_command(
         roads=network,
     )
     if target is not None:
-        start = target_xy(world, target, None)
+        begin = target_xy(world, target, None)
     else:
         b = world.bounds
-        start = open_ground_near(world, np.array([(b[0] + b[2]) / 2, (b[1] + b[3]) / 2]))
-    rng = np.random.default_rng(config.seed)
+        begin = open_ground_near(world, np.array([(b[0] + b[2]) / 2, (b[1] + b[3]) / 2]))
     track = target_motion(
         world,
-        start,
+        begin,
         duration or DEFAULT_DURATION_S,
         config,
-        rng,
+        np.random.default_rng(config.seed),
         roads=network,
         track_file=target_track,
         track_speed_mps=track_speed,
@@ -293,9 +285,14 @@ def simulate_command(
         dt_s=dt_s,
         wind_xy=parse_wind(wind),
         motion_aware=motion_aware,
+        start_xy=None if start is None else tuple(target_xy(world, start, None)),
         aircraft=FixedWing(airspeed, turn_radius, climb_rate),
     )
     out = prepare_out_dir(out)
+    if n_runs is not None:
+        _evaluate(world, begin, n_runs, names, config, sim_config, target_track, track_speed,
+                  scheduler, n_workers, resume, out, as_json)  # fmt: skip
+        return
     with progress(total=round(length * len(names)), desc="simulating") as bar:
         sim = simulate(world, track, config, sim_config, names, progress=bar.update)
     files = write_outputs(sim, world, out, animation=gif)
@@ -303,3 +300,50 @@ def simulate_command(
         echo_json(sim.metrics())
     else:
         click.echo(format_summary(sim, list(files.values())))
+
+
+def _evaluate(
+    world: World,
+    begin: np.ndarray,
+    n_runs: int,
+    names: tuple[str, ...],
+    config: PlanConfig,
+    sim_config: SimConfig,
+    target_track: Path | None,
+    track_speed: float | None,
+    scheduler: str | None,
+    n_workers: int | None,
+    resume: bool,
+    out: Path,
+    as_json: bool,
+) -> None:
+    """``--runs N``: the paired evaluation on Dask; prints summary.md (or metrics.json)."""
+    from geotrack.evaluate import EvaluationSpec, WorldSource, evaluate  # deferred: Dask
+
+    p = click.get_current_context().params  # the World's files and loader options
+    source = WorldSource.files(
+        p["buildings"],
+        p["dem"],
+        bbox=p["bbox"],
+        bbox_crs=p["bbox_crs"],
+        crs=p["crs"],
+        default_height=p["default_height"],
+        storey_height=p["storey_height"],
+    )
+    spec = EvaluationSpec(
+        source,
+        tuple(begin),
+        n_runs,
+        seed=config.seed,
+        strategies=names,
+        plan_config=config,
+        sim_config=sim_config,
+        track_file=None if target_track is None else str(target_track.resolve()),
+        track_speed_mps=track_speed,
+    )
+    result = evaluate(spec, out, scheduler=scheduler, n_workers=n_workers, resume=resume)
+    if as_json:
+        echo_json(result.metrics)
+    else:
+        click.echo(result.paths["summary"].read_text().rstrip())
+        click.echo("wrote " + ", ".join(str(f) for f in result.paths.values()))

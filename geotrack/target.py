@@ -1,7 +1,8 @@
 """Ground-target motion for the closed-loop simulation: :class:`TargetTrack`.
 
 Three sources of motion, all giving a :class:`TargetTrack` (piecewise-linear
-position in the World CRS, metres, against time in seconds):
+position in the World CRS, metres, against time in seconds; :func:`target_motion`
+picks one):
 
 - :func:`free_walk` — a bounded-speed random walk that never enters a building
   footprint and never leaves the map;
@@ -399,6 +400,58 @@ def read_track(path: str | os.PathLike, crs: CRS, *, speed_mps: float | None = N
     if not np.all(np.diff(times) > 0):
         raise InputError(f"{p}: track timestamps do not strictly increase")
     return TargetTrack(times, xy)
+
+
+def target_motion(
+    world: World,
+    start_xy: np.ndarray,
+    duration_s: float,
+    config: PlanConfig,
+    rng: np.random.Generator,
+    *,
+    roads: RoadNetwork | None = None,
+    track_file: Path | None = None,
+    track_speed_mps: float | None = None,
+) -> TargetTrack:
+    """The target's motion: the given track, a random drive on ``roads``, or a free walk.
+
+    Parameters
+    ----------
+    world : World
+        The map.
+    start_xy : ndarray (2,)
+        Start of generated motion (m, World CRS; snapped onto the roads).
+    duration_s : float
+        Length of generated motion (s).
+    config : PlanConfig
+        ``target_speed_mps`` bounds generated motion (m/s).
+    rng : numpy.random.Generator
+        Random source of generated motion.
+    roads : RoadNetwork, optional
+        Drive on this network.
+    track_file : Path, optional
+        Read the track from this GeoJSON / GPX file.
+    track_speed_mps : float, optional
+        Constant speed (m/s) along ``track_file`` (needed without timestamps).
+
+    Returns
+    -------
+    TargetTrack
+        In the World CRS (m, s); a given track is checked to stay on the map.
+    """
+    if track_file is not None:
+        track = read_track(track_file, world.crs, speed_mps=track_speed_mps)
+        return check_on_map(world, track, str(track_file))
+    if roads is not None:
+        return road_walk(roads, start_xy, duration_s, config.target_speed_mps, rng)
+    return free_walk(
+        world,
+        start_xy,
+        duration_s,
+        config.target_speed_mps,
+        rng,
+        margin_m=orbit_margin_m(world, config),
+    )
 
 
 def check_on_map(

@@ -76,9 +76,11 @@ class HorizonConfig:
     n_particles : int
         Predicted target trajectories.
     dt_s : float
-        Time step (s) of the rollouts' log and of the seen count.
+        Time step (s) of the rollouts' log and of the seen count (the oracle
+        uses the loop's ``SimConfig.dt_s``).
     substeps : int
-        Integration sub-steps per ``dt_s`` of the rollouts.
+        Integration sub-steps per ``dt_s`` of the rollouts (the oracle: the
+        loop's ``SimConfig.substeps``, so its rollouts are the flight itself).
     lead_times_s : tuple of float
         Lead times (s) of the ``track`` candidates' centres.
     offsets_m : tuple of float
@@ -301,7 +303,11 @@ class Horizon:
         pc = self.plan_config
         self.period_s = float(pc.t_opt_s)
         self.n_seg = max(1, int(np.ceil(self.config.horizon_s / self.period_s - 1e-9)))
-        self.per_seg = max(1, int(round(self.period_s / self.config.dt_s)))
+        # the oracle integrates its rollouts exactly as the loop flies; horizon more coarsely
+        exact = self.truth is not None
+        self.dt_s = self.sim.dt_s if exact else self.config.dt_s
+        self.substeps = self.sim.substeps if exact else self.config.substeps
+        self.per_seg = max(1, int(round(self.period_s / self.dt_s)))
         self.r_min, self.r_max = radius_bounds(pc, self.sim.aircraft.min_turn_radius_m)
         self.incumbent: tuple = ("stay",)
         self.network = pc.roads if pc.target_model == "roads" else None
@@ -312,8 +318,7 @@ class Horizon:
     # ------------------------------------------------------------------ prediction
     def times(self, t_s: float) -> np.ndarray:
         """Rollout sample times (s) after ``t_s``."""
-        dt = self.period_s / self.per_seg
-        return t_s + dt * np.arange(1, self.n_seg * self.per_seg + 1)
+        return t_s + self.dt_s * np.arange(1, self.n_seg * self.per_seg + 1)
 
     def predicted(self, now: Situation, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Target positions (S, T, 3) at ``times_s`` and their weights (T, S), summing to 1.
@@ -408,7 +413,6 @@ class Horizon:
         ndarray (M,)
             ``dt * sum_t sum_s w[t, s] * [some UAV sees particle s at t]`` (s).
         """
-        dt = self.period_s / self.per_seg
         uav = rollout(
             now.state,
             cand.centres_xy,
@@ -419,14 +423,14 @@ class Horizon:
             self.sim.aircraft,
             guidance=self.sim.guidance,
             wind_xy=self.sim.wind_xy,
-            dt_s=dt,
-            substeps=self.config.substeps,
+            dt_s=self.dt_s,
+            substeps=self.substeps,
         )  # (M, T, n, 3)
         tgt = np.transpose(xyz, (1, 0, 2))  # (T, S, 3)
         vis = seen(
             self.world, uav[:, :, :, None, :], tgt[None, :, None], self.plan_config.max_range_m
         ).any(axis=2)  # (M, T, S)
-        return (vis * w[None]).sum(axis=(1, 2)) * dt
+        return (vis * w[None]).sum(axis=(1, 2)) * self.dt_s
 
     def replan(self, now: Situation) -> Orbit:
         """The first orbit of the best candidate policy (with hysteresis).

@@ -232,10 +232,16 @@ def field_direction(rel_xy: np.ndarray, radius_m: float | np.ndarray) -> np.ndar
     r2 = x * x + y * y
     r = np.sqrt(r2)
     rd = np.asarray(radius_m, dtype=float)
-    den = np.where(r > 0, r * (r2 + rd * rd), 1.0)
-    gx = -(x * (r2 - rd * rd) + y * 2.0 * r * rd) / den
-    gy = -(y * (r2 - rd * rd) - x * 2.0 * r * rd) / den
-    return np.stack([np.where(r > 0, gx, 1.0), np.where(r > 0, gy, 0.0)], axis=-1)
+    on_centre = r == 0
+    den = r * (r2 + rd * rd)
+    if on_centre.any():
+        den = np.where(on_centre, 1.0, den)
+    g = np.empty(r.shape + (2,))
+    g[..., 0] = -(x * (r2 - rd * rd) + y * 2.0 * r * rd) / den
+    g[..., 1] = -(y * (r2 - rd * rd) - x * 2.0 * r * rd) / den
+    if on_centre.any():
+        g[on_centre] = (1.0, 0.0)
+    return g
 
 
 def wind_corrected_heading(
@@ -276,7 +282,9 @@ def phase_errors(rel_xy: np.ndarray, phases_rad: np.ndarray) -> np.ndarray:
         phase), wrapped into (-pi, pi] (rad); positive = ahead.
     """
     ang = np.arctan2(rel_xy[..., 1], rel_xy[..., 0]) - phases_rad
-    ref = np.angle(np.exp(1j * ang).mean(axis=-1, keepdims=True))
+    ref = np.arctan2(
+        np.sin(ang).sum(axis=-1, keepdims=True), np.cos(ang).sum(axis=-1, keepdims=True)
+    )
     return _wrap(ang - ref)
 
 
@@ -465,29 +473,32 @@ def _advance(
     (the next sub-step's ``prev_cmd``) and the 3-D length of the step (m).
     """
     n = psi.shape[-1]
+    calm = not wind.any()
     rel = xyz[..., :2] - centre[..., None, :]
     g = field_direction(rel, radius[..., None])
     if n > 1:  # a UAV far ahead aims at zero ground speed, never at a negative one
         v_ground = aircraft.airspeed_mps * np.maximum(
             1 - guidance.k_phase * phase_errors(rel, phases), 0.0
         )
-        ground = v_ground[..., None] * g - wind
-        v = np.clip(np.hypot(ground[..., 0], ground[..., 1]), aircraft.v_min, aircraft.v_max)
-    cmd = wind_corrected_heading(g, v, wind)
+        gx, gy = v_ground * g[..., 0] - wind[0], v_ground * g[..., 1] - wind[1]
+        v = np.minimum(np.maximum(np.sqrt(gx * gx + gy * gy), aircraft.v_min), aircraft.v_max)
+    # without wind the air heading is the field's direction itself
+    cmd = np.arctan2(g[..., 1], g[..., 0]) if calm else wind_corrected_heading(g, v, wind)
     ff = 0.0 if prev_cmd is None else _wrap(cmd - prev_cmd) / h
     w_max = v / aircraft.min_turn_radius_m
-    omega = np.clip(ff + guidance.k_heading * _wrap(cmd - psi), -w_max, w_max)
-    climb = np.clip(
-        guidance.k_altitude * (altitude[..., None] - xyz[..., 2]),
-        -aircraft.climb_rate_mps,
-        aircraft.climb_rate_mps,
-    )
+    omega = np.minimum(np.maximum(ff + guidance.k_heading * _wrap(cmd - psi), -w_max), w_max)
+    c = aircraft.climb_rate_mps
+    climb = np.minimum(np.maximum(guidance.k_altitude * (altitude[..., None] - xyz[..., 2]), -c), c)
     chord = v * h * np.sinc(omega * h / (2 * np.pi))
     mid = psi + 0.5 * omega * h
-    step = np.stack(
-        [chord * np.cos(mid) + wind[0] * h, chord * np.sin(mid) + wind[1] * h, climb * h], axis=-1
-    )
-    return xyz + step, _wrap(psi + omega * h), v, cmd, np.sqrt(np.sum(step * step, axis=-1))
+    dx = chord * np.cos(mid) + wind[0] * h
+    dy = chord * np.sin(mid) + wind[1] * h
+    dz = climb * h
+    out = np.empty_like(xyz)
+    out[..., 0] = xyz[..., 0] + dx
+    out[..., 1] = xyz[..., 1] + dy
+    out[..., 2] = xyz[..., 2] + dz
+    return out, _wrap(psi + omega * h), v, cmd, np.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:

@@ -90,23 +90,31 @@ class HorizonConfig:
         Directions of each non-zero offset.
     n_radii : int
         Radii from the turn radius to the bound, evenly spaced.
+    separations_deg : tuple of float
+        Separation angles (deg) between consecutive UAVs tried besides the
+        even spacing ``360 / n``.
     margin_s : float
         Hysteresis (s of expected seen time over the horizon).
+    tie_s : float
+        Candidates within this much (s) of the best score tie; among them the
+        one whose UAVs stay nearest the target (mean predicted range) wins.
     turn_sd : float
         Heading diffusion of the free-motion particles (rad per sqrt(s)).
     speed_sd : float
         Spread of the particles' speeds, as a fraction of ``v_tgt``.
     """
 
-    horizon_s: float = 40.0
+    horizon_s: float = 25.0
     n_particles: int = 16
     dt_s: float = 1.0
     substeps: int = 4
     lead_times_s: tuple[float, ...] = (0.0, 5.0)
-    offsets_m: tuple[float, ...] = (0.0, 50.0)
+    offsets_m: tuple[float, ...] = (0.0, 50.0, 100.0, 150.0)
     n_directions: int = 6
     n_radii: int = 3
+    separations_deg: tuple[float, ...] = ()
     margin_s: float = 1.0
+    tie_s: float = 0.1
     turn_sd: float = 0.35
     speed_sd: float = 0.25
 
@@ -368,7 +376,8 @@ class Horizon:
         """
         hc, pc = self.config, self.plan_config
         n = int(pc.n_uavs)
-        even = 2.0 * np.pi * np.arange(n) / n
+        spacings = [2.0 * np.pi / n] + [np.radians(d) for d in hc.separations_deg if n > 1]
+        phase_sets = [(round(float(np.degrees(a)), 3), a * np.arange(n)) for a in spacings]
         cur = now.orbit
         keys = [("stay",)]
         centres = [np.repeat(cur.centre_xy[None], self.n_seg, axis=0)]
@@ -384,18 +393,21 @@ class Horizon:
             for d, ang, _ in offsets:
                 off = d * np.array([np.cos(ang), np.sin(ang)])
                 for r in radius_set:
-                    keys.append(("track", lead, d, round(ang, 6), round(float(r), 3)))
-                    centres.append(track_xy[li] + off)
-                    radii.append(float(r))
-                    alts.append(base.altitude_m)
-                    phases.append(even)
+                    for sep, ph in phase_sets:
+                        keys.append(("track", lead, d, round(ang, 6), sep, round(float(r), 3)))
+                        centres.append(track_xy[li] + off)
+                        radii.append(float(r))
+                        alts.append(base.altitude_m)
+                        phases.append(ph)
         return Candidates(
             keys, np.array(centres), np.array(radii), np.array(alts), np.array(phases)
         )
 
     # ------------------------------------------------------------------ scoring
-    def score(self, now: Situation, cand: Candidates, xyz: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """Expected seen time (s) of each candidate over the horizon.
+    def score(
+        self, now: Situation, cand: Candidates, xyz: np.ndarray, w: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Expected seen time (s) and mean range (m) of each candidate over the horizon.
 
         Parameters
         ----------
@@ -410,8 +422,10 @@ class Horizon:
 
         Returns
         -------
-        ndarray (M,)
+        seen_s : ndarray (M,)
             ``dt * sum_t sum_s w[t, s] * [some UAV sees particle s at t]`` (s).
+        range_m : ndarray (M,)
+            Mean UAV-to-particle distance (m), weighted alike.
         """
         uav = rollout(
             now.state,
@@ -425,12 +439,14 @@ class Horizon:
             wind_xy=self.sim.wind_xy,
             dt_s=self.dt_s,
             substeps=self.substeps,
-        )  # (M, T, n, 3)
-        tgt = np.transpose(xyz, (1, 0, 2))  # (T, S, 3)
-        vis = seen(
-            self.world, uav[:, :, :, None, :], tgt[None, :, None], self.plan_config.max_range_m
-        ).any(axis=2)  # (M, T, S)
-        return (vis * w[None]).sum(axis=(1, 2)) * self.dt_s
+        )[:, :, :, None, :]  # (M, T, n, 1, 3)
+        tgt = np.transpose(xyz, (1, 0, 2))[None, :, None]  # (1, T, 1, S, 3)
+        vis = seen(self.world, uav, tgt, self.plan_config.max_range_m).any(axis=2)  # (M, T, S)
+        dist = np.linalg.norm(uav - tgt, axis=-1).mean(axis=2)  # (M, T, S)
+        return (
+            np.einsum("mts,ts->m", vis, w) * self.dt_s,
+            np.einsum("mts,ts->m", dist, w) / max(float(w.sum()), 1e-12),
+        )
 
     def replan(self, now: Situation) -> Orbit:
         """The first orbit of the best candidate policy (with hysteresis).
@@ -460,9 +476,10 @@ class Horizon:
             float(cand.altitudes_m[1]),
         )
         cand = cand.take(np.concatenate([[True], ok]))
-        scores = self.score(now, cand, xyz, w)
+        scores, ranges = self.score(now, cand, xyz, w)
         self.last_scores = dict(zip(cand.keys, scores.tolist(), strict=True))
-        best = int(np.argmax(scores))
+        near = np.flatnonzero(scores >= scores.max() - self.config.tie_s)
+        best = int(near[np.argmin(ranges[near])])
         keep = self.incumbent if self.incumbent in self.last_scores else ("stay",)
         if scores[best] <= self.last_scores[keep] + self.config.margin_s:
             best = cand.keys.index(keep)

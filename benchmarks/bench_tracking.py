@@ -1,0 +1,181 @@
+"""Benchmark: which strategy keeps a moving target in sight longest, with paired 95 % CIs.
+
+For every map and sensor setting, :func:`geotrack.evaluate.evaluate` flies
+``--runs`` paired missions (run ``i``: seed ``i``; every strategy on the same
+target motion) of ``--duration`` seconds with 2 UAVs on one shared Dask
+``LocalCluster`` of ``--workers`` processes, and the script prints per map the
+mean fraction of time seen with its 95 % CI for each strategy, the paired
+difference horizon - centred with its CI, the share of the centred -> oracle
+gap that horizon closes and the replan times; then the targets of issue 12.
+
+Maps: ``demo`` (data/demo_city.geojson + demo_dem.tif), ``nyc``
+(../shared/data/nyc_union_square.geojson), ``berlin``
+(berlin_prenzlauer_berg.geojson), ``finland`` (finland_small_town.osm.pbf, the
+target driving on its roads: ``--roads``), ``canyon``
+(:func:`geotrack.scenario.street_canyon_city`: 12 x 12 blocks of 80 m, 40-70 m
+tall, 20 m streets). Sensor settings: ``--ranges 400,none`` (m; ``none``: no
+range limit).
+
+Run: ``.venv/bin/python benchmarks/bench_tracking.py [--runs 20] [--duration 300]
+[--maps demo,nyc,berlin,finland,canyon] [--ranges 400,none] [--out bench-tracking]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import shapely
+
+from geotrack.config import PlanConfig
+from geotrack.evaluate import EvaluationSpec, WorldSource, evaluate
+from geotrack.gis import read_roads
+from geotrack.montecarlo import local_cluster
+from geotrack.roads import RoadNetwork
+from geotrack.scenario import street_canyon_city
+from geotrack.simulate import STRATEGIES, SimConfig
+from geotrack.target import open_ground_near
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "data"
+SHARED = ROOT.parent / "shared" / "data"
+MAPS = ("demo", "nyc", "berlin", "finland", "canyon")
+
+
+def source(name: str) -> tuple[WorldSource, Path | None]:
+    """The World of a benchmark map, and its road file (Finland only)."""
+    if name == "demo":
+        return WorldSource.files(DATA / "demo_city.geojson", DATA / "demo_dem.tif"), None
+    if name == "canyon":
+        return WorldSource.geodataframe(street_canyon_city(), "street canyon 12 x 12"), None
+    files = {
+        "nyc": "nyc_union_square.geojson",
+        "berlin": "berlin_prenzlauer_berg.geojson",
+        "finland": "finland_small_town.osm.pbf",
+    }
+    path = SHARED / files[name]
+    return WorldSource.files(path), path if name == "finland" else None
+
+
+def spec_for(name: str, max_range: float | None, args: argparse.Namespace) -> EvaluationSpec:
+    """The evaluation of one map and sensor setting (the CLI's defaults otherwise)."""
+    src, roads_file = source(name)
+    world = src.build()
+    b = world.bounds
+    start = open_ground_near(world, np.array([(b[0] + b[2]) / 2, (b[1] + b[3]) / 2]))
+    network = None
+    if roads_file is not None:  # as `geotrack simulate --roads`: clipped to the map
+        lines = read_roads(roads_file, crs=world.crs).clip(shapely.box(*world.bounds))
+        network = RoadNetwork.from_lines(lines)
+    config = PlanConfig(
+        n_uavs=2,
+        max_range_m=max_range,
+        target_model="roads" if network is not None else "paper",
+        roads=network,
+    )
+    return EvaluationSpec(
+        src,
+        tuple(start),
+        args.runs,
+        seed=0,
+        strategies=tuple(args.strategies.split(",")),
+        plan_config=config,
+        sim_config=SimConfig(duration_s=args.duration),
+    )
+
+
+def row(name: str, rng: str, m: dict, wall: float, load: tuple[float, float]) -> str:
+    """One markdown row: means [CI] per strategy, horizon - centred, gap closed, replan."""
+    s = m["strategies"]
+
+    def ci(d: dict) -> str:
+        return f"{d['mean']:.3f} [{d['ci_low']:.3f}, {d['ci_high']:.3f}]"
+
+    cells = [name, rng]
+    cells += [ci(s[k]["fraction_seen"]) if k in s else "–" for k in STRATEGIES]
+    cells.append(ci(s["horizon"]["vs_centred"]) if "horizon" in s else "–")
+    gap = m.get("horizon_gap_closed")
+    cells.append("–" if gap is None else f"{100 * gap:.0f} %")
+    if "horizon" in s:
+        rt = s["horizon"]["replan_time_s"]
+        cells.append(f"{1000 * rt['p50']:.0f} / {1000 * rt['p95']:.0f} / {1000 * rt['max']:.0f}")
+    else:
+        cells.append("–")
+    cells.append(f"{wall:.0f} s (load {load[0]:.1f} -> {load[1]:.1f})")
+    return "| " + " | ".join(cells) + " |"
+
+
+def main() -> None:
+    """Run the benchmark and print the tables and the targets."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=20)
+    ap.add_argument("--duration", type=float, default=300.0)
+    ap.add_argument("--maps", default=",".join(MAPS))
+    ap.add_argument("--ranges", default="400,none", help="sensor ranges (m), 'none' = unlimited")
+    ap.add_argument("--strategies", default=",".join(STRATEGIES))
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", default="bench-tracking", help="folder of the evaluations")
+    ap.add_argument("--resume", action="store_true", help="reuse finished evaluations' parts")
+    args = ap.parse_args()
+    out = Path(args.out)
+    head = ["map", "range"] + [f"{k}" for k in STRATEGIES]
+    head += ["horizon - centred", "gap closed", "horizon replan p50/p95/max (ms)", "wall"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    results = {}
+    with local_cluster(args.workers) as cluster:
+        from distributed import Client
+
+        with Client(cluster) as client:
+            for name in args.maps.split(","):
+                for text in args.ranges.split(","):
+                    max_range = None if text == "none" else float(text)
+                    spec = spec_for(name, max_range, args)
+                    load0 = os.getloadavg()[0]
+                    t0 = time.perf_counter()
+                    r = evaluate(spec, out / f"{name}-{text}", client=client, resume=args.resume)
+                    wall = time.perf_counter() - t0
+                    load = (load0, os.getloadavg()[0])
+                    results[f"{name}-{text}"] = {"metrics": r.metrics, "wall_s": wall, "load": load}
+                    lines.append(row(name, text, r.metrics, wall, load))
+                    print(lines[-1], flush=True)
+    print("\n".join(lines))
+    (out / "bench.json").write_text(json.dumps(results, indent=1))
+    print(targets(results))
+
+
+def targets(results: dict) -> str:
+    """The issue's targets, met or missed, per sensor setting."""
+    out = []
+    by_range: dict[str, list] = {}
+    for key, r in results.items():
+        by_range.setdefault(key.rsplit("-", 1)[1], []).append((key, r["metrics"]))
+    for rng, items in by_range.items():
+        above, gaps, beats = 0, [], []
+        for key, m in items:
+            s = m["strategies"]
+            if "horizon" not in s:
+                continue
+            above += bool(s["horizon"]["vs_centred"]["ci_low"] > 0)
+            if m.get("horizon_gap_closed") is not None:
+                gaps.append(m["horizon_gap_closed"])
+            h = s["horizon"]["fraction_seen"]["mean"]
+            worse = [
+                k
+                for k in ("centred", "paper", "global", "visibility-volume")
+                if k in s and s[k]["fraction_seen"]["mean"] > h
+            ]
+            beats.append(f"{key}: " + ("best of the flyable" if not worse else f"below {worse}"))
+        out.append(
+            f"range {rng}: horizon - centred CI above zero on {above} of {len(items)} maps; "
+            f"mean gap closed {100 * np.mean(gaps):.0f} % ({', '.join(f'{g:.2f}' for g in gaps)}); "
+            + "; ".join(beats)
+        )
+    return "\n".join(out)
+
+
+if __name__ == "__main__":
+    main()

@@ -90,9 +90,6 @@ class HorizonConfig:
         Directions of each non-zero offset.
     n_radii : int
         Radii from the turn radius to the bound, evenly spaced.
-    separations_deg : tuple of float
-        Separation angles (deg) between consecutive UAVs tried besides the
-        even spacing ``360 / n``.
     margin_s : float
         Hysteresis (s of expected seen time over the horizon).
     tie_s : float
@@ -112,7 +109,6 @@ class HorizonConfig:
     offsets_m: tuple[float, ...] = (0.0, 50.0, 100.0, 150.0)
     n_directions: int = 6
     n_radii: int = 3
-    separations_deg: tuple[float, ...] = ()
     margin_s: float = 1.0
     tie_s: float = 0.1
     turn_sd: float = 0.35
@@ -376,31 +372,29 @@ class Horizon:
         """
         hc, pc = self.config, self.plan_config
         n = int(pc.n_uavs)
-        spacings = [2.0 * np.pi / n] + [np.radians(d) for d in hc.separations_deg if n > 1]
-        phase_sets = [(round(float(np.degrees(a)), 3), a * np.arange(n)) for a in spacings]
         cur = now.orbit
-        keys = [("stay",)]
-        centres = [np.repeat(cur.centre_xy[None], self.n_seg, axis=0)]
-        radii, alts, phases = [cur.radius_m], [cur.altitude_m], [cur.phases_rad]
         base = centred_orbit(self.world, now.estimate.last_xy, pc)
-        offsets = [(0.0, 0.0, 0.0)]
-        for d in hc.offsets_m:
-            if d > 0:
-                a = 2.0 * np.pi * np.arange(hc.n_directions) / hc.n_directions
-                offsets += [(d, float(ai), 0.0) for ai in a]
+        ang = 2.0 * np.pi * np.arange(hc.n_directions) / hc.n_directions
+        dist = [0.0] + [float(d) for d in hc.offsets_m if d > 0]
+        polar = [(0.0, 0.0)] + [(d, a) for d in dist[1:] for a in ang]  # (distance, angle)
+        off = np.array([[d * np.cos(a), d * np.sin(a)] for d, a in polar])  # (O, 2)
         radius_set = np.unique(np.linspace(self.r_min, self.r_max, hc.n_radii))
-        for li, lead in enumerate(hc.lead_times_s):
-            for d, ang, _ in offsets:
-                off = d * np.array([np.cos(ang), np.sin(ang)])
-                for r in radius_set:
-                    for sep, ph in phase_sets:
-                        keys.append(("track", lead, d, round(ang, 6), sep, round(float(r), 3)))
-                        centres.append(track_xy[li] + off)
-                        radii.append(float(r))
-                        alts.append(base.altitude_m)
-                        phases.append(ph)
+        li, oi, ri = (g.ravel() for g in np.indices((len(track_xy), len(off), len(radius_set))))
+        keys = [("stay",)] + [
+            ("track", hc.lead_times_s[i], polar[o][0], round(polar[o][1], 6), float(radius_set[r]))
+            for i, o, r in zip(li, oi, ri, strict=True)
+        ]
+        centres = np.concatenate(
+            [cur.centre_xy[None, None].repeat(self.n_seg, axis=1), track_xy[li] + off[oi, None]]
+        )
         return Candidates(
-            keys, np.array(centres), np.array(radii), np.array(alts), np.array(phases)
+            keys,
+            centres,
+            np.concatenate([[cur.radius_m], radius_set[ri]]),
+            np.concatenate([[cur.altitude_m], np.full(len(li), base.altitude_m)]),
+            np.concatenate(
+                [cur.phases_rad[None], np.tile(2 * np.pi * np.arange(n) / n, (len(li), 1))]
+            ),
         )
 
     # ------------------------------------------------------------------ scoring

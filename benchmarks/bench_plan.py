@@ -20,8 +20,9 @@ two), and how the approximation agrees with the exact cost.
 
 ``--check-global N`` also measures the global search against a dense
 reference on the first N scenarios: the same planner with a 10 m grid of
-centres over the whole search disc (:data:`geotrack.planner.GRID_CELLS` =
-15) scored on all samples (:data:`geotrack.planner.COARSE_SAMPLES` = n_ground),
+centres over the whole search disc (:data:`geotrack.planner.search.GRID_CELLS` =
+15) scored on all samples (:data:`geotrack.planner.search.COARSE_SAMPLES`
+= n_ground),
 1 UAV — a near-exhaustive search about 20x slower.
 
 Run: ``.venv/bin/python benchmarks/bench_plan.py [--scenarios 100] [--seed 0]
@@ -37,7 +38,7 @@ import time
 import numpy as np
 import open3d as o3d
 
-import geotrack.planner as planner
+import geotrack.planner.search as search
 from geotrack import plan
 from geotrack.scenario import random_scenario
 
@@ -52,7 +53,7 @@ RUNS = {
 
 def raw_occlusion_ms(world, p, repeats: int = 3) -> float:
     """Median time (ms) of one raw Embree call on the centred orbit's K x N segments."""
-    uav = np.array([p.uav_positions(t, p.target_xy)[0] for t in p.theta])
+    uav = p.orbit.replace(centre_xy=p.target_xy).uav_positions(p.theta)[:, 0]
     a = np.repeat(p.samples_xyz, len(uav), axis=0)
     b = np.tile(uav, (len(p.samples_xyz), 1))
     rays = np.hstack([a - world.origin, b - a]).astype(np.float32)
@@ -76,7 +77,7 @@ def one_scenario(seed: int, index: int) -> dict:
         p = plan(world, sc.target_xy, cfg.replace(**change))
         out[name] = {
             "ms": 1e3 * (time.perf_counter() - t0),
-            "cost": [p.cost_initial, p.cost_optimised],
+            "cost": [p.cost_eq23_initial, p.cost_eq23_optimised],
             "joint": [p.extra["cost_joint"]["initial"], p.extra["cost_joint"]["optimised"]],
             "visibility": [p.visibility_initial, p.visibility_optimised],
             "evaluations": p.extra["n_evaluations"],
@@ -128,24 +129,24 @@ def summarise(rows: list[dict]) -> dict:
 def check_global(seed: int, n: int) -> dict:
     """Global (default settings) and paper against a dense-grid reference, 1 UAV."""
     rows = []
-    defaults = (planner.GRID_CELLS, planner.COARSE_SAMPLES)
+    defaults = (search.GRID_CELLS, search.COARSE_SAMPLES)
     for i in range(n):
         sc = random_scenario(seed, i)
         world = sc.world()
         cfg = sc.config.replace(n_ground=1000, n_theta=72, n_uavs=1)
         paper = plan(world, sc.target_xy, cfg)
         glob = plan(world, sc.target_xy, cfg.replace(method="global"))
-        planner.GRID_CELLS, planner.COARSE_SAMPLES = 15, cfg.n_ground
+        search.GRID_CELLS, search.COARSE_SAMPLES = 15, cfg.n_ground
         try:
             t0 = time.perf_counter()
             ref = plan(world, sc.target_xy, cfg.replace(method="global"))
             ref_ms = 1e3 * (time.perf_counter() - t0)
         finally:
-            planner.GRID_CELLS, planner.COARSE_SAMPLES = defaults
+            search.GRID_CELLS, search.COARSE_SAMPLES = defaults
         rows.append(
             (
-                paper.cost_optimised,
-                glob.cost_optimised,
+                paper.cost_eq23_optimised,
+                glob.cost_eq23_optimised,
                 ref.cost_optimised,
                 glob.timing_s["plan"],
                 ref_ms,

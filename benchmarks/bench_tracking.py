@@ -7,6 +7,9 @@ target motion) of ``--duration`` seconds with 2 UAVs on one shared Dask
 mean fraction of time seen with its 95 % CI for each strategy, the paired
 difference horizon - centred with its CI, the share of the centred -> oracle
 gap that horizon closes and the replan times; then the targets of issue 12.
+Beside each evaluation's wall time it reports the CPU time (user + system)
+its worker processes used (``getrusage`` in each worker, before and after),
+which the other jobs on a shared machine disturb far less than the wall time.
 
 Maps: ``demo`` (data/demo_city.geojson + demo_dem.tif), ``nyc``
 (../shared/data/nyc_union_square.geojson), ``berlin``
@@ -25,20 +28,18 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import time
 from pathlib import Path
 
 import numpy as np
-import shapely
 
+from geotrack.closedloop import STRATEGIES, EvaluationSpec, GeneratedWorld, SimConfig, evaluate
+from geotrack.closedloop.mission import default_start, map_road_network
 from geotrack.config import PlanConfig
-from geotrack.evaluate import EvaluationSpec, WorldSource, evaluate
-from geotrack.gis import read_roads
-from geotrack.montecarlo import local_cluster
-from geotrack.roads import RoadNetwork
+from geotrack.montecarlo.cluster import local_cluster
 from geotrack.scenario import street_canyon_city
-from geotrack.simulate import STRATEGIES, SimConfig
-from geotrack.target import open_ground_near
+from geotrack.tiled_maps import WorldSource
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "data"
@@ -46,31 +47,27 @@ SHARED = ROOT.parent / "shared" / "data"
 MAPS = ("demo", "nyc", "berlin", "finland", "canyon")
 
 
-def source(name: str) -> tuple[WorldSource, Path | None]:
+def source(name: str) -> tuple[WorldSource | GeneratedWorld, Path | None]:
     """The World of a benchmark map, and its road file (Finland only)."""
     if name == "demo":
-        return WorldSource.files(DATA / "demo_city.geojson", DATA / "demo_dem.tif"), None
+        demo = {"buildings": DATA / "demo_city.geojson", "dem": DATA / "demo_dem.tif"}
+        return WorldSource.of(None, **demo), None
     if name == "canyon":
-        return WorldSource.geodataframe(street_canyon_city(), "street canyon 12 x 12"), None
+        return GeneratedWorld(street_canyon_city(), "street canyon 12 x 12"), None
     files = {
         "nyc": "nyc_union_square.geojson",
         "berlin": "berlin_prenzlauer_berg.geojson",
         "finland": "finland_small_town.osm.pbf",
     }
     path = SHARED / files[name]
-    return WorldSource.files(path), path if name == "finland" else None
+    return WorldSource.of(None, buildings=path), path if name == "finland" else None
 
 
 def spec_for(name: str, max_range: float | None, args: argparse.Namespace) -> EvaluationSpec:
     """The evaluation of one map and sensor setting (the CLI's defaults otherwise)."""
     src, roads_file = source(name)
-    world = src.build()
-    b = world.bounds
-    start = open_ground_near(world, np.array([(b[0] + b[2]) / 2, (b[1] + b[3]) / 2]))
-    network = None
-    if roads_file is not None:  # as `geotrack simulate --roads`: clipped to the map
-        lines = read_roads(roads_file, crs=world.crs).clip(shapely.box(*world.bounds))
-        network = RoadNetwork.from_lines(lines)
+    world = src.load()
+    network = None if roads_file is None else map_road_network(roads_file, world)
     config = PlanConfig(
         n_uavs=2,
         max_range_m=max_range,
@@ -79,7 +76,7 @@ def spec_for(name: str, max_range: float | None, args: argparse.Namespace) -> Ev
     )
     return EvaluationSpec(
         src,
-        tuple(start),
+        tuple(default_start(world)),
         args.runs,
         seed=0,
         strategies=tuple(args.strategies.split(",")),
@@ -88,8 +85,31 @@ def spec_for(name: str, max_range: float | None, args: argparse.Namespace) -> Ev
     )
 
 
-def row(name: str, rng: str, m: dict, wall: float, load: tuple[float, float]) -> str:
-    """One markdown row: means [CI] per strategy, horizon - centred, gap closed, replan."""
+def _cpu_s() -> float:
+    """CPU time (s, user + system) of this process so far (run on each worker)."""
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def measure(client: object, spec: EvaluationSpec, out: Path, resume: bool) -> dict:
+    """One evaluation on ``client``: its metrics, wall time, worker CPU time, load before/after."""
+    load0 = os.getloadavg()[0]
+    cpu0 = sum(client.run(_cpu_s).values())
+    t0 = time.perf_counter()
+    r = evaluate(spec, out, client=client, resume=resume)
+    wall = time.perf_counter() - t0
+    cpu = sum(client.run(_cpu_s).values()) - cpu0
+    return {
+        "metrics": r.metrics,
+        "wall_s": wall,
+        "worker_cpu_s": cpu,
+        "load": (load0, os.getloadavg()[0]),
+    }
+
+
+def row(name: str, rng: str, result: dict) -> str:
+    """One markdown row: means [CI] per strategy, horizon - centred, gap closed, replan, time."""
+    m = result["metrics"]
     s = m["strategies"]
 
     def ci(d: dict) -> str:
@@ -105,7 +125,11 @@ def row(name: str, rng: str, m: dict, wall: float, load: tuple[float, float]) ->
         cells.append(f"{1000 * rt['p50']:.0f} / {1000 * rt['p95']:.0f} / {1000 * rt['max']:.0f}")
     else:
         cells.append("–")
-    cells.append(f"{wall:.0f} s (load {load[0]:.1f} -> {load[1]:.1f})")
+    load = result["load"]
+    cells.append(
+        f"{result['wall_s']:.0f} s, worker CPU {result['worker_cpu_s']:.0f} s "
+        f"(load {load[0]:.1f} -> {load[1]:.1f})"
+    )
     return "| " + " | ".join(cells) + " |"
 
 
@@ -123,7 +147,7 @@ def main() -> None:
     args = ap.parse_args()
     out = Path(args.out)
     head = ["map", "range"] + [f"{k}" for k in STRATEGIES]
-    head += ["horizon - centred", "gap closed", "horizon replan p50/p95/max (ms)", "wall"]
+    head += ["horizon - centred", "gap closed", "horizon replan p50/p95/max (ms)", "time"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     results = {}
     with local_cluster(args.workers) as cluster:
@@ -134,13 +158,9 @@ def main() -> None:
                 for text in args.ranges.split(","):
                     max_range = None if text == "none" else float(text)
                     spec = spec_for(name, max_range, args)
-                    load0 = os.getloadavg()[0]
-                    t0 = time.perf_counter()
-                    r = evaluate(spec, out / f"{name}-{text}", client=client, resume=args.resume)
-                    wall = time.perf_counter() - t0
-                    load = (load0, os.getloadavg()[0])
-                    results[f"{name}-{text}"] = {"metrics": r.metrics, "wall_s": wall, "load": load}
-                    lines.append(row(name, text, r.metrics, wall, load))
+                    result = measure(client, spec, out / f"{name}-{text}", args.resume)
+                    results[f"{name}-{text}"] = result
+                    lines.append(row(name, text, result))
                     print(lines[-1], flush=True)
     print("\n".join(lines))
     (out / "bench.json").write_text(json.dumps(results, indent=1))

@@ -2,88 +2,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import click
-import numpy as np
-from geotrack_cli.options import LOAD_TIME_KEY, echo_json, json_option, world_options
-from pyproj import CRS, Transformer
+from geotrack_cli.options import MapFiles, echo_json, json_option, world_options
 
-from geotrack.crs import LONLAT, crs_label
-
-if TYPE_CHECKING:
-    from geotrack.world import World
-
-
-def lonlat_box(crs: CRS, bounds: Sequence[float]) -> dict[str, float]:
-    """``{west, south, east, north}`` (degrees) enclosing a box of ``crs``.
-
-    Parameters
-    ----------
-    crs : pyproj.CRS
-        CRS of ``bounds``.
-    bounds : (xmin, ymin, xmax, ymax)
-        Box in ``crs`` units (m for a World).
-
-    Returns
-    -------
-    dict
-        Longitudes and latitudes (degrees). The box edges are densified, so
-        the result encloses the box even where its edges curve in lon/lat.
-    """
-    to_lonlat = Transformer.from_crs(crs, LONLAT, always_xy=True)
-    west, south, east, north = to_lonlat.transform_bounds(*map(float, bounds), densify_pts=21)
-    return {"west": west, "south": south, "east": east, "north": north}
-
-
-def world_summary(world: World) -> dict[str, Any]:
-    """JSON-ready summary of a World: load report, CRS, extent, heights, mesh size.
-
-    Parameters
-    ----------
-    world : World
-        A loaded World.
-
-    Returns
-    -------
-    dict
-        ``report`` (:meth:`LoadReport.to_dict`), ``crs`` (``"EPSG:…"`` or WKT),
-        ``crs_name``, ``bounds_m`` (xmin, ymin, xmax, ymax in the World CRS, m),
-        ``extent_lonlat`` (west, south, east, north in degrees, of the whole
-        World), ``buildings_extent_lonlat`` (the same for the buildings; null
-        without buildings),
-        ``n_buildings``, ``heights_m`` (min, median, max above ground, m; null
-        without buildings), ``top_m_max`` (highest roof AMSL, m),
-        ``n_triangles`` and ``build_time_s`` (s). ``geotrack info`` adds
-        ``load_time_s`` (s, reading files included).
-    """
-    xmin, ymin, xmax, ymax = (float(v) for v in world.bounds)
-    heights = world.buildings["height_m"].to_numpy(dtype=float)
-    has_buildings = heights.size > 0
-    return {
-        "report": world.report.to_dict(),
-        "crs": crs_label(world.crs),
-        "crs_name": world.crs.name,
-        "bounds_m": {"xmin": xmin, "ymin": ymin, "xmax": xmax, "ymax": ymax},
-        "extent_lonlat": lonlat_box(world.crs, world.bounds),
-        "buildings_extent_lonlat": (
-            lonlat_box(world.crs, world.buildings.total_bounds) if has_buildings else None
-        ),
-        "n_buildings": int(heights.size),
-        "heights_m": (
-            {
-                "min": float(heights.min()),
-                "median": float(np.median(heights)),
-                "max": float(heights.max()),
-            }
-            if has_buildings
-            else None
-        ),
-        "top_m_max": float(world.buildings["top_m"].max()) if has_buildings else None,
-        "n_triangles": int(world.n_triangles),
-        "build_time_s": float(world.build_time_s),
-    }
+from geotrack.world_info import world_summary
 
 
 def _format_box(e: dict[str, float]) -> str:
@@ -101,6 +25,9 @@ def format_summary(summary: dict[str, Any]) -> str:
         ("repaired", "repaired"),
         ("height from", "height_sources"),
         ("height fallbacks", "height_fallbacks"),
+        ("vegetation", "vegetation"),
+        ("vegetation heights", "vegetation_heights"),
+        ("warnings", "warnings"),
     ):
         if rep[key]:
             parts = ", ".join(f"{n} {reason}" for reason, n in rep[key].items())
@@ -121,7 +48,13 @@ def format_summary(summary: dict[str, Any]) -> str:
             f"heights: {h['min']:.1f} .. {h['max']:.1f} m above ground"
             f" (median {h['median']:.1f} m), highest roof {summary['top_m_max']:.1f} m AMSL"
         )
-    lines.append(f"triangles: {summary['n_triangles']:,}")
+    parts = ", ".join(f"{n:,} {name}" for name, n in summary["parts"].items())
+    lines.append(f"triangles: {summary['n_triangles']:,} ({parts})")
+    foliage = summary["foliage"]
+    if summary["n_crowns"] or "vegetation" in summary["parts"] or foliage != "opaque":
+        how = "opaque" if foliage == "opaque" else f"Beer-Lambert, K = {foliage:g} / m"
+        lines.append(f"foliage: {how}, {summary['n_crowns']:,} tree crowns")
+    lines.append(f"ground: {summary['ground']}")
     timing = f"scene build: {summary['build_time_s']:.3f} s"
     if "load_time_s" in summary:
         timing += f", total load: {summary['load_time_s']:.3f} s"
@@ -132,14 +65,16 @@ def format_summary(summary: dict[str, Any]) -> str:
 @click.command()
 @world_options
 @json_option
-def info(world: World, as_json: bool) -> None:
-    """Load buildings and/or a DEM and report what the World holds.
+def info(map_files: MapFiles, as_json: bool) -> None:
+    """Load the map (buildings, DEM, DSM, meshes, vegetation) and report what the World holds.
 
     Counts read, kept, skipped and repaired by reason, height sources,
-    extent (lon/lat), CRS, triangle count and build time.
+    vegetation by source and rule, extent (lon/lat), CRS, the ground, triangle
+    counts by part and build time.
     """
+    world, load_s = map_files.load()
     summary = world_summary(world)
-    summary["load_time_s"] = click.get_current_context().meta[LOAD_TIME_KEY]
+    summary["load_time_s"] = load_s
     if as_json:
         echo_json(summary)
     else:

@@ -1,15 +1,13 @@
 """Reusable pieces of the ``geotrack`` command line.
 
-- :class:`LonLat` and :class:`BBox`: click parameter types for ``LON,LAT`` and
-  ``W,S,E,N``. Negative (western / southern) values are accepted as typed:
-  ``--target -73.95,40.77`` works because click always takes the token after an
-  option as its value. Hemisphere letters are accepted too (``73.95W,40.77N``).
-  Give coordinates through *options*, not positional arguments: a positional
-  ``-73.95,40.77`` would be read as an option.
-- :func:`world_options`: the ``--buildings/--dem/--bbox/--bbox-crs/--crs/
-  --default-height/--storey-height`` options; the decorated command receives
-  a ready :class:`geotrack.world.World` as its ``world`` argument.
-- :func:`out_option` / :func:`prepare_out_dir`: ``--out DIR``.
+- ``LONLAT``, ``BBOX``, ``ORIGIN``, ``FOLIAGE``: the click parameter types of
+  :mod:`geotrack_cli.params`, re-exported here.
+- :func:`world_options`: the map options (``--buildings``, ``--dem``,
+  ``--dsm``, ``--mesh`` and its georeference, ``--vegetation``, ``--foliage``,
+  ``--lod``, ``--bbox``, ``--crs``, ...); the decorated command receives a
+  :class:`MapFiles` (its input files, and ``load()`` for the World).
+- :func:`plan_options`: the planner options (PlanConfig fields).
+- :func:`out_option`: ``--out`` (a folder, or a file).
 - :func:`json_option` / :func:`echo_json`: ``--json`` machine-readable stdout.
 - :func:`progress`: a tqdm progress bar on stderr, off when stderr is not a TTY.
 """
@@ -18,11 +16,10 @@ from __future__ import annotations
 
 import functools
 import json
-import math
-import re
 import sys
 import time
 from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -35,138 +32,7 @@ from geotrack.heights import DEFAULT_HEIGHT_M, STOREY_HEIGHT_M
 
 if TYPE_CHECKING:
     from geotrack.world import World
-
-_HEMISPHERE_SIGN = {"E": 1.0, "N": 1.0, "W": -1.0, "S": -1.0}
-_NUMBER = re.compile(r"^\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*°?\s*([NSEWnsew]?)\s*$")
-
-
-def parse_coordinates(text: str, n: int, axes: str) -> tuple[float, ...]:
-    """Parse ``n`` comma-separated numbers (degrees or metres) from ``text``.
-
-    Parameters
-    ----------
-    text : str
-        For example ``"-73.95,40.77"`` or ``"73.95W, 40.77N"``.
-    n : int
-        Number of values expected.
-    axes : str
-        One letter per value, ``"x"`` (easting/longitude: E/W allowed) or
-        ``"y"`` (northing/latitude: N/S allowed), used to check hemisphere
-        letters.
-
-    Returns
-    -------
-    tuple of float
-        The values; a ``W`` or ``S`` suffix makes a value negative.
-
-    Raises
-    ------
-    ValueError
-        With a message saying what was expected.
-    """
-    parts = text.split(",")
-    if len(parts) != n:
-        raise ValueError(f"expected {n} comma-separated numbers, got {text!r}")
-    values = []
-    for part, axis in zip(parts, axes, strict=True):
-        m = _NUMBER.match(part)
-        if m is None:
-            raise ValueError(f"{part.strip()!r} is not a number in {text!r}")
-        value, letter = float(m.group(1)), m.group(2).upper()
-        if letter:
-            if letter not in ("EW" if axis == "x" else "NS"):
-                raise ValueError(f"hemisphere {letter!r} is misplaced in {text!r}")
-            if value < 0:
-                raise ValueError(f"{part.strip()!r} has both a sign and a hemisphere in {text!r}")
-            value *= _HEMISPHERE_SIGN[letter]
-        if not math.isfinite(value):
-            raise ValueError(f"{part.strip()!r} is not finite in {text!r}")
-        values.append(value)
-    return tuple(values)
-
-
-class LonLat(click.ParamType):
-    """Click type for ``LON,LAT`` in degrees -> ``(lon, lat)`` floats.
-
-    Longitudes in [-180, 180] and latitudes in [-90, 90]; negative values
-    (west, south) as typed, or with hemisphere letters.
-    """
-
-    name = "LON,LAT"
-
-    def convert(
-        self, value: Any, param: click.Parameter | None, ctx: click.Context | None
-    ) -> tuple[float, float]:
-        """Parse ``value``; a tuple passes through (defaults, programmatic calls)."""
-        if isinstance(value, tuple):
-            return value
-        try:
-            lon, lat = parse_coordinates(str(value), 2, "xy")
-        except ValueError as exc:
-            self.fail(f"{exc} (expected LON,LAT in degrees)", param, ctx)
-        if not (-180.0 <= lon <= 180.0 and -90.0 <= lat <= 90.0):
-            self.fail(f"{value!r} is outside lon [-180, 180], lat [-90, 90]", param, ctx)
-        return lon, lat
-
-
-class BBox(click.ParamType):
-    """Click type for ``W,S,E,N`` -> ``(west, south, east, north)`` floats.
-
-    The values are degrees or CRS units (see ``--bbox-crs``); west < east and
-    south < north are required.
-    """
-
-    name = "W,S,E,N"
-
-    def convert(
-        self, value: Any, param: click.Parameter | None, ctx: click.Context | None
-    ) -> tuple[float, float, float, float]:
-        """Parse ``value``; a tuple passes through (defaults, programmatic calls)."""
-        if isinstance(value, tuple):
-            return value
-        try:
-            w, s, e, n = parse_coordinates(str(value), 4, "xyxy")
-        except ValueError as exc:
-            self.fail(f"{exc} (expected W,S,E,N)", param, ctx)
-        if not (w < e and s < n):
-            self.fail(f"{value!r} needs west < east and south < north", param, ctx)
-        return w, s, e, n
-
-
-LONLAT = LonLat()
-BBOX = BBox()
-#: Key of ``click.Context.meta`` holding the World load time (s) set by :func:`world_options`.
-LOAD_TIME_KEY = "geotrack.load_time_s"
-
-
-def load_world(buildings: Path | None, dem: Path | None, **options: Any) -> World:
-    """Build a World from the shared command-line options.
-
-    Parameters
-    ----------
-    buildings, dem : Path or None
-        Building vector file and DEM GeoTIFF; at least one.
-    **options
-        Keyword arguments of :meth:`geotrack.world.World.from_files`
-        (``bbox``, ``bbox_crs``, ``crs``, ``default_height`` (m),
-        ``storey_height`` (m)).
-
-    Returns
-    -------
-    World
-
-    Raises
-    ------
-    InputError
-        Neither file given (the message names the options), or anything the
-        loaders reject.
-    """
-    if buildings is None and dem is None:
-        raise InputError("give --buildings FILE and/or --dem FILE")
-    from geotrack.world import World  # deferred: Open3D is slow to import
-
-    return World.from_files(buildings=buildings, dem=dem, **options)
-
+from geotrack_cli.params import BBOX, FOLIAGE, LONLAT, ORIGIN, parse_coordinates
 
 #: Click type of an input file that must exist (a :class:`~pathlib.Path`).
 EXISTING_FILE = click.Path(exists=True, dir_okay=False, path_type=Path)
@@ -174,15 +40,76 @@ EXISTING_FILE = click.Path(exists=True, dir_okay=False, path_type=Path)
 POSITIVE = click.FloatRange(min=0, min_open=True)
 
 
-def world_options(command: Callable) -> Callable:
-    """Decorator adding the World input options; the command receives ``world``.
+@dataclass(frozen=True)
+class MapFiles:
+    """The map inputs of a command (``--buildings``, ``--dem``, ...) and how to load them.
 
-    Adds ``--buildings FILE``, ``--dem FILE``, ``--bbox W,S,E,N``,
-    ``--bbox-crs CRS``, ``--crs CRS``, ``--default-height M`` and
-    ``--storey-height M``, builds the World with :func:`load_world` before the
-    command runs, and calls the command with ``world=<World>`` in place of
-    those options. The wall time of the load (s) is left in
-    ``click.get_current_context().meta[LOAD_TIME_KEY]``.
+    Attributes
+    ----------
+    buildings, dem, dsm : Path or None
+        Building file (GIS, OSM or CityJSON), DEM and DSM GeoTIFFs.
+    meshes, vegetation : tuple of Path
+        Obstacle meshes and vegetation files.
+    options : dict
+        The other keyword arguments of :meth:`geotrack.world.World.from_files`
+        (``mesh_crs``, ``mesh_origin``, ``mesh_up``, ``foliage``, ``lod``,
+        ``include_tunnels``, ``bbox``, ``bbox_crs``, ``crs``, ``around``,
+        ``raster_resolution``, ``default_height``, ``storey_height``).
+    """
+
+    buildings: Path | None
+    dem: Path | None
+    options: dict = field(default_factory=dict)
+    dsm: Path | None = None
+    meshes: tuple[Path, ...] = ()
+    vegetation: tuple[Path, ...] = ()
+
+    @property
+    def inputs(self) -> dict[str, Path | list[Path] | None]:
+        """The input files by library parameter name (no output may replace them)."""
+        return {
+            "buildings": self.buildings,
+            "dem": self.dem,
+            "dsm": self.dsm,
+            "meshes": list(self.meshes),
+            "vegetation": list(self.vegetation),
+        }
+
+    def world_arguments(self) -> dict[str, Any]:
+        """The keyword arguments of :meth:`geotrack.world.World.from_files` for these files."""
+        return {**self.inputs, **self.options}  # the input files are arguments of the same name
+
+    def load(self) -> tuple[World, float]:
+        """The World of these files and the wall time (s) its loading took.
+
+        Raises
+        ------
+        InputError
+            No map file given (the message names the options), or anything the
+            loaders reject.
+        """
+        if self.buildings is None and self.dem is None and self.dsm is None and not self.meshes:
+            raise InputError("give --buildings FILE, --dem FILE, --dsm FILE and/or --mesh FILE")
+        from geotrack.world import World  # deferred: Open3D is slow to import
+
+        start = time.perf_counter()
+        world = World.from_files(**self.world_arguments())
+        return world, time.perf_counter() - start
+
+
+def world_options(command: Callable) -> Callable:
+    """Decorator adding the World input options; the command receives ``map_files``.
+
+    Adds ``--buildings FILE`` (GIS, OSM or CityJSON), ``--dem FILE``,
+    ``--dsm FILE``, ``--mesh FILE`` (repeatable) with ``--mesh-crs``,
+    ``--mesh-origin`` and ``--mesh-up``, ``--vegetation FILE`` (repeatable),
+    ``--foliage``, ``--lod``, ``--tunnels``, ``--bbox W,S,E,N``,
+    ``--bbox-crs CRS``, ``--crs CRS``, ``--raster-resolution M``,
+    ``--default-height M`` and ``--storey-height M``, and calls the command
+    with ``map_files=<MapFiles>`` in place of those options: the command loads
+    the World when it is ready (after checking its outputs). Rasters are read
+    around a command's ``--target LON,LAT`` when there is no box and no
+    buildings.
     """
 
     @functools.wraps(command)
@@ -190,35 +117,78 @@ def world_options(command: Callable) -> Callable:
         *args: Any,
         buildings: Path | None,
         dem: Path | None,
+        dsm: Path | None,
+        mesh: tuple[Path, ...],
+        mesh_crs: str | None,
+        mesh_origin: tuple[float, ...] | None,
+        mesh_up: str | None,
+        vegetation: tuple[Path, ...],
+        foliage: str | float,
+        lod: str,
+        tunnels: bool,
         bbox: tuple[float, float, float, float] | None,
         bbox_crs: str,
         crs: str | None,
+        raster_resolution: float | None,
         default_height: float,
         storey_height: float,
         **kwargs: Any,
     ) -> Any:
-        start = time.perf_counter()
-        world = load_world(
-            buildings,
-            dem,
-            bbox=bbox,
-            bbox_crs=bbox_crs,
-            crs=crs,
-            default_height=default_height,
-            storey_height=storey_height,
-        )
-        click.get_current_context().meta[LOAD_TIME_KEY] = time.perf_counter() - start
-        return command(*args, world=world, **kwargs)
+        options = {
+            "mesh_crs": mesh_crs,
+            "mesh_origin": mesh_origin,
+            "mesh_up": mesh_up,
+            "foliage": foliage,
+            "lod": lod,
+            "include_tunnels": tunnels,
+            "bbox": bbox,
+            "bbox_crs": bbox_crs,
+            "crs": crs,
+            "around": _lonlat_target(kwargs),
+            "raster_resolution": raster_resolution,
+            "default_height": default_height,
+            "storey_height": storey_height,
+        }
+        map_files = MapFiles(buildings, dem, options, dsm, tuple(mesh), tuple(vegetation))
+        return command(*args, map_files=map_files, **kwargs)
 
     decorators = [
         click.option("--buildings", type=EXISTING_FILE,
-                     help="Building footprints (any GDAL vector, .osm.pbf, .osm)."),
+                     help="Building footprints (any GDAL vector, .osm.pbf, .osm) or a CityJSON "
+                          "3-D city model (.city.json, .city.jsonl)."),
         click.option("--dem", type=EXISTING_FILE, help="Terrain GeoTIFF (any CRS)."),
+        click.option("--dsm", type=EXISTING_FILE,
+                     help="Surface model GeoTIFF (roofs, trees): an obstacle heightfield; without "
+                          "--dem also the ground, targets only where it is flat and low."),
+        click.option("--mesh", type=EXISTING_FILE, multiple=True,
+                     help="Obstacle mesh (.obj, .ply, .glb, .gltf), georeferenced by its .json "
+                          "sidecar or --mesh-crs/--mesh-origin. Repeatable."),
+        click.option("--mesh-crs", metavar="CRS", help="CRS of --mesh-origin."),
+        click.option("--mesh-origin", type=ORIGIN,
+                     help="Where mesh vertex (0,0,0) is: X,Y[,Z] in --mesh-crs, or LON,LAT[,Z] "
+                          "(a local east-north-up frame)."),
+        click.option("--mesh-up", type=click.Choice(["z", "y"]),
+                     help="Mesh up axis: z (x east, y north) or y (glTF, OSM2World: x east, "
+                          "z south) [default: sidecar, else y for glTF, z otherwise]."),
+        click.option("--vegetation", type=EXISTING_FILE, multiple=True,
+                     help="Trees and woods: OSM (.osm.pbf, .osm) or a GIS layer of points "
+                          "(crowns), lines (tree rows), polygons (canopies). Repeatable."),
+        click.option("--foliage", type=FOLIAGE, default="opaque", show_default=True,
+                     help="Canopies as solids, or Beer-Lambert foliage with extinction "
+                          "coefficient K (1/m): a sight line through L m of canopy is seen "
+                          "with probability exp(-K L); beer-lambert = K 0.5 (leaf-on urban "
+                          "trees)."),
+        click.option("--lod", default="highest", show_default=True, metavar="1.2|2.2|highest",
+                     help="CityJSON level of detail."),
+        click.option("--tunnels", is_flag=True, help="CityJSON tunnels as obstacles."),
         click.option("--bbox", type=BBOX, help="Read only this box W,S,E,N (see --bbox-crs)."),
         click.option("--bbox-crs", default="EPSG:4326", show_default=True, metavar="CRS",
                      help="CRS of --bbox."),
         click.option("--crs", metavar="CRS",
-                     help="World CRS (projected, metres); default: local UTM zone."),
+                     help="World CRS (projected, metres), also the CRS of inputs that have "
+                          "none; default: local UTM zone."),
+        click.option("--raster-resolution", type=POSITIVE, metavar="M",
+                     help="Read --dem/--dsm at this coarser cell size (m; overviews)."),
         click.option("--default-height", type=click.FloatRange(min=0, min_open=True),
                      default=DEFAULT_HEIGHT_M, show_default=True, metavar="M",
                      help="Height (m) of buildings with no usable height or levels."),
@@ -231,33 +201,109 @@ def world_options(command: Callable) -> Callable:
     return wrapper
 
 
-def out_option(default: str = "geotrack-out") -> Callable:
-    """Decorator adding ``--out DIR`` (a :class:`~pathlib.Path`, default ``default``)."""
+def _lonlat_target(options: dict[str, Any]) -> tuple[float, float] | None:
+    """A command's ``--target`` as (lon, lat) when it is lon/lat text, else None."""
+    target = options.get("target")
+    if not isinstance(target, str) or options.get("target_crs"):
+        return None
+    try:
+        lon, lat = parse_coordinates(target, 2, "xy")
+    except ValueError:
+        return None
+    return (lon, lat) if abs(lon) <= 180.0 and abs(lat) <= 90.0 else None
+
+
+def plan_options(*, exclude: tuple[str, ...] = (), **defaults: Any) -> Callable:
+    """Decorator adding the planner options shared by ``plan``, ``demo`` and ``simulate``.
+
+    Parameters
+    ----------
+    exclude : tuple of str
+        PlanConfig fields not offered (``simulate`` chooses the optimiser
+        with ``--strategies``, so it leaves out ``method``).
+    **defaults
+        PlanConfig fields whose command-line default differs from
+        PlanConfig's own (``geotrack demo`` uses ``n_uavs=2``).
+
+    Returns
+    -------
+    callable
+        The decorator; the command receives PlanConfig keyword arguments.
+    """
+    from geotrack.config import ALTITUDE_REFS, LOS_MODES, METHODS, PlanConfig
+
+    d = PlanConfig(**defaults)
+    options = {
+        "n_uavs": click.option("--uavs", "n_uavs", type=click.IntRange(min=1), default=d.n_uavs,
+                               show_default=True, metavar="N", help="Number of UAVs on the orbit."),
+        "radius_m": click.option("--radius", "radius_m", type=POSITIVE, default=d.radius_m,
+                                 show_default=True, metavar="M",
+                                 help="Orbit radius (m): minimum turn radius."),
+        "altitude_m": click.option("--altitude", "altitude_m", type=float, default=d.altitude_m,
+                                   show_default=True, metavar="M",
+                                   help="Orbit altitude (m), see --altitude-ref."),
+        "altitude_ref": click.option(
+            "--altitude-ref", type=click.Choice(ALTITUDE_REFS), default=d.altitude_ref,
+            show_default=True,
+            help="--altitude above the target's ground (agl) or sea level (amsl)."),
+        "target_speed_mps": click.option("--target-speed", "target_speed_mps", type=POSITIVE,
+                                         default=d.target_speed_mps, show_default=True,
+                                         metavar="MPS", help="Maximum target speed (m/s)."),
+        "t_opt_s": click.option("--t-opt", "t_opt_s", type=POSITIVE, default=d.t_opt_s,
+                                show_default=True, metavar="S",
+                                help="Planning horizon (s); target region radius t_opt x speed."),
+        "n_theta": click.option("--n-theta", type=click.IntRange(min=4), default=d.n_theta,
+                                show_default=True, metavar="K", help="Orbit waypoints."),
+        "n_ground": click.option("--n-ground", type=click.IntRange(min=1), default=d.n_ground,
+                                 show_default=True, metavar="N", help="Target-region samples."),
+        "method": click.option("--method", type=click.Choice(METHODS), default=d.method,
+                               show_default=True, help="Orbit-centre optimiser."),
+        "los": click.option("--los", type=click.Choice(LOS_MODES), default=d.los,
+                            show_default=True,
+                            help="Exact ray casting or the paper's roof-sample approximation."),
+        "clearance_m": click.option(
+            "--clearance", "clearance_m", type=click.FloatRange(min=0), default=d.clearance_m,
+            show_default=True, metavar="M",
+            help="Minimum clearance of the orbit over buildings and terrain (m)."),
+        "max_range_m": click.option(
+            "--max-range", "max_range_m", type=POSITIVE, metavar="M",
+            help="Sensor range (m): longer lines of sight count as blocked."),
+        "seed": click.option("--seed", type=int, default=d.seed, show_default=True,
+                             help="Seed of every random draw (same seed, same plan)."),
+    }  # fmt: skip
+    decorators = [add for name, add in options.items() if name not in exclude]
+
+    def decorate(command: Any) -> Any:
+        for add in reversed(decorators):
+            command = add(command)
+        return command
+
+    return decorate
+
+
+def out_option(
+    default: str | None = None, *, file: bool = False, help: str | None = None
+) -> Callable:
+    """Decorator adding ``--out`` (a :class:`~pathlib.Path`): an output folder, or a file.
+
+    Parameters
+    ----------
+    default : str, optional
+        Default folder; None makes ``--out`` required.
+    file : bool
+        ``--out`` names a file (``visibility``, ``mesh``), not a folder.
+    help : str, optional
+        Help text (default: the folder's).
+    """
     return click.option(
         "--out",
         "out",
-        type=click.Path(file_okay=False, path_type=Path),
+        type=click.Path(file_okay=file, dir_okay=not file, path_type=Path),
         default=default,
-        show_default=True,
-        help="Output folder (created if missing).",
+        required=default is None,
+        show_default=default is not None,
+        help=help or "Output folder (created if missing; its content is replaced as a whole).",
     )
-
-
-def prepare_out_dir(out: Path) -> Path:
-    """Create the output folder ``out`` (and parents) and return it.
-
-    Raises
-    ------
-    InputError
-        When ``out`` exists and is not a folder, or cannot be created.
-    """
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: --out exists and is not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"{out}: cannot create output folder ({exc.strerror})") from None
-    return out
 
 
 def json_option(command: Callable) -> Callable:
@@ -316,3 +362,22 @@ def progress(iterable: Iterable | None = None, *, total: int | None = None, desc
         dynamic_ncols=True,
         leave=False,
     )
+
+
+__all__ = [
+    "BBOX",
+    "EXISTING_FILE",
+    "FOLIAGE",
+    "LONLAT",
+    "ORIGIN",
+    "POSITIVE",
+    "MapFiles",
+    "echo_json",
+    "json_option",
+    "out_option",
+    "parse_coordinates",
+    "plan_options",
+    "progress",
+    "to_json",
+    "world_options",
+]

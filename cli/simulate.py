@@ -1,48 +1,49 @@
 """``geotrack simulate``: closed-loop tracking of a moving target, strategy against strategy.
 
-A thin layer: build the World (shared ``world_options``), the target's motion
-(free random walk, a random drive on ``--roads``, or ``--target-track``), the
-:class:`~geotrack.config.PlanConfig` (shared ``plan_options`` of ``geotrack
-plan``, without ``--method``: ``--strategies`` chooses the optimisers) and the
-:class:`~geotrack.simulate.SimConfig`; then either one mission
-(:func:`geotrack.simulate.simulate`, :func:`geotrack.simulate.write_outputs`)
-or, with ``--runs N``, the paired evaluation on Dask
-(:func:`geotrack.evaluate.evaluate`).
+A thin layer: check and lock the output folder, load the World (shared
+``world_options``), set up the target's motion
+(:mod:`geotrack.closedloop.mission`: a free random walk, a random drive on
+``--roads``, or ``--target-track``), the :class:`~geotrack.config.PlanConfig`
+(shared ``plan_options``, without ``--method``: ``--strategies`` chooses the
+optimisers) and the :class:`~geotrack.closedloop.SimConfig`; then either one
+mission (:func:`geotrack.closedloop.simulate`, written with
+:func:`geotrack.closedloop.write_outputs`) or, with ``--runs N``, the paired
+evaluation on Dask (:func:`geotrack.closedloop.evaluate`).
 """
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import click
-import numpy as np
-import shapely
 from geotrack_cli.options import (
     EXISTING_FILE,
     POSITIVE,
+    MapFiles,
     echo_json,
     json_option,
     out_option,
     parse_coordinates,
-    prepare_out_dir,
+    plan_options,
     progress,
     world_options,
 )
-from geotrack_cli.plan import plan_options, target_xy
+from geotrack_cli.plan import target_xy
 
+from geotrack.closedloop import STRATEGIES, SimConfig, Simulation, simulate, write_outputs
+from geotrack.closedloop.config import REFERENCES
+from geotrack.closedloop.flight import FixedWing
+from geotrack.closedloop.mission import (
+    DEFAULT_DURATION_S,
+    default_start,
+    map_road_network,
+    mission_length,
+    target_motion,
+)
 from geotrack.config import PlanConfig
-from geotrack.errors import InputError
-from geotrack.flight import FixedWing
-from geotrack.simulate import STRATEGIES, SimConfig, Simulation, simulate, write_outputs
-from geotrack.strategies import REFERENCES
-from geotrack.target import open_ground_near, target_motion
-
-if TYPE_CHECKING:
-    from geotrack.world import World
-
-#: Simulated mission length (s) when neither --duration nor a timed track gives one.
-DEFAULT_DURATION_S = 300.0
+from geotrack.outputs import OutputFolder
 
 
 def parse_strategies(text: str) -> tuple[str, ...]:
@@ -83,13 +84,6 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
     return "\n".join(rows)
 
 
-def _without_method(command: click.Command) -> click.Command:
-    """Drop ``--method`` (from the shared plan options): ``--strategies`` replaces it."""
-    command.params = [p for p in command.params if p.name != "method"]
-    return command
-
-
-@_without_method
 @click.command("simulate")
 @world_options
 @click.option(
@@ -199,11 +193,11 @@ def _without_method(command: click.Command) -> click.Command:
     is_flag=True,
     help="With --runs: continue the evaluation in --out, skipping checkpointed runs.",
 )
-@plan_options()
+@plan_options(exclude=("method",))
 @out_option("geotrack-simulate")
 @json_option
 def simulate_command(
-    world: World,
+    map_files: MapFiles,
     roads: Path | None,
     target_track: Path | None,
     track_speed: float | None,
@@ -237,9 +231,6 @@ def simulate_command(
     paired missions on Dask: runs.parquet, metrics.json, summary.md,
     comparison.png, tracks.geojson (with a run property).
     """
-    from geotrack.gis import read_roads
-    from geotrack.roads import RoadNetwork
-
     if roads is not None and target_track is not None:
         raise click.UsageError("give --roads or --target-track, not both")
     if target is not None and target_track is not None:
@@ -253,97 +244,63 @@ def simulate_command(
     if n_runs is not None and gif:
         raise click.UsageError("--gif animates one mission; not with --runs")
     names = parse_strategies(strategies)
-    network = None
-    if roads is not None:  # clipped to the map, so that random routes stay on it
-        lines = read_roads(roads, crs=world.crs).clip(shapely.box(*world.bounds))
-        if lines.empty:
-            raise InputError(f"{roads}: no road on the map")
-        network = RoadNetwork.from_lines(lines)
-    config = PlanConfig(
-        **options,
-        target_model="roads" if network is not None else "paper",
-        roads=network,
-    )
-    if target is not None:
-        begin = target_xy(world, target, None)
-    else:
-        b = world.bounds
-        begin = open_ground_near(world, np.array([(b[0] + b[2]) / 2, (b[1] + b[3]) / 2]))
-    track = target_motion(
-        world,
-        begin,
-        duration or DEFAULT_DURATION_S,
-        config,
-        np.random.default_rng(config.seed),
-        roads=network,
-        track_file=target_track,
-        track_speed_mps=track_speed,
-    )
-    length = duration or (track.duration_s if target_track is not None else DEFAULT_DURATION_S)
-    sim_config = SimConfig(
-        duration_s=length,
-        dt_s=dt_s,
-        wind_xy=parse_wind(wind),
-        motion_aware=motion_aware,
-        start_xy=None if start is None else tuple(target_xy(world, start, None)),
-        aircraft=FixedWing(airspeed, turn_radius, climb_rate),
-    )
-    out = prepare_out_dir(out)
-    if n_runs is not None:
-        _evaluate(world, begin, n_runs, names, config, sim_config, target_track, track_speed,
-                  scheduler, n_workers, resume, out, as_json)  # fmt: skip
-        return
-    with progress(total=round(length * len(names)), desc="simulating") as bar:
-        sim = simulate(world, track, config, sim_config, names, progress=bar.update)
-    files = write_outputs(sim, world, out, animation=gif)
+    inputs = {**map_files.inputs, "roads": roads, "target_track": target_track}
+    with contextlib.ExitStack() as stack:
+        folder = None if n_runs else stack.enter_context(OutputFolder(out, inputs=inputs))
+        world, _ = map_files.load()
+        network = map_road_network(roads, world) if roads is not None else None
+        config = PlanConfig(
+            **options, target_model="roads" if network is not None else "paper", roads=network
+        )
+        begin = target_xy(world, target, None) if target is not None else default_start(world)
+        track = target_motion(
+            world,
+            begin,
+            duration or DEFAULT_DURATION_S,
+            config,
+            roads=network,
+            track_file=target_track,
+            track_speed_mps=track_speed,
+        )
+        length = mission_length(duration, track, from_file=target_track is not None)
+        launch = None if start is None else target_xy(world, start, None)
+        sim_config = SimConfig(
+            duration_s=length,
+            dt_s=dt_s,
+            wind_xy=parse_wind(wind),
+            motion_aware=motion_aware,
+            start_xy=None if launch is None else (float(launch[0]), float(launch[1])),
+            aircraft=FixedWing(airspeed, turn_radius, climb_rate),
+        )
+        if n_runs:
+            from geotrack.closedloop.evaluation import EvaluationSpec, evaluate  # deferred: Dask
+            from geotrack.tiled_maps import WorldSource
+
+            spec = EvaluationSpec(
+                WorldSource.of(world.crs.to_wkt(), **map_files.world_arguments()),
+                tuple(begin),
+                n_runs,
+                seed=config.seed,
+                strategies=names,
+                plan_config=config,
+                sim_config=sim_config,
+                track_file=None if target_track is None else str(target_track),
+                track_speed_mps=track_speed,
+            )
+            result = evaluate(
+                spec, out, scheduler=scheduler, n_workers=n_workers, resume=resume, inputs=inputs
+            )
+            if as_json:
+                echo_json(result.metrics)
+            else:
+                click.echo(result.paths["summary"].read_text(encoding="utf-8").rstrip())
+                click.echo("wrote " + ", ".join(str(f) for f in result.paths.values()))
+            return
+        assert folder is not None  # one mission: its folder was entered above
+        with progress(total=round(length * len(names)), desc="simulating") as bar:
+            sim = simulate(world, track, config, sim_config, names, progress=bar.update)
+        files = write_outputs(sim, world, folder, animation=gif)
     if as_json:
         echo_json(sim.metrics())
     else:
         click.echo(format_summary(sim, list(files.values())))
-
-
-def _evaluate(
-    world: World,
-    begin: np.ndarray,
-    n_runs: int,
-    names: tuple[str, ...],
-    config: PlanConfig,
-    sim_config: SimConfig,
-    target_track: Path | None,
-    track_speed: float | None,
-    scheduler: str | None,
-    n_workers: int | None,
-    resume: bool,
-    out: Path,
-    as_json: bool,
-) -> None:
-    """``--runs N``: the paired evaluation on Dask; prints summary.md (or metrics.json)."""
-    from geotrack.evaluate import EvaluationSpec, WorldSource, evaluate  # deferred: Dask
-
-    p = click.get_current_context().params  # the World's files and loader options
-    source = WorldSource.files(
-        p["buildings"],
-        p["dem"],
-        bbox=p["bbox"],
-        bbox_crs=p["bbox_crs"],
-        crs=p["crs"],
-        default_height=p["default_height"],
-        storey_height=p["storey_height"],
-    )
-    spec = EvaluationSpec(
-        source,
-        tuple(begin),
-        n_runs,
-        seed=config.seed,
-        strategies=names,
-        plan_config=config,
-        sim_config=sim_config,
-        track_file=None if target_track is None else str(target_track.resolve()),
-        track_speed_mps=track_speed,
-    )
-    result = evaluate(spec, out, scheduler=scheduler, n_workers=n_workers, resume=resume)
-    if as_json:
-        echo_json(result.metrics)
-    else:
-        click.echo(result.paths["summary"].read_text().rstrip())
-        click.echo("wrote " + ", ".join(str(f) for f in result.paths.values()))

@@ -1,13 +1,13 @@
-"""The planner's file outputs: ``plan.json``, ``orbits.geojson``, QGroundControl ``.plan``, KML.
+"""The planner's file outputs: ``orbits.geojson``, QGroundControl ``.plan``, KML, and the set.
 
 Every file is written atomically (:mod:`geotrack.atomic`); :func:`write_outputs`
-goes further and renames the whole set into place only once every file has been
-written, so a failed run leaves neither a partial set nor temporary files.
+writes the whole set through :class:`geotrack.outputs.OutputFolder`, so a
+failed run leaves the folder as it was.
 
 Orbit direction
 ---------------
 The planned orbit is flown counter-clockwise seen from above (orbit angles
-grow counter-clockwise from east, DESIGN.md § Frames). MAVLink's
+grow counter-clockwise from east, docs/architecture.md § Frames). MAVLink's
 ``MAV_CMD_NAV_LOITER_UNLIM`` takes the loiter radius in param 3, positive for
 clockwise, negative for counter-clockwise, so the missions carry
 ``param3 = -radius_m``.
@@ -15,7 +15,7 @@ clockwise, negative for counter-clockwise, so the missions carry
 
 from __future__ import annotations
 
-import contextlib
+import functools
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
@@ -23,17 +23,21 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 import shapely
 
-from geotrack.atomic import atomic_path, write_json
-from geotrack.kml import write_plan_kml
+from geotrack.atomic import write_json
+from geotrack.kml import AltitudeMode, write_plan_kml
+from geotrack.outputs import Inputs, OutputFolder, with_world_sources, write_output_set
+from geotrack.planfile import (
+    ORBITS_GEOJSON,
+    PLAN_JSON,
+    PLAN_KML,
+    PLAN_PNG,
+    mission_file_name,
+    write_plan_json,
+)
 from geotrack.result import Plan
 
 if TYPE_CHECKING:
     from geotrack.world import World
-
-PLAN_JSON = "plan.json"
-ORBITS_GEOJSON = "orbits.geojson"
-PLAN_PNG = "plan.png"
-PLAN_KML = "plan.kml"
 
 # MAVLink constants (common.xml).
 MAV_CMD_NAV_WAYPOINT = 16
@@ -46,72 +50,6 @@ FIRMWARE_TYPES = {"px4": 12, "ardupilot": 3}  # MAV_AUTOPILOT_PX4, MAV_AUTOPILOT
 # QGroundControl's AltMode values for each MAVLink frame used here.
 QGC_ALTITUDE_MODES = {MAV_FRAME_GLOBAL: 2, MAV_FRAME_GLOBAL_RELATIVE_ALT: 1}
 TAKEOFF_PITCH_DEG = 15.0  # minimum climb pitch of a fixed-wing takeoff (param 1)
-
-
-def mission_file_name(vehicle: int) -> str:
-    """File name of UAV ``vehicle``'s QGroundControl mission.
-
-    ``mission.plan`` for UAV 0, ``mission-uavK.plan`` for UAV ``K >= 1``.
-    """
-    return "mission.plan" if vehicle == 0 else f"mission-uav{vehicle}.plan"
-
-
-def plan_document(plan: Plan) -> dict:
-    """The ``plan.json`` document: :meth:`Plan.to_dict` plus per-vehicle orders and file names.
-
-    Parameters
-    ----------
-    plan : Plan
-        The plan to describe.
-
-    Returns
-    -------
-    dict
-        ``plan.to_dict()`` with two added keys: ``vehicles``, one entry per UAV
-        with ``uav``, ``phase_deg`` (the angle, in degrees counter-clockwise
-        from east and from UAV 0, that the UAV must hold on the orbit),
-        ``start`` (``{x, y}`` in metres in the World CRS: where the UAV enters
-        the orbit when UAV 0 enters at its east point) and ``mission`` (its
-        QGroundControl file); and ``files``, the names of the output files
-        (``plan_json``, ``orbits_geojson``, ``missions``, ``plot``, ``kml``).
-    """
-    doc = plan.to_dict()
-    start = plan.uav_positions(0.0)
-    doc["vehicles"] = [
-        {
-            "uav": k,
-            "phase_deg": float(np.degrees(plan.phases_rad[k])),
-            "start": {"x": float(start[k, 0]), "y": float(start[k, 1])},
-            "mission": mission_file_name(k),
-        }
-        for k in range(plan.n_uavs)
-    ]
-    doc["files"] = {
-        "plan_json": PLAN_JSON,
-        "orbits_geojson": ORBITS_GEOJSON,
-        "missions": [mission_file_name(k) for k in range(plan.n_uavs)],
-        "plot": PLAN_PNG,
-        "kml": PLAN_KML,
-    }
-    return doc
-
-
-def write_plan_json(plan: Plan, path: str | os.PathLike) -> Path:
-    """Write :func:`plan_document` to ``path`` atomically.
-
-    Parameters
-    ----------
-    plan : Plan
-        The plan to write.
-    path : path-like
-        Destination file (normally ``plan.json``).
-
-    Returns
-    -------
-    Path
-        ``path``.
-    """
-    return write_json(path, plan_document(plan))
 
 
 def target_region(plan: Plan, world: World) -> shapely.Geometry:
@@ -192,17 +130,22 @@ def orbits_geojson(plan: Plan, world: World, n_vertices: int = 181) -> dict:
     dict
         The FeatureCollection.
     """
-    size = {"radius_m": float(plan.radius_m), "altitude_m": float(plan.altitude_m)}
+    size: dict[str, float | None] = {
+        "radius_m": float(plan.radius_m),
+        "altitude_m": float(plan.altitude_m),
+    }
     phases = np.degrees(plan.phases_rad)
-    start = plan.uav_positions(0.0)
+    orbit = plan.orbit
+    start = orbit.uav_positions(0.0)
     shapes = []
     for k in range(plan.n_uavs):
         props = {"uav": k, "phase_deg": float(phases[k]), **size}
-        shapes.append((shapely.LineString(plan.orbit_xyz(k, n_vertices)), "orbit", props))
+        line = orbit.outline(n_vertices, start_rad=orbit.phases_rad[k])
+        shapes.append((shapely.LineString(line), "orbit", props))
         shapes.append((shapely.Point(start[k]), "start", props))
-    initial = shapely.LineString(plan.initial_orbit_xyz(n_vertices))
-    none = {"uav": None, "phase_deg": None}
-    region = {"radius_m": float(plan.config.r_tgt_m), "altitude_m": None}
+    initial = shapely.LineString(plan.initial_orbit.outline(n_vertices))
+    none: dict[str, float | None] = {"uav": None, "phase_deg": None}
+    region: dict[str, float | None] = {"radius_m": float(plan.config.r_tgt_m), "altitude_m": None}
     shapes += [
         (shapely.Point(*plan.centre_xy), "centre", {**none, **size}),
         (shapely.Point(*plan.target_xy), "target", {**none, "radius_m": None, "altitude_m": None}),
@@ -313,11 +256,11 @@ def qgc_plan(
         raise ValueError(f"vehicle {vehicle} out of range: the plan has {plan.n_uavs} UAVs")
     altitude = float(plan.altitude_m)
     clon, clat = (float(v) for v in plan.centre_lonlat)
-    start_xy = plan.uav_positions(0.0)[vehicle, :2]
+    start_xy = plan.orbit.uav_positions(0.0)[vehicle, :2]
     slon, slat = (float(np.asarray(v).item()) for v in world.to_lonlat(start_xy[0], start_xy[1]))
     ground = float(np.asarray(world.ground_z(plan.target_xy[0], plan.target_xy[1])).item())
     frame = MAV_FRAME_GLOBAL if world.terrain is not None else MAV_FRAME_GLOBAL_RELATIVE_ALT
-    loiter_radius = -float(plan.radius_m)  # negative: counter-clockwise
+    loiter_radius = -plan.orbit.sense * float(plan.radius_m)  # negative: counter-clockwise
     items = [
         _simple_item(n, command, params, altitude, frame)
         for n, (command, params) in enumerate(
@@ -368,7 +311,13 @@ def _fence_polygons(plan: Plan, world: World) -> list[dict]:
 
 
 def write_qgc_plan(
-    plan: Plan, world: World, path: str | os.PathLike, vehicle: int = 0, **options: object
+    plan: Plan,
+    world: World,
+    path: str | os.PathLike,
+    vehicle: int = 0,
+    *,
+    firmware: Literal["px4", "ardupilot"] = "px4",
+    cruise_speed_mps: float = 15.0,
 ) -> Path:
     """Write :func:`qgc_plan` for UAV ``vehicle`` to ``path`` atomically.
 
@@ -382,28 +331,34 @@ def write_qgc_plan(
         Destination file (``mission.plan``, ``mission-uavK.plan``).
     vehicle : int
         Which UAV.
-    **options
-        ``firmware`` and ``cruise_speed_mps`` of :func:`qgc_plan`.
+    firmware, cruise_speed_mps
+        As :func:`qgc_plan`.
 
     Returns
     -------
     Path
         ``path``.
     """
-    return write_json(path, qgc_plan(plan, world, vehicle, **options))
+    doc = qgc_plan(plan, world, vehicle, firmware=firmware, cruise_speed_mps=cruise_speed_mps)
+    return write_json(path, doc)
 
 
-def write_outputs(plan: Plan, world: World, out_dir: str | os.PathLike) -> dict[str, Path]:
+def write_outputs(
+    plan: Plan,
+    world: World,
+    out_dir: str | os.PathLike | OutputFolder,
+    *,
+    inputs: Inputs | None = None,
+) -> dict[str, Path]:
     """Write ``plan.json``, ``orbits.geojson``, the missions, ``plan.png`` and ``plan.kml``.
 
     ``plan.kml`` (:func:`geotrack.kml.write_plan_kml`) shows the target region
     of :func:`target_region`; its altitudes are ``absolute`` (AMSL) with a DEM,
     ``relativeToGround`` without one (the World's ground is then z = 0).
 
-    All or nothing: every file is first written to a temporary file in
-    ``out_dir`` and the set is renamed into place only when all of them have
-    been written. On an error no output file is created or replaced, and no
-    temporary file is left.
+    The set replaces the folder's content as a whole, with a
+    ``manifest.json`` (:class:`geotrack.outputs.OutputFolder`): on an error
+    the folder is left as it was.
 
     Parameters
     ----------
@@ -411,8 +366,11 @@ def write_outputs(plan: Plan, world: World, out_dir: str | os.PathLike) -> dict[
         The plan.
     world : World
         The World it was planned in.
-    out_dir : path-like
-        Output folder (created when missing).
+    out_dir : path-like or OutputFolder
+        Output folder (created when missing), or one already entered.
+    inputs : mapping of parameter name to path, optional
+        Input files that no output may replace (for a new ``OutputFolder``);
+        the files the World was read from are protected in any case.
 
     Returns
     -------
@@ -422,7 +380,6 @@ def write_outputs(plan: Plan, world: World, out_dir: str | os.PathLike) -> dict[
     """
     from geotrack.plot import save_plan_png  # matplotlib only when writing outputs
 
-    out = Path(out_dir)
     writers = {
         "plan_json": (PLAN_JSON, lambda p: write_plan_json(plan, p)),
         "orbits_geojson": (ORBITS_GEOJSON, lambda p: write_orbits_geojson(plan, world, p)),
@@ -431,15 +388,12 @@ def write_outputs(plan: Plan, world: World, out_dir: str | os.PathLike) -> dict[
         name = mission_file_name(k)
         writers[name.removesuffix(".plan")] = (
             name,
-            lambda p, k=k: write_qgc_plan(plan, world, p, vehicle=k),
+            functools.partial(write_qgc_plan, plan, world, vehicle=k),
         )
     writers["plot"] = (PLAN_PNG, lambda p: save_plan_png(plan, world, p))
-    mode = "absolute" if world.terrain is not None else "relativeToGround"
+    mode: AltitudeMode = "absolute" if world.terrain is not None else "relativeToGround"
     writers["kml"] = (
         PLAN_KML,
         lambda p: write_plan_kml(plan, p, region=target_region(plan, world), altitude_mode=mode),
     )
-    with contextlib.ExitStack() as stack:
-        for name, write in writers.values():
-            write(stack.enter_context(atomic_path(out / name)))
-    return {key: out / name for key, (name, _) in writers.items()}
+    return write_output_set(out_dir, writers, inputs=with_world_sources(inputs, world))

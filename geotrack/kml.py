@@ -14,7 +14,6 @@ write those with ``altitude_mode="relativeToGround"``.
 
 from __future__ import annotations
 
-import json
 import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -26,24 +25,12 @@ from pyproj import Transformer
 
 from geotrack.atomic import write_text
 from geotrack.crs import LONLAT, parse_crs
-from geotrack.errors import InputError
+from geotrack.orbit import Orbit
+from geotrack.planfile import check_plan_document, read_plan_json
 from geotrack.result import Plan
 
 KML_NS = "http://www.opengis.net/kml/2.2"
 AltitudeMode = Literal["absolute", "relativeToGround"]
-
-#: plan.json keys this module and the visibility CLI read.
-REQUIRED_KEYS = (
-    "crs",
-    "target",
-    "centre",
-    "radius_m",
-    "altitude_m",
-    "phases_deg",
-    "n_theta",
-    "r_tgt_m",
-    "target_height_m",
-)
 
 # KML colours are aabbggrr.
 _STYLES = {
@@ -56,58 +43,6 @@ _STYLES = {
         "PolyStyle": {"color": "5500ffff"},
     },
 }
-
-
-def read_plan_json(path: str | os.PathLike) -> dict:
-    """Read and check a ``plan.json`` written by ``geotrack plan``.
-
-    Parameters
-    ----------
-    path : path-like
-        The file.
-
-    Returns
-    -------
-    dict
-        The document (keys of DESIGN.md § Plan result).
-
-    Raises
-    ------
-    InputError
-        When the file is missing, is not JSON, or lacks one of
-        :data:`REQUIRED_KEYS`.
-    """
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"{p}: plan file not found")
-    try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{p}: not a JSON plan ({exc})") from None
-    return check_plan_document(doc, str(p))
-
-
-def check_plan_document(doc: object, name: str = "plan") -> dict:
-    """``doc`` itself when it has every key of :data:`REQUIRED_KEYS`, else :class:`InputError`.
-
-    Parameters
-    ----------
-    doc : object
-        A parsed ``plan.json``.
-    name : str
-        Name of the source, for the error message.
-
-    Returns
-    -------
-    dict
-        ``doc``.
-    """
-    if not isinstance(doc, dict):
-        raise InputError(f"{name}: a plan must be a JSON object, got {type(doc).__name__}")
-    missing = [k for k in REQUIRED_KEYS if k not in doc]
-    if missing:
-        raise InputError(f"{name}: not a geotrack plan, missing key(s) {', '.join(missing)}")
-    return doc
 
 
 def plan_kml(
@@ -141,16 +76,14 @@ def plan_kml(
     """
     doc = _document(plan)
     to_lonlat = Transformer.from_crs(parse_crs(doc["crs"], "plan crs"), LONLAT, always_xy=True)
-    cx, cy = float(doc["centre"]["x"]), float(doc["centre"]["y"])
-    radius, alt = float(doc["radius_m"]), float(doc["altitude_m"])
-    phases = np.radians(np.asarray(doc["phases_deg"], float))
-
-    ang = np.linspace(0.0, 2.0 * np.pi, n_vertices)
-    orbit_lon, orbit_lat = to_lonlat.transform(cx + radius * np.cos(ang), cy + radius * np.sin(ang))
-    uav_lon, uav_lat = to_lonlat.transform(
-        cx + radius * np.cos(phases), cy + radius * np.sin(phases)
-    )
-    centre_lon, centre_lat = to_lonlat.transform(cx, cy)
+    orbit = Orbit.from_plan_document(doc)
+    radius, alt = orbit.radius_m, orbit.altitude_m
+    phases = orbit.phases_rad
+    ring = orbit.outline(n_vertices)
+    orbit_lon, orbit_lat = to_lonlat.transform(ring[:, 0], ring[:, 1])
+    uavs = orbit.uav_positions(0.0)
+    uav_lon, uav_lat = to_lonlat.transform(uavs[:, 0], uavs[:, 1])
+    centre_lon, centre_lat = to_lonlat.transform(*orbit.centre_xy)
     target = doc["target"]
     if region is None:
         region = shapely.Point(target["x"], target["y"]).buffer(float(doc["r_tgt_m"]), quad_segs=64)
@@ -167,12 +100,12 @@ def plan_kml(
             for key, value in fields.items():
                 _text(sub, key, value)
 
-    orbit = _placemark(document, "orbit", "orbit", f"r = {radius:.0f} m at {alt:.0f} m")
-    line = ET.SubElement(orbit, "LineString")
+    circle = _placemark(document, "orbit", "orbit", f"r = {radius:.0f} m at {alt:.0f} m")
+    line = ET.SubElement(circle, "LineString")
     _text(line, "extrude", "1")
     _text(line, "tessellate", "0")
     _text(line, "altitudeMode", altitude_mode)
-    _text(line, "coordinates", _coords(orbit_lon, orbit_lat, np.full(n_vertices, alt)))
+    _text(line, "coordinates", _coords(orbit_lon, orbit_lat, ring[:, 2]))
 
     for k in range(len(phases)):
         mark = _placemark(
@@ -183,11 +116,11 @@ def plan_kml(
         _text(point, "altitudeMode", altitude_mode)
         _text(point, "coordinates", _coords([uav_lon[k]], [uav_lat[k]], [alt]))
 
-    for name, style, lon, lat in (
+    for name, style_id, lon, lat in (
         ("orbit centre", "centre", centre_lon, centre_lat),
         ("target", "target", target["lon"], target["lat"]),
     ):
-        point = ET.SubElement(_placemark(document, name, style), "Point")
+        point = ET.SubElement(_placemark(document, name, style_id), "Point")
         _text(point, "altitudeMode", "clampToGround")
         _text(point, "coordinates", _coords([lon], [lat], [0.0]))
 

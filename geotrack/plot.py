@@ -15,15 +15,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 import shapely
 from matplotlib.collections import PathCollection
-from matplotlib.figure import Figure
+from matplotlib.figure import Figure, SubFigure
 from matplotlib.path import Path as MplPath
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
 from geotrack.atomic import atomic_path
 from geotrack.cost import ExactLos
+from geotrack.orbit import circle_xyz
 from geotrack.result import Plan
 from geotrack.sampling import TargetSamples
-from geotrack.viewshed import orbit_waypoints
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -72,11 +72,6 @@ def footprint_paths(polygons: np.ndarray, offset_xy: np.ndarray) -> list[MplPath
     return [MplPath(v, c) for v, c in zip(np.split(xy, cuts), np.split(codes, cuts), strict=True)]
 
 
-def _waypoints(plan: Plan, n_theta: int) -> np.ndarray:
-    """UAV positions (n_theta, n_uavs, 3) at ``n_theta`` waypoints of the optimised orbit."""
-    return orbit_waypoints(plan.centre_xy, plan.radius_m, plan.altitude_m, plan.phases_rad, n_theta)
-
-
 def _hidden(plan: Plan, world: World, uavs: np.ndarray) -> np.ndarray:
     """bool (K, N): samples that none of the UAVs at ``uavs`` (K, n_uavs, 3) sees.
 
@@ -85,7 +80,10 @@ def _hidden(plan: Plan, world: World, uavs: np.ndarray) -> np.ndarray:
     """
     samples = TargetSamples(plan.samples_xyz, plan.sample_weights, "plan")
     ev = ExactLos(world, samples, plan.config.max_range_m).evaluate(uavs.reshape(-1, 3))
-    return ev.blocked.reshape(*uavs.shape[:2], -1).all(axis=1)
+    blocked = ev.blocked.reshape(*uavs.shape[:2], -1)
+    if blocked.dtype != bool:  # Beer–Lambert foliage: hidden when more likely than not
+        return np.asarray(blocked.prod(axis=1) > 0.5)
+    return np.asarray(blocked.all(axis=1))
 
 
 def plot_map(plan: Plan, world: World, ax: Axes | None = None) -> Axes:
@@ -118,7 +116,7 @@ def plot_map(plan: Plan, world: World, ax: Axes | None = None) -> Axes:
     reach = max(shift + plan.radius_m, plan.config.radius_m) + MAP_MARGIN_M  # both orbits
     box = shapely.box(*(origin - reach), *(origin + reach))
 
-    if world.terrain is not None:
+    if world.terrain is not None and world.ground_kind != "DSM":  # a DSM's contours trace roofs
         grid = np.linspace(-reach, reach, 121)
         gx, gy = np.meshgrid(grid, grid)
         gz = np.asarray(world.ground_z(gx.ravel() + origin[0], gy.ravel() + origin[1]))
@@ -142,23 +140,27 @@ def plot_map(plan: Plan, world: World, ax: Axes | None = None) -> Axes:
     circle = np.linspace(0.0, 2.0 * np.pi, 181)
     r_tgt = plan.config.r_tgt_m
     region = f"target region (r = {r_tgt:.0f} m)"
-    ax.plot(r_tgt * np.cos(circle), r_tgt * np.sin(circle), ":k", lw=1.0, label=region, zorder=3)
+    disc = circle_xyz((0.0, 0.0), r_tgt, circle, 0.0)[0]
+    ax.plot(disc[:, 0], disc[:, 1], ":k", lw=1.0, label=region, zorder=3)
 
-    seen = ~_hidden(plan, world, _waypoints(plan, 1))[0]
-    s = plan.samples_xyz[:, :2] - origin
+    seen = ~_hidden(plan, world, plan.orbit.waypoints(1))[0]
+    pts = plan.samples_xyz[:, :2] - origin
     for mask, colour, label in (
         (seen, COLOUR_SEEN, "seen from the UAVs shown"),
         (~seen, COLOUR_BLOCKED, "blocked"),
     ):
-        ax.scatter(*s[mask].T, s=4, color=colour, label=f"{label} ({mask.mean():.0%})", zorder=4)
+        name = f"{label} ({mask.mean():.0%})"
+        ax.scatter(pts[mask, 0], pts[mask, 1], s=4, color=colour, label=name, zorder=4)
 
-    initial = plan.initial_orbit_xyz(181)[:, :2] - origin
-    optimised = plan.orbit_xyz(0, 181)[:, :2] - origin
+    initial = plan.initial_orbit.outline(181)[:, :2] - origin
+    optimised = plan.orbit.outline(181, start_rad=plan.phases_rad[0])[:, :2] - origin
     ax.plot(*initial.T, "--", color=COLOUR_INITIAL, lw=1.2, label="initial orbit", zorder=5)
     ax.plot(*optimised.T, "-", color=COLOUR_OPTIMISED, lw=2.0, label="optimised orbit", zorder=5)
 
-    uavs = plan.uav_positions(0.0)[:, :2] - origin
-    ax.scatter(*uavs.T, marker="^", s=70, color=COLOUR_OPTIMISED, edgecolor="w", zorder=7)
+    uavs = plan.orbit.uav_positions(0.0)[:, :2] - origin
+    ax.scatter(
+        uavs[:, 0], uavs[:, 1], marker="^", s=70, color=COLOUR_OPTIMISED, edgecolor="w", zorder=7
+    )
     for k, (ux, uy) in enumerate(uavs):
         ax.annotate(
             f"UAV {k} ({np.degrees(plan.phases_rad[k]):.0f}°)",
@@ -171,7 +173,15 @@ def plot_map(plan: Plan, world: World, ax: Axes | None = None) -> Axes:
         )
     centre = plan.centre_xy - origin
     ax.scatter(0, 0, marker="*", s=160, color="k", edgecolor="w", label="target", zorder=7)
-    ax.scatter(*centre, marker="P", s=70, color=COLOUR_OPTIMISED, label="orbit centre", zorder=7)
+    ax.scatter(
+        centre[0],
+        centre[1],
+        marker="P",
+        s=70,
+        color=COLOUR_OPTIMISED,
+        label="orbit centre",
+        zorder=7,
+    )
 
     bar = float(10 ** np.floor(np.log10(reach)))
     scale = AnchoredSizeBar(ax.transData, bar, f"{bar:.0f} m", "lower right", size_vertical=2)
@@ -215,13 +225,16 @@ def plot_profile(plan: Plan, world: World | None = None, ax: Axes | None = None)
     if ax is None:
         ax = Figure(figsize=(7, 3), layout="constrained").subplots()
     deg = np.degrees(plan.theta)
-    cost = f"cost {plan.cost_initial:.0f} m → {plan.cost_optimised:.0f} m"
+    cost = (
+        f"cost ({plan.cost_definition}) {plan.cost_eq23_initial:.0f} m"
+        f" → {plan.cost_eq23_optimised:.0f} m"
+    )
     ax.plot(deg, plan.profile_initial, "--", color=COLOUR_INITIAL, label="initial orbit (UAV 0)")
     ax.plot(
         deg, plan.profile_optimised, "-", color=COLOUR_OPTIMISED, label="optimised orbit (UAV 0)"
     )
     if world is not None and plan.n_uavs > 1:
-        hidden = _hidden(plan, world, _waypoints(plan, len(plan.theta))) @ plan.sample_weights
+        hidden = _hidden(plan, world, plan.orbit.waypoints(len(plan.theta))) @ plan.sample_weights
         ax.plot(deg, hidden, "-", color=COLOUR_SEEN, label=f"optimised, none of {plan.n_uavs} UAVs")
     ax.set_xlim(0, 360)
     ax.set_xticks(np.arange(0, 361, 45))
@@ -237,7 +250,7 @@ def plot_profile(plan: Plan, world: World | None = None, ax: Axes | None = None)
     return ax
 
 
-def plot_plan(plan: Plan, world: World, ax: tuple[Axes, Axes] | None = None) -> Figure:
+def plot_plan(plan: Plan, world: World, ax: tuple[Axes, Axes] | None = None) -> Figure | SubFigure:
     """The plan figure: map above, blocked fraction along the orbit below.
 
     Parameters
@@ -251,7 +264,7 @@ def plot_plan(plan: Plan, world: World, ax: tuple[Axes, Axes] | None = None) -> 
 
     Returns
     -------
-    matplotlib Figure
+    matplotlib Figure (or SubFigure)
         The figure drawn on.
     """
     if ax is None:
@@ -283,6 +296,7 @@ def save_plan_png(plan: Plan, world: World, path: str | os.PathLike, dpi: int = 
         ``path``.
     """
     fig = plot_plan(plan, world)
+    assert isinstance(fig, Figure)  # a new figure: no axes were given
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi, format="png")
     return Path(path)

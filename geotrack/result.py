@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from geotrack.config import PlanConfig
+from geotrack.cost import percent_change
+from geotrack.orbit import Orbit
 
 
 @dataclass
@@ -42,12 +44,18 @@ class Plan:
     profile_initial, profile_optimised : ndarray (n_theta,)
         Blocked fraction of the samples seen from UAV 0 at each waypoint, on
         the centred orbit and on the optimised one.
-    cost_initial, cost_optimised : float
-        Cost of eq. 11 (m): ``sum(profile) * 2 pi r_uav / n_theta`` for one UAV,
-        the eq. 23 cost (a line of sight counts when one UAV has it) for more.
+    cost_eq11_initial, cost_eq11_optimised : float
+        The paper's eq. 11 cost of UAV 0 alone (m):
+        ``sum(profile) * 2 pi r_uav / n_theta``.
+    cost_eq23_initial, cost_eq23_optimised : float
+        The paper's eq. 23 cost of the fleet (m): at each waypoint the
+        smallest blocked fraction of the UAVs, summed, times
+        ``2 pi r_uav / n_theta``; equal to eq. 11 for one UAV. This is the
+        paper's cost for every method (``plan.json`` ``cost``).
     visibility_initial, visibility_optimised : float
-        Weighted fraction of the target samples seen by at least one UAV,
-        averaged over the orbit (0..1).
+        Weighted fraction of the target samples seen by at least one UAV
+        (the joint measure: a sample counts when any UAV sees it), averaged
+        over the orbit (0..1).
     clearance_m : float
         Minimum 3-D clearance of the optimised orbit over obstacles (m).
     timing_s : dict
@@ -70,8 +78,10 @@ class Plan:
     sample_weights: np.ndarray
     profile_initial: np.ndarray
     profile_optimised: np.ndarray
-    cost_initial: float
-    cost_optimised: float
+    cost_eq11_initial: float
+    cost_eq11_optimised: float
+    cost_eq23_initial: float
+    cost_eq23_optimised: float
     visibility_initial: float
     visibility_optimised: float
     clearance_m: float
@@ -83,43 +93,32 @@ class Plan:
         """Number of UAVs on the orbit."""
         return len(self.phases_rad)
 
-    def uav_positions(self, theta: float, centre_xy: np.ndarray | None = None) -> np.ndarray:
-        """Positions (n_uavs, 3) in metres when UAV 0 is at orbit angle ``theta`` (rad)."""
-        c = self.centre_xy if centre_xy is None else np.asarray(centre_xy, float)
-        ang = theta + self.phases_rad
-        return np.column_stack(
-            [
-                c[0] + self.radius_m * np.cos(ang),
-                c[1] + self.radius_m * np.sin(ang),
-                np.full(len(ang), self.altitude_m),
-            ]
-        )
+    @property
+    def cost_definition(self) -> str:
+        """The paper's cost in ``plan.json`` ``cost``: ``"eq11"`` (one UAV) or ``"eq23"``."""
+        return "eq11" if self.n_uavs == 1 else "eq23"
 
-    def orbit_xyz(self, uav: int = 0, n: int = 73) -> np.ndarray:
-        """``n`` points (m) along UAV ``uav``'s circle, first == last, starting at its phase."""
-        return self._circle(self.centre_xy, self.radius_m, self.phases_rad[uav], n)
+    @property
+    def cost_change_pct(self) -> float:
+        """Change (%) of the paper's cost from the initial to the optimised orbit (eq. 23)."""
+        return percent_change(self.cost_eq23_initial, self.cost_eq23_optimised)
 
-    def initial_orbit_xyz(self, n: int = 73) -> np.ndarray:
-        """``n`` points (m) along the initial orbit, first == last, from angle 0 (east).
+    @property
+    def orbit(self) -> Orbit:
+        """The optimised orbit (centre, radius, altitude AMSL, phases; counter-clockwise)."""
+        return Orbit(self.centre_xy, self.radius_m, self.altitude_m, self.phases_rad)
 
-        Centred on the target, of the configured radius ``config.radius_m``
-        (the optimised radius differs when the global method searched it).
+    @property
+    def initial_orbit(self) -> Orbit:
+        """The circle of the initial orbit: centred on the target, at the plan's altitude.
+
+        Its radius is the configured ``config.radius_m`` (the optimised radius
+        differs when the global method searched it); one UAV at phase 0.
         """
-        return self._circle(self.target_xy, self.config.radius_m, 0.0, n)
-
-    def _circle(self, centre: np.ndarray, radius: float, start: float, n: int) -> np.ndarray:
-        """``n`` points (m) of a circle at the plan's altitude, from angle ``start`` (rad)."""
-        ang = start + np.linspace(0.0, 2.0 * np.pi, n)
-        return np.column_stack(
-            [
-                centre[0] + radius * np.cos(ang),
-                centre[1] + radius * np.sin(ang),
-                np.full(n, self.altitude_m),
-            ]
-        )
+        return Orbit(self.target_xy, self.config.radius_m, self.altitude_m)
 
     def to_dict(self) -> dict:
-        """The ``plan.json`` document (keys of DESIGN.md § Plan result, plus extras)."""
+        """The ``plan.json`` document (the keys of docs/architecture.md § Planner and Plan)."""
         cfg = self.config
         return {
             "target": _point(self.target_lonlat, self.target_xy),
@@ -127,15 +126,17 @@ class Plan:
             "method": cfg.method,
             "los": cfg.los,
             "n_uavs": self.n_uavs,
-            "radius_m": float(self.radius_m),
-            "altitude_m": float(self.altitude_m),
+            **self.orbit.plan_fields(),
             "n_theta": int(cfg.n_theta),
             "seed": int(cfg.seed),
             "r_tgt_m": float(cfg.r_tgt_m),
             "target_height_m": float(cfg.target_height_m),
             "centre": _point(self.centre_lonlat, self.centre_xy),
-            "phases_deg": [float(np.degrees(p)) for p in self.phases_rad],
-            "cost": {"initial": float(self.cost_initial), "optimised": float(self.cost_optimised)},
+            "cost": {
+                "initial": float(self.cost_eq23_initial),
+                "optimised": float(self.cost_eq23_optimised),
+                "definition": self.cost_definition,
+            },
             "visibility": {
                 "initial": float(self.visibility_initial),
                 "optimised": float(self.visibility_optimised),

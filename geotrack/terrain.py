@@ -7,34 +7,41 @@ nodes) is split into two triangles along the diagonal from its lower-left node
 exactly that surface and :meth:`Terrain.mesh` emits exactly those triangles, so
 the height a query reports is the height the ray caster sees. A triangle with a
 no-data node is left out of the mesh and :meth:`Terrain.ground_z` is NaN there.
+
+Reading DEMs and DSMs into a Terrain: :mod:`geotrack.rasters`.
 """
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 import numpy as np
-import rasterio
-import rasterio.errors
-import rasterio.fill
-import rasterio.transform
-import rasterio.warp
-import rasterio.windows
 import shapely
 from numpy.typing import ArrayLike, NDArray
 from pyproj import CRS
-from scipy import ndimage
 
-from geotrack.crs import LONLAT, crs_label, estimate_utm_crs, parse_crs, require_projected
+from geotrack.crs import (
+    crs_label,
+    parse_crs,
+    require_projected,
+)
 from geotrack.errors import InputError
-from geotrack.gis import _check_units as check_units
-from geotrack.gis import bbox_in_crs
-from geotrack.report import LoadReport
 
-#: Nodata holes whose cells all lie within this many cells of valid data are
-#: filled by :func:`read_dem`; a larger interior hole is an error.
-MAX_FILL_CELLS = 10
+#: Longest run of flat cells merged into one pair of triangles by ``Terrain.mesh(merge_flat=True)``:
+#: longer, thinner triangles make Embree's ray queries slower (measured on a 4,000 x 4,000 DSM:
+#: unbounded runs, 4.1 M triangles, queries 3x slower than 32 M unmerged ones).
+MAX_RUN_CELLS = 16
+
+
+def grid_axes(
+    bounds: tuple[float, float, float, float], cell_m: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Node coordinates (m) of a grid covering ``bounds`` every ``cell_m`` from its
+    lower-left corner (at least 2 nodes per axis)."""
+    xmin, ymin, xmax, ymax = bounds
+    nx = max(int(np.ceil((xmax - xmin) / cell_m)) + 1, 2)
+    ny = max(int(np.ceil((ymax - ymin) / cell_m)) + 1, 2)
+    x = xmin + cell_m * np.arange(nx, dtype=np.float64)
+    y = ymin + cell_m * np.arange(ny, dtype=np.float64)
+    return x.astype(np.float64, copy=False), y.astype(np.float64, copy=False)
 
 
 def broadcast_xy(x: ArrayLike, y: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -50,7 +57,8 @@ def broadcast_xy(x: ArrayLike, y: ArrayLike) -> tuple[NDArray[np.float64], NDArr
     (x, y) : ndarrays of float64
         Read-only views of one common shape.
     """
-    return np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
+    bx, by = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
+    return bx, by
 
 
 class Terrain:
@@ -204,13 +212,22 @@ class Terrain:
             np.minimum.at(low, np.concatenate(px), z)
         return low
 
-    def mesh(self, origin: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.int32]]:
+    def mesh(
+        self, origin: ArrayLike, *, merge_flat: bool = False
+    ) -> tuple[NDArray[np.float64], NDArray[np.int32]]:
         """The terrain surface as triangles, two per cell (see the module docstring).
 
         Parameters
         ----------
         origin : array_like of float, shape (3,)
             Local origin (m) subtracted from every vertex.
+        merge_flat : bool
+            Replace each run of consecutive flat cells of a row (four corner
+            nodes at one height, the same for the whole run; at most
+            :data:`MAX_RUN_CELLS` long) by two triangles spanning the run: the
+            same surface, far fewer triangles on a surface model's flat roofs
+            and streets. The long edges meet the
+            row above and below in T-junctions (collinear edges, no gap).
 
         Returns
         -------
@@ -228,10 +245,37 @@ class Terrain:
         gz = np.where(valid, self.z - origin[2], 0.0)
         vertices = np.column_stack([gx.ravel(), gy.ravel(), gz.ravel()])
         node = np.arange(ny * nx).reshape(ny, nx)
-        n00, n10 = node[:-1, :-1].ravel(), node[:-1, 1:].ravel()
-        n01, n11 = node[1:, :-1].ravel(), node[1:, 1:].ravel()
+        keep = np.ones((ny - 1, nx - 1), dtype=bool)
+        runs = np.zeros((0, 3), dtype=np.int64)
+        if merge_flat:
+            z = self.z
+            h = z[:-1, :-1]
+            with np.errstate(invalid="ignore"):
+                flat = (h == z[1:, :-1]) & (h == z[:-1, 1:]) & (h == z[1:, 1:])  # NaN: False
+            joined = flat[:, 1:] & flat[:, :-1] & (h[:, 1:] == h[:, :-1])
+            first = flat & ~np.pad(joined, ((0, 0), (1, 0)))
+            last = flat & ~np.pad(joined, ((0, 0), (0, 1)))
+            i, j0 = np.nonzero(first)
+            _, j1 = np.nonzero(last)  # the same row order: one end per start
+            pieces = (j1 - j0) // MAX_RUN_CELLS + 1  # compact triangles keep the BVH fast
+            k = np.arange(pieces.sum()) - np.repeat(np.cumsum(pieces) - pieces, pieces)
+            start = np.repeat(j0, pieces) + k * MAX_RUN_CELLS
+            stop = np.minimum(start + MAX_RUN_CELLS - 1, np.repeat(j1, pieces))
+            runs = np.column_stack([np.repeat(i, pieces), start, stop])
+            keep = ~flat
+        n00, n10 = node[:-1, :-1][keep], node[:-1, 1:][keep]
+        n01, n11 = node[1:, :-1][keep], node[1:, 1:][keep]
+        r00, r10 = node[runs[:, 0], runs[:, 1]], node[runs[:, 0], runs[:, 2] + 1]
+        r01, r11 = node[runs[:, 0] + 1, runs[:, 1]], node[runs[:, 0] + 1, runs[:, 2] + 1]
+        tris = np.concatenate(
+            [
+                np.column_stack([n00, n10, n11]),
+                np.column_stack([n00, n11, n01]),
+                np.column_stack([r00, r10, r11]),
+                np.column_stack([r00, r11, r01]),
+            ]
+        )
         ok = valid.ravel()
-        tris = np.concatenate([np.column_stack([n00, n10, n11]), np.column_stack([n00, n11, n01])])
         tris = tris[ok[tris].all(axis=1)]
         return vertices, tris.astype(np.int32)
 
@@ -269,6 +313,51 @@ class Terrain:
             source=self.source,
         )
 
+    @classmethod
+    def from_points(
+        cls,
+        points: ArrayLike,
+        x: ArrayLike,
+        y: ArrayLike,
+        crs: CRS,
+        source: str = "ground points",
+    ) -> Terrain:
+        """A grid interpolated from scattered ground points.
+
+        Linear interpolation on the Delaunay triangulation of the points
+        inside their convex hull (:class:`matplotlib.tri.LinearTriInterpolator`),
+        the nearest point's height outside it.
+
+        Parameters
+        ----------
+        points : array_like of float, shape (N, 3)
+            Ground points (m): x, y in ``crs`` and height; N >= 1.
+        x, y : array_like of float
+            Node coordinates (m) of the grid (:func:`grid_axes`).
+        crs : pyproj.CRS
+            Projected CRS of the points.
+        source : str
+            Name for messages.
+
+        Returns
+        -------
+        Terrain
+        """
+        import matplotlib.tri as mtri  # its trapezoid-map point location is O(log n)
+        from scipy.interpolate import NearestNDInterpolator
+
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        gx, gy = np.meshgrid(np.asarray(x, float), np.asarray(y, float))
+        xy, keep = np.unique(p[:, :2], axis=0, return_index=True)
+        z = p[keep, 2]
+        heights = NearestNDInterpolator(xy, z)(gx, gy)
+        if len(xy) >= 3 and np.linalg.matrix_rank(xy - xy.mean(axis=0)) == 2:
+            c = xy.mean(axis=0)  # centred: the triangulation's tolerances are relative
+            tri = mtri.Triangulation(xy[:, 0] - c[0], xy[:, 1] - c[1])
+            linear = mtri.LinearTriInterpolator(tri, z)(gx - c[0], gy - c[1])
+            heights = np.where(np.ma.getmaskarray(linear), heights, np.ma.getdata(linear))
+        return cls(x, y, heights, crs, source=source)
+
     def __repr__(self) -> str:
         ny, nx = self.z.shape
         return (
@@ -277,143 +366,10 @@ class Terrain:
         )
 
 
-def _fill_holes(data: NDArray[np.float64], name: str, report: LoadReport) -> NDArray[np.float64]:
-    """Fill small interior no-data holes of ``data`` (NaN) in place; leave edge no-data NaN."""
-    missing = np.isnan(data)
-    if not missing.any():
-        return data
-    labels, _ = ndimage.label(missing, structure=np.ones((3, 3)))
-    edge = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
-    hole = missing & ~np.isin(labels, edge[edge > 0])
-    n_edge = int((missing & ~hole).sum())
-    if n_edge:
-        report.note(f"DEM {name}: {n_edge} no-data cells at the edge left without terrain")
-    if not hole.any():
-        return data
-    reach = float(ndimage.distance_transform_edt(hole).max())
-    if reach > MAX_FILL_CELLS:
-        raise InputError(
-            f"{name}: DEM has a no-data hole reaching {reach:.0f} cells from valid data "
-            f"(at most {MAX_FILL_CELLS} can be filled)"
-        )
-    filled = rasterio.fill.fillnodata(
-        np.where(missing, 0.0, data),
-        mask=~missing,
-        max_search_distance=MAX_FILL_CELLS + 1,
-        smoothing_iterations=0,
-    )
-    data[hole] = filled[hole]
-    report.note(f"DEM {name}: {int(hole.sum())} no-data cells filled")
-    return data
+def __getattr__(name: str) -> object:
+    """Names that moved to :mod:`geotrack.rasters` (DEM reading), still importable from here."""
+    if name in ("read_dem", "MAX_FILL_CELLS"):
+        from geotrack import rasters  # deferred: rasters imports this module
 
-
-def read_dem(
-    path: str | os.PathLike,
-    *,
-    crs: object | None = None,
-    bbox: tuple[float, float, float, float] | None = None,
-    bbox_crs: object = "EPSG:4326",
-    report: LoadReport | None = None,
-) -> Terrain:
-    """Read a single-band GeoTIFF DEM into a :class:`Terrain` in a projected CRS.
-
-    Parameters
-    ----------
-    path : str or path-like
-        GeoTIFF (or any raster GDAL reads) of ground heights (m); any CRS,
-        including a custom WKT without an EPSG code. No-data cells (the file's
-        nodata value, e.g. float32 max, or NaN) are masked.
-    crs : CRS-like, optional
-        Target CRS (projected, metres). Default: the UTM zone of the DEM's
-        lon/lat extent. When the file has no CRS, it is taken to be in ``crs``.
-    bbox : (west, south, east, north), optional
-        Read only the cells over this box (in ``bbox_crs``) plus one cell of
-        margin: a windowed read, so a city-wide DEM loads in seconds.
-    bbox_crs : CRS-like
-        CRS of ``bbox`` (default lon/lat degrees).
-    report : LoadReport, optional
-        Receives the file name and notes (reprojection, filled cells).
-
-    Returns
-    -------
-    Terrain
-        Reprojected with bilinear resampling at about the source resolution
-        (no resampling when the file is already north-up in the target CRS);
-        interior no-data holes within :data:`MAX_FILL_CELLS` cells of data are
-        filled with :func:`rasterio.fill.fillnodata`.
-
-    Raises
-    ------
-    InputError
-        Missing file, not a raster, no CRS and no ``crs``, coordinates that
-        contradict the CRS, a hole too large to fill, a ``bbox`` outside the
-        DEM, or fewer than 2 x 2 valid cells.
-    """
-    report = report if report is not None else LoadReport()
-    name = str(path)
-    if not Path(path).is_file():
-        raise InputError(f"{name}: no such file")
-    try:
-        src = rasterio.open(path)
-    except rasterio.errors.RasterioError:
-        raise InputError(f"{name}: not a raster GDAL can read") from None
-    with src:
-        if src.crs is None and crs is None:
-            raise InputError(f"{name}: DEM has no CRS; pass crs=...")
-        src_crs = CRS.from_user_input(src.crs) if src.crs is not None else parse_crs(crs, name)
-        check_units(tuple(src.bounds), src_crs, name)
-        window = None
-        if bbox is not None:
-            box = rasterio.windows.from_bounds(
-                *bbox_in_crs(bbox, bbox_crs, src_crs), transform=src.transform
-            )
-            c0 = max(int(np.floor(box.col_off)) - 1, 0)
-            r0 = max(int(np.floor(box.row_off)) - 1, 0)
-            c1 = min(int(np.ceil(box.col_off + box.width)) + 1, src.width)
-            r1 = min(int(np.ceil(box.row_off + box.height)) + 1, src.height)
-            if c1 - c0 < 2 or r1 - r0 < 2:
-                raise InputError(f"{name}: DEM does not cover the bbox {tuple(bbox)}")
-            window = rasterio.windows.Window(c0, r0, c1 - c0, r1 - r0)
-        band = src.read(1, masked=True, window=window)
-        data = np.ma.filled(band.astype(np.float64), np.nan)
-        transform = src.transform if window is None else src.window_transform(window)
-        height, width = data.shape
-        src_bounds = rasterio.transform.array_bounds(height, width, transform)
-    data[~np.isfinite(data)] = np.nan
-    report.sources.append(name)
-    data = _fill_holes(data, name, report)
-
-    if crs is not None:
-        dst_crs = require_projected(parse_crs(crs, name), name)
-    else:
-        dst_crs = estimate_utm_crs(*rasterio.warp.transform_bounds(src_crs, LONLAT, *src_bounds))
-    if dst_crs == src_crs and transform.b == 0 and transform.d == 0:
-        dst, dst_transform = data, transform
-    else:
-        dst_transform, w, h = rasterio.warp.calculate_default_transform(
-            src_crs, dst_crs, width, height, *src_bounds
-        )
-        dst = np.full((h, w), np.nan)
-        rasterio.warp.reproject(
-            data,
-            dst,
-            src_transform=transform,
-            src_crs=src_crs,
-            src_nodata=np.nan,
-            dst_transform=dst_transform,
-            dst_crs=dst_crs,
-            dst_nodata=np.nan,
-            resampling=rasterio.warp.Resampling.bilinear,
-        )
-        label = crs_label(dst_crs, short=True)
-        report.note(f"DEM {name}: reprojected to {label} at {abs(dst_transform.a):.3g} m")
-    h, w = dst.shape
-    x = dst_transform.c + dst_transform.a * (np.arange(w) + 0.5)
-    y = dst_transform.f + dst_transform.e * (np.arange(h) + 0.5)
-    if dst_transform.a < 0:
-        x, dst = x[::-1], dst[:, ::-1]
-    if dst_transform.e < 0:
-        y, dst = y[::-1], dst[::-1]
-    if np.isfinite(dst).sum() < 4:
-        raise InputError(f"{name}: DEM has fewer than 2 x 2 valid cells")
-    return Terrain(x, y, np.ascontiguousarray(dst), dst_crs, source=name)
+        return getattr(rasters, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

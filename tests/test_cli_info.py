@@ -28,7 +28,6 @@ from geotrack_cli.options import (
     BBOX,
     LONLAT,
     parse_coordinates,
-    prepare_out_dir,
     progress,
     to_json,
 )
@@ -282,7 +281,8 @@ def test_info_demo_crs_and_extent(demo_summary):
     with rasterio.open(DEMO_DEM) as src:
         cells = (src.width - 1) * (src.height - 1)
     assert demo_summary["n_triangles"] == 2 * caps + walls + 2 * cells
-    assert demo_summary["build_time_s"] >= 0 and demo_summary["load_time_s"] >= 0
+    # the load (reading files, then building the scene) includes the scene build
+    assert 0 < demo_summary["build_time_s"] <= demo_summary["load_time_s"]
 
 
 def test_info_demo_human_output_mentions_counts():
@@ -526,16 +526,6 @@ def test_progress_is_off_when_stderr_is_not_a_terminal(capsys):
     assert bar.disable
     assert list(bar) == [0, 1, 2]
     assert capsys.readouterr().err == ""
-
-
-def test_prepare_out_dir(tmp_path):
-    nested = tmp_path / "a" / "b"
-    assert prepare_out_dir(nested) == nested and nested.is_dir()
-    assert prepare_out_dir(nested) == nested  # existing folder: fine
-    afile = tmp_path / "file.txt"
-    afile.write_text("x")
-    with pytest.raises(InputError, match="file.txt"):
-        prepare_out_dir(afile)
 
 
 def test_to_json_converts_numpy_and_rejects_nan():

@@ -19,19 +19,15 @@ from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, box_polygons, write_box_city
 from geotrack_cli.main import cli
 from scipy import stats as sps
 
+from geotrack.closedloop import EvaluationSpec, GeneratedWorld, SimConfig, evaluate
+from geotrack.closedloop.evaluation import TIMING_COLUMNS, run_part
+from geotrack.closedloop.stats import mean_interval, paired_difference
+from geotrack.closedloop.target import open_ground_near
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
-from geotrack.evaluate import (
-    TIMING_COLUMNS,
-    EvaluationSpec,
-    WorldSource,
-    evaluate,
-    run_part,
-)
-from geotrack.montecarlo import local_cluster
-from geotrack.simulate import SimConfig
-from geotrack.stats import mean_interval, paired_difference
-from geotrack.target import open_ground_near
+from geotrack.montecarlo.cluster import local_cluster
+from geotrack.outputs import read_manifest
+from geotrack.tiled_maps import WorldSource
 
 distributed = pytest.importorskip("distributed")
 
@@ -44,16 +40,16 @@ NAMES = ("centred", "paper", "visibility-volume", "horizon", "oracle")
 CONFIG = PlanConfig(n_uavs=2, altitude_m=80.0, target_speed_mps=12.0, n_ground=100, n_theta=24)
 
 
-def _source() -> WorldSource:
+def _source() -> GeneratedWorld:
     gdf = gpd.GeoDataFrame(
         {"height_m": BOXES[:, 4]}, geometry=box_polygons(BOXES[:, :4]), crs=DEFAULT_CRS
     )
-    return WorldSource.geodataframe(gdf, "box grid")
+    return GeneratedWorld(gdf, "box grid")
 
 
 def _spec(n_runs: int) -> EvaluationSpec:
     source = _source()
-    start = open_ground_near(source.build(), ORIGIN)
+    start = open_ground_near(source.load(), ORIGIN)
     return EvaluationSpec(
         source,
         tuple(start),
@@ -167,6 +163,11 @@ def test_metrics_follow_from_the_table(reference):
     md = reference.paths["summary"].read_text()
     assert "oracle (upper reference, not flyable)" in md and "Student t" in md
     assert reference.paths["plot"].stat().st_size > 10_000
+    # one output set: every result, run.json and the checkpoints in the manifest
+    names = {f["name"] for f in read_manifest(reference.paths["runs"].parent)["files"]}
+    assert {"runs.parquet", "metrics.json", "summary.md", "comparison.png"} <= names
+    assert {"tracks.geojson", "run.json", "parts/part-0000000.parquet"} <= names
+    assert "parts/tracks-0000003.parquet" in names
 
 
 def test_resume_after_interruption_equals_uninterrupted(reference, client, tmp_path):
@@ -180,7 +181,7 @@ def test_resume_after_interruption_equals_uninterrupted(reference, client, tmp_p
         evaluate(_spec(4), tmp_path, client=client, on_part=stop)
     done = len(list((tmp_path / "parts").glob("part-*.parquet")))
     assert done == 1 and not (tmp_path / "runs.parquet").exists()
-    with pytest.raises(InputError, match="--resume"):
+    with pytest.raises(InputError, match="pass resume"):
         evaluate(_spec(4), tmp_path, client=client)
     resumed = evaluate(_spec(4), tmp_path, client=client, resume=True)
     assert resumed.n_computed == 3
@@ -248,11 +249,14 @@ def _spec_from_run_json(out: Path) -> dict:
     """The spec a CLI evaluation recorded, rebuilt (files World, no roads)."""
     doc = json.loads((out / "run.json").read_text())
     w = doc["world"]
+    args = {k: w[k] for k in ("buildings", "dem", "default_height", "storey_height", "bbox_crs")}
+    args["bbox"] = None if w["bbox"] is None else tuple(w["bbox"])
+    args.update(dict(w["others"]))
     pc = {k: v for k, v in doc["plan_config"].items() if k != "roads_sha256"}
     pc["radius_range_m"] = None if pc["radius_range_m"] is None else tuple(pc["radius_range_m"])
     sim = doc["simulation"]
     return {
-        "world": WorldSource.files(w["buildings"], w["dem"], **dict(w["options"])),
+        "world": WorldSource.of(w["crs"], **args),
         "start_xy": tuple(doc["start_xy"]),
         "seed": doc["seed"],
         "strategies": tuple(doc["strategies"]),

@@ -2,14 +2,10 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
 import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +28,8 @@ from geotrack.montecarlo import (
 )
 from geotrack.planner import plan
 from geotrack.scenario import random_scenario
+
+pytestmark = pytest.mark.slow  # a Dask cluster of two worker processes
 
 distributed = pytest.importorskip("distributed")
 
@@ -72,8 +70,10 @@ def test_reference_run_outputs(reference):
     assert list(t.columns) == COLUMNS
     assert list(t["index"]) == list(range(SPEC.n_scenarios))
     assert (t["status"] == "ok").all()
-    assert (t["cost_optimised"] <= t["cost_initial"]).all()  # eq. 20 stops when it worsens
-    assert (t["cost_optimised"] < t["cost_initial"]).any()  # and it did move somewhere
+    # one UAV: the fleet's eq. 23 is UAV 0's eq. 11
+    assert (t["cost_eq23_optimised"] == t["cost_eq11_optimised"]).all()
+    assert (t["cost_eq11_optimised"] <= t["cost_eq11_initial"]).all()  # eq. 20 stops when worse
+    assert (t["cost_eq11_optimised"] < t["cost_eq11_initial"]).any()  # and it did move somewhere
     for key in ("scenarios_parquet", "scenarios_csv", "summary_json", "summary_md"):
         assert reference.paths[key].is_file()
     for key in ("improvement_png", "time_png"):
@@ -83,7 +83,7 @@ def test_reference_run_outputs(reference):
     assert len(list((out / "parts").glob("part-*.parquet"))) == SPEC.n_scenarios
     # the CSV holds the same table
     csv = pd.read_csv(reference.paths["scenarios_csv"], dtype={"phases_deg": str})
-    assert np.allclose(csv["cost_optimised"], t["cost_optimised"])
+    assert np.allclose(csv["cost_eq23_optimised"], t["cost_eq23_optimised"])
     assert list(csv["phases_deg"]) == list(t["phases_deg"])
 
 
@@ -92,13 +92,14 @@ def test_worker_rows_equal_a_local_plan(reference):
     row = reference.table.iloc[5]
     s = random_scenario(SPEC.seed, 5)
     p = plan(s.world(), s.target_xy, s.config.replace(**SMALL, method="paper", los="exact"))
-    assert row["cost_initial"] == pytest.approx(p.cost_initial, rel=1e-12)
-    assert row["cost_optimised"] == pytest.approx(p.cost_optimised, rel=1e-12)
+    for cost in ("cost_eq11_initial", "cost_eq11_optimised", "cost_eq23_initial"):
+        assert row[cost] == pytest.approx(getattr(p, cost), rel=1e-12)
+    assert row["cost_eq23_optimised"] == pytest.approx(p.cost_eq23_optimised, rel=1e-12)
     assert row["visibility_optimised"] == pytest.approx(p.visibility_optimised, rel=1e-12)
     shift = math.dist(p.centre_xy, p.target_xy)
     assert row["centre_shift_m"] == pytest.approx(shift, rel=1e-9, abs=1e-9)
     assert row["n_buildings"] == len(s.buildings)
-    ci, co = p.cost_initial, p.cost_optimised
+    ci, co = p.cost_eq23_initial, p.cost_eq23_optimised
     assert row["cost_change_pct"] == pytest.approx(100 * (co - ci) / ci)
 
 
@@ -108,12 +109,13 @@ def test_summary_matches_the_table(reference):
     s = json.loads(reference.paths["summary_json"].read_text())
     (g,) = s["groups"]
     ok = t[t["status"] == "ok"]
-    ci = ok["cost_initial"].to_numpy()
-    co = ok["cost_optimised"].to_numpy()
+    ci = ok["cost_eq23_initial"].to_numpy()
+    co = ok["cost_eq23_optimised"].to_numpy()
     tm = ok["plan_time_s"].to_numpy()
     assert g["n_scenarios"] == SPEC.n_scenarios and g["n_failed"] == 0
-    assert g["cost_initial_mean"] == pytest.approx(ci.sum() / len(ci))
-    assert g["cost_optimised_mean"] == pytest.approx(co.sum() / len(co))
+    assert g["cost_eq23_initial_mean"] == pytest.approx(ci.sum() / len(ci))
+    assert g["cost_eq23_optimised_mean"] == pytest.approx(co.sum() / len(co))
+    assert g["cost_eq11_initial_mean"] == g["cost_eq23_initial_mean"]  # one UAV
     assert g["cost_change_pct"] == pytest.approx(100 * (co.sum() - ci.sum()) / ci.sum())
     assert g["cost_change_pct_mean"] == pytest.approx(np.mean(100 * (co - ci) / ci))
     assert g["time_mean_s"] == pytest.approx(tm.mean())
@@ -139,8 +141,10 @@ def test_summary_by_hand():
                 "method": "paper",
                 "los": "exact",
                 "status": "ok",
-                "cost_initial": ci,
-                "cost_optimised": co,
+                "cost_eq11_initial": ci,
+                "cost_eq11_optimised": co,
+                "cost_eq23_initial": ci,
+                "cost_eq23_optimised": co,
                 "cost_change_pct": 100 * (co - ci) / ci,
                 "plan_time_s": t,
                 "visibility_initial": 0.5,
@@ -149,9 +153,9 @@ def test_summary_by_hand():
                 "centre_shift_m": 10.0,
             }
         )
-    rows.append({**rows[0], "index": 2, "status": "failed", "cost_initial": np.nan})
+    rows.append({**rows[0], "index": 2, "status": "failed", "cost_eq23_initial": np.nan})
     g = summarise(pd.DataFrame(rows), RunSpec(n_scenarios=3))["groups"][0]
-    assert g["cost_initial_mean"] == 200.0 and g["cost_optimised_mean"] == 190.0
+    assert g["cost_eq23_initial_mean"] == 200.0 and g["cost_eq23_optimised_mean"] == 190.0
     assert g["cost_change_pct"] == pytest.approx(-5.0)
     assert g["cost_change_pct_mean"] == pytest.approx((-10.0 - 10.0 / 3.0) / 2.0)
     assert g["time_mean_s"] == 2.0 and g["time_sd_s"] == pytest.approx(math.sqrt(2.0))
@@ -173,7 +177,7 @@ def test_all_methods_and_los_modes(client, tmp_path):
     # eq. 20 moves the centre only while the cost improves: with the exact model (the
     # one the costs are measured with) the paper's orbit is never worse than the centred
     pe = t[(t["method"] == "paper") & (t["los"] == "exact")]
-    assert (pe["cost_optimised"] <= pe["cost_initial"]).all()
+    assert (pe["cost_eq11_optimised"] <= pe["cost_eq11_initial"]).all()
     assert [(g["method"], g["los"]) for g in r.summary["groups"]] == [
         ("paper", "exact"),
         ("paper", "approx"),
@@ -186,37 +190,42 @@ def test_all_methods_and_los_modes(client, tmp_path):
 
 
 def test_resume_after_interruption_equals_uninterrupted(reference, client, tmp_path):
-    """Interrupt the CLI (SIGINT) after its first checkpoint, then resume: same table."""
+    """Interrupt a run (Ctrl-C) right after its first checkpoint, then resume: same table.
+
+    Deterministic: the interrupt comes from the checkpoint callback, so exactly one
+    chunk is checkpointed, whatever the speed of the machine.
+    """
     out = tmp_path / "run"
-    geotrack = Path(sys.executable).with_name("geotrack")
-    args = ["montecarlo", "--scenarios", "8", "--seed", "3", "--workers", "2", "--chunk", "1"]
-    args += [f"--set={k}={v}" for k, v in SMALL.items()]
-    proc = subprocess.Popen(
-        [str(geotrack), *args, "--out", str(out)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        start_new_session=True,
-    )
-    try:
-        deadline = time.monotonic() + 60
-        while not list((out / "parts").glob("part-*.parquet")):
-            assert proc.poll() is None, proc.stderr.read().decode()
-            assert time.monotonic() < deadline, "no checkpoint within 60 s"
-            time.sleep(0.02)
-        os.kill(proc.pid, signal.SIGINT)  # Ctrl-C: the run stops, its cluster shuts down
-        _, err = proc.communicate(timeout=60)
-    finally:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGKILL)  # any straggling worker of that run
-    assert proc.returncode == 130, err.decode()
-    done = len(list((out / "parts").glob("part-*.parquet")))
-    assert 1 <= done < 8, "the run was not interrupted mid-way"
-    assert not (out / "scenarios.parquet").exists()
+
+    def interrupt(path: Path) -> None:
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_montecarlo(SPEC, out, client=client, chunk_size=1, on_part=interrupt)
+    assert len(list((out / "parts").glob("part-*.parquet"))) == 1
+    assert sorted(p.name for p in out.iterdir()) == ["parts", "run.json"]  # no results yet
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no staging folder, no lock
     # a half-written part (temporary name) must be ignored
     (out / "parts" / ".part-0000007-x.parquet").write_bytes(b"PAR1 truncated")
     resumed = run_montecarlo(SPEC, out, client=client, resume=True, chunk_size=1)
-    assert resumed.n_computed == 8 - done
+    assert resumed.n_computed == SPEC.n_scenarios - 1
     pd.testing.assert_frame_equal(_results(resumed.table), _results(reference.table))
+    manifest = json.loads((out / "manifest.json").read_text())
+    names = {f["name"] for f in manifest["files"]}
+    assert len([n for n in names if n.startswith("parts/part-")]) == SPEC.n_scenarios
+    assert {"run.json", "scenarios.parquet", "summary.md"} <= names
+    assert not (out / "parts" / ".part-0000007-x.parquet").exists()  # not carried over
+
+
+def test_cli_interrupted_says_so_and_exits_130(tmp_path, monkeypatch):
+    import geotrack.montecarlo
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(geotrack.montecarlo, "run_montecarlo", interrupted)
+    r = CliRunner().invoke(cli, ["montecarlo", "--scenarios", "2", "--out", str(tmp_path / "o")])
+    assert r.exit_code == 130 and r.stderr == "geotrack: interrupted\n"
 
 
 def test_cli_on_an_existing_scheduler(reference, client, tmp_path):
@@ -229,7 +238,8 @@ def test_cli_on_an_existing_scheduler(reference, client, tmp_path):
     assert doc["machine"].startswith("2 Dask worker(s)")
     (g,) = doc["groups"]
     ref = reference.table.iloc[:3]
-    assert g["cost_optimised_mean"] == pytest.approx(ref["cost_optimised"].mean(), rel=1e-12)
+    mean = ref["cost_eq23_optimised"].mean()
+    assert g["cost_eq23_optimised_mean"] == pytest.approx(mean, rel=1e-12)
     t = pd.read_parquet(tmp_path / "scenarios.parquet")
     pd.testing.assert_frame_equal(_results(t), _results(ref))
 
@@ -272,9 +282,10 @@ def _fake_checkpoint(out: Path, spec: RunSpec) -> None:
 
 def test_out_dir_guards(tmp_path):
     _fake_checkpoint(tmp_path, RunSpec(n_scenarios=5, seed=1))
-    with pytest.raises(InputError, match="--resume"):
+    with pytest.raises(InputError, match="pass resume to continue") as info:
         run_montecarlo(RunSpec(n_scenarios=5, seed=1), tmp_path)
-    with pytest.raises(InputError, match="run.json.*differs"):
+    assert info.value.params == ("resume", "out_dir")
+    with pytest.raises(InputError, match=r"run.json: the recorded run differs in seed \(2 here, 1"):
         run_montecarlo(RunSpec(n_scenarios=5, seed=2), tmp_path, resume=True)
     with pytest.raises(InputError, match="run.json.*differs"):
         run_montecarlo(
@@ -286,15 +297,16 @@ def test_out_dir_guards(tmp_path):
 
 
 def test_unreachable_scheduler_leaves_no_guard(tmp_path):
-    """A run that never started (no checkpoint) does not block the next one."""
+    """A run that never started writes nothing (no run.json, no folder) and blocks nothing."""
     for _ in range(2):
-        with pytest.raises(InputError, match="--scheduler tcp://127.0.0.1:1: cannot connect"):
+        with pytest.raises(InputError, match="scheduler tcp://127.0.0.1:1: cannot connect"):
             run_montecarlo(
                 RunSpec(n_scenarios=1),
-                tmp_path,
+                tmp_path / "out",
                 scheduler="tcp://127.0.0.1:1",
                 connect_timeout_s=0.5,
             )
+        assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.parametrize(
@@ -318,7 +330,8 @@ def test_cli_bad_input_exits_2(tmp_path, args, message):
 def test_cli_existing_run_needs_resume(tmp_path):
     _fake_checkpoint(tmp_path, RunSpec(n_scenarios=2))
     r = CliRunner().invoke(cli, ["montecarlo", "--scenarios", "2", "--out", str(tmp_path)])
-    assert r.exit_code == 2 and "--resume" in r.output
+    assert r.exit_code == 2
+    assert "pass --resume to continue that run, or another --out" in r.output
 
 
 def test_chunks():
@@ -328,7 +341,7 @@ def test_chunks():
 
 
 def test_spec_validation():
-    with pytest.raises(InputError, match="--methods"):
+    with pytest.raises(InputError, match="methods paper,paper is not a list of distinct"):
         RunSpec(n_scenarios=1, methods=("paper", "paper"))
-    with pytest.raises(InputError, match="--scenarios"):
+    with pytest.raises(InputError, match="n_scenarios must be >= 1, got 0"):
         RunSpec(n_scenarios=0)

@@ -184,6 +184,7 @@ def test_world_builds(terrain):
     assert w.n_triangles >= 12 * len(s.buildings)
 
 
+@pytest.mark.slow
 def test_written_scenario_replans_with_the_cli(tmp_path, monkeypatch):
     """``geotrack plan`` on the written files gives the plan of the in-memory scenario."""
     s = random_scenario(8, 2, terrain=True)
@@ -197,5 +198,5 @@ def test_written_scenario_replans_with_the_cli(tmp_path, monkeypatch):
     assert doc["altitude_m"] == pytest.approx(direct.altitude_m, abs=1e-6)
     assert doc["centre"]["x"] == pytest.approx(direct.centre_xy[0], abs=0.5)
     assert doc["centre"]["y"] == pytest.approx(direct.centre_xy[1], abs=0.5)
-    assert doc["cost"]["initial"] == pytest.approx(direct.cost_initial, rel=0.02)
-    assert doc["cost"]["optimised"] == pytest.approx(direct.cost_optimised, rel=0.02)
+    assert doc["cost"]["initial"] == pytest.approx(direct.cost_eq23_initial, rel=0.02)
+    assert doc["cost"]["optimised"] == pytest.approx(direct.cost_eq23_optimised, rel=0.02)

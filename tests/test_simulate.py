@@ -20,22 +20,23 @@ from conftest import (
 from geotrack_cli.main import cli
 from pyproj import Transformer
 
-from geotrack.config import PlanConfig
-from geotrack.errors import InputError
-from geotrack.estimate import TargetEstimate
-from geotrack.roads import RoadNetwork
-from geotrack.simulate import (
+from geotrack.closedloop import (
     STRATEGIES,
     SimConfig,
-    centred_orbit,
-    loss_durations,
-    motion_samples,
-    save_animation,
+    TargetTrack,
+    free_walk,
     simulate,
-    tracks_geojson,
     write_outputs,
 )
-from geotrack.target import TargetTrack, free_walk, open_ground_near
+from geotrack.closedloop.loop import centred_orbit
+from geotrack.closedloop.metrics import loss_durations, reacquire_times
+from geotrack.closedloop.observation import TargetEstimate, motion_samples
+from geotrack.closedloop.outputs import tracks_geojson
+from geotrack.closedloop.plots import save_animation
+from geotrack.closedloop.target import open_ground_near
+from geotrack.config import PlanConfig
+from geotrack.errors import InputError
+from geotrack.roads import RoadNetwork
 from geotrack.world import World
 
 ORIGIN = np.array(DEFAULT_ORIGIN)
@@ -77,6 +78,17 @@ def test_loss_durations_by_hand():
     np.testing.assert_allclose(loss_durations(seen, 0.5), [1.0, 0.5, 1.5])
     assert len(loss_durations(np.ones(5, bool), 0.5)) == 0
     np.testing.assert_allclose(loss_durations(np.zeros(4, bool), 2.0), [8.0])
+
+
+def test_reacquire_times_by_hand():
+    # dt 0.5 s: seen 2.5 s, unseen 1 s, a 0.5 s glimpse, unseen 1 s, seen 2 s, unseen 1.5 s
+    seen = np.array([1, 1, 1, 1, 1, 0, 0, 1, 0, 0, 1, 1, 1, 1, 0, 0, 0], bool)
+    np.testing.assert_allclose(loss_durations(seen, 0.5), [1.0, 1.0, 1.5])
+    # the glimpse does not re-acquire (< 2 s): the first loss lasts to t = 3 s (2.5 s)
+    np.testing.assert_allclose(reacquire_times(seen, 0.5), [2.5, 1.5])
+    np.testing.assert_allclose(reacquire_times(seen, 0.5, hold_s=0.5), [1.0, 1.0, 1.5])
+    # a short sighting at the very end still counts (the mission ended, not the sighting)
+    np.testing.assert_allclose(reacquire_times(np.array([1, 1, 1, 1, 0, 0, 1], bool), 0.5), [1.0])
 
 
 def test_estimate_and_centred_orbit(box_world):
@@ -193,6 +205,7 @@ def test_loop_los_on_building_files(tmp_path, source):
     assert run.seen.size == 61 * 2
 
 
+@pytest.mark.slow
 def test_street_canyon_optimisers_beat_centred():
     """A 20 m street between 60 m walls: seen from the orbit only near the street's axis.
 

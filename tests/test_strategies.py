@@ -8,15 +8,21 @@ import pytest
 import shapely
 from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, box_polygons, write_dem
 
+from geotrack.closedloop import STRATEGIES, SimConfig, TargetTrack, free_walk, simulate
+from geotrack.closedloop.flight import FixedWing, FlightState
+from geotrack.closedloop.horizon import Horizon, predict_free, predict_roads
+from geotrack.closedloop.loop import centred_orbit
+from geotrack.closedloop.observation import TargetEstimate
+from geotrack.closedloop.strategies import Situation
+from geotrack.closedloop.target import open_ground_near
+from geotrack.closedloop.visibility_volume import (
+    VisibilityVolume,
+    inscribed_radius,
+    radius_bounds,
+)
 from geotrack.config import PlanConfig
-from geotrack.estimate import TargetEstimate
-from geotrack.flight import FixedWing, FlightState, Orbit
-from geotrack.horizon import Horizon, predict_free, predict_roads
+from geotrack.orbit import Orbit
 from geotrack.roads import RoadNetwork
-from geotrack.simulate import STRATEGIES, SimConfig, centred_orbit, simulate
-from geotrack.strategies import Situation
-from geotrack.target import TargetTrack, free_walk, open_ground_near
-from geotrack.visibility_volume import VisibilityVolume, inscribed_radius, radius_bounds
 from geotrack.world import World
 
 ORIGIN = np.array(DEFAULT_ORIGIN)

@@ -21,12 +21,12 @@ from click.testing import CliRunner
 from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, SHARED_DATA, write_box_city, write_dem
 from geotrack_cli.main import cli
 
-from geotrack import export
+from geotrack import planfile
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
+from geotrack.orbit import Orbit
 from geotrack.planner import plan
 from geotrack.viewshed import (
-    orbit_waypoints,
     raster_grid,
     visibility_at_points,
     visibility_raster,
@@ -98,7 +98,7 @@ def test_raster_matches_brute_force_per_segment(tower_world: World) -> None:
         world, **TOWER_ORBIT, area=area, n_theta=8, resolution_m=5.0, batch=7
     )
     x, y = cell_centres(values, transform)
-    wp = orbit_waypoints(**TOWER_ORBIT, n_theta=8).reshape(-1, 3)
+    wp = Orbit(**TOWER_ORBIT).waypoints(8).reshape(-1, 3)
     expected = np.full(values.shape, np.nan)
     for idx in zip(*np.nonzero(~world.inside_building(x + E0, y + N0)), strict=True):
         target = np.array([[x[idx] + E0, y[idx] + N0, TARGET_H]])
@@ -127,7 +127,7 @@ def test_long_wall_hides_half_the_orbit(wall_world: World) -> None:
     assert values.shape == (30, 30)
     np.testing.assert_array_equal(values, 0.5)
     # ... and which half: the waypoints on the cell's side of the wall.
-    wp = orbit_waypoints(**WALL_ORBIT, n_theta=10)
+    wp = Orbit(**WALL_ORBIT).waypoints(10)
     east = np.cos(2 * np.pi * np.arange(10) / 10) > 0
     for x_local, side in ((30.0, east), (-30.0, ~east)):
         target = np.array([[E0 + x_local, N0 + 7.0, TARGET_H]])
@@ -161,7 +161,7 @@ def test_courtyard_seen_only_within_its_sky_view() -> None:
     sees = z_at_wall > 30.0
     assert sees.sum() == 20  # 35, 40, 45, 50, 55 deg in each quadrant
 
-    wp = orbit_waypoints(**orbit, n_theta=72)
+    wp = Orbit(**orbit).waypoints(72)
     centre = np.array([[E0, N0, TARGET_H]])
     assert visibility_at_points(world, centre, wp[sees])[0] == 1.0
     assert visibility_at_points(world, centre, wp[~sees])[0] == 0.0
@@ -338,7 +338,7 @@ def test_plan_visibility_equals_the_map_at_the_plan_samples(planned) -> None:
     # weights, is plan.json's visibility exactly (same waypoints, same exact LOS).
     world, p = planned
     assert 0.3 < p.visibility_optimised < 0.99  # a non-trivial case
-    wp = orbit_waypoints(p.centre_xy, p.radius_m, p.altitude_m, p.phases_rad, p.config.n_theta)
+    wp = p.orbit.waypoints(p.config.n_theta)
     seen = visibility_at_points(world, p.samples_xyz, wp)
     assert seen @ p.sample_weights == pytest.approx(p.visibility_optimised, abs=1e-12)
 
@@ -370,7 +370,7 @@ def run(*args) -> object:
 
 def test_cli_plan_map_is_the_library_map(tmp_path: Path, plan_city: Path, planned) -> None:
     world, p = planned
-    plan_json = export.write_plan_json(p, tmp_path / "plan.json")
+    plan_json = planfile.write_plan_json(p, tmp_path / "plan.json")
     out = tmp_path / "maps" / "vis.tif"
     args = ["visibility", "--plan", plan_json, "--buildings", plan_city, "--out", out]
     result = run(*args, "--around", p.config.r_tgt_m + 1.0, "--resolution", 2, "--json")
@@ -461,7 +461,7 @@ def test_cli_area_in_degrees(tmp_path: Path, plan_city: Path, planned) -> None:
 def test_cli_malformed_plan_exits_2(tmp_path: Path, plan_city: Path, planned, key, value) -> None:
     """A plan.json whose orbit values are not numbers: one line naming the file, no traceback."""
     _, p = planned
-    doc = export.plan_document(p)
+    doc = planfile.plan_document(p)
     doc[key] = value
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps(doc))
@@ -478,7 +478,7 @@ def test_cli_plan_over_other_ground_exits_2(tmp_path: Path, plan_city: Path, pla
     ground and the map would describe another mission.
     """
     _, p = planned
-    plan_json = export.write_plan_json(p, tmp_path / "plan.json")
+    plan_json = planfile.write_plan_json(p, tmp_path / "plan.json")
     flat50 = lambda x, y: np.full(np.broadcast(x, y).shape, 50.0)  # noqa: E731
     dem = write_dem(tmp_path, flat50, (-300, -300, 300, 300))
     out = tmp_path / "v.tif"

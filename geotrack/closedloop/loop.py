@@ -1,0 +1,366 @@
+"""Closed-loop tracking of a moving target: replanning, flight, line of sight, metrics.
+
+The fleet starts on the initial orbit (centred on the target's start, the
+configured radius and altitude, UAVs equally spaced) at its phases, or at a
+launch point (:attr:`SimConfig.start_xy`). Every ``t_opt`` seconds each
+strategy replans from its
+:class:`~geotrack.closedloop.observation.TargetEstimate`: the target's latest
+*observed* positions (the ``dt`` samples at which at least one UAV saw it,
+:func:`geotrack.closedloop.sensing.seen`; the start is known). While the
+target is lost the target region grows with the time since it was last seen
+(``r_tgt = (t_opt + age) * v_tgt``; :attr:`SimConfig.max_lost_s` can cap the
+age). Between replans the fleet flies onto and along the planned orbit
+(:func:`geotrack.closedloop.flight.fly`); the true line of sight from each UAV
+to the target (at ``target_height_m`` above the ground) is evaluated on the
+World for every ``dt`` sample of the segment in one batched call.
+
+Strategies, all on the same target track:
+
+- ``"centred"``: the orbit centred on the observed target, UAVs equally spaced
+  (no optimisation — the paper's initial orbit);
+- ``"paper"``: Kim & Kim's step 1 line search and step 2 phases;
+- ``"global"``: the planner's global optimiser;
+- ``"visibility-volume"``, ``"horizon"`` and the ``"oracle"`` reference:
+  :mod:`geotrack.closedloop.strategies`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from geotrack.closedloop import strategies
+from geotrack.closedloop.config import STRATEGIES, SimConfig
+from geotrack.closedloop.flight import FlightState, fly
+from geotrack.closedloop.metrics import Simulation, StrategyRun
+from geotrack.closedloop.observation import TargetEstimate, motion_samples
+from geotrack.closedloop.sensing import seen
+from geotrack.closedloop.target import TargetTrack, check_on_map
+from geotrack.config import PlanConfig
+from geotrack.crs import crs_label
+from geotrack.errors import InputError
+from geotrack.orbit import Orbit, altitude_amsl
+
+if TYPE_CHECKING:
+    from geotrack.world import World
+
+#: Key of the random stream of the foliage draws, ``default_rng((seed, FOLIAGE_STREAM, segment))``.
+FOLIAGE_STREAM = 1
+
+
+def target_xyz(
+    world: World, track: TargetTrack, times_s: np.ndarray, height_m: float
+) -> np.ndarray:
+    """Target positions ``height_m`` above the ground at the given times.
+
+    Parameters
+    ----------
+    world : World
+        Gives the ground height (m AMSL; 0 without a DEM).
+    track : TargetTrack
+        Target motion (m, s).
+    times_s : ndarray (m,)
+        Times (s).
+    height_m : float
+        Height of the target above the ground (m).
+
+    Returns
+    -------
+    ndarray (m, 3)
+        Positions (m, World CRS; z AMSL).
+    """
+    xy = track.position(times_s)
+    return np.column_stack([xy, world.ground_z(xy[:, 0], xy[:, 1]) + height_m])
+
+
+def line_of_sight(
+    world: World,
+    uav_xyz: np.ndarray,
+    tgt_xyz: np.ndarray,
+    max_range_m: float | None = None,
+    rng: np.random.Generator | None = None,
+) -> np.ndarray:
+    """Which UAVs see the target at each sample (:func:`geotrack.closedloop.sensing.seen`).
+
+    Parameters
+    ----------
+    world : World
+        The scene.
+    uav_xyz : ndarray (m, n, 3)
+        UAV positions (m).
+    tgt_xyz : ndarray (m, 3)
+        Target positions (m).
+    max_range_m : float or None
+        Sensor range (m): a longer line of sight counts as blocked.
+    rng : numpy.random.Generator, optional
+        Draws the foliage outcomes (needed with Beer–Lambert foliage).
+
+    Returns
+    -------
+    ndarray (m, n) of bool
+        True where the segment UAV -> target is seen.
+    """
+    return seen(world, uav_xyz, tgt_xyz[:, None, :], max_range_m, rng)
+
+
+def centred_orbit(world: World, target_xy: np.ndarray, config: PlanConfig) -> Orbit:
+    """The unoptimised orbit: centred on the target, ``n_uavs`` equally spaced.
+
+    Parameters
+    ----------
+    world : World
+        Gives the ground height at the target (for ``altitude_ref == "agl"``).
+    target_xy : array (2,)
+        Observed target position (m, World CRS).
+    config : PlanConfig
+        ``radius_m`` (m), ``n_uavs``, ``altitude_m`` (m) and ``altitude_ref``.
+
+    Returns
+    -------
+    Orbit
+        Centre ``target_xy``, radius ``config.radius_m`` (m), altitude
+        ``config.altitude_m`` AMSL or above the ground at the target (m),
+        phases ``2 pi i / n_uavs`` (rad).
+    """
+    t = np.asarray(target_xy, float)
+    altitude = altitude_amsl(world, t, config.altitude_m, config.altitude_ref)
+    n = int(config.n_uavs)
+    return Orbit(t, float(config.radius_m), altitude, 2 * np.pi * np.arange(n) / n)
+
+
+def run_strategy(
+    world: World,
+    track: TargetTrack,
+    strategy: str,
+    plan_config: PlanConfig,
+    sim: SimConfig,
+    *,
+    progress: Callable[[float], object] | None = None,
+) -> StrategyRun:
+    """Fly one strategy's closed loop over ``sim.duration_s`` seconds of ``track``.
+
+    Parameters
+    ----------
+    world : World
+        The scene.
+    track : TargetTrack
+        True target motion (m, s).
+    strategy : str
+        How each replan chooses the orbit, one of :data:`STRATEGIES`.
+    plan_config : PlanConfig
+        Planner parameters; ``t_opt_s`` (s) is the replanning period.
+    sim : SimConfig
+        Loop parameters.
+    progress : callable, optional
+        Called with the simulated seconds of each finished segment.
+
+    Returns
+    -------
+    StrategyRun
+
+    Raises
+    ------
+    InputError
+        Unknown strategy, ``t_opt_s`` not a whole multiple of ``sim.dt_s``, or
+        the first plan is impossible (later refusals keep the previous orbit
+        and are counted).
+    """
+    if strategy not in STRATEGIES:
+        raise InputError(f"unknown strategy {strategy!r}; choose from {', '.join(STRATEGIES)}")
+    period = float(plan_config.t_opt_s)
+    per_seg = round(period / sim.dt_s)  # dt steps between replans
+    if per_seg < 1 or abs(per_seg * sim.dt_s - period) > 1e-9 * period:
+        raise InputError(
+            f"the replanning period t_opt = {period:g} s must be a whole multiple of "
+            f"dt = {sim.dt_s:g} s"
+        )
+    n_steps = _n_steps(sim)
+    n_seg = -(-n_steps // per_seg)
+    estimate = TargetEstimate.start(track.position(0.0))
+    orbit = centred_orbit(world, estimate.last_xy, plan_config)
+    state = initial_state(orbit, sim, estimate.last_xy)
+    custom = (
+        strategies.make(strategy, world, plan_config, sim, track)
+        if strategy in strategies.NAMES
+        else None
+    )
+    failures = 0
+    times, uavs, tgts, logged, rt, pt, cs, obs = [], [], [], [], [], [], [], []
+    for k in range(n_seg):
+        t_k = k * period
+        t0 = time.perf_counter()
+        try:
+            if custom is not None:
+                orbit = custom.replan(strategies.Situation(t_k, estimate, state, orbit))
+            else:
+                orbit = _replan(world, strategy, estimate, t_k, orbit, plan_config, sim)
+        except InputError:
+            if k == 0:
+                raise
+            failures += 1
+        pt.append(time.perf_counter() - t0)
+        rt.append(t_k)
+        cs.append(orbit.centre_xy)
+        obs.append(estimate.last_xy)
+        start_xyz = state.xyz[None].copy() if k == 0 else None
+        seg_s = min(per_seg, n_steps - k * per_seg) * sim.dt_s
+        state, log = fly(
+            state,
+            orbit,
+            seg_s,
+            sim.aircraft,
+            guidance=sim.guidance,
+            wind_xy=sim.wind_xy,
+            dt_s=sim.dt_s,
+            substeps=sim.substeps,
+            t0_s=t_k,
+        )
+        seg_t, seg_uav = log.times_s, log.xyz
+        if start_xyz is not None:  # the first segment also logs t = 0
+            seg_t, seg_uav = np.concatenate([[0.0], seg_t]), np.concatenate([start_xyz, seg_uav])
+        seg_tgt = target_xyz(world, track, seg_t, plan_config.target_height_m)
+        # Foliage draws per time step from the run's seed: every strategy meets the same luck.
+        draws = np.random.default_rng((plan_config.seed, FOLIAGE_STREAM, k))
+        seg_seen = line_of_sight(world, seg_uav, seg_tgt, plan_config.max_range_m, draws)
+        hit = seg_seen.any(axis=1)
+        estimate = estimate.observe(seg_t[hit], seg_tgt[hit, :2])
+        times.append(seg_t)
+        uavs.append(seg_uav)
+        tgts.append(seg_tgt)
+        logged.append(seg_seen)
+        if progress is not None:
+            progress(seg_s)
+    uav_xyz = np.concatenate(uavs)
+    m, n, _ = uav_xyz.shape
+    return StrategyRun(
+        strategy=strategy,
+        times_s=np.concatenate(times),
+        target_xyz=np.concatenate(tgts),
+        uav_xyz=uav_xyz,
+        seen=np.concatenate(logged),
+        replan_times_s=np.asarray(rt),
+        plan_time_s=np.asarray(pt),
+        centres_xy=np.asarray(cs),
+        observed_xy=np.asarray(obs),
+        distance_m=state.distance_m,
+        clearance_m=world.clearance(uav_xyz.reshape(-1, 3)).reshape(m, n).min(axis=0),
+        replan_failures=failures,
+    )
+
+
+def initial_state(orbit: Orbit, sim: SimConfig, target_xy: np.ndarray) -> FlightState:
+    """Where the fleet starts: on ``orbit`` at its phases, or at the launch point.
+
+    Parameters
+    ----------
+    orbit : Orbit
+        The initial orbit (centred on the target's start).
+    sim : SimConfig
+        ``start_xy`` (m): launch point, or ``None`` to start on the orbit;
+        ``aircraft`` gives the airspeed.
+    target_xy : array (2,)
+        The target's start (m): UAVs launched elsewhere head for it.
+
+    Returns
+    -------
+    FlightState
+        On the orbit (UAV 0 at angle 0, tangent, counter-clockwise), or every
+        UAV at the launch point at the orbit altitude, heading for the target.
+    """
+    if sim.start_xy is None:
+        return FlightState.on_orbit(orbit, sim.aircraft)
+    n = len(orbit.phases_rad)
+    start = np.asarray(sim.start_xy, float)
+    to = np.asarray(target_xy, float) - start
+    heading = float(np.arctan2(to[1], to[0])) if np.any(to) else 0.0
+    xyz = np.tile([start[0], start[1], orbit.altitude_m], (n, 1))
+    return FlightState(xyz, np.full(n, heading), np.full(n, sim.aircraft.airspeed_mps), np.zeros(n))
+
+
+def _n_steps(sim: SimConfig) -> int:
+    """Length of the mission in ``dt`` steps (the duration rounded up)."""
+    return int(np.ceil(sim.duration_s / sim.dt_s - 1e-9))
+
+
+def _replan(
+    world: World,
+    strategy: str,
+    estimate: TargetEstimate,
+    t_now: float,
+    previous: Orbit,
+    config: PlanConfig,
+    sim: SimConfig,
+) -> Orbit:
+    """The orbit the planner's strategy ``strategy`` flies from ``t_now`` (s) on."""
+    obs_xy, velocity = estimate.last_xy, estimate.velocity_mps
+    if strategy == "centred":
+        return centred_orbit(world, obs_xy, config)
+    from geotrack.planner import plan
+
+    horizon = estimate.region_horizon_s(t_now, config.t_opt_s, sim.max_lost_s)
+    age = horizon - config.t_opt_s
+    cfg = config.replace(method=strategy, t_opt_s=horizon)
+    samples = None
+    if sim.motion_aware:
+        rng = np.random.default_rng((config.seed, round(t_now / sim.dt_s)))
+        samples = motion_samples(world, obs_xy, velocity, age, cfg, rng)
+    return plan(world, obs_xy, cfg, samples=samples, warm_start=previous.centre_xy).orbit
+
+
+def simulate(
+    world: World,
+    track: TargetTrack,
+    plan_config: PlanConfig,
+    sim: SimConfig,
+    strategies: tuple[str, ...] = STRATEGIES,
+    *,
+    progress: Callable[[float], object] | None = None,
+) -> Simulation:
+    """Run every strategy's closed loop on the same target track.
+
+    Parameters
+    ----------
+    world : World
+        The scene.
+    track : TargetTrack
+        Target motion (m, s); it should last at least ``sim.duration_s``
+        (the target stops at its end).
+    plan_config : PlanConfig
+        Planner parameters (``n_uavs``, ``t_opt_s`` = replanning period in s, ...).
+    sim : SimConfig
+        Loop parameters.
+    strategies : tuple of str
+        Strategies to run, from :data:`STRATEGIES`.
+    progress : callable, optional
+        Called with the simulated seconds of each finished segment.
+
+    Returns
+    -------
+    Simulation
+
+    Raises
+    ------
+    InputError
+        No or unknown strategies, a turn radius larger than the orbit, or a
+        track that leaves the map (bounds, DEM) during the mission.
+    """
+    if not strategies:
+        raise InputError("no strategy to simulate")
+    bad = [s for s in strategies if s not in STRATEGIES]
+    if bad:
+        raise InputError(f"unknown strategy {bad[0]!r}; choose from {', '.join(STRATEGIES)}")
+    r_min = min(plan_config.radius_range_m or (plan_config.radius_m,))
+    if sim.aircraft.min_turn_radius_m > r_min:
+        raise InputError(
+            f"the UAVs' minimum turn radius {sim.aircraft.min_turn_radius_m:g} m exceeds the "
+            f"orbit radius {r_min:g} m: they could not fly the orbit"
+        )
+    # a target off the map has no ground height (NaN): its lines of sight would count as clear
+    check_on_map(world, track, "target track", sim.dt_s * np.arange(_n_steps(sim) + 1))
+    runs = {
+        s: run_strategy(world, track, s, plan_config, sim, progress=progress) for s in strategies
+    }
+    return Simulation(track, runs, plan_config, sim, crs_label(world.crs))

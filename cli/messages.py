@@ -14,11 +14,15 @@ from geotrack.errors import InputError
 
 #: Library parameter -> the option that sets it.
 FLAGS: dict[str, str] = {
+    "altitude_step_m": "--altitude-step",
+    "basemap": "--basemap",
     "bbox": "--bbox",
     "buildings": "--buildings",
     "centre": "--centre",
     "config": "--set",
     "dem": "--dem",
+    "firmware": "--firmware",
+    "home_lonlat": "--home",
     "los": "--los",
     "max_range_m": "--max-range",
     "methods": "--methods",
@@ -27,10 +31,12 @@ FLAGS: dict[str, str] = {
     "n_uavs": "--uavs",
     "n_workers": "--workers",
     "no_fly": "--no-fly",
+    "off_road": "--off-road",
     "out_dir": "--out",
     "phases_deg": "--phases",
     "plan": "--plan",
     "resume": "--resume",
+    "road_tolerance_m": "--road-tolerance",
     "roads": "--roads",
     "scheduler": "--scheduler",
     "seed": "--seed",

@@ -23,11 +23,15 @@ from geotrack_cli.options import (
     POSITIVE,
     MapFiles,
     echo_json,
+    frame_counter,
     json_option,
     out_option,
     parse_coordinates,
     plan_options,
     progress,
+    progress_enabled,
+    quiet_option,
+    target_option,
     world_options,
 )
 from geotrack_cli.plan import target_xy
@@ -100,10 +104,9 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
     metavar="MPS",
     help="Constant speed (m/s) along --target-track (ignores its timestamps).",
 )
-@click.option(
-    "--target",
-    metavar="LON,LAT",
-    help="Start of the target [default: open ground nearest the map centre].",
+@target_option(
+    required=False,
+    help="Start of the target [default: open ground nearest the map centre]; once.",
 )
 @click.option(
     "--duration",
@@ -124,14 +127,6 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
     show_default=True,
     metavar="E,N",
     help="Steady wind (m/s) blowing towards east, north.",
-)
-@click.option(
-    "--airspeed",
-    type=POSITIVE,
-    default=FixedWing.airspeed_mps,
-    show_default=True,
-    metavar="MPS",
-    help="UAV cruise airspeed (m/s).",
 )
 @click.option(
     "--turn-radius",
@@ -196,6 +191,7 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
 @plan_options(exclude=("method",))
 @out_option("geotrack-simulate")
 @json_option
+@quiet_option
 def simulate_command(
     map_files: MapFiles,
     roads: Path | None,
@@ -205,7 +201,6 @@ def simulate_command(
     duration: float | None,
     strategies: str,
     wind: str,
-    airspeed: float,
     turn_radius: float,
     climb_rate: float,
     dt_s: float,
@@ -270,7 +265,7 @@ def simulate_command(
             wind_xy=parse_wind(wind),
             motion_aware=motion_aware,
             start_xy=None if launch is None else (float(launch[0]), float(launch[1])),
-            aircraft=FixedWing(airspeed, turn_radius, climb_rate),
+            aircraft=FixedWing(config.airspeed_mps, turn_radius, climb_rate),
         )
         if n_runs:
             from geotrack.closedloop.evaluation import EvaluationSpec, evaluate  # deferred: Dask
@@ -288,7 +283,13 @@ def simulate_command(
                 track_speed_mps=track_speed,
             )
             result = evaluate(
-                spec, out, scheduler=scheduler, n_workers=n_workers, resume=resume, inputs=inputs
+                spec,
+                out,
+                scheduler=scheduler,
+                n_workers=n_workers,
+                resume=resume,
+                inputs=inputs,
+                progress=progress_enabled(),
             )
             if as_json:
                 echo_json(result.metrics)
@@ -298,8 +299,16 @@ def simulate_command(
             return
         assert folder is not None  # one mission: its folder was entered above
         with progress(total=round(length * len(names)), desc="simulating") as bar:
-            sim = simulate(world, track, config, sim_config, names, progress=bar.update)
-        files = write_outputs(sim, world, folder, animation=gif)
+
+            def advance(seconds: float) -> None:  # strategies run one after the other
+                bar.update(seconds)
+                bar.set_description(
+                    f"simulating {names[min(int(bar.n // length), len(names) - 1)]}"
+                )
+
+            sim = simulate(world, track, config, sim_config, names, progress=advance)
+        with progress(desc="writing the animation" if gif else "writing outputs") as bar:
+            files = write_outputs(sim, world, folder, animation=gif, progress=frame_counter(bar))
     if as_json:
         echo_json(sim.metrics())
     else:

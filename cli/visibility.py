@@ -13,19 +13,21 @@ on Dask (``--scheduler``, ``--workers``).
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 
 import click
 from geotrack_cli.options import (
     BBOX,
+    EXISTING_FILE,
     LONLAT,
     POSITIVE,
     MapFiles,
     echo_json,
     json_option,
     out_option,
+    progress_enabled,
+    quiet_option,
     world_options,
 )
 
@@ -58,9 +60,9 @@ def parse_phases(text: str | None) -> list[float] | None:
     "plan_files",
     multiple=True,
     type=click.Path(dir_okay=False, path_type=Path),
-    help="plan.json written by 'geotrack plan' (orbit, target height); give the same "
-    "--buildings/--dem as the plan. Repeat for a fleet on several orbits (same number of "
-    "waypoints): a cell is seen at a step when any UAV of any orbit sees it.",
+    help="plan.json written by 'geotrack plan' (orbit, target height); without map options, "
+    "the map files the (first) plan records, checked. Repeat for a fleet on several orbits "
+    "(same number of waypoints): a cell is seen at a step when any UAV of any orbit sees it.",
 )
 @click.option(
     "--tracks",
@@ -150,7 +152,13 @@ def parse_phases(text: str | None) -> list[float] | None:
     help="Output GeoTIFF (.tif); a .png preview is written beside it. A city-wide map is a "
     "COG; its finished tiles wait in OUT.parts/ and are reused by a rerun after an interruption.",
 )
+@click.option(
+    "--basemap",
+    type=EXISTING_FILE,
+    help="Local GeoTIFF (RGB, RGBA or grey; any CRS) drawn under the .png preview.",
+)
 @json_option
+@quiet_option
 def visibility(
     map_files: MapFiles,
     plan_files: tuple[Path, ...],
@@ -172,6 +180,7 @@ def visibility(
     method: Method,
     scheduler: str | None,
     workers: int | None,
+    basemap: Path | None,
     out: Path,
     as_json: bool,
 ) -> None:
@@ -199,7 +208,10 @@ def visibility(
         )
     elif not plan_files and (centre is None or radius is None or altitude is None):
         raise click.UsageError("give --plan FILE, or --centre, --radius and --altitude")
-    inputs = {**map_files.inputs, "plan": list(plan_files), "tracks": tracks}
+    docs = [read_plan_json(p) for p in plan_files]
+    if docs and not map_files.given:  # the map files of the (first) plan, checked
+        map_files = MapFiles.of_plan(docs[0], str(plan_files[0]))
+    inputs = {**map_files.inputs, "plan": list(plan_files), "tracks": tracks, "basemap": basemap}
     check_not_inputs([out, out.with_suffix(".png")], inputs)  # before the (long) load
     world, _ = map_files.load()
     los = {"target_height_m": target_height, "max_range_m": max_range}
@@ -208,8 +220,8 @@ def visibility(
         steps = MapSteps.of_tracks(tracks, world, strategy, **los)
     elif plan_files:
         steps = MapSteps.of_orbits(
-            [MapOrbit.from_plan(read_plan_json(p), world, str(p), n_theta=n_theta, **los)
-             for p in plan_files]
+            [MapOrbit.from_plan(doc, world, str(p), n_theta=n_theta, **los)
+             for doc, p in zip(docs, plan_files, strict=True)]
         )  # fmt: skip
     else:
         assert centre is not None and radius is not None and altitude is not None
@@ -223,7 +235,7 @@ def visibility(
     summary = steps.write_map(
         world, out, steps.extent(world, area_lonlat=area, around_m=around), resolution,
         mode=mode, method=method, source=source, scheduler=scheduler, n_workers=workers,
-        inputs=inputs, progress=sys.stderr.isatty(),
+        inputs=inputs, progress=progress_enabled(), basemap=basemap,
     )  # fmt: skip
     summary = {"crs": crs_label(world.crs), "resolution_m": resolution, "mode": mode, **summary}
     summary["seconds"] = time.perf_counter() - start

@@ -30,9 +30,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from affine import Affine
 from numpy.typing import NDArray
+from rasterio.transform import array_bounds
 
 from geotrack import tiled_maps
+from geotrack.basemap import read_basemap
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.orbit import Orbit
@@ -41,6 +44,7 @@ from geotrack.tiled_maps import WorldSource, tiled_visibility
 from geotrack.viewshed import Method, Mode, raster_grid, waypoints_raster
 from geotrack.visibility_files import write_visibility_geotiff
 from geotrack.visibility_map import MapOrbit, map_extent, map_summary
+from geotrack.visibility_png import PreviewMarks
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -250,6 +254,51 @@ class MapSteps:
         half = self.half_side_m if around_m is None else around_m
         return map_extent(world, tuple(self.target_xy), half, area_lonlat)
 
+    def preview_marks(
+        self,
+        world: World,
+        values_shape: tuple[int, int],
+        transform: Affine,
+        *,
+        basemap: str | os.PathLike | None = None,
+    ) -> PreviewMarks | None:
+        """What the PNG preview of an orbit's map marks and draws under it.
+
+        Parameters
+        ----------
+        world : World
+            Gives the ground at the map's cells (for the hillshade; none without a DEM).
+        values_shape : (rows, cols)
+            Shape of the map.
+        transform : Affine
+            Its pixel -> World CRS transform.
+        basemap : path-like, optional
+            A local GeoTIFF drawn under the map (:func:`geotrack.basemap.read_basemap`).
+
+        Returns
+        -------
+        PreviewMarks or None
+            For orbits: the (first) plan's target, the UAVs at step 0 (UAV 0
+            of each orbit at its east point), the ground and the basemap;
+            None for a flown mission (it has no one target).
+        """
+        if self.orbit is None:
+            return None
+        rows, cols = values_shape
+        cx = transform.c + transform.a * (np.arange(cols) + 0.5)
+        cy = transform.f + transform.e * (np.arange(rows) + 0.5)
+        ground = None
+        if world.terrain is not None:
+            gx, gy = np.meshgrid(cx, cy)
+            ground = np.asarray(world.ground_z(gx, gy), dtype=float).reshape(rows, cols)
+        edges = array_bounds(rows, cols, transform)
+        return PreviewMarks(
+            target_xy=np.asarray(self.target_xy, float),
+            uav_xy=np.asarray(self.waypoints[0, :, :2], float),
+            ground=ground,
+            basemap=None if basemap is None else read_basemap(basemap, world.crs, edges),
+        )
+
     def write_map(
         self,
         world: World,
@@ -264,6 +313,7 @@ class MapSteps:
         n_workers: int | None = None,
         inputs: Inputs | None = None,
         progress: bool = False,
+        basemap: str | os.PathLike | None = None,
     ) -> dict[str, Any]:
         """Compute the map and write it as a GeoTIFF with a PNG preview beside it.
 
@@ -293,6 +343,9 @@ class MapSteps:
             Input files that no output may replace.
         progress : bool
             Show a progress bar.
+        basemap : path-like, optional
+            A local GeoTIFF under the preview of a map made in memory
+            (:meth:`preview_marks`; a tiled map's preview is the plain map).
 
         Returns
         -------
@@ -335,6 +388,7 @@ class MapSteps:
         path = write_visibility_geotiff(
             out, values, transform, world.crs, mode=mode, tags=dict(self.tags), orbit=drawn,
             inputs=inputs,
+            marks=self.preview_marks(world, values.shape, transform, basemap=basemap),
         )  # fmt: skip
         return {
             "tif": str(path),

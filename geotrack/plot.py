@@ -14,15 +14,17 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import shapely
-from matplotlib.collections import PathCollection
+from matplotlib.collections import LineCollection, PathCollection
 from matplotlib.figure import Figure, SubFigure
 from matplotlib.path import Path as MplPath
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
 from geotrack.atomic import atomic_path
+from geotrack.basemap import Basemap, read_basemap
 from geotrack.cost import ExactLos
 from geotrack.orbit import circle_xyz
 from geotrack.result import Plan
+from geotrack.roads import as_network
 from geotrack.sampling import TargetSamples
 
 if TYPE_CHECKING:
@@ -35,6 +37,8 @@ COLOUR_SEEN = "#1a9850"
 COLOUR_BLOCKED = "#d73027"
 COLOUR_INITIAL = "0.35"
 COLOUR_OPTIMISED = "#2166ac"
+COLOUR_ROAD = "0.72"
+COLOUR_REACH = "#fdae61"
 
 
 def footprint_paths(polygons: np.ndarray, offset_xy: np.ndarray) -> list[MplPath]:
@@ -86,10 +90,55 @@ def _hidden(plan: Plan, world: World, uavs: np.ndarray) -> np.ndarray:
     return np.asarray(blocked.all(axis=1))
 
 
-def plot_map(plan: Plan, world: World, ax: Axes | None = None) -> Axes:
+def draw_basemap(ax: Axes, basemap: Basemap, origin: np.ndarray) -> None:
+    """Draw a :class:`~geotrack.basemap.Basemap` under everything, shifted by ``-origin`` (m)."""
+    xmin, xmax, ymin, ymax = basemap.extent
+    ox, oy = (float(v) for v in origin)
+    ax.imshow(
+        basemap.rgba, extent=(xmin - ox, xmax - ox, ymin - oy, ymax - oy), origin="upper",
+        zorder=0, interpolation="bilinear",
+    )  # fmt: skip
+
+
+def _draw_roads(ax: Axes, plan: Plan, box: shapely.Polygon, origin: np.ndarray) -> None:
+    """The road network in ``box`` and its part within network distance r_tgt of the target."""
+    network = as_network(plan.config.roads)
+    ends = network.node_xy[network.edges]  # (E, 2, 2)
+    xmin, ymin, xmax, ymax = box.bounds
+    inside = (
+        (ends[:, :, 0].max(axis=1) >= xmin)
+        & (ends[:, :, 0].min(axis=1) <= xmax)
+        & (ends[:, :, 1].max(axis=1) >= ymin)
+        & (ends[:, :, 1].min(axis=1) <= ymax)
+    )
+    ax.add_collection(
+        LineCollection(
+            ends[inside] - origin, colors=COLOUR_ROAD, linewidths=1.6, zorder=1.5, label="roads"
+        )
+    )
+    if plan.config.target_model == "roads":
+        tx, ty = (float(v) for v in plan.target_xy)
+        reach = network.segments_within(tx, ty, plan.config.r_tgt_m)
+        label = f"roads within {plan.config.r_tgt_m:.0f} m (network distance)"
+        ax.add_collection(
+            LineCollection(
+                reach - origin, colors=COLOUR_REACH, linewidths=3.0, zorder=3.5, label=label
+            )
+        )
+
+
+def plot_map(
+    plan: Plan,
+    world: World,
+    ax: Axes | None = None,
+    *,
+    basemap: str | os.PathLike | None = None,
+) -> Axes:
     """Draw the plan on a map in metres relative to the target.
 
-    Buildings shaded by height (with a colour bar), the target region,
+    Buildings shaded by height (with a colour bar), with roads the road
+    network (and, for a target on roads, its part within network distance
+    r_tgt: the target region), the target region's circle,
     target samples coloured by whether a UAV sees them from the positions
     drawn (UAV 0 at the east point of the orbit; exact line of sight), the
     initial (centred) and optimised orbits, the UAVs, the target, the
@@ -103,6 +152,8 @@ def plot_map(plan: Plan, world: World, ax: Axes | None = None) -> Axes:
         Its World.
     ax : matplotlib Axes, optional
         Where to draw; a new figure when ``None``.
+    basemap : path-like, optional
+        A local GeoTIFF drawn under everything (:func:`geotrack.basemap.read_basemap`).
 
     Returns
     -------
@@ -115,6 +166,8 @@ def plot_map(plan: Plan, world: World, ax: Axes | None = None) -> Axes:
     shift = float(np.linalg.norm(plan.centre_xy - origin))
     reach = max(shift + plan.radius_m, plan.config.radius_m) + MAP_MARGIN_M  # both orbits
     box = shapely.box(*(origin - reach), *(origin + reach))
+    if basemap is not None:
+        draw_basemap(ax, read_basemap(basemap, world.crs, box.bounds), origin)
 
     if world.terrain is not None and world.ground_kind != "DSM":  # a DSM's contours trace roofs
         grid = np.linspace(-reach, reach, 121)
@@ -136,6 +189,9 @@ def plot_map(plan: Plan, world: World, ax: Axes | None = None) -> Axes:
         )
         ax.add_collection(coll)
         ax.figure.colorbar(coll, ax=ax, shrink=0.7, label="building height above ground (m)")
+
+    if plan.config.roads is not None:
+        _draw_roads(ax, plan, box, origin)
 
     circle = np.linspace(0.0, 2.0 * np.pi, 181)
     r_tgt = plan.config.r_tgt_m
@@ -250,7 +306,13 @@ def plot_profile(plan: Plan, world: World | None = None, ax: Axes | None = None)
     return ax
 
 
-def plot_plan(plan: Plan, world: World, ax: tuple[Axes, Axes] | None = None) -> Figure | SubFigure:
+def plot_plan(
+    plan: Plan,
+    world: World,
+    ax: tuple[Axes, Axes] | None = None,
+    *,
+    basemap: str | os.PathLike | None = None,
+) -> Figure | SubFigure:
     """The plan figure: map above, blocked fraction along the orbit below.
 
     Parameters
@@ -261,6 +323,8 @@ def plot_plan(plan: Plan, world: World, ax: tuple[Axes, Axes] | None = None) -> 
         Its World.
     ax : (Axes, Axes), optional
         The map and profile axes; a new figure when ``None``.
+    basemap : path-like, optional
+        A local GeoTIFF under the map (:func:`plot_map`).
 
     Returns
     -------
@@ -271,12 +335,19 @@ def plot_plan(plan: Plan, world: World, ax: tuple[Axes, Axes] | None = None) -> 
         fig = Figure(figsize=(7.5, 10), layout="constrained")
         ax = fig.subplots(2, 1, gridspec_kw={"height_ratios": [3, 1]})
     map_ax, profile_ax = ax
-    plot_map(plan, world, map_ax)
+    plot_map(plan, world, map_ax, basemap=basemap)
     plot_profile(plan, world, profile_ax)
     return map_ax.figure
 
 
-def save_plan_png(plan: Plan, world: World, path: str | os.PathLike, dpi: int = 130) -> Path:
+def save_plan_png(
+    plan: Plan,
+    world: World,
+    path: str | os.PathLike,
+    dpi: int = 130,
+    *,
+    basemap: str | os.PathLike | None = None,
+) -> Path:
     """Draw :func:`plot_plan` and write it to ``path`` (PNG) atomically.
 
     Parameters
@@ -289,13 +360,15 @@ def save_plan_png(plan: Plan, world: World, path: str | os.PathLike, dpi: int = 
         Destination file (normally ``plan.png``).
     dpi : int
         Resolution (dots per inch).
+    basemap : path-like, optional
+        A local GeoTIFF under the map (:func:`plot_map`).
 
     Returns
     -------
     Path
         ``path``.
     """
-    fig = plot_plan(plan, world)
+    fig = plot_plan(plan, world, basemap=basemap)
     assert isinstance(fig, Figure)  # a new figure: no axes were given
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi, format="png")

@@ -267,7 +267,7 @@ def from_files(
     >>> from geotrack.world import World
     >>> world = World.from_files("data/demo_city.geojson", "data/demo_dem.tif")
     >>> world.crs.to_epsg(), len(world.buildings)
-    (32611, 394)
+    (32611, 357)
     """
     meshes = [meshes] if isinstance(meshes, str | os.PathLike) else list(meshes)
     if buildings is not None and str(buildings).lower().endswith(MESH_SUFFIXES):

@@ -5,8 +5,10 @@ The demo city (``data/demo_city.geojson`` + ``data/demo_dem.tif``, see
 (the project is installed in editable mode); the target stands in the open
 square at the centre of its downtown. After the plan's summary the demo
 prints :class:`geotrack.demo_story.DemoStory`: what circling the target sees,
-what the plan sees, and — from a short closed loop of both on one target walk
-(:func:`geotrack.demo_story.track_both`) — how long each kept the target in view.
+what the plan sees, and — from a few short closed-loop runs of the orbit
+circling the target and of the receding-horizon planner, paired on the same
+target walks (:func:`geotrack.demo_story.track_paired`) — how long each kept
+the target in view, with the paired difference's 95 % confidence interval.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from geotrack_cli.options import (
 from geotrack_cli.plan import run_plan
 
 import geotrack
-from geotrack.demo_story import DemoStory, track_both
+from geotrack.demo_story import DemoStory, track_paired
 from geotrack.errors import InputError
 
 #: The demo map, relative to the folder holding the ``geotrack`` package.
@@ -36,8 +38,10 @@ DEMO_TARGET = (-119.0500, 40.8500)
 DEMO_UAVS = 2
 #: Sensor range of the demo (m): a realistic camera's.
 DEMO_RANGE_M = 400.0
-#: Length (s) of the demo's closed-loop comparison.
+#: Length (s) of each walk of the demo's closed-loop comparison.
 DEMO_LOOP_S = 120.0
+#: Number of target walks (paired runs) of the demo's closed-loop comparison.
+DEMO_LOOP_RUNS = 10
 
 
 def demo_files() -> tuple[Path, Path]:
@@ -75,27 +79,41 @@ def demo_files() -> tuple[Path, Path]:
     default=DEMO_LOOP_S,
     show_default=True,
     metavar="S",
-    help="Seconds of the closed-loop comparison (0: none).",
+    help="Seconds of each target walk of the closed-loop comparison (0: none).",
+)
+@click.option(
+    "--loop-runs",
+    type=click.IntRange(min=1),
+    default=DEMO_LOOP_RUNS,
+    show_default=True,
+    metavar="N",
+    help="Target walks of the closed-loop comparison (paired runs: both strategies on each).",
 )
 @out_option("geotrack-demo")
 @json_option
 @quiet_option
-def demo(out: Path, loop_s: float, as_json: bool, **options: Any) -> None:
+def demo(out: Path, loop_s: float, loop_runs: int, as_json: bool, **options: Any) -> None:
     """Plan two UAVs over the demo city, write the outputs and tell what the plan gains.
 
     The target is the open square of the downtown (lon -119.05, lat 40.85);
     every planner option of 'geotrack plan' can be changed. Prints what an
-    orbit circling the target sees, what the plan sees, and how long each kept
-    a moving target in view over a --loop seconds walk (the same walk for both).
+    orbit circling the target sees, what the plan sees, and how long circling
+    the target and the receding-horizon planner kept a moving target in view
+    over --loop-runs walks of --loop seconds (both strategies on every walk),
+    with the paired difference's 95 % confidence interval.
     """
     buildings, dem = demo_files()
-    plan, world = run_plan(MapFiles(buildings, dem), out, options, DEMO_TARGET, as_json=as_json)
+    files = MapFiles(buildings, dem)
+    plan, world = run_plan(files, out, options, DEMO_TARGET, as_json=as_json)
     if as_json:
         return
-    simulation = None
+    tracking = None
     if loop_s > 0:
-        with progress(total=round(2 * loop_s), desc="tracking a moving target") as bar:
-            simulation = track_both(world, plan, loop_s, progress=bar.update)
+        from geotrack.tiled_maps import WorldSource
+
+        source = WorldSource.of(world.crs.to_wkt(), **files.world_arguments())
+        with progress(total=round(2 * loop_s * loop_runs), desc="tracking a moving target") as bar:
+            tracking = track_paired(world, source, plan, loop_s, loop_runs, progress=bar.update)
     click.echo("")
-    for line in DemoStory(plan, simulation).lines():
+    for line in DemoStory(plan, tracking).lines():
         click.echo(line)

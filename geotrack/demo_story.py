@@ -1,10 +1,13 @@
 """The demo's story in three lines: what circling the target sees, what the plan sees, and
-how long each kept a moving target in view.
+how long each closed-loop strategy kept a moving target in view.
 
-:func:`track_both` flies the centred orbit and the plan's method against one
-target walk (the same track for both, so the comparison is paired: the two
-strategies meet the same motion, the same streets, the same losses of
-sight); :class:`DemoStory` tells the result.
+:func:`track_paired` runs the closed loop's paired evaluation in this process
+(:func:`geotrack.closedloop.evaluation.fly_runs`: a few target walks, the
+orbit circling the target and the receding-horizon planner each flown on
+every walk) and summarises it with the evaluation's statistics
+(:func:`geotrack.closedloop.evaluation_report.summarise`: Student t 95 %
+intervals on the per-run fractions of time seen and on their paired
+differences); :class:`DemoStory` tells the result.
 """
 
 from __future__ import annotations
@@ -15,12 +18,17 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from geotrack.closedloop import FixedWing, SimConfig, Simulation, simulate
-from geotrack.closedloop.mission import target_motion
+from geotrack.closedloop import FixedWing, SimConfig
+from geotrack.closedloop.evaluation import BASELINE, EvaluationSpec, fly_runs
+from geotrack.closedloop.evaluation_report import summarise
 from geotrack.result import Plan
 
 if TYPE_CHECKING:
+    from geotrack.tiled_maps import WorldSource
     from geotrack.world import World
+
+#: The strategy the demo's closed loop compares with circling the target.
+TRACKER = "horizon"
 
 #: The compass point (of 8) of a bearing in degrees clockwise from north.
 _COMPASS = (
@@ -35,37 +43,51 @@ _COMPASS = (
 )
 
 
-def track_both(
+def track_paired(
     world: World,
+    source: WorldSource,
     plan: Plan,
     duration_s: float,
+    n_runs: int,
     *,
     progress: Callable[[float], object] | None = None,
-) -> Simulation:
-    """The centred orbit and the plan's method, closed loop, on one target walk.
+) -> dict:
+    """Circling the target and the horizon planner, closed loop, on ``n_runs`` target walks.
 
     Parameters
     ----------
     world : World
         The map the plan was made in.
+    source : WorldSource
+        Its files (recorded in the result's ``evaluation``).
     plan : Plan
-        Gives the start of the walk (its target), the planner options and
-        the UAVs' airspeed.
+        Gives the start of the walks (its target), the planner options (the
+        sensor range among them), the UAVs' airspeed and the seed of walk 0.
     duration_s : float
-        Length of the walk and of the missions (s).
+        Length of each walk and mission (s).
+    n_runs : int
+        Number of walks; walk ``i`` is seeded by the plan's seed + ``i``.
     progress : callable, optional
-        Called with the simulated seconds of each finished segment.
+        Called with the simulated seconds of each finished loop segment.
 
     Returns
     -------
-    Simulation
-        Strategies ``"centred"`` and ``plan.config.method``, on one free walk
-        of the target (bounded speed ``target_speed_mps``, seeded by the plan's seed).
+    dict
+        :func:`geotrack.closedloop.evaluation_report.summarise` of the runs
+        (strategies ``"centred"`` and ``"horizon"``).
     """
     config = plan.config
-    track = target_motion(world, plan.target_xy, duration_s, config)
-    sim = SimConfig(duration_s=duration_s, aircraft=FixedWing(config.airspeed_mps))
-    return simulate(world, track, config, sim, ("centred", config.method), progress=progress)
+    spec = EvaluationSpec(
+        source,
+        (float(plan.target_xy[0]), float(plan.target_xy[1])),
+        n_runs,
+        seed=config.seed,
+        strategies=(BASELINE, TRACKER),
+        plan_config=config,
+        sim_config=SimConfig(duration_s=duration_s, aircraft=FixedWing(config.airspeed_mps)),
+    )
+    table, _ = fly_runs(world, spec, range(n_runs), progress=progress)
+    return summarise(table, spec)
 
 
 @dataclass(frozen=True)
@@ -76,15 +98,15 @@ class DemoStory:
     ----------
     plan : Plan
         The demo's plan.
-    simulation : Simulation or None
-        :func:`track_both` of the plan, or None (no closed-loop line).
+    tracking : dict or None
+        :func:`track_paired` of the plan, or None (no closed-loop line).
     """
 
     plan: Plan
-    simulation: Simulation | None = None
+    tracking: dict | None = None
 
     def lines(self) -> list[str]:
-        """Two or three lines: the centred orbit, the plan, and (with a simulation) the loop."""
+        """Two or three lines: the centred orbit, the plan, and (with tracking) the loop."""
         p, cfg = self.plan, self.plan.config
         shift = p.centre_xy - p.target_xy
         bearing = float(np.degrees(np.arctan2(shift[0], shift[1])) % 360.0)
@@ -96,14 +118,37 @@ class DemoStory:
             f"geotrack's orbit ({cfg.method}), its centre {np.hypot(*shift):.0f} m {where}, "
             f"sees {p.visibility_optimised:.0%} ({gain:+.0f} points)",
         ]
-        if self.simulation is not None:
-            m = self.simulation.metrics()["strategies"]
-            centred, planned = m["centred"], m[cfg.method]
-            lines.append(
-                f"tracking the same {self.simulation.sim_config.duration_s:.0f} s walk of the "
-                f"target: circling it kept it in view {centred['fraction_seen']:.0%} of the time "
-                f"(longest loss {centred['longest_loss_s']:.0f} s), replanning with "
-                f"{cfg.method} {planned['fraction_seen']:.0%} "
-                f"(longest loss {planned['longest_loss_s']:.0f} s)"
-            )
+        if self.tracking is not None:
+            lines.append(tracking_line(self.tracking))
         return lines
+
+
+def tracking_line(tracking: dict) -> str:
+    """The closed-loop line: both fractions of time seen and their paired difference with CI.
+
+    Parameters
+    ----------
+    tracking : dict
+        :func:`track_paired` output.
+
+    Returns
+    -------
+    str
+        E.g. ``"tracking the target on 120 s walks (each walk flown by both):
+        horizon keeps it in view 93% of the time vs circling 78% (paired
+        difference +15.2 points [+9.8, +20.6], 95 % CI, 10 runs)"``.
+    """
+    m = tracking["strategies"]
+    seen, circling = m[TRACKER]["fraction_seen"], m[BASELINE]["fraction_seen"]
+    d = m[TRACKER]["vs_centred"]
+    if d["ci_low"] is None:  # one run: no interval
+        spread = "no interval from one run"
+    else:
+        spread = f"[{100 * d['ci_low']:+.1f}, {100 * d['ci_high']:+.1f}], 95 % CI"
+    duration = tracking["evaluation"]["simulation"]["duration_s"]
+    return (
+        f"tracking the target on {duration:.0f} s walks (each walk flown by both): "
+        f"{TRACKER} keeps it in view {seen['mean']:.0%} of the time vs circling "
+        f"{circling['mean']:.0%} (paired difference {100 * d['mean']:+.1f} points "
+        f"{spread}, {d['n']} runs)"
+    )

@@ -22,8 +22,11 @@ from geotrack_cli.main import cli
 from pyproj import Transformer
 
 import geotrack
+from geotrack.closedloop import FixedWing, SimConfig, simulate
+from geotrack.closedloop.mission import target_motion
 from geotrack.config import PlanConfig
-from geotrack.demo_story import DemoStory, track_both
+from geotrack.demo_story import DemoStory, track_paired
+from geotrack.tiled_maps import WorldSource
 from geotrack.world import World
 
 CRS = "EPSG:32618"
@@ -252,7 +255,7 @@ def test_demo_writes_the_outputs(tmp_path: Path) -> None:
 @pytest.mark.skipif(not DEMO_CITY.is_file() or not DEMO_DEM.is_file(), reason="no demo data")
 def test_demo_tells_the_story(tmp_path: Path) -> None:
     out = tmp_path / "demo"
-    result = run("demo", "--out", out, "--loop", "20", *FAST)
+    result = run("demo", "--out", out, "--loop", "20", "--loop-runs", "2", *FAST)
     assert result.exit_code == 0, result.output
     doc = json.loads((out / "plan.json").read_text())
     seen = doc["visibility"]
@@ -262,12 +265,32 @@ def test_demo_tells_the_story(tmp_path: Path) -> None:
     assert f"sees {seen['optimised']:.0%} (" in planned
     assert seen["optimised"] - seen["initial"] >= 0.15  # the downtown makes the point
     assert doc["config"]["max_range_m"] == 400.0  # the demo's sensor range
-    assert loop.startswith("tracking the same 20 s walk of the target: circling it kept it")
+    assert loop.startswith("tracking the target on 20 s walks (each walk flown by both): horizon")
     # the same story from the library: the plan and the closed loop are seeded
     world = World.from_files(DEMO_CITY, DEMO_DEM)
     config = PlanConfig(n_uavs=2, max_range_m=400.0, n_ground=300, n_theta=36)
     plan = geotrack.plan(world, world.to_local(-119.05, 40.85), config)
-    assert DemoStory(plan, track_both(world, plan, 20.0)).lines() == [centred, planned, loop]
+    source = WorldSource.of(world.crs.to_wkt(), buildings=DEMO_CITY, dem=DEMO_DEM)
+    tracking = track_paired(world, source, plan, 20.0, 2)
+    assert DemoStory(plan, tracking).lines() == [centred, planned, loop]
+    # the loop line's figures by hand: walk i (seed i) flown by each strategy alone,
+    # then the mean and the Student t interval of the two paired differences
+    fractions = {}
+    for name in ("centred", "horizon"):
+        fractions[name] = []
+        for seed in (0, 1):
+            cfg = config.replace(seed=seed)
+            track = target_motion(world, plan.target_xy, 20.0, cfg, np.random.default_rng(seed))
+            sim = SimConfig(duration_s=20.0, aircraft=FixedWing(cfg.airspeed_mps))
+            run_ = simulate(world, track, cfg, sim, (name,)).runs[name]
+            fractions[name].append(run_.metrics(sim.dt_s)["fraction_seen"])
+    d = np.subtract(fractions["horizon"], fractions["centred"])
+    half = 12.706205 * np.std(d, ddof=1) / np.sqrt(2)  # t(0.975, 1 degree of freedom)
+    assert f"keeps it in view {np.mean(fractions['horizon']):.0%} of the time" in loop
+    assert f"vs circling {np.mean(fractions['centred']):.0%} " in loop
+    assert f"(paired difference {100 * d.mean():+.1f} points " in loop
+    low, high = 100 * (d.mean() - half), 100 * (d.mean() + half)
+    assert f"[{low:+.1f}, {high:+.1f}], 95 % CI, 2 runs)" in loop
 
 
 def test_demo_without_data_says_where_it_should_be(

@@ -267,14 +267,29 @@ class EvaluationResult:
 
 
 def run_part(spec: EvaluationSpec, runs: Sequence[int]) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Fly every strategy on the target motion of each run of ``runs`` (runs on a worker).
+    """:func:`fly_runs` on the World of ``spec.world`` (a Dask task: runs on a worker)."""
+    return fly_runs(spec.world.load(), spec, runs)
+
+
+def fly_runs(
+    world: World,
+    spec: EvaluationSpec,
+    runs: Sequence[int],
+    *,
+    progress: Callable[[float], object] | None = None,
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Fly every strategy on the target motion of each run of ``runs``, in this process.
 
     Parameters
     ----------
+    world : World
+        The World of ``spec.world``.
     spec : EvaluationSpec
         The evaluation.
     runs : sequence of int
         Run indices.
+    progress : callable, optional
+        Called with the simulated seconds of each finished loop segment.
 
     Returns
     -------
@@ -286,7 +301,6 @@ def run_part(spec: EvaluationSpec, runs: Sequence[int]) -> tuple[pd.DataFrame, p
         :data:`TRACK_COLUMNS`: every logged position (m, World CRS) of the
         target and each UAV, per run and strategy.
     """
-    world = spec.world.load()
     sim = spec.sim_config
     rows, tracks = [], []
     for i in runs:
@@ -311,7 +325,7 @@ def run_part(spec: EvaluationSpec, runs: Sequence[int]) -> tuple[pd.DataFrame, p
         for name in spec.strategies:
             row = {**base, "strategy": name, "reference": name in REFERENCES}
             try:
-                run = simulate(world, track, cfg, sim, (name,)).runs[name]
+                run = simulate(world, track, cfg, sim, (name,), progress=progress).runs[name]
             except InputError as exc:
                 rows.append({**row, "status": "failed", "error": str(exc)})
                 continue

@@ -1,6 +1,6 @@
 """Benchmark: which strategy keeps a moving target in sight longest, with paired 95 % CIs.
 
-For every map and sensor setting, :func:`geotrack.evaluate.evaluate` flies
+For every map and sensor setting, :func:`geotrack.closedloop.evaluate` flies
 ``--runs`` paired missions (run ``i``: seed ``i``; every strategy on the same
 target motion) of ``--duration`` seconds with 2 UAVs on one shared Dask
 ``LocalCluster`` of ``--workers`` processes, and the script prints per map the
@@ -34,7 +34,14 @@ from pathlib import Path
 
 import numpy as np
 
-from geotrack.closedloop import STRATEGIES, EvaluationSpec, GeneratedWorld, SimConfig, evaluate
+from geotrack.closedloop import (
+    STRATEGIES,
+    EvaluationSpec,
+    FixedWing,
+    GeneratedWorld,
+    SimConfig,
+    evaluate,
+)
 from geotrack.closedloop.mission import default_start, map_road_network
 from geotrack.config import PlanConfig
 from geotrack.montecarlo.cluster import local_cluster
@@ -81,7 +88,7 @@ def spec_for(name: str, max_range: float | None, args: argparse.Namespace) -> Ev
         seed=0,
         strategies=tuple(args.strategies.split(",")),
         plan_config=config,
-        sim_config=SimConfig(duration_s=args.duration),
+        sim_config=SimConfig(duration_s=args.duration, aircraft=FixedWing(config.airspeed_mps)),
     )
 
 

@@ -387,3 +387,28 @@ def test_cli_roads_beyond_the_map_are_clipped(tmp_path):
     )
     assert np.abs(x - ORIGIN[0]).max() <= 295.0 + 1e-6  # the DEM's outer nodes
     assert np.ptp(x) > 250.0  # it did drive (up to 20 m/s for 120 s)
+
+
+def test_cli_airspeed_flies_the_loop_and_the_horizon_rollouts(tmp_path, monkeypatch):
+    import geotrack.closedloop.horizon as horizon_module
+
+    flown = []  # the airspeed of every aircraft horizon's rollouts integrate
+
+    def spy(*args, **kwargs):
+        flown.append(args[6].airspeed_mps)
+        return rollout(*args, **kwargs)
+
+    rollout = horizon_module.rollout
+    monkeypatch.setattr(horizon_module, "rollout", spy)
+    city = write_box_city(tmp_path, BOXES, out_crs="EPSG:4326")
+    out = tmp_path / "out"
+    res = _run_cli("--buildings", str(city), "--n-ground", "100", "--n-theta", "24",
+                   "--duration", "20", "--uavs", "1", "--altitude", "80", "--airspeed", "18",
+                   "--strategies", "horizon", "--out", str(out))  # fmt: skip
+    assert res.exit_code == 0, res.output
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["simulation"]["airspeed_mps"] == 18.0
+    assert flown and set(flown) == {18.0}
+    # one UAV, no wind: no speed modulation, so it flies 18 m/s x 20 s (up to the climb)
+    flown_m = metrics["strategies"]["horizon"]["distance_flown_m"]
+    assert np.sum(flown_m) == pytest.approx(18.0 * 20.0, rel=0.02)

@@ -101,3 +101,15 @@ def test_simulate_names_each_strategy_and_visibility_counts(city: Path, tmp_path
     assert re.search(r"visibility: +\d+%\|", drawn)  # a bar, counting its steps
     code, drawn = run_on_pty([*vis, "-q"])
     assert code == 0 and "visibility:" not in drawn
+
+
+@pytest.mark.slow
+def test_simulate_runs_counts_the_runs_unless_quiet(city: Path, tmp_path: Path) -> None:
+    args = ["simulate", "--buildings", str(city), "--target", TARGET, "--duration", "10",
+            "--strategies", "centred", "--runs", "2", "--workers", "1"]  # fmt: skip
+    code, drawn = run_on_pty([*args, "--out", str(tmp_path / "tty")])
+    assert code == 0, drawn
+    assert re.search(r"evaluating: +\d+%\|.*\| 2/2 ", drawn)  # a bar counting the runs
+    code, drawn = run_on_pty([*args, "--out", str(tmp_path / "quiet"), "--quiet"])
+    assert code == 0, drawn
+    assert "evaluating" not in drawn and "loading" not in drawn

@@ -529,6 +529,7 @@ def evaluate(
             bar = stack.enter_context(
                 tqdm(
                     total=len(todo),
+                    desc="evaluating",
                     unit="run",
                     file=sys.stderr,
                     disable=not (sys.stderr.isatty() if progress is None else progress),

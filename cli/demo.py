@@ -19,6 +19,7 @@ from typing import Any
 import click
 from geotrack_cli.options import (
     MapFiles,
+    finite,
     json_option,
     out_option,
     plan_options,
@@ -30,6 +31,7 @@ from geotrack_cli.plan import run_plan
 import geotrack
 from geotrack.demo_story import DemoStory, track_paired
 from geotrack.errors import InputError
+from geotrack.limits import MAX_DURATION_S
 
 #: The demo map, relative to the folder holding the ``geotrack`` package.
 DEMO_FILES = ("data/demo_city.geojson", "data/demo_dem.tif")
@@ -42,6 +44,8 @@ DEMO_RANGE_M = 400.0
 DEMO_LOOP_S = 120.0
 #: Number of target walks (paired runs) of the demo's closed-loop comparison.
 DEMO_LOOP_RUNS = 10
+#: Most target walks the demo flies (each walk costs seconds of CPU per strategy).
+MAX_LOOP_RUNS = 1000
 
 
 def demo_files() -> tuple[Path, Path]:
@@ -75,7 +79,7 @@ def demo_files() -> tuple[Path, Path]:
 @click.option(
     "--loop",
     "loop_s",
-    type=click.FloatRange(min=0),
+    type=finite(0, MAX_DURATION_S),
     default=DEMO_LOOP_S,
     show_default=True,
     metavar="S",
@@ -83,7 +87,7 @@ def demo_files() -> tuple[Path, Path]:
 )
 @click.option(
     "--loop-runs",
-    type=click.IntRange(min=1),
+    type=click.IntRange(1, MAX_LOOP_RUNS),
     default=DEMO_LOOP_RUNS,
     show_default=True,
     metavar="N",

@@ -17,9 +17,9 @@ import click
 from geotrack_cli.options import (
     EXISTING_FILE,
     LONLAT,
-    POSITIVE,
     MapFiles,
     echo_json,
+    finite,
     json_option,
     mission_options,
     out_option,
@@ -34,7 +34,9 @@ from geotrack_cli.options import (
 from geotrack.autopilot import MissionConfig
 from geotrack.config import TARGET_MODELS, PlanConfig, TargetModel
 from geotrack.crs import transform_xy
+from geotrack.limits import MAX_RADIUS_M
 from geotrack.outputs import Inputs, OutputFolder
+from geotrack.planner.checks import check_resources, check_target
 from geotrack.roads import ROAD_TOLERANCE_M
 
 if TYPE_CHECKING:
@@ -43,7 +45,7 @@ if TYPE_CHECKING:
 
 
 def target_xy(world: World, target: str, target_crs: str | None) -> tuple[float, float]:
-    """The ``--target`` text as ``(x, y)`` (m) in the World CRS.
+    """The ``--target`` text as ``(x, y)`` (m) in the World CRS, checked against the map.
 
     Parameters
     ----------
@@ -65,22 +67,27 @@ def target_xy(world: World, target: str, target_crs: str | None) -> tuple[float,
     click.BadParameter
         Unparsable coordinates (exit 2).
     InputError
-        Unknown ``--target-crs`` (exit 2).
+        Unknown ``--target-crs``; a target outside the map or the DEM, or
+        inside a building (the message echoes ``--target`` as typed; exit 2).
     """
     if target_crs is None:
         try:
-            x, y = LONLAT.convert(target, None, None)
+            lon, lat = LONLAT.convert(target, None, None)
         except click.BadParameter as exc:
             exc.param_hint = "'--target'"
             raise
-        return world.to_local(x, y)
-    try:
-        x, y = parse_coordinates(target, 2, "xy")
-    except ValueError as exc:
-        raise click.BadParameter(
-            f"{exc} (expected X,Y in {target_crs})", param_hint="'--target'"
-        ) from None
-    return transform_xy(x, y, target_crs, world.crs, "--target-crs")
+        xy = world.to_local(lon, lat)
+    else:
+        try:
+            x, y = parse_coordinates(target, 2, "xy")
+        except ValueError as exc:
+            raise click.BadParameter(
+                f"{exc} (expected X,Y in {target_crs})", param_hint="'--target'"
+            ) from None
+        xy = transform_xy(x, y, target_crs, world.crs, "--target-crs")
+    units = f"in {target_crs}" if target_crs is not None else "lon,lat"
+    check_target(world, xy, label=f"--target {target.strip()} ({units})")
+    return float(xy[0]), float(xy[1])
 
 
 def run_plan(
@@ -97,6 +104,7 @@ def run_plan(
     off_road: bool = False,
     road_tolerance_m: float = ROAD_TOLERANCE_M,
     basemap: Path | None = None,
+    plan_file: Path | None = None,
     as_json: bool = False,
 ) -> tuple[Plan, World]:
     """Plan into ``out``, print the summary (or plan.json); for ``plan``, ``demo``, ``replan``.
@@ -127,6 +135,8 @@ def run_plan(
         Farthest a target may stand from the roads (m).
     basemap : Path, optional
         Local GeoTIFF drawn under the map of ``plan.png``.
+    plan_file : Path, optional
+        The plan.json planned again (``replan``): an input, so never in ``out``.
     as_json : bool
         Print ``plan.json`` on stdout instead of the summary.
 
@@ -144,9 +154,11 @@ def run_plan(
     from geotrack.planner import plan as make_plan
     from geotrack.roads import RoadNetwork
 
+    config = PlanConfig(**config_options)  # every option checked before anything is read
+    check_resources(config)
     mission = MissionConfig() if mission is None else mission
     files = {**map_files.inputs, "roads": roads, "no_fly": no_fly, "basemap": basemap}
-    inputs: Inputs = dict(files)
+    inputs: Inputs = {**files, "PLAN_JSON": plan_file}
     with OutputFolder(out, inputs=inputs) as folder:
         record = PlanInputs.record(
             files,
@@ -158,8 +170,7 @@ def run_plan(
             RoadNetwork.from_lines(read_roads(roads, crs=world.crs)) if roads is not None else None
         )
         zones = read_polygons(no_fly, crs=world.crs) if no_fly is not None else None
-        config = PlanConfig(
-            **config_options,
+        config = config.replace(
             target_model=target_model or ("roads" if network is not None else "paper"),
             roads=network,
             no_fly=tuple(zones.geometry) if zones is not None else None,
@@ -251,7 +262,7 @@ def format_summary(plan: Plan, files: list[Path]) -> str:
 @click.option(
     "--road-tolerance",
     "road_tolerance_m",
-    type=POSITIVE,
+    type=finite(0, MAX_RADIUS_M),
     default=ROAD_TOLERANCE_M,
     show_default=True,
     metavar="M",

@@ -14,15 +14,16 @@ evaluation on Dask (:func:`geotrack.closedloop.evaluate`).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 from pathlib import Path
 from typing import Any
 
 import click
 from geotrack_cli.options import (
     EXISTING_FILE,
-    POSITIVE,
     MapFiles,
     echo_json,
+    finite,
     frame_counter,
     json_option,
     out_option,
@@ -47,7 +48,9 @@ from geotrack.closedloop.mission import (
     target_motion,
 )
 from geotrack.config import PlanConfig
+from geotrack.limits import MAX_AIRSPEED_MPS, MAX_DT_S, MAX_DURATION_S, MAX_RADIUS_M, MAX_SIM_STEPS
 from geotrack.outputs import OutputFolder
+from geotrack.planner.checks import check_resources
 
 
 def parse_strategies(text: str) -> tuple[str, ...]:
@@ -100,7 +103,7 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
 )
 @click.option(
     "--track-speed",
-    type=POSITIVE,
+    type=finite(0, MAX_AIRSPEED_MPS, min_open=True),
     metavar="MPS",
     help="Constant speed (m/s) along --target-track (ignores its timestamps).",
 )
@@ -110,9 +113,10 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
 )
 @click.option(
     "--duration",
-    type=POSITIVE,
+    type=finite(0, MAX_DURATION_S, min_open=True),
     metavar="S",
-    help=f"Mission length (s) [default: the track's, else {DEFAULT_DURATION_S:g}].",
+    help=f"Mission length (s) [default: the track's, else {DEFAULT_DURATION_S:g}]; at most "
+    f"{MAX_DURATION_S:g} s and {MAX_SIM_STEPS:,} steps of --dt.",
 )
 @click.option(
     "--strategies",
@@ -130,7 +134,7 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
 )
 @click.option(
     "--turn-radius",
-    type=POSITIVE,
+    type=finite(0, MAX_RADIUS_M, min_open=True),
     default=FixedWing.min_turn_radius_m,
     show_default=True,
     metavar="M",
@@ -138,7 +142,7 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
 )
 @click.option(
     "--climb-rate",
-    type=POSITIVE,
+    type=finite(0, MAX_AIRSPEED_MPS, min_open=True),
     default=FixedWing.climb_rate_mps,
     show_default=True,
     metavar="MPS",
@@ -147,7 +151,7 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
 @click.option(
     "--dt",
     "dt_s",
-    type=POSITIVE,
+    type=finite(0, MAX_DT_S, min_open=True),
     default=SimConfig.dt_s,
     show_default=True,
     metavar="S",
@@ -239,13 +243,22 @@ def simulate_command(
     if n_runs is not None and gif:
         raise click.UsageError("--gif animates one mission; not with --runs")
     names = parse_strategies(strategies)
+    config = PlanConfig(**options)  # every option checked before anything is read
+    check_resources(config)
+    sim_config = SimConfig(
+        duration_s=duration or DEFAULT_DURATION_S,
+        dt_s=dt_s,
+        wind_xy=parse_wind(wind),
+        motion_aware=motion_aware,
+        aircraft=FixedWing(config.airspeed_mps, turn_radius, climb_rate),
+    )
     inputs = {**map_files.inputs, "roads": roads, "target_track": target_track}
     with contextlib.ExitStack() as stack:
         folder = None if n_runs else stack.enter_context(OutputFolder(out, inputs=inputs))
         world, _ = map_files.load()
         network = map_road_network(roads, world) if roads is not None else None
-        config = PlanConfig(
-            **options, target_model="roads" if network is not None else "paper", roads=network
+        config = config.replace(
+            target_model="roads" if network is not None else "paper", roads=network
         )
         begin = target_xy(world, target, None) if target is not None else default_start(world)
         track = target_motion(
@@ -259,13 +272,10 @@ def simulate_command(
         )
         length = mission_length(duration, track, from_file=target_track is not None)
         launch = None if start is None else target_xy(world, start, None)
-        sim_config = SimConfig(
+        sim_config = dataclasses.replace(
+            sim_config,
             duration_s=length,
-            dt_s=dt_s,
-            wind_xy=parse_wind(wind),
-            motion_aware=motion_aware,
             start_xy=None if launch is None else (float(launch[0]), float(launch[1])),
-            aircraft=FixedWing(config.airspeed_mps, turn_radius, climb_rate),
         )
         if n_runs:
             from geotrack.closedloop.evaluation import EvaluationSpec, evaluate  # deferred: Dask

@@ -57,6 +57,7 @@ import shapely
 
 from geotrack.closedloop.target import open_ground_near
 from geotrack.errors import InputError
+from geotrack.limits import MAX_ALTITUDE_M, check_choice, check_number
 from geotrack.result import Plan
 
 if TYPE_CHECKING:
@@ -113,16 +114,18 @@ class MissionConfig:
     home_lonlat: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
-        if self.firmware not in FIRMWARES:
-            raise InputError(
-                f"firmware {self.firmware!r} is not one of {', '.join(FIRMWARES)}",
-                params=("firmware",),
-            )
-        if not (math.isfinite(self.altitude_step_m) and self.altitude_step_m >= 0):
-            raise InputError(
-                f"altitude_step_m must be a number >= 0, got {self.altitude_step_m}",
-                params=("altitude_step_m",),
-            )
+        check_choice("firmware", self.firmware, FIRMWARES)
+        check_number("altitude_step_m", self.altitude_step_m, low=0.0, high=MAX_ALTITUDE_M)
+        if self.home_lonlat is not None:
+            try:
+                lon, lat = self.home_lonlat
+            except (TypeError, ValueError):
+                raise InputError(
+                    f"home_lonlat must be (lon, lat) in degrees, got {self.home_lonlat!r}",
+                    params=("home_lonlat",),
+                ) from None
+            check_number("home_lonlat", lon, low=-180.0, high=180.0, where="longitude of ")
+            check_number("home_lonlat", lat, low=-90.0, high=90.0, where="latitude of ")
 
     def to_dict(self) -> dict:
         """JSON-ready options."""

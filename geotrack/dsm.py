@@ -46,7 +46,7 @@ from rasterio.transform import Affine
 from scipy import ndimage
 
 from geotrack.layers import ObstacleLayer, grid_extent
-from geotrack.rasters import MEMORY_BUDGET_BYTES, read_surface
+from geotrack.rasters import read_surface
 from geotrack.report import LoadReport
 from geotrack.terrain import Terrain, broadcast_xy
 
@@ -111,10 +111,11 @@ def read_dsm(
     path: str | os.PathLike,
     *,
     crs: object | None = None,
+    file_crs: object | None = None,
     bbox: tuple[float, float, float, float] | None = None,
     bbox_crs: object = "EPSG:4326",
     resolution: float | None = None,
-    max_bytes: int = MEMORY_BUDGET_BYTES,
+    max_bytes: int | None = None,
     area: str | None = None,
     report: LoadReport | None = None,
 ) -> Terrain:
@@ -131,14 +132,18 @@ def read_dsm(
         GeoTIFF of surface heights (m).
     crs : CRS-like, optional
         Target CRS (projected, metres); default the UTM zone of the window.
+    file_crs : CRS-like, optional
+        The CRS of a file that declares none (the World CRS the caller was
+        given); without it such a file is refused.
     bbox : (west, south, east, north), optional
         Read only the cells over this box (in ``bbox_crs``) plus one cell.
     bbox_crs : CRS-like
         CRS of ``bbox``.
     resolution : float, optional
         Coarser cell size (m) to read at.
-    max_bytes : int
-        Memory budget (bytes) of the surface.
+    max_bytes : int, optional
+        Memory budget (bytes) of the surface (default
+        :func:`geotrack.limits.memory_budget`).
     area : str, optional
         What ``bbox`` is, for messages.
     report : LoadReport, optional
@@ -158,6 +163,8 @@ def read_dsm(
         path,
         kind="DSM",
         crs=crs,
+        file_crs=file_crs,
+        file_crs_params=("crs",),
         bbox=bbox,
         bbox_crs=bbox_crs,
         resolution=resolution,

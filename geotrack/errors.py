@@ -2,7 +2,8 @@
 
 The CLI maps :class:`InputError` (and its subclasses) to exit status 2 with a
 one-line message and no traceback; every other exception is an internal error
-(exit status 1).
+(exit status 1). :class:`GeotrackWarning` is the one warning category meant for
+the user.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ class InputError(GeotrackError, ValueError):
     outside the map, ...
 
     The message is one line that names the file (where there is one) and the
-    problem, e.g. ``"buildings.geojson: file has no CRS; pass crs=..."``.
+    problem, e.g. ``"buildings.geojson: file has no CRS; say which it is in with crs"``.
     Parameters are named as the library names them (``n_scenarios``,
     ``resume``); ``params`` lists the ones the message names, so that a front
     end can say them its own way (the CLI shows ``--scenarios``, ``--resume``).
@@ -35,6 +36,51 @@ class InputError(GeotrackError, ValueError):
     def __init__(self, message: str, *, params: Sequence[str] = ()) -> None:
         super().__init__(message)
         self.params = tuple(params)
+
+
+class GeotrackWarning(UserWarning):
+    """Something the user should know that does not stop the work (a capped
+    option, a repaired input); the CLI prints it as one ``geotrack: warning:``
+    line. Other libraries' warnings are not the user's business: the CLI hides
+    them unless ``--debug``.
+
+    Parameters
+    ----------
+    message : str
+        The one-line message.
+    params : sequence of str
+        Library parameter names that appear in ``message`` (as for
+        :class:`InputError`).
+    """
+
+    def __init__(self, message: str, *, params: Sequence[str] = ()) -> None:
+        super().__init__(message)
+        self.params = tuple(params)
+
+
+def fmt_number(value: float, decimals: int = 6) -> str:
+    """A number for a message: at most ``decimals`` decimals, trailing zeros dropped,
+    and powers of ten beyond ±1e9 (never a 300-digit number).
+
+    Parameters
+    ----------
+    value : float
+        The number (NaN and infinities are shown as ``nan``, ``inf``, ``-inf``).
+    decimals : int
+        Decimals kept for moderate magnitudes.
+
+    Returns
+    -------
+    str
+        E.g. ``"150"``, ``"-119.05"``, ``"0.000001"``, ``"1e+300"``.
+    """
+    x = float(value)
+    if x != x or x in (float("inf"), float("-inf")):
+        return str(x)
+    if abs(x) >= 1e9 or (x != 0 and abs(x) < 10.0**-decimals):
+        return f"{x:.4g}"
+    text = f"{x:.{decimals}f}".rstrip("0").rstrip(".")
+    return "0" if text in ("-0", "") else text
 
 
 class InfeasibleError(InputError):

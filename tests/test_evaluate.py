@@ -285,3 +285,14 @@ def test_unreachable_scheduler_is_an_input_error(tmp_path):
     with pytest.raises(InputError, match="cannot connect"):
         evaluate(spec, tmp_path, scheduler=f"tcp://127.0.0.1:{_free_port()}", connect_timeout_s=1)
     assert time.perf_counter() - t0 < 30
+
+
+def test_a_mission_over_the_memory_budget_is_refused_before_any_run(monkeypatch, tmp_path):
+    monkeypatch.setenv("GEOTRACK_MEMORY_BUDGET", "1MB")
+    city = write_box_city(tmp_path, BOXES, out_crs="EPSG:4326")
+    source = WorldSource.of(None, buildings=city)
+    long = SimConfig(duration_s=86_400.0, dt_s=0.5)  # 172,801 steps x 2 UAVs: ~ 70 MB of logs
+    with pytest.raises(InputError, match="time steps fit"):
+        EvaluationSpec(source, (0.0, 0.0), 2, plan_config=CONFIG, sim_config=long)
+    monkeypatch.setenv("GEOTRACK_MEMORY_BUDGET", "1GB")
+    assert EvaluationSpec(source, (0.0, 0.0), 2, plan_config=CONFIG, sim_config=long).n_runs == 2

@@ -44,7 +44,7 @@ import numpy as np
 import pandas as pd
 
 from geotrack.closedloop.config import REFERENCES, STRATEGIES, SimConfig
-from geotrack.closedloop.loop import simulate
+from geotrack.closedloop.loop import check_mission_memory, simulate
 from geotrack.closedloop.metrics import StrategyRun
 from geotrack.closedloop.mission import target_motion
 from geotrack.closedloop.target import TargetTrack
@@ -174,6 +174,13 @@ class EvaluationSpec:
         A given target track instead of generated motion (every run flies it).
     track_speed_mps : float or None
         Constant speed along ``track_file`` (m/s).
+
+    Raises
+    ------
+    InputError
+        ``n_runs < 1``, unknown or repeated strategies, or a mission whose logs
+        would exceed the memory budget
+        (:func:`geotrack.closedloop.loop.check_mission_memory`).
     """
 
     world: WorldSource | GeneratedWorld
@@ -198,6 +205,8 @@ class EvaluationSpec:
                 f"strategies from {', '.join(STRATEGIES)}",
                 params=("strategies",),
             )
+        # each run flies one strategy at a time: refuse logs over budget before any work
+        check_mission_memory(self.sim_config, self.plan_config.n_uavs, 1)
 
     def to_dict(self) -> dict:
         """JSON-ready form (``run.json``; the roads by a digest of their graph)."""

@@ -5,13 +5,15 @@ A thin layer: check and lock the output folder, load the World (shared
 (:mod:`geotrack.closedloop.mission`: a free random walk, a random drive on
 ``--roads``, or ``--target-track``), the :class:`~geotrack.config.PlanConfig`
 (shared ``plan_options``, without ``--method``: ``--strategies`` chooses the
-optimisers) and the :class:`~geotrack.closedloop.SimConfig`, run
-:func:`geotrack.closedloop.simulate` and write its outputs with
-:func:`geotrack.closedloop.write_outputs`.
+optimisers) and the :class:`~geotrack.closedloop.SimConfig`; then either one
+mission (:func:`geotrack.closedloop.simulate`, written with
+:func:`geotrack.closedloop.write_outputs`) or, with ``--runs N``, the paired
+evaluation on Dask (:func:`geotrack.closedloop.evaluate`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 from pathlib import Path
 from typing import Any
@@ -28,6 +30,7 @@ from geotrack_cli.options import (
     parse_coordinates,
     plan_options,
     progress,
+    progress_enabled,
     quiet_option,
     target_option,
     world_options,
@@ -35,6 +38,7 @@ from geotrack_cli.options import (
 from geotrack_cli.plan import target_xy
 
 from geotrack.closedloop import STRATEGIES, SimConfig, Simulation, simulate, write_outputs
+from geotrack.closedloop.config import REFERENCES
 from geotrack.closedloop.flight import FixedWing
 from geotrack.closedloop.mission import (
     DEFAULT_DURATION_S,
@@ -74,15 +78,16 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
     """One line per strategy (time seen, losses, replan time), then the files written."""
     m = sim.metrics()["strategies"]
     rows = [
-        f"{'strategy':<8} {'seen':>7} {'longest loss':>13} {'losses':>7} {'mean loss':>10}"
+        f"{'strategy':<29} {'seen':>7} {'longest loss':>13} {'losses':>7} {'mean loss':>10}"
         f" {'replan':>9}"
     ]
     for name, s in m.items():
+        label = f"{name} (reference)" if name in REFERENCES else name
         rows.append(
-            f"{name:<8} {s['fraction_seen']:>7.1%} {s['longest_loss_s']:>11.1f} s"
+            f"{label:<29} {s['fraction_seen']:>7.1%} {s['longest_loss_s']:>11.1f} s"
             f" {s['n_losses']:>7d} {s['mean_loss_s']:>8.1f} s {s['replan_time_s']:>7.3f} s"
         )
-    rows.append("wrote    " + ", ".join(str(f) for f in files))
+    rows.append("wrote " + ", ".join(str(f) for f in files))
     return "\n".join(rows)
 
 
@@ -117,7 +122,8 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
     "--strategies",
     default=",".join(STRATEGIES),
     show_default=True,
-    help="Comma-separated strategies: centred, paper, global.",
+    help="Comma-separated strategies: centred, paper, global, visibility-volume, horizon, "
+    "oracle (an upper reference that knows the target's future; not flyable).",
 )
 @click.option(
     "--wind",
@@ -156,7 +162,36 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
     is_flag=True,
     help="Plan on samples half of which lie ahead along the observed motion.",
 )
-@click.option("--gif", is_flag=True, help="Also write animation.gif.")
+@click.option("--gif", is_flag=True, help="Also write animation.gif (one mission only).")
+@click.option(
+    "--start",
+    metavar="LON,LAT",
+    help="Launch point of the UAVs (at the orbit altitude) [default: on the initial orbit].",
+)
+@click.option(
+    "--runs",
+    "n_runs",
+    type=click.IntRange(min=1),
+    help="Paired evaluation: N target motions (run i: seed + i), every strategy on each, on "
+    "Dask; writes runs.parquet, metrics.json (means, 95 % CIs, paired differences vs "
+    "centred), summary.md, comparison.png, tracks.geojson.",
+)
+@click.option(
+    "--scheduler",
+    metavar="ADDRESS",
+    help="With --runs: run on this Dask scheduler (tcp://host:8786) instead of a local cluster.",
+)
+@click.option(
+    "--workers",
+    "n_workers",
+    type=click.IntRange(min=1),
+    help="With --runs: worker processes of the local cluster [default: the CPU count].",
+)
+@click.option(
+    "--resume",
+    is_flag=True,
+    help="With --runs: continue the evaluation in --out, skipping checkpointed runs.",
+)
 @plan_options(exclude=("method",))
 @out_option("geotrack-simulate")
 @json_option
@@ -175,17 +210,25 @@ def simulate_command(
     dt_s: float,
     motion_aware: bool,
     gif: bool,
+    start: str | None,
+    n_runs: int | None,
+    scheduler: str | None,
+    n_workers: int | None,
+    resume: bool,
     out: Path,
     as_json: bool,
     **options: Any,
 ) -> None:
-    """Fly a whole mission against a moving target and compare strategies.
+    """Fly whole missions against a moving target and compare strategies.
 
-    Every --t-opt seconds each strategy replans from the target's last observed
-    position; fixed-wing UAVs fly onto the orbit (Lyapunov guidance, phase
-    keeping); the true line of sight is ray cast every --dt. Writes into --out:
-    metrics.json, tracks.geojson (EPSG:4326, z AMSL, times_s per vertex),
-    comparison.png (and animation.gif with --gif).
+    The UAVs start on the orbit centred on the target (or at --start); every
+    --t-opt seconds each strategy replans from its own observations of the
+    target; fixed-wing UAVs fly onto the orbit (Lyapunov guidance, phase
+    keeping); the true line of sight is ray cast every --dt. One mission writes
+    into --out: metrics.json, tracks.geojson (EPSG:4326, z AMSL, times_s per
+    vertex), comparison.png (and animation.gif with --gif). With --runs N, N
+    paired missions on Dask: runs.parquet, metrics.json, summary.md,
+    comparison.png, tracks.geojson (with a run property).
     """
     if roads is not None and target_track is not None:
         raise click.UsageError("give --roads or --target-track, not both")
@@ -193,6 +236,12 @@ def simulate_command(
         raise click.UsageError("--target starts generated motion; --target-track has its own start")
     if track_speed is not None and target_track is None:
         raise click.UsageError("--track-speed needs --target-track")
+    if n_runs is None and (scheduler or n_workers or resume):
+        raise click.UsageError("--scheduler, --workers and --resume need --runs")
+    if scheduler is not None and n_workers is not None:
+        raise click.UsageError("--workers sizes the local cluster; not with --scheduler")
+    if n_runs is not None and gif:
+        raise click.UsageError("--gif animates one mission; not with --runs")
     names = parse_strategies(strategies)
     config = PlanConfig(**options)  # every option checked before anything is read
     check_resources(config)
@@ -204,16 +253,17 @@ def simulate_command(
         aircraft=FixedWing(config.airspeed_mps, turn_radius, climb_rate),
     )
     inputs = {**map_files.inputs, "roads": roads, "target_track": target_track}
-    with OutputFolder(out, inputs=inputs) as folder:
+    with contextlib.ExitStack() as stack:
+        folder = None if n_runs else stack.enter_context(OutputFolder(out, inputs=inputs))
         world, _ = map_files.load()
         network = map_road_network(roads, world) if roads is not None else None
         config = config.replace(
             target_model="roads" if network is not None else "paper", roads=network
         )
-        start = target_xy(world, target, None) if target is not None else default_start(world)
+        begin = target_xy(world, target, None) if target is not None else default_start(world)
         track = target_motion(
             world,
-            start,
+            begin,
             duration or DEFAULT_DURATION_S,
             config,
             roads=network,
@@ -221,7 +271,43 @@ def simulate_command(
             track_speed_mps=track_speed,
         )
         length = mission_length(duration, track, from_file=target_track is not None)
-        sim_config = dataclasses.replace(sim_config, duration_s=length)
+        launch = None if start is None else target_xy(world, start, None)
+        sim_config = dataclasses.replace(
+            sim_config,
+            duration_s=length,
+            start_xy=None if launch is None else (float(launch[0]), float(launch[1])),
+        )
+        if n_runs:
+            from geotrack.closedloop.evaluation import EvaluationSpec, evaluate  # deferred: Dask
+            from geotrack.tiled_maps import WorldSource
+
+            spec = EvaluationSpec(
+                WorldSource.of(world.crs.to_wkt(), **map_files.world_arguments()),
+                tuple(begin),
+                n_runs,
+                seed=config.seed,
+                strategies=names,
+                plan_config=config,
+                sim_config=sim_config,
+                track_file=None if target_track is None else str(target_track),
+                track_speed_mps=track_speed,
+            )
+            result = evaluate(
+                spec,
+                out,
+                scheduler=scheduler,
+                n_workers=n_workers,
+                resume=resume,
+                inputs=inputs,
+                progress=progress_enabled(),
+            )
+            if as_json:
+                echo_json(result.metrics)
+            else:
+                click.echo(result.paths["summary"].read_text(encoding="utf-8").rstrip())
+                click.echo("wrote " + ", ".join(str(f) for f in result.paths.values()))
+            return
+        assert folder is not None  # one mission: its folder was entered above
         with progress(total=round(length * len(names)), desc="simulating") as bar:
 
             def advance(seconds: float) -> None:  # strategies run one after the other

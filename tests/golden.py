@@ -21,7 +21,12 @@ target at its central square):
   3 random scenarios, 1 UAV (paper, exact and approx) and 2 UAVs (paper and
   global, exact);
 - ``simulate``: ``metrics.json`` (timings removed) of a 60 s mission of
-  2 UAVs, every strategy, on a free walk from the square.
+  2 UAVs, the strategies of that time (centred, paper, global) with the
+  target region capped at 10 s of motion while the target is lost (then the
+  only behaviour), on a free walk from the square. Since issue 12 the fleet
+  starts on the initial (centred) orbit whatever the strategy, so only the
+  ``centred`` mission, which started there before too, is compared
+  (``tests/test_golden.py``).
 """
 
 from __future__ import annotations
@@ -144,7 +149,8 @@ def simulate_outputs(world) -> dict:
     track = free_walk(
         world, start, 60.0, config.target_speed_mps, rng, margin_m=orbit_margin_m(world, config)
     )
-    sim = simulate(world, track, config, SimConfig(duration_s=60.0))
+    sim_config = SimConfig(duration_s=60.0, max_lost_s=10.0)
+    sim = simulate(world, track, config, sim_config, ("centred", "paper", "global"))
     return without_timings(json.loads(json.dumps(sim.metrics())))
 
 

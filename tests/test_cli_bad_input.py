@@ -146,6 +146,8 @@ def test_plan_refuses_bad_values_before_reading_anything(
         ["--uavs", "0"],
         ["--loop", "nan"],
         ["--loop", "inf"],
+        ["--loop-runs", "0"],
+        ["--loop-runs", "1001"],
         ["--airspeed", "nan"],
     ],
 )

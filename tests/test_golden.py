@@ -29,6 +29,12 @@ removes the values they change; everything else must still match):
 - a move of the centre that does not lower the fleet's cost is not made: the
   closed loop's ``paper`` strategy (two UAVs, whose step 1 optimises UAV 0
   alone) flies other orbits.
+
+Issue 12 changed the closed loop on purpose: every strategy's fleet starts on
+the initial (centred) orbit (it started on the strategy's own first orbit),
+so the recorded ``paper`` and ``global`` missions no longer apply; the
+``centred`` mission (which started there before too), the target and the
+parameters recorded then are compared.
 """
 
 from __future__ import annotations
@@ -135,6 +141,7 @@ def test_montecarlo_is_unchanged(outputs: dict, recorded: dict, name: str) -> No
 
 def test_simulate_is_unchanged(outputs: dict, recorded: dict) -> None:
     old = without_issue11("simulate", recorded["simulate"])
+    old["strategies"] = {"centred": old["strategies"]["centred"]}  # issue 12 (docstring)
     assert_contains(outputs["simulate"], old, "simulate")
 
 

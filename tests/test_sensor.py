@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+import shapely
 from click.testing import CliRunner
 from conftest import DEFAULT_ORIGIN, box_world, write_box_city, write_coverage
 from geotrack_cli.main import cli
@@ -241,3 +242,22 @@ def test_plan_config_read_back_from_its_dict() -> None:
         PlanConfig.from_dict({**as_json, "zoom": 2})
     with pytest.raises(InputError, match="max_range_m must be a number > 0"):
         PlanConfig.from_dict({**as_json, "sensor": {"max_range_m": -1.0}})
+
+
+def test_the_closed_loops_sensing_applies_the_sensor_and_the_coverage() -> None:
+    from geotrack.closedloop.sensing import seen, seen_probability
+
+    world = box_world([(-300, -300, -299, -299, 1.0)])  # open ground, known where given
+    target = np.array([*DEFAULT_ORIGIN, 0.0])
+    uavs = target + np.array([[0.0, 0.0, 200.0], [150.0, 0.0, 200.0], [300.0, 0.0, 100.0]])
+    # nadir (90 deg), 53.1 deg at 250 m, 18.4 deg at 316 m
+    sensor = Sensor(max_range_m=300.0, max_elevation_deg=80.0)
+    assert seen(world, uavs, target, sensor).tolist() == [False, True, False]
+    assert seen_probability(world, uavs, target, sensor).tolist() == [0.0, 1.0, 0.0]
+    assert seen(world, uavs, target).all()  # Sensor(): any range, straight down allowed
+    # a coverage that ends 100 m east of the target: the 150 m UAV's line is unknown
+    known = shapely.box(DEFAULT_ORIGIN[0] - 500, DEFAULT_ORIGIN[1] - 500, DEFAULT_ORIGIN[0] + 100,
+                        DEFAULT_ORIGIN[1] + 500)  # fmt: skip
+    part = box_world([(-300, -300, -299, -299, 1.0)], coverage=known)
+    assert seen(part, uavs, target).tolist() == [True, False, False]
+    assert seen(part, uavs, target, unknown="open").all()

@@ -6,11 +6,22 @@ strategies), :mod:`~geotrack.closedloop.target` (target motion),
 :mod:`~geotrack.closedloop.observation` (the target as the loop sees it),
 :mod:`~geotrack.closedloop.flight` (fixed-wing flight and guidance),
 :mod:`~geotrack.closedloop.loop` (the loop, :func:`simulate`),
-:mod:`~geotrack.closedloop.metrics`, :mod:`~geotrack.closedloop.outputs` and
-:mod:`~geotrack.closedloop.plots`.
+:mod:`~geotrack.closedloop.sensing` (whether a UAV sees the target),
+:mod:`~geotrack.closedloop.strategies` (the registry of the loop's own
+strategies: :mod:`~geotrack.closedloop.visibility_volume`,
+:mod:`~geotrack.closedloop.horizon` and the oracle),
+:mod:`~geotrack.closedloop.metrics`, :mod:`~geotrack.closedloop.outputs`,
+:mod:`~geotrack.closedloop.plots`, and the paired evaluation on Dask
+(:mod:`~geotrack.closedloop.evaluation`, :func:`evaluate`;
+:mod:`~geotrack.closedloop.evaluation_report`, :mod:`~geotrack.closedloop.stats`).
 """
 
-from geotrack.closedloop.config import STRATEGIES, SimConfig
+from __future__ import annotations
+
+from importlib import import_module
+from typing import TYPE_CHECKING
+
+from geotrack.closedloop.config import REFERENCES, STRATEGIES, SimConfig
 from geotrack.closedloop.flight import FixedWing, Guidance
 from geotrack.closedloop.loop import simulate
 from geotrack.closedloop.metrics import Simulation, StrategyRun
@@ -18,17 +29,39 @@ from geotrack.closedloop.outputs import write_outputs
 from geotrack.closedloop.target import TargetTrack, free_walk, road_walk
 from geotrack.closedloop.trackfile import read_track
 
+if TYPE_CHECKING:
+    from geotrack.closedloop.evaluation import EvaluationSpec, GeneratedWorld, evaluate
+
+#: Names imported on first use (PEP 562): the evaluation loads Dask.
+_LAZY = {
+    name: "geotrack.closedloop.evaluation"
+    for name in ("EvaluationSpec", "GeneratedWorld", "evaluate")
+}
+
 __all__ = [
+    "REFERENCES",
     "STRATEGIES",
+    "EvaluationSpec",
     "FixedWing",
+    "GeneratedWorld",
     "Guidance",
     "SimConfig",
     "Simulation",
     "StrategyRun",
     "TargetTrack",
+    "evaluate",
     "free_walk",
     "read_track",
     "road_walk",
     "simulate",
     "write_outputs",
 ]
+
+
+def __getattr__(name: str) -> object:
+    """A lazily imported public name (:data:`_LAZY`)."""
+    if name not in _LAZY:
+        raise AttributeError(f"module 'geotrack.closedloop' has no attribute {name!r}")
+    value = getattr(import_module(_LAZY[name]), name)
+    globals()[name] = value
+    return value

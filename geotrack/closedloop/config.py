@@ -17,9 +17,12 @@ from geotrack.limits import (
     check_number,
 )
 
-#: How each replan chooses the orbit (see :mod:`geotrack.closedloop.loop`).
-Strategy = Literal["centred", "paper", "global"]
+#: How each replan chooses the orbit (see :mod:`geotrack.closedloop.loop` and
+#: :mod:`geotrack.closedloop.strategies`).
+Strategy = Literal["centred", "paper", "global", "visibility-volume", "horizon", "oracle"]
 STRATEGIES: tuple[Strategy, ...] = get_args(Strategy)
+#: Strategies that use knowledge no real tracker has: upper references, not flyable.
+REFERENCES: frozenset[str] = frozenset({"oracle"})
 
 
 @dataclass(frozen=True)
@@ -40,8 +43,12 @@ class SimConfig:
     motion_aware : bool
         Plan on samples spread along the observed heading and speed instead of
         the paper's static disc (``paper`` and ``global`` only).
-    max_lost_s : float
-        Cap (s) on the growth of the target region while the target is lost.
+    max_lost_s : float or None
+        Cap (s) on the growth of the target region while the target is lost;
+        ``None``: it grows for as long as the target stays unseen.
+    start_xy : (float, float) or None
+        Launch point (m, World CRS): the UAVs start there at the orbit
+        altitude, heading for the target; ``None``: on the initial orbit.
     aircraft : FixedWing
         UAV performance.
     guidance : Guidance
@@ -50,7 +57,8 @@ class SimConfig:
     Raises
     ------
     InputError
-        A field outside its domain (finite numbers; ``duration_s`` at most
+        A field outside its domain (finite numbers, ``max_lost_s`` and
+        ``start_xy`` or None; ``duration_s`` at most
         :data:`~geotrack.limits.MAX_DURATION_S`, ``dt_s`` at most
         :data:`~geotrack.limits.MAX_DT_S`, at most
         :data:`~geotrack.limits.MAX_SIM_STEPS` time steps), checked when the
@@ -62,7 +70,8 @@ class SimConfig:
     substeps: int = 5
     wind_xy: tuple[float, float] = (0.0, 0.0)
     motion_aware: bool = False
-    max_lost_s: float = 10.0
+    max_lost_s: float | None = None
+    start_xy: tuple[float, float] | None = None
     aircraft: FixedWing = field(default_factory=FixedWing)
     guidance: Guidance = field(default_factory=Guidance)
 
@@ -70,7 +79,9 @@ class SimConfig:
         check_number("duration_s", self.duration_s, low=0.0, low_open=True, high=MAX_DURATION_S)
         check_number("dt_s", self.dt_s, low=0.0, low_open=True, high=MAX_DT_S)
         check_integer("substeps", self.substeps, low=1, high=1000)
-        check_number("max_lost_s", self.max_lost_s, low=0.0, high=MAX_DURATION_S)
+        check_number("max_lost_s", self.max_lost_s, low=0.0, high=MAX_DURATION_S, optional=True)
+        for value in () if self.start_xy is None else self.start_xy:
+            check_number("start_xy", value)
         try:
             east, north = self.wind_xy
         except (TypeError, ValueError):
@@ -95,7 +106,8 @@ class SimConfig:
             "substeps": int(self.substeps),
             "wind_mps": [float(w) for w in self.wind_xy],
             "motion_aware": bool(self.motion_aware),
-            "max_lost_s": float(self.max_lost_s),
+            "max_lost_s": None if self.max_lost_s is None else float(self.max_lost_s),
+            "start_xy": None if self.start_xy is None else [float(v) for v in self.start_xy],
             "airspeed_mps": self.aircraft.airspeed_mps,
             "airspeed_range_mps": [self.aircraft.v_min, self.aircraft.v_max],
             "min_turn_radius_m": self.aircraft.min_turn_radius_m,

@@ -1,21 +1,27 @@
 """Closed-loop tracking of a moving target: replanning, flight, line of sight, metrics.
 
-Every ``t_opt`` seconds each strategy replans the orbit from the target's
-latest *observed* position (the last ``dt`` sample at which at least one UAV
-had a line of sight to it; the start is known). While the target is lost the
-target region grows with the time since it was last seen (``r_tgt = (t_opt +
-age) * v_tgt``, the age capped at :attr:`SimConfig.max_lost_s`). Between
-replans the fleet flies onto and along the planned orbit
-(:func:`geotrack.closedloop.flight.fly`); the true line of sight from each UAV to the
-target (at ``target_height_m`` above the ground) is evaluated on the World for
-every ``dt`` sample of the segment in one batched :meth:`World.blocked` call.
+The fleet starts on the initial orbit (centred on the target's start, the
+configured radius and altitude, UAVs equally spaced) at its phases, or at a
+launch point (:attr:`SimConfig.start_xy`). Every ``t_opt`` seconds each
+strategy replans from its
+:class:`~geotrack.closedloop.observation.TargetEstimate`: the target's latest
+*observed* positions (the ``dt`` samples at which at least one UAV saw it,
+:func:`geotrack.closedloop.sensing.seen`; the start is known). While the
+target is lost the target region grows with the time since it was last seen
+(``r_tgt = (t_opt + age) * v_tgt``; :attr:`SimConfig.max_lost_s` can cap the
+age). Between replans the fleet flies onto and along the planned orbit
+(:func:`geotrack.closedloop.flight.fly`); the true line of sight from each UAV
+to the target (at ``target_height_m`` above the ground) is evaluated on the
+World for every ``dt`` sample of the segment in one batched call.
 
 Strategies, all on the same target track:
 
 - ``"centred"``: the orbit centred on the observed target, UAVs equally spaced
   (no optimisation — the paper's initial orbit);
 - ``"paper"``: Kim & Kim's step 1 line search and step 2 phases;
-- ``"global"``: the planner's global optimiser.
+- ``"global"``: the planner's global optimiser;
+- ``"visibility-volume"``, ``"horizon"`` and the ``"oracle"`` reference:
+  :mod:`geotrack.closedloop.strategies`.
 """
 
 from __future__ import annotations
@@ -26,10 +32,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from geotrack.closedloop import strategies
 from geotrack.closedloop.config import STRATEGIES, SimConfig
 from geotrack.closedloop.flight import FlightState, fly
 from geotrack.closedloop.metrics import Simulation, StrategyRun
-from geotrack.closedloop.observation import motion_samples, observed_motion
+from geotrack.closedloop.observation import TargetEstimate, motion_samples
+from geotrack.closedloop.sensing import seen
 from geotrack.closedloop.target import TargetTrack, check_on_map
 from geotrack.config import PlanConfig, UnknownPolicy
 from geotrack.crs import crs_label
@@ -78,11 +86,7 @@ def line_of_sight(
     rng: np.random.Generator | None = None,
     unknown: UnknownPolicy = "blocked",
 ) -> np.ndarray:
-    """Which UAVs see the target at each sample, in one batched :meth:`World.blocked` call.
-
-    With Beer–Lambert foliage (``world.beer_lambert``) each line of sight is
-    seen with probability :meth:`World.seen_probability`: the outcome is drawn
-    from ``rng`` (one uniform number per sample and UAV).
+    """Which UAVs see the target at each sample (:func:`geotrack.closedloop.sensing.seen`).
 
     Parameters
     ----------
@@ -104,22 +108,10 @@ def line_of_sight(
     Returns
     -------
     ndarray (m, n) of bool
-        True where the segment UAV -> target is clear, inside the sensor's limits
-        and (under ``"blocked"``) inside the coverage.
+        True where the segment UAV -> target is seen: clear, inside the
+        sensor's limits and (under ``"blocked"``) inside the coverage.
     """
-    m, n, _ = uav_xyz.shape
-    a = uav_xyz.reshape(-1, 3)
-    b = np.repeat(tgt_xyz, n, axis=0)
-    if getattr(world, "beer_lambert", False):
-        if rng is None:
-            raise ValueError("line_of_sight: Beer-Lambert foliage needs an rng for its draws")
-        seen = rng.random(len(a)) < world.seen_probability(a, b)
-    else:
-        seen = ~world.blocked(a, b)
-    seen &= (Sensor() if sensor is None else sensor).in_view(a, b)
-    if unknown == "blocked":
-        seen &= ~world.unknown(a, b)
-    return seen.reshape(m, n)
+    return seen(world, uav_xyz, tgt_xyz[:, None, :], sensor, rng, unknown)
 
 
 def centred_orbit(world: World, target_xy: np.ndarray, config: PlanConfig) -> Orbit:
@@ -164,8 +156,8 @@ def run_strategy(
         The scene.
     track : TargetTrack
         True target motion (m, s).
-    strategy : {"centred", "paper", "global"}
-        How each replan chooses the orbit.
+    strategy : str
+        How each replan chooses the orbit, one of :data:`STRATEGIES`.
     plan_config : PlanConfig
         Planner parameters; ``t_opt_s`` (s) is the replanning period.
     sim : SimConfig
@@ -195,26 +187,33 @@ def run_strategy(
         )
     n_steps = _n_steps(sim)
     n_seg = -(-n_steps // per_seg)
-    seen_t = [0.0]  # times (s) the target was observed, newest last
-    state, orbit, failures = None, None, 0
-    times, uavs, tgts, seen, rt, pt, cs, obs = [], [], [], [], [], [], [], []
+    estimate = TargetEstimate.start(track.position(0.0))
+    orbit = centred_orbit(world, estimate.last_xy, plan_config)
+    state = initial_state(orbit, sim, estimate.last_xy)
+    custom = (
+        strategies.make(strategy, world, plan_config, sim, track)
+        if strategy in strategies.NAMES
+        else None
+    )
+    failures = 0
+    times, uavs, tgts, logged, rt, pt, cs, obs = [], [], [], [], [], [], [], []
     for k in range(n_seg):
         t_k = k * period
         t0 = time.perf_counter()
         try:
-            orbit = _replan(world, strategy, track, seen_t, t_k, orbit, plan_config, sim)
+            if custom is not None:
+                orbit = custom.replan(strategies.Situation(t_k, estimate, state, orbit))
+            else:
+                orbit = _replan(world, strategy, estimate, t_k, orbit, plan_config, sim)
         except InputError:
-            if orbit is None:
+            if k == 0:
                 raise
             failures += 1
         pt.append(time.perf_counter() - t0)
         rt.append(t_k)
         cs.append(orbit.centre_xy)
-        obs.append(track.position(seen_t[-1]))
-        start_xyz = None
-        if state is None:
-            state = FlightState.on_orbit(orbit, sim.aircraft)
-            start_xyz = state.xyz[None].copy()
+        obs.append(estimate.last_xy)
+        start_xyz = state.xyz[None].copy() if k == 0 else None
         seg_s = min(per_seg, n_steps - k * per_seg) * sim.dt_s
         state, log = fly(
             state,
@@ -236,12 +235,12 @@ def run_strategy(
         seg_seen = line_of_sight(
             world, seg_uav, seg_tgt, plan_config.sensor, draws, plan_config.unknown
         )
-        new_t = seg_t[seg_seen.any(axis=1)]
-        seen_t.extend(new_t[new_t > seen_t[-1]][-2:])
+        hit = seg_seen.any(axis=1)
+        estimate = estimate.observe(seg_t[hit], seg_tgt[hit, :2])
         times.append(seg_t)
         uavs.append(seg_uav)
         tgts.append(seg_tgt)
-        seen.append(seg_seen)
+        logged.append(seg_seen)
         if progress is not None:
             progress(seg_s)
     uav_xyz = np.concatenate(uavs)
@@ -251,15 +250,44 @@ def run_strategy(
         times_s=np.concatenate(times),
         target_xyz=np.concatenate(tgts),
         uav_xyz=uav_xyz,
-        seen=np.concatenate(seen),
+        seen=np.concatenate(logged),
         replan_times_s=np.asarray(rt),
         plan_time_s=np.asarray(pt),
         centres_xy=np.asarray(cs),
         observed_xy=np.asarray(obs),
-        distance_m=state.distance_m if state is not None else np.zeros(n),
+        distance_m=state.distance_m,
         clearance_m=world.clearance(uav_xyz.reshape(-1, 3)).reshape(m, n).min(axis=0),
         replan_failures=failures,
     )
+
+
+def initial_state(orbit: Orbit, sim: SimConfig, target_xy: np.ndarray) -> FlightState:
+    """Where the fleet starts: on ``orbit`` at its phases, or at the launch point.
+
+    Parameters
+    ----------
+    orbit : Orbit
+        The initial orbit (centred on the target's start).
+    sim : SimConfig
+        ``start_xy`` (m): launch point, or ``None`` to start on the orbit;
+        ``aircraft`` gives the airspeed.
+    target_xy : array (2,)
+        The target's start (m): UAVs launched elsewhere head for it.
+
+    Returns
+    -------
+    FlightState
+        On the orbit (UAV 0 at angle 0, tangent, counter-clockwise), or every
+        UAV at the launch point at the orbit altitude, heading for the target.
+    """
+    if sim.start_xy is None:
+        return FlightState.on_orbit(orbit, sim.aircraft)
+    n = len(orbit.phases_rad)
+    start = np.asarray(sim.start_xy, float)
+    to = np.asarray(target_xy, float) - start
+    heading = float(np.arctan2(to[1], to[0])) if np.any(to) else 0.0
+    xyz = np.tile([start[0], start[1], orbit.altitude_m], (n, 1))
+    return FlightState(xyz, np.full(n, heading), np.full(n, sim.aircraft.airspeed_mps), np.zeros(n))
 
 
 #: Bytes a mission logs per time step: the time, the target, the on-map check ...
@@ -306,27 +334,26 @@ def _n_steps(sim: SimConfig) -> int:
 def _replan(
     world: World,
     strategy: str,
-    track: TargetTrack,
-    seen_t: list[float],
+    estimate: TargetEstimate,
     t_now: float,
-    previous: Orbit | None,
+    previous: Orbit,
     config: PlanConfig,
     sim: SimConfig,
 ) -> Orbit:
-    """The orbit strategy ``strategy`` flies from ``t_now`` (s) on."""
-    obs_xy, velocity = observed_motion(track, seen_t)
+    """The orbit the planner's strategy ``strategy`` flies from ``t_now`` (s) on."""
+    obs_xy, velocity = estimate.last_xy, estimate.velocity_mps
     if strategy == "centred":
         return centred_orbit(world, obs_xy, config)
     from geotrack.planner import plan
 
-    age = min(t_now - seen_t[-1], sim.max_lost_s)
-    cfg = config.replace(method=strategy, t_opt_s=config.t_opt_s + age)
+    horizon = estimate.region_horizon_s(t_now, config.t_opt_s, sim.max_lost_s)
+    age = horizon - config.t_opt_s
+    cfg = config.replace(method=strategy, t_opt_s=horizon)
     samples = None
     if sim.motion_aware:
         rng = np.random.default_rng((config.seed, round(t_now / sim.dt_s)))
         samples = motion_samples(world, obs_xy, velocity, age, cfg, rng)
-    warm = previous.centre_xy if previous is not None else None
-    return plan(world, obs_xy, cfg, samples=samples, warm_start=warm).orbit
+    return plan(world, obs_xy, cfg, samples=samples, warm_start=previous.centre_xy).orbit
 
 
 def simulate(

@@ -1,7 +1,8 @@
 """Ground-target motion for the closed-loop simulation: :class:`TargetTrack`.
 
 Three sources of motion, all giving a :class:`TargetTrack` (piecewise-linear
-position in the World CRS, metres, against time in seconds):
+position in the World CRS, metres, against time in seconds;
+:func:`geotrack.closedloop.mission.target_motion` picks one):
 
 - :func:`free_walk` — a bounded-speed random walk that never enters a building
   footprint and never leaves the map;
@@ -181,7 +182,7 @@ def open_ground_near(
     xy = np.asarray(xy, dtype=float)
     r, a = np.meshgrid(np.arange(0.0, max_search_m, 1.0), np.radians(np.arange(0, 360, 5)))
     cand = xy + np.column_stack([(r * np.cos(a)).ravel(), (r * np.sin(a)).ravel()])
-    ok = _open(world, cand, in_coverage=in_coverage)
+    ok = open_ground(world, cand, in_coverage=in_coverage)
     keep_out = _keep_out(world, xy, max_search_m + standoff_m, avoid, standoff_m)
     if keep_out is not None:
         ok &= ~shapely.intersects_xy(keep_out, cand[:, 0], cand[:, 1])
@@ -293,7 +294,7 @@ def free_walk(
     """
     start = np.asarray(start_xy, dtype=float)
     where = lonlat_text(*world.to_lonlat(start[0], start[1]))
-    if not _open(world, start[None])[0]:
+    if not open_ground(world, start[None])[0]:
         raise InputError(f"target start {where} is inside a building or off the map")
     if not _on_map(world, start[None], margin_m)[0]:
         raise InputError(f"target start {where} is within {margin_m:.0f} m of the map edge")
@@ -471,12 +472,28 @@ def _on_map(world: World, xy: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
     return (x >= xmin) & (x <= xmax) & (y >= ymin) & (y <= ymax) & np.isfinite(world.ground_z(x, y))
 
 
-def _open(
+def open_ground(
     world: World, xy: np.ndarray, margin_m: float = 0.0, *, in_coverage: bool = True
 ) -> np.ndarray:
-    """True where the points (N, 2) are on the map (``margin_m`` inside), in its coverage
-    (generated motion stays where the map is known; unless not ``in_coverage``) and outside
-    buildings."""
+    """Where a ground target may be: on the map, in its coverage and outside every footprint.
+
+    Parameters
+    ----------
+    world : World
+        The map (bounds, DEM extent, coverage, footprints).
+    xy : ndarray (N, 2)
+        Points (m, World CRS).
+    margin_m : float
+        Keep this far (m) inside the map's bounds.
+    in_coverage : bool
+        Also inside ``world.coverage`` (generated and predicted motion stays
+        where the map is known); False: anywhere on the map (the space beyond
+        the coverage taken to be empty).
+
+    Returns
+    -------
+    ndarray (N,) of bool
+    """
     x, y = xy[:, 0], xy[:, 1]
     ok = _on_map(world, xy, margin_m) & ~world.inside_building(x, y)
     return ok & world.covered(x, y) if in_coverage else ok
@@ -484,7 +501,7 @@ def _open(
 
 def _first_bad_step(world: World, start: np.ndarray, prop: np.ndarray, margin_m: float) -> int:
     """Index of the first proposed step (start -> prop[0] -> ...) that is not open; len if none."""
-    bad = ~_open(world, prop, margin_m)
+    bad = ~open_ground(world, prop, margin_m)
     if len(world.buildings):
         seg = np.stack([np.vstack([start[None], prop[:-1]]), prop], axis=1)
         hit, _ = world.buildings.sindex.query(shapely.linestrings(seg), predicate="intersects")

@@ -253,14 +253,13 @@ def _spec_from_run_json(out: Path) -> dict:
     args["bbox"] = None if w["bbox"] is None else tuple(w["bbox"])
     args.update(dict(w["others"]))
     pc = {k: v for k, v in doc["plan_config"].items() if k != "roads_sha256"}
-    pc["radius_range_m"] = None if pc["radius_range_m"] is None else tuple(pc["radius_range_m"])
     sim = doc["simulation"]
     return {
         "world": WorldSource.of(w["crs"], **args),
         "start_xy": tuple(doc["start_xy"]),
         "seed": doc["seed"],
         "strategies": tuple(doc["strategies"]),
-        "plan_config": PlanConfig(**pc),
+        "plan_config": PlanConfig.from_dict(pc),  # the sensor's dict, lists as tuples
         "sim_config": SimConfig(duration_s=sim["duration_s"], dt_s=sim["dt_s"]),
     }
 

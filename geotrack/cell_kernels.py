@@ -10,7 +10,8 @@ the shadow bits of :mod:`geotrack.shadow_kernels`:
 * :func:`cover_to_bits`: row-interval covers into shadow bits.
 * :func:`settle`, :func:`settle_one`, :func:`settle_flat`: one waypoint's
   bits into seen / lost / a ray to cast.
-* :func:`rectangle_max`, :func:`terrain_clear`: the conservative terrain test.
+
+The terrain's bits come from :mod:`geotrack.terrain_kernels`.
 
 Grid convention (shared with :func:`geotrack.viewshed.raster_grid`): cell
 ``(r, c)`` has its centre at ``x = x0 + (c + 0.5) res``,
@@ -25,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from geotrack.shadow_kernels import MAYBE, SURE
+from geotrack.shadow_kernels import MAYBE, SURE, TERRAIN
 
 #: Cell decisions of :func:`settle`.
 BLOCKED, CLEAR, UNDECIDED = 0, 1, 2
@@ -128,8 +129,6 @@ def settle(
     valid,
     near,
     trusted,
-    terrain_ok,
-    has_terrain,
     in_view,
     has_view,
     fraction,
@@ -142,23 +141,22 @@ def settle(
     A cell is decided per UAV: not seen when out of the sensor's view
     (``in_view``) or surely shadowed (:data:`SURE` bit), undecided when its UAV
     position is not trusted, the cell is ``near`` a footprint, it may be
-    shadowed (:data:`MAYBE` bit) or its terrain is not provably clear, seen
-    otherwise. Only the columns ``span_lo[r] .. span_hi[r]`` of each row are
-    visited (the caller makes them cover every cell that is not plainly seen
-    by every UAV); their bits are cleared.
+    shadowed (:data:`MAYBE` bit) or its terrain is not provably clear
+    (:data:`TERRAIN` bit), seen otherwise. Only the columns ``span_lo[r] ..
+    span_hi[r]`` of each row are visited (the caller makes them cover every
+    cell that is not plainly seen by every UAV); their bits are cleared.
 
     Parameters
     ----------
     bits : ndarray (n_uavs, rows, cols) uint8
-        :data:`MAYBE` / :data:`SURE` bits per UAV, from :func:`burn_wedges`.
+        :data:`MAYBE` / :data:`SURE` / :data:`TERRAIN` bits per UAV, from
+        :func:`burn_wedges` and :func:`geotrack.terrain_kernels.mark_terrain`.
     span_lo, span_hi : ndarray (rows,) int64
         Columns to visit in each row (none when ``span_lo > span_hi``).
     valid, near : ndarray (rows, cols) bool
         Cells with a target; cells next to a footprint.
     trusted : ndarray (n_uavs,) bool
         UAV positions whose bits are valid.
-    terrain_ok : ndarray (n_uavs, rows, cols) bool
-        With ``has_terrain``: segment provably above the terrain.
     in_view : ndarray (n_uavs, rows, cols) bool
         With ``has_view``: the sensor may see the cell.
     fraction : bool
@@ -195,7 +193,7 @@ def settle(
                     state[i] = UNDECIDED
                 elif b & SURE:
                     state[i] = BLOCKED
-                elif b & MAYBE or (has_terrain and not terrain_ok[i, r, c]):
+                elif b & (MAYBE | TERRAIN):
                     state[i] = UNDECIDED
                 else:
                     state[i] = CLEAR
@@ -272,12 +270,11 @@ def settle_flat(maybe, sure, span_lo, span_hi, kind, fraction, lost, pair_cell):
 
 
 @njit(cache=True, nogil=True)
-def settle_one(bits, span_lo, span_hi, kind, trusted, terrain_ok, has_terrain, in_view, has_view,
-               lost, pair_cell):  # fmt: skip
+def settle_one(bits, span_lo, span_hi, kind, trusted, in_view, has_view, lost, pair_cell):
     """:func:`settle` for a single UAV (the common case), without its per-UAV bookkeeping.
 
-    Parameters are those of :func:`settle` with ``n_uavs = 1`` (``bits``,
-    ``terrain_ok`` and ``in_view`` of shape (rows, cols), ``trusted`` a bool)
+    Parameters are those of :func:`settle` with ``n_uavs = 1`` (``bits`` and
+    ``in_view`` of shape (rows, cols), ``trusted`` a bool)
     and ``kind`` as in :func:`settle_flat`.
 
     Returns
@@ -303,84 +300,8 @@ def settle_one(bits, span_lo, span_hi, kind, trusted, terrain_ok, has_terrain, i
                 n += 1
             elif b & SURE:
                 lost[base + c] += 1
-            elif b & MAYBE or (has_terrain and not terrain_ok[r, c]):
+            elif b & (MAYBE | TERRAIN):
                 lost[base + c] += 1
                 pair_cell[n] = base + c
                 n += 1
     return n
-
-
-@njit(cache=True, nogil=True)
-def rectangle_max(values, iw, jw, out):
-    """Maximum of ``values`` over the rectangle of cells between each cell and ``(iw, jw)``.
-
-    Parameters
-    ----------
-    values : ndarray (n, m) float64
-        Per-cell values.
-    iw, jw : int
-        The corner cell shared by every rectangle (clipped into the grid).
-    out : ndarray (n, m) float64
-        Receives ``max(values[min(i, iw):max(i, iw) + 1, min(j, jw):max(j, jw) + 1])``.
-    """
-    n, m = values.shape
-    # the quadrants towards +i and +j first: the others continue from the row iw and
-    # the column jw they computed
-    for di in (1, -1):
-        i_start = iw if di == 1 else iw - 1
-        i_stop = n if di == 1 else -1
-        if di == -1 and iw == 0:
-            continue
-        for dj in (1, -1):
-            j_start = jw if dj == 1 else jw - 1
-            j_stop = m if dj == 1 else -1
-            if dj == -1 and jw == 0:
-                continue
-            for i in range(i_start, i_stop, di):
-                for j in range(j_start, j_stop, dj):
-                    v = values[i, j]
-                    if i != iw:
-                        v = max(v, out[i - di, j])
-                    if j != jw:
-                        v = max(v, out[i, j - dj])
-                    out[i, j] = v
-    return out
-
-
-@njit(cache=True, nogil=True)
-def terrain_clear(hmax, gmax, dem_i, dem_j, cells, px, py, zt, ground, wx, wy, wz, margin, out):
-    """Cells whose segment to the waypoint provably stays ``margin`` above the terrain.
-
-    The segment from a target ``T`` (height ``z``, ground ``g``) to ``W`` has
-    its ground track inside the rectangle of DEM cells between ``T``'s and
-    ``W``'s, where the terrain is at most ``hmax`` and its slope at most
-    ``gmax``. The segment is clear when ``hmax + margin < z`` (it never dips
-    below ``z``), or when ``z - g - margin > (gmax - tan e) r`` and
-    ``z - g > margin`` (the terrain rises from ``g`` by at most ``gmax`` per
-    metre along the track, the segment by ``tan e = (wz - z) / r``; ``r`` the
-    horizontal distance ``T`` to ``W``).
-
-    Parameters
-    ----------
-    hmax, gmax : ndarray (n, m) float64
-        :func:`rectangle_max` of the DEM cells' highest node and steepest
-        triangle (``+inf`` for cells with no-data nodes).
-    dem_i, dem_j : ndarray (K,) int64
-        DEM cell of each tested map cell.
-    cells : ndarray (K,) int64
-        Flat index of each tested map cell in ``out``.
-    px, py, zt, ground : ndarray (K,) float64
-        Map cell centres (m), target and ground heights (m).
-    wx, wy, wz : float
-        Waypoint (m).
-    margin : float
-        Required clearance (m).
-    out : ndarray (rows * cols,) bool
-        Receives the answer at ``cells``.
-    """
-    for k in range(len(px)):  # branch-free: both tests for every cell
-        z = zt[k]
-        lift = z - ground[k] - margin
-        r = np.sqrt((px[k] - wx) ** 2 + (py[k] - wy) ** 2)
-        rise = gmax[dem_i[k], dem_j[k]] * r - (wz - z)
-        out[cells[k]] = (hmax[dem_i[k], dem_j[k]] + margin < z) | ((lift > 0.0) & (lift > rise))

@@ -1,4 +1,4 @@
-"""The geometry of a shadow map: footprint edges and solids, casters, cells, terrain bounds, eta.
+"""The geometry of a shadow map: footprint edges and solids, casters, footprint cells, eta.
 
 The pieces :func:`geotrack.shadows.grid_visibility` rasterises and the bounds
 that make it exact (the proof is in :mod:`geotrack.shadows`).
@@ -121,12 +121,14 @@ class Solids:
     ``concave_*``: the same for the prisms that are not convex
     (:func:`~geotrack.shadow_kernels.burn_intervals` on flat ground).
     ``hull_*``: the convex ones' vertices and heights
-    (:func:`~geotrack.shadow_kernels.burn_hulls`).
+    (:func:`~geotrack.shadow_kernels.burn_hulls`). ``building``: the World
+    building (row of :attr:`World.buildings`) of each edge.
     """
 
     edges: NDArray[np.float64]
     top: NDArray[np.float64]
     base: NDArray[np.float64]
+    building: NDArray[np.int64]
     concave_edges: NDArray[np.float64]
     concave_top: NDArray[np.float64]
     concave_base: NDArray[np.float64]
@@ -137,8 +139,9 @@ class Solids:
     hull_base: NDArray[np.float64]
 
 
-def solids(parts: NDArray, top: NDArray, base: NDArray) -> Solids:
-    """:class:`Solids` of polygon ``parts`` with per-part roof and base heights (m)."""
+def solids(parts: NDArray, top: NDArray, base: NDArray, building: NDArray) -> Solids:
+    """:class:`Solids` of polygon ``parts`` with per-part roof and base heights (m) and
+    buildings."""
     parts = shapely.orient_polygons(parts, exterior_cw=False)
     n = len(parts)
     edges, owner = ring_edges(parts, np.arange(n)) if n else (np.empty((0, 4)), np.empty(0, int))
@@ -160,7 +163,7 @@ def solids(parts: NDArray, top: NDArray, base: NDArray) -> Solids:
     hull_xy, hull_owner = hull_xy[keep], hull_owner[keep]
     start = np.searchsorted(hull_owner, np.arange(int(convex.sum()) + 1))
     return Solids(
-        np.ascontiguousarray(edges), top[owner], base[owner],
+        np.ascontiguousarray(edges), top[owner], base[owner], building[owner].astype(np.int64),
         np.ascontiguousarray(edges[concave]), top[owner[concave]], base[owner[concave]],
         np.ascontiguousarray(hull_xy[:, 0]), np.ascontiguousarray(hull_xy[:, 1]),
         start.astype(np.int64), top[convex], base[convex],
@@ -169,10 +172,33 @@ def solids(parts: NDArray, top: NDArray, base: NDArray) -> Solids:
 
 @dataclass
 class Casters:
-    """The grown prisms ``P+`` (may shadow) and the shrunk ones ``P-`` (surely shadow)."""
+    """The grown prisms ``P+`` (may shadow) and the shrunk ones ``P-`` (surely shadow).
+
+    ``on_terrain`` (one per building): the terrain fills the footprint's column
+    below the base (a DEM under the whole footprint, nowhere below the base:
+    :func:`terrain_fills_columns`).
+    """
 
     plus: Solids
     minus: Solids
+    on_terrain: NDArray[np.bool_]
+
+
+def terrain_fills_columns(world: World) -> NDArray[np.bool_]:
+    """Buildings whose footprint's column below the base is all terrain (one bool each).
+
+    True when the building stands on the ground (``min_height_m == 0``) and the
+    DEM's lowest point under the whole footprint (:meth:`Terrain.min_under`,
+    NaN where part of it has no data) is not below ``base_m``: then the prism
+    and the ground under it together fill ``footprint x (-inf, top]``.
+    """
+    b = world.buildings
+    if world.terrain is None or len(b) == 0:
+        return np.zeros(len(b), dtype=bool)
+    base = b["base_m"].to_numpy(dtype=np.float64)
+    under = world.terrain.min_under(b.geometry.values)
+    with np.errstate(invalid="ignore"):
+        return (b["min_height_m"].to_numpy(dtype=np.float64) == 0.0) & (under >= base)
 
 
 def shadow_casters(world: World, eta: float) -> Casters:
@@ -187,8 +213,9 @@ def shadow_casters(world: World, eta: float) -> Casters:
         grown, gown = offset_edges(b.geometry.values, pad)
         shrunk, sown = offset_edges(b.geometry.values, -pad)
         return Casters(
-            solids(grown, top[gown] + eta, base[gown]),
-            solids(shrunk, top[sown] - eta, base[sown] + eta),
+            solids(grown, top[gown] + eta, base[gown], gown),
+            solids(shrunk, top[sown] - eta, base[sown] + eta, sown),
+            terrain_fills_columns(world),
         )
 
     return cached(world, ("casters", eta), make)
@@ -261,81 +288,6 @@ def footprint_cells(
 def grid_spacing(x: NDArray[np.float64], y: NDArray[np.float64]) -> float:
     """Cell size (m) of a grid given by its cell-centre coordinates."""
     return float(x[1] - x[0]) if len(x) > 1 else float(y[0] - y[1])
-
-
-class TerrainBounds:
-    """Per-waypoint bounds of the terrain between each map cell and the waypoint.
-
-    The DEM cells over the map and the waypoints, each with its highest node
-    and its steepest triangle's slope (``+inf`` with a no-data node), and for
-    every map cell its DEM cell. :meth:`clear` takes the rectangle maxima of
-    both towards the waypoint's DEM cell (:func:`geotrack.shadow_kernels.rectangle_max`)
-    and applies :func:`geotrack.shadow_kernels.terrain_clear`.
-    """
-
-    def __init__(
-        self,
-        world: World,
-        grid_box: NDArray[np.float64],
-        pos: NDArray[np.float64],
-        px: NDArray[np.float64],
-        py: NDArray[np.float64],
-        ground: NDArray[np.float64],
-    ) -> None:
-        t = world.terrain
-        if t is None:
-            raise ValueError("terrain bounds need a World with terrain")
-        lo = np.minimum(grid_box[0], pos[:, :2].min(axis=0))
-        hi = np.maximum(grid_box[1], pos[:, :2].max(axis=0))
-        ny, nx = t.z.shape
-        j0 = int(np.clip(np.floor((lo[0] - t.x[0]) / t.dx), 0, nx - 2))
-        j1 = int(np.clip(np.ceil((hi[0] - t.x[0]) / t.dx), j0 + 1, nx - 1))
-        i0 = int(np.clip(np.floor((lo[1] - t.y[0]) / t.dy), 0, ny - 2))
-        i1 = int(np.clip(np.ceil((hi[1] - t.y[0]) / t.dy), i0 + 1, ny - 1))
-        z = t.z[i0 : i1 + 1, j0 : j1 + 1]
-        z00, z10, z01, z11 = z[:-1, :-1], z[:-1, 1:], z[1:, :-1], z[1:, 1:]
-        with np.errstate(invalid="ignore"):
-            top = np.maximum(np.maximum(z00, z10), np.maximum(z01, z11))
-            slope = np.maximum(
-                np.hypot((z10 - z00) / t.dx, (z11 - z10) / t.dy),  # triangle (00, 10, 11)
-                np.hypot((z11 - z01) / t.dx, (z01 - z00) / t.dy),  # triangle (00, 11, 01)
-            )
-        self.top = np.where(np.isfinite(top), top, np.inf)
-        self.slope = np.where(np.isfinite(slope), slope, np.inf)
-        self.x0, self.y0, self.dx, self.dy = t.x[j0], t.y[i0], t.dx, t.dy
-        self.px, self.py, self.ground = px, py, ground
-        self.i, self.j = self._cell(px, py)
-
-    def _cell(self, x: NDArray, y: NDArray) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        """DEM cell (row, column in the window) holding each point, clipped into the window."""
-        n, m = self.top.shape
-        i = np.clip(np.floor((np.asarray(y) - self.y0) / self.dy), 0, n - 1).astype(np.int64)
-        j = np.clip(np.floor((np.asarray(x) - self.x0) / self.dx), 0, m - 1).astype(np.int64)
-        return i, j
-
-    def scratch(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Buffers for :meth:`clear` (one pair per thread)."""
-        return np.empty_like(self.top), np.empty_like(self.slope)
-
-    def clear(
-        self,
-        uav: NDArray[np.float64],
-        zt: NDArray[np.float64],
-        margin: float,
-        cells: NDArray[np.int64],
-        out: NDArray[np.bool_],
-        scratch: tuple[NDArray[np.float64], NDArray[np.float64]],
-    ) -> None:
-        """Set ``out[cells]``: the segment from each cell's target (heights ``zt``,
-        flat) to ``uav`` stays ``margin`` (m) above the terrain."""
-        iw, jw = self._cell(uav[0], uav[1])
-        top_rect, slope_rect = scratch
-        cells_k.rectangle_max(self.top, int(iw), int(jw), top_rect)
-        cells_k.rectangle_max(self.slope, int(iw), int(jw), slope_rect)
-        cells_k.terrain_clear(
-            top_rect, slope_rect, self.i, self.j, cells, self.px, self.py, zt[cells],
-            self.ground, float(uav[0]), float(uav[1]), float(uav[2]), margin, out,
-        )  # fmt: skip
 
 
 def row_min(zt: NDArray[np.float64]) -> NDArray[np.float64]:

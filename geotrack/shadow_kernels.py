@@ -26,8 +26,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-#: Bits of the per-UAV cell state set by :func:`burn_wedges`: may be shadowed, surely is.
-MAYBE, SURE = 1, 2
+#: Bits of the per-UAV cell state set by :func:`burn_wedges`: may be shadowed, surely is; and
+#: by :func:`geotrack.terrain_kernels.mark_terrain`: the terrain may block.
+MAYBE, SURE, TERRAIN = 1, 2, 4
 
 #: Relative float64 rounding allowance of the plane heights (a few ulps per operation).
 _REL = 1e-14

@@ -17,7 +17,8 @@ from tqdm import tqdm
 
 from geotrack import cell_kernels as cells_k
 from geotrack import shadow_kernels as kern
-from geotrack.shadow_geometry import Casters, SeenPredicate, TerrainBounds
+from geotrack.shadow_geometry import Casters, SeenPredicate
+from geotrack.shadow_terrain import TerrainBounds
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -45,8 +46,8 @@ class ShadowJob:
     reach: NDArray[np.float64]
     zmin: float
     casters: Casters
+    sure_base: NDArray[np.float64]  # per P- edge: lowest target it may surely shadow (m)
     horizon: TerrainBounds | None
-    terrain_margin: float
     seen: SeenPredicate | None
     fraction: bool
     batch: int
@@ -65,7 +66,6 @@ class ShadowWorker:
         self.cover_sure = np.zeros(flat, dtype=np.int32)
         self.span_lo = np.empty(rows, dtype=np.int64)
         self.span_hi = np.empty(rows, dtype=np.int64)
-        self.terrain_ok = np.zeros((n, rows, cols) if job.horizon else (n, 1, 1), dtype=bool)
         self.in_view = np.zeros((n, rows, cols) if job.seen else (n, 1, 1), dtype=bool)
         self.scratch = job.horizon.scratch() if job.horizon else None
         self.lost = np.zeros(rows * cols, dtype=np.int64)
@@ -94,7 +94,7 @@ class ShadowWorker:
         x0, y0, res = job.grid
         first = k * job.n_uavs
         rows, cols = job.zt.shape
-        if job.horizon or job.seen or not job.trusted[first : first + job.n_uavs].all():
+        if job.seen or not job.trusted[first : first + job.n_uavs].all():
             self.span_lo[:] = 0
             self.span_hi[:] = cols - 1
         else:
@@ -130,32 +130,34 @@ class ShadowWorker:
                     self.cover_maybe, self.cover_sure, self.span_lo, self.span_hi, self.bits[i]
                 )
             elif job.trusted[j]:
-                for solid, flag, sure in ((c.plus, kern.MAYBE, False), (c.minus, kern.SURE, True)):
+                for solid, base, flag, sure in (
+                    (c.plus, c.plus.base, kern.MAYBE, False),
+                    (c.minus, job.sure_base, kern.SURE, True),
+                ):
                     e = solid.edges
                     kern.burn_wedges(
                         self.bits[i], self.span_lo, self.span_hi, job.zt, job.row_min, x0, y0, res,
                         wx, wy, wz, e[:, 0], e[:, 1], e[:, 2], e[:, 3], solid.top,
-                        solid.base, job.zmin, float(job.reach[j]), flag, sure,
+                        base, job.zmin, float(job.reach[j]), flag, sure,
                     )  # fmt: skip
             if job.horizon is not None and self.scratch is not None:
-                job.horizon.clear(
-                    job.pos[j], job.zt.ravel(), job.terrain_margin, job.cells,
-                    self.terrain_ok[i].reshape(-1), self.scratch,
+                job.horizon.mark(
+                    job.pos[j], self.bits[i], kern.TERRAIN, self.span_lo, self.span_hi,
+                    self.scratch,
                 )  # fmt: skip
             if job.seen is not None:
                 self.in_view[i].reshape(-1)[job.cells] = job.seen(job.targets, job.pos[j])
         if job.n_uavs == 1:
             n = cells_k.settle_one(
                 self.bits[0], self.span_lo, self.span_hi, job.kind, bool(job.trusted[first]),
-                self.terrain_ok[0], job.horizon is not None, self.in_view[0],
-                job.seen is not None, self.lost, self.pair_cell,
+                self.in_view[0], job.seen is not None, self.lost, self.pair_cell,
             )  # fmt: skip
             self._queue(n, first)
             return
         n = cells_k.settle(
             self.bits, self.span_lo, self.span_hi, job.valid, job.near, job.trusted[first:
-            first + job.n_uavs], self.terrain_ok, job.horizon is not None, self.in_view,
-            job.seen is not None, job.fraction, self.lost, self.pair_cell, self.pair_uav,
+            first + job.n_uavs], self.in_view, job.seen is not None, job.fraction, self.lost,
+            self.pair_cell, self.pair_uav,
         )  # fmt: skip
         self._queue(n, first, self.pair_uav[:n])
 

@@ -68,6 +68,21 @@ shrinking, :func:`_offset`).
   reports blocked (Open3D's ``RaycastingScene`` sets
   ``RTC_SCENE_FLAG_ROBUST``: Embree's watertight test, no ray slips between
   triangles that share an edge).
+* *Blocked, below the base.* A building standing on the terrain whose lowest
+  point under the footprint is not below the base
+  (:func:`~geotrack.shadow_geometry.terrain_fills_columns`) has ground under
+  all of it: ``F x (-inf, top]`` is the prism and, below the base, points
+  under the terrain surface. For such buildings the condition ``z >= base +
+  eta`` is dropped when :attr:`~geotrack.shadow_terrain.TerrainBounds.solid_below`
+  holds: the DEM has no gap over the map, the UAV positions and one DEM cell
+  around them (so the terrain mesh, a watertight height field, lies under
+  every track), and every target stands high enough above the ground that
+  the shortened, perturbed segment starts above the terrain (``z - g > 1 mm
+  + 2 eta + (1 mm + eta) * steepest slope``). A segment meeting ``P-``
+  (extended) then passes within ``eta`` of a point deep inside ``F x (-inf,
+  top]``: the perturbed segment reaches either the prism (a closed solid it
+  started outside) or a point under the terrain (which it started above), so
+  it crosses the prism's or the terrain's surface: Embree reports blocked.
 * Every other cell and waypoint pair (between the two shadows, near a
   footprint, raised solids below their base, a waypoint near an obstacle, or
   terrain that is not provably below the segment) gets the exact Embree ray.
@@ -78,11 +93,13 @@ tolerance bounding their float64 rounding, so a cell whose centre is on (or
 within rounding of) a shadow's edge is never decided by it.
 
 Over a DEM the terrain is decided per cell and UAV position by a
-conservative bound (:class:`_TerrainBounds`): the highest DEM node and the
-steepest DEM triangle in the rectangle of DEM cells between the target and the
-UAV; the segment is provably clear when it stays above that height, or when it
-rises faster than the steepest slope from the target's ground. Anything else
-is an undecided pair, i.e. a ray.
+conservative bound (:class:`~geotrack.shadow_terrain.TerrainBounds`): the
+highest DEM node and the steepest DEM triangle in the rectangle of DEM cells
+between the target and the UAV; the segment is provably clear when it stays
+above that height, or when it rises faster than the steepest slope from the
+target's ground. Square blocks of cells are decided at once by the worst case
+of their cells; only the cells of a block that fails are tested one by one.
+Anything not provably clear is an undecided pair, i.e. a ray.
 
 A sensor predicate (``seen``: slant range, elevation limits, coverage) is
 applied to every cell at each UAV position inside the same loop: a pair it
@@ -108,7 +125,6 @@ from geotrack.shadow_geometry import (
     RASTER_PAD_M,
     THREADS,
     SeenPredicate,
-    TerrainBounds,
     eta_bound,
     footprint_cells,
     grid_spacing,
@@ -116,6 +132,7 @@ from geotrack.shadow_geometry import (
     row_min,
     shadow_casters,
 )
+from geotrack.shadow_terrain import TerrainBounds
 from geotrack.shadow_worker import ShadowJob, ShadowWorker
 
 if TYPE_CHECKING:
@@ -263,17 +280,24 @@ def grid_visibility(
     margin = END_CUT_M + 4.0 * eta + 0.01
     trusted = (world.clearance(pos) > margin) & (pos[:, 2] > zmax + margin)
     stats.fallback_positions = int((~trusted).sum())
-    horizon = None
-    if world.terrain is not None:
-        horizon = TerrainBounds(world, grid_box, pos, gx[cells], gy[cells], ground[cells])
     targets = np.column_stack([gx[cells], gy[cells], ground[cells] + target_height_m])
+    horizon = None
+    sure_base = casters.minus.base
+    if world.terrain is not None:
+        horizon = TerrainBounds(
+            world, grid_box, pos, cells, cols, targets[:, :2], targets[:, 2], ground[cells], eta,
+            res,
+        )  # fmt: skip
+        if horizon.solid_below:  # below a base standing on the terrain is ground
+            on_terrain = casters.on_terrain[casters.minus.building]
+            sure_base = np.where(on_terrain, -np.inf, sure_base)
     job = ShadowJob(
         world=world, x=x, y=y, zt=zt, row_min=row_min(zt), grid=(x0, y0, res),
         valid=valid.reshape(rows, cols), near=near,
         kind=valid.reshape(rows, cols).astype(np.uint8) + near,
         cells=cells, targets=targets, pos=pos, n_uavs=n_uavs, n_theta=n_theta,
-        trusted=trusted, reach=reach, zmin=zmin, casters=casters, horizon=horizon,
-        terrain_margin=2.0 * eta + 1e-6, seen=seen, fraction=mode == "fraction", batch=batch,
+        trusted=trusted, reach=reach, zmin=zmin, casters=casters, sure_base=sure_base,
+        horizon=horizon, seen=seen, fraction=mode == "fraction", batch=batch,
     )  # fmt: skip
     n_threads = max(1, min(THREADS, n_theta))
     workers = [ShadowWorker(job) for _ in range(n_threads)]

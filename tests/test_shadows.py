@@ -21,8 +21,8 @@ from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, DEMO_CITY, DEMO_DEM, shared_fi
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from geotrack import cell_kernels as cells_k
 from geotrack import shadows
+from geotrack import terrain_kernels as terrain_k
 from geotrack.rasters import read_dem
 from geotrack.scenario import random_scenario
 from geotrack.viewshed import visibility_raster
@@ -353,7 +353,7 @@ def test_rectangle_max_is_the_brute_force_maximum(iw: int, jw: int) -> None:
     output buffer held before (it is filled with garbage here)."""
     values = np.random.default_rng(iw * 10 + jw).normal(size=(7, 9))
     out = np.full_like(values, 1e9)
-    cells_k.rectangle_max(values, iw, jw, out)
+    terrain_k.rectangle_max(values, iw, jw, out)
     for i in range(7):
         for j in range(9):
             block = values[min(i, iw) : max(i, iw) + 1, min(j, jw) : max(j, jw) + 1]

@@ -150,7 +150,8 @@ def settle(
     ----------
     bits : ndarray (n_uavs, rows, cols) uint8
         :data:`MAYBE` / :data:`SURE` / :data:`TERRAIN` bits per UAV, from
-        :func:`burn_wedges` and :func:`geotrack.terrain_kernels.mark_terrain`.
+        :func:`geotrack.wedge_kernels.burn_wedges` and
+        :func:`geotrack.terrain_kernels.mark_terrain`.
     span_lo, span_hi : ndarray (rows,) int64
         Columns to visit in each row (none when ``span_lo > span_hi``).
     valid, near : ndarray (rows, cols) bool

@@ -4,12 +4,14 @@ Loops that numpy cannot vectorise without O(cells x edges) memory, each
 compiled once by numba (``cache=True``: the machine code is kept beside this
 file, so later processes start at once). Here the shadows themselves:
 
-* :func:`burn_wedges`: for every footprint edge, the wedge of ground behind
-  it as seen from a waypoint, with the height of the plane through the
-  waypoint and the edge's roof line; cells whose target is below that plane
-  get a bit.
-* :func:`burn_intervals`, :func:`burn_hulls`: the same shadows as row
-  intervals of convex wedges and hulls (flat ground).
+* :func:`edge_setup`, :func:`far_scale`: a footprint edge seen from a
+  waypoint, and how far its shadow reaches.
+* :func:`all_settled`, :func:`settle_cells`: rows of bits marking the cells
+  already surely shadowed (or without a target), so that the shadows
+  behind them are skipped.
+* :func:`burn_intervals`, :func:`burn_hulls`: the shadows on flat ground, as
+  row intervals of convex wedges and hulls. Over terrain (a height per
+  target): :func:`geotrack.wedge_kernels.burn_wedges`.
 
 Deciding the cells from them: :mod:`geotrack.cell_kernels`.
 
@@ -26,16 +28,39 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-#: Bits of the per-UAV cell state set by :func:`burn_wedges`: may be shadowed, surely is; and
+#: Bits of the per-UAV cell state set by the burns: may be shadowed, surely is; and
 #: by :func:`geotrack.terrain_kernels.mark_terrain`: the terrain may block.
 MAYBE, SURE, TERRAIN = 1, 2, 4
 
-#: Relative float64 rounding allowance of the plane heights (a few ulps per operation).
-_REL = 1e-14
+
+@njit(cache=True, nogil=True)
+def _word_bits(lo, hi):
+    """The bits ``lo .. hi`` (0 <= lo <= hi <= 63) of a uint64."""
+    if hi - lo == 63:
+        return np.uint64(0xFFFFFFFFFFFFFFFF)
+    return ((np.uint64(1) << np.uint64(hi - lo + 1)) - np.uint64(1)) << np.uint64(lo)
 
 
 @njit(cache=True, nogil=True)
-def _edge_setup(px, py, qx, qy, top, e, wx, wy, wz):
+def all_settled(settled, r, c0, c1):
+    """Whether every cell ``c0 .. c1`` of row ``r`` is set in the bit rows ``settled``
+    (rows, ceil(cols / 64)) uint64: cells without a target or surely shadowed already."""
+    for w in range(c0 >> 6, (c1 >> 6) + 1):
+        want = _word_bits(max(c0 - 64 * w, 0), min(c1 - 64 * w, 63))
+        if settled[r, w] & want != want:
+            return False
+    return True
+
+
+@njit(cache=True, nogil=True)
+def settle_cells(settled, r, c0, c1):
+    """Set the cells ``c0 .. c1`` of row ``r`` in ``settled`` (see :func:`all_settled`)."""
+    for w in range(c0 >> 6, (c1 >> 6) + 1):
+        settled[r, w] |= _word_bits(max(c0 - 64 * w, 0), min(c1 - 64 * w, 63))
+
+
+@njit(cache=True, nogil=True)
+def edge_setup(px, py, qx, qy, top, e, wx, wy, wz):
     """Edge ``e`` seen from ``W``: its end points relative to ``W``, the sign test, and
     its horizontal distance to ``W``. Returns ``(ax, ay, bx, by, den, tall, dist, use)``;
     ``use`` is False for an edge that cannot carry the shadow's maximum (it faces ``W``
@@ -64,7 +89,7 @@ def _dist_to_segment(ax, ay, bx, by):
 
 
 @njit(cache=True, nogil=True)
-def _far_scale(reach, dist, wz, z, top, tall, sure):
+def far_scale(reach, dist, wz, z, top, tall, sure):
     """How far (scale about ``W``) a shadow reaches: where the plane through ``W`` and the
     roof line meets height ``z`` (none for a roof at or above ``W``), and no farther than
     ``reach`` (m) from ``W``, the prism being ``dist`` (m) away. ``sure``: a little short of
@@ -78,148 +103,6 @@ def _far_scale(reach, dist, wz, z, top, tall, sure):
     if not tall:
         s = min(s, (wz - z) / (wz - top) * (1.0 + 1e-9) + 1e-9)
     return max(s, 1.0 + 1e-9)
-
-
-@njit(cache=True, nogil=True)
-def burn_wedges(
-    bits,
-    span_lo,
-    span_hi,
-    zt,
-    row_min,
-    x0,
-    y0,
-    res,
-    wx,
-    wy,
-    wz,
-    px,
-    py,
-    qx,
-    qy,
-    top,
-    zbase,
-    zmin,
-    reach,
-    flag,
-    sure,
-):
-    """OR ``flag`` into the cells a set of prism edges may (or surely) shadow.
-
-    For an edge ``p -> q`` of a footprint (interior on its left) with roof
-    height ``top``, seen from the waypoint ``W = (wx, wy, wz)``, the wedge is
-    ``{W + s (c - W) : c on [p, q], s >= 1}`` and the plane through ``W`` and
-    the roof line has height ``h = wz + (top - wz) s`` at scale ``s``. A
-    target of height ``z`` in the wedge has its segment to ``W`` pass over the
-    edge at or below the roof iff ``z <= h``. Only the edges that can carry
-    the maximum of ``h`` are burned: those facing away from ``W`` when the
-    roof is below the waypoint, towards it when at or above.
-
-    Parameters
-    ----------
-    bits : ndarray (rows, cols) uint8
-        Receives ``bits |= flag``.
-    span_lo, span_hi : ndarray (rows,) int64
-        Widened in place to cover every column visited in each row.
-    zt : ndarray (rows, cols) float64
-        Target heights (m); NaN cells are skipped.
-    row_min : ndarray (rows,) float64
-        Lowest target height of each row (m; inf without targets): where a
-        wedge's plane is below it, no cell of the row can be burned, and the
-        row's scan stops there.
-    x0, y0, res : float
-        Top-left grid corner and cell size (m).
-    wx, wy, wz : float
-        Waypoint (m).
-    px, py, qx, qy : ndarray (E,) float64
-        Edge end points (m).
-    top : ndarray (E,) float64
-        Roof height of each edge (m).
-    zbase : ndarray (E,) float64
-        With ``sure``: only targets at or above this height are burned.
-    zmin : float
-        Lowest target height of the grid (m): wedges end where ``h < zmin``.
-    reach : float
-        Horizontal distance (m) from ``W`` beyond which no cell lies.
-    flag : int
-        Bit to set.
-    sure : bool
-        False: burn ``z <= h + tol`` (may be shadowed). True: burn
-        ``zbase <= z < h - tol`` (surely shadowed); ``tol`` bounds the float64
-        rounding of ``h``.
-    """
-    rows, cols = zt.shape
-    vx = np.empty(4)
-    vy = np.empty(4)
-    out_r = np.empty(rows, dtype=np.int64)
-    out_c0 = np.empty(rows, dtype=np.int64)
-    out_c1 = np.empty(rows, dtype=np.int64)
-    f = np.uint8(flag)
-    for e in range(len(px)):
-        ax, ay, bx, by, den, tall, dist, use = _edge_setup(px, py, qx, qy, top, e, wx, wy, wz)
-        if not use:
-            continue
-        ex = bx - ax
-        ey = by - ay
-        # both passes cut where the plane meets the lowest target; the cells test the rest
-        s_far = _far_scale(reach, dist, wz, zmin, top[e], tall, False)
-        vx[0] = ax
-        vy[0] = ay
-        vx[1] = bx
-        vy[1] = by
-        vx[2] = s_far * bx
-        vy[2] = s_far * by
-        vx[3] = s_far * ax
-        vy[3] = s_far * ay
-        dz = top[e] - wz
-        scale = abs(dz) * (np.hypot(ex, ey) * (reach + np.hypot(ax, ay))) / abs(den)
-        tol = 1e-9 + _REL * (abs(wz) + abs(top[e]) + 4.0 * scale)
-        # h(x, y) = wz + dz * (ex * y - ey * x) / den, x and y relative to W
-        gx = -dz * ey / den
-        gy = dz * ex / den
-        if sure:
-            zb = zbase[e]
-        n_rows = _convex_rows(vx, vy, 4, rows, cols, x0, y0, res, wx, wy, out_r, out_c0, out_c1)
-        for k in range(n_rows):
-            r, c0, c1 = out_r[k], out_c0[k], out_c1[k]
-            yc = y0 - (r + 0.5) * res - wy
-            if not np.isfinite(row_min[r]):
-                continue
-            h_row = wz + gy * yc + gx * (x0 + 0.5 * res - wx)
-            step = gx * res
-            # the plane h_row + step c is linear along the row: keep the cells where it is
-            # not below the row's lowest target (one cell of slack for the rounding)
-            floor_z = row_min[r] + (tol if sure else -tol)
-            if step != 0.0:
-                t = (floor_z - h_row) / step  # the column where the plane meets floor_z
-                if step > 0.0:
-                    if t > c1 + 1:
-                        continue
-                    if t > c0:
-                        c0 = max(c0, int(np.ceil(t)) - 1)
-                else:
-                    if t < c0 - 1:
-                        continue
-                    if t < c1:
-                        c1 = min(c1, int(np.floor(t)) + 1)
-            elif h_row < floor_z:
-                continue
-            if c0 > c1:
-                continue
-            span_lo[r] = min(span_lo[r], c0)
-            span_hi[r] = max(span_hi[r], c1)
-            row = zt[r]
-            out = bits[r]
-            # branch-free (vectorised) loops; comparisons with NaN are False
-            if sure:
-                lim = h_row - tol
-                for c in range(c0, c1 + 1):
-                    z = row[c]
-                    out[c] |= f * np.uint8((z < lim + step * c) & (z >= zb))
-            else:
-                lim = h_row + tol
-                for c in range(c0, c1 + 1):
-                    out[c] |= f * np.uint8(row[c] <= lim + step * c)
 
 
 @njit(cache=True, nogil=True)
@@ -313,10 +196,10 @@ def _scan_convex(hx, hy, m, cover, span_lo, span_hi, x0, y0, res, wx, wy, out_r,
 def burn_intervals(
     cover, span_lo, span_hi, x0, y0, res, wx, wy, wz, px, py, qx, qy, top, zbase, zt, reach, sure
 ):
-    """The wedges of :func:`burn_wedges` for targets all at one height, as row intervals.
+    """The wedges of :func:`~geotrack.wedge_kernels.burn_wedges` for targets all at one height.
 
     On flat ground every target is at height ``zt``, so the plane test of
-    :func:`burn_wedges` only cuts each wedge at the scale where the plane
+    :func:`~geotrack.wedge_kernels.burn_wedges` only cuts each wedge at the scale where the plane
     reaches ``zt``; the wedge is then a plain quadrilateral. Each of its rows
     adds ``+1`` at its first column and ``-1`` after its last to ``cover``; a
     running sum along the row (:func:`cover_to_bits`) counts the wedges over
@@ -329,7 +212,7 @@ def burn_intervals(
     span_lo, span_hi : ndarray (rows,) int64
         Widened in place to cover every column touched in each row.
     x0, y0, res, wx, wy, wz, px, py, qx, qy, top, zbase, reach :
-        As :func:`burn_wedges`.
+        As :func:`geotrack.wedge_kernels.burn_wedges`.
     zt : float
         The targets' height (m).
     sure : bool
@@ -345,15 +228,66 @@ def burn_intervals(
     for e in range(len(px)):
         if sure and zt < zbase[e]:
             continue
-        ax, ay, bx, by, den, tall, dist, use = _edge_setup(px, py, qx, qy, top, e, wx, wy, wz)
+        ax, ay, bx, by, den, tall, dist, use = edge_setup(px, py, qx, qy, top, e, wx, wy, wz)
         if not use:
             continue
-        s_far = _far_scale(reach, dist, wz, zt, top[e], tall, sure)
+        s_far = far_scale(reach, dist, wz, zt, top[e], tall, sure)
         if s_far <= 1.0:
             continue
         vx[0], vy[0], vx[1], vy[1] = ax, ay, bx, by
         vx[2], vy[2], vx[3], vy[3] = s_far * bx, s_far * by, s_far * ax, s_far * ay
         _scan_convex(vx, vy, 4, cover, span_lo, span_hi, x0, y0, res, wx, wy, out_r, out_c0, out_c1)
+
+
+@njit(cache=True, nogil=True)
+def footprint_distance(vx, vy, v0, n, wx, wy):
+    """Horizontal distance (m) from ``W`` to the convex footprint ``(vx, vy)[v0 : v0 + n]``
+    (counter-clockwise), 0 when ``W`` is strictly inside it."""
+    dist = np.inf
+    inside = True
+    for i in range(n):
+        ax = vx[v0 + i] - wx
+        ay = vy[v0 + i] - wy
+        bx = vx[v0 + (i + 1) % n] - wx
+        by = vy[v0 + (i + 1) % n] - wy
+        if (bx - ax) * ay - (by - ay) * ax >= 0.0:  # W not strictly on the interior side
+            inside = False
+        dist = min(dist, _dist_to_segment(ax, ay, bx, by))
+    return 0.0 if inside else dist
+
+
+@njit(cache=True, nogil=True)
+def sweep_hull(vx, vy, v0, n, wx, wy, s_far, hx, hy):
+    """The homothetic sweep ``{W + s (c - W) : c in F, 1 <= s <= s_far}`` of a convex
+    footprint ``F = (vx, vy)[v0 : v0 + n]`` (counter-clockwise) as a convex polygon.
+
+    Walking ``F`` counter-clockwise, the edges facing ``W`` keep their
+    vertices, the others take the scaled ones, and each change of facing adds
+    the segment along the ray from ``W`` through the shared vertex. Writes the
+    vertices relative to ``W``, counter-clockwise, into ``hx``, ``hy`` (at
+    least ``2 n + 2`` long) and returns their number.
+    """
+    m = 0
+    for i in range(n):
+        ip = (i - 1) % n
+        ax = vx[v0 + ip] - wx
+        ay = vy[v0 + ip] - wy
+        bx = vx[v0 + i] - wx
+        by = vy[v0 + i] - wy
+        cx = vx[v0 + (i + 1) % n] - wx
+        cy = vy[v0 + (i + 1) % n] - wy
+        back_prev = (bx - ax) * ay - (by - ay) * ax < 0.0
+        back = (cx - bx) * by - (cy - by) * bx < 0.0
+        if back_prev != back:
+            f = s_far if back_prev else 1.0
+            hx[m] = f * bx
+            hy[m] = f * by
+            m += 1
+        f = s_far if back else 1.0
+        hx[m] = f * bx
+        hy[m] = f * by
+        m += 1
+    return m
 
 
 @njit(cache=True, nogil=True)
@@ -364,11 +298,9 @@ def burn_hulls(
 
     For a convex footprint ``F`` the union of its wedges is the homothetic
     sweep ``{W + s (c - W) : c in F, 1 <= s <= s_far}``, itself convex: the
-    hull of ``F`` and its copy scaled by ``s_far`` about ``W``. Walking the
-    footprint counter-clockwise, the edges facing ``W`` keep their vertices,
-    the others take the scaled ones, and each change of facing adds the
-    segment along the ray from ``W`` through the shared vertex. One interval
-    per row and prism, instead of one per wedge.
+    hull of ``F`` and its copy scaled by ``s_far`` about ``W``
+    (:func:`sweep_hull`). One interval per row and prism, instead of one per
+    wedge.
 
     Parameters
     ----------
@@ -397,43 +329,11 @@ def burn_hulls(
             hx = np.empty(2 * n + 2)
             hy = np.empty(2 * n + 2)
         tall = top[k] >= wz
-        # distance from W to the footprint (0 inside): caps the sweep at the map's reach
-        dist = np.inf
-        inside = True
-        for i in range(n):
-            ax = vx[v0 + i] - wx
-            ay = vy[v0 + i] - wy
-            bx = vx[v0 + (i + 1) % n] - wx
-            by = vy[v0 + (i + 1) % n] - wy
-            if (bx - ax) * ay - (by - ay) * ax >= 0.0:  # W not strictly on the interior side
-                inside = False
-            dist = min(dist, _dist_to_segment(ax, ay, bx, by))
-        if inside:
-            dist = 0.0
+        dist = footprint_distance(vx, vy, v0, n, wx, wy)
         if tall and dist == 0.0:
             continue  # the UAV is in the solid: such positions are never trusted
-        s_far = _far_scale(reach, dist, wz, zt, top[k], tall, sure)
+        s_far = far_scale(reach, dist, wz, zt, top[k], tall, sure)
         if s_far <= 1.0:
             continue
-        # the hull, counter-clockwise: facing edges unscaled, the others scaled
-        m = 0
-        for i in range(n):
-            ip = (i - 1) % n
-            ax = vx[v0 + ip] - wx
-            ay = vy[v0 + ip] - wy
-            bx = vx[v0 + i] - wx
-            by = vy[v0 + i] - wy
-            cx = vx[v0 + (i + 1) % n] - wx
-            cy = vy[v0 + (i + 1) % n] - wy
-            back_prev = (bx - ax) * ay - (by - ay) * ax < 0.0
-            back = (cx - bx) * by - (cy - by) * bx < 0.0
-            if back_prev != back:
-                f = s_far if back_prev else 1.0
-                hx[m] = f * bx
-                hy[m] = f * by
-                m += 1
-            f = s_far if back else 1.0
-            hx[m] = f * bx
-            hy[m] = f * by
-            m += 1
+        m = sweep_hull(vx, vy, v0, n, wx, wy, s_far, hx, hy)
         _scan_convex(hx, hy, m, cover, span_lo, span_hi, x0, y0, res, wx, wy, out_r, out_c0, out_c1)

@@ -16,7 +16,9 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from geotrack import cell_kernels as cells_k
+from geotrack import prism_kernels as prisms_k
 from geotrack import shadow_kernels as kern
+from geotrack import wedge_kernels as wedges_k
 from geotrack.shadow_geometry import Casters, SeenPredicate
 from geotrack.shadow_terrain import TerrainBounds
 
@@ -33,10 +35,14 @@ class ShadowJob:
     y: NDArray[np.float64]  # (rows,) cell-centre northings
     zt: NDArray[np.float64]  # (rows, cols) target heights, NaN = no target
     row_min: NDArray[np.float64]  # (rows,) lowest target of each row, inf = none
+    block_min: NDArray[np.float64]  # (rows, blocks) lowest target of each run of a row
+    block_max: NDArray[np.float64]  # (rows, blocks) highest target of each run of a row
+    tile_min: NDArray[np.float64]  # (tile rows, tile cols) lowest target of each tile
     grid: tuple[float, float, float]  # x0, y0 (top-left corner), res
     valid: NDArray[np.bool_]  # (rows, cols)
     near: NDArray[np.bool_]  # (rows, cols)
     kind: NDArray[np.uint8]  # (rows, cols): 0 no target, 1 target, 2 target near a footprint
+    no_target: NDArray[np.uint64]  # (rows, ceil(cols / 64)) bit rows: the cells without a target
     cells: NDArray[np.int64]  # flat indices of the valid cells
     targets: NDArray[np.float64]  # (len(cells), 3)
     pos: NDArray[np.float64]  # (n_theta * n_uavs, 3)
@@ -47,6 +53,7 @@ class ShadowJob:
     zmin: float
     casters: Casters
     sure_base: NDArray[np.float64]  # per P- edge: lowest target it may surely shadow (m)
+    sure_hull_base: NDArray[np.float64]  # the same per convex part of P-
     horizon: TerrainBounds | None
     seen: SeenPredicate | None
     fraction: bool
@@ -64,6 +71,7 @@ class ShadowWorker:
         flat = (rows, cols + 1) if job.horizon is None else (1, 1)
         self.cover_maybe = np.zeros(flat, dtype=np.int32)
         self.cover_sure = np.zeros(flat, dtype=np.int32)
+        self.settled = np.empty_like(job.no_target)
         self.span_lo = np.empty(rows, dtype=np.int64)
         self.span_hi = np.empty(rows, dtype=np.int64)
         self.in_view = np.zeros((n, rows, cols) if job.seen else (n, 1, 1), dtype=bool)
@@ -130,15 +138,25 @@ class ShadowWorker:
                     self.cover_maybe, self.cover_sure, self.span_lo, self.span_hi, self.bits[i]
                 )
             elif job.trusted[j]:
-                for solid, base, flag, sure in (
-                    (c.plus, c.plus.base, kern.MAYBE, False),
-                    (c.minus, job.sure_base, kern.SURE, True),
+                p, m = c.plus, c.minus
+                self.settled[:] = job.no_target
+                prisms_k.burn_prisms(
+                    self.bits[i], self.settled, self.span_lo, self.span_hi, job.zt, job.block_min,
+                    job.block_max, job.tile_min, x0, y0, res, wx, wy, wz, p.hull_x, p.hull_y,
+                    p.hull_start, p.hull_top, m.hull_x, m.hull_y, m.hull_start, m.hull_top,
+                    job.sure_hull_base, c.pairs, job.zmin, float(job.reach[j]),
+                )  # fmt: skip
+                for solid, base, handed, flag, sure in (
+                    (p, p.base, c.plus_handed, kern.MAYBE, False),
+                    (m, job.sure_base, c.minus_handed, kern.SURE, True),
                 ):
                     e = solid.edges
-                    kern.burn_wedges(
-                        self.bits[i], self.span_lo, self.span_hi, job.zt, job.row_min, x0, y0, res,
-                        wx, wy, wz, e[:, 0], e[:, 1], e[:, 2], e[:, 3], solid.top,
-                        base, job.zmin, float(job.reach[j]), flag, sure,
+                    wedges_k.burn_wedges(
+                        self.bits[i], self.settled, self.span_lo, self.span_hi, job.zt, job.row_min,
+                        job.block_min, job.block_max, job.tile_min, x0, y0, res, wx, wy, wz,
+                        e[:, 0], e[:, 1],
+                        e[:, 2], e[:, 3], solid.top, base, handed, job.zmin,
+                        float(job.reach[j]), flag, sure,
                     )  # fmt: skip
             if job.horizon is not None and self.scratch is not None:
                 job.horizon.mark(

@@ -27,7 +27,7 @@ through ``W`` and ``e``'s roof line. Hence, exactly::
                                             contains T of plane_e(T)
 
 with ``wedge(e) = {W + s (c - W) : c on e, s >= 1}`` (the ground behind the
-edge), ``plane_e = A + (top - A) s`` there. :func:`geotrack.shadow_kernels.burn_wedges`
+edge), ``plane_e = A + (top - A) s`` there. :func:`geotrack.wedge_kernels.burn_wedges`
 rasterises exactly this, edge by edge (no polygon union needed), comparing
 each cell's target height with the plane (over a DEM every target has its
 own). On flat ground (``z`` constant) the plane only cuts each wedge at the
@@ -125,15 +125,19 @@ from geotrack.shadow_geometry import (
     RASTER_PAD_M,
     THREADS,
     SeenPredicate,
+    bit_rows,
     eta_bound,
     footprint_cells,
     grid_spacing,
     reach_of,
+    row_blocks,
     row_min,
     shadow_casters,
+    tile_min,
 )
 from geotrack.shadow_terrain import TerrainBounds
 from geotrack.shadow_worker import ShadowJob, ShadowWorker
+from geotrack.wedge_kernels import ROW_BLOCK, TILE
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -282,22 +286,28 @@ def grid_visibility(
     stats.fallback_positions = int((~trusted).sum())
     targets = np.column_stack([gx[cells], gy[cells], ground[cells] + target_height_m])
     horizon = None
-    sure_base = casters.minus.base
+    minus = casters.minus
+    sure_base, sure_hull_base = minus.base, minus.hull_base
     if world.terrain is not None:
         horizon = TerrainBounds(
             world, grid_box, pos, cells, cols, targets[:, :2], targets[:, 2], ground[cells], eta,
             res,
         )  # fmt: skip
         if horizon.solid_below:  # below a base standing on the terrain is ground
-            on_terrain = casters.on_terrain[casters.minus.building]
-            sure_base = np.where(on_terrain, -np.inf, sure_base)
+            on_terrain = casters.on_terrain
+            sure_base = np.where(on_terrain[minus.building], -np.inf, sure_base)
+            sure_hull_base = np.where(on_terrain[minus.hull_building], -np.inf, sure_hull_base)
+    block_min, block_max = row_blocks(zt, ROW_BLOCK)
     job = ShadowJob(
         world=world, x=x, y=y, zt=zt, row_min=row_min(zt), grid=(x0, y0, res),
+        block_min=block_min, block_max=block_max, tile_min=tile_min(zt, TILE),
         valid=valid.reshape(rows, cols), near=near,
         kind=valid.reshape(rows, cols).astype(np.uint8) + near,
+        no_target=bit_rows(~valid.reshape(rows, cols)),
         cells=cells, targets=targets, pos=pos, n_uavs=n_uavs, n_theta=n_theta,
         trusted=trusted, reach=reach, zmin=zmin, casters=casters, sure_base=sure_base,
-        horizon=horizon, seen=seen, fraction=mode == "fraction", batch=batch,
+        sure_hull_base=sure_hull_base, horizon=horizon, seen=seen, fraction=mode == "fraction",
+        batch=batch,
     )  # fmt: skip
     n_threads = max(1, min(THREADS, n_theta))
     workers = [ShadowWorker(job) for _ in range(n_threads)]

@@ -1,0 +1,291 @@
+"""Compiled kernel that burns the shadows of convex prisms over terrain (:mod:`geotrack.shadows`).
+
+A convex footprint ``F`` below the UAV ``W`` shadows the homothetic sweep
+``{W + s (c - W) : c in F, s >= 1}`` (:func:`geotrack.shadow_kernels.sweep_hull`),
+and there the height of its shadow, ``max`` over the wedges of
+:func:`geotrack.wedge_kernels.burn_wedges` containing a cell, is the
+*minimum* of the planes of its edges facing away from ``W``: the scale at
+which the ray from ``W`` through a cell leaves ``K = conv(W, F)`` is the
+gauge of ``K``, the largest of the linear gauges of those edges, and the
+plane ``wz + (top - wz) s`` decreases with ``s``. So one interval per row
+and prism carries both the may-shadow test of ``P+`` and the surely-shadowed
+test of ``P-`` (:func:`burn_prisms`), instead of one interval per wedge and
+pass. Prisms at or above the UAV stay with the wedges.
+
+Grid convention and the inclusive rule: :mod:`geotrack.shadow_kernels`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from geotrack.shadow_geometry import PRISM_VERTICES
+from geotrack.shadow_kernels import (
+    MAYBE,
+    SURE,
+    all_settled,
+    far_scale,
+    footprint_distance,
+    settle_cells,
+    sweep_hull,
+)
+from geotrack.wedge_kernels import _REL, ROW_BLOCK_BITS, box_min
+
+#: Vertices of a sweep hull of a footprint of :data:`PRISM_VERTICES` vertices.
+_HULL = 2 * PRISM_VERTICES + 2
+
+
+@njit(cache=True, nogil=True)
+def polygon_lines(hx, hy, m, lines):
+    """The left and right boundary lines of a convex polygon ``(hx, hy)[:m]`` (either orientation).
+
+    A convex polygon is the intersection of its edges' half-planes: at a
+    height ``y`` within its extent its points lie between the largest ``x``
+    of the lines bounding it on the left and the smallest of those on the
+    right (horizontal edges only bound ``y``). Fills ``lines[0]`` (left) and
+    ``lines[1]`` (right) with ``(px, py, dx/dy)`` rows (``x = px + (y - py)
+    dx/dy``); returns how many lines each side has.
+    """
+    area = 0.0
+    for i in range(m):
+        j = (i + 1) % m
+        area += hx[i] * hy[j] - hx[j] * hy[i]
+    n_left = 0
+    n_right = 0
+    for i in range(m):
+        j = (i + 1) % m
+        dy = hy[j] - hy[i]
+        if dy == 0.0:
+            continue
+        if (dy > 0.0) == (area > 0.0):  # interior on the left of i -> j when ccw: x <= line
+            side, k = 1, n_right
+            n_right += 1
+        else:
+            side, k = 0, n_left
+            n_left += 1
+        lines[side, k, 0] = hx[i]
+        lines[side, k, 1] = hy[i]
+        lines[side, k, 2] = (hx[j] - hx[i]) / dy
+    return n_left, n_right
+
+
+@njit(cache=True, nogil=True)
+def _row_span(lines, n_left, n_right, yc, wx, x0, res, cols):
+    """First and last column whose centre is in the polygon of ``lines`` (:func:`polygon_lines`)
+    on the row at ``yc`` (relative to ``W``)."""
+    xl = -np.inf
+    xr = np.inf
+    for k in range(n_left):
+        xl = max(xl, lines[0, k, 0] + (yc - lines[0, k, 1]) * lines[0, k, 2])
+    for k in range(n_right):
+        xr = min(xr, lines[1, k, 0] + (yc - lines[1, k, 1]) * lines[1, k, 2])
+    if xl > xr:
+        return 1, 0
+    c0 = max(0, int(np.ceil((xl + wx - x0) / res - 0.5)))
+    c1 = min(cols - 1, int(np.floor((xr + wx - x0) / res - 0.5)))
+    return c0, c1
+
+
+@njit(cache=True, nogil=True)
+def _back_planes(vx, vy, v0, n, wx, wy, wz, top, reach, x0, res, planes):
+    """The planes through ``W`` and the roof lines of the edges of ``(vx, vy)[v0 : v0 + n]``
+    (counter-clockwise) that face away from ``W``, as ``(h at column 0 and y = 0, dh/dy,
+    dh per column)`` rows of ``planes`` (padded with planes at ``+inf``); returns the
+    rounding tolerance of their heights (as in :func:`~geotrack.wedge_kernels.burn_wedges`)."""
+    dz = top - wz
+    tol = 0.0
+    k = 0
+    for i in range(n):
+        ax = vx[v0 + i] - wx
+        ay = vy[v0 + i] - wy
+        ex = vx[v0 + (i + 1) % n] - wx - ax
+        ey = vy[v0 + (i + 1) % n] - wy - ay
+        den = ex * ay - ey * ax
+        if not den < 0.0:  # faces W or points at it
+            continue
+        gx = -dz * ey / den
+        planes[k, 0] = wz + gx * (x0 + 0.5 * res - wx)
+        planes[k, 1] = dz * ex / den
+        planes[k, 2] = gx * res
+        scale = abs(dz) * (np.hypot(ex, ey) * (reach + np.hypot(ax, ay))) / abs(den)
+        tol = max(tol, 1e-9 + _REL * (abs(wz) + abs(top) + 4.0 * scale))
+        k += 1
+    for j in range(k, planes.shape[0]):
+        planes[j, 0] = np.inf
+        planes[j, 1] = 0.0
+        planes[j, 2] = 0.0
+    return tol
+
+
+@njit(cache=True, nogil=True)
+def _plane_bounds(planes, yc, c0, c1):
+    """Smallest value over columns ``c0 .. c1`` of the lowest of ``planes`` on the row at
+    ``yc``, and an upper bound of its largest value."""
+    low = np.inf
+    high = np.inf
+    for k in range(planes.shape[0]):
+        h = planes[k, 0] + planes[k, 1] * yc
+        ha = h + planes[k, 2] * c0
+        hb = h + planes[k, 2] * c1
+        low = min(low, min(ha, hb))
+        high = min(high, max(ha, hb))
+    return low, high
+
+
+@njit(cache=True, nogil=True)
+def burn_prisms(bits, settled, span_lo, span_hi, zt, block_min, block_max, tile_min, x0, y0, res,
+                wx, wy, wz, pvx, pvy, pstart, ptop, mvx, mvy, mstart, mtop, mbase, pairs, zmin,
+                reach):  # fmt: skip
+    """OR :data:`MAYBE` / :data:`SURE` into the cells convex prisms ``P+`` may / ``P-`` surely
+    shadow, both prisms of a building in one pass over the rows of its shadow.
+
+    The prisms go from the nearest to ``W`` to the farthest; a row of a
+    shadow whose cells are all settled already (:func:`~geotrack.shadow_kernels.all_settled`:
+    surely shadowed by a nearer prism, or without a target) is skipped, and
+    the cells a row surely shadows as a whole are settled.
+
+    Parameters
+    ----------
+    bits : ndarray (rows, cols) uint8
+        Receives the bits.
+    settled : ndarray (rows, ceil(cols / 64)) uint64
+        Bit rows of the settled cells; updated.
+    span_lo, span_hi : ndarray (rows,) int64
+        Widened in place to cover every column given a bit in each row.
+    zt : ndarray (rows, cols) float64
+        Target heights (m); NaN cells are skipped.
+    block_min, block_max, tile_min : ndarray float64
+        As :func:`~geotrack.wedge_kernels.burn_wedges`.
+    x0, y0, res : float
+        Top-left grid corner and cell size (m).
+    wx, wy, wz : float
+        UAV position (m).
+    pvx, pvy, pstart, ptop : ndarray
+        ``P+``'s convex parts: vertices (m, counter-clockwise), part ``k``
+        owning ``pstart[k] : pstart[k + 1]``, roof heights (m).
+    mvx, mvy, mstart, mtop, mbase : ndarray
+        The same for ``P-``, and the lowest target each part may surely
+        shadow (m).
+    pairs : ndarray (K, 2) int64
+        The ``P+`` and ``P-`` part of each building burned here (at most
+        :data:`~geotrack.shadow_geometry.PRISM_VERTICES` vertices each); those
+        with a roof at or above ``wz`` are left to the wedges.
+    zmin : float
+        Lowest target height of the grid (m): shadows end where their plane is below it.
+    reach : float
+        Horizontal distance (m) from ``W`` beyond which no cell lies.
+    """
+    rows, cols = zt.shape
+    hx = np.empty(_HULL)
+    hy = np.empty(_HULL)
+    lines_p = np.empty((2, _HULL, 3))
+    lines_m = np.empty((2, _HULL, 3))
+    planes_p = np.empty((PRISM_VERTICES, 3))
+    planes_m = np.empty((PRISM_VERTICES, 3))
+    may = np.uint8(MAYBE)
+    sure = np.uint8(SURE)
+    near = np.empty(len(pairs))
+    for k in range(len(pairs)):
+        v0 = pstart[pairs[k, 0]]
+        near[k] = footprint_distance(pvx, pvy, v0, pstart[pairs[k, 0] + 1] - v0, wx, wy)
+    for k in np.argsort(near):
+        ip = pairs[k, 0]
+        im = pairs[k, 1]
+        top_p = ptop[ip]
+        if top_p >= wz:
+            continue
+        v0 = pstart[ip]
+        n = pstart[ip + 1] - v0
+        dist = near[k]
+        # the shadow ends where its plane is below every target it covers: cut it at the
+        # lowest target of the tiles under it, twice (each cut shrinks the tiles)
+        z_cut = zmin
+        m = sweep_hull(pvx, pvy, v0, n, wx, wy, far_scale(reach, dist, wz, z_cut, top_p, False,
+                       False), hx, hy)  # fmt: skip
+        for _ in range(2):
+            z_low = box_min(tile_min, x0, y0, res, hx[:m].min() + wx, hx[:m].max() + wx,
+                            hy[:m].min() + wy, hy[:m].max() + wy)  # fmt: skip
+            if not z_low > z_cut:
+                break
+            z_cut = z_low
+            if z_cut == np.inf:
+                break
+            m = sweep_hull(pvx, pvy, v0, n, wx, wy, far_scale(reach, dist, wz, z_cut, top_p,
+                           False, False), hx, hy)  # fmt: skip
+        if z_cut == np.inf:
+            continue  # no target under the shadow
+        if hx[:m].max() + wx < x0 or hx[:m].min() + wx > x0 + cols * res:
+            continue
+        r0 = max(0, int(np.ceil((y0 - wy - hy[:m].max()) / res - 0.5)))
+        r1 = min(rows - 1, int(np.floor((y0 - wy - hy[:m].min()) / res - 0.5)))
+        nl_p, nr_p = polygon_lines(hx, hy, m, lines_p)
+        tol_p = _back_planes(pvx, pvy, v0, n, wx, wy, wz, top_p, reach, x0, res, planes_p)
+        u0 = mstart[im]
+        un = mstart[im + 1] - u0
+        dist = footprint_distance(mvx, mvy, u0, un, wx, wy)
+        mm = sweep_hull(mvx, mvy, u0, un, wx, wy, far_scale(reach, dist, wz, z_cut, mtop[im],
+                        False, False), hx, hy)  # fmt: skip
+        y_lo_m = hy[:mm].min()
+        y_hi_m = hy[:mm].max()
+        nl_m, nr_m = polygon_lines(hx, hy, mm, lines_m)
+        tol_m = _back_planes(mvx, mvy, u0, un, wx, wy, wz, mtop[im], reach, x0, res, planes_m)
+        zb = mbase[im]
+        for r in range(r0, r1 + 1):
+            yc = y0 - (r + 0.5) * res - wy
+            c0, c1 = _row_span(lines_p, nl_p, nr_p, yc, wx, x0, res, cols)
+            if c0 > c1 or all_settled(settled, r, c0, c1):
+                continue
+            z_lo = np.inf
+            z_hi = -np.inf
+            for b in range(c0 >> ROW_BLOCK_BITS, (c1 >> ROW_BLOCK_BITS) + 1):
+                z_lo = min(z_lo, block_min[r, b])
+                z_hi = max(z_hi, block_max[r, b])
+            low_p, high_p = _plane_bounds(planes_p, yc, c0, c1)
+            if high_p + tol_p < z_lo:
+                continue  # no target at or below P+'s shadow (nor P-'s, which is lower)
+            span_lo[r] = min(span_lo[r], c0)
+            span_hi[r] = max(span_hi[r], c1)
+            out = bits[r]
+            row = zt[r]
+            # P-: surely shadowed (its cells are within P+'s: clipped to them)
+            s0, s1 = 1, 0
+            if y_lo_m <= yc <= y_hi_m:
+                s0, s1 = _row_span(lines_m, nl_m, nr_m, yc, wx, x0, res, cols)
+                s0 = max(s0, c0)
+                s1 = min(s1, c1)
+            deep = False
+            if s0 <= s1:
+                low_m, high_m = _plane_bounds(planes_m, yc, s0, s1)
+                if high_m - tol_m > z_lo:
+                    if low_m - tol_m > z_hi and z_lo >= zb:
+                        deep = True
+                        for c in range(s0, s1 + 1):
+                            out[c] |= sure
+                        settle_cells(settled, r, s0, s1)
+                    else:
+                        h0 = planes_m[0, 0] + planes_m[0, 1] * yc - tol_m
+                        h1 = planes_m[1, 0] + planes_m[1, 1] * yc - tol_m
+                        h2 = planes_m[2, 0] + planes_m[2, 1] * yc - tol_m
+                        h3 = planes_m[3, 0] + planes_m[3, 1] * yc - tol_m
+                        d0, d1 = planes_m[0, 2], planes_m[1, 2]
+                        d2, d3 = planes_m[2, 2], planes_m[3, 2]
+                        for c in range(s0, s1 + 1):
+                            h = min(min(h0 + d0 * c, h1 + d1 * c), min(h2 + d2 * c, h3 + d3 * c))
+                            z = row[c]
+                            out[c] |= sure * np.uint8((z < h) & (z >= zb))
+            # P+: may be shadowed (not needed where P- surely is)
+            if low_p + tol_p >= z_hi:
+                for c in range(c0, s0 if deep else c1 + 1):
+                    out[c] |= may
+                for c in range(s1 + 1 if deep else c1 + 1, c1 + 1):
+                    out[c] |= may
+                continue
+            h0 = planes_p[0, 0] + planes_p[0, 1] * yc + tol_p
+            h1 = planes_p[1, 0] + planes_p[1, 1] * yc + tol_p
+            h2 = planes_p[2, 0] + planes_p[2, 1] * yc + tol_p
+            h3 = planes_p[3, 0] + planes_p[3, 1] * yc + tol_p
+            d0, d1, d2, d3 = planes_p[0, 2], planes_p[1, 2], planes_p[2, 2], planes_p[3, 2]
+            for c in range(c0, c1 + 1):
+                h = min(min(h0 + d0 * c, h1 + d1 * c), min(h2 + d2 * c, h3 + d3 * c))
+                out[c] |= may * np.uint8(row[c] <= h)

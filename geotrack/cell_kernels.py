@@ -8,8 +8,8 @@ the shadow bits of :mod:`geotrack.shadow_kernels`:
 * :func:`burn_polygons`: cell centres inside polygons with holes (even-odd
   rule), for the masks computed once per map.
 * :func:`cover_to_bits`: row-interval covers into shadow bits.
-* :func:`settle`, :func:`settle_one`, :func:`settle_flat`: one waypoint's
-  bits into seen / lost / a ray to cast.
+* :func:`settle`, :func:`settle_one`, :func:`settle_flat`,
+  :func:`settle_pair`: one waypoint's bits into seen / lost / a ray to cast.
 
 The terrain's bits come from :mod:`geotrack.terrain_kernels`.
 
@@ -305,4 +305,75 @@ def settle_one(bits, span_lo, span_hi, kind, trusted, in_view, has_view, lost, p
                 lost[base + c] += 1
                 pair_cell[n] = base + c
                 n += 1
+    return n
+
+
+def pair_table(fraction: bool) -> np.ndarray:
+    """:func:`settle`'s decisions for two trusted UAVs in view, as a table for :func:`settle_pair`.
+
+    Entry ``kind * 64 + bits0 * 8 + bits1`` (``kind`` as in :func:`settle_flat`,
+    ``bits*`` the three low bits of each UAV) holds the losses of the cell
+    (0, 1 or 2) in bits 0-1 and whether UAV 0 / UAV 1 needs a ray in bits 2 / 3.
+
+    Parameters
+    ----------
+    fraction : bool
+        As :func:`settle`.
+
+    Returns
+    -------
+    ndarray (192,) uint8
+    """
+    entry = np.arange(192)
+    kind, b0, b1 = entry // 64, entry // 8 % 8, entry % 8
+    table = np.zeros(192, dtype=np.uint8)
+    states = []
+    for b in (b0, b1):
+        state = np.where(b & SURE, BLOCKED, np.where(b & (MAYBE | TERRAIN), UNDECIDED, CLEAR))
+        states.append(np.where(kind == 2, UNDECIDED, state))
+    seen = (states[0] == CLEAR).astype(np.uint8) + (states[1] == CLEAR)
+    lost = (seen == 0).astype(np.uint8) if fraction else 2 - seen
+    ray = [((s == UNDECIDED) & (lost > 0)).astype(np.uint8) for s in states]
+    table[:] = lost | ray[0] << 2 | ray[1] << 3
+    table[kind == 0] = 0
+    return table
+
+
+@njit(cache=True, nogil=True)
+def settle_pair(bits, span_lo, span_hi, kind, table, lost, pair_cell, pair_uav):
+    """:func:`settle` for two trusted UAVs without a sensor predicate, by a table lookup per cell.
+
+    Parameters
+    ----------
+    bits : ndarray (2, rows, cols) uint8
+        Bits of both UAVs (cleared within the spans).
+    span_lo, span_hi : ndarray (rows,) int64
+        Columns to visit in each row.
+    kind : ndarray (rows, cols) uint8
+        As :func:`settle_flat`.
+    table : ndarray (192,) uint8
+        :func:`pair_table` of the mode.
+    lost, pair_cell, pair_uav :
+        As :func:`settle`.
+
+    Returns
+    -------
+    int
+        Number of pairs written.
+    """
+    rows, cols = kind.shape
+    n = 0
+    for r in range(rows):
+        base = r * cols
+        for c in range(span_lo[r], span_hi[r] + 1):
+            t = table[kind[r, c] * 64 + (bits[0, r, c] & 7) * 8 + (bits[1, r, c] & 7)]
+            bits[0, r, c] = 0
+            bits[1, r, c] = 0
+            lost[base + c] += t & 3
+            if t & 12:
+                for i in range(2):
+                    if t & (4 << i):
+                        pair_cell[n] = base + c
+                        pair_uav[n] = i
+                        n += 1
     return n

@@ -199,22 +199,18 @@ def burn_prisms(bits, settled, span_lo, span_hi, zt, block_min, block_max, tile_
         n = pstart[ip + 1] - v0
         dist = near[k]
         # the shadow ends where its plane is below every target it covers: cut it at the
-        # lowest target of the tiles under it, twice (each cut shrinks the tiles)
+        # lowest target of the tiles under it
         z_cut = zmin
         m = sweep_hull(pvx, pvy, v0, n, wx, wy, far_scale(reach, dist, wz, z_cut, top_p, False,
                        False), hx, hy)  # fmt: skip
-        for _ in range(2):
-            z_low = box_min(tile_min, x0, y0, res, hx[:m].min() + wx, hx[:m].max() + wx,
-                            hy[:m].min() + wy, hy[:m].max() + wy)  # fmt: skip
-            if not z_low > z_cut:
-                break
+        z_low = box_min(tile_min, x0, y0, res, hx[:m].min() + wx, hx[:m].max() + wx,
+                        hy[:m].min() + wy, hy[:m].max() + wy)  # fmt: skip
+        if z_low == np.inf:
+            continue  # no target under the shadow
+        if z_low > z_cut:
             z_cut = z_low
-            if z_cut == np.inf:
-                break
             m = sweep_hull(pvx, pvy, v0, n, wx, wy, far_scale(reach, dist, wz, z_cut, top_p,
                            False, False), hx, hy)  # fmt: skip
-        if z_cut == np.inf:
-            continue  # no target under the shadow
         if hx[:m].max() + wx < x0 or hx[:m].min() + wx > x0 + cols * res:
             continue
         r0 = max(0, int(np.ceil((y0 - wy - hy[:m].max()) / res - 0.5)))

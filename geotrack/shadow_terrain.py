@@ -165,10 +165,13 @@ class TerrainBounds:
         """OR ``flag`` into ``bits`` (rows, cols) of the cells whose segment to ``uav`` is not
         provably clear of the terrain (:func:`~geotrack.terrain_kernels.mark_terrain`); widen
         the spans over them. Returns the blocks tested cell by cell."""
-        iw, jw = self._cell(uav[0], uav[1])
+        n, m = self.top.shape
+        k = self.coarse
+        iw = min(max(int(np.floor((uav[1] - self.y0) / self.dy)) // k, 0), n - 1)
+        jw = min(max(int(np.floor((uav[0] - self.x0) / self.dx)) // k, 0), m - 1)
         top_rect, slope_rect = scratch
-        terrain_k.rectangle_max(self.top, int(iw), int(jw), top_rect)
-        terrain_k.rectangle_max(self.slope, int(iw), int(jw), slope_rect)
+        terrain_k.rectangle_max(self.top, iw, jw, top_rect)
+        terrain_k.rectangle_max(self.slope, iw, jw, slope_rect)
         return terrain_k.mark_terrain(
             top_rect, slope_rect, self.blk_idx, self.blk_val, self.blk_start, self.cell,
             self.cell_dem, self.cell_val, float(uav[0]), float(uav[1]), float(uav[2]),

@@ -77,6 +77,7 @@ class ShadowWorker:
         self.in_view = np.zeros((n, rows, cols) if job.seen else (n, 1, 1), dtype=bool)
         self.scratch = job.horizon.scratch() if job.horizon else None
         self.lost = np.zeros(rows * cols, dtype=np.int64)
+        self.pair_table = cells_k.pair_table(job.fraction)
         self.pair_cell = np.empty(n * rows * cols, dtype=np.int64)
         self.pair_uav = np.empty(n * rows * cols, dtype=np.int64)
         self.pending: list[tuple[NDArray, NDArray | int]] = []
@@ -172,11 +173,17 @@ class ShadowWorker:
             )  # fmt: skip
             self._queue(n, first)
             return
-        n = cells_k.settle(
-            self.bits, self.span_lo, self.span_hi, job.valid, job.near, job.trusted[first:
-            first + job.n_uavs], self.in_view, job.seen is not None, job.fraction, self.lost,
-            self.pair_cell, self.pair_uav,
-        )  # fmt: skip
+        if job.n_uavs == 2 and job.seen is None and job.trusted[first : first + 2].all():
+            n = cells_k.settle_pair(
+                self.bits, self.span_lo, self.span_hi, job.kind, self.pair_table, self.lost,
+                self.pair_cell, self.pair_uav,
+            )  # fmt: skip
+        else:
+            n = cells_k.settle(
+                self.bits, self.span_lo, self.span_hi, job.valid, job.near, job.trusted[first:
+                first + job.n_uavs], self.in_view, job.seen is not None, job.fraction, self.lost,
+                self.pair_cell, self.pair_uav,
+            )  # fmt: skip
         self._queue(n, first, self.pair_uav[:n])
 
     def _queue(self, n: int, first: int, uav: NDArray | int = 0) -> None:

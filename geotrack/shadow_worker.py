@@ -54,6 +54,8 @@ class ShadowJob:
     casters: Casters
     sure_base: NDArray[np.float64]  # per P- edge: lowest target it may surely shadow (m)
     sure_hull_base: NDArray[np.float64]  # the same per convex part of P-
+    pairs: NDArray[np.int64]  # casters.pairs of the buildings that can meet a segment of the map
+    handed: tuple[NDArray, NDArray]  # per P+ / P- edge: casters.*_handed, -inf for the others
     horizon: TerrainBounds | None
     seen: SeenPredicate | None
     fraction: bool
@@ -145,11 +147,11 @@ class ShadowWorker:
                     self.bits[i], self.settled, self.span_lo, self.span_hi, job.zt, job.block_min,
                     job.block_max, job.tile_min, x0, y0, res, wx, wy, wz, p.hull_x, p.hull_y,
                     p.hull_start, p.hull_top, m.hull_x, m.hull_y, m.hull_start, m.hull_top,
-                    job.sure_hull_base, c.pairs, job.zmin, float(job.reach[j]),
+                    job.sure_hull_base, job.pairs, job.zmin, float(job.reach[j]),
                 )  # fmt: skip
                 for solid, base, handed, flag, sure in (
-                    (p, p.base, c.plus_handed, kern.MAYBE, False),
-                    (m, job.sure_base, c.minus_handed, kern.SURE, True),
+                    (p, p.base, job.handed[0], kern.MAYBE, False),
+                    (m, job.sure_base, job.handed[1], kern.SURE, True),
                 ):
                     e = solid.edges
                     wedges_k.burn_wedges(

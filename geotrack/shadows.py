@@ -288,6 +288,16 @@ def grid_visibility(
     horizon = None
     minus = casters.minus
     sure_base, sure_hull_base = minus.base, minus.hull_base
+    # only buildings over the box of the cells and the UAVs can meet a segment between them
+    lo = np.minimum(grid_box[0], pos[:, :2].min(axis=0)) - 1.0
+    hi = np.maximum(grid_box[1], pos[:, :2].max(axis=0)) + 1.0
+    b = shapely.bounds(world.buildings.geometry.values).reshape(-1, 4)
+    over = (b[:, 2] >= lo[0]) & (b[:, 0] <= hi[0]) & (b[:, 3] >= lo[1]) & (b[:, 1] <= hi[1])
+    pairs = casters.pairs[over[casters.plus.hull_building[casters.pairs[:, 0]]]]
+    handed = (
+        np.where(over[casters.plus.building], casters.plus_handed, -np.inf),
+        np.where(over[minus.building], casters.minus_handed, -np.inf),
+    )
     if world.terrain is not None:
         horizon = TerrainBounds(
             world, grid_box, pos, cells, cols, targets[:, :2], targets[:, 2], ground[cells], eta,
@@ -306,8 +316,8 @@ def grid_visibility(
         no_target=bit_rows(~valid.reshape(rows, cols)),
         cells=cells, targets=targets, pos=pos, n_uavs=n_uavs, n_theta=n_theta,
         trusted=trusted, reach=reach, zmin=zmin, casters=casters, sure_base=sure_base,
-        sure_hull_base=sure_hull_base, horizon=horizon, seen=seen, fraction=mode == "fraction",
-        batch=batch,
+        sure_hull_base=sure_hull_base, pairs=pairs, handed=handed, horizon=horizon, seen=seen,
+        fraction=mode == "fraction", batch=batch,
     )  # fmt: skip
     n_threads = max(1, min(THREADS, n_theta))
     workers = [ShadowWorker(job) for _ in range(n_threads)]

@@ -20,7 +20,6 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from geotrack.shadow_geometry import PRISM_VERTICES
 from geotrack.shadow_kernels import (
     MAYBE,
     SURE,
@@ -30,6 +29,7 @@ from geotrack.shadow_kernels import (
     settle_cells,
     sweep_hull,
 )
+from geotrack.shadow_prisms import PRISM_VERTICES
 from geotrack.wedge_kernels import _REL, ROW_BLOCK_BITS, box_min
 
 #: Vertices of a sweep hull of a footprint of :data:`PRISM_VERTICES` vertices.
@@ -135,7 +135,7 @@ def _plane_bounds(planes, yc, c0, c1):
 
 @njit(cache=True, nogil=True)
 def burn_prisms(bits, settled, span_lo, span_hi, zt, block_min, block_max, tile_min, x0, y0, res,
-                wx, wy, wz, pvx, pvy, pstart, ptop, mvx, mvy, mstart, mtop, mbase, pairs, zmin,
+                wx, wy, wz, pvx, pvy, pstart, ptop, mvx, mvy, mstart, mtop, mbase, zmin,
                 reach):  # fmt: skip
     """OR :data:`MAYBE` / :data:`SURE` into the cells convex prisms ``P+`` may / ``P-`` surely
     shadow, both prisms of a building in one pass over the rows of its shadow.
@@ -162,15 +162,14 @@ def burn_prisms(bits, settled, span_lo, span_hi, zt, block_min, block_max, tile_
     wx, wy, wz : float
         UAV position (m).
     pvx, pvy, pstart, ptop : ndarray
-        ``P+``'s convex parts: vertices (m, counter-clockwise), part ``k``
-        owning ``pstart[k] : pstart[k + 1]``, roof heights (m).
+        ``P+``'s convex pieces (:class:`~geotrack.shadow_prisms.Prisms`):
+        vertices (m, counter-clockwise), piece ``k`` owning ``pstart[k] :
+        pstart[k + 1]``, roof heights (m). Pieces with a roof at or above
+        ``wz`` are left to the wedges.
     mvx, mvy, mstart, mtop, mbase : ndarray
-        The same for ``P-``, and the lowest target each part may surely
+        The same for ``P-`` (piece ``k`` of ``P-`` is piece ``k`` of ``P+``
+        shrunk; none when empty), and the lowest target each piece may surely
         shadow (m).
-    pairs : ndarray (K, 2) int64
-        The ``P+`` and ``P-`` part of each building burned here (at most
-        :data:`~geotrack.shadow_geometry.PRISM_VERTICES` vertices each); those
-        with a roof at or above ``wz`` are left to the wedges.
     zmin : float
         Lowest target height of the grid (m): shadows end where their plane is below it.
     reach : float
@@ -185,13 +184,12 @@ def burn_prisms(bits, settled, span_lo, span_hi, zt, block_min, block_max, tile_
     planes_m = np.empty((PRISM_VERTICES, 3))
     may = np.uint8(MAYBE)
     sure = np.uint8(SURE)
-    near = np.empty(len(pairs))
-    for k in range(len(pairs)):
-        v0 = pstart[pairs[k, 0]]
-        near[k] = footprint_distance(pvx, pvy, v0, pstart[pairs[k, 0] + 1] - v0, wx, wy)
+    near = np.empty(len(ptop))
+    for k in range(len(ptop)):
+        near[k] = footprint_distance(pvx, pvy, pstart[k], pstart[k + 1] - pstart[k], wx, wy)
     for k in np.argsort(near):
-        ip = pairs[k, 0]
-        im = pairs[k, 1]
+        ip = k
+        im = k
         top_p = ptop[ip]
         if top_p >= wz:
             continue
@@ -219,13 +217,16 @@ def burn_prisms(bits, settled, span_lo, span_hi, zt, block_min, block_max, tile_
         tol_p = _back_planes(pvx, pvy, v0, n, wx, wy, wz, top_p, reach, x0, res, planes_p)
         u0 = mstart[im]
         un = mstart[im + 1] - u0
-        dist = footprint_distance(mvx, mvy, u0, un, wx, wy)
-        mm = sweep_hull(mvx, mvy, u0, un, wx, wy, far_scale(reach, dist, wz, z_cut, mtop[im],
-                        False, False), hx, hy)  # fmt: skip
-        y_lo_m = hy[:mm].min()
-        y_hi_m = hy[:mm].max()
-        nl_m, nr_m = polygon_lines(hx, hy, mm, lines_m)
-        tol_m = _back_planes(mvx, mvy, u0, un, wx, wy, wz, mtop[im], reach, x0, res, planes_m)
+        y_lo_m, y_hi_m, tol_m = np.inf, -np.inf, 0.0  # no P- piece: nothing surely shadowed
+        if un >= 3:
+            dist = footprint_distance(mvx, mvy, u0, un, wx, wy)
+            mm = sweep_hull(mvx, mvy, u0, un, wx, wy, far_scale(reach, dist, wz, z_cut,
+                            mtop[im], False, False), hx, hy)  # fmt: skip
+            y_lo_m = hy[:mm].min()
+            y_hi_m = hy[:mm].max()
+            nl_m, nr_m = polygon_lines(hx, hy, mm, lines_m)
+            tol_m = _back_planes(mvx, mvy, u0, un, wx, wy, wz, mtop[im], reach, x0, res,
+                                 planes_m)  # fmt: skip
         zb = mbase[im]
         for r in range(r0, r1 + 1):
             yc = y0 - (r + 0.5) * res - wy

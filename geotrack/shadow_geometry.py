@@ -17,6 +17,7 @@ import shapely
 from numpy.typing import NDArray
 
 from geotrack import cell_kernels as cells_k
+from geotrack.shadow_prisms import Prisms, building_prisms
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -120,7 +121,7 @@ class Solids:
     every ring edge (wedges, :func:`~geotrack.shadow_kernels.burn_wedges`).
     ``concave_*``: the same for the prisms that are not convex
     (:func:`~geotrack.shadow_kernels.burn_intervals` on flat ground).
-    ``hull_*``: the convex ones' vertices, heights and buildings
+    ``hull_*``: the convex ones' vertices and heights
     (:func:`~geotrack.shadow_kernels.burn_hulls`). ``building``: the World
     building (row of :attr:`World.buildings`) of each edge.
     """
@@ -137,7 +138,6 @@ class Solids:
     hull_start: NDArray[np.int64]
     hull_top: NDArray[np.float64]
     hull_base: NDArray[np.float64]
-    hull_building: NDArray[np.int64]
 
 
 def solids(parts: NDArray, top: NDArray, base: NDArray, building: NDArray) -> Solids:
@@ -167,7 +167,7 @@ def solids(parts: NDArray, top: NDArray, base: NDArray, building: NDArray) -> So
         np.ascontiguousarray(edges), top[owner], base[owner], building[owner].astype(np.int64),
         np.ascontiguousarray(edges[concave]), top[owner[concave]], base[owner[concave]],
         np.ascontiguousarray(hull_xy[:, 0]), np.ascontiguousarray(hull_xy[:, 1]),
-        start.astype(np.int64), top[convex], base[convex], building[convex].astype(np.int64),
+        start.astype(np.int64), top[convex], base[convex],
     )  # fmt: skip
 
 
@@ -177,47 +177,19 @@ class Casters:
 
     ``on_terrain`` (one per building): the terrain fills the footprint's column
     below the base (a DEM under the whole footprint, nowhere below the base:
-    :func:`terrain_fills_columns`). ``pairs`` (K, 2): the convex parts
-    ``plus.hull_*[k]``, ``minus.hull_*[k]`` of the buildings whose ``P+`` and
-    ``P-`` are one convex polygon of at most :data:`PRISM_VERTICES` vertices
-    each (:func:`geotrack.prism_kernels.burn_prisms`); ``plus_handed`` /
-    ``minus_handed`` (one per edge of ``plus`` / ``minus``): the roof of
-    ``P+`` of such a building (``+inf`` for the others), whose edges the
-    wedges skip when the UAV is above it.
+    :func:`terrain_fills_columns`). ``prisms``: the buildings as small convex
+    pieces (:func:`geotrack.shadow_prisms.building_prisms`, for the terrain
+    kernel); ``plus_handed`` / ``minus_handed`` (one per edge of ``plus`` /
+    ``minus``): the roof of ``P+`` of a building in ``prisms`` (``+inf`` for
+    the others), whose edges the wedges skip when the UAV is above it.
     """
 
     plus: Solids
     minus: Solids
     on_terrain: NDArray[np.bool_]
-    pairs: NDArray[np.int64]
+    prisms: Prisms
     plus_handed: NDArray[np.float64]
     minus_handed: NDArray[np.float64]
-
-
-#: Most vertices of a convex footprint whose shadows :func:`geotrack.prism_kernels.burn_prisms`
-#: burns (at most this many edges face away; its cell loops are written out for 4 planes).
-PRISM_VERTICES = 4
-
-
-def prism_pairs(plus: Solids, minus: Solids, n_buildings: int) -> NDArray[np.int64]:
-    """(K, 2) convex part indices ``[plus, minus]`` of the buildings with exactly one convex
-    part of at most :data:`PRISM_VERTICES` vertices in each set and no other part."""
-
-    def single(s: Solids) -> NDArray[np.int64]:
-        parts = np.bincount(s.building, minlength=n_buildings)  # edges of each building
-        small = np.diff(s.hull_start) <= PRISM_VERTICES
-        hull = np.full(n_buildings, -1, dtype=np.int64)
-        one = np.bincount(s.hull_building, minlength=n_buildings) == 1
-        hull[s.hull_building] = np.arange(len(s.hull_building))
-        edges_of_hull = np.zeros(n_buildings, dtype=np.int64)
-        edges_of_hull[s.hull_building] = np.diff(s.hull_start)
-        ok = one & (parts == edges_of_hull)  # the convex part is all of the building
-        ok[s.hull_building[~small]] = False
-        return np.where(ok, hull, -1)
-
-    p, m = single(plus), single(minus)
-    both = (p >= 0) & (m >= 0)
-    return np.column_stack([p[both], m[both]]).astype(np.int64)
 
 
 def terrain_fills_columns(world: World) -> NDArray[np.bool_]:
@@ -250,11 +222,11 @@ def shadow_casters(world: World, eta: float) -> Casters:
         shrunk, sown = offset_edges(b.geometry.values, -pad)
         plus = solids(grown, top[gown] + eta, base[gown], gown)
         minus = solids(shrunk, top[sown] - eta, base[sown] + eta, sown)
-        pairs = prism_pairs(plus, minus, len(b))
+        prisms = building_prisms(b.geometry.values, top, base, eta, pad)
         handed = np.full(len(b), np.inf)
-        handed[plus.hull_building[pairs[:, 0]]] = plus.hull_top[pairs[:, 0]]
+        handed[prisms.building] = prisms.plus_top
         return Casters(
-            plus, minus, terrain_fills_columns(world), pairs, handed[plus.building],
+            plus, minus, terrain_fills_columns(world), prisms, handed[plus.building],
             handed[minus.building],
         )  # fmt: skip
 

@@ -20,6 +20,7 @@ from geotrack import prism_kernels as prisms_k
 from geotrack import shadow_kernels as kern
 from geotrack import wedge_kernels as wedges_k
 from geotrack.shadow_geometry import Casters, SeenPredicate
+from geotrack.shadow_prisms import Prisms
 from geotrack.shadow_terrain import TerrainBounds
 
 if TYPE_CHECKING:
@@ -53,8 +54,7 @@ class ShadowJob:
     zmin: float
     casters: Casters
     sure_base: NDArray[np.float64]  # per P- edge: lowest target it may surely shadow (m)
-    sure_hull_base: NDArray[np.float64]  # the same per convex part of P-
-    pairs: NDArray[np.int64]  # casters.pairs of the buildings that can meet a segment of the map
+    prisms: Prisms  # pieces of the buildings that can meet a segment (minus_base: sure bases)
     handed: tuple[NDArray, NDArray]  # per P+ / P- edge: casters.*_handed, -inf for the others
     horizon: TerrainBounds | None
     seen: SeenPredicate | None
@@ -141,13 +141,13 @@ class ShadowWorker:
                     self.cover_maybe, self.cover_sure, self.span_lo, self.span_hi, self.bits[i]
                 )
             elif job.trusted[j]:
-                p, m = c.plus, c.minus
+                p, m, q = c.plus, c.minus, job.prisms
                 self.settled[:] = job.no_target
                 prisms_k.burn_prisms(
                     self.bits[i], self.settled, self.span_lo, self.span_hi, job.zt, job.block_min,
-                    job.block_max, job.tile_min, x0, y0, res, wx, wy, wz, p.hull_x, p.hull_y,
-                    p.hull_start, p.hull_top, m.hull_x, m.hull_y, m.hull_start, m.hull_top,
-                    job.sure_hull_base, job.pairs, job.zmin, float(job.reach[j]),
+                    job.block_max, job.tile_min, x0, y0, res, wx, wy, wz, q.plus_x, q.plus_y,
+                    q.plus_start, q.plus_top, q.minus_x, q.minus_y, q.minus_start, q.minus_top,
+                    q.minus_base, job.zmin, float(job.reach[j]),
                 )  # fmt: skip
                 for solid, base, handed, flag, sure in (
                     (p, p.base, job.handed[0], kern.MAYBE, False),

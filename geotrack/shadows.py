@@ -287,13 +287,13 @@ def grid_visibility(
     targets = np.column_stack([gx[cells], gy[cells], ground[cells] + target_height_m])
     horizon = None
     minus = casters.minus
-    sure_base, sure_hull_base = minus.base, minus.hull_base
+    sure_base = minus.base
     # only buildings over the box of the cells and the UAVs can meet a segment between them
     lo = np.minimum(grid_box[0], pos[:, :2].min(axis=0)) - 1.0
     hi = np.maximum(grid_box[1], pos[:, :2].max(axis=0)) + 1.0
     b = shapely.bounds(world.buildings.geometry.values).reshape(-1, 4)
     over = (b[:, 2] >= lo[0]) & (b[:, 0] <= hi[0]) & (b[:, 3] >= lo[1]) & (b[:, 1] <= hi[1])
-    pairs = casters.pairs[over[casters.plus.hull_building[casters.pairs[:, 0]]]]
+    prisms = casters.prisms.subset(over[casters.prisms.building])
     handed = (
         np.where(over[casters.plus.building], casters.plus_handed, -np.inf),
         np.where(over[minus.building], casters.minus_handed, -np.inf),
@@ -306,7 +306,7 @@ def grid_visibility(
         if horizon.solid_below:  # below a base standing on the terrain is ground
             on_terrain = casters.on_terrain
             sure_base = np.where(on_terrain[minus.building], -np.inf, sure_base)
-            sure_hull_base = np.where(on_terrain[minus.hull_building], -np.inf, sure_hull_base)
+            prisms.minus_base = np.where(on_terrain[prisms.building], -np.inf, prisms.minus_base)
     block_min, block_max = row_blocks(zt, ROW_BLOCK)
     job = ShadowJob(
         world=world, x=x, y=y, zt=zt, row_min=row_min(zt), grid=(x0, y0, res),
@@ -316,7 +316,7 @@ def grid_visibility(
         no_target=bit_rows(~valid.reshape(rows, cols)),
         cells=cells, targets=targets, pos=pos, n_uavs=n_uavs, n_theta=n_theta,
         trusted=trusted, reach=reach, zmin=zmin, casters=casters, sure_base=sure_base,
-        sure_hull_base=sure_hull_base, pairs=pairs, handed=handed, horizon=horizon, seen=seen,
+        prisms=prisms, handed=handed, horizon=horizon, seen=seen,
         fraction=mode == "fraction", batch=batch,
     )  # fmt: skip
     n_threads = max(1, min(THREADS, n_theta))

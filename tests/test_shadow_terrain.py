@@ -21,6 +21,7 @@ from hypothesis import strategies as st
 from geotrack import cell_kernels as cells_k
 from geotrack import shadow_kernels as kern
 from geotrack.shadow_geometry import bit_rows, terrain_fills_columns
+from geotrack.shadow_prisms import PRISM_VERTICES, building_prisms, convex_pieces
 from geotrack.shadow_terrain import TerrainBounds
 from geotrack.terrain import Terrain
 from geotrack.viewshed import visibility_raster
@@ -197,3 +198,38 @@ def test_settled_bit_rows_match_the_cells() -> None:
     kern.settle_cells(settled, 2, 10, 130)
     mask[2, 10:131] = True
     np.testing.assert_array_equal(settled, bit_rows(mask))
+
+
+@pytest.mark.parametrize(
+    ("polygon", "handled"),
+    [(L_SHAPE, True), (COURTYARD, True), (BOXES[0], True),
+     (shapely.Polygon([(0, 0), (30, 0), (30, 30), (20, 30), (20, 10), (10, 10), (10, 30),
+                       (0, 30)]), True),
+     # a 16-gon: thin triangles whose grown corners would be bevelled (left to the wedges)
+     (shapely.Point(0, 0).buffer(10.0, quad_segs=4), False)],
+)  # fmt: skip
+def test_convex_pieces_tile_the_footprint_and_grow_and_shrink_around_it(polygon, handled):
+    pieces = convex_pieces(polygon)
+    union = shapely.union_all(pieces)
+    assert shapely.symmetric_difference(union, polygon).area < 1e-9 * polygon.area
+    assert abs(sum(p.area for p in pieces) - polygon.area) < 1e-9 * polygon.area  # no overlaps
+    for p in pieces:
+        assert len(p.exterior.coords) - 1 <= PRISM_VERTICES
+        assert shapely.convex_hull(p).area - p.area < 1e-9 * p.area
+    eta = 0.01
+    prisms = building_prisms(np.array([polygon]), np.array([20.0]), np.array([0.0]), eta, eta)
+    if not handled:
+        assert len(prisms.building) == 0
+        return
+    assert len(prisms.building) == len(pieces) > 0
+
+    def polys(x, y, start):
+        return [shapely.Polygon(np.column_stack([x[a:b], y[a:b]]))
+                for a, b in zip(start[:-1], start[1:], strict=True) if b - a >= 3]  # fmt: skip
+
+    grown = shapely.union_all(polys(prisms.plus_x, prisms.plus_y, prisms.plus_start))
+    shrunk = shapely.union_all(polys(prisms.minus_x, prisms.minus_y, prisms.minus_start))
+    assert grown.contains(polygon.buffer(eta * 0.999, quad_segs=16))
+    assert polygon.buffer(-eta * 0.999, quad_segs=16).contains(shrunk)
+    assert shrunk.area > polygon.area - eta * 2.5 * (polygon.length + 4 * len(pieces) * 30)
+    assert (prisms.plus_top == 20.0 + eta).all() and (prisms.minus_base == eta).all()

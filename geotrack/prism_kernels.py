@@ -30,61 +30,10 @@ from geotrack.shadow_kernels import (
     sweep_hull,
 )
 from geotrack.shadow_prisms import PRISM_VERTICES
-from geotrack.wedge_kernels import _REL, ROW_BLOCK_BITS, box_min
+from geotrack.wedge_kernels import _REL, box_min, polygon_lines, row_span, run_bounds
 
 #: Vertices of a sweep hull of a footprint of :data:`PRISM_VERTICES` vertices.
 _HULL = 2 * PRISM_VERTICES + 2
-
-
-@njit(cache=True, nogil=True)
-def polygon_lines(hx, hy, m, lines):
-    """The left and right boundary lines of a convex polygon ``(hx, hy)[:m]`` (either orientation).
-
-    A convex polygon is the intersection of its edges' half-planes: at a
-    height ``y`` within its extent its points lie between the largest ``x``
-    of the lines bounding it on the left and the smallest of those on the
-    right (horizontal edges only bound ``y``). Fills ``lines[0]`` (left) and
-    ``lines[1]`` (right) with ``(px, py, dx/dy)`` rows (``x = px + (y - py)
-    dx/dy``); returns how many lines each side has.
-    """
-    area = 0.0
-    for i in range(m):
-        j = (i + 1) % m
-        area += hx[i] * hy[j] - hx[j] * hy[i]
-    n_left = 0
-    n_right = 0
-    for i in range(m):
-        j = (i + 1) % m
-        dy = hy[j] - hy[i]
-        if dy == 0.0:
-            continue
-        if (dy > 0.0) == (area > 0.0):  # interior on the left of i -> j when ccw: x <= line
-            side, k = 1, n_right
-            n_right += 1
-        else:
-            side, k = 0, n_left
-            n_left += 1
-        lines[side, k, 0] = hx[i]
-        lines[side, k, 1] = hy[i]
-        lines[side, k, 2] = (hx[j] - hx[i]) / dy
-    return n_left, n_right
-
-
-@njit(cache=True, nogil=True)
-def _row_span(lines, n_left, n_right, yc, wx, x0, res, cols):
-    """First and last column whose centre is in the polygon of ``lines`` (:func:`polygon_lines`)
-    on the row at ``yc`` (relative to ``W``)."""
-    xl = -np.inf
-    xr = np.inf
-    for k in range(n_left):
-        xl = max(xl, lines[0, k, 0] + (yc - lines[0, k, 1]) * lines[0, k, 2])
-    for k in range(n_right):
-        xr = min(xr, lines[1, k, 0] + (yc - lines[1, k, 1]) * lines[1, k, 2])
-    if xl > xr:
-        return 1, 0
-    c0 = max(0, int(np.ceil((xl + wx - x0) / res - 0.5)))
-    c1 = min(cols - 1, int(np.floor((xr + wx - x0) / res - 0.5)))
-    return c0, c1
 
 
 @njit(cache=True, nogil=True)
@@ -230,14 +179,10 @@ def burn_prisms(bits, settled, span_lo, span_hi, zt, block_min, block_max, tile_
         zb = mbase[im]
         for r in range(r0, r1 + 1):
             yc = y0 - (r + 0.5) * res - wy
-            c0, c1 = _row_span(lines_p, nl_p, nr_p, yc, wx, x0, res, cols)
+            c0, c1 = row_span(lines_p, nl_p, nr_p, yc, wx, x0, res, cols)
             if c0 > c1 or all_settled(settled, r, c0, c1):
                 continue
-            z_lo = np.inf
-            z_hi = -np.inf
-            for b in range(c0 >> ROW_BLOCK_BITS, (c1 >> ROW_BLOCK_BITS) + 1):
-                z_lo = min(z_lo, block_min[r, b])
-                z_hi = max(z_hi, block_max[r, b])
+            z_lo, z_hi = run_bounds(block_min, block_max, r, c0, c1)
             low_p, high_p = _plane_bounds(planes_p, yc, c0, c1)
             if high_p + tol_p < z_lo:
                 continue  # no target at or below P+'s shadow (nor P-'s, which is lower)
@@ -248,7 +193,7 @@ def burn_prisms(bits, settled, span_lo, span_hi, zt, block_min, block_max, tile_
             # P-: surely shadowed (its cells are within P+'s: clipped to them)
             s0, s1 = 1, 0
             if y_lo_m <= yc <= y_hi_m:
-                s0, s1 = _row_span(lines_m, nl_m, nr_m, yc, wx, x0, res, cols)
+                s0, s1 = row_span(lines_m, nl_m, nr_m, yc, wx, x0, res, cols)
                 s0 = max(s0, c0)
                 s1 = min(s1, c1)
             deep = False

@@ -29,6 +29,18 @@ TILE = 8
 
 
 @njit(cache=True, nogil=True)
+def run_bounds(block_min, block_max, r, c0, c1):
+    """Lowest and highest target (m) of the runs of :data:`ROW_BLOCK` cells holding the cells
+    ``c0 .. c1`` of row ``r``: bounds of those cells' targets."""
+    z_lo = np.inf
+    z_hi = -np.inf
+    for b in range(c0 >> ROW_BLOCK_BITS, (c1 >> ROW_BLOCK_BITS) + 1):
+        z_lo = min(z_lo, block_min[r, b])
+        z_hi = max(z_hi, block_max[r, b])
+    return z_lo, z_hi
+
+
+@njit(cache=True, nogil=True)
 def box_min(tile_min, x0, y0, res, x_lo, x_hi, y_lo, y_hi):
     """Lowest target height (m) of the cells whose centre is in the box ``[x_lo, x_hi] x
     [y_lo, y_hi]`` (m), or lower: the minimum over the :data:`TILE` x :data:`TILE` tiles
@@ -46,25 +58,25 @@ def box_min(tile_min, x0, y0, res, x_lo, x_hi, y_lo, y_hi):
 
 
 @njit(cache=True, nogil=True)
-def _quad_lines(vx, vy, lines):
-    """The left and right boundary lines of a convex quadrilateral (either orientation).
+def polygon_lines(hx, hy, m, lines):
+    """The left and right boundary lines of a convex polygon ``(hx, hy)[:m]`` (either orientation).
 
-    A convex polygon is the intersection of its edges' half-planes: at height
-    ``y`` its cells lie between the largest ``x`` of the lines bounding it on
-    the left and the smallest of those on the right (horizontal edges only
-    bound ``y``). Fills ``lines[0]`` (left) and ``lines[1]`` (right), three
-    ``(px, py, dx/dy)`` rows each (``x = px + (y - py) dx/dy``), padded with
-    lines at ``-inf`` / ``+inf``.
+    A convex polygon is the intersection of its edges' half-planes: at a
+    height ``y`` within its extent its points lie between the largest ``x``
+    of the lines bounding it on the left and the smallest of those on the
+    right (horizontal edges only bound ``y``). Fills ``lines[0]`` (left) and
+    ``lines[1]`` (right) with ``(px, py, dx/dy)`` rows (``x = px + (y - py)
+    dx/dy``); returns how many lines each side has.
     """
     area = 0.0
-    for i in range(4):
-        j = (i + 1) % 4
-        area += vx[i] * vy[j] - vx[j] * vy[i]
+    for i in range(m):
+        j = (i + 1) % m
+        area += hx[i] * hy[j] - hx[j] * hy[i]
     n_left = 0
     n_right = 0
-    for i in range(4):
-        j = (i + 1) % 4
-        dy = vy[j] - vy[i]
+    for i in range(m):
+        j = (i + 1) % m
+        dy = hy[j] - hy[i]
         if dy == 0.0:
             continue
         if (dy > 0.0) == (area > 0.0):  # interior on the left of i -> j when ccw: x <= line
@@ -73,17 +85,27 @@ def _quad_lines(vx, vy, lines):
         else:
             side, k = 0, n_left
             n_left += 1
-        lines[side, k, 0] = vx[i]
-        lines[side, k, 1] = vy[i]
-        lines[side, k, 2] = (vx[j] - vx[i]) / dy
-    for k in range(n_left, 3):
-        lines[0, k, 0] = -np.inf
-        lines[0, k, 1] = 0.0
-        lines[0, k, 2] = 0.0
-    for k in range(n_right, 3):
-        lines[1, k, 0] = np.inf
-        lines[1, k, 1] = 0.0
-        lines[1, k, 2] = 0.0
+        lines[side, k, 0] = hx[i]
+        lines[side, k, 1] = hy[i]
+        lines[side, k, 2] = (hx[j] - hx[i]) / dy
+    return n_left, n_right
+
+
+@njit(cache=True, nogil=True)
+def row_span(lines, n_left, n_right, yc, wx, x0, res, cols):
+    """First and last column whose centre is in the polygon of ``lines`` (:func:`polygon_lines`)
+    on the row at ``yc`` (relative to ``W``)."""
+    xl = -np.inf
+    xr = np.inf
+    for k in range(n_left):
+        xl = max(xl, lines[0, k, 0] + (yc - lines[0, k, 1]) * lines[0, k, 2])
+    for k in range(n_right):
+        xr = min(xr, lines[1, k, 0] + (yc - lines[1, k, 1]) * lines[1, k, 2])
+    if xl > xr:
+        return 1, 0
+    c0 = max(0, int(np.ceil((xl + wx - x0) / res - 0.5)))
+    c1 = min(cols - 1, int(np.floor((xr + wx - x0) / res - 0.5)))
+    return c0, c1
 
 
 @njit(cache=True, nogil=True)
@@ -179,7 +201,7 @@ def burn_wedges(
     rows, cols = zt.shape
     vx = np.empty(4)
     vy = np.empty(4)
-    lines = np.empty((2, 3, 3))
+    lines = np.empty((2, 4, 3))
     f = np.uint8(flag)
     for e in range(len(px)):
         if handed[e] < wz:
@@ -213,7 +235,7 @@ def burn_wedges(
             continue  # no target under the wedge
         if vx.max() + wx < x0 or vx.min() + wx > x0 + cols * res:  # left or right of the grid
             continue
-        _quad_lines(vx, vy, lines)
+        n_left, n_right = polygon_lines(vx, vy, 4, lines)
         dz = top[e] - wz
         scale = abs(dz) * (np.hypot(ex, ey) * (reach + np.hypot(ax, ay))) / abs(den)
         tol = 1e-9 + _REL * (abs(wz) + abs(top[e]) + 4.0 * scale)
@@ -229,20 +251,7 @@ def burn_wedges(
             if not np.isfinite(row_min[r]):
                 continue
             yc = y0 - (r + 0.5) * res - wy
-            xl = max(
-                lines[0, 0, 0] + (yc - lines[0, 0, 1]) * lines[0, 0, 2],
-                max(lines[0, 1, 0] + (yc - lines[0, 1, 1]) * lines[0, 1, 2],
-                    lines[0, 2, 0] + (yc - lines[0, 2, 1]) * lines[0, 2, 2]),
-            )  # fmt: skip
-            xr = min(
-                lines[1, 0, 0] + (yc - lines[1, 0, 1]) * lines[1, 0, 2],
-                min(lines[1, 1, 0] + (yc - lines[1, 1, 1]) * lines[1, 1, 2],
-                    lines[1, 2, 0] + (yc - lines[1, 2, 1]) * lines[1, 2, 2]),
-            )  # fmt: skip
-            if xl > xr:
-                continue
-            c0 = max(0, int(np.ceil((xl + wx - x0) / res - 0.5)))
-            c1 = min(cols - 1, int(np.floor((xr + wx - x0) / res - 0.5)))
+            c0, c1 = row_span(lines, n_left, n_right, yc, wx, x0, res, cols)
             if c0 > c1:
                 continue
             h_row = h_col0 + gy * yc
@@ -265,11 +274,7 @@ def burn_wedges(
                 continue
             if c0 > c1 or all_settled(settled, r, c0, c1):
                 continue
-            z_lo = np.inf
-            z_hi = -np.inf
-            for b in range(c0 >> ROW_BLOCK_BITS, (c1 >> ROW_BLOCK_BITS) + 1):
-                z_lo = min(z_lo, block_min[r, b])
-                z_hi = max(z_hi, block_max[r, b])
+            z_lo, z_hi = run_bounds(block_min, block_max, r, c0, c1)
             # the plane at both ends of the interval bounds it (it is linear along the row)
             ha = h_row + step * c0
             hb = h_row + step * c1

@@ -35,7 +35,12 @@ scale ``s = (A - z) / (A - top)``: the union of the wedges is the classic
 shadow polygon (the projected roof and walls), for a convex footprint the hull
 of ``F`` and ``s F``; those are rasterised as row intervals
 (:func:`~geotrack.shadow_kernels.burn_intervals`,
-:func:`~geotrack.shadow_kernels.burn_hulls`). Courtyards are holes of ``F``
+:func:`~geotrack.shadow_kernels.burn_hulls`). Over a DEM, footprints below
+the UAV are cut into convex pieces of at most four vertices
+(:mod:`geotrack.shadow_prisms`; a segment meets the prism iff it meets a
+piece's), and over a convex piece's shadow the maximum above is the lowest
+of the planes of its edges facing away from ``W``
+(:func:`geotrack.prism_kernels.burn_prisms`: one interval per row). Courtyards are holes of ``F``
 (their edges are edges like any other), a prism taller than the UAV (``top >=
 A``) casts its wedges to the map edge, and a raised solid (``min_height``,
 base above the target) is covered by the downward extension (conservative,

@@ -21,6 +21,7 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
 from geotrack.errors import InputError
+from geotrack.limits import MAX_RADIUS_M, check_number
 
 #: Farthest (m) a target may stand from the road network before a road plan refuses it.
 ROAD_TOLERANCE_M = 15.0
@@ -274,8 +275,10 @@ class RoadNetwork:
         Raises
         ------
         InputError
-            The target is farther than ``tolerance_m`` from every road.
+            ``tolerance_m`` is not a finite distance in [0, ``MAX_RADIUS_M``], or
+            the target is farther than it from every road.
         """
+        check_number("road_tolerance_m", tolerance_m, low=0.0, high=MAX_RADIUS_M)
         _, _, gap = self.snap(x, y)
         if gap > tolerance_m:
             raise InputError(
@@ -286,12 +289,17 @@ class RoadNetwork:
         return gap
 
     def random_route(
-        self, start_xy: np.ndarray, length_m: float, rng: np.random.Generator
+        self,
+        start_xy: np.ndarray,
+        length_m: float,
+        rng: np.random.Generator,
+        heading_xy: np.ndarray | None = None,
     ) -> np.ndarray:
         """A random drive along the network from a start point.
 
-        The route leaves the start along its edge in a random direction, then
-        at every junction takes a random edge other than the one it arrived on
+        The route leaves the start along its edge in a random direction (with
+        ``heading_xy``: the direction along the edge closer to it), then at
+        every junction takes a random edge other than the one it arrived on
         (a U-turn only at dead ends), until it has covered ``length_m``.
 
         Parameters
@@ -302,6 +310,9 @@ class RoadNetwork:
             Length of the route (m).
         rng : numpy.random.Generator
             Random source.
+        heading_xy : array-like (2,), optional
+            Direction of travel at the start (e.g. an observed velocity); a
+            random direction when ``None`` or zero.
 
         Returns
         -------
@@ -312,7 +323,10 @@ class RoadNetwork:
         e, s0, _ = self.snap(float(start_xy[0]), float(start_xy[1]))
         a, b = self.edges[e]
         start = self.node_xy[a] + (self.node_xy[b] - self.node_xy[a]) * (s0 / self.length[e])
-        prev, node, leg = (a, b, self.length[e] - s0) if rng.random() < 0.5 else (b, a, s0)
+        ab = self.node_xy[b] - self.node_xy[a]
+        along = float(np.dot(ab, heading_xy)) if heading_xy is not None else 0.0
+        to_b = along > 0 if along != 0 else rng.random() < 0.5
+        prev, node, leg = (a, b, self.length[e] - s0) if to_b else (b, a, s0)
         pts = [start]
         left = float(length_m)
         indptr, nbrs, w = self.graph.indptr, self.graph.indices, self.graph.data

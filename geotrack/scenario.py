@@ -27,10 +27,17 @@ from geotrack.config import PlanConfig
 from geotrack.crs import LONLAT, crs_label
 from geotrack.errors import InputError
 from geotrack.geotiff import write_geotiff
+from geotrack.limits import check_memory, check_number
 from geotrack.terrain import Terrain
 
 if TYPE_CHECKING:
     from geotrack.world import World
+
+
+#: Most building cells of a random map ((2 half_width_m / cell_m)^2).
+MAX_SCENARIO_CELLS = 1_000_000
+#: Bytes per terrain node of a random map (heights, the hills' sum, the mesh).
+_BYTES_PER_DEM_NODE = 200
 
 
 @dataclass(frozen=True)
@@ -102,7 +109,13 @@ class ScenarioParams:
     northing_m: tuple[float, float] = (5_000_000.0, 6_000_000.0)
 
     def __post_init__(self) -> None:
-        for name in ("occupancy", "side_m", "height_m", "base_elevation_m", "hill_sd_m", "hills"):
+        where = "scenario parameter "
+        for f in fields(self):
+            value = getattr(self, f.name)
+            for v in value if isinstance(value, tuple) else (value,):
+                check_number(f.name, v, where=where)  # finite, whatever else holds
+        pairs = ("occupancy", "side_m", "height_m", "base_elevation_m", "hill_sd_m", "hills")
+        for name in (*pairs, "easting_m", "northing_m"):
             lo, hi = getattr(self, name)
             if not lo <= hi:
                 raise InputError(f"scenario parameter {name}: lower bound {lo} > upper {hi}")
@@ -119,6 +132,20 @@ class ScenarioParams:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise InputError(f"scenario parameter {name}: must be > 0")
+        cells = (2.0 * self.half_width_m / self.cell_m) ** 2
+        if cells > MAX_SCENARIO_CELLS:
+            raise InputError(
+                f"{where}half_width_m / cell_m: {cells:.3g} grid cells, more than "
+                f"{MAX_SCENARIO_CELLS:,}; shrink half_width_m or grow cell_m"
+            )
+        nodes = (
+            2.0 * (np.sqrt(2.0) * self.half_width_m + self.dem_margin_m) / self.dem_cell_m
+        ) ** 2
+        check_memory(
+            nodes * _BYTES_PER_DEM_NODE,
+            f"{where}dem_cell_m = {self.dem_cell_m:g}: a terrain of {nodes:.3g} nodes",
+            "grow dem_cell_m",
+        )
         if self.radius_m <= self.r_tgt_m:
             raise InputError(
                 f"scenario parameter radius_m: orbit radius {self.radius_m} m must exceed "
@@ -414,3 +441,51 @@ def _terrain(rng: np.random.Generator, p: ScenarioParams, centre: np.ndarray, cr
     ey = np.exp(-((ys[None, :] - hy[:, None]) ** 2) / (2.0 * sd[:, None] ** 2))  # (k, ny)
     z = base + np.einsum("k,kr,kc->rc", amp, ey, ex)
     return Terrain(xs, ys, z, crs, source="random terrain")
+
+
+def street_canyon_city(
+    n_blocks: int = 12,
+    block_m: float = 80.0,
+    street_m: float = 20.0,
+    height_range_m: tuple[float, float] = (40.0, 70.0),
+    *,
+    seed: int = 0,
+    crs: str = "EPSG:32618",
+    origin: tuple[float, float] = (585_000.0, 4_511_000.0),
+) -> gpd.GeoDataFrame:
+    """A generated dense street canyon: a square grid of tall blocks between narrow streets.
+
+    ``n_blocks x n_blocks`` square blocks of side ``block_m`` separated by
+    streets ``street_m`` wide (a Manhattan-like grid; by default 1.2 km across,
+    blocks 40-70 m tall under a 120 m orbit, so the target is seen mostly along
+    the street it is in or from nearly overhead).
+
+    Parameters
+    ----------
+    n_blocks : int
+        Blocks per side.
+    block_m, street_m : float
+        Block side and street width (m).
+    height_range_m : (float, float)
+        Block heights are uniform in this range (m), drawn from ``seed``.
+    seed : int
+        Seed of the heights.
+    crs : str
+        Projected CRS of the map.
+    origin : (float, float)
+        Map centre (m, in ``crs``); the default lies in Manhattan's UTM zone.
+
+    Returns
+    -------
+    GeoDataFrame
+        Box footprints with ``height_m`` (m), in ``crs``.
+    """
+    pitch = block_m + street_m
+    start = -n_blocks * pitch / 2.0 + street_m / 2.0
+    x0 = start + pitch * np.arange(n_blocks)
+    gx, gy = (a.ravel() for a in np.meshgrid(x0, x0))
+    heights = np.random.default_rng(seed).uniform(*height_range_m, gx.size)
+    boxes = shapely.box(
+        origin[0] + gx, origin[1] + gy, origin[0] + gx + block_m, origin[1] + gy + block_m
+    )
+    return gpd.GeoDataFrame({"height_m": heights}, geometry=boxes, crs=crs)

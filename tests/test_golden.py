@@ -17,6 +17,12 @@ values to their names now):
   became ``cost_eq23_*``; for the global method they were joint costs, which
   no longer exist as table columns (``visibility`` carries them), so they and
   their change are not compared there.
+
+Issue 12 changed the closed loop on purpose: every strategy's fleet starts on
+the initial (centred) orbit (it started on the strategy's own first orbit),
+so the recorded ``paper`` and ``global`` missions no longer apply; the
+``centred`` mission (which started there before too), the target and the
+parameters recorded then are compared.
 """
 
 from __future__ import annotations
@@ -99,4 +105,6 @@ def test_montecarlo_is_unchanged(outputs: dict, recorded: dict, name: str) -> No
 
 
 def test_simulate_is_unchanged(outputs: dict, recorded: dict) -> None:
-    assert_contains(outputs["simulate"], recorded["simulate"], "simulate")
+    old = dict(recorded["simulate"])
+    old["strategies"] = {"centred": old["strategies"]["centred"]}
+    assert_contains(outputs["simulate"], old, "simulate")

@@ -20,10 +20,17 @@ from conftest import (
 from geotrack_cli.main import cli
 from pyproj import Transformer
 
-from geotrack.closedloop import SimConfig, TargetTrack, free_walk, simulate, write_outputs
+from geotrack.closedloop import (
+    STRATEGIES,
+    SimConfig,
+    TargetTrack,
+    free_walk,
+    simulate,
+    write_outputs,
+)
 from geotrack.closedloop.loop import centred_orbit
-from geotrack.closedloop.metrics import loss_durations
-from geotrack.closedloop.observation import motion_samples, observed_motion
+from geotrack.closedloop.metrics import loss_durations, reacquire_times
+from geotrack.closedloop.observation import TargetEstimate, motion_samples
 from geotrack.closedloop.outputs import tracks_geojson
 from geotrack.closedloop.plots import save_animation
 from geotrack.closedloop.target import open_ground_near
@@ -73,12 +80,29 @@ def test_loss_durations_by_hand():
     np.testing.assert_allclose(loss_durations(np.zeros(4, bool), 2.0), [8.0])
 
 
-def test_observed_motion_and_centred_orbit(box_world):
+def test_reacquire_times_by_hand():
+    # dt 0.5 s: seen 2.5 s, unseen 1 s, a 0.5 s glimpse, unseen 1 s, seen 2 s, unseen 1.5 s
+    seen = np.array([1, 1, 1, 1, 1, 0, 0, 1, 0, 0, 1, 1, 1, 1, 0, 0, 0], bool)
+    np.testing.assert_allclose(loss_durations(seen, 0.5), [1.0, 1.0, 1.5])
+    # the glimpse does not re-acquire (< 2 s): the first loss lasts to t = 3 s (2.5 s)
+    np.testing.assert_allclose(reacquire_times(seen, 0.5), [2.5, 1.5])
+    np.testing.assert_allclose(reacquire_times(seen, 0.5, hold_s=0.5), [1.0, 1.0, 1.5])
+    # a short sighting at the very end still counts (the mission ended, not the sighting)
+    np.testing.assert_allclose(reacquire_times(np.array([1, 1, 1, 1, 0, 0, 1], bool), 0.5), [1.0])
+
+
+def test_estimate_and_centred_orbit(box_world):
     tr = TargetTrack(np.array([0.0, 10.0]), ORIGIN + np.array([[0.0, 0.0], [100.0, 50.0]]))
-    p, v = observed_motion(tr, [0.0, 2.0, 6.0])
-    np.testing.assert_allclose(p - ORIGIN, [60.0, 30.0])
-    np.testing.assert_allclose(v, [10.0, 5.0])
-    np.testing.assert_allclose(observed_motion(tr, [0.0])[1], [0.0, 0.0])
+    est = TargetEstimate.start(tr.position(0.0))
+    np.testing.assert_allclose(est.velocity_mps, [0.0, 0.0])
+    t = np.array([2.0, 6.0])
+    est = est.observe(t, tr.position(t))
+    np.testing.assert_allclose(est.last_xy - ORIGIN, [60.0, 30.0])
+    np.testing.assert_allclose(est.velocity_mps, [10.0, 5.0])
+    assert est.observe(np.array([5.0]), ORIGIN[None]) is est  # older sightings change nothing
+    # unseen since t = 6 s: at t = 20 s the region covers t_opt + 14 s of motion (uncapped)
+    assert est.age_s(20.0) == 14.0 and est.region_horizon_s(20.0, 5.0, None) == 19.0
+    assert est.region_horizon_s(20.0, 5.0, 10.0) == 15.0
     orbit = centred_orbit(box_world, ORIGIN, PlanConfig(n_uavs=3, altitude_m=90.0))
     np.testing.assert_allclose(np.degrees(orbit.phases_rad), [0.0, 120.0, 240.0])
     assert orbit.altitude_m == 90.0 and np.all(orbit.centre_xy == ORIGIN)
@@ -127,7 +151,7 @@ def test_no_obstacles_every_strategy_sees_all_the_time(tmp_path):
         assert m["per_uav_fraction_seen"] == [1.0, 1.0]
         assert m["n_replans"] == 8
         np.testing.assert_allclose(m["min_clearance_m"], 120.0, atol=0.01)  # AGL over flat ground
-    assert set(sim.runs) == {"centred", "paper", "global"}
+    assert tuple(sim.runs) == STRATEGIES
 
 
 @pytest.fixture(scope="module")
@@ -182,21 +206,29 @@ def test_loop_los_on_building_files(tmp_path, source):
 
 
 @pytest.mark.slow
-def test_street_canyon_global_beats_centred():
-    """A 20 m street between 60 m walls: seen from the orbit only near the street's axis."""
+def test_street_canyon_optimisers_beat_centred():
+    """A 20 m street between 60 m walls: seen from the orbit only near the street's axis.
+
+    Every strategy starts on the centred orbit, so the optimisers pay for their
+    first transition. ``global`` plans with the region capped at 10 s of
+    motion while the target is lost (uncapped, its region outgrows the street
+    in this mission of 86 % losses).
+    """
     rows = np.array([[-1100, 10, 1100, 120, 60.0], [-1100, -120, 1100, -10, 60.0]])
     world = _box_world(rows)
     track = TargetTrack.at_speed(ORIGIN + np.array([[-700.0, 0.0], [700.0, 0.0]]), 10.0)
     cfg = PlanConfig(n_uavs=2, target_speed_mps=10.0, n_ground=200, n_theta=36)
-    sim = simulate(world, track, cfg, SimConfig(duration_s=120.0), ("centred", "global"))
-    m = sim.metrics()["strategies"]
+    names = ("centred", "global", "horizon", "oracle")
+    sim = simulate(world, track, cfg, SimConfig(duration_s=120.0, max_lost_s=10.0), names)
+    m = {k: v["fraction_seen"] for k, v in sim.metrics()["strategies"].items()}
     # centred: |azimuth - street axis| < ~8 degrees (hand estimate), about 9 % for one UAV
-    assert m["centred"]["fraction_seen"] < 0.2
-    assert m["global"]["fraction_seen"] > 1.4 * m["centred"]["fraction_seen"]
-    assert m["global"]["fraction_seen"] > m["centred"]["fraction_seen"] + 0.05
+    assert m["centred"] < 0.2
+    assert m["global"] > 1.25 * m["centred"] and m["global"] > m["centred"] + 0.04
     # global moves the orbit off the street so that it passes over the street near the target
     run = sim.runs["global"]
     assert np.median(np.abs(run.centres_xy[:, 1] - ORIGIN[1])) > 80.0
+    assert m["horizon"] > 1.5 * m["centred"] and m["horizon"] > m["global"]
+    assert m["oracle"] >= m["horizon"] - 0.02
 
 
 def test_same_seed_same_mission(box_world):
@@ -286,7 +318,7 @@ def test_cli_runs_a_mission_and_reports_bad_input(tmp_path):
         (["--track-speed", "5"], "--track-speed needs --target-track"),
         (["--wind", "30,0"], "wind 30.0 m/s is not slower"),
         (["--strategies", "paper,best"], "'best' is not a strategy"),
-        (["--target", "15.0,40.0"], "off the map"),
+        (["--target", "15.0,40.0"], "--target 15.0,40.0 (lon,lat) is outside the map (lon "),
         (["--turn-radius", "160"], "minimum turn radius 160 m exceeds the orbit radius 150 m"),
         (["--target-track", str(far), "--track-speed", "5"], "far.geojson: 2 of 2 track points"),
         (["--target", "{:.8f},{:.8f}".format(*inside)], "inside a building"),
@@ -355,3 +387,28 @@ def test_cli_roads_beyond_the_map_are_clipped(tmp_path):
     )
     assert np.abs(x - ORIGIN[0]).max() <= 295.0 + 1e-6  # the DEM's outer nodes
     assert np.ptp(x) > 250.0  # it did drive (up to 20 m/s for 120 s)
+
+
+def test_cli_airspeed_flies_the_loop_and_the_horizon_rollouts(tmp_path, monkeypatch):
+    import geotrack.closedloop.horizon as horizon_module
+
+    flown = []  # the airspeed of every aircraft horizon's rollouts integrate
+
+    def spy(*args, **kwargs):
+        flown.append(args[6].airspeed_mps)
+        return rollout(*args, **kwargs)
+
+    rollout = horizon_module.rollout
+    monkeypatch.setattr(horizon_module, "rollout", spy)
+    city = write_box_city(tmp_path, BOXES, out_crs="EPSG:4326")
+    out = tmp_path / "out"
+    res = _run_cli("--buildings", str(city), "--n-ground", "100", "--n-theta", "24",
+                   "--duration", "20", "--uavs", "1", "--altitude", "80", "--airspeed", "18",
+                   "--strategies", "horizon", "--out", str(out))  # fmt: skip
+    assert res.exit_code == 0, res.output
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["simulation"]["airspeed_mps"] == 18.0
+    assert flown and set(flown) == {18.0}
+    # one UAV, no wind: no speed modulation, so it flies 18 m/s x 20 s (up to the climb)
+    flown_m = metrics["strategies"]["horizon"]["distance_flown_m"]
+    assert np.sum(flown_m) == pytest.approx(18.0 * 20.0, rel=0.02)

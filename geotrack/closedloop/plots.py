@@ -19,7 +19,14 @@ if TYPE_CHECKING:
 
     from geotrack.world import World
 
-COLOURS = {"centred": "0.45", "paper": "#2166ac", "global": "#d6604d"}
+COLOURS = {
+    "centred": "0.45",
+    "paper": "#2166ac",
+    "global": "#d6604d",
+    "visibility-volume": "#762a83",
+    "horizon": "#1b7837",
+    "oracle": "#e08214",
+}
 
 
 def draw_tracks(ax: Axes, sim: Simulation, world: World) -> np.ndarray:

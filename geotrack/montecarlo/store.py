@@ -1,10 +1,18 @@
-"""Checkpoints of a run: ``parts/`` Parquet files, ``run.json``, resuming, the final table."""
+"""Checkpoints of a run: ``parts/`` Parquet files, ``run.json``, resuming, the final table.
+
+The closed loop's paired evaluation (:mod:`geotrack.closedloop.evaluation`)
+checkpoints the same way, with two kinds of parts (``part-*`` rows and
+``tracks-*`` logged tracks): :func:`read_parts`, :func:`write_part`,
+:func:`is_checkpoint` and :func:`is_scratch` serve both.
+"""
 
 from __future__ import annotations
 
 import json
 import os
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Protocol
 
 import pandas as pd
 
@@ -17,23 +25,29 @@ RUN_JSON = "run.json"
 PARTS = "parts"
 
 
-def read_parts(out_dir: str | os.PathLike) -> pd.DataFrame:
-    """Every checkpointed row under ``out_dir/parts``.
+def read_parts(
+    out_dir: str | os.PathLike, kind: str = "part", columns: Sequence[str] = COLUMNS
+) -> pd.DataFrame:
+    """Every checkpointed row of one kind under ``out_dir/parts``.
 
     Parameters
     ----------
     out_dir : path
         A run's output folder.
+    kind : str
+        File name prefix of the parts (``<kind>-*.parquet``).
+    columns : sequence of str
+        Columns of the empty table returned when there is no part.
 
     Returns
     -------
     DataFrame
-        The rows of all ``part-*.parquet`` files (temporary, dot-named files of
-        an interrupted write are ignored); empty with :data:`COLUMNS` when none.
+        The rows of all ``<kind>-*.parquet`` files (temporary, dot-named files
+        of an interrupted write are ignored); empty with ``columns`` when none.
     """
-    files = sorted((Path(out_dir) / PARTS).glob("part-*.parquet"))
+    files = sorted((Path(out_dir) / PARTS).glob(f"{kind}-*.parquet"))
     if not files:
-        return pd.DataFrame(columns=COLUMNS)
+        return pd.DataFrame(columns=list(columns))
     return pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
 
 
@@ -60,13 +74,18 @@ def final_table(parts: pd.DataFrame, n_scenarios: int) -> pd.DataFrame:
 def is_scratch(name: str) -> bool:
     """Whether ``name`` is the temporary file of a checkpoint write cut short (never reused)."""
     return (name.startswith(".run-") and name.endswith(".json")) or (
-        name.startswith(f"{PARTS}/.part-") and name.endswith(".parquet")
+        name.startswith(f"{PARTS}/.") and name.endswith(".parquet")
     )
 
 
 def is_checkpoint(name: str) -> bool:
     """Whether ``name`` (relative to a run's folder) is a checkpoint: ``run.json`` or a part."""
-    return name == RUN_JSON or (name.startswith(f"{PARTS}/part-") and name.endswith(".parquet"))
+    return name == RUN_JSON or (
+        name.startswith(f"{PARTS}/")
+        and not name.startswith(f"{PARTS}/.")
+        and "/" not in name[len(PARTS) + 1 :]
+        and name.endswith(".parquet")
+    )
 
 
 def check_resume(out: Path, spec: RunSpec, resume: bool) -> set[int]:
@@ -101,8 +120,16 @@ def check_resume(out: Path, spec: RunSpec, resume: bool) -> set[int]:
     return set(parts["index"].astype(int))
 
 
-def write_part(out: Path, spec: RunSpec, part: pd.DataFrame) -> Path:
-    """Checkpoint one finished chunk: ``parts/part-<first index>.parquet`` and ``run.json``.
+class Described(Protocol):
+    """A run description: what ``run.json`` holds (:class:`RunSpec`, an evaluation's spec)."""
+
+    def to_dict(self) -> dict:
+        """JSON-ready form."""
+        ...
+
+
+def write_part(out: Path, spec: Described, part: pd.DataFrame, name: str | None = None) -> Path:
+    """Checkpoint one finished chunk: ``parts/<name>.parquet`` and ``run.json``.
 
     The folder is created with its first checkpoint (a run that computes
     nothing creates nothing); both files are written atomically.
@@ -111,17 +138,20 @@ def write_part(out: Path, spec: RunSpec, part: pd.DataFrame) -> Path:
     ----------
     out : Path
         The run's folder.
-    spec : RunSpec
+    spec : RunSpec or any object with ``to_dict()``
         The run (``run.json``).
     part : DataFrame
         The chunk's rows (:func:`geotrack.montecarlo.worker.run_chunk`).
+    name : str, optional
+        File name without suffix (default ``part-<first index>``, 7 digits).
 
     Returns
     -------
     Path
         The part file.
     """
-    path = out / PARTS / f"part-{int(part['index'].min()):07d}.parquet"
+    stem = f"part-{int(part['index'].min()):07d}" if name is None else name
+    path = out / PARTS / f"{stem}.parquet"
     path.parent.mkdir(parents=True, exist_ok=True)
     write_json(out / RUN_JSON, spec.to_dict())
     with atomic_path(path) as tmp:

@@ -16,8 +16,12 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from geotrack import cell_kernels as cells_k
+from geotrack import prism_kernels as prisms_k
 from geotrack import shadow_kernels as kern
-from geotrack.shadow_geometry import Casters, SeenPredicate, TerrainBounds
+from geotrack import wedge_kernels as wedges_k
+from geotrack.shadow_geometry import Casters, SeenPredicate
+from geotrack.shadow_prisms import Prisms
+from geotrack.shadow_terrain import TerrainBounds
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -32,10 +36,14 @@ class ShadowJob:
     y: NDArray[np.float64]  # (rows,) cell-centre northings
     zt: NDArray[np.float64]  # (rows, cols) target heights, NaN = no target
     row_min: NDArray[np.float64]  # (rows,) lowest target of each row, inf = none
+    block_min: NDArray[np.float64]  # (rows, blocks) lowest target of each run of a row
+    block_max: NDArray[np.float64]  # (rows, blocks) highest target of each run of a row
+    tile_min: NDArray[np.float64]  # (tile rows, tile cols) lowest target of each tile
     grid: tuple[float, float, float]  # x0, y0 (top-left corner), res
     valid: NDArray[np.bool_]  # (rows, cols)
     near: NDArray[np.bool_]  # (rows, cols)
     kind: NDArray[np.uint8]  # (rows, cols): 0 no target, 1 target, 2 target near a footprint
+    no_target: NDArray[np.uint64]  # (rows, ceil(cols / 64)) bit rows: the cells without a target
     cells: NDArray[np.int64]  # flat indices of the valid cells
     targets: NDArray[np.float64]  # (len(cells), 3)
     pos: NDArray[np.float64]  # (n_theta * n_uavs, 3)
@@ -45,8 +53,10 @@ class ShadowJob:
     reach: NDArray[np.float64]
     zmin: float
     casters: Casters
+    sure_base: NDArray[np.float64]  # per P- edge: lowest target it may surely shadow (m)
+    prisms: Prisms  # pieces of the buildings that can meet a segment (minus_base: sure bases)
+    handed: tuple[NDArray, NDArray]  # per P+ / P- edge: casters.*_handed, -inf for the others
     horizon: TerrainBounds | None
-    terrain_margin: float
     seen: SeenPredicate | None
     fraction: bool
     batch: int
@@ -63,12 +73,13 @@ class ShadowWorker:
         flat = (rows, cols + 1) if job.horizon is None else (1, 1)
         self.cover_maybe = np.zeros(flat, dtype=np.int32)
         self.cover_sure = np.zeros(flat, dtype=np.int32)
+        self.settled = np.empty_like(job.no_target)
         self.span_lo = np.empty(rows, dtype=np.int64)
         self.span_hi = np.empty(rows, dtype=np.int64)
-        self.terrain_ok = np.zeros((n, rows, cols) if job.horizon else (n, 1, 1), dtype=bool)
         self.in_view = np.zeros((n, rows, cols) if job.seen else (n, 1, 1), dtype=bool)
         self.scratch = job.horizon.scratch() if job.horizon else None
         self.lost = np.zeros(rows * cols, dtype=np.int64)
+        self.pair_table = cells_k.pair_table(job.fraction)
         self.pair_cell = np.empty(n * rows * cols, dtype=np.int64)
         self.pair_uav = np.empty(n * rows * cols, dtype=np.int64)
         self.pending: list[tuple[NDArray, NDArray | int]] = []
@@ -94,7 +105,7 @@ class ShadowWorker:
         x0, y0, res = job.grid
         first = k * job.n_uavs
         rows, cols = job.zt.shape
-        if job.horizon or job.seen or not job.trusted[first : first + job.n_uavs].all():
+        if job.seen or not job.trusted[first : first + job.n_uavs].all():
             self.span_lo[:] = 0
             self.span_hi[:] = cols - 1
         else:
@@ -130,33 +141,51 @@ class ShadowWorker:
                     self.cover_maybe, self.cover_sure, self.span_lo, self.span_hi, self.bits[i]
                 )
             elif job.trusted[j]:
-                for solid, flag, sure in ((c.plus, kern.MAYBE, False), (c.minus, kern.SURE, True)):
+                p, m, q = c.plus, c.minus, job.prisms
+                self.settled[:] = job.no_target
+                prisms_k.burn_prisms(
+                    self.bits[i], self.settled, self.span_lo, self.span_hi, job.zt, job.block_min,
+                    job.block_max, job.tile_min, x0, y0, res, wx, wy, wz, q.plus_x, q.plus_y,
+                    q.plus_start, q.plus_top, q.minus_x, q.minus_y, q.minus_start, q.minus_top,
+                    q.minus_base, job.zmin, float(job.reach[j]),
+                )  # fmt: skip
+                for solid, base, handed, flag, sure in (
+                    (p, p.base, job.handed[0], kern.MAYBE, False),
+                    (m, job.sure_base, job.handed[1], kern.SURE, True),
+                ):
                     e = solid.edges
-                    kern.burn_wedges(
-                        self.bits[i], self.span_lo, self.span_hi, job.zt, job.row_min, x0, y0, res,
-                        wx, wy, wz, e[:, 0], e[:, 1], e[:, 2], e[:, 3], solid.top,
-                        solid.base, job.zmin, float(job.reach[j]), flag, sure,
+                    wedges_k.burn_wedges(
+                        self.bits[i], self.settled, self.span_lo, self.span_hi, job.zt, job.row_min,
+                        job.block_min, job.block_max, job.tile_min, x0, y0, res, wx, wy, wz,
+                        e[:, 0], e[:, 1],
+                        e[:, 2], e[:, 3], solid.top, base, handed, job.zmin,
+                        float(job.reach[j]), flag, sure,
                     )  # fmt: skip
             if job.horizon is not None and self.scratch is not None:
-                job.horizon.clear(
-                    job.pos[j], job.zt.ravel(), job.terrain_margin, job.cells,
-                    self.terrain_ok[i].reshape(-1), self.scratch,
+                job.horizon.mark(
+                    job.pos[j], self.bits[i], kern.TERRAIN, self.span_lo, self.span_hi,
+                    self.scratch,
                 )  # fmt: skip
             if job.seen is not None:
                 self.in_view[i].reshape(-1)[job.cells] = job.seen(job.targets, job.pos[j])
         if job.n_uavs == 1:
             n = cells_k.settle_one(
                 self.bits[0], self.span_lo, self.span_hi, job.kind, bool(job.trusted[first]),
-                self.terrain_ok[0], job.horizon is not None, self.in_view[0],
-                job.seen is not None, self.lost, self.pair_cell,
+                self.in_view[0], job.seen is not None, self.lost, self.pair_cell,
             )  # fmt: skip
             self._queue(n, first)
             return
-        n = cells_k.settle(
-            self.bits, self.span_lo, self.span_hi, job.valid, job.near, job.trusted[first:
-            first + job.n_uavs], self.terrain_ok, job.horizon is not None, self.in_view,
-            job.seen is not None, job.fraction, self.lost, self.pair_cell, self.pair_uav,
-        )  # fmt: skip
+        if job.n_uavs == 2 and job.seen is None and job.trusted[first : first + 2].all():
+            n = cells_k.settle_pair(
+                self.bits, self.span_lo, self.span_hi, job.kind, self.pair_table, self.lost,
+                self.pair_cell, self.pair_uav,
+            )  # fmt: skip
+        else:
+            n = cells_k.settle(
+                self.bits, self.span_lo, self.span_hi, job.valid, job.near, job.trusted[first:
+                first + job.n_uavs], self.in_view, job.seen is not None, job.fraction, self.lost,
+                self.pair_cell, self.pair_uav,
+            )  # fmt: skip
         self._queue(n, first, self.pair_uav[:n])
 
     def _queue(self, n: int, first: int, uav: NDArray | int = 0) -> None:

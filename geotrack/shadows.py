@@ -27,7 +27,7 @@ through ``W`` and ``e``'s roof line. Hence, exactly::
                                             contains T of plane_e(T)
 
 with ``wedge(e) = {W + s (c - W) : c on e, s >= 1}`` (the ground behind the
-edge), ``plane_e = A + (top - A) s`` there. :func:`geotrack.shadow_kernels.burn_wedges`
+edge), ``plane_e = A + (top - A) s`` there. :func:`geotrack.wedge_kernels.burn_wedges`
 rasterises exactly this, edge by edge (no polygon union needed), comparing
 each cell's target height with the plane (over a DEM every target has its
 own). On flat ground (``z`` constant) the plane only cuts each wedge at the
@@ -35,7 +35,12 @@ scale ``s = (A - z) / (A - top)``: the union of the wedges is the classic
 shadow polygon (the projected roof and walls), for a convex footprint the hull
 of ``F`` and ``s F``; those are rasterised as row intervals
 (:func:`~geotrack.shadow_kernels.burn_intervals`,
-:func:`~geotrack.shadow_kernels.burn_hulls`). Courtyards are holes of ``F``
+:func:`~geotrack.shadow_kernels.burn_hulls`). Over a DEM, footprints below
+the UAV are cut into convex pieces of at most four vertices
+(:mod:`geotrack.shadow_prisms`; a segment meets the prism iff it meets a
+piece's), and over a convex piece's shadow the maximum above is the lowest
+of the planes of its edges facing away from ``W``
+(:func:`geotrack.prism_kernels.burn_prisms`: one interval per row). Courtyards are holes of ``F``
 (their edges are edges like any other), a prism taller than the UAV (``top >=
 A``) casts its wedges to the map edge, and a raised solid (``min_height``,
 base above the target) is covered by the downward extension (conservative,
@@ -68,6 +73,21 @@ shrinking, :func:`_offset`).
   reports blocked (Open3D's ``RaycastingScene`` sets
   ``RTC_SCENE_FLAG_ROBUST``: Embree's watertight test, no ray slips between
   triangles that share an edge).
+* *Blocked, below the base.* A building standing on the terrain whose lowest
+  point under the footprint is not below the base
+  (:func:`~geotrack.shadow_geometry.terrain_fills_columns`) has ground under
+  all of it: ``F x (-inf, top]`` is the prism and, below the base, points
+  under the terrain surface. For such buildings the condition ``z >= base +
+  eta`` is dropped when :attr:`~geotrack.shadow_terrain.TerrainBounds.solid_below`
+  holds: the DEM has no gap over the map, the UAV positions and one DEM cell
+  around them (so the terrain mesh, a watertight height field, lies under
+  every track), and every target stands high enough above the ground that
+  the shortened, perturbed segment starts above the terrain (``z - g > 1 mm
+  + 2 eta + (1 mm + eta) * steepest slope``). A segment meeting ``P-``
+  (extended) then passes within ``eta`` of a point deep inside ``F x (-inf,
+  top]``: the perturbed segment reaches either the prism (a closed solid it
+  started outside) or a point under the terrain (which it started above), so
+  it crosses the prism's or the terrain's surface: Embree reports blocked.
 * Every other cell and waypoint pair (between the two shadows, near a
   footprint, raised solids below their base, a waypoint near an obstacle, or
   terrain that is not provably below the segment) gets the exact Embree ray.
@@ -78,11 +98,13 @@ tolerance bounding their float64 rounding, so a cell whose centre is on (or
 within rounding of) a shadow's edge is never decided by it.
 
 Over a DEM the terrain is decided per cell and UAV position by a
-conservative bound (:class:`_TerrainBounds`): the highest DEM node and the
-steepest DEM triangle in the rectangle of DEM cells between the target and the
-UAV; the segment is provably clear when it stays above that height, or when it
-rises faster than the steepest slope from the target's ground. Anything else
-is an undecided pair, i.e. a ray.
+conservative bound (:class:`~geotrack.shadow_terrain.TerrainBounds`): the
+highest DEM node and the steepest DEM triangle in the rectangle of DEM cells
+between the target and the UAV; the segment is provably clear when it stays
+above that height, or when it rises faster than the steepest slope from the
+target's ground. Square blocks of cells are decided at once by the worst case
+of their cells; only the cells of a block that fails are tested one by one.
+Anything not provably clear is an undecided pair, i.e. a ray.
 
 A sensor predicate (``seen``: slant range, elevation limits, coverage) is
 applied to every cell at each UAV position inside the same loop: a pair it
@@ -108,15 +130,19 @@ from geotrack.shadow_geometry import (
     RASTER_PAD_M,
     THREADS,
     SeenPredicate,
-    TerrainBounds,
+    bit_rows,
     eta_bound,
     footprint_cells,
     grid_spacing,
     reach_of,
+    row_blocks,
     row_min,
     shadow_casters,
+    tile_min,
 )
+from geotrack.shadow_terrain import TerrainBounds
 from geotrack.shadow_worker import ShadowJob, ShadowWorker
+from geotrack.wedge_kernels import ROW_BLOCK, TILE
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -263,17 +289,40 @@ def grid_visibility(
     margin = END_CUT_M + 4.0 * eta + 0.01
     trusted = (world.clearance(pos) > margin) & (pos[:, 2] > zmax + margin)
     stats.fallback_positions = int((~trusted).sum())
-    horizon = None
-    if world.terrain is not None:
-        horizon = TerrainBounds(world, grid_box, pos, gx[cells], gy[cells], ground[cells])
     targets = np.column_stack([gx[cells], gy[cells], ground[cells] + target_height_m])
+    horizon = None
+    minus = casters.minus
+    sure_base = minus.base
+    # only buildings over the box of the cells and the UAVs can meet a segment between them
+    lo = np.minimum(grid_box[0], pos[:, :2].min(axis=0)) - 1.0
+    hi = np.maximum(grid_box[1], pos[:, :2].max(axis=0)) + 1.0
+    b = shapely.bounds(world.buildings.geometry.values).reshape(-1, 4)
+    over = (b[:, 2] >= lo[0]) & (b[:, 0] <= hi[0]) & (b[:, 3] >= lo[1]) & (b[:, 1] <= hi[1])
+    prisms = casters.prisms.subset(over[casters.prisms.building])
+    handed = (
+        np.where(over[casters.plus.building], casters.plus_handed, -np.inf),
+        np.where(over[minus.building], casters.minus_handed, -np.inf),
+    )
+    if world.terrain is not None:
+        horizon = TerrainBounds(
+            world, grid_box, pos, cells, cols, targets[:, :2], targets[:, 2], ground[cells], eta,
+            res,
+        )  # fmt: skip
+        if horizon.solid_below:  # below a base standing on the terrain is ground
+            on_terrain = casters.on_terrain
+            sure_base = np.where(on_terrain[minus.building], -np.inf, sure_base)
+            prisms.minus_base = np.where(on_terrain[prisms.building], -np.inf, prisms.minus_base)
+    block_min, block_max = row_blocks(zt, ROW_BLOCK)
     job = ShadowJob(
         world=world, x=x, y=y, zt=zt, row_min=row_min(zt), grid=(x0, y0, res),
+        block_min=block_min, block_max=block_max, tile_min=tile_min(zt, TILE),
         valid=valid.reshape(rows, cols), near=near,
         kind=valid.reshape(rows, cols).astype(np.uint8) + near,
+        no_target=bit_rows(~valid.reshape(rows, cols)),
         cells=cells, targets=targets, pos=pos, n_uavs=n_uavs, n_theta=n_theta,
-        trusted=trusted, reach=reach, zmin=zmin, casters=casters, horizon=horizon,
-        terrain_margin=2.0 * eta + 1e-6, seen=seen, fraction=mode == "fraction", batch=batch,
+        trusted=trusted, reach=reach, zmin=zmin, casters=casters, sure_base=sure_base,
+        prisms=prisms, handed=handed, horizon=horizon, seen=seen,
+        fraction=mode == "fraction", batch=batch,
     )  # fmt: skip
     n_threads = max(1, min(THREADS, n_theta))
     workers = [ShadowWorker(job) for _ in range(n_threads)]

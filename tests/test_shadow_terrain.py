@@ -14,7 +14,7 @@ import geopandas as gpd
 import numpy as np
 import pytest
 import shapely
-from conftest import DEFAULT_CRS, DEFAULT_ORIGIN
+from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, whole_map
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -44,9 +44,10 @@ def hill(size_m: float = 400.0, step: float = 5.0, seed: int = 0, hole: bool = F
 
 
 def world_on(terrain: Terrain, polygons, heights, **columns) -> World:
+    """The buildings on the terrain, in surroundings known to be empty (the whole map)."""
     geoms = [shapely.affinity.translate(p, E0, N0) for p in polygons]
     gdf = gpd.GeoDataFrame({"height_m": heights, **columns}, geometry=geoms, crs=DEFAULT_CRS)
-    return World.from_geodataframe(gdf, terrain)
+    return World.from_geodataframe(gdf, terrain, coverage=whole_map())
 
 
 def both(world: World, **kwargs):

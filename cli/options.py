@@ -51,6 +51,7 @@ from geotrack.limits import (
     MAX_N_THETA,
     MAX_RADIUS_M,
     MAX_SAMPLES,
+    MAX_SENSOR_RANGE_M,
     MAX_TARGET_HEIGHT_M,
     MIN_RADIUS_M,
 )
@@ -347,7 +348,8 @@ def sensor_options(default: Sensor | None = None, *, plan_default: bool = False)
             return command(*args, sensor_changes=changes, **kwargs)
 
         decorators = [
-            click.option("--max-range", "max_range_m", type=POSITIVE, metavar="M",
+            click.option("--max-range", "max_range_m",
+                         type=finite(0, MAX_SENSOR_RANGE_M, min_open=True), metavar="M",
                          help=f"Sensor range (m): a longer line of sight is not seen. "
                               f"{range_help}."),
             click.option("--min-elevation", "min_elevation_deg",

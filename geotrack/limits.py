@@ -36,6 +36,8 @@ MAX_RADIUS_M = 10_000.0
 MAX_CLEARANCE_M = 2_000.0
 #: Largest orbit altitude magnitude (m, above the ground or sea level).
 MAX_ALTITUDE_M = 20_000.0
+#: Longest sensor range (m): far beyond any orbit's slant range (its square stays finite).
+MAX_SENSOR_RANGE_M = 100_000.0
 #: Largest target height above the ground (m).
 MAX_TARGET_HEIGHT_M = 1_000.0
 #: Most orbit waypoints (a 0.1 degree step).

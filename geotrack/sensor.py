@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from geotrack.errors import InputError
+from geotrack.limits import MAX_SENSOR_RANGE_M, check_number
 
 #: Tolerance (degrees) of the elevation limits (inclusive limits, float rounding).
 ANGLE_TOL_DEG = 1e-9
@@ -70,11 +71,10 @@ class Sensor:
     max_elevation_deg: float = 90.0
 
     def __post_init__(self) -> None:
-        r = self.max_range_m
-        if r is not None and not (isinstance(r, numbers.Real) and math.isfinite(r) and r > 0):
-            raise InputError(
-                f"max_range_m must be a number > 0 m, got {r!r}", params=("max_range_m",)
-            )
+        check_number(
+            "max_range_m", self.max_range_m, low=0.0, high=MAX_SENSOR_RANGE_M, low_open=True,
+            optional=True,
+        )  # fmt: skip
         lo, hi = self.min_elevation_deg, self.max_elevation_deg
         if not all(isinstance(v, numbers.Real) and math.isfinite(v) for v in (lo, hi)):
             raise InputError(f"elevation limits must be numbers (degrees), got {lo!r}, {hi!r}")

@@ -113,6 +113,10 @@ def test_simulate_refuses_non_finite_and_huge_values(
         (["--default-height", "inf"], "'--default-height'"),
         (["--altitude", "nan"], "'--altitude': 'nan' is not a finite number"),
         (["--max-range", "inf"], "'--max-range': 'inf' is not a finite number"),
+        (
+            ["--max-range", "1.3407807929942597e+154"],
+            "'--max-range': 1.3407807929942597e+154 is not in the range 0<x<=100000.0",
+        ),
         (["--target-speed", "nan"], "'--target-speed'"),
         (["--clearance", "1e9"], "'--clearance': 1000000000.0 is not in the range 0<=x<=2000.0"),
         (["--n-theta", "10000000"], "'--n-theta': 10000000 is not in the range 4<=x<=3600"),

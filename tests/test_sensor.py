@@ -87,6 +87,7 @@ def test_in_view_broadcasts_uavs_against_targets() -> None:
         {"max_range_m": 0.0},
         {"max_range_m": -5.0},
         {"max_range_m": math.inf},
+        {"max_range_m": 1.3407807929942597e154},  # its square overflows
         {"min_elevation_deg": 50.0, "max_elevation_deg": 40.0},
         {"max_elevation_deg": 91.0},
         {"min_elevation_deg": math.nan},
@@ -240,7 +241,7 @@ def test_plan_config_read_back_from_its_dict() -> None:
     assert PlanConfig.from_dict(before_the_sensor).sensor == Sensor(max_range_m=300.0)
     with pytest.raises(ValueError, match="planner option.s. zoom unknown"):
         PlanConfig.from_dict({**as_json, "zoom": 2})
-    with pytest.raises(InputError, match="max_range_m must be a number > 0"):
+    with pytest.raises(InputError, match="max_range_m must be finite and > 0 and <= 100000"):
         PlanConfig.from_dict({**as_json, "sensor": {"max_range_m": -1.0}})
 
 

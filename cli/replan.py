@@ -25,7 +25,6 @@ from geotrack_cli.options import (
 from geotrack_cli.plan import run_plan
 
 from geotrack.planfile import PlanInputs, plan_target, read_plan_json
-from geotrack.roads import ROAD_TOLERANCE_M
 
 
 @click.command("replan")
@@ -58,8 +57,7 @@ def replan(plan_file: Path, seed: int | None, out: Path, as_json: bool) -> None:
         no_fly=files.get("no_fly"),
         target_model=target_model,
         mission=recorded.mission_config(name),
-        off_road=bool(recorded.options.get("off_road", False)),
-        road_tolerance_m=float(recorded.options.get("road_tolerance_m", ROAD_TOLERANCE_M)),
+        **recorded.road_options(name),
         basemap=files.get("basemap"),
         plan_file=plan_file,
         as_json=as_json,

@@ -40,6 +40,7 @@ from geotrack.atomic import write_json
 from geotrack.config import PlanConfig
 from geotrack.crs import parse_crs
 from geotrack.errors import InputError
+from geotrack.limits import MAX_RADIUS_M, check_number
 from geotrack.orbit import Orbit
 from geotrack.outputs import geotrack_version, sha256_file
 from geotrack.result import Plan
@@ -353,6 +354,29 @@ class PlanInputs:
             )
         except (TypeError, ValueError, IndexError) as exc:
             raise InputError(f"{name}: malformed mission options ({exc})") from None
+
+    def road_options(self, name: str = "plan") -> dict[str, Any]:
+        """The recorded road options: ``off_road`` and ``road_tolerance_m`` (m), checked.
+
+        Raises
+        ------
+        InputError
+            A hand-edited ``inputs.options`` whose values are not a flag and a
+            number (the message names the plan.json key).
+        """
+        from geotrack.roads import ROAD_TOLERANCE_M
+
+        off_road = self.options.get("off_road", False)
+        tolerance = self.options.get("road_tolerance_m", ROAD_TOLERANCE_M)
+        if not isinstance(off_road, bool):
+            raise InputError(
+                f"{name}: inputs.options.off_road must be true or false, got {off_road!r}"
+            )
+        try:
+            check_number("inputs.options.road_tolerance_m", tolerance, low=0.0, high=MAX_RADIUS_M)
+        except InputError as exc:
+            raise InputError(f"{name}: {exc}") from None
+        return {"off_road": off_road, "road_tolerance_m": float(tolerance)}
 
     def checked_files(self, name: str = "plan") -> dict[str, Path]:
         """The recorded input files, re-opened and checked against their record.

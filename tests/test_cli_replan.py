@@ -113,6 +113,22 @@ def test_replan_of_a_plan_without_inputs_is_exit_2(planned: Path, city: dict[str
     assert str(old) in line and "does not record its inputs" in line
 
 
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("road_tolerance_m", "fifteen"), ("road_tolerance_m", -1.0), ("off_road", "no")],
+)
+def test_replan_of_hand_edited_road_options_is_exit_2(
+    planned: Path, city: dict[str, Path], key: str, value: object
+) -> None:
+    doc = json.loads(planned.read_text())
+    doc["inputs"]["options"][key] = value
+    edited = city["dir"] / "edited.json"
+    edited.write_text(json.dumps(doc))
+    line = _one_line_error(run("replan", edited, "--out", city["dir"] / "x"))
+    assert str(edited) in line and f"inputs.options.{key} must be" in line
+    assert not (city["dir"] / "x").exists()
+
+
 def test_visibility_of_a_plan_from_plan_json_alone(planned: Path, city: dict[str, Path]) -> None:
     alone = city["dir"] / "alone.tif"
     result = run("visibility", "--plan", planned, "--around", "60", "--resolution", "10",

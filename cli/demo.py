@@ -17,16 +17,12 @@ from pathlib import Path
 from typing import Any
 
 import click
-from geotrack_cli.options import (
-    MapFiles,
-    finite,
-    json_option,
-    out_option,
-    plan_options,
-    progress,
-    quiet_option,
-)
+from geotrack_cli.console import progress, quiet_option
+from geotrack_cli.map_options import MapFiles
+from geotrack_cli.options import json_option, out_option
+from geotrack_cli.params import finite
 from geotrack_cli.plan import run_plan
+from geotrack_cli.planner_options import plan_options
 
 import geotrack
 from geotrack.demo_story import DemoStory, track_paired

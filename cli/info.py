@@ -5,7 +5,9 @@ from __future__ import annotations
 from typing import Any
 
 import click
-from geotrack_cli.options import MapFiles, echo_json, json_option, quiet_option, world_options
+from geotrack_cli.console import echo_json, quiet_option
+from geotrack_cli.map_options import MapFiles, world_options
+from geotrack_cli.options import json_option
 
 from geotrack.world_info import world_summary
 

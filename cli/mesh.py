@@ -11,14 +11,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import click
-from geotrack_cli.options import (
-    MapFiles,
-    echo_json,
-    json_option,
-    out_option,
-    quiet_option,
-    world_options,
-)
+from geotrack_cli.console import echo_json, quiet_option
+from geotrack_cli.map_options import MapFiles, world_options
+from geotrack_cli.options import json_option, out_option
 
 from geotrack.mesh_export import FORMATS, FRAMES, sidecar_path, write_world_mesh
 from geotrack.outputs import check_not_inputs

@@ -6,14 +6,9 @@ from pathlib import Path
 from typing import cast
 
 import click
-from geotrack_cli.options import (
-    echo_json,
-    json_option,
-    out_option,
-    progress_enabled,
-    quiet_option,
-    sensor_options,
-)
+from geotrack_cli.console import echo_json, progress_enabled, quiet_option
+from geotrack_cli.options import json_option, out_option
+from geotrack_cli.planner_options import sensor_options
 
 from geotrack.config import LOS_MODES, METHODS, LosMode, Method
 

@@ -14,23 +14,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import click
-from geotrack_cli.options import (
-    EXISTING_FILE,
-    LONLAT,
-    MapFiles,
-    echo_json,
-    finite,
-    json_option,
-    mission_options,
-    out_option,
-    parse_coordinates,
-    plan_options,
-    progress,
-    quiet_option,
-    target_option,
-    warn,
-    world_options,
-)
+from geotrack_cli.console import echo_json, progress, quiet_option, warn
+from geotrack_cli.map_options import MapFiles, world_options
+from geotrack_cli.options import EXISTING_FILE, json_option, out_option, target_option
+from geotrack_cli.params import LONLAT, finite, parse_coordinates
+from geotrack_cli.planner_options import mission_options, plan_options
 
 from geotrack.autopilot import MissionConfig
 from geotrack.config import TARGET_MODELS, PlanConfig, TargetModel

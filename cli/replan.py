@@ -14,14 +14,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-from geotrack_cli.options import (
-    EXISTING_FILE,
-    SEED,
-    MapFiles,
-    json_option,
-    out_option,
-    quiet_option,
-)
+from geotrack_cli.console import quiet_option
+from geotrack_cli.map_options import MapFiles
+from geotrack_cli.options import EXISTING_FILE, SEED, json_option, out_option
 from geotrack_cli.plan import run_plan
 
 from geotrack.planfile import PlanInputs, plan_target, read_plan_json

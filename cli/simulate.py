@@ -19,23 +19,12 @@ from pathlib import Path
 from typing import Any
 
 import click
-from geotrack_cli.options import (
-    EXISTING_FILE,
-    MapFiles,
-    echo_json,
-    finite,
-    frame_counter,
-    json_option,
-    out_option,
-    parse_coordinates,
-    plan_options,
-    progress,
-    progress_enabled,
-    quiet_option,
-    target_option,
-    world_options,
-)
+from geotrack_cli.console import echo_json, frame_counter, progress, progress_enabled, quiet_option
+from geotrack_cli.map_options import MapFiles, world_options
+from geotrack_cli.options import EXISTING_FILE, json_option, out_option, target_option
+from geotrack_cli.params import finite, parse_coordinates
 from geotrack_cli.plan import target_xy
+from geotrack_cli.planner_options import plan_options
 
 from geotrack.closedloop import STRATEGIES, SimConfig, Simulation, simulate, write_outputs
 from geotrack.closedloop.config import REFERENCES

@@ -19,23 +19,11 @@ from dataclasses import replace
 from pathlib import Path
 
 import click
-from geotrack_cli.options import (
-    BBOX,
-    EXISTING_FILE,
-    LONLAT,
-    POSITIVE,
-    RADIUS,
-    MapFiles,
-    changed_sensor,
-    echo_json,
-    finite,
-    json_option,
-    out_option,
-    progress_enabled,
-    quiet_option,
-    sensor_options,
-    world_options,
-)
+from geotrack_cli.console import echo_json, progress_enabled, quiet_option
+from geotrack_cli.map_options import MapFiles, world_options
+from geotrack_cli.options import EXISTING_FILE, POSITIVE, RADIUS, json_option, out_option
+from geotrack_cli.params import BBOX, LONLAT, finite
+from geotrack_cli.planner_options import changed_sensor, sensor_options
 
 from geotrack.config import ALTITUDE_REFS, UNKNOWN_POLICIES, AltitudeRef, UnknownPolicy
 from geotrack.crs import crs_label

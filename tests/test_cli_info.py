@@ -23,14 +23,9 @@ import shapely
 from click.testing import CliRunner, Result
 from conftest import DEMO_CITY, DEMO_DEM, shared_file, write_box_city, write_dem
 from geotrack_cli import main as main_module
+from geotrack_cli.console import progress, to_json
 from geotrack_cli.main import cli
-from geotrack_cli.options import (
-    BBOX,
-    LONLAT,
-    parse_coordinates,
-    progress,
-    to_json,
-)
+from geotrack_cli.params import BBOX, LONLAT, parse_coordinates
 from pyproj import Transformer
 
 from geotrack.errors import InputError

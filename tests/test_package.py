@@ -25,7 +25,8 @@ def test_light_modules_and_command_help_do_not_load_open3d():
     # `geotrack plan --help` must not pay for Open3D: geotrack.errors, the CLI
     # options and the plan command import without it
     code = (
-        "import sys, geotrack.errors, geotrack_cli.options, geotrack_cli.plan; "
+        "import sys, geotrack.errors, geotrack_cli.options, geotrack_cli.map_options, "
+        "geotrack_cli.planner_options, geotrack_cli.plan; "
         "print('open3d' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

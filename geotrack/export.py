@@ -17,8 +17,9 @@ import numpy as np
 import shapely
 
 from geotrack.atomic import write_json, write_text
-from geotrack.autopilot import Missions, plan_missions, qgc_plan, waypoints_text
+from geotrack.autopilot import Missions, plan_missions
 from geotrack.kml import AltitudeMode, write_plan_kml
+from geotrack.mission_files import qgc_plan, waypoints_text
 from geotrack.outputs import Inputs, OutputFolder, with_world_sources, write_output_set
 from geotrack.planfile import (
     ORBITS_GEOJSON,

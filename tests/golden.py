@@ -40,11 +40,12 @@ from pathlib import Path
 import numpy as np
 
 import geotrack
-from geotrack.autopilot import plan_missions, qgc_plan
+from geotrack.autopilot import plan_missions
 from geotrack.closedloop import SimConfig, simulate
 from geotrack.closedloop.target import free_walk, orbit_margin_m
 from geotrack.export import orbits_geojson
 from geotrack.kml import plan_kml
+from geotrack.mission_files import qgc_plan
 from geotrack.montecarlo import TIMING_COLUMNS, RunSpec, run_chunk, summarise
 from geotrack.planfile import plan_document
 from geotrack.viewshed import visibility_raster

@@ -28,8 +28,9 @@ from pyproj import Transformer
 from test_export import ALTITUDE, CENTRE_OFFSET, RADIUS, hand_plan
 
 from geotrack import autopilot, export
-from geotrack.autopilot import MissionConfig, plan_missions, qgc_plan, waypoints_text
+from geotrack.autopilot import MissionConfig, plan_missions
 from geotrack.errors import InputError
+from geotrack.mission_files import qgc_plan, waypoints_text
 from geotrack.world import World
 
 E0, N0 = DEFAULT_ORIGIN

@@ -267,7 +267,8 @@ def simulate_command(
             start_xy=None if launch is None else (float(launch[0]), float(launch[1])),
         )
         if n_runs:
-            from geotrack.closedloop.evaluation import EvaluationSpec, evaluate  # deferred: Dask
+            from geotrack.closedloop.evaluation import evaluate  # deferred: Dask
+            from geotrack.closedloop.evaluation_spec import EvaluationSpec
             from geotrack.tiled_maps import WorldSource
 
             spec = EvaluationSpec(

@@ -2,7 +2,7 @@
 how long each closed-loop strategy kept a moving target in view.
 
 :func:`track_paired` runs the closed loop's paired evaluation in this process
-(:func:`geotrack.closedloop.evaluation.fly_runs`: a few target walks, the
+(:func:`geotrack.closedloop.evaluation_runs.fly_runs`: a few target walks, the
 orbit circling the target and the receding-horizon planner each flown on
 every walk) and summarises it with the evaluation's statistics
 (:func:`geotrack.closedloop.evaluation_report.summarise`: Student t 95 %
@@ -19,8 +19,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from geotrack.closedloop import FixedWing, SimConfig
-from geotrack.closedloop.evaluation import BASELINE, EvaluationSpec, fly_runs
 from geotrack.closedloop.evaluation_report import summarise
+from geotrack.closedloop.evaluation_runs import fly_runs
+from geotrack.closedloop.evaluation_spec import BASELINE, EvaluationSpec
 from geotrack.result import Plan
 
 if TYPE_CHECKING:

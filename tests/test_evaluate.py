@@ -20,7 +20,8 @@ from geotrack_cli.main import cli
 from scipy import stats as sps
 
 from geotrack.closedloop import EvaluationSpec, GeneratedWorld, SimConfig, evaluate
-from geotrack.closedloop.evaluation import TIMING_COLUMNS, run_part
+from geotrack.closedloop.evaluation_runs import run_part
+from geotrack.closedloop.evaluation_spec import TIMING_COLUMNS
 from geotrack.closedloop.stats import mean_interval, paired_difference
 from geotrack.closedloop.target import open_ground_near
 from geotrack.config import PlanConfig

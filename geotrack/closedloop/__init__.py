@@ -30,12 +30,14 @@ from geotrack.closedloop.target import TargetTrack, free_walk, road_walk
 from geotrack.closedloop.trackfile import read_track
 
 if TYPE_CHECKING:
-    from geotrack.closedloop.evaluation import EvaluationSpec, GeneratedWorld, evaluate
+    from geotrack.closedloop.evaluation import evaluate
+    from geotrack.closedloop.evaluation_spec import EvaluationSpec, GeneratedWorld
 
 #: Names imported on first use (PEP 562): the evaluation loads Dask.
 _LAZY = {
-    name: "geotrack.closedloop.evaluation"
-    for name in ("EvaluationSpec", "GeneratedWorld", "evaluate")
+    "EvaluationSpec": "geotrack.closedloop.evaluation_spec",
+    "GeneratedWorld": "geotrack.closedloop.evaluation_spec",
+    "evaluate": "geotrack.closedloop.evaluation",
 }
 
 __all__ = [

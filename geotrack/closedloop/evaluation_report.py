@@ -23,7 +23,7 @@ import pandas as pd
 
 from geotrack.atomic import write_json, write_text
 from geotrack.closedloop.config import REFERENCES
-from geotrack.closedloop.evaluation import BASELINE, EvaluationSpec, jsonable
+from geotrack.closedloop.evaluation_spec import BASELINE, EvaluationSpec, jsonable
 from geotrack.closedloop.plots import COLOURS
 from geotrack.closedloop.stats import CI_METHOD, mean_interval, paired_difference
 from geotrack.montecarlo.store import RUN_JSON, is_checkpoint, is_scratch
@@ -310,7 +310,7 @@ def write_results(
     table : DataFrame
         :func:`geotrack.closedloop.evaluation.final_table` output.
     tracks : DataFrame
-        Checkpointed tracks (:data:`geotrack.closedloop.evaluation.TRACK_COLUMNS`).
+        Checkpointed tracks (:data:`geotrack.closedloop.evaluation_spec.TRACK_COLUMNS`).
     metrics : dict
         :func:`summarise` output.
     spec : EvaluationSpec

@@ -60,9 +60,9 @@ class MapFiles:
         Parameters
         ----------
         files : dict
-            :meth:`geotrack.planfile.PlanInputs.checked_files`.
+            :meth:`geotrack.plan_inputs.PlanInputs.checked_files`.
         world_options : dict
-            :meth:`geotrack.planfile.PlanInputs.world_options`.
+            :meth:`geotrack.plan_inputs.PlanInputs.world_options`.
         """
         return cls(
             files.get("buildings"), files.get("dem"), world_options, files.get("dsm"),
@@ -79,7 +79,7 @@ class MapFiles:
         InputError
             The plan records no inputs, or a file is missing or has changed.
         """
-        from geotrack.planfile import PlanInputs
+        from geotrack.plan_inputs import PlanInputs
 
         recorded = PlanInputs.from_document(doc, name)
         return cls.recorded(recorded.checked_files(name), recorded.world_options())

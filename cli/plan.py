@@ -1,7 +1,7 @@
 """``geotrack plan``: plan an orbit around a target and write the plan's outputs.
 
 A thin layer: parse the options, check and lock the output folder, record
-the inputs (:class:`geotrack.planfile.PlanInputs`), load the World, call
+the inputs (:class:`geotrack.plan_inputs.PlanInputs`), load the World, call
 :func:`geotrack.planner.plan`, make the missions
 (:func:`geotrack.autopilot.plan_missions`), write the outputs with
 :func:`geotrack.export.write_outputs` and print a short summary (or
@@ -139,7 +139,8 @@ def run_plan(
     from geotrack.autopilot import plan_missions
     from geotrack.export import write_outputs
     from geotrack.gis import read_polygons, read_roads
-    from geotrack.planfile import PlanInputs, plan_document
+    from geotrack.plan_inputs import PlanInputs
+    from geotrack.planfile import plan_document
     from geotrack.planner import plan as make_plan
     from geotrack.roads import RoadNetwork
 

@@ -21,12 +21,12 @@ from geotrack.autopilot import Missions, plan_missions
 from geotrack.kml import AltitudeMode, write_plan_kml
 from geotrack.mission_files import qgc_plan, waypoints_text
 from geotrack.outputs import Inputs, OutputFolder, with_world_sources, write_output_set
+from geotrack.plan_inputs import PlanInputs
 from geotrack.planfile import (
     ORBITS_GEOJSON,
     PLAN_JSON,
     PLAN_KML,
     PLAN_PNG,
-    PlanInputs,
     mission_file_name,
     waypoints_file_name,
     write_plan_json,

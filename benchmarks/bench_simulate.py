@@ -40,7 +40,8 @@ from pathlib import Path
 import numpy as np
 
 from geotrack.closedloop import SimConfig, simulate
-from geotrack.closedloop.target import free_walk, open_ground_near, orbit_margin_m
+from geotrack.closedloop.open_ground import open_ground_near, orbit_margin_m
+from geotrack.closedloop.target import free_walk
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.planner import plan

@@ -54,7 +54,7 @@ from typing import TYPE_CHECKING, Literal, NamedTuple, get_args
 import numpy as np
 import shapely
 
-from geotrack.closedloop.target import open_ground_near
+from geotrack.closedloop.open_ground import open_ground_near
 from geotrack.errors import InputError
 from geotrack.limits import MAX_ALTITUDE_M, check_choice, check_number
 from geotrack.result import Plan

@@ -42,7 +42,8 @@ import numpy as np
 import geotrack
 from geotrack.autopilot import plan_missions
 from geotrack.closedloop import SimConfig, simulate
-from geotrack.closedloop.target import free_walk, orbit_margin_m
+from geotrack.closedloop.open_ground import orbit_margin_m
+from geotrack.closedloop.target import free_walk
 from geotrack.export import orbits_geojson
 from geotrack.kml import plan_kml
 from geotrack.mission_files import qgc_plan

@@ -28,7 +28,8 @@ from geotrack_cli.main import cli
 from pyproj import Transformer
 
 from geotrack import InputError, PlanConfig, World
-from geotrack.closedloop.target import free_walk, open_ground_near
+from geotrack.closedloop.open_ground import open_ground_near
+from geotrack.closedloop.target import free_walk
 from geotrack.coverage import Coverage, known_area, polygonal
 from geotrack.planner import plan
 from geotrack.sampling import sample_target

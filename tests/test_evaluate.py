@@ -22,8 +22,8 @@ from scipy import stats as sps
 from geotrack.closedloop import EvaluationSpec, GeneratedWorld, SimConfig, evaluate
 from geotrack.closedloop.evaluation_runs import run_part
 from geotrack.closedloop.evaluation_spec import TIMING_COLUMNS
+from geotrack.closedloop.open_ground import open_ground_near
 from geotrack.closedloop.stats import mean_interval, paired_difference
-from geotrack.closedloop.target import open_ground_near
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.montecarlo.cluster import local_cluster

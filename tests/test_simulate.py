@@ -33,9 +33,9 @@ from geotrack.closedloop import (
 from geotrack.closedloop.loop import centred_orbit
 from geotrack.closedloop.metrics import loss_durations, reacquire_times
 from geotrack.closedloop.observation import TargetEstimate, motion_samples
+from geotrack.closedloop.open_ground import open_ground_near
 from geotrack.closedloop.outputs import tracks_geojson
 from geotrack.closedloop.plots import save_animation
-from geotrack.closedloop.target import open_ground_near
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.roads import RoadNetwork

@@ -13,8 +13,8 @@ from geotrack.closedloop.flight import FixedWing, FlightState
 from geotrack.closedloop.horizon import Horizon, predict_free, predict_roads
 from geotrack.closedloop.loop import centred_orbit
 from geotrack.closedloop.observation import TargetEstimate
+from geotrack.closedloop.open_ground import open_ground_near
 from geotrack.closedloop.strategies import Situation
-from geotrack.closedloop.target import open_ground_near
 from geotrack.closedloop.visibility_volume import (
     VisibilityVolume,
     inscribed_radius,

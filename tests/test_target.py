@@ -11,7 +11,8 @@ import shapely
 from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, box_polygons, shared_file
 from pyproj import CRS, Transformer
 
-from geotrack.closedloop.target import TargetTrack, free_walk, open_ground_near, road_walk
+from geotrack.closedloop.open_ground import open_ground_near
+from geotrack.closedloop.target import TargetTrack, free_walk, road_walk
 from geotrack.closedloop.trackfile import read_track
 from geotrack.errors import InputError
 from geotrack.gis import read_roads

@@ -57,8 +57,8 @@ import numpy as np
 
 from geotrack.closedloop.flight import rollout
 from geotrack.closedloop.loop import centred_orbit
+from geotrack.closedloop.open_ground import open_ground
 from geotrack.closedloop.sensing import seen_probability
-from geotrack.closedloop.target import open_ground
 from geotrack.closedloop.visibility_volume import radius_bounds
 from geotrack.orbit import Orbit
 from geotrack.planner.problem import OrbitProblem
@@ -175,7 +175,7 @@ def predict_free(
     (sd ``speed_sd * v_tgt``, clipped to ``[0, v_tgt]``) with a heading that
     starts along the observed velocity (uniform when it is unknown) and
     diffuses by ``turn_sd`` rad per sqrt(s). A step that would end inside a
-    building or off the map (:func:`geotrack.closedloop.target.open_ground`) is not
+    building or off the map (:func:`geotrack.closedloop.open_ground.open_ground`) is not
     taken and the particle turns away by a random angle in ``[pi/2, 3 pi/2]``,
     so the particles stay in the streets and open spaces the target can use.
 

@@ -37,8 +37,9 @@ from geotrack.closedloop.config import STRATEGIES, SimConfig
 from geotrack.closedloop.flight import FlightState, fly
 from geotrack.closedloop.metrics import Simulation, StrategyRun
 from geotrack.closedloop.observation import TargetEstimate, motion_samples
+from geotrack.closedloop.open_ground import check_on_map
 from geotrack.closedloop.sensing import seen
-from geotrack.closedloop.target import TargetTrack, check_on_map
+from geotrack.closedloop.target import TargetTrack
 from geotrack.config import PlanConfig, UnknownPolicy
 from geotrack.crs import crs_label
 from geotrack.errors import InputError

@@ -16,15 +16,13 @@ import numpy as np
 import shapely
 from numpy.typing import ArrayLike
 
-from geotrack.closedloop.target import (
-    TargetTrack,
+from geotrack.closedloop.open_ground import (
     check_off_buildings,
     check_on_map,
-    free_walk,
     open_ground_near,
     orbit_margin_m,
-    road_walk,
 )
+from geotrack.closedloop.target import TargetTrack, free_walk, road_walk
 from geotrack.closedloop.trackfile import read_track
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError

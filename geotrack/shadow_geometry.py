@@ -72,6 +72,11 @@ def ring_edges(polys: NDArray, owner: NDArray) -> tuple[NDArray, NDArray]:
     return edges, owner[ring_poly[ring_of_pt[start]]]
 
 
+def grow(polys: NDArray, distance: float) -> NDArray:
+    """``polys`` grown by ``distance`` (m, > 0), limited mitres: a superset of the exact offset."""
+    return shapely.buffer(polys, distance, join_style="mitre", mitre_limit=2.0)
+
+
 def offset_edges(polys: NDArray, distance: float) -> tuple[NDArray, NDArray]:
     """Polygons grown (``distance > 0``) or shrunk by at least ``|distance|`` (m).
 
@@ -82,12 +87,20 @@ def offset_edges(polys: NDArray, distance: float) -> tuple[NDArray, NDArray]:
     chords whose ends lie on the offset circle; with one chord per quarter
     circle the chords are within ``cos(pi / 4)`` of the radius, so buffering by
     ``distance / cos(pi / 4)`` stays inside the exactly shrunk polygon.
+    The outer rings are shrunk that way and the holes, grown as above, are cut
+    out of them: GEOS's one-chord negative buffer of a polygon with a hole
+    loses the hole now and then at such small distances (about 1 in 130
+    rotations of a courtyard block at UTM magnitudes), which would make a
+    courtyard "inside".
     Returns the polygon parts and the index of the input polygon of each.
     """
     if distance > 0:
-        out = shapely.buffer(polys, distance, join_style="mitre", mitre_limit=2.0)
+        out = grow(polys, distance)
     else:
-        out = shapely.buffer(polys, distance / np.cos(np.pi / 4.0), quad_segs=1)
+        shells = shapely.polygons(shapely.get_exterior_ring(polys))
+        holes = shapely.difference(shells, polys)
+        shrunk = shapely.buffer(shells, distance / np.cos(np.pi / 4.0), quad_segs=1)
+        out = shapely.difference(shrunk, grow(holes, -distance))
     parts, owner = shapely.get_parts(out, return_index=True)
     keep = ~shapely.is_empty(parts)
     return parts[keep], owner[keep]

@@ -24,10 +24,17 @@ import geopandas as gpd
 import numpy as np
 import pytest
 import shapely
+from hypothesis import settings
 from rasterio.transform import Affine
 
 from geotrack.geotiff import write_geotiff
 from geotrack.world import World
+
+#: Property tests draw the same examples on every run (``derandomize``), so a CI
+#: result can be reproduced; ``HYPOTHESIS_PROFILE=explore`` draws new ones.
+settings.register_profile("repeatable", derandomize=True, database=None)
+settings.register_profile("explore")
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED_DATA = REPO_ROOT.parent / "shared" / "data"

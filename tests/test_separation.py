@@ -166,7 +166,8 @@ def test_cli_refuses_fleets_that_do_not_fit(tmp_path: Path, args: list, message:
 
 @pytest.mark.skipif(not DEMO_CITY.is_file(), reason="no demo data")
 def test_mission_files_of_a_fleet_never_share_an_entry_point(tmp_path: Path) -> None:
-    r = run("demo", "--uavs", "6", "--n-theta", "12", "--n-ground", "100", "--out", tmp_path)
+    r = run("demo", "--uavs", "6", "--n-theta", "12", "--n-ground", "100", "--loop", "0",
+            "--out", tmp_path)  # fmt: skip
     assert r.exit_code == 0, r.output
     entries = []
     for name in ["mission.plan", *(f"mission-uav{i}.plan" for i in range(1, 6))]:

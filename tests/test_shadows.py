@@ -26,6 +26,7 @@ from geotrack import terrain_kernels as terrain_k
 from geotrack.rasters import read_dem
 from geotrack.scenario import random_scenario
 from geotrack.sensor import Sensor
+from geotrack.shadow_geometry import offset_edges
 from geotrack.viewshed import visibility_raster
 from geotrack.world import World
 
@@ -236,6 +237,22 @@ def test_footprint_cells_equal_inside_building() -> None:
     assert not (near & mask).any()
     assert near[(dist > 0) & (dist <= 0.3)].all()
     assert not near[dist > 0.6].any()  # mitred growth reaches at most twice as far
+
+
+def test_shrunk_courtyards_keep_their_holes_at_utm_magnitudes() -> None:
+    """The inside mask's shrunk footprints stay inside the footprints, courtyards open: a
+    one-chord negative buffer of GEOS drops the hole of about 1 in 130 rotations of a
+    courtyard block this far from the origin (the inside mask then filled the courtyard)."""
+    rng = np.random.default_rng(0)
+    block = shapely.box(20, 20, 60, 60).difference(shapely.box(32, 32, 48, 48))
+    polys = np.array([
+        shapely.affinity.translate(shapely.affinity.rotate(block, a, origin="centroid"), E0, N0)
+        for a in rng.uniform(0.0, 90.0, 1000)
+    ])  # fmt: skip
+    parts, owner = offset_edges(polys, -shadows.RASTER_PAD_M)
+    assert owner.tolist() == list(range(len(polys)))
+    assert shapely.get_num_interior_rings(parts).tolist() == [1] * len(polys)
+    assert shapely.contains(polys, parts).all()
 
 
 @pytest.mark.parametrize("index", range(4))

@@ -25,6 +25,16 @@ from conftest import write_box_city
 pytestmark = pytest.mark.slow
 
 
+def default_sigint() -> None:
+    """In the child before exec: Ctrl-C as in a terminal's foreground job.
+
+    A suite started in the background of a shell without job control
+    (``make test &``) inherits SIGINT ignored, and a Python started with SIGINT
+    ignored never raises KeyboardInterrupt; the user's terminal is not like that.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start(args: list[str]) -> subprocess.Popen:
     """``geotrack ARGS`` in a new session (its own process group)."""
     return subprocess.Popen(
@@ -33,6 +43,7 @@ def start(args: list[str]) -> subprocess.Popen:
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
+        preexec_fn=default_sigint,
     )
 
 

@@ -7,9 +7,8 @@ import open3d as o3d
 from numpy.typing import ArrayLike, NDArray
 
 from geotrack.canopy import Canopy, crown_chords, scene_chords
-from geotrack.errors import InputError
 from geotrack.vegetation import Foliage
-from geotrack.world.sight import _CHUNK_RAYS, SightLines, _points
+from geotrack.world.sight import _CHUNK_RAYS, SightLines, _points, _segment_ends
 
 
 class FoliageSight(SightLines):
@@ -53,10 +52,7 @@ class FoliageSight(SightLines):
             0 everywhere with ``foliage="opaque"`` (the canopy is then an obstacle)
             or without vegetation.
         """
-        a = _points(a, "a")
-        b = _points(b, "b")
-        if len(a) != len(b):
-            raise InputError(f"a, b: expected the same number of points, got {len(a)} and {len(b)}")
+        a, b = _segment_ends(a, b)
         length = np.zeros(len(a))
         if self._crowns is not None and self.canopy is not None:
             length += crown_chords(self.canopy, a, b, self._crowns)

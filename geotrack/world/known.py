@@ -12,10 +12,9 @@ import shapely
 from numpy.typing import ArrayLike, NDArray
 
 from geotrack.coverage import Coverage
-from geotrack.errors import InputError
 from geotrack.ray_prep import first_non_finite
 from geotrack.terrain import broadcast_xy
-from geotrack.world.sight import SightLines, _non_finite, _points
+from geotrack.world.sight import SightLines, _non_finite, _points, _segment_ends
 
 
 class CoverageQueries(SightLines):
@@ -71,10 +70,7 @@ class CoverageQueries(SightLines):
         InputError
             Shapes that differ, or a NaN or infinite coordinate.
         """
-        a = _points(a, "a")
-        b = _points(b, "b")
-        if len(a) != len(b):
-            raise InputError(f"a, b: expected the same number of points, got {len(a)} and {len(b)}")
+        a, b = _segment_ends(a, b)
         if first_non_finite(a) >= 0 or first_non_finite(b) >= 0:
             raise _non_finite({"a": a, "b": b})
         return self._coverage.unknown(a, b)

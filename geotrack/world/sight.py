@@ -30,6 +30,15 @@ def _points(p: ArrayLike, what: str) -> NDArray[np.float64]:
     return arr
 
 
+def _segment_ends(a: ArrayLike, b: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """End points ``a``, ``b`` as :func:`_points`, as many of each, else :class:`InputError`."""
+    a = _points(a, "a")
+    b = _points(b, "b")
+    if len(a) != len(b):
+        raise InputError(f"a, b: expected the same number of points, got {len(a)} and {len(b)}")
+    return a, b
+
+
 def _non_finite(points: dict[str, NDArray[np.float64]]) -> InputError:
     """The error for the first named point array with a NaN or infinite coordinate."""
     for what, p in points.items():
@@ -81,10 +90,7 @@ class SightLines(GroundQueries):
         >>> world.blocked(uavs, target).tolist()
         [False, True, False]
         """
-        a = _points(a, "a")
-        b = _points(b, "b")
-        if len(a) != len(b):
-            raise InputError(f"a, b: expected the same number of points, got {len(a)} and {len(b)}")
+        a, b = _segment_ends(a, b)
         rays = np.empty((len(a), 6), dtype=np.float32)
         if pair_rays(a, b, self.origin, _EPS32, rays) >= 0:
             raise _non_finite({"a": a, "b": b})

@@ -167,6 +167,35 @@ class Coverage:
             out[np.ix_(rows, cols)] = self._hits_wall(rays)
         return out
 
+    def unknown_from(self, uav: NDArray, ground: NDArray) -> NDArray[np.bool_] | None:
+        """:meth:`unknown_pairs` for one UAV position and ground points inside the coverage.
+
+        Parameters
+        ----------
+        uav : ndarray (3,)
+            UAV position (m, World CRS).
+        ground : ndarray (M, 3)
+            Ground points (m), each in the coverage (:meth:`contains`).
+
+        Returns
+        -------
+        ndarray of bool (M,) or None
+            Whether each segment leaves the coverage; None when none does
+            (sure from bounds, or the coverage is convex and holds ``uav``).
+        """
+        if not self.contains(uav[0], uav[1]):
+            return np.ones(len(ground), dtype=bool)
+        u = uav[None, :]
+        if self._walls is None or not len(ground) or self._rows_inside(u, ground)[0]:
+            return None
+        out = np.empty(len(ground), dtype=bool)
+        for start in range(0, len(ground), CHUNK_RAYS):
+            g = np.ascontiguousarray(ground[start : start + CHUNK_RAYS])
+            rays = np.empty((1, len(g), 6), dtype=np.float32)
+            grid_rays(u, g, self.origin, self.eps, rays)
+            out[start : start + len(g)] = self._hits_wall(rays)[0]
+        return out
+
     def _rows_inside(self, uav: NDArray, ground: NDArray) -> NDArray[np.bool_]:
         """For each UAV position, whether every segment to ``ground`` stays in the coverage
         for sure (no ray needed), given that ``uav`` and ``ground`` are inside it.

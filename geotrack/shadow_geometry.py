@@ -34,10 +34,6 @@ RASTER_PAD_M = 1e-6
 #: Float32 machine epsilon.
 _F32_EPS = float(np.finfo(np.float32).eps)
 
-#: A seen-predicate: ``(targets (M, 3), uav (3,)) -> bool (M,)``, False = not seen
-#: whatever the line of sight (sensor range, elevation limits, coverage).
-SeenPredicate = Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.bool_]]
-
 
 def perturbation_bound(extent: float) -> float:
     """The distance ``eta`` (m) that float32 rounding may move a point of the scene or a ray.

@@ -19,7 +19,8 @@ from geotrack import cell_kernels as cells_k
 from geotrack import prism_kernels as prisms_k
 from geotrack import shadow_kernels as kern
 from geotrack import wedge_kernels as wedges_k
-from geotrack.shadow_geometry import Casters, SeenPredicate
+from geotrack.seen_rule import TargetSight
+from geotrack.shadow_geometry import Casters
 from geotrack.shadow_prisms import Prisms
 from geotrack.shadow_terrain import TerrainBounds
 
@@ -57,7 +58,7 @@ class ShadowJob:
     prisms: Prisms  # pieces of the buildings that can meet a segment (minus_base: sure bases)
     handed: tuple[NDArray, NDArray]  # per P+ / P- edge: casters.*_handed, -inf for the others
     horizon: TerrainBounds | None
-    seen: SeenPredicate | None
+    sight: TargetSight | None  # sensor and coverage rule for ``targets`` (all known)
     fraction: bool
     batch: int
 
@@ -76,7 +77,7 @@ class ShadowWorker:
         self.settled = np.empty_like(job.no_target)
         self.span_lo = np.empty(rows, dtype=np.int64)
         self.span_hi = np.empty(rows, dtype=np.int64)
-        self.in_view = np.zeros((n, rows, cols) if job.seen else (n, 1, 1), dtype=bool)
+        self.in_view = np.zeros((n, rows, cols) if job.sight else (n, 1, 1), dtype=bool)
         self.scratch = job.horizon.scratch() if job.horizon else None
         self.lost = np.zeros(rows * cols, dtype=np.int64)
         self.pair_table = cells_k.pair_table(job.fraction)
@@ -105,7 +106,11 @@ class ShadowWorker:
         x0, y0, res = job.grid
         first = k * job.n_uavs
         rows, cols = job.zt.shape
-        if job.seen or not job.trusted[first : first + job.n_uavs].all():
+        views = [None] * job.n_uavs if job.sight is None else [
+            job.sight.at(job.pos[first + i]) for i in range(job.n_uavs)
+        ]  # fmt: skip
+        limited = any(v is not None for v in views)
+        if limited or not job.trusted[first : first + job.n_uavs].all():
             self.span_lo[:] = 0
             self.span_hi[:] = cols - 1
         else:
@@ -130,7 +135,7 @@ class ShadowWorker:
                         solid.hull_x, solid.hull_y, solid.hull_start, solid.hull_top,
                         solid.hull_base, job.zmin, float(job.reach[j]), sure,
                     )  # fmt: skip
-                if job.seen is None and job.n_uavs == 1:
+                if not limited and job.n_uavs == 1:
                     n = cells_k.settle_flat(
                         self.cover_maybe, self.cover_sure, self.span_lo, self.span_hi,
                         job.kind, job.fraction, self.lost, self.pair_cell,
@@ -166,16 +171,16 @@ class ShadowWorker:
                     job.pos[j], self.bits[i], kern.TERRAIN, self.span_lo, self.span_hi,
                     self.scratch,
                 )  # fmt: skip
-            if job.seen is not None:
-                self.in_view[i].reshape(-1)[job.cells] = job.seen(job.targets, job.pos[j])
+            if limited:
+                self.in_view[i].reshape(-1)[job.cells] = True if views[i] is None else views[i]
         if job.n_uavs == 1:
             n = cells_k.settle_one(
                 self.bits[0], self.span_lo, self.span_hi, job.kind, bool(job.trusted[first]),
-                self.in_view[0], job.seen is not None, self.lost, self.pair_cell,
+                self.in_view[0], limited, self.lost, self.pair_cell,
             )  # fmt: skip
             self._queue(n, first)
             return
-        if job.n_uavs == 2 and job.seen is None and job.trusted[first : first + 2].all():
+        if job.n_uavs == 2 and not limited and job.trusted[first : first + 2].all():
             n = cells_k.settle_pair(
                 self.bits, self.span_lo, self.span_hi, job.kind, self.pair_table, self.lost,
                 self.pair_cell, self.pair_uav,
@@ -183,7 +188,7 @@ class ShadowWorker:
         else:
             n = cells_k.settle(
                 self.bits, self.span_lo, self.span_hi, job.valid, job.near, job.trusted[first:
-                first + job.n_uavs], self.in_view, job.seen is not None, job.fraction, self.lost,
+                first + job.n_uavs], self.in_view, limited, job.fraction, self.lost,
                 self.pair_cell, self.pair_uav,
             )  # fmt: skip
         self._queue(n, first, self.pair_uav[:n])

@@ -106,9 +106,10 @@ target's ground. Square blocks of cells are decided at once by the worst case
 of their cells; only the cells of a block that fails are tested one by one.
 Anything not provably clear is an undecided pair, i.e. a ray.
 
-A sensor predicate (``seen``: slant range, elevation limits, coverage) is
-applied to every cell at each UAV position inside the same loop: a pair it
-rejects is not seen and costs no ray.
+The sensor's limits and the coverage (``seen``, :mod:`geotrack.seen_rule`)
+apply as in the ray map: a target outside the coverage is never seen (0 at
+once, no shadow work), and at each UAV position whose pairs bounds do not
+settle, the rejected pairs are not seen and cost no ray.
 
 Worlds whose scene holds anything but extruded footprints and DEM terrain are
 not handled here (:func:`footprint_scene`); the caller casts every ray.
@@ -125,11 +126,11 @@ import shapely
 from numpy.typing import NDArray
 from tqdm import tqdm
 
+from geotrack.seen_rule import SeenRule
 from geotrack.shadow_geometry import (
     END_CUT_M,
     RASTER_PAD_M,
     THREADS,
-    SeenPredicate,
     bit_rows,
     eta_bound,
     footprint_cells,
@@ -222,7 +223,7 @@ def grid_visibility(
     waypoints: NDArray[np.float64],
     *,
     mode: str = "fraction",
-    seen: SeenPredicate | None = None,
+    seen: SeenRule | None = None,
     batch: int = 1 << 20,
     progress: bool = False,
 ) -> tuple[NDArray[np.float32], ShadowStats]:
@@ -246,9 +247,10 @@ def grid_visibility(
         UAV positions (m), as from :meth:`geotrack.orbit.Orbit.waypoints`.
     mode : {"fraction", "count"}
         As :func:`geotrack.viewshed.visibility_at_points`.
-    seen : callable or None
-        Sensor predicate ``(targets (M, 3), uav (3,)) -> bool (M,)``, applied to
-        every valid cell at each UAV position (False: not seen, no ray cast).
+    seen : SeenRule or None
+        Sensor limits and coverage policy (:mod:`geotrack.seen_rule`): a
+        target outside the coverage is 0 at once; at each UAV position the
+        pairs it rejects are not seen and cost no ray.
     batch : int
         Rays per Embree call.
     progress : bool
@@ -274,11 +276,17 @@ def grid_visibility(
     eta = eta_bound(world, x, y, ground, target_height_m, pos)
     inside, near = footprint_cells(world, x, y, END_CUT_M + 2.0 * eta + RASTER_PAD_M)
     valid = np.isfinite(ground) & ~inside.ravel()
+    values = np.full(m, np.nan, dtype=np.float32)
+    stats = ShadowStats(pairs=int(valid.sum()) * len(pos))
+    sight = None
+    if seen is not None:  # targets no UAV position may see are 0 and take no further work
+        cells = np.flatnonzero(valid)
+        sight = seen.of(np.column_stack([gx[cells], gy[cells], ground[cells] + target_height_m]))
+        values[cells[~sight.known]] = 0.0
+        valid[cells[~sight.known]] = False
     near &= valid.reshape(rows, cols)
     zt = np.where(valid, ground + target_height_m, np.nan).reshape(rows, cols)
     cells = np.flatnonzero(valid)
-    stats = ShadowStats(pairs=len(cells) * len(pos))
-    values = np.full(m, np.nan, dtype=np.float32)
     if len(cells) == 0:
         return values.reshape(rows, cols), stats
     zmin, zmax = float(np.nanmin(zt)), float(np.nanmax(zt))
@@ -321,7 +329,7 @@ def grid_visibility(
         no_target=bit_rows(~valid.reshape(rows, cols)),
         cells=cells, targets=targets, pos=pos, n_uavs=n_uavs, n_theta=n_theta,
         trusted=trusted, reach=reach, zmin=zmin, casters=casters, sure_base=sure_base,
-        prisms=prisms, handed=handed, horizon=horizon, seen=seen,
+        prisms=prisms, handed=handed, horizon=horizon, sight=sight,
         fraction=mode == "fraction", batch=batch,
     )  # fmt: skip
     n_threads = max(1, min(THREADS, n_theta))

@@ -29,8 +29,9 @@ from geotrack.errors import InputError, fmt_number
 from geotrack.limits import check_memory, memory_budget
 from geotrack.orbit import Orbit
 from geotrack.sampling import TargetSamples
+from geotrack.seen_rule import SeenRule
 from geotrack.sensor import Sensor
-from geotrack.shadows import SeenPredicate, footprint_scene, grid_visibility
+from geotrack.shadows import footprint_scene, grid_visibility
 from geotrack.visibility_files import (
     MODE_LABELS,
     Mode,
@@ -344,7 +345,7 @@ def grid_values(
     if mode not in MODE_LABELS:
         raise InputError(f"visibility mode must be 'fraction' or 'count', got {mode!r}")
     if method == "shadows" and footprint_scene(world):
-        seen = seen_predicate(world, Sensor() if sensor is None else sensor, unknown)
+        seen = SeenRule(world, Sensor() if sensor is None else sensor, unknown)
         values, stats = grid_visibility(
             world, x, y, target_height_m, waypoints,
             mode=mode, seen=seen, batch=batch, progress=progress,
@@ -382,39 +383,6 @@ def grid_values(
     return values.reshape(len(y), len(x))
 
 
-def seen_predicate(world: World, sensor: Sensor, unknown: UnknownPolicy) -> SeenPredicate:
-    """The seen-predicate of the shadow maps: the planner's tests besides the obstacles.
-
-    The sensor's limits (:meth:`Sensor.in_view`) and, under ``"blocked"``,
-    the coverage (:meth:`World.unknown_pairs`), as :class:`ExactLos` applies
-    them, so that shadow maps equal ray maps cell for cell. ``"open"`` takes
-    the ray cast as it is, which the shadows compute: nothing to reject.
-
-    Parameters
-    ----------
-    world : World
-        Gives the coverage.
-    sensor : Sensor
-        Range and elevation limits.
-    unknown : {"blocked", "open"}
-        Policy for lines of sight leaving the coverage.
-
-    Returns
-    -------
-    callable
-        ``(targets (M, 3), uav (3,)) -> bool (M,)``: False where the pair is
-        not seen whatever the obstacles.
-    """
-
-    def seen(targets: np.ndarray, uav: np.ndarray) -> np.ndarray:
-        ok = sensor.in_view(uav[None, :], targets)
-        if unknown == "blocked":
-            ok &= ~world.unknown_pairs(uav[None, :], targets)[0]
-        return ok
-
-    return seen
-
-
 __all__ = [
     "CELL_CHUNK",
     "DEFAULT_BATCH_RAYS",
@@ -427,7 +395,6 @@ __all__ = [
     "visibility_at_points",
     "visibility_raster",
     "waypoints_raster",
-    "seen_predicate",
     "write_visibility_geotiff",
     "write_visibility_png",
 ]

@@ -101,3 +101,27 @@ class CoverageQueries(SightLines):
         if first_non_finite(uav) >= 0 or first_non_finite(ground) >= 0:
             raise _non_finite({"uav": uav, "ground": ground})
         return self._coverage.unknown_pairs(uav, ground)
+
+    def unknown_from(self, uav: ArrayLike, ground: ArrayLike) -> NDArray[np.bool_] | None:
+        """:meth:`unknown_pairs` for one UAV position and ground points in :attr:`coverage`.
+
+        The per-position half of a map's coverage test: which ground points
+        are :meth:`covered` does not depend on the UAV, so a map tests them
+        once and asks this for each position.
+
+        Parameters
+        ----------
+        uav : array_like of float, shape (3,)
+            UAV position (m, World CRS), finite.
+        ground : array_like of float, shape (M, 3)
+            Ground points (m), finite, each in :attr:`coverage`.
+
+        Returns
+        -------
+        ndarray of bool (M,) or None
+            True where the segment's ground track leaves :attr:`coverage`;
+            None when no segment does.
+        """
+        uav = np.asarray(uav, dtype=np.float64).reshape(3)
+        ground = _points(ground, "ground")
+        return self._coverage.unknown_from(uav, ground)

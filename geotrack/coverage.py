@@ -41,6 +41,12 @@ from geotrack.ray_prep import grid_rays, pair_rays
 WALL_MARGIN_M = 100_000.0
 #: Relative area difference under which a polygon counts as its own convex hull.
 CONVEX_TOL = 1e-12
+#: Point tests from which :meth:`Coverage.contains` bins the points into boxes first.
+BIN_MIN_POINTS = 4096
+#: Boxes per side of that binning.
+BIN_SIDE = 32
+#: Margin (m) each box is grown by, so that it holds every point binned into it.
+BIN_MARGIN_M = 1e-3
 #: Segments per Embree call (bounds the memory of the rays).
 CHUNK_RAYS = 2_000_000
 
@@ -123,8 +129,35 @@ class Coverage:
         self._walls = None if self.convex else _wall_scene(self.area, self.origin, z_range)
 
     def contains(self, x: ArrayLike, y: ArrayLike) -> NDArray[np.bool_]:
-        """Whether points ``(x, y)`` (m, broadcast) are in the coverage or on its boundary."""
-        return np.asarray(shapely.intersects_xy(self.area, x, y))
+        """Whether points ``(x, y)`` (m, broadcast) are in the coverage or on its boundary.
+
+        Many points are binned into :data:`BIN_SIDE` x :data:`BIN_SIDE` boxes over
+        their extent, each grown by :data:`BIN_MARGIN_M`: a box the coverage
+        covers holds only points inside, a box disjoint from it only points
+        outside (GEOS's exact predicates); the points of the other boxes are
+        tested one by one.
+        """
+        x, y = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
+        if x.size < BIN_MIN_POINTS or not (np.isfinite(x).all() and np.isfinite(y).all()):
+            return np.asarray(shapely.intersects_xy(self.area, x, y))
+        xf, yf = x.ravel(), y.ravel()
+        lo = np.array([xf.min(), yf.min()])
+        size = np.maximum(np.array([xf.max(), yf.max()]) - lo, 1e-9) / BIN_SIDE
+        ix = np.clip(((xf - lo[0]) / size[0]).astype(np.int64), 0, BIN_SIDE - 1)
+        iy = np.clip(((yf - lo[1]) / size[1]).astype(np.int64), 0, BIN_SIDE - 1)
+        gx, gy = np.meshgrid(np.arange(BIN_SIDE), np.arange(BIN_SIDE), indexing="ij")
+        # each box spans its bin and a margin far beyond the rounding of the bin index
+        bx, by = lo[0] + gx.ravel() * size[0], lo[1] + gy.ravel() * size[1]
+        boxes = shapely.box(
+            bx - BIN_MARGIN_M, by - BIN_MARGIN_M,
+            bx + size[0] + BIN_MARGIN_M, by + size[1] + BIN_MARGIN_M,
+        )  # fmt: skip
+        state = np.where(
+            shapely.covers(self.area, boxes), 1, np.where(shapely.disjoint(self.area, boxes), 0, -1)
+        )[ix * BIN_SIDE + iy]
+        mixed = np.flatnonzero(state < 0)
+        state[mixed] = shapely.intersects_xy(self.area, xf[mixed], yf[mixed])
+        return (state == 1).reshape(x.shape)
 
     def unknown(self, a: NDArray, b: NDArray) -> NDArray[np.bool_]:
         """Whether each segment ``a[i] -> b[i]`` ((N, 3), m) leaves the coverage, (N,)."""

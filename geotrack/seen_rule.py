@@ -13,6 +13,7 @@ no coverage boundary near the lines of sight).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -76,12 +77,13 @@ class TargetSight:
         else:
             self.known = np.ones(len(targets), dtype=bool)
         self.targets = np.ascontiguousarray(targets[self.known])
-        lo = self.targets.min(axis=0) if len(self.targets) else np.zeros(3)
-        hi = self.targets.max(axis=0) if len(self.targets) else np.zeros(3)
-        # the corners of the targets' bounding box: Sensor.all_in_view over them bounds it
-        # over the targets themselves (their spread about the box centre is no larger)
-        self._corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
-                                  for z in (lo[2], hi[2])])  # fmt: skip
+        # bounds of the targets for Sensor.all_in_view_within: the centre of their box, their
+        # largest horizontal distance to it (m), their lowest and highest z (m)
+        t = self.targets if len(self.targets) else np.zeros((1, 3))
+        lo, hi = t.min(axis=0), t.max(axis=0)
+        self._centre = (lo[:2] + hi[:2]) / 2.0
+        self._spread = float(np.sqrt(((t[:, :2] - self._centre) ** 2).sum(axis=1).max()))
+        self._z = float(lo[2]), float(hi[2])
 
     def at(self, uav: NDArray[np.float64]) -> NDArray[np.bool_] | None:
         """Which known targets the UAV position ``uav`` ((3,), m) may see; None when all of them.
@@ -101,7 +103,10 @@ class TargetSight:
                 ok = ~ok
         if ok is not None and not ok.any():
             return ok
-        if not rule.sensor.all_in_view(uav[None, :], self._corners):
+        du = math.hypot(uav[0] - self._centre[0], uav[1] - self._centre[1])
+        if not rule.sensor.all_in_view_within(
+            max(du - self._spread, 0.0), du + self._spread, uav[2] - self._z[1], uav[2] - self._z[0]
+        ):
             view = rule.sensor.in_view(uav[None, :], self.targets)
             ok = view if ok is None else ok & view
         return ok

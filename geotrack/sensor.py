@@ -161,8 +161,15 @@ class Sensor:
         h_max, h_min = float(du.max()) + r, max(float(du.min()) - r, 0.0)
         dz_min = float(u[:, 2].min() - t[:, 2].max())
         dz_max = float(u[:, 2].max() - t[:, 2].min())
+        return self.all_in_view_within(h_min, h_max, dz_min, dz_max)
+
+    def all_in_view_within(self, h_min: float, h_max: float, dz_min: float, dz_max: float) -> bool:
+        """Whether every pair whose horizontal distance is in ``[h_min, h_max]`` and height
+        difference (UAV minus target) in ``[dz_min, dz_max]`` (m) is in view: the bound
+        behind :meth:`all_in_view`, for callers that know those ranges. A pair within a
+        relative 1e-9 of the range limit is not sure (its own test may round either way)."""
         if self.max_range_m is not None:
-            if h_max**2 + max(dz_min**2, dz_max**2) > self.max_range_m**2:
+            if (h_max**2 + max(dz_min**2, dz_max**2)) * (1.0 + 1e-9) > self.max_range_m**2:
                 return False
         low = math.degrees(math.atan2(dz_min, h_max if dz_min >= 0 else h_min))
         high = math.degrees(math.atan2(dz_max, h_min if dz_max >= 0 else h_max))

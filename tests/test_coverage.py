@@ -314,3 +314,23 @@ def test_generated_target_motion_stays_where_the_map_is_known() -> None:
     xy = track.position(np.arange(0.0, 600.0, 0.5))
     assert world.covered(xy[:, 0], xy[:, 1]).all()
     assert np.ptp(xy[:, 0]) > 100.0  # it did wander
+
+
+@pytest.mark.parametrize("n", [10, 50_000])
+def test_contains_by_boxes_equals_the_point_test(n: int) -> None:
+    """Many points (binned into boxes first) and few get the point-by-point answer,
+    points on the boundary and just either side of it included."""
+    ell = shapely.union_all([local_box(-80, -80, 80, 0), local_box(-80, 0, 0, 80)])
+    cov = Coverage(ell, np.array([OX, OY, 0.0]), (0.0, 10.0), np.float32(1e-3))
+    rng = np.random.default_rng(2)
+    x = OX + rng.uniform(-100, 100, n)
+    y = OY + rng.uniform(-100, 100, n)
+    edge = rng.choice([-80.0, 0.0, 80.0], n // 5) + rng.choice([-1e-9, 0.0, 1e-9], n // 5)
+    x[: n // 5] = OX + edge
+    ref = shapely.intersects_xy(ell, x, y)
+    got = cov.contains(x, y)
+    assert got.any() and not got.all()
+    np.testing.assert_array_equal(got, ref)
+    np.testing.assert_array_equal(
+        cov.contains(x.reshape(2, -1), y.reshape(2, -1)), ref.reshape(2, -1)
+    )

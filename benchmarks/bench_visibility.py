@@ -87,29 +87,34 @@ def one(args: argparse.Namespace) -> None:
 
 
 def plan_vs_gdal(args: argparse.Namespace) -> None:
-    """The map of a plan.json (shadows, rays) and GDAL's viewsheds of its UAV positions."""
+    """The README command's map of a plan.json (shadows, rays) and GDAL's viewsheds of its UAVs.
+
+    The map is the one ``geotrack visibility --plan P --around A`` computes
+    (:class:`~geotrack.visibility_map.MapOrbit` of the plan, its sensor and
+    coverage policy, :meth:`~geotrack.mission_maps.MapSteps.extent`), without
+    the file writing. GDAL runs twice per repeat: unlimited, and with its
+    maximum distance at the sensor's range (GDAL's counterpart of the sensor:
+    horizontal distance, so it keeps a superset of the cells in range).
+    """
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from compare_gdal_viewshed import GDAL_INPROCESS, SYSTEM_PYTHON, dsm_of
 
-    from geotrack.orbit import Orbit
+    from geotrack.mission_maps import MapSteps
     from geotrack.planfile import read_plan_json
-    from geotrack.viewshed import visibility_raster
+    from geotrack.viewshed import waypoints_raster
+    from geotrack.visibility_map import MapOrbit
     from geotrack.world import World
 
-    doc = read_plan_json(args.plan)
     world = World.from_files(args.buildings, args.dem)
-    tx, ty, h = doc["target"]["x"], doc["target"]["y"], args.around
-    orbit = dict(
-        centre_xy=(doc["centre"]["x"], doc["centre"]["y"]), radius_m=doc["radius_m"],
-        altitude_m=doc["altitude_m"], phases_rad=np.radians(doc["phases_deg"]),
-        n_theta=doc["n_theta"], target_height_m=doc["target_height_m"],
-    )  # fmt: skip
-    area = (tx - h, ty - h, tx + h, ty + h)
-    maps, times, info = {}, {"shadows": [], "rays": [], "gdal": []}, {}
-    visibility_raster(world, **(orbit | {"n_theta": 2}), area=area, resolution_m=args.resolution)
+    steps = MapSteps.of_orbits([MapOrbit.from_plan(read_plan_json(args.plan), world, args.plan)])
+    area = steps.extent(world, around_m=args.around)
+    rule = dict(target_height_m=steps.target_height_m, sensor=steps.sensor, unknown=steps.unknown)
+    max_range = steps.sensor.max_range_m
+    runs = {"shadows": [], "rays": [], "gdal": [], "gdal in range": []}
+    maps, info = {}, {}
+    waypoints_raster(world, steps.waypoints[:2], area=area, resolution_m=args.resolution, **rule)
     dsm, _, transform = dsm_of(world, area, args.resolution)
-    wp = Orbit(orbit["centre_xy"], orbit["radius_m"], orbit["altitude_m"],
-               orbit["phases_rad"]).waypoints(orbit["n_theta"]).reshape(-1, 3)  # fmt: skip
+    wp = steps.waypoints.reshape(-1, 3)
     import rasterio
 
     r, c = rasterio.transform.rowcol(transform, wp[:, 0], wp[:, 1])
@@ -117,6 +122,7 @@ def plan_vs_gdal(args: argparse.Namespace) -> None:
     wp = wp[np.asarray(inside)]  # gdal_viewshed needs the observer on the raster
     r, c = np.asarray(r)[inside], np.asarray(c)[inside]
     obs = np.column_stack([wp[:, 0], wp[:, 1], wp[:, 2] - dsm[r, c], np.full(len(wp), 1.5)])
+    gdal_runs = {"gdal": "0", "gdal in range": str(max_range or 0)}
     with tempfile.TemporaryDirectory() as tmp:
         dsm_path = Path(tmp) / "dsm.tif"
         with rasterio.open(dsm_path, "w", driver="GTiff", width=dsm.shape[1],
@@ -125,30 +131,38 @@ def plan_vs_gdal(args: argparse.Namespace) -> None:
             dst.write(dsm.astype(np.float32), 1)
         np.save(Path(tmp) / "obs.npy", obs)
         for _ in range(args.repeat):
-            run = subprocess.run(
-                [SYSTEM_PYTHON, "-c", GDAL_INPROCESS, str(dsm_path), str(Path(tmp) / "obs.npy"),
-                 str(Path(tmp) / "stack.npy"), "1"],
-                check=True, capture_output=True, text=True,
-            )  # fmt: skip
-            times["gdal"].append(float(run.stdout.split()[0]))
+            for name, max_distance in gdal_runs.items():
+                run = subprocess.run(
+                    [SYSTEM_PYTHON, "-c", GDAL_INPROCESS, str(dsm_path), str(Path(tmp) / "obs.npy"),
+                     str(Path(tmp) / "stack.npy"), "1", max_distance],
+                    capture_output=True, text=True,
+                )  # fmt: skip
+                if run.returncode:
+                    raise SystemExit(f"in-process GDAL failed: {run.stderr.strip()[-400:]}")
+                runs[name].append(float(run.stdout.split()[0]))
             for method in ("shadows", "rays"):
                 t0 = time.perf_counter()
-                maps[method], _ = visibility_raster(
-                    world, **orbit, area=area, resolution_m=args.resolution, method=method,
-                    info=info.setdefault(method, {}),
+                maps[method], _ = waypoints_raster(
+                    world, steps.waypoints, area=area, resolution_m=args.resolution,
+                    method=method, info=info.setdefault(method, {}), **rule,
                 )  # fmt: skip
-                times[method].append(time.perf_counter() - t0)
+                runs[method].append(time.perf_counter() - t0)
     a, b = maps["shadows"], maps["rays"]
     same = bool(((a == b) | (np.isnan(a) & np.isnan(b))).all())
+    n_steps, n_uavs = steps.waypoints.shape[:2]
     print(f"{args.plan}: {a.shape[1]} x {a.shape[0]} cells at {args.resolution:g} m, "
-          f"{len(orbit['phases_rad'])} UAVs x {orbit['n_theta']} waypoints; load average "
-          f"{os.getloadavg()[0]:.2f}; medians of {args.repeat} interleaved runs")  # fmt: skip
-    gdal = float(np.median(times["gdal"]))
+          f"{n_uavs} UAVs x {n_steps} waypoints, sensor range {max_range} m, unknown "
+          f"{steps.unknown}; load average {os.getloadavg()[0]:.2f}; medians of {args.repeat} "
+          f"interleaved runs")  # fmt: skip
+    gdal = {name: float(np.median(runs[name])) for name in gdal_runs}
     for method in ("shadows", "rays"):
-        t = float(np.median(times[method]))
+        t = float(np.median(runs[method]))
+        ratios = ", ".join(f"{t / g:.2f} to {name}" for name, g in gdal.items())
         print(f"{method:8} {t:7.3f} s  ({info[method]['rays']:,} rays of "
-              f"{info[method]['pairs']:,} pairs)  ratio to GDAL {t / gdal:.2f}")  # fmt: skip
-    print(f"gdal.ViewshedGenerate x {len(obs)} (in-process, MEM): {gdal:.3f} s")
+              f"{info[method]['pairs']:,} pairs)  ratio {ratios}")  # fmt: skip
+    for name, max_distance in gdal_runs.items():
+        print(f"{name:14} gdal.ViewshedGenerate x {len(obs)} (in-process, MEM, maximum "
+              f"distance {max_distance} m): {gdal[name]:.3f} s")  # fmt: skip
     print(f"maps identical cell for cell: {same}")
 
 

@@ -64,6 +64,7 @@ GDAL_INPROCESS = """
 import sys, time, numpy as np
 from osgeo import gdal
 dsm, obs, out, repeat = sys.argv[1], np.load(sys.argv[2]), sys.argv[3], int(sys.argv[4])
+max_distance = float(sys.argv[5]) if len(sys.argv) > 5 else 0.0  # 0: unlimited
 src = gdal.Open(dsm)  # keep the dataset alive while its band is used
 band = src.GetRasterBand(1)
 times = []
@@ -72,11 +73,12 @@ for _ in range(repeat):
     t0 = time.perf_counter()
     for x, y, oz, tz in obs:
         ds = gdal.ViewshedGenerate(band, "MEM", "", [], x, y, oz, tz, 1, 0, 0, -1, 0.0,
-                                   gdal.GVM_Edge, 0)  # max distance 0: unlimited
+                                   gdal.GVM_Edge, max_distance)
         stack.append(ds.GetRasterBand(1).ReadAsArray())
     times.append(time.perf_counter() - t0)
 print(" ".join(str(t) for t in times))
-np.save(out, np.array(stack, dtype=np.uint8))
+if not max_distance:  # a maximum distance crops each viewshed to its window in range
+    np.save(out, np.array(stack, dtype=np.uint8))
 """
 
 

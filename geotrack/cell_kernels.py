@@ -8,6 +8,8 @@ the shadow bits of :mod:`geotrack.shadow_kernels`:
 * :func:`burn_polygons`: cell centres inside polygons with holes (even-odd
   rule), for the masks computed once per map.
 * :func:`cover_to_bits`: row-interval covers into shadow bits.
+* :func:`mark_unseen`: the cells a UAV position cannot see whatever the
+  obstacles (sensor, coverage) into shadow bits.
 * :func:`settle`, :func:`settle_one`, :func:`settle_flat`,
   :func:`settle_pair`: one waypoint's bits into seen / lost / a ray to cast.
 
@@ -26,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from geotrack.shadow_kernels import MAYBE, SURE, TERRAIN
+from geotrack.shadow_kernels import MAYBE, SURE, TERRAIN, UNSEEN
 
 #: Cell decisions of :func:`settle`.
 BLOCKED, CLEAR, UNDECIDED = 0, 1, 2
@@ -122,6 +124,33 @@ def cover_to_bits(maybe, sure, span_lo, span_hi, bits):
 
 
 @njit(cache=True, nogil=True)
+def mark_unseen(bits, cells, view, span_lo, span_hi):
+    """OR :data:`UNSEEN` into the cells ``cells`` (flat indices) where ``view`` is False.
+
+    Parameters
+    ----------
+    bits : ndarray (rows, cols) uint8
+        One UAV's bits; updated.
+    cells : ndarray (K,) int64
+        Flat indices of the cells with a target.
+    view : ndarray (K,) bool
+        Whether the UAV position may see the target of each cell
+        (:meth:`geotrack.seen_rule.TargetSight.at`).
+    span_lo, span_hi : ndarray (rows,) int64
+        Widened in place to cover every cell marked.
+    """
+    cols = bits.shape[1]
+    unseen = np.uint8(UNSEEN)
+    for k in range(len(cells)):
+        if not view[k]:
+            r = cells[k] // cols
+            c = cells[k] - r * cols
+            bits[r, c] |= unseen
+            span_lo[r] = min(span_lo[r], c)
+            span_hi[r] = max(span_hi[r], c)
+
+
+@njit(cache=True, nogil=True)
 def settle(
     bits,
     span_lo,
@@ -129,8 +158,6 @@ def settle(
     valid,
     near,
     trusted,
-    in_view,
-    has_view,
     fraction,
     lost,
     pair_cell,
@@ -138,8 +165,8 @@ def settle(
 ):
     """Decide one waypoint's cells from their bits; count the losses; list the rays needed.
 
-    A cell is decided per UAV: not seen when out of the sensor's view
-    (``in_view``) or surely shadowed (:data:`SURE` bit), undecided when its UAV
+    A cell is decided per UAV: not seen when out of the sensor's view or the
+    coverage (:data:`UNSEEN` bit) or surely shadowed (:data:`SURE` bit), undecided when its UAV
     position is not trusted, the cell is ``near`` a footprint, it may be
     shadowed (:data:`MAYBE` bit) or its terrain is not provably clear
     (:data:`TERRAIN` bit), seen otherwise. Only the columns ``span_lo[r] ..
@@ -149,17 +176,15 @@ def settle(
     Parameters
     ----------
     bits : ndarray (n_uavs, rows, cols) uint8
-        :data:`MAYBE` / :data:`SURE` / :data:`TERRAIN` bits per UAV, from
-        :func:`geotrack.wedge_kernels.burn_wedges` and
-        :func:`geotrack.terrain_kernels.mark_terrain`.
+        :data:`MAYBE` / :data:`SURE` / :data:`TERRAIN` / :data:`UNSEEN` bits per
+        UAV, from :func:`geotrack.wedge_kernels.burn_wedges`,
+        :func:`geotrack.terrain_kernels.mark_terrain` and :func:`mark_unseen`.
     span_lo, span_hi : ndarray (rows,) int64
         Columns to visit in each row (none when ``span_lo > span_hi``).
     valid, near : ndarray (rows, cols) bool
         Cells with a target; cells next to a footprint.
     trusted : ndarray (n_uavs,) bool
         UAV positions whose bits are valid.
-    in_view : ndarray (n_uavs, rows, cols) bool
-        With ``has_view``: the sensor may see the cell.
     fraction : bool
         True: the waypoint is lost for a cell unless some UAV sees it (one loss
         per cell); False: one loss per UAV that does not see it.
@@ -188,7 +213,7 @@ def settle(
             for i in range(n_uavs):
                 b = bits[i, r, c]
                 bits[i, r, c] = 0
-                if has_view and not in_view[i, r, c]:
+                if b & UNSEEN:
                     state[i] = BLOCKED
                 elif not trusted[i] or near[r, c]:
                     state[i] = UNDECIDED
@@ -271,12 +296,11 @@ def settle_flat(maybe, sure, span_lo, span_hi, kind, fraction, lost, pair_cell):
 
 
 @njit(cache=True, nogil=True)
-def settle_one(bits, span_lo, span_hi, kind, trusted, in_view, has_view, lost, pair_cell):
+def settle_one(bits, span_lo, span_hi, kind, trusted, lost, pair_cell):
     """:func:`settle` for a single UAV (the common case), without its per-UAV bookkeeping.
 
-    Parameters are those of :func:`settle` with ``n_uavs = 1`` (``bits`` and
-    ``in_view`` of shape (rows, cols), ``trusted`` a bool)
-    and ``kind`` as in :func:`settle_flat`.
+    Parameters are those of :func:`settle` with ``n_uavs = 1`` (``bits`` of
+    shape (rows, cols), ``trusted`` a bool) and ``kind`` as in :func:`settle_flat`.
 
     Returns
     -------
@@ -293,7 +317,7 @@ def settle_one(bits, span_lo, span_hi, kind, trusted, in_view, has_view, lost, p
             k = kind[r, c]
             if k == 0:
                 continue
-            if has_view and not in_view[r, c]:
+            if b & UNSEEN:
                 lost[base + c] += 1
             elif not trusted or k == 2:
                 lost[base + c] += 1
@@ -309,10 +333,10 @@ def settle_one(bits, span_lo, span_hi, kind, trusted, in_view, has_view, lost, p
 
 
 def pair_table(fraction: bool) -> np.ndarray:
-    """:func:`settle`'s decisions for two trusted UAVs in view, as a table for :func:`settle_pair`.
+    """:func:`settle`'s decisions for two trusted UAVs, as a table for :func:`settle_pair`.
 
-    Entry ``kind * 64 + bits0 * 8 + bits1`` (``kind`` as in :func:`settle_flat`,
-    ``bits*`` the three low bits of each UAV) holds the losses of the cell
+    Entry ``kind * 256 + bits0 * 16 + bits1`` (``kind`` as in :func:`settle_flat`,
+    ``bits*`` the four low bits of each UAV) holds the losses of the cell
     (0, 1 or 2) in bits 0-1 and whether UAV 0 / UAV 1 needs a ray in bits 2 / 3.
 
     Parameters
@@ -322,15 +346,16 @@ def pair_table(fraction: bool) -> np.ndarray:
 
     Returns
     -------
-    ndarray (192,) uint8
+    ndarray (768,) uint8
     """
-    entry = np.arange(192)
-    kind, b0, b1 = entry // 64, entry // 8 % 8, entry % 8
-    table = np.zeros(192, dtype=np.uint8)
+    entry = np.arange(768)
+    kind, b0, b1 = entry // 256, entry // 16 % 16, entry % 16
+    table = np.zeros(768, dtype=np.uint8)
     states = []
     for b in (b0, b1):
         state = np.where(b & SURE, BLOCKED, np.where(b & (MAYBE | TERRAIN), UNDECIDED, CLEAR))
-        states.append(np.where(kind == 2, UNDECIDED, state))
+        state = np.where(kind == 2, UNDECIDED, state)
+        states.append(np.where(b & UNSEEN, BLOCKED, state))
     seen = (states[0] == CLEAR).astype(np.uint8) + (states[1] == CLEAR)
     lost = (seen == 0).astype(np.uint8) if fraction else 2 - seen
     ray = [((s == UNDECIDED) & (lost > 0)).astype(np.uint8) for s in states]
@@ -341,7 +366,7 @@ def pair_table(fraction: bool) -> np.ndarray:
 
 @njit(cache=True, nogil=True)
 def settle_pair(bits, span_lo, span_hi, kind, table, lost, pair_cell, pair_uav):
-    """:func:`settle` for two trusted UAVs without a sensor predicate, by a table lookup per cell.
+    """:func:`settle` for two trusted UAVs, by a table lookup per cell.
 
     Parameters
     ----------
@@ -351,7 +376,7 @@ def settle_pair(bits, span_lo, span_hi, kind, table, lost, pair_cell, pair_uav):
         Columns to visit in each row.
     kind : ndarray (rows, cols) uint8
         As :func:`settle_flat`.
-    table : ndarray (192,) uint8
+    table : ndarray (768,) uint8
         :func:`pair_table` of the mode.
     lost, pair_cell, pair_uav :
         As :func:`settle`.
@@ -366,7 +391,7 @@ def settle_pair(bits, span_lo, span_hi, kind, table, lost, pair_cell, pair_uav):
     for r in range(rows):
         base = r * cols
         for c in range(span_lo[r], span_hi[r] + 1):
-            t = table[kind[r, c] * 64 + (bits[0, r, c] & 7) * 8 + (bits[1, r, c] & 7)]
+            t = table[kind[r, c] * 256 + (bits[0, r, c] & 15) * 16 + (bits[1, r, c] & 15)]
             bits[0, r, c] = 0
             bits[1, r, c] = 0
             lost[base + c] += t & 3

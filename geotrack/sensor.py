@@ -29,6 +29,7 @@ import numbers
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from geotrack.errors import InputError
@@ -110,6 +111,13 @@ class Sensor:
         """
         u = np.asarray(uav_xyz, dtype=float)
         t = np.asarray(target_xyz, dtype=float)
+        if u.size == 3 and t.ndim == 2 and not self.limits_elevation:  # one UAV, many targets
+            shape = np.broadcast_shapes(u.shape[:-1], t.shape[:-1])
+            ok = np.empty(len(t), dtype=bool)
+            r2 = -1.0 if self.max_range_m is None else self.max_range_m**2
+            ux, uy, uz = u.ravel().tolist()
+            _in_range_from(ux, uy, uz, np.ascontiguousarray(t), float(r2), ok)
+            return ok.reshape(shape)
         dz = u[..., 2] - t[..., 2]
         if self.max_range_m is None and not self.limits_elevation:
             return np.asarray(dz >= 0.0)  # elevation in [0, 90]: not below the horizon
@@ -183,3 +191,17 @@ class Sensor:
         """One line for people, e.g. ``"range 400 m, elevation 0-90°"``."""
         rng = "unlimited range" if self.max_range_m is None else f"range {self.max_range_m:g} m"
         return f"{rng}, elevation {self.min_elevation_deg:g}-{self.max_elevation_deg:g}°"
+
+
+@njit(cache=True, nogil=True)
+def _in_range_from(ux, uy, uz, targets, r2, out):
+    """:meth:`Sensor.in_view` of one UAV ``(ux, uy, uz)`` and ``targets`` (N, 3) without
+    elevation limits, in one pass (the same float operations, so the same answers): the
+    slant range at most ``sqrt(r2)`` (m; ``r2 < 0``: unlimited) and the UAV not below the
+    target. Writes ``out`` (N,) bool."""
+    for k in range(targets.shape[0]):
+        dx = ux - targets[k, 0]
+        dy = uy - targets[k, 1]
+        dz = uz - targets[k, 2]
+        h2 = dx * dx + dy * dy
+        out[k] = dz >= 0.0 and (r2 < 0.0 or h2 + dz * dz <= r2)

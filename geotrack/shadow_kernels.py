@@ -28,9 +28,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-#: Bits of the per-UAV cell state set by the burns: may be shadowed, surely is; and
-#: by :func:`geotrack.terrain_kernels.mark_terrain`: the terrain may block.
-MAYBE, SURE, TERRAIN = 1, 2, 4
+#: Bits of the per-UAV cell state set by the burns: may be shadowed, surely is; by
+#: :func:`geotrack.terrain_kernels.mark_terrain`: the terrain may block; and by
+#: :func:`geotrack.cell_kernels.mark_unseen`: out of the sensor's view or the coverage
+#: (not seen whatever the obstacles).
+MAYBE, SURE, TERRAIN, UNSEEN = 1, 2, 4, 8
 
 
 @njit(cache=True, nogil=True)

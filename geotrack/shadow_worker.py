@@ -77,7 +77,6 @@ class ShadowWorker:
         self.settled = np.empty_like(job.no_target)
         self.span_lo = np.empty(rows, dtype=np.int64)
         self.span_hi = np.empty(rows, dtype=np.int64)
-        self.in_view = np.zeros((n, rows, cols) if job.sight else (n, 1, 1), dtype=bool)
         self.scratch = job.horizon.scratch() if job.horizon else None
         self.lost = np.zeros(rows * cols, dtype=np.int64)
         self.pair_table = cells_k.pair_table(job.fraction)
@@ -110,7 +109,7 @@ class ShadowWorker:
             job.sight.at(job.pos[first + i]) for i in range(job.n_uavs)
         ]  # fmt: skip
         limited = any(v is not None for v in views)
-        if limited or not job.trusted[first : first + job.n_uavs].all():
+        if not job.trusted[first : first + job.n_uavs].all():
             self.span_lo[:] = 0
             self.span_hi[:] = cols - 1
         else:
@@ -171,16 +170,17 @@ class ShadowWorker:
                     job.pos[j], self.bits[i], kern.TERRAIN, self.span_lo, self.span_hi,
                     self.scratch,
                 )  # fmt: skip
-            if limited:
-                self.in_view[i].reshape(-1)[job.cells] = True if views[i] is None else views[i]
+            view = views[i]
+            if view is not None:
+                cells_k.mark_unseen(self.bits[i], job.cells, view, self.span_lo, self.span_hi)
         if job.n_uavs == 1:
             n = cells_k.settle_one(
                 self.bits[0], self.span_lo, self.span_hi, job.kind, bool(job.trusted[first]),
-                self.in_view[0], limited, self.lost, self.pair_cell,
+                self.lost, self.pair_cell,
             )  # fmt: skip
             self._queue(n, first)
             return
-        if job.n_uavs == 2 and not limited and job.trusted[first : first + 2].all():
+        if job.n_uavs == 2 and job.trusted[first : first + 2].all():
             n = cells_k.settle_pair(
                 self.bits, self.span_lo, self.span_hi, job.kind, self.pair_table, self.lost,
                 self.pair_cell, self.pair_uav,
@@ -188,7 +188,7 @@ class ShadowWorker:
         else:
             n = cells_k.settle(
                 self.bits, self.span_lo, self.span_hi, job.valid, job.near, job.trusted[first:
-                first + job.n_uavs], self.in_view, limited, job.fraction, self.lost,
+                first + job.n_uavs], job.fraction, self.lost,
                 self.pair_cell, self.pair_uav,
             )  # fmt: skip
         self._queue(n, first, self.pair_uav[:n])

@@ -66,6 +66,33 @@ def test_a_uav_below_the_targets_horizon_is_unseen_unless_the_limit_allows_it() 
     assert Sensor(min_elevation_deg=-10.0).in_view(uav, TARGET)[0]
 
 
+@pytest.mark.parametrize("max_range", [None, 250.0, 250])
+def test_one_uav_against_many_targets_answers_as_the_broadcast_test(max_range) -> None:
+    # the one-pass path (one UAV, no elevation limits) against the numpy formula, on targets
+    # at the range limit (to the last bit: exactly 250 m, and one ulp either side) and NaNs
+    rng = np.random.default_rng(7)
+    uav = np.array([12.5, -3.25, 140.0])
+    d = rng.normal(size=(4000, 3))
+    d[:, 2] = -np.abs(d[:, 2])
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    dist = 250.0 * np.array([1.0, 1.0 + 2e-16, 1.0 - 2e-16, 0.5, 1.5])[rng.integers(0, 5, 4000)]
+    targets = uav + d * dist[:, None]
+    targets[::97, 2] = uav[2] + 1.0  # above the UAV: below its horizon
+    targets[::89, 0] = np.nan
+    dx, dy, dz = (uav - targets).T
+    want = dz >= 0.0
+    if max_range is not None:
+        want &= dx * dx + dy * dy + dz * dz <= max_range**2
+    s = Sensor(max_range_m=max_range)
+    for u in (uav, uav[None]):
+        got = s.in_view(u, targets)
+        assert got.shape == (len(targets),)
+        np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(s.in_view(np.broadcast_to(uav, targets.shape), targets), want)
+    if max_range is not None:
+        assert 0.2 < want.mean() < 0.8  # the limit cuts through the targets
+
+
 def test_in_view_broadcasts_uavs_against_targets() -> None:
     uavs = np.array([[0.0, 0.0, 100.0], [0.0, 0.0, 300.0]])[:, None, :]  # (2, 1, 3)
     targets = np.array([[0.0, 0.0, 0.0], [50.0, 0.0, 0.0], [400.0, 0.0, 0.0]])[None]  # (1, 3, 3)

@@ -166,7 +166,7 @@ def test_pair_table_settles_as_settle(fraction: bool) -> None:
     rng = np.random.default_rng(int(fraction))
     rows, cols = 9, 13
     kind = rng.choice(np.array([0, 1, 2], dtype=np.uint8), (rows, cols), p=[0.2, 0.6, 0.2])
-    bits = rng.integers(0, 8, (2, rows, cols)).astype(np.uint8)
+    bits = rng.integers(0, 16, (2, rows, cols)).astype(np.uint8)  # UNSEEN included
     lo, hi = np.zeros(rows, dtype=np.int64), np.full(rows, cols - 1, dtype=np.int64)
     out = []
     for use_table in (True, False):
@@ -178,8 +178,7 @@ def test_pair_table_settles_as_settle(fraction: bool) -> None:
             n = cells_k.settle_pair(b, lo, hi, kind, cells_k.pair_table(fraction), lost, cell, uav)
         else:
             n = cells_k.settle(
-                b, lo, hi, kind > 0, kind == 2, np.ones(2, bool), np.ones((2, 1, 1), bool),
-                False, fraction, lost, cell, uav,
+                b, lo, hi, kind > 0, kind == 2, np.ones(2, bool), fraction, lost, cell, uav,
             )  # fmt: skip
         assert not b.any()
         out.append((lost, sorted(zip(cell[:n], uav[:n], strict=True))))

@@ -76,14 +76,16 @@ class TargetSight:
             self.known = rule.world.covered(targets[:, 0], targets[:, 1])
         else:
             self.known = np.ones(len(targets), dtype=bool)
-        self.targets = np.ascontiguousarray(targets[self.known])
+        kept = targets if self.known.all() else targets[self.known]
+        self.targets = np.ascontiguousarray(kept)
         # bounds of the targets for Sensor.all_in_view_within: the centre of their box, their
-        # largest horizontal distance to it (m), their lowest and highest z (m)
-        t = self.targets if len(self.targets) else np.zeros((1, 3))
-        lo, hi = t.min(axis=0), t.max(axis=0)
-        self._centre = (lo[:2] + hi[:2]) / 2.0
-        self._spread = float(np.sqrt(((t[:, :2] - self._centre) ** 2).sum(axis=1).max()))
-        self._z = float(lo[2]), float(hi[2])
+        # largest horizontal distance to it (m), their lowest and highest z (m); one column
+        # at a time (numpy's reductions across the short rows of (K, 3) are slow)
+        x, y, z = (self.targets[:, i] if len(self.targets) else np.zeros(1) for i in range(3))
+        self._centre = ((x.min() + x.max()) / 2.0, (y.min() + y.max()) / 2.0)
+        dx, dy = x - self._centre[0], y - self._centre[1]
+        self._spread = float(np.sqrt((dx * dx + dy * dy).max()))
+        self._z = float(z.min()), float(z.max())
 
     def at(self, uav: NDArray[np.float64]) -> NDArray[np.bool_] | None:
         """Which known targets the UAV position ``uav`` ((3,), m) may see; None when all of them.

@@ -212,10 +212,13 @@ def burn_prisms(bits, settled, span_lo, span_hi, zt, block_min, block_max, tile_
                         h3 = planes_m[3, 0] + planes_m[3, 1] * yc - tol_m
                         d0, d1 = planes_m[0, 2], planes_m[1, 2]
                         d2, d3 = planes_m[2, 2], planes_m[3, 2]
-                        for c in range(s0, s1 + 1):
-                            h = min(min(h0 + d0 * c, h1 + d1 * c), min(h2 + d2 * c, h3 + d3 * c))
-                            z = row[c]
-                            out[c] |= sure * np.uint8((z < h) & (z >= zb))
+                        o = out[s0 : s1 + 1]
+                        z_row = row[s0 : s1 + 1]
+                        for i in range(s1 + 1 - s0):
+                            f = float(np.int32(s0 + i))  # (int32: the loop vectorises)
+                            h = min(min(h0 + d0 * f, h1 + d1 * f), min(h2 + d2 * f, h3 + d3 * f))
+                            z = z_row[i]
+                            o[i] = o[i] | (sure if (z < h) & (z >= zb) else np.uint8(0))
             # P+: may be shadowed (not needed where P- surely is)
             if low_p + tol_p >= z_hi:
                 for c in range(c0, s0 if deep else c1 + 1):
@@ -228,6 +231,9 @@ def burn_prisms(bits, settled, span_lo, span_hi, zt, block_min, block_max, tile_
             h2 = planes_p[2, 0] + planes_p[2, 1] * yc + tol_p
             h3 = planes_p[3, 0] + planes_p[3, 1] * yc + tol_p
             d0, d1, d2, d3 = planes_p[0, 2], planes_p[1, 2], planes_p[2, 2], planes_p[3, 2]
-            for c in range(c0, c1 + 1):
-                h = min(min(h0 + d0 * c, h1 + d1 * c), min(h2 + d2 * c, h3 + d3 * c))
-                out[c] |= may * np.uint8(row[c] <= h)
+            o = out[c0 : c1 + 1]
+            z_row = row[c0 : c1 + 1]
+            for i in range(c1 + 1 - c0):
+                f = float(np.int32(c0 + i))  # (int32: the loop vectorises)
+                h = min(min(h0 + d0 * f, h1 + d1 * f), min(h2 + d2 * f, h3 + d3 * f))
+                o[i] = o[i] | (may if z_row[i] <= h else np.uint8(0))

@@ -123,7 +123,10 @@ class TerrainBounds:
         self.cell = cells[order]
         i, j = self._cell(xy[order, 0], xy[order, 1])
         self.cell_dem = np.column_stack([i, j])
-        self.cell_val = np.column_stack([xy[order], zt[order], lift[order]])
+        self.cell_val = np.empty((len(order), 4))
+        self.cell_val[:, :2] = xy[order]
+        self.cell_val[:, 2] = zt[order]
+        self.cell_val[:, 3] = lift[order]
         start = np.flatnonzero(np.r_[True, block[1:] != block[:-1]]) if block.size else block
         self.blk_start = np.r_[start, block.size].astype(np.int64)
 
@@ -145,9 +148,10 @@ class TerrainBounds:
         """Coarse DEM cell (row, column) holding each point, clipped into the window."""
         n, m = self.top.shape
         k = self.coarse
-        i = np.clip(np.floor((np.asarray(y) - self.y0) / self.dy) // k, 0, n - 1).astype(np.int64)
-        j = np.clip(np.floor((np.asarray(x) - self.x0) / self.dx) // k, 0, m - 1).astype(np.int64)
-        return i, j
+        # integer floor division (the same values as float ``//``, several times faster)
+        i = np.floor((np.asarray(y) - self.y0) / self.dy).astype(np.int64) // k
+        j = np.floor((np.asarray(x) - self.x0) / self.dx).astype(np.int64) // k
+        return np.minimum(np.maximum(i, 0), n - 1), np.minimum(np.maximum(j, 0), m - 1)
 
     def scratch(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Buffers for :meth:`mark` (one pair per thread)."""

@@ -91,7 +91,8 @@ def burn_prisms(bits, settled, span_lo, span_hi, zt, block_min, block_max, tile_
 
     The prisms go from the nearest to ``W`` to the farthest; a row of a
     shadow whose cells are all settled already (:func:`~geotrack.shadow_kernels.all_settled`:
-    surely shadowed by a nearer prism, or without a target) is skipped, and
+    surely shadowed by a nearer prism, or without a target) is skipped (a
+    prism whose rows all are, before its planes and ``P-`` piece are made), and
     the cells a row surely shadows as a whole are settled.
 
     Parameters
@@ -163,6 +164,15 @@ def burn_prisms(bits, settled, span_lo, span_hi, zt, block_min, block_max, tile_
         r0 = max(0, int(np.ceil((y0 - wy - hy[:m].max()) / res - 0.5)))
         r1 = min(rows - 1, int(np.floor((y0 - wy - hy[:m].min()) / res - 0.5)))
         nl_p, nr_p = polygon_lines(hx, hy, m, lines_p)
+        hidden = True
+        for r in range(r0, r1 + 1):
+            c0, c1 = row_span(lines_p, nl_p, nr_p, y0 - (r + 0.5) * res - wy, wx, x0, res, cols)
+            if c0 <= c1 and not all_settled(settled, r, c0, c1):
+                r0 = r  # the rows above are settled
+                hidden = False
+                break
+        if hidden:
+            continue
         tol_p = _back_planes(pvx, pvy, v0, n, wx, wy, wz, top_p, reach, x0, res, planes_p)
         u0 = mstart[im]
         un = mstart[im + 1] - u0

@@ -124,30 +124,34 @@ def cover_to_bits(maybe, sure, span_lo, span_hi, bits):
 
 
 @njit(cache=True, nogil=True)
-def mark_unseen(bits, cells, view, span_lo, span_hi):
-    """OR :data:`UNSEEN` into the cells ``cells`` (flat indices) where ``view`` is False.
+def mark_unseen(bits, cells, span_lo, span_hi, settled):
+    """OR :data:`UNSEEN` into the cells ``cells`` (flat indices), and settle them.
+
+    An unseen cell needs no shadow bits (:data:`UNSEEN` decides it whatever
+    they are), so it is set in ``settled`` as well: marked before the burns,
+    the shadows may skip it.
 
     Parameters
     ----------
     bits : ndarray (rows, cols) uint8
         One UAV's bits; updated.
     cells : ndarray (K,) int64
-        Flat indices of the cells with a target.
-    view : ndarray (K,) bool
-        Whether the UAV position may see the target of each cell
-        (:meth:`geotrack.seen_rule.TargetSight.at`).
+        Flat indices of the cells whose target the UAV position cannot see
+        whatever the obstacles (:meth:`geotrack.seen_rule.TargetSight.at`).
     span_lo, span_hi : ndarray (rows,) int64
         Widened in place to cover every cell marked.
+    settled : ndarray (rows, ceil(cols / 64)) uint64
+        Bit rows of the settled cells (:func:`~geotrack.shadow_kernels.all_settled`); updated.
     """
     cols = bits.shape[1]
     unseen = np.uint8(UNSEEN)
     for k in range(len(cells)):
-        if not view[k]:
-            r = cells[k] // cols
-            c = cells[k] - r * cols
-            bits[r, c] |= unseen
-            span_lo[r] = min(span_lo[r], c)
-            span_hi[r] = max(span_hi[r], c)
+        r = cells[k] // cols
+        c = cells[k] - r * cols
+        bits[r, c] |= unseen
+        settled[r, c >> 6] |= np.uint64(1) << np.uint64(c & 63)
+        span_lo[r] = min(span_lo[r], c)
+        span_hi[r] = max(span_hi[r], c)
 
 
 @njit(cache=True, nogil=True)

@@ -204,4 +204,4 @@ def _in_range_from(ux, uy, uz, targets, r2, out):
         dy = uy - targets[k, 1]
         dz = uz - targets[k, 2]
         h2 = dx * dx + dy * dy
-        out[k] = dz >= 0.0 and (r2 < 0.0 or h2 + dz * dz <= r2)
+        out[k] = (dz >= 0.0) & ((r2 < 0.0) | (h2 + dz * dz <= r2))  # (no branch: vectorises)

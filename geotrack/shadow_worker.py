@@ -118,6 +118,8 @@ class ShadowWorker:
         for i in range(job.n_uavs):
             j = first + i
             wx, wy, wz = job.pos[j]
+            view = views[i]
+            unseen = None if view is None else job.cells[np.flatnonzero(~view)]
             if job.trusted[j] and job.horizon is None:  # flat ground: one target height
                 for cover, solid, sure in (
                     (self.cover_maybe, c.plus, False),
@@ -147,6 +149,11 @@ class ShadowWorker:
             elif job.trusted[j]:
                 p, m, q = c.plus, c.minus, job.prisms
                 self.settled[:] = job.no_target
+                if unseen is not None:  # before the burns: the shadows may skip these cells
+                    cells_k.mark_unseen(
+                        self.bits[i], unseen, self.span_lo, self.span_hi, self.settled
+                    )
+                    unseen = None
                 prisms_k.burn_prisms(
                     self.bits[i], self.settled, self.span_lo, self.span_hi, job.zt, job.block_min,
                     job.block_max, job.tile_min, x0, y0, res, wx, wy, wz, q.plus_x, q.plus_y,
@@ -170,9 +177,8 @@ class ShadowWorker:
                     job.pos[j], self.bits[i], kern.TERRAIN, self.span_lo, self.span_hi,
                     self.scratch,
                 )  # fmt: skip
-            view = views[i]
-            if view is not None:
-                cells_k.mark_unseen(self.bits[i], job.cells, view, self.span_lo, self.span_hi)
+            if unseen is not None:  # (the flat ground's covers write the bits: after them)
+                cells_k.mark_unseen(self.bits[i], unseen, self.span_lo, self.span_hi, self.settled)
         if job.n_uavs == 1:
             n = cells_k.settle_one(
                 self.bits[0], self.span_lo, self.span_hi, job.kind, bool(job.trusted[first]),

@@ -8,8 +8,8 @@ the shadow bits of :mod:`geotrack.shadow_kernels`:
 * :func:`burn_polygons`: cell centres inside polygons with holes (even-odd
   rule), for the masks computed once per map.
 * :func:`cover_to_bits`: row-interval covers into shadow bits.
-* :func:`mark_unseen`: the cells a UAV position cannot see whatever the
-  obstacles (sensor, coverage) into shadow bits.
+* :func:`mark_unseen`, :func:`mark_out_of_range`: the cells a UAV position
+  cannot see whatever the obstacles (coverage, sensor) into shadow bits.
 * :func:`settle`, :func:`settle_one`, :func:`settle_flat`,
   :func:`settle_pair`: one waypoint's bits into seen / lost / a ray to cast.
 
@@ -28,7 +28,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from geotrack.sensor import in_range_pair
 from geotrack.shadow_kernels import MAYBE, SURE, TERRAIN, UNSEEN
+from geotrack.wedge_kernels import ROW_BLOCK
 
 #: Cell decisions of :func:`settle`.
 BLOCKED, CLEAR, UNDECIDED = 0, 1, 2
@@ -152,6 +154,111 @@ def mark_unseen(bits, cells, span_lo, span_hi, settled):
         settled[r, c >> 6] |= np.uint64(1) << np.uint64(c & 63)
         span_lo[r] = min(span_lo[r], c)
         span_hi[r] = max(span_hi[r], c)
+
+
+@njit(cache=True, nogil=True)
+def _all_in_range(dx_far, dy, dz_lo, dz_hi, r2):
+    """Whether every pair with a horizontal offset within ``dx_far`` (m, absolute) along x,
+    ``dy`` along y and a height difference in ``[dz_lo, dz_hi]`` (m, UAV minus target) is
+    surely in range (:func:`~geotrack.sensor.in_range_pair`; a relative 1e-9 of margin
+    over the rounding of each pair's own test)."""
+    if not dz_lo >= 0.0:
+        return False  # a target may stand above the UAV
+    if r2 < 0.0:
+        return True
+    return (dx_far * dx_far + dy * dy + dz_hi * dz_hi) * (1.0 + 1e-9) <= r2
+
+
+@njit(cache=True, nogil=True)
+def _all_out_of_range(dx_near, dy, dz_lo, dz_hi, r2):
+    """Whether every pair as in :func:`_all_in_range` (``dx_near``: the smallest offset
+    along x) is surely out of range, or below the target (``dz_hi < 0``), with the same
+    margin."""
+    if dz_hi < 0.0:
+        return True
+    if r2 < 0.0:
+        return False
+    dz_near = max(dz_lo, 0.0)
+    return (dx_near * dx_near + dy * dy + dz_near * dz_near) * (1.0 - 1e-9) > r2
+
+
+@njit(cache=True, nogil=True)
+def mark_out_of_range(bits, settled, span_lo, span_hi, kind, x, y, zt, block_min, block_max,
+                      ux, uy, uz, r2):  # fmt: skip
+    """:func:`mark_unseen` of the targets out of a sensor's range (no elevation limits).
+
+    Each cell's decision is :func:`~geotrack.sensor.in_range_pair` of its
+    target ``(x[c], y[r], zt[r, c])`` (the map's targets, the same floats), as
+    :meth:`geotrack.sensor.Sensor.in_view` decides it; rows and runs of
+    :data:`~geotrack.wedge_kernels.ROW_BLOCK` cells whose bounds are surely
+    in range (:func:`_all_in_range`) are skipped.
+
+    Parameters
+    ----------
+    bits, settled, span_lo, span_hi :
+        As :func:`mark_unseen`; updated.
+    kind : ndarray (rows, cols) uint8
+        As :func:`settle_flat`: only cells with a target are marked.
+    x, y : ndarray (cols,), (rows,) float64
+        Cell-centre coordinates (m).
+    zt : ndarray (rows, cols) float64
+        Target heights (m).
+    block_min, block_max : ndarray (rows, ceil(cols / ROW_BLOCK)) float64
+        Lowest and highest target of each run of a row (inf / -inf: none).
+    ux, uy, uz : float
+        UAV position (m).
+    r2 : float
+        :attr:`geotrack.sensor.Sensor.range_squared` (m²).
+
+    Returns
+    -------
+    int
+        Cells marked.
+    """
+    rows, cols = kind.shape
+    unseen = np.uint8(UNSEEN)
+    x_far = max(abs(ux - x[0]), abs(ux - x[cols - 1]))
+    n = 0
+    for r in range(rows):
+        dy = uy - y[r]
+        z_lo = np.inf
+        z_hi = -np.inf
+        for b in range(block_min.shape[1]):
+            z_lo = min(z_lo, block_min[r, b])
+            z_hi = max(z_hi, block_max[r, b])
+        if z_lo == np.inf or _all_in_range(x_far, dy, uz - z_hi, uz - z_lo, r2):
+            continue
+        lo = span_lo[r]
+        hi = span_hi[r]
+        for b in range(block_min.shape[1]):
+            if block_min[r, b] == np.inf:
+                continue  # no target
+            c0 = b * ROW_BLOCK
+            c1 = min(c0 + ROW_BLOCK, cols) - 1
+            dx0 = ux - x[c0]
+            dx1 = ux - x[c1]
+            dx_far = max(abs(dx0), abs(dx1))
+            dz_lo = uz - block_max[r, b]
+            dz_hi = uz - block_min[r, b]
+            if _all_in_range(dx_far, dy, dz_lo, dz_hi, r2):
+                continue
+            dx_near = 0.0 if dx0 * dx1 <= 0.0 else min(abs(dx0), abs(dx1))
+            out = _all_out_of_range(dx_near, dy, dz_lo, dz_hi, r2)
+            word = np.uint64(0)  # the run's cells marked (ROW_BLOCK divides 64: one word)
+            for c in range(c0, c1 + 1):
+                if kind[r, c] == 0:
+                    continue
+                if not out and in_range_pair(ux, uy, uz, x[c], y[r], zt[r, c], r2):
+                    continue
+                bits[r, c] |= unseen
+                word |= np.uint64(1) << np.uint64(c & 63)
+                lo = min(lo, c)
+                hi = c
+                n += 1
+            settled[r, c0 >> 6] |= word
+        span_lo[r] = lo
+        span_hi[r] = max(span_hi[r], hi)
+    return n
 
 
 @njit(cache=True, nogil=True)

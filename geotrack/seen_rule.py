@@ -87,6 +87,22 @@ class TargetSight:
         self._spread = float(np.sqrt((dx * dx + dy * dy).max()))
         self._z = float(z.min()), float(z.max())
 
+    def coverage_at(self, uav: NDArray[np.float64]) -> NDArray[np.bool_] | None:
+        """The coverage half of :meth:`at`: which known targets' segments to ``uav`` ((3,), m)
+        stay in the coverage; None when all of them (always under ``"open"``)."""
+        if self.rule.unknown != "blocked":
+            return None
+        out = self.rule.world.unknown_from(uav, self.targets)
+        return None if out is None else ~out
+
+    def surely_in_view(self, uav: NDArray[np.float64]) -> bool:
+        """Whether the bounds of the targets put every one in the sensor's view from ``uav``
+        ((3,), m; :meth:`~geotrack.sensor.Sensor.all_in_view_within`): True only when sure."""
+        du = math.hypot(uav[0] - self._centre[0], uav[1] - self._centre[1])
+        return self.rule.sensor.all_in_view_within(
+            max(du - self._spread, 0.0), du + self._spread, uav[2] - self._z[1], uav[2] - self._z[0]
+        )  # fmt: skip
+
     def at(self, uav: NDArray[np.float64]) -> NDArray[np.bool_] | None:
         """Which known targets the UAV position ``uav`` ((3,), m) may see; None when all of them.
 
@@ -97,18 +113,10 @@ class TargetSight:
             ``sensor.in_view(uav, t) & ~world.unknown_pairs(uav, t)`` (the
             second term under ``"blocked"`` only) for the known targets ``t``.
         """
-        rule = self.rule
-        ok = None
-        if rule.unknown == "blocked":
-            ok = rule.world.unknown_from(uav, self.targets)
-            if ok is not None:
-                ok = ~ok
+        ok = self.coverage_at(uav)
         if ok is not None and not ok.any():
             return ok
-        du = math.hypot(uav[0] - self._centre[0], uav[1] - self._centre[1])
-        if not rule.sensor.all_in_view_within(
-            max(du - self._spread, 0.0), du + self._spread, uav[2] - self._z[1], uav[2] - self._z[0]
-        ):
-            view = rule.sensor.in_view(uav[None, :], self.targets)
+        if not self.surely_in_view(uav):
+            view = self.rule.sensor.in_view(uav[None, :], self.targets)
             ok = view if ok is None else ok & view
         return ok

@@ -91,6 +91,12 @@ class Sensor:
         """Whether the elevation limits differ from ``[0, 90]`` (above the target's horizon)."""
         return self.min_elevation_deg != 0.0 or self.max_elevation_deg != 90.0
 
+    @property
+    def range_squared(self) -> float:
+        """``max_range_m`` squared (m²), -1 for an unlimited range: the limit the compiled
+        test :func:`in_range_pair` takes."""
+        return -1.0 if self.max_range_m is None else float(self.max_range_m**2)
+
     def in_view(self, uav_xyz: ArrayLike, target_xyz: ArrayLike) -> NDArray[np.bool_]:
         """Whether each UAV -> target pair is inside the range and elevation limits.
 
@@ -114,9 +120,8 @@ class Sensor:
         if u.size == 3 and t.ndim == 2 and not self.limits_elevation:  # one UAV, many targets
             shape = np.broadcast_shapes(u.shape[:-1], t.shape[:-1])
             ok = np.empty(len(t), dtype=bool)
-            r2 = -1.0 if self.max_range_m is None else self.max_range_m**2
             ux, uy, uz = u.ravel().tolist()
-            _in_range_from(ux, uy, uz, np.ascontiguousarray(t), float(r2), ok)
+            _in_range_from(ux, uy, uz, np.ascontiguousarray(t), self.range_squared, ok)
             return ok.reshape(shape)
         dz = u[..., 2] - t[..., 2]
         if self.max_range_m is None and not self.limits_elevation:
@@ -194,14 +199,21 @@ class Sensor:
 
 
 @njit(cache=True, nogil=True)
+def in_range_pair(ux, uy, uz, tx, ty, tz, r2):
+    """:meth:`Sensor.in_view` of one pair for a sensor without elevation limits, compiled:
+    the slant range at most ``sqrt(r2)`` (m; ``r2 < 0``: unlimited, see
+    :attr:`Sensor.range_squared`) and the UAV not below the target. The same float
+    operations as :meth:`Sensor.in_view`, so the same answers (False with a NaN)."""
+    dx = ux - tx
+    dy = uy - ty
+    dz = uz - tz
+    h2 = dx * dx + dy * dy
+    return (dz >= 0.0) & ((r2 < 0.0) | (h2 + dz * dz <= r2))  # (no branch: vectorises)
+
+
+@njit(cache=True, nogil=True)
 def _in_range_from(ux, uy, uz, targets, r2, out):
-    """:meth:`Sensor.in_view` of one UAV ``(ux, uy, uz)`` and ``targets`` (N, 3) without
-    elevation limits, in one pass (the same float operations, so the same answers): the
-    slant range at most ``sqrt(r2)`` (m; ``r2 < 0``: unlimited) and the UAV not below the
-    target. Writes ``out`` (N,) bool."""
+    """:func:`in_range_pair` of one UAV ``(ux, uy, uz)`` and each of ``targets`` (N, 3),
+    into ``out`` (N,) bool."""
     for k in range(targets.shape[0]):
-        dx = ux - targets[k, 0]
-        dy = uy - targets[k, 1]
-        dz = uz - targets[k, 2]
-        h2 = dx * dx + dy * dy
-        out[k] = (dz >= 0.0) & ((r2 < 0.0) | (h2 + dz * dz <= r2))  # (no branch: vectorises)
+        out[k] = in_range_pair(ux, uy, uz, targets[k, 0], targets[k, 1], targets[k, 2], r2)

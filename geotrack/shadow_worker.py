@@ -105,8 +105,13 @@ class ShadowWorker:
         x0, y0, res = job.grid
         first = k * job.n_uavs
         rows, cols = job.zt.shape
-        views = [None] * job.n_uavs if job.sight is None else [
-            job.sight.at(job.pos[first + i]) for i in range(job.n_uavs)
+        sight = job.sight
+        # without elevation limits the sensor is tested on the grid (mark_out_of_range),
+        # the coverage per target; otherwise both per target (TargetSight.at)
+        on_grid = sight is not None and not sight.rule.sensor.limits_elevation
+        views = [None] * job.n_uavs if sight is None else [
+            (sight.coverage_at if on_grid else sight.at)(job.pos[first + i])
+            for i in range(job.n_uavs)
         ]  # fmt: skip
         limited = any(v is not None for v in views)
         if not job.trusted[first : first + job.n_uavs].all():
@@ -118,8 +123,20 @@ class ShadowWorker:
         for i in range(job.n_uavs):
             j = first + i
             wx, wy, wz = job.pos[j]
+            # the cells this position cannot see, before the burns: their shadows are skipped
+            self.settled[:] = job.no_target
             view = views[i]
-            unseen = None if view is None else job.cells[np.flatnonzero(~view)]
+            if view is not None:
+                cells_k.mark_unseen(
+                    self.bits[i], job.cells[np.flatnonzero(~view)], self.span_lo, self.span_hi,
+                    self.settled,
+                )  # fmt: skip
+            if on_grid and sight is not None and not sight.surely_in_view(job.pos[j]):
+                limited |= cells_k.mark_out_of_range(
+                    self.bits[i], self.settled, self.span_lo, self.span_hi, job.kind, job.x,
+                    job.y, job.zt, job.block_min, job.block_max, wx, wy, wz,
+                    sight.rule.sensor.range_squared,
+                ) > 0  # fmt: skip
             if job.trusted[j] and job.horizon is None:  # flat ground: one target height
                 for cover, solid, sure in (
                     (self.cover_maybe, c.plus, False),
@@ -148,12 +165,6 @@ class ShadowWorker:
                 )
             elif job.trusted[j]:
                 p, m, q = c.plus, c.minus, job.prisms
-                self.settled[:] = job.no_target
-                if unseen is not None:  # before the burns: the shadows may skip these cells
-                    cells_k.mark_unseen(
-                        self.bits[i], unseen, self.span_lo, self.span_hi, self.settled
-                    )
-                    unseen = None
                 prisms_k.burn_prisms(
                     self.bits[i], self.settled, self.span_lo, self.span_hi, job.zt, job.block_min,
                     job.block_max, job.tile_min, x0, y0, res, wx, wy, wz, q.plus_x, q.plus_y,
@@ -177,8 +188,6 @@ class ShadowWorker:
                     job.pos[j], self.bits[i], kern.TERRAIN, self.span_lo, self.span_hi,
                     self.scratch,
                 )  # fmt: skip
-            if unseen is not None:  # (the flat ground's covers write the bits: after them)
-                cells_k.mark_unseen(self.bits[i], unseen, self.span_lo, self.span_hi, self.settled)
         if job.n_uavs == 1:
             n = cells_k.settle_one(
                 self.bits[0], self.span_lo, self.span_hi, job.kind, bool(job.trusted[first]),

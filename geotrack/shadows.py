@@ -109,7 +109,11 @@ Anything not provably clear is an undecided pair, i.e. a ray.
 The sensor's limits and the coverage (``seen``, :mod:`geotrack.seen_rule`)
 apply as in the ray map: a target outside the coverage is never seen (0 at
 once, no shadow work), and at each UAV position whose pairs bounds do not
-settle, the rejected pairs are not seen and cost no ray.
+settle, the rejected cells get the ``UNSEEN`` bit (not seen, no ray) and are
+settled before that position's shadows are burnt, which then skip them. A
+sensor without elevation limits is tested on the grid
+(:func:`~geotrack.cell_kernels.mark_out_of_range`, whole runs of cells
+settled by bounds), others per target (:meth:`~geotrack.seen_rule.TargetSight.at`).
 
 Worlds whose scene holds anything but extruded footprints and DEM terrain are
 not handled here (:func:`footprint_scene`); the caller casts every ray.

@@ -7,8 +7,12 @@ import pytest
 import shapely
 from conftest import DEFAULT_ORIGIN, box_world
 
+from geotrack import cell_kernels as cells_k
+from geotrack import shadow_kernels as kern
 from geotrack.seen_rule import SeenRule
 from geotrack.sensor import Sensor
+from geotrack.shadow_geometry import bit_rows, row_blocks
+from geotrack.wedge_kernels import ROW_BLOCK
 
 OX, OY = DEFAULT_ORIGIN
 
@@ -53,3 +57,54 @@ def test_target_sight_equals_in_view_and_not_unknown(coverage, sensor, unknown) 
         np.testing.assert_array_equal(np.ones(len(known), bool) if got is None else got, ref)
     if sensor == Sensor() and (unknown == "open" or coverage.equals(local_box(-70, -70, 70, 70))):
         assert settled > 0  # bounds settle some positions without per-target work
+
+
+@pytest.mark.parametrize("max_range", [None, 60.0, 95.0, "exact"])
+def test_out_of_range_cells_on_the_grid_are_the_sensors(max_range) -> None:
+    """cell_kernels.mark_out_of_range marks exactly the cells whose target Sensor.in_view
+    rejects: a hilly grid (some targets above the UAV), cells without a target, and (exact)
+    a range equal to some cells' own squared distance (inclusive: in view)."""
+    rows, cols = 37, 53  # not whole runs of ROW_BLOCK, nor words of 64
+    rng = np.random.default_rng(11)
+    x = 1000.0 + 2.0 * np.arange(cols) + 1.0
+    y = 5000.0 - 2.0 * np.arange(rows) - 1.0
+    zt = 30.0 + 25.0 * np.sin(np.arange(rows)[:, None] / 5.0) * np.cos(np.arange(cols) / 7.0)
+    zt += rng.uniform(0, 3, zt.shape)
+    kind = rng.choice(np.array([0, 1, 2], dtype=np.uint8), zt.shape, p=[0.15, 0.7, 0.15])
+    zt[kind == 0] = np.nan
+    uav = np.array([1040.3, 4968.1, 48.0])
+    gx, gy = np.meshgrid(x, y)
+    targets = np.column_stack([gx.ravel(), gy.ravel(), zt.ravel()])
+    if max_range == "exact":  # the squared range of one target, as the test computes it
+        k = np.flatnonzero(kind.ravel() > 0)[123]
+        dx, dy, dz = uav - targets[k]
+        r2 = float(dx * dx + dy * dy + dz * dz)
+        want = _in_range_reference(uav, targets, r2)
+        assert want[k]  # inclusive
+        assert not _in_range_reference(uav, targets, np.nextafter(r2, 0))[k]  # the boundary
+    else:
+        sensor = Sensor(max_range_m=max_range)
+        r2 = sensor.range_squared
+        want = _in_range_reference(uav, targets, r2)
+        np.testing.assert_array_equal(sensor.in_view(uav, targets), want)
+    block_min, block_max = row_blocks(zt, ROW_BLOCK)
+    bits = np.zeros(zt.shape, dtype=np.uint8)
+    settled = bit_rows(kind == 0)
+    lo, hi = np.full(rows, cols, dtype=np.int64), np.full(rows, -1, dtype=np.int64)
+    n = cells_k.mark_out_of_range(
+        bits, settled, lo, hi, kind, x, y, zt, block_min, block_max, *uav, r2
+    )
+    marked = bits == kern.UNSEEN
+    expect = (kind > 0) & ~want.reshape(zt.shape)
+    np.testing.assert_array_equal(marked, expect)
+    assert n == expect.sum() and 0 < n < (kind > 0).sum()
+    np.testing.assert_array_equal(settled, bit_rows((kind == 0) | expect))
+    r, c = np.nonzero(expect)
+    assert (lo[r] <= c).all() and (c <= hi[r]).all()
+
+
+def _in_range_reference(uav, targets, r2):
+    """The range-and-horizon rule written out with numpy (r2 < 0: unlimited)."""
+    dx, dy, dz = (uav - targets).T
+    ok = dz >= 0.0
+    return ok if r2 < 0 else ok & (dx * dx + dy * dy + dz * dz <= r2)

@@ -193,6 +193,14 @@ def test_several_uavs_count_and_sensor_range_match_the_rays() -> None:
         fast, slow, _, _ = both_maps(world, **common, **extra)
         assert_same_map(fast, slow)
         assert len(np.unique(fast[np.isfinite(fast)])) > 3
+    for phases in ((0.0,), (0.0, 3.0)):  # one and two UAVs on flat ground, range-limited
+        fast, slow, _, _ = both_maps(
+            world, **(common | {"phases_rad": phases}), sensor=Sensor(max_range_m=125.0)
+        )
+        assert_same_map(fast, slow)
+        unlimited, _ = visibility_raster(world, **(common | {"phases_rad": phases}))
+        less = (fast < unlimited)[np.isfinite(fast)].mean()
+        assert 0.1 < less < 0.9  # the range cuts through the map
 
 
 def test_uav_grazing_a_roof_falls_back_to_rays() -> None:

@@ -5,7 +5,10 @@ one UAV on a 150 m orbit 130 m up, 72 waypoints. Each method runs in its own
 subprocess (so each peak RSS is its own: ``ru_maxrss``, imports and the World
 included), ``--repeat`` times after one untimed warm-up map (numba compiles
 its kernels on first use, then reads them from its cache); the maps of both
-methods are compared cell for cell.
+methods are compared cell for cell. The space beyond the data counts as open
+(``--unknown open``, the default here): the map's 1 km² is larger than NYC's
+data, and under ``blocked`` the cells outside it would be 0 at once instead of
+computed.
 
 ``--plan plan.json`` instead maps that plan's orbit (all its UAVs) over
 ``--around`` metres of its target, in one process, against in-process
@@ -16,8 +19,9 @@ interleaved: the README's visibility command against GDAL.
 ``--city-wide`` instead writes a synthetic city of ``--km`` x ``--km``
 (rotated boxes every 30 m, 5-60 m tall, 1 in 4 with a courtyard:
 :func:`bench_scene_build.synthetic_city`) to a FlatGeobuf and runs the CLI on
-it, ``--resolution 2`` over the whole city with one UAV circling its centre
-(150 m radius, 130 m up, 72 waypoints): a tiled map on a local Dask cluster,
+it at ``--resolution`` (2 for the issue's sizing) over the whole city with one
+UAV circling its centre (150 m radius, 130 m up, 72 waypoints): a tiled map
+on a local Dask cluster,
 written as one COG. It reports the wall time of the command and the peak
 RSS of its whole process tree (client and workers, sampled every 0.2 s).
 
@@ -26,7 +30,7 @@ Run from the repository root::
     .venv/bin/python benchmarks/bench_visibility.py            # --around 500 --resolution 1
     .venv/bin/python benchmarks/bench_visibility.py --buildings data/demo_city.geojson \\
         --dem data/demo_dem.tif --around 300 --resolution 2
-    .venv/bin/python benchmarks/bench_visibility.py --city-wide --km 5    # 25 km² at 2 m
+    .venv/bin/python benchmarks/bench_visibility.py --city-wide --km 5 --resolution 2  # 25 km²
     .venv/bin/geotrack demo --out geotrack-demo
     .venv/bin/python benchmarks/bench_visibility.py --plan geotrack-demo/plan.json \\
         --buildings data/demo_city.geojson --dem data/demo_dem.tif --around 300 --resolution 2
@@ -63,6 +67,7 @@ def one(args: argparse.Namespace) -> None:
     kwargs = dict(
         centre_xy=(cx, cy), radius_m=args.radius, altitude_m=altitude, n_theta=args.n_theta,
         area=(cx - h, cy - h, cx + h, cy + h), resolution_m=args.resolution, method=args.one,
+        unknown=args.unknown,
     )  # fmt: skip
     visibility_raster(world, **(kwargs | {"n_theta": 2}))  # warm-up (kernel cache, BVH)
     times, info = [], {}
@@ -219,6 +224,9 @@ def main() -> None:
     ap.add_argument("--n-theta", type=int, default=72)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--methods", default="shadows,rays")
+    ap.add_argument("--unknown", choices=("open", "blocked"), default="open",
+                    help="lines of sight leaving the data's coverage (default open: the map's "
+                         "cells beyond the data are computed, not 0 at once)")  # fmt: skip
     ap.add_argument("--plan", type=Path, help="map this plan.json's orbit, against GDAL")
     ap.add_argument("--city-wide", action="store_true", help="a synthetic city through the CLI")
     ap.add_argument("--km", type=float, default=5.0, help="side of the --city-wide city (km)")
@@ -240,7 +248,7 @@ def main() -> None:
             save = Path(tmp) / f"{method}.npy"
             cmd = [sys.executable, __file__, "--one", method, "--save", str(save)]
             for key in ("buildings", "dem", "around", "resolution", "radius", "agl", "n_theta",
-                        "repeat"):  # fmt: skip
+                        "repeat", "unknown"):  # fmt: skip
                 value = getattr(args, key)
                 if value is not None:
                     cmd += [f"--{key.replace('_', '-')}", str(value)]
@@ -249,7 +257,8 @@ def main() -> None:
             maps[method] = np.load(save)
     print(f"{args.buildings.name}{' + ' + args.dem.name if args.dem else ''}: "
           f"{rows[0]['shape'][1]} x {rows[0]['shape'][0]} cells at {args.resolution:g} m, "
-          f"{args.n_theta} waypoints; load average {os.getloadavg()[0]:.2f}; "
+          f"{args.n_theta} waypoints, unknown {args.unknown}; load average "
+          f"{os.getloadavg()[0]:.2f}; "
           f"medians of {args.repeat}")  # fmt: skip
     print(f"{'method':8} {'median s':>9} {'min s':>7} {'rays':>12} {'of pairs':>9} {'peak RSS':>9}")
     for r in rows:

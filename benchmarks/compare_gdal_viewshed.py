@@ -15,6 +15,12 @@ many of the ``n_theta`` orbit waypoints does a UAV see a target standing
   the DSM cell under it, so ``oz = altitude - DSM(observer cell)``; ``-tz`` is
   the target height above the DSM; ``-cc 0`` (flat earth, as geotrack).
 
+GDAL knows no coverage: beyond the buildings' data its DSM is open ground. So
+geotrack's maps here take the space beyond the data as open too
+(``unknown="open"``); under geotrack's default (``"blocked"``) an orbit
+larger than the data's extent would see almost nothing, which is true of the
+data but not GDAL's question.
+
 Agreement is reported on ground cells at least ``--edge-cells`` cells from any
 building cell (where a 2.5-D raster is unambiguous), and on all ground cells.
 Times (medians of ``--repeat`` runs): geotrack in-process; GDAL as the
@@ -179,13 +185,13 @@ def main() -> None:
             values, _ = visibility_raster(
                 world, centre, args.radius, altitude, area=area, n_theta=args.n_theta,
                 target_height_m=args.target_height, resolution_m=args.resolution,
-                method=method, info=info,
+                method=method, info=info, unknown="open",
             )  # fmt: skip
             runs.append(time.perf_counter() - t0)
         return values, float(np.median(runs)), info
 
     visibility_raster(world, centre, args.radius, altitude, area=area, n_theta=1,
-                      resolution_m=args.resolution)  # compile the kernels  # fmt: skip
+                      resolution_m=args.resolution, unknown="open")  # compile  # fmt: skip
     ours, t_ours, _ = timed("rays", args.repeat)
     fast, t_fast, fast_info = timed("shadows", args.repeat)
     identical = bool(((fast == ours) | (np.isnan(fast) & np.isnan(ours))).all())
@@ -250,8 +256,8 @@ def main() -> None:
     x, y, _ = raster_grid(area, args.resolution)
     gx, gy = np.meshgrid(x, y)
     pts = np.column_stack([gx[far], gy[far], world.ground_z(gx[far], gy[far]) + args.target_height])
-    ours_rays = np.array([visibility_at_points(world, pts, waypoints[k : k + 1]) for k in
-                          range(args.n_theta)]) > 0.5  # fmt: skip
+    ours_rays = np.array([visibility_at_points(world, pts, waypoints[k : k + 1], unknown="open")
+                          for k in range(args.n_theta)]) > 0.5  # fmt: skip
     gdal_rays = stack_cli[:, far]
     # Referee on the rays where they differ (and on a sample where they agree).
     differ = np.flatnonzero(ours_rays.ravel() != gdal_rays.ravel())

@@ -28,8 +28,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from geotrack.sensor import in_range_pair
-from geotrack.shadow_kernels import MAYBE, SURE, TERRAIN, UNSEEN
+from geotrack.sensor import all_in_range, all_out_of_range, in_range_pair
+from geotrack.shadow_kernels import MAYBE, SURE, TERRAIN, UNSEEN, settle_cells
 from geotrack.wedge_kernels import ROW_BLOCK
 
 #: Cell decisions of :func:`settle`.
@@ -151,35 +151,9 @@ def mark_unseen(bits, cells, span_lo, span_hi, settled):
         r = cells[k] // cols
         c = cells[k] - r * cols
         bits[r, c] |= unseen
-        settled[r, c >> 6] |= np.uint64(1) << np.uint64(c & 63)
+        settle_cells(settled, r, c, c)
         span_lo[r] = min(span_lo[r], c)
         span_hi[r] = max(span_hi[r], c)
-
-
-@njit(cache=True, nogil=True)
-def _all_in_range(dx_far, dy, dz_lo, dz_hi, r2):
-    """Whether every pair with a horizontal offset within ``dx_far`` (m, absolute) along x,
-    ``dy`` along y and a height difference in ``[dz_lo, dz_hi]`` (m, UAV minus target) is
-    surely in range (:func:`~geotrack.sensor.in_range_pair`; a relative 1e-9 of margin
-    over the rounding of each pair's own test)."""
-    if not dz_lo >= 0.0:
-        return False  # a target may stand above the UAV
-    if r2 < 0.0:
-        return True
-    return (dx_far * dx_far + dy * dy + dz_hi * dz_hi) * (1.0 + 1e-9) <= r2
-
-
-@njit(cache=True, nogil=True)
-def _all_out_of_range(dx_near, dy, dz_lo, dz_hi, r2):
-    """Whether every pair as in :func:`_all_in_range` (``dx_near``: the smallest offset
-    along x) is surely out of range, or below the target (``dz_hi < 0``), with the same
-    margin."""
-    if dz_hi < 0.0:
-        return True
-    if r2 < 0.0:
-        return False
-    dz_near = max(dz_lo, 0.0)
-    return (dx_near * dx_near + dy * dy + dz_near * dz_near) * (1.0 - 1e-9) > r2
 
 
 @njit(cache=True, nogil=True)
@@ -191,7 +165,7 @@ def mark_out_of_range(bits, settled, span_lo, span_hi, kind, x, y, zt, block_min
     target ``(x[c], y[r], zt[r, c])`` (the map's targets, the same floats), as
     :meth:`geotrack.sensor.Sensor.in_view` decides it; rows and runs of
     :data:`~geotrack.wedge_kernels.ROW_BLOCK` cells whose bounds are surely
-    in range (:func:`_all_in_range`) are skipped.
+    in range (:func:`~geotrack.sensor.all_in_range`) are skipped.
 
     Parameters
     ----------
@@ -226,7 +200,7 @@ def mark_out_of_range(bits, settled, span_lo, span_hi, kind, x, y, zt, block_min
         for b in range(block_min.shape[1]):
             z_lo = min(z_lo, block_min[r, b])
             z_hi = max(z_hi, block_max[r, b])
-        if z_lo == np.inf or _all_in_range(x_far, dy, uz - z_hi, uz - z_lo, r2):
+        if z_lo == np.inf or all_in_range(x_far, dy, uz - z_hi, uz - z_lo, r2):
             continue
         lo = span_lo[r]
         hi = span_hi[r]
@@ -240,10 +214,10 @@ def mark_out_of_range(bits, settled, span_lo, span_hi, kind, x, y, zt, block_min
             dx_far = max(abs(dx0), abs(dx1))
             dz_lo = uz - block_max[r, b]
             dz_hi = uz - block_min[r, b]
-            if _all_in_range(dx_far, dy, dz_lo, dz_hi, r2):
+            if all_in_range(dx_far, dy, dz_lo, dz_hi, r2):
                 continue
             dx_near = 0.0 if dx0 * dx1 <= 0.0 else min(abs(dx0), abs(dx1))
-            out = _all_out_of_range(dx_near, dy, dz_lo, dz_hi, r2)
+            out = all_out_of_range(dx_near, dy, dz_lo, dz_hi, r2)
             word = np.uint64(0)  # the run's cells marked (ROW_BLOCK divides 64: one word)
             for c in range(c0, c1 + 1):
                 if kind[r, c] == 0:

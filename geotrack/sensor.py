@@ -38,6 +38,11 @@ from geotrack.limits import MAX_SENSOR_RANGE_M, check_number
 #: Tolerance (degrees) of the elevation limits (inclusive limits, float rounding).
 ANGLE_TOL_DEG = 1e-9
 
+#: Relative margin of the range bounds (:meth:`Sensor.all_in_view_within`,
+#: :func:`all_in_range`, :func:`all_out_of_range`) over the rounding of each
+#: pair's own test: a pair within it of the limit is not sure either way.
+RANGE_MARGIN = 1e-9
+
 
 @dataclass(frozen=True)
 class Sensor:
@@ -180,9 +185,10 @@ class Sensor:
         """Whether every pair whose horizontal distance is in ``[h_min, h_max]`` and height
         difference (UAV minus target) in ``[dz_min, dz_max]`` (m) is in view: the bound
         behind :meth:`all_in_view`, for callers that know those ranges. A pair within a
-        relative 1e-9 of the range limit is not sure (its own test may round either way)."""
+        relative :data:`RANGE_MARGIN` of the range limit is not sure (its own test may round
+        either way)."""
         if self.max_range_m is not None:
-            if (h_max**2 + max(dz_min**2, dz_max**2)) * (1.0 + 1e-9) > self.max_range_m**2:
+            if (h_max**2 + max(dz_min**2, dz_max**2)) * (1.0 + RANGE_MARGIN) > self.max_range_m**2:
                 return False
         low = math.degrees(math.atan2(dz_min, h_max if dz_min >= 0 else h_min))
         high = math.degrees(math.atan2(dz_max, h_min if dz_max >= 0 else h_max))
@@ -217,3 +223,30 @@ def _in_range_from(ux, uy, uz, targets, r2, out):
     into ``out`` (N,) bool."""
     for k in range(targets.shape[0]):
         out[k] = in_range_pair(ux, uy, uz, targets[k, 0], targets[k, 1], targets[k, 2], r2)
+
+
+@njit(cache=True, nogil=True)
+def all_in_range(dx_far, dy, dz_lo, dz_hi, r2):
+    """Whether every pair with a horizontal offset within ``dx_far`` (m, absolute) along x,
+    ``dy`` along y and a height difference in ``[dz_lo, dz_hi]`` (m, UAV minus target) is
+    surely in range for :func:`in_range_pair` (:data:`RANGE_MARGIN` over the rounding of
+    each pair's own test); the compiled twin of :meth:`Sensor.all_in_view_within` without
+    elevation limits, for the map kernels."""
+    if not dz_lo >= 0.0:
+        return False  # a target may stand above the UAV
+    if r2 < 0.0:
+        return True
+    return (dx_far * dx_far + dy * dy + dz_hi * dz_hi) * (1.0 + RANGE_MARGIN) <= r2
+
+
+@njit(cache=True, nogil=True)
+def all_out_of_range(dx_near, dy, dz_lo, dz_hi, r2):
+    """Whether every pair as in :func:`all_in_range` (``dx_near``: the smallest offset
+    along x) is surely out of range, or below the target (``dz_hi < 0``), with the same
+    margin."""
+    if dz_hi < 0.0:
+        return True
+    if r2 < 0.0:
+        return False
+    dz_near = max(dz_lo, 0.0)
+    return (dx_near * dx_near + dy * dy + dz_near * dz_near) * (1.0 - RANGE_MARGIN) > r2

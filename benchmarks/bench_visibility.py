@@ -98,8 +98,8 @@ def plan_vs_gdal(args: argparse.Namespace) -> None:
     (:class:`~geotrack.visibility_map.MapOrbit` of the plan, its sensor and
     coverage policy, :meth:`~geotrack.mission_maps.MapSteps.extent`), without
     the file writing. GDAL runs twice per repeat: unlimited, and with its
-    maximum distance at the sensor's range (GDAL's counterpart of the sensor:
-    horizontal distance, so it keeps a superset of the cells in range).
+    maximum distance at the sensor's range when it has one (GDAL's counterpart of
+    the sensor: horizontal distance, so it keeps a superset of the cells in range).
     """
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from compare_gdal_viewshed import GDAL_INPROCESS, SYSTEM_PYTHON, dsm_of
@@ -115,7 +115,7 @@ def plan_vs_gdal(args: argparse.Namespace) -> None:
     area = steps.extent(world, around_m=args.around)
     rule = dict(target_height_m=steps.target_height_m, sensor=steps.sensor, unknown=steps.unknown)
     max_range = steps.sensor.max_range_m
-    runs = {"shadows": [], "rays": [], "gdal": [], "gdal in range": []}
+    runs: dict[str, list[float]] = {"shadows": [], "rays": [], "gdal": [], "gdal in range": []}
     maps, info = {}, {}
     waypoints_raster(world, steps.waypoints[:2], area=area, resolution_m=args.resolution, **rule)
     dsm, _, transform = dsm_of(world, area, args.resolution)
@@ -127,7 +127,7 @@ def plan_vs_gdal(args: argparse.Namespace) -> None:
     wp = wp[np.asarray(inside)]  # gdal_viewshed needs the observer on the raster
     r, c = np.asarray(r)[inside], np.asarray(c)[inside]
     obs = np.column_stack([wp[:, 0], wp[:, 1], wp[:, 2] - dsm[r, c], np.full(len(wp), 1.5)])
-    gdal_runs = {"gdal": "0", "gdal in range": str(max_range or 0)}
+    gdal_runs = {"gdal": "0"} | ({"gdal in range": str(max_range)} if max_range else {})
     with tempfile.TemporaryDirectory() as tmp:
         dsm_path = Path(tmp) / "dsm.tif"
         with rasterio.open(dsm_path, "w", driver="GTiff", width=dsm.shape[1],

@@ -112,6 +112,15 @@ def known_by_shapely(coverage: shapely.Geometry, a: np.ndarray, b: np.ndarray) -
     return np.asarray(shapely.covers(coverage, shapely.linestrings(pairs))).reshape(shape)
 
 
+def in_range_by_numpy(uav: np.ndarray, targets: np.ndarray, r2: float) -> np.ndarray:
+    """The range-and-horizon rule of a sensor without elevation limits written out with
+    numpy (UAV not below the target, squared slant range at most ``r2``; ``r2 < 0``:
+    unlimited): an independent reference for the compiled tests."""
+    dx, dy, dz = (np.asarray(uav, float) - targets).T
+    ok = dz >= 0.0
+    return ok if r2 < 0 else ok & (dx * dx + dy * dy + dz * dz <= r2)
+
+
 def box_world(
     boxes: Sequence[Sequence[float]],
     terrain: object = None,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import shapely
-from conftest import DEFAULT_ORIGIN, box_world
+from conftest import DEFAULT_ORIGIN, box_world, in_range_by_numpy
 
 from geotrack import cell_kernels as cells_k
 from geotrack import shadow_kernels as kern
@@ -79,13 +79,13 @@ def test_out_of_range_cells_on_the_grid_are_the_sensors(max_range) -> None:
         k = np.flatnonzero(kind.ravel() > 0)[123]
         dx, dy, dz = uav - targets[k]
         r2 = float(dx * dx + dy * dy + dz * dz)
-        want = _in_range_reference(uav, targets, r2)
+        want = in_range_by_numpy(uav, targets, r2)
         assert want[k]  # inclusive
-        assert not _in_range_reference(uav, targets, np.nextafter(r2, 0))[k]  # the boundary
+        assert not in_range_by_numpy(uav, targets, np.nextafter(r2, 0))[k]  # the boundary
     else:
         sensor = Sensor(max_range_m=max_range)
         r2 = sensor.range_squared
-        want = _in_range_reference(uav, targets, r2)
+        want = in_range_by_numpy(uav, targets, r2)
         np.testing.assert_array_equal(sensor.in_view(uav, targets), want)
     block_min, block_max = row_blocks(zt, ROW_BLOCK)
     bits = np.zeros(zt.shape, dtype=np.uint8)
@@ -101,10 +101,3 @@ def test_out_of_range_cells_on_the_grid_are_the_sensors(max_range) -> None:
     np.testing.assert_array_equal(settled, bit_rows((kind == 0) | expect))
     r, c = np.nonzero(expect)
     assert (lo[r] <= c).all() and (c <= hi[r]).all()
-
-
-def _in_range_reference(uav, targets, r2):
-    """The range-and-horizon rule written out with numpy (r2 < 0: unlimited)."""
-    dx, dy, dz = (uav - targets).T
-    ok = dz >= 0.0
-    return ok if r2 < 0 else ok & (dx * dx + dy * dy + dz * dz <= r2)

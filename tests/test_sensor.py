@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import shapely
 from click.testing import CliRunner
-from conftest import DEFAULT_ORIGIN, box_world, write_box_city, write_coverage
+from conftest import DEFAULT_ORIGIN, box_world, in_range_by_numpy, write_box_city, write_coverage
 from geotrack_cli.main import cli
 from pyproj import Transformer
 
@@ -79,10 +79,7 @@ def test_one_uav_against_many_targets_answers_as_the_broadcast_test(max_range) -
     targets = uav + d * dist[:, None]
     targets[::97, 2] = uav[2] + 1.0  # above the UAV: below its horizon
     targets[::89, 0] = np.nan
-    dx, dy, dz = (uav - targets).T
-    want = dz >= 0.0
-    if max_range is not None:
-        want &= dx * dx + dy * dy + dz * dz <= max_range**2
+    want = in_range_by_numpy(uav, targets, -1.0 if max_range is None else max_range**2)
     s = Sensor(max_range_m=max_range)
     for u in (uav, uav[None]):
         got = s.in_view(u, targets)

@@ -332,21 +332,16 @@ def test_demo_city_on_its_dem(n_uavs: int, max_range: float | None, mode: str) -
     world = World.from_files(DEMO_CITY, DEMO_DEM)
     xmin, ymin, xmax, ymax = world.buildings.total_bounds
     cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
-    fast, slow, _, info = both_maps(
-        world, centre_xy=(cx, cy), radius_m=150.0, altitude_m=float(world.ground_z(cx, cy)) + 120,
+    orbit = dict(
+        centre_xy=(cx, cy), radius_m=150.0, altitude_m=float(world.ground_z(cx, cy)) + 120,
         n_theta=12, area=(cx - 250, cy - 250, cx + 250, cy + 250), resolution_m=2.0,
-        phases_rad=tuple(np.arange(n_uavs) * np.pi), sensor=Sensor(max_range_m=max_range),
-        mode=mode,
+        phases_rad=tuple(np.arange(n_uavs) * np.pi), mode=mode,
     )  # fmt: skip
+    fast, slow, _, info = both_maps(world, **orbit, sensor=Sensor(max_range_m=max_range))
     assert_same_map(fast, slow)
     assert info["rays"] < 0.2 * info["pairs"]
     if max_range is not None:  # some cells are out of range at some waypoints, not at all
-        unlimited, _ = visibility_raster(
-            world, centre_xy=(cx, cy), radius_m=150.0,
-            altitude_m=float(world.ground_z(cx, cy)) + 120, n_theta=12,
-            area=(cx - 250, cy - 250, cx + 250, cy + 250), resolution_m=2.0,
-            phases_rad=tuple(np.arange(n_uavs) * np.pi), mode=mode,
-        )  # fmt: skip
+        unlimited, _ = visibility_raster(world, **orbit)
         less = fast < unlimited
         assert 0.05 < less[np.isfinite(fast)].mean() < 0.95
 

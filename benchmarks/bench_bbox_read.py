@@ -3,7 +3,7 @@
 Generates a synthetic city (rotated rectangles on a jittered grid, heights as
 strings) once into a temporary directory as a GeoPackage in lon/lat, which
 pyogrio writes with its R-tree spatial index, then times
-``geotrack.gis.read_buildings`` with a lon/lat ``bbox`` around the centre of
+``geotrack.io.vector.read_buildings`` with a lon/lat ``bbox`` around the centre of
 the city against a full read and against a raw ``pyogrio`` bbox read of the
 same window, in the same process (best of ``--repeat``).
 
@@ -23,8 +23,8 @@ import pyogrio
 import shapely
 from pyproj import Transformer
 
-from geotrack.gis import read_buildings
-from geotrack.report import LoadReport
+from geotrack.io.report import LoadReport
+from geotrack.io.vector import read_buildings
 
 CRS = "EPSG:32633"
 ORIGIN = np.array([400_000.0, 5_800_000.0])  # Berlin area, UTM 33N (m)

@@ -1,6 +1,6 @@
 """The cost of knowing where the map is known: unknown lines of sight against the ray cast.
 
-On paper-like random box cities (:func:`geotrack.scenario.random_scenario`),
+On paper-like random box cities (:func:`geotrack.experiments.scenarios.random_scenario`),
 for the 72 waypoints x 1000 samples of the centred orbit (the planner's unit of
 work), median times in this process of:
 
@@ -23,9 +23,9 @@ import time
 import numpy as np
 import shapely
 
-from geotrack.cost import ExactLos
-from geotrack.sampling import sample_target
-from geotrack.scenario import random_scenario
+from geotrack.experiments.scenarios import random_scenario
+from geotrack.los.costs import ExactLos
+from geotrack.los.samples import sample_target
 from geotrack.world import World
 
 

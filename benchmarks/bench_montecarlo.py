@@ -1,10 +1,11 @@
 """Benchmark: the paper's 1,000-scenario Monte-Carlo on a local Dask cluster.
 
 Runs ``RunSpec(n_scenarios=N, methods=("paper",), los=("exact",))`` on a
-:func:`geotrack.montecarlo.local_cluster` of W single-threaded worker
+:func:`geotrack.experiments.montecarlo.local_cluster` of W single-threaded worker
 processes (target on 2 cores: 1,000 scenarios in <= 60 s wall) and, as the
 baseline in the same process, B scenarios evenly spread over the run,
-serially through :func:`geotrack.montecarlo.run_chunk` (no Dask). Reports the wall time, the
+serially through :func:`geotrack.experiments.montecarlo.run_chunk` (no Dask). Reports the wall
+time, the
 throughput, and the ratios
 
 - speedup = Dask throughput (cluster start-up excluded, reported apart)
@@ -39,7 +40,7 @@ import time
 import numpy as np
 from distributed import Client
 
-from geotrack.montecarlo import RunSpec, local_cluster, run_chunk, run_montecarlo
+from geotrack.experiments.montecarlo import RunSpec, local_cluster, run_chunk, run_montecarlo
 
 
 def _cpu_s() -> float:

@@ -151,7 +151,7 @@ def lod2_city(n: int, seed: int = 0) -> dict:
 
 
 def case_cityjson(args) -> dict:
-    from geotrack.cityjson import read_cityjson
+    from geotrack.io.cityjson import read_cityjson
     from geotrack.world import World
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -237,8 +237,8 @@ def case_foliage(args) -> dict:
     import open3d as o3d
     import shapely
 
-    from geotrack.canopy import crown_boxes, crown_chords, scene_chords
     from geotrack.world import World
+    from geotrack.world.canopy import crown_boxes, crown_chords, scene_chords
 
     city = synthetic_city(2_000)
     rng = np.random.default_rng(3)

@@ -1,7 +1,7 @@
 """Plan time and plan quality on paper-like random box cities.
 
-Scenarios come from :func:`geotrack.scenario.random_scenario` with its default
-:class:`~geotrack.scenario.ScenarioParams` (800 m square map of 50 m cells,
+Scenarios come from :func:`geotrack.experiments.scenarios.random_scenario` with its default
+:class:`~geotrack.experiments.scenarios.ScenarioParams` (800 m square map of 50 m cells,
 occupancy U(0.4, 0.9), box sides U(12, 35) m, heights U(10, 80) m, street
 grid rotated U(0, 90°), target within 50 m of the map centre, orbit radius
 150 m at 40 m above the tallest roof, r_tgt = 5 s x 20 m/s = 100 m), planned
@@ -53,10 +53,10 @@ from scipy import stats
 import geotrack.planner.search as search
 from geotrack import plan
 from geotrack.config import PlanConfig
-from geotrack.cost import ExactLos
+from geotrack.experiments.scenarios import random_scenario
+from geotrack.los.costs import ExactLos
+from geotrack.los.samples import sample_target
 from geotrack.orbit import Orbit, altitude_amsl
-from geotrack.sampling import sample_target
-from geotrack.scenario import random_scenario
 from geotrack.sensor import Sensor
 from geotrack.world import World
 

@@ -40,13 +40,13 @@ from pathlib import Path
 import numpy as np
 
 from geotrack.closedloop import SimConfig, simulate
-from geotrack.closedloop.open_ground import open_ground_near, orbit_margin_m
-from geotrack.closedloop.target import free_walk
+from geotrack.closedloop.walks import free_walk
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.planner import plan
 from geotrack.sensor import Sensor
 from geotrack.world import World
+from geotrack.world.open_ground import open_ground_near, orbit_margin_m
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_plan import mean_spread  # noqa: E402  (the same summary in both benchmarks)

@@ -15,7 +15,7 @@ Maps: ``demo`` (data/demo_city.geojson + demo_dem.tif), ``nyc``
 (../shared/data/nyc_union_square.geojson), ``berlin``
 (berlin_prenzlauer_berg.geojson), ``finland`` (finland_small_town.osm.pbf, the
 target driving on its roads: ``--roads``), ``canyon``
-(:func:`geotrack.street_canyon.street_canyon_city`: 12 x 12 blocks of 80 m, 40-70 m
+(:func:`geotrack.experiments.street_canyon.street_canyon_city`: 12 x 12 blocks of 80 m, 40-70 m
 tall, 20 m streets). Sensor settings: ``--ranges 400,none`` (m; ``none``: no
 range limit).
 
@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from geotrack.batch.cluster import local_cluster
 from geotrack.closedloop import (
     STRATEGIES,
     EvaluationSpec,
@@ -42,12 +43,11 @@ from geotrack.closedloop import (
     SimConfig,
     evaluate,
 )
-from geotrack.closedloop.mission import default_start, map_road_network
+from geotrack.closedloop.setup import default_start, map_road_network
 from geotrack.config import PlanConfig
-from geotrack.montecarlo.cluster import local_cluster
+from geotrack.experiments.street_canyon import street_canyon_city
+from geotrack.maps.tiled import WorldSource
 from geotrack.sensor import Sensor
-from geotrack.street_canyon import street_canyon_city
-from geotrack.tiled_maps import WorldSource
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "data"

@@ -56,7 +56,7 @@ DEFAULT_CITY = REPO.parent / "shared" / "data" / "nyc_union_square.geojson"
 
 def one(args: argparse.Namespace) -> None:
     """Time one method (in this process) and print a JSON line; save the map."""
-    from geotrack.viewshed import visibility_raster
+    from geotrack.maps.raster import visibility_raster
     from geotrack.world import World
 
     world = World.from_files(args.buildings, args.dem)
@@ -95,8 +95,8 @@ def plan_vs_gdal(args: argparse.Namespace) -> None:
     """The README command's map of a plan.json (shadows, rays) and GDAL's viewsheds of its UAVs.
 
     The map is the one ``geotrack visibility --plan P --around A`` computes
-    (:class:`~geotrack.visibility_map.MapOrbit` of the plan, its sensor and
-    coverage policy, :meth:`~geotrack.mission_maps.MapSteps.extent`), without
+    (:class:`~geotrack.maps.orbits.MapOrbit` of the plan, its sensor and
+    coverage policy, :meth:`~geotrack.maps.steps.MapSteps.extent`), without
     the file writing. GDAL runs twice per repeat: unlimited, and with its
     maximum distance at the sensor's range when it has one (GDAL's counterpart of
     the sensor: horizontal distance, so it keeps a superset of the cells in range).
@@ -104,10 +104,10 @@ def plan_vs_gdal(args: argparse.Namespace) -> None:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from compare_gdal_viewshed import GDAL_INPROCESS, SYSTEM_PYTHON, dsm_of
 
-    from geotrack.mission_maps import MapSteps
-    from geotrack.planfile import read_plan_json
-    from geotrack.viewshed import waypoints_raster
-    from geotrack.visibility_map import MapOrbit
+    from geotrack.export.plan_json import read_plan_json
+    from geotrack.maps.orbits import MapOrbit
+    from geotrack.maps.raster import waypoints_raster
+    from geotrack.maps.steps import MapSteps
     from geotrack.world import World
 
     world = World.from_files(args.buildings, args.dem)

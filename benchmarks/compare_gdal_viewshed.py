@@ -4,7 +4,7 @@ Both answer the same question on the same grid: for each ground cell, at how
 many of the ``n_theta`` orbit waypoints does a UAV see a target standing
 ``target_height`` m above the cell?
 
-- geotrack: :func:`geotrack.viewshed.visibility_raster`, both methods: ``rays``
+- geotrack: :func:`geotrack.maps.raster.visibility_raster`, both methods: ``rays``
   (one exact 3-D Embree segment per cell and waypoint) and ``shadows`` (the
   default: the same map, cell for cell, from building shadows with rays only
   where a shadow cannot decide; checked identical here).
@@ -56,8 +56,8 @@ import shapely
 from rasterio.features import rasterize
 from scipy import ndimage
 
+from geotrack.maps.raster import raster_grid, visibility_at_points, visibility_raster
 from geotrack.orbit import Orbit
-from geotrack.viewshed import raster_grid, visibility_at_points, visibility_raster
 from geotrack.world import World
 
 REPO = Path(__file__).resolve().parents[1]

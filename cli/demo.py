@@ -4,10 +4,10 @@ The demo city (``data/demo_city.geojson`` + ``data/demo_dem.tif``, see
 ``data/README.md``) sits beside the ``geotrack`` package in a source checkout
 (the project is installed in editable mode); the target stands in the open
 square at the centre of its downtown. After the plan's summary the demo
-prints :class:`geotrack.demo_story.DemoStory`: what circling the target sees,
+prints :class:`geotrack.experiments.demo.DemoStory`: what circling the target sees,
 what the plan sees, and — from a few short closed-loop runs of the orbit
 circling the target and of the receding-horizon planner, paired on the same
-target walks (:func:`geotrack.demo_story.track_paired`) — how long each kept
+target walks (:func:`geotrack.experiments.demo.track_paired`) — how long each kept
 the target in view, with the paired difference's 95 % confidence interval.
 """
 
@@ -25,8 +25,8 @@ from geotrack_cli.plan import run_plan
 from geotrack_cli.planner_options import plan_options
 
 import geotrack
-from geotrack.demo_story import DemoStory, track_paired
 from geotrack.errors import InputError
+from geotrack.experiments.demo import DemoStory, track_paired
 from geotrack.limits import MAX_DURATION_S
 from geotrack.sensor import Sensor
 
@@ -111,7 +111,7 @@ def demo(out: Path, loop_s: float, loop_runs: int, as_json: bool, **options: Any
         return
     tracking = None
     if loop_s > 0:
-        from geotrack.tiled_maps import WorldSource
+        from geotrack.maps.tiled import WorldSource
 
         source = WorldSource.of(world.crs.to_wkt(), **files.world_arguments())
         with progress(total=round(2 * loop_s * loop_runs), desc="tracking a moving target") as bar:

@@ -9,7 +9,7 @@ from geotrack_cli.console import echo_json, quiet_option
 from geotrack_cli.map_options import MapFiles, world_options
 from geotrack_cli.options import json_option
 
-from geotrack.world_info import world_summary
+from geotrack.world.summary import world_summary
 
 
 def _format_box(e: dict[str, float]) -> str:

@@ -21,7 +21,7 @@ from geotrack_cli.options import EXISTING_FILE, POSITIVE
 from geotrack_cli.params import BBOX, FOLIAGE, ORIGIN, finite, parse_coordinates
 
 from geotrack.errors import InputError
-from geotrack.heights import DEFAULT_HEIGHT_M, STOREY_HEIGHT_M
+from geotrack.io.heights import DEFAULT_HEIGHT_M, STOREY_HEIGHT_M
 from geotrack.limits import MAX_TARGET_HEIGHT_M
 
 if TYPE_CHECKING:
@@ -60,9 +60,9 @@ class MapFiles:
         Parameters
         ----------
         files : dict
-            :meth:`geotrack.plan_inputs.PlanInputs.checked_files`.
+            :meth:`geotrack.export.plan_inputs.PlanInputs.checked_files`.
         world_options : dict
-            :meth:`geotrack.plan_inputs.PlanInputs.world_options`.
+            :meth:`geotrack.export.plan_inputs.PlanInputs.world_options`.
         """
         return cls(
             files.get("buildings"), files.get("dem"), world_options, files.get("dsm"),
@@ -79,7 +79,7 @@ class MapFiles:
         InputError
             The plan records no inputs, or a file is missing or has changed.
         """
-        from geotrack.plan_inputs import PlanInputs
+        from geotrack.export.plan_inputs import PlanInputs
 
         recorded = PlanInputs.from_document(doc, name)
         return cls.recorded(recorded.checked_files(name), recorded.world_options())

@@ -1,6 +1,6 @@
 """``geotrack mesh``: the World (buildings + terrain) as a 3-D mesh file.
 
-A thin layer over :func:`geotrack.mesh_export.write_world_mesh`: ``.ply``,
+A thin layer over :func:`geotrack.export.world_mesh.write_world_mesh`: ``.ply``,
 ``.obj`` or ``.glb``, local coordinates by default, with a ``<file>.json``
 sidecar giving the CRS and the origin to add.
 """
@@ -15,11 +15,11 @@ from geotrack_cli.console import echo_json, quiet_option
 from geotrack_cli.map_options import MapFiles, world_options
 from geotrack_cli.options import json_option, out_option
 
-from geotrack.mesh_export import FORMATS, FRAMES, sidecar_path, write_world_mesh
+from geotrack.export.world_mesh import FORMATS, FRAMES, sidecar_path, write_world_mesh
 from geotrack.outputs import check_not_inputs
 
 if TYPE_CHECKING:
-    from geotrack.mesh_export import Frame
+    from geotrack.export.world_mesh import Frame
 
 
 @click.command("mesh")

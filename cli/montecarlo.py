@@ -150,7 +150,7 @@ def montecarlo(
     """
     if scheduler is not None and n_workers is not None:
         raise click.UsageError("--workers sizes the local cluster; not with --scheduler")
-    from geotrack.montecarlo import RunSpec, run_montecarlo  # deferred: Dask, Open3D
+    from geotrack.experiments.montecarlo import RunSpec, run_montecarlo  # deferred: Dask, Open3D
 
     spec = RunSpec(
         n_scenarios=n_scenarios,

@@ -169,7 +169,7 @@ class Foliage(click.ParamType):
         if value == "opaque" or isinstance(value, float):
             return value
         if value == "beer-lambert":
-            from geotrack.vegetation import DEFAULT_EXTINCTION_PER_M
+            from geotrack.io.vegetation import DEFAULT_EXTINCTION_PER_M
 
             return DEFAULT_EXTINCTION_PER_M
         try:

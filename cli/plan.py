@@ -1,10 +1,10 @@
 """``geotrack plan``: plan an orbit around a target and write the plan's outputs.
 
 A thin layer: parse the options, check and lock the output folder, record
-the inputs (:class:`geotrack.plan_inputs.PlanInputs`), load the World, call
+the inputs (:class:`geotrack.export.plan_inputs.PlanInputs`), load the World, call
 :func:`geotrack.planner.plan`, make the missions
-(:func:`geotrack.autopilot.plan_missions`), write the outputs with
-:func:`geotrack.export.write_outputs` and print a short summary (or
+(:func:`geotrack.export.missions.plan_missions`), write the outputs with
+:func:`geotrack.export.plan_outputs.write_outputs` and print a short summary (or
 ``plan.json`` with ``--json``); the missions' warnings go to stderr.
 """
 
@@ -20,16 +20,16 @@ from geotrack_cli.options import EXISTING_FILE, json_option, out_option, target_
 from geotrack_cli.params import LONLAT, finite, parse_coordinates
 from geotrack_cli.planner_options import mission_options, plan_options
 
-from geotrack.autopilot import MissionConfig
 from geotrack.config import TARGET_MODELS, PlanConfig, TargetModel
 from geotrack.crs import transform_xy
+from geotrack.export.missions import MissionConfig
+from geotrack.io.roads import ROAD_TOLERANCE_M
 from geotrack.limits import MAX_RADIUS_M
 from geotrack.outputs import Inputs, OutputFolder
 from geotrack.planner.checks import check_resources, check_target
-from geotrack.roads import ROAD_TOLERANCE_M
 
 if TYPE_CHECKING:
-    from geotrack.result import Plan
+    from geotrack.planner.result import Plan
     from geotrack.world import World
 
 
@@ -136,13 +136,13 @@ def run_plan(
     world : World
         The World it was made in.
     """
-    from geotrack.autopilot import plan_missions
-    from geotrack.export import write_outputs
-    from geotrack.gis import read_polygons, read_roads
-    from geotrack.plan_inputs import PlanInputs
-    from geotrack.planfile import plan_document
+    from geotrack.export.missions import plan_missions
+    from geotrack.export.plan_inputs import PlanInputs
+    from geotrack.export.plan_json import plan_document
+    from geotrack.export.plan_outputs import write_outputs
+    from geotrack.io.roads import RoadNetwork
+    from geotrack.io.vector import read_polygons, read_roads
     from geotrack.planner import plan as make_plan
-    from geotrack.roads import RoadNetwork
 
     config = PlanConfig(**config_options)  # every option checked before anything is read
     check_resources(config)

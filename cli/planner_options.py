@@ -7,7 +7,7 @@
   (``sensor_changes``) to apply to a :class:`~geotrack.sensor.Sensor`
   (:func:`changed_sensor`).
 - :func:`mission_options`: ``--home/--altitude-step/--firmware``; the
-  command receives a :class:`~geotrack.autopilot.MissionConfig`.
+  command receives a :class:`~geotrack.export.missions.MissionConfig`.
 """
 
 from __future__ import annotations
@@ -221,9 +221,9 @@ def mission_options(command: Callable) -> Callable:
 
     Adds ``--home LON,LAT``, ``--altitude-step M`` and ``--firmware
     px4|ardupilot`` and calls the command with
-    ``mission=<geotrack.autopilot.MissionConfig>`` in place of those options.
+    ``mission=<geotrack.export.missions.MissionConfig>`` in place of those options.
     """
-    from geotrack.autopilot import FIRMWARES, MissionConfig
+    from geotrack.export.missions import FIRMWARES, MissionConfig
 
     @functools.wraps(command)
     def wrapper(

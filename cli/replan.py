@@ -1,7 +1,7 @@
 """``geotrack replan``: make a plan again from its ``plan.json`` alone.
 
-A thin layer: read the plan (:func:`geotrack.planfile.read_plan_json`), re-open
-the input files it records (:meth:`geotrack.plan_inputs.PlanInputs.checked_files`:
+A thin layer: read the plan (:func:`geotrack.export.plan_json.read_plan_json`), re-open
+the input files it records (:meth:`geotrack.export.plan_inputs.PlanInputs.checked_files`:
 refused when one is missing or has changed, ``--coverage`` included), rebuild
 its options (the World's, the full PlanConfig with its sensor and unknown
 policy, the mission's, the road tolerance) and plan again with
@@ -19,8 +19,8 @@ from geotrack_cli.map_options import MapFiles
 from geotrack_cli.options import EXISTING_FILE, SEED, json_option, out_option
 from geotrack_cli.plan import run_plan
 
-from geotrack.plan_inputs import PlanInputs
-from geotrack.planfile import plan_target, read_plan_json
+from geotrack.export.plan_inputs import PlanInputs
+from geotrack.export.plan_json import plan_target, read_plan_json
 
 
 @click.command("replan")

@@ -2,7 +2,7 @@
 
 A thin layer: check and lock the output folder, load the World (shared
 ``world_options``), set up the target's motion
-(:mod:`geotrack.closedloop.mission`: a free random walk, a random drive on
+(:mod:`geotrack.closedloop.setup`: a free random walk, a random drive on
 ``--roads``, or ``--target-track``), the :class:`~geotrack.config.PlanConfig`
 (shared ``plan_options``, without ``--method``: ``--strategies`` chooses the
 optimisers) and the :class:`~geotrack.closedloop.SimConfig`; then either one
@@ -29,7 +29,7 @@ from geotrack_cli.planner_options import plan_options
 from geotrack.closedloop import STRATEGIES, SimConfig, Simulation, simulate, write_outputs
 from geotrack.closedloop.config import REFERENCES
 from geotrack.closedloop.flight import FixedWing
-from geotrack.closedloop.mission import (
+from geotrack.closedloop.setup import (
     DEFAULT_DURATION_S,
     default_start,
     map_road_network,
@@ -267,9 +267,9 @@ def simulate_command(
             start_xy=None if launch is None else (float(launch[0]), float(launch[1])),
         )
         if n_runs:
-            from geotrack.closedloop.evaluation import evaluate  # deferred: Dask
-            from geotrack.closedloop.evaluation_spec import EvaluationSpec
-            from geotrack.tiled_maps import WorldSource
+            from geotrack.experiments.evaluation.run import evaluate  # deferred: Dask
+            from geotrack.experiments.evaluation.spec import EvaluationSpec
+            from geotrack.maps.tiled import WorldSource
 
             spec = EvaluationSpec(
                 WorldSource.of(world.crs.to_wkt(), **map_files.world_arguments()),

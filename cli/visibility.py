@@ -1,6 +1,6 @@
 """``geotrack visibility``: a visibility map as a GeoTIFF (+ PNG preview).
 
-A thin layer over :mod:`geotrack.visibility_map` and :mod:`geotrack.mission_maps`:
+A thin layer over :mod:`geotrack.maps.orbits` and :mod:`geotrack.maps.steps`:
 the orbit comes from a ``plan.json`` (``--plan``; repeated: a fleet on
 several orbits) or from ``--centre/--radius/--altitude``; or the map is of
 the UAVs of one strategy of a simulated mission (``--tracks tracks.geojson
@@ -28,14 +28,14 @@ from geotrack_cli.planner_options import changed_sensor, sensor_options
 from geotrack.config import ALTITUDE_REFS, UNKNOWN_POLICIES, AltitudeRef, UnknownPolicy
 from geotrack.crs import crs_label
 from geotrack.errors import InputError
+from geotrack.export.plan_json import read_plan_json
 from geotrack.limits import MAX_ALTITUDE_M, MAX_N_THETA, MAX_TARGET_HEIGHT_M
-from geotrack.mission_maps import MapSteps
+from geotrack.maps.orbits import MapOrbit
+from geotrack.maps.raster import Method, Mode
+from geotrack.maps.steps import MapSteps
+from geotrack.maps.tiled import WorldSource
 from geotrack.outputs import check_not_inputs
-from geotrack.planfile import read_plan_json
 from geotrack.sensor import Sensor
-from geotrack.tiled_maps import WorldSource
-from geotrack.viewshed import Method, Mode
-from geotrack.visibility_map import MapOrbit
 
 
 def parse_phases(text: str | None) -> list[float] | None:

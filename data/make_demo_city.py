@@ -41,8 +41,8 @@ import numpy as np
 from pyproj import Transformer
 from rasterio.transform import Affine
 
-from geotrack.atomic import atomic_path, write_text
-from geotrack.geotiff import write_geotiff
+from geotrack.io.geotiff import write_geotiff
+from geotrack.outputs.atomic import atomic_path, write_text
 
 SEED = 20261215
 CRS_UTM = "EPSG:32611"

@@ -23,7 +23,7 @@ _EXPORTS = {
     "InfeasibleError": "geotrack.errors",
     "InputError": "geotrack.errors",
     "Orbit": "geotrack.orbit",
-    "Plan": "geotrack.result",
+    "Plan": "geotrack.planner.result",
     "PlanConfig": "geotrack.config",
     "Sensor": "geotrack.sensor",
     "World": "geotrack.world",
@@ -47,7 +47,7 @@ if TYPE_CHECKING:
     from geotrack.errors import GeotrackError, InfeasibleError, InputError
     from geotrack.orbit import Orbit
     from geotrack.planner import plan
-    from geotrack.result import Plan
+    from geotrack.planner.result import Plan
     from geotrack.sensor import Sensor
     from geotrack.world import World
 

@@ -1,8 +1,8 @@
 """What geotrack refuses up front: parameter domains, upper limits and the memory budget.
 
 Every configuration object (:class:`~geotrack.config.PlanConfig`,
-:class:`~geotrack.closedloop.SimConfig`, :class:`~geotrack.montecarlo.RunSpec`,
-:class:`~geotrack.scenario.ScenarioParams`) checks its fields with
+:class:`~geotrack.closedloop.SimConfig`, :class:`~geotrack.experiments.montecarlo.RunSpec`,
+:class:`~geotrack.experiments.scenarios.ScenarioParams`) checks its fields with
 :func:`check_number` / :func:`check_integer` when it is made, so the library,
 the command line and ``montecarlo --set`` give the same message; the command
 line shows the same limits in ``--help``.

@@ -17,7 +17,7 @@ limits (:meth:`Sensor.in_view`):
   target, elevation 90°, is then out of view).
 
 :meth:`Sensor.in_view` is the one vectorised test: the planner's
-line-of-sight models (:mod:`geotrack.cost`), the plan figures, the
+line-of-sight models (:mod:`geotrack.los.costs`), the plan figures, the
 visibility maps and the closed loop all apply it, so every figure respects
 the same sensor.
 """

@@ -27,7 +27,7 @@ import shapely
 from hypothesis import settings
 from rasterio.transform import Affine
 
-from geotrack.geotiff import write_geotiff
+from geotrack.io.geotiff import write_geotiff
 from geotrack.world import World
 
 #: Property tests draw the same examples on every run (``derandomize``), so a CI

@@ -40,16 +40,16 @@ from pathlib import Path
 import numpy as np
 
 import geotrack
-from geotrack.autopilot import plan_missions
 from geotrack.closedloop import SimConfig, simulate
-from geotrack.closedloop.open_ground import orbit_margin_m
-from geotrack.closedloop.target import free_walk
-from geotrack.export import orbits_geojson
-from geotrack.kml import plan_kml
-from geotrack.mission_files import qgc_plan
-from geotrack.montecarlo import TIMING_COLUMNS, RunSpec, run_chunk, summarise
-from geotrack.planfile import plan_document
-from geotrack.viewshed import visibility_raster
+from geotrack.closedloop.walks import free_walk
+from geotrack.experiments.montecarlo import TIMING_COLUMNS, RunSpec, run_chunk, summarise
+from geotrack.export.kml import plan_kml
+from geotrack.export.mission_files import qgc_plan
+from geotrack.export.missions import plan_missions
+from geotrack.export.plan_json import plan_document
+from geotrack.export.plan_outputs import orbits_geojson
+from geotrack.maps.raster import visibility_raster
+from geotrack.world.open_ground import orbit_margin_m
 
 HERE = Path(__file__).resolve().parent
 GOLDEN = HERE / "data" / "golden.json"

@@ -2,7 +2,10 @@
 
 The table of layers is read from the document itself, so the check and the
 documentation cannot drift apart. Imports under ``if TYPE_CHECKING:`` only
-name types for annotations and are not counted.
+name types for annotations and are not counted; imports inside functions are.
+Beyond the direction: no import cycle joins modules (inside a layer too), the
+top of ``geotrack/`` holds only the core modules, and every subpackage says in
+its ``__init__``'s first line what it is for.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ def layers() -> dict[str, int]:
         for package, subs in re.findall(r"`(\w+)`(?: \(([^)]*)\))?", m.group(2)):
             name = "geotrack_cli" if package == "geotrack_cli" else f"geotrack.{package}"
             table[name] = layer
-            for sub in re.findall(r"`(\w+)`", subs):
+            for sub in re.findall(r"`([\w.]+)`", subs):
                 table[f"{name}.{sub}"] = layer
     return table
 
@@ -88,7 +91,7 @@ MODULES = module_files()
 
 
 def test_the_table_parses_and_every_module_has_a_layer():
-    assert {LAYERS[m] for m in ("geotrack.errors", "geotrack.world", "geotrack_cli")} == {0, 2, 6}
+    assert {LAYERS[m] for m in ("geotrack.errors", "geotrack.world", "geotrack_cli")} == {0, 2, 8}
     missing = [m for m in MODULES if m != "geotrack" and layer_of(m) is None]
     assert not missing, f"modules in no layer of {DOC.name}: {missing}"
     stale = [m for m in LAYERS if m not in MODULES]
@@ -112,3 +115,89 @@ def test_imports_point_down(module: str):
             there = 0
         assert there is not None, f"{where}: not in any layer"
         assert there <= here, f"{where} (layer {there} above {here})"
+
+
+#: The modules that may sit at the top of ``geotrack/``: the package's core types.
+TOP_LEVEL = {"errors", "limits", "config", "sensor", "orbit", "crs"}
+
+
+def test_only_core_modules_at_the_top_of_the_package():
+    top = {p.stem for p in (REPO / "geotrack").glob("*.py") if p.stem != "__init__"}
+    assert top == TOP_LEVEL, f"top-level modules beyond the core: {sorted(top - TOP_LEVEL)}"
+
+
+def test_every_subpackage_says_in_one_line_what_it_is_for():
+    for init in sorted((REPO / "geotrack").rglob("__init__.py")):
+        doc = ast.get_docstring(ast.parse(init.read_text()), clean=False)
+        where = init.relative_to(REPO)
+        assert doc, f"{where}: no docstring"
+        first = doc.strip().splitlines()[0]
+        assert first.endswith("."), f"{where}: the first line is not one sentence: {first!r}"
+
+
+def import_graph() -> dict[str, set[str]]:
+    """Module -> the modules of the library it imports at run time (packages resolved)."""
+    graph: dict[str, set[str]] = {}
+    for module, path in MODULES.items():
+        deps = set()
+        for target, names, _ in imports(path):
+            # ``from geotrack.pkg import mod`` imports the module geotrack.pkg.mod
+            deps |= {f"{target}.{n}" for n in names if f"{target}.{n}" in MODULES}
+            deps.add(target)
+        graph[module] = {d for d in deps if d in MODULES and d != module}
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of ``graph`` with more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_the_cycle_check_finds_a_cycle():
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert cycles({"a": {"b"}, "b": set()}) == []
+
+
+def _package_of(module: str) -> str:
+    return module.rsplit(".", 1)[0]
+
+
+def test_no_import_cycles():
+    # a package's __init__ re-exporting its own modules is not a cycle of concerns: an edge
+    # from a module to its own package's __init__ is left out (the re-export points down)
+    graph = {
+        m: {d for d in deps if not (d == _package_of(m) and m.startswith(d + "."))}
+        for m, deps in import_graph().items()
+    }
+    found = cycles(graph)
+    assert not found, f"import cycles: {found}"

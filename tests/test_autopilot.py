@@ -1,4 +1,4 @@
-"""Missions of a plan (geotrack.autopilot): home, entry points, QGC .plan and .waypoints.
+"""Missions of a plan (geotrack.export.missions): home, entry points, QGC .plan and .waypoints.
 
 The plans are built by hand (:func:`test_export.hand_plan`: known centre,
 radius, phases) on box cities in UTM 33N, so every expected coordinate is
@@ -27,10 +27,11 @@ from pymavlink import mavwp
 from pyproj import Transformer
 from test_export import ALTITUDE, CENTRE_OFFSET, RADIUS, hand_plan
 
-from geotrack import autopilot, export
-from geotrack.autopilot import MissionConfig, plan_missions
 from geotrack.errors import InputError
-from geotrack.mission_files import qgc_plan, waypoints_text
+from geotrack.export import missions as autopilot
+from geotrack.export import plan_outputs as export
+from geotrack.export.mission_files import qgc_plan, waypoints_text
+from geotrack.export.missions import MissionConfig, plan_missions
 from geotrack.world import World
 
 E0, N0 = DEFAULT_ORIGIN

@@ -1,4 +1,4 @@
-"""Map backgrounds (geotrack.basemap): a local GeoTIFF reprojected under a figure, hillshades.
+"""Map backgrounds (geotrack.io.basemap): a local GeoTIFF reprojected under a figure, hillshades.
 
 Hillshades are checked on planes, where the standard formula reduces to
 ``cos(angle between the light and the plane's normal)`` by hand; basemaps on
@@ -20,9 +20,9 @@ from pyproj import Transformer
 from rasterio.transform import from_bounds
 from test_export import hand_plan
 
-from geotrack.basemap import hillshade, read_basemap
 from geotrack.errors import InputError
-from geotrack.plot import plot_map
+from geotrack.export.figures import plot_map
+from geotrack.io.basemap import hillshade, read_basemap
 from geotrack.world import World
 
 E0, N0 = DEFAULT_ORIGIN

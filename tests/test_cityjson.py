@@ -9,9 +9,9 @@ import pytest
 from cityjson_fixtures import box, gable, prism, winding_number, write_cityjson
 from conftest import DEFAULT_ORIGIN, shared_file, write_dem
 
-from geotrack.cityjson import is_cityjson_path, read_cityjson
 from geotrack.errors import InputError
-from geotrack.report import LoadReport
+from geotrack.io.cityjson import is_cityjson_path, read_cityjson
+from geotrack.io.report import LoadReport
 from geotrack.world import World
 
 OX, OY = DEFAULT_ORIGIN

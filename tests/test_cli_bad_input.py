@@ -32,8 +32,8 @@ from conftest import (
 from geotrack_cli.main import cli
 from pyproj import Transformer
 
+from geotrack.batch.cluster import worker_count
 from geotrack.errors import GeotrackWarning
-from geotrack.montecarlo.cluster import worker_count
 
 FAST = ["--n-ground", "100", "--n-theta", "24"]
 #: Boxes (local metres, height): three in a row east of the target, huts bounding the map.

@@ -15,7 +15,7 @@ from conftest import shared_file
 from pymavlink import mavwp
 from test_cli_plan import GROUND, TO_LONLAT, _one_line_error, city, lonlat, plan_args, run
 
-from geotrack import autopilot
+from geotrack.export import missions as autopilot
 from geotrack.world import World
 
 __all__ = ["city"]  # the fixture, imported for these tests

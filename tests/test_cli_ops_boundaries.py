@@ -20,10 +20,10 @@ from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, one_error_line, sha256_of
 from test_basemap import write_rgb
 from test_cli_bad_input import FAST, city, lonlat, map_args, refused, run
 
-from geotrack.autopilot import MissionConfig
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
-from geotrack.roads import RoadNetwork
+from geotrack.export.missions import MissionConfig
+from geotrack.io.roads import RoadNetwork
 
 __all__ = ["city"]  # the fixture, imported for these tests
 

@@ -19,8 +19,8 @@ from conftest import DEMO_CITY, DEMO_DEM, write_box_city
 from geotrack_cli.main import cli
 
 import geotrack
+from geotrack.export.plan_json import write_plan_json
 from geotrack.outputs import OutputFolder, read_manifest, sha256_file
-from geotrack.planfile import write_plan_json
 
 DEMO_TARGET = "-119.05,40.85"
 FAST = ["--n-ground", "200", "--n-theta", "24"]

@@ -24,10 +24,10 @@ from pyproj import Transformer
 
 import geotrack
 from geotrack.closedloop import FixedWing, SimConfig, simulate
-from geotrack.closedloop.mission import target_motion
+from geotrack.closedloop.setup import target_motion
 from geotrack.config import PlanConfig
-from geotrack.demo_story import DemoStory, track_paired
-from geotrack.tiled_maps import WorldSource
+from geotrack.experiments.demo import DemoStory, track_paired
+from geotrack.maps.tiled import WorldSource
 from geotrack.world import World
 
 CRS = "EPSG:32618"

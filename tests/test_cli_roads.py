@@ -23,9 +23,9 @@ from test_cli_plan import CRS, ORIGIN, _one_line_error, city, lonlat, plan_args,
 
 import geotrack
 from geotrack.config import PlanConfig
-from geotrack.gis import read_roads
-from geotrack.plot import plot_map
-from geotrack.roads import RoadNetwork
+from geotrack.export.figures import plot_map
+from geotrack.io.roads import RoadNetwork
+from geotrack.io.vector import read_roads
 from geotrack.world import World
 
 __all__ = ["city"]  # the fixture, imported for these tests

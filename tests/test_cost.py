@@ -13,7 +13,7 @@ from conftest import whole_map
 from shapely import box
 
 from geotrack.config import PlanConfig
-from geotrack.cost import (
+from geotrack.los.costs import (
     ApproxLos,
     Eq23Cost,
     ExactLos,
@@ -22,7 +22,7 @@ from geotrack.cost import (
     arc_length,
     orbit_cost,
 )
-from geotrack.sampling import TargetSamples, sample_roofs, sample_target
+from geotrack.los.samples import TargetSamples, sample_roofs, sample_target
 from geotrack.sensor import Sensor
 from geotrack.world import World
 
@@ -121,7 +121,7 @@ def test_approx_los_rule_by_hand():
     # One roof point at (50, 0, 40); ground points at the origin, UAV at (100, 0, 100).
     # The segment is at z = 1.5 + 0.5 * 98.5 = 50.75 above x = 50: clear; a 60 m roof
     # point blocks; one 3 m off the segment's track blocks only with d_near > 3.
-    from geotrack.sampling import RoofSamples
+    from geotrack.los.samples import RoofSamples
 
     g = TargetSamples(ORIGIN + np.array([[0.0, 0.0, 1.5]]), np.array([1.0]), "paper")
     uav = ORIGIN + np.array([[100.0, 0.0, 100.0]])

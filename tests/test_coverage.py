@@ -28,12 +28,12 @@ from geotrack_cli.main import cli
 from pyproj import Transformer
 
 from geotrack import InputError, PlanConfig, World
-from geotrack.closedloop.open_ground import open_ground_near
-from geotrack.closedloop.target import free_walk
-from geotrack.coverage import Coverage, known_area, polygonal
+from geotrack.closedloop.walks import free_walk
+from geotrack.los.samples import sample_target
+from geotrack.maps.raster import visibility_raster
 from geotrack.planner import plan
-from geotrack.sampling import sample_target
-from geotrack.viewshed import visibility_raster
+from geotrack.world.coverage import Coverage, known_area, polygonal
+from geotrack.world.open_ground import open_ground_near
 
 OX, OY = DEFAULT_ORIGIN
 ORIGIN = np.array(DEFAULT_ORIGIN)

@@ -12,10 +12,10 @@ from pyproj import CRS, Transformer
 from rasterio.transform import Affine
 
 from geotrack.config import PlanConfig
-from geotrack.dsm import DSM_LOW_M, ground_estimate, no_target_cells, read_dsm
 from geotrack.errors import InputError
-from geotrack.sampling import sample_target
-from geotrack.terrain import Terrain
+from geotrack.io.dsm import DSM_LOW_M, ground_estimate, no_target_cells, read_dsm
+from geotrack.io.terrain import Terrain
+from geotrack.los.samples import sample_target
 from geotrack.world import World
 
 RES = 1.0  # m, DSM cell size
@@ -215,7 +215,7 @@ def test_dsm_bad_input(tmp_path):
 def test_merged_flat_runs_are_the_same_surface(city_and_dsm):
     import open3d as o3d
 
-    from geotrack.dsm import read_dsm
+    from geotrack.io.dsm import read_dsm
 
     _, path = city_and_dsm
     dsm = read_dsm(path)

@@ -19,16 +19,17 @@ from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, box_polygons, write_box_city
 from geotrack_cli.main import cli
 from scipy import stats as sps
 
-from geotrack.closedloop import EvaluationSpec, GeneratedWorld, SimConfig, evaluate
-from geotrack.closedloop.evaluation_runs import run_part
-from geotrack.closedloop.evaluation_spec import TIMING_COLUMNS
-from geotrack.closedloop.open_ground import open_ground_near
-from geotrack.closedloop.stats import mean_interval, paired_difference
+from geotrack.batch.cluster import local_cluster
+from geotrack.closedloop import SimConfig
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
-from geotrack.montecarlo.cluster import local_cluster
+from geotrack.experiments import EvaluationSpec, GeneratedWorld, evaluate
+from geotrack.experiments.evaluation.runs import run_part
+from geotrack.experiments.evaluation.spec import TIMING_COLUMNS
+from geotrack.experiments.stats import mean_interval, paired_difference
+from geotrack.maps.tiled import WorldSource
 from geotrack.outputs import read_manifest
-from geotrack.tiled_maps import WorldSource
+from geotrack.world.open_ground import open_ground_near
 
 distributed = pytest.importorskip("distributed")
 

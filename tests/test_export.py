@@ -22,9 +22,9 @@ import shapely
 from conftest import DEFAULT_ORIGIN, write_box_city, write_dem
 from pyproj import Transformer
 
-from geotrack import export
 from geotrack.config import PlanConfig
-from geotrack.result import Plan
+from geotrack.export import plan_outputs as export
+from geotrack.planner.result import Plan
 from geotrack.world import World
 
 E0, N0 = DEFAULT_ORIGIN  # target position (m, EPSG:32633)
@@ -299,7 +299,7 @@ def test_failed_write_leaves_no_partial_or_temp_files(
     out = tmp_path / "out"
     export.write_outputs(hand_plan(phases_deg=(0.0,)), world, out)  # the previous run
     before = _contents(tmp_path)
-    monkeypatch.setattr("geotrack.plot.save_plan_png", _boom_after_partial_write)
+    monkeypatch.setattr("geotrack.export.figures.save_plan_png", _boom_after_partial_write)
     with pytest.raises(RuntimeError, match="disk full"):
         export.write_outputs(hand_plan(), world, out)
     assert _contents(tmp_path) == before  # old set intact, no staging folder, no lock

@@ -13,12 +13,12 @@ from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, whole_map, write_dem
 
 from geotrack.closedloop.loop import line_of_sight
 from geotrack.config import PlanConfig
-from geotrack.cost import ExactLos, JointCost
+from geotrack.los.costs import ExactLos, JointCost
+from geotrack.los.samples import TargetSamples
+from geotrack.maps.raster import visibility_at_points
 from geotrack.orbit import Orbit
 from geotrack.planner import plan
-from geotrack.sampling import TargetSamples
 from geotrack.sensor import Sensor
-from geotrack.viewshed import visibility_at_points
 from geotrack.world import World
 
 OX, OY = DEFAULT_ORIGIN

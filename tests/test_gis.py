@@ -1,4 +1,4 @@
-"""Vector loading (geotrack.gis): formats, bad input, geometry hygiene, CRS and bbox."""
+"""Vector loading (geotrack.io.vector): formats, bad input, geometry hygiene, CRS and bbox."""
 
 from __future__ import annotations
 
@@ -15,11 +15,11 @@ from conftest import DEFAULT_ORIGIN, shared_file, write_box_city, write_dem
 from pyproj import Transformer
 from test_osm import write_osm_buildings
 
-import geotrack.gis
+import geotrack.io.vector
 from geotrack.crs import bbox_in_crs
 from geotrack.errors import InputError
-from geotrack.gis import read_buildings, read_roads
-from geotrack.report import LoadReport
+from geotrack.io.report import LoadReport
+from geotrack.io.vector import read_buildings, read_roads
 
 OX, OY = DEFAULT_ORIGIN
 FT = 0.3048
@@ -437,7 +437,7 @@ def test_bbox_read_is_a_spatially_filtered_read(tmp_path, monkeypatch):
         calls.append(kw.get("bbox"))
         return real(*args, **kw)
 
-    monkeypatch.setattr(geotrack.gis.pyogrio, "read_dataframe", spy)
+    monkeypatch.setattr(geotrack.io.vector.pyogrio, "read_dataframe", spy)
     box = _lonlat_box(-20.0, 30.0, 140.0, 90.0)
     got = read_buildings(path, bbox=box)
     assert len(got) > 0
@@ -524,7 +524,7 @@ def test_geoparquet_without_crs(tmp_path):
 
 def test_read_polygons_keeps_zones_without_height_logic(tmp_path):
     """No-fly zones are polygons: no height columns, no building hygiene beyond geometry."""
-    from geotrack.gis import read_polygons
+    from geotrack.io.vector import read_polygons
 
     zones = write_box_city(
         tmp_path, [[0, 0, 50, 40, 0.0], [100, 0, 120, 30, -5.0]], name="zones.gpkg"

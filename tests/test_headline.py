@@ -20,9 +20,9 @@ from geotrack_cli.main import cli
 from pyproj import Transformer
 
 from geotrack import PlanConfig, World
+from geotrack.export.figures import plot_map
 from geotrack.orbit import Orbit, even_shifts
 from geotrack.planner import plan
-from geotrack.plot import plot_map
 
 ORIGIN = np.array(DEFAULT_ORIGIN)
 FAST = PlanConfig(n_ground=200, n_theta=36, unknown="open")

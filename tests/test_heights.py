@@ -1,4 +1,4 @@
-"""Height parsing and the height fallback rules (geotrack.heights)."""
+"""Height parsing and the height fallback rules (geotrack.io.heights)."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from geotrack.heights import find_column, parse_length_m, parse_levels, resolve_heights
-from geotrack.report import LoadReport
+from geotrack.io.heights import find_column, parse_length_m, parse_levels, resolve_heights
+from geotrack.io.report import LoadReport
 
 FT = 0.3048  # international foot (m)
 IN = 0.0254  # inch (m)

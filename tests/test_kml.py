@@ -16,12 +16,13 @@ import shapely
 from conftest import DEFAULT_ORIGIN, write_box_city
 from pyproj import Transformer
 
-from geotrack import export, planfile
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
-from geotrack.kml import plan_kml, write_plan_kml
-from geotrack.planfile import read_plan_json
-from geotrack.result import Plan
+from geotrack.export import plan_json as planfile
+from geotrack.export import plan_outputs as export
+from geotrack.export.kml import plan_kml, write_plan_kml
+from geotrack.export.plan_json import read_plan_json
+from geotrack.planner.result import Plan
 from geotrack.world import World
 
 NS = {"k": "http://www.opengis.net/kml/2.2"}

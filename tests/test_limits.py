@@ -16,6 +16,8 @@ from geotrack.closedloop import SimConfig
 from geotrack.closedloop.flight import FixedWing, Guidance
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError, fmt_number
+from geotrack.experiments.montecarlo import RunSpec
+from geotrack.experiments.scenarios import ScenarioParams
 from geotrack.limits import (
     DEFAULT_MEMORY_BUDGET_BYTES,
     MAX_SIM_STEPS,
@@ -25,9 +27,7 @@ from geotrack.limits import (
     format_bytes,
     memory_budget,
 )
-from geotrack.montecarlo import RunSpec
 from geotrack.planner.checks import check_resources, plan_memory_bytes
-from geotrack.scenario import ScenarioParams
 from geotrack.sensor import Sensor
 
 BAD_FLOATS = [math.nan, math.inf, -math.inf]
@@ -214,7 +214,7 @@ def test_the_plan_memory_estimate_grows_with_every_size_and_refuses_what_does_no
 def test_the_raster_budget_is_the_one_memory_budget(monkeypatch, tmp_path) -> None:
     from conftest import write_dem
 
-    from geotrack.rasters import read_dem
+    from geotrack.io.rasters import read_dem
 
     path = write_dem(tmp_path, lambda x, y: 10.0 + 0 * x, (0, 0, 500, 500))
     monkeypatch.setenv("GEOTRACK_MEMORY_BUDGET", "1000")

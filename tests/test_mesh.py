@@ -7,7 +7,7 @@ import pytest
 import shapely
 from shapely import Polygon, box
 
-from geotrack.mesh import extrude_footprints
+from geotrack.world.extrusion import extrude_footprints
 
 SQUARE_WITH_COURTYARD = Polygon(
     [(0, 0), (30, 0), (30, 30), (0, 30)], [[(10, 10), (10, 20), (20, 20), (20, 10)]]
@@ -103,7 +103,7 @@ def roof_area_per_building(polys, top):
     ["nyc_union_square.geojson", "berlin_prenzlauer_berg.geojson", "finland_small_town.osm.pbf"],
 )
 def test_caps_cover_real_footprints_exactly(shared_data, name):
-    from geotrack.gis import read_buildings
+    from geotrack.io.vector import read_buildings
 
     gdf = read_buildings(shared_data / name)
     polys = gdf.geometry.values

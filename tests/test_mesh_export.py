@@ -20,7 +20,7 @@ from conftest import DEFAULT_ORIGIN, write_box_city, write_dem
 from geotrack_cli.main import cli
 
 from geotrack.errors import InputError
-from geotrack.mesh_export import write_world_mesh
+from geotrack.export.world_mesh import write_world_mesh
 from geotrack.world import World
 
 E0, N0 = DEFAULT_ORIGIN

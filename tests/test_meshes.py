@@ -13,8 +13,8 @@ from pyproj import Transformer
 
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
-from geotrack.mesh_export import write_world_mesh
-from geotrack.sampling import sample_target
+from geotrack.export.world_mesh import write_world_mesh
+from geotrack.los.samples import sample_target
 from geotrack.world import World
 
 OX, OY = DEFAULT_ORIGIN

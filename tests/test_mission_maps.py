@@ -18,10 +18,10 @@ from conftest import DEFAULT_ORIGIN, known_by_shapely, write_box_city, write_cov
 from geotrack_cli.main import cli
 
 from geotrack.errors import InputError
-from geotrack.mission_maps import fleet_waypoints, read_uav_tracks
+from geotrack.maps.orbits import MapOrbit
+from geotrack.maps.raster import raster_grid, waypoints_raster
+from geotrack.maps.steps import fleet_waypoints, read_uav_tracks
 from geotrack.orbit import Orbit
-from geotrack.viewshed import raster_grid, waypoints_raster
-from geotrack.visibility_map import MapOrbit
 from geotrack.world import World
 
 E0, N0 = DEFAULT_ORIGIN

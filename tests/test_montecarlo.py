@@ -15,7 +15,7 @@ from click.testing import CliRunner
 from geotrack_cli.main import cli
 
 from geotrack.errors import InputError
-from geotrack.montecarlo import (
+from geotrack.experiments.montecarlo import (
     COLUMNS,
     PAPER,
     TIMING_COLUMNS,
@@ -26,8 +26,8 @@ from geotrack.montecarlo import (
     run_montecarlo,
     summarise,
 )
+from geotrack.experiments.scenarios import random_scenario
 from geotrack.planner import plan
-from geotrack.scenario import random_scenario
 
 pytestmark = pytest.mark.slow  # a Dask cluster of two worker processes
 
@@ -218,12 +218,12 @@ def test_resume_after_interruption_equals_uninterrupted(reference, client, tmp_p
 
 
 def test_cli_interrupted_says_so_and_exits_130(tmp_path, monkeypatch):
-    import geotrack.montecarlo
+    import geotrack.experiments.montecarlo
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(geotrack.montecarlo, "run_montecarlo", interrupted)
+    monkeypatch.setattr(geotrack.experiments.montecarlo, "run_montecarlo", interrupted)
     r = CliRunner().invoke(cli, ["montecarlo", "--scenarios", "2", "--out", str(tmp_path / "o")])
     assert r.exit_code == 130 and r.stderr == "geotrack: interrupted\n"
 
@@ -273,7 +273,7 @@ def test_killed_worker_loses_no_scenario(reference, client, tmp_path):
 
 def _fake_checkpoint(out: Path, spec: RunSpec) -> None:
     """``out`` as a run of ``spec`` that checkpointed scenario 0."""
-    from geotrack.atomic import write_json
+    from geotrack.outputs.atomic import write_json
 
     (out / "parts").mkdir(parents=True)
     pd.DataFrame({"index": [0]}).to_parquet(out / "parts" / "part-0000000.parquet")

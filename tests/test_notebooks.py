@@ -10,7 +10,7 @@ import nbformat
 import pytest
 from nbclient import NotebookClient
 
-from geotrack.scenario import random_scenario
+from geotrack.experiments.scenarios import random_scenario
 
 pytestmark = pytest.mark.slow  # executes every notebook
 

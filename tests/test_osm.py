@@ -1,4 +1,4 @@
-"""OpenStreetMap reading (geotrack.osm, and through geotrack.gis)."""
+"""OpenStreetMap reading (geotrack.io.osm, and through geotrack.io.vector)."""
 
 from __future__ import annotations
 
@@ -15,8 +15,7 @@ import shapely
 from conftest import shared_file
 
 from geotrack.errors import InputError
-from geotrack.gis import read_buildings, read_roads
-from geotrack.osm import (
+from geotrack.io.osm import (
     MISSING_NODES,
     NOT_ASSEMBLED,
     NOT_CLOSED,
@@ -24,7 +23,8 @@ from geotrack.osm import (
     read_osm_buildings,
     read_osm_highways,
 )
-from geotrack.report import LoadReport
+from geotrack.io.report import LoadReport
+from geotrack.io.vector import read_buildings, read_roads
 
 
 class OsmXml:

@@ -190,7 +190,7 @@ def test_library_writers_protect_the_worlds_files_without_being_told(tmp_path: P
     from conftest import write_box_city
 
     import geotrack
-    from geotrack.export import write_outputs
+    from geotrack.export.plan_outputs import write_outputs
 
     city = write_box_city(tmp_path, [[-60, -80, -20, 80, 30.0], [40, -30, 70, 30, 25.0]])
     world = geotrack.World.from_files(city)

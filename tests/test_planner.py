@@ -16,12 +16,12 @@ from conftest import SHARED_DATA, known_by_shapely, whole_map, write_box_city
 from shapely import Point, box
 
 from geotrack import InfeasibleError, InputError, PlanConfig, World, plan
-from geotrack.cost import Eq23Cost, ExactLos, JointCost, orbit_cost
+from geotrack.io.terrain import Terrain
+from geotrack.los.costs import Eq23Cost, ExactLos, JointCost, orbit_cost
+from geotrack.los.samples import TargetSamples
 from geotrack.planner.phases import best_phases, descent_phases, exhaustive_phases, min_gap
 from geotrack.planner.problem import CIRCLE_SPACING_M, OrbitProblem
-from geotrack.sampling import TargetSamples
 from geotrack.sensor import Sensor
-from geotrack.terrain import Terrain
 
 CRS = "EPSG:32633"
 ORIGIN = np.array([500_000.0, 4_500_000.0])
@@ -202,7 +202,7 @@ def test_paper_step2_is_the_brute_force_eq23_optimum():
 # ---------------------------------------------------------------------- global
 @pytest.mark.parametrize("n", [1, 2])
 def test_global_never_worse_than_paper(n):
-    from geotrack.scenario import random_scenario
+    from geotrack.experiments.scenarios import random_scenario
 
     for i in range(2):
         sc = random_scenario(7, i)

@@ -21,8 +21,7 @@ from matplotlib.figure import Figure
 from test_export import hand_plan
 
 from geotrack.config import PlanConfig
-from geotrack.planner import plan as geotrack_plan
-from geotrack.plot import (
+from geotrack.export.figures import (
     footprint_paths,
     plot_map,
     plot_plan,
@@ -30,6 +29,7 @@ from geotrack.plot import (
     save_plan_png,
     seen_share,
 )
+from geotrack.planner import plan as geotrack_plan
 from geotrack.sensor import Sensor
 from geotrack.world import World
 

@@ -18,7 +18,7 @@ from rasterio.transform import Affine
 from rasterio.windows import Window
 
 from geotrack.errors import InputError
-from geotrack.rasters import BYTES_PER_CELL, read_dem, surface_bytes
+from geotrack.io.rasters import BYTES_PER_CELL, read_dem, surface_bytes
 from geotrack.world import World
 
 HUGE = 60_000  # cells per side of the national DEM

@@ -9,7 +9,7 @@ from scipy import stats
 from shapely import LineString, Point
 
 from geotrack.errors import InputError
-from geotrack.roads import RoadNetwork
+from geotrack.io.roads import RoadNetwork
 
 # A "+" of two 200 m roads sharing the vertex (0, 0).
 CROSS = [
@@ -123,7 +123,7 @@ def test_samples_lie_on_real_road_files(source, tmp_path):
     from conftest import SHARED_DATA
 
     from geotrack.crs import estimate_utm_crs
-    from geotrack.gis import read_roads
+    from geotrack.io.vector import read_roads
 
     if source == "generated":
         path, crs = write_grid_roads(tmp_path), "EPSG:32633"

@@ -13,8 +13,8 @@ from shapely import LineString, box
 
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
-from geotrack.sampling import blg_radius, sample_roofs, sample_target
-from geotrack.terrain import Terrain
+from geotrack.io.terrain import Terrain
+from geotrack.los.samples import blg_radius, sample_roofs, sample_target
 from geotrack.world import World
 
 CRS = "EPSG:32633"

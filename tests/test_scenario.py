@@ -13,8 +13,8 @@ from click.testing import CliRunner
 from geotrack_cli.main import cli
 
 from geotrack.errors import InputError
+from geotrack.experiments.scenarios import ScenarioParams, random_scenario, scenario_seed_sequence
 from geotrack.planner import plan
-from geotrack.scenario import ScenarioParams, random_scenario, scenario_seed_sequence
 
 
 def _same(a, b) -> bool:

@@ -7,12 +7,12 @@ import pytest
 import shapely
 from conftest import DEFAULT_ORIGIN, box_world, in_range_by_numpy
 
-from geotrack import cell_kernels as cells_k
-from geotrack import shadow_kernels as kern
-from geotrack.seen_rule import SeenRule
+from geotrack.los.seen_rule import SeenRule
+from geotrack.maps._shadows import cell_kernels as cells_k
+from geotrack.maps._shadows import kernels as kern
+from geotrack.maps._shadows.geometry import bit_rows, row_blocks
+from geotrack.maps._shadows.wedge_kernels import ROW_BLOCK
 from geotrack.sensor import Sensor
-from geotrack.shadow_geometry import bit_rows, row_blocks
-from geotrack.wedge_kernels import ROW_BLOCK
 
 OX, OY = DEFAULT_ORIGIN
 

@@ -20,14 +20,14 @@ from pyproj import Transformer
 
 from geotrack import InputError, PlanConfig
 from geotrack.closedloop.loop import line_of_sight
-from geotrack.cost import ExactLos
-from geotrack.montecarlo import RunSpec
+from geotrack.experiments.montecarlo import RunSpec
+from geotrack.experiments.scenarios import random_scenario
+from geotrack.los.costs import ExactLos
+from geotrack.los.samples import TargetSamples
+from geotrack.maps.raster import visibility_at_points
 from geotrack.orbit import Orbit
 from geotrack.planner import plan
-from geotrack.sampling import TargetSamples
-from geotrack.scenario import random_scenario
 from geotrack.sensor import Sensor
-from geotrack.viewshed import visibility_at_points
 
 TARGET = np.zeros(3)
 
@@ -270,7 +270,7 @@ def test_plan_config_read_back_from_its_dict() -> None:
 
 
 def test_the_closed_loops_sensing_applies_the_sensor_and_the_coverage() -> None:
-    from geotrack.closedloop.sensing import seen, seen_probability
+    from geotrack.los.sensing import seen, seen_probability
 
     world = box_world([(-300, -300, -299, -299, 1.0)])  # open ground, known where given
     target = np.array([*DEFAULT_ORIGIN, 0.0])

@@ -22,7 +22,7 @@ from conftest import DEMO_CITY, DEMO_DEM, sha256_of
 from geotrack_cli.main import cli
 
 from geotrack import PlanConfig, World, plan
-from geotrack.cost import Eq23Cost, JointCost
+from geotrack.los.costs import Eq23Cost, JointCost
 from geotrack.planner.phases import (
     best_phases,
     descent_phases,

@@ -5,7 +5,7 @@ shortcuts: the terrain test by blocks (never calls a segment clear that
 Embree finds blocked), the ground under a building counted as solid (a
 target below the base is surely shadowed only when the DEM really fills the
 column), the table lookup of two UAVs (the same decisions as
-:func:`~geotrack.cell_kernels.settle`), and the settled-cell bit rows.
+:func:`~geotrack.maps._shadows.cell_kernels.settle`), and the settled-cell bit rows.
 """
 
 from __future__ import annotations
@@ -18,13 +18,13 @@ from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, whole_map
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from geotrack import cell_kernels as cells_k
-from geotrack import shadow_kernels as kern
-from geotrack.shadow_geometry import bit_rows, terrain_fills_columns
-from geotrack.shadow_prisms import PRISM_VERTICES, building_prisms, convex_pieces
-from geotrack.shadow_terrain import TerrainBounds
-from geotrack.terrain import Terrain
-from geotrack.viewshed import visibility_raster
+from geotrack.io.terrain import Terrain
+from geotrack.maps._shadows import cell_kernels as cells_k
+from geotrack.maps._shadows import kernels as kern
+from geotrack.maps._shadows.geometry import bit_rows, terrain_fills_columns
+from geotrack.maps._shadows.prisms import PRISM_VERTICES, building_prisms, convex_pieces
+from geotrack.maps._shadows.terrain import TerrainBounds
+from geotrack.maps.raster import visibility_raster
 from geotrack.world import World
 
 E0, N0 = DEFAULT_ORIGIN

@@ -1,4 +1,4 @@
-"""Shadow maps (geotrack.shadows) against hand geometry and, cell for cell, the ray maps.
+"""Shadow maps (geotrack.maps._shadows.grid) against hand geometry and, cell for cell, the ray maps.
 
 The ray map (``method="rays"``: one Embree ray per cell, waypoint and UAV)
 is the referee: every shadow map here must equal it exactly (same float32
@@ -21,13 +21,13 @@ from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, DEMO_CITY, DEMO_DEM, shared_fi
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from geotrack import shadows
-from geotrack import terrain_kernels as terrain_k
-from geotrack.rasters import read_dem
-from geotrack.scenario import random_scenario
+from geotrack.experiments.scenarios import random_scenario
+from geotrack.io.rasters import read_dem
+from geotrack.maps._shadows import grid as shadows
+from geotrack.maps._shadows import terrain_kernels as terrain_k
+from geotrack.maps._shadows.geometry import offset_edges
+from geotrack.maps.raster import visibility_raster
 from geotrack.sensor import Sensor
-from geotrack.shadow_geometry import offset_edges
-from geotrack.viewshed import visibility_raster
 from geotrack.world import World
 
 E0, N0 = DEFAULT_ORIGIN

@@ -17,8 +17,8 @@ import trimesh
 from cityjson_fixtures import box, write_cityjson
 from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, whole_map, write_box_city, write_dem
 
-from geotrack.shadows import footprint_scene
-from geotrack.viewshed import visibility_raster
+from geotrack.maps._shadows.grid import footprint_scene
+from geotrack.maps.raster import visibility_raster
 from geotrack.world import World
 
 OX, OY = DEFAULT_ORIGIN

@@ -30,16 +30,16 @@ from geotrack.closedloop import (
     simulate,
     write_outputs,
 )
-from geotrack.closedloop.loop import centred_orbit
 from geotrack.closedloop.metrics import loss_durations, reacquire_times
 from geotrack.closedloop.observation import TargetEstimate, motion_samples
-from geotrack.closedloop.open_ground import open_ground_near
 from geotrack.closedloop.outputs import tracks_geojson
 from geotrack.closedloop.plots import save_animation
+from geotrack.closedloop.strategies.planner_orbits import centred_orbit
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
-from geotrack.roads import RoadNetwork
+from geotrack.io.roads import RoadNetwork
 from geotrack.world import World
+from geotrack.world.open_ground import open_ground_near
 
 ORIGIN = np.array(DEFAULT_ORIGIN)
 FAST = dict(n_ground=120, n_theta=24)  # small planner problems keep the loop tests quick
@@ -395,7 +395,7 @@ def test_cli_roads_beyond_the_map_are_clipped(tmp_path):
 
 
 def test_cli_airspeed_flies_the_loop_and_the_horizon_rollouts(tmp_path, monkeypatch):
-    import geotrack.closedloop.horizon as horizon_module
+    import geotrack.closedloop.strategies.horizon as horizon_module
 
     flown = []  # the airspeed of every aircraft horizon's rollouts integrate
 

@@ -10,21 +10,21 @@ from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, box_polygons, write_dem
 
 from geotrack.closedloop import STRATEGIES, SimConfig, TargetTrack, free_walk, simulate
 from geotrack.closedloop.flight import FixedWing, FlightState
-from geotrack.closedloop.horizon import Horizon, predict_free, predict_roads
 from geotrack.closedloop.loop import centred_orbit
 from geotrack.closedloop.observation import TargetEstimate
-from geotrack.closedloop.open_ground import open_ground_near
 from geotrack.closedloop.strategies import Situation
-from geotrack.closedloop.visibility_volume import (
+from geotrack.closedloop.strategies.horizon import Horizon, predict_free, predict_roads
+from geotrack.closedloop.strategies.visibility_volume import (
     VisibilityVolume,
     inscribed_radius,
     radius_bounds,
 )
 from geotrack.config import PlanConfig
+from geotrack.io.roads import RoadNetwork
 from geotrack.orbit import Orbit
-from geotrack.roads import RoadNetwork
 from geotrack.sensor import Sensor
 from geotrack.world import World
+from geotrack.world.open_ground import open_ground_near
 
 ORIGIN = np.array(DEFAULT_ORIGIN)
 FAST = dict(n_ground=100, n_theta=24)  # the planner's strategies: small problems
@@ -215,3 +215,9 @@ def test_oracle_is_horizon_with_the_true_future(tmp_path):
     assert xyz.shape == (1, len(times), 3) and np.all(w == 1.0)
     np.testing.assert_allclose(xyz[0, :, :2], track.position(times))
     assert isinstance(oracle.replan(now), Orbit)
+
+
+def test_the_registry_makes_every_strategy_the_loop_accepts():
+    from geotrack.closedloop import strategies
+
+    assert tuple(strategies.REGISTRY) == STRATEGIES

@@ -11,13 +11,13 @@ import shapely
 from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, box_polygons, shared_file
 from pyproj import CRS, Transformer
 
-from geotrack.closedloop.open_ground import open_ground_near
-from geotrack.closedloop.target import TargetTrack, free_walk, road_walk
-from geotrack.closedloop.trackfile import read_track
+from geotrack.closedloop.walks import free_walk, road_walk
 from geotrack.errors import InputError
-from geotrack.gis import read_roads
-from geotrack.roads import RoadNetwork
+from geotrack.io.roads import RoadNetwork
+from geotrack.io.tracks import TargetTrack, read_track
+from geotrack.io.vector import read_roads
 from geotrack.world import World
+from geotrack.world.open_ground import open_ground_near
 
 ORIGIN = np.array(DEFAULT_ORIGIN)
 UTM = CRS.from_user_input(DEFAULT_CRS)

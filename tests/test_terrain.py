@@ -13,10 +13,10 @@ from rasterio.transform import from_origin
 from shapely import Polygon, box
 
 from geotrack.errors import InputError
-from geotrack.geotiff import write_geotiff
-from geotrack.rasters import MAX_FILL_CELLS, read_dem
-from geotrack.report import LoadReport
-from geotrack.terrain import Terrain
+from geotrack.io.geotiff import write_geotiff
+from geotrack.io.rasters import MAX_FILL_CELLS, read_dem
+from geotrack.io.report import LoadReport
+from geotrack.io.terrain import Terrain
 
 SHARED = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 CAPE_TOWN = SHARED / "capetown_woodstock_dem_utm34s.tif"

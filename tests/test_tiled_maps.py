@@ -11,9 +11,9 @@ import rasterio
 from conftest import DEFAULT_ORIGIN, write_box_city, write_dem
 
 from geotrack.errors import InputError
+from geotrack.maps.raster import waypoints_raster
+from geotrack.maps.tiled import WorldSource, map_tile, tiled_visibility, tiles
 from geotrack.orbit import Orbit
-from geotrack.tiled_maps import WorldSource, map_tile, tiled_visibility, tiles
-from geotrack.viewshed import waypoints_raster
 from geotrack.world import World
 
 E0, N0 = DEFAULT_ORIGIN
@@ -78,8 +78,8 @@ def test_an_interrupted_map_resumes_from_its_tiles(tmp_path: Path, scene, client
     # reuse shows in the result) and the key of the map in <out>.parts/map.json.
     parts = tmp_path / "city.tif.parts"
     parts.mkdir()
-    from geotrack.tiled_maps import _Job
-    from geotrack.viewshed import raster_grid
+    from geotrack.maps.raster import raster_grid
+    from geotrack.maps.tiled import _Job
 
     x, y, _ = raster_grid(area, 2.0)
     job = _Job(source, wp, x, y, 1.5, "fraction", None, "blocked", "shadows")
@@ -115,7 +115,7 @@ def test_cli_city_wide_map_is_tiled_on_a_local_cluster(tmp_path: Path, monkeypat
     from click.testing import CliRunner
     from geotrack_cli.main import cli
 
-    from geotrack import tiled_maps
+    from geotrack.maps import tiled as tiled_maps
 
     city = write_box_city(tmp_path, BOXES)
     world = World.from_files(city)

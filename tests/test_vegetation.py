@@ -11,10 +11,9 @@ import shapely
 from cityjson_fixtures import box, write_cityjson
 from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, write_dem
 
-from geotrack.canopy import Canopy, crown_chords, scene_chords
 from geotrack.errors import InputError
-from geotrack.report import LoadReport
-from geotrack.vegetation import (
+from geotrack.io.report import LoadReport
+from geotrack.io.vegetation import (
     CROWN_PER_TRUNK,
     DEFAULT_EXTINCTION_PER_M,
     TREE_CROWN_M,
@@ -22,6 +21,7 @@ from geotrack.vegetation import (
     read_vegetation,
 )
 from geotrack.world import World
+from geotrack.world.canopy import Canopy, crown_chords, scene_chords
 
 OX, OY = DEFAULT_ORIGIN
 K = 0.4

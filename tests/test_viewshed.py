@@ -29,17 +29,17 @@ from conftest import (
 )
 from geotrack_cli.main import cli
 
-from geotrack import planfile
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
-from geotrack.orbit import Orbit
-from geotrack.planner import plan
-from geotrack.viewshed import (
+from geotrack.export import plan_json as planfile
+from geotrack.maps.raster import (
     raster_grid,
     visibility_at_points,
     visibility_raster,
     write_visibility_geotiff,
 )
+from geotrack.orbit import Orbit
+from geotrack.planner import plan
 from geotrack.world import World
 
 E0, N0 = DEFAULT_ORIGIN

@@ -1,4 +1,4 @@
-"""The visibility preview (geotrack.visibility_png): plan.png's frame, the marks, the underlay.
+"""The visibility preview (geotrack.maps.preview): plan.png's frame, the marks, the underlay.
 
 A hand-made 100 m x 100 m map in UTM 33N (10 m cells) with a known target
 and UAVs: every mark must land where it is, in metres east and north of the
@@ -14,11 +14,11 @@ from conftest import DEFAULT_ORIGIN, write_box_city, write_dem
 from matplotlib.collections import PathCollection
 from matplotlib.image import AxesImage
 
-from geotrack.basemap import Basemap
-from geotrack.mission_maps import MapSteps
+from geotrack.io.basemap import Basemap
+from geotrack.maps.orbits import MapOrbit
+from geotrack.maps.preview import PreviewMarks, visibility_figure
+from geotrack.maps.steps import MapSteps
 from geotrack.orbit import Orbit
-from geotrack.visibility_map import MapOrbit
-from geotrack.visibility_png import PreviewMarks, visibility_figure
 from geotrack.world import World
 
 E0, N0 = DEFAULT_ORIGIN

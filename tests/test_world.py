@@ -16,7 +16,7 @@ from shapely import Polygon, box
 
 from geotrack.crs import estimate_utm_crs
 from geotrack.errors import InputError
-from geotrack.rasters import read_dem
+from geotrack.io.rasters import read_dem
 from geotrack.world import SEGMENT_EPS_M, World
 
 UTM33 = "EPSG:32633"
@@ -118,7 +118,7 @@ def test_courtyard_visible_from_above_blocked_from_low_angles():
 
 
 def numpy_rays(a, b, origin):
-    """The ray formula in numpy float32 array operations (the reference of geotrack.ray_prep)."""
+    """The ray formula in numpy float32 array operations (the reference of geotrack.world.rays)."""
     start = (a - origin).astype(np.float32)
     d = (b - a).astype(np.float32)
     norm2 = d[..., 0] * d[..., 0]
@@ -132,7 +132,7 @@ def numpy_rays(a, b, origin):
 
 
 def test_rays_match_the_formula_for_pairs_and_all_pairs():
-    from geotrack.ray_prep import grid_rays, pair_rays
+    from geotrack.world.rays import grid_rays, pair_rays
 
     rng = np.random.default_rng(6)
     origin = np.array([500_000.0, 4_500_000.0, 20.0])

@@ -6,7 +6,7 @@ launch point (:attr:`SimConfig.start_xy`). Every ``t_opt`` seconds each
 strategy replans from its
 :class:`~geotrack.closedloop.observation.TargetEstimate`: the target's latest
 *observed* positions (the ``dt`` samples at which at least one UAV saw it,
-:func:`geotrack.closedloop.sensing.seen`; the start is known). While the
+:func:`geotrack.los.sensing.seen`; the start is known). While the
 target is lost the target region grows with the time since it was last seen
 (``r_tgt = (t_opt + age) * v_tgt``; :attr:`SimConfig.max_lost_s` can cap the
 age). Between replans the fleet flies onto and along the planned orbit
@@ -36,16 +36,18 @@ from geotrack.closedloop import strategies
 from geotrack.closedloop.config import STRATEGIES, SimConfig
 from geotrack.closedloop.flight import FlightState, fly
 from geotrack.closedloop.metrics import Simulation, StrategyRun
-from geotrack.closedloop.observation import TargetEstimate, motion_samples
-from geotrack.closedloop.open_ground import check_on_map
-from geotrack.closedloop.sensing import seen
-from geotrack.closedloop.target import TargetTrack
+from geotrack.closedloop.observation import TargetEstimate
+from geotrack.closedloop.strategies.base import Situation
+from geotrack.closedloop.strategies.planner_orbits import centred_orbit
 from geotrack.config import PlanConfig, UnknownPolicy
 from geotrack.crs import crs_label
 from geotrack.errors import InputError
+from geotrack.io.tracks import TargetTrack
 from geotrack.limits import check_memory, memory_budget
-from geotrack.orbit import Orbit, altitude_amsl
+from geotrack.los.sensing import seen
+from geotrack.orbit import Orbit
 from geotrack.sensor import Sensor
+from geotrack.world.open_ground import check_on_map
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -87,7 +89,7 @@ def line_of_sight(
     rng: np.random.Generator | None = None,
     unknown: UnknownPolicy = "blocked",
 ) -> np.ndarray:
-    """Which UAVs see the target at each sample (:func:`geotrack.closedloop.sensing.seen`).
+    """Which UAVs see the target at each sample (:func:`geotrack.los.sensing.seen`).
 
     Parameters
     ----------
@@ -113,31 +115,6 @@ def line_of_sight(
         sensor's limits and (under ``"blocked"``) inside the coverage.
     """
     return seen(world, uav_xyz, tgt_xyz[:, None, :], sensor, rng, unknown)
-
-
-def centred_orbit(world: World, target_xy: np.ndarray, config: PlanConfig) -> Orbit:
-    """The unoptimised orbit: centred on the target, ``n_uavs`` equally spaced.
-
-    Parameters
-    ----------
-    world : World
-        Gives the ground height at the target (for ``altitude_ref == "agl"``).
-    target_xy : array (2,)
-        Observed target position (m, World CRS).
-    config : PlanConfig
-        ``radius_m`` (m), ``n_uavs``, ``altitude_m`` (m) and ``altitude_ref``.
-
-    Returns
-    -------
-    Orbit
-        The planner's initial orbit (:meth:`Orbit.initial`): centre
-        ``target_xy``, radius ``config.radius_m`` (m), altitude
-        ``config.altitude_m`` AMSL or above the ground at the target (m),
-        UAVs evenly spaced on the ``n_theta`` waypoints.
-    """
-    t = np.asarray(target_xy, float)
-    altitude = altitude_amsl(world, t, config.altitude_m, config.altitude_ref)
-    return Orbit.initial(t, float(config.radius_m), altitude, config.n_uavs, config.n_theta)
 
 
 def run_strategy(
@@ -191,21 +168,14 @@ def run_strategy(
     estimate = TargetEstimate.start(track.position(0.0))
     orbit = centred_orbit(world, estimate.last_xy, plan_config)
     state = initial_state(orbit, sim, estimate.last_xy)
-    custom = (
-        strategies.make(strategy, world, plan_config, sim, track)
-        if strategy in strategies.NAMES
-        else None
-    )
+    chooser = strategies.make(strategy, world, plan_config, sim, track)
     failures = 0
     times, uavs, tgts, logged, rt, pt, cs, obs = [], [], [], [], [], [], [], []
     for k in range(n_seg):
         t_k = k * period
         t0 = time.perf_counter()
         try:
-            if custom is not None:
-                orbit = custom.replan(strategies.Situation(t_k, estimate, state, orbit))
-            else:
-                orbit = _replan(world, strategy, estimate, t_k, orbit, plan_config, sim)
+            orbit = chooser.replan(Situation(t_k, estimate, state, orbit))
         except InputError:
             if k == 0:
                 raise
@@ -330,31 +300,6 @@ def check_mission_memory(sim: SimConfig, n_uavs: int, n_strategies: int) -> None
 def _n_steps(sim: SimConfig) -> int:
     """Length of the mission in ``dt`` steps (the duration rounded up)."""
     return int(np.ceil(sim.duration_s / sim.dt_s - 1e-9))
-
-
-def _replan(
-    world: World,
-    strategy: str,
-    estimate: TargetEstimate,
-    t_now: float,
-    previous: Orbit,
-    config: PlanConfig,
-    sim: SimConfig,
-) -> Orbit:
-    """The orbit the planner's strategy ``strategy`` flies from ``t_now`` (s) on."""
-    obs_xy, velocity = estimate.last_xy, estimate.velocity_mps
-    if strategy == "centred":
-        return centred_orbit(world, obs_xy, config)
-    from geotrack.planner import plan
-
-    horizon = estimate.region_horizon_s(t_now, config.t_opt_s, sim.max_lost_s)
-    age = horizon - config.t_opt_s
-    cfg = config.replace(method=strategy, t_opt_s=horizon)
-    samples = None
-    if sim.motion_aware:
-        rng = np.random.default_rng((config.seed, round(t_now / sim.dt_s)))
-        samples = motion_samples(world, obs_xy, velocity, age, cfg, rng)
-    return plan(world, obs_xy, cfg, samples=samples, warm_start=previous.centre_xy).orbit
 
 
 def simulate(

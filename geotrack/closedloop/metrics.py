@@ -7,8 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from geotrack.closedloop.config import SimConfig
-from geotrack.closedloop.target import TargetTrack
 from geotrack.config import PlanConfig
+from geotrack.io.tracks import TargetTrack
 
 #: A sighting must last this long (s) to end a loss in the re-acquisition metrics.
 REACQUIRE_HOLD_S = 2.0

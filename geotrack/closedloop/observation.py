@@ -23,7 +23,7 @@ import numpy as np
 
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
-from geotrack.sampling import TargetSamples, sample_target
+from geotrack.los.samples import TargetSamples, sample_target
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -146,7 +146,7 @@ def motion_samples(
     ``t_opt``: the ``"gaussian"`` law, or with ``target_model == "roads"`` the
     road network within that network distance of the prediction (snapped onto
     the nearest road). Both halves come from
-    :func:`geotrack.sampling.sample_target` (footprints and off-DEM points
+    :func:`geotrack.los.samples.sample_target` (footprints and off-DEM points
     rejected); they are shuffled together, with equal weights.
 
     Parameters

@@ -9,10 +9,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from geotrack.atomic import write_json
 from geotrack.closedloop.metrics import Simulation
 from geotrack.closedloop.plots import plot_comparison, save_animation
 from geotrack.outputs import Inputs, OutputFolder, with_world_sources, write_output_set
+from geotrack.outputs.atomic import write_json
 
 if TYPE_CHECKING:
     from geotrack.world import World

@@ -10,8 +10,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import shapely
 
-from geotrack.atomic import atomic_path
 from geotrack.closedloop.metrics import Simulation
+from geotrack.outputs.atomic import atomic_path
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -49,7 +49,7 @@ def draw_tracks(ax: Axes, sim: Simulation, world: World) -> np.ndarray:
     """
     from matplotlib.collections import PathCollection
 
-    from geotrack.plot import footprint_paths
+    from geotrack.export.figures import footprint_paths
 
     origin = sim.track.xy[0]
     runs = list(sim.runs.values())

@@ -42,7 +42,7 @@ Infeasible centres are rejected; when none is feasible an
 :class:`~geotrack.errors.InfeasibleError` gives the lowest altitude at which
 the centred orbit clears the obstacles (or says that it leaves the DEM).
 
-The figures of the returned :class:`~geotrack.result.Plan` (cost, profile,
+The figures of the returned :class:`~geotrack.planner.result.Plan` (cost, profile,
 visibility) are always exact (ray cast on the full sample set); with
 ``los="approx"`` the approximation only steers the search and its own
 estimates are in ``plan.extra["approx"]``.
@@ -54,6 +54,22 @@ caches), :mod:`~geotrack.planner.paper` (step 1), :mod:`~geotrack.planner.search
 :mod:`~geotrack.planner.planning` (:func:`plan`).
 """
 
-from geotrack.planner.planning import plan
+from __future__ import annotations
+
+from importlib import import_module
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from geotrack.planner.planning import plan
 
 __all__ = ["plan"]
+
+
+def __getattr__(name: str) -> object:
+    """:func:`plan`, imported on first use (PEP 562): importing :mod:`~geotrack.planner.result`
+    alone (the CLI's ``--help``) must not load the World and Open3D."""
+    if name != "plan":
+        raise AttributeError(f"module 'geotrack.planner' has no attribute {name!r}")
+    value = import_module("geotrack.planner.planning").plan
+    globals()[name] = value
+    return value

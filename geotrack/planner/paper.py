@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from geotrack.cost import LosModel
+from geotrack.los.costs import LosModel
 from geotrack.planner.problem import OrbitProblem, Score
 
 

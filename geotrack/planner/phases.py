@@ -19,7 +19,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from geotrack.cost import Eq23Cost, JointCost
+from geotrack.los.costs import Eq23Cost, JointCost
 from geotrack.orbit import even_shifts
 
 EXHAUSTIVE_LIMIT = 5e6

@@ -9,7 +9,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from geotrack.config import PlanConfig
-from geotrack.cost import (
+from geotrack.crs import crs_label
+from geotrack.los.costs import (
     ApproxLos,
     Eq23Cost,
     ExactLos,
@@ -19,7 +20,7 @@ from geotrack.cost import (
     arc_length,
     orbit_cost,
 )
-from geotrack.crs import crs_label
+from geotrack.los.samples import TargetSamples, sample_roofs, sample_target
 from geotrack.orbit import altitude_amsl, even_shifts
 from geotrack.planner.checks import (
     check_coverage,
@@ -31,9 +32,8 @@ from geotrack.planner.checks import (
 )
 from geotrack.planner.paper import paper_step1
 from geotrack.planner.problem import OrbitProblem, Score
+from geotrack.planner.result import Plan
 from geotrack.planner.search import global_search
-from geotrack.result import Plan
-from geotrack.sampling import TargetSamples, sample_roofs, sample_target
 
 if TYPE_CHECKING:
     from geotrack.world import World

@@ -10,7 +10,7 @@ import shapely
 from numpy.typing import ArrayLike
 
 from geotrack.config import PlanConfig
-from geotrack.cost import Eq23Cost, JointCost, LosEval, LosModel
+from geotrack.los.costs import Eq23Cost, JointCost, LosEval, LosModel
 from geotrack.orbit import circle_xyz, ring_points
 from geotrack.planner.phases import RESTARTS, best_phases
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from geotrack.cost import ExactLos, LosModel
+from geotrack.los.costs import ExactLos, LosModel
+from geotrack.los.samples import TargetSamples
 from geotrack.planner.problem import OrbitProblem, Score
-from geotrack.sampling import TargetSamples
 
 COARSE_SAMPLES = 200
 COARSE_SAMPLES = 200

@@ -19,9 +19,25 @@ Line-of-sight conventions (:meth:`World.blocked`):
   segment between points at or above z = 0 never crosses it.
 """
 
-from geotrack.world.core import ABSOLUTE_BASE_TOLERANCE_M, World
-from geotrack.world.loading import RASTER_MARGIN_M, raster_window
-from geotrack.world.sight import SEGMENT_EPS_M
+from __future__ import annotations
+
+from importlib import import_module
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from geotrack.world.core import ABSOLUTE_BASE_TOLERANCE_M, World
+    from geotrack.world.loading import RASTER_MARGIN_M, raster_window
+    from geotrack.world.sight import SEGMENT_EPS_M
+
+#: Public name -> module defining it, imported on first use (PEP 562): the light modules of
+#: this package (:mod:`~geotrack.world.open_ground`) must not load Open3D.
+_EXPORTS = {
+    "ABSOLUTE_BASE_TOLERANCE_M": "geotrack.world.core",
+    "RASTER_MARGIN_M": "geotrack.world.loading",
+    "SEGMENT_EPS_M": "geotrack.world.sight",
+    "World": "geotrack.world.core",
+    "raster_window": "geotrack.world.loading",
+}
 
 __all__ = [
     "ABSOLUTE_BASE_TOLERANCE_M",
@@ -30,3 +46,12 @@ __all__ = [
     "World",
     "raster_window",
 ]
+
+
+def __getattr__(name: str) -> object:
+    """A public name of :data:`_EXPORTS`, imported from its module on first use."""
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'geotrack.world' has no attribute {name!r}")
+    value = getattr(import_module(_EXPORTS[name]), name)
+    globals()[name] = value
+    return value

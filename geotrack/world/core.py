@@ -20,24 +20,24 @@ import shapely
 from numpy.typing import NDArray
 from pyproj import CRS, Transformer
 
-from geotrack.canopy import Canopy, crown_boxes
-from geotrack.coverage import Coverage, known_area
 from geotrack.crs import (
     LONLAT,
     check_scale,
     crs_label,
 )
-from geotrack.dsm import (
+from geotrack.errors import InputError
+from geotrack.io.dsm import (
     CellMask,
 )
-from geotrack.errors import InputError
-from geotrack.layers import ObstacleLayer, grid_extent
-from geotrack.mesh import extrude_footprints
-from geotrack.report import LoadReport
-from geotrack.terrain import (
+from geotrack.io.layers import ObstacleLayer, grid_extent
+from geotrack.io.report import LoadReport
+from geotrack.io.terrain import (
     Terrain,
 )
-from geotrack.vegetation import Foliage, parse_foliage
+from geotrack.io.vegetation import Foliage, parse_foliage
+from geotrack.world.canopy import Canopy, crown_boxes
+from geotrack.world.coverage import Coverage, known_area
+from geotrack.world.extrusion import extrude_footprints
 from geotrack.world.foliage import FoliageSight
 from geotrack.world.frames import from_geodataframe
 from geotrack.world.known import CoverageQueries
@@ -71,7 +71,7 @@ class World(FoliageSight, CoverageQueries):
         in absolute World CRS coordinates.
     no_target : sequence of CellMask
         Grid cells where no target may stand beyond the footprints (a DSM's
-        roofs and trees, :func:`geotrack.dsm.no_target_cells`).
+        roofs and trees, :func:`geotrack.io.dsm.no_target_cells`).
     extents : mapping of str to shapely geometry, optional
         Known-extent polygons of sources the World cannot infer (the bbox
         the buildings were read in); see :attr:`extents`.
@@ -82,7 +82,7 @@ class World(FoliageSight, CoverageQueries):
         Whether ``terrain`` is meshed into the scene (False for a ground found
         under meshes, which already hold every obstacle surface).
     canopy : Canopy, optional
-        Vegetation placed on the ground (:mod:`geotrack.vegetation`).
+        Vegetation placed on the ground (:mod:`geotrack.io.vegetation`).
     foliage : "opaque" or float
         ``"opaque"``: the canopy is a solid layer (``"vegetation"``) of the
         scene. A number ``K`` (1/m): Beer–Lambert foliage, kept out of the

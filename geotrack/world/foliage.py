@@ -6,8 +6,8 @@ import numpy as np
 import open3d as o3d
 from numpy.typing import ArrayLike, NDArray
 
-from geotrack.canopy import Canopy, crown_chords, scene_chords
-from geotrack.vegetation import Foliage
+from geotrack.io.vegetation import Foliage
+from geotrack.world.canopy import Canopy, crown_chords, scene_chords
 from geotrack.world.sight import _CHUNK_RAYS, SightLines, _points, _segment_ends
 
 
@@ -39,7 +39,7 @@ class FoliageSight(SightLines):
 
         Exact: analytic chords through the crown spheroids plus the entry and
         exit points of the area and 3-D model canopies (a separate scene);
-        :func:`geotrack.canopy.crown_chords`, :func:`~geotrack.canopy.scene_chords`.
+        :func:`geotrack.world.canopy.crown_chords`, :func:`~geotrack.world.canopy.scene_chords`.
 
         Parameters
         ----------

@@ -14,7 +14,6 @@ import pandas as pd
 import shapely
 from pyproj import CRS
 
-from geotrack.canopy import Canopy
 from geotrack.crs import (
     LONLAT,
     crs_label,
@@ -22,16 +21,17 @@ from geotrack.crs import (
     parse_crs,
     require_projected,
 )
-from geotrack.dsm import (
+from geotrack.errors import InputError
+from geotrack.io.dsm import (
     CellMask,
 )
-from geotrack.errors import InputError
-from geotrack.layers import ObstacleLayer
-from geotrack.report import LoadReport
-from geotrack.terrain import (
+from geotrack.io.layers import ObstacleLayer
+from geotrack.io.report import LoadReport
+from geotrack.io.terrain import (
     Terrain,
 )
-from geotrack.vegetation import Foliage
+from geotrack.io.vegetation import Foliage
+from geotrack.world.canopy import Canopy
 
 if TYPE_CHECKING:
     from geotrack.world.core import World

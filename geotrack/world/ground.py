@@ -9,10 +9,10 @@ import shapely
 from numpy.typing import ArrayLike, NDArray
 from pyproj import CRS, Transformer
 
-from geotrack.dsm import (
+from geotrack.io.dsm import (
     CellMask,
 )
-from geotrack.terrain import (
+from geotrack.io.terrain import (
     Terrain,
     broadcast_xy,
 )

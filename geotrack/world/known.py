@@ -2,7 +2,7 @@
 
 The companions of :meth:`~geotrack.world.World.blocked` and
 :meth:`~geotrack.world.World.visibility` for the third state of a line of
-sight, *unknown* (:mod:`geotrack.coverage`).
+sight, *unknown* (:mod:`geotrack.world.coverage`).
 """
 
 from __future__ import annotations
@@ -11,16 +11,16 @@ import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
 
-from geotrack.coverage import Coverage
-from geotrack.ray_prep import first_non_finite
-from geotrack.terrain import broadcast_xy
+from geotrack.io.terrain import broadcast_xy
+from geotrack.world.coverage import Coverage
+from geotrack.world.rays import first_non_finite
 from geotrack.world.sight import SightLines, _non_finite, _points, _segment_ends
 
 
 class CoverageQueries(SightLines):
     """The coverage methods of :class:`geotrack.world.World` (a mixin).
 
-    Attributes used: ``_coverage`` (a :class:`~geotrack.coverage.Coverage`,
+    Attributes used: ``_coverage`` (a :class:`~geotrack.world.coverage.Coverage`,
     set by the World's constructor).
     """
 
@@ -33,7 +33,7 @@ class CoverageQueries(SightLines):
         The intersection of :attr:`extents` (each obstacle source's known
         area), or the polygon given as ``coverage``. A line of sight whose
         ground track leaves it is *unknown* (:meth:`unknown`): there may be
-        obstacles the World does not have. See :mod:`geotrack.coverage`.
+        obstacles the World does not have. See :mod:`geotrack.world.coverage`.
         """
         return self._coverage.area
 

@@ -17,16 +17,15 @@ import shapely
 from pyproj import CRS
 
 from geotrack import limits
-from geotrack.canopy import Canopy
-from geotrack.cityjson import horizontal_crs, is_cityjson_path, read_cityjson
-from geotrack.cityjson_model import model_ground, model_layers
-from geotrack.coverage import read_coverage
 from geotrack.crs import (
     bbox_in_crs,
     parse_crs,
     require_projected,
 )
-from geotrack.dsm import (
+from geotrack.errors import InputError
+from geotrack.io.cityjson import horizontal_crs, is_cityjson_path, read_cityjson
+from geotrack.io.cityjson_model import model_ground, model_layers
+from geotrack.io.dsm import (
     DSM_LOW_M,
     CellMask,
     dsm_layer,
@@ -35,15 +34,16 @@ from geotrack.dsm import (
     obstacle_footprints,
     read_dsm,
 )
-from geotrack.errors import InputError
-from geotrack.gis import read_buildings
-from geotrack.heights import DEFAULT_HEIGHT_M, STOREY_HEIGHT_M
-from geotrack.layers import ObstacleLayer
-from geotrack.meshes import MESH_SUFFIXES, mesh_ground, mesh_layer
-from geotrack.rasters import read_dem, surface_bytes
-from geotrack.report import LoadReport
-from geotrack.terrain import Terrain
-from geotrack.vegetation import Foliage, Vegetation, parse_foliage, read_vegetation
+from geotrack.io.heights import DEFAULT_HEIGHT_M, STOREY_HEIGHT_M
+from geotrack.io.layers import ObstacleLayer
+from geotrack.io.mesh_files import MESH_SUFFIXES, mesh_ground, mesh_layer
+from geotrack.io.rasters import read_dem, surface_bytes
+from geotrack.io.report import LoadReport
+from geotrack.io.terrain import Terrain
+from geotrack.io.vector import read_buildings
+from geotrack.io.vegetation import Foliage, Vegetation, parse_foliage, read_vegetation
+from geotrack.world.canopy import Canopy
+from geotrack.world.coverage import read_coverage
 
 if TYPE_CHECKING:
     from geotrack.world.core import World
@@ -189,22 +189,22 @@ def from_files(
     ----------
     buildings : path, optional
         Any vector format GDAL reads, or OpenStreetMap ``.osm.pbf`` / ``.osm``
-        (read by :func:`geotrack.gis.read_buildings`), or a CityJSON /
-        CityJSONSeq 3-D city model (:mod:`geotrack.cityjson`: its solids
+        (read by :func:`geotrack.io.vector.read_buildings`), or a CityJSON /
+        CityJSONSeq 3-D city model (:mod:`geotrack.io.cityjson`: its solids
         go into the scene with their absolute heights, its footprints into
         :attr:`buildings`; without a DEM or DSM the ground is interpolated
         from the model's ground points); or a mesh file (``.obj``, ``.ply``,
         ``.glb``, ``.gltf``), taken as the first of ``meshes``.
     dem : path, optional
-        GeoTIFF of ground heights (m), any CRS (read by :func:`geotrack.rasters.read_dem`).
+        GeoTIFF of ground heights (m), any CRS (read by :func:`geotrack.io.rasters.read_dem`).
     dsm : path, optional
         GeoTIFF of surface heights (m; roofs and trees baked in), any CRS
-        (read by :func:`geotrack.dsm.read_dsm`): an obstacle heightfield in
+        (read by :func:`geotrack.io.dsm.read_dsm`): an obstacle heightfield in
         the scene. With ``dem`` the DEM is the ground; without it the DSM
         is the ground too and targets stand only where it is locally flat
-        and low (:mod:`geotrack.dsm`).
+        and low (:mod:`geotrack.io.dsm`).
     meshes : sequence of paths
-        OBJ / PLY / glTF / GLB obstacle meshes (:mod:`geotrack.meshes`),
+        OBJ / PLY / glTF / GLB obstacle meshes (:mod:`geotrack.io.mesh_files`),
         georeferenced by their ``.json`` sidecar or by ``mesh_crs`` /
         ``mesh_origin``. Without a DEM the ground under them is the lowest
         surface a vertical ray meets (not added to the scene); without
@@ -217,13 +217,13 @@ def from_files(
     mesh_up : {"z", "y"}, optional
         The meshes' up axis (``"y"``: glTF, x east, y up, z south).
     vegetation : path or sequence of paths, optional
-        Trees and canopy areas (:func:`geotrack.vegetation.read_vegetation`:
+        Trees and canopy areas (:func:`geotrack.io.vegetation.read_vegetation`:
         OSM, or any GIS layer of points, lines, polygons), placed on the
         ground. CityJSON plant covers in ``buildings`` join them.
     foliage : "opaque" or float
         Canopies as solids in the scene, or Beer–Lambert foliage with this
         extinction coefficient (1/m; see :meth:`transmittance`;
-        :data:`geotrack.vegetation.DEFAULT_EXTINCTION_PER_M`).
+        :data:`geotrack.io.vegetation.DEFAULT_EXTINCTION_PER_M`).
     crs : CRS-like, optional
         World CRS (projected, metres). Default: the local UTM zone of the
         buildings (a CityJSON file's own projected CRS), else of the DEM,

@@ -1,6 +1,6 @@
 """Lines of sight in a World's scene: blocked segments, visibility of all pairs, clearance.
 
-Every query prepares its Embree rays with :mod:`geotrack.ray_prep` (the one
+Every query prepares its Embree rays with :mod:`geotrack.world.rays` (the one
 ray formula; NaN or infinite coordinates are an :class:`InputError`).
 """
 
@@ -11,8 +11,8 @@ import open3d as o3d
 from numpy.typing import ArrayLike, NDArray
 
 from geotrack.errors import InputError
-from geotrack.ray_prep import first_non_finite, grid_rays, pair_rays
 from geotrack.world.ground import GroundQueries
+from geotrack.world.rays import first_non_finite, grid_rays, pair_rays
 
 #: Length (m) cut from both ends of every segment in :meth:`World.blocked`.
 SEGMENT_EPS_M = 1e-3
@@ -97,7 +97,7 @@ class SightLines(GroundQueries):
         return self._occluded(rays)
 
     def _occluded(self, rays: NDArray[np.float32]) -> NDArray[np.bool_]:
-        """One Embree occlusion call on prepared rays ``(..., 6)`` (:mod:`geotrack.ray_prep`)."""
+        """One Embree occlusion call on prepared rays ``(..., 6)`` (:mod:`geotrack.world.rays`)."""
         hit = self.scene.test_occlusions(o3d.core.Tensor.from_numpy(rays), tnear=0.0, tfar=1.0)
         return hit.numpy()
 

@@ -1,0 +1,90 @@
+"""The closed loop's replanning strategies: one protocol, one registry.
+
+:func:`geotrack.closedloop.loop.run_strategy` replans every ``t_opt`` seconds.
+Every strategy is an object made once per
+mission (:func:`make`) whose :meth:`~base.Strategy.replan` receives a
+:class:`Situation` — the time, the strategy's own :class:`TargetEstimate`, the
+fleet's current flight state and the orbit it is flying — and returns the
+orbit to fly until the next replan:
+
+- ``centred``, ``paper``, ``global`` (:mod:`~geotrack.closedloop.strategies.planner_orbits`):
+  the planner's orbits around the observed target;
+- ``visibility-volume`` (:mod:`geotrack.closedloop.strategies.visibility_volume`): the literature's
+  occlusion-aware baseline for a Dubins tracker (Hague & Wolek 2025);
+- ``horizon`` (:mod:`geotrack.closedloop.strategies.horizon`): receding-horizon choice among
+  candidate orbits, scored by rolling the fleet's kinematics forward against
+  the predicted target motion;
+- ``oracle`` (:mod:`geotrack.closedloop.strategies.horizon`): the same candidates scored
+  against the target's *true* future positions. Not a strategy a user can
+  fly: an upper reference of what the candidates can achieve
+  (:data:`geotrack.closedloop.config.REFERENCES`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+from geotrack.closedloop.strategies.base import Situation, Strategy
+from geotrack.closedloop.strategies.horizon import Horizon
+from geotrack.closedloop.strategies.planner_orbits import Centred, Planned
+from geotrack.closedloop.strategies.visibility_volume import VisibilityVolume
+from geotrack.errors import InputError
+
+if TYPE_CHECKING:
+    from geotrack.closedloop.config import SimConfig
+    from geotrack.config import PlanConfig
+    from geotrack.io.tracks import TargetTrack
+    from geotrack.world import World
+
+__all__ = ["REGISTRY", "Situation", "Strategy", "make"]
+
+#: A strategy's factory: ``(world, plan_config, sim, track) -> Strategy``; only references
+#: (:data:`~geotrack.closedloop.config.REFERENCES`) may look at the true ``track``.
+Factory = Callable[["World", "PlanConfig", "SimConfig", "TargetTrack"], Strategy]
+
+#: Every strategy by name, in the order of :data:`~geotrack.closedloop.config.STRATEGIES`.
+REGISTRY: dict[str, Factory] = {
+    "centred": lambda world, config, sim, track: Centred(world, config),
+    "paper": lambda world, config, sim, track: Planned(world, "paper", config, sim),
+    "global": lambda world, config, sim, track: Planned(world, "global", config, sim),
+    "visibility-volume": lambda world, config, sim, track: VisibilityVolume(world, config, sim),
+    "horizon": lambda world, config, sim, track: Horizon(world, config, sim),
+    "oracle": lambda world, config, sim, track: Horizon(world, config, sim, truth=track),
+}
+
+
+def make(
+    name: str,
+    world: World,
+    plan_config: PlanConfig,
+    sim: SimConfig,
+    track: TargetTrack,
+) -> Strategy:
+    """A fresh strategy object for one mission.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`REGISTRY`.
+    world : World
+        The scene.
+    plan_config : PlanConfig
+        Planner parameters (``t_opt_s`` is the replanning period, s).
+    sim : SimConfig
+        Loop parameters (aircraft, guidance, wind, dt).
+    track : TargetTrack
+        The target's true motion — given to the references only.
+
+    Returns
+    -------
+    Strategy
+
+    Raises
+    ------
+    InputError
+        Unknown name.
+    """
+    if name not in REGISTRY:
+        raise InputError(f"unknown strategy {name!r}; choose from {', '.join(REGISTRY)}")
+    return REGISTRY[name](world, plan_config, sim, track)

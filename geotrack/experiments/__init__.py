@@ -1,0 +1,34 @@
+"""Experiments: the paper's Monte-Carlo, the paired closed-loop evaluation, random maps, the demo.
+
+The names below are imported on first use (PEP 562): they load Dask.
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from geotrack.experiments.evaluation.run import evaluate
+    from geotrack.experiments.evaluation.spec import EvaluationSpec, GeneratedWorld
+    from geotrack.experiments.montecarlo import RunSpec, run_montecarlo
+
+#: Public name -> module defining it.
+_LAZY = {
+    "EvaluationSpec": "geotrack.experiments.evaluation.spec",
+    "GeneratedWorld": "geotrack.experiments.evaluation.spec",
+    "RunSpec": "geotrack.experiments.montecarlo",
+    "evaluate": "geotrack.experiments.evaluation.run",
+    "run_montecarlo": "geotrack.experiments.montecarlo",
+}
+
+__all__ = ["EvaluationSpec", "GeneratedWorld", "RunSpec", "evaluate", "run_montecarlo"]
+
+
+def __getattr__(name: str) -> object:
+    """A lazily imported public name (:data:`_LAZY`)."""
+    if name not in _LAZY:
+        raise AttributeError(f"module 'geotrack.experiments' has no attribute {name!r}")
+    value = getattr(import_module(_LAZY[name]), name)
+    globals()[name] = value
+    return value

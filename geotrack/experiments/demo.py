@@ -1,0 +1,155 @@
+"""The demo's story in three lines: what circling the target sees, what the plan sees, and
+how long each closed-loop strategy kept a moving target in view.
+
+:func:`track_paired` runs the closed loop's paired evaluation in this process
+(:func:`geotrack.experiments.evaluation.runs.fly_runs`: a few target walks, the
+orbit circling the target and the receding-horizon planner each flown on
+every walk) and summarises it with the evaluation's statistics
+(:func:`geotrack.experiments.evaluation.report.summarise`: Student t 95 %
+intervals on the per-run fractions of time seen and on their paired
+differences); :class:`DemoStory` tells the result.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from geotrack.closedloop import FixedWing, SimConfig
+from geotrack.experiments.evaluation.report import summarise
+from geotrack.experiments.evaluation.runs import fly_runs
+from geotrack.experiments.evaluation.spec import BASELINE, EvaluationSpec
+from geotrack.planner.result import Plan
+
+if TYPE_CHECKING:
+    from geotrack.maps.tiled import WorldSource
+    from geotrack.world import World
+
+#: The strategy the demo's closed loop compares with circling the target.
+TRACKER = "horizon"
+
+#: The compass point (of 8) of a bearing in degrees clockwise from north.
+_COMPASS = (
+    "north",
+    "north-east",
+    "east",
+    "south-east",
+    "south",
+    "south-west",
+    "west",
+    "north-west",
+)
+
+
+def track_paired(
+    world: World,
+    source: WorldSource,
+    plan: Plan,
+    duration_s: float,
+    n_runs: int,
+    *,
+    progress: Callable[[float], object] | None = None,
+) -> dict:
+    """Circling the target and the horizon planner, closed loop, on ``n_runs`` target walks.
+
+    Parameters
+    ----------
+    world : World
+        The map the plan was made in.
+    source : WorldSource
+        Its files (recorded in the result's ``evaluation``).
+    plan : Plan
+        Gives the start of the walks (its target), the planner options (the
+        sensor range among them), the UAVs' airspeed and the seed of walk 0.
+    duration_s : float
+        Length of each walk and mission (s).
+    n_runs : int
+        Number of walks; walk ``i`` is seeded by the plan's seed + ``i``.
+    progress : callable, optional
+        Called with the simulated seconds of each finished loop segment.
+
+    Returns
+    -------
+    dict
+        :func:`geotrack.experiments.evaluation.report.summarise` of the runs
+        (strategies ``"centred"`` and ``"horizon"``).
+    """
+    config = plan.config
+    spec = EvaluationSpec(
+        source,
+        (float(plan.target_xy[0]), float(plan.target_xy[1])),
+        n_runs,
+        seed=config.seed,
+        strategies=(BASELINE, TRACKER),
+        plan_config=config,
+        sim_config=SimConfig(duration_s=duration_s, aircraft=FixedWing(config.airspeed_mps)),
+    )
+    table, _ = fly_runs(world, spec, range(n_runs), progress=progress)
+    return summarise(table, spec)
+
+
+@dataclass(frozen=True)
+class DemoStory:
+    """What the demo shows, from a plan and (optionally) its closed-loop comparison.
+
+    Attributes
+    ----------
+    plan : Plan
+        The demo's plan.
+    tracking : dict or None
+        :func:`track_paired` of the plan, or None (no closed-loop line).
+    """
+
+    plan: Plan
+    tracking: dict | None = None
+
+    def lines(self) -> list[str]:
+        """Two or three lines: the centred orbit, the plan, and (with tracking) the loop."""
+        p, cfg = self.plan, self.plan.config
+        shift = p.centre_xy - p.target_xy
+        bearing = float(np.degrees(np.arctan2(shift[0], shift[1])) % 360.0)
+        where = _COMPASS[int((bearing + 22.5) // 45) % 8]
+        gain = 100.0 * (p.visibility_optimised - p.visibility_initial)
+        lines = [
+            f"circling the target, {p.n_uavs} UAV(s) see {p.visibility_initial:.0%} of where it "
+            f"can be {cfg.t_opt_s:g} s later (the {cfg.r_tgt_m:.0f} m target region)",
+            f"geotrack's orbit ({cfg.method}), its centre {np.hypot(*shift):.0f} m {where}, "
+            f"sees {p.visibility_optimised:.0%} ({gain:+.0f} points)",
+        ]
+        if self.tracking is not None:
+            lines.append(tracking_line(self.tracking))
+        return lines
+
+
+def tracking_line(tracking: dict) -> str:
+    """The closed-loop line: both fractions of time seen and their paired difference with CI.
+
+    Parameters
+    ----------
+    tracking : dict
+        :func:`track_paired` output.
+
+    Returns
+    -------
+    str
+        E.g. ``"tracking the target on 120 s walks (each walk flown by both):
+        horizon keeps it in view 93% of the time vs circling 78% (paired
+        difference +15.2 points [+9.8, +20.6], 95 % CI, 10 runs)"``.
+    """
+    m = tracking["strategies"]
+    seen, circling = m[TRACKER]["fraction_seen"], m[BASELINE]["fraction_seen"]
+    d = m[TRACKER]["vs_centred"]
+    if d["ci_low"] is None:  # one run: no interval
+        spread = "no interval from one run"
+    else:
+        spread = f"[{100 * d['ci_low']:+.1f}, {100 * d['ci_high']:+.1f}], 95 % CI"
+    duration = tracking["evaluation"]["simulation"]["duration_s"]
+    return (
+        f"tracking the target on {duration:.0f} s walks (each walk flown by both): "
+        f"{TRACKER} keeps it in view {seen['mean']:.0%} of the time vs circling "
+        f"{circling['mean']:.0%} (paired difference {100 * d['mean']:+.1f} points "
+        f"{spread}, {d['n']} runs)"
+    )

@@ -1,0 +1,1 @@
+"""The paired closed-loop evaluation on Dask: every strategy flies the same target tracks; CIs."""

@@ -1,0 +1,223 @@
+"""What a paired closed-loop evaluation depends on: its map, spec and table columns.
+
+An :class:`EvaluationSpec` fixes everything a result depends on: the map (a
+:class:`geotrack.maps.tiled.WorldSource` of files, or a
+:class:`GeneratedWorld`; rebuilt once per worker — Open3D scenes do not
+pickle), the target's start, the planner and loop parameters, the strategies
+and the run seed. :data:`COLUMNS` and :data:`TRACK_COLUMNS` are the columns
+of ``runs.parquet`` and of the logged tracks; :func:`jsonable` the strict
+JSON form of the records (``run.json``, ``metrics.json``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING, cast
+
+import numpy as np
+
+from geotrack.closedloop.config import STRATEGIES, SimConfig
+from geotrack.closedloop.loop import check_mission_memory
+from geotrack.config import PlanConfig
+from geotrack.errors import InputError
+from geotrack.io.roads import RoadNetwork
+from geotrack.maps.tiled import WorldSource
+
+if TYPE_CHECKING:
+    import geopandas as gpd
+
+    from geotrack.world import World
+
+
+#: The strategy every other is compared with (paired differences).
+BASELINE = "centred"
+#: Columns of ``runs.parquet``.
+COLUMNS = [
+    "run",
+    "seed",
+    "strategy",
+    "reference",
+    "status",
+    "error",
+    "track_digest",
+    "track_length_m",
+    "fraction_seen",
+    "longest_loss_s",
+    "n_losses",
+    "n_losses_over_30s",
+    "mean_loss_s",
+    "reacquire_mean_s",
+    "reacquire_worst_s",
+    "mean_range_m",
+    "distance_flown_m",
+    "min_clearance_m",
+    "n_replans",
+    "replan_failures",
+    "replan_time_mean_s",
+    "replan_time_p95_s",
+    "replan_time_max_s",
+    "replan_times_s",
+]
+#: Columns that measure the machine, not the result; left out when comparing runs.
+TIMING_COLUMNS = ("replan_time_mean_s", "replan_time_p95_s", "replan_time_max_s", "replan_times_s")
+#: Columns of the logged tracks (``parts/tracks-*.parquet``; positions in m, World CRS).
+TRACK_COLUMNS = ["run", "strategy", "vehicle", "t", "x", "y", "z"]
+
+_GENERATED: dict[str, World] = {}  # per worker process: the World of the last generated map
+
+
+@dataclass(frozen=True)
+class GeneratedWorld:
+    """A map given as a building frame (a generated city), rebuilt on each worker.
+
+    Parameters
+    ----------
+    frame : GeoDataFrame
+        Buildings with ``height_m`` for :meth:`World.from_geodataframe`.
+    label : str
+        Its name in reports.
+    """
+
+    frame: gpd.GeoDataFrame = field(compare=False, hash=False, repr=False)
+    label: str
+    sha256: str = field(init=False)
+
+    def __post_init__(self) -> None:
+        digest = hashlib.sha256(self.frame.to_json(sort_keys=True).encode()).hexdigest()
+        object.__setattr__(self, "sha256", digest)
+
+    def to_dict(self) -> dict:
+        """JSON-ready description: the label and a digest of the frame."""
+        return {"generated": self.label, "sha256": self.sha256}
+
+    def load(self) -> World:
+        """The World (built once per process and frame)."""
+        from geotrack.world import World
+
+        if self.sha256 not in _GENERATED:
+            _GENERATED.clear()
+            _GENERATED[self.sha256] = World.from_geodataframe(self.frame)
+        return _GENERATED[self.sha256]
+
+
+def source_dict(source: WorldSource | GeneratedWorld) -> dict:
+    """JSON-ready description of a map source (``run.json``, ``metrics.json``)."""
+    if isinstance(source, GeneratedWorld):
+        return source.to_dict()
+    return cast("dict", jsonable(asdict(source)))
+
+
+@dataclass(frozen=True)
+class EvaluationSpec:
+    """What a paired evaluation computes (everything that changes its results).
+
+    Parameters
+    ----------
+    world : WorldSource or GeneratedWorld
+        The map.
+    start_xy : (float, float)
+        Start of the generated target motion (m, World CRS).
+    n_runs : int
+        Runs ``0 .. n_runs - 1``; run ``i`` uses seed ``seed + i``.
+    seed : int
+        Seed of run 0.
+    strategies : tuple of str
+        Strategies flown on every run (:data:`geotrack.closedloop.config.STRATEGIES`).
+    plan_config : PlanConfig
+        Planner parameters (its ``seed`` is replaced by each run's); with
+        ``target_model == "roads"`` the target drives on ``plan_config.roads``.
+    sim_config : SimConfig
+        Loop parameters (duration, dt, wind, aircraft, start).
+    track_file : str or None
+        A given target track instead of generated motion (every run flies it).
+    track_speed_mps : float or None
+        Constant speed along ``track_file`` (m/s).
+
+    Raises
+    ------
+    InputError
+        ``n_runs < 1``, unknown or repeated strategies, or a mission whose logs
+        would exceed the memory budget
+        (:func:`geotrack.closedloop.loop.check_mission_memory`).
+    """
+
+    world: WorldSource | GeneratedWorld
+    start_xy: tuple[float, float]
+    n_runs: int
+    seed: int = 0
+    strategies: tuple[str, ...] = STRATEGIES
+    plan_config: PlanConfig = field(default_factory=PlanConfig)
+    sim_config: SimConfig = field(default_factory=SimConfig)
+    track_file: str | None = None
+    track_speed_mps: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "strategies", tuple(self.strategies))
+        object.__setattr__(self, "start_xy", tuple(float(v) for v in self.start_xy))
+        if self.n_runs < 1:
+            raise InputError(f"n_runs must be >= 1, got {self.n_runs}", params=("n_runs",))
+        bad = [s for s in self.strategies if s not in STRATEGIES]
+        if bad or not self.strategies or len(set(self.strategies)) != len(self.strategies):
+            raise InputError(
+                f"strategies {','.join(self.strategies)} is not a list of distinct "
+                f"strategies from {', '.join(STRATEGIES)}",
+                params=("strategies",),
+            )
+        # each run flies one strategy at a time: refuse logs over budget before any work
+        check_mission_memory(self.sim_config, self.plan_config.n_uavs, 1)
+
+    def to_dict(self) -> dict:
+        """JSON-ready form (``run.json``; the roads by a digest of their graph)."""
+        roads = self.plan_config.roads
+        digest = None
+        if isinstance(roads, RoadNetwork):
+            h = hashlib.sha256(np.ascontiguousarray(roads.node_xy).tobytes())
+            h.update(np.ascontiguousarray(roads.edges).tobytes())
+            digest = h.hexdigest()
+        doc = jsonable(
+            {
+                "world": source_dict(self.world),
+                "start_xy": list(self.start_xy),
+                "n_runs": self.n_runs,
+                "seed": self.seed,
+                "strategies": list(self.strategies),
+                "plan_config": {**self.plan_config.to_dict(), "roads_sha256": digest},
+                "simulation": self.sim_config.to_dict(),
+                "track_file": self.track_file,
+                "track_speed_mps": self.track_speed_mps,
+            }
+        )
+        return cast("dict", doc)
+
+    def compatible(self, recorded: dict) -> bool:
+        """Whether an output folder's ``run.json`` (``recorded``) can be resumed by this spec.
+
+        Parameters
+        ----------
+        recorded : dict
+            A :meth:`to_dict` of an earlier evaluation.
+
+        Returns
+        -------
+        bool
+            True when everything but ``n_runs`` agrees.
+        """
+        a, b = dict(self.to_dict()), dict(recorded)
+        a.pop("n_runs", None)
+        b.pop("n_runs", None)
+        return a == b
+
+
+def jsonable(obj: object) -> object:
+    """Tuples as lists, numpy scalars as Python numbers, NaN as None (strict JSON)."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj

@@ -1,0 +1,1 @@
+"""GIS inputs: buildings, OSM, heights, rasters, DSMs, CityJSON, meshes, trees, roads, tracks."""

@@ -1,0 +1,1 @@
+"""The maps' exact shadow method (private): shadow rasterisation, its proof, its kernels."""

@@ -1,0 +1,237 @@
+"""One thread's share of a shadow map: the per-waypoint rasterising, settling and pending rays.
+
+:class:`ShadowJob` is what every waypoint shares (read-only);
+:class:`ShadowWorker` rasterises the shadows of its waypoints
+(:mod:`geotrack.maps._shadows.kernels`), settles the cells they decide and casts the
+rays of the others (:mod:`geotrack.maps._shadows.grid` explains why that is exact).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+from tqdm import tqdm
+
+from geotrack.los.seen_rule import TargetSight
+from geotrack.maps._shadows import cell_kernels as cells_k
+from geotrack.maps._shadows import kernels as kern
+from geotrack.maps._shadows import prism_kernels as prisms_k
+from geotrack.maps._shadows import wedge_kernels as wedges_k
+from geotrack.maps._shadows.geometry import Casters
+from geotrack.maps._shadows.prisms import Prisms
+from geotrack.maps._shadows.terrain import TerrainBounds
+
+if TYPE_CHECKING:
+    from geotrack.world import World
+
+
+@dataclass
+class ShadowJob:
+    """Everything the per-waypoint work of :func:`grid_visibility` shares (read-only)."""
+
+    world: World
+    x: NDArray[np.float64]  # (cols,) cell-centre eastings
+    y: NDArray[np.float64]  # (rows,) cell-centre northings
+    zt: NDArray[np.float64]  # (rows, cols) target heights, NaN = no target
+    row_min: NDArray[np.float64]  # (rows,) lowest target of each row, inf = none
+    block_min: NDArray[np.float64]  # (rows, blocks) lowest target of each run of a row
+    block_max: NDArray[np.float64]  # (rows, blocks) highest target of each run of a row
+    tile_min: NDArray[np.float64]  # (tile rows, tile cols) lowest target of each tile
+    grid: tuple[float, float, float]  # x0, y0 (top-left corner), res
+    valid: NDArray[np.bool_]  # (rows, cols)
+    near: NDArray[np.bool_]  # (rows, cols)
+    kind: NDArray[np.uint8]  # (rows, cols): 0 no target, 1 target, 2 target near a footprint
+    no_target: NDArray[np.uint64]  # (rows, ceil(cols / 64)) bit rows: the cells without a target
+    cells: NDArray[np.int64]  # flat indices of the valid cells
+    targets: NDArray[np.float64]  # (len(cells), 3)
+    pos: NDArray[np.float64]  # (n_theta * n_uavs, 3)
+    n_uavs: int
+    n_theta: int
+    trusted: NDArray[np.bool_]
+    reach: NDArray[np.float64]
+    zmin: float
+    casters: Casters
+    sure_base: NDArray[np.float64]  # per P- edge: lowest target it may surely shadow (m)
+    prisms: Prisms  # pieces of the buildings that can meet a segment (minus_base: sure bases)
+    handed: tuple[NDArray, NDArray]  # per P+ / P- edge: casters.*_handed, -inf for the others
+    horizon: TerrainBounds | None
+    sight: TargetSight | None  # sensor and coverage rule for ``targets`` (all known)
+    fraction: bool
+    batch: int
+
+
+class ShadowWorker:
+    """One thread's share of the waypoints: its buffers, losses and pending rays."""
+
+    def __init__(self, job: ShadowJob) -> None:
+        self.job = job
+        rows, cols = job.zt.shape
+        n = job.n_uavs
+        self.bits = np.zeros((n, rows, cols), dtype=np.uint8)
+        flat = (rows, cols + 1) if job.horizon is None else (1, 1)
+        self.cover_maybe = np.zeros(flat, dtype=np.int32)
+        self.cover_sure = np.zeros(flat, dtype=np.int32)
+        self.settled = np.empty_like(job.no_target)
+        self.span_lo = np.empty(rows, dtype=np.int64)
+        self.span_hi = np.empty(rows, dtype=np.int64)
+        self.scratch = job.horizon.scratch() if job.horizon else None
+        self.lost = np.zeros(rows * cols, dtype=np.int64)
+        self.pair_table = cells_k.pair_table(job.fraction)
+        self.pair_cell = np.empty(n * rows * cols, dtype=np.int64)
+        self.pair_uav = np.empty(n * rows * cols, dtype=np.int64)
+        self.pending: list[tuple[NDArray, NDArray | int]] = []
+        self.n_pending = 0
+        self.rays = 0
+        near = job.near
+        any_near = near.any(axis=1)
+        self.near_lo = np.where(any_near, near.argmax(axis=1), cols).astype(np.int64)
+        self.near_hi = np.where(any_near, cols - 1 - near[:, ::-1].argmax(axis=1), -1).astype(
+            np.int64
+        )
+
+    def run(self, waypoints: range, bar: tqdm) -> None:
+        """Settle every cell for each waypoint of ``waypoints``."""
+        for k in waypoints:
+            self.waypoint(k)
+            bar.update(1)
+
+    def waypoint(self, k: int) -> None:
+        """Burn the shadows of waypoint ``k``'s UAVs, settle the cells, queue the rays."""
+        job = self.job
+        c = job.casters
+        x0, y0, res = job.grid
+        first = k * job.n_uavs
+        rows, cols = job.zt.shape
+        sight = job.sight
+        # without elevation limits the sensor is tested on the grid (mark_out_of_range),
+        # the coverage per target; otherwise both per target (TargetSight.at)
+        on_grid = sight is not None and not sight.rule.sensor.limits_elevation
+        views = [None] * job.n_uavs if sight is None else [
+            (sight.coverage_at if on_grid else sight.at)(job.pos[first + i])
+            for i in range(job.n_uavs)
+        ]  # fmt: skip
+        limited = any(v is not None for v in views)
+        if not job.trusted[first : first + job.n_uavs].all():
+            self.span_lo[:] = 0
+            self.span_hi[:] = cols - 1
+        else:
+            self.span_lo[:] = self.near_lo
+            self.span_hi[:] = self.near_hi
+        for i in range(job.n_uavs):
+            j = first + i
+            wx, wy, wz = job.pos[j]
+            # the cells this position cannot see, before the burns: their shadows are skipped
+            self.settled[:] = job.no_target
+            view = views[i]
+            if view is not None:
+                cells_k.mark_unseen(
+                    self.bits[i], job.cells[np.flatnonzero(~view)], self.span_lo, self.span_hi,
+                    self.settled,
+                )  # fmt: skip
+            if on_grid and sight is not None and not sight.surely_in_view(job.pos[j]):
+                limited |= cells_k.mark_out_of_range(
+                    self.bits[i], self.settled, self.span_lo, self.span_hi, job.kind, job.x,
+                    job.y, job.zt, job.block_min, job.block_max, wx, wy, wz,
+                    sight.rule.sensor.range_squared,
+                ) > 0  # fmt: skip
+            if job.trusted[j] and job.horizon is None:  # flat ground: one target height
+                for cover, solid, sure in (
+                    (self.cover_maybe, c.plus, False),
+                    (self.cover_sure, c.minus, True),
+                ):
+                    e = solid.concave_edges
+                    kern.burn_intervals(
+                        cover, self.span_lo, self.span_hi, x0, y0, res, wx, wy, wz,
+                        e[:, 0], e[:, 1], e[:, 2], e[:, 3], solid.concave_top,
+                        solid.concave_base, job.zmin, float(job.reach[j]), sure,
+                    )  # fmt: skip
+                    kern.burn_hulls(
+                        cover, self.span_lo, self.span_hi, x0, y0, res, wx, wy, wz,
+                        solid.hull_x, solid.hull_y, solid.hull_start, solid.hull_top,
+                        solid.hull_base, job.zmin, float(job.reach[j]), sure,
+                    )  # fmt: skip
+                if not limited and job.n_uavs == 1:
+                    n = cells_k.settle_flat(
+                        self.cover_maybe, self.cover_sure, self.span_lo, self.span_hi,
+                        job.kind, job.fraction, self.lost, self.pair_cell,
+                    )  # fmt: skip
+                    self._queue(n, first)
+                    return
+                cells_k.cover_to_bits(
+                    self.cover_maybe, self.cover_sure, self.span_lo, self.span_hi, self.bits[i]
+                )
+            elif job.trusted[j]:
+                p, m, q = c.plus, c.minus, job.prisms
+                prisms_k.burn_prisms(
+                    self.bits[i], self.settled, self.span_lo, self.span_hi, job.zt, job.block_min,
+                    job.block_max, job.tile_min, x0, y0, res, wx, wy, wz, q.plus_x, q.plus_y,
+                    q.plus_start, q.plus_top, q.minus_x, q.minus_y, q.minus_start, q.minus_top,
+                    q.minus_base, job.zmin, float(job.reach[j]),
+                )  # fmt: skip
+                for solid, base, handed, flag, sure in (
+                    (p, p.base, job.handed[0], kern.MAYBE, False),
+                    (m, job.sure_base, job.handed[1], kern.SURE, True),
+                ):
+                    e = solid.edges
+                    wedges_k.burn_wedges(
+                        self.bits[i], self.settled, self.span_lo, self.span_hi, job.zt, job.row_min,
+                        job.block_min, job.block_max, job.tile_min, x0, y0, res, wx, wy, wz,
+                        e[:, 0], e[:, 1],
+                        e[:, 2], e[:, 3], solid.top, base, handed, job.zmin,
+                        float(job.reach[j]), flag, sure,
+                    )  # fmt: skip
+            if job.horizon is not None and self.scratch is not None:
+                job.horizon.mark(
+                    job.pos[j], self.bits[i], kern.TERRAIN, self.span_lo, self.span_hi,
+                    self.scratch,
+                )  # fmt: skip
+        if job.n_uavs == 1:
+            n = cells_k.settle_one(
+                self.bits[0], self.span_lo, self.span_hi, job.kind, bool(job.trusted[first]),
+                self.lost, self.pair_cell,
+            )  # fmt: skip
+            self._queue(n, first)
+            return
+        if job.n_uavs == 2 and job.trusted[first : first + 2].all():
+            n = cells_k.settle_pair(
+                self.bits, self.span_lo, self.span_hi, job.kind, self.pair_table, self.lost,
+                self.pair_cell, self.pair_uav,
+            )  # fmt: skip
+        else:
+            n = cells_k.settle(
+                self.bits, self.span_lo, self.span_hi, job.valid, job.near, job.trusted[first:
+                first + job.n_uavs], job.fraction, self.lost,
+                self.pair_cell, self.pair_uav,
+            )  # fmt: skip
+        self._queue(n, first, self.pair_uav[:n])
+
+    def _queue(self, n: int, first: int, uav: NDArray | int = 0) -> None:
+        """Queue the first ``n`` undecided pairs (UAV positions ``first + uav``)."""
+        if n:
+            self.pending.append((self.pair_cell[:n].copy(), first + uav))
+            self.n_pending += n
+            if self.n_pending >= self.job.batch:
+                self.flush()
+
+    def flush(self) -> None:
+        """Cast the pending rays; every one found clear takes its loss back."""
+        if not self.pending:
+            return
+        job = self.job
+        cell = np.concatenate([p[0] for p in self.pending])
+        pos = np.concatenate([np.broadcast_to(p[1], p[0].shape) for p in self.pending])
+        self.pending.clear()
+        self.n_pending = 0
+        r, col = np.divmod(cell, job.zt.shape[1])
+        a = np.column_stack([job.x[col], job.y[r], job.zt.ravel()[cell]])  # the ray map's targets
+        clear = ~job.world.blocked(a, job.pos[pos])
+        self.rays += len(cell)
+        cell, pos = cell[clear], pos[clear]
+        if job.fraction:  # a waypoint is lost once per cell, however many UAVs saw it
+            key = np.unique(cell * job.n_theta + pos // job.n_uavs)
+            np.subtract.at(self.lost, key // job.n_theta, 1)
+        else:
+            np.subtract.at(self.lost, cell, 1)

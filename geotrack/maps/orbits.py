@@ -1,0 +1,358 @@
+"""What a visibility map is made for: an orbit, its line-of-sight parameters, the mapped extent.
+
+The orbit comes from a ``plan.json`` (:meth:`MapOrbit.from_plan`: reprojected
+into the World, checked against its ground) or is given by its centre in
+lon/lat, radius and altitude (:meth:`MapOrbit.from_centre`: UAVs evenly
+spaced unless their phases are given). :meth:`MapOrbit.raster` computes the
+map with :func:`geotrack.maps.raster.visibility_raster`.
+Several orbits and flown missions: :mod:`geotrack.maps.steps`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from affine import Affine
+
+from geotrack.config import PlanConfig, UnknownPolicy
+from geotrack.crs import LONLAT, bbox_in_crs
+from geotrack.errors import InputError
+from geotrack.export.plan_json import orbit_in_world, plan_sensor
+from geotrack.limits import MAX_ALTITUDE_M, check_number
+from geotrack.maps.raster import Method, Mode, visibility_raster
+from geotrack.orbit import AltitudeRef, Orbit, altitude_amsl
+from geotrack.sensor import Sensor
+
+if TYPE_CHECKING:
+    from geotrack.world import World
+
+_DEFAULTS = PlanConfig()
+
+
+@dataclass(frozen=True)
+class MapOrbit:
+    """An orbit to map, with the parameters of its lines of sight.
+
+    Attributes
+    ----------
+    orbit : Orbit
+        The orbit (m, World CRS; altitude AMSL).
+    target_xy : ndarray (2,)
+        Where the map is centred by default (m): the plan's target, or the
+        orbit centre.
+    n_theta : int
+        Waypoints of UAV 0 (:meth:`Orbit.waypoints`).
+    target_height_m : float
+        Height of the target above the ground (m).
+    sensor : Sensor
+        Range and elevation limits (:class:`~geotrack.sensor.Sensor`): a line
+        of sight outside them is not seen.
+    unknown : {"blocked", "open"}
+        A line of sight leaving the World's coverage: not seen, or as ray cast.
+    """
+
+    orbit: Orbit
+    target_xy: np.ndarray
+    n_theta: int = _DEFAULTS.n_theta
+    target_height_m: float = _DEFAULTS.target_height_m
+    sensor: Sensor = _DEFAULTS.sensor
+    unknown: UnknownPolicy = _DEFAULTS.unknown
+
+    @classmethod
+    def from_plan(
+        cls,
+        doc: dict,
+        world: World,
+        name: str = "plan",
+        *,
+        n_theta: int | None = None,
+        target_height_m: float | None = None,
+        sensor: Sensor | None = None,
+        unknown: UnknownPolicy | None = None,
+    ) -> MapOrbit:
+        """The orbit and line-of-sight parameters of a ``plan.json``, in ``world``'s CRS.
+
+        Parameters
+        ----------
+        doc : dict
+            The plan document (:func:`geotrack.export.plan_json.read_plan_json`).
+        world : World
+            The World mapped over: gives the CRS and the ground, which must be
+            the plan's (:func:`geotrack.export.plan_json.orbit_in_world`).
+        name : str
+            The plan's source, for messages.
+        n_theta, target_height_m, sensor, unknown : optional
+            Replace the plan's values (the plan's sensor: ``plan.json``
+            ``sensor``, or ``config.max_range_m`` in a plan made before it; its
+            ``config.unknown``, ``"open"`` in a plan made before the coverage).
+
+        Returns
+        -------
+        MapOrbit
+
+        Raises
+        ------
+        InputError
+            Malformed values, or a plan made over other ground.
+        """
+        orbit, target = orbit_in_world(doc, world, name)
+        try:
+            planned_n = int(doc["n_theta"])
+            planned_height = float(doc["target_height_m"])
+            planned_sensor = plan_sensor(doc)
+            planned_unknown = (doc.get("config") or {}).get("unknown", "open")
+        except (AttributeError, KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"{name}: orbit values are not numbers ({exc})") from None
+        return cls(
+            orbit,
+            target,
+            n_theta=planned_n if n_theta is None else n_theta,
+            target_height_m=planned_height if target_height_m is None else target_height_m,
+            sensor=planned_sensor if sensor is None else sensor,
+            unknown=planned_unknown if unknown is None else unknown,
+        )
+
+    @classmethod
+    def from_centre(
+        cls,
+        world: World,
+        centre_lonlat: tuple[float, float],
+        radius_m: float,
+        altitude_m: float,
+        *,
+        altitude_ref: AltitudeRef = "agl",
+        n_uavs: int | None = None,
+        phases_deg: Sequence[float] | None = None,
+        n_theta: int | None = None,
+        target_height_m: float | None = None,
+        sensor: Sensor | None = None,
+        unknown: UnknownPolicy | None = None,
+    ) -> MapOrbit:
+        """An orbit given by its centre (lon/lat), radius and altitude.
+
+        Parameters
+        ----------
+        world : World
+            Gives the CRS and the ground at the centre.
+        centre_lonlat : (float, float)
+            Orbit centre (degrees).
+        radius_m : float
+            Orbit radius (m).
+        altitude_m : float
+            Orbit altitude (m), above the ground at the centre (``"agl"``) or
+            above mean sea level (``"amsl"``).
+        altitude_ref : {"agl", "amsl"}
+            Reference of ``altitude_m``.
+        n_uavs : int, optional
+            Number of UAVs, evenly spaced when ``phases_deg`` is not given
+            (default 1, or as many as ``phases_deg``).
+        phases_deg : sequence of float, optional
+            Phase of each UAV (degrees counter-clockwise; UAV 0's first).
+        n_theta, target_height_m, sensor, unknown : optional
+            Line-of-sight parameters (default: :class:`PlanConfig`'s).
+
+        Returns
+        -------
+        MapOrbit
+            Centred on the orbit centre.
+
+        Raises
+        ------
+        InputError
+            ``n_uavs`` and ``phases_deg`` disagree, an altitude beyond
+            :data:`~geotrack.limits.MAX_ALTITUDE_M` (the planner's limit), or
+            the centre is outside the DEM.
+        """
+        check_number("altitude_m", altitude_m, low=-MAX_ALTITUDE_M, high=MAX_ALTITUDE_M)
+        if phases_deg is not None:
+            deg = np.asarray(phases_deg, dtype=float)
+            if n_uavs is not None and n_uavs != len(deg):
+                raise InputError(
+                    f"n_uavs {n_uavs} but {len(deg)} phases given in phases_deg",
+                    params=("n_uavs", "phases_deg"),
+                )
+        else:
+            n = n_uavs or 1
+            deg = 360.0 * np.arange(n) / n
+        centre = np.array(world.to_local(*centre_lonlat), dtype=float)
+        if not np.isfinite(world.ground_z(centre[:1], centre[1:])).all():
+            lon, lat = centre_lonlat
+            raise InputError(f"centre {lon},{lat} is outside the DEM", params=("centre",))
+        altitude = altitude_amsl(world, centre, altitude_m, altitude_ref)
+        orbit = Orbit(centre, radius_m, altitude, np.radians(deg))
+        return cls(
+            orbit,
+            centre,
+            n_theta=_DEFAULTS.n_theta if n_theta is None else n_theta,
+            target_height_m=(
+                _DEFAULTS.target_height_m if target_height_m is None else target_height_m
+            ),
+            sensor=_DEFAULTS.sensor if sensor is None else sensor,
+            unknown=_DEFAULTS.unknown if unknown is None else unknown,
+        )
+
+    def extent(
+        self,
+        world: World,
+        *,
+        area_lonlat: tuple[float, float, float, float] | None = None,
+        around_m: float | None = None,
+    ) -> tuple[float, float, float, float]:
+        """The mapped extent (m, World CRS): a lon/lat box, or a square around the target.
+
+        Parameters
+        ----------
+        world : World
+            Gives the CRS.
+        area_lonlat : (west, south, east, north), optional
+            Box in degrees; its reprojection is enclosed (edges densified).
+        around_m : float, optional
+            Half-side (m) of the square around :attr:`target_xy` used without
+            ``area_lonlat``; default the orbit radius.
+
+        Returns
+        -------
+        (xmin, ymin, xmax, ymax)
+            Extent (m).
+        """
+        half = self.orbit.radius_m if around_m is None else around_m
+        return map_extent(world, tuple(self.target_xy), half, area_lonlat)
+
+    def raster(
+        self,
+        world: World,
+        extent: Sequence[float],
+        resolution_m: float,
+        *,
+        mode: Mode = "fraction",
+        method: Method = "shadows",
+        progress: bool = False,
+        info: dict | None = None,
+    ) -> tuple[np.ndarray, Affine]:
+        """The visibility map of this orbit (:func:`geotrack.maps.raster.visibility_raster`).
+
+        Parameters
+        ----------
+        world : World
+            The obstacles and the ground.
+        extent : (xmin, ymin, xmax, ymax)
+            Mapped extent (m, World CRS), e.g. :meth:`extent`.
+        resolution_m : float
+            Cell size (m).
+        mode : {"fraction", "count"}
+            Cell value (see :func:`~geotrack.maps.raster.visibility_raster`).
+        method : {"shadows", "rays"}
+            How the cells are computed (the same values).
+        progress : bool
+            Show a progress bar.
+        info : dict, optional
+            Receives the method used, the pairs and the rays cast.
+
+        Returns
+        -------
+        values : ndarray (rows, cols) float32
+            Visibility per cell (NaN inside buildings and off the DEM).
+        transform : Affine
+            Pixel -> World CRS transform.
+        """
+        o = self.orbit
+        return visibility_raster(
+            world,
+            o.centre_xy,
+            o.radius_m,
+            o.altitude_m,
+            area=extent,
+            phases_rad=o.phases_rad,
+            n_theta=self.n_theta,
+            target_height_m=self.target_height_m,
+            resolution_m=resolution_m,
+            mode=mode,
+            sensor=self.sensor,
+            unknown=self.unknown,
+            method=method,
+            progress=progress,
+            info=info,
+        )
+
+    def tags(self) -> dict[str, object]:
+        """GeoTIFF tags describing the orbit and its lines of sight (m, degrees)."""
+        o = self.orbit
+        tags: dict[str, object] = {
+            "centre_x": o.centre_xy[0],
+            "centre_y": o.centre_xy[1],
+            "radius_m": o.radius_m,
+            "altitude_m": o.altitude_m,
+            "phases_deg": ",".join(f"{p:.3f}" for p in np.degrees(o.phases_rad)),
+            "n_theta": self.n_theta,
+            "target_height_m": self.target_height_m,
+        }
+        return tags | sensor_tags(self.sensor) | {"unknown": self.unknown}
+
+    def summarise(self, values: np.ndarray) -> dict[str, object]:
+        """Figures of a map of this orbit: mean, nodata fraction, rays cast.
+
+        Parameters
+        ----------
+        values : ndarray (rows, cols)
+            The map (:meth:`raster`).
+
+        Returns
+        -------
+        dict
+            ``shape``, ``mean`` (of the cells with data; None when none has),
+            ``nodata_fraction`` (0..1), ``rays`` (cells x waypoints x UAVs).
+        """
+        rays = int(np.isfinite(values).sum()) * self.n_theta * self.orbit.n_uavs
+        return map_summary(values) | {"rays": rays}
+
+
+def sensor_tags(sensor: Sensor) -> dict[str, object]:
+    """GeoTIFF tags of a map's sensor: ``max_range_m`` (when limited), ``min_elevation_deg``,
+    ``max_elevation_deg``."""
+    return {k: v for k, v in sensor.to_dict().items() if v is not None}
+
+
+def map_extent(
+    world: World,
+    centre_xy: Sequence[float],
+    half_side_m: float,
+    area_lonlat: tuple[float, float, float, float] | None = None,
+) -> tuple[float, float, float, float]:
+    """The mapped extent (m, World CRS): a lon/lat box, else a square around a point.
+
+    Parameters
+    ----------
+    world : World
+        Gives the CRS.
+    centre_xy : (x, y)
+        Centre of the square (m, World CRS).
+    half_side_m : float
+        Half-side of the square (m).
+    area_lonlat : (west, south, east, north), optional
+        Box in degrees, used instead of the square; its reprojection is
+        enclosed (edges densified).
+
+    Returns
+    -------
+    (xmin, ymin, xmax, ymax)
+        Extent (m).
+    """
+    if area_lonlat is not None:
+        return bbox_in_crs(area_lonlat, LONLAT, world.crs)
+    half = float(half_side_m)
+    x, y = (float(v) for v in centre_xy)
+    return (x - half, y - half, x + half, y + half)
+
+
+def map_summary(values: np.ndarray) -> dict[str, Any]:
+    """``shape``, ``mean`` (of the cells with data; None when none has) and
+    ``nodata_fraction`` (0..1) of a map."""
+    finite = values[np.isfinite(values)]
+    return {
+        "shape": list(values.shape),
+        "mean": float(finite.mean()) if finite.size else None,
+        "nodata_fraction": float(1.0 - finite.size / values.size),
+    }

@@ -1,0 +1,400 @@
+"""Visibility rasters: how well each ground cell is seen from an orbit.
+
+The 3-D, exact, whole-orbit counterpart of a GIS viewshed. For every cell of a
+regular grid in the World CRS, a target standing at the cell centre
+(``target_height_m`` above :meth:`World.ground_z`) is tested against every
+waypoint of every UAV with :meth:`World.visibility` (Embree ray casting), in
+batches of cells so that memory stays bounded. Cells inside building
+footprints, or outside the DEM, are nodata (NaN).
+
+Waypoint convention (shared with the planner, :meth:`geotrack.orbit.Orbit.waypoints`):
+UAV 0 sits at orbit angle ``theta_k = 2 pi k / n_theta``, ``k = 0 .. n_theta - 1``,
+counter-clockwise from east, and UAV ``i`` at ``theta_k + phases_rad[i]``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+from affine import Affine
+from numpy.typing import ArrayLike
+from rasterio.transform import from_origin
+from tqdm import tqdm
+
+from geotrack.config import UnknownPolicy
+from geotrack.errors import InputError, fmt_number
+from geotrack.limits import check_memory, memory_budget
+from geotrack.los.costs import ExactLos
+from geotrack.los.samples import TargetSamples
+from geotrack.los.seen_rule import SeenRule
+from geotrack.maps._shadows.grid import footprint_scene, grid_visibility
+from geotrack.maps.files import (
+    MODE_LABELS,
+    Mode,
+    write_visibility_geotiff,
+    write_visibility_png,
+)
+from geotrack.orbit import Orbit
+from geotrack.sensor import Sensor
+
+if TYPE_CHECKING:
+    from geotrack.world import World
+
+Method = Literal["shadows", "rays"]
+
+#: Rays per Embree call: 2**20 rays keep the peak memory near 100 MB.
+DEFAULT_BATCH_RAYS = 1 << 20
+#: Cells per footprint test (shapely points cost about 250 bytes each).
+CELL_CHUNK = 1 << 18
+#: Refuse grids larger than this many cells (a typo in --resolution, usually).
+MAX_CELLS = 100_000_000
+#: Bytes per cell of a visibility map held in memory (cell centres, ground, footprint
+#: test, targets, values); tiled maps hold one tile at a time.
+BYTES_PER_CELL = 80
+
+
+def visibility_at_points(
+    world: World,
+    points_xyz: np.ndarray,
+    waypoints: np.ndarray,
+    *,
+    mode: Mode = "fraction",
+    sensor: Sensor | None = None,
+    unknown: UnknownPolicy = "blocked",
+    batch: int = DEFAULT_BATCH_RAYS,
+    progress: bool = False,
+) -> np.ndarray:
+    """Whole-orbit visibility of target points.
+
+    Lines of sight are those of the planner's exact model
+    (:class:`geotrack.los.costs.ExactLos`: :meth:`World.visibility`, sensor limits
+    applied), so a map agrees with ``plan.json`` by construction.
+
+    Parameters
+    ----------
+    world : World
+        The obstacles.
+    points_xyz : ndarray (M, 3)
+        Target positions (m, World CRS, z AMSL).
+    waypoints : ndarray (n_theta, n_uavs, 3)
+        UAV positions (m), as from :meth:`geotrack.orbit.Orbit.waypoints`.
+    mode : {"fraction", "count"}
+        ``"fraction"``: fraction of the waypoints at which at least one UAV
+        has line of sight (0..1). ``"count"``: number of UAVs with line of
+        sight, averaged over the waypoints (0..n_uavs).
+    sensor : Sensor or None
+        Range and elevation limits (:class:`~geotrack.sensor.Sensor`; default
+        ``Sensor()``): a line of sight outside them is not seen.
+    unknown : {"blocked", "open"}
+        A line of sight leaving the World's coverage: not seen, or as ray
+        cast (:class:`~geotrack.los.costs.ExactLos`).
+    batch : int
+        Rays per :meth:`World.visibility` call (bounds the memory).
+    progress : bool
+        Show a tqdm progress bar (cells).
+
+    Returns
+    -------
+    ndarray (M,) float64
+        The visibility of each point, in the unit of ``mode``.
+    """
+    if mode not in MODE_LABELS:
+        raise InputError(f"visibility mode must be 'fraction' or 'count', got {mode!r}")
+    pts = np.asarray(points_xyz, float).reshape(-1, 3)
+    wp = np.asarray(waypoints, float)
+    n_theta, n_uavs = wp.shape[:2]
+    uav = wp.reshape(-1, 3)
+    step = max(1, int(batch) // len(uav))
+    out = np.empty(len(pts))
+    weights = np.full(step, 1.0 / step)  # unused by the visibility, required by TargetSamples
+    with tqdm(total=len(pts), unit="cell", disable=not progress, desc="visibility") as bar:
+        for start in range(0, len(pts), step):
+            chunk = pts[start : start + step]
+            samples = TargetSamples(chunk, weights[: len(chunk)], "grid")
+            los = ExactLos(world, samples, sensor, unknown)
+            blocked = los.evaluate(uav).blocked.reshape(n_theta, n_uavs, len(chunk))
+            if blocked.dtype == bool:
+                seen = ~blocked
+                per_waypoint = seen.any(axis=1) if mode == "fraction" else seen.sum(axis=1)
+            elif mode == "fraction":  # Beer–Lambert foliage: expected values
+                per_waypoint = 1.0 - blocked.prod(axis=1)
+            else:
+                per_waypoint = (1.0 - blocked).sum(axis=1)
+            out[start : start + len(chunk)] = per_waypoint.mean(axis=0)
+            bar.update(len(chunk))
+    return out
+
+
+def raster_grid(
+    area: Sequence[float], resolution_m: float
+) -> tuple[np.ndarray, np.ndarray, Affine]:
+    """Cell-centre coordinates and affine transform of a north-up grid.
+
+    Parameters
+    ----------
+    area : (xmin, ymin, xmax, ymax)
+        Extent (m, World CRS); the grid starts at the top-left corner
+        ``(xmin, ymax)`` and covers the area, its last row and column
+        overhanging by less than one cell.
+    resolution_m : float
+        Cell size (m).
+
+    Returns
+    -------
+    x : ndarray (cols,)
+        Easting of the cell centres (m).
+    y : ndarray (rows,)
+        Northing of the cell centres (m), decreasing.
+    transform : Affine
+        Pixel → CRS transform (rasterio convention).
+    """
+    xmin, ymin, xmax, ymax = (float(v) for v in area)
+    if not (np.isfinite([xmin, ymin, xmax, ymax]).all() and xmax > xmin and ymax > ymin):
+        raise InputError(f"area must be (xmin, ymin, xmax, ymax) with max > min, got {area}")
+    if not (np.isfinite(resolution_m) and resolution_m > 0):
+        raise InputError(f"resolution must be a positive number of metres, got {resolution_m}")
+    cols_f = np.ceil((xmax - xmin) / resolution_m - 1e-9)
+    rows_f = np.ceil((ymax - ymin) / resolution_m - 1e-9)
+    if rows_f * cols_f > MAX_CELLS:
+        raise InputError(
+            f"area at {fmt_number(resolution_m)} m resolution is {rows_f:.4g} x {cols_f:.4g} "
+            f"cells (more than {MAX_CELLS:,}); use a coarser resolution or a smaller area"
+        )
+    rows, cols = int(rows_f), int(cols_f)
+    x = xmin + (np.arange(cols) + 0.5) * resolution_m
+    y = ymax - (np.arange(rows) + 0.5) * resolution_m
+    return x, y, from_origin(xmin, ymax, resolution_m, resolution_m)
+
+
+def visibility_raster(
+    world: World,
+    centre_xy: ArrayLike,
+    radius_m: float,
+    altitude_m: float,
+    *,
+    area: Sequence[float],
+    phases_rad: ArrayLike = (0.0,),
+    n_theta: int = 72,
+    target_height_m: float = 1.5,
+    resolution_m: float = 1.0,
+    mode: Mode = "fraction",
+    sensor: Sensor | None = None,
+    unknown: UnknownPolicy = "blocked",
+    method: Method = "shadows",
+    batch: int = DEFAULT_BATCH_RAYS,
+    progress: bool = False,
+    info: dict | None = None,
+) -> tuple[np.ndarray, Affine]:
+    """Visibility map of an orbit over a grid of ground cells.
+
+    Parameters
+    ----------
+    world : World
+        The obstacles and the ground.
+    centre_xy : (float, float)
+        Orbit centre (m, World CRS).
+    radius_m : float
+        Orbit radius (m).
+    altitude_m : float
+        Orbit altitude above mean sea level (m).
+    area : (xmin, ymin, xmax, ymax)
+        Extent of the map (m, World CRS).
+    phases_rad : sequence of float
+        Phases of the UAVs relative to UAV 0 (rad); its length is the number
+        of UAVs.
+    n_theta : int
+        Waypoints of UAV 0 (see the module docstring for their angles).
+    target_height_m : float
+        Height of the target above the ground (m).
+    resolution_m : float
+        Cell size (m).
+    mode : {"fraction", "count"}
+        Cell value: fraction of waypoints at which at least one UAV sees the
+        target (0..1), or the number of UAVs seeing it, averaged over the
+        waypoints (0..n_uavs).
+    sensor : Sensor or None
+        Range and elevation limits (:class:`~geotrack.sensor.Sensor`; default
+        ``Sensor()``): a line of sight outside them is not seen.
+    unknown : {"blocked", "open"}
+        A line of sight leaving the World's coverage: not seen, or as ray
+        cast (:class:`~geotrack.los.costs.ExactLos`).
+    method : {"shadows", "rays"}
+        ``"rays"``: one Embree ray per cell, waypoint and UAV
+        (:func:`visibility_at_points`). ``"shadows"``: the same values, cell
+        for cell, from building shadows with rays only where a shadow cannot
+        decide (:func:`geotrack.maps._shadows.grid.grid_visibility`); worlds with other
+        obstacle layers than footprints and a DEM use rays.
+    batch : int
+        Rays per Embree call (memory bound: about 100 bytes per ray).
+    progress : bool
+        Show a tqdm progress bar.
+    info : dict or None
+        When given, receives ``method`` (the one used), ``pairs`` (cell x
+        UAV position pairs) and ``rays`` (Embree rays cast).
+
+    Returns
+    -------
+    values : ndarray (rows, cols) float32
+        Visibility per cell; NaN inside buildings and where the ground height
+        is unknown (outside the DEM).
+    transform : Affine
+        Pixel → World CRS transform (north up, ``resolution_m`` cells).
+    """
+    orbit = Orbit(np.asarray(centre_xy), radius_m, altitude_m, np.asarray(phases_rad, float))
+    waypoints = orbit.waypoints(n_theta)
+    return waypoints_raster(
+        world, waypoints, area=area, target_height_m=target_height_m, resolution_m=resolution_m,
+        mode=mode, sensor=sensor, unknown=unknown, method=method, batch=batch, progress=progress,
+        info=info,
+    )  # fmt: skip
+
+
+def waypoints_raster(
+    world: World,
+    waypoints: np.ndarray,
+    *,
+    area: Sequence[float],
+    target_height_m: float = 1.5,
+    resolution_m: float = 1.0,
+    mode: Mode = "fraction",
+    sensor: Sensor | None = None,
+    unknown: UnknownPolicy = "blocked",
+    method: Method = "shadows",
+    batch: int = DEFAULT_BATCH_RAYS,
+    progress: bool = False,
+    info: dict | None = None,
+) -> tuple[np.ndarray, Affine]:
+    """Visibility map of any sequence of UAV positions over a grid of ground cells.
+
+    :func:`visibility_raster` for an orbit; here the steps are given: the
+    waypoints of several orbits (:func:`geotrack.maps.steps.fleet_waypoints`)
+    or the logged positions of a flown mission
+    (:func:`geotrack.maps.steps.read_uav_tracks`).
+
+    Parameters
+    ----------
+    world : World
+        The obstacles and the ground.
+    waypoints : ndarray (n_steps, n_uavs, 3)
+        UAV positions (m, World CRS, z AMSL) at each step.
+    area, target_height_m, resolution_m, mode, sensor, unknown, method, batch, progress, info :
+        As :func:`visibility_raster` (``"fraction"``: fraction of the steps at
+        which at least one UAV sees the cell).
+
+    Returns
+    -------
+    values : ndarray (rows, cols) float32
+        Visibility per cell; NaN inside buildings and where the ground is unknown.
+    transform : Affine
+        Pixel → World CRS transform.
+    """
+    x, y, transform = raster_grid(area, resolution_m)
+    check_memory(
+        len(x) * len(y) * BYTES_PER_CELL,
+        f"a map of {len(y):,} x {len(x):,} cells in memory",
+        f"at most {memory_budget() // BYTES_PER_CELL:,} cells fit: use a coarser resolution "
+        "or a smaller area",
+    )
+    values = grid_values(
+        world, x, y, np.asarray(waypoints, dtype=float), target_height_m=target_height_m,
+        mode=mode, sensor=sensor, unknown=unknown, method=method, batch=batch, progress=progress,
+        info=info,
+    )  # fmt: skip
+    return values, transform
+
+
+def grid_values(
+    world: World,
+    x: np.ndarray,
+    y: np.ndarray,
+    waypoints: np.ndarray,
+    *,
+    target_height_m: float = 1.5,
+    mode: Mode = "fraction",
+    sensor: Sensor | None = None,
+    unknown: UnknownPolicy = "blocked",
+    method: Method = "shadows",
+    batch: int = DEFAULT_BATCH_RAYS,
+    progress: bool = False,
+    info: dict | None = None,
+) -> np.ndarray:
+    """Visibility of the cells of a grid given by its cell-centre coordinates.
+
+    Parameters
+    ----------
+    world : World
+    x : ndarray (cols,)
+        Cell-centre eastings (m), ascending, evenly spaced (:func:`raster_grid`,
+        or a slice of it: a tile's cells are the map's, bit for bit).
+    y : ndarray (rows,)
+        Cell-centre northings (m), descending, same spacing.
+    waypoints : ndarray (n_steps, n_uavs, 3)
+        UAV positions (m).
+    target_height_m, mode, sensor, unknown, method, batch, progress, info :
+        As :func:`visibility_raster`.
+
+    Returns
+    -------
+    ndarray (rows, cols) float32
+        Visibility per cell; NaN inside buildings and where the ground is unknown.
+    """
+    if method not in ("shadows", "rays"):
+        raise InputError(f"visibility method must be 'shadows' or 'rays', got {method!r}")
+    if mode not in MODE_LABELS:
+        raise InputError(f"visibility mode must be 'fraction' or 'count', got {mode!r}")
+    if method == "shadows" and footprint_scene(world):
+        seen = SeenRule(world, Sensor() if sensor is None else sensor, unknown)
+        values, stats = grid_visibility(
+            world, x, y, target_height_m, waypoints,
+            mode=mode, seen=seen, batch=batch, progress=progress,
+        )  # fmt: skip
+        if info is not None:
+            info.update(
+                method="shadows", pairs=stats.pairs, rays=stats.rays,
+                fallback_positions=stats.fallback_positions,
+            )  # fmt: skip
+        return values
+    gx, gy = np.meshgrid(x, y)
+    gx, gy = gx.ravel(), gy.ravel()
+    ground = np.empty(gx.size)
+    inside = np.empty(gx.size, bool)
+    for start in range(0, gx.size, CELL_CHUNK):  # bounds the point-in-footprint memory
+        part = slice(start, start + CELL_CHUNK)
+        ground[part] = world.ground_z(gx[part], gy[part])
+        inside[part] = world.inside_building(gx[part], gy[part])
+    valid = np.isfinite(ground) & ~inside
+    targets = np.column_stack([gx[valid], gy[valid], ground[valid] + target_height_m])
+    values = np.full(gx.shape, np.nan, np.float32)
+    values[valid] = visibility_at_points(
+        world,
+        targets,
+        waypoints,
+        mode=mode,
+        sensor=sensor,
+        unknown=unknown,
+        batch=batch,
+        progress=progress,
+    )
+    if info is not None:
+        rays = len(targets) * waypoints.shape[0] * waypoints.shape[1]
+        info.update(method="rays", pairs=rays, rays=rays)
+    return values.reshape(len(y), len(x))
+
+
+__all__ = [
+    "CELL_CHUNK",
+    "DEFAULT_BATCH_RAYS",
+    "MAX_CELLS",
+    "MODE_LABELS",
+    "Method",
+    "Mode",
+    "grid_values",
+    "raster_grid",
+    "visibility_at_points",
+    "visibility_raster",
+    "waypoints_raster",
+    "write_visibility_geotiff",
+    "write_visibility_png",
+]

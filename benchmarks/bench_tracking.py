@@ -1,6 +1,6 @@
 """Benchmark: which strategy keeps a moving target in sight longest, with paired 95 % CIs.
 
-For every map and sensor setting, :func:`geotrack.closedloop.evaluate` flies
+For every map and sensor setting, :func:`geotrack.experiments.evaluate` flies
 ``--runs`` paired missions (run ``i``: seed ``i``; every strategy on the same
 target motion) of ``--duration`` seconds with 2 UAVs on one shared Dask
 ``LocalCluster`` of ``--workers`` processes, and the script prints per map the
@@ -35,16 +35,10 @@ from pathlib import Path
 import numpy as np
 
 from geotrack.batch.cluster import local_cluster
-from geotrack.closedloop import (
-    STRATEGIES,
-    EvaluationSpec,
-    FixedWing,
-    GeneratedWorld,
-    SimConfig,
-    evaluate,
-)
+from geotrack.closedloop import STRATEGIES, FixedWing, SimConfig
 from geotrack.closedloop.setup import default_start, map_road_network
 from geotrack.config import PlanConfig
+from geotrack.experiments import EvaluationSpec, GeneratedWorld, evaluate
 from geotrack.experiments.street_canyon import street_canyon_city
 from geotrack.maps.tiled import WorldSource
 from geotrack.sensor import Sensor

@@ -1,4 +1,4 @@
-"""What a strategy tells the fleet to fly: an :class:`~geotrack.orbit.Orbit` or a :class:`FlightPath`.
+"""What a strategy tells the fleet to fly: an :class:`~geotrack.orbit.Orbit` or a FlightPath.
 
 An orbit is flown by the loop's standoff guidance (:func:`geotrack.closedloop.flight.fly`); a
 path is each UAV's planned track over the next seconds, built from the vehicle's motion

@@ -23,6 +23,9 @@ Strategy = Literal["centred", "paper", "global", "visibility-volume", "horizon",
 STRATEGIES: tuple[Strategy, ...] = get_args(Strategy)
 #: Strategies that use knowledge no real tracker has: upper references, not flyable.
 REFERENCES: frozenset[str] = frozenset({"oracle"})
+#: The best flyable strategy (paired evaluation, benchmarks/README.md): the default of every
+#: command that tracks with one strategy (the demo's story, the live loop).
+BEST_FLYABLE: Strategy = "horizon"
 
 
 @dataclass(frozen=True)

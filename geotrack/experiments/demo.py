@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from geotrack.closedloop import FixedWing, SimConfig
+from geotrack.closedloop.config import BEST_FLYABLE
 from geotrack.experiments.evaluation.report import summarise
 from geotrack.experiments.evaluation.runs import fly_runs
 from geotrack.experiments.evaluation.spec import BASELINE, EvaluationSpec
@@ -29,7 +30,7 @@ if TYPE_CHECKING:
     from geotrack.world import World
 
 #: The strategy the demo's closed loop compares with circling the target.
-TRACKER = "horizon"
+TRACKER = BEST_FLYABLE
 
 #: The compass point (of 8) of a bearing in degrees clockwise from north.
 _COMPASS = (

@@ -11,10 +11,11 @@ import pytest
 import shapely
 from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, whole_map, write_dem
 
-from geotrack.closedloop.loop import line_of_sight
 from geotrack.config import PlanConfig
 from geotrack.los.costs import ExactLos, JointCost
 from geotrack.los.samples import TargetSamples
+from geotrack.los.seen_rule import SeenRule
+from geotrack.los.sensing import seen
 from geotrack.maps.raster import visibility_at_points
 from geotrack.orbit import Orbit
 from geotrack.planner import plan
@@ -67,6 +68,30 @@ def test_exact_los_gives_blocking_probabilities(grove):
     np.testing.assert_allclose(far.blocked[~too_far], ev.blocked[~too_far])
 
 
+def test_the_rules_pair_and_segment_forms_agree_through_foliage(grove):
+    """Through Beer–Lambert crowns the pairs form (rays from the targets) and the segment
+    form (rays from the UAVs) give the same probabilities, exp(-K L) of the chords, and
+    the draws of :meth:`SeenRule.seen` follow them."""
+    world = grove["k"]
+    rng = np.random.default_rng(2)
+    th = rng.uniform(0, 2 * np.pi, 60)
+    targets = np.column_stack([OX + 20 * np.cos(th), OY + 20 * np.sin(th), np.full(60, 1.5)])
+    uav = np.array([[OX + 45.0, OY, 6.0], [OX, OY - 50.0, 9.0], [OX, OY, 80.0]])
+    rule = SeenRule(world, Sensor(max_range_m=60.0))
+    pairs = rule.pairs(uav, targets).seen
+    assert pairs.dtype == float and 0 < pairs.mean() < 1 and (pairs == 0).any()
+    segments = rule.probability(uav[:, None, :], targets[None])
+    np.testing.assert_allclose(segments, pairs, rtol=1e-12, atol=0)
+    a, b = np.repeat(uav, 60, axis=0), np.tile(targets, (3, 1))
+    chords = np.exp(-K * world.canopy_length(a, b)).reshape(3, 60)
+    in_range = np.linalg.norm(uav[:, None] - targets[None], axis=2) <= 60.0
+    np.testing.assert_allclose(pairs, np.where(in_range, chords, 0.0), rtol=1e-12)
+    draws = np.stack([rule.seen(uav[:, None], targets[None], np.random.default_rng(s))
+                      for s in range(400)])  # fmt: skip
+    assert np.abs(draws.mean(axis=0) - pairs).max() < 5 * 0.5 / math.sqrt(400)
+    assert not draws[:, pairs == 0].any()
+
+
 def test_joint_cost_of_probabilities_against_brute_force():
     rng = np.random.default_rng(1)
     k, n = 12, 7
@@ -106,11 +131,11 @@ def test_closed_loop_draws_the_outcome_with_the_right_frequency(grove):
     # Crown centred 7 m up (2 m trunk, 12 m tall), semi-axes 4 m and 5 m: at 6 m the
     # chord is 8 sqrt(1 - (1/5)^2).
     assert p == pytest.approx(math.exp(-K * 8.0 * math.sqrt(0.96)), rel=1e-9)
-    seen = line_of_sight(world, uav, tgt, rng=np.random.default_rng(5))[:, 0]
+    drawn = seen(world, uav, tgt[:, None, :], rng=np.random.default_rng(5))[:, 0]
     sd = math.sqrt(p * (1 - p) / steps)
-    assert abs(seen.mean() - p) < 4 * sd
-    again = line_of_sight(world, uav, tgt, rng=np.random.default_rng(5))[:, 0]
-    np.testing.assert_array_equal(seen, again)  # the run's seed decides
+    assert abs(drawn.mean() - p) < 4 * sd
+    again = seen(world, uav, tgt[:, None, :], rng=np.random.default_rng(5))[:, 0]
+    np.testing.assert_array_equal(drawn, again)  # the run's seed decides
     with pytest.raises(ValueError, match="needs an rng"):
-        line_of_sight(world, uav, tgt)
-    assert line_of_sight(grove["opaque"], uav[:3], tgt[:3]).tolist() == [[False]] * 3
+        seen(world, uav, tgt[:, None, :])
+    assert seen(grove["opaque"], uav[:3], tgt[:3, None]).tolist() == [[False]] * 3

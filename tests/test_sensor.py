@@ -19,11 +19,11 @@ from geotrack_cli.main import cli
 from pyproj import Transformer
 
 from geotrack import InputError, PlanConfig
-from geotrack.closedloop.loop import line_of_sight
 from geotrack.experiments.montecarlo import RunSpec
 from geotrack.experiments.scenarios import random_scenario
 from geotrack.los.costs import ExactLos
 from geotrack.los.samples import TargetSamples
+from geotrack.los.sensing import seen, seen_probability
 from geotrack.maps.raster import visibility_at_points
 from geotrack.orbit import Orbit
 from geotrack.planner import plan
@@ -151,7 +151,7 @@ def test_plan_simulate_and_visibility_agree_on_every_line_of_sight() -> None:
     p = plan(world, centre, cfg, samples=samples)
     np.testing.assert_allclose(p.initial_orbit.waypoints(24), wp)
     planned_seen = p.profile_initial == 0.0
-    looped_seen = line_of_sight(world, wp, np.repeat(target[None], 24, axis=0), sensor)[:, 0]
+    looped_seen = seen(world, wp, np.repeat(target[None, None], 24, axis=0), sensor)[:, 0]
     mapped_seen = np.array(
         [
             visibility_at_points(world, target[None], wp[k : k + 1], sensor=sensor)[0] == 1.0
@@ -270,8 +270,6 @@ def test_plan_config_read_back_from_its_dict() -> None:
 
 
 def test_the_closed_loops_sensing_applies_the_sensor_and_the_coverage() -> None:
-    from geotrack.los.sensing import seen, seen_probability
-
     world = box_world([(-300, -300, -299, -299, 1.0)])  # open ground, known where given
     target = np.array([*DEFAULT_ORIGIN, 0.0])
     uavs = target + np.array([[0.0, 0.0, 200.0], [150.0, 0.0, 200.0], [300.0, 0.0, 100.0]])

@@ -39,14 +39,13 @@ from geotrack.closedloop.metrics import Simulation, StrategyRun
 from geotrack.closedloop.observation import TargetEstimate
 from geotrack.closedloop.strategies.base import Situation
 from geotrack.closedloop.strategies.planner_orbits import centred_orbit
-from geotrack.config import PlanConfig, UnknownPolicy
+from geotrack.config import PlanConfig
 from geotrack.crs import crs_label
 from geotrack.errors import InputError
 from geotrack.io.tracks import TargetTrack
 from geotrack.limits import check_memory, memory_budget
 from geotrack.los.sensing import seen
 from geotrack.orbit import Orbit
-from geotrack.sensor import Sensor
 from geotrack.world.open_ground import check_on_map
 
 if TYPE_CHECKING:
@@ -79,42 +78,6 @@ def target_xyz(
     """
     xy = track.position(times_s)
     return np.column_stack([xy, world.ground_z(xy[:, 0], xy[:, 1]) + height_m])
-
-
-def line_of_sight(
-    world: World,
-    uav_xyz: np.ndarray,
-    tgt_xyz: np.ndarray,
-    sensor: Sensor | None = None,
-    rng: np.random.Generator | None = None,
-    unknown: UnknownPolicy = "blocked",
-) -> np.ndarray:
-    """Which UAVs see the target at each sample (:func:`geotrack.los.sensing.seen`).
-
-    Parameters
-    ----------
-    world : World
-        The scene.
-    uav_xyz : ndarray (m, n, 3)
-        UAV positions (m).
-    tgt_xyz : ndarray (m, 3)
-        Target positions (m).
-    sensor : Sensor, optional
-        Range and elevation limits (default :class:`Sensor()`): a line of
-        sight outside them is not seen.
-    rng : numpy.random.Generator, optional
-        Draws the foliage outcomes (needed with Beer–Lambert foliage).
-    unknown : {"blocked", "open"}
-        A line of sight leaving the World's coverage (:meth:`World.unknown`)
-        is not seen (``"blocked"``), or as ray cast (``"open"``).
-
-    Returns
-    -------
-    ndarray (m, n) of bool
-        True where the segment UAV -> target is seen: clear, inside the
-        sensor's limits and (under ``"blocked"``) inside the coverage.
-    """
-    return seen(world, uav_xyz, tgt_xyz[:, None, :], sensor, rng, unknown)
 
 
 def run_strategy(
@@ -203,8 +166,8 @@ def run_strategy(
         seg_tgt = target_xyz(world, track, seg_t, plan_config.target_height_m)
         # Foliage draws per time step from the run's seed: every strategy meets the same luck.
         draws = np.random.default_rng((plan_config.seed, FOLIAGE_STREAM, k))
-        seg_seen = line_of_sight(
-            world, seg_uav, seg_tgt, plan_config.sensor, draws, plan_config.unknown
+        seg_seen = seen(
+            world, seg_uav, seg_tgt[:, None, :], plan_config.sensor, draws, plan_config.unknown
         )
         hit = seg_seen.any(axis=1)
         estimate = estimate.observe(seg_t[hit], seg_tgt[hit, :2])

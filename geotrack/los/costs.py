@@ -6,15 +6,17 @@ segments are blocked and with what weight each sample counts at each
 waypoint. Two models share that interface:
 
 - :class:`ExactLos`: every segment is ray cast against the World (one batched
-  Embree call, ``world.visibility``). With Beer–Lambert foliage
-  (``world.beer_lambert``) a segment is blocked with a probability, ``1 -
-  world.visibility_probability``, and every fraction and cost below is an
+  Embree call). With Beer–Lambert foliage (``world.beer_lambert``) a segment
+  is blocked with a probability, and every fraction and cost below is an
   expected value (foliage draws taken independent from ray to ray).
 - :class:`ApproxLos`: the paper's roof-sample approximation, re-sampled per
   waypoint (``ñ_g`` ground and ``ñ_b`` roof samples).
 
-Both count a segment outside the sensor's limits (:class:`~geotrack.sensor.Sensor`:
-slant range, elevation) as blocked: *blocked* means "not seen".
+*Blocked* means "not seen" by the one seen rule
+(:meth:`geotrack.los.seen_rule.SeenRule.pairs`): ExactLos is that rule,
+ApproxLos gives it the roof test's clear lines; both count a segment outside
+the sensor's limits (slant range, elevation) or, under ``unknown="blocked"``,
+leaving the coverage as blocked.
 
 Costs (lengths in metres, like the paper's): with ``f_k`` the blocked
 fraction at waypoint ``k`` of ``K`` on an orbit of radius ``r``,
@@ -43,6 +45,7 @@ import numpy as np
 
 from geotrack.config import UnknownPolicy
 from geotrack.los.samples import RoofSamples, TargetSamples
+from geotrack.los.seen_rule import SeenRule
 from geotrack.sensor import Sensor
 
 if TYPE_CHECKING:
@@ -105,14 +108,12 @@ class LosModel(Protocol):
 
 
 class ExactLos:
-    """Exact lines of sight by ray casting against the World.
+    """Exact lines of sight by ray casting against the World: the seen rule's pairs.
 
     Parameters
     ----------
     world : World
-        Supplies ``visibility(uav (K, 3), ground (N, 3)) -> bool (K, N)`` and
-        ``unknown_pairs`` (the same pairs: does the ground track leave the
-        coverage?).
+        The obstacles, the foliage and the coverage (:class:`SeenRule`).
     samples : TargetSamples
         The plan's target samples.
     sensor : Sensor, optional
@@ -130,14 +131,12 @@ class ExactLos:
         sensor: Sensor | None = None,
         unknown: UnknownPolicy = "blocked",
     ) -> None:
-        self.world = world
+        self.rule = SeenRule(world, Sensor() if sensor is None else sensor, unknown)
         self.samples = samples
-        self.sensor = Sensor() if sensor is None else sensor
-        self.unknown = unknown
         self.n_segments = 0
 
     def evaluate(self, uav_xyz: np.ndarray) -> LosEval:
-        """One batched ray cast of all ``K x N`` segments.
+        """One batched ray cast of all ``K x N`` segments (:meth:`SeenRule.pairs`).
 
         Parameters
         ----------
@@ -150,21 +149,10 @@ class ExactLos:
             ``weights`` = the sample weights (N,); ``blocked`` float (the
             probability) with Beer–Lambert foliage, else bool; ``unknown``.
         """
-        uav_xyz = np.asarray(uav_xyz, dtype=float)
-        # Segment occlusion is symmetric; casting from the samples ends blocked
-        # rays at their first hit, usually near the ground (measured ~5 % faster).
-        if getattr(self.world, "beer_lambert", False):
-            seen = self.world.visibility_probability(self.samples.xyz, uav_xyz)
-            blocked = np.ascontiguousarray(1.0 - seen.T)
-        else:
-            blocked = np.ascontiguousarray(~self.world.visibility(self.samples.xyz, uav_xyz).T)
-        unknown = self.world.unknown_pairs(uav_xyz, self.samples.xyz)
-        if self.unknown == "blocked":
-            blocked[unknown] = True
-        if not self.sensor.all_in_view(uav_xyz, self.samples.xyz):
-            blocked[~self.sensor.in_view(uav_xyz[:, None, :], self.samples.xyz[None])] = True
+        sight = self.rule.pairs(uav_xyz, self.samples.xyz)
+        blocked = sight.not_seen
         self.n_segments += blocked.size
-        return LosEval(blocked, self.samples.weights, unknown)
+        return LosEval(blocked, self.samples.weights, sight.unknown)
 
 
 class ApproxLos:
@@ -229,9 +217,7 @@ class ApproxLos:
         if d_near_m is None:
             d_near_m = 0.5 * np.sqrt(roofs.area_m2 / max(self.n_roof_sub, 1))
         self.d_near_m = float(d_near_m)
-        self.sensor = Sensor() if sensor is None else sensor
-        self.world = world
-        self.unknown = unknown
+        self.rule = SeenRule(world, Sensor() if sensor is None else sensor, unknown)
         self.n_segments = 0
 
     def evaluate(self, uav_xyz: np.ndarray) -> LosEval:
@@ -275,21 +261,15 @@ class ApproxLos:
             above = p[:, None, :, 2].astype(np.float32) > gz + t * dz
             hit = (t > 0.0) & (t < 1.0) & (off2 < np.float32(self.d_near_m**2)) & above
             blocked = hit.any(axis=2)
-        if not self.sensor.all_in_view(u, self.samples.xyz):
-            blocked |= ~self.sensor.in_view(u[:, None, :], g)
-        full = np.zeros((k, n), dtype=bool)
+        clear = np.ones((k, n), dtype=bool)
         weights = np.zeros((k, n))
         rows = np.arange(k)[:, None]
-        full[rows, gi] = blocked
+        clear[rows, gi] = ~blocked
         w = self.samples.weights[gi]
         weights[rows, gi] = w / w.sum(axis=1, keepdims=True)
-        unknown = None
-        if self.world is not None:
-            unknown = self.world.unknown_pairs(u, self.samples.xyz)
-            if self.unknown == "blocked":
-                full |= unknown
+        sight = self.rule.pairs(u, self.samples.xyz, clear)
         self.n_segments += blocked.size
-        return LosEval(full, weights, unknown)
+        return LosEval(sight.not_seen, weights, sight.unknown)
 
 
 def _subsets(rng: np.random.Generator, k: int, n: int, m: int) -> np.ndarray:

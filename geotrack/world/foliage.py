@@ -29,8 +29,8 @@ class FoliageSight(SightLines):
         """True when lines of sight are probabilities: Beer–Lambert foliage with a canopy.
 
         Then :meth:`visibility_probability` (not :meth:`visibility`) is what a
-        sensor sees: the cost functions, the visibility maps and the closed
-        loop use it.
+        sensor sees: the one seen rule (:class:`geotrack.los.seen_rule.SeenRule`)
+        reads this property, and with it the planner, the maps and the loop.
         """
         return self.foliage != "opaque" and self.canopy is not None
 
@@ -106,7 +106,7 @@ class FoliageSight(SightLines):
             equals :meth:`visibility` (as 0 / 1) without Beer–Lambert foliage.
         """
         seen = self.visibility(uav, ground).astype(np.float64)
-        if self._crowns is None and self._foliage_scene is None:
+        if not self.beer_lambert:
             return seen
         uav = _points(uav, "uav")
         ground = _points(ground, "ground")

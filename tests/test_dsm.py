@@ -13,7 +13,8 @@ from rasterio.transform import Affine
 
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
-from geotrack.io.dsm import DSM_LOW_M, ground_estimate, no_target_cells, read_dsm
+from geotrack.io.dsm import DSM_LOW_M, ground_estimate, no_target_cells
+from geotrack.io.rasters import read_surface
 from geotrack.io.terrain import Terrain
 from geotrack.los.samples import sample_target
 from geotrack.world import World
@@ -205,7 +206,7 @@ def test_dsm_in_a_custom_wkt_crs(tmp_path):
 
 def test_dsm_bad_input(tmp_path):
     with pytest.raises(InputError, match=r"nothere\.tif: no such file"):
-        read_dsm(tmp_path / "nothere.tif")
+        read_surface(tmp_path / "nothere.tif", kind="DSM")
     bad = tmp_path / "bad.tif"
     bad.write_text("not a raster")
     with pytest.raises(InputError, match=r"bad\.tif: not a raster"):
@@ -215,10 +216,8 @@ def test_dsm_bad_input(tmp_path):
 def test_merged_flat_runs_are_the_same_surface(city_and_dsm):
     import open3d as o3d
 
-    from geotrack.io.dsm import read_dsm
-
     _, path = city_and_dsm
-    dsm = read_dsm(path)
+    dsm = read_surface(path, kind="DSM")
     origin = np.array([OX := DEFAULT_ORIGIN[0], OY := DEFAULT_ORIGIN[1], 0.0]) + [200, 200, 0]
     scenes, counts = {}, {}
     for merge in (False, True):

@@ -33,7 +33,6 @@ first test and may receive targets; give a DEM (or footprints) there.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import geopandas as gpd
@@ -41,13 +40,10 @@ import numpy as np
 import rasterio.features
 import shapely
 from numpy.typing import ArrayLike, NDArray
-from rasterio.enums import Resampling
 from rasterio.transform import Affine
 from scipy import ndimage
 
 from geotrack.io.layers import ObstacleLayer, grid_extent
-from geotrack.io.rasters import read_surface
-from geotrack.io.report import LoadReport
 from geotrack.io.terrain import Terrain, broadcast_xy
 
 #: Largest height (m) of the DSM above the ground at which a cell is ground for targets.
@@ -105,74 +101,6 @@ class CellMask:
     def fraction(self) -> float:
         """Fraction of the cells in the mask."""
         return float(self.cells.mean())
-
-
-def read_dsm(
-    path: str | os.PathLike,
-    *,
-    crs: object | None = None,
-    file_crs: object | None = None,
-    bbox: tuple[float, float, float, float] | None = None,
-    bbox_crs: object = "EPSG:4326",
-    resolution: float | None = None,
-    max_bytes: int | None = None,
-    area: str | None = None,
-    report: LoadReport | None = None,
-) -> Terrain:
-    """Read a DSM GeoTIFF (heights of the first surface, m) into a :class:`Terrain` grid.
-
-    :func:`geotrack.io.rasters.read_surface` with ``kind="DSM"``: any CRS
-    (custom WKT too), nodata aware, windowed, within the memory budget.
-    A decimated read (``resolution``) and the reprojection take the
-    *maximum* of the cells they merge, so no obstacle is lowered.
-
-    Parameters
-    ----------
-    path : str or path-like
-        GeoTIFF of surface heights (m).
-    crs : CRS-like, optional
-        Target CRS (projected, metres); default the UTM zone of the window.
-    file_crs : CRS-like, optional
-        The CRS of a file that declares none (the World CRS the caller was
-        given); without it such a file is refused.
-    bbox : (west, south, east, north), optional
-        Read only the cells over this box (in ``bbox_crs``) plus one cell.
-    bbox_crs : CRS-like
-        CRS of ``bbox``.
-    resolution : float, optional
-        Coarser cell size (m) to read at.
-    max_bytes : int, optional
-        Memory budget (bytes) of the surface (default
-        :func:`geotrack.limits.memory_budget`).
-    area : str, optional
-        What ``bbox`` is, for messages.
-    report : LoadReport, optional
-        Receives the file name and notes.
-
-    Returns
-    -------
-    Terrain
-        The surface grid (``source`` = the file name).
-
-    Raises
-    ------
-    InputError
-        As :func:`geotrack.io.rasters.read_surface`.
-    """
-    return read_surface(
-        path,
-        kind="DSM",
-        crs=crs,
-        file_crs=file_crs,
-        file_crs_params=("crs",),
-        bbox=bbox,
-        bbox_crs=bbox_crs,
-        resolution=resolution,
-        max_bytes=max_bytes,
-        resampling=Resampling.max,
-        area=area,
-        report=report,
-    )
 
 
 def ground_estimate(dsm: Terrain, window_m: float = DSM_GROUND_WINDOW_M) -> NDArray[np.float64]:

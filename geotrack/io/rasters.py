@@ -4,13 +4,16 @@
 the window the World needs (a box in any CRS), at its own or a coarser cell
 size (overviews), reprojected into the World CRS, nodata holes filled; a
 window whose surface would need more than the memory budget is refused with
-its size and what fits. :func:`read_dem` is the DEM case.
+its size and what fits. :func:`read_dem` is the DEM case; a DSM is
+``read_surface(path, kind="DSM")``, whose merged cells take the *maximum*
+(no obstacle is lowered).
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import rasterio
@@ -44,6 +47,12 @@ from geotrack.limits import memory_budget
 #: mesh, Open3D's float32 copies and Embree's BVH (measured 290-380 B per cell on DEMs
 #: of 1-4 million cells).
 BYTES_PER_CELL = 320
+
+#: What a height raster is: ground heights (``"DEM"``) or the first surface (``"DSM"``).
+SurfaceKind = Literal["DEM", "DSM"]
+
+#: Resampling of each kind of surface read decimated or reprojected (:func:`read_surface`).
+RESAMPLING: dict[SurfaceKind, Resampling] = {"DEM": Resampling.bilinear, "DSM": Resampling.max}
 
 #: Nodata holes whose cells all lie within this many cells of valid data are
 #: filled by :func:`read_dem`; a larger interior hole is an error.
@@ -149,7 +158,7 @@ def _read_band(
 def read_surface(
     path: str | os.PathLike,
     *,
-    kind: str = "DEM",
+    kind: SurfaceKind = "DEM",
     crs: object | None = None,
     file_crs: object | None = None,
     file_crs_params: tuple[str, ...] = ("file_crs",),
@@ -157,7 +166,7 @@ def read_surface(
     bbox_crs: object = "EPSG:4326",
     resolution: float | None = None,
     max_bytes: int | None = None,
-    resampling: Resampling = Resampling.bilinear,
+    resampling: Resampling | None = None,
     area: str | None = None,
     report: LoadReport | None = None,
 ) -> Terrain:
@@ -196,8 +205,10 @@ def read_surface(
     max_bytes : int, optional
         Memory budget (bytes) of the surface (default
         :func:`geotrack.limits.memory_budget`).
-    resampling : rasterio.enums.Resampling
-        Resampling of a decimated read and of the reprojection.
+    resampling : rasterio.enums.Resampling, optional
+        Resampling of a decimated read and of the reprojection; default
+        :data:`RESAMPLING` of ``kind`` (bilinear for a DEM, the maximum for a
+        DSM: a coarser DSM lowers no obstacle).
     area : str, optional
         What ``bbox`` is, for the message when the raster misses it
         (default ``"the bbox (...)"``).
@@ -222,6 +233,7 @@ def read_surface(
     """
     max_bytes = memory_budget() if max_bytes is None else max_bytes
     report = report if report is not None else LoadReport()
+    resampling = RESAMPLING[kind] if resampling is None else resampling
     name = str(path)
     if not Path(path).is_file():
         raise InputError(f"{name}: no such file")
@@ -364,7 +376,6 @@ def read_dem(
         bbox_crs=bbox_crs,
         resolution=resolution,
         max_bytes=max_bytes,
-        resampling=Resampling.bilinear,
         area=area,
         report=report,
     )

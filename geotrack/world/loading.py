@@ -32,12 +32,11 @@ from geotrack.io.dsm import (
     no_target_cells,
     node_ground,
     obstacle_footprints,
-    read_dsm,
 )
 from geotrack.io.heights import DEFAULT_HEIGHT_M, STOREY_HEIGHT_M
 from geotrack.io.layers import ObstacleLayer
 from geotrack.io.mesh_files import MESH_SUFFIXES, mesh_ground, mesh_layer
-from geotrack.io.rasters import read_dem, surface_bytes
+from geotrack.io.rasters import read_dem, read_surface, surface_bytes
 from geotrack.io.report import LoadReport
 from geotrack.io.terrain import Terrain
 from geotrack.io.vector import read_buildings
@@ -199,7 +198,7 @@ def from_files(
         GeoTIFF of ground heights (m), any CRS (read by :func:`geotrack.io.rasters.read_dem`).
     dsm : path, optional
         GeoTIFF of surface heights (m; roofs and trees baked in), any CRS
-        (read by :func:`geotrack.io.dsm.read_dsm`): an obstacle heightfield in
+        (read by :func:`geotrack.io.rasters.read_surface`): an obstacle heightfield in
         the scene. With ``dem`` the DEM is the ground; without it the DSM
         is the ground too and targets stand only where it is locally flat
         and low (:mod:`geotrack.io.dsm`).
@@ -361,8 +360,12 @@ def from_files(
             (plants if layer.name == "vegetation" else layers).append(layer)
     if dsm is not None:
         surface = _crop(
-            read_dsm(dsm, crs=world_crs, file_crs=crs, max_bytes=budget, **rasters), rasters
-        )
+            read_surface(
+                dsm, kind="DSM", crs=world_crs, file_crs=crs, file_crs_params=("crs",),
+                max_bytes=budget, **rasters,
+            ),
+            rasters,
+        )  # fmt: skip
         world_crs = surface.crs
         base = node_ground(surface, terrain)
         mask = no_target_cells(surface, terrain, base)

@@ -8,7 +8,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from geotrack.io.vegetation import Foliage
 from geotrack.world.canopy import Canopy, crown_chords, scene_chords
-from geotrack.world.sight import _CHUNK_RAYS, SightLines, _points, _segment_ends
+from geotrack.world.sight import SightLines, _pair_points, _row_chunks, _segment_ends
 
 
 class FoliageSight(SightLines):
@@ -35,16 +35,11 @@ class FoliageSight(SightLines):
         return self.foliage != "opaque" and self.canopy is not None
 
     def canopy_length(self, a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
-        """Length (m) of each segment ``a[i] -> b[i]`` inside Beer–Lambert foliage.
+        """Length (m) of each segment ``a[i] -> b[i]`` ((N, 3), m) inside Beer–Lambert foliage.
 
         Exact: analytic chords through the crown spheroids plus the entry and
         exit points of the area and 3-D model canopies (a separate scene);
         :func:`geotrack.world.canopy.crown_chords`, :func:`~geotrack.world.canopy.scene_chords`.
-
-        Parameters
-        ----------
-        a, b : array_like of float, shape (N, 3)
-            Segment end points (m, World CRS).
 
         Returns
         -------
@@ -61,12 +56,7 @@ class FoliageSight(SightLines):
         return length
 
     def transmittance(self, a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
-        """Probability that foliage lets each segment through: ``exp(-K L)``.
-
-        Parameters
-        ----------
-        a, b : array_like of float, shape (N, 3)
-            Segment end points (m, World CRS).
+        """Probability that foliage lets each segment ``a[i] -> b[i]`` ((N, 3), m) through.
 
         Returns
         -------
@@ -90,14 +80,7 @@ class FoliageSight(SightLines):
         return np.where(self.blocked(a, b), 0.0, self.transmittance(a, b))
 
     def visibility_probability(self, uav: ArrayLike, ground: ArrayLike) -> NDArray[np.float64]:
-        """:meth:`seen_probability` of every UAV-ground pair.
-
-        Parameters
-        ----------
-        uav : array_like of float, shape (K, 3)
-            UAV positions (m, World CRS).
-        ground : array_like of float, shape (M, 3)
-            Ground points (m, World CRS).
+        """:meth:`seen_probability` of every pair of ``uav`` (K, 3) and ``ground`` (M, 3) (m).
 
         Returns
         -------
@@ -108,13 +91,11 @@ class FoliageSight(SightLines):
         seen = self.visibility(uav, ground).astype(np.float64)
         if not self.beer_lambert:
             return seen
-        uav = _points(uav, "uav")
-        ground = _points(ground, "ground")
-        k, m = len(uav), len(ground)
-        rows = max(1, _CHUNK_RAYS // max(m, 1))
-        for r0 in range(0, k, rows):
-            u = uav[r0 : r0 + rows]
+        uav, ground = _pair_points(uav, ground)
+        m = len(ground)
+        for rows in _row_chunks(len(uav), m):
+            u = uav[rows]
             a = np.repeat(u, m, axis=0)
             b = np.tile(ground, (len(u), 1))
-            seen[r0 : r0 + rows] *= self.transmittance(a, b).reshape(len(u), m)
+            seen[rows] *= self.transmittance(a, b).reshape(len(u), m)
         return seen

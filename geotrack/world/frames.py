@@ -5,8 +5,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import geopandas as gpd
 import numpy as np
@@ -22,16 +21,10 @@ from geotrack.crs import (
     require_projected,
 )
 from geotrack.errors import InputError
-from geotrack.io.dsm import (
-    CellMask,
-)
-from geotrack.io.layers import ObstacleLayer
 from geotrack.io.report import LoadReport
 from geotrack.io.terrain import (
     Terrain,
 )
-from geotrack.io.vegetation import Foliage
-from geotrack.world.canopy import Canopy
 
 if TYPE_CHECKING:
     from geotrack.world.core import World
@@ -96,14 +89,7 @@ def from_geodataframe(
     *,
     crs: object | None = None,
     report: LoadReport | None = None,
-    layers: Sequence[ObstacleLayer] = (),
-    no_target: Sequence[CellMask] = (),
-    extents: Mapping[str, shapely.Geometry] | None = None,
-    ground_kind: str = "DEM",
-    ground_in_scene: bool = True,
-    canopy: Canopy | None = None,
-    foliage: Foliage = "opaque",
-    coverage: shapely.Geometry | None = None,
+    **parts: Any,
 ) -> World:
     """Build a World from building polygons (any CRS), optional terrain and layers.
 
@@ -121,8 +107,11 @@ def from_geodataframe(
         buildings' CRS when projected, else their UTM zone.
     report : LoadReport, optional
         Report to extend (a new one by default).
-    layers, no_target, extents, ground_kind, ground_in_scene, canopy, foliage, coverage
-        As for :class:`World` (layers, canopy and coverage in the World CRS).
+    **parts
+        The other parts of the :class:`World`, by keyword: ``layers``,
+        ``no_target``, ``extents``, ``ground_kind``, ``ground_in_scene``,
+        ``canopy``, ``foliage``, ``coverage`` (layers, canopy and coverage in
+        the World CRS).
 
     Returns
     -------
@@ -137,7 +126,7 @@ def from_geodataframe(
     report = report if report is not None else LoadReport()
     if buildings is not None and len(buildings) == 0:
         buildings = None
-    if buildings is None and terrain is None and not layers:
+    if buildings is None and terrain is None and not parts.get("layers"):
         raise InputError("no buildings and no DEM: nothing to build a World from")
     world_crs = _world_crs(buildings, terrain, crs)
     if terrain is not None and terrain.crs != world_crs:
@@ -157,17 +146,4 @@ def from_geodataframe(
         )
     else:
         gdf = _clean_buildings(buildings, world_crs, report)
-    return cls(
-        gdf,
-        terrain,
-        world_crs,
-        report,
-        layers=layers,
-        no_target=no_target,
-        extents=extents,
-        ground_kind=ground_kind,
-        ground_in_scene=ground_in_scene,
-        canopy=canopy,
-        foliage=foliage,
-        coverage=coverage,
-    )
+    return cls(gdf, terrain, world_crs, report, **parts)

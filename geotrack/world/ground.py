@@ -91,7 +91,7 @@ class GroundQueries:
         Parameters
         ----------
         x, y : array_like of float
-            Coordinates (m) in :attr:`crs`; broadcast together.
+            Coordinates (m, World CRS), broadcast together.
 
         Returns
         -------
@@ -108,7 +108,7 @@ class GroundQueries:
         Parameters
         ----------
         x, y : array_like of float
-            Coordinates (m) in :attr:`crs`; broadcast together.
+            As :meth:`ground_z`.
 
         Returns
         -------
@@ -138,12 +138,7 @@ class GroundQueries:
         Footprints are the rows of :attr:`buildings` (extruded footprints and
         the projections of 3-D models) and the cells of :attr:`no_target`
         (surface-model cells that are not ground: roofs, trees, walls). This
-        is where a target cannot stand.
-
-        Parameters
-        ----------
-        x, y : array_like of float
-            Coordinates (m) in :attr:`crs`; broadcast together.
+        is where a target cannot stand. ``x``, ``y``: as :meth:`ground_z`.
 
         Returns
         -------

@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 from geotrack.io.terrain import broadcast_xy
 from geotrack.world.coverage import Coverage
 from geotrack.world.rays import first_non_finite
-from geotrack.world.sight import SightLines, _non_finite, _points, _segment_ends
+from geotrack.world.sight import SightLines, _non_finite, _pair_points, _points, _segment_ends
 
 
 class CoverageQueries(SightLines):
@@ -59,7 +59,7 @@ class CoverageQueries(SightLines):
         Parameters
         ----------
         a, b : array_like of float, shape (N, 3)
-            Segment end points (m, World CRS).
+            As :meth:`blocked`.
 
         Returns
         -------
@@ -76,15 +76,8 @@ class CoverageQueries(SightLines):
         return self._coverage.unknown(a, b)
 
     def unknown_pairs(self, uav: ArrayLike, ground: ArrayLike) -> NDArray[np.bool_]:
-        """:meth:`unknown` for every UAV position and ground point: the companion of
-        :meth:`visibility`.
-
-        Parameters
-        ----------
-        uav : array_like of float, shape (K, 3)
-            UAV positions (m, World CRS).
-        ground : array_like of float, shape (M, 3)
-            Ground points (m, World CRS).
+        """:meth:`unknown` for every pair of ``uav`` (K, 3) and ``ground`` (M, 3) (m, World
+        CRS): the companion of :meth:`visibility`.
 
         Returns
         -------
@@ -96,8 +89,7 @@ class CoverageQueries(SightLines):
         InputError
             A NaN or infinite coordinate.
         """
-        uav = _points(uav, "uav")
-        ground = _points(ground, "ground")
+        uav, ground = _pair_points(uav, ground)
         if first_non_finite(uav) >= 0 or first_non_finite(ground) >= 0:
             raise _non_finite({"uav": uav, "ground": ground})
         return self._coverage.unknown_pairs(uav, ground)

@@ -264,6 +264,7 @@ def from_files(
     Returns
     -------
     World
+        Its ``report`` says what was read, kept, skipped and repaired.
 
     Raises
     ------

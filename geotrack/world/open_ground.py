@@ -179,7 +179,7 @@ def check_off_buildings(world: World, track: TargetTrack, source: str) -> Target
     Returns
     -------
     TargetTrack
-        ``track``.
+        ``track``, unchanged.
 
     Raises
     ------

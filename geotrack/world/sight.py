@@ -6,6 +6,8 @@ ray formula; NaN or infinite coordinates are an :class:`InputError`).
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 import open3d as o3d
 from numpy.typing import ArrayLike, NDArray
@@ -28,6 +30,19 @@ def _points(p: ArrayLike, what: str) -> NDArray[np.float64]:
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise InputError(f"{what}: expected an (N, 3) array of points, got shape {arr.shape}")
     return arr
+
+
+def _pair_points(
+    uav: ArrayLike, ground: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """UAV positions and ground points of a pair query, each as :func:`_points`."""
+    return _points(uav, "uav"), _points(ground, "ground")
+
+
+def _row_chunks(k: int, m: int) -> Iterator[slice]:
+    """Slices of ``k`` UAV rows, each with at most :data:`_CHUNK_RAYS` pairs with ``m`` points."""
+    rows = max(1, _CHUNK_RAYS // max(m, 1))
+    return (slice(r0, r0 + rows) for r0 in range(0, k, rows))
 
 
 def _segment_ends(a: ArrayLike, b: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -121,17 +136,15 @@ class SightLines(GroundQueries):
         InputError
             A point with a NaN or infinite coordinate.
         """
-        uav = _points(uav, "uav")
-        ground = _points(ground, "ground")
+        uav, ground = _pair_points(uav, ground)
         k, m = len(uav), len(ground)
         out = np.empty((k, m), dtype=bool)
-        rows = max(1, _CHUNK_RAYS // max(m, 1))
-        for r0 in range(0, k, rows):  # chunks of rows, each one batched Embree call
-            part = uav[r0 : r0 + rows]
+        for rows in _row_chunks(k, m):  # each one batched Embree call
+            part = uav[rows]
             rays = np.empty((len(part), m, 6), dtype=np.float32)
             if grid_rays(part, ground, self.origin, _EPS32, rays) >= 0:
                 raise _non_finite({"uav": uav, "ground": ground})
-            np.logical_not(self._occluded(rays), out=out[r0 : r0 + rows])
+            np.logical_not(self._occluded(rays), out=out[rows])
         if k == 0 and first_non_finite(ground) >= 0:
             raise _non_finite({"ground": ground})
         return out

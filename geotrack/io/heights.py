@@ -152,7 +152,7 @@ def parse_levels(values: ArrayLike) -> np.ndarray:
     Parameters
     ----------
     values : array-like
-        One value per feature (numbers, strings, None or NaN).
+        As :func:`parse_length_m`.
 
     Returns
     -------

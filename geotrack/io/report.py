@@ -6,6 +6,12 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 
+def _count(counts: Counter, reason: str, n: int) -> None:
+    """Add ``n`` to ``counts[reason]``; nothing for 0 (a reason is listed only when it happened)."""
+    if n:
+        counts[reason] += int(n)
+
+
 @dataclass
 class LoadReport:
     """Counts of what happened while building a World, by reason.
@@ -55,23 +61,19 @@ class LoadReport:
 
     def skip(self, reason: str, n: int = 1) -> None:
         """Count ``n`` features dropped for ``reason``."""
-        if n:
-            self.skipped[reason] += int(n)
+        _count(self.skipped, reason, n)
 
     def repair(self, reason: str, n: int = 1) -> None:
         """Count ``n`` features repaired for ``reason``."""
-        if n:
-            self.repaired[reason] += int(n)
+        _count(self.repaired, reason, n)
 
     def fallback(self, reason: str, n: int = 1) -> None:
         """Count ``n`` unusable height values for ``reason``."""
-        if n:
-            self.height_fallbacks[reason] += int(n)
+        _count(self.height_fallbacks, reason, n)
 
     def warn(self, reason: str, n: int = 1) -> None:
         """Count ``n`` features kept despite ``reason``."""
-        if n:
-            self.warnings[reason] += int(n)
+        _count(self.warnings, reason, n)
 
     def note(self, text: str) -> None:
         """Record a free-form fact."""

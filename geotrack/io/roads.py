@@ -80,6 +80,7 @@ class RoadNetwork:
         Returns
         -------
         RoadNetwork
+            The snapped graph, its edges weighted by their length (m).
 
         Raises
         ------
@@ -198,10 +199,8 @@ class RoadNetwork:
 
         Parameters
         ----------
-        x, y : float
-            Start point (m), snapped onto the network.
-        max_dist : float
-            Network distance ``D`` (m).
+        x, y, max_dist : float
+            As :meth:`segments_within`.
         n : int
             Number of points.
         rng : numpy.random.Generator

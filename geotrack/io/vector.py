@@ -236,21 +236,20 @@ def _clean(
 # ----------------------------------------------------------------------------- public
 
 
-def _read_in_crs(
+def read_in_crs(
     path: str | os.PathLike,
     crs: object,
-    keep: tuple,
-    kind: str,
-    prefix: str,
-    bbox: BBox | None,
-    bbox_crs: object,
-    report: LoadReport,
     osm_reader: Callable[..., gpd.GeoDataFrame],
+    report: LoadReport,
+    *,
+    bbox: BBox | None = None,
+    bbox_crs: object = LONLAT,
 ) -> tuple[Path, gpd.GeoDataFrame]:
-    """A layer of ``keep`` geometries read into the projected CRS ``crs`` and cleaned.
+    """The features of a vector file (OSM through ``osm_reader``) in the projected CRS ``crs``.
 
-    A file without a CRS is taken to be in ``crs``; repairs and skipped
-    features are counted in ``report`` under reasons starting with ``prefix``.
+    A file without a CRS is taken to be in ``crs``; ``bbox`` (in ``bbox_crs``)
+    limits the read; ``report`` receives the source. Returns the file's path
+    and the features, as read (not cleaned).
     """
     target = require_projected(parse_crs(crs, "crs"), "crs")
     source, raw = _read_source(
@@ -262,7 +261,7 @@ def _read_in_crs(
         osm_reader=osm_reader,
         count_read=False,
     )
-    return source, _clean(raw.to_crs(target), keep, kind, report, prefix=prefix)
+    return source, raw.to_crs(target)
 
 
 def read_buildings(
@@ -382,9 +381,8 @@ def read_roads(
         coordinates contradicting the CRS, no line features.
     """
     report = report if report is not None else LoadReport()
-    source, roads = _read_in_crs(
-        path, crs, LINEAR, "line", "road: ", bbox, bbox_crs, report, read_osm_highways
-    )
+    source, raw = read_in_crs(path, crs, read_osm_highways, report, bbox=bbox, bbox_crs=bbox_crs)
+    roads = _clean(raw, LINEAR, "line", report, prefix="road: ")
     if len(roads) == 0:
         raise InputError(f"{source}: no line features (roads must be LineStrings)")
     report.note(f"{source.name}: {len(roads)} road lines")
@@ -428,9 +426,8 @@ def read_polygons(
         raise InputError(f"{osm_path}: an OpenStreetMap file holds no zones; give a polygon layer")
 
     report = report if report is not None else LoadReport()
-    source, zones = _read_in_crs(
-        path, crs, POLYGONAL, "polygon", "zone: ", None, LONLAT, report, refuse_osm
-    )
+    source, raw = read_in_crs(path, crs, refuse_osm, report)
+    zones = _clean(raw, POLYGONAL, "polygon", report, prefix="zone: ")
     if len(zones) == 0:
         raise InputError(f"{source}: no polygon features")
     return zones

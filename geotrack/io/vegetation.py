@@ -364,21 +364,12 @@ def read_vegetation(
     InputError
         Missing or unreadable file, no CRS, no features.
     """
-    from geotrack.crs import parse_crs, require_projected
-    from geotrack.io.vector import _read_source
+    from geotrack.io.vector import read_in_crs
 
     report = report if report is not None else LoadReport()
-    target = require_projected(parse_crs(crs, "crs"), "crs")
-    path, raw = _read_source(
-        path,
-        crs=target,
-        bbox=bbox,
-        bbox_crs=bbox_crs,
-        report=report,
-        osm_reader=read_osm_vegetation,
-        count_read=False,
+    path, features = read_in_crs(
+        path, crs, read_osm_vegetation, report, bbox=bbox, bbox_crs=bbox_crs
     )
-    features = raw.to_crs(target)
     if "kind" not in features.columns:
         kinds: list[str | None] = [None] * len(features)
         for key in ("natural", "landuse"):

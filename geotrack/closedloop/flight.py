@@ -366,16 +366,8 @@ def rollout(
         Separation angles of each future (rad).
     segment_s : float
         Length of a segment (s), a whole number of ``dt_s``.
-    aircraft : FixedWing
-        Limits.
-    guidance : Guidance
-        Gains.
-    wind_xy : array (2,)
-        Steady wind (m/s, east, north).
-    dt_s : float
-        Logging step (s).
-    substeps : int
-        Integration sub-steps per ``dt_s``.
+    aircraft, guidance, wind_xy, dt_s, substeps :
+        As :func:`fly`.
 
     Returns
     -------

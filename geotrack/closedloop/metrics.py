@@ -189,10 +189,8 @@ def reacquire_times(
 
     Parameters
     ----------
-    seen_any : ndarray (m,) of bool
-        Target seen by at least one UAV, per sample.
-    dt_s : float
-        Time each sample stands for (s).
+    seen_any, dt_s :
+        As :func:`loss_durations`.
     hold_s : float
         Shortest sighting (s) that re-acquires the target.
 

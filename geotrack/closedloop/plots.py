@@ -91,10 +91,8 @@ def plot_comparison(sim: Simulation, world: World) -> Figure:
 
     Parameters
     ----------
-    sim : Simulation
-        The simulated missions.
-    world : World
-        Gives the footprints.
+    sim, world :
+        As :func:`draw_tracks`.
 
     Returns
     -------

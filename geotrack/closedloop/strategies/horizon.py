@@ -248,12 +248,8 @@ def predict_roads(
         Last observations.
     times_s : ndarray (T,)
         Times (s), not before the last observation.
-    n : int
-        Particles.
-    max_speed_mps : float
-        ``v_tgt`` (m/s).
-    rng : numpy.random.Generator
-        Random source.
+    n, max_speed_mps, rng :
+        As :func:`predict_free`.
     speed_sd : float
         Relative speed spread.
 

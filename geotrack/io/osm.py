@@ -149,7 +149,7 @@ def read_osm_highways(
     Parameters
     ----------
     path : str or path-like
-        ``.osm.pbf`` or ``.osm`` (XML) file.
+        As :func:`read_osm_buildings`.
     report : LoadReport, optional
         ``skipped`` counts highway ways osmium cannot make a line of (nodes
         missing from the extract) under ``"road: OSM way ..."``. A way cut by

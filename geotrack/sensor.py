@@ -172,14 +172,7 @@ class Sensor:
         t = np.asarray(targets_xyz, dtype=float).reshape(-1, 3)
         if not len(u) or not len(t):
             return True
-        lo_xy, hi_xy = t[:, :2].min(axis=0), t[:, :2].max(axis=0)
-        c = (lo_xy + hi_xy) / 2.0
-        r = float(np.sqrt(((t[:, :2] - c) ** 2).sum(axis=1).max()))
-        du = np.sqrt(((u[:, :2] - c) ** 2).sum(axis=1))
-        h_max, h_min = float(du.max()) + r, max(float(du.min()) - r, 0.0)
-        dz_min = float(u[:, 2].min() - t[:, 2].max())
-        dz_max = float(u[:, 2].max() - t[:, 2].min())
-        return self.all_in_view_within(h_min, h_max, dz_min, dz_max)
+        return self.all_in_view_within(*TargetBounds.of(t).offsets(u))
 
     def all_in_view_within(self, h_min: float, h_max: float, dz_min: float, dz_max: float) -> bool:
         """Whether every pair whose horizontal distance is in ``[h_min, h_max]`` and height
@@ -202,6 +195,48 @@ class Sensor:
         """One line for people, e.g. ``"range 400 m, elevation 0-90°"``."""
         rng = "unlimited range" if self.max_range_m is None else f"range {self.max_range_m:g} m"
         return f"{rng}, elevation {self.min_elevation_deg:g}-{self.max_elevation_deg:g}°"
+
+
+@dataclass(frozen=True)
+class TargetBounds:
+    """Where a set of targets lies, for :meth:`Sensor.all_in_view_within`.
+
+    Attributes
+    ----------
+    centre_xy : (float, float)
+        Centre of the targets' bounding box (m).
+    spread_m : float
+        Largest horizontal distance (m) of a target to that centre.
+    z_min, z_max : float
+        Lowest and highest target (m).
+    """
+
+    centre_xy: tuple[float, float]
+    spread_m: float
+    z_min: float
+    z_max: float
+
+    @classmethod
+    def of(cls, targets_xyz: ArrayLike) -> TargetBounds:
+        """The bounds of ``targets_xyz`` ((N, 3), m, N >= 1)."""
+        t = np.asarray(targets_xyz, dtype=float).reshape(-1, 3)
+        # one column at a time: numpy's reductions across the short rows of (N, 3) are slow
+        x, y, z = t[:, 0], t[:, 1], t[:, 2]
+        cx, cy = (x.min() + x.max()) / 2.0, (y.min() + y.max()) / 2.0
+        dx, dy = x - cx, y - cy
+        spread = float(np.sqrt((dx * dx + dy * dy).max()))
+        return cls((float(cx), float(cy)), spread, float(z.min()), float(z.max()))
+
+    def offsets(self, uav_xyz: ArrayLike) -> tuple[float, float, float, float]:
+        """Bounds ``(h_min, h_max, dz_min, dz_max)`` (m) of the horizontal distance and the
+        height difference (UAV minus target) of every pair of a position of ``uav_xyz``
+        ((K, 3) or (3,), m, K >= 1) and a target within these bounds (the triangle
+        inequality through the centre)."""
+        u = np.asarray(uav_xyz, dtype=float).reshape(-1, 3)
+        du = np.hypot(u[:, 0] - self.centre_xy[0], u[:, 1] - self.centre_xy[1])
+        h_min = max(float(du.min()) - self.spread_m, 0.0)
+        h_max = float(du.max()) + self.spread_m
+        return h_min, h_max, float(u[:, 2].min()) - self.z_max, float(u[:, 2].max()) - self.z_min
 
 
 @njit(cache=True, nogil=True)

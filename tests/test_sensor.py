@@ -27,7 +27,7 @@ from geotrack.los.sensing import seen, seen_probability
 from geotrack.maps.raster import visibility_at_points
 from geotrack.orbit import Orbit
 from geotrack.planner import plan
-from geotrack.sensor import Sensor
+from geotrack.sensor import Sensor, TargetBounds
 
 TARGET = np.zeros(3)
 
@@ -190,6 +190,22 @@ def test_all_in_view_is_sure_only_when_every_pair_is_in_view() -> None:
                 assert every
                 sure += 1
     assert sure > 100  # the bound does decide often
+
+
+def test_target_bounds_contain_every_pairs_distance_and_height_difference() -> None:
+    """TargetBounds.offsets bounds the horizontal distance and the height difference of
+    every UAV-target pair (brute force), and is tight for one target."""
+    rng = np.random.default_rng(21)
+    for _ in range(50):
+        targets = np.column_stack([rng.normal(0, 40, (30, 2)), rng.uniform(0, 20, 30)])
+        uavs = np.column_stack([rng.uniform(-300, 300, (7, 2)), rng.uniform(-30, 200, 7)])
+        h_min, h_max, dz_min, dz_max = TargetBounds.of(targets).offsets(uavs)
+        d = uavs[:, None, :] - targets[None]
+        h = np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2)
+        assert h_min <= h.min() + 1e-9 and h.max() <= h_max + 1e-9
+        assert dz_min == pytest.approx(d[..., 2].min()) and dz_max == pytest.approx(d[..., 2].max())
+    one = TargetBounds.of([[3.0, 4.0, 1.0]]).offsets([[0.0, 0.0, 11.0]])
+    assert one == pytest.approx((5.0, 5.0, 10.0, 10.0))
 
 
 def test_the_global_method_trades_altitude_and_radius_against_the_range() -> None:

@@ -55,7 +55,6 @@ beyond the range; 80 m east (128 m) it would be too, 50 m east it is seen.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -63,7 +62,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from geotrack.config import UnknownPolicy
-from geotrack.sensor import Sensor
+from geotrack.sensor import Sensor, TargetBounds
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -251,14 +250,7 @@ class TargetSight:
             self.known = np.ones(len(targets), dtype=bool)
         kept = targets if self.known.all() else targets[self.known]
         self.targets = np.ascontiguousarray(kept)
-        # bounds of the targets for Sensor.all_in_view_within: the centre of their box, their
-        # largest horizontal distance to it (m), their lowest and highest z (m); one column
-        # at a time (numpy's reductions across the short rows of (K, 3) are slow)
-        x, y, z = (self.targets[:, i] if len(self.targets) else np.zeros(1) for i in range(3))
-        self._centre = ((x.min() + x.max()) / 2.0, (y.min() + y.max()) / 2.0)
-        dx, dy = x - self._centre[0], y - self._centre[1]
-        self._spread = float(np.sqrt((dx * dx + dy * dy).max()))
-        self._z = float(z.min()), float(z.max())
+        self._bounds = TargetBounds.of(self.targets) if len(self.targets) else None
 
     def coverage_at(self, uav: NDArray[np.float64]) -> NDArray[np.bool_] | None:
         """The coverage half of :meth:`at`: which known targets' segments to ``uav`` ((3,), m)
@@ -271,10 +263,9 @@ class TargetSight:
     def surely_in_view(self, uav: NDArray[np.float64]) -> bool:
         """Whether the bounds of the targets put every one in the sensor's view from ``uav``
         ((3,), m; :meth:`~geotrack.sensor.Sensor.all_in_view_within`): True only when sure."""
-        du = math.hypot(uav[0] - self._centre[0], uav[1] - self._centre[1])
-        return self.rule.sensor.all_in_view_within(
-            max(du - self._spread, 0.0), du + self._spread, uav[2] - self._z[1], uav[2] - self._z[0]
-        )  # fmt: skip
+        if self._bounds is None:
+            return True  # no target
+        return self.rule.sensor.all_in_view_within(*self._bounds.offsets(uav))
 
     def at(self, uav: NDArray[np.float64]) -> NDArray[np.bool_] | None:
         """Which known targets the UAV position ``uav`` ((3,), m) may see; None when all of them.

@@ -34,9 +34,11 @@ three shapes its callers need, with the same values for the same pair:
 
 Examples
 --------
-A UAV 100 m east of a target and 100 m up, a wall in between, and a sensor
-that sees 120 m: the wall hides the target; the same UAV without the wall is
-beyond the range; 80 m east (128 m) it would be too, 50 m east it is seen.
+A 60 m wall 40 m east of a target (x = 40-42 m, y = -50-50 m) and a sensor
+that sees 120 m: from a UAV 100 m east and 100 m up the line passes the wall
+at 41.5 m (hidden); one 50 m east and 100 m south passes beyond the wall's end
+but is 150 m away (out of range); one 30 m east, short of the wall and 104 m
+away, sees the target.
 
 >>> import geopandas as gpd, numpy as np, shapely
 >>> from geotrack.world import World

@@ -41,6 +41,9 @@ Direction = Literal["ccw", "cw"]
 DIRECTIONS: tuple[Direction, ...] = get_args(Direction)
 #: Fewest points of a :meth:`Orbit.ring`.
 MIN_RING_POINTS = 8
+#: Closest (m) two UAVs may come at one altitude: the missions' warning between the UAVs
+#: of one orbit, and the separation between the orbits of a several-target plan's groups.
+MIN_SEPARATION_M = 50.0
 
 
 def circle_xyz(

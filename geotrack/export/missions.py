@@ -56,6 +56,7 @@ import shapely
 
 from geotrack.errors import InputError
 from geotrack.limits import MAX_ALTITUDE_M, check_choice, check_number
+from geotrack.orbit import MIN_SEPARATION_M  # UAVs at one altitude closer are warned about
 from geotrack.planner.result import Plan
 from geotrack.world.open_ground import open_ground_near
 
@@ -78,8 +79,6 @@ TAKEOFF_PITCH_DEG = 15.0  # minimum climb pitch of a fixed-wing takeoff (param 1
 SPEED_TYPE_AIRSPEED = 0  # DO_CHANGE_SPEED param 1
 #: Closest a default home comes to a building footprint or a no-fly zone (m).
 HOME_STANDOFF_M = 5.0
-#: UAVs at one altitude closer than this on the orbit (m) are warned about.
-MIN_SEPARATION_M = 50.0
 #: Spacing (m) of the points where the transit from home to an entry point is checked.
 TRANSIT_STEP_M = 10.0
 

@@ -37,6 +37,7 @@ needs.
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
@@ -134,6 +135,23 @@ class ExactLos:
         self.rule = SeenRule(world, Sensor() if sensor is None else sensor, unknown)
         self.samples = samples
         self.n_segments = 0
+        self._cache_key: tuple | None = None
+
+    @property
+    def cache_key(self) -> tuple:
+        """What its evaluations depend on besides the World and the UAV positions: the
+        samples (a digest of their coordinates and weights), the sensor and the policy.
+
+        Two models with equal keys give the same :class:`LosEval` for the same UAV
+        positions in the same World, so plans may share their evaluations
+        (:class:`geotrack.planner.problem.OrbitCache`).
+        """
+        if self._cache_key is None:
+            digest = hashlib.blake2b(digest_size=16)
+            for array in (self.samples.xyz, self.samples.weights):
+                digest.update(np.ascontiguousarray(array, dtype=float).tobytes())
+            self._cache_key = ("exact", digest.digest(), self.rule.sensor, self.rule.unknown)
+        return self._cache_key
 
     def evaluate(self, uav_xyz: np.ndarray) -> LosEval:
         """One batched ray cast of all ``K x N`` segments (:meth:`SeenRule.pairs`).

@@ -31,7 +31,7 @@ from geotrack.planner.checks import (
     infeasible_error,
 )
 from geotrack.planner.paper import paper_step1
-from geotrack.planner.problem import OrbitProblem, Score
+from geotrack.planner.problem import OrbitCache, OrbitProblem, Score
 from geotrack.planner.result import Plan
 from geotrack.planner.search import global_search
 
@@ -52,6 +52,7 @@ def plan(
     load_s: float = 0.0,
     samples: TargetSamples | None = None,
     warm_start: np.ndarray | None = None,
+    cache: OrbitCache | None = None,
 ) -> Plan:
     """Plan the orbit of ``config.n_uavs`` UAVs around a target.
 
@@ -71,6 +72,9 @@ def plan(
         samples must be in random order: the global coarse stage uses a prefix).
     warm_start : array-like (2,), optional
         A previous orbit centre (m): one more start of the global pattern search.
+    cache : OrbitCache, optional
+        Feasibility and exact evaluations shared with other plans in ``world``
+        (the same plan, sooner: :class:`~geotrack.planner.problem.OrbitCache`).
 
     Returns
     -------
@@ -140,7 +144,7 @@ def plan(
         los: LosModel = approx
     else:
         los = exact
-    prob = OrbitProblem(world, config, txy, altitude, config.seed)
+    prob = OrbitProblem(world, config, txy, altitude, config.seed, cache)
     n, r0 = int(config.n_uavs), float(config.radius_m)
     # the fleet's score: joint with exact lines of sight (global), else eq. 23
     objective = "joint" if config.method == "global" and config.los == "exact" else "eq23"

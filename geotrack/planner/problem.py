@@ -33,6 +33,30 @@ class Score:
     search: str
 
 
+class OrbitCache:
+    """Feasibility and line-of-sight evaluations that several plans in one World share.
+
+    A several-target plan (:mod:`geotrack.planner.fleet`) plans each group of
+    targets for several fleet sizes: the plans differ in their number of UAVs,
+    not in the orbits they score, and every orbit's clearance and lines of
+    sight are the same in each. Feasibility is keyed by the orbit, the
+    clearance and the no-fly zones; evaluations by the orbit and the model's
+    ``cache_key`` (:attr:`geotrack.los.costs.ExactLos.cache_key`: samples,
+    sensor, policy), so only models that have one are shared (the approximate
+    model re-samples per call and is never shared).
+
+    Parameters
+    ----------
+    world : World
+        The World of every plan that uses it.
+    """
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+        self.feasible: dict[tuple, bool] = {}
+        self.evals: dict[tuple, LosEval] = {}
+
+
 class OrbitProblem:
     """Orbit evaluation with caches: waypoints, feasibility, scores (cost in waypoint units).
 
@@ -42,8 +66,16 @@ class OrbitProblem:
     """
 
     def __init__(
-        self, world: World, config: PlanConfig, target_xy: np.ndarray, altitude: float, seed: int
+        self,
+        world: World,
+        config: PlanConfig,
+        target_xy: np.ndarray,
+        altitude: float,
+        seed: int,
+        cache: OrbitCache | None = None,
     ) -> None:
+        if cache is not None and cache.world is not world:
+            raise ValueError("an OrbitCache serves the plans of one World")
         self.world = world
         self.config = config
         self.target = target_xy
@@ -61,7 +93,11 @@ class OrbitProblem:
         if config.no_fly:
             self.no_fly = shapely.union_all(np.asarray(list(config.no_fly), dtype=object))
             shapely.prepare(self.no_fly)
-        self._feasible: dict[tuple, bool] = {}
+        self.cache = cache
+        zones = None if self.no_fly is None else shapely.to_wkb(self.no_fly)
+        #: What feasibility depends on besides the orbit (the keys of a shared cache).
+        self._feasible_tag = (float(config.clearance_m), zones)
+        self._feasible: dict[tuple, bool] = {} if cache is None else cache.feasible
         self._scores: dict[tuple, Score] = {}
         self._evals: dict[tuple, LosEval] = {}
         self.n_evaluations = 0
@@ -93,8 +129,10 @@ class OrbitProblem:
     ) -> list[LosEval]:
         """One LOS call for the M orbits not seen before (cached); a :class:`LosEval` each."""
         c, r, h, orbits = self.batch(centres, radii, altitudes)
-        keys = [(id(los), key) for key in orbits]
-        todo = list({keys[i]: i for i in range(len(c)) if keys[i] not in self._evals}.values())
+        shared = None if self.cache is None else getattr(los, "cache_key", None)
+        store, head = (self._evals, id(los)) if shared is None else (self.cache.evals, shared)
+        keys = [(head, key) for key in orbits]
+        todo = list({keys[i]: i for i in range(len(c)) if keys[i] not in store}.values())
         if todo:
             ev = los.evaluate(self.waypoints(c[todo], r[todo], h[todo]))
             self.n_evaluations += len(todo)
@@ -102,10 +140,8 @@ class OrbitProblem:
             for j, i in enumerate(todo):
                 rows = slice(j * self.k, (j + 1) * self.k)
                 unknown = None if ev.unknown is None else ev.unknown[rows]
-                self._evals[keys[i]] = LosEval(
-                    ev.blocked[rows], w if w.ndim == 1 else w[rows], unknown
-                )
-        return [self._evals[key] for key in keys]
+                store[keys[i]] = LosEval(ev.blocked[rows], w if w.ndim == 1 else w[rows], unknown)
+        return [store[key] for key in keys]
 
     def circle(
         self, centres: ArrayLike, radii: ArrayLike, altitudes: ArrayLike | None = None
@@ -134,7 +170,8 @@ class OrbitProblem:
         (``world.z_range``) is a lower bound of every clearance: the exact
         distances are computed only for the circles that bound does not settle.
         """
-        c, r, h, keys = self.batch(centres, radii, altitudes)
+        c, r, h, orbits = self.batch(centres, radii, altitudes)
+        keys = [(self._feasible_tag, key) for key in orbits]
         todo = [i for i, key in enumerate(keys) if key not in self._feasible]
         if todo:
             pts = self.circle(c[todo], r[todo], h[todo])

@@ -394,6 +394,55 @@ def random_scenario(seed: int, index: int = 0, *, terrain: bool = False, **param
     )
 
 
+def scenario_targets(
+    scenario: Scenario, n_targets: int, distance_m: tuple[float, float] = (30.0, 400.0)
+) -> np.ndarray:
+    """``n_targets`` targets of a scenario: its own and ``n_targets - 1`` more around it.
+
+    Each further target lies at a distance ``~ U(distance_m)`` (m) from the
+    scenario's target in a uniform direction, redrawn until it is outside
+    every footprint and at least ``distance_m[0]`` from the targets before it;
+    drawn from the scenario's fourth independent stream, so the map, the
+    target and the planner seed are those of :func:`random_scenario`.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The map (its ``seed``, ``index`` and buildings).
+    n_targets : int
+        ``K >= 1``.
+    distance_m : (float, float)
+        Range of the distances (m) from the first target.
+
+    Returns
+    -------
+    ndarray (K, 2)
+        Positions (m, the scenario's CRS), ``scenario.target_xy`` first.
+
+    Raises
+    ------
+    InputError
+        No free position found (a map almost covered by buildings).
+    """
+    check_number("n_targets", n_targets, low=1.0)
+    lo, hi = (float(v) for v in distance_m)
+    check_number("distance_m", lo, low=0.0)
+    check_number("distance_m", hi, low=lo)
+    stream = scenario_seed_sequence(scenario.seed, scenario.index).spawn(4)[3]
+    rng = np.random.default_rng(stream)
+    tree = shapely.STRtree(np.asarray(scenario.buildings.geometry.values))
+    out = [np.asarray(scenario.target_xy, dtype=float)]
+    for _ in range(100 * int(n_targets)):
+        if len(out) == n_targets:
+            return np.array(out)
+        d, a = rng.uniform(lo, hi), rng.uniform(0.0, 2.0 * np.pi)
+        cand = out[0] + d * np.array([np.cos(a), np.sin(a)])
+        free = len(tree.query(shapely.points(cand), predicate="intersects")) == 0
+        if free and min(np.hypot(*(cand - p)) for p in out) >= lo:
+            out.append(cand)
+    raise InputError(f"scenario: no room for {n_targets} targets outside the buildings")
+
+
 def _boxes(
     rng: np.random.Generator, p: ScenarioParams, centre: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:

@@ -200,4 +200,10 @@ def cluster_anchor(world: World, points: ArrayLike, config: PlanConfig) -> np.nd
     initial orbit is centred there, and its search disc too.
     """
     centre, _ = enclosing_circle(points)
+    known = config.unknown == "open" or bool(world.covered(*centre))
+    try:
+        if known:
+            return check_target(world, centre)  # where a target could stand: a fine anchor
+    except InputError:
+        pass
     return open_ground_near(world, centre, in_coverage=config.unknown == "blocked")

@@ -10,6 +10,11 @@ firmware, airspeed, warnings: :meth:`geotrack.export.missions.Missions.to_dict`)
 reader accepts every version up to its own (a document without
 ``format_version`` is version 1).
 
+A plan for several targets (:mod:`geotrack.export.fleet_outputs`) is another
+document of the same version, told apart by its ``targets`` and ``groups``
+(:func:`is_fleet_document`); each group holds a single-target document
+(:func:`plan_documents`). The single-target form is unchanged.
+
 ``inputs`` (:class:`geotrack.export.plan_inputs.PlanInputs`) makes a plan
 reproducible from its file alone.
 
@@ -198,14 +203,53 @@ def read_plan_json(path: str | os.PathLike) -> dict:
         When the file is missing, is not JSON, or is not a plan this version
         reads.
     """
+    return check_plan_document(_read_json(path), str(path))
+
+
+def _read_json(path: str | os.PathLike) -> object:
+    """The parsed JSON of a plan file; InputError when missing or not JSON."""
     p = Path(path)
     if not p.is_file():
         raise InputError(f"{p}: plan file not found")
     try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
+        return json.loads(p.read_text(encoding="utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(f"{p}: not a JSON plan ({exc})") from None
-    return check_plan_document(doc, str(p))
+
+
+def is_fleet_document(doc: object) -> bool:
+    """Whether a parsed ``plan.json`` is of several targets: it has ``targets`` and ``groups``
+    (:func:`geotrack.export.fleet_outputs.fleet_document`); the single-target form has neither."""
+    return isinstance(doc, dict) and isinstance(doc.get("groups"), list) and "targets" in doc
+
+
+def plan_documents(doc: object, name: str = "plan") -> list[dict]:
+    """The single-target plan documents of a plan: itself, or each group's of a
+    several-target plan (``groups[i].plan``, with the plan's ``inputs``).
+
+    Raises
+    ------
+    InputError
+        A document this version does not read (:func:`check_plan_document`),
+        or a group without a readable plan.
+    """
+    if not is_fleet_document(doc):
+        return [check_plan_document(doc, name)]
+    assert isinstance(doc, dict)
+    _check_version(doc, name)
+    out = []
+    for i, group in enumerate(doc["groups"]):
+        where = f"{name} (group {i})"
+        if not isinstance(group, dict):
+            raise InputError(f"{where}: a group must be a JSON object")
+        one = check_plan_document(group.get("plan"), where)
+        out.append({**one, "inputs": doc["inputs"]} if "inputs" in doc else one)
+    return out
+
+
+def read_plan_documents(path: str | os.PathLike) -> list[dict]:
+    """:func:`plan_documents` of a ``plan.json`` file (one, or one per group)."""
+    return plan_documents(_read_json(path), str(path))
 
 
 def check_plan_document(doc: object, name: str = "plan") -> dict:
@@ -226,16 +270,26 @@ def check_plan_document(doc: object, name: str = "plan") -> dict:
     """
     if not isinstance(doc, dict):
         raise InputError(f"{name}: a plan must be a JSON object, got {type(doc).__name__}")
+    if is_fleet_document(doc):
+        raise InputError(
+            f"{name}: a plan for {len(doc['targets'])} targets (one orbit per group of its "
+            "groups[]); this reads a single-target plan"
+        )
     missing = [k for k in REQUIRED_KEYS if k not in doc]
     if missing:
         raise InputError(f"{name}: not a geotrack plan, missing key(s) {', '.join(missing)}")
+    _check_version(doc, name)
+    return doc
+
+
+def _check_version(doc: dict, name: str) -> None:
+    """InputError unless ``doc``'s ``format_version`` (default 1) is one this version reads."""
     version = doc.get("format_version", 1)
     if not isinstance(version, int) or version > FORMAT_VERSION:
         raise InputError(
             f"{name}: plan format version {version!r} is newer than this geotrack's "
             f"({FORMAT_VERSION}); update geotrack"
         )
-    return doc
 
 
 def plan_sensor(doc: dict) -> Sensor:

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import shapely
 
+from geotrack.config import PlanConfig
 from geotrack.export.kml import AltitudeMode, write_plan_kml
 from geotrack.export.mission_files import qgc_plan, waypoints_text
 from geotrack.export.missions import Missions, plan_missions
@@ -60,12 +61,17 @@ def target_region(plan: Plan, world: World) -> shapely.Geometry:
         A MultiLineString on roads; a Polygon or MultiPolygon (possibly empty
         when buildings cover the disc) otherwise.
     """
-    cfg = plan.config
-    if cfg.target_model == "roads" and cfg.roads is not None:
-        tx, ty = (float(v) for v in plan.target_xy)
-        segments = as_network(cfg.roads).segments_within(tx, ty, cfg.r_tgt_m)
+    return region_around(world, plan.target_xy, plan.config)
+
+
+def region_around(world: World, target_xy: np.ndarray, config: PlanConfig) -> shapely.Geometry:
+    """The target region ``S_tgt`` around ``target_xy`` (m), by ``config``'s
+    ``r_tgt_m``, ``target_model`` and ``roads`` (see :func:`target_region`)."""
+    if config.target_model == "roads" and config.roads is not None:
+        tx, ty = (float(v) for v in target_xy)
+        segments = as_network(config.roads).segments_within(tx, ty, config.r_tgt_m)
         return shapely.multilinestrings(shapely.linestrings(segments))
-    disc = shapely.Point(*plan.target_xy).buffer(cfg.r_tgt_m, quad_segs=64)
+    disc = shapely.Point(*target_xy).buffer(config.r_tgt_m, quad_segs=64)
     footprints = np.asarray(world.buildings.geometry.values)
     hits = world.buildings.sindex.query(disc, predicate="intersects")
     if len(hits) == 0:
@@ -189,7 +195,7 @@ def write_orbits_geojson(plan: Plan, world: World, path: str | os.PathLike) -> P
     return write_json(path, orbits_geojson(plan, world))
 
 
-def _mission_writer(
+def mission_writer(
     make: Callable[[Missions, int], dict | str], missions: Missions, vehicle: int
 ) -> Callable[[Path], Path]:
     """A writer of UAV ``vehicle``'s mission file: JSON of a dict, or the text returned."""
@@ -261,11 +267,11 @@ def write_outputs(
     }
     for k in range(plan.n_uavs):
         name = mission_file_name(k)
-        writers[name.removesuffix(".plan")] = (name, _mission_writer(qgc_plan, uav_missions, k))
+        writers[name.removesuffix(".plan")] = (name, mission_writer(qgc_plan, uav_missions, k))
     for k in range(plan.n_uavs):
         writers[f"waypoints-uav{k}"] = (
             waypoints_file_name(k),
-            _mission_writer(waypoints_text, uav_missions, k),
+            mission_writer(waypoints_text, uav_missions, k),
         )
     writers["plot"] = (PLAN_PNG, lambda p: save_plan_png(plan, world, p, basemap=basemap))
     mode: AltitudeMode = "absolute" if world.terrain is not None else "relativeToGround"

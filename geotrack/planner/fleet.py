@@ -65,7 +65,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -145,27 +145,40 @@ class GroupResult:
     kept_clear: bool = False
 
 
-def seen_fractions(
-    world: World, config: PlanConfig, region: ClusterRegion, orbit: Orbit
+def seen_shares(
+    world: World, config: PlanConfig, samples: TargetSamples, orbit: Orbit
 ) -> np.ndarray:
-    """Fraction of each target's region (of a cluster) seen by at least one UAV of ``orbit``.
+    """Share of ``orbit``'s waypoints at which at least one of its UAVs sees each sample.
 
     Exact lines of sight (:class:`~geotrack.los.costs.ExactLos`, the plan's
     sensor and coverage policy) from every UAV at each of ``config.n_theta``
     waypoints to every sample; a sample is seen at a waypoint when any UAV
-    sees it (foliage probabilities: independent between UAVs); each target's
-    fraction is its samples' weighted mean over the waypoints.
+    sees it (foliage probabilities: independent between UAVs).
+
+    Returns
+    -------
+    ndarray (N,)
+        In [0, 1] (an expected share with Beer–Lambert foliage).
+    """
+    los = ExactLos(world, samples, config.sensor, config.unknown)
+    waypoints = orbit.waypoints(int(config.n_theta))
+    blocked = los.evaluate(waypoints.reshape(-1, 3)).blocked.reshape(*waypoints.shape[:2], -1)
+    hidden = blocked.all(axis=1) if blocked.dtype == bool else blocked.prod(axis=1)
+    return np.asarray(1.0 - hidden.mean(axis=0))
+
+
+def seen_fractions(
+    world: World, config: PlanConfig, region: ClusterRegion, orbit: Orbit
+) -> np.ndarray:
+    """Fraction of each target's region (of a cluster) seen by at least one UAV of ``orbit``:
+    its samples' weighted mean of :func:`seen_shares`.
 
     Returns
     -------
     ndarray (m,)
         One fraction (0..1) per target of the cluster, in ``region.owner``'s order.
     """
-    los = ExactLos(world, region.samples, config.sensor, config.unknown)
-    waypoints = orbit.waypoints(int(config.n_theta))
-    blocked = los.evaluate(waypoints.reshape(-1, 3)).blocked.reshape(*waypoints.shape[:2], -1)
-    hidden = blocked.all(axis=1) if blocked.dtype == bool else blocked.prod(axis=1)
-    seen = (1.0 - hidden.mean(axis=0)) * region.samples.weights
+    seen = seen_shares(world, config, region.samples, orbit) * region.samples.weights
     m = int(region.owner.max()) + 1
     w = np.bincount(region.owner, weights=region.samples.weights, minlength=m)
     return np.clip(np.bincount(region.owner, weights=seen, minlength=m) / w, 0.0, 1.0)
@@ -497,7 +510,7 @@ def plan_fleet(
     planner = GroupPlanner(
         world, checked, config, objective, separation_m, cache or OrbitCache(world), warm_starts
     )
-    allowed = planner.encircled
+    allowed: Callable[[Cluster], bool] | None = planner.encircled
     if next(layouts(k, n, allowed), None) is None:
         allowed = None  # fewer UAVs than targets far apart: any cluster may share an orbit
     start = split_layout(k, n)
@@ -550,7 +563,7 @@ def plan_fleet(
         )
     )
     warnings = [
-        f"group {i}: {w}" for i, g in enumerate(groups) for w in g.plan.extra.get("warnings", [])
+        f"group {i}: {w}" for i, res in enumerate(done) for w in res.plan.extra.get("warnings", [])
     ]
     return FleetPlan(
         config=config,

@@ -252,15 +252,15 @@ class FleetPlan:
         fractions, split = self.fractions, self.split_fractions
         targets = []
         for k, t in enumerate(self.targets):
-            g = self.group_of(k)
+            gi = self.group_of(k)
             targets.append(
                 {
                     "id": t.id,
                     **_point(self.target_lonlat[k], t.xy),
                     "weight": float(t.weight),
                     "region": _region(t, cfg),
-                    "group": g,
-                    "uavs": [int(u) for u in self.groups[g].uavs],
+                    "group": gi,
+                    "uavs": [int(u) for u in self.groups[gi].uavs],
                     "visibility": {"optimised": float(fractions[k]), "split": float(split[k])},
                 }
             )

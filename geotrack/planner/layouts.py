@@ -33,7 +33,7 @@ equal tuples.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
 #: Most group plans the exact enumeration may need; beyond, :func:`local_search`.
@@ -53,7 +53,7 @@ class Layout:
     groups: tuple[tuple[Cluster, int], ...]
 
     @classmethod
-    def of(cls, groups: Sequence[tuple[Sequence[int], int]]) -> Layout:
+    def of(cls, groups: Sequence[tuple[Iterable[int], int]]) -> Layout:
         """A layout from (targets, count) pairs, in the canonical order (by smallest target)."""
         canon = sorted(((frozenset(c), int(n)) for c, n in groups), key=lambda g: min(g[0]))
         return cls(tuple(canon))

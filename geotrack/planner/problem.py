@@ -94,6 +94,7 @@ class OrbitProblem:
             self.no_fly = shapely.union_all(np.asarray(list(config.no_fly), dtype=object))
             shapely.prepare(self.no_fly)
         self.cache = cache
+        self._shared_evals: dict[tuple, LosEval] = {} if cache is None else cache.evals
         zones = None if self.no_fly is None else shapely.to_wkb(self.no_fly)
         #: What feasibility depends on besides the orbit (the keys of a shared cache).
         self._feasible_tag = (float(config.clearance_m), zones)
@@ -130,7 +131,7 @@ class OrbitProblem:
         """One LOS call for the M orbits not seen before (cached); a :class:`LosEval` each."""
         c, r, h, orbits = self.batch(centres, radii, altitudes)
         shared = None if self.cache is None else getattr(los, "cache_key", None)
-        store, head = (self._evals, id(los)) if shared is None else (self.cache.evals, shared)
+        store, head = (self._evals, id(los)) if shared is None else (self._shared_evals, shared)
         keys = [(head, key) for key in orbits]
         todo = list({keys[i]: i for i in range(len(c)) if keys[i] not in store}.values())
         if todo:

@@ -133,7 +133,7 @@ def target_samples(world: World, target: Target, config: PlanConfig) -> TargetSa
 
 
 def union_samples(
-    regions: Sequence[TargetSamples], weights: Sequence[float], seed: int
+    regions: Sequence[TargetSamples], weights: ArrayLike, seed: int
 ) -> tuple[TargetSamples, np.ndarray]:
     """The samples of a cluster: its targets' regions together, each weighted per target.
 

@@ -3,7 +3,8 @@
 - ``FINITE``, ``POSITIVE``, ``RADIUS`` (finite numbers: NaN and infinities
   are refused; built with :func:`geotrack_cli.params.finite`), ``SEED``,
   ``EXISTING_FILE``.
-- :func:`target_option`: ``--target LON,LAT``, given at most once.
+- :func:`target_option`: ``--target LON,LAT``, given at most once (or repeated,
+  for ``plan``).
 - :func:`out_option`: ``--out`` (a folder, or a file).
 - :func:`json_option`: ``--json`` machine-readable stdout
   (:func:`geotrack_cli.console.echo_json` prints it).
@@ -39,19 +40,21 @@ def _one_target(ctx: click.Context, param: click.Parameter, value: tuple[str, ..
     """The one ``--target`` given (None when absent); several are a usage error."""
     if len(value) > 1:
         raise click.BadParameter(
-            f"given {len(value)} times: planning for several targets is not supported yet, "
-            "give one",
+            f"given {len(value)} times: several targets are not supported by this command "
+            "yet, give one",
             ctx,
             param,
         )
     return value[0] if value else None
 
 
-def target_option(*, required: bool, help: str) -> Callable:
-    """Decorator adding ``--target LON,LAT`` (parameter ``target``, a str or None).
+def target_option(*, required: bool, help: str, several: bool = False) -> Callable:
+    """Decorator adding ``--target LON,LAT`` (parameter ``target``).
 
-    A repeated ``--target`` is a usage error (exit 2): one target per run
-    until several can be planned for.
+    With ``several`` it may be repeated (parameter ``target``: a tuple of
+    str, the texts as typed); otherwise ``target`` is a str or None and a
+    repeated ``--target`` is a usage error (exit 2): one target per run of
+    that command.
     """
     return click.option(
         "--target",
@@ -59,7 +62,7 @@ def target_option(*, required: bool, help: str) -> Callable:
         multiple=True,
         required=required,
         metavar="LON,LAT",
-        callback=_one_target,
+        callback=None if several else _one_target,
         help=help,
     )
 

@@ -28,7 +28,7 @@ from geotrack_cli.planner_options import changed_sensor, sensor_options
 from geotrack.config import ALTITUDE_REFS, UNKNOWN_POLICIES, AltitudeRef, UnknownPolicy
 from geotrack.crs import crs_label
 from geotrack.errors import InputError
-from geotrack.export.plan_json import read_plan_json
+from geotrack.export.plan_json import read_plan_documents
 from geotrack.limits import MAX_ALTITUDE_M, MAX_N_THETA, MAX_TARGET_HEIGHT_M
 from geotrack.maps.orbits import MapOrbit
 from geotrack.maps.raster import Method, Mode
@@ -61,7 +61,8 @@ def parse_phases(text: str | None) -> list[float] | None:
     type=click.Path(dir_okay=False, path_type=Path),
     help="plan.json written by 'geotrack plan' (orbit, target height); without map options, "
     "the map files the (first) plan records, checked. Repeat for a fleet on several orbits "
-    "(same number of waypoints): a cell is seen at a step when any UAV of any orbit sees it.",
+    "(same number of waypoints): a cell is seen at a step when any UAV of any orbit sees it; "
+    "a plan for several targets maps all its groups' orbits together.",
 )
 @click.option(
     "--tracks",
@@ -214,9 +215,10 @@ def visibility(
         )
     elif not plan_files and (centre is None or radius is None or altitude is None):
         raise click.UsageError("give --plan FILE, or --centre, --radius and --altitude")
-    docs = [read_plan_json(p) for p in plan_files]
-    if docs and not map_files.given:  # the map files of the (first) plan, checked
-        map_files = MapFiles.of_plan(docs[0], str(plan_files[0]))
+    # a several-target plan gives one orbit per group
+    named = [(doc, str(p)) for p in plan_files for doc in read_plan_documents(p)]
+    if named and not map_files.given:  # the map files of the (first) plan, checked
+        map_files = MapFiles.of_plan(named[0][0], str(plan_files[0]))
     inputs = {**map_files.inputs, "plan": list(plan_files), "tracks": tracks, "basemap": basemap}
     check_not_inputs([out, out.with_suffix(".png")], inputs)  # before the (long) load
     world, _ = map_files.load()
@@ -229,9 +231,9 @@ def visibility(
     else:
         if plan_files:
             orbits = [
-                MapOrbit.from_plan(doc, world, str(p), n_theta=n_theta,
+                MapOrbit.from_plan(doc, world, name, n_theta=n_theta,
                                    target_height_m=target_height)
-                for doc, p in zip(docs, plan_files, strict=True)
+                for doc, name in named
             ]  # fmt: skip
         else:
             assert centre is not None and radius is not None and altitude is not None

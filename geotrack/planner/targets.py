@@ -55,6 +55,11 @@ class Target:
     weight: float = 1.0
     samples: TargetSamples | None = None
 
+    @classmethod
+    def at(cls, id: str, xy: ArrayLike, weight: float = 1.0) -> Target:
+        """A target at ``xy`` (m; any pair of numbers) with a weight."""
+        return cls(str(id), np.asarray(xy, dtype=float), float(weight))
+
 
 def as_targets(targets: Sequence[Target | ArrayLike]) -> tuple[Target, ...]:
     """Targets, or bare positions ``(x, y)`` named ``"0"``, ``"1"``... in order.
@@ -86,19 +91,17 @@ def check_targets(world: World, targets: Sequence[Target | ArrayLike]) -> tuple[
     Raises
     ------
     InputError
-        No target; an id given twice; a weight not finite and positive; a
-        target outside the map, the DEM or inside a building
+        No target; a weight not finite and positive; a target outside the
+        map, the DEM or inside a building
         (:func:`~geotrack.planner.checks.check_target`); two targets less
-        than :data:`SAME_TARGET_M` apart (the same target given twice).
+        than :data:`SAME_TARGET_M` apart (the same target given twice); an
+        id given twice.
     """
     given = as_targets(targets)
     if not given:
         raise InputError("targets: none given", params=("targets",))
-    checked, seen = [], {}
+    checked = []
     for t in given:
-        if t.id in seen:
-            raise InputError(f"targets: id {t.id!r} is given twice", params=("targets",))
-        seen[t.id] = t
         if not (np.isfinite(t.weight) and t.weight > 0):
             raise InputError(
                 f"targets: target {t.id!r} has weight {t.weight!r}; weights are positive numbers",
@@ -116,6 +119,10 @@ def check_targets(world: World, targets: Sequence[Target | ArrayLike]) -> tuple[
             f"({gap[i[0], j[0]]:.2f} m apart, less than {SAME_TARGET_M:g} m)",
             params=("targets",),
         )
+    ids = [t.id for t in checked]
+    twice = next((i for k, i in enumerate(ids) if i in ids[:k]), None)
+    if twice is not None:
+        raise InputError(f"targets: id {twice!r} is given twice", params=("targets",))
     return tuple(checked)
 
 

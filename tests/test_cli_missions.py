@@ -1,6 +1,6 @@
 """``geotrack plan``'s mission options end to end: --firmware, --home, --altitude-step, --airspeed.
 
-Also the refusal of a repeated ``--target`` (one target per run for now).
+Also the refusal of a repeated ``--target`` by ``simulate`` (one target per run for now).
 The fixture city and helpers are those of ``test_cli_plan.py`` (a street
 canyon in New York's UTM zone on a planar DEM).
 """
@@ -67,9 +67,10 @@ def test_shared_altitude_warning_on_stderr(
     assert result.exit_code == 0 and "share one altitude" not in result.stderr
 
 
-def test_a_repeated_target_is_a_usage_error(city: dict[str, Path]) -> None:
-    args = plan_args(city, city["dir"] / "o", "--target", lonlat(10.0, 0.0))
-    line = _one_line_error(run(*args))
+def test_a_repeated_target_of_simulate_is_a_usage_error(city: dict[str, Path]) -> None:
+    # plan takes several targets (test_cli_targets.py); the closed loop one, for now
+    args = ["simulate", "--buildings", city["buildings"], "--dem", city["dem"]]
+    line = _one_line_error(run(*args, "--target", lonlat(0.0, 0.0), "--target", lonlat(10.0, 0.0)))
     assert "--target" in line and "given 2 times" in line and "several targets" in line
 
 

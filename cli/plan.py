@@ -303,20 +303,8 @@ def run_fleet_plan(
 
 
 def format_fleet_summary(fleet: FleetPlan, files: list[Path]) -> str:
-    """A few lines for people: each target's group and fraction seen, each orbit, the objective.
-
-    Parameters
-    ----------
-    fleet : FleetPlan
-        The plan.
-    files : list of Path
-        Files written.
-
-    Returns
-    -------
-    str
-        The summary (no trailing newline).
-    """
+    """:func:`format_summary` of a several-target plan: each target's group and fraction
+    seen (and the split's), each orbit, the objective, the notes, times and ``files``."""
     cfg = fleet.config
     fractions, split = fleet.fractions, fleet.split_fractions
     lines = [

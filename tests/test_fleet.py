@@ -99,11 +99,15 @@ def test_the_exact_choice_is_the_brute_force_best(objective: str) -> None:
     value = additive_value(table, objective)
     brute = max(value(lay) for lay in brute_layouts(k, n))
     assert value(best_exact(list(layouts(k, n)), value)) == brute
-    # a bound above the value (ties included) finds the same best, scoring fewer layouts
+    # bounds tightening to the value (ties included) find the same best, not always to the end
     bump = {lay: rng.random() * 0.3 for lay in layouts(k, n)}
-    bound = lambda lay: (value(lay)[0] + bump[lay], 0.0)  # noqa: E731
-    best, scored = best_bounded(list(layouts(k, n)), value, bound)
-    assert value(best) == brute and scored <= len(bump)
+
+    def bounds(lay: Layout):
+        yield from ((value(lay)[0] + f * bump[lay], 0.0) for f in (1.0, 0.5, 0.0))
+        yield value(lay)
+
+    best, completed = best_bounded(list(layouts(k, n)), bounds)
+    assert value(best) == brute and 1 <= completed < len(bump)
 
 
 def test_local_search_ends_at_a_local_optimum() -> None:

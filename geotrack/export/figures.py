@@ -267,17 +267,8 @@ def plot_map(
         zorder=7,
     )
 
-    bar = float(10 ** np.floor(np.log10(reach)))
-    scale = AnchoredSizeBar(ax.transData, bar, f"{bar:.0f} m", "lower right", size_vertical=2)
-    scale.patch.set_alpha(0.8)
-    ax.add_artist(scale)
-    ax.set_xlim(-reach, reach)
-    ax.set_ylim(-reach, reach)
-    ax.set_aspect("equal")
-    ax.set_xlabel("east of target (m)")
-    ax.set_ylabel("north of target (m)")
-    notes = [textwrap.fill(f"note: {n}", NOTE_WIDTH) for n in plan.notes]
-    notes += [textwrap.fill(f"warning: {w}", NOTE_WIDTH) for w in plan.extra.get("warnings", [])]
+    frame_map(ax, reach, "east of target (m)", "north of target (m)")
+    notes = wrapped_notes(plan.notes, plan.extra.get("warnings", []))
     ax.set_title(
         "\n".join(
             [
@@ -290,6 +281,25 @@ def plot_map(
     )
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=3, fontsize=7, markerscale=1.5)
     return ax
+
+
+def frame_map(ax: Axes, reach: float, xlabel: str, ylabel: str) -> None:
+    """A square map frame of half-side ``reach`` (m) around the origin, equal axes, a scale bar."""
+    bar = float(10 ** np.floor(np.log10(reach)))
+    scale = AnchoredSizeBar(ax.transData, bar, f"{bar:.0f} m", "lower right", size_vertical=2)
+    scale.patch.set_alpha(0.8)
+    ax.add_artist(scale)
+    ax.set_xlim(-reach, reach)
+    ax.set_ylim(-reach, reach)
+    ax.set_aspect("equal")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+
+
+def wrapped_notes(notes: list[str], warnings: list[str]) -> list[str]:
+    """Notes and warnings as title lines of at most :data:`NOTE_WIDTH` characters."""
+    out = [textwrap.fill(f"note: {n}", NOTE_WIDTH) for n in notes]
+    return out + [textwrap.fill(f"warning: {w}", NOTE_WIDTH) for w in warnings]
 
 
 def plot_profile(plan: Plan, world: World | None = None, ax: Axes | None = None) -> Axes:

@@ -8,7 +8,6 @@ objects (Agg canvas, no pyplot state).
 from __future__ import annotations
 
 import os
-import textwrap
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -16,14 +15,14 @@ import numpy as np
 import shapely
 from matplotlib.collections import PathCollection
 from matplotlib.figure import Figure
-from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
 from geotrack.export.figures import (
     MAP_MARGIN_M,
-    NOTE_WIDTH,
     SEEN_CMAP,
     draw_basemap,
     footprint_paths,
+    frame_map,
+    wrapped_notes,
 )
 from geotrack.export.group_colours import group_colour
 from geotrack.io.basemap import read_basemap
@@ -105,17 +104,8 @@ def plot_fleet_map(
             )  # fmt: skip
     if dots is not None:
         ax.figure.colorbar(dots, ax=ax, shrink=0.6, label="share of its group's orbit seen from")
-    bar = float(10 ** np.floor(np.log10(reach)))
-    scale = AnchoredSizeBar(ax.transData, bar, f"{bar:.0f} m", "lower right", size_vertical=2)
-    scale.patch.set_alpha(0.8)
-    ax.add_artist(scale)
-    ax.set_xlim(-reach, reach)
-    ax.set_ylim(-reach, reach)
-    ax.set_aspect("equal")
-    ax.set_xlabel("east of the targets' mean position (m)")
-    ax.set_ylabel("north (m)")
-    notes = [textwrap.fill(f"note: {n}", NOTE_WIDTH) for n in fleet.notes]
-    notes += [textwrap.fill(f"warning: {w}", NOTE_WIDTH) for w in fleet.warnings]
+    frame_map(ax, reach, "east of the targets' mean position (m)", "north (m)")
+    notes = wrapped_notes(fleet.notes, fleet.warnings)
     ax.set_title(
         "\n".join(
             [

@@ -29,9 +29,11 @@ them all. When the fleet has fewer UAVs than there are targets and no layout
 of such clusters exists, any cluster may share an orbit.
 
 **Layouts** (:mod:`geotrack.planner.layouts`): exact enumeration of every
-layout (:func:`~geotrack.planner.layouts.best_bounded`: a layout is planned
-again for separation only when its value without separation could beat the
-best so far) when the group plans they need number at most
+layout, by branch and bound (:func:`~geotrack.planner.layouts.best_bounded`:
+a layout's groups are planned one at a time, each target of a group not
+planned yet counted as fully seen, and the layout is dropped once that bound
+cannot beat the best so far; it is planned again for separation only when its
+value without separation could) when the group plans they need number at most
 :data:`~geotrack.planner.layouts.EXACT_GROUP_PLANS` (24; e.g. any fleet of
 up to 5 UAVs over 3 targets, or 8 UAVs over 2) and ``K <=``
 :data:`EXACT_MAX_TARGETS`; beyond, steepest-ascent local search from the
@@ -65,7 +67,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -77,7 +79,7 @@ from geotrack.config import PlanConfig
 from geotrack.crs import crs_label
 from geotrack.errors import InfeasibleError, InputError
 from geotrack.limits import MAX_RADIUS_M, check_choice, check_number
-from geotrack.los.costs import ExactLos
+from geotrack.los.costs import ExactLos, JointCost
 from geotrack.los.samples import TargetSamples
 from geotrack.orbit import MIN_SEPARATION_M, Orbit, altitude_amsl
 from geotrack.planner.checks import check_resources
@@ -146,14 +148,22 @@ class GroupResult:
 
 
 def seen_shares(
-    world: World, config: PlanConfig, samples: TargetSamples, orbit: Orbit
+    world: World,
+    config: PlanConfig,
+    samples: TargetSamples,
+    orbit: Orbit,
+    cache: OrbitCache | None = None,
 ) -> np.ndarray:
     """Share of ``orbit``'s waypoints at which at least one of its UAVs sees each sample.
 
     Exact lines of sight (:class:`~geotrack.los.costs.ExactLos`, the plan's
     sensor and coverage policy) from every UAV at each of ``config.n_theta``
     waypoints to every sample; a sample is seen at a waypoint when any UAV
-    sees it (foliage probabilities: independent between UAVs).
+    sees it (foliage probabilities: independent between UAVs). When the UAVs
+    sit on the waypoints (phases that are whole waypoint shifts, as the
+    planner's), the lines of sight of UAV 0 along the orbit serve every UAV
+    (:meth:`~geotrack.los.costs.JointCost.blocked_all`, the plan's own
+    visibility), taken from ``cache`` when a plan there scored that orbit.
 
     Returns
     -------
@@ -161,14 +171,27 @@ def seen_shares(
         In [0, 1] (an expected share with Beer–Lambert foliage).
     """
     los = ExactLos(world, samples, config.sensor, config.unknown)
-    waypoints = orbit.waypoints(int(config.n_theta))
-    blocked = los.evaluate(waypoints.reshape(-1, 3)).blocked.reshape(*waypoints.shape[:2], -1)
-    hidden = blocked.all(axis=1) if blocked.dtype == bool else blocked.prod(axis=1)
+    k = int(config.n_theta)
+    shifts = np.rint(np.asarray(orbit.phases_rad) * k / (2.0 * np.pi)).astype(int)
+    on_waypoints = np.allclose(2.0 * np.pi * shifts / k, orbit.phases_rad, rtol=0.0, atol=1e-9)
+    if orbit.direction == "ccw" and on_waypoints:
+        centre, radius, altitude = orbit.centre_xy, orbit.radius_m, orbit.altitude_m
+        prob = OrbitProblem(world, config, centre, altitude, config.seed, cache)
+        ev = prob.evaluate(los, centre, radius, altitude)[0]
+        hidden = JointCost(ev.blocked, ev.weights).blocked_all(shifts)
+    else:
+        waypoints = orbit.waypoints(k)
+        blocked = los.evaluate(waypoints.reshape(-1, 3)).blocked.reshape(*waypoints.shape[:2], -1)
+        hidden = np.asarray(blocked.all(axis=1) if blocked.dtype == bool else blocked.prod(axis=1))
     return np.asarray(1.0 - hidden.mean(axis=0))
 
 
 def seen_fractions(
-    world: World, config: PlanConfig, region: ClusterRegion, orbit: Orbit
+    world: World,
+    config: PlanConfig,
+    region: ClusterRegion,
+    orbit: Orbit,
+    cache: OrbitCache | None = None,
 ) -> np.ndarray:
     """Fraction of each target's region (of a cluster) seen by at least one UAV of ``orbit``:
     its samples' weighted mean of :func:`seen_shares`.
@@ -178,7 +201,7 @@ def seen_fractions(
     ndarray (m,)
         One fraction (0..1) per target of the cluster, in ``region.owner``'s order.
     """
-    seen = seen_shares(world, config, region.samples, orbit) * region.samples.weights
+    seen = seen_shares(world, config, region.samples, orbit, cache) * region.samples.weights
     m = int(region.owner.max()) + 1
     w = np.bincount(region.owner, weights=region.samples.weights, minlength=m)
     return np.clip(np.bincount(region.owner, weights=seen, minlength=m) / w, 0.0, 1.0)
@@ -306,7 +329,7 @@ class GroupPlanner:
                 # the Plan's config as given: its missions fence the no-fly zones, not the bands
                 p = dataclasses.replace(p, config=cfg)
                 result: GroupResult | InfeasibleError = GroupResult(
-                    p, seen_fractions(self.world, cfg, region, p.orbit), bool(zones)
+                    p, seen_fractions(self.world, cfg, region, p.orbit, self.cache), bool(zones)
                 )
             except InfeasibleError as exc:
                 result = exc
@@ -353,21 +376,30 @@ class GroupPlanner:
         """The layout's score (:meth:`placed`)."""
         return self.placed(lay)[0]
 
-    def bound(self, lay: Layout) -> Score:
-        """The layout's score without separation: each group planned as if alone.
+    def bounds(self, lay: Layout) -> Iterator[Score]:
+        """Upper bounds of a layout's score, tighter at each step; the last is its score.
 
-        An upper bound of :meth:`value` (keeping clear of other orbits can only
-        cost, up to the search's own approximation), and equal to it when no
-        two of its orbits share airspace; infeasible when a group has no
-        feasible orbit even alone.
+        Each step plans one more of its groups (those already planned first,
+        then by fewest UAVs per target: the likeliest to rule the layout out);
+        a group not planned yet counts every target of it as fully seen. Once
+        all are planned the bound is the score without separation, and the
+        last step the score with it (:meth:`placed`; keeping clear of other
+        orbits can only cost, up to the search's own approximation).
         """
-        results = [self.group(cluster, n) for cluster, n in lay.groups]
-        fractions = np.full(len(self.targets), np.nan)
-        for (cluster, _), res in zip(lay.groups, results, strict=True):
+        order = sorted(
+            lay.groups,
+            key=lambda g: ((g[0], g[1], ()) not in self._plans, g[1] / len(g[0]), min(g[0])),
+        )
+        fractions = np.ones(len(self.targets))
+        yield self.score(fractions, lay)
+        for cluster, n in order:
+            res = self.group(cluster, n)
             if isinstance(res, InfeasibleError):
-                return INFEASIBLE
+                yield INFEASIBLE
+                return
             fractions[sorted(cluster)] = res.fractions
-        return self.score(fractions, lay)
+            yield self.score(fractions, lay)
+        yield self.value(lay)
 
     def first_error(self) -> InfeasibleError | None:
         """The first group plan that found no feasible orbit, if any."""
@@ -521,7 +553,7 @@ def plan_fleet(
     if needed is not None and len(needed) <= EXACT_GROUP_PLANS:
         method = "exact"
         candidates = list(layouts(k, n, allowed))
-        best, _ = best_bounded(candidates, planner.value, planner.bound)
+        best, _ = best_bounded(candidates, planner.bounds)
         n_layouts = len(candidates)
     else:
         best, rounds = local_search(start, planner.value, allowed)
@@ -554,7 +586,11 @@ def plan_fleet(
             centre_lonlat=split_centres[i],
             anchor_xy=orbit.centre_xy,
             fractions=seen_fractions(
-                world, config.replace(n_uavs=orbit.n_uavs), planner.cluster(cluster), orbit
+                world,
+                config.replace(n_uavs=orbit.n_uavs),
+                planner.cluster(cluster),
+                orbit,
+                planner.cache,
             ),
             feasible=feasible,
         )

@@ -16,7 +16,7 @@ import numpy as np
 
 from geotrack.config import PlanConfig
 from geotrack.orbit import Orbit
-from geotrack.planner.result import Plan
+from geotrack.planner.result import Plan, point_fields
 from geotrack.planner.separation import conflicts
 from geotrack.planner.targets import Target
 
@@ -228,7 +228,7 @@ class FleetPlan:
             "uavs": [int(u) for u in g.uavs],
             "kept_clear": bool(g.kept_clear),
             "feasible": bool(g.feasible),
-            "centre": _point(g.centre_lonlat, g.orbit.centre_xy),
+            "centre": point_fields(g.centre_lonlat, g.orbit.centre_xy),
             "planned_around": {"x": float(g.anchor_xy[0]), "y": float(g.anchor_xy[1])},
             **g.orbit.plan_fields(),
             "visibility": {t: float(f) for t, f in zip(ids, g.fractions, strict=True)},
@@ -256,7 +256,7 @@ class FleetPlan:
             targets.append(
                 {
                     "id": t.id,
-                    **_point(self.target_lonlat[k], t.xy),
+                    **point_fields(self.target_lonlat[k], t.xy),
                     "weight": float(t.weight),
                     "region": _region(t, cfg),
                     "group": gi,
@@ -311,15 +311,6 @@ class FleetPlan:
             "warnings": list(self.warnings),
             "notes": self.notes,
         }
-
-
-def _point(lonlat: np.ndarray, xy: np.ndarray) -> dict:
-    return {
-        "lon": float(lonlat[0]),
-        "lat": float(lonlat[1]),
-        "x": float(xy[0]),
-        "y": float(xy[1]),
-    }
 
 
 def _region(target: Target, config: PlanConfig) -> dict:

@@ -14,8 +14,8 @@ the *group plans*, one per (cluster, number of UAVs), which layouts share.
 
 - :func:`best_exact` scores every layout (:func:`layouts`), when the group
   plans they need (:func:`group_plans`) number at most
-  :data:`EXACT_GROUP_PLANS`; :func:`best_bounded` finds the same best with
-  an upper bound of the value, scoring only the layouts the bound does not
+  :data:`EXACT_GROUP_PLANS`; :func:`best_bounded` finds the same best by
+  branch and bound, taking only the steps (group plans) that bounds do not
   rule out;
 - :func:`local_search` beyond: from a start layout (the ``split`` one), steepest
   ascent over the moves of :func:`neighbours` (move one UAV between groups,
@@ -146,37 +146,40 @@ def best_exact(candidates: Sequence[Layout], value: Callable[[Layout], Score]) -
 
 
 def best_bounded(
-    candidates: Sequence[Layout],
-    value: Callable[[Layout], Score],
-    bound: Callable[[Layout], Score],
+    candidates: Sequence[Layout], bounds: Callable[[Layout], Iterator[Score]]
 ) -> tuple[Layout, int]:
-    """The layout of highest ``value``, scoring only those whose ``bound`` can beat the best.
+    """The best layout by branch and bound: each layout's bounds, tightened step by step.
 
-    With ``bound(x) >= value(x)`` for every layout, the result is
-    :func:`best_exact`'s value: the layouts are taken by decreasing bound
-    (ties in the given order), and once the next bound is not above the best
-    value found, none after it can be better.
+    ``bounds(layout)`` yields upper bounds of the layout's value, each no
+    larger than the one before (each step may cost work: planning one more of
+    its groups), the last being its value. A layout is dropped as soon as a
+    bound is not above the best value found, so its remaining steps are never
+    taken; the result is :func:`best_exact`'s value with ``value`` the last
+    bound.
 
     Returns
     -------
     layout : Layout
-        The best (the first of the best in the order of decreasing bound).
-    scored : int
-        How many layouts ``value`` was computed for.
+        The best (the first of the best, in the given order).
+    completed : int
+        How many layouts were followed to their value.
     """
     if not candidates:
         raise ValueError("no layout to choose from")
-    order = sorted(range(len(candidates)), key=lambda i: bound(candidates[i]), reverse=True)
-    best, best_value, scored = None, None, 0
-    for i in order:
-        lay = candidates[i]
-        if best_value is not None and not bound(lay) > best_value:
-            break
-        v, scored = value(lay), scored + 1
-        if best_value is None or v > best_value:
-            best, best_value = lay, v
+    best: Layout | None = None
+    best_value: Score | None = None
+    completed = 0
+    for lay in candidates:
+        last = None
+        for last in bounds(lay):
+            if best_value is not None and not last > best_value:
+                break
+        else:
+            completed += 1
+            if last is not None and (best_value is None or last > best_value):
+                best, best_value = lay, last
     assert best is not None
-    return best, scored
+    return best, completed
 
 
 def neighbours(lay: Layout, allowed: Callable[[Cluster], bool] | None = None) -> list[Layout]:

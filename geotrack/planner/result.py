@@ -183,7 +183,7 @@ class Plan:
         cfg = self.config
         n, k = self.n_uavs, int(cfg.n_theta)
         return {
-            "target": _point(self.target_lonlat, self.target_xy),
+            "target": point_fields(self.target_lonlat, self.target_xy),
             "crs": self.crs,
             "method": cfg.method,
             "los": cfg.los,
@@ -193,7 +193,7 @@ class Plan:
             "seed": int(cfg.seed),
             "r_tgt_m": float(cfg.r_tgt_m),
             "target_height_m": float(cfg.target_height_m),
-            "centre": _point(self.centre_lonlat, self.centre_xy),
+            "centre": point_fields(self.centre_lonlat, self.centre_xy),
             "initial_orbit": {
                 "radius_m": float(self.initial_orbit.radius_m),
                 "altitude_m": float(self.initial_orbit.altitude_m),
@@ -222,7 +222,8 @@ class Plan:
         }
 
 
-def _point(lonlat: np.ndarray, xy: np.ndarray) -> dict:
+def point_fields(lonlat: np.ndarray, xy: np.ndarray) -> dict:
+    """A point's ``plan.json`` fields: ``{lon, lat, x, y}`` (degrees; m, World CRS)."""
     return {
         "lon": float(lonlat[0]),
         "lat": float(lonlat[1]),

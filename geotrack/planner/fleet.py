@@ -42,11 +42,13 @@ compare by the objective, then the other aggregate (``min`` for ``mean``,
 and the reverse), then fewer groups.
 
 **Separation** (:mod:`geotrack.planner.separation`): lateral, at the
-configured altitude. Groups are placed in order (by their first target); a
-group whose orbit comes within ``separation_m`` (default the missions' 50 m)
-of an earlier group's is planned again with the earlier groups' loops,
-widened by ``separation_m``, as no-fly zones; a layout where that finds no
-orbit is infeasible.
+configured altitude. Groups are placed one after the other; a group whose
+orbit comes within ``separation_m`` (default the missions' 50 m) of an
+earlier group's is planned again with the earlier groups' loops, widened by
+``separation_m``, as no-fly zones. When that is needed, every order of
+placement is tried (up to :data:`ORDERED_GROUPS` groups; beyond, the order of
+the first targets and its reverse) and the best kept; a layout where no order
+finds every group an orbit is infeasible.
 
 **UAVs.** With ``uav_xy`` (each UAV's position) the UAVs take the places on
 the orbits (each group's entry points, :meth:`Orbit.uav_positions` at 0) that
@@ -66,6 +68,7 @@ figures bound a separated split's from above.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -119,6 +122,8 @@ if TYPE_CHECKING:
 #: Most targets whose layouts are enumerated (Bell(8) = 4,140 partitions).
 EXACT_MAX_TARGETS = 8
 INFEASIBLE: Score = (-np.inf, -np.inf, -np.inf)
+#: Most groups whose every placement order is tried when separation is needed (3! = 6).
+ORDERED_GROUPS = 3
 
 
 @dataclass(frozen=True)
@@ -337,31 +342,57 @@ class GroupPlanner:
         return self._plans[key]
 
     def placed(self, lay: Layout) -> tuple[Score, tuple[GroupResult, ...]]:
-        """A layout's score and its groups' plans, separation kept (cached).
+        """A layout's score and its groups' plans (in the layout's order), separation kept
+        (cached).
 
-        Groups are placed in order; a group whose orbit shares airspace with
-        an earlier group's is planned again clear of every earlier group. A
-        group without a feasible plan makes the layout infeasible
-        (:data:`INFEASIBLE`).
+        Groups are placed one after the other; a group whose orbit shares
+        airspace with a group placed before it is planned again clear of all
+        of them (:meth:`place`). When that happens in the layout's order (by
+        first target), every other order is tried too (for up to
+        :data:`ORDERED_GROUPS` groups; beyond, the reverse order only) and the
+        best kept. Infeasible (:data:`INFEASIBLE`) when no order finds every
+        group a feasible orbit.
         """
         if lay not in self._scores:
-            done: list[GroupResult] = []
-            for cluster, n in lay.groups:
-                others = tuple(res.plan.orbit for res in done)
-                res = self.group(cluster, n)
-                if isinstance(res, GroupResult) and conflicts(
-                    res.plan.orbit, others, self.separation_m
-                ):
-                    res = self.group(cluster, n, others)
-                if isinstance(res, InfeasibleError):
-                    self._scores[lay] = (INFEASIBLE, ())
-                    return self._scores[lay]
-                done.append(res)
-            fractions = np.full(len(self.targets), np.nan)
-            for (cluster, _), res in zip(lay.groups, done, strict=True):
-                fractions[sorted(cluster)] = res.fractions
-            self._scores[lay] = (self.score(fractions, lay), tuple(done))
+            best: tuple[Score, tuple[GroupResult, ...]] = (INFEASIBLE, ())
+            m = len(lay.groups)
+            first = tuple(range(m))
+            if m <= ORDERED_GROUPS:
+                orders = list(itertools.permutations(first))
+            else:
+                orders = [first, first[::-1]]
+            for order in orders:
+                done = self.place(lay, order)
+                if done is None:
+                    continue
+                fractions = np.full(len(self.targets), np.nan)
+                for (cluster, _), res in zip(lay.groups, done, strict=True):
+                    fractions[sorted(cluster)] = res.fractions
+                score = self.score(fractions, lay)
+                if score > best[0]:
+                    best = (score, done)
+                if order == first and not any(res.kept_clear for res in done):
+                    break  # nothing to keep clear: the order does not matter
+            self._scores[lay] = best
         return self._scores[lay]
+
+    def place(self, lay: Layout, order: Sequence[int]) -> tuple[GroupResult, ...] | None:
+        """The layout's group plans, placed in ``order`` (indices of ``lay.groups``), each
+        planned again clear of those before it when it shares their airspace; None when a
+        group has no feasible orbit. Returned in the layout's order."""
+        done: dict[int, GroupResult] = {}
+        for g in order:
+            cluster, n = lay.groups[g]
+            others = tuple(done[h].plan.orbit for h in order if h in done)
+            res = self.group(cluster, n)
+            if isinstance(res, GroupResult) and conflicts(
+                res.plan.orbit, others, self.separation_m
+            ):
+                res = self.group(cluster, n, others)
+            if isinstance(res, InfeasibleError):
+                return None
+            done[g] = res
+        return tuple(done[g] for g in range(len(lay.groups)))
 
     def score(self, fractions: np.ndarray, lay: Layout) -> Score:
         """The layout's comparison key: the objective, the other aggregate, -groups."""

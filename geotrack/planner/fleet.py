@@ -355,6 +355,7 @@ class GroupPlanner:
         """
         if lay not in self._scores:
             best: tuple[Score, tuple[GroupResult, ...]] = (INFEASIBLE, ())
+            free = self.unseparated(lay)  # no order can do better
             m = len(lay.groups)
             first = tuple(range(m))
             if m <= ORDERED_GROUPS:
@@ -371,10 +372,21 @@ class GroupPlanner:
                 score = self.score(fractions, lay)
                 if score > best[0]:
                     best = (score, done)
-                if order == first and not any(res.kept_clear for res in done):
-                    break  # nothing to keep clear: the order does not matter
+                if not best[0] < free:
+                    break  # as good as without separation: no other order can be better
             self._scores[lay] = best
         return self._scores[lay]
+
+    def unseparated(self, lay: Layout) -> Score:
+        """The layout's score with each group planned as if alone (:data:`INFEASIBLE` when
+        one has no feasible orbit): an upper bound of :meth:`placed`'s."""
+        fractions = np.full(len(self.targets), np.nan)
+        for cluster, n in lay.groups:
+            res = self.group(cluster, n)
+            if isinstance(res, InfeasibleError):
+                return INFEASIBLE
+            fractions[sorted(cluster)] = res.fractions
+        return self.score(fractions, lay)
 
     def place(self, lay: Layout, order: Sequence[int]) -> tuple[GroupResult, ...] | None:
         """The layout's group plans, placed in ``order`` (indices of ``lay.groups``), each

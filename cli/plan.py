@@ -198,7 +198,8 @@ def _target_in_world(
 
 
 def format_summary(plan: Plan, files: list[Path]) -> str:
-    """A few lines for people: centre, phases, visibility and cost, clearance, times, files.
+    """A few lines for people (:func:`geotrack.export.plan_summary.plan_summary_lines`), then
+    the files written.
 
     Parameters
     ----------
@@ -212,36 +213,11 @@ def format_summary(plan: Plan, files: list[Path]) -> str:
     str
         The summary (no trailing newline).
     """
-    import numpy as np
+    from geotrack.export.plan_json import plan_document
+    from geotrack.export.plan_summary import plan_summary_lines
 
-    cfg = plan.config
-    shift = plan.centre_xy - plan.target_xy
-    bearing = np.degrees(np.arctan2(shift[0], shift[1])) % 360.0  # clockwise from north
-    phases = ", ".join(f"{p:.0f}°" for p in np.degrees(plan.phases_rad))
-    t = plan.timing_s
-    coverage = plan.extra.get("coverage", {"area_m2": float("nan")})
-    return "\n".join(
-        [
-            f"target   {plan.target_lonlat[0]:.6f}, {plan.target_lonlat[1]:.6f} (lon, lat)",
-            f"centre   {plan.centre_lonlat[0]:.6f}, {plan.centre_lonlat[1]:.6f}"
-            f" ({np.hypot(*shift):.1f} m from the target, bearing {bearing:.0f}°)",
-            f"orbit    radius {plan.radius_m:.0f} m at {plan.altitude_m:.1f} m AMSL,"
-            f" counter-clockwise; clearance {plan.clearance_m:.1f} m",
-            f"UAVs     {plan.n_uavs}, phases {phases}",
-            f"seen     {plan.visibility_initial:.1%} -> {plan.visibility_optimised:.1%}"
-            f" of the target region, initial -> optimised orbit ({cfg.method},"
-            f" {cfg.los} line of sight; plan.json visibility)",
-            f"cost     {plan.cost_eq23_initial:.1f} -> {plan.cost_eq23_optimised:.1f} m"
-            f" ({plan.cost_change_pct / 100:+.1%}, {plan.cost_definition})",
-            f"sensor   {cfg.sensor.describe()}",
-            f"unknown  {plan.unknown_initial:.1%} -> {plan.unknown_optimised:.1%} of the sight"
-            f" lines leave the map's coverage ({coverage['area_m2'] / 1e6:.3g} km²), counted as"
-            f" {'not seen' if cfg.unknown == 'blocked' else 'open sky'} (--unknown {cfg.unknown})",
-            *(f"note     {note}" for note in plan.notes),
-            f"time     plan {t.get('plan', 0.0):.2f} s, map load {t.get('load', 0.0):.2f} s",
-            "wrote    " + ", ".join(str(f) for f in files),
-        ]
-    )
+    lines = plan_summary_lines(plan_document(plan))
+    return "\n".join([*lines, "wrote    " + ", ".join(str(f) for f in files)])
 
 
 @click.command()

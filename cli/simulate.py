@@ -27,7 +27,7 @@ from geotrack_cli.plan import target_xy
 from geotrack_cli.planner_options import plan_options
 
 from geotrack.closedloop import STRATEGIES, SimConfig, Simulation, simulate, write_outputs
-from geotrack.closedloop.config import REFERENCES
+from geotrack.closedloop.summary import simulation_summary_lines
 from geotrack.closedloop.flight import FixedWing
 from geotrack.closedloop.setup import (
     DEFAULT_DURATION_S,
@@ -64,20 +64,10 @@ def parse_wind(text: str) -> tuple[float, float]:
 
 
 def format_summary(sim: Simulation, files: list[Path]) -> str:
-    """One line per strategy (time seen, losses, replan time), then the files written."""
-    m = sim.metrics()["strategies"]
-    rows = [
-        f"{'strategy':<29} {'seen':>7} {'longest loss':>13} {'losses':>7} {'mean loss':>10}"
-        f" {'replan':>9}"
-    ]
-    for name, s in m.items():
-        label = f"{name} (reference)" if name in REFERENCES else name
-        rows.append(
-            f"{label:<29} {s['fraction_seen']:>7.1%} {s['longest_loss_s']:>11.1f} s"
-            f" {s['n_losses']:>7d} {s['mean_loss_s']:>8.1f} s {s['replan_time_s']:>7.3f} s"
-        )
-    rows.append("wrote " + ", ".join(str(f) for f in files))
-    return "\n".join(rows)
+    """One line per strategy (:func:`geotrack.closedloop.summary.simulation_summary_lines`),
+    then the files written."""
+    rows = simulation_summary_lines(sim.metrics())
+    return "\n".join([*rows, "wrote " + ", ".join(str(f) for f in files)])
 
 
 @click.command("simulate")

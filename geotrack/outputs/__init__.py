@@ -41,6 +41,7 @@ from geotrack.outputs.files import OutputFiles, output_files
 from geotrack.outputs.folder import (
     MANIFEST,
     OutputFolder,
+    add_files,
     geotrack_version,
     output_folder,
     read_manifest,
@@ -55,6 +56,7 @@ __all__ = [
     "OutputFiles",
     "OutputFolder",
     "Writer",
+    "add_files",
     "check_not_inputs",
     "geotrack_version",
     "output_files",

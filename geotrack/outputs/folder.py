@@ -298,6 +298,52 @@ def output_folder(
         yield folder
 
 
+def add_files(
+    path: str | os.PathLike,
+    writers: Mapping[str, Writer],
+    *,
+    inputs: Inputs | None = None,
+) -> dict[str, Path]:
+    """Add files to (or replace them in) an output folder already written, keeping the rest.
+
+    The folder's present set (the files its ``manifest.json`` lists) is carried
+    into the new one (:class:`OutputFolder` ``keep``), ``writers`` add their
+    files, and the new manifest lists them all, with the command line that
+    made the set (the present manifest's ``argv``).
+
+    Parameters
+    ----------
+    path : path-like
+        An output folder with a ``manifest.json``.
+    writers : mapping of file name to writer
+        As :meth:`OutputFolder.write`.
+    inputs : mapping of parameter name to path(s), optional
+        Input files that no output may replace.
+
+    Returns
+    -------
+    dict of str to Path
+        Each name of ``writers`` -> its path in the folder.
+
+    Raises
+    ------
+    InputError
+        ``path`` is not an output folder (no manifest), or as :class:`OutputFolder`.
+    """
+    manifest = read_manifest(path)
+    if manifest is None:
+        raise InputError(f"{path}: not an output folder of geotrack (no manifest.json)")
+    listed = {f.get("name") for f in manifest["files"]} - set(writers)
+    argv = manifest.get("argv")
+    with OutputFolder(
+        path,
+        inputs=inputs,
+        argv=[str(a) for a in argv] if isinstance(argv, list) else None,
+        keep=listed.__contains__,
+    ) as folder:
+        return folder.write(writers)
+
+
 def write_output_set(
     out: str | os.PathLike | OutputFolder,
     writers: Mapping[str, tuple[str, Writer]],

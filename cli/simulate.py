@@ -27,7 +27,6 @@ from geotrack_cli.plan import target_xy
 from geotrack_cli.planner_options import plan_options
 
 from geotrack.closedloop import STRATEGIES, SimConfig, Simulation, simulate, write_outputs
-from geotrack.closedloop.summary import simulation_summary_lines
 from geotrack.closedloop.flight import FixedWing
 from geotrack.closedloop.setup import (
     DEFAULT_DURATION_S,
@@ -36,6 +35,7 @@ from geotrack.closedloop.setup import (
     mission_length,
     target_motion,
 )
+from geotrack.closedloop.summary import simulation_summary_lines
 from geotrack.config import PlanConfig
 from geotrack.limits import MAX_AIRSPEED_MPS, MAX_DT_S, MAX_DURATION_S, MAX_RADIUS_M, MAX_SIM_STEPS
 from geotrack.outputs import OutputFolder

@@ -30,7 +30,7 @@ from geotrack.crs import crs_label
 from geotrack.errors import InputError
 from geotrack.export.plan_json import read_plan_json
 from geotrack.limits import MAX_ALTITUDE_M, MAX_N_THETA, MAX_TARGET_HEIGHT_M
-from geotrack.maps.orbits import MapOrbit
+from geotrack.maps.orbits import MapOrbit, map_summary_lines
 from geotrack.maps.raster import Method, Mode
 from geotrack.maps.steps import MapSteps
 from geotrack.maps.tiled import WorldSource
@@ -262,14 +262,9 @@ def visibility(
     if as_json:
         echo_json(summary)
         return
-    n_steps, n_uav = steps.waypoints.shape[:2]
-    unit = "UAVs" if count else f"of the {steps.step}s"
-    mean = "n/a" if summary["mean"] is None else f"{summary['mean']:.3f}"
-    shape = summary["shape"]
+    lines = map_summary_lines(summary, steps.step_tags())
     click.echo(
-        f"map      {shape[1]} x {shape[0]} cells at {resolution:g} m "
-        f"({summary['crs']}), {summary['nodata_fraction']:.1%} nodata (buildings, no DEM)\n"
-        f"seen     mean {mean} {unit} per ground cell; {n_uav} UAV(s), {n_steps} {steps.step}s\n"
+        "\n".join(lines) + "\n"
         f"time     {summary['seconds']:.2f} s ({summary['method']}: {summary['rays']:,} rays "
         f"for {summary['pairs']:,} cell-waypoint pairs)\n"
         f"wrote    {summary['tif']}, {summary['png']}"

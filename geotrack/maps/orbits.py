@@ -10,7 +10,7 @@ Several orbits and flown missions: :mod:`geotrack.maps.steps`.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -356,3 +356,37 @@ def map_summary(values: np.ndarray) -> dict[str, Any]:
         "mean": float(finite.mean()) if finite.size else None,
         "nodata_fraction": float(1.0 - finite.size / values.size),
     }
+
+
+def map_summary_lines(summary: Mapping[str, Any], steps: Mapping[str, Any]) -> list[str]:
+    """The map's two lines for people (``geotrack visibility`` and its report).
+
+    Parameters
+    ----------
+    summary : mapping
+        ``crs``, ``resolution_m``, ``mode`` and :func:`map_summary`'s keys.
+    steps : mapping
+        ``n_uavs``, ``n_steps`` and ``step`` (``"waypoint"`` | ``"time step"``),
+        as :meth:`geotrack.maps.steps.MapSteps.step_tags` (GeoTIFF tags: text is read too);
+        without them the second line names no steps.
+
+    Returns
+    -------
+    list of str
+        ``map ...`` (cells, resolution, CRS, nodata) and ``seen ...`` (the mean).
+    """
+    rows, cols = summary["shape"]
+    count = summary["mode"] == "count"
+    step = str(steps.get("step", "step"))
+    unit = "UAVs" if count else f"of the {step}s"
+    mean = "n/a" if summary["mean"] is None else f"{summary['mean']:.3f}"
+    fleet = (
+        f"; {int(steps['n_uavs'])} UAV(s), {int(steps['n_steps'])} {step}s"
+        if "n_uavs" in steps and "n_steps" in steps
+        else ""
+    )
+    return [
+        f"map      {cols} x {rows} cells at {summary['resolution_m']:g} m "
+        f"({summary['crs']}), {summary['nodata_fraction']:.1%} nodata (buildings, no DEM)",
+        f"seen     mean {mean} {unit} per ground cell{fleet}",
+    ]

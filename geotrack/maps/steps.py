@@ -251,6 +251,11 @@ class MapSteps:
         half = float(np.abs(flown - centre).max())
         return cls(waypoints, centre, half, height, sensor, unknown, tags, None, "time step")
 
+    def step_tags(self) -> dict[str, object]:
+        """GeoTIFF tags of the steps: ``n_steps``, ``n_uavs`` and what a step is (``step``)."""
+        n_steps, n_uavs = self.waypoints.shape[:2]
+        return {"n_steps": int(n_steps), "n_uavs": int(n_uavs), "step": self.step}
+
     def extent(
         self,
         world: World,
@@ -370,12 +375,13 @@ class MapSteps:
             map without ``source``, or anything the map's computation rejects.
         """
         x, y, _ = raster_grid(extent, resolution_m)
+        tags = {**self.tags, **self.step_tags()}
         if len(x) * len(y) > tiled_maps.TILED_MIN_CELLS:
             if source is None:
                 raise InputError("a city-wide (tiled) map needs the World's files (source)")
             result = tiled_visibility(
                 source, world.crs, self.waypoints, area=extent, out=out,
-                resolution_m=resolution_m, mode=mode, method=method, tags=dict(self.tags),
+                resolution_m=resolution_m, mode=mode, method=method, tags=tags,
                 scheduler=scheduler, n_workers=n_workers, progress=progress, inputs=inputs,
                 target_height_m=self.target_height_m, sensor=self.sensor, unknown=self.unknown,
             )  # fmt: skip
@@ -395,7 +401,7 @@ class MapSteps:
         )  # fmt: skip
         drawn = None if self.orbit is None else (self.orbit.centre_xy, self.orbit.radius_m)
         path = write_visibility_geotiff(
-            out, values, transform, world.crs, mode=mode, tags=dict(self.tags), orbit=drawn,
+            out, values, transform, world.crs, mode=mode, tags=tags, orbit=drawn,
             inputs=inputs,
             marks=self.preview_marks(world, values.shape, transform, basemap=basemap),
         )  # fmt: skip

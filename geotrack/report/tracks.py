@@ -1,0 +1,217 @@
+"""Flown tracks for the page's player: ``tracks.geojson`` read, decimated, with lines of sight.
+
+``tracks.geojson`` (``geotrack simulate``, one mission or ``--runs``) holds one
+3-D LineString per run, strategy and vehicle (``target``, ``uav0``, ...), with
+one time per vertex (``times_s``). Whatever a strategy flew — an orbit or a
+free-form path — is in those positions. The page plays them back: every
+``step``-th logged time is kept (at most :data:`MAX_FRAMES` frames a run), and
+at each kept time the line of sight of each UAV to the target is decided by
+the closed loop's own test (:func:`geotrack.los.sensing.seen_probability`,
+with the mission's sensor and coverage policy; seen when its probability is
+at least one half, i.e. clear for opaque obstacles).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from geotrack.config import UnknownPolicy
+from geotrack.errors import InputError
+from geotrack.los.sensing import seen_probability
+from geotrack.sensor import Sensor
+
+if TYPE_CHECKING:
+    from geotrack.world import World
+
+#: Most frames of one run the page holds.
+MAX_FRAMES = 600
+#: Most runs of an evaluation the page holds (the first ones).
+MAX_RUNS = 5
+#: Decimals of lon/lat (about 0.1 m) and of heights (0.1 m) in the page.
+DECIMALS = 6
+
+
+@dataclass(frozen=True)
+class Flight:
+    """One run of one strategy: the target and the UAVs at every logged time.
+
+    Attributes
+    ----------
+    run : int
+        The run (0 for one mission).
+    strategy : str
+        The strategy flown.
+    times_s : ndarray (T,)
+        Logged times (s).
+    target : ndarray (T, 3)
+        Target lon, lat (degrees) and z (m AMSL).
+    uavs : ndarray (T, n, 3)
+        Each UAV's lon, lat, z (m AMSL).
+    """
+
+    run: int
+    strategy: str
+    times_s: np.ndarray
+    target: np.ndarray
+    uavs: np.ndarray
+
+
+def read_flights(path: str | os.PathLike) -> list[Flight]:
+    """Every run and strategy of a ``tracks.geojson``, in run then file order.
+
+    Raises
+    ------
+    InputError
+        Missing or malformed file; vehicles of one run and strategy whose times differ.
+    """
+    p = Path(path)
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+        groups: dict[tuple[int, str], dict[str, tuple[np.ndarray, np.ndarray]]] = defaultdict(dict)
+        for f in doc["features"]:
+            props = f["properties"]
+            key = (int(props.get("run", 0)), str(props["strategy"]))
+            coords = np.asarray(f["geometry"]["coordinates"], float).reshape(-1, 3)
+            groups[key][str(props["vehicle"])] = (np.asarray(props["times_s"], float), coords)
+    except (
+        OSError,
+        UnicodeDecodeError,
+        json.JSONDecodeError,
+        KeyError,
+        TypeError,
+        ValueError,
+    ) as exc:
+        raise InputError(f"{p}: not a tracks.geojson of 'geotrack simulate' ({exc})") from None
+    flights = []
+    for (run, strategy), vehicles in sorted(groups.items(), key=lambda kv: kv[0][0]):
+        names = sorted((v for v in vehicles if v.startswith("uav")), key=lambda v: int(v[3:]))
+        if "target" not in vehicles or not names:
+            raise InputError(f"{p}: run {run}, {strategy}: needs the target and at least one UAV")
+        times = vehicles["target"][0]
+        if any(not np.array_equal(vehicles[v][0], times) for v in names):
+            raise InputError(f"{p}: run {run}, {strategy}: the vehicles do not share their times")
+        uavs = np.stack([vehicles[v][1] for v in names], axis=1)
+        flights.append(Flight(run, strategy, times, vehicles["target"][1], uavs))
+    return flights
+
+
+def frame_step(n_times: int, max_frames: int = MAX_FRAMES) -> int:
+    """Keep every ``step``-th logged time so that at most ``max_frames`` remain.
+
+    Examples
+    --------
+    >>> frame_step(1201), frame_step(600), frame_step(1)
+    (3, 1, 1)
+    """
+    return max(1, -(-n_times // max_frames))
+
+
+def sight_lines(
+    world: World,
+    flight: Flight,
+    frames: np.ndarray,
+    sensor: Sensor,
+    unknown: UnknownPolicy,
+) -> np.ndarray:
+    """Whether each UAV sees the target at the given frames: bool (F, n).
+
+    The positions are taken back into the World CRS (``world.to_local``) and
+    tested with :func:`geotrack.los.sensing.seen_probability` (seen at a
+    probability of at least 0.5).
+    """
+    target = _local(world, flight.target[frames])
+    uavs = _local(world, flight.uavs[frames])
+    return seen_probability(world, uavs, target[:, None, :], sensor, unknown) >= 0.5
+
+
+def _local(world: World, lonlatz: np.ndarray) -> np.ndarray:
+    x, y = world.to_local(lonlatz[..., 0], lonlatz[..., 1])
+    return np.stack([np.asarray(x, float), np.asarray(y, float), lonlatz[..., 2]], axis=-1)
+
+
+def animation(
+    flights: list[Flight],
+    datum_m: float,
+    *,
+    world: World | None = None,
+    sensor: Sensor | None = None,
+    unknown: UnknownPolicy = "blocked",
+    max_frames: int = MAX_FRAMES,
+    max_runs: int = MAX_RUNS,
+) -> dict:
+    """The player's data: per run and strategy, the kept frames of every vehicle.
+
+    Parameters
+    ----------
+    flights : list of Flight
+        :func:`read_flights`.
+    datum_m : float
+        Height (m AMSL) of the page's map plane (:class:`geotrack.report.scene.Scene`).
+    world : World, optional
+        The map, for the lines of sight (without it the page draws them grey).
+    sensor : Sensor, optional
+        The mission's sensor (default :class:`Sensor()`).
+    unknown : {"blocked", "open"}
+        The mission's coverage policy.
+    max_frames, max_runs : int
+        Decimation: frames per run, runs kept (the first ones).
+
+    Returns
+    -------
+    dict
+        ``runs`` (the runs kept), ``n_runs`` (in the file), ``strategies``
+        (in the file's order) and ``flights``: a list of ``{run, strategy,
+        step, times, target, uavs, seen}`` with ``times`` (s) of the kept
+        frames, ``target`` ``[[lon, lat, h], ...]``, ``uavs`` ``[uav][frame]
+        -> [lon, lat, h]`` (``h`` m over the datum) and ``seen``
+        ``[uav][frame] -> 0 | 1`` (None without a World).
+    """
+    runs = sorted({f.run for f in flights})
+    kept = runs[:max_runs]
+    out = []
+    for f in flights:
+        if f.run not in kept:
+            continue
+        step = frame_step(len(f.times_s), max_frames)
+        frames = np.arange(0, len(f.times_s), step)
+        seen = None
+        if world is not None:
+            seen = sight_lines(world, f, frames, sensor or Sensor(), unknown).T.astype(int).tolist()
+        out.append(
+            {
+                "run": f.run,
+                "strategy": f.strategy,
+                "step": step,
+                "times": [round(float(t), 3) for t in f.times_s[frames]],
+                "target": _rounded(f.target[frames], datum_m),
+                "uavs": [_rounded(f.uavs[frames, i], datum_m) for i in range(f.uavs.shape[1])],
+                "seen": seen,
+            }
+        )
+    return {
+        "runs": kept,
+        "n_runs": len(runs),
+        "strategies": list(dict.fromkeys(f.strategy for f in flights)),
+        "flights": out,
+    }
+
+
+def _rounded(lonlatz: np.ndarray, datum_m: float) -> list[list[float]]:
+    """``[[lon, lat, h], ...]``: degrees to :data:`DECIMALS`, ``h`` over the datum to 0.1 m."""
+    lonlat = np.round(lonlatz[:, :2], DECIMALS)
+    h = np.round(lonlatz[:, 2] - datum_m, 1)
+    return np.column_stack([lonlat, h]).tolist()
+
+
+def tracks_extent(world: World, flights: list[Flight]) -> tuple[float, float, float, float]:
+    """Bounding box (m, World CRS) of every position of ``flights``."""
+    pts = np.concatenate([np.concatenate([f.target, f.uavs.reshape(-1, 3)]) for f in flights])
+    x, y = world.to_local(pts[:, 0], pts[:, 1])
+    return (float(np.min(x)), float(np.min(y)), float(np.max(x)), float(np.max(y)))

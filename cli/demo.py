@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import click
-from geotrack_cli.console import progress, quiet_option
+from geotrack_cli.console import activity, progress, quiet_option
 from geotrack_cli.map_options import MapFiles
 from geotrack_cli.options import json_option, out_option
 from geotrack_cli.params import finite
@@ -26,8 +26,9 @@ from geotrack_cli.planner_options import plan_options
 
 import geotrack
 from geotrack.errors import InputError
-from geotrack.experiments.demo import DemoStory, track_paired
+from geotrack.experiments.demo import DemoStory, track_paired, write_demo_files
 from geotrack.limits import MAX_DURATION_S
+from geotrack.report.page import write_report
 from geotrack.sensor import Sensor
 
 #: The demo map, relative to the folder holding the ``geotrack`` package.
@@ -102,20 +103,28 @@ def demo(out: Path, loop_s: float, loop_runs: int, as_json: bool, **options: Any
     the plan sees, and how long circling the target and the receding-horizon
     planner kept a moving target in view over --loop-runs walks of --loop
     seconds (both strategies on every walk, with the same sensor), with the
-    paired difference's 95 % confidence interval.
+    paired difference's 95 % confidence interval. Writes the plan's outputs,
+    demo.json, the walks' tracks.geojson and report.html (the page to open).
     """
     buildings, dem = demo_files()
     files = MapFiles(buildings, dem)
     plan, world = run_plan(files, out, options, DEMO_TARGET, as_json=as_json)
-    if as_json:
-        return
-    tracking = None
-    if loop_s > 0:
+    tracking, tracks = None, None
+    if loop_s > 0 and not as_json:
         from geotrack.maps.tiled import WorldSource
 
         source = WorldSource.of(world.crs.to_wkt(), **files.world_arguments())
         with progress(total=round(2 * loop_s * loop_runs), desc="tracking a moving target") as bar:
-            tracking = track_paired(world, source, plan, loop_s, loop_runs, progress=bar.update)
+            tracking, tracks = track_paired(
+                world, source, plan, loop_s, loop_runs, progress=bar.update
+            )
+    story = DemoStory(plan, tracking)
+    with activity("writing report.html"):
+        write_demo_files(out, world, story, tracks)
+        page = write_report(out, world, plan=plan)
+    if as_json:
+        return
     click.echo("")
-    for line in DemoStory(plan, tracking).lines():
+    for line in story.lines():
         click.echo(line)
+    click.echo(f"report   {page} ({page.stat().st_size / 1e6:.1f} MB): open it in a browser")

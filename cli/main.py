@@ -55,6 +55,7 @@ SUBCOMMANDS: dict[str, str] = {
     "simulate": "geotrack_cli.simulate:simulate_command",
     "visibility": "geotrack_cli.visibility:visibility",
     "mesh": "geotrack_cli.mesh:mesh",
+    "report": "geotrack_cli.report:report",
 }
 
 

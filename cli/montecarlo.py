@@ -7,7 +7,7 @@ from typing import cast
 
 import click
 from geotrack_cli.console import echo_json, progress_enabled, quiet_option
-from geotrack_cli.options import json_option, out_option
+from geotrack_cli.options import html_option, json_option, out_option
 from geotrack_cli.planner_options import sensor_options
 
 from geotrack.config import LOS_MODES, METHODS, LosMode, Method
@@ -121,6 +121,7 @@ def _settings(ctx: click.Context, param: click.Parameter, values: tuple[str, ...
     help="Output folder (run.json, parts/, scenarios.parquet/.csv, summary.*, *.png, "
     "manifest.json)."
 )
+@html_option
 @json_option
 @quiet_option
 def montecarlo(
@@ -137,6 +138,7 @@ def montecarlo(
     sensor_changes: dict,
     resume: bool,
     out: Path,
+    html: bool,
     as_json: bool,
 ) -> None:
     """Plan N random paper-like scenarios on Dask and compare with the paper's table.
@@ -146,7 +148,7 @@ def montecarlo(
     --resume after an interruption loses nothing. Writes OUT/scenarios.parquet
     and .csv, OUT/summary.json and .md (the paper's numbers beside
     geotrack's) and OUT/improvement.png, OUT/time.png; prints summary.md (or
-    summary.json with --json).
+    summary.json with --json). --html adds report.html (the tables and plots).
     """
     if scheduler is not None and n_workers is not None:
         raise click.UsageError("--workers sizes the local cluster; not with --scheduler")
@@ -170,6 +172,10 @@ def montecarlo(
         chunk_size=chunk_size,
         progress=progress_enabled(),
     )
+    if html:
+        from geotrack.report.page import write_report
+
+        result.paths["report"] = write_report(out)
     if as_json:
         echo_json({**result.summary, "paths": result.paths})
     else:

@@ -96,12 +96,24 @@ def json_option(command: Callable) -> Callable:
     )(command)
 
 
+def html_option(command: Callable) -> Callable:
+    """Decorator adding the ``--html`` flag (parameter ``html``): also write the report page."""
+    return click.option(
+        "--html",
+        "html",
+        is_flag=True,
+        help="Also write report.html into the output set: one self-contained page (3-D map, "
+        "layers, tables; nothing fetched), as 'geotrack report' writes it.",
+    )(command)
+
+
 __all__ = [
     "EXISTING_FILE",
     "FINITE",
     "POSITIVE",
     "RADIUS",
     "SEED",
+    "html_option",
     "json_option",
     "out_option",
     "target_option",

@@ -14,9 +14,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import click
-from geotrack_cli.console import echo_json, progress, quiet_option, warn
+from geotrack_cli.console import activity, echo_json, progress, quiet_option, warn
 from geotrack_cli.map_options import MapFiles, world_options
-from geotrack_cli.options import EXISTING_FILE, json_option, out_option, target_option
+from geotrack_cli.options import (
+    EXISTING_FILE,
+    html_option,
+    json_option,
+    out_option,
+    target_option,
+)
 from geotrack_cli.params import LONLAT, finite, parse_coordinates
 from geotrack_cli.planner_options import mission_options, plan_options
 
@@ -95,6 +101,7 @@ def run_plan(
     basemap: Path | None = None,
     plan_file: Path | None = None,
     as_json: bool = False,
+    html: bool = False,
 ) -> tuple[Plan, World]:
     """Plan into ``out``, print the summary (or plan.json); for ``plan``, ``demo``, ``replan``.
 
@@ -128,6 +135,8 @@ def run_plan(
         The plan.json planned again (``replan``): an input, so never in ``out``.
     as_json : bool
         Print ``plan.json`` on stdout instead of the summary.
+    html : bool
+        Also write ``report.html`` (:func:`geotrack.report.page.write_report`).
 
     Returns
     -------
@@ -177,6 +186,11 @@ def run_plan(
                 result, world, folder, missions=missions, plan_inputs=record, basemap=basemap
             )
             bar.update()
+    if html:
+        from geotrack.report.page import write_report
+
+        with activity("writing report.html"):
+            files_written["report"] = write_report(out, world, plan=result, basemap=basemap)
     for message in [*result.extra.get("warnings", []), *missions.warnings]:
         warn(message)
     if as_json:
@@ -265,6 +279,7 @@ def format_summary(plan: Plan, files: list[Path]) -> str:
     help="Local GeoTIFF (RGB, RGBA or grey; any CRS) drawn under the map of plan.png.",
 )
 @out_option("geotrack-plan")
+@html_option
 @json_option
 @quiet_option
 def plan(
@@ -279,6 +294,7 @@ def plan(
     mission: MissionConfig,
     basemap: Path | None,
     out: Path,
+    html: bool,
     as_json: bool,
     **options: Any,
 ) -> None:
@@ -288,11 +304,11 @@ def plan(
     with 'geotrack replan'), orbits.geojson (EPSG:4326), the missions of each
     UAV K (mission.plan / mission-uavK.plan for QGroundControl, PX4 or
     ArduPilot with --firmware; mission-uavK.waypoints for Mission Planner and
-    MAVProxy), plan.png, plan.kml (Google Earth) and manifest.json; the
-    folder's earlier content is replaced as a whole.
+    MAVProxy), plan.png, plan.kml (Google Earth) and manifest.json (with
+    --html also report.html); the folder's earlier content is replaced as a whole.
     """
     run_plan(
         map_files, out, options, target, target_crs=target_crs, roads=roads, no_fly=no_fly,
         target_model=target_model, mission=mission, off_road=off_road,
-        road_tolerance_m=road_tolerance_m, basemap=basemap, as_json=as_json,
+        road_tolerance_m=road_tolerance_m, basemap=basemap, as_json=as_json, html=html,
     )  # fmt: skip

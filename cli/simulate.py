@@ -16,12 +16,25 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
-from geotrack_cli.console import echo_json, frame_counter, progress, progress_enabled, quiet_option
+from geotrack_cli.console import (
+    activity,
+    echo_json,
+    frame_counter,
+    progress,
+    progress_enabled,
+    quiet_option,
+)
 from geotrack_cli.map_options import MapFiles, world_options
-from geotrack_cli.options import EXISTING_FILE, json_option, out_option, target_option
+from geotrack_cli.options import (
+    EXISTING_FILE,
+    html_option,
+    json_option,
+    out_option,
+    target_option,
+)
 from geotrack_cli.params import finite, parse_coordinates
 from geotrack_cli.plan import target_xy
 from geotrack_cli.planner_options import plan_options
@@ -40,6 +53,9 @@ from geotrack.config import PlanConfig
 from geotrack.limits import MAX_AIRSPEED_MPS, MAX_DT_S, MAX_DURATION_S, MAX_RADIUS_M, MAX_SIM_STEPS
 from geotrack.outputs import OutputFolder
 from geotrack.planner.checks import check_resources
+
+if TYPE_CHECKING:
+    from geotrack.world import World
 
 
 def parse_strategies(text: str) -> tuple[str, ...]:
@@ -68,6 +84,14 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
     then the files written."""
     rows = simulation_summary_lines(sim.metrics())
     return "\n".join([*rows, "wrote " + ", ".join(str(f) for f in files)])
+
+
+def _write_report(out: Path, world: World) -> Path:
+    """``report.html`` of the output set just written (``geotrack.report.page.write_report``)."""
+    from geotrack.report.page import write_report
+
+    with activity("writing report.html"):
+        return write_report(out, world)
 
 
 @click.command("simulate")
@@ -173,6 +197,7 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
 )
 @plan_options(exclude=("method",))
 @out_option("geotrack-simulate")
+@html_option
 @json_option
 @quiet_option
 def simulate_command(
@@ -195,6 +220,7 @@ def simulate_command(
     n_workers: int | None,
     resume: bool,
     out: Path,
+    html: bool,
     as_json: bool,
     **options: Any,
 ) -> None:
@@ -207,7 +233,8 @@ def simulate_command(
     into --out: metrics.json, tracks.geojson (EPSG:4326, z AMSL, times_s per
     vertex), comparison.png (and animation.gif with --gif). With --runs N, N
     paired missions on Dask: runs.parquet, metrics.json, summary.md,
-    comparison.png, tracks.geojson (with a run property).
+    comparison.png, tracks.geojson (with a run property). --html adds
+    report.html: the tracks played back over the 3-D map, the tables.
     """
     if roads is not None and target_track is not None:
         raise click.UsageError("give --roads or --target-track, not both")
@@ -281,6 +308,8 @@ def simulate_command(
                 inputs=inputs,
                 progress=progress_enabled(),
             )
+            if html:
+                result.paths["report"] = _write_report(out, world)
             if as_json:
                 echo_json(result.metrics)
             else:
@@ -299,6 +328,8 @@ def simulate_command(
             sim = simulate(world, track, config, sim_config, names, progress=advance)
         with progress(desc="writing the animation" if gif else "writing outputs") as bar:
             files = write_outputs(sim, world, folder, animation=gif, progress=frame_counter(bar))
+    if html:
+        files["report"] = _write_report(out, world)
     if as_json:
         echo_json(sim.metrics())
     else:

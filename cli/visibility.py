@@ -19,9 +19,16 @@ from dataclasses import replace
 from pathlib import Path
 
 import click
-from geotrack_cli.console import echo_json, progress_enabled, quiet_option
+from geotrack_cli.console import activity, echo_json, progress_enabled, quiet_option
 from geotrack_cli.map_options import MapFiles, world_options
-from geotrack_cli.options import EXISTING_FILE, POSITIVE, RADIUS, json_option, out_option
+from geotrack_cli.options import (
+    EXISTING_FILE,
+    POSITIVE,
+    RADIUS,
+    html_option,
+    json_option,
+    out_option,
+)
 from geotrack_cli.params import BBOX, LONLAT, finite
 from geotrack_cli.planner_options import changed_sensor, sensor_options
 
@@ -162,6 +169,7 @@ def parse_phases(text: str | None) -> list[float] | None:
     type=EXISTING_FILE,
     help="Local GeoTIFF (RGB, RGBA or grey; any CRS) drawn under the .png preview.",
 )
+@html_option
 @json_option
 @quiet_option
 def visibility(
@@ -188,6 +196,7 @@ def visibility(
     workers: int | None,
     basemap: Path | None,
     out: Path,
+    html: bool,
     as_json: bool,
 ) -> None:
     """Map where on the ground an orbit (or a flown mission) keeps a target in line of sight.
@@ -195,6 +204,7 @@ def visibility(
     Each cell of the float32 GeoTIFF (World CRS, nodata inside buildings)
     holds the fraction of the orbit waypoints at which at least one UAV sees
     a target standing in the cell (--count: the mean number of UAVs seeing it).
+    --html adds OUT.html beside it: the map over the buildings in 3-D.
     """
     if out.suffix.lower() not in (".tif", ".tiff"):
         raise InputError(f"{out}: --out must be a GeoTIFF file name ending in .tif")
@@ -218,7 +228,9 @@ def visibility(
     if docs and not map_files.given:  # the map files of the (first) plan, checked
         map_files = MapFiles.of_plan(docs[0], str(plan_files[0]))
     inputs = {**map_files.inputs, "plan": list(plan_files), "tracks": tracks, "basemap": basemap}
-    check_not_inputs([out, out.with_suffix(".png")], inputs)  # before the (long) load
+    check_not_inputs(
+        [out, out.with_suffix(".png"), *([out.with_suffix(".html")] if html else [])], inputs
+    )  # before the (long) load
     world, _ = map_files.load()
     if tracks is not None:
         assert strategy is not None
@@ -259,6 +271,11 @@ def visibility(
     )  # fmt: skip
     summary = {"crs": crs_label(world.crs), "resolution_m": resolution, "mode": mode, **summary}
     summary["seconds"] = time.perf_counter() - start
+    if html:
+        from geotrack.report.page import write_report
+
+        with activity(f"writing {out.with_suffix('.html').name}"):
+            summary["html"] = str(write_report(out, world, basemap=basemap, inputs=inputs))
     if as_json:
         echo_json(summary)
         return
@@ -267,5 +284,5 @@ def visibility(
         "\n".join(lines) + "\n"
         f"time     {summary['seconds']:.2f} s ({summary['method']}: {summary['rays']:,} rays "
         f"for {summary['pairs']:,} cell-waypoint pairs)\n"
-        f"wrote    {summary['tif']}, {summary['png']}"
+        f"wrote    {summary['tif']}, {summary['png']}" + (f", {summary['html']}" if html else "")
     )

@@ -12,17 +12,23 @@ differences); :class:`DemoStory` tells the result.
 
 from __future__ import annotations
 
+import os
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+import pandas as pd
 
 from geotrack.closedloop import FixedWing, SimConfig
 from geotrack.closedloop.config import BEST_FLYABLE
-from geotrack.experiments.evaluation.report import summarise
+from geotrack.experiments.evaluation.report import summarise, summary_markdown, tracks_geojson
 from geotrack.experiments.evaluation.runs import fly_runs
 from geotrack.experiments.evaluation.spec import BASELINE, EvaluationSpec
+from geotrack.outputs import add_files
+from geotrack.outputs.atomic import write_json
 from geotrack.planner.result import Plan
 
 if TYPE_CHECKING:
@@ -53,7 +59,7 @@ def track_paired(
     n_runs: int,
     *,
     progress: Callable[[float], object] | None = None,
-) -> dict:
+) -> tuple[dict, pd.DataFrame]:
     """Circling the target and the horizon planner, closed loop, on ``n_runs`` target walks.
 
     Parameters
@@ -74,10 +80,14 @@ def track_paired(
 
     Returns
     -------
-    dict
+    summary : dict
         :func:`geotrack.experiments.evaluation.report.summarise` of the runs
-        (strategies ``"centred"`` and ``"horizon"``).
+        (strategies ``"centred"`` and ``"horizon"``), with ``wall_s`` (s).
+    tracks : DataFrame
+        Every logged position of the runs
+        (:data:`geotrack.experiments.evaluation.spec.TRACK_COLUMNS`).
     """
+    start = time.perf_counter()
     config = plan.config
     spec = EvaluationSpec(
         source,
@@ -88,8 +98,8 @@ def track_paired(
         plan_config=config,
         sim_config=SimConfig(duration_s=duration_s, aircraft=FixedWing(config.airspeed_mps)),
     )
-    table, _ = fly_runs(world, spec, range(n_runs), progress=progress)
-    return summarise(table, spec)
+    table, tracks = fly_runs(world, spec, range(n_runs), progress=progress)
+    return summarise(table, spec) | {"wall_s": time.perf_counter() - start}, tracks
 
 
 @dataclass(frozen=True)
@@ -154,3 +164,43 @@ def tracking_line(tracking: dict) -> str:
         f"{circling['mean']:.0%} (paired difference {100 * d['mean']:+.1f} points "
         f"{spread}, {d['n']} runs)"
     )
+
+
+#: The demo's own document in its output folder (the report reads it).
+DEMO_JSON = "demo.json"
+
+
+def write_demo_files(
+    out: str | os.PathLike,
+    world: World,
+    story: DemoStory,
+    tracks: pd.DataFrame | None = None,
+) -> dict[str, Path]:
+    """Add the demo's story (``demo.json``) and the closed loop's tracks to its output set.
+
+    Parameters
+    ----------
+    out : path-like
+        The demo's output folder (the plan's set, already written).
+    world : World
+        Gives the tracks' lon/lat.
+    story : DemoStory
+        What the demo printed.
+    tracks : DataFrame, optional
+        :func:`track_paired`'s tracks, written as ``tracks.geojson``
+        (:func:`geotrack.experiments.evaluation.report.tracks_geojson`).
+
+    Returns
+    -------
+    dict of str to Path
+        The files added (:func:`geotrack.outputs.add_files`).
+    """
+    doc: dict = {"story": story.lines(), "tracking": story.tracking}
+    if story.tracking is not None:
+        doc["tracking_summary"] = summary_markdown(story.tracking)
+    writers = {DEMO_JSON: lambda p: write_json(p, doc)}
+    if tracks is not None:
+        runs = sorted(int(r) for r in tracks["run"].unique())
+        geojson = tracks_geojson(tracks, world, runs)
+        writers["tracks.geojson"] = lambda p: write_json(p, geojson)
+    return add_files(out, writers)

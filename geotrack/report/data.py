@@ -22,10 +22,11 @@ import numpy as np
 
 from geotrack.closedloop.summary import simulation_summary_lines
 from geotrack.config import PlanConfig
+from geotrack.experiments.demo import DEMO_JSON
 from geotrack.export.plan_summary import plan_summary_lines
 from geotrack.maps.orbits import map_summary, map_summary_lines
 from geotrack.outputs import geotrack_version
-from geotrack.report.folder import DEMO_JSON, OutputSet
+from geotrack.report.folder import OutputSet
 from geotrack.report.images import png_data_uri
 from geotrack.report.plan_layers import (
     orbit_lines,

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
 from geotrack.errors import InputError
+from geotrack.experiments.demo import DEMO_JSON
 from geotrack.outputs import MANIFEST
 
 if TYPE_CHECKING:
@@ -24,8 +25,6 @@ if TYPE_CHECKING:
 Kind = Literal["plan", "demo", "simulation", "evaluation", "visibility", "montecarlo"]
 #: The report's file name in an output folder.
 REPORT_HTML = "report.html"
-#: The demo's own document in its folder (the story's lines, the closed-loop summary).
-DEMO_JSON = "demo.json"
 #: The World's parameters that are files of an output set's recorded inputs.
 MAP_FILES = ("buildings", "dem", "dsm", "meshes", "vegetation", "coverage")
 

@@ -91,7 +91,7 @@ MODULES = module_files()
 
 
 def test_the_table_parses_and_every_module_has_a_layer():
-    assert {LAYERS[m] for m in ("geotrack.errors", "geotrack.world", "geotrack_cli")} == {0, 2, 8}
+    assert {LAYERS[m] for m in ("geotrack.errors", "geotrack.world", "geotrack_cli")} == {0, 2, 9}
     missing = [m for m in MODULES if m != "geotrack" and layer_of(m) is None]
     assert not missing, f"modules in no layer of {DOC.name}: {missing}"
     stale = [m for m in LAYERS if m not in MODULES]

@@ -66,7 +66,8 @@ def corners_lonlat(world: World, transform: Affine, shape: tuple[int, int]) -> l
     rows, cols = shape
     px = np.array([0, cols, cols, 0], float)
     py = np.array([0, 0, rows, rows], float)
-    x, y = transform * (px, py)
+    x = transform.c + transform.a * px + transform.b * py
+    y = transform.f + transform.d * px + transform.e * py
     lon, lat = world.to_lonlat(np.asarray(x), np.asarray(y))
     return [[round(float(a), 7), round(float(b), 7)] for a, b in zip(lon, lat, strict=True)]
 

@@ -43,8 +43,9 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q -e '.[dev]'
 	touch $(STAMP)
 
-# open3d-cpu (Linux x86-64) needs Debian's libusb-1.0-0. Install it when it is
-# missing and we can (root + apt-get); otherwise say what to install and go on.
+# open3d-cpu (Linux x86-64) needs Debian's libusb-1.0-0, the report's browser tests
+# Debian's chromium. Install them when missing and we can (root + apt-get); otherwise
+# say what to install and go on.
 system-deps:
 	@if [ "$$(uname -s)" != Linux ] \
 	    || dpkg -s libusb-1.0-0 >/dev/null 2>&1 \
@@ -56,6 +57,17 @@ system-deps:
 	    || { echo "ERROR: apt-get could not install libusb-1.0-0; install it and re-run"; exit 1; }; \
 	else \
 	  echo "NOTE: open3d needs libusb-1.0; install it (Debian/Ubuntu: sudo apt-get install libusb-1.0-0)"; \
+	fi
+	@# The report's browser tests drive Debian's chromium (headless, SwiftShader WebGL) through
+	@# Playwright for Python; Playwright never downloads a browser of its own here.
+	@if [ "$$(uname -s)" != Linux ] || [ -x /usr/bin/chromium ]; then \
+	  :; \
+	elif command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
+	  echo "Installing Debian package chromium (the report's browser tests)"; \
+	  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; } \
+	    || echo "NOTE: apt-get could not install chromium; the browser tests will be skipped"; \
+	else \
+	  echo "NOTE: no /usr/bin/chromium; the report's browser tests will be skipped (sudo apt-get install chromium)"; \
 	fi
 
 clean:

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from conftest import DEFAULT_ORIGIN, DEMO_CITY, DEMO_DEM, box_world
+from geotrack_cli.main import cli
 
 import geotrack
 from geotrack.export.plan_outputs import write_outputs
@@ -21,7 +22,6 @@ from geotrack.report.data import report_data
 from geotrack.report.folder import read_output_set
 from geotrack.report.page import SIZE_BUDGET_BYTES, render_page, write_report
 from geotrack.report.tracks import animation, read_flights
-from geotrack_cli.main import cli
 
 DEMO_TARGET = "-119.05,40.85"
 

@@ -10,6 +10,7 @@ evaluation's map) — and write the page
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 from geotrack_cli.console import activity, quiet_option
@@ -17,6 +18,9 @@ from geotrack_cli.map_options import MapFiles, world_options
 from geotrack_cli.options import EXISTING_FILE
 
 from geotrack.report.folder import read_output_set, recorded_world
+
+if TYPE_CHECKING:
+    from geotrack.world import World
 
 
 @click.command("report")
@@ -44,6 +48,7 @@ def report(path: Path, map_files: MapFiles, basemap: Path | None) -> None:
     out = read_output_set(path)
     from geotrack.report.page import write_report
 
+    world: World | None
     if map_files.given:
         world, _ = map_files.load()
     else:

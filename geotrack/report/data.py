@@ -42,6 +42,7 @@ from geotrack.report.tables import markdown_blocks
 from geotrack.report.tracks import MAX_FRAMES, Flight, animation, read_flights, tracks_extent
 
 if TYPE_CHECKING:
+    from geotrack.io.roads import RoadNetwork
     from geotrack.planner.result import Plan
     from geotrack.world import World
 
@@ -135,7 +136,7 @@ def _plan_part(
     out: OutputSet,
     world: World | None,
     plan: Plan | None,
-    basemap: object,
+    basemap: str | os.PathLike | None,
     frames: int,
 ) -> None:
     doc = out.json("plan.json")
@@ -185,7 +186,7 @@ def _plan_part(
 
 
 def _tracks_part(
-    data: dict, out: OutputSet, world: World | None, basemap: object, frames: int
+    data: dict, out: OutputSet, world: World | None, basemap: str | os.PathLike | None, frames: int
 ) -> None:
     metrics = out.json("metrics.json")
     flights = read_flights(out.folder / "tracks.geojson")
@@ -213,7 +214,9 @@ def _tracks_part(
     )
 
 
-def _visibility_part(data: dict, out: OutputSet, world: World | None, basemap: object) -> None:
+def _visibility_part(
+    data: dict, out: OutputSet, world: World | None, basemap: str | os.PathLike | None
+) -> None:
     import rasterio
     from pyproj import CRS
 
@@ -264,7 +267,7 @@ def _recorded_basemap(doc: dict) -> str | None:
     return None
 
 
-def _recorded_roads(doc: dict, world: World, name: str) -> object:
+def _recorded_roads(doc: dict, world: World, name: str) -> RoadNetwork | None:
     """The road network of a plan on roads (its recorded file, checked); None otherwise."""
     if (doc.get("config") or {}).get("target_model") != "roads":
         return None

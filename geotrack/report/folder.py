@@ -13,7 +13,7 @@ import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from geotrack.errors import InputError
 from geotrack.experiments.demo import DEMO_JSON
@@ -135,7 +135,7 @@ def recorded_world(out: OutputSet) -> World | None:
         name = str(out.folder / "plan.json")
         recorded = PlanInputs.from_document(doc, name)
         files = recorded.checked_files(name)
-        chosen = {k: v for k, v in files.items() if k in MAP_FILES}
+        chosen: dict[str, Any] = {k: v for k, v in files.items() if k in MAP_FILES}
         return World.from_files(**chosen, **recorded.world_options())
     if out.kind == "evaluation":
         source = out.json("metrics.json").get("evaluation", {}).get("world", {})

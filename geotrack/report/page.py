@@ -40,7 +40,7 @@ ASSETS = ("page.html", "report.js", "report.css", "maplibre-gl.js", "maplibre-gl
 
 def asset(name: str) -> str:
     """The text of a bundled file of ``geotrack/report/assets/``."""
-    return files("geotrack.report").joinpath("assets", name).read_text(encoding="utf-8")
+    return files("geotrack.report").joinpath("assets").joinpath(name).read_text(encoding="utf-8")
 
 
 def _script(text: str) -> str:

@@ -136,9 +136,8 @@ def make_scene(
         rgba[..., :3] = (0.35 + 0.6 * np.nan_to_num(shade, nan=0.0))[..., None]
         rgba[..., 3] = np.isfinite(shade)
         ground = {"kind": "hillshade", **overlay(world, rgba, transform)}
-    return Scene(
-        tuple(float(v) for v in extent), datum, buildings_geojson(world, extent, datum), ground
-    )  # type: ignore[arg-type]
+    box = (float(extent[0]), float(extent[1]), float(extent[2]), float(extent[3]))
+    return Scene(box, datum, buildings_geojson(world, box, datum), ground)
 
 
 def buildings_geojson(

@@ -79,7 +79,9 @@ def test_committed_with_their_outputs(path):
 def test_quickstart(tmp_path):
     out = tmp_path / "quickstart"
     nb = _execute("01_quickstart.ipynb", SMALL_PLAN + f"OUT = {str(out)!r}\n")
-    assert {"plan.json", "orbits.geojson", "plan.png"} <= {p.name for p in out.iterdir()}
+    assert {"plan.json", "orbits.geojson", "plan.png", "report.html"} <= {
+        p.name for p in out.iterdir()
+    }
     assert len(list(out.glob("*.plan"))) == 2  # one QGroundControl mission per UAV
     assert _has_png(nb)
 

@@ -249,8 +249,11 @@ def test_demo_writes_the_outputs(tmp_path: Path) -> None:
         "mission-uav1.waypoints",
         "plan.png",
         "plan.kml",
+        "demo.json",
+        "report.html",
         "manifest.json",
     }
+    assert result.output.strip().splitlines()[-1].startswith(f"report   {out / 'report.html'}")
 
 
 @pytest.mark.skipif(not DEMO_CITY.is_file() or not DEMO_DEM.is_file(), reason="no demo data")
@@ -260,7 +263,8 @@ def test_demo_tells_the_story(tmp_path: Path) -> None:
     assert result.exit_code == 0, result.output
     doc = json.loads((out / "plan.json").read_text())
     seen = doc["visibility"]
-    centred, planned, loop = result.stdout.strip().splitlines()[-3:]
+    centred, planned, loop, page = result.stdout.strip().splitlines()[-4:]
+    assert page.startswith(f"report   {out / 'report.html'} (") and (out / "report.html").is_file()
     assert centred.startswith("circling the target, 2 UAV(s) see ")
     assert f"see {seen['initial']:.0%} of where it can be 5 s later" in centred
     assert f"sees {seen['optimised']:.0%} (" in planned
@@ -272,7 +276,8 @@ def test_demo_tells_the_story(tmp_path: Path) -> None:
     config = PlanConfig(n_uavs=2, sensor=DEMO_SENSOR, n_ground=300, n_theta=36)
     plan = geotrack.plan(world, world.to_local(-119.05, 40.85), config)
     source = WorldSource.of(world.crs.to_wkt(), buildings=DEMO_CITY, dem=DEMO_DEM)
-    tracking = track_paired(world, source, plan, 20.0, 2)
+    tracking, tracks = track_paired(world, source, plan, 20.0, 2)
+    assert sorted(tracks["run"].unique()) == [0, 1]
     assert DemoStory(plan, tracking).lines() == [centred, planned, loop]
     # the loop line's figures by hand: walk i (seed i) flown by each strategy alone,
     # then the mean and the Student t interval of the two paired differences

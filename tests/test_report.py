@@ -18,6 +18,7 @@ import geotrack
 from geotrack.export.plan_outputs import write_outputs
 from geotrack.export.plan_summary import plan_summary_lines
 from geotrack.outputs import read_manifest, sha256_file
+from geotrack.report import page as page_module
 from geotrack.report.data import report_data
 from geotrack.report.folder import read_output_set
 from geotrack.report.page import SIZE_BUDGET_BYTES, render_page, write_report
@@ -152,7 +153,7 @@ def test_plan_html_headline_is_the_consoles(tmp_path: Path):
     assert again["headline"] == printed[:-1] and again["map"]["buildings"]["features"]
 
 
-def test_simulate_html_shows_the_missions_table_and_its_seen_flags(tmp_path: Path):
+def test_simulate_html_shows_the_missions_table_and_its_seen_flags(tmp_path: Path, monkeypatch):
     out = tmp_path / "sim"
     r = run(
         "simulate", "--buildings", DEMO_CITY, "--dem", DEMO_DEM, "--target", DEMO_TARGET,
@@ -170,6 +171,13 @@ def test_simulate_html_shows_the_missions_table_and_its_seen_flags(tmp_path: Pat
     assert seen_any.mean() == pytest.approx(metrics["fraction_seen"], abs=1e-12)
     per_uav = np.asarray(flight["seen"]).mean(axis=1)
     np.testing.assert_allclose(per_uav, metrics["per_uav_fraction_seen"], atol=1e-12)
+    # over the size budget, the page is made again with fewer frames (61 logged: every 2nd)
+    size = (out / "report.html").stat().st_size
+    monkeypatch.setattr(page_module, "SIZE_BUDGET_BYTES", size - 1)
+    smaller = page_module.build_report(out, geotrack.World.from_files(DEMO_CITY, DEMO_DEM))
+    assert len(smaller.encode()) < size
+    m = re.search(r'application/json">(.*?)</script>', smaller, re.S)
+    assert m is not None and json.loads(m.group(1))["tracks"]["flights"][0]["step"] == 2
 
 
 def test_visibility_html_beside_the_map(tmp_path: Path):

@@ -200,3 +200,22 @@ def test_report_refuses_what_is_not_an_output_set(tmp_path: Path):
     r = run("report", tmp_path)
     assert r.exit_code == 2
     assert r.output.count("\n") == 1 and "not an output folder" in r.output
+
+
+def test_montecarlo_folder_shows_its_summary_and_plots(tmp_path: Path):
+    from PIL import Image
+
+    summary = "# Monte-Carlo\n\n| method | cost change |\n|---|---|\n| paper | -3.7 % |\n"
+    (tmp_path / "summary.md").write_text(summary)
+    (tmp_path / "summary.json").write_text("{}")
+    (tmp_path / "scenarios.parquet").write_bytes(b"")
+    Image.new("RGB", (4, 3), "red").save(tmp_path / "improvement.png")
+    (tmp_path / "manifest.json").write_text(json.dumps({"argv": ["x"], "files": []}))
+    data = report_data(read_output_set(tmp_path))
+    assert data["kind"] == "montecarlo" and data["notes"] == []
+    assert data["blocks"][1] == {
+        "columns": ["method", "cost change"],
+        "rows": [["paper", "-3.7 %"]],
+    }
+    assert [im["title"] for im in data["images"]] == ["improvement.png"]
+    assert "map" not in data and "tracks" not in data

@@ -105,8 +105,9 @@ def report_data(
     }
     if world is None and out.kind != "montecarlo":
         data["notes"].append(
-            "no map: the folder does not record its map files; give them to 'geotrack report' "
-            "(--buildings, --dem, ...) to draw the buildings, the ground and the lines of sight"
+            "no map: this page was made without the map (a single mission or a visibility map "
+            "records none); give its files to 'geotrack report' (--buildings, --dem, ...) to draw "
+            "the buildings, the ground and the lines of sight"
         )
     if out.kind in ("plan", "demo"):
         _plan_part(data, out, world, plan, basemap, max_frames)
@@ -150,9 +151,12 @@ def _plan_part(
             data["blocks"] = markdown_blocks(demo["tracking_summary"])
         if out.has("tracks.geojson"):
             flights = read_flights(out.folder / "tracks.geojson")
-    if world is None:
-        data["plan"] = {"orbits": orbit_lines(orbits, 0.0), "points": plan_points(orbits, 0.0)}
-        data["tracks"] = animation(flights, 0.0, max_frames=frames) if flights else None
+    if world is None:  # heights over the ground at the target (the orbit's AGL reference)
+        cfg = doc.get("config", {})
+        agl = cfg.get("altitude_ref", "agl") == "agl"
+        datum = float(doc["altitude_m"]) - float(cfg.get("altitude_m", 0.0)) if agl else 0.0
+        data["plan"] = {"orbits": orbit_lines(orbits, datum), "points": plan_points(orbits, datum)}
+        data["tracks"] = animation(flights, datum, max_frames=frames) if flights else None
         return
     r = float(doc["radius_m"]) + MARGIN_M
     cx, cy = doc["centre"]["x"], doc["centre"]["y"]
@@ -199,8 +203,9 @@ def _tracks_part(
             {k: v for k, v in metrics["evaluation"]["plan_config"].items() if k != "roads_sha256"}
         )
     _images(data, out, ("comparison.png",))
-    if world is None:
-        data["tracks"] = animation(flights, 0.0, max_frames=frames)
+    if world is None:  # heights over the lowest target position (the ground, nearly)
+        datum = float(np.floor(min(float(f.target[:, 2].min()) for f in flights)))
+        data["tracks"] = animation(flights, datum, max_frames=frames)
         return
     scene = make_scene(world, _grown(tracks_extent(world, flights)), basemap=basemap)
     data["map"] = scene.to_dict(world)

@@ -17,17 +17,7 @@ import argparse
 import time
 from pathlib import Path
 
-from geotrack.report.page import SIZE_BUDGET_BYTES
-
-ARGS = [
-    "--no-sandbox",
-    "--use-angle=swiftshader",
-    "--enable-unsafe-swiftshader",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
+from geotrack.report.page import HEADLESS_CHROMIUM_ARGS, SIZE_BUDGET_BYTES
 
 
 def load_seconds(browser: object, page: Path, repeat: int) -> float:
@@ -53,7 +43,9 @@ def main() -> None:
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path="/usr/bin/chromium", headless=True, args=ARGS)
+        browser = p.chromium.launch(
+            executable_path="/usr/bin/chromium", headless=True, args=list(HEADLESS_CHROMIUM_ARGS)
+        )
         for page in args.pages:
             size = page.stat().st_size
             seconds = load_seconds(browser, page, args.repeat)

@@ -22,17 +22,9 @@ import pytest
 from click.testing import CliRunner
 from geotrack_cli.main import cli
 
+from geotrack.report.page import HEADLESS_CHROMIUM_ARGS
+
 CHROMIUM = Path("/usr/bin/chromium")
-ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--use-angle=swiftshader",
-    "--enable-unsafe-swiftshader",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
 #: Schemes a self-contained page may load: itself, and what it makes in memory.
 LOCAL_SCHEMES = ("data:", "blob:")
 
@@ -58,8 +50,8 @@ def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[object]:
     profile = tmp_path_factory.mktemp("chromium-profile")
     with sync_api.sync_playwright() as p:
         context = p.chromium.launch_persistent_context(
-            str(profile), executable_path=str(CHROMIUM), headless=True, args=ARGS,
-            viewport={"width": 1280, "height": 900},
+            str(profile), executable_path=str(CHROMIUM), headless=True,
+            args=list(HEADLESS_CHROMIUM_ARGS), viewport={"width": 1280, "height": 900},
         )  # fmt: skip
         yield context
         context.close()

@@ -34,6 +34,18 @@ if TYPE_CHECKING:
 SIZE_BUDGET_BYTES = 10_000_000
 #: Frames per run of the tracks, tried in turn until the page fits the budget.
 FRAME_STEPS = (600, 300, 150, 60)
+#: Command-line flags of a headless Chromium that draws the page offline: SwiftShader WebGL
+#: (no GPU needed), no background traffic of its own (the tests and the benchmark use them).
+HEADLESS_CHROMIUM_ARGS = (
+    "--headless",
+    "--no-sandbox",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+)
 #: The bundled files of the page (``geotrack/report/assets/``).
 ASSETS = ("page.html", "report.js", "report.css", "maplibre-gl.js", "maplibre-gl.css")
 

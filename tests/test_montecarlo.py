@@ -14,7 +14,7 @@ import pytest
 from click.testing import CliRunner
 from geotrack_cli.main import cli
 
-from geotrack.errors import InputError
+from geotrack.errors import GeotrackWarning, InputError
 from geotrack.experiments.montecarlo import (
     COLUMNS,
     PAPER,
@@ -215,6 +215,19 @@ def test_resume_after_interruption_equals_uninterrupted(reference, client, tmp_p
     assert len([n for n in names if n.startswith("parts/part-")]) == SPEC.n_scenarios
     assert {"run.json", "scenarios.parquet", "summary.md"} <= names
     assert not (out / "parts" / ".part-0000007-x.parquet").exists()  # not carried over
+
+
+def test_resume_over_a_damaged_part_recomputes_its_scenarios(reference, client, tmp_path):
+    """A truncated part (issue 26: ArrowInvalid, exit 1 before) is named in one warning,
+    its scenarios planned again, and the table is the uninterrupted run's."""
+    out = tmp_path / "run"
+    run_montecarlo(SPEC, out, client=client, chunk_size=4)
+    part = out / "parts" / "part-0000004.parquet"
+    part.write_bytes(part.read_bytes()[:100])
+    with pytest.warns(GeotrackWarning, match="part-0000004.parquet: unreadable"):
+        resumed = run_montecarlo(SPEC, out, client=client, resume=True, chunk_size=4)
+    assert resumed.n_computed == 4
+    pd.testing.assert_frame_equal(_results(resumed.table), _results(reference.table))
 
 
 def test_cli_interrupted_says_so_and_exits_130(tmp_path, monkeypatch):

@@ -117,7 +117,7 @@ def open_client(
         check_address(scheduler)
         try:
             return stack.enter_context(Client(scheduler, timeout=timeout_s))
-        except OSError as exc:
+        except (OSError, ValueError) as exc:
             raise InputError(
                 f"scheduler {scheduler}: cannot connect ({exc})", params=("scheduler",)
             ) from None
@@ -142,6 +142,14 @@ def check_address(scheduler: str) -> None:
     from distributed.comm import get_address_host_port
 
     if scheduler.startswith("inproc://"):
+        # an in-process scheduler is reachable only from the process that runs it
+        parts = scheduler[len("inproc://") :].split("/")
+        if len(parts) != 3 or parts[1] != str(os.getpid()):
+            raise InputError(
+                f"scheduler {scheduler!r}: an in-process (inproc://) address, reachable only "
+                "from the process that runs it; give a tcp://host:port address",
+                params=("scheduler",),
+            )
         return
     try:
         get_address_host_port(scheduler)

@@ -21,6 +21,7 @@ import hashlib
 import json
 import os
 import shutil
+import warnings
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -31,11 +32,10 @@ import rasterio
 import rasterio.shutil
 from pyproj import CRS
 from rasterio.windows import Window
-from tqdm import tqdm
 
-from geotrack.batch.cluster import open_client
+from geotrack.batch.runner import Task, connect, run_tasks
 from geotrack.config import UnknownPolicy
-from geotrack.errors import InputError
+from geotrack.errors import GeotrackWarning, InputError
 from geotrack.io.heights import DEFAULT_HEIGHT_M, STOREY_HEIGHT_M
 from geotrack.maps.raster import (
     MODE_LABELS,
@@ -59,6 +59,8 @@ TILE_CELLS = 1024
 #: Maps with more cells than this (4 km² at 1 m) are computed in tiles on Dask
 #: (:meth:`geotrack.maps.orbits.MapSteps.write_map`).
 TILED_MIN_CELLS = 4_000_000
+#: A tile: its row and column ranges in the map's grid.
+Tile = tuple[tuple[int, int], tuple[int, int]]
 #: Seconds to wait for a Dask scheduler given by its address.
 SCHEDULER_TIMEOUT_S = 30.0
 
@@ -262,17 +264,19 @@ def tiled_visibility(
     target = out.given[0] if isinstance(out, OutputFiles) else Path(out)
     png = target.with_suffix(".png")
     declared = out if isinstance(out, OutputFiles) else [target, png]
-    with output_files(declared, inputs=inputs) as files:
+    with output_files(declared, inputs=inputs) as files, contextlib.ExitStack() as stack:
         parts = target.with_name(target.name + ".parts")
         key = job.key()
-        stamp = parts / "map.json"
-        if parts.is_dir() and (not stamp.is_file() or json.loads(stamp.read_text())["key"] != key):
+        todo = tiles(len(y), len(x), tile_cells)
+        part_of = {t: parts / f"r{t[0][0]}_c{t[1][0]}.npy" for t in todo}
+        ours = _stamp(parts) == key
+        done = _saved_tiles(part_of) if ours else []
+        if len(done) < len(todo):  # before anything is written: a bad scheduler changes nothing
+            client, _ = connect(stack, client, scheduler, n_workers, SCHEDULER_TIMEOUT_S)
+        if parts.is_dir() and not ours:
             shutil.rmtree(parts)  # another map's tiles
         parts.mkdir(parents=True, exist_ok=True)
-        stamp.write_text(json.dumps({"key": key}))
-        todo = tiles(len(y), len(x), tile_cells)
-        part_of = {t: str(parts / f"r{t[0][0]}_c{t[1][0]}.npy") for t in todo}
-        done = [t for t in todo if Path(part_of[t]).is_file()]
+        (parts / "map.json").write_text(json.dumps({"key": key}))
         profile = {
             "driver": "GTiff", "width": len(x), "height": len(y), "count": 1, "dtype": "float32",
             "crs": rasterio.crs.CRS.from_wkt(CRS.from_user_input(crs).to_wkt()),
@@ -281,7 +285,7 @@ def tiled_visibility(
         }  # fmt: skip
         staging, cog = parts / "staging.tif", parts / "map.cog.tif"
         with rasterio.open(staging, "w", **profile) as dst:
-            stats = _assemble(dst, job, part_of, done, client, scheduler, n_workers, progress)
+            stats = _assemble(dst, job, part_of, done, client, progress)
             dst.set_band_description(1, MODE_LABELS[mode])
             dst.update_tags(mode=mode, **{k: str(v) for k, v in (tags or {}).items()})
         rasterio.shutil.copy(
@@ -306,14 +310,47 @@ def tiled_visibility(
     }
 
 
+def _stamp(parts: Path) -> str | None:
+    """The key of the map whose tiles ``parts`` holds (None: none, or unreadable)."""
+    try:
+        key = json.loads((parts / "map.json").read_text())["key"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return key if isinstance(key, str) else None
+
+
+def _saved_tiles(part_of: dict[Tile, Path]) -> list[Tile]:
+    """The tiles saved by an earlier run of the same map, each checked.
+
+    A tile file that cannot be read or holds another shape or type than its
+    tile's is said (one warning naming it) and computed again.
+    """
+    done = []
+    for (rows, cols), path in part_of.items():
+        if not path.is_file():
+            continue
+        shape = (rows[1] - rows[0], cols[1] - cols[0])
+        try:
+            values = np.load(path, allow_pickle=False)
+            good = values.shape == shape and values.dtype == np.float32
+        except (OSError, ValueError, EOFError):
+            good = False
+        if good:
+            done.append((rows, cols))
+        else:
+            warnings.warn(
+                GeotrackWarning(f"{path}: not a tile of this map (damaged); computed again"),
+                stacklevel=3,
+            )
+    return done
+
+
 def _assemble(
     dst: rasterio.io.DatasetWriter,
     job: _Job,
-    part_of: dict,
-    done: list,
+    part_of: dict[Tile, Path],
+    done: list[Tile],
     client: Client | None,
-    scheduler: str | None,
-    n_workers: int | None,
     progress: bool,
 ) -> dict[str, Any]:
     """Write every tile into ``dst``: the saved ones, then the others as Dask computes them.
@@ -330,26 +367,24 @@ def _assemble(
         stats["sum"] += float(finite.sum(dtype=np.float64))
         stats["finite"] += finite.size
 
-    pending = [t for t in part_of if t not in set(done)]
-    with contextlib.ExitStack() as stack:
-        bar = stack.enter_context(tqdm(total=len(part_of), unit="tile", disable=not progress))
-        for rows, cols in done:
-            put(rows, cols)
-            bar.update(1)
-        if pending:
-            if client is None:
-                client = open_client(stack, scheduler, n_workers, SCHEDULER_TIMEOUT_S)
-            from distributed import as_completed
+    for rows, cols in done:
+        put(rows, cols)
 
-            futures = [client.submit(map_tile, job, r, c, part_of[(r, c)], pure=False)
-                       for r, c in pending]  # fmt: skip
-            for future in as_completed(futures):
-                rows, cols, rays, pairs, used = future.result()
-                stats["rays"] += rays
-                stats["pairs"] += pairs
-                stats["method"] = used  # the World's, the same for every tile
-                put(rows, cols)
-                bar.update(1)
+    def computed(result: tuple) -> None:
+        rows, cols, rays, pairs, used = result
+        stats["rays"] += rays
+        stats["pairs"] += pairs
+        stats["method"] = used  # the World's, the same for every tile
+        put(rows, cols)
+
+    pending = [t for t in part_of if t not in set(done)]
+    if pending:
+        assert client is not None
+        tasks = [Task(map_tile, (job, r, c, str(part_of[(r, c)]))) for r, c in pending]
+        run_tasks(
+            client, tasks, computed, progress=progress, total=len(part_of), done=len(done),
+            unit="tile",
+        )  # fmt: skip
     return stats
 
 

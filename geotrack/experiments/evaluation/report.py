@@ -21,10 +21,10 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 import pandas as pd
 
+from geotrack.batch.checkpoints import RUN_JSON, is_checkpoint, is_scratch
 from geotrack.closedloop.config import REFERENCES
 from geotrack.closedloop.plots import COLOURS
 from geotrack.experiments.evaluation.spec import BASELINE, EvaluationSpec, jsonable
-from geotrack.experiments.montecarlo.store import RUN_JSON, is_checkpoint, is_scratch
 from geotrack.experiments.stats import CI_METHOD, mean_interval, paired_difference
 from geotrack.outputs import OutputFolder, Writer, output_folder
 from geotrack.outputs.atomic import write_json, write_text
@@ -69,7 +69,7 @@ def summarise(table: pd.DataFrame, spec: EvaluationSpec) -> dict:
     Parameters
     ----------
     table : DataFrame
-        :func:`geotrack.experiments.evaluation.run.final_table` output.
+        :func:`geotrack.experiments.evaluation.run.runs_table` output.
     spec : EvaluationSpec
         The evaluation.
 
@@ -308,7 +308,7 @@ def write_results(
     Parameters
     ----------
     table : DataFrame
-        :func:`geotrack.experiments.evaluation.run.final_table` output.
+        :func:`geotrack.experiments.evaluation.run.runs_table` output.
     tracks : DataFrame
         Checkpointed tracks (:data:`geotrack.experiments.evaluation.spec.TRACK_COLUMNS`).
     metrics : dict

@@ -11,15 +11,17 @@ motion from seed ``seed + i`` (free walk, road drive or the given track,
 strategy on it (:mod:`geotrack.experiments.evaluation.runs`; the planners' seed
 is ``seed + i`` too), so the strategies are compared run by run: paired.
 
-:func:`evaluate` submits one Dask task per chunk of runs
-(:func:`geotrack.experiments.evaluation.runs.run_part`)
-— on a new :func:`geotrack.batch.cluster.local_cluster` by default, or
-on an existing scheduler — and checkpoints each finished chunk with the
-Monte-Carlo's store (:mod:`geotrack.experiments.montecarlo.store`) as
+:func:`evaluate` runs the chunks of runs with the batch runner
+(:func:`geotrack.batch.runner.run_batch`: one Dask task per chunk,
+:func:`geotrack.experiments.evaluation.runs.run_part`, on a new
+:func:`geotrack.batch.cluster.local_cluster` by default or on an existing
+scheduler) and checkpoints each finished chunk
+(:class:`geotrack.batch.checkpoints.Checkpoints`) as
 ``parts/tracks-<first run>.parquet`` (the logged tracks) then
 ``parts/part-<first run>.parquet`` (the rows), atomically; ``resume=True``
-skips the runs already there, so an interrupted evaluation ends with the same
-table as an uninterrupted one. When every run is in,
+skips the runs already there (a damaged part is said and its runs flown
+again), so an interrupted evaluation ends with the same table as an
+uninterrupted one. When every run is in,
 :func:`geotrack.experiments.evaluation.report.write_results` writes the
 results as one set with a manifest (:class:`geotrack.outputs.OutputFolder`,
 the checkpoints carried into it): ``runs.parquet``, ``metrics.json``,
@@ -31,11 +33,8 @@ target's future.
 
 from __future__ import annotations
 
-import contextlib
-import json
-import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -43,18 +42,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from geotrack.batch.cluster import machine_label, open_client
-from geotrack.errors import InputError
+from geotrack.batch.checkpoints import Checkpoints, final_table, is_checkpoint, is_scratch
+from geotrack.batch.runner import Batch, run_batch
 from geotrack.experiments.evaluation.runs import run_part
 from geotrack.experiments.evaluation.spec import COLUMNS, TRACK_COLUMNS, EvaluationSpec
-from geotrack.experiments.montecarlo.run import chunk_indices
-from geotrack.experiments.montecarlo.store import (
-    RUN_JSON,
-    is_checkpoint,
-    is_scratch,
-    read_parts,
-    write_part,
-)
 from geotrack.outputs import Inputs, OutputFolder
 
 if TYPE_CHECKING:
@@ -88,56 +79,28 @@ class EvaluationResult:
     n_computed: int
 
 
-def final_table(parts: pd.DataFrame, spec: EvaluationSpec) -> pd.DataFrame:
-    """``runs.parquet``: the rows of runs ``< n_runs``, by run then in the spec's strategy order.
+def run_checkpoints(out: Path) -> Checkpoints:
+    """The checkpoints of an evaluation in ``out``: ``parts/tracks-*`` then ``parts/part-*``."""
+    return Checkpoints(out, "run", {"tracks": TRACK_COLUMNS, "part": COLUMNS}, "evaluation")
 
-    Parameters
-    ----------
-    parts : DataFrame
-        Checkpointed rows.
-    spec : EvaluationSpec
-        The evaluation.
 
-    Returns
-    -------
-    DataFrame
-        Columns :data:`COLUMNS`; the same for an interrupted and resumed
-        evaluation as for an uninterrupted one.
-    """
-    t = parts[parts["run"] < spec.n_runs].copy()
+def runs_table(parts: pd.DataFrame, spec: EvaluationSpec) -> pd.DataFrame:
+    """``runs.parquet``: the rows of runs ``< n_runs``, by run then in the spec's strategy order."""
     order = {s: k for k, s in enumerate(spec.strategies)}
-    t["_order"] = t["strategy"].map(order)
-    t = t.sort_values(["run", "_order"], kind="stable").drop(columns="_order")
-    return t.reset_index(drop=True)[COLUMNS]
+    return final_table(parts, "run", spec.n_runs, COLUMNS, ["run", "strategy"], {"strategy": order})
 
 
-def check_resume(out: Path, spec: EvaluationSpec, resume: bool) -> set[int]:
-    """The runs already checkpointed in ``out`` that this evaluation may reuse.
+def _mean_seen() -> Callable[[Mapping[str, pd.DataFrame]], str | None]:
+    """The progress bar's text: each strategy's mean fraction of time seen so far."""
+    seen: dict[str, list[float]] = {}
 
-    Checkpoints of another evaluation are never mixed in or overwritten:
-    without ``resume`` any checkpoint is an error, with it the recorded
-    evaluation must agree (:meth:`EvaluationSpec.compatible`). Nothing is written.
-    """
-    run_json = out / RUN_JSON
-    parts = read_parts(out, "part", COLUMNS)
-    if len(parts):
-        if not resume:
-            raise InputError(
-                f"{out}: already holds evaluation results; pass resume to continue that "
-                "evaluation, or another out_dir",
-                params=("resume", "out_dir"),
-            )
-        try:
-            recorded = json.loads(run_json.read_text())
-        except (OSError, ValueError) as exc:
-            raise InputError(f"{run_json}: not an evaluation description ({exc})") from None
-        if not isinstance(recorded, dict) or not spec.compatible(recorded):
-            raise InputError(
-                f"{run_json}: the recorded evaluation differs from this one; resume needs the "
-                "same map, target, strategies, seed and parameters, or another out_dir",
-                params=("out_dir",),
-            )
-    return set(parts["run"].astype(int))
+    def text(tables: Mapping[str, pd.DataFrame]) -> str | None:
+        rows = tables["part"]
+        for s, v in zip(rows["strategy"], rows["fraction_seen"], strict=True):
+            seen.setdefault(s, []).append(v)
+        return " ".join(f"{s} {np.nanmean(v):.2f}" for s, v in seen.items())
+
+    return text
 
 
 # ---------------------------------------------------------------------- run
@@ -203,54 +166,26 @@ def evaluate(
         ``out_dir`` holds results of another evaluation (or any, without
         ``resume``), or the scheduler is unreachable.
     """
-    from distributed import as_completed
-    from tqdm import tqdm
-
     from geotrack.experiments.evaluation.report import summarise, write_results
 
     t0 = time.perf_counter()
-    with contextlib.ExitStack() as stack:
-        folder = stack.enter_context(
-            OutputFolder(out_dir, inputs=inputs, keep=is_checkpoint, scratch=is_scratch, argv=argv)
-        )
-        out = folder.path
-        done = check_resume(out, spec, resume)
-        todo = [i for i in range(spec.n_runs) if i not in done]
-        machine = machine_label(None)
-        if todo:
-            client = client or open_client(stack, scheduler, n_workers, connect_timeout_s)
-            machine = machine_label(len(client.scheduler_info(n_workers=-1)["workers"]) or 1)
-            futures = [
-                client.submit(run_part, spec, chunk, retries=retries, pure=False)
-                for chunk in chunk_indices(todo, max(1, int(chunk_size)))
-            ]
-            bar = stack.enter_context(
-                tqdm(
-                    total=len(todo),
-                    desc="evaluating",
-                    unit="run",
-                    file=sys.stderr,
-                    disable=not (sys.stderr.isatty() if progress is None else progress),
-                )
-            )
-            seen: dict[str, list[float]] = {}
-            for future in as_completed(futures):
-                rows, tracks = future.result()
-                first = int(rows["run"].min())
-                write_part(out, spec, tracks, f"tracks-{first:07d}")
-                path = write_part(out, spec, rows, f"part-{first:07d}")
-                if on_part is not None:
-                    on_part(path)
-                for s, v in zip(rows["strategy"], rows["fraction_seen"], strict=True):
-                    seen.setdefault(s, []).append(v)
-                bar.update(int(rows["run"].nunique()))
-                bar.set_postfix_str(
-                    " ".join(f"{s} {np.nanmean(v):.2f}" for s, v in seen.items()), refresh=False
-                )
-        table = final_table(read_parts(out, "part", COLUMNS), spec)
+    with OutputFolder(
+        out_dir, inputs=inputs, keep=is_checkpoint, scratch=is_scratch, argv=argv
+    ) as folder:
+        checkpoints = run_checkpoints(folder.path)
+        batch = Batch(
+            spec, spec.n_runs, run_part, lambda r: {"tracks": r[1], "part": r[0]}, checkpoints,
+            unit="run", desc="evaluating", postfix=_mean_seen(),
+        )  # fmt: skip
+        run = run_batch(
+            batch, folder, client=client, scheduler=scheduler, n_workers=n_workers,
+            resume=resume, chunk_size=max(1, int(chunk_size)), retries=retries,
+            progress=progress, on_part=on_part, connect_timeout_s=connect_timeout_s,
+        )  # fmt: skip
+        table = runs_table(checkpoints.read(), spec)
         metrics = summarise(table, spec)
         metrics["wall_s"] = time.perf_counter() - t0
-        metrics["machine"] = machine
-        tracks = read_parts(out, "tracks", TRACK_COLUMNS)
+        metrics["machine"] = run.machine
+        tracks = checkpoints.read("tracks")
         paths = write_results(table, tracks, metrics, spec, folder)
-    return EvaluationResult(table, metrics, paths, metrics["wall_s"], len(todo))
+    return EvaluationResult(table, metrics, paths, metrics["wall_s"], run.n_computed)

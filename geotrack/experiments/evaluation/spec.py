@@ -191,23 +191,20 @@ class EvaluationSpec:
         )
         return cast("dict", doc)
 
-    def compatible(self, recorded: dict) -> bool:
-        """Whether an output folder's ``run.json`` (``recorded``) can be resumed by this spec.
-
-        Parameters
-        ----------
-        recorded : dict
-            A :meth:`to_dict` of an earlier evaluation.
-
-        Returns
-        -------
-        bool
-            True when everything but ``n_runs`` agrees.
-        """
-        a, b = dict(self.to_dict()), dict(recorded)
-        a.pop("n_runs", None)
-        b.pop("n_runs", None)
-        return a == b
+    def resume_conflict(self, recorded: object, name: str) -> InputError | None:
+        """Why the evaluation recorded in ``name`` (its ``run.json``, parsed) may not be
+        continued by this spec, or None when it may: everything but ``n_runs`` must agree."""
+        if isinstance(recorded, dict):
+            a, b = dict(self.to_dict()), dict(recorded)
+            a.pop("n_runs", None)
+            b.pop("n_runs", None)
+            if a == b:
+                return None
+        return InputError(
+            f"{name}: the recorded evaluation differs from this one; resume needs the "
+            "same map, target, strategies, seed and parameters, or another out_dir",
+            params=("out_dir",),
+        )
 
 
 def jsonable(obj: object) -> object:

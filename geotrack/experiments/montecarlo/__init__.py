@@ -18,18 +18,19 @@ the paper's) and ``improvement.png`` / ``time.png``.
 
 Modules: :mod:`~geotrack.experiments.montecarlo.spec` (:class:`RunSpec`, columns, the
 paper's figures), :mod:`~geotrack.experiments.montecarlo.worker` (one Dask task),
-:mod:`~geotrack.experiments.montecarlo.store` (checkpoints, resume, the final table),
 :mod:`~geotrack.experiments.montecarlo.summary` (``summary.json`` / ``.md``),
-:mod:`~geotrack.batch.cluster` (Dask), :mod:`~geotrack.experiments.montecarlo.plots`
-and :mod:`~geotrack.experiments.montecarlo.run` (:func:`run_montecarlo`).
+:mod:`~geotrack.experiments.montecarlo.plots` and
+:mod:`~geotrack.experiments.montecarlo.run` (:func:`run_montecarlo`: the batch runner
+:func:`geotrack.batch.runner.run_batch`, checkpoints validated when read by
+:class:`geotrack.batch.checkpoints.Checkpoints`).
 """
 
 from geotrack.batch.cluster import local_cluster
+from geotrack.batch.runner import chunk_indices, default_chunk_size
 from geotrack.experiments.montecarlo.run import (
     MonteCarloResult,
-    chunk_indices,
-    default_chunk_size,
     run_montecarlo,
+    scenario_checkpoints,
     write_results,
 )
 from geotrack.experiments.montecarlo.spec import (
@@ -40,7 +41,6 @@ from geotrack.experiments.montecarlo.spec import (
     TIMING_COLUMNS,
     RunSpec,
 )
-from geotrack.experiments.montecarlo.store import final_table, read_parts
 from geotrack.experiments.montecarlo.summary import summarise, summary_markdown
 from geotrack.experiments.montecarlo.worker import run_chunk
 
@@ -54,11 +54,10 @@ __all__ = [
     "RunSpec",
     "chunk_indices",
     "default_chunk_size",
-    "final_table",
     "local_cluster",
-    "read_parts",
     "run_chunk",
     "run_montecarlo",
+    "scenario_checkpoints",
     "summarise",
     "summary_markdown",
     "write_results",

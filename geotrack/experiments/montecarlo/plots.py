@@ -17,7 +17,7 @@ def plot_results(table: pd.DataFrame) -> dict[str, Figure]:
     Parameters
     ----------
     table : DataFrame
-        :func:`~geotrack.experiments.montecarlo.store.final_table` output (cost change in %,
+        :func:`~geotrack.batch.checkpoints.final_table` output (cost change in %,
         planning time in s).
 
     Returns

@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-import contextlib
 import functools
-import math
-import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
@@ -15,18 +12,16 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 import pandas as pd
 
-from geotrack.batch.cluster import machine_label, open_client
-from geotrack.experiments.montecarlo.plots import plot_results
-from geotrack.experiments.montecarlo.spec import RunSpec
-from geotrack.experiments.montecarlo.store import (
+from geotrack.batch.checkpoints import (
     RUN_JSON,
-    check_resume,
+    Checkpoints,
     final_table,
     is_checkpoint,
     is_scratch,
-    read_parts,
-    write_part,
 )
+from geotrack.batch.runner import Batch, run_batch
+from geotrack.experiments.montecarlo.plots import plot_results
+from geotrack.experiments.montecarlo.spec import COLUMNS, SORT_COLUMNS, RunSpec
 from geotrack.experiments.montecarlo.summary import json_safe, summarise, summary_markdown
 from geotrack.experiments.montecarlo.worker import run_chunk
 from geotrack.outputs import OutputFolder, Writer, output_folder
@@ -62,43 +57,6 @@ class MonteCarloResult:
     paths: dict
     wall_s: float
     n_computed: int
-
-
-def chunk_indices(indices: Sequence[int], chunk_size: int) -> list[list[int]]:
-    """Cut ``indices`` into consecutive chunks, in order.
-
-    Parameters
-    ----------
-    indices : sequence of int
-        Scenario indices.
-    chunk_size : int
-        Most indices per chunk (>= 1).
-
-    Returns
-    -------
-    list of list of int
-        The chunks; all but the last hold ``chunk_size`` indices.
-    """
-    idx = list(indices)
-    return [idx[i : i + chunk_size] for i in range(0, len(idx), chunk_size)]
-
-
-def default_chunk_size(n_scenarios: int, n_workers: int) -> int:
-    """Scenarios per task: about four tasks per worker, at most 25 a task.
-
-    Parameters
-    ----------
-    n_scenarios : int
-        Scenarios to compute.
-    n_workers : int
-        Dask workers.
-
-    Returns
-    -------
-    int
-        Chunk size (>= 1); at most 25 so that an interruption loses little.
-    """
-    return max(1, min(25, math.ceil(n_scenarios / (4 * max(1, n_workers)))))
 
 
 def run_montecarlo(
@@ -164,52 +122,42 @@ def run_montecarlo(
         ``out_dir`` holds results of another run (or any results, without
         ``resume``), or the scheduler is unreachable.
     """
-    from distributed import as_completed
-    from tqdm import tqdm
-
     t0 = time.perf_counter()
-    with contextlib.ExitStack() as stack:
-        folder = stack.enter_context(
-            OutputFolder(out_dir, keep=is_checkpoint, scratch=is_scratch, argv=argv)
-        )
-        out = folder.path
-        done = check_resume(out, spec, resume)
-        todo = [i for i in range(spec.n_scenarios) if i not in done]
-        machine = machine_label(None)
-        if todo:
-            client = client or open_client(stack, scheduler, n_workers, connect_timeout_s)
-            workers = len(client.scheduler_info(n_workers=-1)["workers"]) or 1
-            machine = machine_label(workers)
-            size = chunk_size or default_chunk_size(len(todo), workers)
-            futures = [
-                client.submit(run_chunk, spec, chunk, retries=retries, pure=False)
-                for chunk in chunk_indices(todo, size)
-            ]
-            bar = stack.enter_context(
-                tqdm(
-                    total=len(todo),
-                    unit="scenario",
-                    file=sys.stderr,
-                    disable=not (sys.stderr.isatty() if progress is None else progress),
-                )
-            )
-            changes: list[float] = []
-            for future in as_completed(futures):
-                part = future.result()
-                path = write_part(out, spec, part)
-                if on_part is not None:
-                    on_part(path)
-                changes.extend(part.loc[part["status"] == "ok", "cost_change_pct"])
-                bar.update(int(part["index"].nunique()))
-                if changes:
-                    bar.set_postfix_str(f"mean cost change {np.mean(changes):+.2f} %")
-        table = final_table(read_parts(out), spec.n_scenarios)
+    with OutputFolder(out_dir, keep=is_checkpoint, scratch=is_scratch, argv=argv) as folder:
+        checkpoints = scenario_checkpoints(folder.path)
+        batch = Batch(
+            spec, spec.n_scenarios, run_chunk, lambda part: {"part": part}, checkpoints,
+            unit="scenario", postfix=_mean_cost_change(),
+        )  # fmt: skip
+        run = run_batch(
+            batch, folder, client=client, scheduler=scheduler, n_workers=n_workers,
+            resume=resume, chunk_size=chunk_size, retries=retries, progress=progress,
+            on_part=on_part, connect_timeout_s=connect_timeout_s,
+        )  # fmt: skip
+        table = final_table(checkpoints.read(), "index", spec.n_scenarios, COLUMNS, SORT_COLUMNS)
         wall = time.perf_counter() - t0
         summary = cast("dict[str, Any]", json_safe(summarise(table, spec)))
         summary["wall_s"] = wall
-        summary["machine"] = machine
+        summary["machine"] = run.machine
         paths = write_results(table, summary, spec, folder)
-    return MonteCarloResult(table, summary, paths, wall, len(todo))
+    return MonteCarloResult(table, summary, paths, wall, run.n_computed)
+
+
+def scenario_checkpoints(out: Path) -> Checkpoints:
+    """The checkpoints of a Monte-Carlo in ``out``: ``parts/part-*`` rows of :data:`COLUMNS`."""
+    return Checkpoints(out, "index", {"part": COLUMNS}, "Monte-Carlo run")
+
+
+def _mean_cost_change() -> Callable[[Mapping[str, pd.DataFrame]], str | None]:
+    """The progress bar's text: the mean cost change of the scenarios planned so far."""
+    changes: list[float] = []
+
+    def text(tables: Mapping[str, pd.DataFrame]) -> str | None:
+        part = tables["part"]
+        changes.extend(part.loc[part["status"] == "ok", "cost_change_pct"])
+        return f"mean cost change {np.mean(changes):+.2f} %" if changes else None
+
+    return text
 
 
 def write_results(
@@ -228,7 +176,7 @@ def write_results(
     Parameters
     ----------
     table : DataFrame
-        :func:`~geotrack.experiments.montecarlo.store.final_table` output.
+        :func:`~geotrack.batch.checkpoints.final_table` output.
     summary : dict
         JSON-ready summary (no NaN).
     spec : RunSpec

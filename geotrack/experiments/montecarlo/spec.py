@@ -170,19 +170,30 @@ class RunSpec:
         d["config"] = dict(self.config)
         return d
 
-    def differences(self, other: RunSpec) -> list[str]:
-        """The fields that keep ``other``'s parts from being reused by this run.
+    def resume_conflict(self, recorded: object, name: str) -> InputError | None:
+        """Why the run recorded in ``name`` (its ``run.json``, parsed) may not be continued
+        by this one, or None when it may: every field but ``n_scenarios`` must agree.
 
-        Parameters
-        ----------
-        other : RunSpec
-            The run recorded in an output folder's ``run.json``.
-
-        Returns
-        -------
-        list of str
-            Names of the fields other than ``n_scenarios`` that differ (empty:
-            the parts can be reused).
+        Examples
+        --------
+        >>> spec = RunSpec(n_scenarios=4, seed=1)
+        >>> spec.resume_conflict({**spec.to_dict(), "n_scenarios": 2}, "run.json") is None
+        True
+        >>> conflict = spec.resume_conflict({**spec.to_dict(), "seed": 2}, "run.json")
+        >>> print(conflict)  # doctest: +ELLIPSIS
+        run.json: the recorded run differs in seed (1 here, 2 recorded); resume with ...
         """
-        a, b = self.to_dict(), other.to_dict()
-        return [k for k in a if k != "n_scenarios" and a[k] != b[k]]
+        try:
+            old = RunSpec(**recorded)  # type: ignore[arg-type]
+        except (ValueError, TypeError) as exc:
+            return InputError(f"{name}: not a Monte-Carlo run description ({exc})")
+        new, was = self.to_dict(), old.to_dict()
+        changed = [k for k in new if k != "n_scenarios" and new[k] != was[k]]
+        if not changed:
+            return None
+        what = ", ".join(f"{k} ({new[k]!r} here, {was[k]!r} recorded)" for k in changed)
+        return InputError(
+            f"{name}: the recorded run differs in {what}; resume with the same settings, "
+            "or write to another out_dir",
+            params=(*changed, "out_dir"),
+        )

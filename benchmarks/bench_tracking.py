@@ -40,8 +40,8 @@ from geotrack.closedloop.setup import default_start, map_road_network
 from geotrack.config import PlanConfig
 from geotrack.experiments import EvaluationSpec, GeneratedWorld, evaluate
 from geotrack.experiments.street_canyon import street_canyon_city
-from geotrack.maps.tiled import WorldSource
 from geotrack.sensor import Sensor
+from geotrack.world.source import WorldSource
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "data"
@@ -53,7 +53,7 @@ def source(name: str) -> tuple[WorldSource | GeneratedWorld, Path | None]:
     """The World of a benchmark map, and its road file (Finland only)."""
     if name == "demo":
         demo = {"buildings": DATA / "demo_city.geojson", "dem": DATA / "demo_dem.tif"}
-        return WorldSource.of(None, **demo), None
+        return WorldSource.of(**demo), None
     if name == "canyon":
         return GeneratedWorld(street_canyon_city(), "street canyon 12 x 12"), None
     files = {
@@ -62,7 +62,7 @@ def source(name: str) -> tuple[WorldSource | GeneratedWorld, Path | None]:
         "finland": "finland_small_town.osm.pbf",
     }
     path = SHARED / files[name]
-    return WorldSource.of(None, buildings=path), path if name == "finland" else None
+    return WorldSource.of(buildings=path), path if name == "finland" else None
 
 
 def spec_for(name: str, max_range: float | None, args: argparse.Namespace) -> EvaluationSpec:

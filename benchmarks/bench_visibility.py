@@ -56,7 +56,11 @@ DEFAULT_CITY = REPO.parent / "shared" / "data" / "nyc_union_square.geojson"
 
 def one(args: argparse.Namespace) -> None:
     """Time one method (in this process) and print a JSON line; save the map."""
-    from geotrack.maps.raster import visibility_raster
+    from geotrack.maps.raster import MapGrid, SeenOptions
+    from geotrack.maps.steps import MapSteps
+    from geotrack.maps.visibility import visibility_map
+    from geotrack.orbit import Orbit
+    from geotrack.sensor import Sensor
     from geotrack.world import World
 
     world = World.from_files(args.buildings, args.dem)
@@ -64,16 +68,16 @@ def one(args: argparse.Namespace) -> None:
     cx, cy = (xmin + xmax) / 2.0, (ymin + ymax) / 2.0
     altitude = float(world.ground_z(cx, cy)) + args.agl
     h = args.around
-    kwargs = dict(
-        centre_xy=(cx, cy), radius_m=args.radius, altitude_m=altitude, n_theta=args.n_theta,
-        area=(cx - h, cy - h, cx + h, cy + h), resolution_m=args.resolution, method=args.one,
-        unknown=args.unknown,
-    )  # fmt: skip
-    visibility_raster(world, **(kwargs | {"n_theta": 2}))  # warm-up (kernel cache, BVH)
+    orbit = Orbit((cx, cy), args.radius, altitude)
+    seen = SeenOptions(1.5, Sensor(), args.unknown)
+    grid = MapGrid((cx - h, cy - h, cx + h, cy + h), args.resolution)
+    steps = MapSteps.of_waypoints(orbit.waypoints(args.n_theta), seen)
+    warm = MapSteps.of_waypoints(orbit.waypoints(2), seen)
+    visibility_map(world, warm, grid, method=args.one)  # warm-up (kernel cache, BVH)
     times, info = [], {}
     for _ in range(args.repeat):
         t0 = time.perf_counter()
-        values, _ = visibility_raster(world, info=info, **kwargs)
+        values, _ = visibility_map(world, steps, grid, method=args.one, info=info)
         times.append(time.perf_counter() - t0)
     np.save(args.save, values)
     print(
@@ -106,18 +110,19 @@ def plan_vs_gdal(args: argparse.Namespace) -> None:
 
     from geotrack.export.plan_json import read_plan_json
     from geotrack.maps.orbits import MapOrbit
-    from geotrack.maps.raster import waypoints_raster
+    from geotrack.maps.raster import MapGrid
     from geotrack.maps.steps import MapSteps
+    from geotrack.maps.visibility import visibility_map
     from geotrack.world import World
 
     world = World.from_files(args.buildings, args.dem)
     steps = MapSteps.of_orbits([MapOrbit.from_plan(read_plan_json(args.plan), world, args.plan)])
     area = steps.extent(world, around_m=args.around)
-    rule = dict(target_height_m=steps.target_height_m, sensor=steps.sensor, unknown=steps.unknown)
+    grid = MapGrid(area, args.resolution)
     max_range = steps.sensor.max_range_m
     runs: dict[str, list[float]] = {"shadows": [], "rays": [], "gdal": [], "gdal in range": []}
     maps, info = {}, {}
-    waypoints_raster(world, steps.waypoints[:2], area=area, resolution_m=args.resolution, **rule)
+    visibility_map(world, MapSteps.of_waypoints(steps.waypoints[:2], steps.seen), grid)
     dsm, _, transform = dsm_of(world, area, args.resolution)
     wp = steps.waypoints.reshape(-1, 3)
     import rasterio
@@ -147,10 +152,9 @@ def plan_vs_gdal(args: argparse.Namespace) -> None:
                 runs[name].append(float(run.stdout.split()[0]))
             for method in ("shadows", "rays"):
                 t0 = time.perf_counter()
-                maps[method], _ = waypoints_raster(
-                    world, steps.waypoints, area=area, resolution_m=args.resolution,
-                    method=method, info=info.setdefault(method, {}), **rule,
-                )  # fmt: skip
+                maps[method], _ = visibility_map(
+                    world, steps, grid, method=method, info=info.setdefault(method, {})
+                )
                 runs[method].append(time.perf_counter() - t0)
     a, b = maps["shadows"], maps["rays"]
     same = bool(((a == b) | (np.isnan(a) & np.isnan(b))).all())

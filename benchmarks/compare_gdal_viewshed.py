@@ -4,7 +4,7 @@ Both answer the same question on the same grid: for each ground cell, at how
 many of the ``n_theta`` orbit waypoints does a UAV see a target standing
 ``target_height`` m above the cell?
 
-- geotrack: :func:`geotrack.maps.raster.visibility_raster`, both methods: ``rays``
+- geotrack: :func:`geotrack.maps.visibility.visibility_map`, both methods: ``rays``
   (one exact 3-D Embree segment per cell and waypoint) and ``shadows`` (the
   default: the same map, cell for cell, from building shadows with rays only
   where a shadow cannot decide; checked identical here).
@@ -56,8 +56,11 @@ import shapely
 from rasterio.features import rasterize
 from scipy import ndimage
 
-from geotrack.maps.raster import raster_grid, visibility_at_points, visibility_raster
+from geotrack.maps.raster import MapGrid, SeenOptions, raster_grid, visibility_at_points
+from geotrack.maps.steps import MapSteps
+from geotrack.maps.visibility import visibility_map
 from geotrack.orbit import Orbit
+from geotrack.sensor import Sensor
 from geotrack.world import World
 
 REPO = Path(__file__).resolve().parents[1]
@@ -178,20 +181,20 @@ def main() -> None:
     area = (centre[0] - half, centre[1] - half, centre[0] + half, centre[1] + half)
     waypoints = Orbit(np.asarray(centre), args.radius, altitude).waypoints(args.n_theta)
 
+    orbit = Orbit(centre, args.radius, altitude)
+    seen = SeenOptions(args.target_height, Sensor(), "open")
+    steps = MapSteps.of_waypoints(orbit.waypoints(args.n_theta), seen)
+    grid = MapGrid(area, args.resolution)
+
     def timed(method: str, repeat: int) -> tuple[np.ndarray, float, dict]:
         runs, info = [], {}
         for _ in range(repeat):
             t0 = time.perf_counter()
-            values, _ = visibility_raster(
-                world, centre, args.radius, altitude, area=area, n_theta=args.n_theta,
-                target_height_m=args.target_height, resolution_m=args.resolution,
-                method=method, info=info, unknown="open",
-            )  # fmt: skip
+            values, _ = visibility_map(world, steps, grid, method=method, info=info)
             runs.append(time.perf_counter() - t0)
         return values, float(np.median(runs)), info
 
-    visibility_raster(world, centre, args.radius, altitude, area=area, n_theta=1,
-                      resolution_m=args.resolution, unknown="open")  # compile  # fmt: skip
+    visibility_map(world, MapSteps.of_waypoints(orbit.waypoints(1), seen), grid)  # compile
     ours, t_ours, _ = timed("rays", args.repeat)
     fast, t_fast, fast_info = timed("shadows", args.repeat)
     identical = bool(((fast == ours) | (np.isnan(fast) & np.isnan(ours))).all())

@@ -18,7 +18,6 @@ from typing import Any
 
 import click
 from geotrack_cli.console import progress, quiet_option
-from geotrack_cli.map_options import MapFiles
 from geotrack_cli.options import json_option, out_option
 from geotrack_cli.params import finite
 from geotrack_cli.plan import run_plan
@@ -29,6 +28,7 @@ from geotrack.errors import InputError
 from geotrack.experiments.demo import DemoStory, track_paired
 from geotrack.limits import MAX_DURATION_S
 from geotrack.sensor import Sensor
+from geotrack.world.source import WorldSource
 
 #: The demo map, relative to the folder holding the ``geotrack`` package.
 DEMO_FILES = ("data/demo_city.geojson", "data/demo_dem.tif")
@@ -105,17 +105,14 @@ def demo(out: Path, loop_s: float, loop_runs: int, as_json: bool, **options: Any
     paired difference's 95 % confidence interval.
     """
     buildings, dem = demo_files()
-    files = MapFiles(buildings, dem)
-    plan, world = run_plan(files, out, options, DEMO_TARGET, as_json=as_json)
+    source = WorldSource.of(buildings=buildings, dem=dem)
+    run = run_plan(source, out, options, DEMO_TARGET, as_json=as_json)
     if as_json:
         return
     tracking = None
     if loop_s > 0:
-        from geotrack.maps.tiled import WorldSource
-
-        source = WorldSource.of(world.crs.to_wkt(), **files.world_arguments())
         with progress(total=round(2 * loop_s * loop_runs), desc="tracking a moving target") as bar:
-            tracking = track_paired(world, source, plan, loop_s, loop_runs, progress=bar.update)
+            tracking = track_paired(run.world, run.plan, loop_s, loop_runs, progress=bar.update)
     click.echo("")
-    for line in DemoStory(plan, tracking).lines():
+    for line in DemoStory(run.plan, tracking).lines():
         click.echo(line)

@@ -6,9 +6,10 @@ from typing import Any
 
 import click
 from geotrack_cli.console import echo_json, quiet_option
-from geotrack_cli.map_options import MapFiles, world_options
+from geotrack_cli.map_options import load_world, world_options
 from geotrack_cli.options import json_option
 
+from geotrack.world.source import WorldSource
 from geotrack.world.summary import world_summary
 
 
@@ -76,7 +77,7 @@ def format_summary(summary: dict[str, Any]) -> str:
 @world_options
 @json_option
 @quiet_option
-def info(map_files: MapFiles, as_json: bool) -> None:
+def info(map_source: WorldSource, as_json: bool) -> None:
     """Load the map (buildings, DEM, DSM, meshes, vegetation) and report what the World holds.
 
     Counts read, kept, skipped and repaired by reason, height sources,
@@ -84,7 +85,7 @@ def info(map_files: MapFiles, as_json: bool) -> None:
     counts by part and build time, and the coverage: where the map is known
     (area, extent; --json gives it as GeoJSON in lon/lat).
     """
-    world, load_s = map_files.load()
+    world, load_s = load_world(map_source)
     summary = world_summary(world)
     summary["load_time_s"] = load_s
     if as_json:

@@ -1,9 +1,10 @@
-"""The map options of the command line and the files they name.
+"""The map options of the command line and the World they make.
 
 :func:`world_options` adds the map options (``--buildings``, ``--dem``,
 ``--dsm``, ``--mesh`` and its georeference, ``--vegetation``, ``--foliage``,
 ``--lod``, ``--bbox``, ``--crs``, ``--dem-crs``, ...); the decorated command
-receives a :class:`MapFiles` (its input files, and ``load()`` for the World).
+receives their record, a :class:`geotrack.world.source.WorldSource` (its input
+files: ``file_paths()``), and loads the World with :func:`load_world`.
 """
 
 from __future__ import annotations
@@ -11,7 +12,6 @@ from __future__ import annotations
 import functools
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -23,111 +23,33 @@ from geotrack_cli.params import BBOX, FOLIAGE, ORIGIN, finite, parse_coordinates
 from geotrack.errors import InputError
 from geotrack.io.heights import DEFAULT_HEIGHT_M, STOREY_HEIGHT_M
 from geotrack.limits import MAX_TARGET_HEIGHT_M
+from geotrack.world.source import WorldSource
 
 if TYPE_CHECKING:
     from geotrack.world import World
 
 
-@dataclass(frozen=True)
-class MapFiles:
-    """The map inputs of a command (``--buildings``, ``--dem``, ...) and how to load them.
+def load_world(source: WorldSource) -> tuple[World, float]:
+    """The World of a command's map options and the wall time (s) its loading took.
 
-    Attributes
-    ----------
-    buildings, dem, dsm : Path or None
-        Building file (GIS, OSM or CityJSON), DEM and DSM GeoTIFFs.
-    meshes, vegetation : tuple of Path
-        Obstacle meshes and vegetation files.
-    options : dict
-        The other keyword arguments of :meth:`geotrack.world.World.from_files`
-        (``mesh_crs``, ``mesh_origin``, ``mesh_up``, ``foliage``, ``lod``,
-        ``include_tunnels``, ``bbox``, ``bbox_crs``, ``crs``, ``dem_crs``, ``around``,
-        ``raster_resolution``, ``default_height``, ``storey_height``).
+    Raises
+    ------
+    InputError
+        No map file given (the message names the options), or anything the
+        loaders reject.
     """
+    if not source.has_map:
+        raise InputError("give --buildings FILE, --dem FILE, --dsm FILE and/or --mesh FILE")
+    from geotrack.world import World  # deferred: Open3D is slow to import
 
-    buildings: Path | None
-    dem: Path | None
-    options: dict = field(default_factory=dict)
-    dsm: Path | None = None
-    meshes: tuple[Path, ...] = ()
-    vegetation: tuple[Path, ...] = ()
-    coverage: Path | None = None
-
-    @classmethod
-    def recorded(cls, files: dict[str, Any], world_options: dict[str, Any]) -> MapFiles:
-        """The map files among a plan's checked input files, with its World options.
-
-        Parameters
-        ----------
-        files : dict
-            :meth:`geotrack.export.plan_inputs.PlanInputs.checked_files`.
-        world_options : dict
-            :meth:`geotrack.export.plan_inputs.PlanInputs.world_options`.
-        """
-        return cls(
-            files.get("buildings"), files.get("dem"), world_options, files.get("dsm"),
-            tuple(files.get("meshes") or ()), tuple(files.get("vegetation") or ()),
-            files.get("coverage"),
-        )  # fmt: skip
-
-    @classmethod
-    def of_plan(cls, doc: dict, name: str) -> MapFiles:
-        """The map files a ``plan.json`` records, re-opened and checked, with its World options.
-
-        Raises
-        ------
-        InputError
-            The plan records no inputs, or a file is missing or has changed.
-        """
-        from geotrack.export.plan_inputs import PlanInputs
-
-        recorded = PlanInputs.from_document(doc, name)
-        return cls.recorded(recorded.checked_files(name), recorded.world_options())
-
-    @property
-    def given(self) -> bool:
-        """Whether a map file (buildings, DEM, DSM or mesh) is given."""
-        return any(p is not None for p in (self.buildings, self.dem, self.dsm)) or bool(self.meshes)
-
-    @property
-    def inputs(self) -> dict[str, Path | list[Path] | None]:
-        """The input files by library parameter name (no output may replace them)."""
-        return {
-            "buildings": self.buildings,
-            "dem": self.dem,
-            "dsm": self.dsm,
-            "meshes": list(self.meshes),
-            "vegetation": list(self.vegetation),
-            "coverage": self.coverage,
-        }
-
-    def world_arguments(self) -> dict[str, Any]:
-        """The keyword arguments of :meth:`geotrack.world.World.from_files` for these files."""
-        return {**self.inputs, **self.options}  # the input files are arguments of the same name
-
-    def load(self) -> tuple[World, float]:
-        """The World of these files and the wall time (s) its loading took.
-
-        Raises
-        ------
-        InputError
-            No map file given (the message names the options), or anything the
-            loaders reject.
-        """
-        if not self.given:
-            raise InputError("give --buildings FILE, --dem FILE, --dsm FILE and/or --mesh FILE")
-        from geotrack.world import World  # deferred: Open3D is slow to import
-
-        files = [self.buildings, self.dem, self.dsm, *self.meshes, *self.vegetation]
-        names = ", ".join(p.name for p in files if p is not None)
-        start = time.perf_counter()
-        with activity(f"loading {names}"):
-            world = World.from_files(**self.world_arguments())
-        return world, time.perf_counter() - start
+    start = time.perf_counter()
+    with activity(f"loading {source.describe()}"):
+        world = World.from_source(source)
+    return world, time.perf_counter() - start
 
 
 def world_options(command: Callable) -> Callable:
-    """Decorator adding the World input options; the command receives ``map_files``.
+    """Decorator adding the World input options; the command receives ``map_source``.
 
     Adds ``--buildings FILE`` (GIS, OSM or CityJSON), ``--dem FILE``,
     ``--dsm FILE``, ``--mesh FILE`` (repeatable) with ``--mesh-crs``,
@@ -136,8 +58,9 @@ def world_options(command: Callable) -> Callable:
     ``--bbox-crs CRS``, ``--crs CRS``, ``--dem-crs CRS``, ``--raster-resolution M``,
     ``--default-height M``, ``--storey-height M`` and ``--coverage FILE``, and
     calls the command
-    with ``map_files=<MapFiles>`` in place of those options: the command loads
-    the World when it is ready (after checking its outputs). Rasters are read
+    with ``map_source=<WorldSource>`` in place of those options (the files
+    recorded now): the command loads the World when it is ready (after
+    checking its outputs, :func:`load_world`). Rasters are read
     around a command's ``--target LON,LAT`` when there is no box and no
     buildings.
     """
@@ -182,8 +105,11 @@ def world_options(command: Callable) -> Callable:
             "default_height": default_height,
             "storey_height": storey_height,
         }
-        map_files = MapFiles(buildings, dem, options, dsm, tuple(mesh), tuple(vegetation), coverage)
-        return command(*args, map_files=map_files, **kwargs)
+        source = WorldSource.of(
+            buildings=buildings, dem=dem, dsm=dsm, meshes=mesh, vegetation=vegetation,
+            coverage=coverage, **options,
+        )  # fmt: skip
+        return command(*args, map_source=source, **kwargs)
 
     decorators = [
         click.option("--buildings", type=EXISTING_FILE,
@@ -253,4 +179,4 @@ def _lonlat_target(options: dict[str, Any]) -> tuple[float, float] | None:
     return (lon, lat) if abs(lon) <= 180.0 and abs(lat) <= 90.0 else None
 
 
-__all__ = ["MapFiles", "world_options"]
+__all__ = ["load_world", "world_options"]

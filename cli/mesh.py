@@ -12,11 +12,12 @@ from typing import TYPE_CHECKING
 
 import click
 from geotrack_cli.console import echo_json, quiet_option
-from geotrack_cli.map_options import MapFiles, world_options
+from geotrack_cli.map_options import load_world, world_options
 from geotrack_cli.options import json_option, out_option
 
 from geotrack.export.world_mesh import FORMATS, FRAMES, sidecar_path, write_world_mesh
 from geotrack.outputs import check_not_inputs
+from geotrack.world.source import WorldSource
 
 if TYPE_CHECKING:
     from geotrack.export.world_mesh import Frame
@@ -38,12 +39,13 @@ if TYPE_CHECKING:
 )
 @json_option
 @quiet_option
-def mesh(map_files: MapFiles, out: Path, frame: Frame, as_json: bool) -> None:
+def mesh(map_source: WorldSource, out: Path, frame: Frame, as_json: bool) -> None:
     """Export the buildings and terrain as a triangle mesh for a 3-D viewer or GIS."""
     sidecar = sidecar_path(out)
-    check_not_inputs([out, sidecar], map_files.inputs)  # before the (long) load
-    world, _ = map_files.load()
-    path = write_world_mesh(world, out, frame=frame, inputs=map_files.inputs)
+    inputs = map_source.file_paths()
+    check_not_inputs([out, sidecar], inputs)  # before the (long) load
+    world, _ = load_world(map_source)
+    path = write_world_mesh(world, out, frame=frame, inputs=inputs)
     summary = {
         "mesh": str(path),
         "sidecar": str(sidecar),

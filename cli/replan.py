@@ -1,7 +1,8 @@
 """``geotrack replan``: make a plan again from its ``plan.json`` alone.
 
 A thin layer: read the plan (:func:`geotrack.export.plan_json.read_plan_json`), re-open
-the input files it records (:meth:`geotrack.export.plan_inputs.PlanInputs.checked_files`:
+the input files it records (:meth:`geotrack.world.source.WorldSource.checked`, the
+map's, and :meth:`geotrack.export.plan_inputs.PlanInputs.checked_files`, the plan's:
 refused when one is missing or has changed, ``--coverage`` included), rebuild
 its options (the World's, the full PlanConfig with its sensor and unknown
 policy, the mission's, the road tolerance) and plan again with
@@ -15,7 +16,6 @@ from pathlib import Path
 
 import click
 from geotrack_cli.console import quiet_option
-from geotrack_cli.map_options import MapFiles
 from geotrack_cli.options import EXISTING_FILE, SEED, json_option, out_option
 from geotrack_cli.plan import run_plan
 
@@ -40,20 +40,24 @@ def replan(plan_file: Path, seed: int | None, out: Path, as_json: bool) -> None:
     name = str(plan_file)
     doc = read_plan_json(plan_file)
     recorded = PlanInputs.from_document(doc, name)
-    files = recorded.checked_files(name)
+    target = plan_target(doc, name)
     options = recorded.config(name, **({} if seed is None else {"seed": seed})).options()
     target_model = options.pop("target_model")
+    mission = recorded.mission_config(name)
+    roads = recorded.road_options(name)
+    world = recorded.world.checked(name)
+    files = recorded.checked_files(name)
     run_plan(
-        MapFiles.recorded(files, recorded.world_options()),
+        world,
         out,
         options,
-        plan_target(doc, name),
+        target,
         target_crs=doc["crs"],
         roads=files.get("roads"),
         no_fly=files.get("no_fly"),
         target_model=target_model,
-        mission=recorded.mission_config(name),
-        **recorded.road_options(name),
+        mission=mission,
+        **roads,
         basemap=files.get("basemap"),
         plan_file=plan_file,
         as_json=as_json,

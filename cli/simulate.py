@@ -20,7 +20,7 @@ from typing import Any
 
 import click
 from geotrack_cli.console import echo_json, frame_counter, progress, progress_enabled, quiet_option
-from geotrack_cli.map_options import MapFiles, world_options
+from geotrack_cli.map_options import load_world, world_options
 from geotrack_cli.options import EXISTING_FILE, json_option, out_option, target_option
 from geotrack_cli.params import finite, parse_coordinates
 from geotrack_cli.plan import target_xy
@@ -40,6 +40,7 @@ from geotrack.config import PlanConfig
 from geotrack.limits import MAX_AIRSPEED_MPS, MAX_DT_S, MAX_DURATION_S, MAX_RADIUS_M, MAX_SIM_STEPS
 from geotrack.outputs import OutputFolder
 from geotrack.planner.checks import check_resources
+from geotrack.world.source import WorldSource
 
 
 def parse_strategies(text: str) -> tuple[str, ...]:
@@ -186,7 +187,7 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
 @json_option
 @quiet_option
 def simulate_command(
-    map_files: MapFiles,
+    map_source: WorldSource,
     roads: Path | None,
     target_track: Path | None,
     track_speed: float | None,
@@ -241,10 +242,10 @@ def simulate_command(
         motion_aware=motion_aware,
         aircraft=FixedWing(config.airspeed_mps, turn_radius, climb_rate),
     )
-    inputs = {**map_files.inputs, "roads": roads, "target_track": target_track}
+    inputs = {**map_source.file_paths(), "roads": roads, "target_track": target_track}
     with contextlib.ExitStack() as stack:
         folder = None if n_runs else stack.enter_context(OutputFolder(out, inputs=inputs))
-        world, _ = map_files.load()
+        world, _ = load_world(map_source)
         network = map_road_network(roads, world) if roads is not None else None
         config = config.replace(
             target_model="roads" if network is not None else "paper", roads=network
@@ -269,10 +270,9 @@ def simulate_command(
         if n_runs:
             from geotrack.experiments.evaluation.run import evaluate  # deferred: Dask
             from geotrack.experiments.evaluation.spec import EvaluationSpec
-            from geotrack.maps.tiled import WorldSource
 
             spec = EvaluationSpec(
-                WorldSource.of(world.crs.to_wkt(), **map_files.world_arguments()),
+                map_source,
                 tuple(begin),
                 n_runs,
                 seed=config.seed,

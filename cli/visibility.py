@@ -20,7 +20,7 @@ from pathlib import Path
 
 import click
 from geotrack_cli.console import echo_json, progress_enabled, quiet_option
-from geotrack_cli.map_options import MapFiles, world_options
+from geotrack_cli.map_options import load_world, world_options
 from geotrack_cli.options import EXISTING_FILE, POSITIVE, RADIUS, json_option, out_option
 from geotrack_cli.params import BBOX, LONLAT, finite
 from geotrack_cli.planner_options import changed_sensor, sensor_options
@@ -28,14 +28,16 @@ from geotrack_cli.planner_options import changed_sensor, sensor_options
 from geotrack.config import ALTITUDE_REFS, UNKNOWN_POLICIES, AltitudeRef, UnknownPolicy
 from geotrack.crs import crs_label
 from geotrack.errors import InputError
+from geotrack.export.plan_inputs import PlanInputs
 from geotrack.export.plan_json import read_plan_json
 from geotrack.limits import MAX_ALTITUDE_M, MAX_N_THETA, MAX_TARGET_HEIGHT_M
 from geotrack.maps.orbits import MapOrbit
-from geotrack.maps.raster import Method, Mode
+from geotrack.maps.raster import MapGrid, Method, Mode
 from geotrack.maps.steps import MapSteps
-from geotrack.maps.tiled import WorldSource
+from geotrack.maps.visibility import write_visibility_map
 from geotrack.outputs import check_not_inputs
 from geotrack.sensor import Sensor
+from geotrack.world.source import WorldSource
 
 
 def parse_phases(text: str | None) -> list[float] | None:
@@ -165,7 +167,7 @@ def parse_phases(text: str | None) -> list[float] | None:
 @json_option
 @quiet_option
 def visibility(
-    map_files: MapFiles,
+    map_source: WorldSource,
     plan_files: tuple[Path, ...],
     tracks: Path | None,
     strategy: str | None,
@@ -215,11 +217,13 @@ def visibility(
     elif not plan_files and (centre is None or radius is None or altitude is None):
         raise click.UsageError("give --plan FILE, or --centre, --radius and --altitude")
     docs = [read_plan_json(p) for p in plan_files]
-    if docs and not map_files.given:  # the map files of the (first) plan, checked
-        map_files = MapFiles.of_plan(docs[0], str(plan_files[0]))
-    inputs = {**map_files.inputs, "plan": list(plan_files), "tracks": tracks, "basemap": basemap}
+    if docs and not map_source.has_map:  # the map files of the (first) plan, checked
+        name = str(plan_files[0])
+        map_source = PlanInputs.from_document(docs[0], name).world.checked(name)
+    files = map_source.file_paths()
+    inputs = {**files, "plan": list(plan_files), "tracks": tracks, "basemap": basemap}
     check_not_inputs([out, out.with_suffix(".png")], inputs)  # before the (long) load
-    world, _ = map_files.load()
+    world, _ = load_world(map_source)
     if tracks is not None:
         assert strategy is not None
         steps = MapSteps.of_tracks(
@@ -250,12 +254,11 @@ def visibility(
             ]  # fmt: skip
         )
     mode: Mode = "count" if count else "fraction"
-    source = WorldSource.of(world.crs.to_wkt(), **map_files.world_arguments())
     start = time.perf_counter()
-    summary = steps.write_map(
-        world, out, steps.extent(world, area_lonlat=area, around_m=around), resolution,
-        mode=mode, method=method, source=source, scheduler=scheduler, n_workers=workers,
-        inputs=inputs, progress=progress_enabled(), basemap=basemap,
+    grid = MapGrid(steps.extent(world, area_lonlat=area, around_m=around), resolution)
+    summary = write_visibility_map(
+        world, steps, out, grid, mode=mode, method=method, scheduler=scheduler,
+        n_workers=workers, inputs=inputs, progress=progress_enabled(), basemap=basemap,
     )  # fmt: skip
     summary = {"crs": crs_label(world.crs), "resolution_m": resolution, "mode": mode, **summary}
     summary["seconds"] = time.perf_counter() - start

@@ -28,6 +28,11 @@ from hypothesis import settings
 from rasterio.transform import Affine
 
 from geotrack.io.geotiff import write_geotiff
+from geotrack.maps.raster import MapGrid, SeenOptions
+from geotrack.maps.steps import MapSteps
+from geotrack.maps.visibility import visibility_map
+from geotrack.orbit import Orbit
+from geotrack.sensor import Sensor
 from geotrack.world import World
 
 #: Property tests draw the same examples on every run (``derandomize``), so a CI
@@ -281,3 +286,35 @@ def one_error_line(result: object, code: int = 2) -> str:
     assert lines[0].startswith("geotrack: error: "), lines[0]
     assert "Traceback" not in result.output  # type: ignore[attr-defined]
     return lines[0]
+
+
+def waypoints_map(
+    world: World,
+    waypoints: np.ndarray,
+    *,
+    area: Sequence[float],
+    resolution_m: float = 1.0,
+    target_height_m: float = 1.5,
+    sensor: Sensor | None = None,
+    unknown: str = "blocked",
+    **options: object,
+) -> tuple[np.ndarray, Affine]:
+    """The map of any UAV positions (:func:`geotrack.maps.visibility.visibility_map`)."""
+    seen = SeenOptions(target_height_m, Sensor() if sensor is None else sensor, unknown)  # type: ignore[arg-type]
+    steps = MapSteps.of_waypoints(np.asarray(waypoints, float), seen)
+    return visibility_map(world, steps, MapGrid(tuple(area), resolution_m), **options)  # type: ignore[arg-type]
+
+
+def orbit_map(
+    world: World,
+    centre_xy: Sequence[float],
+    radius_m: float,
+    altitude_m: float,
+    *,
+    phases_rad: Sequence[float] = (0.0,),
+    n_theta: int = 72,
+    **options: object,
+) -> tuple[np.ndarray, Affine]:
+    """The map of an orbit (its ``n_theta`` waypoints; :func:`waypoints_map`)."""
+    orbit = Orbit(np.asarray(centre_xy, float), radius_m, altitude_m, np.asarray(phases_rad, float))
+    return waypoints_map(world, orbit.waypoints(n_theta), **options)  # type: ignore[arg-type]

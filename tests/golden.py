@@ -48,7 +48,9 @@ from geotrack.export.mission_files import qgc_plan
 from geotrack.export.missions import plan_missions
 from geotrack.export.plan_json import plan_document
 from geotrack.export.plan_outputs import orbits_geojson
-from geotrack.maps.raster import visibility_raster
+from geotrack.maps.raster import MapGrid, SeenOptions
+from geotrack.maps.steps import MapSteps
+from geotrack.maps.visibility import visibility_map
 from geotrack.world.open_ground import orbit_margin_m
 
 HERE = Path(__file__).resolve().parent
@@ -103,15 +105,10 @@ def plan_outputs(world) -> dict:
     for name, options in PLANS.items():
         p = geotrack.plan(world, target, geotrack.PlanConfig(**options))
         doc = json.loads(json.dumps(plan_document(p)))
-        values, _ = visibility_raster(
+        values, _ = visibility_map(
             world,
-            p.centre_xy,
-            p.radius_m,
-            p.altitude_m,
-            phases_rad=p.phases_rad,
-            area=(*(p.target_xy - 60.0), *(p.target_xy + 60.0)),
-            resolution_m=10.0,
-            n_theta=24,
+            MapSteps.of_waypoints(p.orbit.waypoints(24), SeenOptions()),
+            MapGrid((*(p.target_xy - 60.0), *(p.target_xy + 60.0)), 10.0),
         )
         out[name] = {
             "plan_json": without_timings(doc),

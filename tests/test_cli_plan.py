@@ -27,7 +27,6 @@ from geotrack.closedloop import FixedWing, SimConfig, simulate
 from geotrack.closedloop.setup import target_motion
 from geotrack.config import PlanConfig
 from geotrack.experiments.demo import DemoStory, track_paired
-from geotrack.maps.tiled import WorldSource
 from geotrack.world import World
 
 CRS = "EPSG:32618"
@@ -271,8 +270,7 @@ def test_demo_tells_the_story(tmp_path: Path) -> None:
     world = World.from_files(DEMO_CITY, DEMO_DEM)
     config = PlanConfig(n_uavs=2, sensor=DEMO_SENSOR, n_ground=300, n_theta=36)
     plan = geotrack.plan(world, world.to_local(-119.05, 40.85), config)
-    source = WorldSource.of(world.crs.to_wkt(), buildings=DEMO_CITY, dem=DEMO_DEM)
-    tracking = track_paired(world, source, plan, 20.0, 2)
+    tracking = track_paired(world, plan, 20.0, 2)
     assert DemoStory(plan, tracking).lines() == [centred, planned, loop]
     # the loop line's figures by hand: walk i (seed i) flown by each strategy alone,
     # then the mean and the Student t interval of the two paired differences

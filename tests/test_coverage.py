@@ -20,6 +20,7 @@ from conftest import (
     DEFAULT_ORIGIN,
     box_world,
     known_by_shapely,
+    orbit_map,
     write_box_city,
     write_coverage,
     write_dem,
@@ -30,7 +31,6 @@ from pyproj import Transformer
 from geotrack import InputError, PlanConfig, World
 from geotrack.closedloop.walks import free_walk
 from geotrack.los.samples import sample_target
-from geotrack.maps.raster import visibility_raster
 from geotrack.planner import plan
 from geotrack.world.coverage import Coverage, known_area, polygonal
 from geotrack.world.open_ground import open_ground_near
@@ -170,7 +170,7 @@ def test_shadow_and_ray_maps_agree_under_a_non_convex_coverage() -> None:
     maps = {}
     for unknown in ("blocked", "open"):
         for method in ("shadows", "rays"):
-            maps[unknown, method], _ = visibility_raster(
+            maps[unknown, method], _ = orbit_map(
                 world, (OX + 5.0, OY - 5.0), 70.0, 60.0, phases_rad=(0.0, 2.0), n_theta=12,
                 area=(OX - 60, OY - 60, OX + 60, OY + 60), resolution_m=3.0,
                 unknown=unknown, method=method,

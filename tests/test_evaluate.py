@@ -27,9 +27,9 @@ from geotrack.experiments import EvaluationSpec, GeneratedWorld, evaluate
 from geotrack.experiments.evaluation.runs import run_part
 from geotrack.experiments.evaluation.spec import TIMING_COLUMNS
 from geotrack.experiments.stats import mean_interval, paired_difference
-from geotrack.maps.tiled import WorldSource
 from geotrack.outputs import read_manifest
 from geotrack.world.open_ground import open_ground_near
+from geotrack.world.source import WorldSource
 
 distributed = pytest.importorskip("distributed")
 
@@ -251,13 +251,10 @@ def _spec_from_run_json(out: Path) -> dict:
     """The spec a CLI evaluation recorded, rebuilt (files World, no roads)."""
     doc = json.loads((out / "run.json").read_text())
     w = doc["world"]
-    args = {k: w[k] for k in ("buildings", "dem", "default_height", "storey_height", "bbox_crs")}
-    args["bbox"] = None if w["bbox"] is None else tuple(w["bbox"])
-    args.update(dict(w["others"]))
     pc = {k: v for k, v in doc["plan_config"].items() if k != "roads_sha256"}
     sim = doc["simulation"]
     return {
-        "world": WorldSource.of(w["crs"], **args),
+        "world": WorldSource.from_document(w["files"], w["world"], "run.json"),
         "start_xy": tuple(doc["start_xy"]),
         "seed": doc["seed"],
         "strategies": tuple(doc["strategies"]),
@@ -291,7 +288,7 @@ def test_unreachable_scheduler_is_an_input_error(tmp_path):
 def test_a_mission_over_the_memory_budget_is_refused_before_any_run(monkeypatch, tmp_path):
     monkeypatch.setenv("GEOTRACK_MEMORY_BUDGET", "1MB")
     city = write_box_city(tmp_path, BOXES, out_crs="EPSG:4326")
-    source = WorldSource.of(None, buildings=city)
+    source = WorldSource.of(buildings=city)
     long = SimConfig(duration_s=86_400.0, dt_s=0.5)  # 172,801 steps x 2 UAVs: ~ 70 MB of logs
     with pytest.raises(InputError, match="time steps fit"):
         EvaluationSpec(source, (0.0, 0.0), 2, plan_config=CONFIG, sim_config=long)

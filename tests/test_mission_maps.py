@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 import rasterio
 from click.testing import CliRunner
-from conftest import DEFAULT_ORIGIN, known_by_shapely, write_box_city, write_coverage
+from conftest import DEFAULT_ORIGIN, known_by_shapely, waypoints_map, write_box_city, write_coverage
 from geotrack_cli.main import cli
 
 from geotrack.errors import InputError
 from geotrack.maps.orbits import MapOrbit
-from geotrack.maps.raster import raster_grid, waypoints_raster
+from geotrack.maps.raster import raster_grid
 from geotrack.maps.steps import fleet_waypoints, read_uav_tracks
 from geotrack.orbit import Orbit
 from geotrack.world import World
@@ -68,10 +68,10 @@ def test_fleet_of_two_orbits_is_seen_by_any_uav(city: Path, known: Path) -> None
     assert wp.shape == (8, 3, 3)
     np.testing.assert_array_equal(wp[:, 1:], second.waypoints(8))
     area = (E0 - 60.5, N0 - 60.5, E0 + 60.5, N0 + 60.5)
-    values, _ = waypoints_raster(world, wp, area=area, resolution_m=3.0)
+    values, _ = waypoints_map(world, wp, area=area, resolution_m=3.0)
     expected = brute_force(world, wp, area, 3.0)
     np.testing.assert_array_equal(values, expected)
-    single, _ = waypoints_raster(world, wp[:, :1], area=area, resolution_m=3.0)
+    single, _ = waypoints_map(world, wp[:, :1], area=area, resolution_m=3.0)
     assert (values[np.isfinite(values)] >= single[np.isfinite(single)]).all()
     assert (values > single).any()  # the second orbit sees what the first misses
     with pytest.raises(InputError, match="different numbers of waypoints"):

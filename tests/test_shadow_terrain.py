@@ -14,7 +14,7 @@ import geopandas as gpd
 import numpy as np
 import pytest
 import shapely
-from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, whole_map
+from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, orbit_map, whole_map
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -24,7 +24,6 @@ from geotrack.maps._shadows import kernels as kern
 from geotrack.maps._shadows.geometry import bit_rows, terrain_fills_columns
 from geotrack.maps._shadows.prisms import PRISM_VERTICES, building_prisms, convex_pieces
 from geotrack.maps._shadows.terrain import TerrainBounds
-from geotrack.maps.raster import visibility_raster
 from geotrack.world import World
 
 E0, N0 = DEFAULT_ORIGIN
@@ -52,8 +51,8 @@ def world_on(terrain: Terrain, polygons, heights, **columns) -> World:
 
 def both(world: World, **kwargs):
     info = {}
-    fast, _ = visibility_raster(world, info=info, **kwargs)
-    slow, _ = visibility_raster(world, method="rays", **kwargs)
+    fast, _ = orbit_map(world, info=info, **kwargs)
+    slow, _ = orbit_map(world, method="rays", **kwargs)
     assert info["method"] == "shadows"
     np.testing.assert_array_equal(np.isnan(fast), np.isnan(slow))
     differ = int((~((fast == slow) | np.isnan(slow))).sum())

@@ -17,7 +17,15 @@ import numpy as np
 import pytest
 import rasterio
 import shapely
-from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, DEMO_CITY, DEMO_DEM, shared_file, whole_map
+from conftest import (
+    DEFAULT_CRS,
+    DEFAULT_ORIGIN,
+    DEMO_CITY,
+    DEMO_DEM,
+    orbit_map,
+    shared_file,
+    whole_map,
+)
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
@@ -26,7 +34,6 @@ from geotrack.io.rasters import read_dem
 from geotrack.maps._shadows import grid as shadows
 from geotrack.maps._shadows import terrain_kernels as terrain_k
 from geotrack.maps._shadows.geometry import offset_edges
-from geotrack.maps.raster import visibility_raster
 from geotrack.sensor import Sensor
 from geotrack.world import World
 
@@ -50,8 +57,8 @@ def local_area(xmin, ymin, xmax, ymax):
 def both_maps(world: World, **kwargs):
     """The shadow map and the ray map of the same orbit; asserts the shadow method ran."""
     info = {}
-    fast, transform = visibility_raster(world, info=info, **kwargs)
-    slow, transform_rays = visibility_raster(world, method="rays", **kwargs)
+    fast, transform = orbit_map(world, info=info, **kwargs)
+    slow, transform_rays = orbit_map(world, method="rays", **kwargs)
     assert transform == transform_rays
     assert info["method"] == "shadows"
     return fast, slow, transform, info
@@ -198,7 +205,7 @@ def test_several_uavs_count_and_sensor_range_match_the_rays() -> None:
             world, **(common | {"phases_rad": phases}), sensor=Sensor(max_range_m=125.0)
         )
         assert_same_map(fast, slow)
-        unlimited, _ = visibility_raster(world, **(common | {"phases_rad": phases}))
+        unlimited, _ = orbit_map(world, **(common | {"phases_rad": phases}))
         less = (fast < unlimited)[np.isfinite(fast)].mean()
         assert 0.1 < less < 0.9  # the range cuts through the map
 
@@ -221,7 +228,7 @@ def test_other_obstacle_layers_use_the_rays(monkeypatch) -> None:
     monkeypatch.setattr(world, "n_triangles", world.n_triangles + 2)
     assert not shadows.footprint_scene(world)
     info = {}
-    visibility_raster(world, (E0, N0), 30.0, 60.0, area=local_area(-20, -20, 20, 20),
+    orbit_map(world, (E0, N0), 30.0, 60.0, area=local_area(-20, -20, 20, 20),
                       n_theta=4, resolution_m=4.0, info=info)  # fmt: skip
     assert info["method"] == "rays" and info["rays"] == info["pairs"]
 
@@ -341,7 +348,7 @@ def test_demo_city_on_its_dem(n_uavs: int, max_range: float | None, mode: str) -
     assert_same_map(fast, slow)
     assert info["rays"] < 0.2 * info["pairs"]
     if max_range is not None:  # some cells are out of range at some waypoints, not at all
-        unlimited, _ = visibility_raster(world, **orbit)
+        unlimited, _ = orbit_map(world, **orbit)
         less = fast < unlimited
         assert 0.05 < less[np.isfinite(fast)].mean() < 0.95
 
@@ -417,7 +424,7 @@ def test_shadow_maps_do_not_depend_on_the_thread_count(monkeypatch) -> None:
     for threads in (1, 2):
         monkeypatch.setattr(shadows, "THREADS", threads)
         info = {}
-        runs.append((visibility_raster(world, info=info, **kwargs)[0], info["rays"]))
+        runs.append((orbit_map(world, info=info, **kwargs)[0], info["rays"]))
     assert_same_map(runs[0][0], runs[1][0])
     assert runs[0][1] == runs[1][1]
 

@@ -1,6 +1,6 @@
 """Every obstacle source beyond footprints + DEM sends a map to rays: the same map either way.
 
-``visibility_raster(method="shadows")`` may use building shadows only when the
+``orbit_map(method="shadows")`` may use building shadows only when the
 World's scene is extruded footprints and a DEM (``shadows.footprint_scene``).
 A DSM, CityJSON solids, meshes, opaque canopies and Beer–Lambert foliage each
 block (or thin) lines of sight that the shadows do not model: with each of
@@ -15,10 +15,9 @@ import pytest
 import shapely
 import trimesh
 from cityjson_fixtures import box, write_cityjson
-from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, whole_map, write_box_city, write_dem
+from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, orbit_map, whole_map, write_box_city, write_dem
 
 from geotrack.maps._shadows.grid import footprint_scene
-from geotrack.maps.raster import visibility_raster
 from geotrack.world import World
 
 OX, OY = DEFAULT_ORIGIN
@@ -96,7 +95,7 @@ def test_every_other_layer_maps_by_rays(worlds: dict[str, World], kind: str) -> 
     maps, infos = {}, {}
     for method in ("shadows", "rays"):
         infos[method] = {}
-        maps[method], _ = visibility_raster(
+        maps[method], _ = orbit_map(
             world, (cx, cy), **orbit, area=area, n_theta=10, resolution_m=4.0,
             method=method, info=infos[method],
         )  # fmt: skip

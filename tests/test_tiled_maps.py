@@ -8,13 +8,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rasterio
-from conftest import DEFAULT_ORIGIN, write_box_city, write_dem
+from conftest import DEFAULT_ORIGIN, waypoints_map, write_box_city, write_dem
 
 from geotrack.errors import InputError
-from geotrack.maps.raster import waypoints_raster
-from geotrack.maps.tiled import WorldSource, map_tile, tiled_visibility, tiles
+from geotrack.maps.raster import MapGrid, SeenOptions
+from geotrack.maps.tiled import map_tile, tiled_map, tiles
 from geotrack.orbit import Orbit
+from geotrack.sensor import Sensor
 from geotrack.world import World
+from geotrack.world.source import WorldSource
 
 E0, N0 = DEFAULT_ORIGIN
 BOXES = [[-140, 10, -95, 60, 28.0], [15, -150, 45, -112, 45.0], [20, 15, 35, 50, 30.0],
@@ -35,10 +37,13 @@ def scene(tmp_path_factory):
     city = write_box_city(d, BOXES)
     dem = write_dem(d, lambda x, y: 20 + 0.03 * x + 4 * np.sin(y / 60), (-300, -300, 300, 300),
                     res=10)  # fmt: skip
-    source = WorldSource(str(city), str(dem), None, 10.0, 3.0)
-    world = source.load()
+    world = World.from_files(city, dem)
+    source = world.source
     wp = Orbit((E0, N0), 120.0, float(world.ground_z(E0, N0)) + 110, (0.0, 2.0)).waypoints(12)
     return source, world, wp
+
+
+SEEN = SeenOptions(1.5, Sensor(), "blocked")
 
 
 def test_tiles_cover_the_grid_once():
@@ -51,11 +56,11 @@ def test_tiled_map_equals_the_untiled_map(tmp_path: Path, scene, client) -> None
     source, world, wp = scene
     area = (E0 - 250.3, N0 - 240.3, E0 + 270.3, N0 + 250.3)  # 521 x 491 cells at 1 m
     out = tmp_path / "city.tif"
-    res = tiled_visibility(source, world.crs, wp, area=area, out=out, resolution_m=1.0,
+    res = tiled_map(source, world.crs, wp, SEEN, MapGrid(area, 1.0), out,
                            tile_cells=256, client=client, tags={"orbit": "test"})  # fmt: skip
     assert res["tiles"] == 6 and res["tiles_reused"] == 0
     assert 0 < res["rays"] < 0.2 * res["pairs"]
-    expected, transform = waypoints_raster(world, wp, area=area, resolution_m=1.0)
+    expected, transform = waypoints_map(world, wp, area=area, resolution_m=1.0)
     with rasterio.open(out) as ds:
         np.testing.assert_array_equal(ds.read(1), expected)
         assert ds.transform == transform and ds.crs == rasterio.crs.CRS.from_wkt(world.crs.to_wkt())
@@ -70,7 +75,7 @@ def test_an_interrupted_map_resumes_from_its_tiles(tmp_path: Path, scene, client
     source, world, wp = scene
     area = (E0 - 200.5, N0 - 200.5, E0 + 200.5, N0 + 200.5)
     out = tmp_path / "city.tif"
-    first = tiled_visibility(source, world.crs, wp, area=area, out=out, resolution_m=2.0,
+    first = tiled_map(source, world.crs, wp, SEEN, MapGrid(area, 2.0), out,
                              tile_cells=256, client=client)  # fmt: skip
     with rasterio.open(out) as ds:
         full = ds.read(1)
@@ -78,15 +83,14 @@ def test_an_interrupted_map_resumes_from_its_tiles(tmp_path: Path, scene, client
     # reuse shows in the result) and the key of the map in <out>.parts/map.json.
     parts = tmp_path / "city.tif.parts"
     parts.mkdir()
-    from geotrack.maps.raster import raster_grid
     from geotrack.maps.tiled import _Job
 
-    x, y, _ = raster_grid(area, 2.0)
-    job = _Job(source, wp, x, y, 1.5, "fraction", None, "blocked", "shadows")
+    x, y, _ = MapGrid(area, 2.0).cells()
+    job = _Job(source, wp, x, y, SEEN, "fraction", "shadows")
     (parts / "map.json").write_text(json.dumps({"key": job.key()}))
     map_tile(job, (0, 201), (0, 201), str(parts / "r0_c0.npy"))
     np.save(parts / "r0_c0.npy", np.full((201, 201), 0.25, np.float32))
-    second = tiled_visibility(source, world.crs, wp, area=area, out=out, resolution_m=2.0,
+    second = tiled_map(source, world.crs, wp, SEEN, MapGrid(area, 2.0), out,
                               tile_cells=256, client=client)  # fmt: skip
     assert second["tiles_reused"] == 1 and second["tiles"] == first["tiles"] == 1
     with rasterio.open(out) as ds:
@@ -95,7 +99,7 @@ def test_an_interrupted_map_resumes_from_its_tiles(tmp_path: Path, scene, client
     parts.mkdir()
     (parts / "map.json").write_text(json.dumps({"key": "another map"}))
     np.save(parts / "r0_c0.npy", np.zeros((201, 201), np.float32))
-    third = tiled_visibility(source, world.crs, wp, area=area, out=out, resolution_m=2.0,
+    third = tiled_map(source, world.crs, wp, SEEN, MapGrid(area, 2.0), out,
                              tile_cells=256, client=client)  # fmt: skip
     assert third["tiles_reused"] == 0
     with rasterio.open(out) as ds:
@@ -105,8 +109,8 @@ def test_an_interrupted_map_resumes_from_its_tiles(tmp_path: Path, scene, client
 def test_bad_tile_size_is_an_input_error(tmp_path: Path, scene) -> None:
     source, world, wp = scene
     with pytest.raises(InputError, match="multiple of 256"):
-        tiled_visibility(source, world.crs, wp, area=(E0, N0, E0 + 10, N0 + 10),
-                         out=tmp_path / "x.tif", tile_cells=100)  # fmt: skip
+        tiled_map(source, world.crs, wp, SEEN, MapGrid((E0, N0, E0 + 10, N0 + 10)),
+                  tmp_path / "x.tif", tile_cells=100)  # fmt: skip
 
 
 def test_cli_city_wide_map_is_tiled_on_a_local_cluster(tmp_path: Path, monkeypatch) -> None:
@@ -130,7 +134,7 @@ def test_cli_city_wide_map_is_tiled_on_a_local_cluster(tmp_path: Path, monkeypat
     summary = json.loads(res.output)
     cx, cy = world.to_local(lon, lat)
     wp = Orbit((cx, cy), 100.0, 90.0, (0.0,)).waypoints(8)
-    expected, _ = waypoints_raster(world, wp, area=(cx - 300, cy - 300, cx + 300, cy + 300),
+    expected, _ = waypoints_map(world, wp, area=(cx - 300, cy - 300, cx + 300, cy + 300),
                                    resolution_m=2.0)  # fmt: skip
     with rasterio.open(out) as ds:
         np.testing.assert_array_equal(ds.read(1), expected)
@@ -141,7 +145,7 @@ def test_cli_city_wide_map_is_tiled_on_a_local_cluster(tmp_path: Path, monkeypat
 
 
 def test_world_source_rebuilds_every_kind_of_world(tmp_path: Path) -> None:
-    """Workers rebuild the client's World from WorldSource.of(...): a DSM, vegetation and
+    """Workers rebuild the client's World from world.source: a DSM, vegetation and
     Beer-Lambert foliage come along (every World.from_files argument), hashable and picklable."""
     import pickle
 
@@ -159,10 +163,12 @@ def test_world_source_rebuilds_every_kind_of_world(tmp_path: Path) -> None:
     arguments = {"buildings": city, "dem": dem, "dsm": dsm, "meshes": [], "vegetation": [trees],
                  "foliage": 0.4, "crs": None, "bbox": None}  # fmt: skip
     world = World.from_files(**arguments)
-    source = WorldSource.of(world.crs.to_wkt(), **arguments)
+    source = world.source
+    assert source.files == WorldSource.of(**arguments).files  # every file, recorded
+    assert source == pickle.loads(pickle.dumps(source))
     assert hash(source) == hash(pickle.loads(pickle.dumps(source)))
-    again = source.load()
-    assert again is source.load()  # built once per process
+    again = World.from_source(source, shared=True)
+    assert again is World.from_source(source, shared=True)  # built once per process
     assert set(again.layers) == set(world.layers) == {"dsm"}
     assert (again.foliage, again.n_triangles, again.crs) == (0.4, world.n_triangles, world.crs)
     a = np.array([[E0 - 90, N0 + 20, 5.0], [E0, N0 - 60, 3.0]])

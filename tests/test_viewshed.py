@@ -22,6 +22,7 @@ from conftest import (
     DEFAULT_CRS,
     DEFAULT_ORIGIN,
     SHARED_DATA,
+    orbit_map,
     whole_map,
     write_box_city,
     write_coverage,
@@ -35,7 +36,6 @@ from geotrack.export import plan_json as planfile
 from geotrack.maps.raster import (
     raster_grid,
     visibility_at_points,
-    visibility_raster,
     write_visibility_geotiff,
 )
 from geotrack.orbit import Orbit
@@ -78,9 +78,7 @@ def tower_world() -> World:
 
 @pytest.fixture(scope="module")
 def tower_map(tower_world: World):
-    return visibility_raster(
-        tower_world, **TOWER_ORBIT, area=TOWER_AREA, n_theta=12, resolution_m=2.0
-    )
+    return orbit_map(tower_world, **TOWER_ORBIT, area=TOWER_AREA, n_theta=12, resolution_m=2.0)
 
 
 def test_tower_shadow_is_zero_open_ground_is_one(tower_map) -> None:
@@ -102,7 +100,7 @@ def test_raster_matches_brute_force_per_segment(tower_world: World) -> None:
     # A second, shorter tower inside the area makes partial values appear.
     world = world_of([TOWER, shapely.box(170, -5, 180, 5)], [60.0, 40.0])
     area = local_area(150, -30, 200, 30)
-    values, transform = visibility_raster(
+    values, transform = orbit_map(
         world, **TOWER_ORBIT, area=area, n_theta=8, resolution_m=5.0, batch=7
     )
     x, y = cell_centres(values, transform)
@@ -129,7 +127,7 @@ def wall_world() -> World:
 
 
 def test_long_wall_hides_half_the_orbit(wall_world: World) -> None:
-    values, _ = visibility_raster(
+    values, _ = orbit_map(
         wall_world, **WALL_ORBIT, area=local_area(-60, -60, 60, 60), n_theta=10, resolution_m=4.0
     )
     assert values.shape == (30, 30)
@@ -147,8 +145,8 @@ def test_count_mode_two_opposite_uavs(wall_world: World) -> None:
     # UAVs half an orbit apart: at every waypoint exactly one is on each side.
     kw = dict(area=local_area(-40, -40, 40, 40), n_theta=10, resolution_m=8.0)
     kw |= WALL_ORBIT | {"phases_rad": (0.0, np.pi)}
-    count, _ = visibility_raster(wall_world, mode="count", **kw)
-    fraction, _ = visibility_raster(wall_world, mode="fraction", **kw)
+    count, _ = orbit_map(wall_world, mode="count", **kw)
+    fraction, _ = orbit_map(wall_world, mode="fraction", **kw)
     np.testing.assert_array_equal(count, 1.0)
     np.testing.assert_array_equal(fraction, 1.0)
 
@@ -174,7 +172,7 @@ def test_courtyard_seen_only_within_its_sky_view() -> None:
     assert visibility_at_points(world, centre, wp[sees])[0] == 1.0
     assert visibility_at_points(world, centre, wp[~sees])[0] == 0.0
 
-    values, transform = visibility_raster(
+    values, transform = orbit_map(
         world, **orbit, area=local_area(-35.5, -35.5, 35.5, 35.5), n_theta=72, resolution_m=1.0
     )
     x, y = cell_centres(values, transform)
@@ -192,9 +190,7 @@ def test_dem_raises_the_targets_and_outside_is_nodata(tmp_path: Path, tower_map)
     city = write_box_city(tmp_path, [[200, -100, 240, 100, 60.0]])
     world = World.from_files(city, dem, coverage=whole_map())
     orbit = TOWER_ORBIT | {"altitude_m": 170.0}
-    values, transform = visibility_raster(
-        world, **orbit, area=TOWER_AREA, n_theta=12, resolution_m=2.0
-    )
+    values, transform = orbit_map(world, **orbit, area=TOWER_AREA, n_theta=12, resolution_m=2.0)
     flat, flat_transform = tower_map
     assert transform == flat_transform
     x, _ = cell_centres(values, transform)
@@ -207,7 +203,7 @@ def test_geotiff_round_trip_georeferencing(tmp_path: Path) -> None:
     # file gets an overview level.
     boxes = [shapely.box(-100, 20, -60, 90), shapely.box(80, -120, 96, -20)]
     world = world_of(boxes, [25.0, 40.0])
-    values, transform = visibility_raster(
+    values, transform = orbit_map(
         world, (E0, N0), 200.0, 150.0, area=local_area(-300, -300, 300, 300),
         n_theta=4, resolution_m=2.0,
     )  # fmt: skip
@@ -265,7 +261,7 @@ def test_failed_write_leaves_the_old_file(tmp_path: Path, monkeypatch) -> None:
 def test_bad_arguments_raise_input_error(tower_world: World, kwargs: dict, message: str) -> None:
     args = {"area": TOWER_AREA, "n_theta": 4, "resolution_m": 10.0} | kwargs
     with pytest.raises(InputError, match=message):
-        visibility_raster(tower_world, **TOWER_ORBIT, **args)
+        orbit_map(tower_world, **TOWER_ORBIT, **args)
 
 
 def _real_or_generated(tmp_path: Path, which: str) -> Path:
@@ -288,7 +284,7 @@ def test_city_map_nodata_is_the_footprints(tmp_path: Path, which: str) -> None:
     cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
     area = (cx - 99.3, cy - 99.3, cx + 100.7, cy + 100.7)  # no cell centre on a metre line
     top = float(world.buildings["top_m"].max())
-    values, transform = visibility_raster(
+    values, transform = orbit_map(
         world, (cx, cy), 150.0, top + 60.0, area=area, n_theta=8, resolution_m=2.0
     )
     path = write_visibility_geotiff(tmp_path / "city.tif", values, transform, world.crs)
@@ -340,7 +336,7 @@ def planned(plan_city: Path):
 def plan_map(world: World, p, resolution_m: float = 1.0):
     r = p.config.r_tgt_m + 1.0
     tx, ty = p.target_xy
-    return visibility_raster(
+    return orbit_map(
         world, p.centre_xy, p.radius_m, p.altitude_m, phases_rad=p.phases_rad,
         n_theta=p.config.n_theta, target_height_m=p.config.target_height_m,
         area=(tx - r, ty - r, tx + r, ty + r), resolution_m=resolution_m,
@@ -414,7 +410,7 @@ def test_cli_centre_mode_and_count(tmp_path: Path, plan_city: Path, known: Path,
     assert result.exit_code == 0, result.output
     assert "wrote" in result.output
     cx, cy = world.to_local(lon, lat)
-    expected, _ = visibility_raster(
+    expected, _ = orbit_map(
         world, (cx, cy), 90.0, 70.0, phases_rad=(0.0, np.pi), n_theta=12, mode="count",
         area=(cx - 40, cy - 40, cx + 40, cy + 40), resolution_m=4.0,
     )  # fmt: skip

@@ -20,13 +20,13 @@ import numpy as np
 
 from geotrack.closedloop import FixedWing, SimConfig
 from geotrack.closedloop.config import BEST_FLYABLE
+from geotrack.errors import InputError
 from geotrack.experiments.evaluation.report import summarise
 from geotrack.experiments.evaluation.runs import fly_runs
 from geotrack.experiments.evaluation.spec import BASELINE, EvaluationSpec
 from geotrack.planner.result import Plan
 
 if TYPE_CHECKING:
-    from geotrack.maps.tiled import WorldSource
     from geotrack.world import World
 
 #: The strategy the demo's closed loop compares with circling the target.
@@ -47,7 +47,6 @@ _COMPASS = (
 
 def track_paired(
     world: World,
-    source: WorldSource,
     plan: Plan,
     duration_s: float,
     n_runs: int,
@@ -59,9 +58,8 @@ def track_paired(
     Parameters
     ----------
     world : World
-        The map the plan was made in.
-    source : WorldSource
-        Its files (recorded in the result's ``evaluation``).
+        The map the plan was made in, built from files (its :attr:`~World.source`
+        is recorded in the result's ``evaluation``).
     plan : Plan
         Gives the start of the walks (its target), the planner options (the
         sensor range among them), the UAVs' airspeed and the seed of walk 0.
@@ -78,9 +76,11 @@ def track_paired(
         :func:`geotrack.experiments.evaluation.report.summarise` of the runs
         (strategies ``"centred"`` and ``"horizon"``).
     """
+    if world.source is None:
+        raise InputError("the demo's closed loop needs a World built from files (World.source)")
     config = plan.config
     spec = EvaluationSpec(
-        source,
+        world.source,
         (float(plan.target_xy[0]), float(plan.target_xy[1])),
         n_runs,
         seed=config.seed,

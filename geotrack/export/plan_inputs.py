@@ -1,21 +1,24 @@
 """What a plan was made from, as ``plan.json`` records it under ``inputs``: :class:`PlanInputs`.
 
-``inputs`` makes a plan reproducible from its file alone: every input file as
-given and resolved, with its size and SHA-256 (:func:`input_file_record`);
-the World's options; the full :class:`~geotrack.config.PlanConfig`; the
-mission options; further options of the command (``options``); the geotrack
-version. :meth:`PlanInputs.from_document` reads it back and
-:meth:`PlanInputs.checked_files` re-opens the files, refusing one that is
-missing or has changed; :meth:`PlanInputs.config`,
-:meth:`PlanInputs.mission_config` and :meth:`PlanInputs.road_options`
-rebuild the options.
+``inputs`` makes a plan reproducible from its file alone: the World's record
+(:class:`geotrack.world.source.WorldSource`: its files as given and resolved,
+with size and SHA-256, and every other argument of ``World.from_files``),
+the plan's own input files (roads, no-fly zones, basemap), the full
+:class:`~geotrack.config.PlanConfig`, the mission options, further options of
+the command (``options``) and the geotrack version.
+:meth:`PlanInputs.from_document` reads it back, every key checked (one line
+naming a hand-edited key that is wrong), :meth:`PlanInputs.checked_files`
+re-opens the plan's files and :meth:`WorldSource.checked` the map's,
+refusing one that is missing or has changed; :meth:`PlanInputs.config`,
+:meth:`PlanInputs.mission_config` and :meth:`PlanInputs.road_options` rebuild
+the options.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -23,29 +26,15 @@ from typing import TYPE_CHECKING, Any
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.limits import MAX_RADIUS_M, check_number
-from geotrack.outputs import geotrack_version, sha256_file
+from geotrack.outputs import geotrack_version
 from geotrack.planner.result import Plan
+from geotrack.world.source import FILE_ARGUMENTS, InputFile, WorldSource
 
 if TYPE_CHECKING:
     from geotrack.export.missions import MissionConfig, Missions
 
-
-def input_file_record(path: str | os.PathLike) -> dict:
-    """What ``plan.json`` says of one input file.
-
-    Returns
-    -------
-    dict
-        ``given`` (the path as given), ``resolved`` (absolute, symlinks
-        followed), ``size`` (bytes) and ``sha256`` (hex).
-    """
-    resolved = Path(path).resolve()
-    return {
-        "given": str(path),
-        "resolved": str(resolved),
-        "size": resolved.stat().st_size,
-        "sha256": sha256_file(resolved),
-    }
+#: The plan's own input files (beside the map's), by library parameter name.
+PLAN_FILES = ("roads", "no_fly", "basemap")
 
 
 def _jsonable(value: Any) -> Any:
@@ -59,18 +48,14 @@ def _jsonable(value: Any) -> Any:
 
 @dataclass(frozen=True)
 class PlanInputs:
-    """What a plan was made from: input files, the World's and the command's options.
+    """What a plan was made from: the World's record, the plan's files and options.
 
     Attributes
     ----------
-    files : dict of str to dict or list of dict
-        Library parameter name (``buildings``, ``dem``, ``dsm``, ``roads``,
-        ``no_fly``, ``basemap``, ``coverage``) -> :func:`input_file_record`; a list of them
-        for repeatable inputs (``meshes``, ``vegetation``).
-    world : dict
-        Keyword arguments of :meth:`geotrack.world.World.from_files` other
-        than the files (``bbox``, ``bbox_crs``, ``crs``, ``default_height``,
-        ``storey_height``).
+    world : WorldSource
+        The map: its files and ``World.from_files`` arguments (:attr:`World.source`).
+    files : dict of str to InputFile
+        The plan's own input files (:data:`PLAN_FILES`) that were given.
     options : dict
         Further options of the command that shaped the plan (JSON-ready).
     plan_config : dict or None
@@ -79,8 +64,8 @@ class PlanInputs:
         The mission options (:meth:`MissionConfig.to_dict`), when read from a document.
     """
 
-    files: dict[str, Any]
-    world: dict[str, Any]
+    world: WorldSource
+    files: dict[str, InputFile] = dataclasses.field(default_factory=dict)
     options: dict[str, Any] = dataclasses.field(default_factory=dict)
     plan_config: dict[str, Any] | None = None
     mission: dict[str, Any] | None = None
@@ -88,30 +73,23 @@ class PlanInputs:
     @classmethod
     def record(
         cls,
-        files: Mapping[str, str | os.PathLike | Sequence[str | os.PathLike] | None],
-        world: Mapping[str, Any],
+        world: WorldSource,
+        files: Mapping[str, str | os.PathLike | None],
         options: Mapping[str, Any] | None = None,
     ) -> PlanInputs:
-        """Record the input files now (size, SHA-256) with the options.
+        """Record the plan's input files now (size, SHA-256), with the World's record.
 
         Parameters
         ----------
-        files : mapping of parameter name to path, list of paths or None
-            The input files; None entries and empty lists (not given) are left out.
-        world : mapping
-            The World's options (see :attr:`world`).
+        world : WorldSource
+            The World's record (:attr:`World.source`).
+        files : mapping of parameter name to path or None
+            The plan's own files (:data:`PLAN_FILES`); None entries (not given) are left out.
         options : mapping, optional
             Further options (see :attr:`options`).
         """
-        records: dict[str, Any] = {}
-        for name, value in files.items():
-            if value is None:
-                continue
-            if isinstance(value, str | os.PathLike):
-                records[name] = input_file_record(value)
-            elif value:  # repeatable inputs (meshes, vegetation)
-                records[name] = [input_file_record(p) for p in value]
-        return cls(records, _jsonable(dict(world)), _jsonable(dict(options or {})))
+        records = {k: InputFile.record(v) for k, v in files.items() if v is not None}
+        return cls(world, records, _jsonable(dict(options or {})))
 
     def document(self, plan: Plan, missions: Missions | None = None) -> dict:
         """The ``inputs`` key of ``plan.json``.
@@ -119,13 +97,14 @@ class PlanInputs:
         Returns
         -------
         dict
-            ``files``, ``world``, ``options``, ``plan_config`` (every scalar
-            PlanConfig field of ``plan``), ``mission`` (the mission options,
-            or None) and ``geotrack_version``.
+            ``files`` (the map's and the plan's), ``world``, ``options``,
+            ``plan_config`` (every scalar PlanConfig field of ``plan``),
+            ``mission`` (the mission options, or None) and ``geotrack_version``.
         """
+        map_files, world = self.world.to_document()
         return {
-            "files": self.files,
-            "world": self.world,
+            "files": {**map_files, **{k: f.to_dict() for k, f in self.files.items()}},
+            "world": world,
             "options": self.options,
             "plan_config": plan.config.to_dict(),
             "mission": None if missions is None else missions.config.to_dict(),
@@ -134,13 +113,13 @@ class PlanInputs:
 
     @classmethod
     def from_document(cls, doc: dict, name: str = "plan") -> PlanInputs:
-        """The inputs recorded in a ``plan.json`` document.
+        """The inputs recorded in a ``plan.json`` document, every key checked.
 
         Raises
         ------
         InputError
             The document has no ``inputs`` (written before they were recorded)
-            or they are malformed.
+            or they are malformed (one line naming the key).
         """
         rec = doc.get("inputs")
         if not isinstance(rec, dict):
@@ -150,23 +129,26 @@ class PlanInputs:
             )
         files, world = rec.get("files"), rec.get("world")
         config, mission = rec.get("plan_config"), rec.get("mission")
-        if not (
-            isinstance(files, dict)
-            and isinstance(world, dict)
-            and isinstance(config, dict)
-            and isinstance(mission, dict | None)
-            and all(
-                isinstance(f, dict) and {"given", "resolved", "size", "sha256"} <= set(f)
-                for value in files.values()
-                for f in (value if isinstance(value, list) else [value])
-            )
+        options = rec.get("options") or {}
+        for key, value, kind in (
+            ("files", files, dict),
+            ("world", world, dict),
+            ("plan_config", config, dict),
+            ("mission", mission, dict | None),
+            ("options", options, dict),
         ):
-            raise InputError(f"{name}: malformed 'inputs' (files, world, plan_config, mission)")
-        return cls(files, world, dict(rec.get("options") or {}), config, mission)
-
-    def world_options(self) -> dict[str, Any]:
-        """:attr:`world` as keyword arguments of ``World.from_files`` (sequences as tuples)."""
-        return {k: tuple(v) if isinstance(v, list) else v for k, v in self.world.items()}
+            if not isinstance(value, kind):
+                raise InputError(f"{name}: inputs.{key} must be a JSON object, got {value!r}")
+        assert isinstance(files, dict) and isinstance(world, dict)
+        unknown = sorted(set(files) - set(FILE_ARGUMENTS) - set(PLAN_FILES))
+        if unknown:
+            raise InputError(
+                f"{name}: inputs.files.{unknown[0]} is not an input of a plan "
+                f"(known: {', '.join(sorted({*FILE_ARGUMENTS, *PLAN_FILES}))})"
+            )
+        source = WorldSource.from_document(files, world, name)
+        own = {k: InputFile.from_dict(files[k], k, name) for k in PLAN_FILES if k in files}
+        return cls(source, own, dict(options), config, mission)
 
     def config(self, name: str = "plan", **changes: Any) -> PlanConfig:
         """The recorded PlanConfig, without its geometry (``no_fly``, ``roads``: read the files).
@@ -233,48 +215,16 @@ class PlanInputs:
         return {"off_road": off_road, "road_tolerance_m": float(tolerance)}
 
     def checked_files(self, name: str = "plan") -> dict[str, Path]:
-        """The recorded input files, re-opened and checked against their record.
+        """The plan's own input files, re-opened and checked against their record.
 
         Each file is looked for at its resolved path, then at the path as
         given (relative to the working folder); its size and SHA-256 must be
-        those recorded.
-
-        Parameters
-        ----------
-        name : str
-            The plan's source, for messages.
-
-        Returns
-        -------
-        dict of str to Path or list of Path
-            Parameter name -> the file (or files) found.
+        those recorded (:meth:`geotrack.world.source.InputFile.find`; the map's
+        files: :meth:`WorldSource.checked`).
 
         Raises
         ------
         InputError
             Naming the file: missing, or changed since the plan was made.
         """
-        found: dict[str, Any] = {}
-        for param, value in self.files.items():
-            if isinstance(value, list):
-                found[param] = [_checked_file(rec, param, name) for rec in value]
-            else:
-                found[param] = _checked_file(value, param, name)
-        return found
-
-
-def _checked_file(rec: dict, param: str, name: str) -> Path:
-    """The file of one :func:`input_file_record`, found and unchanged, else InputError."""
-    candidates = [Path(rec["resolved"]), Path(rec["given"])]
-    path = next((p for p in candidates if p.is_file()), None)
-    if path is None:
-        raise InputError(
-            f"{rec['given']}: input file of {name} ({param}) not found "
-            f"(also looked at {rec['resolved']})"
-        )
-    if path.stat().st_size != rec["size"] or sha256_file(path) != rec["sha256"]:
-        raise InputError(
-            f"{path}: input file of {name} ({param}) has changed since the plan "
-            "was made (size or SHA-256 differs)"
-        )
-    return path
+        return {param: rec.find(param, name) for param, rec in self.files.items()}

@@ -20,6 +20,7 @@ lists them.
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -171,12 +172,15 @@ def plan_target(doc: dict, name: str = "plan") -> tuple[float, float]:
     Raises
     ------
     InputError
-        Missing or not numbers.
+        Missing, not numbers, or not finite.
     """
     try:
-        return float(doc["target"]["x"]), float(doc["target"]["y"])
+        xy = float(doc["target"]["x"]), float(doc["target"]["y"])
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(f"{name}: the target is not a pair of numbers ({exc})") from None
+    if not all(map(math.isfinite, xy)):
+        raise InputError(f"{name}: target.x and target.y must be finite numbers, got {xy}")
+    return xy
 
 
 def read_plan_json(path: str | os.PathLike) -> dict:

@@ -3,9 +3,9 @@
 The orbit comes from a ``plan.json`` (:meth:`MapOrbit.from_plan`: reprojected
 into the World, checked against its ground) or is given by its centre in
 lon/lat, radius and altitude (:meth:`MapOrbit.from_centre`: UAVs evenly
-spaced unless their phases are given). :meth:`MapOrbit.raster` computes the
-map with :func:`geotrack.maps.raster.visibility_raster`.
-Several orbits and flown missions: :mod:`geotrack.maps.steps`.
+spaced unless their phases are given), or is a :class:`~geotrack.planner.result.Plan`'s
+(:meth:`MapOrbit.of_plan`). Its map: :meth:`geotrack.maps.steps.MapSteps.of_orbits`
+and :func:`geotrack.maps.visibility.visibility_map`.
 """
 
 from __future__ import annotations
@@ -15,18 +15,18 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from affine import Affine
 
 from geotrack.config import PlanConfig, UnknownPolicy
 from geotrack.crs import LONLAT, bbox_in_crs
 from geotrack.errors import InputError
 from geotrack.export.plan_json import orbit_in_world, plan_sensor
 from geotrack.limits import MAX_ALTITUDE_M, check_number
-from geotrack.maps.raster import Method, Mode, visibility_raster
+from geotrack.maps.raster import SeenOptions
 from geotrack.orbit import AltitudeRef, Orbit, altitude_amsl
 from geotrack.sensor import Sensor
 
 if TYPE_CHECKING:
+    from geotrack.planner.result import Plan
     from geotrack.world import World
 
 _DEFAULTS = PlanConfig()
@@ -114,6 +114,36 @@ class MapOrbit:
             sensor=planned_sensor if sensor is None else sensor,
             unknown=planned_unknown if unknown is None else unknown,
         )
+
+    @classmethod
+    def of_plan(cls, plan: Plan, *, n_theta: int | None = None) -> MapOrbit:
+        """The orbit of a :class:`~geotrack.planner.result.Plan` with its lines of sight.
+
+        The same orbit and parameters as :meth:`from_plan` of the plan's
+        ``plan.json`` (the plan's World CRS, its ``n_theta``, target height,
+        sensor and coverage policy).
+
+        Parameters
+        ----------
+        plan : Plan
+            The plan (m, its World's CRS).
+        n_theta : int, optional
+            Waypoints of UAV 0 (default the plan's).
+        """
+        cfg = plan.config
+        return cls(
+            plan.orbit,
+            np.asarray(plan.target_xy, float),
+            n_theta=cfg.n_theta if n_theta is None else n_theta,
+            target_height_m=cfg.target_height_m,
+            sensor=cfg.sensor,
+            unknown=cfg.unknown,
+        )
+
+    @property
+    def seen(self) -> SeenOptions:
+        """The map's seen options: target height, sensor, coverage policy."""
+        return SeenOptions(self.target_height_m, self.sensor, self.unknown)
 
     @classmethod
     def from_centre(
@@ -220,62 +250,6 @@ class MapOrbit:
         """
         half = self.orbit.radius_m if around_m is None else around_m
         return map_extent(world, tuple(self.target_xy), half, area_lonlat)
-
-    def raster(
-        self,
-        world: World,
-        extent: Sequence[float],
-        resolution_m: float,
-        *,
-        mode: Mode = "fraction",
-        method: Method = "shadows",
-        progress: bool = False,
-        info: dict | None = None,
-    ) -> tuple[np.ndarray, Affine]:
-        """The visibility map of this orbit (:func:`geotrack.maps.raster.visibility_raster`).
-
-        Parameters
-        ----------
-        world : World
-            The obstacles and the ground.
-        extent : (xmin, ymin, xmax, ymax)
-            Mapped extent (m, World CRS), e.g. :meth:`extent`.
-        resolution_m : float
-            Cell size (m).
-        mode : {"fraction", "count"}
-            Cell value (see :func:`~geotrack.maps.raster.visibility_raster`).
-        method : {"shadows", "rays"}
-            How the cells are computed (the same values).
-        progress : bool
-            Show a progress bar.
-        info : dict, optional
-            Receives the method used, the pairs and the rays cast.
-
-        Returns
-        -------
-        values : ndarray (rows, cols) float32
-            Visibility per cell (NaN inside buildings and off the DEM).
-        transform : Affine
-            Pixel -> World CRS transform.
-        """
-        o = self.orbit
-        return visibility_raster(
-            world,
-            o.centre_xy,
-            o.radius_m,
-            o.altitude_m,
-            area=extent,
-            phases_rad=o.phases_rad,
-            n_theta=self.n_theta,
-            target_height_m=self.target_height_m,
-            resolution_m=resolution_m,
-            mode=mode,
-            sensor=self.sensor,
-            unknown=self.unknown,
-            method=method,
-            progress=progress,
-            info=info,
-        )
 
     def tags(self) -> dict[str, object]:
         """GeoTIFF tags describing the orbit and its lines of sight (m, degrees)."""

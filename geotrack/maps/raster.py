@@ -1,4 +1,4 @@
-"""Visibility rasters: how well each ground cell is seen from an orbit.
+"""Visibility rasters: how well each ground cell is seen from UAV positions (the kernel).
 
 The 3-D, exact, whole-orbit counterpart of a GIS viewshed. For every cell of a
 regular grid in the World CRS, a target standing at the cell centre
@@ -15,17 +15,16 @@ counter-clockwise from east, and UAV ``i`` at ``theta_k + phases_rad[i]``.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from affine import Affine
-from numpy.typing import ArrayLike
 from rasterio.transform import from_origin
 from tqdm import tqdm
 
 from geotrack.config import UnknownPolicy
 from geotrack.errors import InputError, fmt_number
-from geotrack.limits import check_memory, memory_budget
 from geotrack.los.costs import ExactLos
 from geotrack.los.samples import TargetSamples
 from geotrack.los.seen_rule import SeenRule
@@ -36,7 +35,6 @@ from geotrack.maps.files import (
     write_visibility_geotiff,
     write_visibility_png,
 )
-from geotrack.orbit import Orbit
 from geotrack.sensor import Sensor
 
 if TYPE_CHECKING:
@@ -168,60 +166,98 @@ def raster_grid(
     return x, y, from_origin(xmin, ymax, resolution_m, resolution_m)
 
 
-def visibility_raster(
+@dataclass(frozen=True)
+class MapGrid:
+    """The ground cells of a map: a north-up grid over ``area`` (m, World CRS).
+
+    Attributes
+    ----------
+    area : (xmin, ymin, xmax, ymax)
+        Extent (m, World CRS); the last row and column overhang by less than a cell.
+    resolution_m : float
+        Cell size (m).
+
+    Examples
+    --------
+    >>> x, y, transform = MapGrid((0.0, 0.0, 4.0, 2.0), 2.0).cells()
+    >>> x.tolist(), y.tolist(), transform.c, transform.f
+    ([1.0, 3.0], [1.0], 0.0, 2.0)
+    """
+
+    area: tuple[float, float, float, float]
+    resolution_m: float = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "area", tuple(float(v) for v in self.area))
+
+    def cells(self) -> tuple[np.ndarray, np.ndarray, Affine]:
+        """Cell-centre eastings, northings and the transform (:func:`raster_grid`)."""
+        return raster_grid(self.area, self.resolution_m)
+
+    @property
+    def n_cells(self) -> int:
+        """Cells of the grid."""
+        x, y, _ = self.cells()
+        return len(x) * len(y)
+
+
+@dataclass(frozen=True)
+class SeenOptions:
+    """When a target in a cell counts as seen from a UAV position: the seen options of a map.
+
+    Attributes
+    ----------
+    target_height_m : float
+        Height of the target above the ground (m).
+    sensor : Sensor
+        Range and elevation limits (:class:`~geotrack.sensor.Sensor`): a line of
+        sight outside them is not seen.
+    unknown : {"blocked", "open"}
+        A line of sight leaving the World's coverage: not seen, or as ray cast
+        (:class:`~geotrack.los.costs.ExactLos`).
+    """
+
+    target_height_m: float = 1.5
+    sensor: Sensor = field(default_factory=Sensor)
+    unknown: UnknownPolicy = "blocked"
+
+
+def cell_values(
     world: World,
-    centre_xy: ArrayLike,
-    radius_m: float,
-    altitude_m: float,
+    x: np.ndarray,
+    y: np.ndarray,
+    waypoints: np.ndarray,
+    seen: SeenOptions,
     *,
-    area: Sequence[float],
-    phases_rad: ArrayLike = (0.0,),
-    n_theta: int = 72,
-    target_height_m: float = 1.5,
-    resolution_m: float = 1.0,
     mode: Mode = "fraction",
-    sensor: Sensor | None = None,
-    unknown: UnknownPolicy = "blocked",
     method: Method = "shadows",
     batch: int = DEFAULT_BATCH_RAYS,
     progress: bool = False,
     info: dict | None = None,
-) -> tuple[np.ndarray, Affine]:
-    """Visibility map of an orbit over a grid of ground cells.
+) -> np.ndarray:
+    """Visibility of the cells of a grid given by its cell-centre coordinates.
+
+    The one computation of every map (:func:`geotrack.maps.visibility.visibility_map`
+    in memory, a tile of :mod:`geotrack.maps.tiled`).
 
     Parameters
     ----------
     world : World
-        The obstacles and the ground.
-    centre_xy : (float, float)
-        Orbit centre (m, World CRS).
-    radius_m : float
-        Orbit radius (m).
-    altitude_m : float
-        Orbit altitude above mean sea level (m).
-    area : (xmin, ymin, xmax, ymax)
-        Extent of the map (m, World CRS).
-    phases_rad : sequence of float
-        Phases of the UAVs relative to UAV 0 (rad); its length is the number
-        of UAVs.
-    n_theta : int
-        Waypoints of UAV 0 (see the module docstring for their angles).
-    target_height_m : float
-        Height of the target above the ground (m).
-    resolution_m : float
-        Cell size (m).
+    x : ndarray (cols,)
+        Cell-centre eastings (m), ascending, evenly spaced (:meth:`MapGrid.cells`,
+        or a slice of it: a tile's cells are the map's, bit for bit).
+    y : ndarray (rows,)
+        Cell-centre northings (m), descending, same spacing.
+    waypoints : ndarray (n_steps, n_uavs, 3)
+        UAV positions (m).
+    seen : SeenOptions
+        Target height, sensor, coverage policy.
     mode : {"fraction", "count"}
-        Cell value: fraction of waypoints at which at least one UAV sees the
+        Cell value: fraction of the steps at which at least one UAV sees the
         target (0..1), or the number of UAVs seeing it, averaged over the
-        waypoints (0..n_uavs).
-    sensor : Sensor or None
-        Range and elevation limits (:class:`~geotrack.sensor.Sensor`; default
-        ``Sensor()``): a line of sight outside them is not seen.
-    unknown : {"blocked", "open"}
-        A line of sight leaving the World's coverage: not seen, or as ray
-        cast (:class:`~geotrack.los.costs.ExactLos`).
+        steps (0..n_uavs).
     method : {"shadows", "rays"}
-        ``"rays"``: one Embree ray per cell, waypoint and UAV
+        ``"rays"``: one Embree ray per cell, step and UAV
         (:func:`visibility_at_points`). ``"shadows"``: the same values, cell
         for cell, from building shadows with rays only where a shadow cannot
         decide (:func:`geotrack.maps._shadows.grid.grid_visibility`); worlds with other
@@ -236,107 +272,6 @@ def visibility_raster(
 
     Returns
     -------
-    values : ndarray (rows, cols) float32
-        Visibility per cell; NaN inside buildings and where the ground height
-        is unknown (outside the DEM).
-    transform : Affine
-        Pixel → World CRS transform (north up, ``resolution_m`` cells).
-    """
-    orbit = Orbit(np.asarray(centre_xy), radius_m, altitude_m, np.asarray(phases_rad, float))
-    waypoints = orbit.waypoints(n_theta)
-    return waypoints_raster(
-        world, waypoints, area=area, target_height_m=target_height_m, resolution_m=resolution_m,
-        mode=mode, sensor=sensor, unknown=unknown, method=method, batch=batch, progress=progress,
-        info=info,
-    )  # fmt: skip
-
-
-def waypoints_raster(
-    world: World,
-    waypoints: np.ndarray,
-    *,
-    area: Sequence[float],
-    target_height_m: float = 1.5,
-    resolution_m: float = 1.0,
-    mode: Mode = "fraction",
-    sensor: Sensor | None = None,
-    unknown: UnknownPolicy = "blocked",
-    method: Method = "shadows",
-    batch: int = DEFAULT_BATCH_RAYS,
-    progress: bool = False,
-    info: dict | None = None,
-) -> tuple[np.ndarray, Affine]:
-    """Visibility map of any sequence of UAV positions over a grid of ground cells.
-
-    :func:`visibility_raster` for an orbit; here the steps are given: the
-    waypoints of several orbits (:func:`geotrack.maps.steps.fleet_waypoints`)
-    or the logged positions of a flown mission
-    (:func:`geotrack.maps.steps.read_uav_tracks`).
-
-    Parameters
-    ----------
-    world : World
-        The obstacles and the ground.
-    waypoints : ndarray (n_steps, n_uavs, 3)
-        UAV positions (m, World CRS, z AMSL) at each step.
-    area, target_height_m, resolution_m, mode, sensor, unknown, method, batch, progress, info :
-        As :func:`visibility_raster` (``"fraction"``: fraction of the steps at
-        which at least one UAV sees the cell).
-
-    Returns
-    -------
-    values : ndarray (rows, cols) float32
-        Visibility per cell; NaN inside buildings and where the ground is unknown.
-    transform : Affine
-        Pixel → World CRS transform.
-    """
-    x, y, transform = raster_grid(area, resolution_m)
-    check_memory(
-        len(x) * len(y) * BYTES_PER_CELL,
-        f"a map of {len(y):,} x {len(x):,} cells in memory",
-        f"at most {memory_budget() // BYTES_PER_CELL:,} cells fit: use a coarser resolution "
-        "or a smaller area",
-    )
-    values = grid_values(
-        world, x, y, np.asarray(waypoints, dtype=float), target_height_m=target_height_m,
-        mode=mode, sensor=sensor, unknown=unknown, method=method, batch=batch, progress=progress,
-        info=info,
-    )  # fmt: skip
-    return values, transform
-
-
-def grid_values(
-    world: World,
-    x: np.ndarray,
-    y: np.ndarray,
-    waypoints: np.ndarray,
-    *,
-    target_height_m: float = 1.5,
-    mode: Mode = "fraction",
-    sensor: Sensor | None = None,
-    unknown: UnknownPolicy = "blocked",
-    method: Method = "shadows",
-    batch: int = DEFAULT_BATCH_RAYS,
-    progress: bool = False,
-    info: dict | None = None,
-) -> np.ndarray:
-    """Visibility of the cells of a grid given by its cell-centre coordinates.
-
-    Parameters
-    ----------
-    world : World
-    x : ndarray (cols,)
-        Cell-centre eastings (m), ascending, evenly spaced (:func:`raster_grid`,
-        or a slice of it: a tile's cells are the map's, bit for bit).
-    y : ndarray (rows,)
-        Cell-centre northings (m), descending, same spacing.
-    waypoints : ndarray (n_steps, n_uavs, 3)
-        UAV positions (m).
-    target_height_m, mode, sensor, unknown, method, batch, progress, info :
-        As :func:`visibility_raster`.
-
-    Returns
-    -------
     ndarray (rows, cols) float32
         Visibility per cell; NaN inside buildings and where the ground is unknown.
     """
@@ -345,10 +280,10 @@ def grid_values(
     if mode not in MODE_LABELS:
         raise InputError(f"visibility mode must be 'fraction' or 'count', got {mode!r}")
     if method == "shadows" and footprint_scene(world):
-        seen = SeenRule(world, Sensor() if sensor is None else sensor, unknown)
+        rule = SeenRule(world, seen.sensor, seen.unknown)
         values, stats = grid_visibility(
-            world, x, y, target_height_m, waypoints,
-            mode=mode, seen=seen, batch=batch, progress=progress,
+            world, x, y, seen.target_height_m, waypoints,
+            mode=mode, seen=rule, batch=batch, progress=progress,
         )  # fmt: skip
         if info is not None:
             info.update(
@@ -365,18 +300,12 @@ def grid_values(
         ground[part] = world.ground_z(gx[part], gy[part])
         inside[part] = world.inside_building(gx[part], gy[part])
     valid = np.isfinite(ground) & ~inside
-    targets = np.column_stack([gx[valid], gy[valid], ground[valid] + target_height_m])
+    targets = np.column_stack([gx[valid], gy[valid], ground[valid] + seen.target_height_m])
     values = np.full(gx.shape, np.nan, np.float32)
     values[valid] = visibility_at_points(
-        world,
-        targets,
-        waypoints,
-        mode=mode,
-        sensor=sensor,
-        unknown=unknown,
-        batch=batch,
-        progress=progress,
-    )
+        world, targets, waypoints, mode=mode, sensor=seen.sensor, unknown=seen.unknown,
+        batch=batch, progress=progress,
+    )  # fmt: skip
     if info is not None:
         rays = len(targets) * waypoints.shape[0] * waypoints.shape[1]
         info.update(method="rays", pairs=rays, rays=rays)
@@ -388,13 +317,13 @@ __all__ = [
     "DEFAULT_BATCH_RAYS",
     "MAX_CELLS",
     "MODE_LABELS",
+    "MapGrid",
     "Method",
     "Mode",
-    "grid_values",
+    "SeenOptions",
+    "cell_values",
     "raster_grid",
     "visibility_at_points",
-    "visibility_raster",
-    "waypoints_raster",
     "write_visibility_geotiff",
     "write_visibility_png",
 ]

@@ -14,10 +14,10 @@ A visibility map is a function of the UAV positions at a sequence of steps:
 
 :class:`MapSteps` holds a map's UAV positions step by step with its lines of
 sight (:meth:`MapSteps.of_orbits`: one orbit or a fleet, from
-:class:`geotrack.maps.orbits.MapOrbit`; :meth:`MapSteps.of_tracks`: a
-mission); :meth:`MapSteps.write_map` computes and writes the map, in memory
-(:func:`geotrack.maps.raster.waypoints_raster`) or, city-wide, in tiles on Dask
-(:func:`geotrack.maps.tiled.tiled_visibility`).
+:class:`geotrack.maps.orbits.MapOrbit`; :meth:`MapSteps.of_plans`: plans made in
+the library; :meth:`MapSteps.of_tracks`: a mission; :meth:`MapSteps.of_waypoints`:
+any positions); :func:`geotrack.maps.visibility.visibility_map` computes its map
+and :func:`~geotrack.maps.visibility.write_visibility_map` writes it.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from affine import Affine
@@ -37,14 +37,11 @@ from rasterio.transform import array_bounds
 from geotrack.config import PlanConfig, UnknownPolicy
 from geotrack.errors import InputError
 from geotrack.io.basemap import read_basemap
-from geotrack.maps import tiled as tiled_maps
-from geotrack.maps.files import write_visibility_geotiff
-from geotrack.maps.orbits import MapOrbit, map_extent, map_summary, sensor_tags
+from geotrack.maps.orbits import MapOrbit, map_extent, sensor_tags
 from geotrack.maps.preview import PreviewMarks
-from geotrack.maps.raster import Method, Mode, raster_grid, waypoints_raster
-from geotrack.maps.tiled import WorldSource, tiled_visibility
+from geotrack.maps.raster import SeenOptions
 from geotrack.orbit import Orbit
-from geotrack.outputs import Inputs
+from geotrack.planner.result import Plan
 from geotrack.sensor import Sensor
 
 if TYPE_CHECKING:
@@ -215,6 +212,46 @@ class MapSteps:
         )
 
     @classmethod
+    def of_plans(cls, plans: Plan | Sequence[Plan], *, n_theta: int | None = None) -> MapSteps:
+        """The orbit of a :class:`~geotrack.planner.result.Plan`, or a fleet of several plans'.
+
+        The steps of :meth:`of_orbits` of each plan's orbit and lines of sight
+        (:meth:`geotrack.maps.orbits.MapOrbit.of_plan`): the map of a plan made in
+        a notebook, the same as ``geotrack visibility --plan`` of its plan.json.
+        """
+        many = [plans] if isinstance(plans, Plan) else list(plans)
+        return cls.of_orbits([MapOrbit.of_plan(p, n_theta=n_theta) for p in many])
+
+    @classmethod
+    def of_waypoints(
+        cls,
+        waypoints: np.ndarray,
+        seen: SeenOptions | None = None,
+        tags: Mapping[str, object] | None = None,
+        step: str = "step",
+    ) -> MapSteps:
+        """Any UAV positions ``(n_steps, n_uavs, 3)`` (m, World CRS; z AMSL).
+
+        The map is centred on the mean UAV position; its default half-side
+        reaches the furthest one. Seen options default: :class:`PlanConfig`'s.
+        """
+        seen = SeenOptions(_DEFAULTS.target_height_m, _DEFAULTS.sensor, _DEFAULTS.unknown) \
+            if seen is None else seen  # fmt: skip
+        wp = np.asarray(waypoints, dtype=float)
+        flown = wp.reshape(-1, 3)[:, :2]
+        centre = flown.mean(axis=0)
+        half = float(np.abs(flown - centre).max())
+        every = dict(tags or {}) | {"target_height_m": seen.target_height_m}
+        every |= sensor_tags(seen.sensor) | {"unknown": seen.unknown}
+        return cls(wp, centre, half, seen.target_height_m, seen.sensor, seen.unknown, every,
+                   None, step)  # fmt: skip
+
+    @property
+    def seen(self) -> SeenOptions:
+        """The map's seen options: target height, sensor, coverage policy."""
+        return SeenOptions(self.target_height_m, self.sensor, self.unknown)
+
+    @classmethod
     def of_tracks(
         cls,
         path: str | os.PathLike,
@@ -236,20 +273,13 @@ class MapSteps:
             As :func:`read_uav_tracks`.
         """
         _, waypoints = read_uav_tracks(path, world, strategy)
-        flown = waypoints.reshape(-1, 3)[:, :2]
-        centre = flown.mean(axis=0)
-        height = _DEFAULTS.target_height_m if target_height_m is None else target_height_m
-        tags: dict[str, object] = {
-            "tracks": str(path),
-            "strategy": strategy,
-            "steps": len(waypoints),
-            "target_height_m": height,
-        }
-        sensor = _DEFAULTS.sensor if sensor is None else sensor
-        unknown = _DEFAULTS.unknown if unknown is None else unknown
-        tags.update(sensor_tags(sensor) | {"unknown": unknown})
-        half = float(np.abs(flown - centre).max())
-        return cls(waypoints, centre, half, height, sensor, unknown, tags, None, "time step")
+        seen = SeenOptions(
+            _DEFAULTS.target_height_m if target_height_m is None else target_height_m,
+            _DEFAULTS.sensor if sensor is None else sensor,
+            _DEFAULTS.unknown if unknown is None else unknown,
+        )
+        tags = {"tracks": str(path), "strategy": strategy, "steps": len(waypoints)}
+        return cls.of_waypoints(waypoints, seen, tags, "time step")
 
     def extent(
         self,
@@ -307,104 +337,3 @@ class MapSteps:
             ground=ground,
             basemap=None if basemap is None else read_basemap(basemap, world.crs, edges),
         )
-
-    def write_map(
-        self,
-        world: World,
-        out: str | os.PathLike,
-        extent: Sequence[float],
-        resolution_m: float,
-        *,
-        mode: Mode = "fraction",
-        method: Method = "shadows",
-        source: WorldSource | None = None,
-        scheduler: str | None = None,
-        n_workers: int | None = None,
-        inputs: Inputs | None = None,
-        progress: bool = False,
-        basemap: str | os.PathLike | None = None,
-    ) -> dict[str, Any]:
-        """Compute the map and write it as a GeoTIFF with a PNG preview beside it.
-
-        Maps of more than :data:`geotrack.maps.tiled.TILED_MIN_CELLS` cells
-        are computed in tiles on Dask (workers rebuild the World from
-        ``source``) and written as one COG; smaller ones in memory
-        (:func:`geotrack.maps.raster.waypoints_raster`,
-        :func:`~geotrack.maps.raster.write_visibility_geotiff`).
-
-        Parameters
-        ----------
-        world : World
-            The obstacles and the ground.
-        out : path-like
-            Output ``.tif``.
-        extent : (xmin, ymin, xmax, ymax)
-            Mapped extent (m, World CRS), e.g. :meth:`extent`.
-        resolution_m : float
-            Cell size (m).
-        mode, method : str
-            Cell value and how it is computed (:func:`~geotrack.maps.raster.visibility_raster`).
-        source : WorldSource, optional
-            The files ``world`` was built from; needed for a tiled map.
-        scheduler, n_workers : optional
-            Dask scheduler address or local workers, for a tiled map only.
-        inputs : mapping of parameter name to path(s), optional
-            Input files that no output may replace.
-        progress : bool
-            Show a progress bar.
-        basemap : path-like, optional
-            A local GeoTIFF under the preview of a map made in memory
-            (:meth:`preview_marks`; a tiled map's preview is the plain map).
-
-        Returns
-        -------
-        dict
-            ``tif``, ``png``, ``shape``, ``mean``, ``nodata_fraction``,
-            ``method`` (the one used), ``pairs`` (cell x UAV position pairs),
-            ``rays`` (Embree rays cast), ``tiles`` (0 when not tiled).
-
-        Raises
-        ------
-        InputError
-            ``scheduler`` / ``n_workers`` for a map that is not tiled, a tiled
-            map without ``source``, or anything the map's computation rejects.
-        """
-        x, y, _ = raster_grid(extent, resolution_m)
-        if len(x) * len(y) > tiled_maps.TILED_MIN_CELLS:
-            if source is None:
-                raise InputError("a city-wide (tiled) map needs the World's files (source)")
-            result = tiled_visibility(
-                source, world.crs, self.waypoints, area=extent, out=out,
-                resolution_m=resolution_m, mode=mode, method=method, tags=dict(self.tags),
-                scheduler=scheduler, n_workers=n_workers, progress=progress, inputs=inputs,
-                target_height_m=self.target_height_m, sensor=self.sensor, unknown=self.unknown,
-            )  # fmt: skip
-            keys = ("tif", "png", "shape", "mean", "nodata_fraction", "method", "pairs", "rays")
-            return {key: result[key] for key in keys} | {"tiles": result["tiles"]}
-        if scheduler is not None or n_workers is not None:
-            raise InputError(
-                f"scheduler and n_workers are for city-wide maps (tiled: more than "
-                f"{tiled_maps.TILED_MIN_CELLS:,} cells)",
-                params=("scheduler", "n_workers"),
-            )
-        info: dict[str, Any] = {}
-        values, transform = waypoints_raster(
-            world, self.waypoints, area=extent, resolution_m=resolution_m, mode=mode,
-            method=method, progress=progress, info=info, target_height_m=self.target_height_m,
-            sensor=self.sensor, unknown=self.unknown,
-        )  # fmt: skip
-        drawn = None if self.orbit is None else (self.orbit.centre_xy, self.orbit.radius_m)
-        path = write_visibility_geotiff(
-            out, values, transform, world.crs, mode=mode, tags=dict(self.tags), orbit=drawn,
-            inputs=inputs,
-            marks=self.preview_marks(world, values.shape, transform, basemap=basemap),
-        )  # fmt: skip
-        return {
-            "tif": str(path),
-            "png": str(Path(path).with_suffix(".png")),
-            **map_summary(values),
-            "method": info["method"],
-            "pairs": info["pairs"],
-            "rays": info["rays"],
-            "tiles": 0,
-        }

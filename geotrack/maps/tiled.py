@@ -1,9 +1,10 @@
 """City-wide visibility maps: tiles computed on Dask, written as one Cloud-Optimised GeoTIFF.
 
-The map's grid (:func:`geotrack.maps.raster.raster_grid`) is cut into square
+The map's grid (:class:`geotrack.maps.raster.MapGrid`) is cut into square
 tiles of ``tile_cells`` cells. Each tile is one Dask task: its worker
-rebuilds the World once (:class:`WorldSource`, cached per process) and maps
-the tile's cells with :func:`geotrack.maps.raster.grid_values` on the tile's
+rebuilds the World once (:meth:`World.from_source` of the client World's
+:attr:`~World.source`, shared per process) and maps
+the tile's cells with :func:`geotrack.maps.raster.cell_values` on the tile's
 slices of the map's cell-centre coordinates, against the whole scene, so a
 tile's cells are the untiled map's, bit for bit: no overlap between tiles is
 needed, because every cell's lines of sight are cast in the full World, not
@@ -16,13 +17,11 @@ memory), then GDAL's COG driver rewrites it with overviews in COG layout.
 from __future__ import annotations
 
 import contextlib
-import functools
 import hashlib
 import json
 import os
 import shutil
 import warnings
-from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -34,107 +33,33 @@ from pyproj import CRS
 from rasterio.windows import Window
 
 from geotrack.batch.runner import Task, connect, run_tasks
-from geotrack.config import UnknownPolicy
 from geotrack.errors import GeotrackWarning, InputError
-from geotrack.io.heights import DEFAULT_HEIGHT_M, STOREY_HEIGHT_M
 from geotrack.maps.raster import (
     MODE_LABELS,
+    MapGrid,
     Method,
     Mode,
-    grid_values,
-    raster_grid,
+    SeenOptions,
+    cell_values,
     write_visibility_png,
 )
 from geotrack.outputs import Inputs, OutputFiles, output_files
 from geotrack.outputs.atomic import atomic_path
-from geotrack.sensor import Sensor
+from geotrack.world.source import WorldSource
 
 if TYPE_CHECKING:
     from distributed import Client
 
-    from geotrack.world import World
 
 #: Cells per side of a tile (a multiple of the GeoTIFF's 256-cell blocks).
 TILE_CELLS = 1024
 #: Maps with more cells than this (4 km² at 1 m) are computed in tiles on Dask
-#: (:meth:`geotrack.maps.orbits.MapSteps.write_map`).
+#: (:func:`geotrack.maps.visibility.write_visibility_map`).
 TILED_MIN_CELLS = 4_000_000
 #: A tile: its row and column ranges in the map's grid.
 Tile = tuple[tuple[int, int], tuple[int, int]]
 #: Seconds to wait for a Dask scheduler given by its address.
 SCHEDULER_TIMEOUT_S = 30.0
-
-
-@dataclass(frozen=True)
-class WorldSource:
-    """The :meth:`World.from_files` arguments a worker rebuilds the World from.
-
-    Attributes
-    ----------
-    buildings, dem : str or None
-        Files (as given to :meth:`World.from_files`).
-    crs : str or None
-        World CRS (WKT or "EPSG:..."), the one of the client's World.
-    default_height, storey_height : float
-        Height fallbacks (m).
-    bbox : tuple or None
-        Read window (west, south, east, north) in ``bbox_crs``.
-    bbox_crs : str
-        CRS of ``bbox``.
-    others : tuple of (str, value) pairs
-        The other keyword arguments of :meth:`World.from_files` (``dsm``,
-        ``meshes``, ``vegetation``, ``foliage``, ``around``, ...), sorted by
-        name, lists as tuples (hashable: the World is cached per source).
-    """
-
-    buildings: str | None
-    dem: str | None
-    crs: str | None
-    default_height: float
-    storey_height: float
-    bbox: tuple[float, float, float, float] | None = None
-    bbox_crs: str = "EPSG:4326"
-    others: tuple[tuple[str, Any], ...] = ()
-
-    @classmethod
-    def of(cls, world_crs: str | None, **arguments: Any) -> WorldSource:
-        """The source of a World built by ``World.from_files(**arguments)`` in ``world_crs``.
-
-        Parameters
-        ----------
-        world_crs : str or None
-            The World CRS (WKT or ``"EPSG:..."``): workers build the client's
-            World; it replaces ``arguments["crs"]``.
-        **arguments
-            Keyword arguments of :meth:`World.from_files` (paths as given).
-        """
-        arguments.pop("crs", None)
-        named = {key: arguments.pop(key) for key in _NAMED if key in arguments}
-        for key in ("buildings", "dem"):
-            named[key] = None if named.get(key) is None else str(named[key])
-        named.setdefault("default_height", DEFAULT_HEIGHT_M)
-        named.setdefault("storey_height", STOREY_HEIGHT_M)
-        others = sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in arguments.items())
-        return cls(crs=world_crs, others=tuple(others), **named)
-
-    def load(self) -> World:
-        """The World (built once per process and source)."""
-        return _load_world(self)
-
-
-#: :class:`WorldSource` fields that are arguments of ``World.from_files`` of the same name.
-_NAMED = ("buildings", "dem", "default_height", "storey_height", "bbox", "bbox_crs")
-
-
-@functools.lru_cache(maxsize=2)
-def _load_world(source: WorldSource) -> World:
-    from geotrack.world import World
-
-    return World.from_files(
-        source.buildings, source.dem, crs=source.crs, default_height=source.default_height,
-        storey_height=source.storey_height, bbox=source.bbox, bbox_crs=source.bbox_crs,
-        **dict(source.others),
-    )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -145,19 +70,14 @@ class _Job:
     waypoints: np.ndarray
     x: np.ndarray
     y: np.ndarray
-    target_height_m: float
+    seen: SeenOptions
     mode: Mode
-    sensor: Sensor | None
-    unknown: UnknownPolicy
     method: Method
 
     def key(self) -> str:
         """Fingerprint of the map: parts saved under another key are not reused."""
         h = hashlib.sha256()
-        meta = asdict(self.source) | {
-            "target_height_m": self.target_height_m, "mode": self.mode,
-            "sensor": self.sensor, "unknown": self.unknown, "method": self.method,
-        }  # fmt: skip
+        meta = asdict(self.source) | asdict(self.seen) | {"mode": self.mode, "method": self.method}
         h.update(json.dumps(meta, sort_keys=True, default=str).encode())
         for a in (self.waypoints, self.x, self.y):
             h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
@@ -170,12 +90,13 @@ def map_tile(job: _Job, rows: tuple[int, int], cols: tuple[int, int], part: str)
     Returns ``(rows, cols, rays, pairs, method)``: its window, the rays cast,
     the cell x UAV position pairs and the method used.
     """
-    world = job.source.load()
+    from geotrack.world import World
+
+    world = World.from_source(job.source, shared=True)
     info: dict = {}
-    values = grid_values(
-        world, job.x[cols[0] : cols[1]], job.y[rows[0] : rows[1]], job.waypoints,
-        target_height_m=job.target_height_m, mode=job.mode, sensor=job.sensor, unknown=job.unknown,
-        method=job.method, info=info,
+    values = cell_values(
+        world, job.x[cols[0] : cols[1]], job.y[rows[0] : rows[1]], job.waypoints, job.seen,
+        mode=job.mode, method=job.method, info=info,
     )  # fmt: skip
     with atomic_path(Path(part)) as tmp, open(tmp, "wb") as f:
         np.save(f, values)
@@ -191,18 +112,15 @@ def tiles(rows: int, cols: int, size: int) -> list[tuple[tuple[int, int], tuple[
     ]
 
 
-def tiled_visibility(
+def tiled_map(
     source: WorldSource,
     crs: CRS | str,
     waypoints: np.ndarray,
-    *,
-    area: Sequence[float],
+    seen: SeenOptions,
+    grid: MapGrid,
     out: str | os.PathLike | OutputFiles,
-    resolution_m: float = 1.0,
-    target_height_m: float = 1.5,
+    *,
     mode: Mode = "fraction",
-    sensor: Sensor | None = None,
-    unknown: UnknownPolicy = "blocked",
     method: Method = "shadows",
     tags: dict | None = None,
     tile_cells: int = TILE_CELLS,
@@ -214,24 +132,30 @@ def tiled_visibility(
 ) -> dict:
     """Map a large area tile by tile on Dask into one COG GeoTIFF (and a PNG preview).
 
+    Called by :func:`geotrack.maps.visibility.write_visibility_map` for maps of
+    more than :data:`TILED_MIN_CELLS` cells.
+
     Parameters
     ----------
     source : WorldSource
-        How the workers build the World.
+        How the workers build the World (:attr:`World.source`).
     crs : CRS-like
-        The World CRS (of ``waypoints`` and ``area``).
+        The World CRS (of ``waypoints`` and ``grid``).
     waypoints : ndarray (n_steps, n_uavs, 3)
         UAV positions (m).
-    area : (xmin, ymin, xmax, ymax)
-        Extent (m, World CRS).
+    seen : SeenOptions
+        Target height, sensor, coverage policy.
+    grid : MapGrid
+        The map's cells.
     out : path-like or OutputFiles
         Output ``.tif`` (its ``.png`` preview is written beside it); finished
         tiles are kept in ``<out>.parts/`` until the file is written, and
-        reused by a rerun of the same map. Both files are written through
+        reused by a rerun of the same map (a damaged one is said and computed
+        again). Both files are written through
         :class:`geotrack.outputs.OutputFiles` (locked for the whole run,
         renamed into place at the end), or through the entered ``out``.
-    resolution_m, target_height_m, mode, sensor, unknown, method :
-        As :func:`geotrack.maps.raster.visibility_raster`.
+    mode, method :
+        As :func:`geotrack.maps.raster.cell_values`.
     tags : dict or None
         Extra GeoTIFF tags.
     tile_cells : int
@@ -258,9 +182,8 @@ def tiled_visibility(
         raise InputError(f"tile size must be a multiple of 256 cells, got {tile_cells}")
     if mode not in MODE_LABELS:
         raise InputError(f"visibility mode must be 'fraction' or 'count', got {mode!r}")
-    x, y, transform = raster_grid(area, resolution_m)
-    job = _Job(source, np.asarray(waypoints, float), x, y, float(target_height_m), mode,
-               sensor, unknown, method)  # fmt: skip
+    x, y, transform = grid.cells()
+    job = _Job(source, np.asarray(waypoints, float), x, y, seen, mode, method)
     target = out.given[0] if isinstance(out, OutputFiles) else Path(out)
     png = target.with_suffix(".png")
     declared = out if isinstance(out, OutputFiles) else [target, png]

@@ -41,8 +41,9 @@ from geotrack.world.extrusion import extrude_footprints
 from geotrack.world.foliage import FoliageSight
 from geotrack.world.frames import from_geodataframe
 from geotrack.world.known import CoverageQueries
-from geotrack.world.loading import from_files
+from geotrack.world.loading import from_files, from_source
 from geotrack.world.sight import _EPS32
+from geotrack.world.source import WorldSource
 
 #: A building with absolute heights (CityJSON, meshes) whose base is further than this (m)
 #: from the DEM under it is kept as given and counted in ``LoadReport.warnings``.
@@ -150,6 +151,7 @@ class World(FoliageSight, CoverageQueries):
         self.crs = crs
         self.terrain = terrain
         self.report = report
+        self.source: WorldSource | None = None  # set by from_files: where it came from
         self.layers: dict[str, ObstacleLayer] = {}
         for layer in layers:
             name, k = layer.name, 2
@@ -316,6 +318,7 @@ class World(FoliageSight, CoverageQueries):
 
     from_geodataframe = classmethod(from_geodataframe)
     from_files = classmethod(from_files)
+    from_source = classmethod(from_source)
 
     def mesh_parts(self) -> dict[str, tuple[NDArray[np.float64], NDArray[np.int32]]]:
         """The triangles of the scene, by part, relative to :attr:`origin`.

@@ -6,6 +6,7 @@ in :func:`raster_window` (windowed reads under a memory budget).
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -44,6 +45,7 @@ from geotrack.io.vector import read_buildings
 from geotrack.io.vegetation import Foliage, Vegetation, parse_foliage, read_vegetation
 from geotrack.world.canopy import Canopy
 from geotrack.world.coverage import read_coverage
+from geotrack.world.source import WorldSource
 
 if TYPE_CHECKING:
     from geotrack.world.core import World
@@ -281,6 +283,7 @@ def from_files(
     >>> world.crs.to_epsg(), len(world.buildings)
     (32611, 357)
     """
+    source = WorldSource.of(**{k: v for k, v in locals().items() if k != "cls"})
     meshes = [meshes] if isinstance(meshes, str | os.PathLike) else list(meshes)
     if buildings is not None and str(buildings).lower().endswith(MESH_SUFFIXES):
         meshes, buildings = [buildings, *meshes], None  # a mesh given as the buildings
@@ -408,7 +411,7 @@ def from_files(
         if world_crs is None:
             raise InputError(f"{coverage}: a coverage file needs a map in a known CRS")
         coverage = read_coverage(coverage, world_crs)
-    return cls.from_geodataframe(
+    world = cls.from_geodataframe(
         gdf,
         terrain,
         crs=world_crs,
@@ -422,3 +425,38 @@ def from_files(
         foliage=foliage,
         coverage=coverage,
     )
+    world.source = source
+    return world
+
+
+def from_source(cls: type[World], source: WorldSource, *, shared: bool = False) -> World:
+    """The World of ``source`` (:attr:`World.source`): :meth:`World.from_files` of its arguments.
+
+    Workers of a batch rebuild the client's World this way (the files as
+    given; :meth:`~geotrack.world.source.WorldSource.checked` re-finds and
+    checks them first).
+
+    Parameters
+    ----------
+    source : WorldSource
+        The record.
+    shared : bool
+        Build it once per process and source, and share it (a Dask worker's
+        World, used by task after task); the cache holds two Worlds.
+
+    Examples
+    --------
+    >>> from geotrack.world import World
+    >>> world = World.from_files("data/demo_city.geojson", "data/demo_dem.tif")
+    >>> again = World.from_source(world.source)
+    >>> again.source == world.source, again.n_triangles == world.n_triangles
+    (True, True)
+    """
+    if shared:
+        return _shared_world(cls, source)  # type: ignore[arg-type]  # classes hash
+    return cls.from_files(**source.arguments())
+
+
+@functools.lru_cache(maxsize=2)
+def _shared_world(cls: type[World], source: WorldSource) -> World:
+    return cls.from_files(**source.arguments())

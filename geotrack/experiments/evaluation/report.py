@@ -24,7 +24,7 @@ import pandas as pd
 from geotrack.batch.checkpoints import RUN_JSON, is_checkpoint, is_scratch
 from geotrack.closedloop.config import REFERENCES
 from geotrack.closedloop.plots import COLOURS
-from geotrack.experiments.evaluation.spec import BASELINE, EvaluationSpec, jsonable
+from geotrack.experiments.evaluation.spec import BASELINE, EvaluationSpec, jsonable, load_world
 from geotrack.experiments.stats import CI_METHOD, mean_interval, paired_difference
 from geotrack.outputs import OutputFolder, Writer, output_folder
 from geotrack.outputs.atomic import write_json, write_text
@@ -323,7 +323,7 @@ def write_results(
     dict of str to Path
         ``runs``, ``metrics``, ``summary``, ``plot``, ``tracks`` (:data:`FILES`).
     """
-    doc = tracks_geojson(tracks, spec.world.load(), range(spec.n_runs))
+    doc = tracks_geojson(tracks, load_world(spec.world), range(spec.n_runs))
     writers: dict[str, Writer] = {
         FILES["runs"]: lambda p: table.to_parquet(p, index=False),
         FILES["metrics"]: lambda p: write_json(p, metrics),

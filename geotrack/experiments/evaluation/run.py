@@ -2,7 +2,7 @@
 
 An :class:`~geotrack.experiments.evaluation.spec.EvaluationSpec` fixes
 everything a result depends on: the map (a
-:class:`geotrack.maps.tiled.WorldSource` of files, or a
+:class:`geotrack.world.source.WorldSource` of files (:attr:`World.source`), or a
 :class:`~geotrack.experiments.evaluation.spec.GeneratedWorld`; rebuilt once per
 worker — Open3D scenes do not pickle), the target's start, the planner and
 loop parameters, the strategies and the run seed. Run ``i`` draws one target

@@ -21,7 +21,12 @@ from geotrack.closedloop.loop import simulate
 from geotrack.closedloop.metrics import StrategyRun
 from geotrack.closedloop.setup import target_motion
 from geotrack.errors import InputError
-from geotrack.experiments.evaluation.spec import COLUMNS, TRACK_COLUMNS, EvaluationSpec
+from geotrack.experiments.evaluation.spec import (
+    COLUMNS,
+    TRACK_COLUMNS,
+    EvaluationSpec,
+    load_world,
+)
 from geotrack.io.roads import RoadNetwork
 from geotrack.io.tracks import TargetTrack
 
@@ -31,7 +36,7 @@ if TYPE_CHECKING:
 
 def run_part(spec: EvaluationSpec, runs: Sequence[int]) -> tuple[pd.DataFrame, pd.DataFrame]:
     """:func:`fly_runs` on the World of ``spec.world`` (a Dask task: runs on a worker)."""
-    return fly_runs(spec.world.load(), spec, runs)
+    return fly_runs(load_world(spec.world), spec, runs)
 
 
 def fly_runs(

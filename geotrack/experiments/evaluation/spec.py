@@ -1,7 +1,7 @@
 """What a paired closed-loop evaluation depends on: its map, spec and table columns.
 
 An :class:`EvaluationSpec` fixes everything a result depends on: the map (a
-:class:`geotrack.maps.tiled.WorldSource` of files, or a
+:class:`geotrack.world.source.WorldSource` of files (:attr:`World.source`), or a
 :class:`GeneratedWorld`; rebuilt once per worker — Open3D scenes do not
 pickle), the target's start, the planner and loop parameters, the strategies
 and the run seed. :data:`COLUMNS` and :data:`TRACK_COLUMNS` are the columns
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, cast
 
 import numpy as np
@@ -23,7 +23,7 @@ from geotrack.closedloop.loop import check_mission_memory
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.io.roads import RoadNetwork
-from geotrack.maps.tiled import WorldSource
+from geotrack.world.source import WorldSource
 
 if TYPE_CHECKING:
     import geopandas as gpd
@@ -106,7 +106,17 @@ def source_dict(source: WorldSource | GeneratedWorld) -> dict:
     """JSON-ready description of a map source (``run.json``, ``metrics.json``)."""
     if isinstance(source, GeneratedWorld):
         return source.to_dict()
-    return cast("dict", jsonable(asdict(source)))
+    files, options = source.to_document()
+    return cast("dict", jsonable({"files": files, "world": options}))
+
+
+def load_world(source: WorldSource | GeneratedWorld) -> World:
+    """The World of a map source, built once per process (a Dask worker's)."""
+    if isinstance(source, GeneratedWorld):
+        return source.load()
+    from geotrack.world import World
+
+    return World.from_source(source, shared=True)
 
 
 @dataclass(frozen=True)

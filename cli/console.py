@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Any
 
 import click
-import numpy as np
 from tqdm import tqdm
 
 
@@ -29,10 +28,8 @@ def warn(message: str) -> None:
 
 
 def _jsonable(obj: Any) -> Any:
-    """``json.dumps`` fallback for NumPy scalars/arrays, paths, sets and counters."""
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
+    """``json.dumps`` fallback for NumPy scalars/arrays (``tolist``), paths, sets and counters."""
+    if callable(getattr(obj, "tolist", None)):
         return obj.tolist()
     if isinstance(obj, Path):
         return str(obj)

@@ -170,7 +170,8 @@ class PlanInputs:
         try:
             return PlanConfig.from_dict(self.plan_config).replace(**changes)
         except InputError as exc:
-            raise InputError(f"{name}: planner options: {exc}", params=exc.params) from None
+            # the plan.json key as it is written, not the command-line option
+            raise InputError(f"{name}: inputs.plan_config: {exc}") from None
         except ValueError as exc:
             raise InputError(f"{name}: {exc}") from None
         except TypeError as exc:

@@ -165,9 +165,6 @@ def plan_to_folder(
     files = {"roads": roads, "no_fly": no_fly, "basemap": basemap}
     guarded: Inputs = {**source.file_paths(), **files, **(inputs or {})}
     with OutputFolder(out, inputs=guarded) as folder:
-        record = PlanInputs.record(
-            source, files, {"off_road": off_road, "road_tolerance_m": road_tolerance_m}
-        )
         load_s = 0.0
         if isinstance(world, WorldSource):
             from geotrack.world import World
@@ -176,6 +173,10 @@ def plan_to_folder(
             start = time.perf_counter()
             world = World.from_source(world)
             load_s = time.perf_counter() - start
+        assert world.source is not None  # built from files: its record, every argument
+        record = PlanInputs.record(
+            world.source, files, {"off_road": off_road, "road_tolerance_m": road_tolerance_m}
+        )
         network = RoadNetwork.from_lines(read_roads(roads, crs=world.crs)) if roads else None
         zones = read_polygons(no_fly, crs=world.crs) if no_fly is not None else None
         config = config.replace(

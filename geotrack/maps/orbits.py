@@ -21,7 +21,7 @@ from geotrack.crs import LONLAT, bbox_in_crs
 from geotrack.errors import InputError
 from geotrack.export.plan_json import orbit_in_world, plan_sensor
 from geotrack.limits import MAX_ALTITUDE_M, check_number
-from geotrack.maps.raster import SeenOptions
+from geotrack.maps.raster import HasSeenOptions
 from geotrack.orbit import AltitudeRef, Orbit, altitude_amsl
 from geotrack.sensor import Sensor
 
@@ -33,7 +33,7 @@ _DEFAULTS = PlanConfig()
 
 
 @dataclass(frozen=True)
-class MapOrbit:
+class MapOrbit(HasSeenOptions):
     """An orbit to map, with the parameters of its lines of sight.
 
     Attributes
@@ -139,11 +139,6 @@ class MapOrbit:
             sensor=cfg.sensor,
             unknown=cfg.unknown,
         )
-
-    @property
-    def seen(self) -> SeenOptions:
-        """The map's seen options: target height, sensor, coverage policy."""
-        return SeenOptions(self.target_height_m, self.sensor, self.unknown)
 
     @classmethod
     def from_centre(

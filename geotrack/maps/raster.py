@@ -222,6 +222,19 @@ class SeenOptions:
     unknown: UnknownPolicy = "blocked"
 
 
+class HasSeenOptions:
+    """Mixin of what holds ``target_height_m``, ``sensor`` and ``unknown``: :attr:`seen`."""
+
+    target_height_m: float
+    sensor: Sensor
+    unknown: UnknownPolicy
+
+    @property
+    def seen(self) -> SeenOptions:
+        """The map's seen options: target height, sensor, coverage policy."""
+        return SeenOptions(self.target_height_m, self.sensor, self.unknown)
+
+
 def cell_values(
     world: World,
     x: np.ndarray,
@@ -315,6 +328,7 @@ def cell_values(
 __all__ = [
     "CELL_CHUNK",
     "DEFAULT_BATCH_RAYS",
+    "HasSeenOptions",
     "MAX_CELLS",
     "MODE_LABELS",
     "MapGrid",

@@ -39,7 +39,7 @@ from geotrack.errors import InputError
 from geotrack.io.basemap import read_basemap
 from geotrack.maps.orbits import MapOrbit, map_extent, sensor_tags
 from geotrack.maps.preview import PreviewMarks
-from geotrack.maps.raster import SeenOptions
+from geotrack.maps.raster import HasSeenOptions, SeenOptions
 from geotrack.orbit import Orbit
 from geotrack.planner.result import Plan
 from geotrack.sensor import Sensor
@@ -142,7 +142,7 @@ def read_uav_tracks(
 
 
 @dataclass(frozen=True)
-class MapSteps:
+class MapSteps(HasSeenOptions):
     """The UAV positions a visibility map is made of, step by step, and its lines of sight.
 
     Attributes
@@ -245,11 +245,6 @@ class MapSteps:
         every |= sensor_tags(seen.sensor) | {"unknown": seen.unknown}
         return cls(wp, centre, half, seen.target_height_m, seen.sensor, seen.unknown, every,
                    None, step)  # fmt: skip
-
-    @property
-    def seen(self) -> SeenOptions:
-        """The map's seen options: target height, sensor, coverage policy."""
-        return SeenOptions(self.target_height_m, self.sensor, self.unknown)
 
     @classmethod
     def of_tracks(

@@ -47,7 +47,7 @@ def write_visibility_geotiff(
     path : path-like
         Output ``.tif``.
     values : ndarray (rows, cols)
-        Cell values (NaN = nodata), as from :func:`visibility_raster`.
+        Cell values (NaN = nodata), as from :func:`geotrack.maps.visibility.visibility_map`.
     transform : Affine
         Pixel → CRS transform.
     crs : pyproj.CRS or str

@@ -32,8 +32,46 @@ if TYPE_CHECKING:
 _DEFAULTS = PlanConfig()
 
 
+class MapExtent:
+    """Mixin of what a map is centred on (``target_xy``, ``half_side_m``): :meth:`extent`."""
+
+    target_xy: np.ndarray
+    if TYPE_CHECKING:  # a field (MapSteps) or a property (MapOrbit)
+
+        @property
+        def half_side_m(self) -> float:
+            """Default half-side (m) of the mapped square."""
+
+    def extent(
+        self,
+        world: World,
+        *,
+        area_lonlat: tuple[float, float, float, float] | None = None,
+        around_m: float | None = None,
+    ) -> tuple[float, float, float, float]:
+        """The mapped extent (m, World CRS): a lon/lat box, or a square around the target.
+
+        Parameters
+        ----------
+        world : World
+            Gives the CRS.
+        area_lonlat : (west, south, east, north), optional
+            Box in degrees; its reprojection is enclosed (edges densified).
+        around_m : float, optional
+            Half-side (m) of the square around :attr:`target_xy` used without
+            ``area_lonlat``; default :attr:`half_side_m` (an orbit's radius).
+
+        Returns
+        -------
+        (xmin, ymin, xmax, ymax)
+            Extent (m).
+        """
+        half = self.half_side_m if around_m is None else around_m
+        return map_extent(world, tuple(self.target_xy), half, area_lonlat)
+
+
 @dataclass(frozen=True)
-class MapOrbit(HasSeenOptions):
+class MapOrbit(HasSeenOptions, MapExtent):
     """An orbit to map, with the parameters of its lines of sight.
 
     Attributes
@@ -219,32 +257,10 @@ class MapOrbit(HasSeenOptions):
             unknown=_DEFAULTS.unknown if unknown is None else unknown,
         )
 
-    def extent(
-        self,
-        world: World,
-        *,
-        area_lonlat: tuple[float, float, float, float] | None = None,
-        around_m: float | None = None,
-    ) -> tuple[float, float, float, float]:
-        """The mapped extent (m, World CRS): a lon/lat box, or a square around the target.
-
-        Parameters
-        ----------
-        world : World
-            Gives the CRS.
-        area_lonlat : (west, south, east, north), optional
-            Box in degrees; its reprojection is enclosed (edges densified).
-        around_m : float, optional
-            Half-side (m) of the square around :attr:`target_xy` used without
-            ``area_lonlat``; default the orbit radius.
-
-        Returns
-        -------
-        (xmin, ymin, xmax, ymax)
-            Extent (m).
-        """
-        half = self.orbit.radius_m if around_m is None else around_m
-        return map_extent(world, tuple(self.target_xy), half, area_lonlat)
+    @property
+    def half_side_m(self) -> float:
+        """Default half-side (m) of the mapped square: the orbit radius."""
+        return self.orbit.radius_m
 
     def tags(self) -> dict[str, object]:
         """GeoTIFF tags describing the orbit and its lines of sight (m, degrees)."""

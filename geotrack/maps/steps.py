@@ -37,7 +37,7 @@ from rasterio.transform import array_bounds
 from geotrack.config import PlanConfig, UnknownPolicy
 from geotrack.errors import InputError
 from geotrack.io.basemap import read_basemap
-from geotrack.maps.orbits import MapOrbit, map_extent, sensor_tags
+from geotrack.maps.orbits import MapExtent, MapOrbit, sensor_tags
 from geotrack.maps.preview import PreviewMarks
 from geotrack.maps.raster import HasSeenOptions, SeenOptions
 from geotrack.orbit import Orbit
@@ -142,7 +142,7 @@ def read_uav_tracks(
 
 
 @dataclass(frozen=True)
-class MapSteps(HasSeenOptions):
+class MapSteps(HasSeenOptions, MapExtent):
     """The UAV positions a visibility map is made of, step by step, and its lines of sight.
 
     Attributes
@@ -275,18 +275,6 @@ class MapSteps(HasSeenOptions):
         )
         tags = {"tracks": str(path), "strategy": strategy, "steps": len(waypoints)}
         return cls.of_waypoints(waypoints, seen, tags, "time step")
-
-    def extent(
-        self,
-        world: World,
-        *,
-        area_lonlat: tuple[float, float, float, float] | None = None,
-        around_m: float | None = None,
-    ) -> tuple[float, float, float, float]:
-        """The mapped extent (m): ``area_lonlat``, else a square of half-side
-        ``around_m`` (default :attr:`half_side_m`) around :attr:`target_xy`."""
-        half = self.half_side_m if around_m is None else around_m
-        return map_extent(world, tuple(self.target_xy), half, area_lonlat)
 
     def preview_marks(
         self,

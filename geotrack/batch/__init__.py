@@ -1,1 +1,1 @@
-"""Batch work on Dask: the local cluster or a scheduler, checkpointed parts, resume."""
+"""The one batch runner on Dask: a local cluster or a scheduler, validated checkpoints, resume."""

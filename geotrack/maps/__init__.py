@@ -1,1 +1,1 @@
-"""Visibility maps: GeoTIFFs of where a target is seen from orbits, fleets, flown missions."""
+"""Visibility maps: UAV positions + a grid + the seen options -> values (maps.visibility)."""

@@ -14,13 +14,14 @@ from typing import TYPE_CHECKING
 
 import click
 from geotrack_cli.console import activity, quiet_option
-from geotrack_cli.map_options import MapFiles, world_options
+from geotrack_cli.map_options import load_world, world_options
 from geotrack_cli.options import EXISTING_FILE
 
 from geotrack.report.folder import read_output_set, recorded_world
 
 if TYPE_CHECKING:
     from geotrack.world import World
+    from geotrack.world.source import WorldSource
 
 
 @click.command("report")
@@ -32,7 +33,7 @@ if TYPE_CHECKING:
     help="Local GeoTIFF (RGB, RGBA or grey; any CRS) drawn as the ground instead of the hillshade.",
 )
 @quiet_option
-def report(path: Path, map_files: MapFiles, basemap: Path | None) -> None:
+def report(path: Path, map_source: WorldSource, basemap: Path | None) -> None:
     """Write report.html into an output set: one page that opens from disk, offline.
 
     DIR is the --out folder of 'geotrack plan', 'simulate' (one mission or
@@ -49,11 +50,11 @@ def report(path: Path, map_files: MapFiles, basemap: Path | None) -> None:
     from geotrack.report.page import write_report
 
     world: World | None
-    if map_files.given:
-        world, _ = map_files.load()
+    if map_source.has_map:
+        world, _ = load_world(map_source)
     else:
         with activity("loading the recorded map"):
             world = recorded_world(out)
     with activity(f"writing {out.report_path.name}"):
-        page = write_report(path, world, basemap=basemap, inputs=map_files.inputs)
+        page = write_report(path, world, basemap=basemap, inputs=map_source.file_paths())
     click.echo(f"wrote    {page} ({page.stat().st_size / 1e6:.1f} MB)")

@@ -24,6 +24,7 @@ import pandas as pd
 
 from geotrack.closedloop import FixedWing, SimConfig
 from geotrack.closedloop.config import BEST_FLYABLE
+from geotrack.errors import InputError
 from geotrack.experiments.evaluation.report import summarise, summary_markdown, tracks_geojson
 from geotrack.experiments.evaluation.runs import fly_runs
 from geotrack.experiments.evaluation.spec import BASELINE, EvaluationSpec
@@ -32,7 +33,6 @@ from geotrack.outputs.atomic import write_json
 from geotrack.planner.result import Plan
 
 if TYPE_CHECKING:
-    from geotrack.maps.tiled import WorldSource
     from geotrack.world import World
 
 #: The strategy the demo's closed loop compares with circling the target.
@@ -53,7 +53,6 @@ _COMPASS = (
 
 def track_paired(
     world: World,
-    source: WorldSource,
     plan: Plan,
     duration_s: float,
     n_runs: int,
@@ -65,9 +64,8 @@ def track_paired(
     Parameters
     ----------
     world : World
-        The map the plan was made in.
-    source : WorldSource
-        Its files (recorded in the result's ``evaluation``).
+        The map the plan was made in, built from files (its :attr:`~World.source`
+        is recorded in the result's ``evaluation``).
     plan : Plan
         Gives the start of the walks (its target), the planner options (the
         sensor range among them), the UAVs' airspeed and the seed of walk 0.
@@ -88,9 +86,11 @@ def track_paired(
         (:data:`geotrack.experiments.evaluation.spec.TRACK_COLUMNS`).
     """
     start = time.perf_counter()
+    if world.source is None:
+        raise InputError("the demo's closed loop needs a World built from files (World.source)")
     config = plan.config
     spec = EvaluationSpec(
-        source,
+        world.source,
         (float(plan.target_xy[0]), float(plan.target_xy[1])),
         n_runs,
         seed=config.seed,

@@ -13,7 +13,7 @@ import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Literal
 
 from geotrack.errors import InputError
 from geotrack.experiments.demo import DEMO_JSON
@@ -26,7 +26,6 @@ Kind = Literal["plan", "demo", "simulation", "evaluation", "visibility", "montec
 #: The report's file name in an output folder.
 REPORT_HTML = "report.html"
 #: The World's parameters that are files of an output set's recorded inputs.
-MAP_FILES = ("buildings", "dem", "dsm", "meshes", "vegetation", "coverage")
 
 
 @dataclass(frozen=True)
@@ -133,20 +132,14 @@ def recorded_world(out: OutputSet) -> World | None:
         if not isinstance(doc.get("inputs"), dict):
             return None
         name = str(out.folder / "plan.json")
-        recorded = PlanInputs.from_document(doc, name)
-        files = recorded.checked_files(name)
-        chosen: dict[str, Any] = {k: v for k, v in files.items() if k in MAP_FILES}
-        return World.from_files(**chosen, **recorded.world_options())
+        return World.from_source(PlanInputs.from_document(doc, name).world.checked(name))
     if out.kind == "evaluation":
-        source = out.json("metrics.json").get("evaluation", {}).get("world", {})
-        if "generated" in source or not source:
+        recorded = out.json("metrics.json").get("evaluation", {}).get("world", {})
+        if "generated" in recorded or not recorded:
             return None
-        from geotrack.maps.tiled import WorldSource
+        from geotrack.world.source import WorldSource
 
-        others = tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in source["others"])
-        bbox = source.get("bbox")
-        fields = {k: v for k, v in source.items() if k not in ("others", "bbox")}
-        return WorldSource(
-            **fields, bbox=None if bbox is None else tuple(bbox), others=others
-        ).load()
+        name = str(out.folder / "metrics.json")
+        source = WorldSource.from_document(recorded["files"], recorded["world"], name)
+        return World.from_source(source.checked(name))
     return None

@@ -25,6 +25,9 @@ from geotrack.config import PlanConfig
 from geotrack.los.costs import ExactLos
 from geotrack.los.samples import TargetSamples, sample_target
 from geotrack.maps.orbits import MapOrbit
+from geotrack.maps.raster import MapGrid
+from geotrack.maps.steps import MapSteps
+from geotrack.maps.visibility import visibility_map
 from geotrack.report.images import colourise, legend_colours, overlay
 
 if TYPE_CHECKING:
@@ -151,7 +154,8 @@ def plan_map(world: World, doc: dict) -> dict:
     extent = orbit.extent(world)
     side = max(extent[2] - extent[0], extent[3] - extent[1])
     resolution = max(1.0, float(np.ceil(side / MAP_CELLS)))
-    values, transform = orbit.raster(world, extent, resolution, method="rays")
+    steps = MapSteps.of_orbits([orbit])
+    values, transform = visibility_map(world, steps, MapGrid(extent, resolution), method="rays")
     return visibility_overlay(world, values, transform, "fraction", resolution)
 
 

@@ -80,7 +80,9 @@ def test_replan_refuses_an_edited_plan_json_with_an_impossible_option(
     edited.write_text(json.dumps(doc))
     out = tmp_path / "again"
     line = one_error_line(run("replan", edited, "--out", out))
-    assert "--airspeed must be finite and > 0 and <= 200, got 1000000" in line
+    # the edited file and its key are named: the value came from the file, not an option
+    assert line.startswith(f"geotrack: error: {edited}: inputs.plan_config: ")
+    assert "airspeed_mps must be finite and > 0 and <= 200, got 1000000" in line
     assert not out.exists()
 
 

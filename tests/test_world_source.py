@@ -137,3 +137,19 @@ def test_a_hand_edited_plan_is_exit_2_naming_the_key(
     assert str(edited) in line and named in line, line
     assert sha256_of(*before) == before  # inputs and the previous run's outputs
     assert sorted(p for p in planned.parent.iterdir()) == previous
+
+
+def test_a_missing_file_or_a_dataset_folder_is_recorded_or_refused(tmp_path):
+    from geotrack.errors import InputError
+    from geotrack.world.source import InputFile
+
+    with pytest.raises(InputError, match=r"nope\.tif: no such file"):
+        InputFile.record(tmp_path / "nope.tif")
+    gdb = tmp_path / "city.gdb"  # a FileGDB is a folder of files
+    gdb.mkdir()
+    (gdb / "a.gdbtable").write_bytes(b"abc")
+    (gdb / "b.gdbx").write_bytes(b"de")
+    first = InputFile.record(gdb)
+    assert first.size == 5 and len(first.sha256) == 64
+    (gdb / "b.gdbx").write_bytes(b"dE")  # same size, other bytes: another record
+    assert InputFile.record(gdb).sha256 != first.sha256

@@ -283,7 +283,7 @@ def from_files(
     >>> world.crs.to_epsg(), len(world.buildings)
     (32611, 357)
     """
-    source = WorldSource.of(**{k: v for k, v in locals().items() if k != "cls"})
+    arguments = {k: v for k, v in locals().items() if k != "cls"}  # recorded once it loaded
     meshes = [meshes] if isinstance(meshes, str | os.PathLike) else list(meshes)
     if buildings is not None and str(buildings).lower().endswith(MESH_SUFFIXES):
         meshes, buildings = [buildings, *meshes], None  # a mesh given as the buildings
@@ -429,7 +429,8 @@ def from_files(
         foliage=foliage,
         coverage=coverage,
     )
-    world.source = source
+    # recorded after the readers, whose messages name a missing or unreadable file best
+    world.source = WorldSource.of(**arguments)
     return world
 
 

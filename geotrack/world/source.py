@@ -15,6 +15,7 @@ a file that is missing or has changed is refused).
 from __future__ import annotations
 
 import functools
+import hashlib
 import math
 import os
 import re
@@ -59,11 +60,29 @@ class InputFile:
 
     @classmethod
     def record(cls, path: str | os.PathLike) -> InputFile:
-        """Record ``path`` now (resolved through symlinks)."""
+        """Record ``path`` now (resolved through symlinks).
+
+        A folder that is one dataset (a FileGDB ``.gdb``) is recorded by its files: the
+        sizes summed, the SHA-256 of their relative names and digests in order.
+
+        Raises
+        ------
+        InputError
+            No such file.
+        """
         resolved = Path(path).resolve()
+        if not resolved.exists():
+            raise InputError(f"{path}: no such file")
+        if resolved.is_dir():
+            parts = sorted(f for f in resolved.rglob("*") if f.is_file())
+            digest = hashlib.sha256()
+            for f in parts:
+                digest.update(f"{f.relative_to(resolved)}\0{InputFile.record(f).sha256}\n".encode())
+            size = sum(f.stat().st_size for f in parts)
+            return cls(str(path), str(resolved), size, digest.hexdigest())
         st = resolved.stat()
-        digest = _sha256(str(resolved), st.st_size, st.st_mtime_ns, st.st_ino)
-        return cls(str(path), str(resolved), st.st_size, digest)
+        digest_hex = _sha256(str(resolved), st.st_size, st.st_mtime_ns, st.st_ino)
+        return cls(str(path), str(resolved), st.st_size, digest_hex)
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form: ``given``, ``resolved``, ``size``, ``sha256``."""

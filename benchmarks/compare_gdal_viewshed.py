@@ -88,6 +88,17 @@ if not max_distance:  # a maximum distance crops each viewshed to its window in 
 """
 
 
+def cli_text(value: float) -> str:
+    """``value`` as the ``gdal_viewshed`` command line gets it (6 decimals)."""
+    return f"{value:.6f}"
+
+
+def cli_values(values: np.ndarray) -> np.ndarray:
+    """``values`` rounded as on the command line (:func:`cli_text`, parsed back), so that
+    ``gdal.ViewshedGenerate`` in-process gets the very observers the CLI loop gets."""
+    return np.vectorize(lambda v: float(cli_text(v)), otypes=[float])(values)
+
+
 def dsm_of(world: World, area, resolution: float) -> tuple[np.ndarray, np.ndarray, object]:
     """Ground + roof-top surface on the visibility grid, and the building-cell mask."""
     x, y, transform = raster_grid(area, resolution)
@@ -164,11 +175,20 @@ def main() -> None:
     ap.add_argument("--add-buildings", type=int, default=0, metavar="N",
                     help="add N random boxes (16-40 m wide, 6-40 m tall, seed 3) within 400 m of "
                          "the centre, e.g. on a bare DEM")  # fmt: skip
+    ap.add_argument("--dense-city", action="store_true",
+                    help="the generated city of dense_city.py instead of --buildings")  # fmt: skip
     args = ap.parse_args()
     if shutil.which("gdal_viewshed") is None:
         sys.exit("gdal_viewshed not found: apt-get install gdal-bin")
 
-    world = World.from_files(args.buildings or None, args.dem)
+    if args.dense_city:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from dense_city import dense_city
+
+        world = World.from_geodataframe(dense_city(), None)
+        args.buildings = "dense_city (generated)"
+    else:
+        world = World.from_files(args.buildings or None, args.dem)
     if args.add_buildings:
         world = with_random_boxes(world, args.add_buildings)
     xmin, ymin, xmax, ymax = world.bounds
@@ -200,13 +220,15 @@ def main() -> None:
     dsm, inside, transform = dsm_of(world, area, args.resolution)
     t_dsm = time.perf_counter() - t0
     rows, cols = rasterio.transform.rowcol(transform, waypoints[:, 0, 0], waypoints[:, 0, 1])
-    observers = np.column_stack(
-        [
-            waypoints[:, 0, 0],
-            waypoints[:, 0, 1],
-            altitude - dsm[rows, cols],
-            np.full(args.n_theta, args.target_height),
-        ]
+    observers = cli_values(
+        np.column_stack(
+            [
+                waypoints[:, 0, 0],
+                waypoints[:, 0, 1],
+                altitude - dsm[rows, cols],
+                np.full(args.n_theta, args.target_height),
+            ]
+        )
     )
     with tempfile.TemporaryDirectory() as tmp:
         dsm_path = Path(tmp) / "dsm.tif"
@@ -220,9 +242,9 @@ def main() -> None:
         for k, (ox, oy, oz, tz) in enumerate(observers):
             out = Path(tmp) / f"vs{k}.tif"
             subprocess.run(
-                ["gdal_viewshed", "-q", "-ox", f"{ox:.6f}", "-oy", f"{oy:.6f}", "-oz", f"{oz:.6f}",
-                 "-tz", f"{tz:.6f}", "-cc", "0", "-vv", "1", "-iv", "0", "-ov", "0",
-                 str(dsm_path), str(out)],
+                ["gdal_viewshed", "-q", "-ox", cli_text(ox), "-oy", cli_text(oy),
+                 "-oz", cli_text(oz), "-tz", cli_text(tz), "-cc", "0", "-vv", "1", "-iv", "0",
+                 "-ov", "0", str(dsm_path), str(out)],
                 check=True,
             )  # fmt: skip
             with rasterio.open(out) as src:

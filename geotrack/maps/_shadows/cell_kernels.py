@@ -7,11 +7,13 @@ the shadow bits of :mod:`geotrack.maps._shadows.kernels`:
 
 * :func:`burn_polygons`: cell centres inside polygons with holes (even-odd
   rule), for the masks computed once per map.
-* :func:`cover_to_bits`: row-interval covers into shadow bits.
 * :func:`mark_unseen`, :func:`mark_out_of_range`: the cells a UAV position
-  cannot see whatever the obstacles (coverage, sensor) into shadow bits.
-* :func:`settle`, :func:`settle_one`, :func:`settle_flat`,
-  :func:`settle_pair`: one waypoint's bits into seen / lost / a ray to cast.
+  cannot see whatever the obstacles (coverage, sensor) into shadow bits;
+  :func:`unseen_words`, :func:`out_of_range_words`: the same into bit rows.
+* :func:`settle`, :func:`settle_one`, :func:`settle_pair`: one waypoint's
+  bits into seen / lost / a ray to cast; :func:`settle_words`: the same on
+  flat ground, from bit rows, 64 cells at a time, into bit-sliced counters
+  (:func:`add_counts`).
 
 The terrain's bits come from :mod:`geotrack.maps._shadows.terrain_kernels`.
 
@@ -27,6 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from numba.cpython.unsafe.numbers import trailing_zeros
 
 from geotrack.maps._shadows.kernels import MAYBE, SURE, TERRAIN, UNSEEN, settle_cells
 from geotrack.maps._shadows.wedge_kernels import ROW_BLOCK
@@ -92,40 +95,6 @@ def burn_polygons(mask, x0, y0, res, ex0, ey0, ex1, ey1, edge_start, ylo, yhi):
 
 
 @njit(cache=True, nogil=True)
-def cover_to_bits(maybe, sure, span_lo, span_hi, bits):
-    """Running sums of two :func:`burn_intervals` covers into :data:`MAYBE` / :data:`SURE` bits.
-
-    Parameters
-    ----------
-    maybe, sure : ndarray (rows, cols + 1) int32
-        Interval end points; cleared on return (within the spans).
-    span_lo, span_hi : ndarray (rows,) int64
-        Columns touched in each row.
-    bits : ndarray (rows, cols) uint8
-        Receives the bits (OR-ed).
-    """
-    rows = bits.shape[0]
-    for r in range(rows):
-        lo = span_lo[r]
-        hi = span_hi[r]
-        if lo > hi:
-            continue
-        m = 0
-        s = 0
-        for c in range(lo, hi + 1):
-            m += maybe[r, c]
-            s += sure[r, c]
-            maybe[r, c] = 0
-            sure[r, c] = 0
-            if s > 0:
-                bits[r, c] |= SURE | MAYBE
-            elif m > 0:
-                bits[r, c] |= MAYBE
-        maybe[r, hi + 1] = 0
-        sure[r, hi + 1] = 0
-
-
-@njit(cache=True, nogil=True)
 def mark_unseen(bits, cells, span_lo, span_hi, settled):
     """OR :data:`UNSEEN` into the cells ``cells`` (flat indices), and settle them.
 
@@ -158,6 +127,48 @@ def mark_unseen(bits, cells, span_lo, span_hi, settled):
 
 
 @njit(cache=True, nogil=True)
+def _row_in_range(block_min, block_max, r, x_far, dy, uz, r2):
+    """Whether row ``r`` has no target or all of them are surely in range (see
+    :func:`mark_out_of_range`): ``x_far`` the largest horizontal x offset (m) of the grid's
+    cells from the UAV, ``dy`` the row's y offset (m), ``uz`` the UAV's height (m)."""
+    z_lo = np.inf
+    z_hi = -np.inf
+    for b in range(block_min.shape[1]):
+        z_lo = min(z_lo, block_min[r, b])
+        z_hi = max(z_hi, block_max[r, b])
+    return z_lo == np.inf or all_in_range(x_far, dy, uz - z_hi, uz - z_lo, r2)
+
+
+@njit(cache=True, nogil=True)
+def _run_out_of_range(kind, x, y, zt, block_min, block_max, r, b, ux, uy, uz, r2):
+    """The targets of run ``b`` of row ``r`` out of range (see :func:`mark_out_of_range`), as
+    the bits of their columns in their word (:data:`ROW_BLOCK` divides 64: one word)."""
+    word = np.uint64(0)
+    if block_min[r, b] == np.inf:
+        return word  # no target
+    cols = kind.shape[1]
+    c0 = b * ROW_BLOCK
+    c1 = min(c0 + ROW_BLOCK, cols) - 1
+    dy = uy - y[r]
+    dx0 = ux - x[c0]
+    dx1 = ux - x[c1]
+    dx_far = max(abs(dx0), abs(dx1))
+    dz_lo = uz - block_max[r, b]
+    dz_hi = uz - block_min[r, b]
+    if all_in_range(dx_far, dy, dz_lo, dz_hi, r2):
+        return word
+    dx_near = 0.0 if dx0 * dx1 <= 0.0 else min(abs(dx0), abs(dx1))
+    out = all_out_of_range(dx_near, dy, dz_lo, dz_hi, r2)
+    for c in range(c0, c1 + 1):
+        if kind[r, c] == 0:
+            continue
+        if not out and in_range_pair(ux, uy, uz, x[c], y[r], zt[r, c], r2):
+            continue
+        word |= np.uint64(1) << np.uint64(c & 63)
+    return word
+
+
+@njit(cache=True, nogil=True)
 def mark_out_of_range(bits, settled, span_lo, span_hi, kind, x, y, zt, block_min, block_max,
                       ux, uy, uz, r2):  # fmt: skip
     """:func:`mark_unseen` of the targets out of a sensor's range (no elevation limits).
@@ -173,7 +184,8 @@ def mark_out_of_range(bits, settled, span_lo, span_hi, kind, x, y, zt, block_min
     bits, settled, span_lo, span_hi :
         As :func:`mark_unseen`; updated.
     kind : ndarray (rows, cols) uint8
-        As :func:`settle_flat`: only cells with a target are marked.
+        0: no target, 1: a target, 2: a target next to a footprint: only cells
+        with a target are marked.
     x, y : ndarray (cols,), (rows,) float64
         Cell-centre coordinates (m).
     zt : ndarray (rows, cols) float64
@@ -195,45 +207,169 @@ def mark_out_of_range(bits, settled, span_lo, span_hi, kind, x, y, zt, block_min
     x_far = max(abs(ux - x[0]), abs(ux - x[cols - 1]))
     n = 0
     for r in range(rows):
-        dy = uy - y[r]
-        z_lo = np.inf
-        z_hi = -np.inf
-        for b in range(block_min.shape[1]):
-            z_lo = min(z_lo, block_min[r, b])
-            z_hi = max(z_hi, block_max[r, b])
-        if z_lo == np.inf or all_in_range(x_far, dy, uz - z_hi, uz - z_lo, r2):
+        if _row_in_range(block_min, block_max, r, x_far, uy - y[r], uz, r2):
             continue
         lo = span_lo[r]
         hi = span_hi[r]
         for b in range(block_min.shape[1]):
-            if block_min[r, b] == np.inf:
-                continue  # no target
-            c0 = b * ROW_BLOCK
-            c1 = min(c0 + ROW_BLOCK, cols) - 1
-            dx0 = ux - x[c0]
-            dx1 = ux - x[c1]
-            dx_far = max(abs(dx0), abs(dx1))
-            dz_lo = uz - block_max[r, b]
-            dz_hi = uz - block_min[r, b]
-            if all_in_range(dx_far, dy, dz_lo, dz_hi, r2):
+            word = _run_out_of_range(kind, x, y, zt, block_min, block_max, r, b, ux, uy, uz, r2)
+            if word == 0:
                 continue
-            dx_near = 0.0 if dx0 * dx1 <= 0.0 else min(abs(dx0), abs(dx1))
-            out = all_out_of_range(dx_near, dy, dz_lo, dz_hi, r2)
-            word = np.uint64(0)  # the run's cells marked (ROW_BLOCK divides 64: one word)
-            for c in range(c0, c1 + 1):
-                if kind[r, c] == 0:
-                    continue
-                if not out and in_range_pair(ux, uy, uz, x[c], y[r], zt[r, c], r2):
-                    continue
-                bits[r, c] |= unseen
-                word |= np.uint64(1) << np.uint64(c & 63)
-                lo = min(lo, c)
-                hi = c
-                n += 1
-            settled[r, c0 >> 6] |= word
+            settled[r, (b * ROW_BLOCK) >> 6] |= word
+            for c in range(b * ROW_BLOCK, min(b * ROW_BLOCK + ROW_BLOCK, cols)):
+                if word & (np.uint64(1) << np.uint64(c & 63)):
+                    bits[r, c] |= unseen
+                    lo = min(lo, c)
+                    hi = c
+                    n += 1
         span_lo[r] = lo
         span_hi[r] = max(span_hi[r], hi)
     return n
+
+
+@njit(cache=True, nogil=True)
+def out_of_range_words(unseen, settled, kind, x, y, zt, block_min, block_max, ux, uy, uz, r2):
+    """:func:`mark_out_of_range` into bit rows: the targets out of range are set in ``unseen``
+    and ``settled`` (rows, ceil(cols / 64)) uint64, the other arguments as there."""
+    rows, cols = kind.shape
+    x_far = max(abs(ux - x[0]), abs(ux - x[cols - 1]))
+    for r in range(rows):
+        if _row_in_range(block_min, block_max, r, x_far, uy - y[r], uz, r2):
+            continue
+        for b in range(block_min.shape[1]):
+            word = _run_out_of_range(kind, x, y, zt, block_min, block_max, r, b, ux, uy, uz, r2)
+            if word:
+                unseen[r, (b * ROW_BLOCK) >> 6] |= word
+                settled[r, (b * ROW_BLOCK) >> 6] |= word
+
+
+@njit(cache=True, nogil=True)
+def unseen_words(unseen, settled, cells, cols):
+    """:func:`mark_unseen` into bit rows: the cells ``cells`` (flat indices) are set in
+    ``unseen`` and ``settled`` (rows, ceil(cols / 64)) uint64."""
+    for k in range(len(cells)):
+        r = cells[k] // cols
+        c = cells[k] - r * cols
+        bit = np.uint64(1) << np.uint64(c & 63)
+        unseen[r, c >> 6] |= bit
+        settled[r, c >> 6] |= bit
+
+
+@njit(cache=True, nogil=True)
+def _count_word(planes, r, w, carry):
+    """Add 1 to the bit-sliced counters of the cells set in ``carry`` (word ``w`` of row
+    ``r``): plane ``p`` of ``planes`` (P, rows, words) holds bit ``p`` of every count."""
+    for p in range(planes.shape[0]):
+        if not carry:
+            return
+        t = planes[p, r, w] & carry
+        planes[p, r, w] ^= carry
+        carry = t
+
+
+@njit(cache=True, nogil=True)
+def _list_pairs(word, base, uav, pair_cell, pair_uav, n):
+    """Append the cells set in ``word`` (flat index ``base`` + bit) with UAV ``uav``."""
+    while word:
+        low = word & (~word + np.uint64(1))  # the lowest set bit
+        pair_cell[n] = base + trailing_zeros(word)
+        pair_uav[n] = uav
+        n += 1
+        word ^= low
+    return n
+
+
+@njit(cache=True, nogil=True)
+def settle_words(maybe, settled, unseen, valid, near, trusted, fraction, planes, pair_cell,
+                 pair_uav, cols):  # fmt: skip
+    """:func:`settle` on bit rows, 64 cells at a time, for flat ground (:func:`burn_flat`).
+
+    Per UAV ``i`` a cell is seen when it has a target, is not next to a
+    footprint, and is neither settled (surely shadowed, unseen) nor maybe
+    shadowed; it needs a ray when it is not unseen and is next to a footprint,
+    its UAV position is not trusted, or it is maybe shadowed but not settled.
+    A cell that no UAV sees is lost (``fraction``; one loss per UAV that
+    does not see it otherwise) and its undecided pairs are listed; the loss
+    is added to bit-sliced counters (``planes``, one carry chain per word).
+
+    Parameters
+    ----------
+    maybe, settled, unseen : ndarray (n_uavs, rows, words) uint64
+        Bit rows per UAV (:func:`~geotrack.maps._shadows.kernels.burn_flat`,
+        :func:`out_of_range_words`, :func:`unseen_words`); cleared on return.
+    valid, near : ndarray (rows, words) uint64
+        Bit rows of the cells with a target, and of those next to a footprint.
+    trusted : ndarray (n_uavs,) bool
+        UAV positions whose bits are valid.
+    fraction : bool
+        As :func:`settle`.
+    planes : ndarray (P, rows, words) uint64
+        Bit-sliced loss counters (bit ``p`` of each cell's count in plane ``p``);
+        updated (:func:`add_counts` reads them).
+    pair_cell, pair_uav : ndarray (n_uavs * rows * cols,) int64
+        Receive the flat cell index and UAV of each undecided pair.
+    cols : int
+        Columns of the grid.
+
+    Returns
+    -------
+    int
+        Number of pairs written.
+    """
+    n_uavs, rows, words = maybe.shape
+    zero = np.uint64(0)
+    n = 0
+    for r in range(rows):
+        for w in range(words):
+            v = valid[r, w]
+            if v == zero:
+                for i in range(n_uavs):
+                    maybe[i, r, w] = zero
+                    settled[i, r, w] = zero
+                    unseen[i, r, w] = zero
+                continue
+            nr = near[r, w]
+            seen_any = zero
+            base = r * cols + 64 * w
+            for i in range(n_uavs):
+                m = maybe[i, r, w]
+                s = settled[i, r, w]
+                u = unseen[i, r, w]
+                maybe[i, r, w] = zero
+                settled[i, r, w] = zero
+                unseen[i, r, w] = zero
+                if trusted[i]:
+                    seen = v & ~(nr | m | s)
+                    ray = v & ~u & (nr | (m & ~s))
+                else:
+                    seen = zero
+                    ray = v & ~u
+                seen_any |= seen
+                if not fraction:
+                    _count_word(planes, r, w, v & ~seen)
+                    n = _list_pairs(ray, base, i, pair_cell, pair_uav, n)
+                else:
+                    maybe[i, r, w] = ray  # kept until every UAV's seen is known
+            if fraction:
+                lost = v & ~seen_any
+                _count_word(planes, r, w, lost)
+                for i in range(n_uavs):
+                    n = _list_pairs(maybe[i, r, w] & lost, base, i, pair_cell, pair_uav, n)
+                    maybe[i, r, w] = zero
+    return n
+
+
+@njit(cache=True, nogil=True)
+def add_counts(planes, cols, out):
+    """Add the bit-sliced counts of ``planes`` (P, rows, words) to ``out`` (rows * cols,)."""
+    for p in range(planes.shape[0]):
+        for r in range(planes.shape[1]):
+            for w in range(planes.shape[2]):
+                word = planes[p, r, w]
+                base = r * cols + 64 * w
+                while word:
+                    out[base + trailing_zeros(word)] += 1 << p
+                    word &= word - np.uint64(1)
 
 
 @njit(cache=True, nogil=True)
@@ -325,59 +461,6 @@ def settle(
                         pair_cell[n] = r * cols + c
                         pair_uav[n] = i
                         n += 1
-    return n
-
-
-@njit(cache=True, nogil=True)
-def settle_flat(maybe, sure, span_lo, span_hi, kind, fraction, lost, pair_cell):
-    """:func:`cover_to_bits` and :func:`settle` in one pass, for one trusted UAV on flat ground.
-
-    Parameters
-    ----------
-    maybe, sure : ndarray (rows, cols + 1) int32
-        Interval end points of :func:`burn_intervals`; cleared on return.
-    span_lo, span_hi : ndarray (rows,) int64
-        Columns touched in each row (near cells included).
-    kind : ndarray (rows, cols) uint8
-        0: no target, 1: a target, 2: a target next to a footprint (always a ray).
-    fraction : bool
-        Unused with one UAV (both modes count one loss); kept for symmetry.
-    lost : ndarray (rows * cols,) int64
-        Incremented in place for every cell not seen (undecided ones too).
-    pair_cell : ndarray (rows * cols,) int64
-        Receives the flat index of each undecided cell.
-
-    Returns
-    -------
-    int
-        Number of undecided cells written.
-    """
-    rows, cols = kind.shape
-    n = 0
-    for r in range(rows):
-        lo = span_lo[r]
-        hi = span_hi[r]
-        if lo > hi:
-            continue
-        m = 0
-        s = 0
-        base = r * cols
-        for c in range(lo, hi + 1):
-            m += maybe[r, c]
-            s += sure[r, c]
-            maybe[r, c] = 0
-            sure[r, c] = 0
-            k = kind[r, c]
-            if k == 0:
-                continue
-            if k == 2 or (s == 0 and m > 0):
-                lost[base + c] += 1
-                pair_cell[n] = base + c
-                n += 1
-            elif s > 0:
-                lost[base + c] += 1
-        maybe[r, hi + 1] = 0
-        sure[r, hi + 1] = 0
     return n
 
 

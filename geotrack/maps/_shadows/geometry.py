@@ -124,29 +124,17 @@ def burn_mask(
 
 @dataclass
 class Solids:
-    """One set of prisms (all grown, or all shrunk) in the two forms the kernels take.
+    """One set of prisms (all grown, or all shrunk) as edges, for the wedges over terrain.
 
-    ``edges`` (E, 4) ``[px, py, qx, qy]`` with ``top`` / ``base`` per edge:
-    every ring edge (wedges, :func:`~geotrack.maps._shadows.kernels.burn_wedges`).
-    ``concave_*``: the same for the prisms that are not convex
-    (:func:`~geotrack.maps._shadows.kernels.burn_intervals` on flat ground).
-    ``hull_*``: the convex ones' vertices and heights
-    (:func:`~geotrack.maps._shadows.kernels.burn_hulls`). ``building``: the World
-    building (row of :attr:`World.buildings`) of each edge.
+    ``edges`` (E, 4) ``[px, py, qx, qy]`` with ``top`` / ``base`` per edge: every
+    ring edge (:func:`~geotrack.maps._shadows.wedge_kernels.burn_wedges`).
+    ``building``: the World building (row of :attr:`World.buildings`) of each edge.
     """
 
     edges: NDArray[np.float64]
     top: NDArray[np.float64]
     base: NDArray[np.float64]
     building: NDArray[np.int64]
-    concave_edges: NDArray[np.float64]
-    concave_top: NDArray[np.float64]
-    concave_base: NDArray[np.float64]
-    hull_x: NDArray[np.float64]
-    hull_y: NDArray[np.float64]
-    hull_start: NDArray[np.int64]
-    hull_top: NDArray[np.float64]
-    hull_base: NDArray[np.float64]
 
 
 def solids(parts: NDArray, top: NDArray, base: NDArray, building: NDArray) -> Solids:
@@ -155,29 +143,9 @@ def solids(parts: NDArray, top: NDArray, base: NDArray, building: NDArray) -> So
     parts = shapely.orient_polygons(parts, exterior_cw=False)
     n = len(parts)
     edges, owner = ring_edges(parts, np.arange(n)) if n else (np.empty((0, 4)), np.empty(0, int))
-    # convex: no hole and no clockwise turn between consecutive edges of the exterior
-    nxt = np.roll(np.arange(len(edges)), -1)
-    ring_end = np.r_[owner[1:] != owner[:-1], True] if len(edges) else np.empty(0, bool)
-    first = np.r_[True, owner[1:] != owner[:-1]] if len(edges) else np.empty(0, bool)
-    nxt[ring_end] = np.flatnonzero(first)  # the last edge of each ring turns into its first
-    d = edges[:, 2:] - edges[:, :2]
-    turn = d[:, 0] * d[nxt, 1] - d[:, 1] * d[nxt, 0]
-    convex = np.ones(n, dtype=bool)
-    convex[owner[turn < 0]] = False
-    convex &= shapely.get_num_interior_rings(parts) == 0
-    concave = ~convex[owner]
-    hull_xy, hull_owner = shapely.get_coordinates(
-        shapely.get_exterior_ring(parts[convex]), return_index=True
-    )
-    keep = np.r_[hull_owner[1:] == hull_owner[:-1], False][: len(hull_owner)]  # no closing vertex
-    hull_xy, hull_owner = hull_xy[keep], hull_owner[keep]
-    start = np.searchsorted(hull_owner, np.arange(int(convex.sum()) + 1))
     return Solids(
-        np.ascontiguousarray(edges), top[owner], base[owner], building[owner].astype(np.int64),
-        np.ascontiguousarray(edges[concave]), top[owner[concave]], base[owner[concave]],
-        np.ascontiguousarray(hull_xy[:, 0]), np.ascontiguousarray(hull_xy[:, 1]),
-        start.astype(np.int64), top[convex], base[convex],
-    )  # fmt: skip
+        np.ascontiguousarray(edges), top[owner], base[owner], building[owner].astype(np.int64)
+    )
 
 
 @dataclass
@@ -191,6 +159,8 @@ class Casters:
     kernel); ``plus_handed`` / ``minus_handed`` (one per edge of ``plus`` /
     ``minus``): the roof of ``P+`` of a building in ``prisms`` (``+inf`` for
     the others), whose edges the wedges skip when the UAV is above it.
+    ``flat``: without a DEM, every building as convex pieces of any size, a
+    convex footprint whole (:func:`~geotrack.maps._shadows.kernels.burn_flat`).
     """
 
     plus: Solids
@@ -199,6 +169,7 @@ class Casters:
     prisms: Prisms
     plus_handed: NDArray[np.float64]
     minus_handed: NDArray[np.float64]
+    flat: Prisms | None
 
 
 def terrain_fills_columns(world: World) -> NDArray[np.bool_]:
@@ -234,9 +205,12 @@ def shadow_casters(world: World, eta: float) -> Casters:
         prisms = building_prisms(b.geometry.values, top, base, eta, pad)
         handed = np.full(len(b), np.inf)
         handed[prisms.building] = prisms.plus_top
+        flat = None
+        if world.terrain is None:
+            flat = building_prisms(b.geometry.values, top, base, eta, pad, max_vertices=None)
         return Casters(
             plus, minus, terrain_fills_columns(world), prisms, handed[plus.building],
-            handed[minus.building],
+            handed[minus.building], flat,
         )  # fmt: skip
 
     return cached(world, ("casters", eta), make)

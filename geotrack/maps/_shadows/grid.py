@@ -312,6 +312,7 @@ def grid_visibility(
     b = shapely.bounds(world.buildings.geometry.values).reshape(-1, 4)
     over = (b[:, 2] >= lo[0]) & (b[:, 0] <= hi[0]) & (b[:, 3] >= lo[1]) & (b[:, 1] <= hi[1])
     prisms = casters.prisms.subset(over[casters.prisms.building])
+    flat = None if casters.flat is None else casters.flat.subset(over[casters.flat.building])
     handed = (
         np.where(over[casters.plus.building], casters.plus_handed, -np.inf),
         np.where(over[minus.building], casters.minus_handed, -np.inf),
@@ -331,7 +332,8 @@ def grid_visibility(
         block_min=block_min, block_max=block_max, tile_min=tile_min(zt, TILE),
         valid=valid.reshape(rows, cols), near=near,
         kind=valid.reshape(rows, cols).astype(np.uint8) + near,
-        no_target=bit_rows(~valid.reshape(rows, cols)),
+        no_target=bit_rows(~valid.reshape(rows, cols)), valid_bits=bit_rows(valid.reshape(rows,
+        cols)), near_bits=bit_rows(near), flat=flat,
         cells=cells, targets=targets, pos=pos, n_uavs=n_uavs, n_theta=n_theta,
         trusted=trusted, reach=reach, zmin=zmin, casters=casters, sure_base=sure_base,
         prisms=prisms, handed=handed, horizon=horizon, sight=sight,
@@ -353,7 +355,7 @@ def grid_visibility(
     lost = np.zeros(m, dtype=np.int64)
     for w in workers:
         w.flush()
-        lost += w.lost
+        lost += w.losses()
         stats.rays += w.rays
     total = n_theta if mode == "fraction" else n_theta * n_uavs
     values[cells] = (total - lost[cells]) / n_theta

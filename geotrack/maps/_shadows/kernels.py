@@ -108,142 +108,6 @@ def far_scale(reach, dist, wz, z, top, tall, sure):
 
 
 @njit(cache=True, nogil=True)
-def _convex_rows(hx, hy, m, rows, cols, x0, y0, res, wx, wy, out_r, out_c0, out_c1):
-    """Row intervals of the cell centres inside or on the convex polygon ``(hx, hy)[:m]``.
-
-    The polygon is relative to ``(wx, wy)``, in either orientation. Both
-    chains from the top vertex are walked down row by row (one interpolation
-    per chain and row, the slope computed once per edge); a horizontal edge on
-    a row counts with both ends. Writes rows and first / last columns into
-    ``out_r``, ``out_c0``, ``out_c1`` (at least ``rows`` long) and returns
-    their number.
-    """
-    top = 0
-    y_min = hy[0]
-    x_min = hx[0]
-    x_max = hx[0]
-    for i in range(1, m):
-        if hy[i] > hy[top]:
-            top = i
-        y_min = min(y_min, hy[i])
-        x_min = min(x_min, hx[i])
-        x_max = max(x_max, hx[i])
-    if x_max + wx < x0 or x_min + wx > x0 + cols * res:  # left or right of the grid
-        return 0
-    r0 = max(0, int(np.ceil((y0 - hy[top] - wy) / res - 0.5)))
-    r1 = min(rows - 1, int(np.floor((y0 - y_min - wy) / res - 0.5)))
-    a = top  # forward chain: edge a -> a + 1
-    b = top  # backward chain: edge b -> b - 1
-    steps_a = -1
-    steps_b = -1
-    slope_a = 0.0
-    slope_b = 0.0
-    n = 0
-    for r in range(r0, r1 + 1):
-        yc = y0 - (r + 0.5) * res - wy
-        moved = steps_a < 0
-        steps_a = max(steps_a, 0)
-        while steps_a < m and hy[(a + 1) % m] > yc:
-            a = (a + 1) % m
-            steps_a += 1
-            moved = True
-        a1 = (a + 1) % m
-        if moved and hy[a] != hy[a1]:
-            slope_a = (hx[a1] - hx[a]) / (hy[a1] - hy[a])
-        moved = steps_b < 0
-        steps_b = max(steps_b, 0)
-        while steps_b < m and hy[(b - 1) % m] > yc:
-            b = (b - 1) % m
-            steps_b += 1
-            moved = True
-        b1 = (b - 1) % m
-        if moved and hy[b] != hy[b1]:
-            slope_b = (hx[b1] - hx[b]) / (hy[b1] - hy[b])
-        if hy[a] == hy[a1]:
-            la, ha = min(hx[a], hx[a1]), max(hx[a], hx[a1])
-        else:
-            la = hx[a] + (yc - hy[a]) * slope_a
-            ha = la
-        if hy[b] == hy[b1]:
-            lb, hb = min(hx[b], hx[b1]), max(hx[b], hx[b1])
-        else:
-            lb = hx[b] + (yc - hy[b]) * slope_b
-            hb = lb
-        c0 = max(0, int(np.ceil((min(la, lb) + wx - x0) / res - 0.5)))
-        c1 = min(cols - 1, int(np.floor((max(ha, hb) + wx - x0) / res - 0.5)))
-        if c0 > c1:
-            continue
-        out_r[n] = r
-        out_c0[n] = c0
-        out_c1[n] = c1
-        n += 1
-    return n
-
-
-@njit(cache=True, nogil=True)
-def _scan_convex(hx, hy, m, cover, span_lo, span_hi, x0, y0, res, wx, wy, out_r, out_c0, out_c1):
-    """Add the row intervals of a convex polygon (:func:`_convex_rows`) to ``cover``."""
-    rows = cover.shape[0]
-    n = _convex_rows(hx, hy, m, rows, cover.shape[1] - 1, x0, y0, res, wx, wy, out_r, out_c0,
-                     out_c1)  # fmt: skip
-    for k in range(n):
-        r, c0, c1 = out_r[k], out_c0[k], out_c1[k]
-        cover[r, c0] += 1
-        cover[r, c1 + 1] -= 1
-        span_lo[r] = min(span_lo[r], c0)
-        span_hi[r] = max(span_hi[r], c1)
-
-
-@njit(cache=True, nogil=True)
-def burn_intervals(
-    cover, span_lo, span_hi, x0, y0, res, wx, wy, wz, px, py, qx, qy, top, zbase, zt, reach, sure
-):
-    """The wedges of :func:`~geotrack.maps._shadows.wedge_kernels.burn_wedges` for targets all at
-    one height.
-
-    On flat ground every target is at height ``zt``, so the plane test of
-    :func:`~geotrack.maps._shadows.wedge_kernels.burn_wedges` only cuts each wedge at the scale
-    where the plane
-    reaches ``zt``; the wedge is then a plain quadrilateral. Each of its rows
-    adds ``+1`` at its first column and ``-1`` after its last to ``cover``; a
-    running sum along the row (:func:`cover_to_bits`) counts the wedges over
-    each cell.
-
-    Parameters
-    ----------
-    cover : ndarray (rows, cols + 1) int32
-        Interval end points, incremented in place.
-    span_lo, span_hi : ndarray (rows,) int64
-        Widened in place to cover every column touched in each row.
-    x0, y0, res, wx, wy, wz, px, py, qx, qy, top, zbase, reach :
-        As :func:`geotrack.maps._shadows.wedge_kernels.burn_wedges`.
-    zt : float
-        The targets' height (m).
-    sure : bool
-        False: the wedge reaches a little past the plane's cut (may be
-        shadowed). True: it stops a little short of it, and edges with
-        ``zbase > zt`` are left out (surely shadowed).
-    """
-    vx = np.empty(4)
-    vy = np.empty(4)
-    out_r = np.empty(cover.shape[0], dtype=np.int64)
-    out_c0 = np.empty(cover.shape[0], dtype=np.int64)
-    out_c1 = np.empty(cover.shape[0], dtype=np.int64)
-    for e in range(len(px)):
-        if sure and zt < zbase[e]:
-            continue
-        ax, ay, bx, by, den, tall, dist, use = edge_setup(px, py, qx, qy, top, e, wx, wy, wz)
-        if not use:
-            continue
-        s_far = far_scale(reach, dist, wz, zt, top[e], tall, sure)
-        if s_far <= 1.0:
-            continue
-        vx[0], vy[0], vx[1], vy[1] = ax, ay, bx, by
-        vx[2], vy[2], vx[3], vy[3] = s_far * bx, s_far * by, s_far * ax, s_far * ay
-        _scan_convex(vx, vy, 4, cover, span_lo, span_hi, x0, y0, res, wx, wy, out_r, out_c0, out_c1)
-
-
-@njit(cache=True, nogil=True)
 def footprint_distance(vx, vy, v0, n, wx, wy):
     """Horizontal distance (m) from ``W`` to the convex footprint ``(vx, vy)[v0 : v0 + n]``
     (counter-clockwise), 0 when ``W`` is strictly inside it."""
@@ -295,49 +159,173 @@ def sweep_hull(vx, vy, v0, n, wx, wy, s_far, hx, hy):
 
 
 @njit(cache=True, nogil=True)
-def burn_hulls(
-    cover, span_lo, span_hi, x0, y0, res, wx, wy, wz, vx, vy, start, top, zbase, zt, reach, sure
-):
-    """The shadows of convex prisms on flat ground, as row intervals (see :func:`burn_intervals`).
+def polygon_lines(hx, hy, m, lines):
+    """The left and right boundary lines of a convex polygon ``(hx, hy)[:m]`` (either orientation).
 
-    For a convex footprint ``F`` the union of its wedges is the homothetic
-    sweep ``{W + s (c - W) : c in F, 1 <= s <= s_far}``, itself convex: the
-    hull of ``F`` and its copy scaled by ``s_far`` about ``W``
-    (:func:`sweep_hull`). One interval per row and prism, instead of one per
-    wedge.
+    A convex polygon is the intersection of its edges' half-planes: at a
+    height ``y`` within its extent its points lie between the largest ``x``
+    of the lines bounding it on the left and the smallest of those on the
+    right (horizontal edges only bound ``y``). Fills ``lines[0]`` (left) and
+    ``lines[1]`` (right) with ``(px, py, dx/dy)`` rows (``x = px + (y - py)
+    dx/dy``); returns how many lines each side has.
+    """
+    area = 0.0
+    for i in range(m):
+        j = (i + 1) % m
+        area += hx[i] * hy[j] - hx[j] * hy[i]
+    n_left = 0
+    n_right = 0
+    for i in range(m):
+        j = (i + 1) % m
+        dy = hy[j] - hy[i]
+        if dy == 0.0:
+            continue
+        if (dy > 0.0) == (area > 0.0):  # interior on the left of i -> j when ccw: x <= line
+            side, k = 1, n_right
+            n_right += 1
+        else:
+            side, k = 0, n_left
+            n_left += 1
+        lines[side, k, 0] = hx[i]
+        lines[side, k, 1] = hy[i]
+        lines[side, k, 2] = (hx[j] - hx[i]) / dy
+    return n_left, n_right
+
+
+@njit(cache=True, nogil=True)
+def row_span(lines, n_left, n_right, yc, wx, x0, res, cols):
+    """First and last column whose centre is in the polygon of ``lines`` (:func:`polygon_lines`)
+    on the row at ``yc`` (relative to ``W``)."""
+    xl = -np.inf
+    xr = np.inf
+    for k in range(n_left):
+        xl = max(xl, lines[0, k, 0] + (yc - lines[0, k, 1]) * lines[0, k, 2])
+    for k in range(n_right):
+        xr = min(xr, lines[1, k, 0] + (yc - lines[1, k, 1]) * lines[1, k, 2])
+    if xl > xr:
+        return 1, 0
+    c0 = max(0, int(np.ceil((xl + wx - x0) / res - 0.5)))
+    c1 = min(cols - 1, int(np.floor((xr + wx - x0) / res - 0.5)))
+    return c0, c1
+
+
+@njit(cache=True, nogil=True)
+def _hull_rows(hx, hy, m, rows, cols, x0, y0, res, wx, wy, lines):
+    """Rows ``r0 .. r1`` a convex polygon ``(hx, hy)[:m]`` (relative to ``W``) may cover, and
+    its boundary lines (:func:`polygon_lines` into ``lines``); ``r0 > r1`` when it is off the
+    grid."""
+    x_lo = hx[0]
+    x_hi = hx[0]
+    y_lo = hy[0]
+    y_hi = hy[0]
+    for i in range(1, m):
+        x_lo = min(x_lo, hx[i])
+        x_hi = max(x_hi, hx[i])
+        y_lo = min(y_lo, hy[i])
+        y_hi = max(y_hi, hy[i])
+    if x_hi + wx < x0 or x_lo + wx > x0 + cols * res:  # left or right of the grid
+        return 1, 0, 0, 0
+    r0 = max(0, int(np.ceil((y0 - wy - y_hi) / res - 0.5)))
+    r1 = min(rows - 1, int(np.floor((y0 - wy - y_lo) / res - 0.5)))
+    n_left, n_right = polygon_lines(hx, hy, m, lines)
+    return r0, r1, n_left, n_right
+
+
+@njit(cache=True, nogil=True)
+def burn_flat(
+    maybe, settled, cols, x0, y0, res, wx, wy, wz, pvx, pvy, pstart, ptop, mvx, mvy, mstart,
+    mtop, mbase, zt, reach,
+):  # fmt: skip
+    """The shadows of convex prisms on flat ground (every target at height ``zt``), as bit rows.
+
+    For a convex footprint ``F`` the union of its wedges (the shadow of
+    :mod:`geotrack.maps._shadows.grid`) is the homothetic sweep ``{W + s (c -
+    W) : c in F, 1 <= s <= s_far}``, itself convex: the hull of ``F`` and its
+    copy scaled by ``s_far`` about ``W`` (:func:`sweep_hull`), one interval
+    per row. ``P+``'s sweep reaches a little past the scale where the plane
+    through ``W`` and the roof meets ``zt`` (may be shadowed: ``maybe``),
+    ``P-``'s stops a little short of it (surely shadowed: ``settled``); a
+    prism at or above ``W`` sweeps to ``reach``.
+
+    The pieces are burned nearest first, and a row of a ``P+`` sweep whose
+    cells are all settled already (surely shadowed by a nearer piece, out of
+    view, or without a target) is skipped with its ``P-`` row: it decides no
+    cell. A piece whose rows all are is skipped before its ``P-`` sweep is
+    made.
 
     Parameters
     ----------
-    cover, span_lo, span_hi, x0, y0, res, wx, wy, wz, zt, reach, sure :
-        As :func:`burn_intervals`.
-    vx, vy : ndarray float64
-        Footprint vertices (m), counter-clockwise, each ring without its
-        closing vertex, prism after prism.
-    start : ndarray (P + 1,) int64
-        Prism ``k`` owns vertices ``start[k] : start[k + 1]``.
-    top, zbase : ndarray (P,) float64
-        Roof of each prism; with ``sure``, the lowest target height it may
-        surely shadow.
+    maybe : ndarray (rows, ceil(cols / 64)) uint64
+        Bit rows (:func:`all_settled`) of the cells that may be shadowed; OR-ed.
+    settled : ndarray (rows, ceil(cols / 64)) uint64
+        Bit rows of the settled cells (surely shadowed, out of view, or
+        without a target); the cells ``P-`` surely shadows are added.
+    cols : int
+        Columns of the grid.
+    x0, y0, res : float
+        Top-left grid corner and cell size (m).
+    wx, wy, wz : float
+        UAV position (m).
+    pvx, pvy, pstart, ptop : ndarray
+        ``P+``'s convex pieces (:class:`~geotrack.maps._shadows.prisms.Prisms`):
+        vertices (m, counter-clockwise), piece ``k`` owning ``pstart[k] :
+        pstart[k + 1]``, roof heights (m).
+    mvx, mvy, mstart, mtop, mbase : ndarray
+        The same for ``P-`` (piece ``k`` of ``P-`` is piece ``k`` of ``P+``
+        shrunk; none when empty), and the lowest target each piece may surely
+        shadow (m).
+    zt : float
+        The targets' height (m).
+    reach : float
+        Horizontal distance (m) from ``W`` beyond which no cell lies.
     """
-    hx = np.empty(256)
-    hy = np.empty(256)
-    out_r = np.empty(cover.shape[0], dtype=np.int64)
-    out_c0 = np.empty(cover.shape[0], dtype=np.int64)
-    out_c1 = np.empty(cover.shape[0], dtype=np.int64)
-    for k in range(len(start) - 1):
-        if sure and zt < zbase[k]:
-            continue
-        v0 = start[k]
-        n = start[k + 1] - v0
-        if 2 * n + 2 > len(hx):
-            hx = np.empty(2 * n + 2)
-            hy = np.empty(2 * n + 2)
-        tall = top[k] >= wz
-        dist = footprint_distance(vx, vy, v0, n, wx, wy)
+    rows = maybe.shape[0]
+    size = 16
+    for k in range(len(ptop)):
+        size = max(size, 2 * max(pstart[k + 1] - pstart[k], mstart[k + 1] - mstart[k]) + 2)
+    hx = np.empty(size)
+    hy = np.empty(size)
+    lines_p = np.empty((2, size, 3))
+    lines_m = np.empty((2, size, 3))
+    near = np.empty(len(ptop))
+    for k in range(len(ptop)):
+        near[k] = footprint_distance(pvx, pvy, pstart[k], pstart[k + 1] - pstart[k], wx, wy)
+    for k in np.argsort(near):
+        dist = near[k]
+        tall = ptop[k] >= wz
         if tall and dist == 0.0:
             continue  # the UAV is in the solid: such positions are never trusted
-        s_far = far_scale(reach, dist, wz, zt, top[k], tall, sure)
-        if s_far <= 1.0:
+        s_far = far_scale(reach, dist, wz, zt, ptop[k], tall, False)
+        v0 = pstart[k]
+        m = sweep_hull(pvx, pvy, v0, pstart[k + 1] - v0, wx, wy, s_far, hx, hy)
+        r0, r1, nl_p, nr_p = _hull_rows(hx, hy, m, rows, cols, x0, y0, res, wx, wy, lines_p)
+        hidden = True
+        for r in range(r0, r1 + 1):
+            c0, c1 = row_span(lines_p, nl_p, nr_p, y0 - (r + 0.5) * res - wy, wx, x0, res, cols)
+            if c0 <= c1 and not all_settled(settled, r, c0, c1):
+                r0 = r  # the rows above are settled
+                hidden = False
+                break
+        if hidden:
             continue
-        m = sweep_hull(vx, vy, v0, n, wx, wy, s_far, hx, hy)
-        _scan_convex(hx, hy, m, cover, span_lo, span_hi, x0, y0, res, wx, wy, out_r, out_c0, out_c1)
+        u0 = mstart[k]
+        un = mstart[k + 1] - u0
+        m_r0, m_r1, nl_m, nr_m = 1, 0, 0, 0  # no P- sweep: nothing surely shadowed
+        if un >= 3 and zt >= mbase[k]:
+            dist_m = footprint_distance(mvx, mvy, u0, un, wx, wy)
+            tall_m = mtop[k] >= wz
+            s_sure = far_scale(reach, dist_m, wz, zt, mtop[k], tall_m, True)
+            if s_sure > 1.0 and not (tall_m and dist_m == 0.0):
+                mm = sweep_hull(mvx, mvy, u0, un, wx, wy, s_sure, hx, hy)
+                m_r0, m_r1, nl_m, nr_m = _hull_rows(hx, hy, mm, rows, cols, x0, y0, res, wx, wy,
+                                                    lines_m)  # fmt: skip
+        for r in range(r0, r1 + 1):
+            yc = y0 - (r + 0.5) * res - wy
+            c0, c1 = row_span(lines_p, nl_p, nr_p, yc, wx, x0, res, cols)
+            if c0 > c1 or all_settled(settled, r, c0, c1):
+                continue
+            settle_cells(maybe, r, c0, c1)
+            if m_r0 <= r <= m_r1:
+                s0, s1 = row_span(lines_m, nl_m, nr_m, yc, wx, x0, res, cols)
+                if s0 <= s1:
+                    settle_cells(settled, r, s0, s1)

@@ -27,11 +27,13 @@ from geotrack.maps._shadows.kernels import (
     all_settled,
     far_scale,
     footprint_distance,
+    polygon_lines,
+    row_span,
     settle_cells,
     sweep_hull,
 )
 from geotrack.maps._shadows.prisms import PRISM_VERTICES
-from geotrack.maps._shadows.wedge_kernels import _REL, box_min, polygon_lines, row_span, run_bounds
+from geotrack.maps._shadows.wedge_kernels import _REL, box_min, run_bounds
 
 #: Vertices of a sweep hull of a footprint of :data:`PRISM_VERTICES` vertices.
 _HULL = 2 * PRISM_VERTICES + 2

@@ -63,13 +63,18 @@ class Prisms:
                       self.minus_base[keep], self.building[keep])  # fmt: skip
 
 
-def convex_pieces(polygon: shapely.Polygon) -> list[shapely.Polygon]:
-    """Convex pieces of at most :data:`PRISM_VERTICES` vertices covering ``polygon`` exactly.
+def convex_pieces(
+    polygon: shapely.Polygon, max_vertices: int | None = PRISM_VERTICES
+) -> list[shapely.Polygon]:
+    """Convex pieces covering ``polygon`` exactly, of at most ``max_vertices`` vertices.
 
     Parameters
     ----------
     polygon : shapely.Polygon
         A footprint (holes allowed).
+    max_vertices : int or None
+        Most vertices of a piece (at least 4); None: a convex polygon is one
+        piece whatever its vertices.
 
     Returns
     -------
@@ -79,7 +84,8 @@ def convex_pieces(polygon: shapely.Polygon) -> list[shapely.Polygon]:
         triangulation order) where their union is a convex quadrilateral.
     """
     coords = shapely.get_num_coordinates(shapely.get_exterior_ring(polygon)) - 1
-    if not polygon.interiors and coords <= PRISM_VERTICES and _convex(polygon):
+    small = max_vertices is None or coords <= max_vertices
+    if not polygon.interiors and small and _convex(polygon):
         return [polygon]
     tris = list(shapely.get_parts(shapely.constrained_delaunay_triangles(polygon)))
     edge_of: dict[frozenset, list[int]] = {}
@@ -111,16 +117,44 @@ def convex_pieces(polygon: shapely.Polygon) -> list[shapely.Polygon]:
     return pieces
 
 
+def _exactly_convex(polys: NDArray) -> NDArray[np.bool_]:
+    """Which polygons (counter-clockwise, no holes; empty ones count) turn left or go straight
+    at every vertex, in exact signs of their float64 cross products."""
+    ring = shapely.get_exterior_ring(polys)
+    xy, which = shapely.get_coordinates(ring, return_index=True)
+    ok = np.ones(len(polys), dtype=bool)
+    if len(xy) == 0:
+        return ok
+    start = np.searchsorted(which, np.arange(len(polys) + 1))
+    count = np.diff(start) - 1  # vertices without the closing one
+    local = np.arange(len(xy)) - start[which]
+    keep = local < count[which]
+    idx = np.flatnonzero(keep)
+    nxt = start[which[idx]] + (local[idx] + 1) % count[which[idx]]
+    nxt2 = start[which[idx]] + (local[idx] + 2) % count[which[idx]]
+    d1 = xy[nxt] - xy[idx]
+    d2 = xy[nxt2] - xy[nxt]
+    turn = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+    ok[which[idx[turn < 0]]] = False
+    ok &= shapely.get_num_interior_rings(polys) <= 0
+    return ok
+
+
 def _convex(polygon: shapely.Polygon) -> bool:
     """Whether ``polygon`` (no holes) equals its convex hull, up to float rounding."""
     return bool(shapely.convex_hull(polygon).area - polygon.area <= 1e-9 * max(polygon.area, 1.0))
 
 
 def building_prisms(
-    polygons: NDArray, top: NDArray, base: NDArray, eta: float, pad: float
+    polygons: NDArray,
+    top: NDArray,
+    base: NDArray,
+    eta: float,
+    pad: float,
+    max_vertices: int | None = PRISM_VERTICES,
 ) -> Prisms:
     """:class:`Prisms` of every footprint whose pieces all grow and shrink into convex
-    polygons of at most :data:`PRISM_VERTICES` vertices (the others are left out).
+    polygons of at most ``max_vertices`` vertices (the others are left out).
 
     Parameters
     ----------
@@ -133,25 +167,34 @@ def building_prisms(
         raised by it.
     pad : float
         Growth and shrinkage of the pieces (m, ``eta`` plus the rasteriser's margin).
+    max_vertices : int or None
+        Most vertices of a piece (:func:`convex_pieces`); None: no limit (every
+        footprint is kept, a convex one whole).
     """
     pieces, owner = [], []
     for k, poly in enumerate(polygons):
-        for piece in convex_pieces(poly):
+        for piece in convex_pieces(poly, max_vertices):
             pieces.append(piece)
             owner.append(k)
     pieces_arr = np.array(pieces, dtype=object)
     owner_arr = np.array(owner, dtype=np.int64)
+    # the hull of a grown piece contains it (convex up to the buffer's rounding)
     grown = shapely.orient_polygons(
-        shapely.buffer(pieces_arr, pad, join_style="mitre", mitre_limit=_MITRE_LIMIT),
+        shapely.convex_hull(
+            shapely.buffer(pieces_arr, pad, join_style="mitre", mitre_limit=_MITRE_LIMIT)
+        ),
         exterior_cw=False,
     )
     shrunk = shapely.buffer(pieces_arr, -pad / np.cos(np.pi / 4.0), quad_segs=1)
     shrunk = shapely.orient_polygons(shrunk, exterior_cw=False)
+    # a shrunk piece that is not one exactly convex polygon is dropped (nothing surely
+    # shadowed by it)
+    shrunk[(shapely.get_type_id(shrunk) != 3) | ~_exactly_convex(shrunk)] = shapely.Polygon()
     grown_n = shapely.get_num_coordinates(grown) - 1
     shrunk_n = np.where(shapely.is_empty(shrunk), 0, shapely.get_num_coordinates(shrunk) - 1)
-    fits = (grown_n <= PRISM_VERTICES) & (shrunk_n <= PRISM_VERTICES)
-    fits &= shapely.get_type_id(grown) == 3  # one polygon each (3: Polygon)
-    fits &= (shapely.get_type_id(shrunk) == 3) | (shrunk_n == 0)
+    fits = shapely.get_type_id(grown) == 3  # one polygon each (3: Polygon)
+    if max_vertices is not None:
+        fits &= (grown_n <= max_vertices) & (shrunk_n <= max_vertices)
     whole = np.ones(len(polygons), dtype=bool)
     whole[owner_arr[~fits]] = False  # a building is burned here whole or not at all
     keep = whole[owner_arr]

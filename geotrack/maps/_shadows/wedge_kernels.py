@@ -16,7 +16,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from geotrack.maps._shadows.kernels import all_settled, edge_setup, far_scale, settle_cells
+from geotrack.maps._shadows.kernels import (
+    all_settled,
+    edge_setup,
+    far_scale,
+    polygon_lines,
+    row_span,
+    settle_cells,
+)
 
 #: Relative float64 rounding allowance of the plane heights (a few ulps per operation).
 _REL = 1e-14
@@ -56,57 +63,6 @@ def box_min(tile_min, x0, y0, res, x_lo, x_hi, y_lo, y_hi):
         for c in range(c0, c1 + 1):
             low = min(low, tile_min[r, c])
     return low
-
-
-@njit(cache=True, nogil=True)
-def polygon_lines(hx, hy, m, lines):
-    """The left and right boundary lines of a convex polygon ``(hx, hy)[:m]`` (either orientation).
-
-    A convex polygon is the intersection of its edges' half-planes: at a
-    height ``y`` within its extent its points lie between the largest ``x``
-    of the lines bounding it on the left and the smallest of those on the
-    right (horizontal edges only bound ``y``). Fills ``lines[0]`` (left) and
-    ``lines[1]`` (right) with ``(px, py, dx/dy)`` rows (``x = px + (y - py)
-    dx/dy``); returns how many lines each side has.
-    """
-    area = 0.0
-    for i in range(m):
-        j = (i + 1) % m
-        area += hx[i] * hy[j] - hx[j] * hy[i]
-    n_left = 0
-    n_right = 0
-    for i in range(m):
-        j = (i + 1) % m
-        dy = hy[j] - hy[i]
-        if dy == 0.0:
-            continue
-        if (dy > 0.0) == (area > 0.0):  # interior on the left of i -> j when ccw: x <= line
-            side, k = 1, n_right
-            n_right += 1
-        else:
-            side, k = 0, n_left
-            n_left += 1
-        lines[side, k, 0] = hx[i]
-        lines[side, k, 1] = hy[i]
-        lines[side, k, 2] = (hx[j] - hx[i]) / dy
-    return n_left, n_right
-
-
-@njit(cache=True, nogil=True)
-def row_span(lines, n_left, n_right, yc, wx, x0, res, cols):
-    """First and last column whose centre is in the polygon of ``lines`` (:func:`polygon_lines`)
-    on the row at ``yc`` (relative to ``W``)."""
-    xl = -np.inf
-    xr = np.inf
-    for k in range(n_left):
-        xl = max(xl, lines[0, k, 0] + (yc - lines[0, k, 1]) * lines[0, k, 2])
-    for k in range(n_right):
-        xr = min(xr, lines[1, k, 0] + (yc - lines[1, k, 1]) * lines[1, k, 2])
-    if xl > xr:
-        return 1, 0
-    c0 = max(0, int(np.ceil((xl + wx - x0) / res - 0.5)))
-    c1 = min(cols - 1, int(np.floor((xr + wx - x0) / res - 0.5)))
-    return c0, c1
 
 
 @njit(cache=True, nogil=True)

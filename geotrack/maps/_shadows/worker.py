@@ -45,6 +45,8 @@ class ShadowJob:
     near: NDArray[np.bool_]  # (rows, cols)
     kind: NDArray[np.uint8]  # (rows, cols): 0 no target, 1 target, 2 target near a footprint
     no_target: NDArray[np.uint64]  # (rows, ceil(cols / 64)) bit rows: the cells without a target
+    valid_bits: NDArray[np.uint64]  # the same bit rows of the cells with a target
+    near_bits: NDArray[np.uint64]  # the same bit rows of the cells next to a footprint
     cells: NDArray[np.int64]  # flat indices of the valid cells
     targets: NDArray[np.float64]  # (len(cells), 3)
     pos: NDArray[np.float64]  # (n_theta * n_uavs, 3)
@@ -56,6 +58,7 @@ class ShadowJob:
     casters: Casters
     sure_base: NDArray[np.float64]  # per P- edge: lowest target it may surely shadow (m)
     prisms: Prisms  # pieces of the buildings that can meet a segment (minus_base: sure bases)
+    flat: Prisms | None  # without a DEM: every building that can meet a segment, as convex pieces
     handed: tuple[NDArray, NDArray]  # per P+ / P- edge: casters.*_handed, -inf for the others
     horizon: TerrainBounds | None
     sight: TargetSight | None  # sensor and coverage rule for ``targets`` (all known)
@@ -70,10 +73,17 @@ class ShadowWorker:
         self.job = job
         rows, cols = job.zt.shape
         n = job.n_uavs
-        self.bits = np.zeros((n, rows, cols), dtype=np.uint8)
-        flat = (rows, cols + 1) if job.horizon is None else (1, 1)
-        self.cover_maybe = np.zeros(flat, dtype=np.int32)
-        self.cover_sure = np.zeros(flat, dtype=np.int32)
+        words = job.no_target.shape
+        self.planes = np.zeros((0, *words), dtype=np.uint64)
+        if job.flat is not None:  # flat ground: bit rows per UAV, bit-sliced loss counters
+            self.bits = np.zeros((n, 1, 1), dtype=np.uint8)
+            self.maybe = np.zeros((n, *words), dtype=np.uint64)
+            self.unseen = np.zeros((n, *words), dtype=np.uint64)
+            self.flat_settled = np.zeros((n, *words), dtype=np.uint64)
+            most = job.n_theta * (1 if job.fraction else n)  # the largest count
+            self.planes = np.zeros((int(most).bit_length(), *words), dtype=np.uint64)
+        else:
+            self.bits = np.zeros((n, rows, cols), dtype=np.uint8)
         self.settled = np.empty_like(job.no_target)
         self.span_lo = np.empty(rows, dtype=np.int64)
         self.span_hi = np.empty(rows, dtype=np.int64)
@@ -101,10 +111,7 @@ class ShadowWorker:
     def waypoint(self, k: int) -> None:
         """Burn the shadows of waypoint ``k``'s UAVs, settle the cells, queue the rays."""
         job = self.job
-        c = job.casters
-        x0, y0, res = job.grid
         first = k * job.n_uavs
-        rows, cols = job.zt.shape
         sight = job.sight
         # without elevation limits the sensor is tested on the grid (mark_out_of_range),
         # the coverage per target; otherwise both per target (TargetSight.at)
@@ -113,7 +120,58 @@ class ShadowWorker:
             (sight.coverage_at if on_grid else sight.at)(job.pos[first + i])
             for i in range(job.n_uavs)
         ]  # fmt: skip
-        limited = any(v is not None for v in views)
+        ranged = [
+            on_grid and sight is not None and not sight.surely_in_view(job.pos[first + i])
+            for i in range(job.n_uavs)
+        ]  # fmt: skip
+        if job.flat is not None:
+            self._flat_waypoint(first, views, ranged)
+        else:
+            self._terrain_waypoint(first, views, ranged)
+
+    def _flat_waypoint(self, first: int, views: list, ranged: list[bool]) -> None:
+        """:meth:`waypoint` on flat ground: bit rows (:func:`kernels.burn_flat`), settled 64
+        cells at a time (:func:`cell_kernels.settle_words`)."""
+        job = self.job
+        q = job.flat
+        assert q is not None
+        x0, y0, res = job.grid
+        cols = job.zt.shape[1]
+        for i in range(job.n_uavs):
+            j = first + i
+            wx, wy, wz = job.pos[j]
+            settled = self.flat_settled[i]
+            settled[:] = job.no_target
+            view = views[i]
+            if view is not None:
+                cells_k.unseen_words(self.unseen[i], settled, job.cells[np.flatnonzero(~view)],
+                                     cols)  # fmt: skip
+            if ranged[i] and job.sight is not None:
+                cells_k.out_of_range_words(
+                    self.unseen[i], settled, job.kind, job.x, job.y, job.zt, job.block_min,
+                    job.block_max, wx, wy, wz, job.sight.rule.sensor.range_squared,
+                )  # fmt: skip
+            if job.trusted[j]:
+                kern.burn_flat(
+                    self.maybe[i], settled, cols, x0, y0, res, wx, wy, wz, q.plus_x, q.plus_y,
+                    q.plus_start, q.plus_top, q.minus_x, q.minus_y, q.minus_start, q.minus_top,
+                    q.minus_base, job.zmin, float(job.reach[j]),
+                )  # fmt: skip
+        n = cells_k.settle_words(
+            self.maybe, self.flat_settled, self.unseen, job.valid_bits, job.near_bits,
+            job.trusted[first : first + job.n_uavs], job.fraction, self.planes, self.pair_cell,
+            self.pair_uav, cols,
+        )  # fmt: skip
+        self._queue(n, first, self.pair_uav[:n])
+
+    def _terrain_waypoint(self, first: int, views: list, ranged: list[bool]) -> None:
+        """:meth:`waypoint` over a DEM: shadow bits per cell (:func:`prism_kernels.burn_prisms`,
+        :func:`wedge_kernels.burn_wedges`, the terrain test), then :func:`cell_kernels.settle`."""
+        job = self.job
+        c = job.casters
+        x0, y0, res = job.grid
+        cols = job.zt.shape[1]
+        sight = job.sight
         if not job.trusted[first : first + job.n_uavs].all():
             self.span_lo[:] = 0
             self.span_hi[:] = cols - 1
@@ -131,39 +189,13 @@ class ShadowWorker:
                     self.bits[i], job.cells[np.flatnonzero(~view)], self.span_lo, self.span_hi,
                     self.settled,
                 )  # fmt: skip
-            if on_grid and sight is not None and not sight.surely_in_view(job.pos[j]):
-                limited |= cells_k.mark_out_of_range(
+            if ranged[i] and sight is not None:
+                cells_k.mark_out_of_range(
                     self.bits[i], self.settled, self.span_lo, self.span_hi, job.kind, job.x,
                     job.y, job.zt, job.block_min, job.block_max, wx, wy, wz,
                     sight.rule.sensor.range_squared,
-                ) > 0  # fmt: skip
-            if job.trusted[j] and job.horizon is None:  # flat ground: one target height
-                for cover, solid, sure in (
-                    (self.cover_maybe, c.plus, False),
-                    (self.cover_sure, c.minus, True),
-                ):
-                    e = solid.concave_edges
-                    kern.burn_intervals(
-                        cover, self.span_lo, self.span_hi, x0, y0, res, wx, wy, wz,
-                        e[:, 0], e[:, 1], e[:, 2], e[:, 3], solid.concave_top,
-                        solid.concave_base, job.zmin, float(job.reach[j]), sure,
-                    )  # fmt: skip
-                    kern.burn_hulls(
-                        cover, self.span_lo, self.span_hi, x0, y0, res, wx, wy, wz,
-                        solid.hull_x, solid.hull_y, solid.hull_start, solid.hull_top,
-                        solid.hull_base, job.zmin, float(job.reach[j]), sure,
-                    )  # fmt: skip
-                if not limited and job.n_uavs == 1:
-                    n = cells_k.settle_flat(
-                        self.cover_maybe, self.cover_sure, self.span_lo, self.span_hi,
-                        job.kind, job.fraction, self.lost, self.pair_cell,
-                    )  # fmt: skip
-                    self._queue(n, first)
-                    return
-                cells_k.cover_to_bits(
-                    self.cover_maybe, self.cover_sure, self.span_lo, self.span_hi, self.bits[i]
-                )
-            elif job.trusted[j]:
+                )  # fmt: skip
+            if job.trusted[j]:
                 p, m, q = c.plus, c.minus, job.prisms
                 prisms_k.burn_prisms(
                     self.bits[i], self.settled, self.span_lo, self.span_hi, job.zt, job.block_min,
@@ -235,3 +267,10 @@ class ShadowWorker:
             np.subtract.at(self.lost, key // job.n_theta, 1)
         else:
             np.subtract.at(self.lost, cell, 1)
+
+    def losses(self) -> NDArray[np.int64]:
+        """Waypoints (or UAV positions, in count mode) lost per cell (flat index), after
+        :meth:`flush`: the per-cell counts and the bit-sliced ones."""
+        lost = self.lost.copy()
+        cells_k.add_counts(self.planes, self.job.zt.shape[1], lost)
+        return lost

@@ -9,7 +9,7 @@ the shadow bits of :mod:`geotrack.maps._shadows.kernels`:
   rule), for the masks computed once per map.
 * :func:`mark_unseen`, :func:`mark_out_of_range`: the cells a UAV position
   cannot see whatever the obstacles (coverage, sensor) into shadow bits;
-  :func:`unseen_words`, :func:`out_of_range_words`: the same into bit rows.
+  :func:`unseen_words`, :func:`out_of_range_flat`: the same into bit rows.
 * :func:`settle`, :func:`settle_one`, :func:`settle_pair`: one waypoint's
   bits into seen / lost / a ray to cast; :func:`settle_words`: the same on
   flat ground, from bit rows, 64 cells at a time, into bit-sliced counters
@@ -75,23 +75,26 @@ def burn_polygons(mask, x0, y0, res, ex0, ey0, ex1, ey1, edge_start, ylo, yhi):
                     if ya == yc:
                         ca = max(0, int(np.ceil((min(ex0[e], ex1[e]) - x0) / res - 0.5)))
                         cb = min(cols - 1, int(np.floor((max(ex0[e], ex1[e]) - x0) / res - 0.5)))
-                        for c in range(ca, cb + 1):
-                            mask[r, c] = True
+                        mask[r, ca : cb + 1] = True
                     continue
                 if (ya <= yc < yb) or (yb <= yc < ya):  # half-open: each vertex counted once
-                    xs[n] = ex0[e] + (yc - ya) * (ex1[e] - ex0[e]) / (yb - ya)
+                    xv = ex0[e] + (yc - ya) * (ex1[e] - ex0[e]) / (yb - ya)
+                    i = n  # insertion into the sorted crossings (a few per row)
+                    while i > 0 and xs[i - 1] > xv:
+                        xs[i] = xs[i - 1]
+                        i -= 1
+                    xs[i] = xv
                     n += 1
                 elif yc == ya or yc == yb:  # the top vertex of an edge: on the boundary
                     xv = ex0[e] if yc == ya else ex1[e]
                     c = int(np.floor((xv - x0) / res))
                     if 0 <= c < cols and x0 + (c + 0.5) * res == xv:
                         mask[r, c] = True
-            xs[:n].sort()
             for i in range(0, n - 1, 2):
                 ca = max(0, int(np.ceil((xs[i] - x0) / res - 0.5)))
                 cb = min(cols - 1, int(np.floor((xs[i + 1] - x0) / res - 0.5)))
-                for c in range(ca, cb + 1):
-                    mask[r, c] = True
+                if ca <= cb:
+                    mask[r, ca : cb + 1] = True
 
 
 @njit(cache=True, nogil=True)
@@ -127,45 +130,49 @@ def mark_unseen(bits, cells, span_lo, span_hi, settled):
 
 
 @njit(cache=True, nogil=True)
-def _row_in_range(block_min, block_max, r, x_far, dy, uz, r2):
-    """Whether row ``r`` has no target or all of them are surely in range (see
-    :func:`mark_out_of_range`): ``x_far`` the largest horizontal x offset (m) of the grid's
-    cells from the UAV, ``dy`` the row's y offset (m), ``uz`` the UAV's height (m)."""
+def _row_out_of_range(kind, x, y, zt, block_min, block_max, r, ux, uy, uz, r2, out):
+    """The targets of row ``r`` out of range (see :func:`mark_out_of_range`) as bit rows:
+    ``out`` (ceil(cols / 64),) uint64 receives them; returns whether there is any. Rows,
+    and runs of :data:`ROW_BLOCK` cells (:data:`ROW_BLOCK` divides 64: one word), whose
+    bounds are surely in range are skipped; runs surely out of range are taken whole."""
+    cols = kind.shape[1]
+    for w in range(out.shape[0]):
+        out[w] = 0
+    dy = uy - y[r]
     z_lo = np.inf
     z_hi = -np.inf
     for b in range(block_min.shape[1]):
         z_lo = min(z_lo, block_min[r, b])
         z_hi = max(z_hi, block_max[r, b])
-    return z_lo == np.inf or all_in_range(x_far, dy, uz - z_hi, uz - z_lo, r2)
-
-
-@njit(cache=True, nogil=True)
-def _run_out_of_range(kind, x, y, zt, block_min, block_max, r, b, ux, uy, uz, r2):
-    """The targets of run ``b`` of row ``r`` out of range (see :func:`mark_out_of_range`), as
-    the bits of their columns in their word (:data:`ROW_BLOCK` divides 64: one word)."""
-    word = np.uint64(0)
-    if block_min[r, b] == np.inf:
-        return word  # no target
-    cols = kind.shape[1]
-    c0 = b * ROW_BLOCK
-    c1 = min(c0 + ROW_BLOCK, cols) - 1
-    dy = uy - y[r]
-    dx0 = ux - x[c0]
-    dx1 = ux - x[c1]
-    dx_far = max(abs(dx0), abs(dx1))
-    dz_lo = uz - block_max[r, b]
-    dz_hi = uz - block_min[r, b]
-    if all_in_range(dx_far, dy, dz_lo, dz_hi, r2):
-        return word
-    dx_near = 0.0 if dx0 * dx1 <= 0.0 else min(abs(dx0), abs(dx1))
-    out = all_out_of_range(dx_near, dy, dz_lo, dz_hi, r2)
-    for c in range(c0, c1 + 1):
-        if kind[r, c] == 0:
+    x_far = max(abs(ux - x[0]), abs(ux - x[cols - 1]))
+    if z_lo == np.inf or all_in_range(x_far, dy, uz - z_hi, uz - z_lo, r2):
+        return False
+    found = False
+    for b in range(block_min.shape[1]):
+        if block_min[r, b] == np.inf:
+            continue  # no target
+        c0 = b * ROW_BLOCK
+        c1 = min(c0 + ROW_BLOCK, cols) - 1
+        dx0 = ux - x[c0]
+        dx1 = ux - x[c1]
+        dx_far = max(abs(dx0), abs(dx1))
+        dz_lo = uz - block_max[r, b]
+        dz_hi = uz - block_min[r, b]
+        if all_in_range(dx_far, dy, dz_lo, dz_hi, r2):
             continue
-        if not out and in_range_pair(ux, uy, uz, x[c], y[r], zt[r, c], r2):
-            continue
-        word |= np.uint64(1) << np.uint64(c & 63)
-    return word
+        dx_near = 0.0 if dx0 * dx1 <= 0.0 else min(abs(dx0), abs(dx1))
+        beyond = all_out_of_range(dx_near, dy, dz_lo, dz_hi, r2)
+        word = np.uint64(0)
+        for c in range(c0, c1 + 1):
+            if kind[r, c] == 0:
+                continue
+            if not beyond and in_range_pair(ux, uy, uz, x[c], y[r], zt[r, c], r2):
+                continue
+            word |= np.uint64(1) << np.uint64(c & 63)
+        if word:
+            out[c0 >> 6] |= word
+            found = True
+    return found
 
 
 @njit(cache=True, nogil=True)
@@ -204,43 +211,76 @@ def mark_out_of_range(bits, settled, span_lo, span_hi, kind, x, y, zt, block_min
     """
     rows, cols = kind.shape
     unseen = np.uint8(UNSEEN)
-    x_far = max(abs(ux - x[0]), abs(ux - x[cols - 1]))
+    row = np.empty(settled.shape[1], dtype=np.uint64)
     n = 0
     for r in range(rows):
-        if _row_in_range(block_min, block_max, r, x_far, uy - y[r], uz, r2):
+        if not _row_out_of_range(kind, x, y, zt, block_min, block_max, r, ux, uy, uz, r2, row):
             continue
         lo = span_lo[r]
         hi = span_hi[r]
-        for b in range(block_min.shape[1]):
-            word = _run_out_of_range(kind, x, y, zt, block_min, block_max, r, b, ux, uy, uz, r2)
-            if word == 0:
-                continue
-            settled[r, (b * ROW_BLOCK) >> 6] |= word
-            for c in range(b * ROW_BLOCK, min(b * ROW_BLOCK + ROW_BLOCK, cols)):
-                if word & (np.uint64(1) << np.uint64(c & 63)):
-                    bits[r, c] |= unseen
-                    lo = min(lo, c)
-                    hi = c
-                    n += 1
+        for w in range(row.shape[0]):
+            word = row[w]
+            settled[r, w] |= word
+            while word:
+                c = 64 * w + trailing_zeros(word)
+                word &= word - np.uint64(1)
+                bits[r, c] |= unseen
+                lo = min(lo, c)
+                hi = c
+                n += 1
         span_lo[r] = lo
         span_hi[r] = max(span_hi[r], hi)
     return n
 
 
 @njit(cache=True, nogil=True)
-def out_of_range_words(unseen, settled, kind, x, y, zt, block_min, block_max, ux, uy, uz, r2):
-    """:func:`mark_out_of_range` into bit rows: the targets out of range are set in ``unseen``
-    and ``settled`` (rows, ceil(cols / 64)) uint64, the other arguments as there."""
-    rows, cols = kind.shape
-    x_far = max(abs(ux - x[0]), abs(ux - x[cols - 1]))
+def out_of_range_flat(unseen, settled, x, y, zt, ux, uy, uz, r2):
+    """:func:`mark_out_of_range` into bit rows, for targets all at height ``zt`` (m; flat
+    ground), every cell of the grid ``x`` (cols,), ``y`` (rows,) taken as a target.
+
+    Along a row, :func:`~geotrack.sensor.in_range_pair` (whose float operations
+    are monotonic in ``|ux - x|``) holds on one run of columns around the
+    column nearest the UAV, or on none: the run's ends are found from the
+    circle's chord and corrected by the pair test itself, so every decision
+    is that test's. The cells outside the run are set in ``unseen`` and
+    ``settled`` (rows, ceil(cols / 64)) uint64 (cells without a target too:
+    they are settled already).
+    """
+    rows = y.shape[0]
+    cols = x.shape[0]
+    res = x[1] - x[0] if cols > 1 else 1.0
+    dz = uz - zt
     for r in range(rows):
-        if _row_in_range(block_min, block_max, r, x_far, uy - y[r], uz, r2):
+        ty = y[r]
+        near = min(max(int(np.floor((ux - x[0]) / res + 0.5)), 0), cols - 1)
+        for c in (near - 1, near + 1):
+            if 0 <= c < cols and abs(ux - x[c]) < abs(ux - x[near]):
+                near = c
+        lo = 0
+        hi = -1  # no column in range
+        if in_range_pair(ux, uy, uz, x[near], ty, zt, r2):
+            dy = uy - ty
+            half = np.sqrt(max(r2 - dy * dy - dz * dz, 0.0))
+            lo = min(max(int(np.floor((ux - half - x[0]) / res)), 0), near)
+            while lo > 0 and in_range_pair(ux, uy, uz, x[lo - 1], ty, zt, r2):
+                lo -= 1
+            while not in_range_pair(ux, uy, uz, x[lo], ty, zt, r2):
+                lo += 1
+            hi = max(min(int(np.ceil((ux + half - x[0]) / res)), cols - 1), near)
+            while hi < cols - 1 and in_range_pair(ux, uy, uz, x[hi + 1], ty, zt, r2):
+                hi += 1
+            while not in_range_pair(ux, uy, uz, x[hi], ty, zt, r2):
+                hi -= 1
+        if lo > hi:
+            settle_cells(unseen, r, 0, cols - 1)
+            settle_cells(settled, r, 0, cols - 1)
             continue
-        for b in range(block_min.shape[1]):
-            word = _run_out_of_range(kind, x, y, zt, block_min, block_max, r, b, ux, uy, uz, r2)
-            if word:
-                unseen[r, (b * ROW_BLOCK) >> 6] |= word
-                settled[r, (b * ROW_BLOCK) >> 6] |= word
+        if lo > 0:
+            settle_cells(unseen, r, 0, lo - 1)
+            settle_cells(settled, r, 0, lo - 1)
+        if hi < cols - 1:
+            settle_cells(unseen, r, hi + 1, cols - 1)
+            settle_cells(settled, r, hi + 1, cols - 1)
 
 
 @njit(cache=True, nogil=True)
@@ -296,7 +336,7 @@ def settle_words(maybe, settled, unseen, valid, near, trusted, fraction, planes,
     ----------
     maybe, settled, unseen : ndarray (n_uavs, rows, words) uint64
         Bit rows per UAV (:func:`~geotrack.maps._shadows.kernels.burn_flat`,
-        :func:`out_of_range_words`, :func:`unseen_words`); cleared on return.
+        :func:`out_of_range_flat`, :func:`unseen_words`); cleared on return.
     valid, near : ndarray (rows, words) uint64
         Bit rows of the cells with a target, and of those next to a footprint.
     trusted : ndarray (n_uavs,) bool

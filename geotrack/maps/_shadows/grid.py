@@ -312,7 +312,9 @@ def grid_visibility(
     b = shapely.bounds(world.buildings.geometry.values).reshape(-1, 4)
     over = (b[:, 2] >= lo[0]) & (b[:, 0] <= hi[0]) & (b[:, 3] >= lo[1]) & (b[:, 1] <= hi[1])
     prisms = casters.prisms.subset(over[casters.prisms.building])
-    flat = None if casters.flat is None else casters.flat.subset(over[casters.flat.building])
+    flat = None  # flat ground: every target at one height (bit rows, kernels.burn_flat)
+    if casters.flat is not None and zmin == zmax:
+        flat = casters.flat.subset(over[casters.flat.building])
     handed = (
         np.where(over[casters.plus.building], casters.plus_handed, -np.inf),
         np.where(over[minus.building], casters.minus_handed, -np.inf),

@@ -210,25 +210,65 @@ def row_span(lines, n_left, n_right, yc, wx, x0, res, cols):
 
 
 @njit(cache=True, nogil=True)
-def _hull_rows(hx, hy, m, rows, cols, x0, y0, res, wx, wy, lines):
-    """Rows ``r0 .. r1`` a convex polygon ``(hx, hy)[:m]`` (relative to ``W``) may cover, and
-    its boundary lines (:func:`polygon_lines` into ``lines``); ``r0 > r1`` when it is off the
-    grid."""
-    x_lo = hx[0]
-    x_hi = hx[0]
-    y_lo = hy[0]
-    y_hi = hy[0]
+def hull_spans(hx, hy, m, rows, cols, x0, y0, res, wx, wy, lo, hi):
+    """Row intervals of the cell centres inside or on the convex polygon ``(hx, hy)[:m]``.
+
+    The polygon is relative to ``(wx, wy)``, in either orientation. Both
+    chains from the top vertex are walked down row by row (one interpolation
+    per chain and row, the slope computed once per edge); a horizontal edge on
+    a row counts with both ends. Writes the first and last column of each row
+    ``r`` into ``lo[r]``, ``hi[r]`` (``lo > hi``: none) and returns the rows
+    ``(r0, r1)`` written (``r0 > r1`` when the polygon is off the grid).
+    """
+    top = 0
+    y_min = hy[0]
+    x_min = hx[0]
+    x_max = hx[0]
     for i in range(1, m):
-        x_lo = min(x_lo, hx[i])
-        x_hi = max(x_hi, hx[i])
-        y_lo = min(y_lo, hy[i])
-        y_hi = max(y_hi, hy[i])
-    if x_hi + wx < x0 or x_lo + wx > x0 + cols * res:  # left or right of the grid
-        return 1, 0, 0, 0
-    r0 = max(0, int(np.ceil((y0 - wy - y_hi) / res - 0.5)))
-    r1 = min(rows - 1, int(np.floor((y0 - wy - y_lo) / res - 0.5)))
-    n_left, n_right = polygon_lines(hx, hy, m, lines)
-    return r0, r1, n_left, n_right
+        if hy[i] > hy[top]:
+            top = i
+        y_min = min(y_min, hy[i])
+        x_min = min(x_min, hx[i])
+        x_max = max(x_max, hx[i])
+    if x_max + wx < x0 or x_min + wx > x0 + cols * res:  # left or right of the grid
+        return 1, 0
+    r0 = max(0, int(np.ceil((y0 - hy[top] - wy) / res - 0.5)))
+    r1 = min(rows - 1, int(np.floor((y0 - y_min - wy) / res - 0.5)))
+    a = top  # forward chain: edge a -> a1
+    a1 = top + 1 if top + 1 < m else 0
+    b = top  # backward chain: edge b -> b1
+    b1 = top - 1 if top > 0 else m - 1
+    steps_a = 0
+    steps_b = 0
+    slope_a = 0.0 if hy[a] == hy[a1] else (hx[a1] - hx[a]) / (hy[a1] - hy[a])
+    slope_b = 0.0 if hy[b] == hy[b1] else (hx[b1] - hx[b]) / (hy[b1] - hy[b])
+    for r in range(r0, r1 + 1):
+        yc = y0 - (r + 0.5) * res - wy
+        if steps_a < m and hy[a1] > yc:
+            while steps_a < m and hy[a1] > yc:
+                a = a1
+                a1 = a1 + 1 if a1 + 1 < m else 0
+                steps_a += 1
+            slope_a = 0.0 if hy[a] == hy[a1] else (hx[a1] - hx[a]) / (hy[a1] - hy[a])
+        if steps_b < m and hy[b1] > yc:
+            while steps_b < m and hy[b1] > yc:
+                b = b1
+                b1 = b1 - 1 if b1 > 0 else m - 1
+                steps_b += 1
+            slope_b = 0.0 if hy[b] == hy[b1] else (hx[b1] - hx[b]) / (hy[b1] - hy[b])
+        if hy[a] == hy[a1]:
+            la, ha = min(hx[a], hx[a1]), max(hx[a], hx[a1])
+        else:
+            la = hx[a] + (yc - hy[a]) * slope_a
+            ha = la
+        if hy[b] == hy[b1]:
+            lb, hb = min(hx[b], hx[b1]), max(hx[b], hx[b1])
+        else:
+            lb = hx[b] + (yc - hy[b]) * slope_b
+            hb = lb
+        lo[r] = max(0, int(np.ceil((min(la, lb) + wx - x0) / res - 0.5)))
+        hi[r] = min(cols - 1, int(np.floor((max(ha, hb) + wx - x0) / res - 0.5)))
+    return r0, r1
 
 
 @njit(cache=True, nogil=True)
@@ -277,7 +317,8 @@ def burn_flat(
     zt : float
         The targets' height (m).
     reach : float
-        Horizontal distance (m) from ``W`` beyond which no cell lies.
+        Horizontal distance (m) from ``W`` beyond which no cell lies, or none
+        that is not settled already.
     """
     rows = maybe.shape[0]
     size = 16
@@ -285,8 +326,10 @@ def burn_flat(
         size = max(size, 2 * max(pstart[k + 1] - pstart[k], mstart[k + 1] - mstart[k]) + 2)
     hx = np.empty(size)
     hy = np.empty(size)
-    lines_p = np.empty((2, size, 3))
-    lines_m = np.empty((2, size, 3))
+    p_lo = np.empty(rows, dtype=np.int64)
+    p_hi = np.empty(rows, dtype=np.int64)
+    m_lo = np.empty(rows, dtype=np.int64)
+    m_hi = np.empty(rows, dtype=np.int64)
     near = np.empty(len(ptop))
     for k in range(len(ptop)):
         near[k] = footprint_distance(pvx, pvy, pstart[k], pstart[k + 1] - pstart[k], wx, wy)
@@ -295,37 +338,31 @@ def burn_flat(
         tall = ptop[k] >= wz
         if tall and dist == 0.0:
             continue  # the UAV is in the solid: such positions are never trusted
+        if dist >= reach:
+            break  # this shadow and the farther ones lie beyond every cell
         s_far = far_scale(reach, dist, wz, zt, ptop[k], tall, False)
         v0 = pstart[k]
         m = sweep_hull(pvx, pvy, v0, pstart[k + 1] - v0, wx, wy, s_far, hx, hy)
-        r0, r1, nl_p, nr_p = _hull_rows(hx, hy, m, rows, cols, x0, y0, res, wx, wy, lines_p)
-        hidden = True
-        for r in range(r0, r1 + 1):
-            c0, c1 = row_span(lines_p, nl_p, nr_p, y0 - (r + 0.5) * res - wy, wx, x0, res, cols)
-            if c0 <= c1 and not all_settled(settled, r, c0, c1):
-                r0 = r  # the rows above are settled
-                hidden = False
-                break
-        if hidden:
+        r0, r1 = hull_spans(hx, hy, m, rows, cols, x0, y0, res, wx, wy, p_lo, p_hi)
+        while r0 <= r1 and (p_lo[r0] > p_hi[r0] or all_settled(settled, r0, p_lo[r0], p_hi[r0])):
+            r0 += 1  # the rows above are settled
+        if r0 > r1:
             continue
         u0 = mstart[k]
         un = mstart[k + 1] - u0
-        m_r0, m_r1, nl_m, nr_m = 1, 0, 0, 0  # no P- sweep: nothing surely shadowed
+        m_r0, m_r1 = 1, 0  # no P- sweep: nothing surely shadowed
         if un >= 3 and zt >= mbase[k]:
             dist_m = footprint_distance(mvx, mvy, u0, un, wx, wy)
             tall_m = mtop[k] >= wz
             s_sure = far_scale(reach, dist_m, wz, zt, mtop[k], tall_m, True)
             if s_sure > 1.0 and not (tall_m and dist_m == 0.0):
                 mm = sweep_hull(mvx, mvy, u0, un, wx, wy, s_sure, hx, hy)
-                m_r0, m_r1, nl_m, nr_m = _hull_rows(hx, hy, mm, rows, cols, x0, y0, res, wx, wy,
-                                                    lines_m)  # fmt: skip
+                m_r0, m_r1 = hull_spans(hx, hy, mm, rows, cols, x0, y0, res, wx, wy, m_lo, m_hi)
         for r in range(r0, r1 + 1):
-            yc = y0 - (r + 0.5) * res - wy
-            c0, c1 = row_span(lines_p, nl_p, nr_p, yc, wx, x0, res, cols)
+            c0 = p_lo[r]
+            c1 = p_hi[r]
             if c0 > c1 or all_settled(settled, r, c0, c1):
                 continue
             settle_cells(maybe, r, c0, c1)
-            if m_r0 <= r <= m_r1:
-                s0, s1 = row_span(lines_m, nl_m, nr_m, yc, wx, x0, res, cols)
-                if s0 <= s1:
-                    settle_cells(settled, r, s0, s1)
+            if m_r0 <= r <= m_r1 and m_lo[r] <= m_hi[r]:
+                settle_cells(settled, r, m_lo[r], m_hi[r])

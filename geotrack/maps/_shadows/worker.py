@@ -8,6 +8,7 @@ rays of the others (:mod:`geotrack.maps._shadows.grid` explains why that is exac
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -64,6 +65,15 @@ class ShadowJob:
     sight: TargetSight | None  # sensor and coverage rule for ``targets`` (all known)
     fraction: bool
     batch: int
+
+
+def in_range_reach(r2: float, dz: float) -> float:
+    """Horizontal distance (m) beyond which every target ``dz`` m below a UAV (above it when
+    negative) is out of a sensor's range (``r2``: the squared range, m²), with a margin over
+    the float rounding of :func:`~geotrack.sensor.in_range_pair`: 0 when all of them are."""
+    if dz < 0.0:
+        return 0.0  # the UAV is below the targets: none is in view
+    return math.sqrt(max(r2 * (1.0 + 4e-9) - dz * dz, 0.0)) + 1e-6
 
 
 class ShadowWorker:
@@ -146,16 +156,17 @@ class ShadowWorker:
             if view is not None:
                 cells_k.unseen_words(self.unseen[i], settled, job.cells[np.flatnonzero(~view)],
                                      cols)  # fmt: skip
+            reach = float(job.reach[j])
             if ranged[i] and job.sight is not None:
-                cells_k.out_of_range_words(
-                    self.unseen[i], settled, job.kind, job.x, job.y, job.zt, job.block_min,
-                    job.block_max, wx, wy, wz, job.sight.rule.sensor.range_squared,
-                )  # fmt: skip
+                r2 = job.sight.rule.sensor.range_squared
+                cells_k.out_of_range_flat(self.unseen[i], settled, job.x, job.y, job.zmin, wx, wy,
+                                          wz, r2)  # fmt: skip
+                reach = min(reach, in_range_reach(r2, wz - job.zmin))
             if job.trusted[j]:
                 kern.burn_flat(
                     self.maybe[i], settled, cols, x0, y0, res, wx, wy, wz, q.plus_x, q.plus_y,
                     q.plus_start, q.plus_top, q.minus_x, q.minus_y, q.minus_start, q.minus_top,
-                    q.minus_base, job.zmin, float(job.reach[j]),
+                    q.minus_base, job.zmin, reach,
                 )  # fmt: skip
         n = cells_k.settle_words(
             self.maybe, self.flat_settled, self.unseen, job.valid_bits, job.near_bits,

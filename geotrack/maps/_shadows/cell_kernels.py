@@ -40,7 +40,7 @@ BLOCKED, CLEAR, UNDECIDED = 0, 1, 2
 
 
 @njit(cache=True, nogil=True)
-def burn_polygons(mask, x0, y0, res, ex0, ey0, ex1, ey1, edge_start, ylo, yhi):
+def burn_polygons(mask, x0, y0, res, ex0, ey0, ex1, ey1, edge_start, ylo, yhi, which):
     """Set ``mask`` True at the cell centres inside (or on) polygons with holes.
 
     Parameters
@@ -55,10 +55,12 @@ def burn_polygons(mask, x0, y0, res, ex0, ey0, ex1, ey1, edge_start, ylo, yhi):
         Polygon ``k`` owns edges ``edge_start[k] : edge_start[k + 1]``.
     ylo, yhi : ndarray (P,) float64
         y extent of each polygon (m).
+    which : ndarray (K,) int64
+        The polygons to burn.
     """
     rows, cols = mask.shape
     xs = np.empty(64)
-    for k in range(len(edge_start) - 1):
+    for k in which:
         e0 = edge_start[k]
         e1 = edge_start[k + 1]
         r0 = max(0, int(np.ceil((y0 - yhi[k]) / res - 0.5)))

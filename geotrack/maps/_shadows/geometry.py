@@ -102,22 +102,48 @@ def offset_edges(polys: NDArray, distance: float) -> tuple[NDArray, NDArray]:
     return parts[keep], owner[keep]
 
 
-def burn_mask(
-    shape: tuple[int, int], x0: float, y0: float, res: float, polys: NDArray
-) -> NDArray[np.bool_]:
-    """Cells whose centre is inside or on any of ``polys``."""
-    mask = np.zeros(shape, dtype=bool)
+@dataclass
+class PolygonEdges:
+    """The ring edges of polygons, polygon by polygon, and their boxes (for
+    :func:`~geotrack.maps._shadows.cell_kernels.burn_polygons`): polygon ``k`` owns the
+    edges ``start[k] : start[k + 1]`` of ``ex0, ey0 -> ex1, ey1`` (m) and has the box
+    ``box[k] = (xmin, ymin, xmax, ymax)``."""
+
+    ex0: NDArray[np.float64]
+    ey0: NDArray[np.float64]
+    ex1: NDArray[np.float64]
+    ey1: NDArray[np.float64]
+    start: NDArray[np.int64]
+    box: NDArray[np.float64]
+
+
+def polygon_edges(polys: NDArray) -> PolygonEdges:
+    """:class:`PolygonEdges` of ``polys``."""
     if len(polys) == 0:
-        return mask
+        empty = np.empty(0)
+        return PolygonEdges(empty, empty, empty, empty, np.zeros(1, np.int64), np.empty((0, 4)))
     edges, owner = ring_edges(polys, np.arange(len(polys)))
     order = np.argsort(owner, kind="stable")
     edges, owner = edges[order], owner[order]
-    start = np.searchsorted(owner, np.arange(len(polys) + 1))
-    box = shapely.bounds(polys)
+    start = np.searchsorted(owner, np.arange(len(polys) + 1)).astype(np.int64)
     ex0, ey0, ex1, ey1 = (np.ascontiguousarray(edges[:, i]) for i in range(4))
+    return PolygonEdges(ex0, ey0, ex1, ey1, start, shapely.bounds(polys).reshape(-1, 4))
+
+
+def burn_mask(
+    shape: tuple[int, int], x0: float, y0: float, res: float, polys: PolygonEdges
+) -> NDArray[np.bool_]:
+    """Cells whose centre is inside or on any of the polygons ``polys``."""
+    rows, cols = shape
+    mask = np.zeros(shape, dtype=bool)
+    b = polys.box
+    which = np.flatnonzero(
+        (b[:, 2] >= x0) & (b[:, 0] <= x0 + cols * res) & (b[:, 3] >= y0 - rows * res)
+        & (b[:, 1] <= y0)
+    )  # fmt: skip
     cells_k.burn_polygons(
-        mask, x0, y0, res, ex0, ey0, ex1, ey1, start.astype(np.int64), box[:, 1].copy(),
-        box[:, 3].copy(),
+        mask, x0, y0, res, polys.ex0, polys.ey0, polys.ex1, polys.ey1, polys.start, b[:, 1].copy(),
+        b[:, 3].copy(), which,
     )  # fmt: skip
     return mask
 
@@ -216,12 +242,20 @@ def shadow_casters(world: World, eta: float) -> Casters:
     return cached(world, ("casters", eta), make)
 
 
-def footprints_offset(world: World, distance: float) -> NDArray:
-    """The World's footprints grown or shrunk by ``distance`` (:func:`offset_edges`, cached)."""
+def footprints_offset(world: World, distance: float) -> PolygonEdges:
+    """The edges of the World's footprints grown or shrunk by ``distance`` (:func:`offset_edges`,
+    cached)."""
     return cached(
         world,
         ("offset", distance),
-        lambda: offset_edges(world.buildings.geometry.values, distance)[0],
+        lambda: polygon_edges(offset_edges(world.buildings.geometry.values, distance)[0]),
+    )
+
+
+def building_bounds(world: World) -> NDArray[np.float64]:
+    """``(xmin, ymin, xmax, ymax)`` (m) of every footprint (N, 4), cached."""
+    return cached(
+        world, ("bounds",), lambda: shapely.bounds(world.buildings.geometry.values).reshape(-1, 4)
     )
 
 

@@ -136,7 +136,9 @@ from geotrack.maps._shadows.geometry import (
     END_CUT_M,
     RASTER_PAD_M,
     THREADS,
+    Casters,
     bit_rows,
+    building_bounds,
     eta_bound,
     footprint_cells,
     grid_spacing,
@@ -148,7 +150,7 @@ from geotrack.maps._shadows.geometry import (
 )
 from geotrack.maps._shadows.terrain import TerrainBounds
 from geotrack.maps._shadows.wedge_kernels import ROW_BLOCK, TILE
-from geotrack.maps._shadows.worker import ShadowJob, ShadowWorker
+from geotrack.maps._shadows.worker import CellJob, ShadowJob, ShadowWorker
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -220,6 +222,52 @@ def footprint_scene(world: World) -> bool:
     return n == world.n_triangles
 
 
+def cell_job(
+    world: World,
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    casters: Casters,
+    over: NDArray[np.bool_],
+    valid: NDArray[np.bool_],
+    near: NDArray[np.bool_],
+    zt: NDArray[np.float64],
+    cells: NDArray[np.int64],
+    ground: NDArray[np.float64],
+    grid_box: NDArray[np.float64],
+    pos: NDArray[np.float64],
+    eta: float,
+) -> CellJob:
+    """What the per-cell path of :func:`grid_visibility` shares (over a DEM): the bounds of
+    the target heights by rows, runs and tiles, the buildings over the map (``over``) as
+    pieces and edges, and the terrain test."""
+    cols = zt.shape[1]
+    minus = casters.minus
+    sure_base = minus.base
+    prisms = casters.prisms.subset(over[casters.prisms.building])
+    handed = (
+        np.where(over[casters.plus.building], casters.plus_handed, -np.inf),
+        np.where(over[minus.building], casters.minus_handed, -np.inf),
+    )
+    horizon = None
+    if world.terrain is not None:
+        r, c = np.divmod(cells, cols)
+        horizon = TerrainBounds(
+            world, grid_box, pos, cells, cols, np.column_stack([x[c], y[r]]), zt.ravel()[cells],
+            ground[cells], eta, grid_spacing(x, y),
+        )  # fmt: skip
+        if horizon.solid_below:  # below a base standing on the terrain is ground
+            on_terrain = casters.on_terrain
+            sure_base = np.where(on_terrain[minus.building], -np.inf, sure_base)
+            prisms.minus_base = np.where(on_terrain[prisms.building], -np.inf, prisms.minus_base)
+    block_min, block_max = row_blocks(zt, ROW_BLOCK)
+    return CellJob(
+        row_min=row_min(zt), block_min=block_min, block_max=block_max,
+        tile_min=tile_min(zt, TILE), valid=valid, near=near,
+        kind=valid.astype(np.uint8) + near, sure_base=sure_base, prisms=prisms, handed=handed,
+        horizon=horizon,
+    )  # fmt: skip
+
+
 def grid_visibility(
     world: World,
     x: NDArray[np.float64],
@@ -272,9 +320,12 @@ def grid_visibility(
     res = grid_spacing(x, y)
     x0, y0 = float(x[0]) - res / 2.0, float(y[0]) + res / 2.0
     m = rows * cols
-    gx = np.broadcast_to(x[None, :], (rows, cols)).ravel()
-    gy = np.broadcast_to(y[:, None], (rows, cols)).ravel()
-    ground = world.ground_z(gx, gy)
+    if world.terrain is None:
+        ground = np.zeros(m)  # World.ground_z without a DEM
+    else:
+        gx = np.broadcast_to(x[None, :], (rows, cols)).ravel()
+        gy = np.broadcast_to(y[:, None], (rows, cols)).ravel()
+        ground = world.ground_z(gx, gy)
     wp = np.asarray(waypoints, dtype=np.float64)
     n_theta, n_uavs = wp.shape[:2]
     pos = wp.reshape(-1, 3)
@@ -282,19 +333,21 @@ def grid_visibility(
     inside, near = footprint_cells(world, x, y, END_CUT_M + 2.0 * eta + RASTER_PAD_M)
     valid = np.isfinite(ground) & ~inside.ravel()
     values = np.full(m, np.nan, dtype=np.float32)
-    stats = ShadowStats(pairs=int(valid.sum()) * len(pos))
+    cells = np.flatnonzero(valid)
+    stats = ShadowStats(pairs=len(cells) * len(pos))
     sight = None
     if seen is not None:  # targets no UAV position may see are 0 and take no further work
-        cells = np.flatnonzero(valid)
-        sight = seen.of(np.column_stack([gx[cells], gy[cells], ground[cells] + target_height_m]))
+        r, c = np.divmod(cells, cols)
+        sight = seen.of(np.column_stack([x[c], y[r], ground[cells] + target_height_m]))
         values[cells[~sight.known]] = 0.0
         valid[cells[~sight.known]] = False
-    near &= valid.reshape(rows, cols)
-    zt = np.where(valid, ground + target_height_m, np.nan).reshape(rows, cols)
-    cells = np.flatnonzero(valid)
+        cells = cells[sight.known]
     if len(cells) == 0:
         return values.reshape(rows, cols), stats
-    zmin, zmax = float(np.nanmin(zt)), float(np.nanmax(zt))
+    near &= valid.reshape(rows, cols)
+    zt = np.where(valid, ground + target_height_m, np.nan).reshape(rows, cols)
+    z_cells = ground[cells] + target_height_m
+    zmin, zmax = float(z_cells.min()), float(z_cells.max())
 
     grid_box = np.array([[x0, y0 - rows * res], [x0 + cols * res, y0]])
     reach = reach_of(pos, grid_box)
@@ -302,43 +355,23 @@ def grid_visibility(
     margin = END_CUT_M + 4.0 * eta + 0.01
     trusted = (world.clearance(pos) > margin) & (pos[:, 2] > zmax + margin)
     stats.fallback_positions = int((~trusted).sum())
-    targets = np.column_stack([gx[cells], gy[cells], ground[cells] + target_height_m])
-    horizon = None
-    minus = casters.minus
-    sure_base = minus.base
     # only buildings over the box of the cells and the UAVs can meet a segment between them
     lo = np.minimum(grid_box[0], pos[:, :2].min(axis=0)) - 1.0
     hi = np.maximum(grid_box[1], pos[:, :2].max(axis=0)) + 1.0
-    b = shapely.bounds(world.buildings.geometry.values).reshape(-1, 4)
+    b = building_bounds(world)
     over = (b[:, 2] >= lo[0]) & (b[:, 0] <= hi[0]) & (b[:, 3] >= lo[1]) & (b[:, 1] <= hi[1])
-    prisms = casters.prisms.subset(over[casters.prisms.building])
-    flat = None  # flat ground: every target at one height (bit rows, kernels.burn_flat)
-    if casters.flat is not None and zmin == zmax:
+    flat, per_cell = None, None
+    if casters.flat is not None and zmin == zmax:  # flat ground: every target at one height
         flat = casters.flat.subset(over[casters.flat.building])
-    handed = (
-        np.where(over[casters.plus.building], casters.plus_handed, -np.inf),
-        np.where(over[minus.building], casters.minus_handed, -np.inf),
-    )
-    if world.terrain is not None:
-        horizon = TerrainBounds(
-            world, grid_box, pos, cells, cols, targets[:, :2], targets[:, 2], ground[cells], eta,
-            res,
-        )  # fmt: skip
-        if horizon.solid_below:  # below a base standing on the terrain is ground
-            on_terrain = casters.on_terrain
-            sure_base = np.where(on_terrain[minus.building], -np.inf, sure_base)
-            prisms.minus_base = np.where(on_terrain[prisms.building], -np.inf, prisms.minus_base)
-    block_min, block_max = row_blocks(zt, ROW_BLOCK)
+    else:
+        per_cell = cell_job(world, x, y, casters, over, valid.reshape(rows, cols), near, zt,
+                            cells, ground, grid_box, pos, eta)  # fmt: skip
     job = ShadowJob(
-        world=world, x=x, y=y, zt=zt, row_min=row_min(zt), grid=(x0, y0, res),
-        block_min=block_min, block_max=block_max, tile_min=tile_min(zt, TILE),
-        valid=valid.reshape(rows, cols), near=near,
-        kind=valid.reshape(rows, cols).astype(np.uint8) + near,
-        no_target=bit_rows(~valid.reshape(rows, cols)), valid_bits=bit_rows(valid.reshape(rows,
-        cols)), near_bits=bit_rows(near), flat=flat,
-        cells=cells, targets=targets, pos=pos, n_uavs=n_uavs, n_theta=n_theta,
-        trusted=trusted, reach=reach, zmin=zmin, casters=casters, sure_base=sure_base,
-        prisms=prisms, handed=handed, horizon=horizon, sight=sight,
+        world=world, x=x, y=y, zt=zt, grid=(x0, y0, res),
+        no_target=bit_rows(~valid.reshape(rows, cols)),
+        valid_bits=bit_rows(valid.reshape(rows, cols)), near_bits=bit_rows(near),
+        cells=cells, pos=pos, n_uavs=n_uavs, n_theta=n_theta, trusted=trusted, reach=reach,
+        zmin=zmin, casters=casters, flat=flat, per_cell=per_cell, sight=sight,
         fraction=mode == "fraction", batch=batch,
     )  # fmt: skip
     n_threads = max(1, min(THREADS, n_theta))

@@ -30,26 +30,41 @@ if TYPE_CHECKING:
 
 
 @dataclass
+class CellJob:
+    """What the per-cell path shares: over a DEM, or with targets at several heights, the
+    shadows are compared with each target's own height (:mod:`prism_kernels`,
+    :mod:`wedge_kernels`) into per-cell bits."""
+
+    row_min: NDArray[np.float64]  # (rows,) lowest target of each row, inf = none
+    block_min: NDArray[np.float64]  # (rows, blocks) lowest target of each run of a row
+    block_max: NDArray[np.float64]  # (rows, blocks) highest target of each run of a row
+    tile_min: NDArray[np.float64]  # (tile rows, tile cols) lowest target of each tile
+    valid: NDArray[np.bool_]  # (rows, cols)
+    near: NDArray[np.bool_]  # (rows, cols)
+    kind: NDArray[np.uint8]  # (rows, cols): 0 no target, 1 target, 2 target near a footprint
+    sure_base: NDArray[np.float64]  # per P- edge: lowest target it may surely shadow (m)
+    prisms: Prisms  # pieces of the buildings that can meet a segment (minus_base: sure bases)
+    handed: tuple[NDArray, NDArray]  # per P+ / P- edge: casters.*_handed, -inf for the others
+    horizon: TerrainBounds | None
+
+
+@dataclass
 class ShadowJob:
-    """Everything the per-waypoint work of :func:`grid_visibility` shares (read-only)."""
+    """Everything the per-waypoint work of :func:`grid_visibility` shares (read-only).
+
+    Exactly one of ``flat`` (flat ground: every target at height ``zmin``; bit
+    rows, :func:`kernels.burn_flat`) and ``per_cell`` is set.
+    """
 
     world: World
     x: NDArray[np.float64]  # (cols,) cell-centre eastings
     y: NDArray[np.float64]  # (rows,) cell-centre northings
     zt: NDArray[np.float64]  # (rows, cols) target heights, NaN = no target
-    row_min: NDArray[np.float64]  # (rows,) lowest target of each row, inf = none
-    block_min: NDArray[np.float64]  # (rows, blocks) lowest target of each run of a row
-    block_max: NDArray[np.float64]  # (rows, blocks) highest target of each run of a row
-    tile_min: NDArray[np.float64]  # (tile rows, tile cols) lowest target of each tile
     grid: tuple[float, float, float]  # x0, y0 (top-left corner), res
-    valid: NDArray[np.bool_]  # (rows, cols)
-    near: NDArray[np.bool_]  # (rows, cols)
-    kind: NDArray[np.uint8]  # (rows, cols): 0 no target, 1 target, 2 target near a footprint
     no_target: NDArray[np.uint64]  # (rows, ceil(cols / 64)) bit rows: the cells without a target
     valid_bits: NDArray[np.uint64]  # the same bit rows of the cells with a target
     near_bits: NDArray[np.uint64]  # the same bit rows of the cells next to a footprint
     cells: NDArray[np.int64]  # flat indices of the valid cells
-    targets: NDArray[np.float64]  # (len(cells), 3)
     pos: NDArray[np.float64]  # (n_theta * n_uavs, 3)
     n_uavs: int
     n_theta: int
@@ -57,12 +72,9 @@ class ShadowJob:
     reach: NDArray[np.float64]
     zmin: float
     casters: Casters
-    sure_base: NDArray[np.float64]  # per P- edge: lowest target it may surely shadow (m)
-    prisms: Prisms  # pieces of the buildings that can meet a segment (minus_base: sure bases)
-    flat: Prisms | None  # without a DEM: every building that can meet a segment, as convex pieces
-    handed: tuple[NDArray, NDArray]  # per P+ / P- edge: casters.*_handed, -inf for the others
-    horizon: TerrainBounds | None
-    sight: TargetSight | None  # sensor and coverage rule for ``targets`` (all known)
+    flat: Prisms | None  # every building that can meet a segment, as convex pieces
+    per_cell: CellJob | None
+    sight: TargetSight | None  # sensor and coverage rule for the targets of ``cells``
     fraction: bool
     batch: int
 
@@ -84,33 +96,33 @@ class ShadowWorker:
         rows, cols = job.zt.shape
         n = job.n_uavs
         words = job.no_target.shape
-        self.planes = np.zeros((0, *words), dtype=np.uint64)
-        if job.flat is not None:  # flat ground: bit rows per UAV, bit-sliced loss counters
-            self.bits = np.zeros((n, 1, 1), dtype=np.uint8)
-            self.maybe = np.zeros((n, *words), dtype=np.uint64)
-            self.unseen = np.zeros((n, *words), dtype=np.uint64)
-            self.flat_settled = np.zeros((n, *words), dtype=np.uint64)
-            most = job.n_theta * (1 if job.fraction else n)  # the largest count
-            self.planes = np.zeros((int(most).bit_length(), *words), dtype=np.uint64)
-        else:
-            self.bits = np.zeros((n, rows, cols), dtype=np.uint8)
+        most = job.n_theta * (1 if job.fraction else n)  # the largest loss count of a cell
+        # flat ground: bit rows per UAV, bit-sliced loss counters
+        flat = words if job.flat is not None else (0, 0)
+        self.maybe = np.zeros((n, *flat), dtype=np.uint64)
+        self.unseen = np.zeros((n, *flat), dtype=np.uint64)
+        self.flat_settled = np.zeros((n, *flat), dtype=np.uint64)
+        self.planes = np.zeros((int(most).bit_length(), *flat), dtype=np.uint64)
+        # the per-cell path: bits per cell and UAV, row spans to visit
+        cell = job.per_cell
+        self.bits = np.zeros((n, rows, cols) if cell else (n, 0, 0), dtype=np.uint8)
         self.settled = np.empty_like(job.no_target)
         self.span_lo = np.empty(rows, dtype=np.int64)
         self.span_hi = np.empty(rows, dtype=np.int64)
-        self.scratch = job.horizon.scratch() if job.horizon else None
-        self.lost = np.zeros(rows * cols, dtype=np.int64)
+        self.scratch = cell.horizon.scratch() if cell and cell.horizon else None
         self.pair_table = cells_k.pair_table(job.fraction)
+        if cell is not None:
+            any_near = cell.near.any(axis=1)
+            self.near_lo = np.where(any_near, cell.near.argmax(axis=1), cols).astype(np.int64)
+            self.near_hi = np.where(
+                any_near, cols - 1 - cell.near[:, ::-1].argmax(axis=1), -1
+            ).astype(np.int64)
+        self.lost = np.zeros(rows * cols, dtype=np.int64)
         self.pair_cell = np.empty(n * rows * cols, dtype=np.int64)
         self.pair_uav = np.empty(n * rows * cols, dtype=np.int64)
         self.pending: list[tuple[NDArray, NDArray | int]] = []
         self.n_pending = 0
         self.rays = 0
-        near = job.near
-        any_near = near.any(axis=1)
-        self.near_lo = np.where(any_near, near.argmax(axis=1), cols).astype(np.int64)
-        self.near_hi = np.where(any_near, cols - 1 - near[:, ::-1].argmax(axis=1), -1).astype(
-            np.int64
-        )
 
     def run(self, waypoints: range, bar: tqdm) -> None:
         """Settle every cell for each waypoint of ``waypoints``."""
@@ -137,7 +149,7 @@ class ShadowWorker:
         if job.flat is not None:
             self._flat_waypoint(first, views, ranged)
         else:
-            self._terrain_waypoint(first, views, ranged)
+            self._cell_waypoint(first, views, ranged)
 
     def _flat_waypoint(self, first: int, views: list, ranged: list[bool]) -> None:
         """:meth:`waypoint` on flat ground: bit rows (:func:`kernels.burn_flat`), settled 64
@@ -175,10 +187,13 @@ class ShadowWorker:
         )  # fmt: skip
         self._queue(n, first, self.pair_uav[:n])
 
-    def _terrain_waypoint(self, first: int, views: list, ranged: list[bool]) -> None:
-        """:meth:`waypoint` over a DEM: shadow bits per cell (:func:`prism_kernels.burn_prisms`,
-        :func:`wedge_kernels.burn_wedges`, the terrain test), then :func:`cell_kernels.settle`."""
+    def _cell_waypoint(self, first: int, views: list, ranged: list[bool]) -> None:
+        """:meth:`waypoint` per cell (over a DEM): shadow bits per cell
+        (:func:`prism_kernels.burn_prisms`, :func:`wedge_kernels.burn_wedges`, the terrain
+        test), then :func:`cell_kernels.settle`."""
         job = self.job
+        cj = job.per_cell
+        assert cj is not None
         c = job.casters
         x0, y0, res = job.grid
         cols = job.zt.shape[1]
@@ -202,50 +217,50 @@ class ShadowWorker:
                 )  # fmt: skip
             if ranged[i] and sight is not None:
                 cells_k.mark_out_of_range(
-                    self.bits[i], self.settled, self.span_lo, self.span_hi, job.kind, job.x,
-                    job.y, job.zt, job.block_min, job.block_max, wx, wy, wz,
+                    self.bits[i], self.settled, self.span_lo, self.span_hi, cj.kind, job.x,
+                    job.y, job.zt, cj.block_min, cj.block_max, wx, wy, wz,
                     sight.rule.sensor.range_squared,
                 )  # fmt: skip
             if job.trusted[j]:
-                p, m, q = c.plus, c.minus, job.prisms
+                p, m, q = c.plus, c.minus, cj.prisms
                 prisms_k.burn_prisms(
-                    self.bits[i], self.settled, self.span_lo, self.span_hi, job.zt, job.block_min,
-                    job.block_max, job.tile_min, x0, y0, res, wx, wy, wz, q.plus_x, q.plus_y,
+                    self.bits[i], self.settled, self.span_lo, self.span_hi, job.zt, cj.block_min,
+                    cj.block_max, cj.tile_min, x0, y0, res, wx, wy, wz, q.plus_x, q.plus_y,
                     q.plus_start, q.plus_top, q.minus_x, q.minus_y, q.minus_start, q.minus_top,
                     q.minus_base, job.zmin, float(job.reach[j]),
                 )  # fmt: skip
                 for solid, base, handed, flag, sure in (
-                    (p, p.base, job.handed[0], kern.MAYBE, False),
-                    (m, job.sure_base, job.handed[1], kern.SURE, True),
+                    (p, p.base, cj.handed[0], kern.MAYBE, False),
+                    (m, cj.sure_base, cj.handed[1], kern.SURE, True),
                 ):
                     e = solid.edges
                     wedges_k.burn_wedges(
-                        self.bits[i], self.settled, self.span_lo, self.span_hi, job.zt, job.row_min,
-                        job.block_min, job.block_max, job.tile_min, x0, y0, res, wx, wy, wz,
+                        self.bits[i], self.settled, self.span_lo, self.span_hi, job.zt, cj.row_min,
+                        cj.block_min, cj.block_max, cj.tile_min, x0, y0, res, wx, wy, wz,
                         e[:, 0], e[:, 1],
                         e[:, 2], e[:, 3], solid.top, base, handed, job.zmin,
                         float(job.reach[j]), flag, sure,
                     )  # fmt: skip
-            if job.horizon is not None and self.scratch is not None:
-                job.horizon.mark(
+            if cj.horizon is not None and self.scratch is not None:
+                cj.horizon.mark(
                     job.pos[j], self.bits[i], kern.TERRAIN, self.span_lo, self.span_hi,
                     self.scratch,
                 )  # fmt: skip
         if job.n_uavs == 1:
             n = cells_k.settle_one(
-                self.bits[0], self.span_lo, self.span_hi, job.kind, bool(job.trusted[first]),
+                self.bits[0], self.span_lo, self.span_hi, cj.kind, bool(job.trusted[first]),
                 self.lost, self.pair_cell,
             )  # fmt: skip
             self._queue(n, first)
             return
         if job.n_uavs == 2 and job.trusted[first : first + 2].all():
             n = cells_k.settle_pair(
-                self.bits, self.span_lo, self.span_hi, job.kind, self.pair_table, self.lost,
+                self.bits, self.span_lo, self.span_hi, cj.kind, self.pair_table, self.lost,
                 self.pair_cell, self.pair_uav,
             )  # fmt: skip
         else:
             n = cells_k.settle(
-                self.bits, self.span_lo, self.span_hi, job.valid, job.near, job.trusted[first:
+                self.bits, self.span_lo, self.span_hi, cj.valid, cj.near, job.trusted[first:
                 first + job.n_uavs], job.fraction, self.lost,
                 self.pair_cell, self.pair_uav,
             )  # fmt: skip

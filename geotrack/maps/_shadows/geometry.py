@@ -253,10 +253,37 @@ def footprints_offset(world: World, distance: float) -> PolygonEdges:
 
 
 def building_bounds(world: World) -> NDArray[np.float64]:
-    """``(xmin, ymin, xmax, ymax)`` (m) of every footprint (N, 4), cached."""
-    return cached(
-        world, ("bounds",), lambda: shapely.bounds(world.buildings.geometry.values).reshape(-1, 4)
-    )
+    """``(xmin, ymin, xmax, ymax, base, top)`` (m) of every building (N, 6), cached."""
+
+    def make() -> NDArray[np.float64]:
+        b = world.buildings
+        box = shapely.bounds(b.geometry.values).reshape(-1, 4)
+        return np.column_stack([box, b["base_m"].to_numpy(float), b["top_m"].to_numpy(float)])
+
+    return cached(world, ("bounds",), make)
+
+
+def clear_of_obstacles(world: World, pos: NDArray[np.float64], margin: float) -> NDArray[np.bool_]:
+    """Whether each point ``pos`` (N, 3) is more than ``margin`` (m) from every obstacle:
+    :meth:`World.clearance` ``> margin``, asked only for the points that are within
+    ``margin`` of a building's box (its footprint's bounds from its base to its top) or, over
+    a DEM, of any point (the ground plane z = 0 is checked here)."""
+    if world.terrain is not None:
+        return world.clearance(pos) > margin
+    b = building_bounds(world)
+    ask = np.abs(pos[:, 2]) <= margin  # the ground plane
+    for start in range(0, len(pos), 256):  # (positions x buildings) booleans in chunks
+        p = pos[start : start + 256, None, :]
+        near = (
+            (p[..., 0] >= b[:, 0] - margin) & (p[..., 0] <= b[:, 2] + margin)
+            & (p[..., 1] >= b[:, 1] - margin) & (p[..., 1] <= b[:, 3] + margin)
+            & (p[..., 2] >= b[:, 4] - margin) & (p[..., 2] <= b[:, 5] + margin)
+        )  # fmt: skip
+        ask[start : start + 256] |= near.any(axis=1)
+    clear = np.ones(len(pos), dtype=bool)
+    if ask.any():
+        clear[ask] = world.clearance(pos[ask]) > margin
+    return clear
 
 
 #: Per-World results that depend only on the World and a distance (the tiles of a map share them).
@@ -267,7 +294,7 @@ def cached(world: World, key: tuple, make: Callable[[], object]):
     """``make()``, computed once per World and ``key`` (dropped with the World)."""
     store = _WORLD_CACHE.setdefault(world, {})
     if key not in store:
-        if len(store) >= 8:
+        if len(store) >= 16:
             store.clear()
         store[key] = make()
     return store[key]

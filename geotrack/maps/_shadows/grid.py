@@ -139,6 +139,8 @@ from geotrack.maps._shadows.geometry import (
     Casters,
     bit_rows,
     building_bounds,
+    cached,
+    clear_of_obstacles,
     eta_bound,
     footprint_cells,
     grid_spacing,
@@ -203,6 +205,11 @@ def footprint_scene(world: World) -> bool:
         return False
     if world.ground_kind not in ("DEM", "plane z = 0") or not world.ground_in_scene:
         return False
+    return bool(cached(world, ("footprint_scene",), lambda: _triangles_are_footprints(world)))
+
+
+def _triangles_are_footprints(world: World) -> bool:
+    """The triangle-count part of :func:`footprint_scene` (computed once per World)."""
     if (world.buildings["solid"] != "extruded").any():
         return False
     polys = world.buildings.geometry.values
@@ -353,7 +360,7 @@ def grid_visibility(
     reach = reach_of(pos, grid_box)
     casters = shadow_casters(world, eta)
     margin = END_CUT_M + 4.0 * eta + 0.01
-    trusted = (world.clearance(pos) > margin) & (pos[:, 2] > zmax + margin)
+    trusted = (pos[:, 2] > zmax + margin) & clear_of_obstacles(world, pos, margin)
     stats.fallback_positions = int((~trusted).sum())
     # only buildings over the box of the cells and the UAVs can meet a segment between them
     lo = np.minimum(grid_box[0], pos[:, :2].min(axis=0)) - 1.0

@@ -205,13 +205,15 @@ def footprint_scene(world: World) -> bool:
         return False
     if world.ground_kind not in ("DEM", "plane z = 0") or not world.ground_in_scene:
         return False
-    return bool(cached(world, ("footprint_scene",), lambda: _triangles_are_footprints(world)))
+    expected = cached(world, ("footprint_triangles",), lambda: _footprint_triangles(world))
+    return expected == world.n_triangles
 
 
-def _triangles_are_footprints(world: World) -> bool:
-    """The triangle-count part of :func:`footprint_scene` (computed once per World)."""
+def _footprint_triangles(world: World) -> int:
+    """The triangles extruded footprints and a DEM make (:func:`footprint_scene`; -1 when a
+    footprint is not extruded), computed once per World."""
     if (world.buildings["solid"] != "extruded").any():
-        return False
+        return -1
     polys = world.buildings.geometry.values
     n = 0
     if len(polys):
@@ -226,7 +228,7 @@ def _triangles_are_footprints(world: World) -> bool:
         lower = ok[:-1, :-1] & ok[:-1, 1:] & ok[1:, 1:]
         upper = ok[:-1, :-1] & ok[1:, 1:] & ok[1:, :-1]
         n += int(lower.sum() + upper.sum())
-    return n == world.n_triangles
+    return n
 
 
 def cell_job(

@@ -511,7 +511,7 @@ def settle_one(bits, span_lo, span_hi, kind, trusted, lost, pair_cell):
     """:func:`settle` for a single UAV (the common case), without its per-UAV bookkeeping.
 
     Parameters are those of :func:`settle` with ``n_uavs = 1`` (``bits`` of
-    shape (rows, cols), ``trusted`` a bool) and ``kind`` as in :func:`settle_flat`.
+    shape (rows, cols), ``trusted`` a bool) and ``kind`` as in :func:`settle_pair`.
 
     Returns
     -------
@@ -546,7 +546,7 @@ def settle_one(bits, span_lo, span_hi, kind, trusted, lost, pair_cell):
 def pair_table(fraction: bool) -> np.ndarray:
     """:func:`settle`'s decisions for two trusted UAVs, as a table for :func:`settle_pair`.
 
-    Entry ``kind * 256 + bits0 * 16 + bits1`` (``kind`` as in :func:`settle_flat`,
+    Entry ``kind * 256 + bits0 * 16 + bits1`` (``kind`` as in :func:`settle_pair`,
     ``bits*`` the four low bits of each UAV) holds the losses of the cell
     (0, 1 or 2) in bits 0-1 and whether UAV 0 / UAV 1 needs a ray in bits 2 / 3.
 
@@ -586,7 +586,7 @@ def settle_pair(bits, span_lo, span_hi, kind, table, lost, pair_cell, pair_uav):
     span_lo, span_hi : ndarray (rows,) int64
         Columns to visit in each row.
     kind : ndarray (rows, cols) uint8
-        As :func:`settle_flat`.
+        0: no target, 1: a target, 2: a target next to a footprint (always a ray).
     table : ndarray (768,) uint8
         :func:`pair_table` of the mode.
     lost, pair_cell, pair_uav :

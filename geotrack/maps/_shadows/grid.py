@@ -33,9 +33,12 @@ each cell's target height with the plane (over a DEM every target has its
 own). On flat ground (``z`` constant) the plane only cuts each wedge at the
 scale ``s = (A - z) / (A - top)``: the union of the wedges is the classic
 shadow polygon (the projected roof and walls), for a convex footprint the hull
-of ``F`` and ``s F``; those are rasterised as row intervals
-(:func:`~geotrack.maps._shadows.kernels.burn_intervals`,
-:func:`~geotrack.maps._shadows.kernels.burn_hulls`). Over a DEM, footprints below
+of ``F`` and ``s F``. On flat ground every footprint is cut into convex
+pieces (a convex one kept whole) and each piece's hull is rasterised as one
+interval per row into bit rows, nearest pieces first, a row that is already
+settled skipped (:func:`~geotrack.maps._shadows.kernels.burn_flat`); the cells
+are then settled 64 at a time
+(:func:`~geotrack.maps._shadows.cell_kernels.settle_words`). Over a DEM, footprints below
 the UAV are cut into convex pieces of at most four vertices
 (:mod:`geotrack.maps._shadows.prisms`; a segment meets the prism iff it meets a
 piece's), and over a convex piece's shadow the maximum above is the lowest

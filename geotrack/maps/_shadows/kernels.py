@@ -9,9 +9,13 @@ file, so later processes start at once). Here the shadows themselves:
 * :func:`all_settled`, :func:`settle_cells`: rows of bits marking the cells
   already surely shadowed (or without a target), so that the shadows
   behind them are skipped.
-* :func:`burn_intervals`, :func:`burn_hulls`: the shadows on flat ground, as
-  row intervals of convex wedges and hulls. Over terrain (a height per
-  target): :func:`geotrack.maps._shadows.wedge_kernels.burn_wedges`.
+* :func:`sweep_hull`, :func:`hull_spans`, :func:`polygon_lines`,
+  :func:`row_span`: a convex piece's shadow as a convex polygon, and its row
+  intervals.
+* :func:`burn_flat`: the shadows on flat ground into bit rows (may be / surely
+  shadowed), nearest pieces first. Over terrain (a height per target):
+  :mod:`geotrack.maps._shadows.prism_kernels`,
+  :func:`geotrack.maps._shadows.wedge_kernels.burn_wedges`.
 
 Deciding the cells from them: :mod:`geotrack.maps._shadows.cell_kernels`.
 

@@ -135,7 +135,8 @@ def test_settle_words_settles_as_settle(n_uavs: int, fraction: bool) -> None:
         cell_w, uav_w = np.empty(cap, np.int64), np.empty(cap, np.int64)
         n_w = cells_k.settle_words(m_words, settled, u_words, bit_rows(valid), bit_rows(near),
                                    trusted, fraction, planes, cell_w, uav_w, cols)  # fmt: skip
-        assert not (m_words.any() or settled.any() or u_words.any())  # cleared for the next
+        assert not (m_words.any() or u_words.any())  # cleared for the next waypoint
+        np.testing.assert_array_equal(settled, np.broadcast_to(~bit_rows(valid), settled.shape))
         got = sorted(zip(cell_w[:n_w].tolist(), uav_w[:n_w].tolist(), strict=True))
         assert got == sorted(zip(cell_r[:n_r].tolist(), uav_r[:n_r].tolist(), strict=True))
     lost = np.zeros(rows * cols, dtype=np.int64)

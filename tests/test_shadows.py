@@ -405,7 +405,8 @@ def test_rectangle_max_is_the_brute_force_maximum(iw: int, jw: int) -> None:
 
 
 def test_shadow_maps_do_not_depend_on_the_thread_count(monkeypatch) -> None:
-    """Each thread takes every other waypoint; one thread takes them all: same map, same rays."""
+    """Two threads take the waypoints as they come; one thread takes them all: same map, same
+    rays."""
     world = World.from_files(DEMO_CITY, DEMO_DEM)
     xmin, ymin, xmax, ymax = world.buildings.total_bounds
     cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2

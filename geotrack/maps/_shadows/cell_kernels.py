@@ -338,7 +338,9 @@ def settle_words(maybe, settled, unseen, valid, near, trusted, fraction, planes,
     ----------
     maybe, settled, unseen : ndarray (n_uavs, rows, words) uint64
         Bit rows per UAV (:func:`~geotrack.maps._shadows.kernels.burn_flat`,
-        :func:`out_of_range_flat`, :func:`unseen_words`); cleared on return.
+        :func:`out_of_range_flat`, :func:`unseen_words`); on return ``maybe`` and
+        ``unseen`` are cleared and ``settled`` holds the cells without a target
+        (``~valid``), ready for the next waypoint.
     valid, near : ndarray (rows, words) uint64
         Bit rows of the cells with a target, and of those next to a footprint.
     trusted : ndarray (n_uavs,) bool
@@ -367,7 +369,7 @@ def settle_words(maybe, settled, unseen, valid, near, trusted, fraction, planes,
             if v == zero:
                 for i in range(n_uavs):
                     maybe[i, r, w] = zero
-                    settled[i, r, w] = zero
+                    settled[i, r, w] = ~v
                     unseen[i, r, w] = zero
                 continue
             nr = near[r, w]
@@ -378,7 +380,7 @@ def settle_words(maybe, settled, unseen, valid, near, trusted, fraction, planes,
                 s = settled[i, r, w]
                 u = unseen[i, r, w]
                 maybe[i, r, w] = zero
-                settled[i, r, w] = zero
+                settled[i, r, w] = ~v
                 unseen[i, r, w] = zero
                 if trusted[i]:
                     seen = v & ~(nr | m | s)

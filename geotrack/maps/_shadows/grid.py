@@ -155,7 +155,7 @@ from geotrack.maps._shadows.geometry import (
 )
 from geotrack.maps._shadows.terrain import TerrainBounds
 from geotrack.maps._shadows.wedge_kernels import ROW_BLOCK, TILE
-from geotrack.maps._shadows.worker import CellJob, ShadowJob, ShadowWorker
+from geotrack.maps._shadows.worker import CellJob, ShadowJob, ShadowWorker, Waypoints
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -388,15 +388,13 @@ def grid_visibility(
     )  # fmt: skip
     n_threads = max(1, min(THREADS, n_theta))
     workers = [ShadowWorker(job) for _ in range(n_threads)]
+    queue = Waypoints(n_theta)
     with tqdm(total=n_theta, unit="waypoint", disable=not progress, desc="visibility") as bar:
         if n_threads == 1:
-            workers[0].run(range(n_theta), bar)
+            workers[0].run(queue, bar)
         else:
             with ThreadPoolExecutor(n_threads) as pool:
-                futures = [
-                    pool.submit(w.run, range(t, n_theta, n_threads), bar)
-                    for t, w in enumerate(workers)
-                ]
+                futures = [pool.submit(w.run, queue, bar) for w in workers]
                 for f in futures:
                     f.result()
     lost = np.zeros(m, dtype=np.int64)

@@ -9,6 +9,7 @@ rays of the others (:mod:`geotrack.maps._shadows.grid` explains why that is exac
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -79,6 +80,20 @@ class ShadowJob:
     batch: int
 
 
+class Waypoints:
+    """The waypoints ``0 .. n - 1`` handed out one at a time to the threads that ask first
+    (a thread slowed by other work on the machine takes fewer; the map is the same)."""
+
+    def __init__(self, n: int) -> None:
+        self._next = iter(range(n))
+        self._lock = threading.Lock()
+
+    def take(self) -> int | None:
+        """The next waypoint, or None when all are taken."""
+        with self._lock:
+            return next(self._next, None)
+
+
 def in_range_reach(r2: float, dz: float) -> float:
     """Horizontal distance (m) beyond which every target ``dz`` m below a UAV (above it when
     negative) is out of a sensor's range (``r2``: the squared range, m²), with a margin over
@@ -102,6 +117,7 @@ class ShadowWorker:
         self.maybe = np.zeros((n, *flat), dtype=np.uint64)
         self.unseen = np.zeros((n, *flat), dtype=np.uint64)
         self.flat_settled = np.zeros((n, *flat), dtype=np.uint64)
+        self.flat_settled[:] = ~job.valid_bits if job.flat is not None else 0  # (settle_words)
         self.planes = np.zeros((int(most).bit_length(), *flat), dtype=np.uint64)
         # the per-cell path: bits per cell and UAV, row spans to visit
         cell = job.per_cell
@@ -124,9 +140,9 @@ class ShadowWorker:
         self.n_pending = 0
         self.rays = 0
 
-    def run(self, waypoints: range, bar: tqdm) -> None:
-        """Settle every cell for each waypoint of ``waypoints``."""
-        for k in waypoints:
+    def run(self, waypoints: Waypoints, bar: tqdm) -> None:
+        """Settle every cell for each waypoint this thread takes from ``waypoints``."""
+        while (k := waypoints.take()) is not None:
             self.waypoint(k)
             bar.update(1)
 
@@ -162,8 +178,7 @@ class ShadowWorker:
         for i in range(job.n_uavs):
             j = first + i
             wx, wy, wz = job.pos[j]
-            settled = self.flat_settled[i]
-            settled[:] = job.no_target
+            settled = self.flat_settled[i]  # the cells without a target (settle_words)
             view = views[i]
             if view is not None:
                 cells_k.unseen_words(self.unseen[i], settled, job.cells[np.flatnonzero(~view)],

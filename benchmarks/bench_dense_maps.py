@@ -48,7 +48,7 @@ import numpy as np
 import rasterio
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from compare_gdal_viewshed import GDAL_INPROCESS, SYSTEM_PYTHON, dsm_of  # noqa: E402
+from compare_gdal_viewshed import GDAL_INPROCESS, SYSTEM_PYTHON, dsm_of, write_dsm  # noqa: E402
 from dense_city import dense_city  # noqa: E402
 
 from geotrack.maps._shadows import grid as shadow_grid  # noqa: E402
@@ -110,10 +110,7 @@ def main() -> None:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         dsm_path = Path(tmp) / "dsm.tif"
-        with rasterio.open(dsm_path, "w", driver="GTiff", width=dsm.shape[1],
-                           height=dsm.shape[0], count=1, dtype="float32",
-                           crs=world.crs.to_wkt(), transform=transform) as dst:  # fmt: skip
-            dst.write(dsm.astype(np.float32), 1)
+        write_dsm(dsm_path, dsm, world.crs.to_wkt(), transform)
         for n_theta, n_uavs, max_range in product(n_thetas, uav_counts, ranges):
             orbit = dict(
                 centre_xy=(cx, cy), radius_m=args.radius, altitude_m=altitude, area=area,

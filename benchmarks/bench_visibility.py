@@ -102,7 +102,7 @@ def plan_vs_gdal(args: argparse.Namespace) -> None:
     the sensor: horizontal distance, so it keeps a superset of the cells in range).
     """
     sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from compare_gdal_viewshed import GDAL_INPROCESS, SYSTEM_PYTHON, dsm_of
+    from compare_gdal_viewshed import GDAL_INPROCESS, SYSTEM_PYTHON, dsm_of, write_dsm
 
     from geotrack.export.plan_json import read_plan_json
     from geotrack.maps.orbits import MapOrbit
@@ -130,10 +130,7 @@ def plan_vs_gdal(args: argparse.Namespace) -> None:
     gdal_runs = {"gdal": "0"} | ({"gdal in range": str(max_range)} if max_range else {})
     with tempfile.TemporaryDirectory() as tmp:
         dsm_path = Path(tmp) / "dsm.tif"
-        with rasterio.open(dsm_path, "w", driver="GTiff", width=dsm.shape[1],
-                           height=dsm.shape[0], count=1, dtype="float32",
-                           crs=world.crs.to_wkt(), transform=transform) as dst:  # fmt: skip
-            dst.write(dsm.astype(np.float32), 1)
+        write_dsm(dsm_path, dsm, world.crs.to_wkt(), transform)
         np.save(Path(tmp) / "obs.npy", obs)
         for _ in range(args.repeat):
             for name, max_distance in gdal_runs.items():

@@ -116,6 +116,13 @@ def dsm_of(world: World, area, resolution: float) -> tuple[np.ndarray, np.ndarra
     return np.where(inside, np.fmax(roofs, ground), ground), inside, transform
 
 
+def write_dsm(path: Path, dsm: np.ndarray, crs: object, transform: object) -> None:
+    """The DSM as the float32 GeoTIFF ``gdal_viewshed`` and ``gdal.ViewshedGenerate`` read."""
+    with rasterio.open(path, "w", driver="GTiff", width=dsm.shape[1], height=dsm.shape[0],
+                       count=1, dtype="float32", crs=crs, transform=transform) as dst:  # fmt: skip
+        dst.write(dsm.astype(np.float32), 1)
+
+
 def with_random_boxes(world: World, n: int, seed: int = 3) -> World:
     """``world`` with ``n`` random boxes added around the centre of its bounds (on its DEM)."""
     xmin, ymin, xmax, ymax = world.bounds
@@ -232,11 +239,7 @@ def main() -> None:
     )
     with tempfile.TemporaryDirectory() as tmp:
         dsm_path = Path(tmp) / "dsm.tif"
-        with rasterio.open(
-            dsm_path, "w", driver="GTiff", width=dsm.shape[1], height=dsm.shape[0], count=1,
-            dtype="float32", crs=world.crs.to_wkt(), transform=transform,
-        ) as dst:  # fmt: skip
-            dst.write(dsm.astype(np.float32), 1)
+        write_dsm(dsm_path, dsm, world.crs.to_wkt(), transform)
         stack_cli = np.zeros((args.n_theta, *dsm.shape), bool)
         t0 = time.perf_counter()
         for k, (ox, oy, oz, tz) in enumerate(observers):

@@ -310,14 +310,10 @@ def burn_flat(
         Top-left grid corner and cell size (m).
     wx, wy, wz : float
         UAV position (m).
-    pvx, pvy, pstart, ptop : ndarray
-        ``P+``'s convex pieces (:class:`~geotrack.maps._shadows.prisms.Prisms`):
-        vertices (m, counter-clockwise), piece ``k`` owning ``pstart[k] :
-        pstart[k + 1]``, roof heights (m).
-    mvx, mvy, mstart, mtop, mbase : ndarray
-        The same for ``P-`` (piece ``k`` of ``P-`` is piece ``k`` of ``P+``
-        shrunk; none when empty), and the lowest target each piece may surely
-        shadow (m).
+    pvx, pvy, pstart, ptop, mvx, mvy, mstart, mtop, mbase : ndarray
+        The convex pieces of ``P+`` and ``P-``, as
+        :func:`~geotrack.maps._shadows.prism_kernels.burn_prisms` takes them
+        (any number of vertices here, and roofs at or above ``W`` too).
     zt : float
         The targets' height (m).
     reach : float

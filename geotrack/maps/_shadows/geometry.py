@@ -176,7 +176,8 @@ def solids(parts: NDArray, top: NDArray, base: NDArray, building: NDArray) -> So
 
 @dataclass
 class Casters:
-    """The grown prisms ``P+`` (may shadow) and the shrunk ones ``P-`` (surely shadow).
+    """Over a DEM: the grown prisms ``P+`` (may shadow) and the shrunk ones ``P-`` (surely
+    shadow), as edges and as pieces.
 
     ``on_terrain`` (one per building): the terrain fills the footprint's column
     below the base (a DEM under the whole footprint, nowhere below the base:
@@ -185,8 +186,6 @@ class Casters:
     kernel); ``plus_handed`` / ``minus_handed`` (one per edge of ``plus`` /
     ``minus``): the roof of ``P+`` of a building in ``prisms`` (``+inf`` for
     the others), whose edges the wedges skip when the UAV is above it.
-    ``flat``: without a DEM, every building as convex pieces of any size, a
-    convex footprint whole (:func:`~geotrack.maps._shadows.kernels.burn_flat`).
     """
 
     plus: Solids
@@ -195,7 +194,6 @@ class Casters:
     prisms: Prisms
     plus_handed: NDArray[np.float64]
     minus_handed: NDArray[np.float64]
-    flat: Prisms | None
 
 
 def terrain_fills_columns(world: World) -> NDArray[np.bool_]:
@@ -216,8 +214,8 @@ def terrain_fills_columns(world: World) -> NDArray[np.bool_]:
 
 
 def shadow_casters(world: World, eta: float) -> Casters:
-    """``P+`` (roof raised by ``eta``) and ``P-`` (roof lowered, base raised by ``eta``) of
-    every building (computed once per World and ``eta``)."""
+    """:class:`Casters` of every building, for the per-cell path over a DEM (computed once
+    per World and ``eta``)."""
 
     def make() -> Casters:
         b = world.buildings
@@ -231,15 +229,26 @@ def shadow_casters(world: World, eta: float) -> Casters:
         prisms = building_prisms(b.geometry.values, top, base, eta, pad)
         handed = np.full(len(b), np.inf)
         handed[prisms.building] = prisms.plus_top
-        flat = None
-        if world.terrain is None:
-            flat = building_prisms(b.geometry.values, top, base, eta, pad, max_vertices=None)
         return Casters(
             plus, minus, terrain_fills_columns(world), prisms, handed[plus.building],
-            handed[minus.building], flat,
+            handed[minus.building],
         )  # fmt: skip
 
     return cached(world, ("casters", eta), make)
+
+
+def flat_casters(world: World, eta: float) -> Prisms:
+    """On flat ground: every building as convex pieces of any size (a convex footprint
+    whole), grown into ``P+`` and shrunk into ``P-`` by ``eta``
+    (:func:`~geotrack.maps._shadows.kernels.burn_flat`; computed once per World and ``eta``)."""
+
+    def make() -> Prisms:
+        b = world.buildings
+        top = b["top_m"].to_numpy(dtype=np.float64)
+        base = b["base_m"].to_numpy(dtype=np.float64)
+        return building_prisms(b.geometry.values, top, base, eta, eta + RASTER_PAD_M, None)
+
+    return cached(world, ("flat casters", eta), make)
 
 
 def footprints_offset(world: World, distance: float) -> PolygonEdges:

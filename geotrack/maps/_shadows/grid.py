@@ -145,6 +145,7 @@ from geotrack.maps._shadows.geometry import (
     cached,
     clear_of_obstacles,
     eta_bound,
+    flat_casters,
     footprint_cells,
     grid_spacing,
     reach_of,
@@ -273,7 +274,8 @@ def cell_job(
             prisms.minus_base = np.where(on_terrain[prisms.building], -np.inf, prisms.minus_base)
     block_min, block_max = row_blocks(zt, ROW_BLOCK)
     return CellJob(
-        row_min=row_min(zt), block_min=block_min, block_max=block_max,
+        plus=casters.plus, minus=casters.minus, row_min=row_min(zt), block_min=block_min,
+        block_max=block_max,
         tile_min=tile_min(zt, TILE), valid=valid, near=near,
         kind=valid.astype(np.uint8) + near, sure_base=sure_base, prisms=prisms, handed=handed,
         horizon=horizon,
@@ -363,7 +365,6 @@ def grid_visibility(
 
     grid_box = np.array([[x0, y0 - rows * res], [x0 + cols * res, y0]])
     reach = reach_of(pos, grid_box)
-    casters = shadow_casters(world, eta)
     margin = END_CUT_M + 4.0 * eta + 0.01
     trusted = (pos[:, 2] > zmax + margin) & clear_of_obstacles(world, pos, margin)
     stats.fallback_positions = int((~trusted).sum())
@@ -373,17 +374,20 @@ def grid_visibility(
     b = building_bounds(world)
     over = (b[:, 2] >= lo[0]) & (b[:, 0] <= hi[0]) & (b[:, 3] >= lo[1]) & (b[:, 1] <= hi[1])
     flat, per_cell = None, None
-    if casters.flat is not None and zmin == zmax:  # flat ground: every target at one height
-        flat = casters.flat.subset(over[casters.flat.building])
+    if world.terrain is None:  # flat ground: every target at one height
+        assert zmin == zmax
+        pieces = flat_casters(world, eta)
+        flat = pieces.subset(over[pieces.building])
     else:
-        per_cell = cell_job(world, x, y, casters, over, valid.reshape(rows, cols), near, zt,
-                            cells, ground, grid_box, pos, eta)  # fmt: skip
+        per_cell = cell_job(world, x, y, shadow_casters(world, eta), over,
+                            valid.reshape(rows, cols), near, zt, cells, ground, grid_box, pos,
+                            eta)  # fmt: skip
     job = ShadowJob(
         world=world, x=x, y=y, zt=zt, grid=(x0, y0, res),
         no_target=bit_rows(~valid.reshape(rows, cols)),
         valid_bits=bit_rows(valid.reshape(rows, cols)), near_bits=bit_rows(near),
         cells=cells, pos=pos, n_uavs=n_uavs, n_theta=n_theta, trusted=trusted, reach=reach,
-        zmin=zmin, casters=casters, flat=flat, per_cell=per_cell, sight=sight,
+        zmin=zmin, flat=flat, per_cell=per_cell, sight=sight,
         fraction=mode == "fraction", batch=batch,
     )  # fmt: skip
     n_threads = max(1, min(THREADS, n_theta))

@@ -22,7 +22,7 @@ from geotrack.maps._shadows import cell_kernels as cells_k
 from geotrack.maps._shadows import kernels as kern
 from geotrack.maps._shadows import prism_kernels as prisms_k
 from geotrack.maps._shadows import wedge_kernels as wedges_k
-from geotrack.maps._shadows.geometry import Casters
+from geotrack.maps._shadows.geometry import Solids
 from geotrack.maps._shadows.prisms import Prisms
 from geotrack.maps._shadows.terrain import TerrainBounds
 
@@ -43,6 +43,8 @@ class CellJob:
     valid: NDArray[np.bool_]  # (rows, cols)
     near: NDArray[np.bool_]  # (rows, cols)
     kind: NDArray[np.uint8]  # (rows, cols): 0 no target, 1 target, 2 target near a footprint
+    plus: Solids  # P+ of every building, as edges (the wedges)
+    minus: Solids  # P- of every building, as edges
     sure_base: NDArray[np.float64]  # per P- edge: lowest target it may surely shadow (m)
     prisms: Prisms  # pieces of the buildings that can meet a segment (minus_base: sure bases)
     handed: tuple[NDArray, NDArray]  # per P+ / P- edge: casters.*_handed, -inf for the others
@@ -72,7 +74,6 @@ class ShadowJob:
     trusted: NDArray[np.bool_]
     reach: NDArray[np.float64]
     zmin: float
-    casters: Casters
     flat: Prisms | None  # every building that can meet a segment, as convex pieces
     per_cell: CellJob | None
     sight: TargetSight | None  # sensor and coverage rule for the targets of ``cells``
@@ -209,7 +210,6 @@ class ShadowWorker:
         job = self.job
         cj = job.per_cell
         assert cj is not None
-        c = job.casters
         x0, y0, res = job.grid
         cols = job.zt.shape[1]
         sight = job.sight
@@ -237,7 +237,7 @@ class ShadowWorker:
                     sight.rule.sensor.range_squared,
                 )  # fmt: skip
             if job.trusted[j]:
-                p, m, q = c.plus, c.minus, cj.prisms
+                p, m, q = cj.plus, cj.minus, cj.prisms
                 prisms_k.burn_prisms(
                     self.bits[i], self.settled, self.span_lo, self.span_hi, job.zt, cj.block_min,
                     cj.block_max, cj.tile_min, x0, y0, res, wx, wy, wz, q.plus_x, q.plus_y,

@@ -33,9 +33,12 @@ each cell's target height with the plane (over a DEM every target has its
 own). On flat ground (``z`` constant) the plane only cuts each wedge at the
 scale ``s = (A - z) / (A - top)``: the union of the wedges is the classic
 shadow polygon (the projected roof and walls), for a convex footprint the hull
-of ``F`` and ``s F``; those are rasterised as row intervals
-(:func:`~geotrack.maps._shadows.kernels.burn_intervals`,
-:func:`~geotrack.maps._shadows.kernels.burn_hulls`). Over a DEM, footprints below
+of ``F`` and ``s F``. On flat ground every footprint is cut into convex
+pieces (a convex one kept whole) and each piece's hull is rasterised as one
+interval per row into bit rows, nearest pieces first, a row that is already
+settled skipped (:func:`~geotrack.maps._shadows.kernels.burn_flat`); the cells
+are then settled 64 at a time
+(:func:`~geotrack.maps._shadows.cell_kernels.settle_words`). Over a DEM, footprints below
 the UAV are cut into convex pieces of at most four vertices
 (:mod:`geotrack.maps._shadows.prisms`; a segment meets the prism iff it meets a
 piece's), and over a convex piece's shadow the maximum above is the lowest
@@ -136,8 +139,13 @@ from geotrack.maps._shadows.geometry import (
     END_CUT_M,
     RASTER_PAD_M,
     THREADS,
+    Casters,
     bit_rows,
+    building_bounds,
+    cached,
+    clear_of_obstacles,
     eta_bound,
+    flat_casters,
     footprint_cells,
     grid_spacing,
     reach_of,
@@ -148,7 +156,7 @@ from geotrack.maps._shadows.geometry import (
 )
 from geotrack.maps._shadows.terrain import TerrainBounds
 from geotrack.maps._shadows.wedge_kernels import ROW_BLOCK, TILE
-from geotrack.maps._shadows.worker import ShadowJob, ShadowWorker
+from geotrack.maps._shadows.worker import CellJob, ShadowJob, ShadowWorker, Waypoints
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -201,8 +209,15 @@ def footprint_scene(world: World) -> bool:
         return False
     if world.ground_kind not in ("DEM", "plane z = 0") or not world.ground_in_scene:
         return False
+    expected = cached(world, ("footprint_triangles",), lambda: _footprint_triangles(world))
+    return expected == world.n_triangles
+
+
+def _footprint_triangles(world: World) -> int:
+    """The triangles extruded footprints and a DEM make (:func:`footprint_scene`; -1 when a
+    footprint is not extruded), computed once per World."""
     if (world.buildings["solid"] != "extruded").any():
-        return False
+        return -1
     polys = world.buildings.geometry.values
     n = 0
     if len(polys):
@@ -217,7 +232,54 @@ def footprint_scene(world: World) -> bool:
         lower = ok[:-1, :-1] & ok[:-1, 1:] & ok[1:, 1:]
         upper = ok[:-1, :-1] & ok[1:, 1:] & ok[1:, :-1]
         n += int(lower.sum() + upper.sum())
-    return n == world.n_triangles
+    return n
+
+
+def cell_job(
+    world: World,
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    casters: Casters,
+    over: NDArray[np.bool_],
+    valid: NDArray[np.bool_],
+    near: NDArray[np.bool_],
+    zt: NDArray[np.float64],
+    cells: NDArray[np.int64],
+    ground: NDArray[np.float64],
+    grid_box: NDArray[np.float64],
+    pos: NDArray[np.float64],
+    eta: float,
+) -> CellJob:
+    """What the per-cell path of :func:`grid_visibility` shares (over a DEM): the bounds of
+    the target heights by rows, runs and tiles, the buildings over the map (``over``) as
+    pieces and edges, and the terrain test."""
+    cols = zt.shape[1]
+    minus = casters.minus
+    sure_base = minus.base
+    prisms = casters.prisms.subset(over[casters.prisms.building])
+    handed = (
+        np.where(over[casters.plus.building], casters.plus_handed, -np.inf),
+        np.where(over[minus.building], casters.minus_handed, -np.inf),
+    )
+    horizon = None
+    if world.terrain is not None:
+        r, c = np.divmod(cells, cols)
+        horizon = TerrainBounds(
+            world, grid_box, pos, cells, cols, np.column_stack([x[c], y[r]]), zt.ravel()[cells],
+            ground[cells], eta, grid_spacing(x, y),
+        )  # fmt: skip
+        if horizon.solid_below:  # below a base standing on the terrain is ground
+            on_terrain = casters.on_terrain
+            sure_base = np.where(on_terrain[minus.building], -np.inf, sure_base)
+            prisms.minus_base = np.where(on_terrain[prisms.building], -np.inf, prisms.minus_base)
+    block_min, block_max = row_blocks(zt, ROW_BLOCK)
+    return CellJob(
+        plus=casters.plus, minus=casters.minus, row_min=row_min(zt), block_min=block_min,
+        block_max=block_max,
+        tile_min=tile_min(zt, TILE), valid=valid, near=near,
+        kind=valid.astype(np.uint8) + near, sure_base=sure_base, prisms=prisms, handed=handed,
+        horizon=horizon,
+    )  # fmt: skip
 
 
 def grid_visibility(
@@ -272,9 +334,12 @@ def grid_visibility(
     res = grid_spacing(x, y)
     x0, y0 = float(x[0]) - res / 2.0, float(y[0]) + res / 2.0
     m = rows * cols
-    gx = np.broadcast_to(x[None, :], (rows, cols)).ravel()
-    gy = np.broadcast_to(y[:, None], (rows, cols)).ravel()
-    ground = world.ground_z(gx, gy)
+    if world.terrain is None:
+        ground = np.zeros(m)  # World.ground_z without a DEM
+    else:
+        gx = np.broadcast_to(x[None, :], (rows, cols)).ravel()
+        gy = np.broadcast_to(y[:, None], (rows, cols)).ravel()
+        ground = world.ground_z(gx, gy)
     wp = np.asarray(waypoints, dtype=np.float64)
     n_theta, n_uavs = wp.shape[:2]
     pos = wp.reshape(-1, 3)
@@ -282,78 +347,64 @@ def grid_visibility(
     inside, near = footprint_cells(world, x, y, END_CUT_M + 2.0 * eta + RASTER_PAD_M)
     valid = np.isfinite(ground) & ~inside.ravel()
     values = np.full(m, np.nan, dtype=np.float32)
-    stats = ShadowStats(pairs=int(valid.sum()) * len(pos))
+    cells = np.flatnonzero(valid)
+    stats = ShadowStats(pairs=len(cells) * len(pos))
     sight = None
     if seen is not None:  # targets no UAV position may see are 0 and take no further work
-        cells = np.flatnonzero(valid)
-        sight = seen.of(np.column_stack([gx[cells], gy[cells], ground[cells] + target_height_m]))
+        r, c = np.divmod(cells, cols)
+        sight = seen.of(np.column_stack([x[c], y[r], ground[cells] + target_height_m]))
         values[cells[~sight.known]] = 0.0
         valid[cells[~sight.known]] = False
-    near &= valid.reshape(rows, cols)
-    zt = np.where(valid, ground + target_height_m, np.nan).reshape(rows, cols)
-    cells = np.flatnonzero(valid)
+        cells = cells[sight.known]
     if len(cells) == 0:
         return values.reshape(rows, cols), stats
-    zmin, zmax = float(np.nanmin(zt)), float(np.nanmax(zt))
+    near &= valid.reshape(rows, cols)
+    zt = np.where(valid, ground + target_height_m, np.nan).reshape(rows, cols)
+    z_cells = ground[cells] + target_height_m
+    zmin, zmax = float(z_cells.min()), float(z_cells.max())
 
     grid_box = np.array([[x0, y0 - rows * res], [x0 + cols * res, y0]])
     reach = reach_of(pos, grid_box)
-    casters = shadow_casters(world, eta)
     margin = END_CUT_M + 4.0 * eta + 0.01
-    trusted = (world.clearance(pos) > margin) & (pos[:, 2] > zmax + margin)
+    trusted = (pos[:, 2] > zmax + margin) & clear_of_obstacles(world, pos, margin)
     stats.fallback_positions = int((~trusted).sum())
-    targets = np.column_stack([gx[cells], gy[cells], ground[cells] + target_height_m])
-    horizon = None
-    minus = casters.minus
-    sure_base = minus.base
     # only buildings over the box of the cells and the UAVs can meet a segment between them
     lo = np.minimum(grid_box[0], pos[:, :2].min(axis=0)) - 1.0
     hi = np.maximum(grid_box[1], pos[:, :2].max(axis=0)) + 1.0
-    b = shapely.bounds(world.buildings.geometry.values).reshape(-1, 4)
+    b = building_bounds(world)
     over = (b[:, 2] >= lo[0]) & (b[:, 0] <= hi[0]) & (b[:, 3] >= lo[1]) & (b[:, 1] <= hi[1])
-    prisms = casters.prisms.subset(over[casters.prisms.building])
-    handed = (
-        np.where(over[casters.plus.building], casters.plus_handed, -np.inf),
-        np.where(over[minus.building], casters.minus_handed, -np.inf),
-    )
-    if world.terrain is not None:
-        horizon = TerrainBounds(
-            world, grid_box, pos, cells, cols, targets[:, :2], targets[:, 2], ground[cells], eta,
-            res,
-        )  # fmt: skip
-        if horizon.solid_below:  # below a base standing on the terrain is ground
-            on_terrain = casters.on_terrain
-            sure_base = np.where(on_terrain[minus.building], -np.inf, sure_base)
-            prisms.minus_base = np.where(on_terrain[prisms.building], -np.inf, prisms.minus_base)
-    block_min, block_max = row_blocks(zt, ROW_BLOCK)
+    flat, per_cell = None, None
+    if world.terrain is None:  # flat ground: every target at one height
+        assert zmin == zmax
+        pieces = flat_casters(world, eta)
+        flat = pieces.subset(over[pieces.building])
+    else:
+        per_cell = cell_job(world, x, y, shadow_casters(world, eta), over,
+                            valid.reshape(rows, cols), near, zt, cells, ground, grid_box, pos,
+                            eta)  # fmt: skip
     job = ShadowJob(
-        world=world, x=x, y=y, zt=zt, row_min=row_min(zt), grid=(x0, y0, res),
-        block_min=block_min, block_max=block_max, tile_min=tile_min(zt, TILE),
-        valid=valid.reshape(rows, cols), near=near,
-        kind=valid.reshape(rows, cols).astype(np.uint8) + near,
+        world=world, x=x, y=y, zt=zt, grid=(x0, y0, res),
         no_target=bit_rows(~valid.reshape(rows, cols)),
-        cells=cells, targets=targets, pos=pos, n_uavs=n_uavs, n_theta=n_theta,
-        trusted=trusted, reach=reach, zmin=zmin, casters=casters, sure_base=sure_base,
-        prisms=prisms, handed=handed, horizon=horizon, sight=sight,
+        valid_bits=bit_rows(valid.reshape(rows, cols)), near_bits=bit_rows(near),
+        cells=cells, pos=pos, n_uavs=n_uavs, n_theta=n_theta, trusted=trusted, reach=reach,
+        zmin=zmin, flat=flat, per_cell=per_cell, sight=sight,
         fraction=mode == "fraction", batch=batch,
     )  # fmt: skip
     n_threads = max(1, min(THREADS, n_theta))
     workers = [ShadowWorker(job) for _ in range(n_threads)]
+    queue = Waypoints(n_theta)
     with tqdm(total=n_theta, unit="waypoint", disable=not progress, desc="visibility") as bar:
         if n_threads == 1:
-            workers[0].run(range(n_theta), bar)
+            workers[0].run(queue, bar)
         else:
             with ThreadPoolExecutor(n_threads) as pool:
-                futures = [
-                    pool.submit(w.run, range(t, n_theta, n_threads), bar)
-                    for t, w in enumerate(workers)
-                ]
+                futures = [pool.submit(w.run, queue, bar) for w in workers]
                 for f in futures:
                     f.result()
     lost = np.zeros(m, dtype=np.int64)
     for w in workers:
         w.flush()
-        lost += w.lost
+        lost += w.losses()
         stats.rays += w.rays
     total = n_theta if mode == "fraction" else n_theta * n_uavs
     values[cells] = (total - lost[cells]) / n_theta

@@ -16,18 +16,30 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
-from geotrack_cli.console import echo_json, frame_counter, progress, progress_enabled, quiet_option
-from geotrack_cli.map_options import MapFiles, world_options
-from geotrack_cli.options import EXISTING_FILE, json_option, out_option, target_option
+from geotrack_cli.console import (
+    activity,
+    echo_json,
+    frame_counter,
+    progress,
+    progress_enabled,
+    quiet_option,
+)
+from geotrack_cli.map_options import load_world, world_options
+from geotrack_cli.options import (
+    EXISTING_FILE,
+    html_option,
+    json_option,
+    out_option,
+    target_option,
+)
 from geotrack_cli.params import finite, parse_coordinates
 from geotrack_cli.plan import target_xy
 from geotrack_cli.planner_options import plan_options
 
 from geotrack.closedloop import STRATEGIES, SimConfig, Simulation, simulate, write_outputs
-from geotrack.closedloop.config import REFERENCES
 from geotrack.closedloop.flight import FixedWing
 from geotrack.closedloop.setup import (
     DEFAULT_DURATION_S,
@@ -36,10 +48,15 @@ from geotrack.closedloop.setup import (
     mission_length,
     target_motion,
 )
+from geotrack.closedloop.summary import simulation_summary_lines
 from geotrack.config import PlanConfig
 from geotrack.limits import MAX_AIRSPEED_MPS, MAX_DT_S, MAX_DURATION_S, MAX_RADIUS_M, MAX_SIM_STEPS
 from geotrack.outputs import OutputFolder
 from geotrack.planner.checks import check_resources
+from geotrack.world.source import WorldSource
+
+if TYPE_CHECKING:
+    from geotrack.world import World
 
 
 def parse_strategies(text: str) -> tuple[str, ...]:
@@ -64,20 +81,18 @@ def parse_wind(text: str) -> tuple[float, float]:
 
 
 def format_summary(sim: Simulation, files: list[Path]) -> str:
-    """One line per strategy (time seen, losses, replan time), then the files written."""
-    m = sim.metrics()["strategies"]
-    rows = [
-        f"{'strategy':<29} {'seen':>7} {'longest loss':>13} {'losses':>7} {'mean loss':>10}"
-        f" {'replan':>9}"
-    ]
-    for name, s in m.items():
-        label = f"{name} (reference)" if name in REFERENCES else name
-        rows.append(
-            f"{label:<29} {s['fraction_seen']:>7.1%} {s['longest_loss_s']:>11.1f} s"
-            f" {s['n_losses']:>7d} {s['mean_loss_s']:>8.1f} s {s['replan_time_s']:>7.3f} s"
-        )
-    rows.append("wrote " + ", ".join(str(f) for f in files))
-    return "\n".join(rows)
+    """One line per strategy (:func:`geotrack.closedloop.summary.simulation_summary_lines`),
+    then the files written."""
+    rows = simulation_summary_lines(sim.metrics())
+    return "\n".join([*rows, "wrote " + ", ".join(str(f) for f in files)])
+
+
+def _write_report(out: Path, world: World) -> Path:
+    """``report.html`` of the output set just written (``geotrack.report.page.write_report``)."""
+    from geotrack.report.page import write_report
+
+    with activity("writing report.html"):
+        return write_report(out, world)
 
 
 @click.command("simulate")
@@ -183,10 +198,11 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
 )
 @plan_options(exclude=("method",))
 @out_option("geotrack-simulate")
+@html_option
 @json_option
 @quiet_option
 def simulate_command(
-    map_files: MapFiles,
+    map_source: WorldSource,
     roads: Path | None,
     target_track: Path | None,
     track_speed: float | None,
@@ -205,6 +221,7 @@ def simulate_command(
     n_workers: int | None,
     resume: bool,
     out: Path,
+    html: bool,
     as_json: bool,
     **options: Any,
 ) -> None:
@@ -217,7 +234,8 @@ def simulate_command(
     into --out: metrics.json, tracks.geojson (EPSG:4326, z AMSL, times_s per
     vertex), comparison.png (and animation.gif with --gif). With --runs N, N
     paired missions on Dask: runs.parquet, metrics.json, summary.md,
-    comparison.png, tracks.geojson (with a run property).
+    comparison.png, tracks.geojson (with a run property). --html adds
+    report.html: the tracks played back over the 3-D map, the tables.
     """
     if roads is not None and target_track is not None:
         raise click.UsageError("give --roads or --target-track, not both")
@@ -241,10 +259,10 @@ def simulate_command(
         motion_aware=motion_aware,
         aircraft=FixedWing(config.airspeed_mps, turn_radius, climb_rate),
     )
-    inputs = {**map_files.inputs, "roads": roads, "target_track": target_track}
+    inputs = {**map_source.file_paths(), "roads": roads, "target_track": target_track}
     with contextlib.ExitStack() as stack:
         folder = None if n_runs else stack.enter_context(OutputFolder(out, inputs=inputs))
-        world, _ = map_files.load()
+        world, _ = load_world(map_source)
         network = map_road_network(roads, world) if roads is not None else None
         config = config.replace(
             target_model="roads" if network is not None else "paper", roads=network
@@ -269,10 +287,9 @@ def simulate_command(
         if n_runs:
             from geotrack.experiments.evaluation.run import evaluate  # deferred: Dask
             from geotrack.experiments.evaluation.spec import EvaluationSpec
-            from geotrack.maps.tiled import WorldSource
 
             spec = EvaluationSpec(
-                WorldSource.of(world.crs.to_wkt(), **map_files.world_arguments()),
+                map_source,
                 tuple(begin),
                 n_runs,
                 seed=config.seed,
@@ -291,6 +308,8 @@ def simulate_command(
                 inputs=inputs,
                 progress=progress_enabled(),
             )
+            if html:
+                result.paths["report"] = _write_report(out, world)
             if as_json:
                 echo_json(result.metrics)
             else:
@@ -309,6 +328,8 @@ def simulate_command(
             sim = simulate(world, track, config, sim_config, names, progress=advance)
         with progress(desc="writing the animation" if gif else "writing outputs") as bar:
             files = write_outputs(sim, world, folder, animation=gif, progress=frame_counter(bar))
+    if html:
+        files["report"] = _write_report(out, world)
     if as_json:
         echo_json(sim.metrics())
     else:

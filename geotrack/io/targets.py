@@ -41,6 +41,10 @@ class TargetPoints:
     lonlat: np.ndarray
     weights: np.ndarray
 
+    def lonlat_of(self, index: int) -> tuple[float, float]:
+        """Target ``index``'s (lon, lat) (degrees)."""
+        return float(self.lonlat[index, 0]), float(self.lonlat[index, 1])
+
 
 def _id_text(value: object) -> str | None:
     """A feature's id as text (whole numbers without a decimal point), None when missing."""

@@ -10,7 +10,7 @@ fractions (:func:`objective_value`).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal, get_args
+from typing import TYPE_CHECKING, Literal, get_args
 
 import numpy as np
 
@@ -18,7 +18,9 @@ from geotrack.config import PlanConfig
 from geotrack.orbit import Orbit
 from geotrack.planner.result import Plan, point_fields
 from geotrack.planner.separation import conflicts
-from geotrack.planner.targets import Target
+
+if TYPE_CHECKING:
+    from geotrack.planner.targets import Target
 
 Objective = Literal["mean", "min"]
 #: The fleet objectives (``--objective``): the weighted mean or the minimum of the

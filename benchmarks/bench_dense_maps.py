@@ -19,7 +19,7 @@ medians, geotrack / GDAL, measured in that one run. Each map is checked cell
 for cell against the ray map (``--method rays``: one Embree ray per cell and
 UAV position) of the same case, cast once (``--no-check`` skips it).
 
-geotrack's times are :func:`geotrack.maps.raster.visibility_raster` (all of
+geotrack's times are :func:`geotrack.maps.visibility.visibility_map` (all of
 its per-map work: ground heights, footprint cells, the shadows, the rays);
 the per-World work (grown and shrunk prisms, kept with the World) and the
 kernels' compilation are done by an untimed warm-up map, as GDAL's DSM is
@@ -52,7 +52,9 @@ from compare_gdal_viewshed import GDAL_INPROCESS, SYSTEM_PYTHON, dsm_of, write_d
 from dense_city import dense_city  # noqa: E402
 
 from geotrack.maps._shadows import grid as shadow_grid  # noqa: E402
-from geotrack.maps.raster import visibility_raster  # noqa: E402
+from geotrack.maps.raster import MapGrid, SeenOptions  # noqa: E402
+from geotrack.maps.steps import MapSteps  # noqa: E402
+from geotrack.maps.visibility import visibility_map  # noqa: E402
 from geotrack.orbit import Orbit  # noqa: E402
 from geotrack.sensor import Sensor  # noqa: E402
 from geotrack.world import World  # noqa: E402
@@ -112,15 +114,14 @@ def main() -> None:
         dsm_path = Path(tmp) / "dsm.tif"
         write_dsm(dsm_path, dsm, world.crs.to_wkt(), transform)
         for n_theta, n_uavs, max_range in product(n_thetas, uav_counts, ranges):
-            orbit = dict(
-                centre_xy=(cx, cy), radius_m=args.radius, altitude_m=altitude, area=area,
-                n_theta=n_theta, phases_rad=tuple(np.arange(n_uavs) * 2 * np.pi / n_uavs),
-                resolution_m=args.resolution, unknown="open",
-                sensor=Sensor(max_range_m=max_range or None),
-            )  # fmt: skip
-            visibility_raster(world, **(orbit | {"n_theta": 2}))  # warm-up: kernels, prisms
-            phases = np.asarray(orbit["phases_rad"])
-            wp = Orbit(np.array([cx, cy]), args.radius, altitude, phases).waypoints(n_theta)
+            phases = np.arange(n_uavs) * 2 * np.pi / n_uavs
+            orbit = Orbit(np.array([cx, cy]), args.radius, altitude, phases)
+            seen = SeenOptions(1.5, Sensor(max_range_m=max_range or None), "open")
+            steps = MapSteps.of_waypoints(orbit.waypoints(n_theta), seen)
+            grid = MapGrid(area, args.resolution)
+            warm = MapSteps.of_waypoints(orbit.waypoints(2), seen)
+            visibility_map(world, warm, grid)  # warm-up: kernels, prisms
+            wp = orbit.waypoints(n_theta)
             wp = wp.reshape(-1, 3)
             r, c = rasterio.transform.rowcol(transform, wp[:, 0], wp[:, 1])
             obs = np.column_stack([wp[:, 0], wp[:, 1], wp[:, 2] - dsm[r, c], np.full(len(wp), 1.5)])
@@ -134,12 +135,12 @@ def main() -> None:
                 for t in thread_counts:
                     shadow_grid.THREADS = t
                     t0 = time.perf_counter()
-                    maps[t], _ = visibility_raster(world, info=info, **orbit)
+                    maps[t], _ = visibility_map(world, steps, grid, info=info)
                     times[f"t{t}"].append(time.perf_counter() - t0)
             load.append(os.getloadavg()[0])
             identical = None
             if not args.no_check:
-                rays, _ = visibility_raster(world, method="rays", **orbit)
+                rays, _ = visibility_map(world, steps, grid, method="rays")
                 identical = all(
                     bool(((m == rays) | (np.isnan(m) & np.isnan(rays))).all())
                     for m in maps.values()

@@ -16,12 +16,11 @@ import geopandas as gpd
 import numpy as np
 import pytest
 import shapely
-from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, in_range_by_numpy, whole_map
+from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, in_range_by_numpy, orbit_map, whole_map
 
 from geotrack.maps._shadows import cell_kernels as cells_k
 from geotrack.maps._shadows import kernels as kern
 from geotrack.maps._shadows.geometry import bit_rows
-from geotrack.maps.raster import visibility_raster
 from geotrack.sensor import Sensor
 from geotrack.world import World
 
@@ -198,8 +197,8 @@ def test_dense_tall_city_equals_the_rays(dense_world, n_uavs, max_range, mode) -
         sensor=Sensor(max_range_m=max_range),
     )  # fmt: skip
     info = {}
-    fast, _ = visibility_raster(world, info=info, **orbit)
-    slow, _ = visibility_raster(world, method="rays", **orbit)
+    fast, _ = orbit_map(world, info=info, **orbit)
+    slow, _ = orbit_map(world, method="rays", **orbit)
     assert info["method"] == "shadows"
     np.testing.assert_array_equal(np.isnan(fast), np.isnan(slow))
     differ = int((~((fast == slow) | np.isnan(slow))).sum())

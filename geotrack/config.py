@@ -29,14 +29,22 @@ LosMode = Literal["exact", "approx"]
 TargetModel = Literal["paper", "uniform", "gaussian", "roads"]
 AltitudeRef = Literal["agl", "amsl"]
 UnknownPolicy = Literal["blocked", "open"]
+ShapeKind = Literal["circle", "ellipse", "racetrack", "figure-eight"]
+ShapeChoice = Literal["circle", "ellipse", "racetrack", "figure-eight", "auto"]
 #: The choices of each field above, in order (the CLI's choices, the checks' lists).
 METHODS: tuple[Method, ...] = get_args(Method)
 LOS_MODES: tuple[LosMode, ...] = get_args(LosMode)
 TARGET_MODELS: tuple[TargetModel, ...] = get_args(TargetModel)
 ALTITUDE_REFS: tuple[AltitudeRef, ...] = get_args(AltitudeRef)
 UNKNOWN_POLICIES: tuple[UnknownPolicy, ...] = get_args(UnknownPolicy)
+#: The loiter shapes (:mod:`geotrack.planner.shapes`), and the choices of ``PlanConfig.shape``
+#: (``"auto"``: the best of them on the plan's samples).
+SHAPES: tuple[ShapeKind, ...] = get_args(ShapeKind)
+SHAPE_CHOICES: tuple[ShapeChoice, ...] = get_args(ShapeChoice)
 #: Cruise airspeed (m/s) of the UAVs: the plan's missions and the closed loop's aircraft.
 DEFAULT_AIRSPEED_MPS = 25.0
+#: Minimum turn radius (m) of the UAVs: the closed loop's aircraft and the loiter shapes' limit.
+DEFAULT_TURN_RADIUS_M = 100.0
 
 
 @dataclass(frozen=True)
@@ -117,6 +125,20 @@ class PlanConfig:
         Cruise airspeed of the UAVs (m/s, at most ``MAX_AIRSPEED_MPS``): the speed
         their missions command and the closed loop flies
         (:class:`geotrack.closedloop.flight.FixedWing`).
+    shape : {"circle", "ellipse", "racetrack", "figure-eight", "auto"}
+        The loiter path (:mod:`geotrack.planner.shapes`): the paper's circle
+        (of ``radius_m``), or a shape whose centre, orientation and size are
+        optimised on the plan's samples and costs; ``"auto"``: the one of
+        them all, the circle included, that sees most of the target region.
+    turn_radius_m : float
+        The UAVs' minimum turn radius (m): no loiter shape other than the
+        circle curves more tightly than ``1 / turn_radius_m``; with a shape
+        other than the circle, ``radius_m`` (and ``radius_range_m``) must be
+        at least this (the circle is a candidate too).
+    max_half_length_m : float or None
+        Largest half-length (m) of a loiter shape: the farthest its points
+        may lie from its centre; ``None`` means twice the largest radius
+        (``radius_m``, or the top of ``radius_range_m``).
 
     Raises
     ------
@@ -155,6 +177,9 @@ class PlanConfig:
     roads: object | None = field(default=None, compare=False)
     seed: int = 0
     airspeed_mps: float = DEFAULT_AIRSPEED_MPS
+    shape: ShapeChoice = "circle"
+    turn_radius_m: float = DEFAULT_TURN_RADIUS_M
+    max_half_length_m: float | None = None
 
     def __post_init__(self) -> None:
         for name, low, high in (
@@ -186,6 +211,8 @@ class PlanConfig:
             ("search_radius_m", {**positive, "high": MAX_RADIUS_M, "optional": True}),
             ("min_separation_deg", {**positive, "high": 360.0, "optional": True}),
             ("airspeed_mps", {**positive, "high": MAX_AIRSPEED_MPS}),
+            ("turn_radius_m", {**positive, "high": MAX_RADIUS_M}),
+            ("max_half_length_m", {**positive, "high": MAX_RADIUS_M, "optional": True}),
         ):
             check_number(name, getattr(self, name), **kw)  # type: ignore[arg-type]
         if not self.r_tgt_m <= MAX_RADIUS_M:
@@ -200,6 +227,7 @@ class PlanConfig:
             ("altitude_ref", ALTITUDE_REFS),
             ("target_model", TARGET_MODELS),
             ("unknown", UNKNOWN_POLICIES),
+            ("shape", SHAPE_CHOICES),
         ):
             check_choice(name, getattr(self, name), choices)
         if not isinstance(self.sensor, Sensor):  # its own limits are checked when it is made
@@ -210,6 +238,8 @@ class PlanConfig:
             self._check_radius_range()
         if self.altitude_range_m is not None:
             self._check_altitude_range()
+        if self.shape != "circle":
+            self._check_shape_sizes()
         gap, n, k = self.min_gap_waypoints, self.n_uavs, self.n_theta
         if n * gap > k:
             most = 360.0 * (k // n) / k
@@ -247,6 +277,32 @@ class PlanConfig:
                 f"h_max <= {MAX_ALTITUDE_M:g} m, got {self.altitude_range_m!r}",
                 params=("altitude_range_m",),
             )
+
+    def _check_shape_sizes(self) -> None:
+        """InputError unless a loiter shape other than the circle can be flown: every radius
+        the circle may have at least ``turn_radius_m``, the half-length limit not below it."""
+        smallest = min(self.radius_range_m or (self.radius_m,))
+        if smallest < self.turn_radius_m:
+            raise InputError(
+                f"shape {self.shape!r}: the circle's radius ({smallest:g} m) is below the UAVs' "
+                f"turn radius turn_radius_m ({self.turn_radius_m:g} m), so a fixed wing could "
+                "not fly it; raise radius_m or lower turn_radius_m",
+                params=("shape", "radius_m", "turn_radius_m"),
+            )
+        if self.shape_half_length_m < self.turn_radius_m:
+            raise InputError(
+                f"max_half_length_m ({self.shape_half_length_m:g} m) is below turn_radius_m "
+                f"({self.turn_radius_m:g} m): no loiter shape fits",
+                params=("max_half_length_m", "turn_radius_m"),
+            )
+
+    @property
+    def shape_half_length_m(self) -> float:
+        """The largest half-length (m) of a loiter shape: ``max_half_length_m``, or twice the
+        largest radius of the circle."""
+        if self.max_half_length_m is not None:
+            return float(self.max_half_length_m)
+        return 2.0 * max(self.radius_range_m or (self.radius_m,))
 
     @property
     def min_separation(self) -> float:

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from geotrack.config import DEFAULT_AIRSPEED_MPS
+from geotrack.config import DEFAULT_AIRSPEED_MPS, DEFAULT_TURN_RADIUS_M
 from geotrack.errors import InputError
 from geotrack.limits import MAX_AIRSPEED_MPS, MAX_RADIUS_M, check_number
 from geotrack.orbit import Orbit
@@ -59,7 +59,7 @@ class FixedWing:
     """
 
     airspeed_mps: float = DEFAULT_AIRSPEED_MPS
-    min_turn_radius_m: float = 100.0
+    min_turn_radius_m: float = DEFAULT_TURN_RADIUS_M
     climb_rate_mps: float = 5.0
     min_airspeed_mps: float | None = None
     max_airspeed_mps: float | None = None

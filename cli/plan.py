@@ -18,7 +18,7 @@ from geotrack_cli.console import echo_json, progress, quiet_option, warn
 from geotrack_cli.map_options import MapFiles, world_options
 from geotrack_cli.options import EXISTING_FILE, json_option, out_option, target_option
 from geotrack_cli.params import LONLAT, finite, parse_coordinates
-from geotrack_cli.planner_options import mission_options, plan_options
+from geotrack_cli.planner_options import mission_options, plan_options, shape_options
 
 from geotrack.config import TARGET_MODELS, PlanConfig, TargetModel
 from geotrack.crs import transform_xy
@@ -225,8 +225,7 @@ def format_summary(plan: Plan, files: list[Path]) -> str:
             f"target   {plan.target_lonlat[0]:.6f}, {plan.target_lonlat[1]:.6f} (lon, lat)",
             f"centre   {plan.centre_lonlat[0]:.6f}, {plan.centre_lonlat[1]:.6f}"
             f" ({np.hypot(*shift):.1f} m from the target, bearing {bearing:.0f}°)",
-            f"orbit    radius {plan.radius_m:.0f} m at {plan.altitude_m:.1f} m AMSL,"
-            f" counter-clockwise; clearance {plan.clearance_m:.1f} m",
+            f"orbit    {_path_text(plan)}; clearance {plan.clearance_m:.1f} m",
             f"UAVs     {plan.n_uavs}, phases {phases}",
             f"seen     {plan.visibility_initial:.1%} -> {plan.visibility_optimised:.1%}"
             f" of the target region, initial -> optimised orbit ({cfg.method},"
@@ -242,6 +241,18 @@ def format_summary(plan: Plan, files: list[Path]) -> str:
             "wrote    " + ", ".join(str(f) for f in files),
         ]
     )
+
+
+def _path_text(plan: Plan) -> str:
+    """The orbit's radius, or the loiter shape and its tightest turn; altitude, direction."""
+    altitude = f"at {plan.altitude_m:.1f} m AMSL"
+    if plan.shape is None:
+        return f"radius {plan.radius_m:.0f} m {altitude}, counter-clockwise"
+    turn = plan.shape.min_radius_of_curvature_m
+    way = "one lobe counter-clockwise, the other clockwise"
+    if plan.shape.kind != "figure-eight":
+        way = "counter-clockwise"
+    return f"{plan.shape.describe()}, tightest turn {turn:.0f} m, {altitude}, {way}"
 
 
 @click.command()
@@ -282,6 +293,7 @@ def format_summary(plan: Plan, files: list[Path]) -> str:
     help="Polygons (any GIS vector file) the orbit must not cross.",
 )
 @plan_options()
+@shape_options
 @mission_options
 @click.option(
     "--basemap",

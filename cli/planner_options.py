@@ -6,6 +6,9 @@
   ``--max-elevation``; the command receives the limits given
   (``sensor_changes``) to apply to a :class:`~geotrack.sensor.Sensor`
   (:func:`changed_sensor`).
+- :func:`shape_options`: ``--shape``, ``--turn-radius``, ``--max-half-length``
+  (the loiter shape, ``geotrack plan`` only: the closed loop flies circles and
+  has its own ``--turn-radius``); PlanConfig fields.
 - :func:`mission_options`: ``--home/--altitude-step/--firmware``; the
   command receives a :class:`~geotrack.export.missions.MissionConfig`.
 """
@@ -26,6 +29,7 @@ from geotrack.limits import (
     MAX_ALTITUDE_M,
     MAX_CLEARANCE_M,
     MAX_N_THETA,
+    MAX_RADIUS_M,
     MAX_SAMPLES,
     MAX_SENSOR_RANGE_M,
 )
@@ -204,6 +208,32 @@ def plan_options(*, exclude: tuple[str, ...] = (), **defaults: Any) -> Callable:
     return decorate
 
 
+def shape_options(command: Callable) -> Callable:
+    """Decorator adding the loiter-shape options (PlanConfig fields ``shape``,
+    ``turn_radius_m`` and ``max_half_length_m``, passed on with the planner options)."""
+    from geotrack.config import SHAPE_CHOICES, PlanConfig
+
+    d = PlanConfig()
+    decorators = [
+        click.option("--shape", type=click.Choice(SHAPE_CHOICES), default=d.shape,
+                     show_default=True,
+                     help="Loiter path: the paper's circle, or a shape whose centre, orientation "
+                          "and size are optimised on the plan's samples; auto: the best of them, "
+                          "the circle included."),
+        click.option("--turn-radius", "turn_radius_m", type=finite(0, MAX_RADIUS_M, min_open=True),
+                     default=d.turn_radius_m, show_default=True, metavar="M",
+                     help="UAV minimum turn radius (m): no shape turns more tightly (the same "
+                          "default as 'geotrack simulate')."),
+        click.option("--max-half-length", "max_half_length_m",
+                     type=finite(0, MAX_RADIUS_M, min_open=True), metavar="M",
+                     help="Farthest a shape's points may lie from its centre (m) "
+                          "[default: 2 x the largest --radius]."),
+    ]  # fmt: skip
+    for add in reversed(decorators):
+        command = add(command)
+    return command
+
+
 def changed_sensor(sensor: Sensor, changes: dict) -> Sensor:
     """``sensor`` with the limits of ``changes`` (from :func:`sensor_options`) replaced.
 
@@ -251,4 +281,11 @@ def mission_options(command: Callable) -> Callable:
     return wrapper
 
 
-__all__ = ["NO_RANGE_HELP", "changed_sensor", "mission_options", "plan_options", "sensor_options"]
+__all__ = [
+    "NO_RANGE_HELP",
+    "changed_sensor",
+    "mission_options",
+    "plan_options",
+    "sensor_options",
+    "shape_options",
+]

@@ -110,7 +110,7 @@ def seen_share(plan: Plan, world: World) -> np.ndarray:
         ``plan.sample_weights``-weighted mean is ``plan.visibility_optimised``
         (the same lines of sight and phases).
     """
-    waypoints = plan.orbit.waypoints(len(plan.theta))
+    waypoints = plan.loop.waypoints(len(plan.theta))
     return 1.0 - _hidden(plan, world, waypoints).mean(axis=0)
 
 
@@ -237,11 +237,13 @@ def plot_map(
     ax.figure.colorbar(dots, ax=ax, shrink=0.7, label="share of the orbit seen by >= 1 UAV")
 
     initial = plan.initial_orbit.outline(181)[:, :2] - origin
-    optimised = plan.orbit.outline(181, start_rad=plan.phases_rad[0])[:, :2] - origin
+    vertices = 181 if plan.shape is None else 721  # a loiter shape's corners drawn finely
+    optimised = plan.loop.outline(vertices, start_rad=plan.phases_rad[0])[:, :2] - origin
+    name = "orbit" if plan.shape is None else plan.shape.kind
     ax.plot(*initial.T, "--", color=COLOUR_INITIAL, lw=1.2, label="initial orbit", zorder=5)
-    ax.plot(*optimised.T, "-", color=COLOUR_OPTIMISED, lw=2.0, label="optimised orbit", zorder=5)
+    ax.plot(*optimised.T, "-", color=COLOUR_OPTIMISED, lw=2.0, label=f"optimised {name}", zorder=5)
 
-    uavs = plan.orbit.uav_positions(0.0)[:, :2] - origin
+    uavs = plan.loop.uav_positions(0.0)[:, :2] - origin
     ax.scatter(
         uavs[:, 0], uavs[:, 1], marker="^", s=70, color=COLOUR_OPTIMISED, edgecolor="w", zorder=7
     )
@@ -281,7 +283,7 @@ def plot_map(
     ax.set_title(
         "\n".join(
             [
-                f"{plan.n_uavs} UAV(s), r = {plan.radius_m:.0f} m, {plan.altitude_m:.0f} m AMSL; "
+                f"{plan.n_uavs} UAV(s), {_path_text(plan)}, {plan.altitude_m:.0f} m AMSL; "
                 f"centre moved {np.linalg.norm(centre):.0f} m; {plan.config.sensor.describe()}",
                 *notes,
             ]
@@ -290,6 +292,11 @@ def plot_map(
     )
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=3, fontsize=7, markerscale=1.5)
     return ax
+
+
+def _path_text(plan: Plan) -> str:
+    """The optimised path in a few words: ``r = 150 m``, or the loiter shape."""
+    return f"r = {plan.radius_m:.0f} m" if plan.shape is None else plan.shape.describe(False)
 
 
 def plot_profile(plan: Plan, world: World | None = None, ax: Axes | None = None) -> Axes:
@@ -325,12 +332,16 @@ def plot_profile(plan: Plan, world: World | None = None, ax: Axes | None = None)
         deg, plan.profile_optimised, "-", color=COLOUR_OPTIMISED, label="optimised orbit (UAV 0)"
     )
     if world is not None and plan.n_uavs > 1:
-        hidden = _hidden(plan, world, plan.orbit.waypoints(len(plan.theta))) @ plan.sample_weights
+        hidden = _hidden(plan, world, plan.loop.waypoints(len(plan.theta))) @ plan.sample_weights
         ax.plot(deg, hidden, "-", color=COLOUR_SEEN, label=f"optimised, none of {plan.n_uavs} UAVs")
     ax.set_xlim(0, 360)
     ax.set_xticks(np.arange(0, 361, 45))
     ax.set_ylim(0, 1)
-    ax.set_xlabel("orbit angle of UAV 0, counter-clockwise from east (deg)")
+    ax.set_xlabel(
+        "orbit angle of UAV 0, counter-clockwise from east (deg)"
+        if plan.shape is None
+        else f"UAV 0 along the {plan.shape.kind} (deg: 360 = once round, by arc length)"
+    )
     ax.set_ylabel("blocked fraction")
     ax.set_title(
         f"seen {plan.visibility_initial:.1%} → {plan.visibility_optimised:.1%}"

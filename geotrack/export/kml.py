@@ -1,6 +1,6 @@
 """Plans as KML for Google Earth: orbit at altitude, UAVs, centre, target, target region.
 
-The orbit is a closed ``LineString`` at the plan's altitude, extruded down to
+The orbit (or loiter shape) is a closed ``LineString`` at the plan's altitude, extruded down to
 the ground so its height reads at a glance; each UAV's entry point is a
 ``Point`` at altitude (extruded too). The orbit centre, the target and the
 target region are clamped to the ground.
@@ -25,9 +25,9 @@ from pyproj import Transformer
 
 from geotrack.crs import LONLAT, parse_crs
 from geotrack.export.plan_json import check_plan_document, read_plan_json
-from geotrack.orbit import Orbit
 from geotrack.outputs.atomic import write_text
 from geotrack.planner.result import Plan
+from geotrack.planner.shapes import Circle, loop_from_plan_document
 
 KML_NS = "http://www.opengis.net/kml/2.2"
 AltitudeMode = Literal["absolute", "relativeToGround"]
@@ -77,8 +77,8 @@ def plan_kml(
     """
     doc = _document(plan)
     to_lonlat = Transformer.from_crs(parse_crs(doc["crs"], "plan crs"), LONLAT, always_xy=True)
-    orbit = Orbit.from_plan_document(doc)
-    radius, alt = orbit.radius_m, orbit.altitude_m
+    orbit = loop_from_plan_document(doc)
+    alt = orbit.altitude_m
     phases = orbit.phases_rad
     ring = orbit.outline(n_vertices)
     orbit_lon, orbit_lat = to_lonlat.transform(ring[:, 0], ring[:, 1])
@@ -101,7 +101,10 @@ def plan_kml(
             for key, value in fields.items():
                 _text(sub, key, value)
 
-    circle = _placemark(document, "orbit", "orbit", f"r = {radius:.0f} m at {alt:.0f} m")
+    size = (
+        f"r = {orbit.radius_m:.0f} m" if isinstance(orbit, Circle) else orbit.describe()
+    )
+    circle = _placemark(document, "orbit", "orbit", f"{size} at {alt:.0f} m")
     line = ET.SubElement(circle, "LineString")
     _text(line, "extrude", "1")
     _text(line, "tessellate", "0")
@@ -176,9 +179,15 @@ def _document(plan: Plan | dict | str | os.PathLike) -> dict:
 
 def _summary(doc: dict) -> str:
     vis = doc.get("visibility", {})
+    loop = loop_from_plan_document(doc)
+    path = (
+        f"an orbit of radius {float(doc['radius_m']):.0f} m"
+        if isinstance(loop, Circle)
+        else f"a loop: {loop.describe()}"
+    )
     parts = [
-        f"{doc.get('n_uavs', len(doc['phases_deg']))} UAV(s) on an orbit of radius "
-        f"{float(doc['radius_m']):.0f} m at {float(doc['altitude_m']):.0f} m",
+        f"{doc.get('n_uavs', len(doc['phases_deg']))} UAV(s) on {path} at "
+        f"{float(doc['altitude_m']):.0f} m",
         "phases " + ", ".join(f"{float(p):.1f}" for p in doc["phases_deg"]) + " deg",
         f"CRS {doc['crs']}",
     ]

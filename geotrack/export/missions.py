@@ -25,6 +25,23 @@ The mission of UAV ``k`` (fixed wing), in MAVLink commands (common.xml):
    next metre (never tighter than the planned turn). Param 4 (yaw) is NaN
    for PX4 ("unchanged"), 0 for ArduPilot (unused).
 
+A loiter shape other than the circle (:mod:`geotrack.planner.shapes`) has no
+loiter item in either family: item 3 is then the first of the UAV's waypoint
+loop (:func:`geotrack.export.waypoint_loops.waypoint_loop`: its entry point,
+then every few metres of the shape in the order flown, the legs within
+:data:`~geotrack.export.waypoint_loops.CHORD_TOLERANCE_M` of it) and a
+``MAV_CMD_DO_JUMP`` (177) back to item 3 follows the last: param 1 = the item
+number (QGroundControl's ``doJumpId``, and the ``.waypoints`` index, home being
+0), param 2 = the repeats: -1 (for ever) for ArduPilot
+(``AP_MISSION_JUMP_REPEAT_FOREVER``); PX4 stores the count in 16 bits and has
+no "for ever", so :data:`PX4_JUMP_REPEATS`. For a figure eight on PX4 the plan
+also records (``plan.json`` ``vehicles[k].figure_eight_command``) the
+``MAV_CMD_DO_FIGURE_EIGHT`` (35) command that flies the same figure: PX4 v1.15
+and later execute it as a command (``COMMAND_INT``, in Hold mode) on builds
+with ``CONFIG_FIGURE_OF_EIGHT`` (experimental: SITL and a few boards), not as a
+mission item (PX4's mission manager refuses it), so the files carry the
+waypoint loop.
+
 Altitudes: with a DEM the plan's altitudes are above mean sea level and the
 items use ``MAV_FRAME_GLOBAL`` (0); without one the World's ground is the
 plane z = 0, the altitude is a height above that ground and the items use
@@ -55,8 +72,10 @@ import numpy as np
 import shapely
 
 from geotrack.errors import InputError
+from geotrack.export.waypoint_loops import WaypointLoop, waypoint_loop
 from geotrack.limits import MAX_ALTITUDE_M, check_choice, check_number
 from geotrack.planner.result import Plan
+from geotrack.planner.shapes import FigureEight
 from geotrack.world.open_ground import open_ground_near
 
 if TYPE_CHECKING:
@@ -71,6 +90,8 @@ MAV_CMD_NAV_WAYPOINT = 16
 MAV_CMD_NAV_LOITER_UNLIM = 17
 MAV_CMD_NAV_TAKEOFF = 22
 MAV_CMD_DO_CHANGE_SPEED = 178
+MAV_CMD_DO_JUMP = 177
+MAV_CMD_DO_FIGURE_EIGHT = 35
 MAV_FRAME_GLOBAL = 0  # altitude above mean sea level
 MAV_FRAME_MISSION = 2  # not a position (DO_ commands)
 MAV_FRAME_GLOBAL_RELATIVE_ALT = 3  # altitude above the home position
@@ -82,6 +103,11 @@ HOME_STANDOFF_M = 5.0
 MIN_SEPARATION_M = 50.0
 #: Spacing (m) of the points where the transit from home to an entry point is checked.
 TRANSIT_STEP_M = 10.0
+#: Item number of a waypoint loop's first waypoint (takeoff 1, speed 2), the jump's target.
+LOOP_FIRST_ITEM = 3
+#: DO_JUMP repeats of a waypoint loop: ArduPilot's "for ever", PX4's largest (16-bit) count.
+ARDUPILOT_JUMP_FOREVER = -1
+PX4_JUMP_REPEATS = 65535
 
 
 @dataclass(frozen=True)
@@ -154,6 +180,9 @@ class UavMission:
         Where it joins the orbit (m, World CRS; degrees).
     altitude_m : float
         Its altitude in the missions' frame (m): AMSL with a DEM, above home without.
+    loop_lonlat : ndarray (M, 2) or None
+        A loiter shape's waypoint loop (degrees, lon/lat, in the order flown from
+        the entry point); None on a circle (the loiter item flies it).
     """
 
     uav: int
@@ -161,6 +190,7 @@ class UavMission:
     entry_xy: np.ndarray
     entry_lonlat: np.ndarray
     altitude_m: float
+    loop_lonlat: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -192,6 +222,14 @@ class Missions:
         Exclusion polygons (no-fly zones): clockwise ``[lat, lon]`` vertices, not closed.
     warnings : tuple of str
         What an operator must know (shared altitudes, low transits).
+    shape : dict or None
+        A loiter shape's loop facts (``plan.json`` ``mission.loop``: ``kind``,
+        ``spacing_m``, ``chord_deviation_m``, ``waypoints``, ``jump_repeats``);
+        None on a circle.
+    figure_eight : dict or None
+        For a figure eight: PX4's ``MAV_CMD_DO_FIGURE_EIGHT`` parameters 1, 2 and 4
+        (``major_radius_m`` signed, ``minor_radius_m``, ``orientation_rad`` from
+        true north) and the centre; None otherwise.
     """
 
     config: MissionConfig
@@ -206,6 +244,8 @@ class Missions:
     uavs: tuple[UavMission, ...]
     fence: tuple[np.ndarray, ...] = ()
     warnings: tuple[str, ...] = field(default=())
+    shape: dict | None = None
+    figure_eight: dict | None = None
 
     @property
     def loiter_radius_m(self) -> float:
@@ -235,7 +275,7 @@ class Missions:
         yaw = math.nan if px4 else 0.0
         takeoff_at = (lat, lon) if px4 else (0.0, 0.0)
         alt, frame = float(uav.altitude_m), self.frame
-        return [
+        start = [
             MissionItem(
                 MAV_CMD_NAV_TAKEOFF, frame, (TAKEOFF_PITCH_DEG, 0.0, 0.0, yaw, *takeoff_at, alt)
             ),
@@ -244,13 +284,26 @@ class Missions:
                 MAV_FRAME_MISSION,
                 (SPEED_TYPE_AIRSPEED, self.airspeed_mps, -1.0, 0.0, 0.0, 0.0, 0.0),
             ),
-            MissionItem(MAV_CMD_NAV_WAYPOINT, frame, (0.0, 0.0, 0.0, yaw, lat, lon, alt)),
-            MissionItem(
-                MAV_CMD_NAV_LOITER_UNLIM,
-                frame,
-                (0.0, 0.0, self.loiter_radius_m, yaw, clat, clon, alt),
-            ),
         ]
+        if uav.loop_lonlat is None:
+            return [
+                *start,
+                MissionItem(MAV_CMD_NAV_WAYPOINT, frame, (0.0, 0.0, 0.0, yaw, lat, lon, alt)),
+                MissionItem(
+                    MAV_CMD_NAV_LOITER_UNLIM,
+                    frame,
+                    (0.0, 0.0, self.loiter_radius_m, yaw, clat, clon, alt),
+                ),
+            ]
+        loop = [
+            MissionItem(MAV_CMD_NAV_WAYPOINT, frame, (0.0, 0.0, 0.0, yaw, float(y), float(x), alt))
+            for x, y in uav.loop_lonlat
+        ]
+        repeats = PX4_JUMP_REPEATS if px4 else ARDUPILOT_JUMP_FOREVER
+        jump = MissionItem(
+            MAV_CMD_DO_JUMP, MAV_FRAME_MISSION, (LOOP_FIRST_ITEM, repeats, 0.0, 0.0, 0.0, 0.0, 0.0)
+        )
+        return [*start, *loop, jump]
 
     def to_dict(self) -> dict:
         """The ``mission`` part of ``plan.json``: options, home, frame, airspeed, warnings."""
@@ -267,12 +320,13 @@ class Missions:
             "altitude_frame": "amsl" if self.frame == MAV_FRAME_GLOBAL else "above_home",
             "loiter_radius_m": float(self.loiter_radius_m),
             "warnings": list(self.warnings),
+            **({} if self.shape is None else {"loop": dict(self.shape)}),
         }
 
     def vehicle_fields(self, vehicle: int) -> dict:
         """UAV ``vehicle``'s mission facts for ``plan.json`` ``vehicles``: entry and altitude."""
         uav = self.uavs[vehicle]
-        return {
+        fields = {
             "entry": {
                 "lon": float(uav.entry_lonlat[0]),
                 "lat": float(uav.entry_lonlat[1]),
@@ -281,6 +335,38 @@ class Missions:
             },
             "altitude_m": float(uav.altitude_m),
         }
+        command = self.figure_eight_command(vehicle)
+        if command is not None:
+            fields["figure_eight_command"] = {
+                "command": command.command,
+                "frame": command.frame,
+                "params": [None if math.isnan(p) else float(p) for p in command.params],
+                "use": "COMMAND_INT (not a mission item): PX4 >= 1.15 built with "
+                "CONFIG_FIGURE_OF_EIGHT flies it in Hold mode",
+            }
+        return fields
+
+    def figure_eight_command(self, vehicle: int) -> MissionItem | None:
+        """PX4's ``MAV_CMD_DO_FIGURE_EIGHT`` for UAV ``vehicle`` on a figure eight, else None.
+
+        Param 1: major radius (m), negative: the lobe on the orientation's side
+        flown counter-clockwise (the plan's); 2: minor radius (the lobes', m); 3:
+        NaN (unused); 4: orientation of the major axis (rad from true north,
+        clockwise, in [-pi, pi)); 5-7: the centre and the UAV's altitude. A
+        command, not a mission item (module docstring); for PX4 only.
+        """
+        if self.figure_eight is None or self.config.firmware != "px4":
+            return None
+        f = self.figure_eight
+        lon, lat = (float(v) for v in self.centre_lonlat)
+        return MissionItem(
+            MAV_CMD_DO_FIGURE_EIGHT,
+            self.frame,
+            (
+                f["major_radius_m"], f["minor_radius_m"], math.nan, f["orientation_rad"],
+                lat, lon, float(self.uavs[vehicle].altitude_m),
+            ),
+        )  # fmt: skip
 
 
 def _lonlat(world: World, xy: np.ndarray) -> np.ndarray:
@@ -356,11 +442,10 @@ def _fence(plan: Plan, world: World) -> tuple[np.ndarray, ...]:
     return tuple(fences)
 
 
-def _separation_warnings(plan: Plan, altitudes: np.ndarray) -> list[str]:
-    """Warnings for pairs of UAVs at one altitude closer than :data:`MIN_SEPARATION_M` apart."""
-    phases = np.asarray(plan.phases_rad, dtype=float)
-    dphi = np.abs(phases[:, None] - phases[None, :])
-    chord = 2.0 * plan.radius_m * np.abs(np.sin(dphi / 2.0))
+def _separation_warnings(plan: Plan, altitudes: np.ndarray, entries: np.ndarray) -> list[str]:
+    """Warnings for pairs of UAVs at one altitude whose entry points (m) are closer than
+    :data:`MIN_SEPARATION_M`."""
+    chord = np.hypot(*(entries[:, None, :] - entries[None, :, :]).transpose(2, 0, 1))
     same_level = np.abs(altitudes[:, None] - altitudes[None, :]) < 1.0
     i, j = np.nonzero(np.triu(same_level & (chord < MIN_SEPARATION_M), k=1))
     return [
@@ -425,9 +510,12 @@ def plan_missions(plan: Plan, world: World, config: MissionConfig | None = None)
     home_ground = ground if with_dem else 0.0
     steps = config.altitude_step_m * np.arange(plan.n_uavs)
     altitudes_amsl = plan.altitude_m + steps  # z of the World (0 = ground without a DEM)
-    entries = plan.orbit.uav_positions(0.0)[:, :2]
+    entries = plan.loop.uav_positions(0.0)[:, :2]
     entry_lonlat = _lonlat(world, entries)
     centre_lonlat = _lonlat(world, np.asarray(plan.centre_xy, float)[None])[0]
+    shape = plan.shape
+    loops = [] if shape is None else [waypoint_loop(shape, float(p)) for p in plan.phases_rad]
+    loop_lonlat = [_lonlat(world, w.xy) for w in loops] or [None] * plan.n_uavs
     uavs = tuple(
         UavMission(
             uav=k,
@@ -435,10 +523,11 @@ def plan_missions(plan: Plan, world: World, config: MissionConfig | None = None)
             entry_xy=entries[k],
             entry_lonlat=entry_lonlat[k],
             altitude_m=float(altitudes_amsl[k]),
+            loop_lonlat=loop_lonlat[k],
         )
         for k in range(plan.n_uavs)
     )
-    warnings = _separation_warnings(plan, altitudes_amsl)
+    warnings = _separation_warnings(plan, altitudes_amsl, entries)
     warnings += _transit_warnings(plan, world, home, entries, altitudes_amsl)
     return Missions(
         config=config,
@@ -449,8 +538,47 @@ def plan_missions(plan: Plan, world: World, config: MissionConfig | None = None)
         frame=MAV_FRAME_GLOBAL if with_dem else MAV_FRAME_GLOBAL_RELATIVE_ALT,
         centre_lonlat=centre_lonlat,
         radius_m=float(plan.radius_m),
-        sense=plan.orbit.sense,
+        sense=plan.orbit.sense if plan.shape is None else 1.0,
         uavs=uavs,
         fence=_fence(plan, world),
         warnings=tuple(warnings),
+        shape=_loop_facts(plan, loops, config),
+        figure_eight=_figure_eight(plan, world),
     )
+
+
+def _loop_facts(plan: Plan, loops: list[WaypointLoop], config: MissionConfig) -> dict | None:
+    """``plan.json`` ``mission.loop`` of a loiter shape's waypoint loops (None on a circle)."""
+    if plan.shape is None:
+        return None
+    return {
+        "kind": plan.shape.kind,
+        "waypoints": [len(w.xy) for w in loops],
+        "spacing_m": float(max(w.spacing_m for w in loops)),
+        "chord_deviation_m": float(max(w.chord_deviation_m for w in loops)),
+        "jump_to_item": LOOP_FIRST_ITEM,
+        "jump_repeats": PX4_JUMP_REPEATS if config.firmware == "px4" else ARDUPILOT_JUMP_FOREVER,
+    }
+
+
+def _figure_eight(plan: Plan, world: World) -> dict | None:
+    """PX4's figure-eight parameters of a figure-eight plan (None for other shapes).
+
+    The orientation is the major axis' bearing (clockwise from the grid's north, rad,
+    in [-pi, pi)); the grid's north of a projected World CRS differs from true north
+    by its convergence, which is measured here through lon/lat.
+    """
+    shape = plan.shape
+    if not isinstance(shape, FigureEight):
+        return None
+    axis = np.array([math.cos(shape.orientation_rad), math.sin(shape.orientation_rad)])
+    ends = _lonlat(world, np.stack([shape.centre_xy, shape.centre_xy + 100.0 * axis]))
+    lat0 = math.radians(ends[0, 1])
+    east = math.radians(ends[1, 0] - ends[0, 0]) * math.cos(lat0)
+    north = math.radians(ends[1, 1] - ends[0, 1])
+    bearing = math.atan2(east, north)
+    return {
+        "major_radius_m": -float(shape.half_length_m),
+        "minor_radius_m": float(shape.lobe_radius_m),
+        "orientation_rad": float((bearing + math.pi) % (2.0 * math.pi) - math.pi),
+    }

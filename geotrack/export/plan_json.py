@@ -20,6 +20,7 @@ lists them.
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -32,6 +33,7 @@ from geotrack.errors import InputError
 from geotrack.orbit import Orbit
 from geotrack.outputs.atomic import write_json
 from geotrack.planner.result import Plan
+from geotrack.planner.shapes import Loop, loop_from_plan_document, plan_shape_kind
 from geotrack.sensor import Sensor
 
 if TYPE_CHECKING:
@@ -39,8 +41,10 @@ if TYPE_CHECKING:
     from geotrack.export.plan_inputs import PlanInputs
     from geotrack.world import World
 
-#: Version of the plan.json layout this code writes (and the newest it reads).
-FORMAT_VERSION = 1
+#: Version of the plan.json layout this code writes (and the newest it reads). 2: ``shape``,
+#: the loiter path (its kind and parameters; a circle keeps ``centre`` / ``radius_m``, and a
+#: document without ``shape``, version 1, is a circle).
+FORMAT_VERSION = 2
 PLAN_JSON = "plan.json"
 ORBITS_GEOJSON = "orbits.geojson"
 PLAN_PNG = "plan.png"
@@ -108,7 +112,7 @@ def plan_document(
         ``plot``, ``kml``); and ``format_version``.
     """
     doc = plan.to_dict()
-    start = plan.orbit.uav_positions(0.0)
+    start = plan.loop.uav_positions(0.0)
     doc["vehicles"] = [
         {
             "uav": k,
@@ -327,3 +331,46 @@ def orbit_in_world(doc: dict, world: World, name: str = "plan") -> tuple[Orbit, 
                 f"map's is {here:.1f} m; give the buildings and DEM the plan was made with"
             )
     return orbit.replace(centre_xy=np.array([x[0], y[0]])), np.array([x[1], y[1]])
+
+
+def loop_in_world(doc: dict, world: World, name: str = "plan") -> tuple[Orbit | Loop, np.ndarray]:
+    """A plan's loop (its orbit, or its loiter shape) and target in a World's CRS.
+
+    :func:`orbit_in_world` for a circle; a loiter shape is placed at the centre
+    it gives and turned by the angle between the two CRSs' grids there (its
+    major axis keeps its direction on the ground).
+
+    Parameters
+    ----------
+    doc : dict
+        A checked plan document (:func:`check_plan_document`).
+    world : World
+        Gives the CRS and the ground (checked as :func:`orbit_in_world` does).
+    name : str
+        The plan's source, for messages.
+
+    Returns
+    -------
+    loop : Orbit or Loop
+        The plan's :class:`~geotrack.orbit.Orbit` for a circle, else its
+        :class:`~geotrack.planner.shapes.Loop` (m, ``world.crs``).
+    target_xy : ndarray (2,)
+        The plan's target (m, ``world.crs``).
+
+    Raises
+    ------
+    InputError
+        As :func:`orbit_in_world`, or a malformed ``shape``.
+    """
+    orbit, target = orbit_in_world(doc, world, name)
+    if plan_shape_kind(doc, name) == "circle":
+        return orbit, target
+    loop = loop_from_plan_document(doc, name)
+    to_world = Transformer.from_crs(
+        parse_crs(doc["crs"], f"{name}: crs"), world.crs, always_xy=True
+    )
+    axis = np.array([math.cos(loop.orientation_rad), math.sin(loop.orientation_rad)])
+    ends = np.stack([loop.centre_xy, loop.centre_xy + loop.half_length_m * axis])
+    x, y = to_world.transform(ends[:, 0], ends[:, 1])
+    turned = math.atan2(y[1] - y[0], x[1] - x[0])
+    return loop.replace(centre_xy=orbit.centre_xy, orientation_rad=turned), target

@@ -100,7 +100,9 @@ def orbits_geojson(plan: Plan, world: World, n_vertices: int = 181) -> dict:
     ``radius_m`` and ``altitude_m`` (``None`` where they do not apply):
 
     - ``orbit``: UAV ``uav``'s circle, a closed 3-D LineString starting at its
-      phase, ``radius_m`` from the centre, at ``altitude_m``;
+      phase, ``radius_m`` from the centre, at ``altitude_m``; for a loiter
+      shape its loop (``radius_m`` its half-length), with the properties
+      ``shape`` (its kind) and ``length_m`` on every feature of the plan's loop;
     - ``start``: the point where UAV ``uav`` sits when UAV 0 is at the east
       point of the orbit (3-D);
     - ``centre``: the optimised orbit centre;
@@ -127,12 +129,14 @@ def orbits_geojson(plan: Plan, world: World, n_vertices: int = 181) -> dict:
     dict
         The FeatureCollection.
     """
-    size: dict[str, float | None] = {
+    size: dict[str, object] = {
         "radius_m": float(plan.radius_m),
         "altitude_m": float(plan.altitude_m),
     }
+    if plan.shape is not None:  # a loiter shape: what it is (a circle's features are as before)
+        size |= {"shape": plan.shape.kind, "length_m": float(plan.shape.length_m)}
     phases = np.degrees(plan.phases_rad)
-    orbit = plan.orbit
+    orbit = plan.loop
     start = orbit.uav_positions(0.0)
     shapes = []
     for k in range(plan.n_uavs):
@@ -154,7 +158,12 @@ def orbits_geojson(plan: Plan, world: World, n_vertices: int = 181) -> dict:
         (
             initial,
             "initial_orbit",
-            {"uav": 0, "phase_deg": 0.0, **size, "radius_m": float(plan.config.radius_m)},
+            {
+                "uav": 0,
+                "phase_deg": 0.0,
+                "radius_m": float(plan.config.radius_m),
+                "altitude_m": float(plan.altitude_m),
+            },
         ),
     ]
     return {

@@ -1,10 +1,11 @@
 """What a visibility map is made for: an orbit, its line-of-sight parameters, the mapped extent.
 
 The orbit comes from a ``plan.json`` (:meth:`MapOrbit.from_plan`: reprojected
-into the World, checked against its ground) or is given by its centre in
+into the World, checked against its ground; a loiter shape's loop too,
+:mod:`geotrack.planner.shapes`) or is given by its centre in
 lon/lat, radius and altitude (:meth:`MapOrbit.from_centre`: UAVs evenly
 spaced unless their phases are given). :meth:`MapOrbit.raster` computes the
-map with :func:`geotrack.maps.raster.visibility_raster`.
+map of its waypoints with :func:`geotrack.maps.raster.waypoints_raster`.
 Several orbits and flown missions: :mod:`geotrack.maps.steps`.
 """
 
@@ -20,10 +21,11 @@ from affine import Affine
 from geotrack.config import PlanConfig, UnknownPolicy
 from geotrack.crs import LONLAT, bbox_in_crs
 from geotrack.errors import InputError
-from geotrack.export.plan_json import orbit_in_world, plan_sensor
+from geotrack.export.plan_json import loop_in_world, plan_sensor
 from geotrack.limits import MAX_ALTITUDE_M, check_number
-from geotrack.maps.raster import Method, Mode, visibility_raster
+from geotrack.maps.raster import Method, Mode, waypoints_raster
 from geotrack.orbit import AltitudeRef, Orbit, altitude_amsl
+from geotrack.planner.shapes import Loop, as_loop
 from geotrack.sensor import Sensor
 
 if TYPE_CHECKING:
@@ -38,8 +40,8 @@ class MapOrbit:
 
     Attributes
     ----------
-    orbit : Orbit
-        The orbit (m, World CRS; altitude AMSL).
+    orbit : Orbit or Loop
+        The orbit, or a plan's loiter shape (m, World CRS; altitude AMSL).
     target_xy : ndarray (2,)
         Where the map is centred by default (m): the plan's target, or the
         orbit centre.
@@ -54,7 +56,7 @@ class MapOrbit:
         A line of sight leaving the World's coverage: not seen, or as ray cast.
     """
 
-    orbit: Orbit
+    orbit: Orbit | Loop
     target_xy: np.ndarray
     n_theta: int = _DEFAULTS.n_theta
     target_height_m: float = _DEFAULTS.target_height_m
@@ -98,7 +100,7 @@ class MapOrbit:
         InputError
             Malformed values, or a plan made over other ground.
         """
-        orbit, target = orbit_in_world(doc, world, name)
+        orbit, target = loop_in_world(doc, world, name)
         try:
             planned_n = int(doc["n_theta"])
             planned_height = float(doc["target_height_m"])
@@ -218,7 +220,7 @@ class MapOrbit:
         (xmin, ymin, xmax, ymax)
             Extent (m).
         """
-        half = self.orbit.radius_m if around_m is None else around_m
+        half = as_loop(self.orbit).half_length_m if around_m is None else around_m
         return map_extent(world, tuple(self.target_xy), half, area_lonlat)
 
     def raster(
@@ -232,7 +234,9 @@ class MapOrbit:
         progress: bool = False,
         info: dict | None = None,
     ) -> tuple[np.ndarray, Affine]:
-        """The visibility map of this orbit (:func:`geotrack.maps.raster.visibility_raster`).
+        """The visibility map of this orbit: its waypoints
+        (:func:`geotrack.maps.raster.waypoints_raster`, as
+        :func:`~geotrack.maps.raster.visibility_raster` maps a circle).
 
         Parameters
         ----------
@@ -258,15 +262,10 @@ class MapOrbit:
         transform : Affine
             Pixel -> World CRS transform.
         """
-        o = self.orbit
-        return visibility_raster(
+        return waypoints_raster(
             world,
-            o.centre_xy,
-            o.radius_m,
-            o.altitude_m,
+            self.orbit.waypoints(self.n_theta),
             area=extent,
-            phases_rad=o.phases_rad,
-            n_theta=self.n_theta,
             target_height_m=self.target_height_m,
             resolution_m=resolution_m,
             mode=mode,
@@ -279,13 +278,8 @@ class MapOrbit:
 
     def tags(self) -> dict[str, object]:
         """GeoTIFF tags describing the orbit and its lines of sight (m, degrees)."""
-        o = self.orbit
         tags: dict[str, object] = {
-            "centre_x": o.centre_xy[0],
-            "centre_y": o.centre_xy[1],
-            "radius_m": o.radius_m,
-            "altitude_m": o.altitude_m,
-            "phases_deg": ",".join(f"{p:.3f}" for p in np.degrees(o.phases_rad)),
+            **as_loop(self.orbit).tags(),
             "n_theta": self.n_theta,
             "target_height_m": self.target_height_m,
         }

@@ -51,12 +51,16 @@ class PreviewMarks:
         Ground height (m) at the map's cells, for the hillshade; None without a DEM.
     basemap : Basemap or None
         A local background image (:func:`geotrack.io.basemap.read_basemap`).
+    outline_xy : ndarray (V, 2) or None
+        A loiter shape's outline (m), drawn as the orbit is (a circle is drawn from
+        its centre and radius instead).
     """
 
     target_xy: np.ndarray
     uav_xy: np.ndarray
     ground: np.ndarray | None = None
     basemap: Basemap | None = None
+    outline_xy: np.ndarray | None = None
 
 
 def _draw_underlay(
@@ -142,6 +146,9 @@ def visibility_figure(
         cx, cy = np.asarray(centre, dtype=float).reshape(2) - origin
         ax.add_patch(Circle((cx, cy), radius, fill=False, color="red", ls="--", label="orbit"))
         ax.plot(cx, cy, "r+", label="orbit centre")
+    if marks is not None and marks.outline_xy is not None:
+        line = np.asarray(marks.outline_xy, float) - origin
+        ax.plot(line[:, 0], line[:, 1], color="red", ls="--", label="loop")
     if marks is not None:
         uav = np.asarray(marks.uav_xy, float).reshape(-1, 2) - origin
         ax.scatter(

@@ -45,6 +45,7 @@ from geotrack.maps.raster import Method, Mode, raster_grid, waypoints_raster
 from geotrack.maps.tiled import WorldSource, tiled_visibility
 from geotrack.orbit import Orbit
 from geotrack.outputs import Inputs
+from geotrack.planner.shapes import Loop, as_loop
 from geotrack.sensor import Sensor
 
 if TYPE_CHECKING:
@@ -166,8 +167,8 @@ class MapSteps:
         cast (:class:`~geotrack.los.costs.ExactLos`).
     tags : mapping
         GeoTIFF tags describing the steps.
-    orbit : Orbit or None
-        The (first) orbit, drawn on the preview; None for a flown mission.
+    orbit : Orbit, Loop or None
+        The (first) orbit or loiter shape, drawn on the preview; None for a flown mission.
     step : str
         What a step is, for messages: ``"waypoint"`` or ``"time step"``.
     """
@@ -179,7 +180,7 @@ class MapSteps:
     sensor: Sensor = _DEFAULTS.sensor
     unknown: UnknownPolicy = _DEFAULTS.unknown
     tags: Mapping[str, object] = field(default_factory=dict)
-    orbit: Orbit | None = None
+    orbit: Orbit | Loop | None = None
     step: str = "waypoint"
 
     @classmethod
@@ -206,7 +207,7 @@ class MapSteps:
         return cls(
             waypoints,
             first.target_xy,
-            first.orbit.radius_m,
+            as_loop(first.orbit).half_length_m,
             first.target_height_m,
             first.sensor,
             first.unknown,
@@ -306,6 +307,7 @@ class MapSteps:
             uav_xy=np.asarray(self.waypoints[0, :, :2], float),
             ground=ground,
             basemap=None if basemap is None else read_basemap(basemap, world.crs, edges),
+            outline_xy=None if isinstance(self.orbit, Orbit) else self.orbit.outline(721)[:, :2],
         )
 
     def write_map(
@@ -393,7 +395,9 @@ class MapSteps:
             method=method, progress=progress, info=info, target_height_m=self.target_height_m,
             sensor=self.sensor, unknown=self.unknown,
         )  # fmt: skip
-        drawn = None if self.orbit is None else (self.orbit.centre_xy, self.orbit.radius_m)
+        drawn = None  # a circle is drawn from its centre and radius, a shape by its outline
+        if isinstance(self.orbit, Orbit):
+            drawn = (self.orbit.centre_xy, self.orbit.radius_m)
         path = write_visibility_geotiff(
             out, values, transform, world.crs, mode=mode, tags=dict(self.tags), orbit=drawn,
             inputs=inputs,

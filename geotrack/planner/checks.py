@@ -198,10 +198,15 @@ def check_coverage(world: World, target_xy: np.ndarray, config: PlanConfig) -> N
     )
 
 
-def coverage_warnings(
-    prob: OrbitProblem, centre: ArrayLike, radius: float, altitude: float
-) -> list:
+def coverage_warnings(prob: OrbitProblem, pts: np.ndarray) -> list:
     """Warnings about an orbit that leaves the map's coverage (``plan.json`` ``warnings``).
+
+    Parameters
+    ----------
+    prob : OrbitProblem
+        Gives the World and the coverage policy.
+    pts : ndarray (P, 3)
+        The orbit's (or loop's) check points, evenly spaced along it (m).
 
     Returns
     -------
@@ -210,7 +215,6 @@ def coverage_warnings(
         ``world.coverage``, saying how much and what the lines of sight there
         count as; else empty.
     """
-    pts = prob.circle(centre, radius, altitude)[0]
     outside = float(np.mean(~prob.world.covered(pts[:, 0], pts[:, 1])))
     if outside == 0.0:
         return []

@@ -31,9 +31,10 @@ from geotrack.planner.checks import (
     infeasible_error,
 )
 from geotrack.planner.paper import paper_step1
-from geotrack.planner.problem import OrbitProblem, Score
+from geotrack.planner.problem import CIRCLE_SPACING_M, OrbitProblem, Score
 from geotrack.planner.result import Plan
 from geotrack.planner.search import global_search
+from geotrack.planner.shape_search import choose_loop, loop_parameters
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -157,36 +158,57 @@ def plan(
     if best is None:
         raise infeasible_error(prob, r0, z0)
     best, dropped = keep_centre_without_gain(prob, los, best, objective, n)
+    shapes, chosen, shape_info = None, None, {}
+    if config.shape != "circle":
+        shapes, chosen, shape_info = choose_loop(prob, los, exact, samples, best, objective, n)
 
     # the initial orbit, the same for every method: centred, UAVs evenly spaced
     s_init = even_shifts(n, prob.k)
+    per_init = arc_length(r0, prob.k)  # orbit length (m) per waypoint
     ev_init = prob.evaluate(los, txy, r0)[0]
-    ev_best = prob.evaluate(los, best.centre, best.radius, best.altitude)[0]
+    if chosen is None:  # the circle
+        loop, shifts = None, best.shifts
+        per_best, length = arc_length(best.radius, prob.k), 2.0 * np.pi * best.radius
+        ev_best = prob.evaluate(los, best.centre, best.radius, best.altitude)[0]
+        path_pts = prob.circle(best.centre, best.radius, best.altitude)[0]
+    else:
+        assert shapes is not None
+        loop, shifts = chosen.loop, chosen.shifts
+        per_best, length = loop.length_m / prob.k, loop.length_m
+        ev_best = shapes.evaluate(los, loop.kind, loop_parameters(loop)[None])[0]
+        path_pts = loop.check_points(CIRCLE_SPACING_M)[0]
     if los is not exact:
-        approx_info["cost_initial"] = _eq_cost(ev_init, s_init, objective, r0)
-        approx_info["cost_optimised"] = _eq_cost(ev_best, best.shifts, objective, best.radius)
-        ex_init, ex_best = prob.evaluate(
-            exact,
-            np.vstack([txy, best.centre]),
-            [r0, best.radius],
-            [altitude, best.altitude],
-        )
+        approx_info["cost_initial"] = _eq_cost(ev_init, s_init, objective, per_init)
+        approx_info["cost_optimised"] = _eq_cost(ev_best, shifts, objective, per_best)
+        if loop is None:
+            ex_init, ex_best = prob.evaluate(
+                exact,
+                np.vstack([txy, best.centre]),
+                [r0, best.radius],
+                [altitude, best.altitude],
+            )
+        else:
+            assert shapes is not None
+            ex_init = prob.evaluate(exact, txy, r0, altitude)[0]
+            ex_best = shapes.evaluate(exact, loop.kind, loop_parameters(loop)[None])[0]
     else:
         ex_init, ex_best = ev_init, ev_best
     eq23 = {
-        "initial": _eq_cost(ex_init, s_init, "eq23", r0),
-        "optimised": _eq_cost(ex_best, best.shifts, "eq23", best.radius),
+        "initial": _eq_cost(ex_init, s_init, "eq23", per_init),
+        "optimised": _eq_cost(ex_best, shifts, "eq23", per_best),
     }
     joint = {
-        "initial": _eq_cost(ex_init, s_init, "joint", r0),
-        "optimised": _eq_cost(ex_best, best.shifts, "joint", best.radius),
+        "initial": _eq_cost(ex_init, s_init, "joint", per_init),
+        "optimised": _eq_cost(ex_best, shifts, "joint", per_best),
     }
     eq11 = {
         "initial": orbit_cost(ex_init.fractions, r0),
-        "optimised": orbit_cost(ex_best.fractions, best.radius),
+        "optimised": float(np.sum(ex_best.fractions) * per_best),
     }
     ok_init = bool(prob.feasible(txy, r0)[0])
-    clear = prob.min_clearance(prob.circle(best.centre, best.radius, best.altitude))
+    clear = prob.min_clearance(path_pts[None])
+    centre = np.asarray(best.centre if loop is None else loop.centre_xy, dtype=float)
+    phases = 2.0 * np.pi * np.asarray(shifts, dtype=float) / prob.k
     extra = {
         "objective": {
             "centre": "eq11" if config.method == "paper" else objective,
@@ -196,7 +218,7 @@ def plan(
         "phase_search": best.search,
         "n_evaluations": prob.n_evaluations,
         "n_segments": int(exact.n_segments + (los.n_segments if los is not exact else 0)),
-        "centre_shift_m": float(np.hypot(*(best.centre - txy))),
+        "centre_shift_m": float(np.hypot(*(centre - txy))),
         "centre_kept": dropped is not None,
         "dropped_shift_m": 0.0 if dropped is None else float(np.hypot(*(dropped.centre - txy))),
         "initial_feasible": ok_init,
@@ -210,24 +232,24 @@ def plan(
             "area_m2": world.coverage_area_m2,
             "given": world.coverage_given,
         },
-        "warnings": coverage_warnings(prob, best.centre, best.radius, best.altitude),
+        "warnings": coverage_warnings(prob, path_pts),
         **info,
     }
+    if shape_info:
+        extra["shape_search"] = shape_info
     if approx_info:
         extra["approx"] = approx_info
-    lon, lat = world.to_lonlat(
-        np.array([txy[0], best.centre[0]]), np.array([txy[1], best.centre[1]])
-    )
+    lon, lat = world.to_lonlat(np.array([txy[0], centre[0]]), np.array([txy[1], centre[1]]))
     return Plan(
         config=config,
         crs=crs_label(world.crs),
         target_xy=txy,
         target_lonlat=np.array([lon[0], lat[0]]),
-        centre_xy=np.asarray(best.centre, dtype=float),
+        centre_xy=centre,
         centre_lonlat=np.array([lon[1], lat[1]]),
-        radius_m=float(best.radius),
+        radius_m=float(best.radius if loop is None else loop.half_length_m),
         altitude_m=float(best.altitude),
-        phases_rad=2.0 * np.pi * np.asarray(best.shifts, dtype=float) / prob.k,
+        phases_rad=phases,
         theta=prob.theta,
         samples_xyz=samples.xyz,
         sample_weights=samples.weights,
@@ -238,13 +260,14 @@ def plan(
         cost_eq23_initial=eq23["initial"],
         cost_eq23_optimised=eq23["optimised"],
         visibility_initial=_share(1.0 - joint["initial"] / (2.0 * np.pi * r0)),
-        visibility_optimised=_share(1.0 - joint["optimised"] / (2.0 * np.pi * best.radius)),
+        visibility_optimised=_share(1.0 - joint["optimised"] / length),
         clearance_m=float(clear[0]),
         timing_s={"load": float(load_s), "plan": time.perf_counter() - t0},
         extra=extra,
         initial_altitude_m=float(altitude),
         unknown_initial=ex_init.unknown_fraction,
         unknown_optimised=ex_best.unknown_fraction,
+        shape=None if loop is None else loop.replace(phases_rad=phases),
     )
 
 
@@ -278,14 +301,15 @@ def keep_centre_without_gain(
     return centred, best
 
 
-def _eq_cost(ev: LosEval, shifts: np.ndarray, objective: str, radius: float) -> float:
-    """Cost (m) of given shifts: eq. 23 (= eq. 11 for one UAV) or joint."""
+def _eq_cost(ev: LosEval, shifts: np.ndarray, objective: str, per_waypoint_m: float) -> float:
+    """Cost (m) of given shifts: eq. 23 (= eq. 11 for one UAV) or joint, on a path of
+    ``per_waypoint_m`` metres per waypoint."""
     s = np.asarray(shifts)[None]
     if objective == "joint":
         units = JointCost(ev.blocked, ev.weights).cost(s)[0]
     else:
         units = Eq23Cost(ev.fractions).cost(s)[0]
-    return float(units * arc_length(radius, len(ev.blocked)))
+    return float(units * per_waypoint_m)
 
 
 def _share(value: float) -> float:

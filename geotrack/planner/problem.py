@@ -139,17 +139,31 @@ class OrbitProblem:
         if todo:
             pts = self.circle(c[todo], r[todo], h[todo])
             half = np.pi * r[todo] / pts.shape[1]  # half the spacing of the check points
-            ok = self.over_dem(pts)
-            above = h[todo] - self.world.z_range[1] - BOUND_TOL_M
-            exact = ok & (above - half < self.config.clearance_m)
-            if exact.any():
-                clear = self.min_clearance(pts[exact])
-                ok[exact] = clear - half[exact] >= self.config.clearance_m
-            if self.no_fly is not None:
-                rings = shapely.linearrings(pts[..., :2])
-                ok &= ~shapely.intersects(self.no_fly, rings)
+            ok = self.points_feasible(pts, half, h[todo])
             self._feasible.update(zip([keys[i] for i in todo], ok.tolist(), strict=True))
         return np.array([self._feasible[key] for key in keys])
+
+    def points_feasible(self, pts: np.ndarray, half: np.ndarray, altitudes: np.ndarray) -> np.ndarray:
+        """Feasibility (M,) of M closed paths given by their check points (M, P, 3), in order
+        along each path, ``half`` (M,) m apart at most from every point of the path.
+
+        Feasible: over the DEM, clear of the obstacles by ``clearance_m`` plus ``half`` at
+        every check point (the Lipschitz margin: a clearance changes by at most the distance
+        moved, so the bound holds between the points), and off the no-fly zones (the closed
+        polyline of the points). The path's height above the scene's highest point
+        (``world.z_range``, ``altitudes`` (M,) m AMSL) is a lower bound of every clearance:
+        the exact distances are computed only for the paths it does not settle.
+        """
+        ok = self.over_dem(pts)
+        above = np.asarray(altitudes, dtype=float) - self.world.z_range[1] - BOUND_TOL_M
+        exact = ok & (above - half < self.config.clearance_m)
+        if exact.any():
+            clear = self.min_clearance(pts[exact])
+            ok[exact] = clear - half[exact] >= self.config.clearance_m
+        if self.no_fly is not None:
+            lines = shapely.linestrings(np.concatenate([pts, pts[:, :1]], axis=1)[..., :2])
+            ok &= ~shapely.intersects(self.no_fly, lines)
+        return ok
 
     def score(
         self, ev: LosEval, objective: str, n: int, restarts: int = RESTARTS

@@ -7,8 +7,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from geotrack.config import PlanConfig
+from geotrack.errors import GeotrackError
 from geotrack.los.costs import percent_change
 from geotrack.orbit import Orbit, even_shifts
+from geotrack.planner.shapes import Circle, Loop
 
 #: Visibility differences (0..1) smaller than this are rounding, not a loss.
 VISIBILITY_TOL = 1e-12
@@ -31,13 +33,15 @@ class Plan:
     target_xy, target_lonlat : ndarray (2,)
         Last known target position (m in the World CRS; degrees).
     centre_xy, centre_lonlat : ndarray (2,)
-        Optimised orbit centre (m; degrees).
+        Optimised orbit centre (m; degrees): the loop's centre for a loiter shape.
     radius_m : float
-        Orbit radius (m).
+        Orbit radius (m); for a loiter shape its half-length (the radius of the
+        circle around its centre that holds it).
     altitude_m : float
         Orbit altitude above mean sea level (m).
     phases_rad : ndarray (n_uavs,)
-        Separation angles, ``phases_rad[0] == 0`` (rad).
+        Separation angles, ``phases_rad[0] == 0`` (rad); loop angles (arc
+        length x 2 pi / length) for a loiter shape.
     theta : ndarray (n_theta,)
         Waypoint angles of UAV 0 (rad).
     samples_xyz : ndarray (N, 3)
@@ -102,6 +106,7 @@ class Plan:
     initial_altitude_m: float | None = None
     unknown_initial: float = 0.0
     unknown_optimised: float = 0.0
+    shape: Loop | None = None
 
     @property
     def n_uavs(self) -> int:
@@ -120,8 +125,21 @@ class Plan:
 
     @property
     def orbit(self) -> Orbit:
-        """The optimised orbit (centre, radius, altitude AMSL, phases; counter-clockwise)."""
+        """The optimised orbit (centre, radius, altitude AMSL, phases; counter-clockwise).
+
+        Raises
+        ------
+        GeotrackError
+            The plan's loop is another shape than the circle (see :attr:`loop`).
+        """
+        if self.shape is not None:
+            raise GeotrackError(f"a {self.shape.kind} plan has no circular orbit: use Plan.loop")
         return Orbit(self.centre_xy, self.radius_m, self.altitude_m, self.phases_rad)
+
+    @property
+    def loop(self) -> Loop:
+        """The path the UAVs fly: :attr:`shape`, or the :class:`Circle` of :attr:`orbit`."""
+        return Circle(self.orbit) if self.shape is None else self.shape
 
     @property
     def initial_orbit(self) -> Orbit:
@@ -146,7 +164,8 @@ class Plan:
           one, and why (what the optimiser minimised instead of the joint
           visibility);
         - the optimiser's move of the centre did not lower the fleet's cost, so
-          the orbit stays centred on the target.
+          the orbit stays centred on the target;
+        - the loiter shape asked for sees less than the plan's circle would.
 
         Returns
         -------
@@ -176,6 +195,16 @@ class Plan:
                 f"the optimiser's centre {extra.get('dropped_shift_m', 0.0):.0f} m away did "
                 "not lower the fleet's cost: the orbit stays centred on the target"
             )
+        search = extra.get("shape_search") or {}
+        seen = search.get("visibility") or {}
+        asked = search.get("requested")
+        if asked not in (None, "auto", "circle") and seen.get("circle") is not None:
+            if self.visibility_optimised < seen["circle"] - VISIBILITY_TOL:
+                out.append(
+                    f"the {asked} sees less of the target region than the plan's circle would "
+                    f"({self.visibility_optimised:.1%} < {seen['circle']:.1%}); --shape auto "
+                    "keeps the better"
+                )
         return out
 
     def to_dict(self) -> dict:
@@ -188,7 +217,7 @@ class Plan:
             "method": cfg.method,
             "los": cfg.los,
             "n_uavs": self.n_uavs,
-            **self.orbit.plan_fields(),
+            **self.loop.plan_fields(),
             "n_theta": int(cfg.n_theta),
             "seed": int(cfg.seed),
             "r_tgt_m": float(cfg.r_tgt_m),

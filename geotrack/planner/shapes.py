@@ -278,13 +278,14 @@ class Loop(ABC):
             "phases_deg": ",".join(f"{p:.3f}" for p in np.degrees(self.phases_rad)),
         }
 
-    def describe(self) -> str:
-        """One phrase for summaries, e.g. ``"ellipse 220 x 160 m"``."""
-        return f"{self.kind} {self._size_text()}, length {self.length_m:.0f} m"
+    def describe(self, length: bool = True) -> str:
+        """One phrase for summaries, e.g. ``"ellipse 440 x 320 m, length 1203 m"``."""
+        text = f"{self.kind} {self.size_text()}"
+        return f"{text}, length {self.length_m:.0f} m" if length else text
 
     @abstractmethod
-    def _size_text(self) -> str:
-        """The dimensions in words, for :meth:`describe`."""
+    def size_text(self) -> str:
+        """The dimensions in words (m), e.g. ``"440 x 320 m"``."""
 
     def check_flyable(self, turn_radius_m: float) -> None:
         """InputError when the loop turns more tightly than ``turn_radius_m`` (m) anywhere."""
@@ -363,7 +364,8 @@ class Circle(Loop):
         """``radius_m``."""
         return {"radius_m": self.orbit.radius_m}
 
-    def _size_text(self) -> str:
+    def size_text(self) -> str:
+        """The dimensions in words (m)."""
         return f"of radius {self.orbit.radius_m:.0f} m"
 
     def uav_positions(self, theta: ArrayLike) -> np.ndarray:
@@ -476,7 +478,8 @@ class Ellipse(Loop):
         """``semi_major_m``, ``semi_minor_m``."""
         return {"semi_major_m": self.semi_major_m, "semi_minor_m": self.semi_minor_m}
 
-    def _size_text(self) -> str:
+    def size_text(self) -> str:
+        """The dimensions in words (m)."""
         return f"{2 * self.semi_major_m:.0f} x {2 * self.semi_minor_m:.0f} m"
 
 
@@ -610,7 +613,8 @@ class Racetrack(Loop):
         """``arc_radius_m``, ``straight_m``."""
         return {"arc_radius_m": self.arc_radius_m, "straight_m": self.straight_m}
 
-    def _size_text(self) -> str:
+    def size_text(self) -> str:
+        """The dimensions in words (m)."""
         return f"{2 * self.half_length_m:.0f} m long, turns of {self.arc_radius_m:.0f} m"
 
 
@@ -688,7 +692,8 @@ class FigureEight(Loop):
         """``lobe_radius_m``, ``half_length_m``."""
         return {"lobe_radius_m": self.lobe_radius_m, "half_length_m": self.half_length_m}
 
-    def _size_text(self) -> str:
+    def size_text(self) -> str:
+        """The dimensions in words (m)."""
         return f"{2 * self.half_length_m:.0f} m long, lobes of {self.lobe_radius_m:.0f} m"
 
 

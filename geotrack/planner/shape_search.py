@@ -108,7 +108,7 @@ class ShapeBounds:
         far = float(np.hypot(*offset))
         if far > self.disc_m:
             x[:2] = self.target + offset * (self.disc_m / far)
-        x[2] = float(np.mod(x[2], np.pi))
+        x[2] = float(np.mod(x[2], np.pi)) % np.pi  # in [0, pi): mod of a tiny negative is pi
         r, h = self.turn_radius_m, self.half_length_m
         if kind == "ellipse":  # p = a, q = b
             x[4] = min(max(x[4], r), h)

@@ -435,19 +435,33 @@ class Ellipse(Loop):
                 f"({self.semi_major_m:g})"
             )
 
+    def _speed(self, t: np.ndarray) -> np.ndarray:
+        """``ds / dt`` (m/rad) at parameters ``t``."""
+        return np.hypot(self.semi_major_m * np.sin(t), self.semi_minor_m * np.cos(t))
+
+    def _simpson(self, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
+        """Arc length (m) from ``t0`` to ``t1`` by Simpson's rule (short, smooth spans)."""
+        mid = 0.5 * (t0 + t1)
+        return (t1 - t0) / 6.0 * (self._speed(t0) + 4.0 * self._speed(mid) + self._speed(t1))
+
     @cached_property
     def _table(self) -> tuple[np.ndarray, np.ndarray]:
         """Parameter ``t`` (rad) and arc length ``s(t)`` (m) on :data:`ELLIPSE_TABLE` intervals
         (Simpson's rule on each: the speed is smooth and periodic)."""
-        a, b = self.semi_major_m, self.semi_minor_m
         t = np.linspace(0.0, 2.0 * np.pi, ELLIPSE_TABLE + 1)
-        mid = 0.5 * (t[:-1] + t[1:])
+        return t, np.concatenate([[0.0], np.cumsum(self._simpson(t[:-1], t[1:]))])
 
-        def speed(u: np.ndarray) -> np.ndarray:
-            return np.hypot(a * np.sin(u), b * np.cos(u))
-
-        ds = (t[1] - t[0]) / 6.0 * (speed(t[:-1]) + 4.0 * speed(mid) + speed(t[1:]))
-        return t, np.concatenate([[0.0], np.cumsum(ds)])
+    def _parameter(self, s: np.ndarray) -> np.ndarray:
+        """The parameter ``t`` of arc length ``s``: the table's interpolation refined by two
+        Newton steps on ``s(t)`` (the table's sum plus Simpson's rule from its node), so
+        that the positions are smooth in ``s`` to rounding."""
+        t_table, s_table = self._table
+        t = np.interp(s, s_table, t_table)
+        for _ in range(2):
+            i = np.clip(np.searchsorted(t_table, t, side="right") - 1, 0, ELLIPSE_TABLE - 1)
+            at = s_table[i] + self._simpson(t_table[i], t)
+            t = t - (at - s) / self._speed(t)
+        return t
 
     @property
     def length_m(self) -> float:
@@ -467,8 +481,7 @@ class Ellipse(Loop):
     def local(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(a cos t, b sin t)`` at the parameter ``t`` of arc length ``s``."""
         a, b = self.semi_major_m, self.semi_minor_m
-        t_table, s_table = self._table
-        t = np.interp(s, s_table, t_table)
+        t = self._parameter(s)
         sin, cos = np.sin(t), np.cos(t)
         xy = np.stack([a * cos, b * sin], axis=-1)
         curvature = a * b / (a * a * sin * sin + b * b * cos * cos) ** 1.5

@@ -140,8 +140,8 @@ def test_a_circle_is_its_orbit_bit_for_bit():
     circle = Circle(orbit)
     assert np.array_equal(circle.waypoints(36), orbit.waypoints(36))
     assert np.array_equal(circle.outline(91, 0.3), orbit.outline(91, 0.3))
-    np.testing.assert_allclose(circle.along(np.array([0.0, 120.0 * np.pi / 2]))[0],
-                               [CENTRE + [120.0, 0.0], CENTRE + [0.0, 120.0]], atol=1e-9)  # fmt: skip
+    quarter = circle.along(np.array([0.0, 120.0 * np.pi / 2]))[0]
+    np.testing.assert_allclose(quarter, [CENTRE + [120.0, 0.0], CENTRE + [0.0, 120.0]], atol=1e-9)
 
 
 @settings(max_examples=60, deadline=None)
@@ -249,7 +249,9 @@ def test_auto_is_never_worse_than_the_circle_on_the_same_samples(tower_city, n_u
     seen = auto.extra["shape_search"]["visibility"]
     assert seen["circle"] == pytest.approx(circle.visibility_optimised, abs=1e-12)
     assert auto.visibility_optimised >= circle.visibility_optimised - 1e-12
-    assert auto.visibility_optimised == pytest.approx(max(v for v in seen.values() if v is not None))
+    assert auto.visibility_optimised == pytest.approx(
+        max(v for v in seen.values() if v is not None)
+    )
     for p in (circle, auto):
         assert p.visibility_optimised == pytest.approx(brute_visibility(p, tower_city), abs=1e-9)
 
@@ -259,7 +261,9 @@ def test_a_shape_asked_for_is_kept_even_when_worse_and_the_plan_says_so(tower_ci
     p = geotrack.plan(tower_city, (E0, N0), cfg)
     seen = p.extra["shape_search"]["visibility"]
     worse = p.visibility_optimised < seen["circle"]
-    assert any("sees less of the target region than the plan's circle" in n for n in p.notes) == worse
+    assert (
+        any("sees less of the target region than the plan's circle" in n for n in p.notes) == worse
+    )
 
 
 def test_an_impossible_shape_is_refused(tower_city):

@@ -101,9 +101,7 @@ def plan_kml(
             for key, value in fields.items():
                 _text(sub, key, value)
 
-    size = (
-        f"r = {orbit.radius_m:.0f} m" if isinstance(orbit, Circle) else orbit.describe()
-    )
+    size = f"r = {orbit.radius_m:.0f} m" if isinstance(orbit, Circle) else orbit.describe()
     circle = _placemark(document, "orbit", "orbit", f"{size} at {alt:.0f} m")
     line = ET.SubElement(circle, "LineString")
     _text(line, "extrude", "1")

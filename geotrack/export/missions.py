@@ -515,7 +515,8 @@ def plan_missions(plan: Plan, world: World, config: MissionConfig | None = None)
     centre_lonlat = _lonlat(world, np.asarray(plan.centre_xy, float)[None])[0]
     shape = plan.shape
     loops = [] if shape is None else [waypoint_loop(shape, float(p)) for p in plan.phases_rad]
-    loop_lonlat = [_lonlat(world, w.xy) for w in loops] or [None] * plan.n_uavs
+    loop_lonlat: list[np.ndarray | None] = [_lonlat(world, w.xy) for w in loops]
+    loop_lonlat = loop_lonlat or [None] * plan.n_uavs
     uavs = tuple(
         UavMission(
             uav=k,

@@ -158,7 +158,7 @@ def plan(
     if best is None:
         raise infeasible_error(prob, r0, z0)
     best, dropped = keep_centre_without_gain(prob, los, best, objective, n)
-    shapes, chosen, shape_info = None, None, {}
+    shapes, chosen, shape_info = None, None, dict[str, object]()
     if config.shape != "circle":
         shapes, chosen, shape_info = choose_loop(prob, los, exact, samples, best, objective, n)
 

@@ -143,7 +143,9 @@ class OrbitProblem:
             self._feasible.update(zip([keys[i] for i in todo], ok.tolist(), strict=True))
         return np.array([self._feasible[key] for key in keys])
 
-    def points_feasible(self, pts: np.ndarray, half: np.ndarray, altitudes: np.ndarray) -> np.ndarray:
+    def points_feasible(
+        self, pts: np.ndarray, half: np.ndarray, altitudes: np.ndarray
+    ) -> np.ndarray:
         """Feasibility (M,) of M closed paths given by their check points (M, P, 3), in order
         along each path, ``half`` (M,) m apart at most from every point of the path.
 

@@ -140,7 +140,7 @@ class ShapeBounds:
             for k in range(N_ORIENTATIONS)
             for p, q in sizes
         ]
-        return np.array([self.project(kind, x) for x in grid])
+        return np.array([self.project(kind, np.array(x)) for x in grid])
 
     def steps(self, kind: str) -> np.ndarray:
         """Initial compass steps of ``(cx, cy, orientation, p, q)`` (m, m, rad, m, m)."""

@@ -46,7 +46,7 @@ from functools import cached_property
 from typing import ClassVar
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from geotrack.config import SHAPES, ShapeKind
 from geotrack.errors import InputError
@@ -146,8 +146,8 @@ class Loop(ABC):
         curvature : ndarray (...)
             Signed curvature (1/m, positive turning left).
         """
-        s = np.mod(np.asarray(s, dtype=float), self.length_m)
-        xy, heading, curvature = self.local(s)
+        u = np.mod(np.asarray(s, dtype=float), self.length_m)
+        xy, heading, curvature = self.local(u)
         c, si = math.cos(self.orientation_rad), math.sin(self.orientation_rad)
         world = np.empty_like(xy)
         world[..., 0] = self.centre_xy[0] + c * xy[..., 0] - si * xy[..., 1]
@@ -199,7 +199,7 @@ class Loop(ABC):
 
     def to_path(
         self, t0_s: float, duration_s: float, airspeed_mps: float, dt_s: float, theta0: float = 0.0
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The fleet flying the loop at ``airspeed_mps``: times and positions of a flight path.
 
         The arguments of :class:`geotrack.closedloop.references.FlightPath`: UAV 0
@@ -309,23 +309,23 @@ class Circle(Loop):
     sizes: ClassVar[tuple[str, ...]] = ("radius_m",)
     orbit: Orbit
 
-    @property  # type: ignore[override]
-    def centre_xy(self) -> np.ndarray:
+    @property
+    def centre_xy(self) -> np.ndarray:  # type: ignore[override]
         """Centre (m)."""
         return self.orbit.centre_xy
 
-    @property  # type: ignore[override]
-    def altitude_m(self) -> float:
+    @property
+    def altitude_m(self) -> float:  # type: ignore[override]
         """Altitude (m AMSL)."""
         return self.orbit.altitude_m
 
-    @property  # type: ignore[override]
-    def orientation_rad(self) -> float:
+    @property
+    def orientation_rad(self) -> float:  # type: ignore[override]
         """0: the loop angle of a circle is the angle from east."""
         return 0.0
 
-    @property  # type: ignore[override]
-    def phases_rad(self) -> np.ndarray:
+    @property
+    def phases_rad(self) -> np.ndarray:  # type: ignore[override]
         """Phases of the UAVs (rad)."""
         return self.orbit.phases_rad
 
@@ -658,7 +658,7 @@ class FigureEight(Loop):
     orientation_rad: float = 0.0
     phases_rad: np.ndarray = field(default_factory=lambda: np.zeros(1))
     lobe_radius_m: float = 0.0
-    half_length_m: float = 0.0  # type: ignore[assignment]
+    half_length_m: float = 0.0
 
     def __post_init__(self) -> None:
         self._check_placement()
@@ -719,7 +719,8 @@ LOOP_CLASSES: dict[str, type[Loop]] = {
 
 
 def as_loop(path: Orbit | Loop) -> Loop:
-    """``path`` as a :class:`Loop`: an :class:`~geotrack.orbit.Orbit` becomes its :class:`Circle`."""
+    """``path`` as a :class:`Loop`: an :class:`~geotrack.orbit.Orbit` becomes its
+    :class:`Circle`."""
     return Circle(path) if isinstance(path, Orbit) else path
 
 

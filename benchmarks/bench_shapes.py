@@ -235,13 +235,13 @@ def loop_deviation(loop: Loop, turn_radius: float, airspeed: float = 25.0) -> di
 def study_missions(args: argparse.Namespace) -> dict:
     r = args.turn_radius
     c = np.zeros(2)
-    loops = {  # every one at the turn limit somewhere: the hardest to follow
-        "ellipse 2:1.41 (b^2/a = r)": Ellipse(c, 0.0, semi_major_m=2 * r, semi_minor_m=math.sqrt(2) * r),
+    loops = {  # every one at the turn limit somewhere (b^2 / a = r): the hardest to follow
+        "ellipse 2:1.41": Ellipse(c, 0.0, semi_major_m=2 * r, semi_minor_m=math.sqrt(2) * r),
         "ellipse 3:1.73": Ellipse(c, 0.0, semi_major_m=3 * r, semi_minor_m=math.sqrt(3) * r),
         "racetrack l = 2 r": Racetrack(c, 0.0, arc_radius_m=r, straight_m=2 * r),
         "racetrack l = 4 r": Racetrack(c, 0.0, arc_radius_m=r, straight_m=4 * r),
-        "figure eight R = 2 r": FigureEight(c, 0.0, lobe_radius_m=r, half_length_m=2 * r),
-        "figure eight R = 3 r": FigureEight(c, 0.0, lobe_radius_m=r, half_length_m=3 * r),
+        "figure eight R = 2 r": FigureEight(c, 0.0, lobe_radius_m=r, major_radius_m=2 * r),
+        "figure eight R = 3 r": FigureEight(c, 0.0, lobe_radius_m=r, major_radius_m=3 * r),
     }  # fmt: skip
     results = {}
     for name, loop in loops.items():

@@ -46,7 +46,7 @@ SHAPES = {
     "circle": Circle(Orbit(CENTRE, 120.0, 150.0)),
     "ellipse": Ellipse(CENTRE, 150.0, 0.7, semi_major_m=260.0, semi_minor_m=170.0),
     "racetrack": Racetrack(CENTRE, 150.0, -0.4, arc_radius_m=110.0, straight_m=230.0),
-    "figure-eight": FigureEight(CENTRE, 150.0, 2.0, lobe_radius_m=100.0, half_length_m=290.0),
+    "figure-eight": FigureEight(CENTRE, 150.0, 2.0, lobe_radius_m=100.0, major_radius_m=290.0),
 }
 
 

@@ -530,6 +530,14 @@ def plan_missions(plan: Plan, world: World, config: MissionConfig | None = None)
     )
     warnings = _separation_warnings(plan, altitudes_amsl, entries)
     warnings += _transit_warnings(plan, world, home, entries, altitudes_amsl)
+    if shape is not None:
+        w = loops[0]
+        warnings.append(
+            f"the {shape.kind} is flown as a loop of waypoints {w.spacing_m:.0f} m apart (legs "
+            f"within {w.chord_deviation_m:.1f} m of it); an autopilot's guidance rounds the "
+            "joints of its straights and turns, so the flown track strays farther from it than "
+            "from a circle (measured in docs/shapes.md); the plan's clearance is of the shape"
+        )
     return Missions(
         config=config,
         airspeed_mps=float(plan.config.airspeed_mps),

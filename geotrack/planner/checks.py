@@ -11,13 +11,14 @@ import numpy as np
 import shapely
 from numpy.typing import ArrayLike
 
-from geotrack.config import PlanConfig
+from geotrack.config import SHAPES, PlanConfig
 from geotrack.crs import LONLAT, bbox_in_crs, lonlat_text
 from geotrack.errors import InfeasibleError, InputError
 from geotrack.limits import check_memory, memory_budget
 from geotrack.orbit import ring_points
 from geotrack.planner.problem import CIRCLE_SPACING_M, OrbitProblem
 from geotrack.planner.search import COARSE_SAMPLES
+from geotrack.planner.shape_search import N_STARTS
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -37,6 +38,10 @@ BAND_CHUNK = 500_000
 _EXTRA_ORBITS = 8
 #: Coarse-sample evaluations of the global method: its grid and pattern polls.
 _COARSE_ORBITS = 1_000
+#: Coarse-sample evaluations of one loiter shape's search (its grid and compass polls), and
+#: its full-sample ones (the finalists, and the exact evaluation of the best).
+_SHAPE_COARSE_LOOPS = 1_000
+_SHAPE_FULL_LOOPS = 2 * N_STARTS + 2
 #: Orbits whose clearance is checked in one batch (the global grid, 3 radii).
 _CHECKED_ORBITS = 150
 #: Bytes per clearance check point (coordinates, Open3D query, ground, footprint test).
@@ -75,6 +80,10 @@ def plan_memory_bytes(config: PlanConfig) -> float:
     cache = (2 * config.max_steps + _EXTRA_ORBITS) * k * n * per_pair
     if config.method == "global":
         cache += _COARSE_ORBITS * k * min(n, COARSE_SAMPLES) * per_pair
+    if config.shape != "circle":  # each shape's search (every one of them for auto)
+        kinds = len(SHAPES) - 1 if config.shape == "auto" else 1
+        shapes = _SHAPE_COARSE_LOOPS * k * min(n, COARSE_SAMPLES) + _SHAPE_FULL_LOOPS * k * n
+        cache += kinds * shapes * per_pair
     limited = config.sensor.max_range_m is not None or config.sensor.limits_elevation
     batch = 4 * k * n * (2.0 + (24.0 if limited else 0.0))
     phases = 0.0
@@ -358,3 +367,23 @@ def infeasibility_reasons(prob: OrbitProblem, centre: ArrayLike, radius: float) 
     ):
         reasons.append("crosses a no-fly zone")
     return reasons
+
+
+def shape_infeasible_error(prob: OrbitProblem, altitude: float) -> InfeasibleError:
+    """The error when no loop of the loiter shape asked for (``config.shape``) is feasible.
+
+    Parameters
+    ----------
+    prob : OrbitProblem
+        The plan's problem (config: shape, turn radius, half-length limit, clearance).
+    altitude : float
+        The loops' altitude (m AMSL).
+    """
+    cfg = prob.config
+    return InfeasibleError(
+        f"{map_name(prob.world)}: no {cfg.shape} with turns of at least {cfg.turn_radius_m:g} m "
+        f"and a half-length of at most {cfg.shape_half_length_m:g} m clears the obstacles by "
+        f"{cfg.clearance_m:g} m at {altitude:.1f} m AMSL within the search disc (or keeps off "
+        "the no-fly zones); try shape circle or auto, or a larger max_half_length_m",
+        params=("shape", "max_half_length_m"),
+    )

@@ -29,6 +29,7 @@ from geotrack.planner.checks import (
     coverage_warnings,
     infeasibility_reasons,
     infeasible_error,
+    shape_infeasible_error,
 )
 from geotrack.planner.paper import paper_step1
 from geotrack.planner.problem import CIRCLE_SPACING_M, OrbitProblem, Score
@@ -88,7 +89,8 @@ def plan(
         without free ground.
     InfeasibleError
         No orbit clears the obstacles (the message gives the lowest altitude
-        that would) or avoids the no-fly zones.
+        that would) or avoids the no-fly zones; no loop of the loiter shape
+        asked for does.
 
     Examples
     --------
@@ -161,6 +163,8 @@ def plan(
     shapes, chosen, shape_info = None, None, dict[str, object]()
     if config.shape != "circle":
         shapes, chosen, shape_info = choose_loop(prob, los, exact, samples, best, objective, n)
+        if shape_info["chosen"] is None:
+            raise shape_infeasible_error(prob, best.altitude)
 
     # the initial orbit, the same for every method: centred, UAVs evenly spaced
     s_init = even_shifts(n, prob.k)

@@ -46,10 +46,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from geotrack.config import SHAPES
-from geotrack.errors import InfeasibleError
 from geotrack.los.costs import ExactLos, JointCost, LosEval, LosModel
 from geotrack.los.samples import TargetSamples
-from geotrack.planner.checks import map_name
 from geotrack.planner.phases import RESTARTS
 from geotrack.planner.problem import CIRCLE_SPACING_M, OrbitProblem, Score
 from geotrack.planner.search import COARSE_SAMPLES, MIN_STEP_M
@@ -181,7 +179,7 @@ class ShapeProblem:
         elif kind == "racetrack":
             sizes = {"arc_radius_m": p, "straight_m": q}
         else:
-            sizes = {"lobe_radius_m": p, "half_length_m": q}
+            sizes = {"lobe_radius_m": p, "major_radius_m": q}
         return cls(np.asarray(x[:2]), self.altitude, float(x[2]), np.zeros(1), **sizes)  # type: ignore[call-arg]
 
     @staticmethod
@@ -359,18 +357,13 @@ def choose_loop(
     shapes : ShapeProblem
         The loops' problem (its caches hold the chosen loop's evaluations).
     chosen : LoopScore or None
-        The loop (phases as waypoint shifts), or None: the circle stays.
+        The loop (phases as waypoint shifts), or None: the circle stays (``auto``),
+        or no loop of the shape asked for is feasible (``info["chosen"]`` None).
     info : dict
         ``plan.json`` ``shape_search``: ``requested`` (the config's shape),
         ``chosen``, ``turn_radius_m``, ``max_half_length_m`` and per candidate
         (the circle included) ``visibility`` (exact, on the plan's samples;
         None when no loop of that shape is feasible).
-
-    Raises
-    ------
-    InfeasibleError
-        A shape was asked for (not ``auto``) and no loop of it clears the
-        obstacles within the bounds.
     """
     cfg = prob.config
     shapes = ShapeProblem(prob, circle.altitude)
@@ -395,14 +388,7 @@ def choose_loop(
     if cfg.shape != "auto":
         kind = cfg.shape
         if kind not in best:
-            raise InfeasibleError(
-                f"{map_name(prob.world)}: no {kind} with turns of at least "
-                f"{cfg.turn_radius_m:g} m and a half-length of at most "
-                f"{cfg.shape_half_length_m:g} m clears the obstacles by {cfg.clearance_m:g} m "
-                f"at {circle.altitude:.1f} m AMSL within the search disc; try --shape circle "
-                "or auto, or a larger --max-half-length",
-                params=("shape", "max_half_length_m"),
-            )
+            return shapes, None, {**info, "chosen": None}
         return shapes, best[kind], {**info, "chosen": kind}
     top = max(best, key=lambda k: seen[k] or 0.0, default=None)
     circle_seen = seen["circle"] or 0.0

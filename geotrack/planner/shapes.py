@@ -15,8 +15,8 @@ altitude, placed by its centre and the orientation of its major axis
 - :class:`FigureEight`: two circles ("lobes") of radius ``rho`` whose centres
   lie ``half_length - rho`` either side of the centre on the major axis,
   joined by the two straight lines through the centre tangent to both — the
-  pattern PX4 flies for ``MAV_CMD_DO_FIGURE_EIGHT`` (major radius =
-  ``half_length``, minor radius = ``rho``, ``half_length >= 2 rho``).
+  pattern PX4 flies for ``MAV_CMD_DO_FIGURE_EIGHT`` (major radius = the
+  half-length, minor radius = ``rho``, major radius ``>= 2 rho``).
 
 A shape is flyable by a fixed wing of minimum turn radius ``r`` when its
 curvature never exceeds ``1 / r`` (:attr:`Loop.min_radius_of_curvature_m` ``>= r``).
@@ -76,19 +76,17 @@ class Loop(ABC):
     phases_rad: np.ndarray
 
     def _check_placement(self) -> None:
-        """Normalise and check the fields every loop has (InputError when not finite)."""
-        centre = np.asarray(self.centre_xy, dtype=float).reshape(-1)
-        phases = np.asarray(self.phases_rad, dtype=float).reshape(-1)
-        if centre.shape != (2,) or not np.isfinite(centre).all():
-            raise InputError(f"{self.kind} centre must be finite (x, y) metres, got {centre}")
-        if not math.isfinite(self.altitude_m) or not math.isfinite(self.orientation_rad):
-            raise InputError(f"{self.kind}: altitude and orientation must be finite")
-        if len(phases) == 0 or not np.isfinite(phases).all():
-            raise InputError(f"{self.kind}: phases must be one finite angle per UAV")
-        object.__setattr__(self, "centre_xy", centre)
-        object.__setattr__(self, "altitude_m", float(self.altitude_m))
+        """Normalise and check the fields every loop has, as an orbit's (InputError)."""
+        try:  # the centre, altitude and phases of a loop are checked as an orbit's
+            placed = Orbit(self.centre_xy, 0.0, self.altitude_m, self.phases_rad)
+        except InputError as exc:
+            raise InputError(f"{self.kind}: {exc}") from None
+        if not math.isfinite(self.orientation_rad):
+            raise InputError(f"{self.kind}: orientation must be finite, got {self.orientation_rad}")
+        object.__setattr__(self, "centre_xy", placed.centre_xy)
+        object.__setattr__(self, "altitude_m", placed.altitude_m)
         object.__setattr__(self, "orientation_rad", float(self.orientation_rad))
-        object.__setattr__(self, "phases_rad", phases)
+        object.__setattr__(self, "phases_rad", placed.phases_rad)
 
     @staticmethod
     def _check_sizes(kind: str, **sizes: float) -> None:
@@ -119,9 +117,9 @@ class Loop(ABC):
         """Position (..., 2), heading (...) and signed curvature (...) at arc lengths ``s``
         in ``[0, length_m)``, in the shape's frame (m, rad, 1/m; curvature > 0 turning left)."""
 
-    @abstractmethod
     def dimensions(self) -> dict[str, float]:
-        """The shape's own sizes (m), as ``plan.json`` ``shape`` records them."""
+        """The shape's own sizes (m, :attr:`sizes`), as ``plan.json`` ``shape`` records them."""
+        return {name: float(getattr(self, name)) for name in self.sizes}
 
     # -- placed in the World ------------------------------------------------------------------
 
@@ -162,11 +160,9 @@ class Loop(ABC):
         ndarray (n_uavs, 3) for a scalar, (T, n_uavs, 3) for an array
             Positions (m; z = ``altitude_m``).
         """
-        t = np.asarray(theta, dtype=float)
-        ang = t.reshape(-1, 1) + self.phases_rad
+        ang = np.asarray(theta, dtype=float)[..., None] + self.phases_rad  # (..., n_uavs)
         xy = self.along(ang / (2.0 * np.pi) * self.length_m)[0]
-        xyz = np.concatenate([xy, np.full((*xy.shape[:-1], 1), self.altitude_m)], axis=-1)
-        return xyz[0] if t.ndim == 0 else xyz.reshape(*t.shape, self.n_uavs, 3)
+        return np.concatenate([xy, np.full((*xy.shape[:-1], 1), self.altitude_m)], axis=-1)
 
     def waypoints(self, n_theta: int) -> np.ndarray:
         """Every UAV's position at each of UAV 0's ``n_theta`` waypoints, evenly spaced by arc
@@ -360,10 +356,6 @@ class Circle(Loop):
         xy = np.stack([r * np.cos(ang), r * np.sin(ang)], axis=-1)
         return xy, ang + np.pi / 2, np.full(np.shape(s), 1.0 / r)
 
-    def dimensions(self) -> dict[str, float]:
-        """``radius_m``."""
-        return {"radius_m": self.orbit.radius_m}
-
     def size_text(self) -> str:
         """The dimensions in words (m)."""
         return f"of radius {self.orbit.radius_m:.0f} m"
@@ -405,7 +397,18 @@ class Circle(Loop):
 
 
 @dataclass(frozen=True)
-class Ellipse(Loop):
+class _Placed(Loop):
+    """A loop's placement: centre (m), altitude (m AMSL), orientation (rad), phases (rad); the
+    shapes add their sizes (keyword fields, m)."""
+
+    centre_xy: np.ndarray
+    altitude_m: float
+    orientation_rad: float = 0.0
+    phases_rad: np.ndarray = field(default_factory=lambda: np.zeros(1))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Ellipse(_Placed):
     """An ellipse of semi-axes ``semi_major_m >= semi_minor_m`` (m).
 
     Its smallest radius of curvature is ``b^2 / a``, at the ends of the major axis.
@@ -419,12 +422,8 @@ class Ellipse(Loop):
 
     kind: ClassVar[ShapeKind] = "ellipse"
     sizes: ClassVar[tuple[str, ...]] = ("semi_major_m", "semi_minor_m")
-    centre_xy: np.ndarray
-    altitude_m: float
-    orientation_rad: float = 0.0
-    phases_rad: np.ndarray = field(default_factory=lambda: np.zeros(1))
-    semi_major_m: float = 0.0
-    semi_minor_m: float = 0.0
+    semi_major_m: float
+    semi_minor_m: float
 
     def __post_init__(self) -> None:
         self._check_placement()
@@ -486,10 +485,6 @@ class Ellipse(Loop):
         xy = np.stack([a * cos, b * sin], axis=-1)
         curvature = a * b / (a * a * sin * sin + b * b * cos * cos) ** 1.5
         return xy, np.arctan2(b * cos, -a * sin), curvature
-
-    def dimensions(self) -> dict[str, float]:
-        """``semi_major_m``, ``semi_minor_m``."""
-        return {"semi_major_m": self.semi_major_m, "semi_minor_m": self.semi_minor_m}
 
     def size_text(self) -> str:
         """The dimensions in words (m)."""
@@ -566,8 +561,26 @@ class _Pieces:
         return xy, heading, curvature
 
 
-@dataclass(frozen=True)
-class Racetrack(Loop):
+class _PiecewiseLoop(_Placed):
+    """A loop of straight lines and circular arcs (:class:`_Pieces`)."""
+
+    @property
+    @abstractmethod
+    def _pieces(self) -> _Pieces:
+        """The loop's pieces, in its frame."""
+
+    @property
+    def length_m(self) -> float:
+        """The pieces' total length (m)."""
+        return self._pieces.length_m
+
+    def local(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """From the end of the major axis, piece after piece."""
+        return self._pieces.at(s)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Racetrack(_PiecewiseLoop):
     """A stadium: half circles of radius ``arc_radius_m`` joined by straights of ``straight_m``.
 
     The straights are parallel to the major axis, ``arc_radius_m`` either side
@@ -577,12 +590,8 @@ class Racetrack(Loop):
 
     kind: ClassVar[ShapeKind] = "racetrack"
     sizes: ClassVar[tuple[str, ...]] = ("arc_radius_m", "straight_m")
-    centre_xy: np.ndarray
-    altitude_m: float
-    orientation_rad: float = 0.0
-    phases_rad: np.ndarray = field(default_factory=lambda: np.zeros(1))
-    arc_radius_m: float = 0.0
-    straight_m: float = 0.0
+    arc_radius_m: float
+    straight_m: float
 
     def __post_init__(self) -> None:
         self._check_placement()
@@ -604,11 +613,6 @@ class Racetrack(Loop):
         )
 
     @property
-    def length_m(self) -> float:
-        """``2 pi rho + 2 l`` (m)."""
-        return self._pieces.length_m
-
-    @property
     def half_length_m(self) -> float:
         """``l / 2 + rho`` (m)."""
         return self.straight_m / 2.0 + self.arc_radius_m
@@ -618,33 +622,26 @@ class Racetrack(Loop):
         """The half circles' radius (m)."""
         return self.arc_radius_m
 
-    def local(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Counter-clockwise from the end of the major axis."""
-        return self._pieces.at(s)
-
-    def dimensions(self) -> dict[str, float]:
-        """``arc_radius_m``, ``straight_m``."""
-        return {"arc_radius_m": self.arc_radius_m, "straight_m": self.straight_m}
-
     def size_text(self) -> str:
         """The dimensions in words (m)."""
         return f"{2 * self.half_length_m:.0f} m long, turns of {self.arc_radius_m:.0f} m"
 
 
-@dataclass(frozen=True)
-class FigureEight(Loop):
+@dataclass(frozen=True, kw_only=True)
+class FigureEight(_PiecewiseLoop):
     """Two lobes of radius ``lobe_radius_m`` joined by the straights crossing at the centre.
 
-    The lobes' centres lie ``half_length_m - lobe_radius_m`` either side of the
-    centre on the major axis (``half_length_m >= 2 lobe_radius_m``: at equality
-    the lobes touch and the straights vanish); the lobe on the positive side
-    is flown counter-clockwise, the other clockwise. This is the path of
-    PX4's ``MAV_CMD_DO_FIGURE_EIGHT`` (major radius ``half_length_m``, minor
-    radius ``lobe_radius_m``).
+    ``major_radius_m`` is the half-length, PX4's "major radius": the lobes' centres
+    lie ``major_radius_m - lobe_radius_m`` either side of the centre on the major
+    axis (``major_radius_m >= 2 lobe_radius_m``: at equality the lobes touch and
+    the straights vanish); the lobe on the positive side is flown
+    counter-clockwise, the other clockwise. This is the path of PX4's
+    ``MAV_CMD_DO_FIGURE_EIGHT`` (major radius ``major_radius_m``, minor radius
+    ``lobe_radius_m``).
 
     Examples
     --------
-    >>> f = FigureEight(np.zeros(2), 100.0, lobe_radius_m=100.0, half_length_m=300.0)
+    >>> f = FigureEight(np.zeros(2), 100.0, lobe_radius_m=100.0, major_radius_m=300.0)
     >>> round(f.length_m, 3), f.min_radius_of_curvature_m
     (1530.578, 100.0)
     >>> bool(np.hypot(*f.uav_positions(np.pi / 2)[0, :2]) < 1e-9)  # a quarter on: the crossing
@@ -652,29 +649,25 @@ class FigureEight(Loop):
     """
 
     kind: ClassVar[ShapeKind] = "figure-eight"
-    sizes: ClassVar[tuple[str, ...]] = ("lobe_radius_m", "half_length_m")
-    centre_xy: np.ndarray
-    altitude_m: float
-    orientation_rad: float = 0.0
-    phases_rad: np.ndarray = field(default_factory=lambda: np.zeros(1))
-    lobe_radius_m: float = 0.0
-    half_length_m: float = 0.0
+    sizes: ClassVar[tuple[str, ...]] = ("lobe_radius_m", "major_radius_m")
+    lobe_radius_m: float
+    major_radius_m: float
 
     def __post_init__(self) -> None:
         self._check_placement()
         self._check_sizes(
-            self.kind, lobe_radius_m=self.lobe_radius_m, half_length_m=self.half_length_m
+            self.kind, lobe_radius_m=self.lobe_radius_m, major_radius_m=self.major_radius_m
         )
-        if self.half_length_m < 2.0 * self.lobe_radius_m * (1.0 - CURVATURE_TOL):
+        if self.major_radius_m < 2.0 * self.lobe_radius_m * (1.0 - CURVATURE_TOL):
             raise InputError(
-                f"figure-eight: half_length_m ({self.half_length_m:g}) must be at least twice "
+                f"figure-eight: major_radius_m ({self.major_radius_m:g}) must be at least twice "
                 f"lobe_radius_m ({self.lobe_radius_m:g})"
             )
 
     @cached_property
     def _pieces(self) -> _Pieces:
         r = self.lobe_radius_m
-        d = max(self.half_length_m - r, r)  # the lobes' centres (>= r: rounding at equality)
+        d = max(self.major_radius_m - r, r)  # the lobes' centres (>= r: rounding at equality)
         alpha = math.acos(min(r / d, 1.0))
         x, y = d - r * math.cos(alpha), r * math.sin(alpha)  # the lobe's upper tangent point
         return _Pieces.of(
@@ -688,22 +681,14 @@ class FigureEight(Loop):
         )
 
     @property
-    def length_m(self) -> float:
-        """``2 rho (2 pi - 2 alpha) + 4 sqrt(d^2 - rho^2)`` (m), ``cos alpha = rho / d``."""
-        return self._pieces.length_m
+    def half_length_m(self) -> float:
+        """The major radius (m)."""
+        return self.major_radius_m
 
     @property
     def min_radius_of_curvature_m(self) -> float:
         """The lobes' radius (m)."""
         return self.lobe_radius_m
-
-    def local(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """From the end of the major axis, round the positive lobe, across, round the other."""
-        return self._pieces.at(s)
-
-    def dimensions(self) -> dict[str, float]:
-        """``lobe_radius_m``, ``half_length_m``."""
-        return {"lobe_radius_m": self.lobe_radius_m, "half_length_m": self.half_length_m}
 
     def size_text(self) -> str:
         """The dimensions in words (m)."""

@@ -28,7 +28,8 @@ Three studies (issue 21, part 3):
     polygon L1 ahead; the loop flown three times from its first waypoint, the
     distance of the track to the shape measured after the first lap. The same
     guidance on the shape itself (no waypoints) separates the autopilot's own lag
-    from the waypoints.
+    from the waypoints. The loops turn at the vehicle's limit (``--turn-radius``),
+    or at ``--loop-turn-radius`` (wider).
 
 Run (from the repository root, one at a time)::
 
@@ -37,6 +38,7 @@ Run (from the repository root, one at a time)::
     .venv/bin/python benchmarks/bench_shapes.py scenarios --scenarios 100 --turn-radius 150
     .venv/bin/python benchmarks/bench_shapes.py maps --targets 10
     .venv/bin/python benchmarks/bench_shapes.py missions
+    .venv/bin/python benchmarks/bench_shapes.py missions --loop-turn-radius 125
 """
 
 from __future__ import annotations
@@ -58,7 +60,8 @@ from geotrack.errors import InfeasibleError
 from geotrack.experiments.scenarios import random_scenario
 from geotrack.experiments.stats import mean_interval, paired_difference
 from geotrack.export.waypoint_loops import waypoint_loop
-from geotrack.planner.shapes import Ellipse, FigureEight, Loop, Racetrack
+from geotrack.orbit import Orbit
+from geotrack.planner.shapes import Circle, Ellipse, FigureEight, Loop, Racetrack
 from geotrack.world import World
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -165,6 +168,7 @@ def study_maps(args: argparse.Namespace) -> list[dict]:
         config = PlanConfig(
             n_uavs=args.uavs, method=args.method, radius_m=150.0, altitude_m=120.0,
             sensor=geotrack.Sensor(400.0), unknown="open", seed=args.seed,
+            turn_radius_m=args.turn_radius,
         )  # fmt: skip
         rows, skipped = [], 0
         for k, target in enumerate(open_targets(world, args.targets, np.random.default_rng(7))):
@@ -173,7 +177,9 @@ def study_maps(args: argparse.Namespace) -> list[dict]:
                 skipped += 1
             else:
                 rows.append(row)
-        out = report(rows, f"{name}, {args.uavs} UAV(s), {args.method}")
+        out = report(
+            rows, f"{name}, {args.uavs} UAV(s), {args.method}, turn radius {args.turn_radius:g} m"
+        )
         out["infeasible"] = skipped
         results.append(out)
     return results
@@ -233,9 +239,10 @@ def loop_deviation(loop: Loop, turn_radius: float, airspeed: float = 25.0) -> di
 
 
 def study_missions(args: argparse.Namespace) -> dict:
-    r = args.turn_radius
+    r = args.turn_radius if args.loop_turn_radius is None else args.loop_turn_radius
     c = np.zeros(2)
     loops = {  # every one at the turn limit somewhere (b^2 / a = r): the hardest to follow
+        "circle (as waypoints)": Circle(Orbit(c, r, 0.0)),
         "ellipse 2:1.41": Ellipse(c, 0.0, semi_major_m=2 * r, semi_minor_m=math.sqrt(2) * r),
         "ellipse 3:1.73": Ellipse(c, 0.0, semi_major_m=3 * r, semi_minor_m=math.sqrt(3) * r),
         "racetrack l = 2 r": Racetrack(c, 0.0, arc_radius_m=r, straight_m=2 * r),
@@ -245,7 +252,7 @@ def study_missions(args: argparse.Namespace) -> dict:
     }  # fmt: skip
     results = {}
     for name, loop in loops.items():
-        results[name] = loop_deviation(loop, r)
+        results[name] = loop_deviation(loop, args.turn_radius)
         d = results[name]
         print(
             f"{name}: {d['waypoints']} waypoints {d['spacing_m']:.1f} m apart (legs within "
@@ -266,6 +273,10 @@ def main() -> None:
     parser.add_argument("--method", choices=("paper", "global"), default="paper")
     parser.add_argument("--turn-radius", type=float, default=PlanConfig().turn_radius_m)
     parser.add_argument("--max-range", type=float, default=None)
+    parser.add_argument(
+        "--loop-turn-radius", type=float, help="missions: the loops' tightest turn (m) "
+        "[default: --turn-radius, the vehicle's limit]",
+    )  # fmt: skip
     parser.add_argument("--json", type=Path, help="Also write the figures to this JSON file.")
     args = parser.parse_args()
     study = {"scenarios": study_scenarios, "maps": study_maps, "missions": study_missions}

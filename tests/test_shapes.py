@@ -316,3 +316,13 @@ def test_a_shape_reads_back_from_its_plan_fields(kind):
     np.testing.assert_allclose(back.waypoints(24), loop.waypoints(24), atol=1e-9)
     assert doc["radius_m"] == loop.half_length_m  # readers of circles see its extent
     np.testing.assert_allclose(doc["shape"]["phases_m"], [0.0, 200.0 / 360.0 * loop.length_m])
+
+
+def test_the_closed_loop_refuses_a_loiter_shape(tower_city):
+    from geotrack.closedloop import SimConfig, simulate
+    from geotrack.io.tracks import TargetTrack
+
+    track = TargetTrack(np.array([0.0, 10.0]), np.array([[E0, N0], [E0 + 1.0, N0]]))
+    with pytest.raises(InputError, match="fly circles"):
+        simulate(tower_city, track, PlanConfig(**PLANNED, shape="auto"), SimConfig(duration_s=10.0),
+                 ("centred",))  # fmt: skip

@@ -337,8 +337,9 @@ def simulate(
     ------
     InputError
         No or unknown strategies, logs over the memory budget
-        (:func:`check_mission_memory`), a turn radius larger than the orbit, or
-        a track that leaves the map (bounds, DEM) during the mission.
+        (:func:`check_mission_memory`), a turn radius larger than the orbit, a
+        loiter shape other than the circle (``plan_config.shape``), or a track
+        that leaves the map (bounds, DEM) during the mission.
     """
     if not strategies:
         raise InputError("no strategy to simulate")
@@ -346,6 +347,12 @@ def simulate(
     if bad:
         raise InputError(f"unknown strategy {bad[0]!r}; choose from {', '.join(STRATEGIES)}")
     check_mission_memory(sim, plan_config.n_uavs, len(strategies))
+    if plan_config.shape != "circle":  # the loop's strategies fly orbits (docs/shapes.md)
+        raise InputError(
+            f"shape {plan_config.shape!r}: the closed loop's strategies fly circles; plan "
+            "loiter shapes with geotrack plan",
+            params=("shape",),
+        )
     r_min = min(plan_config.radius_range_m or (plan_config.radius_m,))
     if sim.aircraft.min_turn_radius_m > r_min:
         raise InputError(

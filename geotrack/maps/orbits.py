@@ -1,7 +1,8 @@
 """What a visibility map is made for: an orbit, its line-of-sight parameters, the mapped extent.
 
 The orbit comes from a ``plan.json`` (:meth:`MapOrbit.from_plan`: reprojected
-into the World, checked against its ground) or is given by its centre in
+into the World, checked against its ground; a loiter shape's loop too,
+:mod:`geotrack.planner.shapes`) or is given by its centre in
 lon/lat, radius and altitude (:meth:`MapOrbit.from_centre`: UAVs evenly
 spaced unless their phases are given), or is a :class:`~geotrack.planner.result.Plan`'s
 (:meth:`MapOrbit.of_plan`). Its map: :meth:`geotrack.maps.steps.MapSteps.of_orbits`
@@ -19,10 +20,11 @@ import numpy as np
 from geotrack.config import PlanConfig, UnknownPolicy
 from geotrack.crs import LONLAT, bbox_in_crs
 from geotrack.errors import InputError
-from geotrack.export.plan_json import orbit_in_world, plan_sensor
+from geotrack.export.plan_json import loop_in_world, plan_sensor
 from geotrack.limits import MAX_ALTITUDE_M, check_number
 from geotrack.maps.raster import HasSeenOptions
 from geotrack.orbit import AltitudeRef, Orbit, altitude_amsl
+from geotrack.planner.shapes import Loop, as_loop
 from geotrack.sensor import Sensor
 
 if TYPE_CHECKING:
@@ -76,8 +78,8 @@ class MapOrbit(HasSeenOptions, MapExtent):
 
     Attributes
     ----------
-    orbit : Orbit
-        The orbit (m, World CRS; altitude AMSL).
+    orbit : Orbit or Loop
+        The orbit, or a plan's loiter shape (m, World CRS; altitude AMSL).
     target_xy : ndarray (2,)
         Where the map is centred by default (m): the plan's target, or the
         orbit centre.
@@ -92,7 +94,7 @@ class MapOrbit(HasSeenOptions, MapExtent):
         A line of sight leaving the World's coverage: not seen, or as ray cast.
     """
 
-    orbit: Orbit
+    orbit: Orbit | Loop
     target_xy: np.ndarray
     n_theta: int = _DEFAULTS.n_theta
     target_height_m: float = _DEFAULTS.target_height_m
@@ -136,7 +138,7 @@ class MapOrbit(HasSeenOptions, MapExtent):
         InputError
             Malformed values, or a plan made over other ground.
         """
-        orbit, target = orbit_in_world(doc, world, name)
+        orbit, target = loop_in_world(doc, world, name)
         try:
             planned_n = int(doc["n_theta"])
             planned_height = float(doc["target_height_m"])
@@ -259,18 +261,14 @@ class MapOrbit(HasSeenOptions, MapExtent):
 
     @property
     def half_side_m(self) -> float:
-        """Default half-side (m) of the mapped square: the orbit radius."""
-        return self.orbit.radius_m
+        """Default half-side (m) of the mapped square: the loop's half-length (a circle's
+        radius)."""
+        return as_loop(self.orbit).half_length_m
 
     def tags(self) -> dict[str, object]:
         """GeoTIFF tags describing the orbit and its lines of sight (m, degrees)."""
-        o = self.orbit
         tags: dict[str, object] = {
-            "centre_x": o.centre_xy[0],
-            "centre_y": o.centre_xy[1],
-            "radius_m": o.radius_m,
-            "altitude_m": o.altitude_m,
-            "phases_deg": ",".join(f"{p:.3f}" for p in np.degrees(o.phases_rad)),
+            **as_loop(self.orbit).tags(),
             "n_theta": self.n_theta,
             "target_height_m": self.target_height_m,
         }

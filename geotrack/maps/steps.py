@@ -42,6 +42,7 @@ from geotrack.maps.preview import PreviewMarks
 from geotrack.maps.raster import HasSeenOptions, SeenOptions
 from geotrack.orbit import Orbit
 from geotrack.planner.result import Plan
+from geotrack.planner.shapes import Loop, as_loop
 from geotrack.sensor import Sensor
 
 if TYPE_CHECKING:
@@ -163,8 +164,8 @@ class MapSteps(HasSeenOptions, MapExtent):
         cast (:class:`~geotrack.los.costs.ExactLos`).
     tags : mapping
         GeoTIFF tags describing the steps.
-    orbit : Orbit or None
-        The (first) orbit, drawn on the preview; None for a flown mission.
+    orbit : Orbit, Loop or None
+        The (first) orbit or loiter shape, drawn on the preview; None for a flown mission.
     step : str
         What a step is, for messages: ``"waypoint"`` or ``"time step"``.
     """
@@ -176,7 +177,7 @@ class MapSteps(HasSeenOptions, MapExtent):
     sensor: Sensor = _DEFAULTS.sensor
     unknown: UnknownPolicy = _DEFAULTS.unknown
     tags: Mapping[str, object] = field(default_factory=dict)
-    orbit: Orbit | None = None
+    orbit: Orbit | Loop | None = None
     step: str = "waypoint"
 
     @classmethod
@@ -203,7 +204,7 @@ class MapSteps(HasSeenOptions, MapExtent):
         return cls(
             waypoints,
             first.target_xy,
-            first.orbit.radius_m,
+            as_loop(first.orbit).half_length_m,
             first.target_height_m,
             first.sensor,
             first.unknown,
@@ -324,4 +325,5 @@ class MapSteps(HasSeenOptions, MapExtent):
             uav_xy=np.asarray(self.waypoints[0, :, :2], float),
             ground=ground,
             basemap=None if basemap is None else read_basemap(basemap, world.crs, edges),
+            outline_xy=None if isinstance(self.orbit, Orbit) else self.orbit.outline(721)[:, :2],
         )

@@ -47,6 +47,7 @@ from geotrack.maps.raster import (
     cell_values,
 )
 from geotrack.maps.steps import MapSteps
+from geotrack.orbit import Orbit
 from geotrack.outputs import Inputs
 
 if TYPE_CHECKING:
@@ -186,7 +187,9 @@ def write_visibility_map(
     values, transform = visibility_map(
         world, steps, grid, mode=mode, method=method, progress=progress, info=info
     )
-    drawn = None if steps.orbit is None else (steps.orbit.centre_xy, steps.orbit.radius_m)
+    drawn = None  # a circle is drawn from its centre and radius, a shape by its outline
+    if isinstance(steps.orbit, Orbit):
+        drawn = (steps.orbit.centre_xy, steps.orbit.radius_m)
     path = write_visibility_geotiff(
         out, values, transform, world.crs, mode=mode, tags={**steps.tags, **steps.step_tags()},
         orbit=drawn,

@@ -25,7 +25,7 @@ from geotrack_cli.options import (
     target_option,
 )
 from geotrack_cli.params import LONLAT, finite, parse_coordinates
-from geotrack_cli.planner_options import mission_options, plan_options
+from geotrack_cli.planner_options import mission_options, plan_options, shape_options
 
 from geotrack.config import TARGET_MODELS, PlanConfig, TargetModel
 from geotrack.crs import transform_xy
@@ -288,6 +288,7 @@ def run_fleet_plan(
     help="Polygons (any GIS vector file) the orbit must not cross.",
 )
 @plan_options()
+@shape_options
 @mission_options
 @click.option(
     "--basemap",

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 from geotrack.los.costs import percent_change
+from geotrack.planner.shapes import loop_from_plan_document, plan_shape_kind
 from geotrack.sensor import Sensor
 
 
@@ -42,8 +43,7 @@ def plan_summary_lines(doc: dict) -> list[str]:
         f"target   {target['lon']:.6f}, {target['lat']:.6f} (lon, lat)",
         f"centre   {centre['lon']:.6f}, {centre['lat']:.6f}"
         f" ({math.hypot(dx, dy):.1f} m from the target, bearing {bearing:.0f}°)",
-        f"orbit    radius {doc['radius_m']:.0f} m at {doc['altitude_m']:.1f} m AMSL,"
-        f" counter-clockwise; clearance {doc['clearance_m']:.1f} m",
+        f"orbit    {_path_text(doc)}; clearance {doc['clearance_m']:.1f} m",
         f"UAVs     {doc['n_uavs']}, phases {phases}",
         f"seen     {seen['initial']:.1%} -> {seen['optimised']:.1%}"
         f" of the target region, initial -> optimised orbit ({doc['method']},"
@@ -101,3 +101,16 @@ def fleet_summary_lines(doc: dict) -> list[str]:
         *(f"note     {note}" for note in doc.get("notes", [])),
         f"time     plan {timing.get('plan', 0.0):.2f} s, map load {timing.get('load', 0.0):.2f} s",
     ]
+
+
+def _path_text(doc: dict) -> str:
+    """The orbit's radius, or the loiter shape and its tightest turn; altitude, direction."""
+    altitude = f"at {doc['altitude_m']:.1f} m AMSL"
+    if plan_shape_kind(doc) == "circle":
+        return f"radius {doc['radius_m']:.0f} m {altitude}, counter-clockwise"
+    loop = loop_from_plan_document(doc)
+    way = "counter-clockwise"
+    if loop.kind == "figure-eight":
+        way = "one lobe counter-clockwise, the other clockwise"
+    turn = loop.min_radius_of_curvature_m
+    return f"{loop.describe()}, tightest turn {turn:.0f} m, {altitude}, {way}"

@@ -555,8 +555,8 @@ def plan_fleet(
     ------
     InputError
         Bad targets (:func:`~geotrack.planner.targets.check_targets`), an
-        unknown objective, ``uav_xy`` of the wrong shape, a plan over the
-        memory budget.
+        unknown objective, ``uav_xy`` of the wrong shape, a loiter shape other
+        than the circle (``config.shape``), a plan over the memory budget.
     InfeasibleError
         No layout whose every group has a feasible orbit.
 
@@ -578,6 +578,12 @@ def plan_fleet(
     config = PlanConfig() if config is None else config
     check_choice("objective", objective, OBJECTIVES)
     check_number("separation_m", separation_m, low=0.0, high=MAX_RADIUS_M)
+    if config.shape != "circle":  # groups, separation, missions: circles
+        raise InputError(
+            f"shape {config.shape!r}: several targets are planned on circles; plan a loiter "
+            "shape for one target",
+            params=("shape",),
+        )
     checked = check_targets(world, targets)
     k, n = len(checked), int(config.n_uavs)
     xy = _check_uav_xy(uav_xy, n)

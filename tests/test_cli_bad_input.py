@@ -1,6 +1,6 @@
-"""Issue 9: the bad inputs it lists, each refused with exit 2 and one line, inputs unchanged.
+"""Bad CLI inputs, each refused with exit 2 and one line, inputs unchanged.
 
-Every case is a command of the issue (or the brief's list): it must exit 2
+Every case is a bad command line a user could type: it must exit 2
 with exactly one ``geotrack: error: ...`` line naming the option, leave no
 output folder behind (and no lock or staging folder), and leave every input
 byte for byte as it was (SHA-256 before and after).

@@ -1,4 +1,4 @@
-"""Issue 9's rules on the commands and options of issue 14 (missions, replan, roads, basemap).
+"""The bad-input rules on missions, replan, roads and basemap options.
 
 ``replan``, ``--home``, ``--airspeed``, ``--altitude-step``, ``--road-tolerance``
 and ``--basemap``: a bad value is exit 2 with one line naming the option and

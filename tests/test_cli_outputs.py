@@ -1,6 +1,6 @@
-"""Issue 9, items 1 and 5: outputs never touch inputs, and ``--out`` holds one run's files.
+"""Output folders: outputs never touch inputs, and ``--out`` holds one run's files.
 
-Each case is a command of the issue: it must exit 2 with one line naming both
+Each case is an output aimed at an input: it must exit 2 with one line naming both
 paths, and leave every input byte for byte as it was.
 """
 

@@ -1,4 +1,4 @@
-"""Issue 9, "one line, always": a real Ctrl-C prints only ``geotrack: interrupted``.
+"""Interrupts, "one line, always": a real Ctrl-C prints only ``geotrack: interrupted``.
 
 The command runs in its own session and the SIGINT goes to the whole process
 group, as a terminal sends it (Dask's worker processes included). The signal

@@ -1,4 +1,4 @@
-"""Issue 9, "finite or refused": the field checks, the limits and the memory budget.
+"""Limits, "finite or refused": the field checks, the limits and the memory budget.
 
 Every configuration object checks its fields when it is made, with the same
 message whatever the caller (library, CLI, ``montecarlo --set``).

@@ -1,4 +1,4 @@
-"""Issue 9: property-based tests (Hypothesis) of the public API and of the CLI boundary.
+"""Property-based tests (Hypothesis) of the public API and of the CLI boundary.
 
 The properties, whatever the input (random finite and non-finite floats,
 extreme magnitudes, empty and degenerate geometries):

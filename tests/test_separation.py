@@ -1,4 +1,4 @@
-"""Issue 9, "UAVs are separated": two UAVs never share a phase, a minimum separation holds.
+"""UAV separation: two UAVs never share a phase, a minimum separation holds.
 
 Step 2 keeps every pair of UAVs at least ``PlanConfig.min_gap_waypoints``
 apart (``--min-separation``, default ``360 / (4 n)`` degrees) in both of its

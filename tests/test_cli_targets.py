@@ -11,8 +11,12 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import geopandas as gpd
+import numpy as np
 import pytest
 import shapely
+from pymavlink import mavwp
+from pyproj import Transformer
+from test_autopilot import check_qgc_plan
 from test_cli_plan import FAST, ORIGIN, _one_line_error, city, lonlat, run
 
 from geotrack.errors import InputError
@@ -21,6 +25,8 @@ from geotrack.export.plan_json import is_fleet_document, plan_documents, read_pl
 __all__ = ["city"]  # the fixture, imported for these tests
 
 A, B = (0.0, 0.0), (140.0, 0.0)  # the canyon, and open ground east of it (both in its hull)
+TO_UTM = Transformer.from_crs("EPSG:4326", "EPSG:32618", always_xy=True)
+LOITER = 17  # MAV_CMD_NAV_LOITER_UNLIM
 
 
 def args(city: dict[str, Path], out: Path, *extra: object) -> list:
@@ -80,6 +86,40 @@ def test_two_targets_plan_json_missions_geojson_kml(city: dict[str, Path]) -> No
     result = run("visibility", "--plan", out / "plan.json", "--out", tif, "--resolution", "20")
     assert result.exit_code == 0, result.output
     assert f"{doc['n_uavs']} UAV(s)" in result.output
+
+
+@pytest.mark.parametrize("firmware", ["px4", "ardupilot"])
+def test_every_uavs_mission_opens_in_qgc_and_pymavlink_on_its_groups_orbit(
+    city: dict[str, Path], firmware: str
+) -> None:
+    # whatever the layout, every UAV's files must fly its own group's orbit
+    out = city["dir"] / "qgc"
+    extra = ["--firmware", firmware, "--target", lonlat(*A), "--target", lonlat(*B)]
+    result = run(*args(city, out, *extra))
+    assert result.exit_code == 0, result.output
+    doc = json.loads((out / "plan.json").read_text())
+    centres = {}
+    for g in doc["groups"]:
+        centres[g["group"]] = np.array(TO_UTM.transform(g["centre"]["lon"], g["centre"]["lat"]))
+    orbits = gpd.read_file(out / "orbits.geojson")  # GDAL, as QGIS opens it
+    assert orbits.crs.to_epsg() == 4326
+    lines = orbits[orbits["kind"] == "orbit"].to_crs("EPSG:32618")
+    for v in doc["vehicles"]:
+        g = doc["groups"][v["group"]]
+        centre, radius = centres[v["group"]], g["radius_m"]
+        check_qgc_plan(json.loads((out / v["mission"]).read_text()), firmware)
+        loader = mavwp.MAVWPLoader()
+        items = [loader.wp(i) for i in range(loader.load(str(out / v["waypoints"])))]
+        entry, loiter = items[-2], items[-1]
+        assert loiter.command == LOITER and abs(loiter.param3) == pytest.approx(radius)
+        xy = np.array(TO_UTM.transform([entry.y, loiter.y], [entry.x, loiter.x])).T
+        assert np.hypot(*(xy[0] - centre)) == pytest.approx(radius, abs=0.05)  # entry on it
+        assert np.hypot(*(xy[1] - centre)) == pytest.approx(0.0, abs=0.05)  # loiter at centre
+        line = lines[lines["uav"] == v["uav"]]
+        assert list(line["group"]) == [v["group"]]
+        ring = shapely.get_coordinates(line.geometry.iloc[0])
+        assert np.hypot(*(ring - centre).T) == pytest.approx(radius, abs=0.05)
+    assert sorted(v["uav"] for v in doc["vehicles"]) == [0, 1, 2]
 
 
 def test_targets_file_ids_weights_and_objective(city: dict[str, Path]) -> None:
@@ -145,6 +185,13 @@ def test_bad_target_files_are_one_line(city: dict[str, Path], rows: list, messag
     path = targets_file(city["dir"], rows)
     line = _one_line_error(run(*args(city, city["dir"] / "o", "--targets", path)))
     assert str(path) in line and message in line
+
+
+def test_a_loiter_shape_for_several_targets_is_one_line(city: dict[str, Path]) -> None:
+    extra = ["--shape", "racetrack", "--target", lonlat(*A), "--target", lonlat(*B)]
+    line = _one_line_error(run(*args(city, city["dir"] / "o", *extra)))
+    assert "several targets are planned on circles" in line
+    assert not (city["dir"] / "o").exists()
 
 
 def test_a_target_file_of_lines_is_refused(city: dict[str, Path]) -> None:

@@ -19,9 +19,9 @@ from geotrack import plan
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.los.samples import sample_target
-from geotrack.orbit import Orbit
+from geotrack.orbit import MIN_SEPARATION_M, Orbit
 from geotrack.planner import layouts as lay_mod
-from geotrack.planner.fleet import plan_fleet, split_layout
+from geotrack.planner.fleet import GroupPlanner, plan_fleet, split_layout
 from geotrack.planner.fleet_result import FleetPlan
 from geotrack.planner.layouts import (
     Layout,
@@ -31,6 +31,7 @@ from geotrack.planner.layouts import (
     local_search,
     neighbours,
 )
+from geotrack.planner.problem import OrbitCache
 from geotrack.planner.separation import horizontal_gap_m
 from geotrack.planner.targets import Target, check_targets, enclosing_circle
 from geotrack.sensor import Sensor
@@ -203,6 +204,31 @@ def test_separate_groups_keep_the_missions_separation(open_ground) -> None:
     assert horizontal_gap_m(*(g.orbit for g in fleet.groups)) >= 50.0 - 1e-6
     assert horizontal_gap_m(*(g.orbit for g in fleet.split)) == pytest.approx(30.0, abs=0.01)
     assert fleet.groups[1].kept_clear and not fleet.groups[0].kept_clear
+
+
+@pytest.mark.parametrize(("n_uavs", "objective"), [(3, "mean"), (4, "min")])
+def test_the_exact_search_is_the_best_of_every_layout_fully_planned(
+    open_ground, n_uavs: int, objective: str
+) -> None:
+    # 200 m apart (one orbit may encircle both) and a third 430 m away: 3 and 6 layouts
+    # whose scores all differ, the best a 2 + 1 and a 2 + 2 layout (not the split's)
+    xy = [ORIGIN, ORIGIN + (200.0, 0.0), ORIGIN + (100.0, 420.0)]
+    cfg = CONFIG.replace(n_uavs=n_uavs)
+    fleet = plan_fleet(open_ground, xy, cfg, objective=objective)
+    assert fleet.search["method"] == "exact"
+    # brute force: a fresh planner scores every layout (same clusters allowed), no bound
+    every = GroupPlanner(
+        open_ground, check_targets(open_ground, xy), cfg, objective, MIN_SEPARATION_M,
+        OrbitCache(open_ground),
+    )  # fmt: skip
+    scores = {lay: every.value(lay) for lay in layouts(3, n_uavs, every.encircled)}
+    best = max(scores, key=scores.__getitem__)
+    assert fleet.value == pytest.approx(scores[best][0], abs=1e-12)
+    chosen = Layout.of([(g.targets, len(g.uavs)) for g in fleet.groups])
+    assert scores[chosen] == max(scores.values()) and len(chosen.groups) == 2
+    assert fleet.search["group_plans"] <= every.n_group_plans  # the bound spared some, or none
+    # and the fractions are the slant-range geometry of the chosen orbits
+    assert np.allclose(fleet.fractions, fractions_by_geometry(open_ground, fleet, fleet.groups))
 
 
 def test_more_targets_than_uavs(open_ground) -> None:

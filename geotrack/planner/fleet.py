@@ -469,8 +469,20 @@ def _split_orbits(planner: GroupPlanner) -> list[tuple[Cluster, Orbit, bool]]:
     return out
 
 
-def _uav_numbers(orbits: Sequence[Orbit], uav_xy: np.ndarray | None) -> list[tuple[int, ...]]:
-    """The fleet's UAV numbers of each orbit's places: by distance to ``uav_xy``, or in order."""
+def match_uavs(orbits: Sequence[Orbit], uav_xy: np.ndarray | None) -> list[tuple[int, ...]]:
+    """The fleet's UAV numbers of each orbit's places: by distance to ``uav_xy``, or in order.
+
+    With ``uav_xy`` (N, 2) (m) the UAVs take the places (each orbit's entry
+    points, :meth:`Orbit.uav_positions` at 0) that minimise the total distance
+    to them (the assignment problem, solved exactly).
+
+    >>> a = Orbit.initial((0.0, 0.0), 100.0, 50.0, 1, 36)  # its place: (100, 0)
+    >>> b = Orbit.initial((1000.0, 0.0), 100.0, 50.0, 1, 36)  # (1100, 0)
+    >>> match_uavs([a, b], np.array([[1090.0, 0.0], [90.0, 0.0]]))
+    [(1,), (0,)]
+    >>> match_uavs([a, b], None)
+    [(0,), (1,)]
+    """
     sizes = [o.n_uavs for o in orbits]
     if uav_xy is None:
         edges = np.cumsum([0, *sizes])
@@ -611,8 +623,8 @@ def plan_fleet(
         raise planner.first_error() or InfeasibleError("no layout has feasible orbits")
 
     baseline = _split_orbits(planner)
-    numbers = _uav_numbers([res.plan.orbit for res in done], xy)
-    split_numbers = _uav_numbers([o for _, o, _ in baseline], xy)
+    numbers = match_uavs([res.plan.orbit for res in done], xy)
+    split_numbers = match_uavs([o for _, o, _ in baseline], xy)
     groups = tuple(
         FleetGroup(
             targets=tuple(sorted(cluster)),

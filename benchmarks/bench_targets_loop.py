@@ -1,0 +1,121 @@
+"""Several targets in the closed loop: ``assign`` against ``split``, paired runs with 95 % CIs.
+
+Each run ``i`` (seed ``--seed + i``) draws a start on the open ground of the
+map's coverage (shrunk by the orbit's margin, as ``bench_targets.py``), puts
+the second target 10 m from it (two vehicles together), and draws each
+target's free walk (:func:`geotrack.closedloop.setup.target_motion`, seeds
+``(seed, 0)`` and ``(seed, 1)``: the walks leave in different directions,
+the targets split). Both strategies fly the same tracks from the same fleet
+state (:func:`geotrack.closedloop.several_targets.run_targets`): 3 UAVs by
+default, ``method="global"``, ``n_ground = 300``, ``n_theta = 36``, the
+defaults otherwise (orbit radius 150 m at 120 m above the ground, target speed
+20 m/s, ``t_opt = 5`` s, no sensor range limit, unknown map blocked, motion-aware
+regions). Figures per run: the mean and the minimum over the targets of the
+fraction of time seen, the fraction of time both are seen, the longest loss
+per target; the summary gives the paired difference assign - split of each
+(:func:`geotrack.experiments.stats.paired_difference`, Student t 95 % CI).
+
+Run: ``.venv/bin/python benchmarks/bench_targets_loop.py [--maps berlin nyc] [--runs 10]
+[--duration 120] [--uavs 3] [--json out.json]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+from bench_targets import EDGE_M, REAL, open_point
+
+from geotrack.closedloop.config import SimConfig
+from geotrack.closedloop.setup import target_motion
+from geotrack.closedloop.several_targets import TARGET_STRATEGIES, run_targets
+from geotrack.config import PlanConfig
+from geotrack.experiments.stats import paired_difference
+from geotrack.world import World
+from geotrack.world.open_ground import open_ground_near, orbit_margin_m
+
+#: The second target's start from the first's (m): together.
+TOGETHER_M = 10.0
+FIGURES = ("mean", "min", "all_seen")
+
+
+def tracks(world: World, config: PlanConfig, duration_s: float, seed: int) -> list:
+    """Two free walks from starts 10 m apart (see the module docstring)."""
+    rng = np.random.default_rng(seed)
+    area = world.coverage.buffer(-(orbit_margin_m(world, config) + EDGE_M))
+    first = open_point(world, area, rng)
+    if first is None:
+        raise RuntimeError("no open ground in the map's coverage")
+    second = open_ground_near(world, first + (TOGETHER_M, 0.0))
+    return [
+        target_motion(world, start, duration_s, config, np.random.default_rng((seed, t)))
+        for t, start in enumerate((first, second))
+    ]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--maps", nargs="+", default=["berlin", "nyc"], choices=("berlin", "nyc"))
+    parser.add_argument("--runs", type=int, default=10)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--duration", type=float, default=120.0, help="mission length (s)")
+    parser.add_argument("--uavs", type=int, default=3)
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    cfg0 = PlanConfig(method="global", n_uavs=args.uavs, n_ground=300, n_theta=36)
+    sim = SimConfig(duration_s=args.duration)
+    print(f"# load average {os.getloadavg()[0]:.1f}; N = {args.uavs}, K = 2, "
+          f"{args.duration:g} s, runs {args.runs}")  # fmt: skip
+    out: dict = {}
+    for name in args.maps:
+        files = REAL[name]
+        if not all(p.is_file() for p in files.values()):
+            print(f"# {name}: shared data absent, skipped")
+            continue
+        world = World.from_files(**{k: str(v) for k, v in files.items()})
+        rows = []
+        for i in range(args.runs):
+            seed = args.seed + i
+            cfg = cfg0.replace(seed=seed)
+            pair = tracks(world, cfg, args.duration, seed)
+            row = {"run": i, "seed": seed}
+            for s in TARGET_STRATEGIES:
+                t0 = time.perf_counter()
+                row[s] = run_targets(world, pair, s, cfg, sim).summary()
+                row[s]["wall_s"] = time.perf_counter() - t0
+            apart = float(
+                np.hypot(*(pair[0].position(args.duration) - pair[1].position(args.duration)))
+            )
+            row["apart_end_m"] = apart
+            rows.append(row)
+            a, b = row["assign"], row["split"]
+            print(
+                f"{name} {i:2d}  apart {apart:5.0f} m  mean {a['mean']:.3f} vs {b['mean']:.3f}  "
+                f"min {a['min']:.3f} vs {b['min']:.3f}  all {a['all_seen']:.3f} vs "
+                f"{b['all_seen']:.3f}  loss {max(a['longest_loss_s']):5.1f} vs "
+                f"{max(b['longest_loss_s']):5.1f} s  reassign {a['reassignments']}  "
+                f"plan {a['plan_time_s']:.2f} s",
+                flush=True,
+            )
+        summary = {}
+        for fig in FIGURES:
+            x = np.array([r["assign"][fig] for r in rows])
+            y = np.array([r["split"][fig] for r in rows])
+            d = paired_difference(x, y)
+            summary[fig] = {"assign": x.mean(), "split": y.mean(), **d.to_dict()}
+            print(
+                f"{name}: {fig:8s} assign {x.mean():.3f}, split {y.mean():.3f}, "
+                f"assign - split {d.mean:+.3f} (95 % CI {d.low:+.3f} .. {d.high:+.3f})"
+            )
+        out[name] = {"rows": rows, "summary": summary}
+    print(f"# load average now {os.getloadavg()[0]:.1f}")
+    if args.json is not None:
+        args.json.write_text(json.dumps(out, indent=1, default=float))
+
+
+if __name__ == "__main__":
+    main()

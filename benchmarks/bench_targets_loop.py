@@ -7,7 +7,7 @@ target's free walk (:func:`geotrack.closedloop.setup.target_motion`, seeds
 ``(seed, 0)`` and ``(seed, 1)``: the walks leave in different directions,
 the targets split). Both strategies fly the same tracks from the same fleet
 state (:func:`geotrack.closedloop.several_targets.run_targets`): 3 UAVs by
-default, ``method="global"``, ``n_ground = 300``, ``n_theta = 36``, the
+default, ``method="global"``, ``n_ground = --n-ground`` (300), ``n_theta = 36``, the
 defaults otherwise (orbit radius 150 m at 120 m above the ground, target speed
 20 m/s, ``t_opt = 5`` s, no sensor range limit, unknown map blocked, motion-aware
 regions). Figures per run: the mean and the minimum over the targets of the
@@ -16,7 +16,7 @@ per target; the summary gives the paired difference assign - split of each
 (:func:`geotrack.experiments.stats.paired_difference`, Student t 95 % CI).
 
 Run: ``.venv/bin/python benchmarks/bench_targets_loop.py [--maps berlin nyc] [--runs 10]
-[--duration 120] [--uavs 3] [--json out.json]``
+[--duration 120] [--uavs 3] [--n-ground 300] [--json out.json]``
 """
 
 from __future__ import annotations
@@ -64,9 +64,10 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--duration", type=float, default=120.0, help="mission length (s)")
     parser.add_argument("--uavs", type=int, default=3)
+    parser.add_argument("--n-ground", type=int, default=300, help="region samples per plan")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
-    cfg0 = PlanConfig(method="global", n_uavs=args.uavs, n_ground=300, n_theta=36)
+    cfg0 = PlanConfig(method="global", n_uavs=args.uavs, n_ground=args.n_ground, n_theta=36)
     sim = SimConfig(duration_s=args.duration)
     print(f"# load average {os.getloadavg()[0]:.1f}; N = {args.uavs}, K = 2, "
           f"{args.duration:g} s, runs {args.runs}")  # fmt: skip

@@ -6,7 +6,9 @@ map's, and :meth:`geotrack.export.plan_inputs.PlanInputs.checked_files`, the pla
 refused when one is missing or has changed, ``--coverage`` included), rebuild
 its options (the World's, the full PlanConfig with its sensor and unknown
 policy, the mission's, the road tolerance) and plan again with
-:func:`geotrack_cli.plan.run_plan`, for the plan's target, into ``--out``.
+:func:`geotrack_cli.plan.run_plan`, for the plan's target, into ``--out``
+(a several-target plan: :func:`geotrack_cli.plan.run_fleet_plan` for its
+targets, weights and objective).
 The same seed gives the same plan; ``--seed`` draws another.
 """
 
@@ -17,10 +19,11 @@ from pathlib import Path
 import click
 from geotrack_cli.console import quiet_option
 from geotrack_cli.options import EXISTING_FILE, SEED, json_option, out_option
-from geotrack_cli.plan import run_plan
+from geotrack_cli.plan import run_fleet_plan, run_plan
 
 from geotrack.export.plan_inputs import PlanInputs
-from geotrack.export.plan_json import plan_target, read_plan_json
+from geotrack.export.plan_json import plan_target, read_fleet_json, read_plan_json
+from geotrack.io.targets import TargetPoints
 
 
 @click.command("replan")
@@ -30,7 +33,7 @@ from geotrack.export.plan_json import plan_target, read_plan_json
 @json_option
 @quiet_option
 def replan(plan_file: Path, seed: int | None, out: Path, as_json: bool) -> None:
-    """Plan again from PLAN_JSON alone: its inputs, options, target and missions.
+    """Plan again from PLAN_JSON alone: its inputs, options, target(s) and missions.
 
     The input files are re-opened from the paths the plan records and
     checked against their recorded size and SHA-256 (exit 2 naming a file
@@ -38,27 +41,27 @@ def replan(plan_file: Path, seed: int | None, out: Path, as_json: bool) -> None:
     plan' into --out.
     """
     name = str(plan_file)
-    doc = read_plan_json(plan_file)
+    fleet = read_fleet_json(plan_file)
+    doc = read_plan_json(plan_file) if fleet is None else fleet
     recorded = PlanInputs.from_document(doc, name)
-    target = plan_target(doc, name)
     options = recorded.config(name, **({} if seed is None else {"seed": seed})).options()
     target_model = options.pop("target_model")
     mission = recorded.mission_config(name)
     roads = recorded.road_options(name)
     world = recorded.world.checked(name)
     files = recorded.checked_files(name)
+    workflow = {
+        "roads": files.get("roads"), "no_fly": files.get("no_fly"), "target_model": target_model,
+        "mission": mission, **roads, "basemap": files.get("basemap"), "as_json": as_json,
+    }  # fmt: skip
+    if fleet is not None:  # several targets: the same targets, weights and objective
+        run_fleet_plan(
+            world, out, options, TargetPoints.from_records(fleet["targets"], name),
+            targets_file=files.get("targets"), objective=fleet["objective"]["name"],
+            inputs={"PLAN_JSON": plan_file}, **workflow,
+        )  # fmt: skip
+        return
     run_plan(
-        world,
-        out,
-        options,
-        target,
-        target_crs=doc["crs"],
-        roads=files.get("roads"),
-        no_fly=files.get("no_fly"),
-        target_model=target_model,
-        mission=mission,
-        **roads,
-        basemap=files.get("basemap"),
-        plan_file=plan_file,
-        as_json=as_json,
-    )
+        world, out, options, plan_target(doc, name), target_crs=doc["crs"], plan_file=plan_file,
+        **workflow,
+    )  # fmt: skip

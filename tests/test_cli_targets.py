@@ -122,6 +122,30 @@ def test_every_uavs_mission_opens_in_qgc_and_pymavlink_on_its_groups_orbit(
     assert sorted(v["uav"] for v in doc["vehicles"]) == [0, 1, 2]
 
 
+def test_replan_of_a_two_target_plan_is_the_same_plan(city: dict[str, Path]) -> None:
+    rows = [{"x": A[0], "y": A[1], "id": "car"}, {"x": B[0], "y": B[1], "id": "van", "weight": 2.0}]
+    path = targets_file(city["dir"], rows)
+    first, again = city["dir"] / "first", city["dir"] / "again"
+    assert run(*args(city, first, "--targets", path, "--objective", "min")).exit_code == 0
+    result = run("replan", first / "plan.json", "--out", again)
+    assert result.exit_code == 0, result.output
+    a, b = (json.loads((o / "plan.json").read_text()) for o in (first, again))
+    assert b["objective"] == a["objective"] and b["objective"]["name"] == "min"
+    for key in ("targets", "vehicles"):
+        assert [
+            {k: v for k, v in t.items() if k not in ("mission", "waypoints")} for t in b[key]
+        ] == [{k: v for k, v in t.items() if k not in ("mission", "waypoints")} for t in a[key]]
+    for g, h in zip(b["groups"], a["groups"], strict=True):
+        assert (g["centre"]["x"], g["centre"]["y"]) == pytest.approx(
+            (h["centre"]["x"], h["centre"]["y"])
+        )
+    assert b["inputs"]["files"]["targets"]["sha256"] == a["inputs"]["files"]["targets"]["sha256"]
+    # a changed targets file is refused, naming it
+    path.write_text(path.read_text().replace('"car"', '"bus"'))
+    line = _one_line_error(run("replan", first / "plan.json", "--out", city["dir"] / "o"))
+    assert str(path) in line or path.name in line
+
+
 def test_targets_file_ids_weights_and_objective(city: dict[str, Path]) -> None:
     rows = [{"x": A[0], "y": A[1], "id": "car"}, {"x": B[0], "y": B[1], "id": "van", "weight": 3.0}]
     path = targets_file(city["dir"], rows)

@@ -25,7 +25,7 @@ CONFIG = PlanConfig(
     sensor=Sensor(max_range_m=RANGE_M),
 )  # fmt: skip
 SIM = SimConfig(duration_s=40.0, dt_s=0.5)
-O = np.array(DEFAULT_ORIGIN)
+ORIGIN = np.array(DEFAULT_ORIGIN)
 
 
 @pytest.fixture(scope="module")
@@ -34,12 +34,14 @@ def open_ground():
 
 
 def still(xy) -> TargetTrack:
-    return TargetTrack(np.array([0.0, 1000.0]), np.array([O + xy, O + xy]))
+    return TargetTrack(np.array([0.0, 1000.0]), np.array([ORIGIN + xy, ORIGIN + xy]))
 
 
 def moving(a, b, seconds: float) -> TargetTrack:
     """From ``a`` to ``b`` (local m) in ``seconds``, then standing there."""
-    return TargetTrack(np.array([0.0, seconds, 1000.0]), np.array([O + a, O + b, O + b]))
+    return TargetTrack(
+        np.array([0.0, seconds, 1000.0]), np.array([ORIGIN + a, ORIGIN + b, ORIGIN + b])
+    )
 
 
 def longest_loss_by_hand(seen: np.ndarray, dt: float) -> float:

@@ -254,6 +254,23 @@ def plan_documents(doc: object, name: str = "plan") -> list[dict]:
     return out
 
 
+def read_fleet_json(path: str | os.PathLike) -> dict | None:
+    """The several-target ``plan.json`` at ``path`` (every group's plan checked), or None
+    when the file is a single-target plan (read it with :func:`read_plan_json`).
+
+    Raises
+    ------
+    InputError
+        Missing, not JSON, or a several-target plan this version does not read.
+    """
+    doc = _read_json(path)
+    if not is_fleet_document(doc):
+        return None
+    plan_documents(doc, str(path))
+    assert isinstance(doc, dict)
+    return doc
+
+
 def read_plan_documents(path: str | os.PathLike) -> list[dict]:
     """:func:`plan_documents` of a ``plan.json`` file (one, or one per group)."""
     return plan_documents(_read_json(path), str(path))

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import os
 import warnings
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,6 +45,33 @@ class TargetPoints:
     def lonlat_of(self, index: int) -> tuple[float, float]:
         """Target ``index``'s (lon, lat) (degrees)."""
         return float(self.lonlat[index, 0]), float(self.lonlat[index, 1])
+
+    @classmethod
+    def from_records(cls, records: Sequence[Mapping[str, object]], name: str) -> TargetPoints:
+        """The targets a several-target ``plan.json`` lists (``targets[]``: id, lon, lat,
+        weight), for planning them again.
+
+        >>> TargetPoints.from_records([{"id": "a", "lon": 1.0, "lat": 2.0, "weight": 3.0}], "p")
+        TargetPoints(ids=('a',), lonlat=array([[1., 2.]]), weights=array([3.]))
+
+        Raises
+        ------
+        InputError
+            Naming ``name``: no targets, or a target without a text id, finite
+            lon/lat or a positive weight.
+        """
+        ids, lonlat, weights = [], [], []
+        for i, r in enumerate(records):
+            try:
+                ids.append(str(r["id"]))
+                lonlat.append((float(r["lon"]), float(r["lat"])))  # type: ignore[arg-type]
+                weights.append(float(r.get("weight", 1.0)))  # type: ignore[arg-type]
+            except (KeyError, TypeError, ValueError):
+                raise InputError(f"{name}: targets[{i}] needs an id, lon, lat and weight") from None
+        xy, w = np.array(lonlat, float).reshape(-1, 2), np.array(weights, float)
+        if not ids or not np.isfinite(xy).all() or not (w > 0).all():
+            raise InputError(f"{name}: targets[] must list targets with lon, lat and a weight > 0")
+        return cls(tuple(ids), xy, w)
 
 
 def _id_text(value: object) -> str | None:

@@ -361,7 +361,7 @@ def run_targets(
             world, seg_uav[:, :, None, :], seg_tgt[:, None, :, :], plan_config.sensor, draws,
             plan_config.unknown,
         )  # fmt: skip
-        hit = seg_seen.any(axis=1)
+        hit = np.asarray(seg_seen.any(axis=1), dtype=bool)  # (m, K): seen by any UAV
         estimates = [
             e.observe(seg_t[hit[:, t]], seg_tgt[hit[:, t], t, :2]) for t, e in enumerate(estimates)
         ]

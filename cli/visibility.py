@@ -74,6 +74,13 @@ def parse_phases(text: str | None) -> list[float] | None:
     "a plan for several targets maps all its groups' orbits together.",
 )
 @click.option(
+    "--plan-target",
+    "plan_target",
+    metavar="ID",
+    help="With --plan of several targets: map only the orbit of the group watching target ID "
+    "(one map per target; without it, their combination).",
+)
+@click.option(
     "--tracks",
     type=click.Path(dir_okay=False, path_type=Path),
     help="tracks.geojson of 'geotrack simulate': map the fraction of the mission's time steps "
@@ -178,6 +185,7 @@ def parse_phases(text: str | None) -> list[float] | None:
 def visibility(
     map_source: WorldSource,
     plan_files: tuple[Path, ...],
+    plan_target: str | None,
     tracks: Path | None,
     strategy: str | None,
     centre: tuple[float, float] | None,
@@ -228,7 +236,9 @@ def visibility(
     elif not plan_files and (centre is None or radius is None or altitude is None):
         raise click.UsageError("give --plan FILE, or --centre, --radius and --altitude")
     # a plan for several targets gives one orbit per group
-    named = [(doc, str(p)) for p in plan_files for doc in read_plan_documents(p)]
+    if plan_target is not None and not plan_files:
+        raise click.UsageError("--plan-target goes with --plan")
+    named = [(doc, str(p)) for p in plan_files for doc in read_plan_documents(p, plan_target)]
     if named and not map_source.has_map:  # the map files of the (first) plan, checked
         name = str(plan_files[0])
         map_source = PlanInputs.from_document(named[0][0], name).world.checked(name)

@@ -86,6 +86,18 @@ def test_two_targets_plan_json_missions_geojson_kml(city: dict[str, Path]) -> No
     result = run("visibility", "--plan", out / "plan.json", "--out", tif, "--resolution", "20")
     assert result.exit_code == 0, result.output
     assert f"{doc['n_uavs']} UAV(s)" in result.output
+    # one map per target: its group's orbit only
+    first = doc["targets"][0]
+    group = doc["groups"][first["group"]]
+    one = city["dir"] / "one.tif"
+    plan = out / "plan.json"
+    result = run("visibility", "--plan", plan, "--plan-target", first["id"], "--out", one,
+                 "--resolution", "20")  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert f"{len(group['uavs'])} UAV(s)" in result.output
+    line = _one_line_error(run("visibility", "--plan", plan, "--plan-target", "nobody",
+                               "--out", one, "--resolution", "20"))  # fmt: skip
+    assert "no target 'nobody' in the plan" in line
 
 
 @pytest.mark.parametrize("firmware", ["px4", "ardupilot"])

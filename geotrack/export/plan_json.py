@@ -230,17 +230,30 @@ def is_fleet_document(doc: object) -> bool:
     return isinstance(doc, dict) and isinstance(doc.get("groups"), list) and "targets" in doc
 
 
-def plan_documents(doc: object, name: str = "plan") -> list[dict]:
+def plan_documents(doc: object, name: str = "plan", target: str | None = None) -> list[dict]:
     """The single-target plan documents of a plan: itself, or each group's of a
     several-target plan (``groups[i].plan``, with the plan's ``inputs``).
+
+    Parameters
+    ----------
+    doc : object
+        A parsed ``plan.json``.
+    name : str
+        Its name, for the messages.
+    target : str, optional
+        A target id of a several-target plan: only the document of the group
+        watching it.
 
     Raises
     ------
     InputError
         A document this version does not read (:func:`check_plan_document`),
-        or a group without a readable plan.
+        a group without a readable plan, or ``target`` given for a
+        single-target plan or not among the plan's targets.
     """
     if not is_fleet_document(doc):
+        if target is not None:
+            raise InputError(f"{name}: a plan for one target has no target {target!r} to choose")
         return [check_plan_document(doc, name)]
     assert isinstance(doc, dict)
     _check_version(doc, name)
@@ -250,7 +263,11 @@ def plan_documents(doc: object, name: str = "plan") -> list[dict]:
         if not isinstance(group, dict):
             raise InputError(f"{where}: a group must be a JSON object")
         one = check_plan_document(group.get("plan"), where)
-        out.append({**one, "inputs": doc["inputs"]} if "inputs" in doc else one)
+        if target is None or target in group.get("targets", ()):
+            out.append({**one, "inputs": doc["inputs"]} if "inputs" in doc else one)
+    if not out:
+        ids = ", ".join(repr(str(t.get("id"))) for t in doc["targets"] if isinstance(t, dict))
+        raise InputError(f"{name}: no target {target!r} in the plan (its targets: {ids})")
     return out
 
 
@@ -271,9 +288,10 @@ def read_fleet_json(path: str | os.PathLike) -> dict | None:
     return doc
 
 
-def read_plan_documents(path: str | os.PathLike) -> list[dict]:
-    """:func:`plan_documents` of a ``plan.json`` file (one, or one per group)."""
-    return plan_documents(_read_json(path), str(path))
+def read_plan_documents(path: str | os.PathLike, target: str | None = None) -> list[dict]:
+    """:func:`plan_documents` of a ``plan.json`` file (one, or one per group; with
+    ``target``, the group watching it)."""
+    return plan_documents(_read_json(path), str(path), target)
 
 
 def check_plan_document(doc: object, name: str = "plan") -> dict:

@@ -148,13 +148,18 @@ def run_plan(
             run.files["report"] = write_report(
                 out, run.world, plan=run.plan, basemap=options.get("basemap")
             )
+    _print_run(run, as_json)
+    return run
+
+
+def _print_run(run: PlanRun | FleetRun, as_json: bool) -> None:
+    """A plan's warnings on stderr, then its summary (or its plan.json) on stdout."""
     for message in run.warnings:
         warn(message)
     if as_json:
         echo_json(run.document())
     else:
         click.echo(run.summary)
-    return run
 
 
 @contextlib.contextmanager
@@ -224,12 +229,7 @@ def run_fleet_plan(
             map_source, located, out, config, targets_file=targets_file, targets_record=given,
             on_step=step, **options,
         )  # fmt: skip
-    for message in run.warnings:
-        warn(message)
-    if as_json:
-        echo_json(run.document())
-    else:
-        click.echo(run.summary)
+    _print_run(run, as_json)
     return run
 
 

@@ -1,18 +1,18 @@
 """Several targets in the closed loop: ``assign`` against ``split``, paired runs with 95 % CIs.
 
-Each run ``i`` (seed ``--seed + i``) draws a start on the open ground of the
-map's coverage (shrunk by the orbit's margin, as ``bench_targets.py``), puts
-the second target 10 m from it (two vehicles together), and draws each
-target's free walk (:func:`geotrack.closedloop.setup.target_motion`, seeds
-``(seed, 0)`` and ``(seed, 1)``: the walks leave in different directions,
-the targets split). Both strategies fly the same tracks from the same fleet
-state (:func:`geotrack.closedloop.several_targets.run_targets`): 3 UAVs by
-default, ``method="global"``, ``n_ground = --n-ground`` (300), ``n_theta = 36``, the
-defaults otherwise (orbit radius 150 m at 120 m above the ground, target speed
-20 m/s, ``t_opt = 5`` s, no sensor range limit, unknown map blocked, motion-aware
-regions). Figures per run: the mean and the minimum over the targets of the
-fraction of time seen, the fraction of time both are seen, the longest loss
-per target; the summary gives the paired difference assign - split of each
+Each run ``i`` (seed ``--seed + i``) draws a start on the open ground of the map's
+coverage (shrunk by the orbit's margin, as ``bench_targets.py``), puts the second target
+10 m from it (two vehicles together), and draws each target's free walk
+(:func:`geotrack.closedloop.setup.target_motion`, seeds ``(seed, 0)`` and ``(seed, 1)``:
+the walks leave in different directions, the targets split; a start no walk can leave, a
+courtyard, is drawn again). Both strategies fly the same tracks from the same fleet
+state (:func:`geotrack.closedloop.several_targets.run_targets`): 3 UAVs by default,
+``method="global"``, ``n_ground = --n-ground`` (300), ``n_theta = 36``, the defaults
+otherwise (orbit radius 150 m at 120 m above the ground, target speed 20 m/s, ``t_opt =
+5`` s, no sensor range limit, unknown map blocked, motion-aware regions). Figures per
+run: the mean and the minimum over the targets of the fraction of time seen, the
+fraction of time both are seen, the longest loss per target; the summary gives the
+paired difference assign - split of each
 (:func:`geotrack.experiments.stats.paired_difference`, Student t 95 % CI).
 
 Run: ``.venv/bin/python benchmarks/bench_targets_loop.py [--maps berlin nyc] [--runs 10]
@@ -34,6 +34,7 @@ from geotrack.closedloop.config import SimConfig
 from geotrack.closedloop.setup import target_motion
 from geotrack.closedloop.several_targets import TARGET_STRATEGIES, run_targets
 from geotrack.config import PlanConfig
+from geotrack.errors import InputError
 from geotrack.experiments.stats import paired_difference
 from geotrack.world import World
 from geotrack.world.open_ground import open_ground_near, orbit_margin_m
@@ -47,14 +48,27 @@ def tracks(world: World, config: PlanConfig, duration_s: float, seed: int) -> li
     """Two free walks from starts 10 m apart (see the module docstring)."""
     rng = np.random.default_rng(seed)
     area = world.coverage.buffer(-(orbit_margin_m(world, config) + EDGE_M))
-    first = open_point(world, area, rng)
-    if first is None:
-        raise RuntimeError("no open ground in the map's coverage")
-    second = open_ground_near(world, first + (TOGETHER_M, 0.0))
-    return [
-        target_motion(world, start, duration_s, config, np.random.default_rng((seed, t)))
-        for t, start in enumerate((first, second))
-    ]
+    for attempt in range(20):  # a start no walk can leave (a courtyard) is drawn again
+        first = open_point(world, area, rng)
+        if first is None:
+            raise RuntimeError("no open ground in the map's coverage")
+        second = open_ground_near(world, first + (TOGETHER_M, 0.0))
+        try:
+            return [
+                target_motion(
+                    world,
+                    start,
+                    duration_s,
+                    config,
+                    np.random.default_rng((seed, t, attempt))
+                    if attempt
+                    else np.random.default_rng((seed, t)),
+                )
+                for t, start in enumerate((first, second))
+            ]
+        except InputError:
+            continue
+    raise RuntimeError(f"seed {seed}: no start from which both walks leave")
 
 
 def main() -> None:

@@ -14,6 +14,8 @@ load Open3D.
 
 from __future__ import annotations
 
+import sys
+from collections.abc import Callable, Mapping
 from importlib import import_module
 from typing import TYPE_CHECKING
 
@@ -52,13 +54,46 @@ if TYPE_CHECKING:
     from geotrack.world import World
 
 
-def __getattr__(name: str) -> object:
-    """The public name ``name``, imported from its module on first use."""
-    if name not in _EXPORTS:
-        raise AttributeError(f"module 'geotrack' has no attribute {name!r}")
-    value = getattr(import_module(_EXPORTS[name]), name)
-    globals()[name] = value
-    return value
+def lazy_exports(package: str, exports: Mapping[str, str]) -> Callable[[str], object]:
+    """The module ``__getattr__`` (PEP 562) of ``package``: each name of ``exports``
+    imported from its module on first use, then kept in the package's namespace.
+
+    Parameters
+    ----------
+    package : str
+        The package's ``__name__`` (already in :data:`sys.modules`, as it is while its
+        ``__init__`` runs).
+    exports : mapping of str to str
+        Public name -> module defining it.
+
+    Returns
+    -------
+    callable
+        ``__getattr__(name)``: the value, or AttributeError for a name not in ``exports``.
+
+    Examples
+    --------
+    >>> getattr_ = lazy_exports("geotrack", {"Sensor": "geotrack.sensor"})
+    >>> getattr_("Sensor").__name__
+    'Sensor'
+    >>> getattr_("nothing")
+    Traceback (most recent call last):
+    ...
+    AttributeError: module 'geotrack' has no attribute 'nothing'
+    """
+    namespace = sys.modules[package].__dict__
+
+    def __getattr__(name: str) -> object:
+        if name not in exports:
+            raise AttributeError(f"module {package!r} has no attribute {name!r}")
+        value = getattr(import_module(exports[name]), name)
+        namespace[name] = value
+        return value
+
+    return __getattr__
+
+
+__getattr__ = lazy_exports(__name__, _EXPORTS)
 
 
 def __dir__() -> list[str]:

@@ -5,8 +5,9 @@ The names below are imported on first use (PEP 562): they load Dask.
 
 from __future__ import annotations
 
-from importlib import import_module
 from typing import TYPE_CHECKING
+
+from geotrack import lazy_exports
 
 if TYPE_CHECKING:
     from geotrack.experiments.evaluation.run import evaluate
@@ -25,10 +26,4 @@ _LAZY = {
 __all__ = ["EvaluationSpec", "GeneratedWorld", "RunSpec", "evaluate", "run_montecarlo"]
 
 
-def __getattr__(name: str) -> object:
-    """A lazily imported public name (:data:`_LAZY`)."""
-    if name not in _LAZY:
-        raise AttributeError(f"module 'geotrack.experiments' has no attribute {name!r}")
-    value = getattr(import_module(_LAZY[name]), name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_exports(__name__, _LAZY)

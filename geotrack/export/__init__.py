@@ -7,8 +7,9 @@ must not.
 
 from __future__ import annotations
 
-from importlib import import_module
 from typing import TYPE_CHECKING
+
+from geotrack import lazy_exports
 
 if TYPE_CHECKING:
     from geotrack.export.plan_outputs import write_outputs
@@ -16,10 +17,5 @@ if TYPE_CHECKING:
 __all__ = ["write_outputs"]
 
 
-def __getattr__(name: str) -> object:
-    """:func:`write_outputs`, imported from :mod:`~geotrack.export.plan_outputs` on first use."""
-    if name != "write_outputs":
-        raise AttributeError(f"module 'geotrack.export' has no attribute {name!r}")
-    value = import_module("geotrack.export.plan_outputs").write_outputs
-    globals()[name] = value
-    return value
+#: :func:`write_outputs`, imported from :mod:`~geotrack.export.plan_outputs` on first use.
+__getattr__ = lazy_exports(__name__, {"write_outputs": "geotrack.export.plan_outputs"})

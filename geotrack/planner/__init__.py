@@ -56,8 +56,9 @@ caches), :mod:`~geotrack.planner.paper` (step 1), :mod:`~geotrack.planner.search
 
 from __future__ import annotations
 
-from importlib import import_module
 from typing import TYPE_CHECKING
+
+from geotrack import lazy_exports
 
 if TYPE_CHECKING:
     from geotrack.planner.planning import plan
@@ -65,11 +66,6 @@ if TYPE_CHECKING:
 __all__ = ["plan"]
 
 
-def __getattr__(name: str) -> object:
-    """:func:`plan`, imported on first use (PEP 562): importing :mod:`~geotrack.planner.result`
-    alone (the CLI's ``--help``) must not load the World and Open3D."""
-    if name != "plan":
-        raise AttributeError(f"module 'geotrack.planner' has no attribute {name!r}")
-    value = import_module("geotrack.planner.planning").plan
-    globals()[name] = value
-    return value
+#: :func:`plan`, imported on first use (PEP 562): importing :mod:`~geotrack.planner.result`
+#: alone (the CLI's ``--help``) must not load the World and Open3D.
+__getattr__ = lazy_exports(__name__, {"plan": "geotrack.planner.planning"})

@@ -21,8 +21,9 @@ Line-of-sight conventions (:meth:`World.blocked`):
 
 from __future__ import annotations
 
-from importlib import import_module
 from typing import TYPE_CHECKING
+
+from geotrack import lazy_exports
 
 if TYPE_CHECKING:
     from geotrack.world.core import ABSOLUTE_BASE_TOLERANCE_M, World
@@ -48,10 +49,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> object:
-    """A public name of :data:`_EXPORTS`, imported from its module on first use."""
-    if name not in _EXPORTS:
-        raise AttributeError(f"module 'geotrack.world' has no attribute {name!r}")
-    value = getattr(import_module(_EXPORTS[name]), name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_exports(__name__, _EXPORTS)

@@ -20,7 +20,7 @@ import sys
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypedDict
 
 from geotrack.batch.checkpoints import Checkpoints, Resumable
 from geotrack.batch.cluster import check_address, machine_label, open_client
@@ -197,6 +197,49 @@ class Batch:
     postfix: Callable[[Mapping[str, pd.DataFrame]], str | None] | None = None
 
 
+class BatchOptions(TypedDict, total=False):
+    """Where and how :func:`run_batch` runs: the keywords that the runs built on it
+    (:func:`~geotrack.experiments.montecarlo.run.run_montecarlo`,
+    :func:`~geotrack.experiments.evaluation.run.evaluate`) pass on unchanged.
+
+    Attributes
+    ----------
+    client : distributed.Client or None
+        An existing client to run on (then ``scheduler`` and ``n_workers`` are
+        ignored).
+    scheduler : str or None
+        Address of a running scheduler (``tcp://host:8786``); default: a new
+        :func:`~geotrack.batch.cluster.local_cluster` of ``n_workers``
+        single-threaded worker processes.
+    n_workers : int or None
+        Workers of the local cluster (default: the CPU count).
+    resume : bool
+        Reuse the checkpoints of an earlier run of the same spec and compute only
+        the missing items; without it, a folder holding results is an error.
+    chunk_size : int or None
+        Items per Dask task (default :func:`default_chunk_size`).
+    retries : int
+        Dask retries of a task that raised (a dead worker's tasks are re-run by
+        the scheduler in any case).
+    progress : bool or None
+        Show a tqdm bar on stderr; default: when stderr is a terminal.
+    on_part : callable or None
+        Called with the path of each chunk's last part once it is written.
+    connect_timeout_s : float
+        How long to try to reach ``scheduler`` (s).
+    """
+
+    client: Client | None
+    scheduler: str | None
+    n_workers: int | None
+    resume: bool
+    chunk_size: int | None
+    retries: int
+    progress: bool | None
+    on_part: Callable[[Path], None] | None
+    connect_timeout_s: float
+
+
 @dataclass(frozen=True)
 class BatchResult:
     """What :func:`run_batch` did: ``n_computed`` items, on ``machine`` (a label)."""
@@ -229,16 +272,9 @@ def run_batch(
         The run's output folder, entered (locked); its ``keep`` is set to the
         checkpoints worth carrying into the output set (bad parts are not).
     client, scheduler, n_workers, connect_timeout_s :
-        Where to run (:func:`connect`).
-    resume : bool
-        Reuse the checkpoints of an earlier run of the same spec
-        (:meth:`Checkpoints.check_resume`).
-    chunk_size : int, optional
-        Items per task (default :func:`default_chunk_size`).
-    retries, progress :
-        As :func:`run_tasks`.
-    on_part : callable, optional
-        Called with the path of each chunk's last part once it is written.
+        Where to run (:class:`BatchOptions`, :func:`connect`).
+    resume, chunk_size, retries, progress, on_part :
+        How to run (:class:`BatchOptions`; ``resume``: :meth:`Checkpoints.check_resume`).
 
     Returns
     -------

@@ -119,10 +119,8 @@ def waypoints_text(missions: Missions, vehicle: int = 0) -> str:
 
     Parameters
     ----------
-    missions : Missions
-        The plan's missions (:func:`geotrack.export.missions.plan_missions`).
-    vehicle : int
-        Which UAV.
+    missions, vehicle
+        As :func:`qgc_plan`.
 
     Returns
     -------

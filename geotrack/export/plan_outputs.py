@@ -183,10 +183,8 @@ def write_orbits_geojson(plan: Plan, world: World, path: str | os.PathLike) -> P
 
     Parameters
     ----------
-    plan : Plan
-        The plan.
-    world : World
-        Supplies ``to_lonlat`` and the footprints.
+    plan, world
+        As :func:`orbits_geojson`.
     path : path-like
         Destination file (normally ``orbits.geojson``).
 

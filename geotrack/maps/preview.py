@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Literal, TypedDict
 
 import numpy as np
 from affine import Affine
@@ -25,6 +25,7 @@ from geotrack.outputs.atomic import atomic_path
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
+    from typing_extensions import Unpack
 
 Mode = Literal["fraction", "count"]
 #: Colour-bar label of each mode.
@@ -84,6 +85,16 @@ def _draw_underlay(
             shade, extent=extent, cmap="gray", vmin=0.0, vmax=1.0, zorder=0.5,
             alpha=0.55 if marks.basemap is not None else 1.0, interpolation="bilinear",
         )  # fmt: skip
+
+
+class PreviewOptions(TypedDict, total=False):
+    """The keywords of :func:`visibility_figure` (``mode``, ``vmax``, ``orbit``, ``marks``; each
+    said there), which :func:`write_visibility_png` passes on."""
+
+    mode: Mode
+    vmax: float | None
+    orbit: tuple[ArrayLike, float] | None
+    marks: PreviewMarks | None
 
 
 def visibility_figure(
@@ -178,11 +189,7 @@ def write_visibility_png(
     path: str | os.PathLike,
     values: np.ndarray,
     transform: Affine,
-    *,
-    mode: Mode = "fraction",
-    vmax: float | None = None,
-    orbit: tuple[ArrayLike, float] | None = None,
-    marks: PreviewMarks | None = None,
+    **options: Unpack[PreviewOptions],
 ) -> Path:
     """Write :func:`visibility_figure` as a PNG (atomic).
 
@@ -190,15 +197,15 @@ def write_visibility_png(
     ----------
     path : path-like
         Output ``.png``.
-    values, transform, mode, vmax, orbit, marks
-        As :func:`visibility_figure`.
+    values, transform, **options
+        As :func:`visibility_figure` (:class:`PreviewOptions`).
 
     Returns
     -------
     Path
         ``path``.
     """
-    fig = visibility_figure(values, transform, mode=mode, vmax=vmax, orbit=orbit, marks=marks)
+    fig = visibility_figure(values, transform, **options)
     with atomic_path(path) as tmp:
         fig.savefig(tmp)
     return Path(path)

@@ -134,23 +134,18 @@ def descent_phases(
 
     Parameters
     ----------
-    obj : Eq23Cost or JointCost
-        Cost of shift vectors (waypoint units).
-    n : int
-        Number of UAVs.
+    obj, n, gap
+        As :func:`exhaustive_phases`.
     rng : numpy.random.Generator
         Source of the random starts.
     restarts : int
         Number of random starts.
-    gap : int
-        Minimum separation (waypoints, >= 1, ``n gap <= K``).
 
     Returns
     -------
-    shifts : ndarray (n,) of int
-        Best shifts found, ``shifts[0] == 0``.
-    cost : float
-        Their cost (waypoint units).
+    shifts, cost
+        The best shifts found (``shifts[0] == 0``) and their cost, as
+        :func:`exhaustive_phases` returns them.
     """
     k = obj.k
     _check_gap(n, k, gap)
@@ -191,23 +186,15 @@ def best_phases(
 
     Parameters
     ----------
-    obj : Eq23Cost or JointCost
-        Cost of shift vectors (waypoint units).
-    n : int
-        Number of UAVs.
-    rng : numpy.random.Generator
-        Source of the descent's random starts.
-    restarts : int
-        Random starts of the descent.
-    gap : int
-        Minimum separation (waypoints, >= 1, ``n gap <= K``).
+    obj, n, gap
+        As :func:`exhaustive_phases`.
+    rng, restarts
+        As :func:`descent_phases` (used only by the descent).
 
     Returns
     -------
-    shifts : ndarray (n,) of int
-        Shifts (waypoints), ``shifts[0] == 0``.
-    cost : float
-        Cost (waypoint units).
+    shifts, cost
+        As :func:`exhaustive_phases` (``shifts[0] == 0``).
     search : {"exhaustive", "descent"}
         Which search produced them.
     """

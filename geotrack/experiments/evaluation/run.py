@@ -43,7 +43,7 @@ import numpy as np
 import pandas as pd
 
 from geotrack.batch.checkpoints import Checkpoints, final_table, is_checkpoint, is_scratch
-from geotrack.batch.runner import Batch, run_batch
+from geotrack.batch.runner import Batch, BatchOptions, run_batch
 from geotrack.experiments.evaluation.runs import run_part
 from geotrack.experiments.evaluation.spec import COLUMNS, TRACK_COLUMNS, EvaluationSpec
 from geotrack.outputs import Inputs, OutputFolder
@@ -51,7 +51,7 @@ from geotrack.outputs import Inputs, OutputFolder
 if TYPE_CHECKING:
     import os
 
-    from distributed import Client
+    from typing_extensions import Unpack
 
 
 @dataclass
@@ -108,17 +108,9 @@ def evaluate(
     spec: EvaluationSpec,
     out_dir: str | os.PathLike,
     *,
-    client: Client | None = None,
-    scheduler: str | None = None,
-    n_workers: int | None = None,
-    resume: bool = False,
-    chunk_size: int = 1,
-    retries: int = 2,
-    progress: bool | None = None,
-    on_part: Callable[[Path], None] | None = None,
-    connect_timeout_s: float = 10.0,
     inputs: Inputs | None = None,
     argv: Sequence[str] | None = None,
+    **options: Unpack[BatchOptions],
 ) -> EvaluationResult:
     """Run the paired evaluation ``spec`` on Dask, checkpointing to ``out_dir``.
 
@@ -131,30 +123,17 @@ def evaluate(
         docstring, ``manifest.json``). The checkpoints are written into it as
         runs finish; the results then replace the folder's content as one set.
         Concurrent evaluations into one folder are refused.
-    client : distributed.Client, optional
-        An existing client (then ``scheduler`` and ``n_workers`` are ignored).
-    scheduler : str, optional
-        Address of a running scheduler; default: a new
-        :func:`geotrack.batch.cluster.local_cluster` of ``n_workers`` processes.
-    n_workers : int, optional
-        Workers of the local cluster (default: the CPU count).
-    resume : bool
-        Reuse the checkpoints of an earlier evaluation of the same spec (but
-        ``n_runs``); without it an ``out_dir`` holding results is an error.
-    chunk_size : int
-        Runs per Dask task.
-    retries : int
-        Dask retries of a task that raised.
-    progress : bool, optional
-        tqdm bar on stderr; default: when stderr is a terminal.
-    on_part : callable, optional
-        Called with the path of each part once written.
-    connect_timeout_s : float
-        How long to try to reach ``scheduler`` (s).
     inputs : mapping of parameter name to path(s), optional
         The input files, which the output folder may never replace.
     argv : sequence of str, optional
         Command line recorded in the manifest (default ``sys.argv``).
+    **options : BatchOptions
+        Where and how to run (``client``, ``scheduler``, ``n_workers``,
+        ``resume``, ``chunk_size``, ``retries``, ``progress``, ``on_part``,
+        ``connect_timeout_s``; :class:`~geotrack.batch.runner.BatchOptions`):
+        the items are runs, ``chunk_size`` of them per task (default 1);
+        ``resume`` reuses the checkpoints of an earlier evaluation of the same
+        spec but ``n_runs``.
 
     Returns
     -------
@@ -177,11 +156,8 @@ def evaluate(
             spec, spec.n_runs, run_part, lambda r: {"tracks": r[1], "part": r[0]}, checkpoints,
             unit="run", desc="evaluating", postfix=_mean_seen(),
         )  # fmt: skip
-        run = run_batch(
-            batch, folder, client=client, scheduler=scheduler, n_workers=n_workers,
-            resume=resume, chunk_size=max(1, int(chunk_size)), retries=retries,
-            progress=progress, on_part=on_part, connect_timeout_s=connect_timeout_s,
-        )  # fmt: skip
+        options["chunk_size"] = max(1, int(options.get("chunk_size") or 1))  # runs per task
+        run = run_batch(batch, folder, **options)
         table = runs_table(checkpoints.read(), spec)
         metrics = summarise(table, spec)
         metrics["wall_s"] = time.perf_counter() - t0

@@ -19,7 +19,7 @@ from geotrack.batch.checkpoints import (
     is_checkpoint,
     is_scratch,
 )
-from geotrack.batch.runner import Batch, run_batch
+from geotrack.batch.runner import Batch, BatchOptions, run_batch
 from geotrack.experiments.montecarlo.plots import plot_results
 from geotrack.experiments.montecarlo.spec import COLUMNS, SORT_COLUMNS, RunSpec
 from geotrack.experiments.montecarlo.summary import json_safe, summarise, summary_markdown
@@ -30,7 +30,7 @@ from geotrack.outputs.atomic import write_json, write_text
 if TYPE_CHECKING:
     import os
 
-    from distributed import Client
+    from typing_extensions import Unpack
 
 
 @dataclass
@@ -63,16 +63,8 @@ def run_montecarlo(
     spec: RunSpec,
     out_dir: str | os.PathLike,
     *,
-    client: Client | None = None,
-    scheduler: str | None = None,
-    n_workers: int | None = None,
-    resume: bool = False,
-    chunk_size: int | None = None,
-    retries: int = 2,
-    progress: bool | None = None,
-    on_part: Callable[[Path], None] | None = None,
-    connect_timeout_s: float = 10.0,
     argv: Sequence[str] | None = None,
+    **options: Unpack[BatchOptions],
 ) -> MonteCarloResult:
     """Run the Monte-Carlo ``spec`` on Dask, checkpointing to ``out_dir``.
 
@@ -86,31 +78,14 @@ def run_montecarlo(
         finish (the folder is created with the first one); the results then
         replace the folder's content as one set (:func:`write_results`).
         Concurrent runs into one folder are refused.
-    client : distributed.Client, optional
-        An existing client to run on (then ``scheduler`` and ``n_workers`` are
-        ignored).
-    scheduler : str, optional
-        Address of a running scheduler (``tcp://host:8786``); default: a new
-        :func:`local_cluster` of ``n_workers`` single-threaded worker processes.
-    n_workers : int, optional
-        Workers of the local cluster (default: the CPU count).
-    resume : bool
-        Reuse the parts of an earlier run with the same spec (other than
-        ``n_scenarios``) and compute only the missing scenarios; without it,
-        an ``out_dir`` holding results is an error.
-    chunk_size : int, optional
-        Scenarios per task (default :func:`default_chunk_size`).
-    retries : int
-        Dask retries of a task that raised (a dead worker's tasks are re-run
-        by the scheduler in any case).
-    progress : bool, optional
-        Show a tqdm bar on stderr; default: when stderr is a terminal.
-    on_part : callable, optional
-        Called with the path of each part file once it is written.
-    connect_timeout_s : float
-        How long to try to reach ``scheduler`` (s).
     argv : sequence of str, optional
         Command line recorded in the manifest (default ``sys.argv``).
+    **options : BatchOptions
+        Where and how to run (``client``, ``scheduler``, ``n_workers``,
+        ``resume``, ``chunk_size``, ``retries``, ``progress``, ``on_part``,
+        ``connect_timeout_s``; :class:`~geotrack.batch.runner.BatchOptions`):
+        the items are scenarios; ``resume`` reuses the parts of an earlier run
+        with the same spec other than ``n_scenarios``.
 
     Returns
     -------
@@ -129,11 +104,7 @@ def run_montecarlo(
             spec, spec.n_scenarios, run_chunk, lambda part: {"part": part}, checkpoints,
             unit="scenario", postfix=_mean_cost_change(),
         )  # fmt: skip
-        run = run_batch(
-            batch, folder, client=client, scheduler=scheduler, n_workers=n_workers,
-            resume=resume, chunk_size=chunk_size, retries=retries, progress=progress,
-            on_part=on_part, connect_timeout_s=connect_timeout_s,
-        )  # fmt: skip
+        run = run_batch(batch, folder, **options)
         table = final_table(checkpoints.read(), "index", spec.n_scenarios, COLUMNS, SORT_COLUMNS)
         wall = time.perf_counter() - t0
         summary = cast("dict[str, Any]", json_safe(summarise(table, spec)))

@@ -16,13 +16,8 @@ the shadow bits of :mod:`geotrack.maps._shadows.kernels`:
   (:func:`add_counts`).
 
 The terrain's bits come from :mod:`geotrack.maps._shadows.terrain_kernels`.
-
-Grid convention (shared with :func:`geotrack.maps.raster.raster_grid`): cell
-``(r, c)`` has its centre at ``x = x0 + (c + 0.5) res``,
-``y = y0 - (r + 0.5) res``, ``(x0, y0)`` the top-left corner of the grid.
-Every test is inclusive on the boundary (a centre on a wedge's side or on a
-polygon's edge counts as inside); the callers build their shapes with
-margins that make an inclusive test conservative.
+The grid convention and the inclusive boundary tests are those of
+:mod:`geotrack.maps._shadows.kernels`.
 """
 
 from __future__ import annotations

@@ -12,8 +12,8 @@ and :func:`geotrack.maps.visibility.visibility_map`.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any, TypedDict
 
 import numpy as np
 
@@ -28,6 +28,8 @@ from geotrack.planner.shapes import Loop, as_loop
 from geotrack.sensor import Sensor
 
 if TYPE_CHECKING:
+    from typing_extensions import Unpack
+
     from geotrack.planner.result import Plan
     from geotrack.world import World
 
@@ -72,6 +74,22 @@ class MapExtent:
         return map_extent(world, tuple(self.target_xy), half, area_lonlat)
 
 
+class OrbitChanges(TypedDict, total=False):
+    """Line-of-sight values of a :class:`MapOrbit` that replace those of its source (a
+    ``plan.json``, or :class:`PlanConfig`'s defaults); ``None`` keeps the source's.
+
+    Attributes
+    ----------
+    n_theta, target_height_m, sensor, unknown
+        As :class:`MapOrbit`.
+    """
+
+    n_theta: int | None
+    target_height_m: float | None
+    sensor: Sensor | None
+    unknown: UnknownPolicy | None
+
+
 @dataclass(frozen=True)
 class MapOrbit(HasSeenOptions, MapExtent):
     """An orbit to map, with the parameters of its lines of sight.
@@ -107,11 +125,7 @@ class MapOrbit(HasSeenOptions, MapExtent):
         doc: dict,
         world: World,
         name: str = "plan",
-        *,
-        n_theta: int | None = None,
-        target_height_m: float | None = None,
-        sensor: Sensor | None = None,
-        unknown: UnknownPolicy | None = None,
+        **changes: Unpack[OrbitChanges],
     ) -> MapOrbit:
         """The orbit and line-of-sight parameters of a ``plan.json``, in ``world``'s CRS.
 
@@ -124,8 +138,9 @@ class MapOrbit(HasSeenOptions, MapExtent):
             the plan's (:func:`geotrack.export.plan_json.orbit_in_world`).
         name : str
             The plan's source, for messages.
-        n_theta, target_height_m, sensor, unknown : optional
-            Replace the plan's values (the plan's sensor: ``plan.json``
+        **changes : OrbitChanges
+            ``n_theta``, ``target_height_m``, ``sensor``, ``unknown`` that
+            replace the plan's values (the plan's sensor: ``plan.json``
             ``sensor``, or ``config.max_range_m`` in a plan made before it; its
             ``config.unknown``, ``"open"`` in a plan made before the coverage).
 
@@ -146,14 +161,8 @@ class MapOrbit(HasSeenOptions, MapExtent):
             planned_unknown = (doc.get("config") or {}).get("unknown", "open")
         except (AttributeError, KeyError, TypeError, ValueError) as exc:
             raise InputError(f"{name}: orbit values are not numbers ({exc})") from None
-        return cls(
-            orbit,
-            target,
-            n_theta=planned_n if n_theta is None else n_theta,
-            target_height_m=planned_height if target_height_m is None else target_height_m,
-            sensor=planned_sensor if sensor is None else sensor,
-            unknown=planned_unknown if unknown is None else unknown,
-        )
+        planned = cls(orbit, target, planned_n, planned_height, planned_sensor, planned_unknown)
+        return planned.changed(**changes)
 
     @classmethod
     def of_plan(cls, plan: Plan, *, n_theta: int | None = None) -> MapOrbit:
@@ -191,10 +200,7 @@ class MapOrbit(HasSeenOptions, MapExtent):
         altitude_ref: AltitudeRef = "agl",
         n_uavs: int | None = None,
         phases_deg: Sequence[float] | None = None,
-        n_theta: int | None = None,
-        target_height_m: float | None = None,
-        sensor: Sensor | None = None,
-        unknown: UnknownPolicy | None = None,
+        **changes: Unpack[OrbitChanges],
     ) -> MapOrbit:
         """An orbit given by its centre (lon/lat), radius and altitude.
 
@@ -216,8 +222,9 @@ class MapOrbit(HasSeenOptions, MapExtent):
             (default 1, or as many as ``phases_deg``).
         phases_deg : sequence of float, optional
             Phase of each UAV (degrees counter-clockwise; UAV 0's first).
-        n_theta, target_height_m, sensor, unknown : optional
-            Line-of-sight parameters (default: :class:`PlanConfig`'s).
+        **changes : OrbitChanges
+            ``n_theta``, ``target_height_m``, ``sensor``, ``unknown``
+            (default: :class:`PlanConfig`'s).
 
         Returns
         -------
@@ -248,16 +255,19 @@ class MapOrbit(HasSeenOptions, MapExtent):
             raise InputError(f"centre {lon},{lat} is outside the DEM", params=("centre",))
         altitude = altitude_amsl(world, centre, altitude_m, altitude_ref)
         orbit = Orbit(centre, radius_m, altitude, np.radians(deg))
-        return cls(
-            orbit,
-            centre,
-            n_theta=_DEFAULTS.n_theta if n_theta is None else n_theta,
-            target_height_m=(
-                _DEFAULTS.target_height_m if target_height_m is None else target_height_m
-            ),
-            sensor=_DEFAULTS.sensor if sensor is None else sensor,
-            unknown=_DEFAULTS.unknown if unknown is None else unknown,
-        )
+        return cls(orbit, centre).changed(**changes)
+
+    def changed(self, **changes: Unpack[OrbitChanges]) -> MapOrbit:
+        """This orbit with the line-of-sight values of ``changes`` that are not ``None``.
+
+        Examples
+        --------
+        >>> o = MapOrbit(Orbit(np.zeros(2), 100.0, 50.0, np.zeros(1)), np.zeros(2))
+        >>> o.changed(n_theta=36, sensor=None).n_theta, o.changed(sensor=None).sensor == o.sensor
+        (36, True)
+        """
+        kept: dict[str, Any] = {k: v for k, v in changes.items() if v is not None}
+        return replace(self, **kept)
 
     @property
     def half_side_m(self) -> float:

@@ -154,14 +154,8 @@ class MapSteps(HasSeenOptions, MapExtent):
         Where the map is centred by default (m).
     half_side_m : float
         Default half-side (m) of the mapped square.
-    target_height_m : float
-        Height of the target above the ground (m).
-    sensor : Sensor
-        Range and elevation limits (:class:`~geotrack.sensor.Sensor`): a line
-        of sight outside them is not seen.
-    unknown : {"blocked", "open"}
-        A line of sight leaving the World's coverage: not seen, or as ray
-        cast (:class:`~geotrack.los.costs.ExactLos`).
+    target_height_m, sensor, unknown
+        The lines of sight's parameters, as :class:`~geotrack.maps.orbits.MapOrbit`'s.
     tags : mapping
         GeoTIFF tags describing the steps.
     orbit : Orbit, Loop or None

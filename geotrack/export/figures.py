@@ -312,13 +312,8 @@ def plot_profile(plan: Plan, world: World | None = None, ax: Axes | None = None)
         The plan.
     world : World, optional
         Needed for the several-UAV curve.
-    ax : matplotlib Axes, optional
-        Where to draw; a new figure when ``None``.
-
-    Returns
-    -------
-    matplotlib Axes
-        The axes drawn on.
+    ax
+        As :func:`plot_map`, which returns the axes drawn on as this does.
     """
     if ax is None:
         ax = Figure(figsize=(7, 3), layout="constrained").subplots()

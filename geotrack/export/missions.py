@@ -70,6 +70,7 @@ from typing import TYPE_CHECKING, Literal, NamedTuple, get_args
 
 import numpy as np
 import shapely
+from numpy.typing import ArrayLike
 
 from geotrack.errors import InputError
 from geotrack.export.waypoint_loops import WaypointLoop, waypoint_loop
@@ -307,16 +308,11 @@ class Missions:
 
     def to_dict(self) -> dict:
         """The ``mission`` part of ``plan.json``: options, home, frame, airspeed, warnings."""
+        home = _place(self.home_lonlat, self.home_xy) | {"ground_m": float(self.home_ground_m)}
         return {
             **self.config.to_dict(),
             "airspeed_mps": float(self.airspeed_mps),
-            "home": {
-                "lon": float(self.home_lonlat[0]),
-                "lat": float(self.home_lonlat[1]),
-                "x": float(self.home_xy[0]),
-                "y": float(self.home_xy[1]),
-                "ground_m": float(self.home_ground_m),
-            },
+            "home": home,
             "altitude_frame": "amsl" if self.frame == MAV_FRAME_GLOBAL else "above_home",
             "loiter_radius_m": float(self.loiter_radius_m),
             "warnings": list(self.warnings),
@@ -327,12 +323,7 @@ class Missions:
         """UAV ``vehicle``'s mission facts for ``plan.json`` ``vehicles``: entry and altitude."""
         uav = self.uavs[vehicle]
         fields = {
-            "entry": {
-                "lon": float(uav.entry_lonlat[0]),
-                "lat": float(uav.entry_lonlat[1]),
-                "x": float(uav.entry_xy[0]),
-                "y": float(uav.entry_xy[1]),
-            },
+            "entry": _place(uav.entry_lonlat, uav.entry_xy),
             "altitude_m": float(uav.altitude_m),
         }
         command = self.figure_eight_command(vehicle)
@@ -367,6 +358,18 @@ class Missions:
                 lat, lon, float(self.uavs[vehicle].altitude_m),
             ),
         )  # fmt: skip
+
+
+def _place(lonlat: ArrayLike, xy: ArrayLike) -> dict[str, float]:
+    """A point as ``plan.json`` records it: ``lon``, ``lat`` (degrees), ``x``, ``y`` (m, World CRS).
+
+    Examples
+    --------
+    >>> _place((13.4, 52.5), np.array([1.0, 2.0]))
+    {'lon': 13.4, 'lat': 52.5, 'x': 1.0, 'y': 2.0}
+    """
+    (lon, lat), (x, y) = (np.asarray(v, float).reshape(2) for v in (lonlat, xy))
+    return {"lon": float(lon), "lat": float(lat), "x": float(x), "y": float(y)}
 
 
 def _lonlat(world: World, xy: np.ndarray) -> np.ndarray:

@@ -9,7 +9,6 @@ Told apart by their files: ``plan.json`` (``geotrack plan``; with
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +16,7 @@ from typing import TYPE_CHECKING, Literal
 
 from geotrack.errors import InputError
 from geotrack.experiments.demo import DEMO_JSON
+from geotrack.io.json_files import read_json_object
 from geotrack.outputs import MANIFEST
 
 if TYPE_CHECKING:
@@ -63,14 +63,7 @@ class OutputSet:
         InputError
             Missing or not JSON.
         """
-        path = self.folder / name
-        try:
-            doc = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise InputError(f"{path}: cannot be read as JSON ({exc})") from None
-        if not isinstance(doc, dict):
-            raise InputError(f"{path}: not a JSON object")
-        return doc
+        return read_json_object(self.folder / name)
 
 
 def read_output_set(path: str | os.PathLike) -> OutputSet:

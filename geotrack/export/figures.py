@@ -359,14 +359,10 @@ def plot_plan(
 
     Parameters
     ----------
-    plan : Plan
-        The plan.
-    world : World
-        Its World.
+    plan, world, basemap
+        As :func:`plot_map`.
     ax : (Axes, Axes), optional
         The map and profile axes; a new figure when ``None``.
-    basemap : path-like, optional
-        A local GeoTIFF under the map (:func:`plot_map`).
 
     Returns
     -------
@@ -394,16 +390,12 @@ def save_plan_png(
 
     Parameters
     ----------
-    plan : Plan
-        The plan.
-    world : World
-        Its World.
+    plan, world, basemap
+        As :func:`plot_map`.
     path : path-like
         Destination file (normally ``plan.png``).
     dpi : int
         Resolution (dots per inch).
-    basemap : path-like, optional
-        A local GeoTIFF under the map (:func:`plot_map`).
 
     Returns
     -------

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Literal, TypedDict
 
 import numpy as np
 from affine import Affine
@@ -233,6 +233,18 @@ class HasSeenOptions:
     def seen(self) -> SeenOptions:
         """The map's seen options: target height, sensor, coverage policy."""
         return SeenOptions(self.target_height_m, self.sensor, self.unknown)
+
+
+class CellOptions(TypedDict, total=False):
+    """The keywords of :func:`cell_values` (``mode``, ``method``, ``batch``, ``progress``,
+    ``info``; each said there), which the map functions built on it pass on
+    (:func:`geotrack.maps.visibility.visibility_map`)."""
+
+    mode: Mode
+    method: Method
+    batch: int
+    progress: bool
+    info: dict | None
 
 
 def cell_values(

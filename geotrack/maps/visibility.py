@@ -40,7 +40,7 @@ from geotrack.maps.files import write_visibility_geotiff
 from geotrack.maps.orbits import map_summary
 from geotrack.maps.raster import (
     BYTES_PER_CELL,
-    DEFAULT_BATCH_RAYS,
+    CellOptions,
     MapGrid,
     Method,
     Mode,
@@ -52,6 +52,7 @@ from geotrack.outputs import Inputs
 
 if TYPE_CHECKING:
     from distributed import Client
+    from typing_extensions import Unpack
 
     from geotrack.world import World
 
@@ -60,12 +61,7 @@ def visibility_map(
     world: World,
     steps: MapSteps,
     grid: MapGrid,
-    *,
-    mode: Mode = "fraction",
-    method: Method = "shadows",
-    batch: int = DEFAULT_BATCH_RAYS,
-    progress: bool = False,
-    info: dict | None = None,
+    **options: Unpack[CellOptions],
 ) -> tuple[np.ndarray, Affine]:
     """The visibility map of ``steps`` over ``grid``, in memory.
 
@@ -78,9 +74,10 @@ def visibility_map(
         sensor, coverage policy).
     grid : MapGrid
         The cells (m, World CRS).
-    mode, method, batch, progress, info :
-        As :func:`geotrack.maps.raster.cell_values` (``"fraction"``: fraction
-        of the steps at which at least one UAV sees the cell).
+    **options : CellOptions
+        ``mode``, ``method``, ``batch``, ``progress``, ``info``: as
+        :func:`geotrack.maps.raster.cell_values` (``"fraction"``: fraction of
+        the steps at which at least one UAV sees the cell).
 
     Returns
     -------
@@ -102,9 +99,8 @@ def visibility_map(
         "or a smaller area",
     )
     values = cell_values(
-        world, x, y, np.asarray(steps.waypoints, dtype=float), steps.seen, mode=mode,
-        method=method, batch=batch, progress=progress, info=info,
-    )  # fmt: skip
+        world, x, y, np.asarray(steps.waypoints, dtype=float), steps.seen, **options
+    )
     return values, transform
 
 

@@ -25,7 +25,6 @@ if TYPE_CHECKING:
 Kind = Literal["plan", "demo", "simulation", "evaluation", "visibility", "montecarlo"]
 #: The report's file name in an output folder.
 REPORT_HTML = "report.html"
-#: The World's parameters that are files of an output set's recorded inputs.
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ from geotrack.maps.raster import MapGrid
 from geotrack.maps.steps import MapSteps
 from geotrack.maps.visibility import visibility_map
 from geotrack.report.images import colourise, legend_colours, overlay
+from geotrack.report.scene import DECIMALS
 
 if TYPE_CHECKING:
     from geotrack.io.roads import RoadNetwork
@@ -36,8 +37,6 @@ if TYPE_CHECKING:
 
 #: Most cells a side of the plan's visibility map in the report.
 MAP_CELLS = 160
-#: Decimals of lon/lat in the page (about 0.1 m).
-DECIMALS = 6
 
 
 def orbit_lines(orbits: dict, datum_m: float) -> list[dict]:

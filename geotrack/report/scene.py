@@ -31,7 +31,8 @@ if TYPE_CHECKING:
 SIMPLIFY_M = 0.25
 #: Largest side (pixels) of the ground image.
 GROUND_PX = 1024
-#: Decimals of the page's lon/lat (1e-6 degree is about 0.1 m).
+#: Decimals of the page's lon/lat (1e-6 degree is about 0.1 m), in every layer of it
+#: (the scene, the plan's layers, the tracks).
 DECIMALS = 6
 
 

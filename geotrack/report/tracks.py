@@ -25,6 +25,7 @@ import numpy as np
 from geotrack.config import UnknownPolicy
 from geotrack.errors import InputError
 from geotrack.los.sensing import seen_probability
+from geotrack.report.scene import DECIMALS
 from geotrack.sensor import Sensor
 
 if TYPE_CHECKING:
@@ -34,8 +35,6 @@ if TYPE_CHECKING:
 MAX_FRAMES = 600
 #: Most runs of an evaluation the page holds (the first ones).
 MAX_RUNS = 5
-#: Decimals of lon/lat (about 0.1 m) and of heights (0.1 m) in the page.
-DECIMALS = 6
 
 
 @dataclass(frozen=True)

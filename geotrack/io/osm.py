@@ -165,7 +165,7 @@ def read_osm_highways(
     Raises
     ------
     InputError
-        When osmium cannot read the file.
+        As :func:`read_osm_buildings`.
     """
     path = Path(path)
     report = report if report is not None else LoadReport()

@@ -278,19 +278,13 @@ def simulate(
 
     Parameters
     ----------
-    world : World
-        The scene.
+    world, plan_config, sim, progress
+        As :func:`run_strategy` (``plan_config``: ``n_uavs``, ``t_opt_s``...).
     track : TargetTrack
         Target motion (m, s); it should last at least ``sim.duration_s``
         (the target stops at its end).
-    plan_config : PlanConfig
-        Planner parameters (``n_uavs``, ``t_opt_s`` = replanning period in s, ...).
-    sim : SimConfig
-        Loop parameters.
     strategies : tuple of str
         Strategies to run, from :data:`STRATEGIES`.
-    progress : callable, optional
-        Called with the simulated seconds of each finished segment.
 
     Returns
     -------

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -14,7 +15,6 @@ from pyproj import CRS, Transformer
 
 from geotrack.crs import LONLAT, parse_crs
 from geotrack.errors import InputError
-from geotrack.io.json_files import read_json_object
 
 
 @dataclass(frozen=True)
@@ -201,7 +201,12 @@ def _read_gpx(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
 
 def _read_geojson_line(path: Path) -> tuple[np.ndarray, np.ndarray | None, CRS]:
     """Vertices (N, 2), times (s) or None, and the CRS of a GeoJSON LineString."""
-    doc = read_json_object(path, "GeoJSON")
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: not a readable GeoJSON file ({exc})") from None
+    if not isinstance(doc, dict):
+        raise InputError(f"{path}: not a GeoJSON object")
     name = (doc.get("crs") or {}).get("properties", {}).get("name")
     src_crs = parse_crs(name, str(path)) if name else LONLAT
     if doc.get("type") == "FeatureCollection":

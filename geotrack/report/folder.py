@@ -9,6 +9,7 @@ Told apart by their files: ``plan.json`` (``geotrack plan``; with
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,7 +17,6 @@ from typing import TYPE_CHECKING, Literal
 
 from geotrack.errors import InputError
 from geotrack.experiments.demo import DEMO_JSON
-from geotrack.io.json_files import read_json_object
 from geotrack.outputs import MANIFEST
 
 if TYPE_CHECKING:
@@ -62,7 +62,14 @@ class OutputSet:
         InputError
             Missing or not JSON.
         """
-        return read_json_object(self.folder / name)
+        path = self.folder / name
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise InputError(f"{path}: cannot be read as JSON ({exc})") from None
+        if not isinstance(doc, dict):
+            raise InputError(f"{path}: not a JSON object")
+        return doc
 
 
 def read_output_set(path: str | os.PathLike) -> OutputSet:

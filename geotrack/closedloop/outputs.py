@@ -70,9 +70,8 @@ def write_outputs(
 ) -> dict[str, Path]:
     """Write ``metrics.json``, ``tracks.geojson``, ``comparison.png`` (and the GIF).
 
-    The set replaces the folder's content as a whole, with a
-    ``manifest.json`` (:class:`geotrack.outputs.OutputFolder`): on an error
-    the folder is left as it was.
+    Written as one set with a manifest (:class:`geotrack.outputs.OutputFolder`:
+    it replaces the folder's content, or leaves it as it was on an error).
 
     Parameters
     ----------

@@ -70,8 +70,9 @@ def write_outputs(
 ) -> dict[str, Path]:
     """Write ``metrics.json``, ``tracks.geojson``, ``comparison.png`` (and the GIF).
 
-    Written as one set with a manifest (:class:`geotrack.outputs.OutputFolder`:
-    it replaces the folder's content, or leaves it as it was on an error).
+    The set replaces the folder's content as a whole, with a
+    ``manifest.json`` (:class:`geotrack.outputs.OutputFolder`): on an error
+    the folder is left as it was.
 
     Parameters
     ----------

@@ -120,13 +120,8 @@ def run_strategy(
     if strategy not in STRATEGIES:
         raise InputError(f"unknown strategy {strategy!r}; choose from {', '.join(STRATEGIES)}")
     period = float(plan_config.t_opt_s)
-    per_seg = round(period / sim.dt_s)  # dt steps between replans
-    if per_seg < 1 or abs(per_seg * sim.dt_s - period) > 1e-9 * period:
-        raise InputError(
-            f"the replanning period t_opt = {period:g} s must be a whole multiple of "
-            f"dt = {sim.dt_s:g} s"
-        )
-    n_steps = _n_steps(sim)
+    per_seg = replan_steps(plan_config, sim)
+    n_steps = mission_steps(sim)
     n_seg = -(-n_steps // per_seg)
     estimate = TargetEstimate.start(track.position(0.0))
     orbit = centred_orbit(world, estimate.last_xy, plan_config)
@@ -248,7 +243,7 @@ def check_mission_memory(sim: SimConfig, n_uavs: int, n_strategies: int) -> None
         :func:`geotrack.limits.memory_budget`; the message says how many time
         steps fit.
     """
-    steps = _n_steps(sim) + 1
+    steps = mission_steps(sim) + 1
     per_step = _BYTES_PER_STEP * (1 + n_strategies) + _BYTES_PER_UAV_STEP * n_uavs * n_strategies
     fits = int(memory_budget() // per_step)
     check_memory(
@@ -260,7 +255,25 @@ def check_mission_memory(sim: SimConfig, n_uavs: int, n_strategies: int) -> None
     )
 
 
-def _n_steps(sim: SimConfig) -> int:
+def replan_steps(plan_config: PlanConfig, sim: SimConfig) -> int:
+    """The ``dt`` steps between replans: ``t_opt / dt``, refused unless a whole number.
+
+    Raises
+    ------
+    InputError
+        ``plan_config.t_opt_s`` not a whole multiple of ``sim.dt_s``.
+    """
+    period = float(plan_config.t_opt_s)
+    per_seg = round(period / sim.dt_s)
+    if per_seg < 1 or abs(per_seg * sim.dt_s - period) > 1e-9 * period:
+        raise InputError(
+            f"the replanning period t_opt = {period:g} s must be a whole multiple of "
+            f"dt = {sim.dt_s:g} s"
+        )
+    return int(per_seg)
+
+
+def mission_steps(sim: SimConfig) -> int:
     """Length of the mission in ``dt`` steps (the duration rounded up)."""
     return int(np.ceil(sim.duration_s / sim.dt_s - 1e-9))
 
@@ -317,7 +330,7 @@ def simulate(
             f"orbit radius {r_min:g} m: they could not fly the orbit"
         )
     # a target off the map has no ground height (NaN): its lines of sight would count as clear
-    check_on_map(world, track, "target track", sim.dt_s * np.arange(_n_steps(sim) + 1))
+    check_on_map(world, track, "target track", sim.dt_s * np.arange(mission_steps(sim) + 1))
     runs = {
         s: run_strategy(world, track, s, plan_config, sim, progress=progress) for s in strategies
     }

@@ -45,7 +45,13 @@ import numpy as np
 
 from geotrack.closedloop.config import SimConfig
 from geotrack.closedloop.flight import FlightState, fly
-from geotrack.closedloop.loop import FOLIAGE_STREAM, check_mission_memory, initial_state
+from geotrack.closedloop.loop import (
+    FOLIAGE_STREAM,
+    check_mission_memory,
+    initial_state,
+    mission_steps,
+    replan_steps,
+)
 from geotrack.closedloop.loop import target_xyz as track_xyz
 from geotrack.closedloop.metrics import loss_durations
 from geotrack.closedloop.observation import TargetEstimate, motion_samples
@@ -313,13 +319,7 @@ def run_targets(
             f"shape {plan_config.shape!r}: the closed loop flies circles", params=("shape",)
         )
     period, n = float(plan_config.t_opt_s), int(plan_config.n_uavs)
-    per_seg = round(period / sim.dt_s)
-    if per_seg < 1 or abs(per_seg * sim.dt_s - period) > 1e-9 * period:
-        raise InputError(
-            f"the replanning period t_opt = {period:g} s must be a whole multiple of "
-            f"dt = {sim.dt_s:g} s"
-        )
-    n_steps = int(np.ceil(sim.duration_s / sim.dt_s - 1e-9))
+    per_seg, n_steps = replan_steps(plan_config, sim), mission_steps(sim)
     check_mission_memory(sim, n * len(tracks), 1)
     for k, track in enumerate(tracks):
         check_on_map(world, track, f"target track {k}", sim.dt_s * np.arange(n_steps + 1))

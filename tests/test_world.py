@@ -241,6 +241,51 @@ def test_overhang_with_min_height():
     np.testing.assert_allclose(c, [1.5, -2.0, 3.0, 4.0], atol=1e-5)
 
 
+@pytest.mark.parametrize("dem", [False, True])
+def test_paths_clear_is_the_decision_of_every_clearance(tmp_path, dem):
+    # Circles of every kind over towers, a 120 m wide slab (a point deep inside it is more
+    # than 30 m from every face) and an overhang, on flat ground or a slope, at altitudes
+    # 5 cm either side of the thresholds: World.paths_clear, which skips the distances its
+    # Lipschitz bounds settle, decides as every point's World.clearance does.
+    ox, oy = 500_000.0, 4_500_000.0
+    terrain = None
+    if dem:
+        slope = write_dem(tmp_path, lambda x, y: 0.05 * x + 0 * y, (-600, -600, 600, 600), res=10)
+        terrain = read_dem(slope, crs=UTM33)
+    rng = np.random.default_rng(7)
+    polys = [box(x, y, x + 15, y + 15) for x, y in rng.uniform(-300, 300, (40, 2))]
+    polys += [box(-60, 200, 60, 320), box(200, -100, 230, -70)]
+    heights = list(rng.uniform(10, 140, 40)) + [100.0, 60.0]
+    mins = [0.0] * 41 + [40.0]
+    w = world_of(polys, heights, mins, terrain=terrain, shift=(ox, oy))
+    m, n = 300, 160
+    centres = np.array([ox, oy]) + rng.uniform(-300, 300, (m, 2))
+    radii = rng.uniform(20, 150, m)
+    theta = 2 * np.pi * np.arange(n) / n
+    alt = rng.choice([20.0, 50.0, 70.0, 90.0, 130.0, 170.0], m)[:, None]
+    alt = alt + rng.choice([-0.05, 0.0, 0.05], (m, 1))
+    pts = np.stack(
+        [
+            centres[:, :1] + radii[:, None] * np.cos(theta),
+            centres[:, 1:] + radii[:, None] * np.sin(theta),
+            np.broadcast_to(alt, (m, n)),
+        ],
+        axis=-1,
+    )
+    margin = np.pi * radii / n
+    every = w.clearance(pts.reshape(-1, 3)).reshape(m, n)
+    expect = (every - margin[:, None] >= 30.0).all(axis=1)
+    assert 20 < expect.sum() < m - 20  # both answers occur
+    assert (every < 0).any(axis=1).sum() > 5  # paths through solids
+    assert (every < -35.0).any()  # ... and points deep inside the slab, far from every face
+    assert w.paths_clear(pts, 30.0, margin).tolist() == expect.tolist()
+    # scattered points (no path order) and a zero clearance decide alike
+    shuffled = pts[:, rng.permutation(n)]
+    assert w.paths_clear(shuffled, 30.0, margin).tolist() == expect.tolist()
+    zero = (every >= 0.0).all(axis=1)
+    assert w.paths_clear(pts, 0.0, np.zeros(m)).tolist() == zero.tolist()
+
+
 # ----------------------------------------------------------------------- terrain
 def ridge(height):
     """Ground 0 except a ridge along x = 0 (local m), peak ``height``, 50 m half-width."""

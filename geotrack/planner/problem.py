@@ -159,9 +159,8 @@ class OrbitProblem:
         ok = self.over_dem(pts)
         above = np.asarray(altitudes, dtype=float) - self.world.z_range[1] - BOUND_TOL_M
         exact = ok & (above - half < self.config.clearance_m)
-        if exact.any():
-            clear = self.min_clearance(pts[exact])
-            ok[exact] = clear - half[exact] >= self.config.clearance_m
+        if exact.any():  # the decision only: World.paths_clear skips the distances bounds settle
+            ok[exact] = self.world.paths_clear(pts[exact], self.config.clearance_m, half[exact])
         if self.no_fly is not None:
             lines = shapely.linestrings(np.concatenate([pts, pts[:, :1]], axis=1)[..., :2])
             ok &= ~shapely.intersects(self.no_fly, lines)

@@ -10,6 +10,7 @@ from collections.abc import Iterator
 
 import numpy as np
 import open3d as o3d
+import shapely
 from numpy.typing import ArrayLike, NDArray
 
 from geotrack.errors import InputError
@@ -19,6 +20,11 @@ from geotrack.world.rays import first_non_finite, grid_rays, pair_rays
 #: Length (m) cut from both ends of every segment in :meth:`World.blocked`.
 SEGMENT_EPS_M = 1e-3
 _EPS32 = np.float32(SEGMENT_EPS_M)
+
+#: Stride (points) of the first distances :meth:`World.paths_clear` computes along a path.
+FIRST_STRIDE = 32
+#: Slack (m) of the distance bounds :meth:`World.paths_clear` settles points with (float32 distances).
+CERTIFY_SLACK_M = 0.01
 
 #: Segments per Embree call in :meth:`World.visibility` (bounds the memory used).
 _CHUNK_RAYS = 2_000_000
@@ -174,17 +180,155 @@ class SightLines(GroundQueries):
         p = _points(points, "points")
         if first_non_finite(p) >= 0:
             raise _non_finite({"points": p})
+        d = self._distance(p)
+        return np.where(self._inside(p), -d, d)
+
+    def paths_clear(
+        self, paths: ArrayLike, clearance_m: float, margin_m: ArrayLike
+    ) -> NDArray[np.bool_]:
+        """Whether every point of each path clears the obstacles: the decision of :meth:`clearance`.
+
+        Row ``i`` passes when ``clearance(p) - margin_m[i] >= clearance_m`` at
+        each of its points ``p`` (the same float64 expression as on
+        :meth:`clearance`'s values), but without computing every distance:
+        the distance to the obstacle surfaces is 1-Lipschitz, so a point at
+        distance ``d`` from the surfaces puts every point within ``e`` of it at
+        least ``d - e`` away. The distances are computed on every
+        :data:`FIRST_STRIDE`-th point of each path first, then on halving
+        strides only at the points those bounds do not settle (with a slack of
+        :data:`CERTIFY_SLACK_M` for the float32 distances) and only on the
+        paths not yet refused; at stride 1 every point left is computed. The
+        inside test (building solids, below the ground) runs on every point,
+        against the footprints whose boxes and height ranges meet the path's.
+
+        Parameters
+        ----------
+        paths : array_like of float, shape (M, P, 3)
+            Points of M paths (m, World CRS); neighbours in a row should be
+            close (points along a path) for the bounds to settle many.
+        clearance_m : float
+            Required clearance (m).
+        margin_m : array_like of float, shape (M,)
+            Extra clearance (m) per path (e.g. the Lipschitz margin between
+            check points).
+
+        Returns
+        -------
+        ndarray of bool, shape (M,)
+            Equal to ``(clearance(pts) - margin_m[:, None] >= clearance_m).all(axis=1)``.
+
+        Raises
+        ------
+        InputError
+            A point with a NaN or infinite coordinate.
+
+        Examples
+        --------
+        >>> import geopandas as gpd, shapely
+        >>> from geotrack.world import World
+        >>> box = gpd.GeoDataFrame({"height_m": [50.0]}, geometry=[shapely.box(0, 0, 10, 10)],
+        ...                        crs="EPSG:32633")
+        >>> world = World.from_geodataframe(box)
+        >>> paths = [[[5, -20, 20], [5, -40, 20]], [[5, -20, 60], [5, 5, 60]]]
+        >>> world.paths_clear(paths, 15.0, [0.0, 0.0]).tolist()  # 20 m from the wall; 10 m over the roof
+        [True, False]
+        """
+        pts = np.ascontiguousarray(paths, dtype=np.float64)
+        if pts.ndim != 3 or pts.shape[2] != 3:
+            raise InputError(f"paths: expected an (M, P, 3) array of points, got {pts.shape}")
+        m, n = pts.shape[:2]
+        flat = pts.reshape(-1, 3)
+        if first_non_finite(flat) >= 0:
+            raise _non_finite({"paths": flat})
+        margin = np.broadcast_to(np.asarray(margin_m, dtype=np.float64), (m,))[:, None]
+        inside = self._inside(flat, self._maybe_in_footprint(pts)).reshape(m, n)
+        dist = np.full((m, n), np.nan)  # the distances computed (NaN: not computed)
+        low = np.full((m, n), -np.inf)  # lower bounds of the distances
+        ok = np.ones(m, dtype=bool)
+
+        def compute(todo: NDArray[np.bool_]) -> None:
+            """Distances of the points ``todo`` (M, P); refuse the rows where one fails."""
+            r, c = np.nonzero(todo)
+            d = self._distance(flat[r * n + c])
+            dist[r, c] = d
+            clear = np.where(inside[r, c], -d, d)
+            bad = np.zeros(m, dtype=bool)
+            bad[r[~(clear - margin[r, 0] >= clearance_m)]] = True
+            ok[bad] = False
+
+        compute(inside & ok[:, None])  # inside: never settled by a bound
+        stride = max(1, FIRST_STRIDE)
+        while stride > n // 2 and stride > 1:
+            stride //= 2
+        j = np.arange(n)
+        while True:
+            grid = np.zeros(n, dtype=bool)
+            grid[::stride] = True
+            settled = ~inside & (low - margin >= clearance_m + CERTIFY_SLACK_M)
+            compute(grid[None, :] & ok[:, None] & np.isnan(dist) & ~settled)
+            if stride == 1 or not ok.any():
+                return ok
+            # bounds from the two nearest grid points of each point (the path is closed),
+            # on the rows still open
+            live = np.flatnonzero(ok & (np.isnan(dist) & ~settled).any(axis=1))
+            if not len(live):
+                return ok
+            p, lo = pts[live], low[live]
+            for a in ((j // stride) * stride, ((j // stride + 1) * stride) % n):
+                diff = p - p[:, a]
+                gap = np.sqrt(np.einsum("mpk,mpk->mp", diff, diff))
+                lo = np.fmax(lo, dist[live][:, a] - gap)
+            low[live] = lo
+            stride //= 2
+
+    def _distance(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Unsigned distance (m) from finite points (N, 3) to the nearest obstacle surface."""
         q = (p - self.origin).astype(np.float32)
         d = self.scene.compute_distance(o3d.core.Tensor(q)).numpy().astype(np.float64)
-        ground = self.ground_z(p[:, 0], p[:, 1])
         if self.terrain is None:
             d = np.minimum(d, np.abs(p[:, 2]))
-        below = p[:, 2] < np.where(np.isnan(ground), -np.inf, ground)
-        i, j = self._solids_containing(p[:, 0], p[:, 1])
+        return d
+
+    def _inside(
+        self, p: NDArray[np.float64], maybe: NDArray[np.bool_] | None = None
+    ) -> NDArray[np.bool_]:
+        """Whether points (N, 3) lie inside a building solid or below the ground.
+
+        ``maybe`` (N,): the points that can lie in a footprint (the others are
+        known to lie outside every footprint's box or height range); default all.
+        """
+        ground = self.ground_z(p[:, 0], p[:, 1])
+        inside = p[:, 2] < np.where(np.isnan(ground), -np.inf, ground)
+        idx = np.arange(len(p)) if maybe is None else np.flatnonzero(maybe)
+        i, j = self._solids_containing(p[idx, 0], p[idx, 1])
+        i = idx[i]
         z = p[i, 2]
         within = (self.buildings["base_m"].to_numpy()[j] <= z) & (
             z <= self.buildings["top_m"].to_numpy()[j]
         )
-        inside = below
         inside[i[within]] = True
-        return np.where(inside, -d, d)
+        return inside
+
+    def _maybe_in_footprint(self, pts: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Points of paths (M, P, 3) inside the box of a footprint whose height range meets theirs.
+
+        Returns (M * P,). One STRtree query with the paths' boxes; a point in
+        a footprint of its height is in this set (exact prefilter).
+        """
+        m, n = pts.shape[:2]
+        lo, hi = pts.min(axis=1), pts.max(axis=1)  # (M, 3)
+        rows, cols = self._tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
+        base = self.buildings["base_m"].to_numpy()[cols]
+        top = self.buildings["top_m"].to_numpy()[cols]
+        keep = (base <= hi[rows, 2]) & (top >= lo[rows, 2])
+        rows, cols = rows[keep], cols[keep]
+        maybe = np.zeros((m, n), dtype=bool)
+        if len(rows):
+            box = shapely.bounds(self._tree.geometries[cols])  # (K, 4)
+            x, y = pts[rows, :, 0], pts[rows, :, 1]  # (K, P)
+            hit = (
+                (x >= box[:, :1]) & (x <= box[:, 2:3]) & (y >= box[:, 1:2]) & (y <= box[:, 3:4])
+            )
+            k, c = np.nonzero(hit)
+            maybe[rows[k], c] = True
+        return maybe.reshape(-1)

@@ -261,9 +261,11 @@ def test_paths_clear_is_the_decision_of_every_clearance(tmp_path, dem):
     m, n = 300, 160
     centres = np.array([ox, oy]) + rng.uniform(-300, 300, (m, 2))
     radii = rng.uniform(20, 150, m)
+    centres[:5], radii[:5] = [ox, oy + 260.0], [5.0, 10.0, 15.0, 20.0, 25.0]  # in the slab
     theta = 2 * np.pi * np.arange(n) / n
     alt = rng.choice([20.0, 50.0, 70.0, 90.0, 130.0, 170.0], m)[:, None]
     alt = alt + rng.choice([-0.05, 0.0, 0.05], (m, 1))
+    alt[:5] = 50.0
     pts = np.stack(
         [
             centres[:, :1] + radii[:, None] * np.cos(theta),

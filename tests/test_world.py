@@ -254,14 +254,14 @@ def test_paths_clear_is_the_decision_of_every_clearance(tmp_path, dem):
         terrain = read_dem(slope, crs=UTM33)
     rng = np.random.default_rng(7)
     polys = [box(x, y, x + 15, y + 15) for x, y in rng.uniform(-300, 300, (40, 2))]
-    polys += [box(-60, 200, 60, 320), box(200, -100, 230, -70)]
+    polys += [box(330, -60, 450, 60), box(200, -100, 230, -70)]
     heights = list(rng.uniform(10, 140, 40)) + [100.0, 60.0]
     mins = [0.0] * 41 + [40.0]
     w = world_of(polys, heights, mins, terrain=terrain, shift=(ox, oy))
     m, n = 300, 160
     centres = np.array([ox, oy]) + rng.uniform(-300, 300, (m, 2))
     radii = rng.uniform(20, 150, m)
-    centres[:5], radii[:5] = [ox, oy + 260.0], [5.0, 10.0, 15.0, 20.0, 25.0]  # in the slab
+    centres[:5], radii[:5] = [ox + 390.0, oy], [5.0, 10.0, 15.0, 20.0, 25.0]  # in the slab
     theta = 2 * np.pi * np.arange(n) / n
     alt = rng.choice([20.0, 50.0, 70.0, 90.0, 130.0, 170.0], m)[:, None]
     alt = alt + rng.choice([-0.05, 0.0, 0.05], (m, 1))

@@ -190,3 +190,45 @@ def test_rollout_flies_each_future_as_fly_does_segment_by_segment():
             logs.append(log.xyz)
         np.testing.assert_allclose(got[j], np.concatenate(logs), atol=1e-9)
     assert not np.allclose(got[0], got[1])
+
+
+def _numpy_rollout(state, centres, radii, altitudes, phases, segment_s, wind, dt_s, substeps):
+    """The numpy integration the compiled kernel replaced: ``_advance`` sub-step by sub-step."""
+    from geotrack.closedloop.flight import Guidance, _advance
+
+    wind = np.asarray(wind, float)
+    n_fut, n_seg = centres.shape[:2]
+    per_seg = int(round(segment_s / dt_s))
+    xyz = np.broadcast_to(state.xyz, (n_fut, *state.xyz.shape)).copy()
+    psi = np.broadcast_to(state.heading_rad, (n_fut, len(state.heading_rad))).copy()
+    v = np.broadcast_to(state.airspeed_mps, psi.shape).copy()
+    out = np.empty((n_fut, n_seg * per_seg, *state.xyz.shape))
+    for k in range(n_seg):
+        prev = None
+        for j in range(per_seg):
+            for _ in range(substeps):
+                xyz, psi, v, prev, _ = _advance(
+                    xyz, psi, v, prev, centres[:, k], radii, altitudes, phases, AIRCRAFT,
+                    Guidance(), wind, dt_s / substeps,
+                )  # fmt: skip
+            out[:, k * per_seg + j] = xyz
+    return out
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 9])
+@pytest.mark.parametrize("wind", [(0.0, 0.0), (4.0, -3.0)])
+def test_the_compiled_integration_is_the_numpy_one_bit_for_bit(n, wind):
+    # 30 futures of UAVs off their orbits (one on the centre itself), 3 segments: the
+    # compiled kernel (up to 7 UAVs; 9 takes the numpy path) gives the same bits
+    rng = np.random.default_rng(n)
+    xyz = rng.uniform(-300, 300, (n, 3)) + [0, 0, 120]
+    state = FlightState(xyz, rng.uniform(-np.pi, np.pi, n), np.full(n, 25.0), np.zeros(n))
+    centres = rng.uniform(-200, 200, (30, 3, 2))
+    centres[0] = xyz[0, :2]
+    radii, altitudes = rng.uniform(100, 200, 30), rng.uniform(80, 160, 30)
+    phases = rng.uniform(0, 2 * np.pi, (30, n))
+    got = rollout(
+        state, centres, radii, altitudes, phases, 4.0, AIRCRAFT, wind_xy=wind, dt_s=1.0, substeps=4
+    )
+    want = _numpy_rollout(state, centres, radii, altitudes, phases, 4.0, wind, 1.0, 4)
+    assert np.array_equal(got, want)

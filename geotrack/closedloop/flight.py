@@ -34,6 +34,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from geotrack.config import DEFAULT_AIRSPEED_MPS, DEFAULT_TURN_RADIUS_M
 from geotrack.errors import InputError
@@ -312,20 +313,17 @@ def fly(
     wind = _check_wind(wind_xy, aircraft)
     m = int(round(duration_s / dt_s))
     h = dt_s / substeps
-    n = len(state.heading_rad)
-    xyz, psi = state.xyz.copy(), state.heading_rad.copy()
-    v, dist = state.airspeed_mps.copy(), state.distance_m.copy()
-    centre, radius = np.asarray(orbit.centre_xy, float), np.asarray(orbit.radius_m, float)
-    altitude, phases = np.asarray(orbit.altitude_m, float), np.asarray(orbit.phases_rad, float)
-    log_xyz, log_psi, log_v = np.empty((m, n, 3)), np.empty((m, n)), np.empty((m, n))
-    prev_cmd = None
-    for k in range(m):
-        for _ in range(substeps):
-            xyz, psi, v, prev_cmd, step = _advance(
-                xyz, psi, v, prev_cmd, centre, radius, altitude, phases, aircraft, guidance, wind, h
-            )
-            dist += step
-        log_xyz[k], log_psi[k], log_v[k] = xyz, psi, v
+    xyz, psi = state.xyz[None].copy(), state.heading_rad[None].copy()
+    v, dist = state.airspeed_mps[None].copy(), state.distance_m[None].copy()
+    centre = np.asarray(orbit.centre_xy, float).reshape(1, 1, 2)
+    radius, altitude = np.array([orbit.radius_m], float), np.array([orbit.altitude_m], float)
+    phases = np.asarray(orbit.phases_rad, float)[None]
+    log_xyz, log_psi, log_v = _integrate(
+        xyz, psi, v, dist, centre, radius, altitude, phases, m, aircraft, guidance, wind, h,
+        substeps,
+    )  # fmt: skip
+    xyz, psi, v, dist = xyz[0], psi[0], v[0], dist[0]
+    log_xyz, log_psi, log_v = log_xyz[0], log_psi[0], log_v[0]
     times = t0_s + dt_s * np.arange(1, m + 1)
     return FlightState(xyz, psi, v, dist), FlightLog(times, log_xyz, log_psi, log_v)
 
@@ -387,19 +385,14 @@ def rollout(
     xyz = np.broadcast_to(state.xyz, (n_fut, *state.xyz.shape)).copy()
     psi = np.broadcast_to(state.heading_rad, (n_fut, len(state.heading_rad))).copy()
     v = np.broadcast_to(state.airspeed_mps, psi.shape).copy()
-    radius, altitude = np.asarray(radii_m, float), np.asarray(altitudes_m, float)
-    phases = np.asarray(phases_rad, float)
-    out = np.empty((n_fut, n_seg * per_seg, *state.xyz.shape))
-    for k in range(n_seg):
-        prev_cmd = None
-        for j in range(per_seg):
-            for _ in range(substeps):
-                xyz, psi, v, prev_cmd, _ = _advance(
-                    xyz, psi, v, prev_cmd, centres[:, k], radius, altitude, phases, aircraft,
-                    guidance, wind, h,
-                )  # fmt: skip
-            out[:, k * per_seg + j] = xyz
-    return out
+    radius = np.ascontiguousarray(radii_m, float)
+    altitude = np.ascontiguousarray(altitudes_m, float)
+    phases = np.ascontiguousarray(phases_rad, float)
+    dist = np.zeros(psi.shape)
+    return _integrate(
+        xyz, psi, v, dist, centres, radius, altitude, phases, per_seg, aircraft, guidance, wind,
+        h, substeps,
+    )[0]
 
 
 def _check_wind(wind_xy: np.ndarray | tuple[float, float], aircraft: FixedWing) -> np.ndarray:
@@ -462,6 +455,173 @@ def _advance(
     out[..., 1] = xyz[..., 1] + dy
     out[..., 2] = xyz[..., 2] + dz
     return out, _wrap(psi + omega * h), v, cmd, np.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+#: Fleets up to this size integrate in the compiled kernel (:func:`_integrate`), whose
+#: sums over the fleet add in the order numpy's do below eight terms; larger ones in numpy.
+_KERNEL_MAX_UAVS = 7
+
+
+def _integrate(
+    xyz: np.ndarray,
+    psi: np.ndarray,
+    v: np.ndarray,
+    dist: np.ndarray,
+    centres: np.ndarray,
+    radius: np.ndarray,
+    altitude: np.ndarray,
+    phases: np.ndarray,
+    per_seg: int,
+    aircraft: FixedWing,
+    guidance: Guidance,
+    wind: np.ndarray,
+    h: float,
+    substeps: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fly ``F`` fleets through ``K`` segments of ``per_seg`` logged steps of ``substeps``
+    sub-steps of ``h`` seconds (the guidance's feed-forward restarting at each segment).
+
+    ``xyz`` (F, n, 3), ``psi``, ``v``, ``dist`` (F, n) are updated in place;
+    ``centres`` (F, K, 2), ``radius``, ``altitude`` (F,), ``phases`` (F, n):
+    the orbit of each fleet in each segment. Returns the logs (F, K * per_seg,
+    n, 3) of positions and (F, K * per_seg, n) of headings and airspeeds. The
+    compiled kernel makes the float64 operations of :func:`_advance` in the
+    same order (the same bits; ``tests/test_closedloop.py``); fleets of more
+    than :data:`_KERNEL_MAX_UAVS` use :func:`_advance` itself.
+    """
+    f, n = psi.shape
+    k = centres.shape[1]
+    log_xyz = np.empty((f, k * per_seg, n, 3))
+    log_psi, log_v = np.empty((f, k * per_seg, n)), np.empty((f, k * per_seg, n))
+    if n <= _KERNEL_MAX_UAVS:
+        limits = np.array(
+            [
+                aircraft.airspeed_mps, aircraft.v_min, aircraft.v_max, aircraft.min_turn_radius_m,
+                aircraft.climb_rate_mps, guidance.k_phase, guidance.k_heading,
+                guidance.k_altitude,
+            ]
+        )  # fmt: skip
+        _fly_kernel(
+            xyz, psi, v, dist, np.ascontiguousarray(centres, dtype=float), radius, altitude,
+            phases, per_seg, substeps, h, limits, wind, bool(wind.any()), log_xyz, log_psi, log_v,
+        )  # fmt: skip
+        return log_xyz, log_psi, log_v
+    for seg in range(k):
+        prev_cmd = None
+        for j in range(per_seg):
+            for _ in range(substeps):
+                new, psi[:], v[:], prev_cmd, step = _advance(
+                    xyz, psi, v, prev_cmd, centres[:, seg], radius, altitude, phases, aircraft,
+                    guidance, wind, h,
+                )  # fmt: skip
+                xyz[:] = new
+                dist += step
+            i = seg * per_seg + j
+            log_xyz[:, i], log_psi[:, i], log_v[:, i] = xyz, psi, v
+    return log_xyz, log_psi, log_v
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _wrap1(a):  # pragma: no cover - compiled
+    """:func:`_wrap` of one angle: ``pi - mod(pi - a, 2 pi)`` with numpy's float modulo."""
+    b = 2 * np.pi
+    x = np.pi - a
+    m = np.fmod(x, b)
+    if m != 0.0:
+        if (m < 0.0) != (b < 0.0):
+            m += b
+    else:
+        m = np.copysign(0.0, b)
+    return np.pi - m
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _max(a, b):  # pragma: no cover - compiled
+    """``np.maximum`` of two floats (NaN propagates)."""
+    return a if (a >= b or a != a) else b
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _min(a, b):  # pragma: no cover - compiled
+    """``np.minimum`` of two floats (NaN propagates)."""
+    return a if (a <= b or a != a) else b
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _fly_kernel(
+    xyz, psi, v, dist, centres, radius, altitude, phases, per_seg, substeps, h, limits, wind,
+    windy, log_xyz, log_psi, log_v,
+):  # pragma: no cover - compiled
+    """The loops of :func:`_integrate`, one UAV at a time, as :func:`_advance` computes."""
+    speed, v_min, v_max, r_turn, climb_max, k_phase, k_heading, k_alt = limits
+    wx, wy = wind[0], wind[1]
+    nf, n = psi.shape
+    g0, g1 = np.empty(n), np.empty(n)
+    ang, cmd, prev = np.empty(n), np.empty(n), np.empty(n)
+    for f in range(nf):
+        rd, alt = radius[f], altitude[f]
+        for seg in range(centres.shape[1]):
+            cx, cy = centres[f, seg, 0], centres[f, seg, 1]
+            have_prev = False
+            for j in range(per_seg):
+                for _ in range(substeps):
+                    for i in range(n):  # the guidance field (field_direction)
+                        x = xyz[f, i, 0] - cx
+                        y = xyz[f, i, 1] - cy
+                        r2 = x * x + y * y
+                        r = np.sqrt(r2)
+                        if r == 0:
+                            g0[i], g1[i] = 1.0, 0.0
+                        else:
+                            den = r * (r2 + rd * rd)
+                            g0[i] = -(x * (r2 - rd * rd) + y * 2.0 * r * rd) / den
+                            g1[i] = -(y * (r2 - rd * rd) - x * 2.0 * r * rd) / den
+                        ang[i] = np.arctan2(y, x) - phases[f, i]
+                    if n > 1:  # phase keeping (phase_errors)
+                        s, c = np.sin(ang[0]), np.cos(ang[0])
+                        for i in range(1, n):
+                            s += np.sin(ang[i])
+                            c += np.cos(ang[i])
+                        ref = np.arctan2(s, c)
+                        for i in range(n):
+                            vg = speed * _max(1 - k_phase * _wrap1(ang[i] - ref), 0.0)
+                            gx, gy = vg * g0[i] - wx, vg * g1[i] - wy
+                            v[f, i] = _min(_max(np.sqrt(gx * gx + gy * gy), v_min), v_max)
+                    for i in range(n):
+                        if windy:  # wind_corrected_heading
+                            w_along = g0[i] * wx + g1[i] * wy
+                            cx0, cx1 = wx - w_along * g0[i], wy - w_along * g1[i]
+                            vi = v[f, i]
+                            along = np.sqrt(_max(vi * vi - (cx0 * cx0 + cx1 * cx1), 0.0))
+                            cmd_i = np.arctan2(along * g1[i] - cx1, along * g0[i] - cx0)
+                        else:
+                            cmd_i = np.arctan2(g1[i], g0[i])
+                        ff = _wrap1(cmd_i - prev[i]) / h if have_prev else 0.0
+                        prev[i] = cmd_i
+                        cmd[i] = cmd_i
+                        w_max = v[f, i] / r_turn
+                        omega = _min(_max(ff + k_heading * _wrap1(cmd_i - psi[f, i]), -w_max), w_max)
+                        climb = _min(_max(k_alt * (alt - xyz[f, i, 2]), -climb_max), climb_max)
+                        u = omega * h / (2 * np.pi)
+                        u = np.pi * (u if u != 0 else 1.0e-20)
+                        chord = v[f, i] * h * (np.sin(u) / u)
+                        mid = psi[f, i] + 0.5 * omega * h
+                        dx = chord * np.cos(mid) + wx * h
+                        dy = chord * np.sin(mid) + wy * h
+                        dz = climb * h
+                        xyz[f, i, 0] += dx
+                        xyz[f, i, 1] += dy
+                        xyz[f, i, 2] += dz
+                        psi[f, i] = _wrap1(psi[f, i] + omega * h)
+                        dist[f, i] += np.sqrt(dx * dx + dy * dy + dz * dz)
+                    have_prev = True
+                at = seg * per_seg + j
+                for i in range(n):
+                    log_xyz[f, at, i, 0] = xyz[f, i, 0]
+                    log_xyz[f, at, i, 1] = xyz[f, i, 1]
+                    log_xyz[f, at, i, 2] = xyz[f, i, 2]
+                    log_psi[f, at, i] = psi[f, i]
+                    log_v[f, at, i] = v[f, i]
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:

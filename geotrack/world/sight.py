@@ -303,11 +303,18 @@ class SightLines(GroundQueries):
         i, j = self._solids_containing(p[idx, 0], p[idx, 1])
         i = idx[i]
         z = p[i, 2]
-        within = (self.buildings["base_m"].to_numpy()[j] <= z) & (
-            z <= self.buildings["top_m"].to_numpy()[j]
-        )
-        inside[i[within]] = True
+        base, top = self._solid_z()
+        inside[i[(base[j] <= z) & (z <= top[j])]] = True
         return inside
+
+    def _solid_z(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The buildings' ``base_m`` and ``top_m`` (m) as arrays, read once."""
+        cached = self.__dict__.get("_solid_z_arrays")
+        if cached is None:
+            b = self.buildings
+            cached = (b["base_m"].to_numpy(np.float64), b["top_m"].to_numpy(np.float64))
+            self.__dict__["_solid_z_arrays"] = cached
+        return cached
 
     def _maybe_in_footprint(self, pts: NDArray[np.float64]) -> NDArray[np.bool_]:
         """Points of paths (M, P, 3) inside the box of a footprint whose height range meets theirs.
@@ -318,9 +325,8 @@ class SightLines(GroundQueries):
         m, n = pts.shape[:2]
         lo, hi = pts.min(axis=1), pts.max(axis=1)  # (M, 3)
         rows, cols = self._tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
-        base = self.buildings["base_m"].to_numpy()[cols]
-        top = self.buildings["top_m"].to_numpy()[cols]
-        keep = (base <= hi[rows, 2]) & (top >= lo[rows, 2])
+        base, top = self._solid_z()
+        keep = (base[cols] <= hi[rows, 2]) & (top[cols] >= lo[rows, 2])
         rows, cols = rows[keep], cols[keep]
         maybe = np.zeros((m, n), dtype=bool)
         if len(rows):

@@ -241,7 +241,10 @@ class SightLines(GroundQueries):
         if first_non_finite(flat) >= 0:
             raise _non_finite({"paths": flat})
         margin = np.broadcast_to(np.asarray(margin_m, dtype=np.float64), (m,))[:, None]
-        inside = self._inside(flat, self._maybe_in_footprint(pts)).reshape(m, n)
+        if flat[:, 2].min() > self.z_range[1]:  # above every roof and the ground
+            inside = np.zeros((m, n), dtype=bool)
+        else:
+            inside = self._inside(flat, self._maybe_in_footprint(pts)).reshape(m, n)
         dist = np.full((m, n), np.nan)  # the distances computed (NaN: not computed)
         low = np.full((m, n), -np.inf)  # lower bounds of the distances
         ok = np.ones(m, dtype=bool)
@@ -249,6 +252,8 @@ class SightLines(GroundQueries):
         def compute(todo: NDArray[np.bool_]) -> None:
             """Distances of the points ``todo`` (M, P); refuse the rows where one fails."""
             r, c = np.nonzero(todo)
+            if not len(r):
+                return
             d = self._distance(flat[r * n + c])
             dist[r, c] = d
             clear = np.where(inside[r, c], -d, d)

@@ -5,7 +5,8 @@ evaluation's free walk from the map's default start) of ``--duration`` seconds w
 UAVs (sensor range 400 m, the CLI's defaults otherwise) in this process, and prints per
 strategy the wall time of each replan (median, p95, max) and the CPU time of the process
 per replan (user + system of every thread: Embree's too), which other jobs on a shared
-machine disturb less than the wall time.
+machine disturb less than the wall time, and the throughput of the whole mission (flight,
+lines of sight, bookkeeping included) in mission-seconds per CPU-second.
 
 ``--reference`` flies the same missions a second time, in the same process, on the
 computation the faster paths replaced: every clearance distance
@@ -104,7 +105,7 @@ def fly(world: World, strategy: str, runs: int, duration: float) -> dict:
     def timed_make(*args: object) -> Timed:
         return Timed(made(*args), wall, cpu)  # type: ignore[arg-type]
 
-    centres, seen = [], []
+    centres, seen, mission_cpu = [], [], []
     closed_loop.strategies.make = timed_make  # type: ignore[assignment]
     try:
         for i in range(runs):
@@ -112,12 +113,20 @@ def fly(world: World, strategy: str, runs: int, duration: float) -> dict:
             sim = SimConfig(duration_s=duration, aircraft=FixedWing(cfg.airspeed_mps))
             rng = np.random.default_rng(i)
             track = target_motion(world, default_start(world), duration, cfg, rng)
+            c0 = time.process_time()
             run = run_strategy(world, track, strategy, cfg, sim)
+            mission_cpu.append(time.process_time() - c0)
             centres.append(run.centres_xy)
             seen.append(float(run.seen.any(axis=1).mean()))
     finally:
         closed_loop.strategies.make = made  # type: ignore[assignment]
-    return {"wall": np.array(wall), "cpu": np.array(cpu), "centres": centres, "seen": seen}
+    return {
+        "wall": np.array(wall),
+        "cpu": np.array(cpu),
+        "centres": centres,
+        "seen": seen,
+        "throughput": runs * duration / sum(mission_cpu),
+    }
 
 
 def line(name: str, strategy: str, label: str, r: dict) -> str:
@@ -126,7 +135,7 @@ def line(name: str, strategy: str, label: str, r: dict) -> str:
     return (
         f"| {name} | {strategy} | {label} | {len(w)} | {np.median(w):.0f} | "
         f"{np.percentile(w, 95):.0f} | {w.max():.0f} | {np.median(c):.0f} | "
-        f"{np.percentile(c, 95):.0f} | {np.mean(r['seen']):.4f} |"
+        f"{np.percentile(c, 95):.0f} | {np.mean(r['seen']):.4f} | {r['throughput']:.1f} |"
     )
 
 
@@ -140,8 +149,9 @@ def main() -> None:
     ap.add_argument("--reference", action="store_true", help="also the replaced computation")
     args = ap.parse_args()
     print(f"load average at the start: {os.getloadavg()}", flush=True)
-    head = "| map | strategy | path | replans | wall p50 | p95 | max | CPU p50 | CPU p95 | seen |"
-    print(head + "\n|" + "---|" * 10, flush=True)
+    head = "| map | strategy | path | replans | wall p50 | p95 | max | CPU p50 | CPU p95 | seen "
+    head += "| mission s per CPU s |"
+    print(head + "\n|" + "---|" * 11, flush=True)
     for name in args.maps.split(","):
         world = world_of(name)
         fly(world, "centred", 1, 10.0)  # load the compiled kernels before timing
@@ -153,7 +163,8 @@ def main() -> None:
             with reference_paths():
                 ref = fly(world, strategy, args.runs, args.duration)
             print(line(name, strategy, "reference", ref), flush=True)
-            same = all(np.array_equal(a, b) for a, b in zip(fast["centres"], ref["centres"]))
+            pairs = zip(fast["centres"], ref["centres"], strict=True)
+            same = all(np.array_equal(a, b) for a, b in pairs)
             ratio = np.median(ref["cpu"]) / np.median(fast["cpu"])
             print(
                 f"|  |  | reference / now (CPU medians) {ratio:.2f}; same orbits: {same}; "

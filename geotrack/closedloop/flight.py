@@ -390,8 +390,20 @@ def rollout(
     phases = np.ascontiguousarray(phases_rad, float)
     dist = np.zeros(psi.shape)
     return _integrate(
-        xyz, psi, v, dist, centres, radius, altitude, phases, per_seg, aircraft, guidance, wind,
-        h, substeps,
+        xyz,
+        psi,
+        v,
+        dist,
+        centres,
+        radius,
+        altitude,
+        phases,
+        per_seg,
+        aircraft,
+        guidance,
+        wind,
+        h,
+        substeps,
     )[0]
 
 
@@ -549,8 +561,23 @@ def _min(a, b):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _fly_kernel(
-    xyz, psi, v, dist, centres, radius, altitude, phases, per_seg, substeps, h, limits, wind,
-    windy, log_xyz, log_psi, log_v,
+    xyz,
+    psi,
+    v,
+    dist,
+    centres,
+    radius,
+    altitude,
+    phases,
+    per_seg,
+    substeps,
+    h,
+    limits,
+    wind,
+    windy,
+    log_xyz,
+    log_psi,
+    log_v,
 ):  # pragma: no cover - compiled
     """The loops of :func:`_integrate`, one UAV at a time, as :func:`_advance` computes."""
     speed, v_min, v_max, r_turn, climb_max, k_phase, k_heading, k_alt = limits
@@ -600,7 +627,9 @@ def _fly_kernel(
                         prev[i] = cmd_i
                         cmd[i] = cmd_i
                         w_max = v[f, i] / r_turn
-                        omega = _min(_max(ff + k_heading * _wrap1(cmd_i - psi[f, i]), -w_max), w_max)
+                        omega = _min(
+                            _max(ff + k_heading * _wrap1(cmd_i - psi[f, i]), -w_max), w_max
+                        )
                         climb = _min(_max(k_alt * (alt - xyz[f, i, 2]), -climb_max), climb_max)
                         u = omega * h / (2 * np.pi)
                         u = np.pi * (u if u != 0 else 1.0e-20)

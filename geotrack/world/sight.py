@@ -23,7 +23,7 @@ _EPS32 = np.float32(SEGMENT_EPS_M)
 
 #: Stride (points) of the first distances :meth:`World.paths_clear` computes along a path.
 FIRST_STRIDE = 32
-#: Slack (m) of the distance bounds :meth:`World.paths_clear` settles points with (float32 distances).
+#: Slack (m) of the bounds :meth:`World.paths_clear` settles points with (float32 distances).
 CERTIFY_SLACK_M = 0.01
 
 #: Segments per Embree call in :meth:`World.visibility` (bounds the memory used).
@@ -229,8 +229,9 @@ class SightLines(GroundQueries):
         >>> box = gpd.GeoDataFrame({"height_m": [50.0]}, geometry=[shapely.box(0, 0, 10, 10)],
         ...                        crs="EPSG:32633")
         >>> world = World.from_geodataframe(box)
+        >>> # 20 m from a wall; then 10 m over the roof
         >>> paths = [[[5, -20, 20], [5, -40, 20]], [[5, -20, 60], [5, 5, 60]]]
-        >>> world.paths_clear(paths, 15.0, [0.0, 0.0]).tolist()  # 20 m from the wall; 10 m over the roof
+        >>> world.paths_clear(paths, 15.0, [0.0, 0.0]).tolist()
         [True, False]
         """
         pts = np.ascontiguousarray(paths, dtype=np.float64)
@@ -337,9 +338,7 @@ class SightLines(GroundQueries):
         if len(rows):
             box = shapely.bounds(self._tree.geometries[cols])  # (K, 4)
             x, y = pts[rows, :, 0], pts[rows, :, 1]  # (K, P)
-            hit = (
-                (x >= box[:, :1]) & (x <= box[:, 2:3]) & (y >= box[:, 1:2]) & (y <= box[:, 3:4])
-            )
+            hit = (x >= box[:, :1]) & (x <= box[:, 2:3]) & (y >= box[:, 1:2]) & (y <= box[:, 3:4])
             k, c = np.nonzero(hit)
             maybe[rows[k], c] = True
         return maybe.reshape(-1)

@@ -69,6 +69,15 @@ def _non_finite(points: dict[str, NDArray[np.float64]]) -> InputError:
     raise AssertionError("no non-finite coordinate")  # pragma: no cover - callers checked
 
 
+def _node_window(nodes: NDArray[np.float64], lo: float, hi: float) -> slice:
+    """The nodes of a grid axis (ascending or descending) covering ``[lo, hi]`` and one beyond."""
+    asc = nodes[0] <= nodes[-1]
+    axis = nodes if asc else nodes[::-1]
+    i0 = max(int(np.searchsorted(axis, lo, side="right")) - 2, 0)
+    i1 = min(int(np.searchsorted(axis, hi, side="left")) + 2, len(axis))
+    return slice(i0, i1) if asc else slice(len(axis) - i1, len(axis) - i0)
+
+
 class SightLines(GroundQueries):
     """The line-of-sight methods of :class:`geotrack.world.World` (a mixin).
 
@@ -241,14 +250,28 @@ class SightLines(GroundQueries):
         flat = pts.reshape(-1, 3)
         if first_non_finite(flat) >= 0:
             raise _non_finite({"paths": flat})
-        margin = np.broadcast_to(np.asarray(margin_m, dtype=np.float64), (m,))[:, None]
+        margin = np.broadcast_to(np.asarray(margin_m, dtype=np.float64), (m,))
+        ok = np.ones(m, dtype=bool)
+        # settled by the local heights: clear, without a distance
+        rows = ~self._above_everything_near(pts, clearance_m + margin + CERTIFY_SLACK_M)
+        if rows.any():
+            ok[rows] = self._clear_by_distances(pts[rows], clearance_m, margin[rows, None])
+        return ok
+
+    def _clear_by_distances(
+        self, pts: NDArray[np.float64], clearance_m: float, margin: NDArray[np.float64]
+    ) -> NDArray[np.bool_]:
+        """:meth:`paths_clear` of finite paths (M, P, 3), ``margin`` (M, 1): the distances
+        on halving strides where the Lipschitz bounds do not settle the points."""
+        m, n = pts.shape[:2]
+        flat = pts.reshape(-1, 3)
+        ok = np.ones(m, dtype=bool)
         if flat[:, 2].min() > self.z_range[1]:  # above every roof and the ground
             inside = np.zeros((m, n), dtype=bool)
         else:
             inside = self._inside(flat, self._maybe_in_footprint(pts)).reshape(m, n)
         dist = np.full((m, n), np.nan)  # the distances computed (NaN: not computed)
         low = np.full((m, n), -np.inf)  # lower bounds of the distances
-        ok = np.ones(m, dtype=bool)
 
         def compute(todo: NDArray[np.bool_]) -> None:
             """Distances of the points ``todo`` (M, P); refuse the rows where one fails."""
@@ -286,6 +309,39 @@ class SightLines(GroundQueries):
                 lo = np.fmax(lo, dist[live][:, a] - gap)
             low[live] = lo
             stride //= 2
+
+    def _above_everything_near(
+        self, pts: NDArray[np.float64], reach_m: NDArray[np.float64]
+    ) -> NDArray[np.bool_]:
+        """Paths (M, P, 3) at least ``reach_m`` (M,) above every obstacle within that reach.
+
+        The highest obstacle near a path is bounded by the tops of the footprints
+        whose boxes meet the path's box grown by ``reach_m``, and the highest DEM node
+        of that box grown by one node (a terrain triangle is below its highest
+        vertex) or the ground plane z = 0 without a DEM. A path that high above it
+        clears every obstacle by ``reach_m``: its distances need not be computed.
+        Only for scenes of extruded footprints and terrain (no other layers): else
+        all False.
+        """
+        m = len(pts)
+        if self.layers or not m:
+            return np.zeros(m, dtype=bool)
+        lo, hi = pts.min(axis=1), pts.max(axis=1)  # (M, 3)
+        x0, y0 = lo[:, 0] - reach_m, lo[:, 1] - reach_m
+        x1, y1 = hi[:, 0] + reach_m, hi[:, 1] + reach_m
+        top = np.zeros(m) if self.terrain is None else np.full(m, -np.inf)
+        if len(self.buildings):
+            rows, cols = self._tree.query(shapely.box(x0, y0, x1, y1))
+            np.maximum.at(top, rows, self._solid_z()[1][cols])
+        if self.terrain is not None:
+            t = self.terrain
+            for i in range(m):
+                zx = _node_window(t.x, x0[i], x1[i])
+                zy = _node_window(t.y, y0[i], y1[i])
+                z = t.z[zy][:, zx]
+                # NaN nodes (no data) bound nothing: over_dem refuses those paths
+                top[i] = np.inf if not z.size or np.isnan(z).any() else max(top[i], z.max())
+        return lo[:, 2] - top >= reach_m
 
     def _distance(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
         """Unsigned distance (m) from finite points (N, 3) to the nearest obstacle surface."""

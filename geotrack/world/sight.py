@@ -81,9 +81,11 @@ def _node_window(nodes: NDArray[np.float64], lo: float, hi: float) -> slice:
 class SightLines(GroundQueries):
     """The line-of-sight methods of :class:`geotrack.world.World` (a mixin).
 
-    Attributes used: ``scene`` (Embree), ``origin``, ``terrain`` and the
+    Attributes used: ``scene`` (Embree), ``origin``, ``terrain``, ``layers`` and the
     World's ground and footprint queries.
     """
+
+    layers: dict  # the World's obstacle layers by name (geotrack.world.core.World.layers)
 
     def blocked(self, a: ArrayLike, b: ArrayLike) -> NDArray[np.bool_]:
         """Exact occlusion of the open segments ``a[i] -> b[i]``.

@@ -389,22 +389,8 @@ def rollout(
     altitude = np.ascontiguousarray(altitudes_m, float)
     phases = np.ascontiguousarray(phases_rad, float)
     dist = np.zeros(psi.shape)
-    return _integrate(
-        xyz,
-        psi,
-        v,
-        dist,
-        centres,
-        radius,
-        altitude,
-        phases,
-        per_seg,
-        aircraft,
-        guidance,
-        wind,
-        h,
-        substeps,
-    )[0]
+    orbits = (centres, radius, altitude, phases)
+    return _integrate(xyz, psi, v, dist, *orbits, per_seg, aircraft, guidance, wind, h, substeps)[0]
 
 
 def _check_wind(wind_xy: np.ndarray | tuple[float, float], aircraft: FixedWing) -> np.ndarray:
@@ -560,25 +546,10 @@ def _min(a, b):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _fly_kernel(
-    xyz,
-    psi,
-    v,
-    dist,
-    centres,
-    radius,
-    altitude,
-    phases,
-    per_seg,
-    substeps,
-    h,
-    limits,
-    wind,
-    windy,
-    log_xyz,
-    log_psi,
-    log_v,
-):  # pragma: no cover - compiled
+def _fly_kernel(  # pragma: no cover - compiled
+    xyz, psi, v, dist, centres, radius, altitude, phases, per_seg, substeps, h, limits, wind,
+    windy, log_xyz, log_psi, log_v,
+):  # fmt: skip
     """The loops of :func:`_integrate`, one UAV at a time, as :func:`_advance` computes."""
     speed, v_min, v_max, r_turn, climb_max, k_phase, k_heading, k_alt = limits
     wx, wy = wind[0], wind[1]

@@ -15,8 +15,9 @@ from geotrack_cli.console import echo_json, quiet_option
 from geotrack_cli.map_options import load_world, world_options
 from geotrack_cli.options import json_option, out_option
 
-from geotrack.export.world_mesh import FORMATS, FRAMES, sidecar_path, write_world_mesh
-from geotrack.outputs import check_not_inputs
+from geotrack.export.world_mesh import FORMATS, FRAMES, write_world_mesh
+from geotrack.io.mesh_files import sidecar_path
+from geotrack.outputs import check_not_inputs, listing
 from geotrack.world.source import WorldSource
 
 if TYPE_CHECKING:
@@ -27,7 +28,7 @@ if TYPE_CHECKING:
 @world_options
 @out_option(
     file=True,
-    help=f"Output mesh ({', '.join(FORMATS)}); a <file>.json sidecar is written beside it.",
+    help=f"Output mesh ({', '.join(FORMATS)}); a <stem>.georef.json sidecar is written beside it.",
 )
 @click.option(
     "--frame",
@@ -62,5 +63,5 @@ def mesh(map_source: WorldSource, out: Path, frame: Frame, as_json: bool) -> Non
     click.echo(
         f"mesh     {world.n_triangles:,} triangles ({len(world.buildings)} buildings"
         f"{', terrain' if world.terrain is not None else ''}), {where}\n"
-        f"wrote    {path}, {sidecar}"
+        f"wrote    {listing([path, sidecar])}"
     )

@@ -226,7 +226,7 @@ def plan(
 
     Writes into --out: plan.json (with the inputs it was made from: replay it
     with 'geotrack replan'), orbits.geojson (EPSG:4326), the missions of each
-    UAV K (mission.plan / mission-uavK.plan for QGroundControl, PX4 or
+    UAV K (mission-uavK.plan for QGroundControl, PX4 or
     ArduPilot with --firmware; mission-uavK.waypoints for Mission Planner and
     MAVProxy), plan.png, plan.kml (Google Earth) and manifest.json (with
     --html also report.html); the folder's earlier content is replaced as a whole.

@@ -51,7 +51,7 @@ from geotrack.closedloop.setup import (
 from geotrack.closedloop.summary import simulation_summary_lines
 from geotrack.config import PlanConfig
 from geotrack.limits import MAX_AIRSPEED_MPS, MAX_DT_S, MAX_DURATION_S, MAX_RADIUS_M, MAX_SIM_STEPS
-from geotrack.outputs import OutputFolder
+from geotrack.outputs import OutputFolder, listing
 from geotrack.planner.checks import check_resources
 from geotrack.world.source import WorldSource
 
@@ -80,11 +80,11 @@ def parse_wind(text: str) -> tuple[float, float]:
     return east, north
 
 
-def format_summary(sim: Simulation, files: list[Path]) -> str:
+def format_summary(sim: Simulation, files: list[Path], out: Path) -> str:
     """One line per strategy (:func:`geotrack.closedloop.summary.simulation_summary_lines`),
-    then the files written."""
+    then the files written into ``out`` (:func:`geotrack.outputs.listing`)."""
     rows = simulation_summary_lines(sim.metrics())
-    return "\n".join([*rows, "wrote " + ", ".join(str(f) for f in files)])
+    return "\n".join([*rows, f"wrote    {listing(files, out)}"])
 
 
 def _write_report(out: Path, world: World) -> Path:
@@ -314,7 +314,7 @@ def simulate_command(
                 echo_json(result.metrics)
             else:
                 click.echo(result.paths["summary"].read_text(encoding="utf-8").rstrip())
-                click.echo("wrote " + ", ".join(str(f) for f in result.paths.values()))
+                click.echo(f"wrote    {listing(result.paths.values(), out)}")
             return
         assert folder is not None  # one mission: its folder was entered above
         with progress(total=round(length * len(names)), desc="simulating") as bar:
@@ -333,4 +333,4 @@ def simulate_command(
     if as_json:
         echo_json(sim.metrics())
     else:
-        click.echo(format_summary(sim, list(files.values())))
+        click.echo(format_summary(sim, list(files.values()), out))

@@ -42,7 +42,7 @@ from geotrack.maps.orbits import MapOrbit, map_summary_lines
 from geotrack.maps.raster import MapGrid, Method, Mode
 from geotrack.maps.steps import MapSteps
 from geotrack.maps.visibility import write_visibility_map
-from geotrack.outputs import check_not_inputs
+from geotrack.outputs import check_not_inputs, listing
 from geotrack.sensor import Sensor
 from geotrack.world.source import WorldSource
 
@@ -287,5 +287,5 @@ def visibility(
         "\n".join(lines) + "\n"
         f"time     {summary['seconds']:.2f} s ({summary['method']}: {summary['rays']:,} rays "
         f"for {summary['pairs']:,} cell-waypoint pairs)\n"
-        f"wrote    {summary['tif']}, {summary['png']}" + (f", {summary['html']}" if html else "")
+        f"wrote    {listing([summary[k] for k in ('tif', 'png', 'html') if k in summary])}"
     )

@@ -133,7 +133,7 @@ def test_waypoints_read_back_by_pymavlink_item_by_item(
         else:
             assert loiter.param4 == 0.0
         check_qgc_plan(
-            json.loads(paths["mission" if k == 0 else "mission-uav1"].read_text()), firmware
+            json.loads(paths[f"mission-uav{k}"].read_text()), firmware
         )
 
 

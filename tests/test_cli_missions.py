@@ -31,7 +31,7 @@ def test_firmware_home_step_and_airspeed_reach_every_mission_file(
     doc = json.loads((out / "plan.json").read_text())
     assert doc["mission"]["home"]["x"] == pytest.approx(583_150.0, abs=1e-6)
     assert doc["mission"]["airspeed_mps"] == 22.0 == doc["config"]["airspeed_mps"]
-    for k, name in enumerate(("mission.plan", "mission-uav1.plan")):
+    for k, name in enumerate(("mission-uav0.plan", "mission-uav1.plan")):
         plan = json.loads((out / name).read_text())["mission"]
         assert plan["firmwareType"] == 3 and plan["cruiseSpeed"] == 22.0
         loiter = plan["items"][-1]

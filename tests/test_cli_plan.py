@@ -116,7 +116,7 @@ def test_plan_end_to_end_writes_readable_outputs(city: dict[str, Path]) -> None:
     dist = np.hypot(xy[:, 0] - doc["centre"]["x"], xy[:, 1] - doc["centre"]["y"])
     assert np.abs(dist - 120.0).max() < 0.01
 
-    for name in ("mission.plan", "mission-uav1.plan"):
+    for name in ("mission-uav0.plan", "mission-uav1.plan"):
         mission = json.loads((out / name).read_text())
         (loiter,) = [i for i in mission["mission"]["items"] if i["command"] == 17]
         lat, lon, alt = loiter["params"][4:7]
@@ -242,7 +242,7 @@ def test_demo_writes_the_outputs(tmp_path: Path) -> None:
     assert {p.name for p in out.iterdir()} == {
         "plan.json",
         "orbits.geojson",
-        "mission.plan",
+        "mission-uav0.plan",
         "mission-uav1.plan",
         "mission-uav0.waypoints",
         "mission-uav1.waypoints",
@@ -349,7 +349,7 @@ def test_no_fly_zone_is_avoided_and_becomes_a_geofence(city: dict[str, Path]) ->
     initial = orbits[orbits["kind"] == "initial_orbit"].geometry.iloc[0]
     assert initial.intersects(zone)  # the centred orbit would cross it
     assert not orbits[orbits["kind"] == "orbit"].geometry.iloc[0].intersects(zone)
-    fence = json.loads((out / "mission.plan").read_text())["geoFence"]["polygons"]
+    fence = json.loads((out / "mission-uav0.plan").read_text())["geoFence"]["polygons"]
     assert len(fence) == 1 and fence[0]["inclusion"] is False
 
 

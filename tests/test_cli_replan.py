@@ -78,7 +78,7 @@ def test_replan_reproduces_the_plan_from_plan_json_alone(
     assert comparable(json.loads((again / "plan.json").read_text())) == comparable(
         json.loads(planned.read_text())
     )
-    for name in ("mission.plan", "mission-uav1.plan", "mission-uav1.waypoints", "orbits.geojson"):
+    for name in ("mission-uav0.plan", "mission-uav1.plan", "mission-uav1.waypoints", "orbits.geojson"):
         assert (again / name).read_bytes() == (planned.parent / name).read_bytes(), name
 
 

@@ -116,7 +116,7 @@ def _utm(gdf: gpd.GeoDataFrame, kind: str) -> gpd.GeoDataFrame:
 
 def test_write_outputs_writes_the_four_outputs_and_kml(outputs: dict[str, Path]) -> None:
     out = outputs["plan_json"].parent
-    names = ["plan.json", "orbits.geojson", "mission.plan", "mission-uav1.plan", "plan.png"]
+    names = ["plan.json", "orbits.geojson", "mission-uav0.plan", "mission-uav1.plan", "plan.png"]
     names += ["plan.kml", "mission-uav0.waypoints", "mission-uav1.waypoints"]
     assert sorted(p.name for p in out.iterdir()) == sorted([*names, "manifest.json"])
     manifest = json.loads((out / "manifest.json").read_text())
@@ -128,7 +128,7 @@ def test_write_outputs_writes_the_four_outputs_and_kml(outputs: dict[str, Path])
     assert {k: p.name for k, p in outputs.items()} == {
         "plan_json": "plan.json",
         "orbits_geojson": "orbits.geojson",
-        "mission": "mission.plan",
+        "mission-uav0": "mission-uav0.plan",
         "mission-uav1": "mission-uav1.plan",
         "waypoints-uav0": "mission-uav0.waypoints",
         "waypoints-uav1": "mission-uav1.waypoints",
@@ -263,7 +263,7 @@ def test_plan_json_has_the_design_keys(outputs: dict[str, Path]) -> None:
     assert len(doc["profile"]) == doc["n_theta"] == 72
     assert doc["r_tgt_m"] == 100.0
     assert [(v["uav"], v["phase_deg"], v["mission"]) for v in doc["vehicles"]] == [
-        (0, 0.0, "mission.plan"),
+        (0, 0.0, "mission-uav0.plan"),
         (1, pytest.approx(100.0), "mission-uav1.plan"),
     ]
     out = outputs["plan_json"].parent
@@ -273,8 +273,8 @@ def test_plan_json_has_the_design_keys(outputs: dict[str, Path]) -> None:
 def test_single_uav_writes_only_mission_plan(tmp_path: Path, world: World) -> None:
     paths = export.write_outputs(hand_plan(phases_deg=(0.0,)), world, tmp_path / "one")
     assert sorted(p.name for p in paths.values()) == [
+        "mission-uav0.plan",
         "mission-uav0.waypoints",
-        "mission.plan",
         "orbits.geojson",
         "plan.json",
         "plan.kml",
@@ -332,8 +332,8 @@ def test_rewrite_replaces_outputs_without_leftovers(tmp_path: Path, world: World
     assert "mission-uav1.waypoints" not in names
     assert names == [
         "manifest.json",
+        "mission-uav0.plan",
         "mission-uav0.waypoints",
-        "mission.plan",
         "orbits.geojson",
         "plan.json",
         "plan.kml",

@@ -35,6 +35,10 @@ the initial (centred) orbit (it started on the strategy's own first orbit),
 so the recorded ``paper`` and ``global`` missions no longer apply; the
 ``centred`` mission (which started there before too), the target and the
 parameters recorded then are compared.
+
+Issue 25 named UAV 0's QGroundControl mission like every other UAV's
+(``mission-uav0.plan``, was ``mission.plan``): :func:`renamed_files` maps the
+recorded name.
 """
 
 from __future__ import annotations
@@ -79,6 +83,11 @@ def renamed_plan(doc: dict) -> tuple[dict, str]:
     return doc, doc.pop("objective")
 
 
+def renamed_files(recorded: dict) -> dict:
+    """A recorded plan fixture with UAV 0's mission under issue 25's name."""
+    return json.loads(json.dumps(recorded).replace('"mission.plan"', '"mission-uav0.plan"'))
+
+
 def renamed_rows(rows: list[dict]) -> list[dict]:
     """Recorded table rows or summary groups under issue 10's names."""
     out = []
@@ -120,7 +129,7 @@ def without_issue11(kind: str, recorded: dict, n_uavs: int = 1) -> dict:
 @pytest.mark.parametrize("name", sorted(golden.PLANS))
 def test_plans_are_unchanged(outputs: dict, recorded: dict, name: str) -> None:
     new = outputs["plans"][name]
-    old = dict(recorded["plans"][name])
+    old = renamed_files(recorded["plans"][name])
     old["plan_json"], objective = renamed_plan(old["plan_json"])
     old = without_issue11("plan", old)
     assert_contains(new, old, name)

@@ -37,7 +37,7 @@ def world(tmp_path_factory) -> World:
 
 
 def sidecar(path: Path) -> dict:
-    return json.loads(path.with_name(path.name + ".json").read_text())
+    return json.loads(path.with_name(path.stem + ".georef.json").read_text())
 
 
 @pytest.mark.parametrize("suffix", [".ply", ".obj", ".glb"])
@@ -49,7 +49,7 @@ def test_file_has_the_worlds_triangles(tmp_path: Path, world: World, suffix: str
     assert meta["crs"] == "EPSG:32633" and meta["frame"] == "local"
     assert meta["n_triangles"] == world.n_triangles
     np.testing.assert_array_equal(meta["origin"], world.origin)
-    assert sorted(p.name for p in tmp_path.iterdir()) == [path.name, path.name + ".json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([path.name, "city.georef.json"])
 
 
 def test_ply_local_and_absolute_coordinates(tmp_path: Path, world: World) -> None:

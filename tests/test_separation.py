@@ -170,7 +170,7 @@ def test_mission_files_of_a_fleet_never_share_an_entry_point(tmp_path: Path) -> 
             "--out", tmp_path)  # fmt: skip
     assert r.exit_code == 0, r.output
     entries = []
-    for name in ["mission.plan", *(f"mission-uav{i}.plan" for i in range(1, 6))]:
+    for name in [f"mission-uav{i}.plan" for i in range(6)]:
         items = json.loads((tmp_path / name).read_text())["mission"]["items"]
         waypoint = next(i for i in items if i["command"] == 16)  # MAV_CMD_NAV_WAYPOINT
         entries.append(tuple(waypoint["params"][4:6]))

@@ -127,7 +127,7 @@ def test_missions_fly_a_closed_waypoint_loop_on_the_shape(shaped, world, tmp_pat
         assert far <= CHORD_TOLERANCE_M + 1e-3
         chord = np.hypot(*np.diff(np.vstack([xy, xy[:1]]), axis=0).T)
         assert chord.max() <= loop.length_m / len(legs) + 1e-6  # a chord is at most its arc
-        plan_file = json.loads(paths["mission" if k == 0 else f"mission-uav{k}"].read_text())
+        plan_file = json.loads(paths[f"mission-uav{k}"].read_text())
         check_qgc_plan(plan_file, firmware)
         qgc = plan_file["mission"]["items"]
         assert qgc[-1]["command"] == JUMP and qgc[-1]["params"][0] == qgc[2]["doJumpId"] == 3

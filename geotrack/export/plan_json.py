@@ -69,9 +69,10 @@ REQUIRED_KEYS = (
 def mission_file_name(vehicle: int) -> str:
     """File name of UAV ``vehicle``'s QGroundControl mission.
 
-    ``mission.plan`` for UAV 0, ``mission-uavK.plan`` for UAV ``K >= 1``.
+    ``mission-uavK.plan`` for every UAV ``K`` (``mission-uav0.plan`` first), named like
+    its ``.waypoints`` file (:func:`waypoints_file_name`).
     """
-    return "mission.plan" if vehicle == 0 else f"mission-uav{vehicle}.plan"
+    return f"mission-uav{vehicle}.plan"
 
 
 def waypoints_file_name(vehicle: int) -> str:

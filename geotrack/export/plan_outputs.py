@@ -223,7 +223,7 @@ def write_outputs(
     """Write ``plan.json``, ``orbits.geojson``, the missions, ``plan.png`` and ``plan.kml``.
 
     The missions of each UAV ``K`` (:mod:`geotrack.export.missions`):
-    ``mission.plan`` / ``mission-uavK.plan`` (QGroundControl) and
+    ``mission-uavK.plan`` (QGroundControl) and
     ``mission-uavK.waypoints`` (``QGC WPL 110``). ``plan.kml``
     (:func:`geotrack.export.kml.write_plan_kml`) shows the target region of
     :func:`target_region`; its altitudes are ``absolute`` (AMSL) with a DEM,
@@ -255,7 +255,7 @@ def write_outputs(
     Returns
     -------
     dict of str to Path
-        ``{"plan_json", "orbits_geojson", "mission", "mission-uavK"...,
+        ``{"plan_json", "orbits_geojson", "mission-uavK"...,
         "waypoints-uavK"..., "plot", "kml"}`` to the files written into ``out_dir``.
     """
     from geotrack.export.figures import save_plan_png  # matplotlib only when writing outputs

@@ -26,7 +26,7 @@ from geotrack.export.plan_inputs import PlanInputs
 from geotrack.export.plan_json import plan_document
 from geotrack.export.plan_summary import plan_summary_lines
 from geotrack.io.roads import ROAD_TOLERANCE_M, RoadNetwork
-from geotrack.outputs import Inputs, OutputFolder
+from geotrack.outputs import Inputs, OutputFolder, listing
 from geotrack.planner.checks import check_resources
 from geotrack.world.source import WorldSource
 
@@ -72,7 +72,7 @@ class PlanRun:
     def summary(self) -> str:
         """The lines ``geotrack plan`` prints: ``plan.json``'s summary (the report's headline
         too, :func:`~geotrack.export.plan_summary.plan_summary_lines`), then the files written."""
-        files = ", ".join(str(f) for f in self.files.values())
+        files = listing(self.files.values(), self.files["plan_json"].parent)
         return "\n".join([*plan_summary_lines(self.document()), f"wrote    {files}"])
 
     def document(self) -> dict:

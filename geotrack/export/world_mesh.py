@@ -12,7 +12,8 @@ float32 viewers keep centimetres. ``frame="absolute"`` writes CRS coordinates
 ``.glb`` is always local and, following glTF's convention (+Y up), its axes
 are ``(east, up, -north)``.
 
-Where to place it: every file gets a sidecar ``<file>.json`` (CRS as EPSG and
+Where to place it: every file gets a sidecar ``<stem>.georef.json``
+(:func:`geotrack.io.mesh_files.sidecar_path`; CRS as EPSG and
 WKT, origin in the CRS and in lon/lat, frame, axes, units, counts); PLY and
 OBJ also carry the CRS and origin in their header comments.
 
@@ -34,6 +35,7 @@ import numpy as np
 
 from geotrack.crs import crs_label
 from geotrack.errors import InputError
+from geotrack.io.mesh_files import sidecar_path
 from geotrack.outputs import Inputs, output_files, with_world_sources
 from geotrack.outputs.atomic import write_json
 
@@ -148,7 +150,7 @@ def georeference(world: World, path: str | os.PathLike, frame: Frame, n_vertices
 def write_world_mesh(
     world: World, path: str | os.PathLike, *, frame: Frame = "local", inputs: Inputs | None = None
 ) -> Path:
-    """Write the World's mesh to ``.ply`` / ``.obj`` / ``.glb`` plus a ``<file>.json`` sidecar.
+    """Write the World's mesh to ``.ply`` / ``.obj`` / ``.glb`` plus a ``<stem>.georef.json`` sidecar.
 
     Parameters
     ----------
@@ -181,7 +183,7 @@ def write_world_mesh(
     if suffix == ".glb" and frame == "absolute":
         raise InputError(
             f"{target}: glTF stores float32, too coarse for absolute CRS coordinates; "
-            "use the local frame (the origin is in the .json sidecar)"
+            "use the local frame (the origin is in the .georef.json sidecar)"
         )
     vertices, triangles, colours = world_mesh(world, frame=frame)
     meta = georeference(world, target, frame, len(vertices))
@@ -202,12 +204,6 @@ def write_world_mesh(
     with output_files([target, sidecar], inputs=with_world_sources(inputs, world)) as files:
         files.write({target: write_mesh, sidecar: lambda p: write_json(p, meta)})
     return target
-
-
-def sidecar_path(path: str | os.PathLike) -> Path:
-    """The ``<file>.json`` georeference sidecar of a mesh file ``path``."""
-    p = Path(path)
-    return p.with_name(p.name + ".json")
 
 
 def _write_ply(path: Path, vertices, triangles, colours, comments: list[str]) -> None:

@@ -14,8 +14,9 @@ Georeference, in order of precedence:
    east-north-up frame at that point (an azimuthal equidistant projection
    centred there, heights added to ``Z``; Earth curvature, 8 cm at 1 km, is
    ignored);
-3. the ``<file>.json`` sidecar that ``geotrack mesh`` writes (CRS, origin,
-   frame, axes).
+3. the ``<stem>.georef.json`` sidecar that ``geotrack mesh`` writes (CRS, origin,
+   frame, axes; :func:`sidecar_path`; ``<file>.json``, its name before issue 25,
+   is read too).
 
 Axes (``up``): ``"z"`` (x east, y north, z up) or ``"y"`` (the glTF
 convention, also OSM2World's: x east, y up, z south). Default: the
@@ -84,6 +85,18 @@ class Georeference:
     how: str
 
 
+def sidecar_path(path: str | os.PathLike) -> Path:
+    """The georeference sidecar of a mesh file: ``<stem>.georef.json`` beside it.
+
+    Examples
+    --------
+    >>> sidecar_path("out/city.glb").as_posix()
+    'out/city.georef.json'
+    """
+    p = Path(path)
+    return p.with_name(f"{p.stem}.georef.json")
+
+
 def georeference(
     path: str | os.PathLike,
     *,
@@ -96,7 +109,7 @@ def georeference(
     Parameters
     ----------
     path : path-like
-        The mesh file (its sidecar is ``<path>.json``).
+        The mesh file (its sidecar is :func:`sidecar_path`).
     crs : CRS-like, optional
         CRS of ``origin``.
     origin : (X, Y) or (X, Y, Z), optional
@@ -129,7 +142,10 @@ def georeference(
             raise InputError(f"{path}: mesh origin {x}, {y} is not lon/lat (give its CRS)")
         enu = CRS.from_proj4(f"+proj=aeqd +lat_0={y} +lon_0={x} +datum=WGS84 +units=m")
         return Georeference(enu, np.array([0.0, 0.0, z]), up or default_up, "east-north-up")
-    sidecar = path.with_name(path.name + ".json")
+    sidecar = sidecar_path(path)
+    legacy = path.with_name(path.name + ".json")  # the name geotrack wrote before issue 25
+    if not sidecar.is_file() and legacy.is_file():
+        sidecar = legacy
     if not sidecar.is_file():
         raise InputError(
             f"{path}: mesh has no georeference: no {sidecar.name} sidecar; give its CRS and "

@@ -14,7 +14,7 @@ Output folders (:class:`OutputFolder`: ``plan``, ``demo``, ``simulate``,
     was: no staging folder, no new empty folder.
 
 Single files (:class:`OutputFiles`: ``visibility --out x.tif`` and its
-``.png``, ``mesh --out city.glb`` and its ``.json``)
+``.png``, ``mesh --out city.glb`` and its ``city.georef.json``)
     Each file is written to a temporary name beside it; the set is renamed
     into place once all are written (one rename per file: an interruption
     between two renames can leave one new file beside one old one, never a
@@ -32,6 +32,9 @@ Both
       kernel if the process dies), the second exits with a one-line
       :class:`~geotrack.errors.InputError`.
 
+Every command lists what it wrote the same way (:func:`listing`: relative
+names, a folder once).
+
 Modules: :mod:`~geotrack.outputs.guard` (input collisions, the lock, parent
 folders), :mod:`~geotrack.outputs.folder` (:class:`OutputFolder`, the
 manifest, the swap) and :mod:`~geotrack.outputs.files` (:class:`OutputFiles`).
@@ -43,6 +46,7 @@ from geotrack.outputs.folder import (
     OutputFolder,
     add_files,
     geotrack_version,
+    listing,
     output_folder,
     read_manifest,
     sha256_file,
@@ -59,6 +63,7 @@ __all__ = [
     "add_files",
     "check_not_inputs",
     "geotrack_version",
+    "listing",
     "output_files",
     "output_folder",
     "read_manifest",

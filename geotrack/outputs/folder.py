@@ -12,7 +12,7 @@ import secrets
 import shutil
 import sys
 import tempfile
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -368,3 +368,49 @@ def write_output_set(
     with output_folder(out, **options) as folder:
         paths = folder.write(dict(writers.values()))
     return {key: paths[name] for key, (name, _) in writers.items()}
+
+
+def _shown(path: Path) -> str:
+    """``path`` relative to the current folder when inside it, else absolute."""
+    resolved = path.resolve()
+    try:
+        return resolved.relative_to(Path.cwd().resolve()).as_posix()
+    except ValueError:
+        return resolved.as_posix()
+
+
+def listing(files: Iterable[str | os.PathLike], folder: str | os.PathLike | None = None) -> str:
+    """The one way every command lists the files it wrote (its ``wrote`` line).
+
+    Parameters
+    ----------
+    files : iterable of path-like
+        The files written.
+    folder : path-like, optional
+        Their output folder: named once (relative to the current folder when
+        inside it, else absolute), then each file by its name inside it.
+
+    Returns
+    -------
+    str
+        E.g. ``"sim/: metrics.json, tracks.geojson"``, or without ``folder``
+        ``"map.tif, map.png"`` (each file relative to the current folder).
+
+    Examples
+    --------
+    >>> listing(["sim/metrics.json", "sim/tracks.geojson"], "sim")
+    'sim/: metrics.json, tracks.geojson'
+    >>> listing(["map.tif", "map.png"])
+    'map.tif, map.png'
+    """
+    paths = [Path(f) for f in files]
+    if folder is None:
+        return ", ".join(_shown(p) for p in paths)
+    base = Path(folder).resolve()
+    names = []
+    for p in paths:
+        try:
+            names.append(p.resolve().relative_to(base).as_posix())
+        except ValueError:  # a file beside the folder
+            names.append(_shown(p))
+    return f"{_shown(base).rstrip('/')}/: {', '.join(names)}"

@@ -40,7 +40,7 @@ from geotrack.export.plan_json import read_plan_json
 from geotrack.limits import MAX_ALTITUDE_M, MAX_N_THETA, MAX_TARGET_HEIGHT_M
 from geotrack.maps.orbits import MapOrbit, map_summary_lines
 from geotrack.maps.raster import MapGrid, Method, Mode
-from geotrack.maps.steps import MapSteps
+from geotrack.maps.steps import MapSteps, read_tracks_inputs
 from geotrack.maps.visibility import write_visibility_map
 from geotrack.outputs import check_not_inputs, listing
 from geotrack.sensor import Sensor
@@ -76,7 +76,8 @@ def parse_phases(text: str | None) -> list[float] | None:
     "--tracks",
     type=click.Path(dir_okay=False, path_type=Path),
     help="tracks.geojson of 'geotrack simulate': map the fraction of the mission's time steps "
-    "at which the UAVs of --strategy saw each cell.",
+    "at which the UAVs of --strategy saw each cell; without map options, over the map files "
+    "the mission was flown over (checked); with others, one warning naming the difference.",
 )
 @click.option("--strategy", help="The strategy of --tracks whose UAVs are mapped (e.g. global).")
 @click.option("--centre", type=LONLAT, help="Orbit centre LON,LAT (without --plan).")
@@ -230,6 +231,11 @@ def visibility(
     if docs and not map_source.has_map:  # the map files of the (first) plan, checked
         name = str(plan_files[0])
         map_source = PlanInputs.from_document(docs[0], name).world.checked(name)
+    elif tracks is not None and not map_source.has_map:  # the map the mission was flown over
+        recorded = read_tracks_inputs(tracks)
+        if recorded is None:
+            raise InputError(f"{tracks}: records no map (give --buildings / --dem ...)")
+        map_source = recorded.checked(str(tracks))
     files = map_source.file_paths()
     inputs = {**files, "plan": list(plan_files), "tracks": tracks, "basemap": basemap}
     check_not_inputs(

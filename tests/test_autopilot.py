@@ -132,9 +132,7 @@ def test_waypoints_read_back_by_pymavlink_item_by_item(
             assert math.isnan(loiter.param4) and math.isnan(entry.param4)
         else:
             assert loiter.param4 == 0.0
-        check_qgc_plan(
-            json.loads(paths[f"mission-uav{k}"].read_text()), firmware
-        )
+        check_qgc_plan(json.loads(paths[f"mission-uav{k}"].read_text()), firmware)
 
 
 def test_qgc_plans_validate_for_both_firmwares_with_a_fence(hilly: World) -> None:

@@ -78,7 +78,12 @@ def test_replan_reproduces_the_plan_from_plan_json_alone(
     assert comparable(json.loads((again / "plan.json").read_text())) == comparable(
         json.loads(planned.read_text())
     )
-    for name in ("mission-uav0.plan", "mission-uav1.plan", "mission-uav1.waypoints", "orbits.geojson"):
+    for name in (
+        "mission-uav0.plan",
+        "mission-uav1.plan",
+        "mission-uav1.waypoints",
+        "orbits.geojson",
+    ):
         assert (again / name).read_bytes() == (planned.parent / name).read_bytes(), name
 
 
@@ -95,7 +100,7 @@ def test_replan_refuses_a_changed_or_missing_input(planned: Path, city: dict[str
     original = dem.read_bytes()
     dem.write_bytes(original + b"\0")
     line = _one_line_error(run("replan", planned, "--out", city["dir"] / "x"))
-    assert str(dem) in line and "has changed since the plan was made" in line
+    assert str(dem) in line and "has changed since it was recorded there" in line
     dem.write_bytes(original)
     zones = city["dir"] / "zones.geojson"
     zones.rename(city["dir"] / "gone.geojson")

@@ -58,7 +58,12 @@ def test_the_readme_plans_as_geotrack_plan_does(namespace: dict) -> None:
     assert doc == json.loads(json.dumps(run.document()))  # the file is the run's document
     assert doc["n_uavs"] == 2 and doc["radius_m"] == 150.0 and doc["seed"] == 1
     assert set(doc["inputs"]["files"]) == {"buildings", "dem"}
-    assert run.summary.splitlines()[-1].startswith("wrote    ")
+    with pytest.MonkeyPatch.context() as mp:  # the one listing of outputs (issue 25)
+        mp.chdir(work)
+        assert run.summary.splitlines()[-1] == (
+            "wrote    my-plan/: plan.json, orbits.geojson, mission-uav0.plan, mission-uav1.plan, "
+            "mission-uav0.waypoints, mission-uav1.waypoints, plan.png, plan.kml"
+        )
     assert sorted(Path(p).name for p in run.files.values()) == sorted(
         f["name"] for f in json.loads((work / "my-plan" / "manifest.json").read_text())["files"]
     )

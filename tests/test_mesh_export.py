@@ -8,6 +8,8 @@ ground z = 0 at its west wall; the lowest terrain under a footprint is its base)
 
 from __future__ import annotations
 
+import hashlib
+
 import json
 import struct
 from pathlib import Path
@@ -50,6 +52,9 @@ def test_file_has_the_worlds_triangles(tmp_path: Path, world: World, suffix: str
     assert meta["n_triangles"] == world.n_triangles
     np.testing.assert_array_equal(meta["origin"], world.origin)
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([path.name, "city.georef.json"])
+    for key, given in world.source.file_paths().items():  # the map it was made of
+        digest = hashlib.sha256(Path(given).read_bytes()).hexdigest()
+        assert meta["inputs"]["files"][key]["sha256"] == digest
 
 
 def test_ply_local_and_absolute_coordinates(tmp_path: Path, world: World) -> None:
@@ -153,6 +158,10 @@ def test_cli_mesh_writes_the_world(tmp_path: Path) -> None:
     # Two boxes: 2 x (4 walls x 2 + roof 2 + floor 2) = 24 triangles.
     assert summary["n_triangles"] == 24 == len(o3d.io.read_triangle_mesh(str(out)).triangles)
     assert sidecar(out)["origin"] == summary["origin"]
+    with pytest.MonkeyPatch.context() as mp:  # the one listing of outputs (issue 25)
+        mp.chdir(tmp_path)
+        text = CliRunner().invoke(cli, ["mesh", "--buildings", str(city), "--out", "out/city.ply"])
+    assert text.output.splitlines()[-1] == "wrote    out/city.ply, out/city.georef.json"
     bad = CliRunner().invoke(
         cli, ["mesh", "--buildings", str(city), "--out", str(tmp_path / "c.stl")]
     )

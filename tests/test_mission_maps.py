@@ -7,6 +7,7 @@ UAV's segment is clear.
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
@@ -184,3 +185,42 @@ def test_an_orbit_map_refuses_an_altitude_beyond_the_planners_limit(city: Path) 
     MapOrbit.from_centre(world, lonlat, 100.0, 20_000.0)  # the limit itself is an orbit
     with pytest.raises(InputError, match="altitude_m must be finite and >= -20000 and <= 20000"):
         MapOrbit.from_centre(world, lonlat, 100.0, 1e308)
+
+
+def test_a_mission_map_is_of_the_map_the_mission_was_flown_over(
+    tmp_path: Path, city: Path, known: Path
+) -> None:
+    """tracks.geojson records its map's files (issue 25): ``visibility --tracks`` without map
+    options maps over them, and over other inputs (the coverage left out) warns in one line."""
+    lon, lat = World.from_files(city).to_lonlat(E0, N0)
+    sim = CliRunner().invoke(cli, [
+        "simulate", "--buildings", str(city), "--coverage", str(known), "--n-ground", "100",
+        "--n-theta", "12", "--seed", "1", "--duration", "4", "--uavs", "1", "--altitude", "70",
+        "--strategies", "centred", "--target", f"{lon},{lat}", "--out", str(tmp_path / "sim"),
+    ])  # fmt: skip
+    assert sim.exit_code == 0, sim.output
+    tracks = tmp_path / "sim" / "tracks.geojson"
+    files = json.loads(tracks.read_text())["inputs"]["files"]
+    assert {key: rec["sha256"] for key, rec in files.items()} == {
+        "buildings": hashlib.sha256(city.read_bytes()).hexdigest(),
+        "coverage": hashlib.sha256(known.read_bytes()).hexdigest(),
+    }
+    base = ["visibility", "--tracks", str(tracks), "--strategy", "centred", "--around", "30",
+            "--resolution", "6"]  # fmt: skip
+    own = CliRunner().invoke(cli, [*base, "--out", str(tmp_path / "own.tif")])
+    given = CliRunner().invoke(cli, [*base, "--buildings", str(city), "--coverage", str(known),
+                                     "--out", str(tmp_path / "given.tif")])  # fmt: skip
+    other = CliRunner().invoke(cli, [*base, "--buildings", str(city),
+                                     "--out", str(tmp_path / "other.tif")])  # fmt: skip
+    assert own.exit_code == given.exit_code == other.exit_code == 0, own.output + other.output
+    assert "warning" not in own.stderr + given.stderr
+    assert other.stderr.splitlines() == [
+        f"geotrack: warning: {tracks}: the mission was flown over other map inputs (coverage "
+        f"{known} not given); give no map options to map it over its own"
+    ]
+    with rasterio.open(tmp_path / "own.tif") as a, rasterio.open(tmp_path / "given.tif") as b:
+        np.testing.assert_array_equal(a.read(1), b.read(1))
+        recorded = json.loads(a.tags()["inputs"])["files"]
+    assert {k: r["sha256"] for k, r in recorded.items()} == {
+        k: r["sha256"] for k, r in files.items()
+    }

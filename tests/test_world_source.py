@@ -60,7 +60,7 @@ def test_a_changed_file_is_refused_by_checked(city: dict[str, Path], tmp_path: P
     source = WorldSource.of(buildings=city["buildings"], dem=dem)
     assert source.checked("p") == source
     dem.write_bytes(dem.read_bytes() + b"\0")
-    with pytest.raises(InputError, match="has changed since the plan was made"):
+    with pytest.raises(InputError, match="has changed since it was recorded there"):
         source.checked("p")
     dem.unlink()
     with pytest.raises(InputError, match="not found"):

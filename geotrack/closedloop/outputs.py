@@ -39,7 +39,9 @@ def tracks_geojson(sim: Simulation, world: World) -> dict:
         One LineString per strategy and vehicle (``target``, ``uav0``, ...):
         lon/lat in degrees (8 decimals), z = altitude AMSL (m, 2 decimals),
         with properties ``strategy``, ``vehicle`` and ``times_s`` (one time in
-        seconds per vertex).
+        seconds per vertex); ``inputs``: the map it was flown
+        over (:meth:`~geotrack.world.source.WorldSource.inputs_document`), when the
+        World was built from files.
     """
     feats = []
     for name, run in sim.runs.items():
@@ -56,7 +58,10 @@ def tracks_geojson(sim: Simulation, world: World) -> dict:
                     "properties": {"strategy": name, "vehicle": vehicle, "times_s": times},
                 }
             )
-    return {"type": "FeatureCollection", "features": feats}
+    doc: dict = {"type": "FeatureCollection", "features": feats}
+    if world.source is not None:
+        doc["inputs"] = world.source.inputs_document()
+    return doc
 
 
 def write_outputs(

@@ -226,6 +226,6 @@ class PlanInputs:
         Raises
         ------
         InputError
-            Naming the file: missing, or changed since the plan was made.
+            Naming the file: missing, or changed since the plan recorded it.
         """
         return {param: rec.find(param, name) for param, rec in self.files.items()}

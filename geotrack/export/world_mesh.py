@@ -119,7 +119,9 @@ def georeference(world: World, path: str | os.PathLike, frame: Frame, n_vertices
         ``file``, ``crs`` (EPSG label or WKT), ``crs_wkt``, ``frame``,
         ``origin`` (m, CRS; add it to a local vertex), ``origin_lonlat``
         (degrees), ``axes``, ``units``, ``vertical``, ``n_vertices``,
-        ``n_triangles``.
+        ``n_triangles``; ``inputs`` (the map's files and options,
+        :meth:`~geotrack.world.source.WorldSource.inputs_document`) for a World
+        built from files.
     """
     suffix = Path(path).suffix.lower()
     lon, lat = world.to_lonlat(world.origin[0], world.origin[1])
@@ -131,7 +133,7 @@ def georeference(world: World, path: str | os.PathLike, frame: Frame, n_vertices
         placement = "absolute CRS coordinates"
     else:
         placement = "CRS coordinate = vertex + origin"
-    return {
+    doc: dict = {
         "file": Path(path).name,
         "crs": crs_label(world.crs),
         "crs_wkt": world.crs.to_wkt(),
@@ -145,6 +147,9 @@ def georeference(world: World, path: str | os.PathLike, frame: Frame, n_vertices
         "n_vertices": int(n_vertices),
         "n_triangles": int(world.n_triangles),
     }
+    if world.source is not None:
+        doc["inputs"] = world.source.inputs_document()
+    return doc
 
 
 def write_world_mesh(

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,7 +36,7 @@ from numpy.typing import NDArray
 from rasterio.transform import array_bounds
 
 from geotrack.config import PlanConfig, UnknownPolicy
-from geotrack.errors import InputError
+from geotrack.errors import GeotrackWarning, InputError
 from geotrack.io.basemap import read_basemap
 from geotrack.maps.orbits import MapExtent, MapOrbit, sensor_tags
 from geotrack.maps.preview import PreviewMarks
@@ -44,6 +45,7 @@ from geotrack.orbit import Orbit
 from geotrack.planner.result import Plan
 from geotrack.planner.shapes import Loop, as_loop
 from geotrack.sensor import Sensor
+from geotrack.world.source import WorldSource
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -140,6 +142,51 @@ def read_uav_tracks(
         raise InputError(f"{name}: non-finite coordinates in the tracks of {strategy!r}")
     x, y = world.to_local(coords[..., 0], coords[..., 1])
     return times[0], np.stack([np.asarray(x), np.asarray(y), coords[..., 2]], axis=-1)
+
+
+def read_tracks_inputs(path: str | os.PathLike) -> WorldSource | None:
+    """The map a mission was flown over, as its ``tracks.geojson`` records it (``inputs``).
+
+    Returns
+    -------
+    WorldSource or None
+        None for tracks that record no map (written before geotrack recorded it,
+        or of a World not built from files).
+
+    Raises
+    ------
+    InputError
+        An unreadable file, or a record that is not one (the message names the key).
+    """
+    name = str(path)
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{name}: not a tracks.geojson of 'geotrack simulate' ({exc})") from None
+    rec = doc.get("inputs") if isinstance(doc, dict) else None
+    if rec is None:
+        return None
+    if not isinstance(rec, dict) or not all(
+        isinstance(rec.get(k, {}), dict) for k in ("files", "world")
+    ):
+        raise InputError(f"{name}: inputs must be an object with 'files' and 'world' objects")
+    return WorldSource.from_document(rec.get("files", {}), rec.get("world", {}), name)
+
+
+def warn_if_other_map(path: str | os.PathLike, world: World) -> None:
+    """One :class:`~geotrack.errors.GeotrackWarning` when ``world`` is not the map the
+    mission of ``path`` was flown over (:meth:`WorldSource.differences`)."""
+    recorded = read_tracks_inputs(path)
+    if recorded is None or world.source is None:
+        return
+    changed = recorded.differences(world.source)
+    if changed:
+        warnings.warn(
+            f"{path}: the mission was flown over other map inputs ({'; '.join(changed)}); "
+            "give no map options to map it over its own",
+            GeotrackWarning,
+            stacklevel=2,
+        )
 
 
 @dataclass(frozen=True)
@@ -267,6 +314,8 @@ class MapSteps(HasSeenOptions, MapExtent):
 
         The map is centred on the mean UAV position; its default half-side
         reaches the furthest one. Target height default: :class:`PlanConfig`'s.
+        A ``world`` that is not the map the mission was flown over (a file left
+        out, another file, another option) is one warning (:func:`warn_if_other_map`).
 
         Raises
         ------
@@ -274,6 +323,7 @@ class MapSteps(HasSeenOptions, MapExtent):
             As :func:`read_uav_tracks`.
         """
         _, waypoints = read_uav_tracks(path, world, strategy)
+        warn_if_other_map(path, world)
         seen = SeenOptions(
             _DEFAULTS.target_height_m if target_height_m is None else target_height_m,
             _DEFAULTS.sensor if sensor is None else sensor,

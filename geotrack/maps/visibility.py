@@ -26,6 +26,7 @@ A plan's map on the demo city (run from the repository's root):
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -129,6 +130,9 @@ def write_visibility_map(
     computed in tiles on Dask (workers rebuild the World from its
     :attr:`~World.source`) and written as one COG; smaller ones in memory
     (:func:`visibility_map`, :func:`~geotrack.maps.files.write_visibility_geotiff`).
+    The GeoTIFF's tags hold the steps' (:attr:`MapSteps.tags`) and, for a World
+    built from files, ``inputs``: its map's files and options as JSON
+    (:meth:`~geotrack.world.source.WorldSource.inputs_document`).
 
     Parameters
     ----------
@@ -166,12 +170,15 @@ def write_visibility_map(
         map of a World not built from files, or anything the map's computation
         rejects.
     """
+    tags = {**steps.tags, **steps.step_tags()}
+    if world.source is not None:  # the map's inputs, as plan.json records them
+        tags["inputs"] = json.dumps(world.source.inputs_document())
     if grid.n_cells > tiled_maps.TILED_MIN_CELLS:
         if world.source is None:
             raise InputError("a city-wide (tiled) map needs a World built from files")
         result = tiled_maps.tiled_map(
             world.source, world.crs, steps.waypoints, steps.seen, grid, out, mode=mode,
-            method=method, tags={**steps.tags, **steps.step_tags()}, scheduler=scheduler,
+            method=method, tags=tags, scheduler=scheduler,
             n_workers=n_workers,
             client=client, progress=progress, inputs=inputs,
         )  # fmt: skip
@@ -191,7 +198,7 @@ def write_visibility_map(
     if isinstance(steps.orbit, Orbit):
         drawn = (steps.orbit.centre_xy, steps.orbit.radius_m)
     path = write_visibility_geotiff(
-        out, values, transform, world.crs, mode=mode, tags={**steps.tags, **steps.step_tags()},
+        out, values, transform, world.crs, mode=mode, tags=tags,
         orbit=drawn,
         inputs=inputs, marks=steps.preview_marks(world, values.shape, transform, basemap=basemap),
     )  # fmt: skip

@@ -130,8 +130,8 @@ class InputFile:
             )
         if path.stat().st_size != self.size or sha256_file(path) != self.sha256:
             raise InputError(
-                f"{path}: input file of {name} ({param}) has changed since the plan "
-                "was made (size or SHA-256 differs)"
+                f"{path}: input file of {name} ({param}) has changed since it was "
+                "recorded there (size or SHA-256 differs)"
             )
         return path
 
@@ -338,3 +338,51 @@ class WorldSource:
             for p in (value if isinstance(value, list) else [value])
         ]
         return ", ".join(p.name for p in paths)
+
+    def inputs_document(self) -> dict[str, Any]:
+        """``{"files", "world"}`` (:meth:`to_document`): what an output records of its map.
+
+        ``tracks.geojson``, the visibility maps' GeoTIFF tags and the mesh
+        sidecar carry it under ``inputs``, as ``plan.json`` does (with its other
+        inputs beside); :meth:`from_document` reads it back.
+        """
+        files, world = self.to_document()
+        return {"files": files, "world": world}
+
+    def differences(self, other: WorldSource) -> list[str]:
+        """How ``other``'s map differs from this recorded one (empty when it is the same map).
+
+        Files are compared by content (SHA-256), not by path; options only where
+        both record them, except ``around`` and ``memory_budget`` (where rasters
+        are read without a box and the memory allowed: not what the map is).
+
+        Examples
+        --------
+        >>> flown = WorldSource.of(buildings="data/demo_city.geojson", dem="data/demo_dem.tif")
+        >>> flown.differences(WorldSource.of(buildings="data/demo_city.geojson"))
+        ['dem data/demo_dem.tif not given']
+        >>> flown.differences(flown)
+        []
+        """
+
+        def described(rec: InputFile | tuple[InputFile, ...] | None) -> tuple[str, frozenset]:
+            recs = () if rec is None else rec if isinstance(rec, tuple) else (rec,)
+            return ", ".join(f.given for f in recs), frozenset(f.sha256 for f in recs)
+
+        mine, theirs = dict(self.files), dict(other.files)
+        found = []
+        for key in FILE_ARGUMENTS:
+            (had, had_sha), (got, got_sha) = described(mine.get(key)), described(theirs.get(key))
+            if had_sha == got_sha:
+                continue
+            if not got:
+                found.append(f"{key} {had} not given")
+            elif not had:
+                found.append(f"{key} {got} added")
+            else:
+                found.append(f"{key} {got} instead of {had}")
+        given = dict(other.options)
+        for key, value in self.options:
+            if key in given and given[key] != value and key not in ("around", "memory_budget"):
+                found.append(f"{key} {_jsonable(given[key])!r} instead of {_jsonable(value)!r}")
+        return found

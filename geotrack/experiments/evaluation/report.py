@@ -270,7 +270,9 @@ def tracks_geojson(tracks: pd.DataFrame, world: World, runs: Sequence[int]) -> d
     dict
         One 3-D LineString (lon, lat in degrees with 8 decimals, z AMSL in m
         with 2) per run, strategy and vehicle, properties ``run``,
-        ``strategy``, ``vehicle`` and ``times_s``.
+        ``strategy``, ``vehicle`` and ``times_s``; ``inputs``: the map it was flown
+        over (:meth:`~geotrack.world.source.WorldSource.inputs_document`), when the
+        World was built from files.
     """
     t = tracks[tracks["run"].isin(list(runs))]
     lon, lat = world.to_lonlat(t["x"].to_numpy(float), t["y"].to_numpy(float))
@@ -293,7 +295,10 @@ def tracks_geojson(tracks: pd.DataFrame, world: World, runs: Sequence[int]) -> d
                 },
             }
         )
-    return {"type": "FeatureCollection", "features": feats}
+    doc: dict = {"type": "FeatureCollection", "features": feats}
+    if world.source is not None:
+        doc["inputs"] = world.source.inputs_document()
+    return doc
 
 
 def write_results(

@@ -9,7 +9,6 @@ ground z = 0 at its west wall; the lowest terrain under a footprint is its base)
 from __future__ import annotations
 
 import hashlib
-
 import json
 import struct
 from pathlib import Path

@@ -155,7 +155,7 @@ def georeference(world: World, path: str | os.PathLike, frame: Frame, n_vertices
 def write_world_mesh(
     world: World, path: str | os.PathLike, *, frame: Frame = "local", inputs: Inputs | None = None
 ) -> Path:
-    """Write the World's mesh to ``.ply`` / ``.obj`` / ``.glb`` plus a ``<stem>.georef.json`` sidecar.
+    """Write the World's mesh to ``.ply`` / ``.obj`` / ``.glb`` and its ``<stem>.georef.json``.
 
     Parameters
     ----------

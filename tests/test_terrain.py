@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +43,10 @@ def test_ground_z_uses_the_lower_left_to_upper_right_diagonal():
     # Lower triangle (00, 10, 11): z = v; upper triangle (00, 11, 01): z = u.
     z = t.ground_z([0.75, 0.25, 0.5, 1.0, 0.0], [0.25, 0.75, 0.5, 1.0, 0.0])
     np.testing.assert_allclose(z, [0.25, 0.25, 0.5, 1.0, 0.0])
-    assert np.isnan(t.ground_z([-0.01, 1.01, 0.5, np.nan, np.inf], [0.5, 0.5, 1.5, 0.5, 0.5])).all()
+    with warnings.catch_warnings():  # no arithmetic on points outside (issue 25)
+        warnings.simplefilter("error", RuntimeWarning)
+        outside = t.ground_z([-0.01, 1.01, 0.5, np.nan, np.inf], [0.5, 0.5, 1.5, 0.5, 0.5])
+    assert np.isnan(outside).all()
 
 
 def test_ground_z_reproduces_a_plane_and_the_mesh_surface():

@@ -642,3 +642,22 @@ def test_brute_force_on_real_buildings(name):
     gdf = real_buildings(name)
     assert len(gdf) > 50
     check_against_brute_force(gdf, seed=len(gdf))
+
+
+def test_clearance_of_points_beyond_float32_is_their_distance_to_the_scene(tmp_path) -> None:
+    """Offsets past float32's range are not cast (issue 25: "overflow encountered in cast"):
+    over flat ground the ground plane is |z| away; over a DEM, the scene's box ~ the offset."""
+    import warnings
+
+    from conftest import DEFAULT_ORIGIN, box_world
+
+    e0, n0 = DEFAULT_ORIGIN
+    far = np.array([[e0 + 1e25, n0, 40.0], [e0, n0 - 1e300, 7.0], [e0 + 5, n0 + 5, 12.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        flat = box_world([[0, 0, 20, 20, 30.0]]).clearance(far)
+        city = write_box_city(tmp_path, [[0, 0, 20, 20, 30.0]])
+        dem = write_dem(tmp_path, lambda x, y: 0.0 * x + 0.0 * y, (-50, -50, 50, 50))
+        hilly = World.from_files(city, dem).clearance(far[:2])
+    np.testing.assert_allclose(flat, [40.0, 7.0, -5.0], atol=1e-4)  # inside: 5 m to the wall
+    np.testing.assert_allclose(hilly, [1e25, 1e300], rtol=1e-12)

@@ -136,8 +136,10 @@ class Terrain:
         u = (x - self.x[0]) / self.dx
         v = (y - self.y[0]) / self.dy
         inside = (u >= 0) & (u <= nx - 1) & (v >= 0) & (v <= ny - 1)  # False for NaN
-        j = np.clip(np.floor(np.where(inside, u, 0.0)), 0, nx - 2).astype(np.intp)
-        i = np.clip(np.floor(np.where(inside, v, 0.0)), 0, ny - 2).astype(np.intp)
+        u = np.where(inside, u, 0.0)  # outside (or NaN, inf): no arithmetic on it below
+        v = np.where(inside, v, 0.0)
+        j = np.clip(np.floor(u), 0, nx - 2).astype(np.intp)
+        i = np.clip(np.floor(v), 0, ny - 2).astype(np.intp)
         fu = u - j
         fv = v - i
         z00 = self.z[i, j]

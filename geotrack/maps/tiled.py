@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import rasterio
 import rasterio.shutil
+from affine import Affine
 from pyproj import CRS
 from rasterio.windows import Window
 
@@ -316,6 +317,6 @@ def _preview(cog: Path, png: Path, mode: Mode) -> None:
     with rasterio.open(cog) as ds:
         factor = max(1, int(np.ceil(max(ds.width, ds.height) / 2048)))
         small = ds.read(1, out_shape=(max(1, ds.height // factor), max(1, ds.width // factor)))
-        small_transform = ds.transform * ds.transform.scale(ds.width / small.shape[1],
-                                                            ds.height / small.shape[0])  # fmt: skip
+        small_transform = ds.transform @ Affine.scale(ds.width / small.shape[1],
+                                                      ds.height / small.shape[0])  # fmt: skip
     write_visibility_png(png, small, small_transform, mode=mode)

@@ -20,6 +20,11 @@ from geotrack.world.rays import first_non_finite, grid_rays, pair_rays
 SEGMENT_EPS_M = 1e-3
 _EPS32 = np.float32(SEGMENT_EPS_M)
 
+#: Offset (m) from the World origin beyond which :meth:`World.clearance` does not ask Embree
+#: (float32 would overflow or keep no metre): from there the scene's bounding box is as near
+#: as its nearest triangle to within float64 rounding (a box of 10,000 km is 1e-13 of it).
+_FAR_M = 1e20
+
 #: Segments per Embree call in :meth:`World.visibility` (bounds the memory used).
 _CHUNK_RAYS = 2_000_000
 
@@ -174,8 +179,17 @@ class SightLines(GroundQueries):
         p = _points(points, "points")
         if first_non_finite(p) >= 0:
             raise _non_finite({"points": p})
-        q = (p - self.origin).astype(np.float32)
-        d = self.scene.compute_distance(o3d.core.Tensor(q)).numpy().astype(np.float64)
+        q = p - self.origin
+        far = np.abs(q).max(axis=1, initial=0.0) > _FAR_M
+        d = np.empty(len(p))
+        near = q[~far].astype(np.float32)
+        d[~far] = self.scene.compute_distance(o3d.core.Tensor(near)).numpy()
+        if far.any():  # the distance to the scene's bounding box (see _FAR_M)
+            xmin, ymin, xmax, ymax = self.bounds
+            lo = np.array([xmin, ymin, self.z_range[0]]) - self.origin
+            hi = np.array([xmax, ymax, self.z_range[1]]) - self.origin
+            gap = np.clip(q[far], lo, hi) - q[far]
+            d[far] = np.hypot(np.hypot(gap[:, 0], gap[:, 1]), gap[:, 2])  # no overflow
         ground = self.ground_z(p[:, 0], p[:, 1])
         if self.terrain is None:
             d = np.minimum(d, np.abs(p[:, 2]))

@@ -208,7 +208,8 @@ def city_wide(args: argparse.Namespace) -> None:
     print(f"{n:,} buildings, {args.km:g} x {args.km:g} km at {args.resolution:g} m: "
           f"{summary['shape'][1]} x {summary['shape'][0]} cells, {args.n_theta} waypoints; "
           f"load average {os.getloadavg()[0]:.2f}")  # fmt: skip
-    print(f"wall {wall:.1f} s (map {summary['seconds']:.1f} s), peak RSS of the process tree "
+    print(f"wall {wall:.1f} s (map and writing {summary['seconds']:.1f} s), peak RSS of the "
+          "process tree "
           f"{peak / 2**20:.0f} MB, COG {size / 2**20:.1f} MB; {summary['rays']:,} rays for "
           f"{summary['pairs']:,} pairs ({summary['rays'] / summary['pairs']:.2%})")  # fmt: skip
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import sys
 import threading
+import time
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -20,6 +21,14 @@ from typing import Any
 
 import click
 from tqdm import tqdm
+
+
+def seconds_since_start() -> float:
+    """Wall seconds since this process started (the operating system's record, via psutil):
+    what a user waits, interpreter start-up and imports included."""
+    import psutil
+
+    return time.time() - psutil.Process().create_time()
 
 
 def warn(message: str) -> None:

@@ -19,7 +19,13 @@ from dataclasses import replace
 from pathlib import Path
 
 import click
-from geotrack_cli.console import activity, echo_json, progress_enabled, quiet_option
+from geotrack_cli.console import (
+    activity,
+    echo_json,
+    progress_enabled,
+    quiet_option,
+    seconds_since_start,
+)
 from geotrack_cli.map_options import load_world, world_options
 from geotrack_cli.options import (
     EXISTING_FILE,
@@ -60,6 +66,20 @@ def parse_phases(text: str | None) -> list[float] | None:
             f"{text!r} is not a list of finite degrees like 0,120,240", param_hint="'--phases'"
         )
     return phases
+
+
+def timing_parts(summary: dict) -> str:
+    """The parts of a map's time, the map's own with its method and rays, e.g.
+    ``start-up 0.50 s, reading inputs 0.20 s, map 0.12 s (shadows: 9 rays for 10
+    cell-waypoint pairs), writing 0.05 s``."""
+    rays = (
+        f" ({summary['method']}: {summary['rays']:,} rays for {summary['pairs']:,} "
+        "cell-waypoint pairs)"
+    )
+    return ", ".join(
+        f"{part} {seconds:.2f} s" + (rays if part.startswith("map") else "")
+        for part, seconds in summary["timings_s"].items()
+    )
 
 
 @click.command("visibility")
@@ -241,6 +261,8 @@ def visibility(
     check_not_inputs(
         [out, out.with_suffix(".png"), *([out.with_suffix(".html")] if html else [])], inputs
     )  # before the (long) load
+    timings = {"start-up": seconds_since_start()}
+    loading = time.perf_counter()
     world, _ = load_world(map_source)
     if tracks is not None:
         assert strategy is not None
@@ -272,6 +294,7 @@ def visibility(
             ]  # fmt: skip
         )
     mode: Mode = "count" if count else "fraction"
+    timings["reading inputs"] = time.perf_counter() - loading
     start = time.perf_counter()
     grid = MapGrid(steps.extent(world, area_lonlat=area, around_m=around), resolution)
     summary = write_visibility_map(
@@ -284,14 +307,18 @@ def visibility(
         from geotrack.report.page import write_report
 
         with activity(f"writing {out.with_suffix('.html').name}"):
+            page = time.perf_counter()
             summary["html"] = str(write_report(out, world, basemap=basemap, inputs=inputs))
+            timings["page"] = time.perf_counter() - page
+    timings |= {k.replace("_", " "): v for k, v in summary["timings_s"].items()}
+    summary["timings_s"] = timings
+    summary["seconds_total"] = seconds_since_start()
     if as_json:
         echo_json(summary)
         return
     lines = map_summary_lines(summary, steps.step_tags())
     click.echo(
         "\n".join(lines) + "\n"
-        f"time     {summary['seconds']:.2f} s ({summary['method']}: {summary['rays']:,} rays "
-        f"for {summary['pairs']:,} cell-waypoint pairs)\n"
+        f"time     {summary['seconds_total']:.2f} s in all: {timing_parts(summary)}\n"
         f"wrote    {listing([summary[k] for k in ('tif', 'png', 'html') if k in summary])}"
     )

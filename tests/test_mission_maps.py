@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -214,6 +215,17 @@ def test_a_mission_map_is_of_the_map_the_mission_was_flown_over(
                                      "--out", str(tmp_path / "other.tif")])  # fmt: skip
     assert own.exit_code == given.exit_code == other.exit_code == 0, own.output + other.output
     assert "warning" not in own.stderr + given.stderr
+    # the printed time in its parts (issue 25), which add up to the whole
+    (line,) = [t for t in own.stdout.splitlines() if t.startswith("time ")]
+    parts = re.fullmatch(
+        r"time     ([\d.]+) s in all: start-up ([\d.]+) s, reading inputs ([\d.]+) s, "
+        r"map ([\d.]+) s \(shadows: [\d,]+ rays for [\d,]+ cell-waypoint pairs\), "
+        r"writing ([\d.]+) s",
+        line,
+    )
+    assert parts is not None, line
+    total, *pieces = map(float, parts.groups())
+    assert sum(pieces) <= total + 0.02  # two decimals each
     assert other.stderr.splitlines() == [
         f"geotrack: warning: {tracks}: the mission was flown over other map inputs (coverage "
         f"{known} not given); give no map options to map it over its own"

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -161,7 +162,10 @@ def write_visibility_map(
     dict
         ``tif``, ``png``, ``shape``, ``mean``, ``nodata_fraction``,
         ``method`` (the one used), ``pairs`` (cell x UAV position pairs),
-        ``rays`` (Embree rays cast), ``tiles`` (0 when not tiled).
+        ``rays`` (Embree rays cast), ``tiles`` (0 when not tiled), ``timings_s``
+        (wall seconds: ``map`` computing the values and ``writing`` the GeoTIFF and
+        its PNG; a tiled map, whose tiles are written as they are done:
+        ``map_and_writing``).
 
     Raises
     ------
@@ -173,6 +177,7 @@ def write_visibility_map(
     tags = {**steps.tags, **steps.step_tags()}
     if world.source is not None:  # the map's inputs, as plan.json records them
         tags["inputs"] = json.dumps(world.source.inputs_document())
+    start = time.perf_counter()
     if grid.n_cells > tiled_maps.TILED_MIN_CELLS:
         if world.source is None:
             raise InputError("a city-wide (tiled) map needs a World built from files")
@@ -183,7 +188,8 @@ def write_visibility_map(
             client=client, progress=progress, inputs=inputs,
         )  # fmt: skip
         keys = ("tif", "png", "shape", "mean", "nodata_fraction", "method", "pairs", "rays")
-        return {key: result[key] for key in keys} | {"tiles": result["tiles"]}
+        timings = {"map_and_writing": time.perf_counter() - start}
+        return {key: result[key] for key in keys} | {"tiles": result["tiles"], "timings_s": timings}
     if scheduler is not None or n_workers is not None:
         raise InputError(
             f"scheduler and n_workers are for city-wide maps (tiled: more than "
@@ -194,6 +200,7 @@ def write_visibility_map(
     values, transform = visibility_map(
         world, steps, grid, mode=mode, method=method, progress=progress, info=info
     )
+    mapped = time.perf_counter()
     drawn = None  # a circle is drawn from its centre and radius, a shape by its outline
     if isinstance(steps.orbit, Orbit):
         drawn = (steps.orbit.centre_xy, steps.orbit.radius_m)
@@ -210,4 +217,5 @@ def write_visibility_map(
         "pairs": info["pairs"],
         "rays": info["rays"],
         "tiles": 0,
+        "timings_s": {"map": mapped - start, "writing": time.perf_counter() - mapped},
     }

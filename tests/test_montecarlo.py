@@ -358,3 +358,17 @@ def test_spec_validation():
         RunSpec(n_scenarios=1, methods=("paper", "paper"))
     with pytest.raises(InputError, match="n_scenarios must be an integer >= 1, got 0"):
         RunSpec(n_scenarios=0)
+
+
+def test_the_improvement_histogram_names_kim_and_kims_published_figure() -> None:
+    """The dashed line is the paper's −3.68 % change of the mean cost (issue 25), not a mean
+    of the `paper` method's rows."""
+    from geotrack.experiments.montecarlo.plots import plot_results
+
+    table = pd.DataFrame({"index": [0, 1, 2], "status": "ok", "method": "paper", "los": "exact",
+                          "cost_change_pct": [-10.0, -5.0, 0.0], "plan_time_s": [0.1, 0.2, 0.3]})  # fmt: skip
+    ax = plot_results(table)["improvement.png"].axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels == ["paper/exact", "Kim & Kim (published): -3.68 % change of the mean cost"]
+    (line,) = [ln for ln in ax.get_lines() if ln.get_linestyle() == "--"]
+    assert list(line.get_xdata()) == [-3.68, -3.68]

@@ -210,3 +210,27 @@ def test_save_plan_png_writes_a_png_atomically(tmp_path: Path, wall_world: World
     image = matplotlib.image.imread(path)
     assert image.shape[:2] == (500, 375)  # 7.5 x 10 in at 50 dpi
     assert sorted(p.name for p in tmp_path.iterdir() if p.suffix == ".png") == ["p.png"]
+
+
+def test_uav_labels_sit_outside_the_orbit_and_the_legend_below_the_x_label(
+    wall_world: World,
+) -> None:
+    """Issue 25: no UAV label under the sample dots, no legend over the x-axis label."""
+    fig = plot_plan(wall_plan(phases_deg=(0.0, 120.0, 240.0)), wall_world)
+    FigureCanvasAgg(fig)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    ax = fig.axes[0]
+    legend = ax.get_legend().get_window_extent(renderer)
+    xlabel = ax.xaxis.label.get_window_extent(renderer)
+    assert legend.y1 <= xlabel.y0  # display coordinates: y up
+    centre = ax.transData.transform((0.0, 0.0))  # the plan is centred on the target
+    labels = [t for t in ax.texts if t.get_text().startswith("UAV ")]
+    assert len(labels) == 3
+    for text in labels:
+        box = text.get_window_extent(renderer)
+        uav = ax.transData.transform(text.xy)
+        # the whole label lies farther from the orbit centre than its UAV, and on a halo
+        corners = np.array([[box.x0, box.y0], [box.x0, box.y1], [box.x1, box.y0], [box.x1, box.y1]])
+        assert (np.hypot(*(corners - centre).T) > np.hypot(*(uav - centre)) - 1.0).all()
+        assert text.get_path_effects()

@@ -15,9 +15,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import shapely
+from matplotlib import patheffects
 from matplotlib.collections import LineCollection, PathCollection
 from matplotlib.figure import Figure, SubFigure
 from matplotlib.path import Path as MplPath
+from matplotlib.transforms import offset_copy
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
 from geotrack.io.basemap import Basemap, read_basemap
@@ -35,6 +37,8 @@ if TYPE_CHECKING:
 
 MAP_MARGIN_M = 40.0  # free space around the orbits on the map (m)
 NOTE_WIDTH = 85  # characters per line of the plan's notes above the map
+#: How far (points) below the map its legend starts: under the tick labels and the x label.
+LEGEND_DROP_PT = 36
 COLOUR_SEEN = "#1a9850"
 SEEN_CMAP = "RdYlGn"  # red: never seen, green: seen from the whole orbit
 COLOUR_INITIAL = "0.35"
@@ -247,17 +251,23 @@ def plot_map(
     ax.scatter(
         uavs[:, 0], uavs[:, 1], marker="^", s=70, color=COLOUR_OPTIMISED, edgecolor="w", zorder=7
     )
+    centre = plan.centre_xy - origin
     for k, (ux, uy) in enumerate(uavs):
+        # outside the orbit (away from its centre, where the samples are), on a white halo
+        out = np.array([ux, uy]) - centre
+        out = out / max(float(np.hypot(*out)), 1e-9)
         ax.annotate(
             f"UAV {k} ({np.degrees(plan.phases_rad[k]):.0f}°)",
             (ux, uy),
-            xytext=(6, 6),
+            xytext=tuple(9.0 * out),
             textcoords="offset points",
+            ha="left" if out[0] >= 0 else "right",
+            va="bottom" if out[1] >= 0 else "top",
             fontsize=8,
             color=COLOUR_OPTIMISED,
             zorder=8,
+            path_effects=[patheffects.withStroke(linewidth=3, foreground="w")],
         )
-    centre = plan.centre_xy - origin
     ax.scatter(0, 0, marker="*", s=160, color="k", edgecolor="w", label="target", zorder=7)
     ax.scatter(
         centre[0],
@@ -290,7 +300,9 @@ def plot_map(
         ),
         fontsize=8 if notes else 9,
     )
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=3, fontsize=7, markerscale=1.5)
+    below_xlabel = offset_copy(ax.transAxes, fig=ax.figure, y=-LEGEND_DROP_PT, units="points")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), bbox_transform=below_xlabel,
+              ncol=3, fontsize=7, markerscale=1.5)  # fmt: skip
     return ax
 
 

@@ -9,10 +9,22 @@ from matplotlib.figure import Figure
 from geotrack.experiments.montecarlo.spec import PAPER
 
 
+def paper_line_label() -> str:
+    """The legend of the improvement histogram's reference line: Kim & Kim's published change
+    of the mean cost, which is neither a mean of the per-scenario changes drawn nor the
+    ``paper`` method's result here.
+
+    >>> paper_line_label()
+    'Kim & Kim (published): -3.68 % change of the mean cost'
+    """
+    return f"Kim & Kim (published): {float(PAPER['cost_change_pct']):.2f} % change of the mean cost"
+
+
 def plot_results(table: pd.DataFrame) -> dict[str, Figure]:
     """Histograms of the per-scenario cost change and of the planning time per group.
 
-    The time axis is logarithmic (the methods differ by orders of magnitude).
+    The time axis is logarithmic (the methods differ by orders of magnitude). The cost
+    histogram marks Kim & Kim's published change of the mean cost (:func:`paper_line_label`).
 
     Parameters
     ----------
@@ -49,9 +61,9 @@ def plot_results(table: pd.DataFrame) -> dict[str, Figure]:
         ax.set_xlabel(xlabel)
         ax.set_ylabel("scenarios")
         ax.set_title(f"{xlabel} of {table['index'].nunique()} scenarios", fontsize=10)
-        if column == "cost_change_pct":
-            paper_mean = float(PAPER["cost_change_pct"])
-            ax.axvline(paper_mean, color="k", linestyle="--", label="paper mean")
+        if column == "cost_change_pct":  # the paper's one figure: not the `paper` method's
+            paper_change = float(PAPER["cost_change_pct"])
+            ax.axvline(paper_change, color="k", linestyle="--", label=paper_line_label())
         ax.legend()
         figures[name] = fig
     return figures

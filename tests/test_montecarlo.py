@@ -366,7 +366,8 @@ def test_the_improvement_histogram_names_kim_and_kims_published_figure() -> None
     from geotrack.experiments.montecarlo.plots import plot_results
 
     table = pd.DataFrame({"index": [0, 1, 2], "status": "ok", "method": "paper", "los": "exact",
-                          "cost_change_pct": [-10.0, -5.0, 0.0], "plan_time_s": [0.1, 0.2, 0.3]})  # fmt: skip
+                          "cost_change_pct": [-10.0, -5.0, 0.0],
+                          "plan_time_s": [0.1, 0.2, 0.3]})  # fmt: skip
     ax = plot_results(table)["improvement.png"].axes[0]
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert labels == ["paper/exact", "Kim & Kim (published): -3.68 % change of the mean cost"]

@@ -417,3 +417,30 @@ def test_cli_airspeed_flies_the_loop_and_the_horizon_rollouts(tmp_path, monkeypa
     # one UAV, no wind: no speed modulation, so it flies 18 m/s x 20 s (up to the climb)
     flown_m = metrics["strategies"]["horizon"]["distance_flown_m"]
     assert np.sum(flown_m) == pytest.approx(18.0 * 20.0, rel=0.02)
+
+
+def test_comparison_draws_one_map_per_strategy_and_an_unbroken_timeline(box_world, box_sim):
+    """Issue 25: the strategies' orbits on their own maps; sensor and seed in the title; the
+    seen/lost row tiles its time axis (cells from midway to midway: no white slivers)."""
+    from matplotlib.collections import QuadMesh
+
+    from geotrack.closedloop.plots import plot_comparison
+
+    fig = plot_comparison(box_sim, box_world)
+    names = list(box_sim.runs)
+    maps = [ax for ax in fig.axes if ax.get_title() in names]
+    assert [ax.get_title() for ax in maps] == names
+    for ax, name in zip(maps, names, strict=True):
+        drawn = {ln.get_label() for ln in ax.get_lines() if not ln.get_label().startswith("_")}
+        assert drawn == {name, "target"}
+    title = fig.get_suptitle()
+    sensor = box_sim.plan_config.sensor.describe()
+    assert f"sensor: {sensor}, seed {box_sim.plan_config.seed}" in title
+    (timeline,) = [ax for ax in fig.axes if ax.get_title().startswith("target in sight")]
+    meshes = [c for c in timeline.collections if isinstance(c, QuadMesh)]
+    assert len(meshes) == len(names)
+    for mesh, run in zip(meshes, box_sim.runs.values(), strict=True):
+        t = np.asarray(run.times_s)
+        x = mesh.get_coordinates()[0, :, 0]  # the cell edges along time
+        np.testing.assert_allclose(x[1:-1], (t[1:] + t[:-1]) / 2)  # each edge shared by two
+        np.testing.assert_array_equal(mesh.get_array().ravel(), run.seen_any.astype(float))

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -29,8 +29,13 @@ COLOURS = {
 }
 
 
-def draw_tracks(ax: Axes, sim: Simulation, world: World) -> np.ndarray:
-    """Draw footprints, the target track and every strategy's UAV tracks on ``ax``.
+def draw_tracks(
+    ax: Axes, sim: Simulation, world: World, strategies: Sequence[str] | None = None
+) -> np.ndarray:
+    """Draw footprints, the target track and the strategies' UAV tracks on ``ax``.
+
+    The extent is that of every strategy's tracks, so that panels of single
+    strategies share it.
 
     Parameters
     ----------
@@ -40,6 +45,8 @@ def draw_tracks(ax: Axes, sim: Simulation, world: World) -> np.ndarray:
         The simulated missions.
     world : World
         Gives the footprints.
+    strategies : sequence of str, optional
+        The strategies whose UAVs are drawn (default: all).
 
     Returns
     -------
@@ -64,10 +71,12 @@ def draw_tracks(ax: Axes, sim: Simulation, world: World) -> np.ndarray:
             )
         )
     for r in runs:
+        if strategies is not None and r.strategy not in strategies:
+            continue
         for i in range(r.uav_xyz.shape[1]):
             ax.plot(
                 *(r.uav_xyz[:, i, :2] - origin).T,
-                lw=0.5,
+                lw=0.5 if strategies is None else 0.9,
                 alpha=0.7,
                 color=COLOURS[r.strategy],
                 label=r.strategy if i == 0 else None,
@@ -83,11 +92,15 @@ def draw_tracks(ax: Axes, sim: Simulation, world: World) -> np.ndarray:
 
 
 def plot_comparison(sim: Simulation, world: World) -> Figure:
-    """Figure comparing the strategies: map of the tracks, visibility timeline, fractions.
+    """Figure comparing the strategies: their tracks, visibility timeline, fractions.
 
-    Left: :func:`draw_tracks`. Right, top: when the target was seen (by at
-    least one UAV) over time, one row per strategy. Right, bottom: percentage
-    of the time seen and the longest loss (s) per strategy.
+    Top: one map per strategy (:func:`draw_tracks`, the same extent for all),
+    so that no strategy's orbits hide another's. Bottom left: when the target
+    was seen (by at least one UAV) over time, one row per strategy, each time
+    step a cell from midway to the previous step to midway to the next (the
+    cells tile the row: no gap at a switch between seen and lost). Bottom
+    right: percentage of the time seen and the longest loss (s) per strategy.
+    The title states the sensor, the seed and the mission's length.
 
     Parameters
     ----------
@@ -98,21 +111,32 @@ def plot_comparison(sim: Simulation, world: World) -> Figure:
     -------
     matplotlib.figure.Figure
     """
+    from matplotlib.colors import ListedColormap
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(13, 6), layout="constrained")
-    grid = fig.add_gridspec(1, 2, width_ratios=[1.1, 1])
-    left, right = grid[0, 0], grid[0, 1]
-    draw_tracks(fig.add_subplot(left), sim, world)
-    rows = right.subgridspec(2, 1)
-    ax_time, ax_bar = fig.add_subplot(rows[0]), fig.add_subplot(rows[1])
     runs = list(sim.runs.values())
+    fig = Figure(figsize=(max(13.0, 3.6 * len(runs)), 9.5), layout="constrained")
+    grid = fig.add_gridspec(2, 1, height_ratios=[1.25, 1])
+    maps = grid[0].subgridspec(1, len(runs))
+    for k, r in enumerate(runs):
+        ax = fig.add_subplot(maps[k])
+        draw_tracks(ax, sim, world, strategies=[r.strategy])
+        ax.set_title(r.strategy, fontsize=10, color=COLOURS[r.strategy])
+        if k:
+            ax.set_ylabel("")
+    below = grid[1].subgridspec(1, 2)
+    ax_time, ax_bar = fig.add_subplot(below[0]), fig.add_subplot(below[1])
+    lost_seen = ListedColormap(["#d73027", "#1a9850"])
     for j, r in enumerate(runs):
-        for where, colour in ((r.seen_any, "#1a9850"), (~r.seen_any, "#d73027")):
-            ax_time.fill_between(
-                r.times_s, j - 0.4, j + 0.4, where=where, step="mid", color=colour, linewidth=0
-            )
+        t = np.asarray(r.times_s, float)
+        mid = (t[1:] + t[:-1]) / 2.0
+        edges = np.concatenate([[t[0] - (mid[0] - t[0] if len(mid) else 0.5)], mid,
+                                [t[-1] + (t[-1] - mid[-1] if len(mid) else 0.5)]])  # fmt: skip
+        ax_time.pcolormesh(edges, [j - 0.4, j + 0.4], r.seen_any[None, :].astype(float),
+                           cmap=lost_seen, vmin=0.0, vmax=1.0, shading="flat",
+                           antialiased=False, rasterized=True)  # fmt: skip
     ax_time.set_yticks(range(len(runs)), [r.strategy for r in runs])
+    ax_time.set_ylim(-0.6, len(runs) - 0.4)
     ax_time.set_xlabel("time (s)")
     ax_time.set_title("target in sight (green) / lost (red)", fontsize=9)
     m = sim.metrics()["strategies"]
@@ -123,7 +147,27 @@ def plot_comparison(sim: Simulation, world: World) -> Figure:
         ax_bar.text(x, p, label, ha="center", va="bottom", fontsize=8)
     ax_bar.set_ylim(0, 115)
     ax_bar.set_ylabel("time seen by >= 1 UAV (%)")
+    fig.suptitle(comparison_title(sim), fontsize=10)
     return fig
+
+
+def comparison_title(sim: Simulation) -> str:
+    """What ``comparison.png`` is of: UAVs, sensor, seed, length and time step.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace as NS
+    >>> from geotrack.config import PlanConfig
+    >>> sim = NS(plan_config=PlanConfig(n_uavs=2, seed=3), track=NS(duration_s=120.0),
+    ...          sim_config=NS(dt_s=0.5))
+    >>> comparison_title(sim)  # doctest: +ELLIPSIS
+    '2 UAV(s), sensor: ..., seed 3; a 120 s mission, a step of 0.5 s'
+    """
+    cfg = sim.plan_config
+    return (
+        f"{cfg.n_uavs} UAV(s), sensor: {cfg.sensor.describe()}, seed {cfg.seed}; "
+        f"a {sim.track.duration_s:g} s mission, a step of {sim.sim_config.dt_s:g} s"
+    )
 
 
 def save_animation(

@@ -131,6 +131,24 @@ def summarise(table: pd.DataFrame, spec: EvaluationSpec) -> dict:
 
 
 # ---------------------------------------------------------------------- outputs
+def runs_line(metrics: dict) -> str:
+    """What the runs were: seeds, UAVs, length, sensor range (``summary.md`` and the figure).
+
+    Examples
+    --------
+    >>> runs_line({"evaluation": {"seed": 1, "n_runs": 10, "plan_config": {"n_uavs": 2,
+    ...     "max_range_m": 400.0}, "simulation": {"duration_s": 120.0}}})
+    'seeds 1 .. 10, 2 UAV(s), 120 s each, sensor range 400 m'
+    """
+    ev = metrics["evaluation"]
+    cfg = ev["plan_config"]
+    sensor = f"{cfg['max_range_m']:g} m" if cfg["max_range_m"] else "unlimited"
+    return (
+        f"seeds {ev['seed']} .. {ev['seed'] + ev['n_runs'] - 1}, {cfg['n_uavs']} UAV(s), "
+        f"{ev['simulation']['duration_s']:g} s each, sensor range {sensor}"
+    )
+
+
 def summary_markdown(metrics: dict) -> str:
     """The text of ``summary.md``: one row per strategy, the CI method and the gap closed.
 
@@ -144,7 +162,6 @@ def summary_markdown(metrics: dict) -> str:
     str
         Markdown.
     """
-    ev = metrics["evaluation"]
 
     def ci(d: dict | None, fmt: str = ".3f", signed: bool = False) -> str:
         if not d or d.get("mean") is None:
@@ -161,15 +178,8 @@ def summary_markdown(metrics: dict) -> str:
     lines = [
         f"# Closed-loop evaluation: {metrics['n_complete']} paired runs",
         "",
-        f"{metrics['n_complete']} of {metrics['n_runs']} runs complete (seeds {ev['seed']} .. "
-        f"{ev['seed'] + ev['n_runs'] - 1}), {ev['plan_config']['n_uavs']} UAV(s), "
-        f"{ev['simulation']['duration_s']:g} s each, sensor range "
-        + (
-            f"{ev['plan_config']['max_range_m']:g} m"
-            if ev["plan_config"]["max_range_m"]
-            else "unlimited"
-        )
-        + f"; wall time {metrics.get('wall_s', float('nan')):.0f} s.",
+        f"{metrics['n_complete']} of {metrics['n_runs']} runs complete: {runs_line(metrics)}"
+        f"; wall time {metrics.get('wall_s', float('nan')):.0f} s.",
         "",
         f"| strategy | fraction of time seen ({level} % CI) | paired difference vs centred "
         f"({level} % CI) | longest loss (s) | losses > 30 s | re-acquire mean / worst (s) "
@@ -245,6 +255,7 @@ def plot_comparison(table: pd.DataFrame, metrics: dict) -> Figure:
     ax_p.set_title(
         f"paired differences; mean and {round(100 * metrics['level'])} % CI (black)", fontsize=10
     )
+    fig.suptitle(f"{metrics['n_complete']} paired runs: {runs_line(metrics)}", fontsize=10)
     return fig
 
 

@@ -15,14 +15,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rasterio
+import rasterio.transform
 from click.testing import CliRunner
 from conftest import DEFAULT_ORIGIN, known_by_shapely, waypoints_map, write_box_city, write_coverage
 from geotrack_cli.main import cli
 
 from geotrack.errors import InputError
 from geotrack.maps.orbits import MapOrbit
+from geotrack.maps.preview import visibility_figure
 from geotrack.maps.raster import raster_grid
-from geotrack.maps.steps import fleet_waypoints, read_uav_tracks
+from geotrack.maps.steps import MapSteps, fleet_waypoints, read_uav_tracks
 from geotrack.orbit import Orbit
 from geotrack.world import World
 
@@ -236,3 +238,27 @@ def test_a_mission_map_is_of_the_map_the_mission_was_flown_over(
     assert {k: r["sha256"] for k, r in recorded.items()} == {
         k: r["sha256"] for k, r in files.items()
     }
+
+
+def test_a_mission_maps_preview_draws_its_tracks_from_the_targets_start(tmp_path: Path) -> None:
+    """Issue 25: the --tracks preview in metres from the target's start, with the tracks."""
+    world = World.from_files(write_box_city(tmp_path, BOXES))
+    rng = np.random.default_rng(2)
+    pos = np.column_stack([E0 + rng.uniform(-80, 80, 8), N0 + rng.uniform(-80, 80, 8),
+                           rng.uniform(60, 90, 8)]).reshape(4, 2, 3)  # fmt: skip
+    path = _tracks_file(tmp_path, world, pos, [0.0, 1.0, 2.0, 3.0])
+    doc = json.loads(path.read_text())
+    target_lonlat = [world.to_lonlat(E0 + 5.0 * k, N0 - 3.0 * k) for k in range(4)]
+    doc["features"][-1]["geometry"]["coordinates"] = [[lo, la, 0.0] for lo, la in target_lonlat]
+    path.write_text(json.dumps(doc))
+    steps = MapSteps.of_tracks(path, world, "global")
+    transform = rasterio.transform.from_origin(E0 - 40, N0 + 40, 4.0, 4.0)
+    marks = steps.preview_marks(world, (20, 20), transform)
+    assert marks is not None
+    np.testing.assert_allclose(marks.target_xy, [E0, N0], atol=1e-6)
+    np.testing.assert_allclose(marks.target_track_xy[-1], [E0 + 15.0, N0 - 9.0], atol=1e-6)
+    np.testing.assert_allclose(marks.uav_tracks_xy, pos[:, :, :2], atol=1e-6)
+    ax = visibility_figure(np.zeros((20, 20)), transform, marks=marks).axes[0]
+    assert ax.get_xlabel() == "east of the target's start (m)"
+    labels = {ln.get_label() for ln in ax.get_lines()}
+    assert {"UAV tracks", "target track"} <= labels

@@ -54,6 +54,10 @@ class PreviewMarks:
     outline_xy : ndarray (V, 2) or None
         A loiter shape's outline (m), drawn as the orbit is (a circle is drawn from
         its centre and radius instead).
+    target_track_xy : ndarray (T, 2) or None
+        A flown mission's target track (m); ``target_xy`` is then its start.
+    uav_tracks_xy : ndarray (n_steps, n_uavs, 2) or None
+        A flown mission's UAV tracks (m); ``uav_xy`` are then their starts.
     """
 
     target_xy: np.ndarray
@@ -61,6 +65,8 @@ class PreviewMarks:
     ground: np.ndarray | None = None
     basemap: Basemap | None = None
     outline_xy: np.ndarray | None = None
+    target_track_xy: np.ndarray | None = None
+    uav_tracks_xy: np.ndarray | None = None
 
 
 def _draw_underlay(
@@ -111,8 +117,8 @@ def visibility_figure(
     orbit : ((x, y), radius_m) or None
         Orbit centre and radius (m, CRS), drawn as a dashed red circle.
     marks : PreviewMarks, optional
-        Target, UAVs, hillshade and basemap: the axes are then metres east
-        and north of the target, as in ``plan.png``.
+        Target, UAVs, hillshade and basemap (a flown mission's tracks): the axes
+        are then metres east and north of the target (its start), as in ``plan.png``.
 
     Returns
     -------
@@ -149,6 +155,15 @@ def visibility_figure(
     if marks is not None and marks.outline_xy is not None:
         line = np.asarray(marks.outline_xy, float) - origin
         ax.plot(line[:, 0], line[:, 1], color="red", ls="--", label="loop")
+    flown = marks is not None and marks.target_track_xy is not None
+    if marks is not None and marks.uav_tracks_xy is not None:
+        paths = np.asarray(marks.uav_tracks_xy, float) - origin
+        for i in range(paths.shape[1]):
+            ax.plot(paths[:, i, 0], paths[:, i, 1], color="red", lw=0.7, alpha=0.8, zorder=3,
+                    label="UAV tracks" if i == 0 else None)  # fmt: skip
+    if marks is not None and marks.target_track_xy is not None:
+        path = np.asarray(marks.target_track_xy, float) - origin
+        ax.plot(path[:, 0], path[:, 1], color="k", lw=1.2, zorder=3, label="target track")
     if marks is not None:
         uav = np.asarray(marks.uav_xy, float).reshape(-1, 2) - origin
         ax.scatter(
@@ -158,9 +173,10 @@ def visibility_figure(
         for k, (ux, uy) in enumerate(uav):
             ax.annotate(f"UAV {k}", (ux, uy), xytext=(5, 5), textcoords="offset points",
                         fontsize=8, color="red", zorder=5)  # fmt: skip
-        ax.scatter(0, 0, marker="*", s=180, color="k", edgecolor="w", zorder=4, label="target")
-        ax.set_xlabel("east of target (m)")
-        ax.set_ylabel("north of target (m)")
+        ax.scatter(0, 0, marker="*", s=180, color="k", edgecolor="w", zorder=4,
+                   label="target's start" if flown else "target")  # fmt: skip
+        ax.set_xlabel("east of the target's start (m)" if flown else "east of target (m)")
+        ax.set_ylabel("north of the target's start (m)" if flown else "north of target (m)")
         ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
     else:
         ax.set_xlabel("easting (m)")
@@ -170,7 +186,8 @@ def visibility_figure(
     ax.set_ylim(extent[2], extent[3])
     ax.set_aspect("equal")
     relief = " over the relief" if marks is not None and marks.ground is not None else ""
-    ax.set_title(f"visibility from the orbit{relief} (grey: building or no data)", fontsize=9)
+    source = "the flown mission (UAVs at their start)" if flown else "the orbit"
+    ax.set_title(f"visibility from {source}{relief} (grey: building or no data)", fontsize=9)
     return fig
 
 

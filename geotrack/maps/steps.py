@@ -26,7 +26,7 @@ import json
 import os
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -144,6 +144,21 @@ def read_uav_tracks(
     return times[0], np.stack([np.asarray(x), np.asarray(y), coords[..., 2]], axis=-1)
 
 
+def read_target_track(
+    path: str | os.PathLike, world: World, strategy: str
+) -> NDArray[np.float64] | None:
+    """The target's track in a strategy's mission (m, World CRS), or None when the file has
+    none (its ``target`` LineString; the file is checked by :func:`read_uav_tracks`)."""
+    doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    for f in doc.get("features", []):
+        props = f.get("properties") or {}
+        if props.get("strategy") == strategy and props.get("vehicle") == "target":
+            lonlat = np.asarray(f["geometry"]["coordinates"], dtype=float).reshape(-1, 3)
+            x, y = world.to_local(lonlat[:, 0], lonlat[:, 1])
+            return np.column_stack([x, y])
+    return None
+
+
 def read_tracks_inputs(path: str | os.PathLike) -> WorldSource | None:
     """The map a mission was flown over, as its ``tracks.geojson`` records it (``inputs``).
 
@@ -215,6 +230,8 @@ class MapSteps(HasSeenOptions, MapExtent):
         The (first) orbit or loiter shape, drawn on the preview; None for a flown mission.
     step : str
         What a step is, for messages: ``"waypoint"`` or ``"time step"``.
+    target_track_xy : ndarray (T, 2) or None
+        A flown mission's target track (m, World CRS), drawn on the preview.
     """
 
     waypoints: np.ndarray
@@ -226,6 +243,7 @@ class MapSteps(HasSeenOptions, MapExtent):
     tags: Mapping[str, object] = field(default_factory=dict)
     orbit: Orbit | Loop | None = None
     step: str = "waypoint"
+    target_track_xy: np.ndarray | None = None
 
     @classmethod
     def of_orbits(cls, orbits: Sequence[MapOrbit]) -> MapSteps:
@@ -324,13 +342,15 @@ class MapSteps(HasSeenOptions, MapExtent):
         """
         _, waypoints = read_uav_tracks(path, world, strategy)
         warn_if_other_map(path, world)
+        target = read_target_track(path, world, strategy)
         seen = SeenOptions(
             _DEFAULTS.target_height_m if target_height_m is None else target_height_m,
             _DEFAULTS.sensor if sensor is None else sensor,
             _DEFAULTS.unknown if unknown is None else unknown,
         )
         tags = {"tracks": str(path), "strategy": strategy, "steps": len(waypoints)}
-        return cls.of_waypoints(waypoints, seen, tags, "time step")
+        return replace(cls.of_waypoints(waypoints, seen, tags, "time step"),
+                       target_track_xy=target)  # fmt: skip
 
     def preview_marks(
         self,
@@ -357,10 +377,11 @@ class MapSteps(HasSeenOptions, MapExtent):
         -------
         PreviewMarks or None
             For orbits: the (first) plan's target, the UAVs at step 0 (UAV 0
-            of each orbit at its east point), the ground and the basemap;
-            None for a flown mission (it has no one target).
+            of each orbit at its east point), the ground and the basemap; for
+            a flown mission with its target's track: the target's and the UAVs'
+            tracks from their starts; None for UAV positions with neither.
         """
-        if self.orbit is None:
+        if self.orbit is None and self.target_track_xy is None:
             return None
         rows, cols = values_shape
         cx = transform.c + transform.a * (np.arange(cols) + 0.5)
@@ -370,10 +391,17 @@ class MapSteps(HasSeenOptions, MapExtent):
             gx, gy = np.meshgrid(cx, cy)
             ground = np.asarray(world.ground_z(gx, gy), dtype=float).reshape(rows, cols)
         edges = array_bounds(rows, cols, transform)
+        under = None if basemap is None else read_basemap(basemap, world.crs, edges)
+        starts = np.asarray(self.waypoints[0, :, :2], float)
+        if self.orbit is None:  # a flown mission
+            assert self.target_track_xy is not None
+            track = np.asarray(self.target_track_xy, float)
+            return PreviewMarks(track[0], starts, ground, under, None, track,
+                                np.asarray(self.waypoints[:, :, :2], float))  # fmt: skip
         return PreviewMarks(
             target_xy=np.asarray(self.target_xy, float),
-            uav_xy=np.asarray(self.waypoints[0, :, :2], float),
+            uav_xy=starts,
             ground=ground,
-            basemap=None if basemap is None else read_basemap(basemap, world.crs, edges),
+            basemap=under,
             outline_xy=None if isinstance(self.orbit, Orbit) else self.orbit.outline(721)[:, :2],
         )

@@ -70,8 +70,18 @@ system-deps:
 	  echo "NOTE: no /usr/bin/chromium; the report's browser tests will be skipped (sudo apt-get install chromium)"; \
 	fi
 
+# README_OUTPUTS: what the README's (and docs/') example commands write (tests/test_readme.py).
+README_OUTPUTS := city.glb city.georef.json demo-ardupilot demo-auto demo-plan demo-plan-again \
+	demo-report eval-berlin fleet.tif fleet.png fleet.html mc-20 \
+	mc-1000 mc-ext mission.tif mission.png mission.html my-evaluation \
+	my-map.tif my-map.png my-plan nyc nyc-again nyc-seed7 \
+	nyc.tif nyc.png sim sim-roads sim-short sim-track \
+	sim.tif sim.png visibility.tif visibility.png visibility.html berlin \
+	berlin-mesh trees
+
 clean:
 	rm -rf .pytest_cache .ruff_cache .mypy_cache .hypothesis build dist *.egg-info geotrack-demo
+	rm -rf $(README_OUTPUTS)
 	find . -path ./$(VENV) -prune -o -name __pycache__ -type d -exec rm -rf {} +
 
 distclean: clean

@@ -14,8 +14,13 @@ load Open3D.
 
 from __future__ import annotations
 
+import os
 from importlib import import_module
 from typing import TYPE_CHECKING
+
+# Open3D, imported in a Jupyter kernel, enables its WebRTC visualizer and prints a banner into
+# the notebook; geotrack draws with matplotlib and never uses it (a user's own setting wins).
+os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
 
 #: Public name -> module defining it.
 _EXPORTS = {

@@ -53,8 +53,10 @@ def _has_png(nb: nbformat.NotebookNode) -> bool:
 
 
 #: Largest stored figure (bytes of PNG) and notebook file (bytes).
-MAX_PNG_BYTES = 150_000
-MAX_NOTEBOOK_BYTES = 600_000
+MAX_PNG_BYTES = 300_000
+MAX_NOTEBOOK_BYTES = 1_500_000
+#: Narrowest stored figure (pixels): readable (issue 25: 380 px was not).
+MIN_PNG_WIDTH = 480
 
 
 @pytest.mark.parametrize("path", sorted(NOTEBOOKS.glob("*.ipynb")), ids=lambda p: p.name)
@@ -71,9 +73,13 @@ def test_committed_with_their_outputs(path):
         base64.b64decode(o.data["image/png"]) for o in outputs if "image/png" in o.get("data", {})
     ]
     assert pngs and all(p[:4] == b"\x89PNG" and len(p) <= MAX_PNG_BYTES for p in pngs)
+    widths = [int.from_bytes(p[16:20], "big") for p in pngs]  # the IHDR chunk's width
+    assert min(widths) >= MIN_PNG_WIDTH, widths
     assert path.stat().st_size <= MAX_NOTEBOOK_BYTES
     text = _text(nb)
     assert str(REPO) not in text and "/tmp/" not in text  # no path of the machine that ran it
+    assert "WebVisualizer" not in text and "Open3D INFO" not in text  # no viewer banners
+    assert any(line.startswith("data: ") for line in text.splitlines())  # which data it ran on
 
 
 def test_quickstart(tmp_path):
@@ -117,6 +123,10 @@ def test_real_city(source, tmp_path):
         overrides += f"DEM = Path({str(paths['dem'])!r})\n"
     nb = _execute("03_real_city.ipynb", overrides)
     text = _text(nb)
+    said = {"shared": "(OSM buildings of Prenzlauer Berg, Berlin)",
+            "demo": "demo_city.geojson + demo_dem.tif (the synthetic demo city",
+            "generated": "(given)"}  # fmt: skip
+    assert said[source] in text
     assert "kept" in text and "cost" in text and "sees" in text
     assert f"UTM zone {zone}" in text
     assert _has_png(nb)

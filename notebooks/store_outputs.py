@@ -4,9 +4,10 @@ Each ``notebooks/*.ipynb`` is run top to bottom by nbclient (kernel
 ``python3`` of this environment, working folder ``notebooks/``) with its own
 parameters, and written back with every cell's output: text, tables and
 figures (PNG, at :data:`FIGURE_DPI` dots per inch: readable — ``plan.png``'s
-600 x 800 pixels — and still small); what the cells wrote on stderr (the warnings of the machine that ran
-them) is not kept. Exports of the runs go to ``notebooks/out/`` (git-ignored),
-emptied first so that nothing is resumed from an earlier run.
+600 x 800 pixels — and still small); what the cells wrote on stderr (the
+warnings of the machine that ran them) is not kept. Exports of the runs go to
+``notebooks/out/`` (git-ignored), emptied first so that nothing is resumed from an
+earlier run.
 
 Usage::
 

@@ -26,7 +26,7 @@ from tqdm import tqdm
 def seconds_since_start() -> float:
     """Wall seconds since this process started (the operating system's record, via psutil):
     what a user waits, interpreter start-up and imports included."""
-    import psutil
+    import psutil  # type: ignore[import-untyped]  # (no stubs installed)
 
     return time.time() - psutil.Process().create_time()
 

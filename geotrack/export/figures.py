@@ -300,7 +300,8 @@ def plot_map(
         ),
         fontsize=8 if notes else 9,
     )
-    below_xlabel = offset_copy(ax.transAxes, fig=ax.figure, y=-LEGEND_DROP_PT, units="points")
+    root = ax.get_figure(root=True)
+    below_xlabel = offset_copy(ax.transAxes, fig=root, y=-LEGEND_DROP_PT, units="points")
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), bbox_transform=below_xlabel,
               ncol=3, fontsize=7, markerscale=1.5)  # fmt: skip
     return ax

@@ -262,3 +262,16 @@ def test_a_mission_maps_preview_draws_its_tracks_from_the_targets_start(tmp_path
     assert ax.get_xlabel() == "east of the target's start (m)"
     labels = {ln.get_label() for ln in ax.get_lines()}
     assert {"UAV tracks", "target track"} <= labels
+
+
+def test_mission_tracks_that_record_no_map_need_map_options(tmp_path: Path, city: Path) -> None:
+    """Tracks written before they recorded their map: without map options, one error line."""
+    from conftest import one_error_line
+
+    path = _tracks_file(tmp_path, World.from_files(city), np.zeros((2, 1, 3)) + [E0, N0, 50.0],
+                        [0.0, 1.0])  # fmt: skip
+    result = CliRunner().invoke(cli, ["visibility", "--tracks", str(path), "--strategy", "global",
+                                      "--out", str(tmp_path / "m.tif")])  # fmt: skip
+    assert one_error_line(result) == (
+        f"geotrack: error: {path}: records no map (give --buildings / --dem ...)"
+    )

@@ -91,7 +91,11 @@ def test_plan_end_to_end_writes_readable_outputs(city: dict[str, Path]) -> None:
     result = run(*plan_args(city, out))
     assert result.exit_code == 0, result.output
     assert "wrote" in result.stdout and "phases 0°" in result.stdout
-    assert str(out / "plan.kml") in result.stdout
+    wrote = [line for line in result.stdout.splitlines() if line.startswith("wrote")]
+    assert wrote == [  # the folder once (absolute: outside the current folder), then names
+        f"wrote    {out.resolve().as_posix()}/: plan.json, orbits.geojson, mission-uav0.plan, "
+        "mission-uav1.plan, mission-uav0.waypoints, mission-uav1.waypoints, plan.png, plan.kml"
+    ]
     doc = json.loads((out / "plan.json").read_text())
     assert doc["target"]["x"] == pytest.approx(ORIGIN[0], abs=1e-3)  # "-74.0...,40.7..." as typed
     assert doc["target"]["lon"] < 0

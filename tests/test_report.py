@@ -139,7 +139,8 @@ def test_plan_html_headline_is_the_consoles(tmp_path: Path):
     )  # fmt: skip
     assert r.exit_code == 0, r.output
     printed = r.output.strip().splitlines()
-    assert printed[-1].startswith("wrote") and str(out / "report.html") in printed[-1]
+    assert printed[-1].startswith(f"wrote    {out.resolve().as_posix()}/: plan.json, ")
+    assert printed[-1].endswith(", plan.kml, report.html")  # the page listed like the rest
     assert page_data(out / "report.html")["headline"] == printed[:-1]
     assert "report.html" in {f["name"] for f in read_manifest(out)["files"]}
     # again from the folder alone: the recorded map is reloaded

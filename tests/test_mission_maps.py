@@ -202,6 +202,10 @@ def test_a_mission_map_is_of_the_map_the_mission_was_flown_over(
         "--strategies", "centred", "--target", f"{lon},{lat}", "--out", str(tmp_path / "sim"),
     ])  # fmt: skip
     assert sim.exit_code == 0, sim.output
+    assert sim.stdout.splitlines()[-1] == (  # the one listing of outputs (issue 25)
+        f"wrote    {(tmp_path / 'sim').resolve().as_posix()}/: metrics.json, tracks.geojson, "
+        "comparison.png"
+    )
     tracks = tmp_path / "sim" / "tracks.geojson"
     files = json.loads(tracks.read_text())["inputs"]["files"]
     assert {key: rec["sha256"] for key, rec in files.items()} == {

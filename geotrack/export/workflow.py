@@ -151,7 +151,7 @@ def plan_to_folder(
     >>> run = plan_to_folder(source, (-119.05, 40.85), tempfile.mkdtemp() + "/plan",
     ...                      PlanConfig(n_uavs=2, n_theta=24, n_ground=100))
     >>> sorted(run.files)[:3], run.plan.n_uavs
-    (['kml', 'mission', 'mission-uav1'], 2)
+    (['kml', 'mission-uav0', 'mission-uav1'], 2)
     """
     from geotrack.export.plan_outputs import write_outputs
     from geotrack.io.vector import read_polygons, read_roads

@@ -7,20 +7,24 @@ UAV's segment is clear.
 
 from __future__ import annotations
 
+import hashlib
 import json
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 import rasterio
+import rasterio.transform
 from click.testing import CliRunner
 from conftest import DEFAULT_ORIGIN, known_by_shapely, waypoints_map, write_box_city, write_coverage
 from geotrack_cli.main import cli
 
 from geotrack.errors import InputError
 from geotrack.maps.orbits import MapOrbit
+from geotrack.maps.preview import visibility_figure
 from geotrack.maps.raster import raster_grid
-from geotrack.maps.steps import fleet_waypoints, read_uav_tracks
+from geotrack.maps.steps import MapSteps, fleet_waypoints, read_uav_tracks
 from geotrack.orbit import Orbit
 from geotrack.world import World
 
@@ -184,3 +188,94 @@ def test_an_orbit_map_refuses_an_altitude_beyond_the_planners_limit(city: Path) 
     MapOrbit.from_centre(world, lonlat, 100.0, 20_000.0)  # the limit itself is an orbit
     with pytest.raises(InputError, match="altitude_m must be finite and >= -20000 and <= 20000"):
         MapOrbit.from_centre(world, lonlat, 100.0, 1e308)
+
+
+def test_a_mission_map_is_of_the_map_the_mission_was_flown_over(
+    tmp_path: Path, city: Path, known: Path
+) -> None:
+    """tracks.geojson records its map's files (issue 25): ``visibility --tracks`` without map
+    options maps over them, and over other inputs (the coverage left out) warns in one line."""
+    lon, lat = World.from_files(city).to_lonlat(E0, N0)
+    sim = CliRunner().invoke(cli, [
+        "simulate", "--buildings", str(city), "--coverage", str(known), "--n-ground", "100",
+        "--n-theta", "12", "--seed", "1", "--duration", "4", "--uavs", "1", "--altitude", "70",
+        "--strategies", "centred", "--target", f"{lon},{lat}", "--out", str(tmp_path / "sim"),
+    ])  # fmt: skip
+    assert sim.exit_code == 0, sim.output
+    assert sim.stdout.splitlines()[-1] == (  # the one listing of outputs (issue 25)
+        f"wrote    {(tmp_path / 'sim').resolve().as_posix()}/: metrics.json, tracks.geojson, "
+        "comparison.png"
+    )
+    tracks = tmp_path / "sim" / "tracks.geojson"
+    files = json.loads(tracks.read_text())["inputs"]["files"]
+    assert {key: rec["sha256"] for key, rec in files.items()} == {
+        "buildings": hashlib.sha256(city.read_bytes()).hexdigest(),
+        "coverage": hashlib.sha256(known.read_bytes()).hexdigest(),
+    }
+    base = ["visibility", "--tracks", str(tracks), "--strategy", "centred", "--around", "30",
+            "--resolution", "6"]  # fmt: skip
+    own = CliRunner().invoke(cli, [*base, "--out", str(tmp_path / "own.tif")])
+    given = CliRunner().invoke(cli, [*base, "--buildings", str(city), "--coverage", str(known),
+                                     "--out", str(tmp_path / "given.tif")])  # fmt: skip
+    other = CliRunner().invoke(cli, [*base, "--buildings", str(city),
+                                     "--out", str(tmp_path / "other.tif")])  # fmt: skip
+    assert own.exit_code == given.exit_code == other.exit_code == 0, own.output + other.output
+    assert "warning" not in own.stderr + given.stderr
+    # the printed time in its parts (issue 25), which add up to the whole
+    (line,) = [t for t in own.stdout.splitlines() if t.startswith("time ")]
+    parts = re.fullmatch(
+        r"time     ([\d.]+) s in all: start-up ([\d.]+) s, reading inputs ([\d.]+) s, "
+        r"map ([\d.]+) s \(shadows: [\d,]+ rays for [\d,]+ cell-waypoint pairs\), "
+        r"writing ([\d.]+) s",
+        line,
+    )
+    assert parts is not None, line
+    total, *pieces = map(float, parts.groups())
+    assert sum(pieces) <= total + 0.02  # two decimals each
+    assert other.stderr.splitlines() == [
+        f"geotrack: warning: {tracks}: the mission was flown over other map inputs (coverage "
+        f"{known} not given); give no map options to map it over its own"
+    ]
+    with rasterio.open(tmp_path / "own.tif") as a, rasterio.open(tmp_path / "given.tif") as b:
+        np.testing.assert_array_equal(a.read(1), b.read(1))
+        recorded = json.loads(a.tags()["inputs"])["files"]
+    assert {k: r["sha256"] for k, r in recorded.items()} == {
+        k: r["sha256"] for k, r in files.items()
+    }
+
+
+def test_a_mission_maps_preview_draws_its_tracks_from_the_targets_start(tmp_path: Path) -> None:
+    """Issue 25: the --tracks preview in metres from the target's start, with the tracks."""
+    world = World.from_files(write_box_city(tmp_path, BOXES))
+    rng = np.random.default_rng(2)
+    pos = np.column_stack([E0 + rng.uniform(-80, 80, 8), N0 + rng.uniform(-80, 80, 8),
+                           rng.uniform(60, 90, 8)]).reshape(4, 2, 3)  # fmt: skip
+    path = _tracks_file(tmp_path, world, pos, [0.0, 1.0, 2.0, 3.0])
+    doc = json.loads(path.read_text())
+    target_lonlat = [world.to_lonlat(E0 + 5.0 * k, N0 - 3.0 * k) for k in range(4)]
+    doc["features"][-1]["geometry"]["coordinates"] = [[lo, la, 0.0] for lo, la in target_lonlat]
+    path.write_text(json.dumps(doc))
+    steps = MapSteps.of_tracks(path, world, "global")
+    transform = rasterio.transform.from_origin(E0 - 40, N0 + 40, 4.0, 4.0)
+    marks = steps.preview_marks(world, (20, 20), transform)
+    assert marks is not None
+    np.testing.assert_allclose(marks.target_xy, [E0, N0], atol=1e-6)
+    np.testing.assert_allclose(marks.target_track_xy[-1], [E0 + 15.0, N0 - 9.0], atol=1e-6)
+    np.testing.assert_allclose(marks.uav_tracks_xy, pos[:, :, :2], atol=1e-6)
+    ax = visibility_figure(np.zeros((20, 20)), transform, marks=marks).axes[0]
+    assert ax.get_xlabel() == "east of the target's start (m)"
+    labels = {ln.get_label() for ln in ax.get_lines()}
+    assert {"UAV tracks", "target track"} <= labels
+
+
+def test_mission_tracks_that_record_no_map_need_map_options(tmp_path: Path, city: Path) -> None:
+    """Tracks written before they recorded their map: without map options, one error line."""
+    from conftest import one_error_line
+
+    path = _tracks_file(tmp_path, World.from_files(city), np.zeros((2, 1, 3)) + [E0, N0, 50.0],
+                        [0.0, 1.0])  # fmt: skip
+    result = CliRunner().invoke(cli, ["visibility", "--tracks", str(path), "--strategy", "global",
+                                      "--out", str(tmp_path / "m.tif")])  # fmt: skip
+    assert one_error_line(result) == (
+        f"geotrack: error: {path}: records no map (give --buildings / --dem ...)"
+    )

@@ -28,7 +28,7 @@ from geotrack.export.plan_inputs import PlanInputs
 from geotrack.export.plan_json import plan_document
 from geotrack.export.plan_summary import fleet_summary_lines, plan_summary_lines
 from geotrack.io.roads import ROAD_TOLERANCE_M, RoadNetwork
-from geotrack.outputs import Inputs, OutputFolder
+from geotrack.outputs import Inputs, OutputFolder, listing
 from geotrack.planner.checks import check_resources
 from geotrack.world.source import WorldSource
 
@@ -76,7 +76,7 @@ class PlanRun:
     def summary(self) -> str:
         """The lines ``geotrack plan`` prints: ``plan.json``'s summary (the report's headline
         too, :func:`~geotrack.export.plan_summary.plan_summary_lines`), then the files written."""
-        files = ", ".join(str(f) for f in self.files.values())
+        files = listing(self.files.values(), self.files["plan_json"].parent)
         return "\n".join([*plan_summary_lines(self.document()), f"wrote    {files}"])
 
     def document(self) -> dict:
@@ -155,7 +155,7 @@ def plan_to_folder(
     >>> run = plan_to_folder(source, (-119.05, 40.85), tempfile.mkdtemp() + "/plan",
     ...                      PlanConfig(n_uavs=2, n_theta=24, n_ground=100))
     >>> sorted(run.files)[:3], run.plan.n_uavs
-    (['kml', 'mission', 'mission-uav1'], 2)
+    (['kml', 'mission-uav0', 'mission-uav1'], 2)
     """
     from geotrack.export.plan_outputs import write_outputs
     from geotrack.planner import plan as make_plan

@@ -12,7 +12,8 @@ float32 viewers keep centimetres. ``frame="absolute"`` writes CRS coordinates
 ``.glb`` is always local and, following glTF's convention (+Y up), its axes
 are ``(east, up, -north)``.
 
-Where to place it: every file gets a sidecar ``<file>.json`` (CRS as EPSG and
+Where to place it: every file gets a sidecar ``<stem>.georef.json``
+(:func:`geotrack.io.mesh_files.sidecar_path`; CRS as EPSG and
 WKT, origin in the CRS and in lon/lat, frame, axes, units, counts); PLY and
 OBJ also carry the CRS and origin in their header comments.
 
@@ -34,6 +35,7 @@ import numpy as np
 
 from geotrack.crs import crs_label
 from geotrack.errors import InputError
+from geotrack.io.mesh_files import sidecar_path
 from geotrack.outputs import Inputs, output_files, with_world_sources
 from geotrack.outputs.atomic import write_json
 
@@ -117,7 +119,9 @@ def georeference(world: World, path: str | os.PathLike, frame: Frame, n_vertices
         ``file``, ``crs`` (EPSG label or WKT), ``crs_wkt``, ``frame``,
         ``origin`` (m, CRS; add it to a local vertex), ``origin_lonlat``
         (degrees), ``axes``, ``units``, ``vertical``, ``n_vertices``,
-        ``n_triangles``.
+        ``n_triangles``; ``inputs`` (the map's files and options,
+        :meth:`~geotrack.world.source.WorldSource.inputs_document`) for a World
+        built from files.
     """
     suffix = Path(path).suffix.lower()
     lon, lat = world.to_lonlat(world.origin[0], world.origin[1])
@@ -129,7 +133,7 @@ def georeference(world: World, path: str | os.PathLike, frame: Frame, n_vertices
         placement = "absolute CRS coordinates"
     else:
         placement = "CRS coordinate = vertex + origin"
-    return {
+    doc: dict = {
         "file": Path(path).name,
         "crs": crs_label(world.crs),
         "crs_wkt": world.crs.to_wkt(),
@@ -143,12 +147,15 @@ def georeference(world: World, path: str | os.PathLike, frame: Frame, n_vertices
         "n_vertices": int(n_vertices),
         "n_triangles": int(world.n_triangles),
     }
+    if world.source is not None:
+        doc["inputs"] = world.source.inputs_document()
+    return doc
 
 
 def write_world_mesh(
     world: World, path: str | os.PathLike, *, frame: Frame = "local", inputs: Inputs | None = None
 ) -> Path:
-    """Write the World's mesh to ``.ply`` / ``.obj`` / ``.glb`` plus a ``<file>.json`` sidecar.
+    """Write the World's mesh to ``.ply`` / ``.obj`` / ``.glb`` and its ``<stem>.georef.json``.
 
     Parameters
     ----------
@@ -181,7 +188,7 @@ def write_world_mesh(
     if suffix == ".glb" and frame == "absolute":
         raise InputError(
             f"{target}: glTF stores float32, too coarse for absolute CRS coordinates; "
-            "use the local frame (the origin is in the .json sidecar)"
+            "use the local frame (the origin is in the .georef.json sidecar)"
         )
     vertices, triangles, colours = world_mesh(world, frame=frame)
     meta = georeference(world, target, frame, len(vertices))
@@ -202,12 +209,6 @@ def write_world_mesh(
     with output_files([target, sidecar], inputs=with_world_sources(inputs, world)) as files:
         files.write({target: write_mesh, sidecar: lambda p: write_json(p, meta)})
     return target
-
-
-def sidecar_path(path: str | os.PathLike) -> Path:
-    """The ``<file>.json`` georeference sidecar of a mesh file ``path``."""
-    p = Path(path)
-    return p.with_name(p.name + ".json")
 
 
 def _write_ply(path: Path, vertices, triangles, colours, comments: list[str]) -> None:

@@ -24,8 +24,9 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -35,7 +36,7 @@ from numpy.typing import NDArray
 from rasterio.transform import array_bounds
 
 from geotrack.config import PlanConfig, UnknownPolicy
-from geotrack.errors import InputError
+from geotrack.errors import GeotrackWarning, InputError
 from geotrack.io.basemap import read_basemap
 from geotrack.maps.orbits import MapExtent, MapOrbit, sensor_tags
 from geotrack.maps.preview import PreviewMarks
@@ -44,6 +45,7 @@ from geotrack.orbit import Orbit
 from geotrack.planner.result import Plan
 from geotrack.planner.shapes import Loop, as_loop
 from geotrack.sensor import Sensor
+from geotrack.world.source import WorldSource
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -142,6 +144,66 @@ def read_uav_tracks(
     return times[0], np.stack([np.asarray(x), np.asarray(y), coords[..., 2]], axis=-1)
 
 
+def read_target_track(
+    path: str | os.PathLike, world: World, strategy: str
+) -> NDArray[np.float64] | None:
+    """The target's track in a strategy's mission (m, World CRS), or None when the file has
+    none (its ``target`` LineString; the file is checked by :func:`read_uav_tracks`)."""
+    doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    for f in doc.get("features", []):
+        props = f.get("properties") or {}
+        if props.get("strategy") == strategy and props.get("vehicle") == "target":
+            lonlat = np.asarray(f["geometry"]["coordinates"], dtype=float).reshape(-1, 3)
+            x, y = world.to_local(lonlat[:, 0], lonlat[:, 1])
+            return np.column_stack([x, y])
+    return None
+
+
+def read_tracks_inputs(path: str | os.PathLike) -> WorldSource | None:
+    """The map a mission was flown over, as its ``tracks.geojson`` records it (``inputs``).
+
+    Returns
+    -------
+    WorldSource or None
+        None for tracks that record no map (written before geotrack recorded it,
+        or of a World not built from files).
+
+    Raises
+    ------
+    InputError
+        An unreadable file, or a record that is not one (the message names the key).
+    """
+    name = str(path)
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{name}: not a tracks.geojson of 'geotrack simulate' ({exc})") from None
+    rec = doc.get("inputs") if isinstance(doc, dict) else None
+    if rec is None:
+        return None
+    if not isinstance(rec, dict) or not all(
+        isinstance(rec.get(k, {}), dict) for k in ("files", "world")
+    ):
+        raise InputError(f"{name}: inputs must be an object with 'files' and 'world' objects")
+    return WorldSource.from_document(rec.get("files", {}), rec.get("world", {}), name)
+
+
+def warn_if_other_map(path: str | os.PathLike, world: World) -> None:
+    """One :class:`~geotrack.errors.GeotrackWarning` when ``world`` is not the map the
+    mission of ``path`` was flown over (:meth:`WorldSource.differences`)."""
+    recorded = read_tracks_inputs(path)
+    if recorded is None or world.source is None:
+        return
+    changed = recorded.differences(world.source)
+    if changed:
+        warnings.warn(
+            f"{path}: the mission was flown over other map inputs ({'; '.join(changed)}); "
+            "give no map options to map it over its own",
+            GeotrackWarning,
+            stacklevel=2,
+        )
+
+
 @dataclass(frozen=True)
 class MapSteps(HasSeenOptions, MapExtent):
     """The UAV positions a visibility map is made of, step by step, and its lines of sight.
@@ -162,6 +224,8 @@ class MapSteps(HasSeenOptions, MapExtent):
         The (first) orbit or loiter shape, drawn on the preview; None for a flown mission.
     step : str
         What a step is, for messages: ``"waypoint"`` or ``"time step"``.
+    target_track_xy : ndarray (T, 2) or None
+        A flown mission's target track (m, World CRS), drawn on the preview.
     """
 
     waypoints: np.ndarray
@@ -173,6 +237,7 @@ class MapSteps(HasSeenOptions, MapExtent):
     tags: Mapping[str, object] = field(default_factory=dict)
     orbit: Orbit | Loop | None = None
     step: str = "waypoint"
+    target_track_xy: np.ndarray | None = None
 
     @classmethod
     def of_orbits(cls, orbits: Sequence[MapOrbit]) -> MapSteps:
@@ -261,6 +326,8 @@ class MapSteps(HasSeenOptions, MapExtent):
 
         The map is centred on the mean UAV position; its default half-side
         reaches the furthest one. Target height default: :class:`PlanConfig`'s.
+        A ``world`` that is not the map the mission was flown over (a file left
+        out, another file, another option) is one warning (:func:`warn_if_other_map`).
 
         Raises
         ------
@@ -268,13 +335,16 @@ class MapSteps(HasSeenOptions, MapExtent):
             As :func:`read_uav_tracks`.
         """
         _, waypoints = read_uav_tracks(path, world, strategy)
+        warn_if_other_map(path, world)
+        target = read_target_track(path, world, strategy)
         seen = SeenOptions(
             _DEFAULTS.target_height_m if target_height_m is None else target_height_m,
             _DEFAULTS.sensor if sensor is None else sensor,
             _DEFAULTS.unknown if unknown is None else unknown,
         )
         tags = {"tracks": str(path), "strategy": strategy, "steps": len(waypoints)}
-        return cls.of_waypoints(waypoints, seen, tags, "time step")
+        return replace(cls.of_waypoints(waypoints, seen, tags, "time step"),
+                       target_track_xy=target)  # fmt: skip
 
     def preview_marks(
         self,
@@ -301,10 +371,11 @@ class MapSteps(HasSeenOptions, MapExtent):
         -------
         PreviewMarks or None
             For orbits: the (first) plan's target, the UAVs at step 0 (UAV 0
-            of each orbit at its east point), the ground and the basemap;
-            None for a flown mission (it has no one target).
+            of each orbit at its east point), the ground and the basemap; for
+            a flown mission with its target's track: the target's and the UAVs'
+            tracks from their starts; None for UAV positions with neither.
         """
-        if self.orbit is None:
+        if self.orbit is None and self.target_track_xy is None:
             return None
         rows, cols = values_shape
         cx = transform.c + transform.a * (np.arange(cols) + 0.5)
@@ -314,10 +385,17 @@ class MapSteps(HasSeenOptions, MapExtent):
             gx, gy = np.meshgrid(cx, cy)
             ground = np.asarray(world.ground_z(gx, gy), dtype=float).reshape(rows, cols)
         edges = array_bounds(rows, cols, transform)
+        under = None if basemap is None else read_basemap(basemap, world.crs, edges)
+        starts = np.asarray(self.waypoints[0, :, :2], float)
+        if self.orbit is None:  # a flown mission
+            assert self.target_track_xy is not None
+            track = np.asarray(self.target_track_xy, float)
+            return PreviewMarks(track[0], starts, ground, under, None, track,
+                                np.asarray(self.waypoints[:, :, :2], float))  # fmt: skip
         return PreviewMarks(
             target_xy=np.asarray(self.target_xy, float),
-            uav_xy=np.asarray(self.waypoints[0, :, :2], float),
+            uav_xy=starts,
             ground=ground,
-            basemap=None if basemap is None else read_basemap(basemap, world.crs, edges),
+            basemap=under,
             outline_xy=None if isinstance(self.orbit, Orbit) else self.orbit.outline(721)[:, :2],
         )

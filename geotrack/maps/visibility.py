@@ -26,7 +26,9 @@ A plan's map on the demo city (run from the repository's root):
 
 from __future__ import annotations
 
+import json
 import os
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -125,6 +127,9 @@ def write_visibility_map(
     computed in tiles on Dask (workers rebuild the World from its
     :attr:`~World.source`) and written as one COG; smaller ones in memory
     (:func:`visibility_map`, :func:`~geotrack.maps.files.write_visibility_geotiff`).
+    The GeoTIFF's tags hold the steps' (:attr:`MapSteps.tags`) and, for a World
+    built from files, ``inputs``: its map's files and options as JSON
+    (:meth:`~geotrack.world.source.WorldSource.inputs_document`).
 
     Parameters
     ----------
@@ -153,7 +158,10 @@ def write_visibility_map(
     dict
         ``tif``, ``png``, ``shape``, ``mean``, ``nodata_fraction``,
         ``method`` (the one used), ``pairs`` (cell x UAV position pairs),
-        ``rays`` (Embree rays cast), ``tiles`` (0 when not tiled).
+        ``rays`` (Embree rays cast), ``tiles`` (0 when not tiled), ``timings_s``
+        (wall seconds: ``map`` computing the values and ``writing`` the GeoTIFF and
+        its PNG; a tiled map, whose tiles are written as they are done:
+        ``map_and_writing``).
 
     Raises
     ------
@@ -162,17 +170,22 @@ def write_visibility_map(
         map of a World not built from files, or anything the map's computation
         rejects.
     """
+    tags = {**steps.tags, **steps.step_tags()}
+    if world.source is not None:  # the map's inputs, as plan.json records them
+        tags["inputs"] = json.dumps(world.source.inputs_document())
+    start = time.perf_counter()
     if grid.n_cells > tiled_maps.TILED_MIN_CELLS:
         if world.source is None:
             raise InputError("a city-wide (tiled) map needs a World built from files")
         result = tiled_maps.tiled_map(
             world.source, world.crs, steps.waypoints, steps.seen, grid, out, mode=mode,
-            method=method, tags={**steps.tags, **steps.step_tags()}, scheduler=scheduler,
+            method=method, tags=tags, scheduler=scheduler,
             n_workers=n_workers,
             client=client, progress=progress, inputs=inputs,
         )  # fmt: skip
         keys = ("tif", "png", "shape", "mean", "nodata_fraction", "method", "pairs", "rays")
-        return {key: result[key] for key in keys} | {"tiles": result["tiles"]}
+        timings = {"map_and_writing": time.perf_counter() - start}
+        return {key: result[key] for key in keys} | {"tiles": result["tiles"], "timings_s": timings}
     if scheduler is not None or n_workers is not None:
         raise InputError(
             f"scheduler and n_workers are for city-wide maps (tiled: more than "
@@ -183,11 +196,12 @@ def write_visibility_map(
     values, transform = visibility_map(
         world, steps, grid, mode=mode, method=method, progress=progress, info=info
     )
+    mapped = time.perf_counter()
     drawn = None  # a circle is drawn from its centre and radius, a shape by its outline
     if isinstance(steps.orbit, Orbit):
         drawn = (steps.orbit.centre_xy, steps.orbit.radius_m)
     path = write_visibility_geotiff(
-        out, values, transform, world.crs, mode=mode, tags={**steps.tags, **steps.step_tags()},
+        out, values, transform, world.crs, mode=mode, tags=tags,
         orbit=drawn,
         inputs=inputs, marks=steps.preview_marks(world, values.shape, transform, basemap=basemap),
     )  # fmt: skip
@@ -199,4 +213,5 @@ def write_visibility_map(
         "pairs": info["pairs"],
         "rays": info["rays"],
         "tiles": 0,
+        "timings_s": {"map": mapped - start, "writing": time.perf_counter() - mapped},
     }

@@ -25,6 +25,10 @@ _EPS32 = np.float32(SEGMENT_EPS_M)
 FIRST_STRIDE = 32
 #: Slack (m) of the bounds :meth:`World.paths_clear` settles points with (float32 distances).
 CERTIFY_SLACK_M = 0.01
+#: Offset (m) from the World origin beyond which :meth:`World.clearance` does not ask Embree
+#: (float32 would overflow or keep no metre): from there the scene's bounding box is as near
+#: as its nearest triangle to within float64 rounding (a box of 10,000 km is 1e-13 of it).
+_FAR_M = 1e20
 
 #: Segments per Embree call in :meth:`World.visibility` (bounds the memory used).
 _CHUNK_RAYS = 2_000_000
@@ -347,8 +351,17 @@ class SightLines(GroundQueries):
 
     def _distance(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
         """Unsigned distance (m) from finite points (N, 3) to the nearest obstacle surface."""
-        q = (p - self.origin).astype(np.float32)
-        d = self.scene.compute_distance(o3d.core.Tensor(q)).numpy().astype(np.float64)
+        q = p - self.origin
+        far = np.abs(q).max(axis=1, initial=0.0) > _FAR_M
+        d = np.empty(len(p))
+        near = q[~far].astype(np.float32)
+        d[~far] = self.scene.compute_distance(o3d.core.Tensor(near)).numpy()
+        if far.any():  # the distance to the scene's bounding box (see _FAR_M)
+            xmin, ymin, xmax, ymax = self.bounds
+            lo = np.array([xmin, ymin, self.z_range[0]]) - self.origin
+            hi = np.array([xmax, ymax, self.z_range[1]]) - self.origin
+            gap = np.clip(q[far], lo, hi) - q[far]
+            d[far] = np.hypot(np.hypot(gap[:, 0], gap[:, 1]), gap[:, 2])  # no overflow
         if self.terrain is None:
             d = np.minimum(d, np.abs(p[:, 2]))
         return d

@@ -77,7 +77,7 @@ README_OUTPUTS := city.glb city.georef.json demo-ardupilot demo-auto demo-plan d
 	my-map.tif my-map.png my-plan nyc nyc-again nyc-seed7 \
 	nyc.tif nyc.png sim sim-roads sim-short sim-track \
 	sim.tif sim.png visibility.tif visibility.png visibility.html berlin \
-	berlin-mesh trees
+	berlin-mesh trees two-targets convoy
 
 clean:
 	rm -rf .pytest_cache .ruff_cache .mypy_cache .hypothesis build dist *.egg-info geotrack-demo

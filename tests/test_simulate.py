@@ -263,10 +263,15 @@ def test_outputs_open_as_gis(tmp_path, box_world, box_sim):
         assert {"fraction_seen", "longest_loss_s", "n_losses", "replan_time_s"} <= set(m)
     gdf = gpd.read_file(files["tracks"])
     assert gdf.crs.to_epsg() in (4326, 4979)  # GDAL reads RFC 7946 with z as WGS 84 3-D
-    assert len(gdf) == 2 * 3  # strategies x (target, uav0, uav1)
-    assert sorted(gdf["vehicle"].unique()) == ["target", "uav0", "uav1"]
+    flown = gdf[~gdf["vehicle"].str.startswith("planned")]
+    assert len(flown) == 2 * 3  # strategies x (target, uav0, uav1)
+    assert sorted(flown["vehicle"].unique()) == ["target", "uav0", "uav1"]
+    n_replans = sum(len(r.references) for r in box_sim.runs.values())
+    assert (gdf["vehicle"] == "planned").sum() == n_replans  # orbit strategies: one per replan
     doc = tracks_geojson(box_sim, box_world)
     for feat in doc["features"]:
+        if feat["properties"]["vehicle"] == "planned":
+            continue
         run = box_sim.runs[feat["properties"]["strategy"]]
         xyz = np.asarray(feat["geometry"]["coordinates"])
         assert len(feat["properties"]["times_s"]) == len(xyz) == len(run.times_s)

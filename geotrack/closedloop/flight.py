@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from geotrack.closedloop.references import FlightPath
 from geotrack.config import DEFAULT_AIRSPEED_MPS
 from geotrack.errors import InputError
 from geotrack.limits import MAX_AIRSPEED_MPS, MAX_RADIUS_M, check_number
@@ -149,14 +150,18 @@ class Guidance:
         Relative airspeed change per radian of phase error (1/rad).
     k_altitude : float
         Climb rate per metre of altitude error (1/s).
+    k_path : float
+        Path following: ground speed towards the planned point per metre of
+        position error (1/s).
     """
 
     k_heading: float = 2.0
     k_phase: float = 1.0
     k_altitude: float = 0.5
+    k_path: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("k_heading", "k_phase", "k_altitude"):
+        for name in ("k_heading", "k_phase", "k_altitude", "k_path"):
             check_number(name, getattr(self, name), low=0.0, where="guidance: ")
 
 
@@ -330,6 +335,158 @@ def fly(
     return FlightState(xyz, psi, v, dist), FlightLog(times, log_xyz, log_psi, log_v)
 
 
+def follow(
+    state: FlightState,
+    path: FlightPath,
+    duration_s: float,
+    aircraft: FixedWing,
+    *,
+    guidance: Guidance = Guidance(),
+    wind_xy: np.ndarray | tuple[float, float] = (0.0, 0.0),
+    dt_s: float = 0.5,
+    substeps: int = 5,
+    t0_s: float = 0.0,
+) -> tuple[FlightState, FlightLog]:
+    """Fly the fleet along ``path`` for ``duration_s`` seconds: path following.
+
+    The path-following guidance of the module docstring, recomputed every
+    ``dt_s / substeps`` seconds against the path at the start of the sub-step;
+    each sub-step is an exact constant-rate arc within the same limits as
+    :func:`fly`. The state is logged every ``dt_s``.
+
+    Parameters
+    ----------
+    state : FlightState
+        Fleet at ``t0_s`` (not modified).
+    path : FlightPath
+        Each UAV's planned positions over time (one column per UAV).
+    duration_s : float
+        Flight time (s), rounded to a whole number of ``dt_s``.
+    aircraft : FixedWing
+        Limits.
+    guidance : Guidance
+        Gains (``k_path``, ``k_heading``, ``k_altitude``).
+    wind_xy : array (2,)
+        Steady wind (m/s, east, north).
+    dt_s : float
+        Logging step (s).
+    substeps : int
+        Integration sub-steps per ``dt_s``.
+    t0_s : float
+        Time of ``state`` (s): the path is followed from there.
+
+    Returns
+    -------
+    FlightState, FlightLog
+        The fleet after the flight and its log (``m = round(duration_s / dt_s)``).
+
+    Raises
+    ------
+    InputError
+        A path for another number of UAVs, or a wind as fast as the slowest airspeed.
+
+    Examples
+    --------
+    A UAV on a straight path east at 25 m/s, starting 20 m north of it, converges onto it:
+
+    >>> path = FlightPath([0.0, 60.0], [[[0.0, 0.0, 100.0]], [[1500.0, 0.0, 100.0]]])
+    >>> start = FlightState(np.array([[0.0, 20.0, 100.0]]), np.zeros(1), np.full(1, 25.0),
+    ...                     np.zeros(1))
+    >>> _, log = follow(start, path, 40.0, FixedWing(25.0))
+    >>> bool(np.abs(log.xyz[-1, 0] - path.position(40.0)[0]).max() < 0.1)
+    True
+    """
+    wind = _check_wind(wind_xy, aircraft)
+    n = len(state.heading_rad)
+    if path.n_uavs != n:
+        raise InputError(f"a flight path for {path.n_uavs} UAV(s) cannot fly a fleet of {n}")
+    m = int(round(duration_s / dt_s))
+    h = dt_s / substeps
+    at = t0_s + h * np.arange(m * substeps)
+    ref_xyz, ref_vel = path.position(at), planned_velocity(path, at)
+    xyz, psi = state.xyz.copy(), state.heading_rad.copy()
+    v, dist = state.airspeed_mps.copy(), state.distance_m.copy()
+    log_xyz, log_psi, log_v = np.empty((m, n, 3)), np.empty((m, n)), np.empty((m, n))
+    prev_cmd = None
+    for k in range(m):
+        for j in range(k * substeps, (k + 1) * substeps):
+            xyz, psi, v, prev_cmd, step = _follow_step(
+                xyz, psi, v, prev_cmd, ref_xyz[j], ref_vel[j], aircraft, guidance, wind, h
+            )
+            dist += step
+        log_xyz[k], log_psi[k], log_v[k] = xyz, psi, v
+    times = t0_s + dt_s * np.arange(1, m + 1)
+    return FlightState(xyz, psi, v, dist), FlightLog(times, log_xyz, log_psi, log_v)
+
+
+def planned_velocity(path: FlightPath, t_s: np.ndarray) -> np.ndarray:
+    """The path's velocity at ``t_s`` (m/s), smoothed over one sample spacing.
+
+    The central difference ``(p(t + tau) - p(t - tau)) / (2 tau)`` with ``tau`` half the
+    median spacing of the path's samples (one-sided at its ends, zero beyond them): the
+    slope of the piecewise-linear path averaged over one sample, so it turns continuously
+    where the path's chords meet instead of jumping there (a jump would ask for an infinite
+    turn rate and saturate the heading loop).
+
+    Parameters
+    ----------
+    path : FlightPath
+        The path.
+    t_s : ndarray (m,)
+        Times (s).
+
+    Returns
+    -------
+    ndarray (m, n_uavs, 3)
+        Velocities (m/s).
+    """
+    tau = 0.5 * float(np.median(np.diff(path.times_s)))
+    t = np.asarray(t_s, dtype=float)
+    hi = np.minimum(t + tau, path.times_s[-1])
+    lo = np.maximum(t - tau, path.times_s[0])
+    span = hi - lo
+    safe = np.where(span > 0, span, 1.0)[:, None, None]
+    return np.where(span[:, None, None] > 0, (path.position(hi) - path.position(lo)) / safe, 0.0)
+
+
+def fly_reference(
+    state: FlightState,
+    reference: Orbit | FlightPath,
+    duration_s: float,
+    aircraft: FixedWing,
+    *,
+    guidance: Guidance = Guidance(),
+    wind_xy: np.ndarray | tuple[float, float] = (0.0, 0.0),
+    dt_s: float = 0.5,
+    substeps: int = 5,
+    t0_s: float = 0.0,
+) -> tuple[FlightState, FlightLog]:
+    """Fly a strategy's reference: an orbit by :func:`fly`, a flight path by :func:`follow`.
+
+    Parameters
+    ----------
+    state : FlightState
+        Fleet at ``t0_s`` (not modified).
+    reference : Orbit or FlightPath
+        What to fly (:data:`geotrack.closedloop.references.Reference`).
+    duration_s, aircraft, guidance, wind_xy, dt_s, substeps, t0_s
+        As :func:`fly` and :func:`follow`.
+
+    Returns
+    -------
+    FlightState, FlightLog
+    """
+    if isinstance(reference, Orbit):
+        return fly(
+            state, reference, duration_s, aircraft, guidance=guidance, wind_xy=wind_xy,
+            dt_s=dt_s, substeps=substeps, t0_s=t0_s,
+        )  # fmt: skip
+    return follow(
+        state, reference, duration_s, aircraft, guidance=guidance, wind_xy=wind_xy,
+        dt_s=dt_s, substeps=substeps, t0_s=t0_s,
+    )  # fmt: skip
+
+
 def rollout(
     state: FlightState,
     centres_xy: np.ndarray,
@@ -455,11 +612,61 @@ def _advance(
         v = np.minimum(np.maximum(np.sqrt(gx * gx + gy * gy), aircraft.v_min), aircraft.v_max)
     # without wind the air heading is the field's direction itself
     cmd = np.arctan2(g[..., 1], g[..., 0]) if calm else wind_corrected_heading(g, v, wind)
+    climb = guidance.k_altitude * (altitude[..., None] - xyz[..., 2])
+    return _arc(xyz, psi, v, cmd, prev_cmd, climb, aircraft, guidance, wind, h)
+
+
+def _follow_step(
+    xyz: np.ndarray,
+    psi: np.ndarray,
+    v: np.ndarray,
+    prev_cmd: np.ndarray | None,
+    ref_xyz: np.ndarray,
+    ref_vel: np.ndarray,
+    aircraft: FixedWing,
+    guidance: Guidance,
+    wind: np.ndarray,
+    h: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One path-following sub-step of ``h`` seconds (module docstring) for a fleet ``(n,)``.
+
+    ``ref_xyz`` and ``ref_vel`` (n, 3): each UAV's planned position (m) and velocity (m/s)
+    at the start of the sub-step. Returns what :func:`_arc` returns.
+    """
+    err = ref_xyz - xyz
+    gx = ref_vel[:, 0] + guidance.k_path * err[:, 0] - wind[0]
+    gy = ref_vel[:, 1] + guidance.k_path * err[:, 1] - wind[1]
+    speed = np.sqrt(gx * gx + gy * gy)
+    v = np.minimum(np.maximum(speed, aircraft.v_min), aircraft.v_max)
+    cmd = np.where(speed > 1e-9, np.arctan2(gy, gx), psi)
+    climb = ref_vel[:, 2] + guidance.k_altitude * err[:, 2]
+    return _arc(xyz, psi, v, cmd, prev_cmd, climb, aircraft, guidance, wind, h)
+
+
+def _arc(
+    xyz: np.ndarray,
+    psi: np.ndarray,
+    v: np.ndarray,
+    cmd: np.ndarray,
+    prev_cmd: np.ndarray | None,
+    climb: np.ndarray,
+    aircraft: FixedWing,
+    guidance: Guidance,
+    wind: np.ndarray,
+    h: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Turn towards the heading command ``cmd`` within the limits and fly one exact arc.
+
+    The turn rate is the command's rate (from ``prev_cmd``) plus ``k_heading`` times the
+    heading error, saturated at ``v / r_min``; the climb rate ``climb`` (m/s) is clipped to
+    the climb limit. Returns the new positions, headings, the airspeeds ``v``, the command
+    (the next sub-step's ``prev_cmd``) and the 3-D length of the step (m).
+    """
     ff = 0.0 if prev_cmd is None else _wrap(cmd - prev_cmd) / h
     w_max = v / aircraft.min_turn_radius_m
     omega = np.minimum(np.maximum(ff + guidance.k_heading * _wrap(cmd - psi), -w_max), w_max)
     c = aircraft.climb_rate_mps
-    climb = np.minimum(np.maximum(guidance.k_altitude * (altitude[..., None] - xyz[..., 2]), -c), c)
+    climb = np.minimum(np.maximum(climb, -c), c)
     chord = v * h * np.sinc(omega * h / (2 * np.pi))
     mid = psi + 0.5 * omega * h
     dx = chord * np.cos(mid) + wind[0] * h

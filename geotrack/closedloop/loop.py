@@ -9,8 +9,11 @@ strategy replans from its
 :func:`geotrack.los.sensing.seen`; the start is known). While the
 target is lost the target region grows with the time since it was last seen
 (``r_tgt = (t_opt + age) * v_tgt``; :attr:`SimConfig.max_lost_s` can cap the
-age). Between replans the fleet flies onto and along the planned orbit
-(:func:`geotrack.closedloop.flight.fly`); the true line of sight from each UAV
+age). A strategy returns a :data:`~geotrack.closedloop.references.Reference`:
+between replans the fleet flies onto and along the planned orbit
+(:func:`geotrack.closedloop.flight.fly`, standoff guidance) or along the
+planned flight path (:func:`geotrack.closedloop.flight.follow`, path
+following); the true line of sight from each UAV
 to the target (at ``target_height_m`` above the ground) is evaluated on the
 World for every ``dt`` sample of the segment in one batched call.
 
@@ -20,8 +23,8 @@ Strategies, all on the same target track:
   (no optimisation — the paper's initial orbit);
 - ``"paper"``: Kim & Kim's step 1 line search and step 2 phases;
 - ``"global"``: the planner's global optimiser;
-- ``"visibility-volume"``, ``"horizon"`` and the ``"oracle"`` reference:
-  :mod:`geotrack.closedloop.strategies`.
+- ``"visibility-volume"``, ``"horizon"``, ``"pursuit"`` and the ``"oracle"``
+  and ``"oracle-path"`` references: :mod:`geotrack.closedloop.strategies`.
 """
 
 from __future__ import annotations
@@ -34,9 +37,10 @@ import numpy as np
 
 from geotrack.closedloop import strategies
 from geotrack.closedloop.config import STRATEGIES, SimConfig
-from geotrack.closedloop.flight import FlightState, fly
+from geotrack.closedloop.flight import FlightState, fly_reference
 from geotrack.closedloop.metrics import Simulation, StrategyRun
 from geotrack.closedloop.observation import TargetEstimate
+from geotrack.closedloop.references import Reference
 from geotrack.closedloop.strategies.base import Situation
 from geotrack.closedloop.strategies.planner_orbits import centred_orbit
 from geotrack.config import PlanConfig, UnknownPolicy
@@ -169,26 +173,29 @@ def run_strategy(
     orbit = centred_orbit(world, estimate.last_xy, plan_config)
     state = initial_state(orbit, sim, estimate.last_xy)
     chooser = strategies.make(strategy, world, plan_config, sim, track)
+    reference: Reference = orbit
     failures = 0
-    times, uavs, tgts, logged, rt, pt, cs, obs = [], [], [], [], [], [], [], []
+    times, uavs, tgts, logged, rt, pt, refs, obs = [], [], [], [], [], [], [], []
     for k in range(n_seg):
         t_k = k * period
         t0 = time.perf_counter()
         try:
-            orbit = chooser.replan(Situation(t_k, estimate, state, orbit))
+            reference = chooser.replan(Situation(t_k, estimate, state, orbit, reference))
         except InputError:
             if k == 0:
                 raise
             failures += 1
         pt.append(time.perf_counter() - t0)
         rt.append(t_k)
-        cs.append(orbit.centre_xy)
+        refs.append(reference)
         obs.append(estimate.last_xy)
         start_xyz = state.xyz[None].copy() if k == 0 else None
         seg_s = min(per_seg, n_steps - k * per_seg) * sim.dt_s
-        state, log = fly(
+        if isinstance(reference, Orbit):
+            orbit = reference
+        state, log = fly_reference(
             state,
-            orbit,
+            reference,
             seg_s,
             sim.aircraft,
             guidance=sim.guidance,
@@ -224,7 +231,7 @@ def run_strategy(
         seen=np.concatenate(logged),
         replan_times_s=np.asarray(rt),
         plan_time_s=np.asarray(pt),
-        centres_xy=np.asarray(cs),
+        references=refs,
         observed_xy=np.asarray(obs),
         distance_m=state.distance_m,
         clearance_m=world.clearance(uav_xyz.reshape(-1, 3)).reshape(m, n).min(axis=0),

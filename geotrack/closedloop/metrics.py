@@ -7,8 +7,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from geotrack.closedloop.config import SimConfig
+from geotrack.closedloop.references import Reference
 from geotrack.config import PlanConfig
 from geotrack.io.tracks import TargetTrack
+from geotrack.orbit import Orbit
 
 #: A sighting must last this long (s) to end a loss in the re-acquisition metrics.
 REACQUIRE_HOLD_S = 2.0
@@ -36,8 +38,9 @@ class StrategyRun:
         Times of the replans (s).
     plan_time_s : ndarray (k,)
         Wall time of each replan (s).
-    centres_xy : ndarray (k, 2)
-        Orbit centre of each replan (m).
+    references : list of Reference
+        What each replan chose (an :class:`~geotrack.orbit.Orbit` or a
+        :class:`~geotrack.closedloop.references.FlightPath`).
     observed_xy : ndarray (k, 2)
         Observed target position each replan started from (m).
     distance_m : ndarray (n,)
@@ -56,11 +59,19 @@ class StrategyRun:
     seen: np.ndarray
     replan_times_s: np.ndarray
     plan_time_s: np.ndarray
-    centres_xy: np.ndarray
+    references: list[Reference]
     observed_xy: np.ndarray
     distance_m: np.ndarray
     clearance_m: np.ndarray
     replan_failures: int = 0
+
+    @property
+    def centres_xy(self) -> np.ndarray:
+        """ndarray (k, 2): the orbit centre of each replan (m); NaN where it chose a path."""
+        return np.array(
+            [r.centre_xy if isinstance(r, Orbit) else (np.nan, np.nan) for r in self.references],
+            dtype=float,
+        ).reshape(-1, 2)
 
     @property
     def seen_any(self) -> np.ndarray:

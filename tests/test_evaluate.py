@@ -38,7 +38,7 @@ BOXES = np.array(
     [[x, y, x + 40.0, y + 40.0, 25.0 + (i % 3) * 10] for i, (x, y) in
      enumerate((x, y) for x in range(-150, 150, 70) for y in range(-150, 150, 70))]
 )  # fmt: skip
-NAMES = ("centred", "paper", "visibility-volume", "horizon", "oracle")
+NAMES = ("centred", "paper", "visibility-volume", "horizon", "oracle", "oracle-path")
 CONFIG = PlanConfig(n_uavs=2, altitude_m=80.0, target_speed_mps=12.0, n_ground=100, n_theta=24)
 
 
@@ -115,7 +115,9 @@ def test_paired_interval_finds_a_known_difference():
 def test_runs_are_paired(reference):
     """Every strategy of a run flew the same target track; other runs flew other tracks."""
     t = reference.table
-    assert list(t["strategy"]) == list(NAMES) * 4 and list(t["run"]) == sorted([0, 1, 2, 3] * 5)
+    assert list(t["strategy"]) == list(NAMES) * 4 and list(t["run"]) == sorted(
+        [0, 1, 2, 3] * len(NAMES)
+    )
     assert (t["status"] == "ok").all()
     per_run = t.groupby("run")["track_digest"].nunique()
     assert (per_run == 1).all()
@@ -149,7 +151,7 @@ def test_metrics_follow_from_the_table(reference):
     wide = t.pivot(index="run", columns="strategy", values="fraction_seen")
     for name in NAMES:
         s = m["strategies"][name]
-        assert s["reference"] == (name == "oracle")
+        assert s["reference"] == (name in ("oracle", "oracle-path"))
         iv = mean_interval(wide[name])
         assert s["fraction_seen"]["mean"] == pytest.approx(iv.mean)
         assert s["fraction_seen"]["ci_low"] == pytest.approx(iv.low)
@@ -160,10 +162,17 @@ def test_metrics_follow_from_the_table(reference):
         times = np.concatenate(list(t.loc[t["strategy"] == name, "replan_times_s"]))
         assert len(times) == 4 * 4  # 20 s / t_opt 5 s per run
         assert s["replan_time_s"]["p95"] == pytest.approx(np.percentile(times, 95))
-    c, h, o = (wide[k].mean() for k in ("centred", "horizon", "oracle"))
+    c, h, o, p = (wide[k].mean() for k in ("centred", "horizon", "oracle", "oracle-path"))
     assert m["horizon_gap_closed"] == pytest.approx((h - c) / (o - c))
+    assert m["gap_closed"]["horizon"]["oracle-path"] == pytest.approx((h - c) / (p - c))
+    assert set(m["gap_closed"]) == {"paper", "visibility-volume", "horizon"}
     md = reference.paths["summary"].read_text()
     assert "oracle (upper reference, not flyable)" in md and "Student t" in md
+    assert "oracle-path (upper reference, not flyable)" in md
+    assert (
+        f"horizon closes {100 * (h - c) / (o - c):.0f} % of the gap between centred and oracle"
+        in md
+    )
     assert reference.paths["plot"].stat().st_size > 10_000
     # one output set: every result, run.json and the checkpoints in the manifest
     names = {f["name"] for f in read_manifest(reference.paths["runs"].parent)["files"]}

@@ -7,9 +7,14 @@ import numpy as np
 import pytest
 from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, box_polygons
 
+from geotrack.closedloop import SimConfig, TargetTrack, simulate
 from geotrack.closedloop.flight import FixedWing, FlightState, follow, planned_velocity
+from geotrack.closedloop.lattice import LatticeConfig, best_path, primitives
 from geotrack.closedloop.references import FlightPath
+from geotrack.closedloop.strategies.oracle_path import OraclePath
+from geotrack.config import PlanConfig
 from geotrack.errors import InputError
+from geotrack.sensor import Sensor
 from geotrack.world import World
 
 ORIGIN = np.array(DEFAULT_ORIGIN)
@@ -99,3 +104,146 @@ def test_following_a_path_for_another_fleet_is_an_input_error():
     state = FlightState(np.zeros((2, 3)), np.zeros(2), np.full(2, 25.0), np.zeros(2))
     with pytest.raises(InputError, match="for 1 UAV"):
         follow(state, path, 1.0, AIRCRAFT)
+
+
+# ---------------------------------------------------------------------- the lattice programme
+def test_primitives_are_the_vehicles_own_arcs_snapped_to_cells():
+    ac = FixedWing(airspeed_mps=25.0, min_turn_radius_m=100.0)
+    prims = primitives(ac, LatticeConfig(cell_m=10.0, n_headings=32, step_s=2.0), 4)
+    dpsi = 2 * np.pi / 32
+    for h in range(32):
+        for a in range(prims.count[h]):
+            k = prims.dh[h, a]
+            cells = np.column_stack([prims.oi[h, a], prims.oj[h, a]])
+            speed = np.hypot(prims.di[h, a], prims.dj[h, a]) * 10.0 / 2.0
+            assert 20.0 - 1e-9 <= speed <= 30.0 + 1e-9
+            # the turn is within v / r_min for the fastest airspeed that could fly it
+            assert abs(k) * dpsi <= 30.0 * 2.0 / 100.0 + 1e-9
+            # every sub-sample is the cell nearest the exact arc (hand formula of a circle)
+            arc = prims.arc[h, a]
+            np.testing.assert_array_equal(cells, np.rint(arc / 10.0))
+            assert np.allclose(np.hypot(*arc[-1]), speed * 2.0, atol=10.0)
+    # heading 0, straight at 25 m/s: 12.5 m per 0.5 s, so cells 1, 2 (25 m -> 2.5 rounds to 2),
+    # 4 (37.5 -> 3.75) and 5
+    h0 = [a for a in range(prims.count[0]) if prims.dh[0, a] == 0 and prims.di[0, a] == 5]
+    assert prims.oi[0, h0[0]].tolist() == [1, 2, 4, 5] and prims.oj[0, h0[0]].tolist() == [0] * 4
+
+
+def _brute_force(reward, weight, wi, wj, free, prims, start, n_steps):
+    """The best value over every sequence of primitives, by enumeration (plain Python)."""
+    s = prims.oi.shape[2]
+    w = reward.shape[1]
+    best = -np.inf
+
+    def walk(n, i, j, h, value):
+        nonlocal best
+        if n == n_steps:
+            best = max(best, value)
+            return
+        for a in range(prims.count[h]):
+            total, ok = value, True
+            for f in range(s):
+                ci, cj = i + prims.oi[h, a, f], j + prims.oj[h, a, f]
+                if not (0 <= ci < free.shape[0] and 0 <= cj < free.shape[1]):
+                    ok = False
+                    break
+                if not free[ci, cj]:  # blocked: costs more than all the rewards, earns none
+                    total -= len(reward) + 1
+                    continue
+                k = n * s + f + 1
+                if 0 <= ci - wi[k] < w and 0 <= cj - wj[k] < w:
+                    total += float(weight[k]) * float(reward[k, ci - wi[k], cj - wj[k]])
+            ti, tj = i + prims.di[h, a], j + prims.dj[h, a]
+            k = (n + 1) * s
+            if ok and 0 <= ti - wi[k] < w and 0 <= tj - wj[k] < w:
+                walk(n + 1, ti, tj, (h + prims.dh[h, a]) % prims.di.shape[0], total)
+
+    walk(0, *start, 0.0)
+    return best
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_programme_equals_brute_force_on_a_tiny_lattice(seed):
+    rng = np.random.default_rng(seed)
+    ac = FixedWing(airspeed_mps=25.0, min_turn_radius_m=100.0)
+    prims = primitives(ac, LatticeConfig(cell_m=20.0, n_headings=8, step_s=4.0), 2)
+    assert prims.count.min() >= 4  # straight and turning, at two speeds
+    n_steps, s, w = 4, 2, 31
+    k_n = n_steps * s + 1
+    reward = rng.random((k_n, w, w)).astype(np.float32)
+    weight = rng.uniform(0.2, 1.0, k_n).astype(np.float32)
+    wi = 30 + np.cumsum(rng.integers(-1, 2, k_n))
+    wj = 30 + np.cumsum(rng.integers(-1, 2, k_n))
+    free = rng.random((90, 90)) < (0.9 if seed < 2 else 0.3)  # mostly blocked: penalties
+    start = (int(wi[0]) + 15, int(wj[0]) + 15, int(rng.integers(8)))
+    free[start[0], start[1]] = True
+    got = best_path(reward, weight, wi, wj, free, prims, start)
+    want = _brute_force(reward, weight, wi, wj, free, prims, start, n_steps)
+    assert got.value == pytest.approx(want, rel=1e-5)
+    # the path it returns collects what it says, by the same plain-Python sum
+    cells = got.sub_cells(prims)
+    k = np.arange(1, k_n)
+    li, lj = cells[:, 0] - wi[k], cells[:, 1] - wj[k]
+    blocked = ~free[cells[:, 0], cells[:, 1]]
+    inside = (li >= 0) & (li < w) & (lj >= 0) & (lj < w) & ~blocked
+    again = (weight[k] * np.where(inside, reward[k, li.clip(0, w - 1), lj.clip(0, w - 1)], 0)).sum()
+    blocked = blocked.sum()
+    assert again - blocked * (k_n + 1) == pytest.approx(got.value, rel=1e-5)
+    assert seed == 2 or blocked == 0
+    assert tuple(got.cells[0]) == start[:2] and got.headings[0] == start[2]
+
+
+def _corridor(with_tower: bool) -> World:
+    """A straight east-west street 40 m wide between 60 m walls, 3 km long; optionally a
+    200 m tower (taller than the 120 m orbit) in the north wall at x = 200 .. 260 m."""
+    north = [[-1500, 20, 1500, 220, 60.0]]
+    if with_tower:
+        north = [[-1500, 20, 200, 220, 60.0], [260, 20, 1500, 220, 60.0], [200, 20, 260, 220, 200]]
+    return _world(np.array([*north, [-1500, -220, 1500, -20, 60.0]], float))
+
+
+@pytest.mark.parametrize("with_tower", [False, True])
+def test_oracle_path_in_a_corridor_city_sees_the_target_all_the_time(with_tower):
+    """By hand: lines of sight over a 60 m wall 20 m from the street's centre reach a target
+    1.5 m up on it from a UAV at 120 m within 118.5 * 20 / 58.5 = 40.5 m of the centre line
+    (and from anywhere along the street), so a UAV flying along the street at the target's
+    25 m/s sees it all the time: the best path sees it 100 % of the time, and the programme
+    must find such a path. Next to the tower a UAV must stay 30 m (+ half a cell's diagonal)
+    from it, so south of y = -17 m: inside the visible strip, but not above the target."""
+    world = _corridor(with_tower)
+    track = TargetTrack.at_speed(ORIGIN + np.array([[-600.0, 0.0], [1200.0, 0.0]]), 25.0)
+    cfg = PlanConfig(n_uavs=1, unknown="open", clearance_m=30.0, sensor=Sensor(max_range_m=300.0))
+    sim = SimConfig(duration_s=60.0, start_xy=tuple(ORIGIN + [-600.0, 0.0]))
+    oracle = OraclePath(world, cfg, sim, track)
+    start = FlightState(np.array([[*(ORIGIN + [-600.0, 0.0]), 120.0]]), np.zeros(1),
+                        np.full(1, 25.0), np.zeros(1))  # fmt: skip
+    path = oracle.plan(start)
+    assert oracle.expected_fraction == 1.0
+    runs = simulate(world, track, cfg, sim, ("centred", "oracle-path")).runs
+    flown = runs["oracle-path"]
+    assert flown.seen.all()
+    assert runs["centred"].seen_any.mean() < 0.7
+    clearance = world.clearance(flown.uav_xyz.reshape(-1, 3))
+    assert clearance.min() >= 30.0
+    y = flown.uav_xyz[:, 0, 1] - ORIGIN[1]
+    assert np.abs(y).max() <= 40.5
+    if with_tower:
+        x = flown.uav_xyz[:, 0, 0] - ORIGIN[0]
+        beside = (x > 200.0) & (x < 260.0)
+        assert beside.any() and (y[beside] < -17.0).all()
+    # the flown track follows the planned one
+    err = np.linalg.norm(flown.uav_xyz - path.position(flown.times_s), axis=2)
+    assert err.max() < 8.0
+
+
+def test_a_lattice_over_the_memory_budget_is_refused_with_what_fits(monkeypatch):
+    world = _corridor(False)
+    track = TargetTrack.at_speed(ORIGIN + np.array([[-600.0, 0.0], [1200.0, 0.0]]), 25.0)
+    cfg = PlanConfig(n_uavs=1, unknown="open")
+    oracle = OraclePath(world, cfg, SimConfig(duration_s=600.0), track)
+    start = FlightState(np.array([[*(ORIGIN + [-600.0, 0.0]), 120.0]]), np.zeros(1),
+                        np.full(1, 25.0), np.zeros(1))  # fmt: skip
+    # 121 x 121 cells x 32 headings x 300 steps: 2 bytes per state and step, about 281 MiB
+    monkeypatch.setenv("GEOTRACK_MEMORY_BUDGET", "100M")
+    with pytest.raises(InputError, match=r"121 x 121 cells .* 300 steps .* at most about 89 steps"):
+        oracle.plan(start)

@@ -19,10 +19,12 @@ from geotrack.limits import (
 
 #: How each replan chooses the orbit (see :mod:`geotrack.closedloop.loop` and
 #: :mod:`geotrack.closedloop.strategies`).
-Strategy = Literal["centred", "paper", "global", "visibility-volume", "horizon", "oracle"]
+Strategy = Literal[
+    "centred", "paper", "global", "visibility-volume", "horizon", "oracle", "oracle-path"
+]
 STRATEGIES: tuple[Strategy, ...] = get_args(Strategy)
 #: Strategies that use knowledge no real tracker has: upper references, not flyable.
-REFERENCES: frozenset[str] = frozenset({"oracle"})
+REFERENCES: frozenset[str] = frozenset({"oracle", "oracle-path"})
 #: The best flyable strategy (paired evaluation, benchmarks/README.md): the default of every
 #: command that tracks with one strategy (the demo's story, the live loop).
 BEST_FLYABLE: Strategy = "horizon"

@@ -26,6 +26,7 @@ COLOURS = {
     "visibility-volume": "#762a83",
     "horizon": "#1b7837",
     "oracle": "#e08214",
+    "oracle-path": "#b35806",
 }
 
 

@@ -4,8 +4,8 @@
 Every strategy is an object made once per
 mission (:func:`make`) whose :meth:`~base.Strategy.replan` receives a
 :class:`Situation` — the time, the strategy's own :class:`TargetEstimate`, the
-fleet's current flight state and the orbit it is flying — and returns the
-orbit to fly until the next replan:
+fleet's current flight state and what it is flying — and returns the
+reference to fly until the next replan (an orbit, or a flight path):
 
 - ``centred``, ``paper``, ``global`` (:mod:`~geotrack.closedloop.strategies.planner_orbits`):
   the planner's orbits around the observed target;
@@ -17,7 +17,11 @@ orbit to fly until the next replan:
 - ``oracle`` (:mod:`geotrack.closedloop.strategies.horizon`): the same candidates scored
   against the target's *true* future positions. Not a strategy a user can
   fly: an upper reference of what the candidates can achieve
-  (:data:`geotrack.closedloop.config.REFERENCES`).
+  (:data:`geotrack.closedloop.config.REFERENCES`);
+- ``oracle-path`` (:mod:`geotrack.closedloop.strategies.oracle_path`): each UAV's best path over
+  its state lattice knowing the target's whole true track, a dynamic programme (the UAVs one
+  after the other, each for what the earlier ones miss). Also an upper reference, of what
+  free-form paths can achieve.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from typing import TYPE_CHECKING
 
 from geotrack.closedloop.strategies.base import Situation, Strategy
 from geotrack.closedloop.strategies.horizon import Horizon
+from geotrack.closedloop.strategies.oracle_path import OraclePath
 from geotrack.closedloop.strategies.planner_orbits import Centred, Planned
 from geotrack.closedloop.strategies.visibility_volume import VisibilityVolume
 from geotrack.errors import InputError
@@ -51,6 +56,7 @@ REGISTRY: dict[str, Factory] = {
     "visibility-volume": lambda world, config, sim, track: VisibilityVolume(world, config, sim),
     "horizon": lambda world, config, sim, track: Horizon(world, config, sim),
     "oracle": lambda world, config, sim, track: Horizon(world, config, sim, truth=track),
+    "oracle-path": lambda world, config, sim, track: OraclePath(world, config, sim, track),
 }
 
 

@@ -5,8 +5,9 @@
 confidence interval and the paired difference against ``centred`` with its
 interval (:mod:`geotrack.experiments.stats`: Student t on the per-run values
 and on the per-run differences), the means of the other metrics, the pooled
-distribution of replan times, and the share of the ``centred`` -> ``oracle``
-gap that ``horizon`` closes. :func:`write_results` writes it with
+distribution of replan times, and the share of the gap between ``centred`` and
+each upper reference (``oracle``, ``oracle-path``) that each flyable strategy
+closes. :func:`write_results` writes it with
 ``runs.parquet``, ``summary.md`` (:func:`summary_markdown`),
 ``comparison.png`` (:func:`plot_comparison`) and ``tracks.geojson``
 (:func:`tracks_geojson`) as one output set.
@@ -81,9 +82,11 @@ def summarise(table: pd.DataFrame, spec: EvaluationSpec) -> dict:
         ``reference``, ``fraction_seen`` (mean, CI, sd, n), ``vs_centred``
         (paired difference and CI; absent for ``centred``), the means of
         :data:`MEAN_METRICS`, ``replan_time_s`` (mean, p50, p95, max over
-        every replan), ``horizon_gap_closed`` (the share of the centred ->
-        oracle gap in mean fraction seen that horizon closes, when all three
-        were flown), ``evaluation`` (the spec).
+        every replan), ``gap_closed`` (per flyable strategy other than centred and
+        per reference flown: the share of the centred -> reference gap in mean
+        fraction seen that the strategy closes, :func:`gap_shares`),
+        ``horizon_gap_closed`` (horizon's share of the centred -> oracle gap,
+        when all three were flown), ``evaluation`` (the spec).
     """
     ok = table[table["status"] == "ok"]
     per_run = ok.groupby("run")["strategy"].nunique()
@@ -123,11 +126,45 @@ def summarise(table: pd.DataFrame, spec: EvaluationSpec) -> dict:
             )
         }
         doc["strategies"][name] = entry
-    if {"centred", "horizon", "oracle"} <= set(wide) and len(wide):
-        c, h, o = (float(wide[s].mean()) for s in ("centred", "horizon", "oracle"))
-        doc["horizon_gap_closed"] = (h - c) / (o - c) if o != c else None
+    means = {name: float(wide[name].mean()) for name in wide} if len(wide) else {}
+    doc["gap_closed"] = gap_shares(means)
+    if "oracle" in doc["gap_closed"].get("horizon", {}):
+        doc["horizon_gap_closed"] = doc["gap_closed"]["horizon"]["oracle"]
     doc["evaluation"] = spec.to_dict()
     return cast("dict", jsonable(doc))
+
+
+def gap_shares(means: dict[str, float]) -> dict[str, dict[str, float | None]]:
+    """Each flyable strategy's share of the gap between ``centred`` and each reference.
+
+    Parameters
+    ----------
+    means : dict of str to float
+        Mean fraction of time seen per strategy (over the same runs).
+
+    Returns
+    -------
+    dict
+        ``{strategy: {reference: (m_s - m_centred) / (m_ref - m_centred)}}`` for every
+        flyable strategy but ``centred`` and every reference in ``means``
+        (:data:`~geotrack.closedloop.config.REFERENCES`); ``None`` where the reference
+        is no better than ``centred``. Empty without ``centred``.
+
+    Examples
+    --------
+    >>> gap_shares({"centred": 0.5, "horizon": 0.7, "oracle": 0.75, "oracle-path": 1.0})
+    {'horizon': {'oracle': 0.8, 'oracle-path': 0.4}}
+    """
+    if BASELINE not in means:
+        return {}
+    c = means[BASELINE]
+    refs = [r for r in means if r in REFERENCES]
+    out: dict[str, dict[str, float | None]] = {}
+    for name, m in means.items():
+        if name == BASELINE or name in REFERENCES or not refs:
+            continue
+        out[name] = {r: (m - c) / (means[r] - c) if means[r] > c else None for r in refs}
+    return out
 
 
 # ---------------------------------------------------------------------- outputs
@@ -188,11 +225,14 @@ def summary_markdown(metrics: dict) -> str:
             f"| {num(s['mean_range_m'], '.0f')} | {p50} / {p95} |"
         )
     lines += ["", f"Intervals: {metrics['ci_method']}, {level} %."]
-    if metrics.get("horizon_gap_closed") is not None:
-        lines.append(
-            f"horizon closes {100 * metrics['horizon_gap_closed']:.0f} % of the gap between "
-            "centred and the oracle (mean fraction of time seen)."
-        )
+    for name, shares in metrics.get("gap_closed", {}).items():
+        parts = [
+            f"{100 * v:.0f} % of the gap between centred and {ref}"
+            for ref, v in shares.items()
+            if v is not None
+        ]
+        if parts:
+            lines.append(f"{name} closes " + " and ".join(parts) + " (mean fraction of time seen).")
     if metrics["failed"]:
         lines.append(f"{len(metrics['failed'])} strategy runs failed (left out with their runs).")
     return "\n".join(lines) + "\n"

@@ -1,0 +1,291 @@
+"""The ``oracle-path`` reference: each UAV's best path over its state lattice, knowing the future.
+
+Not a strategy a user can fly: it knows the target's true positions over the
+whole mission. It bounds what free-form paths can achieve, as ``oracle`` bounds
+what the candidate orbits can.
+
+At its first replan :class:`OraclePath` plans the whole mission over the state
+lattice of :mod:`geotrack.closedloop.lattice` (default 10 m cells, 32 headings,
+2 s steps, airspeeds ``v_min``, ``V``, ``v_max``; turns within ``v / r_min``)
+at the altitude of the initial orbit (the ``centred`` strategy's), and returns
+the same :class:`~geotrack.closedloop.references.FlightPath` at every replan;
+the loop flies it by path following, so the logged figure is that of the
+track flown, with the one seen rule.
+
+- The reward of a UAV at lattice time ``k`` (every loop ``dt``) in cell ``c``
+  is the probability that the cell's centre sees the target's true position
+  then (:func:`geotrack.los.sensing.seen_probability`: the sensor's limits, the
+  coverage policy, Beer–Lambert foliage), computed for every cell of a square
+  window of half-side ``window_m`` around the target (default the sensor's
+  range, :data:`UNLIMITED_WINDOW_M` without one) in batched Embree calls. The
+  UAV's states at each step are the cells of that step's window: the paths
+  stay within ``window_m`` of the target along each axis.
+- A cell is free when its centre clears the obstacles by the planner's
+  ``clearance_m``, over known ground and outside the no-fly zones
+  (:class:`~geotrack.closedloop.airspace.Airspace`); the paths pass through no
+  other cell (a fleet starting too close to an obstacle leaves it by the fewest
+  sub-samples in cells that are not free, :func:`~geotrack.closedloop.lattice.best_path`).
+- Several UAVs, sequentially: UAV 0's path maximises its expected time seen;
+  UAV ``i`` then maximises the expected time seen that the earlier ones miss,
+  ``sum_k P_i[k, c] prod_{j < i} (1 - p_j[k])``. Each path is exact over its
+  lattice, so the fleet's paths are an achievable fleet plan and their score a
+  *lower bound* of the omniscient fleet optimum over the lattice (a joint
+  programme could only do better), itself, discretisation aside, a lower
+  bound of the optimum over all flyable paths.
+- The path of a UAV runs through its nodes' cell centres; between nodes it
+  follows the exact arc of the primitive, corrected linearly onto the next
+  node, sampled every ``dt``.
+
+Cost: ``(N + 1) W^2 n_headings`` back pointers (2 bytes) for ``N`` steps and a
+window of ``W = 2 ceil(window_m / cell_m) + 1`` cells, checked against the
+memory budget (:func:`geotrack.limits.check_memory`) before anything runs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from geotrack.closedloop.airspace import Airspace
+from geotrack.closedloop.lattice import (
+    LatticeConfig,
+    LatticePath,
+    Primitives,
+    best_path,
+    lattice_bytes,
+    primitives,
+)
+from geotrack.closedloop.references import FlightPath
+from geotrack.closedloop.strategies.planner_orbits import centred_orbit
+from geotrack.errors import InputError
+from geotrack.limits import check_memory, format_bytes, memory_budget
+from geotrack.los.sensing import seen_probability
+
+if TYPE_CHECKING:
+    from geotrack.closedloop.config import SimConfig
+    from geotrack.closedloop.flight import FlightState
+    from geotrack.closedloop.strategies.base import Situation
+    from geotrack.config import PlanConfig
+    from geotrack.io.tracks import TargetTrack
+    from geotrack.world import World
+
+#: Window half-side (m) without a sensor range.
+UNLIMITED_WINDOW_M = 600.0
+#: Lines of sight per seen_probability call of the reward table.
+CHUNK_PAIRS = 1_000_000
+
+
+@dataclass(frozen=True)
+class OraclePathConfig:
+    """Parameters of the ``oracle-path`` reference.
+
+    Parameters
+    ----------
+    lattice : LatticeConfig
+        The lattice's resolution.
+    window_m : float or None
+        Half-side (m) of each step's window around the target; ``None``: the
+        sensor's range, or :data:`UNLIMITED_WINDOW_M` without one.
+    """
+
+    lattice: LatticeConfig = field(default_factory=LatticeConfig)
+    window_m: float | None = None
+
+
+@dataclass
+class OraclePath:
+    """The ``oracle-path`` reference (module docstring); one object per mission.
+
+    Parameters
+    ----------
+    world : World
+        The scene.
+    plan_config : PlanConfig
+        Altitude, UAVs, target height, sensor, coverage policy, clearance, no-fly zones.
+    sim : SimConfig
+        Aircraft, ``dt_s`` (the sub-sample step) and ``duration_s``.
+    truth : TargetTrack
+        The target's true motion.
+    config : OraclePathConfig
+        Lattice and window.
+    """
+
+    world: World
+    plan_config: PlanConfig
+    sim: SimConfig
+    truth: TargetTrack
+    config: OraclePathConfig = field(default_factory=OraclePathConfig)
+
+    def __post_init__(self) -> None:
+        self.path: FlightPath | None = None
+        #: The programme's expected fraction of the lattice's times the fleet sees the target.
+        self.expected_fraction: float | None = None
+
+    def replan(self, now: Situation) -> FlightPath:
+        """The mission's paths (planned at the first replan, from the fleet's state then)."""
+        if self.path is None:
+            self.path = self.plan(now.state, now.t_s)
+        return self.path
+
+    def window_m(self) -> float:
+        """Half-side (m) of the windows."""
+        if self.config.window_m is not None:
+            return float(self.config.window_m)
+        rng = self.plan_config.sensor.max_range_m
+        return UNLIMITED_WINDOW_M if rng is None else float(rng)
+
+    def plan(self, state: FlightState, t0_s: float = 0.0) -> FlightPath:
+        """Every UAV's best path from ``state`` at ``t0_s`` to the end of the mission.
+
+        Parameters
+        ----------
+        state : FlightState
+            The fleet (positions, headings).
+        t0_s : float
+            Now (s).
+
+        Returns
+        -------
+        FlightPath
+            Positions every ``dt`` (m, at the initial orbit's altitude).
+
+        Raises
+        ------
+        InputError
+            ``step_s`` not a whole number of ``dt``, the lattice over the memory
+            budget, or a UAV starting outside the first window.
+        """
+        lat, dt = self.config.lattice, float(self.sim.dt_s)
+        s = round(lat.step_s / dt)
+        if s < 1 or abs(s * dt - lat.step_s) > 1e-9 * lat.step_s:
+            raise InputError(
+                f"oracle-path: the lattice step {lat.step_s:g} s must be a whole number of "
+                f"dt = {dt:g} s",
+                params=("step_s",),
+            )
+        prims = primitives(self.sim.aircraft, lat, s)
+        n_steps = max(1, math.ceil((self.sim.duration_s - t0_s) / lat.step_s - 1e-9))
+        times = t0_s + dt * np.arange(n_steps * s + 1, dtype=float)
+        cell = float(lat.cell_m)
+        half = math.ceil(self.window_m() / cell)
+        w = 2 * half + 1
+        self._check_memory(n_steps, w, s)
+        pc = self.plan_config
+        tgt_xy = self.truth.position(times)
+        tgt = np.column_stack(
+            [tgt_xy, self.world.ground_z(tgt_xy[:, 0], tgt_xy[:, 1]) + pc.target_height_m]
+        )
+        altitude = centred_orbit(self.world, self.truth.position(t0_s), pc).altitude_m
+        pad = half + prims.reach + 1
+        origin = np.floor(tgt_xy.min(axis=0) / cell) * cell - pad * cell
+        centre_cells = np.rint((tgt_xy - origin) / cell).astype(np.int64)
+        wi, wj = centre_cells[:, 0] - half, centre_cells[:, 1] - half
+        shape = (int(wi.max()) + w + pad, int(wj.max()) + w + pad)
+        free = self._free(origin, shape, wi, wj, w, altitude, cell)
+        reward = self._reward(origin, wi, wj, w, altitude, cell, tgt)
+        weight = np.ones(len(times), np.float32)
+        xyz = np.empty((len(times), len(state.heading_rad), 3))
+        missed = np.ones(len(times))
+        for u in range(len(state.heading_rad)):
+            ij = np.rint((state.xyz[u, :2] - origin) / cell).astype(np.int64)
+            h0 = int(np.rint(state.heading_rad[u] / (2 * np.pi / lat.n_headings))) % lat.n_headings
+            best = best_path(reward, weight, wi, wj, free, prims, (int(ij[0]), int(ij[1]), h0))
+            seen = self._seen_along(best, prims, reward, wi, wj)
+            missed *= 1.0 - seen
+            weight = (weight * (1.0 - seen)).astype(np.float32)
+            xyz[:, u, :2] = self._positions(best, prims, origin, cell)
+        xyz[..., 2] = altitude
+        self.expected_fraction = float(np.mean(1.0 - missed))
+        return FlightPath(times, xyz)
+
+    def _check_memory(self, n_steps: int, w: int, s: int) -> None:
+        """Refuse a lattice whose programme exceeds the memory budget, before any work."""
+        lat = self.config.lattice
+        need = lattice_bytes(n_steps, w, lat.n_headings, s)
+        per_step = lattice_bytes(1, w, lat.n_headings, s) - lattice_bytes(0, w, lat.n_headings, s)
+        fits = int(memory_budget() // max(per_step, 1))
+        check_memory(
+            need,
+            f"oracle-path: a lattice of {w} x {w} cells of {lat.cell_m:g} m x "
+            f"{lat.n_headings} headings x {n_steps:,} steps",
+            f"at most about {fits:,} steps of {lat.step_s:g} s fit ({format_bytes(per_step)} "
+            "each): coarser cells or headings, longer steps or a shorter mission",
+            params=("cell_m", "n_headings", "step_s", "duration_s"),
+        )
+
+    def _free(
+        self,
+        origin: np.ndarray,
+        shape: tuple[int, int],
+        wi: np.ndarray,
+        wj: np.ndarray,
+        w: int,
+        altitude: float,
+        cell: float,
+    ) -> np.ndarray:
+        """Free cells (I, J) of the grid: the union of the windows checked, the rest not free."""
+        used = np.zeros(shape, bool)
+        for i, j in set(zip(wi.tolist(), wj.tolist(), strict=True)):
+            used[i : i + w, j : j + w] = True
+        ii, jj = np.nonzero(used)
+        pts = np.column_stack(
+            [origin[0] + cell * ii, origin[1] + cell * jj, np.full(len(ii), altitude)]
+        )
+        free = np.zeros(shape, bool)
+        free[ii, jj] = Airspace(self.world, self.plan_config).free(pts)
+        return free
+
+    def _reward(
+        self,
+        origin: np.ndarray,
+        wi: np.ndarray,
+        wj: np.ndarray,
+        w: int,
+        altitude: float,
+        cell: float,
+        tgt: np.ndarray,
+    ) -> np.ndarray:
+        """``P[k]`` (K, W, W) float32: each window cell's centre sees the target at time ``k``."""
+        pc = self.plan_config
+        li, lj = np.meshgrid(np.arange(w), np.arange(w), indexing="ij")
+        out = np.empty((len(tgt), w, w), np.float32)
+        per = max(1, CHUNK_PAIRS // (w * w))
+        for k0 in range(0, len(tgt), per):
+            ks = np.arange(k0, min(k0 + per, len(tgt)))
+            uav = np.empty((len(ks), w, w, 3))
+            uav[..., 0] = origin[0] + cell * (wi[ks, None, None] + li)
+            uav[..., 1] = origin[1] + cell * (wj[ks, None, None] + lj)
+            uav[..., 2] = altitude
+            p = seen_probability(self.world, uav, tgt[ks, None, None], pc.sensor, pc.unknown)
+            out[ks] = p
+        return out
+
+    @staticmethod
+    def _seen_along(
+        path: LatticePath, prims: Primitives, reward: np.ndarray, wi: np.ndarray, wj: np.ndarray
+    ) -> np.ndarray:
+        """The reward table's probability (K,) at the path's cell of each lattice time."""
+        cells = np.concatenate([path.cells[:1], path.sub_cells(prims)])
+        w = reward.shape[1]
+        li, lj = cells[:, 0] - wi, cells[:, 1] - wj
+        inside = (li >= 0) & (li < w) & (lj >= 0) & (lj < w)
+        k = np.arange(len(cells))
+        p = np.zeros(len(cells))
+        p[inside] = reward[k[inside], li[inside], lj[inside]]
+        return p
+
+    @staticmethod
+    def _positions(
+        path: LatticePath, prims: Primitives, origin: np.ndarray, cell: float
+    ) -> np.ndarray:
+        """Positions (K, 2) (m): nodes at cell centres, the primitives' arcs between them."""
+        nodes = origin + cell * path.cells.astype(float)  # (N + 1, 2)
+        arc = prims.arc[path.headings[:-1], path.actions]  # (N, S, 2)
+        s = arc.shape[1]
+        frac = (np.arange(1, s + 1) / s)[None, :, None]
+        miss = nodes[1:] - nodes[:-1] - arc[:, -1]  # where the arc ends vs the next node
+        between = nodes[:-1, None] + arc + frac * miss[:, None]
+        return np.concatenate([nodes[:1], between.reshape(-1, 2)])

@@ -152,8 +152,8 @@ def gap_shares(means: dict[str, float]) -> dict[str, dict[str, float | None]]:
 
     Examples
     --------
-    >>> gap_shares({"centred": 0.5, "horizon": 0.7, "oracle": 0.75, "oracle-path": 1.0})
-    {'horizon': {'oracle': 0.8, 'oracle-path': 0.4}}
+    >>> gap_shares({"centred": 0.5, "horizon": 0.75, "oracle": 0.875, "oracle-path": 1.0})
+    {'horizon': {'oracle': 0.6666666666666666, 'oracle-path': 0.5}}
     """
     if BASELINE not in means:
         return {}

@@ -1,6 +1,8 @@
 """Where a UAV may be: clear of the obstacles by the planner's clearance, over known ground,
 outside the no-fly zones — the planner's own checks (:class:`geotrack.planner.problem.OrbitProblem`)
-applied to points instead of circles, for the strategies that fly free-form paths."""
+applied to points instead of circles, for the strategies that fly free-form paths — and, under the
+``"blocked"`` coverage policy, over the map's coverage (where the map is not known there may be
+obstacles it does not have; the live loop never commands a point there either)."""
 
 from __future__ import annotations
 
@@ -16,6 +18,12 @@ if TYPE_CHECKING:
     from geotrack.world import World
 
 
+#: Cell side (m) of the cached grid of :meth:`Airspace.free_on_grid`.
+GRID_CELL_M = 5.0
+#: Cells per side of one cached tile of that grid.
+TILE_CELLS = 64
+
+
 class Airspace:
     """The free airspace of a mission (one object per mission; the no-fly union prepared once).
 
@@ -24,14 +32,16 @@ class Airspace:
     world : World
         The scene.
     config : PlanConfig
-        ``clearance_m`` (m) and ``no_fly``.
+        ``clearance_m`` (m), ``no_fly`` and ``unknown`` (the coverage policy).
     """
 
     def __init__(self, world: World, config: PlanConfig) -> None:
         self.world = world
         self.clearance_m = float(config.clearance_m)
+        self.in_coverage = config.unknown == "blocked"
         zero = np.zeros(2)
         self._problem = OrbitProblem(world, config, zero, float(world.z_range[1]), config.seed)
+        self._tiles: dict[tuple[float, int, int], np.ndarray] = {}
 
     def free(self, xyz: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
         """Which points (..., 3) a UAV may occupy.
@@ -50,7 +60,8 @@ class Airspace:
         ndarray of bool, ``xyz.shape[:-1]``
             Known ground below (over the DEM), ``world.clearance >= clearance_m + margin_m``
             (the height above the scene's highest point settles most points without a
-            distance query), and outside every no-fly zone.
+            distance query), outside every no-fly zone and, under ``unknown="blocked"``,
+            inside the map's coverage.
 
         Examples
         --------
@@ -59,7 +70,7 @@ class Airspace:
         >>> from geotrack.world import World
         >>> tower = gpd.GeoDataFrame({"height_m": [150.0]},
         ...     geometry=[shapely.box(500_000, 4_500_000, 500_040, 4_500_040)], crs="EPSG:32633")
-        >>> air = Airspace(World.from_geodataframe(tower), PlanConfig(clearance_m=30.0))
+        >>> air = Airspace(World.from_geodataframe(tower), PlanConfig(unknown="open"))
         >>> air.free(np.array([[500_020.0, 4_500_060.0, 120.0], [500_020.0, 4_500_080.0, 120.0],
         ...                    [500_020.0, 4_500_020.0, 190.0]])).tolist()
         [False, True, True]
@@ -68,9 +79,53 @@ class Airspace:
         flat = pts.reshape(-1, 1, 3)
         need = self.clearance_m + float(margin_m)
         ok = self._problem.over_dem(flat)
+        if self.in_coverage:
+            ok &= self.world.covered(flat[:, 0, 0], flat[:, 0, 1])
         exact = ok & (flat[:, 0, 2] - self.world.z_range[1] - BOUND_TOL_M < need)
         if exact.any():
             ok[exact] = self._problem.min_clearance(flat[exact]) >= need
         if self._problem.no_fly is not None:
             ok &= ~shapely.intersects_xy(self._problem.no_fly, flat[:, 0, 0], flat[:, 0, 1])
         return ok.reshape(pts.shape[:-1])
+
+    def free_on_grid(self, xy: np.ndarray, altitude_m: float) -> np.ndarray:
+        """Whether each point (..., 2) at ``altitude_m`` lies in a free cell of a cached grid.
+
+        The grid's cells (:data:`GRID_CELL_M`) are checked by :meth:`free` at their
+        centres with half their diagonal as margin, so every point of a free cell is
+        free; tiles of :data:`TILE_CELLS` x :data:`TILE_CELLS` cells are computed when a
+        point first falls in them, per altitude, and kept for the mission.
+
+        Parameters
+        ----------
+        xy : ndarray (..., 2)
+            Positions (m, World CRS).
+        altitude_m : float
+            Their altitude (m AMSL).
+
+        Returns
+        -------
+        ndarray of bool, ``xy.shape[:-1]``
+        """
+        pts = np.asarray(xy, dtype=float).reshape(-1, 2)
+        cells = np.floor(pts / GRID_CELL_M + 0.5).astype(np.int64)
+        tiles = np.floor_divide(cells, TILE_CELLS)
+        keys, inverse = np.unique(tiles, axis=0, return_inverse=True)
+        out = np.empty(len(pts), bool)
+        alt = round(float(altitude_m), 1)
+        for k, (ti, tj) in enumerate(keys.tolist()):
+            grid = self._tiles.get((alt, ti, tj))
+            if grid is None:
+                grid = self._tile(alt, ti, tj)
+                self._tiles[(alt, ti, tj)] = grid
+            at = np.flatnonzero(inverse.ravel() == k)
+            local = cells[at] - np.array([ti, tj]) * TILE_CELLS
+            out[at] = grid[local[:, 0], local[:, 1]]
+        return out.reshape(np.shape(xy)[:-1])
+
+    def _tile(self, altitude_m: float, ti: int, tj: int) -> np.ndarray:
+        """Free cells (TILE_CELLS, TILE_CELLS) of one tile at ``altitude_m``."""
+        idx = np.arange(TILE_CELLS)
+        gi, gj = np.meshgrid(ti * TILE_CELLS + idx, tj * TILE_CELLS + idx, indexing="ij")
+        centres = np.stack([gi * GRID_CELL_M, gj * GRID_CELL_M, np.full(gi.shape, altitude_m)], -1)
+        return self.free(centres, GRID_CELL_M / np.sqrt(2.0))

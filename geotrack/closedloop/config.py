@@ -20,7 +20,14 @@ from geotrack.limits import (
 #: How each replan chooses the orbit (see :mod:`geotrack.closedloop.loop` and
 #: :mod:`geotrack.closedloop.strategies`).
 Strategy = Literal[
-    "centred", "paper", "global", "visibility-volume", "horizon", "oracle", "oracle-path"
+    "centred",
+    "paper",
+    "global",
+    "visibility-volume",
+    "horizon",
+    "pursuit",
+    "oracle",
+    "oracle-path",
 ]
 STRATEGIES: tuple[Strategy, ...] = get_args(Strategy)
 #: Strategies that use knowledge no real tracker has: upper references, not flyable.

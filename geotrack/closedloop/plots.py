@@ -25,6 +25,7 @@ COLOURS = {
     "global": "#d6604d",
     "visibility-volume": "#762a83",
     "horizon": "#1b7837",
+    "pursuit": "#01665e",
     "oracle": "#e08214",
     "oracle-path": "#b35806",
 }

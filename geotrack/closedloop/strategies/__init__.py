@@ -14,6 +14,9 @@ reference to fly until the next replan (an orbit, or a flight path):
 - ``horizon`` (:mod:`geotrack.closedloop.strategies.horizon`): receding-horizon choice among
   candidate orbits, scored by rolling the fleet's kinematics forward against
   the predicted target motion;
+- ``pursuit`` (:mod:`geotrack.closedloop.strategies.pursuit`): free-form paths, a receding
+  horizon over the fixed-wing's motion primitives (beam search), scored against the predicted
+  target motion, flown by path following;
 - ``oracle`` (:mod:`geotrack.closedloop.strategies.horizon`): the same candidates scored
   against the target's *true* future positions. Not a strategy a user can
   fly: an upper reference of what the candidates can achieve
@@ -33,6 +36,7 @@ from geotrack.closedloop.strategies.base import Situation, Strategy
 from geotrack.closedloop.strategies.horizon import Horizon
 from geotrack.closedloop.strategies.oracle_path import OraclePath
 from geotrack.closedloop.strategies.planner_orbits import Centred, Planned
+from geotrack.closedloop.strategies.pursuit import Pursuit
 from geotrack.closedloop.strategies.visibility_volume import VisibilityVolume
 from geotrack.errors import InputError
 
@@ -55,6 +59,7 @@ REGISTRY: dict[str, Factory] = {
     "global": lambda world, config, sim, track: Planned(world, "global", config, sim),
     "visibility-volume": lambda world, config, sim, track: VisibilityVolume(world, config, sim),
     "horizon": lambda world, config, sim, track: Horizon(world, config, sim),
+    "pursuit": lambda world, config, sim, track: Pursuit(world, config, sim),
     "oracle": lambda world, config, sim, track: Horizon(world, config, sim, truth=track),
     "oracle-path": lambda world, config, sim, track: OraclePath(world, config, sim, track),
 }

@@ -112,7 +112,8 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
     default=",".join(STRATEGIES),
     show_default=True,
     help="Comma-separated strategies: centred, paper, global, visibility-volume, horizon, "
-    "oracle (an upper reference that knows the target's future; not flyable).",
+    "pursuit (free-form paths), oracle and oracle-path (upper references that know the "
+    "target's future; not flyable).",
 )
 @click.option(
     "--wind",

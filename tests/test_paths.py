@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import json
+
 import geopandas as gpd
 import numpy as np
 import pytest
 from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, box_polygons
 
-from geotrack.closedloop import SimConfig, TargetTrack, simulate
+from geotrack.closedloop import SimConfig, TargetTrack, simulate, write_outputs
 from geotrack.closedloop.flight import FixedWing, FlightState, follow, planned_velocity
 from geotrack.closedloop.lattice import LatticeConfig, best_path, primitives
 from geotrack.closedloop.references import FlightPath
@@ -247,3 +249,90 @@ def test_a_lattice_over_the_memory_budget_is_refused_with_what_fits(monkeypatch)
     monkeypatch.setenv("GEOTRACK_MEMORY_BUDGET", "100M")
     with pytest.raises(InputError, match=r"121 x 121 cells .* 300 steps .* at most about 89 steps"):
         oracle.plan(start)
+
+
+# ---------------------------------------------------------------------- pursuit and the outputs
+def _blocks() -> World:
+    boxes = np.array(
+        [[x, y, x + 60.0, y + 60.0, 30.0 + (i % 4) * 12] for i, (x, y) in
+         enumerate((x, y) for x in range(-400, 400, 80) for y in range(-400, 400, 80))]
+    )  # fmt: skip
+    return _world(boxes)
+
+
+@pytest.fixture(scope="module")
+def pursuit_mission():
+    """A 60 s mission over a grid of blocks: pursuit and centred, in a light wind."""
+    world = _blocks()
+    track = TargetTrack.at_speed(
+        ORIGIN + np.array([[-370.0, -10.0], [10.0, -10.0], [10.0, 300.0]]), 12.0
+    )
+    cfg = PlanConfig(n_uavs=2, target_speed_mps=12.0, sensor=Sensor(max_range_m=300.0))
+    sim = SimConfig(duration_s=60.0, dt_s=0.25, substeps=1, wind_xy=(2.0, -1.0))
+    return world, simulate(world, track, cfg, sim, ("centred", "pursuit"))
+
+
+def test_pursuit_never_violates_the_kinematic_limits(pursuit_mission):
+    """One exact arc per logged step (substeps=1): speed, climb and turn radius recomputed
+    from the logged positions alone, in the air mass (the wind taken out)."""
+    _, sim = pursuit_mission
+    run, ac, dt = sim.runs["pursuit"], sim.sim_config.aircraft, 0.25
+    air = np.diff(run.uav_xyz, axis=0) - np.array([2.0, -1.0, 0.0]) * dt
+    horiz = np.linalg.norm(air[..., :2], axis=2)
+    assert (horiz / dt).max() <= ac.v_max + 1e-9
+    x = ac.v_max * dt / (2 * ac.min_turn_radius_m)
+    assert (horiz / dt).min() >= ac.v_min * np.sin(x) / x - 1e-9
+    assert (np.abs(air[..., 2]) / dt).max() <= ac.climb_rate_mps + 1e-9
+    heading = np.arctan2(air[..., 1], air[..., 0])
+    radius = 0.5 * (horiz[1:] + horiz[:-1]) / np.maximum(np.abs(_wrap(np.diff(heading, axis=0))),
+                                                        1e-12)  # fmt: skip
+    assert radius.min() >= ac.min_turn_radius_m * (1 - 1e-3)
+    assert radius.min() <= 1.5 * ac.min_turn_radius_m  # it does turn hard
+
+
+def test_pursuit_flies_its_planned_paths(pursuit_mission):
+    """Each replan's FlightPath starts where the UAVs are; the flown track stays within 3 m of
+    the path of the replan in force (the path follower, flyable primitives)."""
+    _, sim = pursuit_mission
+    run = sim.runs["pursuit"]
+    assert all(isinstance(r, FlightPath) for r in run.references)
+    period = sim.plan_config.t_opt_s
+    for k, (t0, ref) in enumerate(zip(run.replan_times_s, run.references, strict=True)):
+        at = (run.times_s >= t0) & (run.times_s <= t0 + period)
+        assert ref.times_s[0] == t0
+        np.testing.assert_allclose(ref.xyz[0, :, :2], run.uav_xyz[run.times_s == t0][0, :, :2])
+        planned = ref.position(run.times_s[at])[..., :2]
+        err = np.linalg.norm(run.uav_xyz[at, :, :2] - planned, axis=2)
+        assert err.max() < 3.0, k
+
+
+def test_references_round_trip_through_the_outputs(pursuit_mission, tmp_path):
+    """tracks.geojson holds every replan's reference: read back with json and the World's
+    own lon/lat conversion, they are the logged Orbits and FlightPaths."""
+    world, sim = pursuit_mission
+    files = write_outputs(sim, world, tmp_path / "out")
+    doc = json.loads(files["tracks"].read_text())
+    planned = [f for f in doc["features"] if f["properties"]["vehicle"].startswith("planned")]
+    for name, run in sim.runs.items():
+        mine = [f for f in planned if f["properties"]["strategy"] == name]
+        for t0, ref in zip(run.replan_times_s, run.references, strict=True):
+            feats = [f for f in mine if f["properties"]["replan_t_s"] == round(float(t0), 3)]
+            if isinstance(ref, FlightPath):
+                assert sorted(f["properties"]["vehicle"] for f in feats) == [
+                    "planned-uav0", "planned-uav1"]  # fmt: skip
+                for f in feats:
+                    i = int(f["properties"]["vehicle"][len("planned-uav") :])
+                    xyz = np.asarray(f["geometry"]["coordinates"])
+                    x, y = world.to_local(xyz[:, 0], xyz[:, 1])
+                    np.testing.assert_allclose(np.column_stack([x, y]), ref.xyz[:, i, :2],
+                                               atol=1e-3)  # fmt: skip
+                    np.testing.assert_allclose(xyz[:, 2], ref.xyz[:, i, 2], atol=0.01)
+                    np.testing.assert_allclose(f["properties"]["times_s"], ref.times_s, atol=1e-3)
+            else:
+                (f,) = feats
+                assert f["properties"]["kind"] == "orbit"
+                assert f["properties"]["radius_m"] == ref.radius_m
+                lon, lat = f["properties"]["centre_lonlat"]
+                np.testing.assert_allclose(world.to_local(lon, lat), ref.centre_xy, atol=1e-3)
+    geo = gpd.read_file(files["tracks"])  # GDAL reads it: one layer of 3-D lines
+    assert set(geo.geom_type) == {"LineString"}

@@ -1,8 +1,8 @@
 """Where a UAV may be: clear of the obstacles by the planner's clearance, over known ground,
 outside the no-fly zones — the planner's own checks (:class:`geotrack.planner.problem.OrbitProblem`)
-applied to points instead of circles, for the strategies that fly free-form paths — and, under the
-``"blocked"`` coverage policy, over the map's coverage (where the map is not known there may be
-obstacles it does not have; the live loop never commands a point there either)."""
+applied to points instead of circles, for the strategies that fly free-form paths. Like the orbits,
+the paths may leave the map's coverage (a line of sight from there is not seen under
+``unknown="blocked"``, by the seen rule)."""
 
 from __future__ import annotations
 
@@ -32,13 +32,12 @@ class Airspace:
     world : World
         The scene.
     config : PlanConfig
-        ``clearance_m`` (m), ``no_fly`` and ``unknown`` (the coverage policy).
+        ``clearance_m`` (m) and ``no_fly``.
     """
 
     def __init__(self, world: World, config: PlanConfig) -> None:
         self.world = world
         self.clearance_m = float(config.clearance_m)
-        self.in_coverage = config.unknown == "blocked"
         zero = np.zeros(2)
         self._problem = OrbitProblem(world, config, zero, float(world.z_range[1]), config.seed)
         self._tiles: dict[tuple[float, int, int], np.ndarray] = {}
@@ -60,8 +59,7 @@ class Airspace:
         ndarray of bool, ``xyz.shape[:-1]``
             Known ground below (over the DEM), ``world.clearance >= clearance_m + margin_m``
             (the height above the scene's highest point settles most points without a
-            distance query), outside every no-fly zone and, under ``unknown="blocked"``,
-            inside the map's coverage.
+            distance query), and outside every no-fly zone.
 
         Examples
         --------
@@ -70,7 +68,7 @@ class Airspace:
         >>> from geotrack.world import World
         >>> tower = gpd.GeoDataFrame({"height_m": [150.0]},
         ...     geometry=[shapely.box(500_000, 4_500_000, 500_040, 4_500_040)], crs="EPSG:32633")
-        >>> air = Airspace(World.from_geodataframe(tower), PlanConfig(unknown="open"))
+        >>> air = Airspace(World.from_geodataframe(tower), PlanConfig(clearance_m=30.0))
         >>> air.free(np.array([[500_020.0, 4_500_060.0, 120.0], [500_020.0, 4_500_080.0, 120.0],
         ...                    [500_020.0, 4_500_020.0, 190.0]])).tolist()
         [False, True, True]
@@ -79,8 +77,6 @@ class Airspace:
         flat = pts.reshape(-1, 1, 3)
         need = self.clearance_m + float(margin_m)
         ok = self._problem.over_dem(flat)
-        if self.in_coverage:
-            ok &= self.world.covered(flat[:, 0, 0], flat[:, 0, 1])
         exact = ok & (flat[:, 0, 2] - self.world.z_range[1] - BOUND_TOL_M < need)
         if exact.any():
             ok[exact] = self._problem.min_clearance(flat[exact]) >= need
@@ -110,15 +106,19 @@ class Airspace:
         pts = np.asarray(xy, dtype=float).reshape(-1, 2)
         cells = np.floor(pts / GRID_CELL_M + 0.5).astype(np.int64)
         tiles = np.floor_divide(cells, TILE_CELLS)
-        keys, inverse = np.unique(tiles, axis=0, return_inverse=True)
+        flat = tiles[:, 0] * (1 << 32) + tiles[:, 1]  # one integer per tile
+        order = np.argsort(flat, kind="stable")
+        keys, starts = np.unique(flat[order], return_index=True)
+        ends = np.append(starts[1:], len(order))
         out = np.empty(len(pts), bool)
         alt = round(float(altitude_m), 1)
-        for k, (ti, tj) in enumerate(keys.tolist()):
+        for a, b in zip(starts.tolist(), ends.tolist(), strict=True):
+            at = order[a:b]
+            ti, tj = int(tiles[at[0], 0]), int(tiles[at[0], 1])
             grid = self._tiles.get((alt, ti, tj))
             if grid is None:
                 grid = self._tile(alt, ti, tj)
                 self._tiles[(alt, ti, tj)] = grid
-            at = np.flatnonzero(inverse.ravel() == k)
             local = cells[at] - np.array([ti, tj]) * TILE_CELLS
             out[at] = grid[local[:, 0], local[:, 1]]
         return out.reshape(np.shape(xy)[:-1])

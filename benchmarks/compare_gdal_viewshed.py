@@ -4,7 +4,7 @@ Both answer the same question on the same grid: for each ground cell, at how
 many of the ``n_theta`` orbit waypoints does a UAV see a target standing
 ``target_height`` m above the cell?
 
-- geotrack: :func:`geotrack.maps.raster.visibility_raster`, both methods: ``rays``
+- geotrack: :func:`geotrack.maps.visibility.visibility_map`, both methods: ``rays``
   (one exact 3-D Embree segment per cell and waypoint) and ``shadows`` (the
   default: the same map, cell for cell, from building shadows with rays only
   where a shadow cannot decide; checked identical here).
@@ -56,8 +56,11 @@ import shapely
 from rasterio.features import rasterize
 from scipy import ndimage
 
-from geotrack.maps.raster import raster_grid, visibility_at_points, visibility_raster
+from geotrack.maps.raster import MapGrid, SeenOptions, raster_grid, visibility_at_points
+from geotrack.maps.steps import MapSteps
+from geotrack.maps.visibility import visibility_map
 from geotrack.orbit import Orbit
+from geotrack.sensor import Sensor
 from geotrack.world import World
 
 REPO = Path(__file__).resolve().parents[1]
@@ -88,6 +91,17 @@ if not max_distance:  # a maximum distance crops each viewshed to its window in 
 """
 
 
+def cli_text(value: float) -> str:
+    """``value`` as the ``gdal_viewshed`` command line gets it (6 decimals)."""
+    return f"{value:.6f}"
+
+
+def cli_values(values: np.ndarray) -> np.ndarray:
+    """``values`` rounded as on the command line (:func:`cli_text`, parsed back), so that
+    ``gdal.ViewshedGenerate`` in-process gets the very observers the CLI loop gets."""
+    return np.vectorize(lambda v: float(cli_text(v)), otypes=[float])(values)
+
+
 def dsm_of(world: World, area, resolution: float) -> tuple[np.ndarray, np.ndarray, object]:
     """Ground + roof-top surface on the visibility grid, and the building-cell mask."""
     x, y, transform = raster_grid(area, resolution)
@@ -103,6 +117,13 @@ def dsm_of(world: World, area, resolution: float) -> tuple[np.ndarray, np.ndarra
     )
     inside = np.isfinite(roofs)
     return np.where(inside, np.fmax(roofs, ground), ground), inside, transform
+
+
+def write_dsm(path: Path, dsm: np.ndarray, crs: object, transform: object) -> None:
+    """The DSM as the float32 GeoTIFF ``gdal_viewshed`` and ``gdal.ViewshedGenerate`` read."""
+    with rasterio.open(path, "w", driver="GTiff", width=dsm.shape[1], height=dsm.shape[0],
+                       count=1, dtype="float32", crs=crs, transform=transform) as dst:  # fmt: skip
+        dst.write(dsm.astype(np.float32), 1)
 
 
 def with_random_boxes(world: World, n: int, seed: int = 3) -> World:
@@ -164,11 +185,20 @@ def main() -> None:
     ap.add_argument("--add-buildings", type=int, default=0, metavar="N",
                     help="add N random boxes (16-40 m wide, 6-40 m tall, seed 3) within 400 m of "
                          "the centre, e.g. on a bare DEM")  # fmt: skip
+    ap.add_argument("--dense-city", action="store_true",
+                    help="the generated city of dense_city.py instead of --buildings")  # fmt: skip
     args = ap.parse_args()
     if shutil.which("gdal_viewshed") is None:
         sys.exit("gdal_viewshed not found: apt-get install gdal-bin")
 
-    world = World.from_files(args.buildings or None, args.dem)
+    if args.dense_city:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from dense_city import dense_city
+
+        world = World.from_geodataframe(dense_city(), None)
+        args.buildings = "dense_city (generated)"
+    else:
+        world = World.from_files(args.buildings or None, args.dem)
     if args.add_buildings:
         world = with_random_boxes(world, args.add_buildings)
     xmin, ymin, xmax, ymax = world.bounds
@@ -178,20 +208,20 @@ def main() -> None:
     area = (centre[0] - half, centre[1] - half, centre[0] + half, centre[1] + half)
     waypoints = Orbit(np.asarray(centre), args.radius, altitude).waypoints(args.n_theta)
 
+    orbit = Orbit(centre, args.radius, altitude)
+    seen = SeenOptions(args.target_height, Sensor(), "open")
+    steps = MapSteps.of_waypoints(orbit.waypoints(args.n_theta), seen)
+    grid = MapGrid(area, args.resolution)
+
     def timed(method: str, repeat: int) -> tuple[np.ndarray, float, dict]:
         runs, info = [], {}
         for _ in range(repeat):
             t0 = time.perf_counter()
-            values, _ = visibility_raster(
-                world, centre, args.radius, altitude, area=area, n_theta=args.n_theta,
-                target_height_m=args.target_height, resolution_m=args.resolution,
-                method=method, info=info, unknown="open",
-            )  # fmt: skip
+            values, _ = visibility_map(world, steps, grid, method=method, info=info)
             runs.append(time.perf_counter() - t0)
         return values, float(np.median(runs)), info
 
-    visibility_raster(world, centre, args.radius, altitude, area=area, n_theta=1,
-                      resolution_m=args.resolution, unknown="open")  # compile  # fmt: skip
+    visibility_map(world, MapSteps.of_waypoints(orbit.waypoints(1), seen), grid)  # compile
     ours, t_ours, _ = timed("rays", args.repeat)
     fast, t_fast, fast_info = timed("shadows", args.repeat)
     identical = bool(((fast == ours) | (np.isnan(fast) & np.isnan(ours))).all())
@@ -200,29 +230,27 @@ def main() -> None:
     dsm, inside, transform = dsm_of(world, area, args.resolution)
     t_dsm = time.perf_counter() - t0
     rows, cols = rasterio.transform.rowcol(transform, waypoints[:, 0, 0], waypoints[:, 0, 1])
-    observers = np.column_stack(
-        [
-            waypoints[:, 0, 0],
-            waypoints[:, 0, 1],
-            altitude - dsm[rows, cols],
-            np.full(args.n_theta, args.target_height),
-        ]
+    observers = cli_values(
+        np.column_stack(
+            [
+                waypoints[:, 0, 0],
+                waypoints[:, 0, 1],
+                altitude - dsm[rows, cols],
+                np.full(args.n_theta, args.target_height),
+            ]
+        )
     )
     with tempfile.TemporaryDirectory() as tmp:
         dsm_path = Path(tmp) / "dsm.tif"
-        with rasterio.open(
-            dsm_path, "w", driver="GTiff", width=dsm.shape[1], height=dsm.shape[0], count=1,
-            dtype="float32", crs=world.crs.to_wkt(), transform=transform,
-        ) as dst:  # fmt: skip
-            dst.write(dsm.astype(np.float32), 1)
+        write_dsm(dsm_path, dsm, world.crs.to_wkt(), transform)
         stack_cli = np.zeros((args.n_theta, *dsm.shape), bool)
         t0 = time.perf_counter()
         for k, (ox, oy, oz, tz) in enumerate(observers):
             out = Path(tmp) / f"vs{k}.tif"
             subprocess.run(
-                ["gdal_viewshed", "-q", "-ox", f"{ox:.6f}", "-oy", f"{oy:.6f}", "-oz", f"{oz:.6f}",
-                 "-tz", f"{tz:.6f}", "-cc", "0", "-vv", "1", "-iv", "0", "-ov", "0",
-                 str(dsm_path), str(out)],
+                ["gdal_viewshed", "-q", "-ox", cli_text(ox), "-oy", cli_text(oy),
+                 "-oz", cli_text(oz), "-tz", cli_text(tz), "-cc", "0", "-vv", "1", "-iv", "0",
+                 "-ov", "0", str(dsm_path), str(out)],
                 check=True,
             )  # fmt: skip
             with rasterio.open(out) as src:

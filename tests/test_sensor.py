@@ -19,15 +19,15 @@ from geotrack_cli.main import cli
 from pyproj import Transformer
 
 from geotrack import InputError, PlanConfig
-from geotrack.closedloop.loop import line_of_sight
 from geotrack.experiments.montecarlo import RunSpec
 from geotrack.experiments.scenarios import random_scenario
 from geotrack.los.costs import ExactLos
 from geotrack.los.samples import TargetSamples
+from geotrack.los.sensing import seen, seen_probability
 from geotrack.maps.raster import visibility_at_points
 from geotrack.orbit import Orbit
 from geotrack.planner import plan
-from geotrack.sensor import Sensor
+from geotrack.sensor import Sensor, TargetBounds
 
 TARGET = np.zeros(3)
 
@@ -151,7 +151,7 @@ def test_plan_simulate_and_visibility_agree_on_every_line_of_sight() -> None:
     p = plan(world, centre, cfg, samples=samples)
     np.testing.assert_allclose(p.initial_orbit.waypoints(24), wp)
     planned_seen = p.profile_initial == 0.0
-    looped_seen = line_of_sight(world, wp, np.repeat(target[None], 24, axis=0), sensor)[:, 0]
+    looped_seen = seen(world, wp, np.repeat(target[None, None], 24, axis=0), sensor)[:, 0]
     mapped_seen = np.array(
         [
             visibility_at_points(world, target[None], wp[k : k + 1], sensor=sensor)[0] == 1.0
@@ -190,6 +190,22 @@ def test_all_in_view_is_sure_only_when_every_pair_is_in_view() -> None:
                 assert every
                 sure += 1
     assert sure > 100  # the bound does decide often
+
+
+def test_target_bounds_contain_every_pairs_distance_and_height_difference() -> None:
+    """TargetBounds.offsets bounds the horizontal distance and the height difference of
+    every UAV-target pair (brute force), and is tight for one target."""
+    rng = np.random.default_rng(21)
+    for _ in range(50):
+        targets = np.column_stack([rng.normal(0, 40, (30, 2)), rng.uniform(0, 20, 30)])
+        uavs = np.column_stack([rng.uniform(-300, 300, (7, 2)), rng.uniform(-30, 200, 7)])
+        h_min, h_max, dz_min, dz_max = TargetBounds.of(targets).offsets(uavs)
+        d = uavs[:, None, :] - targets[None]
+        h = np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2)
+        assert h_min <= h.min() + 1e-9 and h.max() <= h_max + 1e-9
+        assert dz_min == pytest.approx(d[..., 2].min()) and dz_max == pytest.approx(d[..., 2].max())
+    one = TargetBounds.of([[3.0, 4.0, 1.0]]).offsets([[0.0, 0.0, 11.0]])
+    assert one == pytest.approx((5.0, 5.0, 10.0, 10.0))
 
 
 def test_the_global_method_trades_altitude_and_radius_against_the_range() -> None:
@@ -270,8 +286,6 @@ def test_plan_config_read_back_from_its_dict() -> None:
 
 
 def test_the_closed_loops_sensing_applies_the_sensor_and_the_coverage() -> None:
-    from geotrack.los.sensing import seen, seen_probability
-
     world = box_world([(-300, -300, -299, -299, 1.0)])  # open ground, known where given
     target = np.array([*DEFAULT_ORIGIN, 0.0])
     uavs = target + np.array([[0.0, 0.0, 200.0], [150.0, 0.0, 200.0], [300.0, 0.0, 100.0]])

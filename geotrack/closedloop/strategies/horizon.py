@@ -282,72 +282,6 @@ def _interp_grid(path: np.ndarray, u: np.ndarray) -> np.ndarray:
 
 
 @dataclass
-class Predictor:
-    """The target's predicted positions, as a strategy sees them, or its true ones.
-
-    Parameters
-    ----------
-    world : World
-        The map.
-    plan_config : PlanConfig
-        Target speed bound and height, seed, target model and roads.
-    n_particles : int
-        Predicted target trajectories.
-    turn_sd, speed_sd : float
-        Heading diffusion (rad/sqrt(s)) and relative speed spread of the particles.
-    truth : TargetTrack, optional
-        The target's true motion: one "particle", the truth (the references).
-    """
-
-    world: World
-    plan_config: PlanConfig
-    n_particles: int
-    turn_sd: float
-    speed_sd: float
-    truth: TargetTrack | None = None
-
-    def __post_init__(self) -> None:
-        pc = self.plan_config
-        roads = pc.roads if pc.target_model == "roads" else None
-        self.network: RoadNetwork | None = (
-            roads
-            if roads is None or isinstance(roads, RoadNetwork)
-            else RoadNetwork.from_lines(roads)
-        )
-
-    def predict(self, now: Situation, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Target positions (S, T, 3) at ``times_s`` and their weights (T, S), summing to 1.
-
-        With ``truth`` the single "particle" is the true track; else
-        :func:`predict_roads` or :func:`predict_free` particles from ``now.estimate``
-        (seeded by the plan seed and ``now.t_s``), weighted 0 inside buildings and
-        off the map; z is the ground plus the target's height (m AMSL).
-        """
-        pc = self.plan_config
-        if self.truth is not None:
-            xy = self.truth.position(times_s)[None]
-        else:
-            rng = np.random.default_rng((pc.seed, round(now.t_s * 1000)))
-            if self.network is not None:
-                xy = predict_roads(
-                    self.network, now.estimate, times_s, self.n_particles, pc.target_speed_mps,
-                    rng, self.speed_sd,
-                )  # fmt: skip
-            else:
-                xy = predict_free(
-                    self.world, now.estimate, times_s, self.n_particles, pc.target_speed_mps,
-                    rng, self.turn_sd, self.speed_sd,
-                )  # fmt: skip
-        z = self.world.ground_z(xy[..., 0], xy[..., 1])
-        ok = np.isfinite(z)
-        w = ok.T.astype(float)
-        total = w.sum(axis=1, keepdims=True)
-        w = np.divide(w, total, out=np.zeros_like(w), where=total > 0)
-        xyz = np.concatenate([xy, (np.where(ok, z, 0.0) + pc.target_height_m)[..., None]], -1)
-        return xyz, w
-
-
-@dataclass
 class Horizon:
     """The ``horizon`` strategy (``truth=None``) or the ``oracle`` reference (module docstring).
 
@@ -384,9 +318,11 @@ class Horizon:
         self.per_seg = max(1, int(round(self.period_s / self.dt_s)))
         self.r_min, self.r_max = radius_bounds(pc, self.sim.aircraft.min_turn_radius_m)
         self.incumbent: tuple = ("stay",)
-        hc = self.config
-        self.predictor = Predictor(
-            self.world, pc, hc.n_particles, hc.turn_sd, hc.speed_sd, truth=self.truth
+        roads = pc.roads if pc.target_model == "roads" else None
+        self.network: RoadNetwork | None = (
+            roads
+            if roads is None or isinstance(roads, RoadNetwork)
+            else RoadNetwork.from_lines(roads)
         )
         self.last_scores: dict[tuple, float] = {}
 
@@ -396,8 +332,34 @@ class Horizon:
         return t_s + self.dt_s * np.arange(1, self.n_seg * self.per_seg + 1)
 
     def predicted(self, now: Situation, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Target positions (S, T, 3) at ``times_s``, weights (T, S): :meth:`Predictor.predict`."""
-        return self.predictor.predict(now, times_s)
+        """Target positions (S, T, 3) at ``times_s`` and their weights (T, S), summing to 1.
+
+        The oracle's single "particle" is the true track; the strategy's are
+        :func:`predict_roads` or :func:`predict_free` particles, weighted 0
+        inside buildings and off the map.
+        """
+        pc, hc = self.plan_config, self.config
+        if self.truth is not None:
+            xy = self.truth.position(times_s)[None]
+        else:
+            rng = np.random.default_rng((pc.seed, round(now.t_s * 1000)))
+            if self.network is not None:
+                xy = predict_roads(
+                    self.network, now.estimate, times_s, hc.n_particles, pc.target_speed_mps,
+                    rng, hc.speed_sd,
+                )  # fmt: skip
+            else:
+                xy = predict_free(
+                    self.world, now.estimate, times_s, hc.n_particles, pc.target_speed_mps, rng,
+                    hc.turn_sd, hc.speed_sd,
+                )  # fmt: skip
+        z = self.world.ground_z(xy[..., 0], xy[..., 1])
+        ok = np.isfinite(z)
+        w = ok.T.astype(float)
+        total = w.sum(axis=1, keepdims=True)
+        w = np.divide(w, total, out=np.zeros_like(w), where=total > 0)
+        xyz = np.concatenate([xy, (np.where(ok, z, 0.0) + pc.target_height_m)[..., None]], -1)
+        return xyz, w
 
     # ------------------------------------------------------------------ candidates
     def candidates(self, now: Situation, track_xy: np.ndarray) -> Candidates:

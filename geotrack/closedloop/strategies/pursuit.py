@@ -10,9 +10,10 @@ airspeeds from the slowest to the fastest allowed.
 turns at most at ``v / r_min``, :func:`geotrack.closedloop.flight.follow`).
 
 - **What the UAV would see.** The predicted target particles
-  (:class:`~geotrack.closedloop.strategies.horizon.Predictor`, the ``horizon``
-  strategy's predictor: while the target is lost they spread over the region
-  it can have reached) are taken every ``dt_s`` seconds. For a target standing
+  (:meth:`~geotrack.closedloop.strategies.horizon.Horizon.predicted`, the
+  ``horizon`` strategy's predictor with this strategy's particle count and
+  spreads: while the target is lost they spread over the region it can have
+  reached) are taken every ``dt_s`` seconds. For a target standing
   at the centre of a cell of ``fan_cell_m``, a *fan* of ``n_azimuths`` x
   ``n_radii`` points at the UAVs' altitude (radii denser near the target, out
   to the sensor's horizontal range) is tested with the one seen rule,
@@ -69,7 +70,7 @@ from geotrack.closedloop.airspace import Airspace
 from geotrack.closedloop.flight import rollout
 from geotrack.closedloop.lattice import arc_offsets
 from geotrack.closedloop.references import FlightPath
-from geotrack.closedloop.strategies.horizon import Predictor
+from geotrack.closedloop.strategies.horizon import Horizon, HorizonConfig
 from geotrack.closedloop.strategies.planner_orbits import centred_orbit
 from geotrack.closedloop.strategies.visibility_volume import radius_bounds
 from geotrack.los.sensing import seen_probability
@@ -283,7 +284,8 @@ class Pursuit:
         self.n_steps = sum(self.segments)
         self.per_period = per
         self.airspace = Airspace(self.world, pc)
-        self.predictor = Predictor(self.world, pc, c.n_particles, c.turn_sd, c.speed_sd)
+        spread = HorizonConfig(n_particles=c.n_particles, turn_sd=c.turn_sd, speed_sd=c.speed_sd)
+        self.predictor = Horizon(self.world, pc, self.sim, config=spread)  # its predictor only
         ac = self.sim.aircraft
         self.speeds = (
             np.array([ac.airspeed_mps])
@@ -318,7 +320,7 @@ class Pursuit:
     def _sight(self, now: Situation, altitude: float) -> _Sight:
         """The particles over the horizon and their fans (new ones in one seen_probability call)."""
         times = now.t_s + self.dt_s * np.arange(1, self.n_steps + 1)
-        xyz, w = self.predictor.predict(now, times)
+        xyz, w = self.predictor.predicted(now, times)
         particles = np.ascontiguousarray(xyz[..., :2])
         cells = np.floor(particles.reshape(-1, 2) / self.config.fan_cell_m + 0.5).astype(np.int64)
         fan_of = self.fans.of(self, cells, altitude).reshape(particles.shape[:2])

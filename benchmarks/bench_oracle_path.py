@@ -37,6 +37,7 @@ from geotrack.closedloop.lattice import LatticeConfig, lattice_bytes  # noqa: E4
 from geotrack.closedloop.setup import default_start, map_road_network, target_motion  # noqa: E402
 from geotrack.closedloop.strategies.oracle_path import OraclePath, OraclePathConfig  # noqa: E402
 from geotrack.config import PlanConfig  # noqa: E402
+from geotrack.experiments.evaluation.spec import load_world  # noqa: E402
 from geotrack.experiments.stats import mean_interval, paired_difference  # noqa: E402
 from geotrack.limits import format_bytes  # noqa: E402
 from geotrack.sensor import Sensor  # noqa: E402
@@ -45,7 +46,7 @@ from geotrack.sensor import Sensor  # noqa: E402
 def fly(name: str, lattice: LatticeConfig, runs: int, duration: float) -> tuple[list, list]:
     """Fractions seen and wall times (s) of oracle-path over ``lattice`` on ``runs`` motions."""
     src, roads_file = source(name)
-    world = src.load()
+    world = load_world(src)
     network = None if roads_file is None else map_road_network(roads_file, world)
     base = PlanConfig(
         n_uavs=2,

@@ -33,6 +33,7 @@ from geotrack.closedloop import FixedWing, SimConfig, simulate  # noqa: E402
 from geotrack.closedloop import strategies as registry  # noqa: E402
 from geotrack.closedloop.setup import default_start, map_road_network, target_motion  # noqa: E402
 from geotrack.config import PlanConfig  # noqa: E402
+from geotrack.experiments.evaluation.spec import load_world  # noqa: E402
 from geotrack.sensor import Sensor  # noqa: E402
 
 
@@ -53,7 +54,7 @@ class Timed:
 def times(name: str, strategy: str, runs: int, duration: float) -> np.ndarray:
     """Replan times (replans, 2): wall and CPU (s), first replans of each mission first."""
     src, roads_file = source(name)
-    world = src.load()
+    world = load_world(src)
     network = None if roads_file is None else map_road_network(roads_file, world)
     base = PlanConfig(
         n_uavs=2,

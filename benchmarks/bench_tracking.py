@@ -41,6 +41,7 @@ from geotrack.closedloop import STRATEGIES, FixedWing, SimConfig
 from geotrack.closedloop.setup import default_start, map_road_network
 from geotrack.config import PlanConfig
 from geotrack.experiments import EvaluationSpec, GeneratedWorld, evaluate
+from geotrack.experiments.evaluation.spec import load_world
 from geotrack.experiments.stats import paired_difference
 from geotrack.experiments.street_canyon import dense_city, street_canyon_city
 from geotrack.sensor import Sensor
@@ -75,7 +76,7 @@ def source(name: str) -> tuple[WorldSource | GeneratedWorld, Path | None]:
 def spec_for(name: str, max_range: float | None, args: argparse.Namespace) -> EvaluationSpec:
     """The evaluation of one map and sensor setting (the CLI's defaults otherwise)."""
     src, roads_file = source(name)
-    world = src.load()
+    world = load_world(src)
     network = None if roads_file is None else map_road_network(roads_file, world)
     config = PlanConfig(
         n_uavs=2,

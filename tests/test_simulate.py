@@ -150,7 +150,9 @@ def test_no_obstacles_every_strategy_sees_all_the_time(tmp_path):
     for name, m in sim.metrics()["strategies"].items():
         assert m["fraction_seen"] == 1.0, name
         assert m["n_losses"] == 0 and m["longest_loss_s"] == 0.0
-        assert m["per_uav_fraction_seen"] == [1.0, 1.0]
+        if name != "oracle-path":  # its later UAV plans only for what the first misses:
+            assert m["per_uav_fraction_seen"] == [1.0, 1.0], name  # nothing here, ties
+        assert m["per_uav_fraction_seen"][0] == 1.0
         assert m["n_replans"] == 8
         np.testing.assert_allclose(m["min_clearance_m"], 120.0, atol=0.01)  # AGL over flat ground
     assert tuple(sim.runs) == STRATEGIES

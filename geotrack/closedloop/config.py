@@ -35,6 +35,10 @@ REFERENCES: frozenset[str] = frozenset({"oracle", "oracle-path"})
 #: The best flyable strategy (paired evaluation, benchmarks/README.md): the default of every
 #: command that tracks with one strategy (the demo's story, the live loop).
 BEST_FLYABLE: Strategy = "horizon"
+#: Fleets planned one UAV after the other (``pursuit``, ``oracle-path``): what a later UAV
+#: values an instant the earlier ones already see, relative to one they miss — a tie-break,
+#: so that a UAV that can add nothing still keeps the target in view.
+SEEN_AGAIN_WEIGHT = 1e-3
 
 
 @dataclass(frozen=True)

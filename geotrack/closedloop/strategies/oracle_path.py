@@ -27,7 +27,9 @@ track flown, with the one seen rule.
   sub-samples in cells that are not free, :func:`~geotrack.closedloop.lattice.best_path`).
 - Several UAVs, sequentially: UAV 0's path maximises its expected time seen;
   UAV ``i`` then maximises the expected time seen that the earlier ones miss,
-  ``sum_k P_i[k, c] prod_{j < i} (1 - p_j[k])``. Each path is exact over its
+  ``sum_k P_i[k, c] (prod_{j < i} (1 - p_j[k]) + e)`` (``e``:
+  :data:`~geotrack.closedloop.config.SEEN_AGAIN_WEIGHT`, a tie-break that keeps a UAV
+  that can add nothing over the target). Each path is exact over its
   lattice, so the fleet's paths are an achievable fleet plan and their score a
   *lower bound* of the omniscient fleet optimum over the lattice (a joint
   programme could only do better), itself, discretisation aside, a lower
@@ -50,6 +52,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from geotrack.closedloop.airspace import Airspace
+from geotrack.closedloop.config import SEEN_AGAIN_WEIGHT
 from geotrack.closedloop.lattice import (
     LatticeConfig,
     LatticePath,
@@ -195,7 +198,7 @@ class OraclePath:
             best = best_path(reward, weight, wi, wj, free, prims, (int(ij[0]), int(ij[1]), h0))
             seen = self._seen_along(best, prims, reward, wi, wj)
             missed *= 1.0 - seen
-            weight = (weight * (1.0 - seen)).astype(np.float32)
+            weight = (missed + SEEN_AGAIN_WEIGHT).astype(np.float32)
             xyz[:, u, :2] = self._positions(best, prims, origin, cell)
         xyz[..., 2] = altitude
         self.expected_fraction = float(np.mean(1.0 - missed))

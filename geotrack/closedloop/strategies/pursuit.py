@@ -50,7 +50,9 @@ turns at most at ``v / r_min``, :func:`geotrack.closedloop.flight.follow`).
 - **Fleet**: the UAVs plan one after the other, each for the expected time
   seen that the others miss: the particles' weights are multiplied by
   ``1 - p_j`` for every other UAV ``j`` (its new path if planned already this
-  replan, else its previous path continued).
+  replan, else its previous path continued), plus
+  :data:`~geotrack.closedloop.config.SEEN_AGAIN_WEIGHT` (a tie-break: a UAV that
+  can add nothing keeps the target in view).
 
 The chosen paths are returned as one :class:`~geotrack.closedloop.references.FlightPath`
 (positions every loop ``dt`` at the altitude of the ``centred`` orbit, from
@@ -67,6 +69,7 @@ import numpy as np
 from numba import njit
 
 from geotrack.closedloop.airspace import Airspace
+from geotrack.closedloop.config import SEEN_AGAIN_WEIGHT
 from geotrack.closedloop.flight import rollout
 from geotrack.closedloop.lattice import arc_offsets
 from geotrack.closedloop.references import FlightPath
@@ -466,7 +469,7 @@ class Pursuit:
             for j, p in enumerate(seen):
                 if j != i and p is not None:
                     others = others * (1.0 - p)
-            weight = sight.weights * others
+            weight = sight.weights * (others + SEEN_AGAIN_WEIGHT)
             plans = [self._beam(xy0[i], float(psi0[i]), altitude, sight, weight)]
             if kept is not None:
                 plans.append(kept[i])

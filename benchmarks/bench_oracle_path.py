@@ -29,32 +29,21 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_tracking import source  # noqa: E402
+from bench_tracking import mission_setup  # noqa: E402
 
 from geotrack.closedloop import FixedWing, SimConfig, simulate  # noqa: E402
 from geotrack.closedloop import strategies as registry  # noqa: E402
 from geotrack.closedloop.lattice import LatticeConfig, lattice_bytes  # noqa: E402
-from geotrack.closedloop.setup import default_start, map_road_network, target_motion  # noqa: E402
+from geotrack.closedloop.setup import default_start, target_motion  # noqa: E402
 from geotrack.closedloop.strategies.oracle_path import OraclePath, OraclePathConfig  # noqa: E402
-from geotrack.config import PlanConfig  # noqa: E402
-from geotrack.experiments.evaluation.spec import load_world  # noqa: E402
 from geotrack.experiments.stats import mean_interval, paired_difference  # noqa: E402
 from geotrack.limits import format_bytes  # noqa: E402
-from geotrack.sensor import Sensor  # noqa: E402
 
 
 def fly(name: str, lattice: LatticeConfig, runs: int, duration: float) -> tuple[list, list]:
     """Fractions seen and wall times (s) of oracle-path over ``lattice`` on ``runs`` motions."""
-    src, roads_file = source(name)
-    world = load_world(src)
-    network = None if roads_file is None else map_road_network(roads_file, world)
-    base = PlanConfig(
-        n_uavs=2,
-        sensor=Sensor(max_range_m=400.0),
-        target_model="roads" if network is not None else "paper",
-        roads=network,
-        unknown="open" if name == "dense" else "blocked",
-    )
+    _, world, base = mission_setup(name, 400.0)
+    network = base.roads
     sim = SimConfig(duration_s=duration, aircraft=FixedWing(base.airspeed_mps))
     config = OraclePathConfig(lattice)
     registry.REGISTRY["oracle-path"] = lambda w, c, s, t: OraclePath(w, c, s, t, config)

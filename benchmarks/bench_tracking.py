@@ -45,6 +45,7 @@ from geotrack.experiments.evaluation.spec import load_world
 from geotrack.experiments.stats import paired_difference
 from geotrack.experiments.street_canyon import dense_city, street_canyon_city
 from geotrack.sensor import Sensor
+from geotrack.world import World
 from geotrack.world.source import WorldSource
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -73,8 +74,12 @@ def source(name: str) -> tuple[WorldSource | GeneratedWorld, Path | None]:
     return WorldSource.of(buildings=path), path if name == "finland" else None
 
 
-def spec_for(name: str, max_range: float | None, args: argparse.Namespace) -> EvaluationSpec:
-    """The evaluation of one map and sensor setting (the CLI's defaults otherwise)."""
+def mission_setup(
+    name: str, max_range: float | None
+) -> tuple[WorldSource | GeneratedWorld, World, PlanConfig]:
+    """A map's source, its World and the benchmark's plan settings (2 UAVs, the sensor range
+    ``max_range`` m; the target on the roads of the Finnish town; ``--unknown open`` on the
+    dense city, as issue 21's dense scenario)."""
     src, roads_file = source(name)
     world = load_world(src)
     network = None if roads_file is None else map_road_network(roads_file, world)
@@ -85,6 +90,12 @@ def spec_for(name: str, max_range: float | None, args: argparse.Namespace) -> Ev
         roads=network,
         unknown="open" if name == "dense" else "blocked",
     )
+    return src, world, config
+
+
+def spec_for(name: str, max_range: float | None, args: argparse.Namespace) -> EvaluationSpec:
+    """The evaluation of one map and sensor setting (the CLI's defaults otherwise)."""
+    src, world, config = mission_setup(name, max_range)
     return EvaluationSpec(
         src,
         tuple(default_start(world)),

@@ -149,7 +149,8 @@ def row(name: str, rng: str, result: dict) -> str:
 
     cells = [name, rng]
     cells += [mean(s[k]["fraction_seen"]) if k in s else "–" for k in STRATEGIES]
-    cells.append(ci(s["horizon"]["vs_centred"]) if "horizon" in s else "–")
+    vs = s.get("horizon", {}).get("vs_centred")
+    cells.append("–" if vs is None else ci(vs))
     pair = result.get("pursuit_vs_horizon")
     cells.append("–" if pair is None else ci(pair))
     gaps = m.get("gap_closed", {})
@@ -231,7 +232,7 @@ def targets(results: dict) -> str:
         for key, r in items:
             s = r["metrics"]["strategies"]
             parts = []
-            if "horizon" in s:
+            if "vs_centred" in s.get("horizon", {}):
                 parts.append(
                     f"horizon - centred CI low {s['horizon']['vs_centred']['ci_low']:+.3f}"
                 )

@@ -10,6 +10,7 @@ missions' warnings go to stderr.
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -29,13 +30,17 @@ from geotrack_cli.planner_options import mission_options, plan_options, shape_op
 from geotrack.config import TARGET_MODELS, PlanConfig, TargetModel
 from geotrack.crs import transform_xy
 from geotrack.export.missions import MissionConfig
-from geotrack.export.workflow import PlanRun, Target, plan_to_folder
+from geotrack.export.workflow import FleetRun, PlanRun, Target, fleet_to_folder, plan_to_folder
 from geotrack.io.roads import ROAD_TOLERANCE_M
+from geotrack.io.targets import TargetPoints, read_targets
 from geotrack.limits import MAX_RADIUS_M
+from geotrack.outputs import Inputs
 from geotrack.planner.checks import check_target
+from geotrack.planner.fleet_result import OBJECTIVES, Objective
 from geotrack.world.source import WorldSource
 
 if TYPE_CHECKING:
+    from geotrack.planner.targets import Target as FleetTarget
     from geotrack.world import World
 
 
@@ -95,6 +100,7 @@ def run_plan(
     plan_file: Path | None = None,
     as_json: bool = False,
     html: bool = False,
+    extra_inputs: Inputs | None = None,
     **options: Any,
 ) -> PlanRun:
     """Plan into ``out`` (:func:`geotrack.export.workflow.plan_to_folder`), print the summary
@@ -119,6 +125,9 @@ def run_plan(
         Print ``plan.json`` on stdout instead of the summary.
     html : bool
         Also write ``report.html`` (:func:`geotrack.report.page.write_report`).
+    extra_inputs : mapping of parameter name to path, optional
+        Further input files no output may replace (not recorded: the
+        ``--targets`` file of one target).
     **options
         ``roads``, ``no_fly``, ``target_model``, ``mission``, ``off_road``,
         ``road_tolerance_m``, ``basemap`` of :func:`~geotrack.export.workflow.plan_to_folder`.
@@ -127,19 +136,10 @@ def run_plan(
     located: Target = (
         (lambda world: target_xy(world, target, target_crs)) if isinstance(target, str) else target
     )
-    with contextlib.ExitStack() as stack:
-
-        def step(name: str) -> None:  # the loading clock, then a bar of two steps
-            stack.close()
-            if name.startswith("loading"):
-                stack.enter_context(activity(name))
-            else:
-                bar = stack.enter_context(progress(total=2, desc=name))
-                bar.update(int(name == "writing outputs"))
-
+    with _steps() as step:
         run = plan_to_folder(
             map_source, located, out, config, target_crs=target_crs,
-            inputs={"PLAN_JSON": plan_file}, on_step=step, **options,
+            inputs={"PLAN_JSON": plan_file, **(extra_inputs or {})}, on_step=step, **options,
         )  # fmt: skip
     if html:
         from geotrack.report.page import write_report
@@ -148,12 +148,88 @@ def run_plan(
             run.files["report"] = write_report(
                 out, run.world, plan=run.plan, basemap=options.get("basemap")
             )
+    _print_run(run, as_json)
+    return run
+
+
+def _print_run(run: PlanRun | FleetRun, as_json: bool) -> None:
+    """A plan's warnings on stderr, then its summary (or its plan.json) on stdout."""
     for message in run.warnings:
         warn(message)
     if as_json:
         echo_json(run.document())
     else:
         click.echo(run.summary)
+
+
+@contextlib.contextmanager
+def _steps() -> Iterator[Callable[[str], None]]:
+    """A workflow's ``on_step``: the loading clock, then a bar of two steps."""
+    with contextlib.ExitStack() as stack:
+
+        def step(name: str) -> None:
+            stack.close()
+            if name.startswith("loading"):
+                stack.enter_context(activity(name))
+            else:
+                bar = stack.enter_context(progress(total=2, desc=name))
+                bar.update(int(name == "writing outputs"))
+
+        yield step
+
+
+def run_fleet_plan(
+    map_source: WorldSource,
+    out: Path,
+    config_options: dict[str, Any],
+    targets: tuple[str, ...] | TargetPoints,
+    *,
+    targets_file: Path | None = None,
+    target_crs: str | None = None,
+    as_json: bool = False,
+    **options: Any,
+) -> FleetRun:
+    """Plan for several targets into ``out`` (:func:`geotrack.export.workflow.fleet_to_folder`),
+    print the summary (or plan.json).
+
+    Parameters
+    ----------
+    targets : tuple of str or TargetPoints
+        ``--target`` texts as typed (each target named by its text), or the
+        targets of ``--targets FILE`` (``targets_file``).
+    **options
+        ``objective`` and :func:`run_plan`'s options of the workflow.
+    """
+    from geotrack.planner.targets import Target as FleetTarget
+
+    config = PlanConfig(**config_options)
+    if isinstance(targets, TargetPoints):
+        given = [
+            {"id": i, "lon": lon, "lat": lat, "weight": w}
+            for i, (lon, lat), w in zip(
+                targets.ids, targets.lonlat.tolist(), targets.weights.tolist(), strict=True
+            )
+        ]
+
+        def located(world: World) -> list[FleetTarget]:
+            return [
+                FleetTarget.at(t["id"], world.to_local(t["lon"], t["lat"]), t["weight"])
+                for t in given
+            ]
+    else:
+        given = [{"id": text.strip(), "target": text, "target_crs": target_crs} for text in targets]
+
+        def located(world: World) -> list[FleetTarget]:
+            return [
+                FleetTarget.at(text.strip(), target_xy(world, text, target_crs)) for text in targets
+            ]
+
+    with _steps() as step:
+        run = fleet_to_folder(
+            map_source, located, out, config, targets_file=targets_file, targets_record=given,
+            on_step=step, **options,
+        )  # fmt: skip
+    _print_run(run, as_json)
     return run
 
 
@@ -179,10 +255,27 @@ def run_plan(
     help="With --roads: farthest (m) the target may stand from a road.",
 )
 @target_option(
-    required=True,
-    help="Last known target position, e.g. -73.99,40.735 (or X,Y with --target-crs); once.",
+    required=False,
+    several=True,
+    help="Last known target position, e.g. -73.99,40.735 (or X,Y with --target-crs); "
+    "repeat it for several targets.",
 )
 @click.option("--target-crs", metavar="CRS", help="CRS of --target (default lon/lat).")
+@click.option(
+    "--targets",
+    "targets_file",
+    type=EXISTING_FILE,
+    help="Several targets: a point file (GeoJSON...) with an 'id' per point and an optional "
+    "'weight' (instead of --target).",
+)
+@click.option(
+    "--objective",
+    type=click.Choice(OBJECTIVES),
+    default=OBJECTIVES[0],
+    show_default=True,
+    help="With several targets: maximise the weighted mean or the minimum of the fraction "
+    "of each target's region seen.",
+)
 @click.option(
     "--target-model",
     type=click.Choice(TARGET_MODELS),
@@ -211,8 +304,10 @@ def plan(
     roads: Path | None,
     off_road: bool,
     road_tolerance_m: float,
-    target: str,
+    target: tuple[str, ...],
     target_crs: str | None,
+    targets_file: Path | None,
+    objective: Objective,
     target_model: TargetModel | None,
     no_fly: Path | None,
     mission: MissionConfig,
@@ -230,9 +325,35 @@ def plan(
     ArduPilot with --firmware; mission-uavK.waypoints for Mission Planner and
     MAVProxy), plan.png, plan.kml (Google Earth) and manifest.json (with
     --html also report.html); the folder's earlier content is replaced as a whole.
+
+    Several targets (--target repeated, or --targets FILE): the UAVs are
+    assigned to the targets and each group's orbit planned (one orbit may
+    watch nearby targets together); the outputs show each group in its own
+    colour, and plan.json lists the targets with their group, UAVs and the
+    fraction of their region seen, planned and by the split baseline.
     """
-    run_plan(
-        map_source, out, options, target, target_crs=target_crs, roads=roads, no_fly=no_fly,
-        target_model=target_model, mission=mission, off_road=off_road,
-        road_tolerance_m=road_tolerance_m, basemap=basemap, as_json=as_json, html=html,
+    if targets_file is not None and target:
+        raise click.UsageError("give the targets with --target or with --targets, not both")
+    if targets_file is None and not target:
+        raise click.UsageError("give --target (repeat it for several targets) or --targets FILE")
+    points = read_targets(targets_file) if targets_file is not None else None
+    if points is not None and target_crs is not None:
+        raise click.UsageError("--target-crs is for --target; --targets files carry their CRS")
+    workflow: dict[str, Any] = {
+        "roads": roads, "no_fly": no_fly, "target_model": target_model, "mission": mission,
+        "off_road": off_road, "road_tolerance_m": road_tolerance_m, "basemap": basemap,
+    }  # fmt: skip
+    if len(points.ids if points is not None else target) == 1:
+        one = target[0] if points is None else points.lonlat_of(0)
+        run_plan(
+            map_source, out, options, one, target_crs=target_crs, as_json=as_json, html=html,
+            extra_inputs={"targets": targets_file}, **workflow,
+        )  # fmt: skip
+        return
+    if html:
+        raise click.UsageError("--html: the report of a plan for several targets is not made yet")
+    run_fleet_plan(
+        map_source, out, options, target if points is None else points,
+        targets_file=targets_file, target_crs=target_crs, as_json=as_json,
+        objective=objective, **workflow,
     )  # fmt: skip

@@ -36,7 +36,7 @@ from geotrack.config import ALTITUDE_REFS, UNKNOWN_POLICIES, AltitudeRef, Unknow
 from geotrack.crs import crs_label
 from geotrack.errors import InputError
 from geotrack.export.plan_inputs import PlanInputs
-from geotrack.export.plan_json import read_plan_json
+from geotrack.export.plan_json import read_plan_documents
 from geotrack.limits import MAX_ALTITUDE_M, MAX_N_THETA, MAX_TARGET_HEIGHT_M
 from geotrack.maps.orbits import MapOrbit, map_summary_lines
 from geotrack.maps.raster import MapGrid, Method, Mode
@@ -70,7 +70,15 @@ def parse_phases(text: str | None) -> list[float] | None:
     type=click.Path(dir_okay=False, path_type=Path),
     help="plan.json written by 'geotrack plan' (orbit, target height); without map options, "
     "the map files the (first) plan records, checked. Repeat for a fleet on several orbits "
-    "(same number of waypoints): a cell is seen at a step when any UAV of any orbit sees it.",
+    "(same number of waypoints): a cell is seen at a step when any UAV of any orbit sees it; "
+    "a plan for several targets maps all its groups' orbits together.",
+)
+@click.option(
+    "--plan-target",
+    "plan_target",
+    metavar="ID",
+    help="With --plan of several targets: map only the orbit of the group watching target ID "
+    "(one map per target; without it, their combination).",
 )
 @click.option(
     "--tracks",
@@ -177,6 +185,7 @@ def parse_phases(text: str | None) -> list[float] | None:
 def visibility(
     map_source: WorldSource,
     plan_files: tuple[Path, ...],
+    plan_target: str | None,
     tracks: Path | None,
     strategy: str | None,
     centre: tuple[float, float] | None,
@@ -226,10 +235,13 @@ def visibility(
         )
     elif not plan_files and (centre is None or radius is None or altitude is None):
         raise click.UsageError("give --plan FILE, or --centre, --radius and --altitude")
-    docs = [read_plan_json(p) for p in plan_files]
-    if docs and not map_source.has_map:  # the map files of the (first) plan, checked
+    # a plan for several targets gives one orbit per group
+    if plan_target is not None and not plan_files:
+        raise click.UsageError("--plan-target goes with --plan")
+    named = [(doc, str(p)) for p in plan_files for doc in read_plan_documents(p, plan_target)]
+    if named and not map_source.has_map:  # the map files of the (first) plan, checked
         name = str(plan_files[0])
-        map_source = PlanInputs.from_document(docs[0], name).world.checked(name)
+        map_source = PlanInputs.from_document(named[0][0], name).world.checked(name)
     files = map_source.file_paths()
     inputs = {**files, "plan": list(plan_files), "tracks": tracks, "basemap": basemap}
     check_not_inputs(
@@ -245,9 +257,9 @@ def visibility(
     else:
         if plan_files:
             orbits = [
-                MapOrbit.from_plan(doc, world, str(p), n_theta=n_theta,
+                MapOrbit.from_plan(doc, world, name, n_theta=n_theta,
                                    target_height_m=target_height)
-                for doc, p in zip(docs, plan_files, strict=True)
+                for doc, name in named
             ]  # fmt: skip
         else:
             assert centre is not None and radius is not None and altitude is not None

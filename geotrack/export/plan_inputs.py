@@ -34,7 +34,7 @@ if TYPE_CHECKING:
     from geotrack.export.missions import MissionConfig, Missions
 
 #: The plan's own input files (beside the map's), by library parameter name.
-PLAN_FILES = ("roads", "no_fly", "basemap")
+PLAN_FILES = ("roads", "no_fly", "basemap", "targets")
 
 
 def _jsonable(value: Any) -> Any:

@@ -59,6 +59,50 @@ def plan_summary_lines(doc: dict) -> list[str]:
     ]
 
 
+def fleet_summary_lines(doc: dict) -> list[str]:
+    """The summary of a several-target plan: each target's group and fraction seen (and the
+    split baseline's), each orbit, the objective, the notes and the times.
+
+    Parameters
+    ----------
+    doc : dict
+        A several-target ``plan.json`` (:func:`geotrack.export.fleet_outputs.fleet_document`).
+
+    Returns
+    -------
+    list of str
+        ``targets``, one ``target`` and one ``group`` line each, ``seen``, each note, ``time``.
+    """
+    sensor = Sensor(**doc["groups"][0]["plan"]["sensor"]) if doc["groups"] else Sensor()
+    objective, search, timing = doc["objective"], doc.get("assignment", {}), doc.get("timing_s", {})
+    lines = [
+        f"targets  {doc['n_targets']}, UAVs {doc['n_uavs']}, {len(doc['groups'])} orbit(s) "
+        f"({doc['method']}, {doc['los']} line of sight; {sensor.describe()})"
+    ]
+    for t in doc["targets"]:
+        seen = t["visibility"]
+        lines.append(
+            f"target   {t['id']} at {t['lon']:.6f}, {t['lat']:.6f}: group {t['group']}, "
+            f"seen {seen['optimised']:.1%} (split {seen['split']:.1%})"
+        )
+    for g in doc["groups"]:
+        c = g["centre"]
+        lines.append(
+            f"group    {g['group']}: target(s) {', '.join(g['targets'])}; UAV(s) "
+            f"{', '.join(str(u) for u in g['uavs'])}; centre {c['lon']:.6f}, {c['lat']:.6f}, "
+            f"radius {g['radius_m']:.0f} m at {g['altitude_m']:.1f} m AMSL"
+        )
+    gain = objective["value"] - objective["split"]
+    return [
+        *lines,
+        f"seen     {objective['name']} over the targets {objective['value']:.1%}, split "
+        f"baseline {objective['split']:.1%} ({gain:+.1%}); layout by {search.get('method')} "
+        f"search over {search.get('layouts')} layouts ({search.get('group_plans')} group plans)",
+        *(f"note     {note}" for note in doc.get("notes", [])),
+        f"time     plan {timing.get('plan', 0.0):.2f} s, map load {timing.get('load', 0.0):.2f} s",
+    ]
+
+
 def _path_text(doc: dict) -> str:
     """The orbit's radius, or the loiter shape and its tightest turn; altitude, direction."""
     altitude = f"at {doc['altitude_m']:.1f} m AMSL"

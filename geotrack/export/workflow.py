@@ -1,4 +1,5 @@
-"""``geotrack plan`` as one library call: :func:`plan_to_folder`.
+"""``geotrack plan`` as one library call: :func:`plan_to_folder` (one target) and
+:func:`fleet_to_folder` (several).
 
 Check and lock the output folder, load the World (from its
 :class:`~geotrack.world.source.WorldSource`, or take a World built from
@@ -11,9 +12,10 @@ gets what the command writes; the command prints :attr:`PlanRun.summary`.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -24,14 +26,16 @@ from geotrack.errors import InputError
 from geotrack.export.missions import MissionConfig, Missions, plan_missions
 from geotrack.export.plan_inputs import PlanInputs
 from geotrack.export.plan_json import plan_document
-from geotrack.export.plan_summary import plan_summary_lines
+from geotrack.export.plan_summary import fleet_summary_lines, plan_summary_lines
 from geotrack.io.roads import ROAD_TOLERANCE_M, RoadNetwork
 from geotrack.outputs import Inputs, OutputFolder
 from geotrack.planner.checks import check_resources
 from geotrack.world.source import WorldSource
 
 if TYPE_CHECKING:
+    from geotrack.planner.fleet_result import FleetPlan, Objective
     from geotrack.planner.result import Plan
+    from geotrack.planner.targets import Target as FleetTarget
     from geotrack.world import World
 
 #: Where the target is: (lon, lat) degrees, (x, y) in ``target_crs``, or a function of
@@ -154,18 +158,79 @@ def plan_to_folder(
     (['kml', 'mission', 'mission-uav1'], 2)
     """
     from geotrack.export.plan_outputs import write_outputs
-    from geotrack.io.vector import read_polygons, read_roads
     from geotrack.planner import plan as make_plan
+
+    with _planning(
+        world, out, config, roads=roads, no_fly=no_fly, target_model=target_model,
+        road_tolerance_m=road_tolerance_m, off_road=off_road, basemap=basemap, inputs=inputs,
+        on_step=on_step,
+    ) as (folder, setup):  # fmt: skip
+        xy = _target_in_world(setup.world, target, target_crs)
+        setup.check_near_roads([xy])
+        setup.step("planning")
+        result = make_plan(setup.world, xy, setup.config, load_s=setup.load_s)
+        setup.step("writing outputs")
+        missions = plan_missions(result, setup.world, mission)
+        written = write_outputs(
+            result, setup.world, folder, missions=missions, plan_inputs=setup.record,
+            basemap=basemap,
+        )  # fmt: skip
+    return PlanRun(result, setup.world, missions, setup.record, written)
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """What :func:`_planning` prepared: the World, the config with the map's layers, the record."""
+
+    world: World
+    load_s: float
+    config: PlanConfig
+    network: RoadNetwork | None
+    record: PlanInputs
+    roads: str | os.PathLike | None
+    road_tolerance_m: float
+    off_road: bool
+    step: Callable[[str], object]
+
+    def check_near_roads(self, targets: Sequence[Sequence[float]]) -> None:
+        """InputError when a target (m) is farther than the tolerance from the roads."""
+        if self.network is not None and not self.off_road:
+            for x, y in targets:
+                self.network.check_near(
+                    float(x), float(y), self.road_tolerance_m, name=str(self.roads)
+                )
+
+
+@contextlib.contextmanager
+def _planning(
+    world: World | WorldSource,
+    out: str | os.PathLike,
+    config: PlanConfig | None,
+    *,
+    roads: str | os.PathLike | None,
+    no_fly: str | os.PathLike | None,
+    target_model: TargetModel | None,
+    road_tolerance_m: float,
+    off_road: bool,
+    basemap: str | os.PathLike | None,
+    inputs: Inputs | None,
+    on_step: Callable[[str], object] | None,
+    files: Mapping[str, str | os.PathLike | None] | None = None,
+    options: Mapping[str, object] | None = None,
+) -> Iterator[tuple[OutputFolder, _Setup]]:
+    """The steps every planning workflow shares: the config checked, the output folder
+    checked and locked, the World loaded, the inputs recorded (with further ``files`` and
+    ``options``), the roads and no-fly zones read into the config."""
+    from geotrack.io.vector import read_polygons, read_roads
 
     config = PlanConfig() if config is None else config
     check_resources(config)
-    mission = MissionConfig() if mission is None else mission
     source = world if isinstance(world, WorldSource) else world.source
     if source is None:
-        raise InputError("plan_to_folder needs a World built from files (World.source)")
+        raise InputError("planning needs a World built from files (World.source)")
     step = on_step or (lambda name: None)
-    files = {"roads": roads, "no_fly": no_fly, "basemap": basemap}
-    guarded: Inputs = {**source.file_paths(), **files, **(inputs or {})}
+    plan_files = {"roads": roads, "no_fly": no_fly, "basemap": basemap, **(files or {})}
+    guarded: Inputs = {**source.file_paths(), **plan_files, **(inputs or {})}
     with OutputFolder(out, inputs=guarded) as folder:
         load_s = 0.0
         if isinstance(world, WorldSource):
@@ -177,7 +242,9 @@ def plan_to_folder(
             load_s = time.perf_counter() - start
         assert world.source is not None  # built from files: its record, every argument
         record = PlanInputs.record(
-            world.source, files, {"off_road": off_road, "road_tolerance_m": road_tolerance_m}
+            world.source,
+            plan_files,
+            {"off_road": off_road, "road_tolerance_m": road_tolerance_m, **(options or {})},
         )
         network = RoadNetwork.from_lines(read_roads(roads, crs=world.crs)) if roads else None
         zones = read_polygons(no_fly, crs=world.crs) if no_fly is not None else None
@@ -186,17 +253,113 @@ def plan_to_folder(
             roads=network,
             no_fly=tuple(zones.geometry) if zones is not None else None,
         )
-        xy = _target_in_world(world, target, target_crs)
-        if network is not None and not off_road:
-            network.check_near(*xy, road_tolerance_m, name=str(roads))
-        step("planning")
-        result = make_plan(world, xy, config, load_s=load_s)
-        step("writing outputs")
-        missions = plan_missions(result, world, mission)
-        written = write_outputs(
-            result, world, folder, missions=missions, plan_inputs=record, basemap=basemap
+        yield (
+            folder,
+            _Setup(world, load_s, config, network, record, roads, road_tolerance_m, off_road, step),
         )
-    return PlanRun(result, world, missions, record, written)
+
+
+#: Where several targets are: ``targets(world) -> [Target, ...]`` (the planner's, m).
+Targets = Callable[["World"], Sequence["FleetTarget"]]
+
+
+@dataclass(frozen=True)
+class FleetRun:
+    """What :func:`fleet_to_folder` made.
+
+    Attributes
+    ----------
+    fleet : FleetPlan
+        The plan written.
+    world : World
+        The World it was made in.
+    missions : tuple of Missions
+        One per group.
+    inputs : PlanInputs
+        What ``plan.json`` records under ``inputs``.
+    files : dict of str to Path
+        The files written (:func:`geotrack.export.fleet_outputs.write_fleet_outputs`).
+    """
+
+    fleet: FleetPlan
+    world: World
+    missions: tuple[Missions, ...]
+    inputs: PlanInputs
+    files: dict[str, Path]
+
+    def document(self) -> dict:
+        """``plan.json`` as written (:func:`~geotrack.export.fleet_outputs.fleet_document`)."""
+        from geotrack.export.fleet_outputs import fleet_document
+
+        return fleet_document(self.fleet, missions=self.missions, inputs=self.inputs)
+
+    @property
+    def warnings(self) -> list[str]:
+        """The groups' plans' and missions' warnings, each naming its group."""
+        return list(self.document()["warnings"])
+
+    @property
+    def summary(self) -> str:
+        """The lines ``geotrack plan`` prints for several targets
+        (:func:`~geotrack.export.plan_summary.fleet_summary_lines`), then the files written."""
+        files = ", ".join(str(f) for f in self.files.values())
+        return "\n".join([*fleet_summary_lines(self.document()), f"wrote    {files}"])
+
+
+def fleet_to_folder(
+    world: World | WorldSource,
+    targets: Targets,
+    out: str | os.PathLike,
+    config: PlanConfig | None = None,
+    *,
+    objective: Objective = "mean",
+    targets_file: str | os.PathLike | None = None,
+    targets_record: Sequence[Mapping[str, object]] = (),
+    roads: str | os.PathLike | None = None,
+    no_fly: str | os.PathLike | None = None,
+    target_model: TargetModel | None = None,
+    mission: MissionConfig | None = None,
+    off_road: bool = False,
+    road_tolerance_m: float = ROAD_TOLERANCE_M,
+    basemap: str | os.PathLike | None = None,
+    inputs: Inputs | None = None,
+    on_step: Callable[[str], object] | None = None,
+) -> FleetRun:
+    """Plan for several targets (:func:`geotrack.planner.fleet.plan_fleet`) into ``out``.
+
+    As :func:`plan_to_folder`, with the targets given as ``targets(world)``
+    (checked there: :func:`~geotrack.planner.targets.check_targets`), the
+    fleet's ``objective``, and the outputs of
+    :func:`~geotrack.export.fleet_outputs.write_fleet_outputs`. ``plan.json``
+    records ``targets_file`` (an input: never in ``out``) among its files and
+    ``targets_record`` (the targets as given) and the objective among its options.
+
+    Returns
+    -------
+    FleetRun
+    """
+    from geotrack.export.fleet_outputs import fleet_missions, write_fleet_outputs
+    from geotrack.planner.fleet import plan_fleet
+
+    with _planning(
+        world, out, config, roads=roads, no_fly=no_fly, target_model=target_model,
+        road_tolerance_m=road_tolerance_m, off_road=off_road, basemap=basemap, inputs=inputs,
+        on_step=on_step, files={"targets": targets_file},
+        options={"targets": [dict(t) for t in targets_record], "objective": objective},
+    ) as (folder, setup):  # fmt: skip
+        located = list(targets(setup.world))
+        setup.check_near_roads([(float(t.xy[0]), float(t.xy[1])) for t in located])
+        setup.step("planning")
+        fleet = plan_fleet(
+            setup.world, located, setup.config, objective=objective, load_s=setup.load_s
+        )
+        setup.step("writing outputs")
+        missions = fleet_missions(fleet, setup.world, mission)
+        written = write_fleet_outputs(
+            fleet, setup.world, folder, missions=missions, plan_inputs=setup.record,
+            basemap=basemap,
+        )  # fmt: skip
+    return FleetRun(fleet, setup.world, missions, setup.record, written)
 
 
 def _target_in_world(world: World, target: Target, target_crs: str | None) -> tuple[float, float]:

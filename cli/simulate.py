@@ -39,7 +39,14 @@ from geotrack_cli.params import finite, parse_coordinates
 from geotrack_cli.plan import target_xy
 from geotrack_cli.planner_options import plan_options
 
-from geotrack.closedloop import STRATEGIES, SimConfig, Simulation, simulate, write_outputs
+from geotrack.closedloop import (
+    DEFAULT_STRATEGIES,
+    STRATEGIES,
+    SimConfig,
+    Simulation,
+    simulate,
+    write_outputs,
+)
 from geotrack.closedloop.flight import FixedWing
 from geotrack.closedloop.setup import (
     DEFAULT_DURATION_S,
@@ -124,10 +131,11 @@ def _write_report(out: Path, world: World) -> Path:
 )
 @click.option(
     "--strategies",
-    default=",".join(STRATEGIES),
+    default=",".join(DEFAULT_STRATEGIES),
     show_default=True,
     help="Comma-separated strategies: centred, paper, global, visibility-volume, horizon, "
-    "oracle (an upper reference that knows the target's future; not flyable).",
+    "pursuit (free-form paths), oracle and oracle-path (upper references that know the "
+    "target's future; not flyable; oracle-path, slow, only when named).",
 )
 @click.option(
     "--wind",

@@ -150,7 +150,9 @@ def test_no_obstacles_every_strategy_sees_all_the_time(tmp_path):
     for name, m in sim.metrics()["strategies"].items():
         assert m["fraction_seen"] == 1.0, name
         assert m["n_losses"] == 0 and m["longest_loss_s"] == 0.0
-        assert m["per_uav_fraction_seen"] == [1.0, 1.0]
+        if name != "oracle-path":  # its later UAV plans only for what the first misses:
+            assert m["per_uav_fraction_seen"] == [1.0, 1.0], name  # nothing here, ties
+        assert m["per_uav_fraction_seen"][0] == 1.0
         assert m["n_replans"] == 8
         np.testing.assert_allclose(m["min_clearance_m"], 120.0, atol=0.01)  # AGL over flat ground
     assert tuple(sim.runs) == STRATEGIES
@@ -263,10 +265,15 @@ def test_outputs_open_as_gis(tmp_path, box_world, box_sim):
         assert {"fraction_seen", "longest_loss_s", "n_losses", "replan_time_s"} <= set(m)
     gdf = gpd.read_file(files["tracks"])
     assert gdf.crs.to_epsg() in (4326, 4979)  # GDAL reads RFC 7946 with z as WGS 84 3-D
-    assert len(gdf) == 2 * 3  # strategies x (target, uav0, uav1)
-    assert sorted(gdf["vehicle"].unique()) == ["target", "uav0", "uav1"]
+    flown = gdf[~gdf["vehicle"].str.startswith("planned")]
+    assert len(flown) == 2 * 3  # strategies x (target, uav0, uav1)
+    assert sorted(flown["vehicle"].unique()) == ["target", "uav0", "uav1"]
+    n_replans = sum(len(r.references) for r in box_sim.runs.values())
+    assert (gdf["vehicle"] == "planned").sum() == n_replans  # orbit strategies: one per replan
     doc = tracks_geojson(box_sim, box_world)
     for feat in doc["features"]:
+        if feat["properties"]["vehicle"] == "planned":
+            continue
         run = box_sim.runs[feat["properties"]["strategy"]]
         xyz = np.asarray(feat["geometry"]["coordinates"])
         assert len(feat["properties"]["times_s"]) == len(xyz) == len(run.times_s)

@@ -18,7 +18,7 @@ strategies: :mod:`~geotrack.closedloop.strategies.visibility_volume`,
 
 from __future__ import annotations
 
-from geotrack.closedloop.config import REFERENCES, STRATEGIES, SimConfig
+from geotrack.closedloop.config import DEFAULT_STRATEGIES, REFERENCES, STRATEGIES, SimConfig
 from geotrack.closedloop.flight import FixedWing, Guidance
 from geotrack.closedloop.loop import simulate
 from geotrack.closedloop.metrics import Simulation, StrategyRun
@@ -27,6 +27,7 @@ from geotrack.closedloop.walks import free_walk, road_walk
 from geotrack.io.tracks import TargetTrack, read_track
 
 __all__ = [
+    "DEFAULT_STRATEGIES",
     "REFERENCES",
     "STRATEGIES",
     "FixedWing",

@@ -19,13 +19,29 @@ from geotrack.limits import (
 
 #: How each replan chooses the orbit (see :mod:`geotrack.closedloop.loop` and
 #: :mod:`geotrack.closedloop.strategies`).
-Strategy = Literal["centred", "paper", "global", "visibility-volume", "horizon", "oracle"]
+Strategy = Literal[
+    "centred",
+    "paper",
+    "global",
+    "visibility-volume",
+    "horizon",
+    "pursuit",
+    "oracle",
+    "oracle-path",
+]
 STRATEGIES: tuple[Strategy, ...] = get_args(Strategy)
 #: Strategies that use knowledge no real tracker has: upper references, not flyable.
-REFERENCES: frozenset[str] = frozenset({"oracle"})
+REFERENCES: frozenset[str] = frozenset({"oracle", "oracle-path"})
+#: What ``simulate`` flies unless told: every strategy but ``oracle-path``, whose dynamic
+#: programme over the whole mission is much slower (ask for it by name).
+DEFAULT_STRATEGIES: tuple[Strategy, ...] = tuple(s for s in STRATEGIES if s != "oracle-path")
 #: The best flyable strategy (paired evaluation, benchmarks/README.md): the default of every
 #: command that tracks with one strategy (the demo's story, the live loop).
 BEST_FLYABLE: Strategy = "horizon"
+#: Fleets planned one UAV after the other (``pursuit``, ``oracle-path``): what a later UAV
+#: values an instant the earlier ones already see, relative to one they miss — a tie-break,
+#: so that a UAV that can add nothing still keeps the target in view.
+SEEN_AGAIN_WEIGHT = 1e-3
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,9 @@ COLOURS = {
     "global": "#d6604d",
     "visibility-volume": "#762a83",
     "horizon": "#1b7837",
+    "pursuit": "#01665e",
     "oracle": "#e08214",
+    "oracle-path": "#b35806",
 }
 
 

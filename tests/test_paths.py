@@ -1,0 +1,338 @@
+"""Free-form references: path following, flight paths through the loop and its outputs."""
+
+from __future__ import annotations
+
+import json
+
+import geopandas as gpd
+import numpy as np
+import pytest
+from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, box_polygons
+
+from geotrack.closedloop import SimConfig, TargetTrack, simulate, write_outputs
+from geotrack.closedloop.flight import FixedWing, FlightState, follow, planned_velocity
+from geotrack.closedloop.lattice import LatticeConfig, best_path, primitives
+from geotrack.closedloop.references import FlightPath
+from geotrack.closedloop.strategies.oracle_path import OraclePath
+from geotrack.config import PlanConfig
+from geotrack.errors import InputError
+from geotrack.sensor import Sensor
+from geotrack.world import World
+
+ORIGIN = np.array(DEFAULT_ORIGIN)
+AIRCRAFT = FixedWing(airspeed_mps=25.0, min_turn_radius_m=100.0, climb_rate_mps=4.0)
+
+
+def _world(boxes: np.ndarray) -> World:
+    gdf = gpd.GeoDataFrame(
+        {"height_m": boxes[:, 4]}, geometry=box_polygons(boxes[:, :4]), crs=DEFAULT_CRS
+    )
+    return World.from_geodataframe(gdf)
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def _hand_path(dt: float = 0.25) -> tuple[FlightPath, np.ndarray]:
+    """East at 25 m/s for 20 s, a left quarter turn of radius 120 m at 25 m/s, north at 28 m/s
+    for 20 s, climbing 2 m/s in the last part: closed-form positions, every ``dt`` s."""
+    t = np.arange(0.0, 20.0 + np.pi / 2 * 120.0 / 25.0 + 20.0 + 1e-9, dt)
+    t_turn = np.pi / 2 * 120.0 / 25.0
+    xyz = np.empty((len(t), 3))
+    for k, s in enumerate(t):
+        if s <= 20.0:
+            xyz[k] = (25.0 * s, 0.0, 100.0)
+        elif s <= 20.0 + t_turn:
+            a = 25.0 * (s - 20.0) / 120.0  # angle turned (rad)
+            xyz[k] = (500.0 + 120.0 * np.sin(a), 120.0 * (1 - np.cos(a)), 100.0)
+        else:
+            u = s - 20.0 - t_turn
+            xyz[k] = (620.0, 120.0 + 28.0 * u, 100.0 + 2.0 * u)
+    return FlightPath(t, xyz[:, None, :]), t
+
+
+def test_path_following_flies_a_flyable_path_within_a_metre():
+    """A path within the limits (turn radius 120 m >= 100 m, 25-28 m/s, climb 2 m/s), flown
+    from its start: every logged position within 1 m of the planned one (0.25 m with the
+    loop's 5 sub-steps), the limits recomputed from the logged positions alone."""
+    path, t = _hand_path()
+    start = FlightState(np.array([[0.0, 0.0, 100.0]]), np.zeros(1), np.full(1, 25.0), np.zeros(1))
+    dt = 0.25
+    _, log = follow(start, path, t[-1], AIRCRAFT, dt_s=dt, substeps=1)
+    err = np.linalg.norm(log.xyz[:, 0] - path.position(log.times_s)[:, 0], axis=1)
+    assert err.max() < 1.0
+    _, fine = follow(start, path, t[-1], AIRCRAFT, dt_s=dt)
+    assert np.linalg.norm(fine.xyz[:, 0] - path.position(fine.times_s)[:, 0], axis=1).max() < 0.25
+    d = np.diff(log.xyz[:, 0], axis=0)
+    horiz = np.hypot(d[:, 0], d[:, 1])
+    assert (horiz / dt).max() <= AIRCRAFT.v_max + 1e-9
+    heading = np.arctan2(d[:, 1], d[:, 0])
+    turn = np.abs(_wrap(np.diff(heading)))
+    radius = 0.5 * (horiz[1:] + horiz[:-1]) / np.maximum(turn, 1e-12)
+    assert radius.min() >= AIRCRAFT.min_turn_radius_m * (1 - 1e-3)
+    assert np.all((log.airspeed_mps >= AIRCRAFT.v_min) & (log.airspeed_mps <= AIRCRAFT.v_max))
+
+
+def test_path_following_converges_from_an_offset_within_the_limits():
+    path, t = _hand_path()
+    # 60 m north of the start, heading south-east: it must turn and catch up
+    start = FlightState(
+        np.array([[0.0, 60.0, 90.0]]), np.array([-0.8]), np.full(1, 25.0), np.zeros(1)
+    )
+    dt = 0.25
+    _, log = follow(start, path, t[-1], AIRCRAFT, dt_s=dt, substeps=1, wind_xy=(2.0, 1.0))
+    err = np.linalg.norm(log.xyz[:, 0] - path.position(log.times_s)[:, 0], axis=1)
+    assert err[0] > 50.0 and err[-40:].max() < 1.0
+    air = np.diff(log.xyz[:, 0], axis=0) - np.array([2.0, 1.0, 0.0]) * dt
+    horiz = np.hypot(air[:, 0], air[:, 1])
+    assert (horiz / dt).max() <= AIRCRAFT.v_max + 1e-9
+    assert (np.abs(air[:, 2]) / dt).max() <= AIRCRAFT.climb_rate_mps + 1e-9
+    heading = np.arctan2(air[:, 1], air[:, 0])
+    radius = 0.5 * (horiz[1:] + horiz[:-1]) / np.maximum(np.abs(_wrap(np.diff(heading))), 1e-12)
+    assert radius.min() >= AIRCRAFT.min_turn_radius_m * (1 - 1e-3)
+
+
+def test_planned_velocity_is_the_slope_smoothed_over_one_sample():
+    path = FlightPath([0.0, 2.0, 4.0], np.array([[[0, 0, 0]], [[10, 0, 0]], [[10, 20, 4]]], float))
+    # tau = 1 s: at 1 s the first chord's slope; at 2 s half of each; one-sided at the ends
+    got = planned_velocity(path, np.array([0.0, 1.0, 2.0, 3.0, 4.0, 9.0]))[:, 0]
+    want = [[5, 0, 0], [5, 0, 0], [2.5, 5, 1], [0, 10, 2], [0, 10, 2], [0, 0, 0]]
+    np.testing.assert_allclose(got, want)
+
+
+def test_following_a_path_for_another_fleet_is_an_input_error():
+    path = FlightPath([0.0, 2.0], np.zeros((2, 1, 3)))
+    state = FlightState(np.zeros((2, 3)), np.zeros(2), np.full(2, 25.0), np.zeros(2))
+    with pytest.raises(InputError, match="for 1 UAV"):
+        follow(state, path, 1.0, AIRCRAFT)
+
+
+# ---------------------------------------------------------------------- the lattice programme
+def test_primitives_are_the_vehicles_own_arcs_snapped_to_cells():
+    ac = FixedWing(airspeed_mps=25.0, min_turn_radius_m=100.0)
+    prims = primitives(ac, LatticeConfig(cell_m=10.0, n_headings=32, step_s=2.0), 4)
+    dpsi = 2 * np.pi / 32
+    for h in range(32):
+        for a in range(prims.count[h]):
+            k = prims.dh[h, a]
+            cells = np.column_stack([prims.oi[h, a], prims.oj[h, a]])
+            speed = np.hypot(prims.di[h, a], prims.dj[h, a]) * 10.0 / 2.0
+            assert 20.0 - 1e-9 <= speed <= 30.0 + 1e-9
+            # the turn is within v / r_min for the fastest airspeed that could fly it
+            assert abs(k) * dpsi <= 30.0 * 2.0 / 100.0 + 1e-9
+            # every sub-sample is the cell nearest the exact arc (hand formula of a circle)
+            arc = prims.arc[h, a]
+            np.testing.assert_array_equal(cells, np.rint(arc / 10.0))
+            assert np.allclose(np.hypot(*arc[-1]), speed * 2.0, atol=10.0)
+    # heading 0, straight at 25 m/s: 12.5 m per 0.5 s, so cells 1, 2 (25 m -> 2.5 rounds to 2),
+    # 4 (37.5 -> 3.75) and 5
+    h0 = [a for a in range(prims.count[0]) if prims.dh[0, a] == 0 and prims.di[0, a] == 5]
+    assert prims.oi[0, h0[0]].tolist() == [1, 2, 4, 5] and prims.oj[0, h0[0]].tolist() == [0] * 4
+
+
+def _brute_force(reward, weight, wi, wj, free, prims, start, n_steps):
+    """The best value over every sequence of primitives, by enumeration (plain Python)."""
+    s = prims.oi.shape[2]
+    w = reward.shape[1]
+    best = -np.inf
+
+    def walk(n, i, j, h, value):
+        nonlocal best
+        if n == n_steps:
+            best = max(best, value)
+            return
+        for a in range(prims.count[h]):
+            total, ok = value, True
+            for f in range(s):
+                ci, cj = i + prims.oi[h, a, f], j + prims.oj[h, a, f]
+                if not (0 <= ci < free.shape[0] and 0 <= cj < free.shape[1]):
+                    ok = False
+                    break
+                if not free[ci, cj]:  # blocked: costs more than all the rewards, earns none
+                    total -= len(reward) + 1
+                    continue
+                k = n * s + f + 1
+                if 0 <= ci - wi[k] < w and 0 <= cj - wj[k] < w:
+                    total += float(weight[k]) * float(reward[k, ci - wi[k], cj - wj[k]])
+            ti, tj = i + prims.di[h, a], j + prims.dj[h, a]
+            k = (n + 1) * s
+            if ok and 0 <= ti - wi[k] < w and 0 <= tj - wj[k] < w:
+                walk(n + 1, ti, tj, (h + prims.dh[h, a]) % prims.di.shape[0], total)
+
+    walk(0, *start, 0.0)
+    return best
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_programme_equals_brute_force_on_a_tiny_lattice(seed):
+    rng = np.random.default_rng(seed)
+    ac = FixedWing(airspeed_mps=25.0, min_turn_radius_m=100.0)
+    prims = primitives(ac, LatticeConfig(cell_m=20.0, n_headings=8, step_s=4.0), 2)
+    assert prims.count.min() >= 4  # straight and turning, at two speeds
+    n_steps, s, w = 4, 2, 31
+    k_n = n_steps * s + 1
+    reward = rng.random((k_n, w, w)).astype(np.float32)
+    weight = rng.uniform(0.2, 1.0, k_n).astype(np.float32)
+    wi = 30 + np.cumsum(rng.integers(-1, 2, k_n))
+    wj = 30 + np.cumsum(rng.integers(-1, 2, k_n))
+    free = rng.random((90, 90)) < (0.9 if seed < 2 else 0.3)  # mostly blocked: penalties
+    start = (int(wi[0]) + 15, int(wj[0]) + 15, int(rng.integers(8)))
+    free[start[0], start[1]] = True
+    got = best_path(reward, weight, wi, wj, free, prims, start)
+    want = _brute_force(reward, weight, wi, wj, free, prims, start, n_steps)
+    assert got.value == pytest.approx(want, rel=1e-5)
+    # the path it returns collects what it says, by the same plain-Python sum
+    cells = got.sub_cells(prims)
+    k = np.arange(1, k_n)
+    li, lj = cells[:, 0] - wi[k], cells[:, 1] - wj[k]
+    blocked = ~free[cells[:, 0], cells[:, 1]]
+    inside = (li >= 0) & (li < w) & (lj >= 0) & (lj < w) & ~blocked
+    again = (weight[k] * np.where(inside, reward[k, li.clip(0, w - 1), lj.clip(0, w - 1)], 0)).sum()
+    blocked = blocked.sum()
+    assert again - blocked * (k_n + 1) == pytest.approx(got.value, rel=1e-5)
+    assert seed == 2 or blocked == 0
+    assert tuple(got.cells[0]) == start[:2] and got.headings[0] == start[2]
+
+
+def _corridor(with_tower: bool) -> World:
+    """A straight east-west street 40 m wide between 60 m walls, 3 km long; optionally a
+    200 m tower (taller than the 120 m orbit) in the north wall at x = 200 .. 260 m."""
+    north = [[-1500, 20, 1500, 220, 60.0]]
+    if with_tower:
+        north = [[-1500, 20, 200, 220, 60.0], [260, 20, 1500, 220, 60.0], [200, 20, 260, 220, 200]]
+    return _world(np.array([*north, [-1500, -220, 1500, -20, 60.0]], float))
+
+
+@pytest.mark.parametrize("with_tower", [False, True])
+def test_oracle_path_in_a_corridor_city_sees_the_target_all_the_time(with_tower):
+    """By hand: lines of sight over a 60 m wall 20 m from the street's centre reach a target
+    1.5 m up on it from a UAV at 120 m within 118.5 * 20 / 58.5 = 40.5 m of the centre line
+    (and from anywhere along the street), so a UAV flying along the street at the target's
+    25 m/s sees it all the time: the best path sees it 100 % of the time, and the programme
+    must find such a path. Next to the tower a UAV must stay 30 m (+ half a cell's diagonal)
+    from it, so south of y = -17 m: inside the visible strip, but not above the target."""
+    world = _corridor(with_tower)
+    track = TargetTrack.at_speed(ORIGIN + np.array([[-600.0, 0.0], [1200.0, 0.0]]), 25.0)
+    cfg = PlanConfig(n_uavs=1, unknown="open", clearance_m=30.0, sensor=Sensor(max_range_m=300.0))
+    sim = SimConfig(duration_s=60.0, start_xy=tuple(ORIGIN + [-600.0, 0.0]))
+    oracle = OraclePath(world, cfg, sim, track)
+    start = FlightState(np.array([[*(ORIGIN + [-600.0, 0.0]), 120.0]]), np.zeros(1),
+                        np.full(1, 25.0), np.zeros(1))  # fmt: skip
+    path = oracle.plan(start)
+    assert oracle.expected_fraction == 1.0
+    runs = simulate(world, track, cfg, sim, ("centred", "oracle-path")).runs
+    flown = runs["oracle-path"]
+    assert flown.seen.all()
+    assert runs["centred"].seen_any.mean() < 0.7
+    clearance = world.clearance(flown.uav_xyz.reshape(-1, 3))
+    assert clearance.min() >= 30.0
+    y = flown.uav_xyz[:, 0, 1] - ORIGIN[1]
+    assert np.abs(y).max() <= 40.5
+    if with_tower:
+        x = flown.uav_xyz[:, 0, 0] - ORIGIN[0]
+        beside = (x > 200.0) & (x < 260.0)
+        assert beside.any() and (y[beside] < -17.0).all()
+    # the flown track follows the planned one
+    err = np.linalg.norm(flown.uav_xyz - path.position(flown.times_s), axis=2)
+    assert err.max() < 8.0
+
+
+def test_a_lattice_over_the_memory_budget_is_refused_with_what_fits(monkeypatch):
+    world = _corridor(False)
+    track = TargetTrack.at_speed(ORIGIN + np.array([[-600.0, 0.0], [1200.0, 0.0]]), 25.0)
+    cfg = PlanConfig(n_uavs=1, unknown="open")
+    oracle = OraclePath(world, cfg, SimConfig(duration_s=600.0), track)
+    start = FlightState(np.array([[*(ORIGIN + [-600.0, 0.0]), 120.0]]), np.zeros(1),
+                        np.full(1, 25.0), np.zeros(1))  # fmt: skip
+    # 121 x 121 cells x 32 headings x 300 steps: 2 bytes per state and step, about 281 MiB
+    monkeypatch.setenv("GEOTRACK_MEMORY_BUDGET", "100M")
+    with pytest.raises(InputError, match=r"121 x 121 cells .* 300 steps .* at most about 89 steps"):
+        oracle.plan(start)
+
+
+# ---------------------------------------------------------------------- pursuit and the outputs
+def _blocks() -> World:
+    boxes = np.array(
+        [[x, y, x + 60.0, y + 60.0, 30.0 + (i % 4) * 12] for i, (x, y) in
+         enumerate((x, y) for x in range(-400, 400, 80) for y in range(-400, 400, 80))]
+    )  # fmt: skip
+    return _world(boxes)
+
+
+@pytest.fixture(scope="module")
+def pursuit_mission():
+    """A 60 s mission over a grid of blocks: pursuit and centred, in a light wind."""
+    world = _blocks()
+    track = TargetTrack.at_speed(
+        ORIGIN + np.array([[-370.0, -10.0], [10.0, -10.0], [10.0, 300.0]]), 12.0
+    )
+    cfg = PlanConfig(n_uavs=2, target_speed_mps=12.0, sensor=Sensor(max_range_m=300.0))
+    sim = SimConfig(duration_s=60.0, dt_s=0.25, substeps=1, wind_xy=(2.0, -1.0))
+    return world, simulate(world, track, cfg, sim, ("centred", "pursuit"))
+
+
+def test_pursuit_never_violates_the_kinematic_limits(pursuit_mission):
+    """One exact arc per logged step (substeps=1): speed, climb and turn radius recomputed
+    from the logged positions alone, in the air mass (the wind taken out)."""
+    _, sim = pursuit_mission
+    run, ac, dt = sim.runs["pursuit"], sim.sim_config.aircraft, 0.25
+    air = np.diff(run.uav_xyz, axis=0) - np.array([2.0, -1.0, 0.0]) * dt
+    horiz = np.linalg.norm(air[..., :2], axis=2)
+    assert (horiz / dt).max() <= ac.v_max + 1e-9
+    x = ac.v_max * dt / (2 * ac.min_turn_radius_m)
+    assert (horiz / dt).min() >= ac.v_min * np.sin(x) / x - 1e-9
+    assert (np.abs(air[..., 2]) / dt).max() <= ac.climb_rate_mps + 1e-9
+    heading = np.arctan2(air[..., 1], air[..., 0])
+    radius = 0.5 * (horiz[1:] + horiz[:-1]) / np.maximum(np.abs(_wrap(np.diff(heading, axis=0))),
+                                                        1e-12)  # fmt: skip
+    assert radius.min() >= ac.min_turn_radius_m * (1 - 1e-3)
+    assert radius.min() <= 1.5 * ac.min_turn_radius_m  # it does turn hard
+
+
+def test_pursuit_flies_its_planned_paths(pursuit_mission):
+    """Each replan's FlightPath starts where the UAVs are; the flown track stays within 3 m of
+    the path of the replan in force (the path follower, flyable primitives)."""
+    _, sim = pursuit_mission
+    run = sim.runs["pursuit"]
+    assert all(isinstance(r, FlightPath) for r in run.references)
+    period = sim.plan_config.t_opt_s
+    for k, (t0, ref) in enumerate(zip(run.replan_times_s, run.references, strict=True)):
+        at = (run.times_s >= t0) & (run.times_s <= t0 + period)
+        assert ref.times_s[0] == t0
+        np.testing.assert_allclose(ref.xyz[0, :, :2], run.uav_xyz[run.times_s == t0][0, :, :2])
+        planned = ref.position(run.times_s[at])[..., :2]
+        err = np.linalg.norm(run.uav_xyz[at, :, :2] - planned, axis=2)
+        assert err.max() < 3.0, k
+
+
+def test_references_round_trip_through_the_outputs(pursuit_mission, tmp_path):
+    """tracks.geojson holds every replan's reference: read back with json and the World's
+    own lon/lat conversion, they are the logged Orbits and FlightPaths."""
+    world, sim = pursuit_mission
+    files = write_outputs(sim, world, tmp_path / "out")
+    doc = json.loads(files["tracks"].read_text())
+    planned = [f for f in doc["features"] if f["properties"]["vehicle"].startswith("planned")]
+    for name, run in sim.runs.items():
+        mine = [f for f in planned if f["properties"]["strategy"] == name]
+        for t0, ref in zip(run.replan_times_s, run.references, strict=True):
+            feats = [f for f in mine if f["properties"]["replan_t_s"] == round(float(t0), 3)]
+            if isinstance(ref, FlightPath):
+                assert sorted(f["properties"]["vehicle"] for f in feats) == [
+                    "planned-uav0", "planned-uav1"]  # fmt: skip
+                for f in feats:
+                    i = int(f["properties"]["vehicle"][len("planned-uav") :])
+                    xyz = np.asarray(f["geometry"]["coordinates"])
+                    x, y = world.to_local(xyz[:, 0], xyz[:, 1])
+                    np.testing.assert_allclose(np.column_stack([x, y]), ref.xyz[:, i, :2],
+                                               atol=1e-3)  # fmt: skip
+                    np.testing.assert_allclose(xyz[:, 2], ref.xyz[:, i, 2], atol=0.01)
+                    np.testing.assert_allclose(f["properties"]["times_s"], ref.times_s, atol=1e-3)
+            else:
+                (f,) = feats
+                assert f["properties"]["kind"] == "orbit"
+                assert f["properties"]["radius_m"] == ref.radius_m
+                lon, lat = f["properties"]["centre_lonlat"]
+                np.testing.assert_allclose(world.to_local(lon, lat), ref.centre_xy, atol=1e-3)
+    geo = gpd.read_file(files["tracks"])  # GDAL reads it: one layer of 3-D lines
+    assert set(geo.geom_type) == {"LineString"}

@@ -63,7 +63,8 @@ class Flight:
 
 
 def read_flights(path: str | os.PathLike) -> list[Flight]:
-    """Every run and strategy of a ``tracks.geojson``, in run then file order.
+    """Every run and strategy of a ``tracks.geojson`` (its flown tracks; the replans' references
+    are skipped), in run then file order.
 
     Raises
     ------
@@ -76,6 +77,8 @@ def read_flights(path: str | os.PathLike) -> list[Flight]:
         groups: dict[tuple[int, str], dict[str, tuple[np.ndarray, np.ndarray]]] = defaultdict(dict)
         for f in doc["features"]:
             props = f["properties"]
+            if "kind" in props:  # what a replan chose (an orbit or a path), not a flown track
+                continue
             key = (int(props.get("run", 0)), str(props["strategy"]))
             coords = np.asarray(f["geometry"]["coordinates"], float).reshape(-1, 3)
             groups[key][str(props["vehicle"])] = (np.asarray(props["times_s"], float), coords)

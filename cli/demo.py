@@ -28,7 +28,6 @@ from geotrack.errors import InputError
 from geotrack.experiments.demo import DemoStory, track_paired, write_demo_files
 from geotrack.limits import MAX_DURATION_S
 from geotrack.report.page import write_report
-from geotrack.sensor import Sensor
 from geotrack.world.source import WorldSource
 
 #: The demo map, relative to the folder holding the ``geotrack`` package.
@@ -36,8 +35,6 @@ DEMO_FILES = ("data/demo_city.geojson", "data/demo_dem.tif")
 #: The open square at the centre of the demo town's downtown (lon, lat in degrees).
 DEMO_TARGET = (-119.0500, 40.8500)
 DEMO_UAVS = 2
-#: A realistic camera for the demo: a 400 m slant range.
-DEMO_SENSOR = Sensor(max_range_m=400.0)
 #: Length (s) of each walk of the demo's closed-loop comparison.
 DEMO_LOOP_S = 120.0
 #: Number of target walks (paired runs) of the demo's closed-loop comparison.
@@ -73,7 +70,7 @@ def demo_files() -> tuple[Path, Path]:
 
 
 @click.command()
-@plan_options(n_uavs=DEMO_UAVS, sensor=DEMO_SENSOR)
+@plan_options(n_uavs=DEMO_UAVS)
 @click.option(
     "--loop",
     "loop_s",
@@ -98,7 +95,7 @@ def demo(out: Path, loop_s: float, loop_runs: int, as_json: bool, **options: Any
     """Plan two UAVs over the demo city, write the outputs and tell what the plan gains.
 
     The target is the open square of the downtown (lon -119.05, lat 40.85);
-    the camera sees 400 m (--max-range); every planner option of 'geotrack
+    the camera is geotrack's default, 400 m range (--max-range); every planner option of 'geotrack
     plan' can be changed. Prints what an orbit circling the target sees, what
     the plan sees, and how long circling the target and the receding-horizon
     planner kept a moving target in view over --loop-runs walks of --loop

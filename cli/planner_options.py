@@ -160,7 +160,11 @@ def plan_options(*, exclude: tuple[str, ...] = (), **defaults: Any) -> Callable:
                                  help="Target-region samples (with --n-theta, within the "
                                       "memory budget: GEOTRACK_MEMORY_BUDGET, default 4 GiB)."),
         "method": click.option("--method", type=click.Choice(METHODS), default=d.method,
-                               show_default=True, help="Orbit-centre optimiser."),
+                               show_default=True,
+                               help="Orbit-centre optimiser: global (the best: a search of the "
+                                    "whole target area, and of --radius-range / "
+                                    "--altitude-range when given) or paper (Kim & Kim's line "
+                                    "search, the faithful baseline)."),
         "los": click.option("--los", type=click.Choice(LOS_MODES), default=d.los,
                             show_default=True,
                             help="Exact ray casting or the paper's roof-sample approximation."),
@@ -170,11 +174,12 @@ def plan_options(*, exclude: tuple[str, ...] = (), **defaults: Any) -> Callable:
             help="Minimum clearance of the orbit over buildings and terrain (m)."),
         "radius_range_m": click.option(
             "--radius-range", "radius_range_m", type=INTERVAL,
-            help="Radii (m) the global method may choose from [default: --radius only]."),
+            help="Radii (m) the global method may choose from, none below the UAVs' turn radius "
+                 "[default: --radius only]."),
         "altitude_range_m": click.option(
             "--altitude-range", "altitude_range_m", type=INTERVAL,
-            help="Altitudes (m, see --altitude-ref) the global method may choose from "
-                 "[default: --altitude only]."),
+            help="Altitudes (m, see --altitude-ref) the global method may choose from: your "
+                 "airspace's limits [default: --altitude only]."),
         "unknown": click.option(
             "--unknown", type=click.Choice(UNKNOWN_POLICIES), default=d.unknown,
             show_default=True,

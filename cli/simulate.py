@@ -250,7 +250,8 @@ def simulate_command(
     if n_runs is not None and gif:
         raise click.UsageError("--gif animates one mission; not with --runs")
     names = parse_strategies(strategies)
-    config = PlanConfig(**options)  # every option checked before anything is read
+    # every option checked before anything is read; the radii searched respect the aircraft's turn
+    config = PlanConfig(**options, turn_radius_m=turn_radius)
     check_resources(config)
     sim_config = SimConfig(
         duration_s=duration or DEFAULT_DURATION_S,

@@ -43,7 +43,7 @@ from geotrack.maps.raster import MapGrid, Method, Mode
 from geotrack.maps.steps import MapSteps
 from geotrack.maps.visibility import write_visibility_map
 from geotrack.outputs import check_not_inputs
-from geotrack.sensor import Sensor
+from geotrack.sensor import DEFAULT_SENSOR
 from geotrack.world.source import WorldSource
 
 
@@ -129,7 +129,7 @@ def parse_phases(text: str | None) -> list[float] | None:
     metavar="M",
     help="Target height above the ground (m; default: the plan's, else 1.5).",
 )
-@sensor_options(plan_default=True)
+@sensor_options(DEFAULT_SENSOR, plan_default=True)
 @click.option(
     "--unknown",
     type=click.Choice(UNKNOWN_POLICIES),
@@ -240,7 +240,7 @@ def visibility(
         assert strategy is not None
         steps = MapSteps.of_tracks(
             tracks, world, strategy, target_height_m=target_height,
-            sensor=changed_sensor(Sensor(), sensor_changes), unknown=unknown,
+            sensor=changed_sensor(DEFAULT_SENSOR, sensor_changes), unknown=unknown,
         )  # fmt: skip
     else:
         if plan_files:

@@ -22,7 +22,7 @@ from geotrack.limits import (
     check_integer,
     check_number,
 )
-from geotrack.sensor import Sensor
+from geotrack.sensor import DEFAULT_SENSOR, Sensor
 
 Method = Literal["paper", "global"]
 LosMode = Literal["exact", "approx"]
@@ -77,8 +77,12 @@ class PlanConfig:
         Number of roof samples ``n_b`` (approximate LOS only, eq. 15-17).
     n_ground_sub, n_roof_sub : int
         Per-waypoint re-sample sizes ``ñ_g``, ``ñ_b`` of the approximate LOS.
-    method : {"paper", "global"}
-        Orbit-centre optimiser.
+    method : {"global", "paper"}
+        Orbit-centre optimiser: ``"global"`` (the default: a grid of centres
+        over the search disc, with ``radius_range_m`` / ``altitude_range_m``
+        its radii and altitudes, then pattern searches; never worse than the
+        paper's orbit on the same samples) or ``"paper"`` (Kim & Kim's line
+        search of eq. 20 and their phases, the faithful baseline).
     los : {"exact", "approx"}
         Exact ray casting (Embree) or the paper's roof-sample approximation.
     target_model : {"paper", "uniform", "gaussian", "roads"}
@@ -91,11 +95,15 @@ class PlanConfig:
         Upper bound on line-search steps (a safety net; eq. 20 stops earlier).
     radius_range_m : (float, float) or None
         ``[r_min, r_max]`` (m) searched by the ``global`` method; ``None`` keeps
-        ``radius_m`` fixed. The initial orbit keeps ``radius_m``.
+        ``radius_m`` fixed. The initial orbit keeps ``radius_m``. The
+        vehicle's limit: ``r_min`` at least ``turn_radius_m`` (a fixed wing
+        cannot hold a tighter circle).
     altitude_range_m : (float, float) or None
         ``[h_min, h_max]`` (m, in the reference ``altitude_ref``) searched by
         the ``global`` method; ``None`` keeps ``altitude_m`` fixed. The
-        initial orbit keeps ``altitude_m``.
+        initial orbit keeps ``altitude_m``. The airspace's limits: only the
+        user knows them (e.g. a 120 m AGL ceiling), so no range is searched
+        unless given; the clearance bounds it from below.
     search_radius_m : float or None
         Radius (m) of the disc around the target where the ``global`` method
         searches the orbit centre; ``None`` means ``radius_m``.
@@ -103,7 +111,7 @@ class PlanConfig:
         Minimum 3-D clearance (m) of the orbit over buildings and terrain.
     sensor : Sensor
         Range and elevation limits of the camera (:class:`geotrack.sensor.Sensor`;
-        default: no range limit, elevation 0-90°). The optimisers plan with it
+        default :data:`geotrack.sensor.DEFAULT_SENSOR`: 400 m range, elevation 0-90°). The optimisers plan with it
         and every figure of the plan is scored with it.
     unknown : {"blocked", "open"}
         What a line of sight whose ground track leaves ``world.coverage``
@@ -161,7 +169,7 @@ class PlanConfig:
     n_roof: int = 2000
     n_ground_sub: int = 100
     n_roof_sub: int = 200
-    method: Method = "paper"
+    method: Method = "global"
     los: LosMode = "exact"
     target_model: TargetModel = "paper"
     step_m: float | None = None
@@ -170,7 +178,7 @@ class PlanConfig:
     altitude_range_m: tuple[float, float] | None = None
     search_radius_m: float | None = None
     clearance_m: float = 30.0
-    sensor: Sensor = field(default_factory=Sensor)
+    sensor: Sensor = DEFAULT_SENSOR
     unknown: UnknownPolicy = "blocked"
     min_separation_deg: float | None = None
     no_fly: tuple | None = field(default=None, compare=False)
@@ -251,7 +259,8 @@ class PlanConfig:
             )
 
     def _check_radius_range(self) -> None:
-        """InputError unless ``radius_range_m`` is ``(r_min, r_max)`` with limits on both."""
+        """InputError unless ``radius_range_m`` is ``(r_min, r_max)`` with limits on both,
+        ``r_min`` not below the vehicle's ``turn_radius_m``."""
         try:
             lo, hi = (float(r) for r in self.radius_range_m)  # type: ignore[union-attr]
         except (TypeError, ValueError):
@@ -262,6 +271,13 @@ class PlanConfig:
                 f"radius_range_m must be (r_min, r_max) with {MIN_RADIUS_M:g} <= r_min <= r_max "
                 f"<= {MAX_RADIUS_M:g} m, got {self.radius_range_m!r}",
                 params=("radius_range_m",),
+            )
+        if lo < self.turn_radius_m:
+            raise InputError(
+                f"radius_range_m: r_min ({lo:g} m) is below the UAVs' turn radius turn_radius_m "
+                f"({self.turn_radius_m:g} m): a fixed wing could not hold that circle; raise "
+                "r_min or give the vehicle's turn radius",
+                params=("radius_range_m", "turn_radius_m"),
             )
 
     def _check_altitude_range(self) -> None:

@@ -5,8 +5,9 @@ obstacle (:meth:`geotrack.world.World.blocked`) **and** inside the sensor's
 limits (:meth:`Sensor.in_view`):
 
 - slant range: the 3-D distance UAV -> target is at most ``max_range_m``
-  (``None``: unlimited, geotrack's default — no real camera sees forever,
-  so give a range for figures that mean something);
+  (``None``: unlimited, what ``Sensor()`` has; no real camera sees forever,
+  so geotrack's default camera, :data:`DEFAULT_SENSOR`, sees
+  :data:`DEFAULT_RANGE_M` = 400 m);
 - elevation: the angle of the UAV above the horizontal, seen from the
   target, ``atan2(dz, horizontal distance)`` in degrees, is within
   ``[min_elevation_deg, max_elevation_deg]``. Both limits are **inclusive**
@@ -52,7 +53,8 @@ class Sensor:
     ----------
     max_range_m : float or None
         Largest slant range (m) at which the target is seen; ``None`` for
-        no limit (the default).
+        no limit (the default of this class; geotrack's default camera,
+        :data:`DEFAULT_SENSOR`, has 400 m).
     min_elevation_deg : float
         Lowest elevation (degrees above the horizontal) of the UAV seen from
         the target; 0 by default (any UAV above the target's horizon).
@@ -238,6 +240,15 @@ class TargetBounds:
         h_max = float(du.max()) + self.spread_m
         return h_min, h_max, float(u[:, 2].min()) - self.z_max, float(u[:, 2].max()) - self.z_min
 
+
+
+#: Slant range (m) of geotrack's default camera.
+DEFAULT_RANGE_M = 400.0
+#: geotrack's default camera: a 400 m slant range, elevation 0-90°. ``PlanConfig.sensor``
+#: defaults to it, so ``geotrack plan``, ``simulate``, ``demo`` and ``visibility`` (and the
+#: library's plans, closed loop and maps) all use it unless told otherwise; the
+#: Monte-Carlo keeps the paper's sensor, with no range limit (``Sensor()``).
+DEFAULT_SENSOR = Sensor(max_range_m=DEFAULT_RANGE_M)
 
 @njit(cache=True, nogil=True)
 def in_range_pair(ux, uy, uz, tx, ty, tz, r2):

@@ -18,7 +18,6 @@ import shapely
 from click.testing import CliRunner
 from conftest import DEMO_CITY, DEMO_DEM, shared_file, write_box_city, write_dem
 from geotrack_cli import demo as demo_module
-from geotrack_cli.demo import DEMO_SENSOR
 from geotrack_cli.main import cli
 from pyproj import Transformer
 
@@ -272,7 +271,7 @@ def test_demo_tells_the_story(tmp_path: Path) -> None:
     assert loop.startswith("tracking the target on 20 s walks (each walk flown by both): horizon")
     # the same story from the library: the plan and the closed loop are seeded
     world = World.from_files(DEMO_CITY, DEMO_DEM)
-    config = PlanConfig(n_uavs=2, sensor=DEMO_SENSOR, n_ground=300, n_theta=36)
+    config = PlanConfig(n_uavs=2, n_ground=300, n_theta=36)
     plan = geotrack.plan(world, world.to_local(-119.05, 40.85), config)
     tracking, tracks = track_paired(world, plan, 20.0, 2)
     assert sorted(tracks["run"].unique()) == [0, 1]

@@ -224,7 +224,7 @@ def test_the_global_method_trades_altitude_and_radius_against_the_range() -> Non
     )
     assert 60.0 <= low.altitude_m <= math.sqrt(190.0**2 - 150.0**2) + 1.5 + 5.0
     assert low.radius_m == 150.0 and low.to_dict()["initial_orbit"]["altitude_m"] == 150.0
-    tight = plan(world, target, cfg.replace(radius_range_m=(80.0, 150.0)))
+    tight = plan(world, target, cfg.replace(radius_range_m=(80.0, 150.0), turn_radius_m=80.0))
     assert tight.visibility_optimised > 0.9 and 80.0 <= tight.radius_m <= 150.0
     assert tight.radius_m <= math.sqrt(190.0**2 - 148.5**2) + 5.0 and tight.altitude_m == 150.0
     # no range limit: nothing to gain, nothing moves

@@ -29,6 +29,7 @@ from geotrack.io.geotiff import write_geotiff
 from geotrack.io.terrain import Terrain
 from geotrack.limits import check_memory, check_number
 from geotrack.outputs.atomic import atomic_path, write_json
+from geotrack.sensor import Sensor
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -36,6 +37,9 @@ if TYPE_CHECKING:
 #: Half-width (m) of the square around the target where a random map is known (its
 #: :attr:`Scenario.coverage`): nothing stands beyond the block grid, by construction.
 KNOWN_HALF_WIDTH_M = 10_000.0
+#: The sensor of the paper's Monte-Carlo: no range or elevation limit (not geotrack's
+#: default camera, :data:`geotrack.sensor.DEFAULT_SENSOR`).
+PAPER_SENSOR = Sensor()
 
 
 #: Most building cells of a random map ((2 half_width_m / cell_m)^2).
@@ -375,6 +379,7 @@ def random_scenario(seed: int, index: int = 0, *, terrain: bool = False, **param
         roofs = ground.min_under(footprints) + heights
         top = max(roofs.max(initial=-np.inf), ground.z_range[1])
     config = PlanConfig(
+        sensor=PAPER_SENSOR,
         radius_m=p.radius_m,
         altitude_m=float(top + p.altitude_margin_m),
         altitude_ref="amsl",

@@ -16,7 +16,7 @@ from geotrack.crs import LONLAT, bbox_in_crs, lonlat_text
 from geotrack.errors import InfeasibleError, InputError
 from geotrack.limits import check_memory, memory_budget
 from geotrack.orbit import ring_points
-from geotrack.planner.problem import CIRCLE_SPACING_M, OrbitProblem
+from geotrack.planner.problem import CIRCLE_SPACING_M, OrbitProblem, check_margin_m
 from geotrack.planner.search import COARSE_SAMPLES
 from geotrack.planner.shape_search import N_STARTS
 
@@ -290,26 +290,41 @@ def highest_surface_near(world: World, centre: ArrayLike, radius: float, reach: 
     return top if seen else math.nan
 
 
-def infeasible_error(prob: OrbitProblem, radius: float, z0: float) -> InfeasibleError:
-    """The error when no centre is feasible, with the altitude that would clear.
+def clearing_altitude(prob: OrbitProblem, radius: float) -> tuple[float, float]:
+    """The lowest altitude (m AMSL) at which the centred orbit surely clears the obstacles.
 
-    The lowest clearing altitude of the centred orbit is the highest obstacle
-    surface within ``clearance_m`` horizontally of the circle
-    (:func:`highest_surface_near`), plus ``clearance_m`` (then every point of
-    the circle is at least ``clearance_m`` above everything within
-    ``clearance_m`` of it).
+    The highest obstacle surface within ``clearance_m`` horizontally of the
+    circle of ``radius`` (m) around the target (:func:`highest_surface_near`),
+    plus ``clearance_m`` (then every point of the circle is at least
+    ``clearance_m`` above everything within ``clearance_m`` of it), plus half
+    the check points' largest spacing (``CIRCLE_SPACING_M / 2``, the margin of
+    :func:`~geotrack.planner.problem.check_margin_m`).
+
+    Returns
+    -------
+    top, altitude : float
+        The highest surface and the altitude (m AMSL); NaN when the circle
+        leaves the DEM everywhere.
     """
+    c = prob.config.clearance_m
+    top = highest_surface_near(prob.world, prob.target, radius, c)
+    return top, top + c + CIRCLE_SPACING_M / 2.0
+
+
+def infeasible_error(prob: OrbitProblem, radius: float, z0: float) -> InfeasibleError:
+    """The error when no centre is feasible, with the altitude that would clear
+    (:func:`clearing_altitude`; the message gives its three terms)."""
     cfg = prob.config
     c = cfg.clearance_m
     ring = prob.circle(prob.target, radius)[0]
-    top = highest_surface_near(prob.world, prob.target, radius, c)
-    need = top + c + CIRCLE_SPACING_M / 2.0
+    top, need = clearing_altitude(prob, radius)
     where = map_name(prob.world)
     if need > prob.altitude:
         return InfeasibleError(
             f"{where}: no orbit of radius {radius:g} m at {prob.altitude:.1f} m AMSL clears the "
             f"obstacles by {c:g} m; the centred orbit needs at least {need:.1f} m AMSL "
-            f"({need - z0:.1f} m above the target's ground)"
+            f"({need - z0:.1f} m above the target's ground: the highest surface within {c:g} m "
+            f"of it, {top:.1f} m, plus {c:g} m and a {CIRCLE_SPACING_M / 2.0:g} m check margin)"
         )
     if not prob.over_dem(ring[None])[0]:
         dem = getattr(prob.world.terrain, "source", "")
@@ -341,7 +356,10 @@ def infeasibility_reasons(prob: OrbitProblem, centre: ArrayLike, radius: float) 
     -------
     list of str
         One phrase per broken constraint, e.g. ``"hits a building"``, ``"hits
-        the terrain"``, ``"passes 12.3 m from an obstacle (clearance 30 m)"``,
+        the terrain"``, ``"passes 12.3 m from an obstacle (clearance 30 m plus a 1.0 m
+        margin: its check points are 2.0 m apart)"`` (the margin of
+        :func:`~geotrack.planner.problem.check_margin_m`, so that the distance
+        can be checked against the two),
         ``"crosses a no-fly zone"``, ``"leaves the DEM"``; empty when the
         orbit is feasible.
     """
@@ -357,10 +375,12 @@ def infeasibility_reasons(prob: OrbitProblem, centre: ArrayLike, radius: float) 
         reasons.append("hits a building")
     if below.any():
         reasons.append("hits the terrain")
-    half = np.pi * radius / pts.shape[1]  # the check points' Lipschitz margin
-    if len(clear) and not (clear < 0).any() and clear.min() - half < prob.config.clearance_m:
+    half = float(check_margin_m(radius, pts.shape[1]))
+    c = prob.config.clearance_m
+    if len(clear) and not (clear < 0).any() and clear.min() - half < c:
         reasons.append(
-            f"passes {clear.min():.1f} m from an obstacle (clearance {prob.config.clearance_m:g} m)"
+            f"passes {clear.min():.1f} m from an obstacle (clearance {c:g} m plus a "
+            f"{half:.1f} m margin: its check points are {2.0 * half:.1f} m apart)"
         )
     if prob.no_fly is not None and shapely.intersects(
         prob.no_fly, shapely.linearrings(pts[0, :, :2])

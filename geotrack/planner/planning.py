@@ -26,6 +26,7 @@ from geotrack.planner.checks import (
     check_coverage,
     check_resources,
     check_target,
+    clearing_altitude,
     coverage_warnings,
     infeasibility_reasons,
     infeasible_error,
@@ -227,6 +228,7 @@ def plan(
         "dropped_shift_m": 0.0 if dropped is None else float(np.hypot(*(dropped.centre - txy))),
         "initial_feasible": ok_init,
         "initial_infeasible_reasons": [] if ok_init else infeasibility_reasons(prob, txy, r0),
+        "initial_clearing_altitude_m": None if ok_init else _finite(clearing_altitude(prob, r0)[1]),
         "cost_eq11": eq11,
         "cost_eq23": eq23,
         "cost_joint": joint,
@@ -314,6 +316,11 @@ def _eq_cost(ev: LosEval, shifts: np.ndarray, objective: str, per_waypoint_m: fl
     else:
         units = Eq23Cost(ev.fractions).cost(s)[0]
     return float(units * per_waypoint_m)
+
+
+def _finite(value: float) -> float | None:
+    """``value``, or None when it is NaN (JSON has no NaN)."""
+    return float(value) if np.isfinite(value) else None
 
 
 def _share(value: float) -> float:

@@ -21,6 +21,20 @@ CIRCLE_SPACING_M = 2.0
 BOUND_TOL_M = 0.01
 
 
+def check_margin_m(radius: ArrayLike, n_points: int) -> np.ndarray:
+    """The margin (m) added to ``clearance_m`` at a circle's check points: half their spacing.
+
+    A clearance changes by at most the distance moved, so a circle whose ``n_points``
+    evenly spaced check points clear the obstacles by ``clearance_m`` plus half the arc
+    between two of them (``pi r / n_points``, at most ``CIRCLE_SPACING_M / 2``) clears them
+    by ``clearance_m`` everywhere along it.
+
+    >>> float(check_margin_m(150.0, 472).round(3))
+    0.998
+    """
+    return np.pi * np.asarray(radius, dtype=float) / n_points
+
+
 @dataclass
 class Score:
     """An orbit scored with its best phases (cost in waypoint units; altitude AMSL, m)."""
@@ -138,7 +152,7 @@ class OrbitProblem:
         todo = [i for i, key in enumerate(keys) if key not in self._feasible]
         if todo:
             pts = self.circle(c[todo], r[todo], h[todo])
-            half = np.pi * r[todo] / pts.shape[1]  # half the spacing of the check points
+            half = check_margin_m(r[todo], pts.shape[1])
             ok = self.points_feasible(pts, half, h[todo])
             self._feasible.update(zip([keys[i] for i in todo], ok.tolist(), strict=True))
         return np.array([self._feasible[key] for key in keys])

@@ -14,6 +14,9 @@ from geotrack.planner.shapes import Circle, Loop
 
 #: Visibility differences (0..1) smaller than this are rounding, not a loss.
 VISIBILITY_TOL = 1e-12
+#: A loss of visibility (0..1) against an infeasible initial orbit from which the summary
+#: says how the centred orbit could be made feasible (10 points).
+FAR_WORSE = 0.10
 
 
 @dataclass
@@ -162,7 +165,9 @@ class Plan:
           zone, clearance, DEM edge);
         - the optimised orbit sees less of the target region than the initial
           one, and why (what the optimiser minimised instead of the joint
-          visibility);
+          visibility; or the initial orbit is infeasible, and when the loss
+          reaches :data:`FAR_WORSE`, the altitude from which it would clear and
+          the options that let the search go there);
         - the optimiser's move of the centre did not lower the fleet's cost, so
           the orbit stays centred on the target;
         - the loiter shape asked for sees less than the plan's circle would.
@@ -172,24 +177,19 @@ class Plan:
         list of str
             One sentence each (no trailing period), in that order.
         """
-        extra, cfg, out = self.extra, self.config, []
+        extra, out = self.extra, []
         if not extra.get("initial_feasible", True):
             why = ", ".join(extra.get("initial_infeasible_reasons") or ["fails a constraint"])
             out.append(f"the initial orbit (centred on the target) is infeasible: it {why}")
         if self.visibility_optimised < self.visibility_initial - VISIBILITY_TOL:
-            if cfg.los == "approx":
-                why = "the approximate line of sight steered the search"
-            elif cfg.method == "paper" and self.n_uavs > 1:
-                why = (
-                    "the paper's step 1 optimises UAV 0's eq. 11 cost and its step 2 the "
-                    "eq. 23 cost, not the share seen by at least one UAV"
-                )
+            if not extra.get("initial_feasible", True):
+                out.append(self._infeasible_initial_note())
             else:
-                why = "the optimiser minimised another cost"
-            out.append(
-                f"the optimised orbit sees less of the target region than the initial one "
-                f"({self.visibility_optimised:.1%} < {self.visibility_initial:.1%}): {why}"
-            )
+                out.append(
+                    f"the optimised orbit sees less of the target region than the initial one "
+                    f"({self.visibility_optimised:.1%} < {self.visibility_initial:.1%}): "
+                    f"{self._worse_reason()}"
+                )
         if extra.get("centre_kept"):
             out.append(
                 f"the optimiser's centre {extra.get('dropped_shift_m', 0.0):.0f} m away did "
@@ -206,6 +206,52 @@ class Plan:
                     "keeps the better"
                 )
         return out
+
+    def _worse_reason(self) -> str:
+        """What the optimiser minimised instead of the share seen (a feasible initial orbit)."""
+        if self.config.los == "approx":
+            return "the approximate line of sight steered the search"
+        if self.config.method == "paper" and self.n_uavs > 1:
+            return (
+                "the paper's step 1 optimises UAV 0's eq. 11 cost and its step 2 the "
+                "eq. 23 cost, not the share seen by at least one UAV"
+            )
+        return "the optimiser minimised another cost"
+
+    def _infeasible_initial_note(self) -> str:
+        """Why the optimised orbit sees less than the initial one when the latter is infeasible.
+
+        The initial orbit is then no plan at all: the feasible orbits near the
+        target break its constraints too. When the loss reaches
+        :data:`FAR_WORSE` the note says (when the centred orbit fails for
+        height) the altitude from which it would clear
+        (``initial_clearing_altitude_m``) and what lets the search go there.
+        """
+        seen, initial = self.visibility_optimised, self.visibility_initial
+        far = initial - seen >= FAR_WORSE
+        if self.config.method == "paper":
+            why = (
+                "the paper's line search (eq. 20) looks for a feasible centre along one line "
+                "only (--method global searches the whole area)"
+            )
+        else:
+            why = (
+                "the orbits nearer the target break the constraints the initial one breaks, "
+                "and no feasible orbit the search met sees as much"
+            )
+        text = (
+            f"the optimised orbit sees {'far ' if far else ''}less of the target region than the "
+            f"infeasible initial one ({seen:.1%} < {initial:.1%}): {why}"
+        )
+        need = self.extra.get("initial_clearing_altitude_m")
+        flown = self.initial_altitude_m if self.initial_altitude_m is not None else self.altitude_m
+        if far and need is not None and need > flown:
+            text += (
+                f"; the centred orbit clears from {need:.1f} m AMSL ({need - flown:.1f} m higher): "
+                "allow it with --altitude-range (or a higher --altitude), other radii with "
+                "--radius-range, or a smaller --clearance"
+            )
+        return text
 
     def to_dict(self) -> dict:
         """The ``plan.json`` document (the keys of docs/architecture.md § Planner and Plan)."""

@@ -143,7 +143,8 @@ class RunSpec:
         from geotrack.planner.checks import check_resources  # deferred: Open3D
 
         try:
-            config = self.plan_config(PlanConfig(), method=method, los=los, n_uavs=self.n_uavs)
+            base = PlanConfig(sensor=Sensor())  # a scenario's: scenarios.PAPER_SENSOR
+            config = self.plan_config(base, method=method, los=los, n_uavs=self.n_uavs)
             check_resources(config)
         except InputError as exc:
             named = ("n_uavs",) if "n_uavs" in exc.params else ()

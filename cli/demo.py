@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import click
-from geotrack_cli.console import activity, progress, quiet_option
+from geotrack_cli.console import activity, echo_json, progress, quiet_option
 from geotrack_cli.options import json_option, out_option
 from geotrack_cli.params import finite
 from geotrack_cli.plan import run_plan
@@ -25,7 +25,7 @@ from geotrack_cli.planner_options import plan_options
 
 import geotrack
 from geotrack.errors import InputError
-from geotrack.experiments.demo import DemoStory, track_paired, write_demo_files
+from geotrack.experiments.demo import DemoStory, demo_document, track_paired, write_demo_files
 from geotrack.limits import MAX_DURATION_S
 from geotrack.report.page import write_report
 from geotrack.world.source import WorldSource
@@ -101,21 +101,24 @@ def demo(out: Path, loop_s: float, loop_runs: int, as_json: bool, **options: Any
     planner kept a moving target in view over --loop-runs walks of --loop
     seconds (both strategies on every walk, with the same sensor), with the
     paired difference's 95 % confidence interval. Writes the plan's outputs,
-    demo.json, the walks' tracks.geojson and report.html (the page to open).
+    demo.json (the story and its headline figures), the walks' tracks.geojson
+    and report.html (the page to open); --json prints plan.json with demo.json
+    under "demo".
     """
     buildings, dem = demo_files()
     source = WorldSource.of(buildings=buildings, dem=dem)
-    run = run_plan(source, out, options, DEMO_TARGET, as_json=as_json)
+    run = run_plan(source, out, options, DEMO_TARGET, echo=not as_json)
     plan, world = run.plan, run.world
     tracking, tracks = None, None
-    if loop_s > 0 and not as_json:
+    if loop_s > 0:
         with progress(total=round(2 * loop_s * loop_runs), desc="tracking a moving target") as bar:
             tracking, tracks = track_paired(world, plan, loop_s, loop_runs, progress=bar.update)
     story = DemoStory(plan, tracking)
     with activity("writing report.html"):
         write_demo_files(out, world, story, tracks)
         page = write_report(out, world, plan=plan)
-    if as_json:
+    if as_json:  # plan.json, and the demo's own document (its headline) under "demo"
+        echo_json({**run.document(), "demo": demo_document(story)})
         return
     click.echo("")
     for line in story.lines():

@@ -95,6 +95,7 @@ def run_plan(
     plan_file: Path | None = None,
     as_json: bool = False,
     html: bool = False,
+    echo: bool = True,
     **options: Any,
 ) -> PlanRun:
     """Plan into ``out`` (:func:`geotrack.export.workflow.plan_to_folder`), print the summary
@@ -119,6 +120,8 @@ def run_plan(
         Print ``plan.json`` on stdout instead of the summary.
     html : bool
         Also write ``report.html`` (:func:`geotrack.report.page.write_report`).
+    echo : bool
+        Print the summary or plan.json (``demo --json`` prints its own document).
     **options
         ``roads``, ``no_fly``, ``target_model``, ``mission``, ``off_road``,
         ``road_tolerance_m``, ``basemap`` of :func:`~geotrack.export.workflow.plan_to_folder`.
@@ -150,6 +153,8 @@ def run_plan(
             )
     for message in run.warnings:
         warn(message)
+    if not echo:
+        return run
     if as_json:
         echo_json(run.document())
     else:

@@ -111,8 +111,9 @@ class PlanConfig:
         Minimum 3-D clearance (m) of the orbit over buildings and terrain.
     sensor : Sensor
         Range and elevation limits of the camera (:class:`geotrack.sensor.Sensor`;
-        default :data:`geotrack.sensor.DEFAULT_SENSOR`: 400 m range, elevation 0-90°). The optimisers plan with it
-        and every figure of the plan is scored with it.
+        default :data:`geotrack.sensor.DEFAULT_SENSOR`: 400 m range, elevation
+        0-90°). The optimisers plan with it and every figure of the plan is
+        scored with it.
     unknown : {"blocked", "open"}
         What a line of sight whose ground track leaves ``world.coverage``
         (where the map is known) counts as: not seen (``"blocked"``, the

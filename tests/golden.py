@@ -72,6 +72,10 @@ MC_SPECS = {
     "uav1": {"methods": ("paper",), "los": ("exact", "approx"), "n_uavs": 1},
     "uav2": {"methods": ("paper", "global"), "los": ("exact",), "n_uavs": 2},
 }
+#: The sensor the fixtures were recorded with (the defaults then: no range limit). Issue 25
+#: made geotrack's default camera a 400 m one and the global method the default; the
+#: fixtures name the method and this sensor, so their recorded values still apply.
+RECORDED_SENSOR = geotrack.Sensor()
 #: Keys of plan.json and metrics.json that time the machine.
 TIMING_KEYS = ("timing_s", "replan_time_s", "replan_time_max_s")
 
@@ -103,11 +107,11 @@ def plan_outputs(world) -> dict:
     target = world.to_local(*TARGET_LONLAT)
     out = {}
     for name, options in PLANS.items():
-        p = geotrack.plan(world, target, geotrack.PlanConfig(**options))
+        p = geotrack.plan(world, target, geotrack.PlanConfig(**options, sensor=RECORDED_SENSOR))
         doc = json.loads(json.dumps(plan_document(p)))
         values, _ = visibility_map(
             world,
-            MapSteps.of_waypoints(p.orbit.waypoints(24), SeenOptions()),
+            MapSteps.of_waypoints(p.orbit.waypoints(24), SeenOptions(sensor=RECORDED_SENSOR)),
             MapGrid((*(p.target_xy - 60.0), *(p.target_xy + 60.0)), 10.0),
         )
         out[name] = {
@@ -142,7 +146,7 @@ def montecarlo_outputs() -> dict:
 
 def simulate_outputs(world) -> dict:
     """metrics.json of the fixture mission."""
-    config = geotrack.PlanConfig(n_uavs=2, n_ground=300, seed=0)
+    config = geotrack.PlanConfig(n_uavs=2, n_ground=300, seed=0, sensor=RECORDED_SENSOR)
     start = np.array(world.to_local(*TARGET_LONLAT))
     rng = np.random.default_rng(config.seed)
     track = free_walk(

@@ -28,7 +28,7 @@ from conftest import (
 from geotrack_cli.main import cli
 from pyproj import Transformer
 
-from geotrack import InputError, PlanConfig, World
+from geotrack import InputError, PlanConfig, Sensor, World
 from geotrack.closedloop.walks import free_walk
 from geotrack.los.samples import sample_target
 from geotrack.planner import plan
@@ -60,6 +60,7 @@ def one_sided_world() -> World:
 
 
 ONE_SIDED = PlanConfig(
+    sensor=Sensor(),
     n_ground=300, altitude_m=100.0, clearance_m=20.0, t_opt_s=1.0, target_speed_mps=10.0,
     step_m=10.0,
 )  # fmt: skip

@@ -19,13 +19,13 @@ from conftest import DEFAULT_ORIGIN, box_world, write_box_city, write_dem
 from geotrack_cli.main import cli
 from pyproj import Transformer
 
-from geotrack import PlanConfig, World
+from geotrack import PlanConfig, Sensor, World
 from geotrack.export.figures import plot_map
 from geotrack.orbit import Orbit, even_shifts
 from geotrack.planner import plan
 
 ORIGIN = np.array(DEFAULT_ORIGIN)
-FAST = PlanConfig(n_ground=200, n_theta=36, unknown="open")
+FAST = PlanConfig(n_ground=200, n_theta=36, unknown="open", method="paper", sensor=Sensor())
 # a street canyon: 40 m blocks west, north-east and south-east of the target
 CANYON = [(-60, -80, -20, 80, 40.0), (20, 40, 80, 70, 40.0), (20, -70, 80, -40, 40.0)]
 #: The earlier demo town (tests/data/golden_city/): a low open centre, where the paper's
@@ -102,12 +102,12 @@ def test_the_paper_methods_loss_of_visibility_is_said_and_explained() -> None:
     # of the region (by at least one UAV) than the evenly spaced initial ones
     world = World.from_files(*OPEN_TOWN)
     target = world.to_local(-119.05, 40.85)
-    p = plan(world, target, PlanConfig(n_uavs=2, n_ground=300))
+    p = plan(world, target, PlanConfig(n_uavs=2, n_ground=300, method="paper", sensor=Sensor()))
     assert p.visibility_optimised < p.visibility_initial
     (note,) = [n for n in p.notes if n.startswith("the optimised orbit sees less")]
     assert f"({p.visibility_optimised:.1%} < {p.visibility_initial:.1%})" in note
     assert "step 1 optimises UAV 0's eq. 11 cost" in note
-    g = plan(world, target, PlanConfig(n_uavs=2, n_ground=300, method="global"))
+    g = plan(world, target, PlanConfig(n_uavs=2, n_ground=300, method="global", sensor=Sensor()))
     assert g.visibility_optimised >= g.visibility_initial and g.notes == []
 
 
@@ -139,7 +139,7 @@ def test_an_infeasible_initial_orbit_is_on_the_console(tmp_path: Path) -> None:
 
 def test_the_notes_are_on_the_plan_figure_too() -> None:
     world = World.from_files(*OPEN_TOWN)
-    p = plan(world, world.to_local(-119.05, 40.85), PlanConfig(n_uavs=2, n_ground=300))
+    p = plan(world, world.to_local(-119.05, 40.85), PlanConfig(n_uavs=2, n_ground=300, method="paper", sensor=Sensor()))
     assert p.notes
     title = plot_map(p, world).get_title().replace("\n", " ")
     for note in p.notes:

@@ -25,7 +25,9 @@ from geotrack.sensor import Sensor
 
 CRS = "EPSG:32633"
 ORIGIN = np.array([500_000.0, 4_500_000.0])
-FAST = PlanConfig(n_ground=400)
+#: The paper's method and an unlimited sensor (the defaults before issue 25): the tests
+#: below check the line search and the constraints by hand, without a range limit.
+FAST = PlanConfig(n_ground=400, method="paper", sensor=Sensor())
 
 
 def make_world(boxes, heights, terrain=None, polys=()) -> World:

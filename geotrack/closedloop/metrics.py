@@ -139,7 +139,8 @@ class Simulation:
     crs: str
 
     def metrics(self) -> dict:
-        """The ``metrics.json`` document: per-strategy metrics and the parameters."""
+        """The ``metrics.json`` document: per-strategy metrics, the parameters, and
+        ``warnings`` (:func:`clearance_warnings`)."""
         return {
             "strategies": {
                 name: run.metrics(self.sim_config.dt_s) for name, run in self.runs.items()
@@ -154,7 +155,38 @@ class Simulation:
             "simulation": self.sim_config.to_dict(),
             "plan_config": self.plan_config.to_dict(),
             "sensor": self.plan_config.sensor.to_dict(),
+            "warnings": clearance_warnings(self.runs, self.plan_config.clearance_m),
         }
+
+
+def clearance_warnings(runs: dict[str, StrategyRun], clearance_m: float) -> list[str]:
+    """One sentence per strategy whose UAVs flew closer to an obstacle than ``clearance_m``.
+
+    Parameters
+    ----------
+    runs : dict of str to StrategyRun
+        The logged missions (their ``clearance_m``: each UAV's smallest clearance, m).
+    clearance_m : float
+        The planned clearance (m, ``PlanConfig.clearance_m``).
+
+    Returns
+    -------
+    list of str
+        E.g. ``"closed loop: strategy horizon: UAV 1 came 28.96 m from an obstacle, under
+        the planned clearance of 30 m (...)"``; empty when every UAV kept it.
+    """
+    out = []
+    for name, run in runs.items():
+        if not len(run.clearance_m) or float(run.clearance_m.min()) >= clearance_m:
+            continue
+        uav = int(np.argmin(run.clearance_m))
+        out.append(
+            f"closed loop: strategy {name}: UAV {uav} came {float(run.clearance_m[uav]):.2f} m "
+            f"from an obstacle, under the planned clearance of {clearance_m:g} m (orbits are "
+            "checked when planned, the centred one is not, and the flight onto and between "
+            "them is not)"
+        )
+    return out
 
 
 def loss_durations(seen_any: np.ndarray, dt_s: float) -> np.ndarray:

@@ -8,10 +8,12 @@ writes (then the files written); ``report.html`` shows the same lines from the
 from __future__ import annotations
 
 from geotrack.closedloop.config import REFERENCES
+from geotrack.sensor import Sensor
 
 
 def simulation_summary_lines(metrics: dict) -> list[str]:
-    """One header and one line per strategy: time seen, longest loss, losses, replan time.
+    """One header, one line per strategy (time seen, longest loss, losses, replan time), and
+    the sensor the figures were made with.
 
     Parameters
     ----------
@@ -21,7 +23,8 @@ def simulation_summary_lines(metrics: dict) -> list[str]:
     Returns
     -------
     list of str
-        Fixed-width lines; references (the oracle) marked ``(reference)``.
+        Fixed-width lines; references (the oracle) marked ``(reference)``; the last
+        line ``sensor   <limits>`` (``metrics.json`` ``sensor``).
     """
     rows = [
         f"{'strategy':<29} {'seen':>7} {'longest loss':>13} {'losses':>7} {'mean loss':>10}"
@@ -33,4 +36,6 @@ def simulation_summary_lines(metrics: dict) -> list[str]:
             f"{label:<29} {s['fraction_seen']:>7.1%} {s['longest_loss_s']:>11.1f} s"
             f" {s['n_losses']:>7d} {s['mean_loss_s']:>8.1f} s {s['replan_time_s']:>7.3f} s"
         )
+    sensor = Sensor(**metrics["sensor"]) if "sensor" in metrics else Sensor()
+    rows.append(f"sensor   {sensor.describe()} (seen: the target in view of at least one UAV)")
     return rows

@@ -131,8 +131,45 @@ class DemoStory:
             f"sees {p.visibility_optimised:.0%} ({gain:+.0f} points)",
         ]
         if self.tracking is not None:
-            lines.append(tracking_line(self.tracking))
+            lines.append(f"{tracking_line(self.tracking)}; sensor {cfg.sensor.describe()}")
         return lines
+
+    def headline(self) -> dict:
+        """The figures of :meth:`lines`, JSON-ready (shares 0..1).
+
+        Returns
+        -------
+        dict
+            ``sensor`` (its limits), ``method``, ``circling_seen`` and
+            ``plan_seen`` (the plan's visibility, initial and optimised) and
+            ``tracking`` (None without the closed loop): ``duration_s``,
+            ``n_runs``, ``strategies`` (the two compared), ``tracker_seen`` and
+            ``circling_seen`` (mean fractions of time in view), ``difference``
+            (their paired mean difference), ``ci_low`` / ``ci_high`` (its 95 %
+            interval; None from one run).
+        """
+        p = self.plan
+        tracking = None
+        if self.tracking is not None:
+            m = self.tracking["strategies"]
+            d = m[TRACKER]["vs_centred"]
+            tracking = {
+                "duration_s": self.tracking["evaluation"]["simulation"]["duration_s"],
+                "n_runs": d["n"],
+                "strategies": [TRACKER, BASELINE],
+                "tracker_seen": m[TRACKER]["fraction_seen"]["mean"],
+                "circling_seen": m[BASELINE]["fraction_seen"]["mean"],
+                "difference": d["mean"],
+                "ci_low": d["ci_low"],
+                "ci_high": d["ci_high"],
+            }
+        return {
+            "sensor": p.config.sensor.to_dict(),
+            "method": p.config.method,
+            "circling_seen": float(p.visibility_initial),
+            "plan_seen": float(p.visibility_optimised),
+            "tracking": tracking,
+        }
 
 
 def tracking_line(tracking: dict) -> str:
@@ -170,6 +207,22 @@ def tracking_line(tracking: dict) -> str:
 DEMO_JSON = "demo.json"
 
 
+def demo_document(story: DemoStory) -> dict:
+    """The ``demo.json`` document (also ``geotrack demo --json``'s ``demo``).
+
+    Returns
+    -------
+    dict
+        ``story`` (the lines printed), ``headline`` (:meth:`DemoStory.headline`),
+        ``tracking`` (:func:`track_paired`'s summary, or None) and, with
+        tracking, ``tracking_summary`` (its Markdown table).
+    """
+    doc: dict = {"story": story.lines(), "headline": story.headline(), "tracking": story.tracking}
+    if story.tracking is not None:
+        doc["tracking_summary"] = summary_markdown(story.tracking)
+    return doc
+
+
 def write_demo_files(
     out: str | os.PathLike,
     world: World,
@@ -195,9 +248,7 @@ def write_demo_files(
     dict of str to Path
         The files added (:func:`geotrack.outputs.add_files`).
     """
-    doc: dict = {"story": story.lines(), "tracking": story.tracking}
-    if story.tracking is not None:
-        doc["tracking_summary"] = summary_markdown(story.tracking)
+    doc = demo_document(story)
     writers = {DEMO_JSON: lambda p: write_json(p, doc)}
     if tracks is not None:
         runs = sorted(int(r) for r in tracks["run"].unique())

@@ -15,7 +15,7 @@ counter-clockwise from east, and UAV ``i`` at ``theta_k + phases_rad[i]``.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
@@ -35,7 +35,7 @@ from geotrack.maps.files import (
     write_visibility_geotiff,
     write_visibility_png,
 )
-from geotrack.sensor import Sensor
+from geotrack.sensor import DEFAULT_SENSOR, Sensor
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -210,15 +210,16 @@ class SeenOptions:
     target_height_m : float
         Height of the target above the ground (m).
     sensor : Sensor
-        Range and elevation limits (:class:`~geotrack.sensor.Sensor`): a line of
-        sight outside them is not seen.
+        Range and elevation limits (:class:`~geotrack.sensor.Sensor`; default
+        :data:`~geotrack.sensor.DEFAULT_SENSOR`, 400 m): a line of sight outside
+        them is not seen.
     unknown : {"blocked", "open"}
         A line of sight leaving the World's coverage: not seen, or as ray cast
         (:class:`~geotrack.los.costs.ExactLos`).
     """
 
     target_height_m: float = 1.5
-    sensor: Sensor = field(default_factory=Sensor)
+    sensor: Sensor = DEFAULT_SENSOR
     unknown: UnknownPolicy = "blocked"
 
 

@@ -9,6 +9,7 @@ from geotrack_cli.console import echo_json, quiet_option
 from geotrack_cli.map_options import load_world, world_options
 from geotrack_cli.options import json_option
 
+from geotrack.io.report import LoadReport
 from geotrack.world.source import WorldSource
 from geotrack.world.summary import world_summary
 
@@ -22,7 +23,7 @@ def format_summary(summary: dict[str, Any]) -> str:
     """Human-readable text of :func:`world_summary` (plus ``load_time_s`` when present)."""
     rep = summary["report"]
     lines = [f"sources: {', '.join(rep['sources']) or '-'}"]
-    lines.append(f"read {rep['read']} features, kept {rep['kept']} building polygons")
+    lines.append(LoadReport(read=rep["read"], kept=rep["kept"]).buildings_line())
     for title, key in (
         ("skipped", "skipped"),
         ("repaired", "repaired"),

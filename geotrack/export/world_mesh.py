@@ -117,7 +117,9 @@ def georeference(world: World, path: str | os.PathLike, frame: Frame, n_vertices
         ``file``, ``crs`` (EPSG label or WKT), ``crs_wkt``, ``frame``,
         ``origin`` (m, CRS; add it to a local vertex), ``origin_lonlat``
         (degrees), ``axes``, ``units``, ``vertical``, ``n_vertices``,
-        ``n_triangles``.
+        ``n_triangles``, ``coverage_wkt`` (the World's coverage, where its
+        obstacle data is known: WKT in absolute CRS coordinates, m; a mesh
+        read back knows its obstacles there only, not over all its terrain).
     """
     suffix = Path(path).suffix.lower()
     lon, lat = world.to_lonlat(world.origin[0], world.origin[1])
@@ -142,6 +144,7 @@ def georeference(world: World, path: str | os.PathLike, frame: Frame, n_vertices
         "vertical": "z above the DEM's vertical datum (mean sea level); 0 = ground without a DEM",
         "n_vertices": int(n_vertices),
         "n_triangles": int(world.n_triangles),
+        "coverage_wkt": world.coverage.wkt,
     }
 
 

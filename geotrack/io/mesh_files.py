@@ -76,12 +76,17 @@ class Georeference:
         The file's up axis.
     how : str
         Where this came from (for the report).
+    known : shapely geometry or None
+        Where the mesh's obstacles are known (m, absolute ``crs`` coordinates):
+        the sidecar's ``coverage_wkt`` (the coverage of the World a geotrack
+        mesh was made from); None: the mesh's own extent.
     """
 
     crs: CRS
     origin: NDArray[np.float64]
     up: str
     how: str
+    known: shapely.Geometry | None = None
 
 
 def georeference(
@@ -141,11 +146,12 @@ def georeference(
         placed = np.zeros(3) if meta.get("frame") == "absolute" else np.asarray(meta["origin"])
         placed = placed.astype(np.float64).reshape(3)
         axes = str(meta.get("axes", ""))
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+        known = shapely.from_wkt(meta["coverage_wkt"]) if "coverage_wkt" in meta else None
+    except (OSError, ValueError, KeyError, TypeError, shapely.errors.GEOSException) as exc:
         raise InputError(f"{sidecar}: not a mesh georeference sidecar ({exc!r})") from None
     sidecar_up = "y" if "y = up" in axes else "z" if axes else default_up
     return Georeference(
-        require_projected(frame, str(sidecar)), placed, up or sidecar_up, f"{sidecar.name}"
+        require_projected(frame, str(sidecar)), placed, up or sidecar_up, f"{sidecar.name}", known
     )
 
 
@@ -217,7 +223,8 @@ def mesh_layer(
     Returns
     -------
     layer : ObstacleLayer
-        ``name="mesh"``; extent the convex hull of its vertices.
+        ``name="mesh"``; extent the convex hull of its vertices (within the
+        sidecar's ``coverage_wkt`` when it has one).
     crs : pyproj.CRS
         The CRS of the layer (``world_crs`` when given).
     """
@@ -233,11 +240,16 @@ def mesh_layer(
             target = estimate_utm_crs(lon, lat, lon, lat)
         else:
             target = georef.crs
+    known = georef.known
     if target != georef.crs:
         t = Transformer.from_crs(georef.crs, target, always_xy=True)
         vertices[:, 0], vertices[:, 1] = t.transform(vertices[:, 0], vertices[:, 1])
+        if known is not None:
+            known = shapely.transform(known, lambda xy: np.column_stack(t.transform(*xy.T)))
     used = vertices[np.unique(triangles)]
     extent = shapely.convex_hull(shapely.multipoints(used[:, :2]))
+    if known is not None:  # a geotrack mesh: where the World it was made from was known
+        extent = shapely.intersection(extent, known)
     report.sources.append(str(path))
     report.note(
         f"mesh {Path(path).name}: {len(triangles):,} triangles, placed by {georef.how}, "

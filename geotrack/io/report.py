@@ -95,8 +95,25 @@ class LoadReport:
             "notes": list(self.notes),
         }
 
+    def buildings_line(self) -> str:
+        """What was read and kept: vector features and building polygons, or (no vector
+        features read) the footprints the 3-D layers gave.
+
+        >>> r = LoadReport(read=357, kept=357)
+        >>> r.buildings_line()
+        'read 357 features, kept 357 building polygons'
+        >>> LoadReport(kept=159).buildings_line().split(" (")[0]
+        'no vector features read; 159 footprints from the 3-D layers'
+        """
+        if self.read == 0 and self.kept:
+            return (
+                f"no vector features read; {self.kept} footprints from the 3-D layers (a mesh "
+                "gives one per raised area: touching buildings share one)"
+            )
+        return f"read {self.read} features, kept {self.kept} building polygons"
+
     def __str__(self) -> str:
-        lines = [f"read {self.read} features, kept {self.kept} building polygons"]
+        lines = [self.buildings_line()]
         for title, counts in (
             ("skipped", self.skipped),
             ("repaired", self.repaired),

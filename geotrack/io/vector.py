@@ -325,6 +325,7 @@ def read_buildings(
         count_read=True,
     )
     target = _target_crs(crs, raw)
+    file_crs = raw.crs
     raw = raw.to_crs(target)
     hull = shapely.convex_hull(shapely.multipoints(shapely.get_coordinates(raw.geometry.values)))
     buildings = _clean(raw, POLYGONAL, "polygon", report)
@@ -337,9 +338,26 @@ def read_buildings(
     for column in heights.columns:
         buildings[column] = heights[column]
     report.kept += len(buildings)
-    report.note(f"{source.name}: CRS {crs_label(target, short=True)}")
+    report.note(crs_note(source.name, file_crs, target))
     buildings.attrs["read_extent"] = hull
     return buildings
+
+
+def crs_note(name: str, file_crs: object, world_crs: object) -> str:
+    """The note of a file's CRS and the World CRS its features were reprojected to.
+
+    >>> crs_note("city.geojson", "EPSG:4326", "EPSG:32611")
+    'city.geojson: CRS EPSG:4326, reprojected to the World CRS EPSG:32611'
+    >>> crs_note("city.gpkg", "EPSG:32611", "EPSG:32611")
+    'city.gpkg: CRS EPSG:32611 (the World CRS)'
+    """
+    mine, world = CRS.from_user_input(file_crs), CRS.from_user_input(world_crs)
+    if mine == world:
+        return f"{name}: CRS {crs_label(mine, short=True)} (the World CRS)"
+    return (
+        f"{name}: CRS {crs_label(mine, short=True)}, reprojected to the World CRS "
+        f"{crs_label(world, short=True)}"
+    )
 
 
 def read_roads(

@@ -370,6 +370,6 @@ def map_summary_lines(summary: Mapping[str, Any], steps: Mapping[str, Any]) -> l
     )
     return [
         f"map      {cols} x {rows} cells at {summary['resolution_m']:g} m "
-        f"({summary['crs']}), {summary['nodata_fraction']:.1%} nodata (buildings, no DEM)",
+        f"({summary['crs']}), {summary['nodata_fraction']:.1%} nodata (inside buildings or outside the DEM)",
         f"seen     mean {mean} {unit} per ground cell{fleet}",
     ]

@@ -12,6 +12,7 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 import geopandas as gpd
 import numpy as np
@@ -250,7 +251,9 @@ class World(FoliageSight, CoverageQueries):
                 f"{terrain.dx:g} x {terrain.dy:g} m, ground {lo:.1f} to {hi:.1f} m"
             )
         for name, layer in self.layers.items():
-            report.note(f"{name} {layer.source}: {len(layer):,} triangles")
+            said = f"{name} {Path(layer.source).name}: {len(layer):,} triangles"
+            if not any(note.startswith(said) for note in report.notes):  # the reader's, once
+                report.note(f"{name} {layer.source}: {len(layer):,} triangles")
 
     @staticmethod
     def _with_ground(

@@ -112,14 +112,18 @@ def raster_window(
 
 
 def _crop(grid: Terrain, rasters: Mapping) -> Terrain:
-    """``grid`` cropped to the raster window of :meth:`World.from_files` (noted)."""
+    """``grid`` cropped to the raster window of :meth:`World.from_files` (noted when the
+    crop removed nodes; a window covering the whole grid leaves it, and says nothing)."""
     window = rasters["bbox"]
     if window is None:
         return grid
+    rows, cols = grid.z.shape
     grid = grid.crop(*bbox_in_crs(window, rasters["bbox_crs"], grid.crs))
-    rasters["report"].note(
-        f"{grid.source}: cropped to {rasters['area']}, {grid.z.shape[1]} x {grid.z.shape[0]} nodes"
-    )
+    if grid.z.shape != (rows, cols):
+        rasters["report"].note(
+            f"{grid.source}: cropped to {rasters['area']}, {grid.z.shape[1]} x "
+            f"{grid.z.shape[0]} of its {cols} x {rows} nodes"
+        )
     return grid
 
 

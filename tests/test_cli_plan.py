@@ -150,10 +150,12 @@ def test_same_seed_same_plan(city: dict[str, Path]) -> None:
 
 
 def test_target_in_a_projected_crs_gives_the_same_plan(city: dict[str, Path]) -> None:
+    # The paper's method: the two targets differ by float rounding (3e-10 m), which can flip
+    # a float32 ray cast and, through the global method's many candidates, its optimum.
     a, b = city["dir"] / "a", city["dir"] / "b"
-    assert run(*plan_args(city, a)).exit_code == 0
+    assert run(*plan_args(city, a, "--method", "paper")).exit_code == 0
     xy = f"{ORIGIN[0]},{ORIGIN[1]}"
-    result = run(*plan_args(city, b, "--target-crs", CRS, target=xy))
+    result = run(*plan_args(city, b, "--method", "paper", "--target-crs", CRS, target=xy))
     assert result.exit_code == 0, result.output
     da, db = _without_timing(a / "plan.json"), _without_timing(b / "plan.json")
     assert db["target"]["x"] == pytest.approx(da["target"]["x"], abs=1e-6)
@@ -209,10 +211,13 @@ def test_infeasible_altitude_says_what_would_clear(city: dict[str, Path]) -> Non
     out = city["dir"] / "o"
     line = _one_line_error(run(*plan_args(city, out, "--altitude", "10")))
     m = re.search(
-        r"needs at least ([0-9.]+) m AMSL \(([0-9.]+) m above the target's ground\)", line
+        r"needs at least ([0-9.]+) m AMSL \(([0-9.]+) m above the target's ground: the "
+        r"highest surface within 30 m of it, ([0-9.]+) m, plus 30 m and a 1 m check margin\)",
+        line,
     )
     assert m is not None, line
-    amsl, agl = float(m.group(1)), float(m.group(2))
+    amsl, agl, top = float(m.group(1)), float(m.group(2)), float(m.group(3))
+    assert amsl == pytest.approx(top + 30.0 + 1.0, abs=0.11)  # the three terms, as printed
     assert amsl - agl == pytest.approx(GROUND(0.0, 0.0), abs=0.11)
     assert amsl > 40.0 + 30.0 + GROUND(-60.0, 80.0) - 0.5  # roof + clearance, at least
     assert not out.exists()

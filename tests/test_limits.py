@@ -195,7 +195,7 @@ def test_run_spec_checks_its_planner_settings_like_plan_config() -> None:
 def test_the_plan_memory_estimate_grows_with_every_size_and_refuses_what_does_not_fit(
     monkeypatch,
 ) -> None:
-    base = PlanConfig(n_uavs=2, method="global")
+    base = PlanConfig(n_uavs=2, method="global", sensor=Sensor())  # no range limit: the least
     estimate = plan_memory_bytes(base)
     limited = {"sensor": Sensor(max_range_m=1e3)}
     for change in ({"n_theta": 144}, {"n_ground": 2000}, {"radius_m": 300.0}, limited):

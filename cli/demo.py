@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import click
-from geotrack_cli.console import activity, echo_json, progress, quiet_option
+from geotrack_cli.console import activity, echo_json, progress, quiet_option, warn
 from geotrack_cli.options import json_option, out_option
 from geotrack_cli.params import finite
 from geotrack_cli.plan import run_plan
@@ -113,6 +113,8 @@ def demo(out: Path, loop_s: float, loop_runs: int, as_json: bool, **options: Any
     if loop_s > 0:
         with progress(total=round(2 * loop_s * loop_runs), desc="tracking a moving target") as bar:
             tracking, tracks = track_paired(world, plan, loop_s, loop_runs, progress=bar.update)
+    for message in [] if tracking is None else tracking["warnings"]:
+        warn(message)
     story = DemoStory(plan, tracking)
     with activity("writing report.html"):
         write_demo_files(out, world, story, tracks)

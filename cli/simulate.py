@@ -26,6 +26,7 @@ from geotrack_cli.console import (
     progress,
     progress_enabled,
     quiet_option,
+    warn,
 )
 from geotrack_cli.map_options import load_world, world_options
 from geotrack_cli.options import (
@@ -311,6 +312,8 @@ def simulate_command(
             )
             if html:
                 result.paths["report"] = _write_report(out, world)
+            for message in result.metrics.get("warnings", []):
+                warn(message)
             if as_json:
                 echo_json(result.metrics)
             else:
@@ -331,6 +334,8 @@ def simulate_command(
             files = write_outputs(sim, world, folder, animation=gif, progress=frame_counter(bar))
     if html:
         files["report"] = _write_report(out, world)
+    for message in sim.metrics()["warnings"]:
+        warn(message)
     if as_json:
         echo_json(sim.metrics())
     else:

@@ -282,7 +282,7 @@ def visibility(
     if as_json:
         echo_json(summary)
         return
-    lines = map_summary_lines(summary, steps.step_tags())
+    lines = map_summary_lines(summary, {**steps.tags, **steps.step_tags()})  # the GeoTIFF's
     click.echo(
         "\n".join(lines) + "\n"
         f"time     {summary['seconds']:.2f} s ({summary['method']}: {summary['rays']:,} rays "

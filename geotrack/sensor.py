@@ -241,7 +241,6 @@ class TargetBounds:
         return h_min, h_max, float(u[:, 2].min()) - self.z_max, float(u[:, 2].max()) - self.z_min
 
 
-
 #: Slant range (m) of geotrack's default camera.
 DEFAULT_RANGE_M = 400.0
 #: geotrack's default camera: a 400 m slant range, elevation 0-90°. ``PlanConfig.sensor``
@@ -249,6 +248,7 @@ DEFAULT_RANGE_M = 400.0
 #: library's plans, closed loop and maps) all use it unless told otherwise; the
 #: Monte-Carlo keeps the paper's sensor, with no range limit (``Sensor()``).
 DEFAULT_SENSOR = Sensor(max_range_m=DEFAULT_RANGE_M)
+
 
 @njit(cache=True, nogil=True)
 def in_range_pair(ux, uy, uz, tx, ty, tz, r2):

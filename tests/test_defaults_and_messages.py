@@ -19,10 +19,10 @@ from __future__ import annotations
 import json
 import math
 import re
-import warnings
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 import rasterio
 from click.testing import CliRunner
@@ -34,7 +34,7 @@ from geotrack.closedloop import SimConfig, simulate
 from geotrack.closedloop.metrics import StrategyRun, clearance_warnings
 from geotrack.closedloop.summary import simulation_summary_lines
 from geotrack.closedloop.walks import free_walk
-from geotrack.errors import GeotrackWarning
+from geotrack.experiments.evaluation.report import clearance_summary
 from geotrack.experiments.scenarios import random_scenario
 from geotrack.export.world_mesh import write_world_mesh
 from geotrack.maps.orbits import map_summary_lines
@@ -155,9 +155,7 @@ def test_the_demo_headline_is_saved_and_in_json(tmp_path: Path) -> None:
 
 def test_the_simulate_table_names_its_sensor() -> None:
     metrics = {"strategies": {}, "sensor": {"max_range_m": 250.0}}
-    assert simulation_summary_lines(metrics)[-1].startswith(
-        "sensor   range 250 m, elevation 0-90°"
-    )
+    assert simulation_summary_lines(metrics)[-1].startswith("sensor   range 250 m, elevation 0-90°")
 
 
 def _run(name: str, clearance: list[float]) -> StrategyRun:
@@ -180,12 +178,9 @@ def test_flying_closer_than_the_clearance_is_a_warning() -> None:
     cfg = PlanConfig(radius_m=120.0, altitude_m=40.0, n_ground=50, n_theta=12, clearance_m=30.0)
     start = np.array(DEFAULT_ORIGIN, dtype=float)
     track = free_walk(world, start, 10.0, 0.01, np.random.default_rng(0), margin_m=0.0)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        sim = simulate(world, track, cfg, SimConfig(duration_s=10.0), ("centred",))
-    said = [str(w.message) for w in caught if issubclass(w.category, GeotrackWarning)]
-    assert said == sim.metrics()["warnings"] and len(said) == 1
-    came = float(re.search(r"came ([0-9.]+) m", said[0]).group(1))
+    sim = simulate(world, track, cfg, SimConfig(duration_s=10.0), ("centred",))
+    (said,) = sim.metrics()["warnings"]
+    came = float(re.search(r"came ([0-9.]+) m", said).group(1))
     assert 11.0 <= came <= 12.0 + 0.1  # the wall, 12 m out; the target's drift moves the orbit
 
 
@@ -194,6 +189,11 @@ def test_the_visibility_nodata_wording() -> None:
                "mean": 0.5, "nodata_fraction": 0.25}  # fmt: skip
     (line, _) = map_summary_lines(summary, {})
     assert line.endswith("25.0% nodata (inside buildings or outside the DEM)")
+    # the sensor, from the GeoTIFF's tags (text), or from the steps' own
+    tags = {"min_elevation_deg": "5.0", "max_elevation_deg": "90.0"}
+    assert map_summary_lines(summary, tags)[-1] == "sensor   unlimited range, elevation 5-90°"
+    tags = {"max_range_m": 400.0, "min_elevation_deg": 0.0, "max_elevation_deg": 90.0}
+    assert map_summary_lines(summary, tags)[-1] == "sensor   range 400 m, elevation 0-90°"
 
 
 @needs_demo
@@ -230,3 +230,19 @@ def test_a_mesh_read_back_keeps_the_coverage_and_says_what_it_read(tmp_path: Pat
     assert len(said) == 1, back.report.notes
     first = str(back.report).splitlines()[0]
     assert first.startswith("no vector features read; ") and "footprints from the 3-D" in first
+
+
+def test_the_evaluation_sums_up_its_clearance_warnings() -> None:
+    rows = pd.DataFrame(
+        {
+            "run": [0, 0, 1, 1, 2, 2],
+            "strategy": ["centred", "horizon"] * 3,
+            "min_clearance_m": [31.0, 30.0, 28.34, 29.5, 29.9, 40.0],
+        }
+    )
+    (line,) = clearance_summary(rows, 30.0)
+    assert line.startswith(
+        "closed loop: in 2 of 3 runs a UAV came closer to an obstacle than the planned "
+        "clearance of 30 m (closest 28.34 m, strategy centred, run 1)"
+    )
+    assert clearance_summary(rows, 28.0) == []

@@ -27,7 +27,6 @@ Strategies, all on the same target track:
 from __future__ import annotations
 
 import time
-import warnings
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -36,13 +35,13 @@ import numpy as np
 from geotrack.closedloop import strategies
 from geotrack.closedloop.config import STRATEGIES, SimConfig
 from geotrack.closedloop.flight import FlightState, fly
-from geotrack.closedloop.metrics import Simulation, StrategyRun, clearance_warnings
+from geotrack.closedloop.metrics import Simulation, StrategyRun
 from geotrack.closedloop.observation import TargetEstimate
 from geotrack.closedloop.strategies.base import Situation
 from geotrack.closedloop.strategies.planner_orbits import centred_orbit
 from geotrack.config import PlanConfig
 from geotrack.crs import crs_label
-from geotrack.errors import GeotrackWarning, InputError
+from geotrack.errors import InputError
 from geotrack.io.tracks import TargetTrack
 from geotrack.limits import check_memory, memory_budget
 from geotrack.los.sensing import seen
@@ -328,6 +327,4 @@ def simulate(
     runs = {
         s: run_strategy(world, track, s, plan_config, sim, progress=progress) for s in strategies
     }
-    for message in clearance_warnings(runs, plan_config.clearance_m):
-        warnings.warn(GeotrackWarning(message), stacklevel=2)
     return Simulation(track, runs, plan_config, sim, crs_label(world.crs))

@@ -182,11 +182,16 @@ def clearance_warnings(runs: dict[str, StrategyRun], clearance_m: float) -> list
         uav = int(np.argmin(run.clearance_m))
         out.append(
             f"closed loop: strategy {name}: UAV {uav} came {float(run.clearance_m[uav]):.2f} m "
-            f"from an obstacle, under the planned clearance of {clearance_m:g} m (orbits are "
-            "checked when planned, the centred one is not, and the flight onto and between "
-            "them is not)"
+            f"from an obstacle, under the planned clearance of {clearance_m:g} m {CLEARANCE_WHY}"
         )
     return out
+
+
+#: Why a UAV of the closed loop may fly closer to an obstacle than the planned clearance.
+CLEARANCE_WHY = (
+    "(orbits are checked when planned, the centred one is not, and the flight onto and "
+    "between them is not)"
+)
 
 
 def loss_durations(seen_any: np.ndarray, dt_s: float) -> np.ndarray:

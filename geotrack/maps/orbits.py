@@ -342,7 +342,7 @@ def map_summary(values: np.ndarray) -> dict[str, Any]:
 
 
 def map_summary_lines(summary: Mapping[str, Any], steps: Mapping[str, Any]) -> list[str]:
-    """The map's two lines for people (``geotrack visibility`` and its report).
+    """The map's lines for people (``geotrack visibility`` and its report).
 
     Parameters
     ----------
@@ -350,13 +350,15 @@ def map_summary_lines(summary: Mapping[str, Any], steps: Mapping[str, Any]) -> l
         ``crs``, ``resolution_m``, ``mode`` and :func:`map_summary`'s keys.
     steps : mapping
         ``n_uavs``, ``n_steps`` and ``step`` (``"waypoint"`` | ``"time step"``),
-        as :meth:`geotrack.maps.steps.MapSteps.step_tags` (GeoTIFF tags: text is read too);
-        without them the second line names no steps.
+        as :meth:`geotrack.maps.steps.MapSteps.step_tags`, and the sensor's
+        :func:`sensor_tags` (the GeoTIFF's tags: text is read too); without
+        them the second line names no steps and no sensor line is given.
 
     Returns
     -------
     list of str
-        ``map ...`` (cells, resolution, CRS, nodata) and ``seen ...`` (the mean).
+        ``map ...`` (cells, resolution, CRS, nodata), ``seen ...`` (the mean)
+        and ``sensor ...`` (its limits).
     """
     rows, cols = summary["shape"]
     count = summary["mode"] == "count"
@@ -370,6 +372,18 @@ def map_summary_lines(summary: Mapping[str, Any], steps: Mapping[str, Any]) -> l
     )
     return [
         f"map      {cols} x {rows} cells at {summary['resolution_m']:g} m "
-        f"({summary['crs']}), {summary['nodata_fraction']:.1%} nodata (inside buildings or outside the DEM)",
+        f"({summary['crs']}), {summary['nodata_fraction']:.1%} nodata "
+        "(inside buildings or outside the DEM)",
         f"seen     mean {mean} {unit} per ground cell{fleet}",
+        *([] if "min_elevation_deg" not in steps else [f"sensor   {_tagged_sensor(steps)}"]),
     ]
+
+
+def _tagged_sensor(tags: Mapping[str, Any]) -> str:
+    """The sensor of a map's tags (:func:`sensor_tags`; GeoTIFF tags are text) for people."""
+    limit = tags.get("max_range_m")
+    return Sensor(
+        None if limit in (None, "None") else float(limit),
+        float(tags["min_elevation_deg"]),
+        float(tags.get("max_elevation_deg", 90.0)),
+    ).describe()

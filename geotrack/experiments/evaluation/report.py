@@ -23,6 +23,7 @@ import pandas as pd
 
 from geotrack.batch.checkpoints import RUN_JSON, is_checkpoint, is_scratch
 from geotrack.closedloop.config import REFERENCES
+from geotrack.closedloop.metrics import CLEARANCE_WHY
 from geotrack.closedloop.plots import COLOURS
 from geotrack.experiments.evaluation.spec import BASELINE, EvaluationSpec, jsonable, load_world
 from geotrack.experiments.stats import CI_METHOD, mean_interval, paired_difference
@@ -83,7 +84,8 @@ def summarise(table: pd.DataFrame, spec: EvaluationSpec) -> dict:
         :data:`MEAN_METRICS`, ``replan_time_s`` (mean, p50, p95, max over
         every replan), ``horizon_gap_closed`` (the share of the centred ->
         oracle gap in mean fraction seen that horizon closes, when all three
-        were flown), ``evaluation`` (the spec).
+        were flown), ``warnings`` (:func:`clearance_summary`), ``evaluation``
+        (the spec).
     """
     ok = table[table["status"] == "ok"]
     per_run = ok.groupby("run")["strategy"].nunique()
@@ -126,8 +128,39 @@ def summarise(table: pd.DataFrame, spec: EvaluationSpec) -> dict:
     if {"centred", "horizon", "oracle"} <= set(wide) and len(wide):
         c, h, o = (float(wide[s].mean()) for s in ("centred", "horizon", "oracle"))
         doc["horizon_gap_closed"] = (h - c) / (o - c) if o != c else None
+    doc["warnings"] = clearance_summary(ok, spec.plan_config.clearance_m)
     doc["evaluation"] = spec.to_dict()
     return cast("dict", jsonable(doc))
+
+
+def clearance_summary(rows: pd.DataFrame, clearance_m: float) -> list[str]:
+    """One sentence when UAVs of some runs flew closer to an obstacle than ``clearance_m``.
+
+    Parameters
+    ----------
+    rows : DataFrame
+        The flown runs (``run``, ``strategy``, ``min_clearance_m``: the smallest
+        clearance of the run's UAVs, m).
+    clearance_m : float
+        The planned clearance (m).
+
+    Returns
+    -------
+    list of str
+        E.g. ``"closed loop: in 7 of 10 runs a UAV came closer to an obstacle than the
+        planned clearance of 30 m (closest 28.34 m, strategy centred, run 3) (...)"``;
+        empty when none did.
+    """
+    close = rows[rows["min_clearance_m"] < clearance_m]
+    if not len(close):
+        return []
+    worst = close.loc[close["min_clearance_m"].idxmin()]
+    return [
+        f"closed loop: in {close['run'].nunique()} of {rows['run'].nunique()} runs a UAV came "
+        f"closer to an obstacle than the planned clearance of {clearance_m:g} m (closest "
+        f"{float(worst['min_clearance_m']):.2f} m, strategy {worst['strategy']}, run "
+        f"{int(worst['run'])}) {CLEARANCE_WHY}"
+    ]
 
 
 # ---------------------------------------------------------------------- outputs

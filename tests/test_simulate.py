@@ -38,6 +38,7 @@ from geotrack.closedloop.strategies.planner_orbits import centred_orbit
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.io.roads import RoadNetwork
+from geotrack.sensor import Sensor
 from geotrack.world import World
 from geotrack.world.open_ground import open_ground_near
 
@@ -145,7 +146,7 @@ def test_motion_samples_on_roads_stay_on_the_roads(tmp_path):
 def test_no_obstacles_every_strategy_sees_all_the_time(tmp_path):
     world = World.from_files(dem=write_dem(tmp_path, lambda x, y: 0 * x, (-600, -600, 600, 600)))
     track = free_walk(world, ORIGIN, 40.0, 15.0, np.random.default_rng(0))
-    cfg = PlanConfig(n_uavs=2, **FAST)
+    cfg = PlanConfig(n_uavs=2, sensor=Sensor(), **FAST)  # no range limit: nothing to lose
     sim = simulate(world, track, cfg, SimConfig(duration_s=40.0))
     for name, m in sim.metrics()["strategies"].items():
         assert m["fraction_seen"] == 1.0, name

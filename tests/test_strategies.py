@@ -95,7 +95,7 @@ def test_horizon_keeps_the_current_orbit_when_nothing_is_gained(tmp_path):
     """Open flat ground, no range limit: every candidate sees the target all the time."""
     world = World.from_files(dem=write_dem(tmp_path, lambda x, y: 0 * x, (-900, -900, 900, 900)))
     track = TargetTrack.at_speed(ORIGIN + np.array([[0.0, 0.0], [400.0, 300.0]]), 12.0)
-    cfg = PlanConfig(n_uavs=2, **FAST)
+    cfg = PlanConfig(n_uavs=2, sensor=Sensor(), **FAST)
     run = simulate(world, track, cfg, SimConfig(duration_s=40.0), ("horizon",)).runs["horizon"]
     assert run.seen.all()
     np.testing.assert_allclose(run.centres_xy, ORIGIN[None].repeat(len(run.centres_xy), 0))

@@ -4,15 +4,15 @@
 candidate orbit is scored on the same target samples, seeded by
 ``config.seed``), then
 
-- ``method="paper"`` (Kim & Kim): step 1 (eq. 20) — from the orbit centred on
+- ``method="paper"`` (Kim & Kim, the faithful baseline): step 1 (eq. 20) — from the orbit centred on
   the target, ``e_worst`` points from the centre to its worst waypoint; the
   centre moves by constant steps ``Δr`` along ``+e_worst`` while the eq. 11
   cost of UAV 0 improves, along ``-e_worst`` instead when the first step
   worsens it, and stops when a step does not improve. Step 2 (eq. 23) then
   chooses the phases of the ``n`` UAVs on that orbit minimising
   ``sum_k min_i f[k + s_i]``.
-- ``method="global"``: coarse grid of centres (and radii, when
-  ``config.radius_range_m`` is set) over the disc of radius
+- ``method="global"`` (the default): coarse grid of centres (and radii and
+  altitudes, when ``config.radius_range_m`` / ``altitude_range_m`` are set) over the disc of radius
   ``config.search_radius_m`` (default ``radius_m``) around the target, scored
   on the first :data:`~geotrack.planner.search.COARSE_SAMPLES` samples with the phases optimised
   jointly; compass pattern search from the best grid points and from the

@@ -96,22 +96,22 @@ def plan(
     Examples
     --------
     Two UAVs over the demo city of ``data/`` (run from the repository's root),
-    with the demo's camera (400 m range):
+    with geotrack's default camera (400 m range) and method (global):
 
     >>> import geotrack
     >>> world = geotrack.World.from_files("data/demo_city.geojson", "data/demo_dem.tif")
     >>> target = world.to_local(-119.05, 40.85)  # the downtown square
-    >>> config = geotrack.PlanConfig(n_uavs=2, n_ground=300, sensor=geotrack.Sensor(400.0))
-    >>> p = plan(world, target, config)
-    >>> p.n_uavs, p.to_dict()["cost"]["definition"]
-    (2, 'eq23')
+    >>> config = geotrack.PlanConfig(n_uavs=2, n_ground=300)
+    >>> g = plan(world, target, config)  # the joint cost
+    >>> g.n_uavs, g.to_dict()["cost"]["definition"], g.config.sensor.max_range_m
+    (2, 'eq23', 400.0)
+    >>> f"seen {g.visibility_initial:.1%} -> {g.visibility_optimised:.1%}", g.notes
+    ('seen 76.5% -> 96.4%', [])
+    >>> p = plan(world, target, config.replace(method="paper"))  # Kim & Kim's
     >>> bool(p.cost_eq23_optimised <= p.cost_eq23_initial)  # what the paper's method minimises
     True
     >>> f"seen {p.visibility_initial:.1%} -> {p.visibility_optimised:.1%}", p.notes
     ('seen 76.5% -> 96.0%', [])
-    >>> g = plan(world, target, config.replace(method="global"))  # the joint cost
-    >>> f"seen {g.visibility_initial:.1%} -> {g.visibility_optimised:.1%}", g.notes
-    ('seen 76.5% -> 96.4%', [])
     """
     t0 = time.perf_counter()
     config = PlanConfig() if config is None else config

@@ -139,7 +139,11 @@ def test_an_infeasible_initial_orbit_is_on_the_console(tmp_path: Path) -> None:
 
 def test_the_notes_are_on_the_plan_figure_too() -> None:
     world = World.from_files(*OPEN_TOWN)
-    p = plan(world, world.to_local(-119.05, 40.85), PlanConfig(n_uavs=2, n_ground=300, method="paper", sensor=Sensor()))
+    p = plan(
+        world,
+        world.to_local(-119.05, 40.85),
+        PlanConfig(n_uavs=2, n_ground=300, method="paper", sensor=Sensor()),
+    )
     assert p.notes
     title = plot_map(p, world).get_title().replace("\n", " ")
     for note in p.notes:

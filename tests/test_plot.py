@@ -154,7 +154,9 @@ def test_map_draws_the_buildings_in_view_shaded_by_height(wall_world: World) -> 
 
 def test_map_shows_a_larger_initial_orbit_whole(wall_world: World) -> None:
     # a radius search ended on 60 m; the centred orbit of the configured 150 m must fit
-    plan = dataclasses.replace(wall_plan(radius_range_m=(50.0, 150.0), turn_radius_m=50.0), radius_m=60.0)
+    plan = dataclasses.replace(
+        wall_plan(radius_range_m=(50.0, 150.0), turn_radius_m=50.0), radius_m=60.0
+    )
     ax = plot_map(plan, wall_world)
     (initial,) = [line for line in ax.get_lines() if line.get_label() == "initial orbit"]
     np.testing.assert_allclose(np.hypot(initial.get_xdata(), initial.get_ydata()), 150.0)

@@ -190,7 +190,8 @@ def test_visibility_html_beside_the_map(tmp_path: Path):
     assert r.exit_code == 0, r.output
     printed = r.output.strip().splitlines()
     data = page_data(tmp_path / "map.html")
-    assert data["headline"] == printed[:2]  # map and seen lines
+    assert data["headline"] == printed[:3]  # map, seen and sensor lines
+    assert printed[2] == "sensor   range 400 m, elevation 0-90°"  # the default camera
     assert data["raster"]["legend"]["label"].startswith("share of the steps")
     assert data["map"]["buildings"]["features"]
 

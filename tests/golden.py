@@ -146,7 +146,9 @@ def montecarlo_outputs() -> dict:
 
 def simulate_outputs(world) -> dict:
     """metrics.json of the fixture mission."""
-    config = geotrack.PlanConfig(n_uavs=2, n_ground=300, seed=0, sensor=RECORDED_SENSOR)
+    config = geotrack.PlanConfig(
+        n_uavs=2, n_ground=300, seed=0, method="paper", sensor=RECORDED_SENSOR
+    )
     start = np.array(world.to_local(*TARGET_LONLAT))
     rng = np.random.default_rng(config.seed)
     track = free_walk(

@@ -153,7 +153,9 @@ def test_replan_and_visibility_keep_the_sensor_and_the_coverage(city: dict[str, 
     gpd.GeoDataFrame(geometry=[known], crs=CRS).to_file(d / "known.geojson")
     limits = ["--max-range", "150", "--min-elevation", "10", "--max-elevation", "85"]
     extra = [*limits, "--coverage", d / "known.geojson", "--unknown", "blocked"]
-    result = run(*plan_args(city, d / "first", *extra))
+    # the paper's orbit stays by the target, half over the unknown east; the global method
+    # would move it off the unknown side, where the policy changes nothing on the map
+    result = run(*plan_args(city, d / "first", *extra, "--method", "paper"))
     assert result.exit_code == 0, result.output
     planned = d / "first" / "plan.json"
     doc = json.loads(planned.read_text())

@@ -14,6 +14,8 @@ from typing import TYPE_CHECKING, Any
 
 import geopandas as gpd
 import numpy as np
+import rasterio
+import rasterio.errors
 import shapely
 from pyproj import CRS
 
@@ -113,18 +115,32 @@ def raster_window(
 
 def _crop(grid: Terrain, rasters: Mapping) -> Terrain:
     """``grid`` cropped to the raster window of :meth:`World.from_files` (noted when the
-    crop removed nodes; a window covering the whole grid leaves it, and says nothing)."""
+    window did not hold the whole file; a window holding it leaves it, and says nothing)."""
     window = rasters["bbox"]
     if window is None:
         return grid
     rows, cols = grid.z.shape
     grid = grid.crop(*bbox_in_crs(window, rasters["bbox_crs"], grid.crs))
-    if grid.z.shape != (rows, cols):
+    if grid.z.shape != (rows, cols) or not _window_holds_file(window, rasters["bbox_crs"], grid):
         rasters["report"].note(
             f"{grid.source}: cropped to {rasters['area']}, {grid.z.shape[1]} x "
             f"{grid.z.shape[0]} of its {cols} x {rows} nodes"
         )
     return grid
+
+
+def _window_holds_file(window: tuple, window_crs: object, grid: Terrain) -> bool:
+    """Whether the raster window holds the whole file ``grid`` was read from (then the
+    windowed read and the crop left every cell); False when that cannot be told."""
+    try:
+        with rasterio.open(grid.source) as src:
+            if src.crs is None:
+                return False
+            w, s, e, n = bbox_in_crs(window, window_crs, src.crs)
+            b = src.bounds
+    except (OSError, rasterio.errors.RasterioError, InputError, ValueError):
+        return False
+    return bool(w <= b.left and s <= b.bottom and e >= b.right and n >= b.top)
 
 
 def _canopy(

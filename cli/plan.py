@@ -101,6 +101,7 @@ def run_plan(
     as_json: bool = False,
     html: bool = False,
     extra_inputs: Inputs | None = None,
+    echo: bool = True,
     **options: Any,
 ) -> PlanRun:
     """Plan into ``out`` (:func:`geotrack.export.workflow.plan_to_folder`), print the summary
@@ -128,6 +129,8 @@ def run_plan(
     extra_inputs : mapping of parameter name to path, optional
         Further input files no output may replace (not recorded: the
         ``--targets`` file of one target).
+    echo : bool
+        Print the summary or plan.json (``demo --json`` prints its own document).
     **options
         ``roads``, ``no_fly``, ``target_model``, ``mission``, ``off_road``,
         ``road_tolerance_m``, ``basemap`` of :func:`~geotrack.export.workflow.plan_to_folder`.
@@ -148,14 +151,16 @@ def run_plan(
             run.files["report"] = write_report(
                 out, run.world, plan=run.plan, basemap=options.get("basemap")
             )
-    _print_run(run, as_json)
+    _print_run(run, as_json, echo)
     return run
 
 
-def _print_run(run: PlanRun | FleetRun, as_json: bool) -> None:
-    """A plan's warnings on stderr, then its summary (or its plan.json) on stdout."""
+def _print_run(run: PlanRun | FleetRun, as_json: bool, echo: bool = True) -> None:
+    """A plan's warnings on stderr, then (``echo``) its summary (or its plan.json) on stdout."""
     for message in run.warnings:
         warn(message)
+    if not echo:
+        return
     if as_json:
         echo_json(run.document())
     else:

@@ -26,6 +26,7 @@ from geotrack_cli.console import (
     progress,
     progress_enabled,
     quiet_option,
+    warn,
 )
 from geotrack_cli.map_options import load_world, world_options
 from geotrack_cli.options import (
@@ -258,7 +259,8 @@ def simulate_command(
     if n_runs is not None and gif:
         raise click.UsageError("--gif animates one mission; not with --runs")
     names = parse_strategies(strategies)
-    config = PlanConfig(**options)  # every option checked before anything is read
+    # every option checked before anything is read; the radii searched respect the aircraft's turn
+    config = PlanConfig(**options, turn_radius_m=turn_radius)
     check_resources(config)
     sim_config = SimConfig(
         duration_s=duration or DEFAULT_DURATION_S,
@@ -318,6 +320,8 @@ def simulate_command(
             )
             if html:
                 result.paths["report"] = _write_report(out, world)
+            for message in result.metrics.get("warnings", []):
+                warn(message)
             if as_json:
                 echo_json(result.metrics)
             else:
@@ -338,6 +342,8 @@ def simulate_command(
             files = write_outputs(sim, world, folder, animation=gif, progress=frame_counter(bar))
     if html:
         files["report"] = _write_report(out, world)
+    for message in sim.metrics()["warnings"]:
+        warn(message)
     if as_json:
         echo_json(sim.metrics())
     else:

@@ -49,7 +49,7 @@ from geotrack.maps.raster import MapGrid, Method, Mode
 from geotrack.maps.steps import MapSteps, read_tracks_inputs
 from geotrack.maps.visibility import write_visibility_map
 from geotrack.outputs import check_not_inputs, listing
-from geotrack.sensor import Sensor
+from geotrack.sensor import DEFAULT_SENSOR
 from geotrack.world.source import WorldSource
 
 
@@ -158,7 +158,7 @@ def timing_parts(summary: dict) -> str:
     metavar="M",
     help="Target height above the ground (m; default: the plan's, else 1.5).",
 )
-@sensor_options(plan_default=True)
+@sensor_options(DEFAULT_SENSOR, plan_default=True)
 @click.option(
     "--unknown",
     type=click.Choice(UNKNOWN_POLICIES),
@@ -280,7 +280,7 @@ def visibility(
         assert strategy is not None
         steps = MapSteps.of_tracks(
             tracks, world, strategy, target_height_m=target_height,
-            sensor=changed_sensor(Sensor(), sensor_changes), unknown=unknown,
+            sensor=changed_sensor(DEFAULT_SENSOR, sensor_changes), unknown=unknown,
         )  # fmt: skip
     else:
         if plan_files:
@@ -328,7 +328,7 @@ def visibility(
     if as_json:
         echo_json(summary)
         return
-    lines = map_summary_lines(summary, steps.step_tags())
+    lines = map_summary_lines(summary, {**steps.tags, **steps.step_tags()})  # the GeoTIFF's
     click.echo(
         "\n".join(lines) + "\n"
         f"time     {summary['seconds_total']:.2f} s in all: {timing_parts(summary)}\n"

@@ -119,7 +119,10 @@ def georeference(world: World, path: str | os.PathLike, frame: Frame, n_vertices
         ``file``, ``crs`` (EPSG label or WKT), ``crs_wkt``, ``frame``,
         ``origin`` (m, CRS; add it to a local vertex), ``origin_lonlat``
         (degrees), ``axes``, ``units``, ``vertical``, ``n_vertices``,
-        ``n_triangles``; ``inputs`` (the map's files and options,
+        ``n_triangles``, ``coverage_wkt`` (the World's coverage, where its
+        obstacle data is known: WKT in absolute CRS coordinates, m; a mesh
+        read back knows its obstacles there only, not over all its terrain);
+        ``inputs`` (the map's files and options,
         :meth:`~geotrack.world.source.WorldSource.inputs_document`) for a World
         built from files.
     """
@@ -146,6 +149,7 @@ def georeference(world: World, path: str | os.PathLike, frame: Frame, n_vertices
         "vertical": "z above the DEM's vertical datum (mean sea level); 0 = ground without a DEM",
         "n_vertices": int(n_vertices),
         "n_triangles": int(world.n_triangles),
+        "coverage_wkt": world.coverage.wkt,
     }
     if world.source is not None:
         doc["inputs"] = world.source.inputs_document()

@@ -241,7 +241,7 @@ def test_oracle_path_in_a_corridor_city_sees_the_target_all_the_time(with_tower)
 def test_a_lattice_over_the_memory_budget_is_refused_with_what_fits(monkeypatch):
     world = _corridor(False)
     track = TargetTrack.at_speed(ORIGIN + np.array([[-600.0, 0.0], [1200.0, 0.0]]), 25.0)
-    cfg = PlanConfig(n_uavs=1, unknown="open")
+    cfg = PlanConfig(n_uavs=1, unknown="open", sensor=Sensor())  # no range: the sizes below
     oracle = OraclePath(world, cfg, SimConfig(duration_s=600.0), track)
     start = FlightState(np.array([[*(ORIGIN + [-600.0, 0.0]), 120.0]]), np.zeros(1),
                         np.full(1, 25.0), np.zeros(1))  # fmt: skip

@@ -25,6 +25,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from geotrack.closedloop.config import REFERENCES
 from geotrack.closedloop.strategies.base import Situation, Strategy
 from geotrack.closedloop.strategies.horizon import Horizon
 from geotrack.closedloop.strategies.planner_orbits import Centred, Planned
@@ -40,8 +41,9 @@ if TYPE_CHECKING:
 __all__ = ["REGISTRY", "Situation", "Strategy", "make"]
 
 #: A strategy's factory: ``(world, plan_config, sim, track) -> Strategy``; only references
-#: (:data:`~geotrack.closedloop.config.REFERENCES`) may look at the true ``track``.
-Factory = Callable[["World", "PlanConfig", "SimConfig", "TargetTrack"], Strategy]
+#: (:data:`~geotrack.closedloop.config.REFERENCES`) may look at the true ``track``, which is
+#: None where no future is known (the live loop).
+Factory = Callable[["World", "PlanConfig", "SimConfig", "TargetTrack | None"], Strategy]
 
 #: Every strategy by name, in the order of :data:`~geotrack.closedloop.config.STRATEGIES`.
 REGISTRY: dict[str, Factory] = {
@@ -59,7 +61,7 @@ def make(
     world: World,
     plan_config: PlanConfig,
     sim: SimConfig,
-    track: TargetTrack,
+    track: TargetTrack | None,
 ) -> Strategy:
     """A fresh strategy object for one mission.
 
@@ -73,8 +75,9 @@ def make(
         Planner parameters (``t_opt_s`` is the replanning period, s).
     sim : SimConfig
         Loop parameters (aircraft, guidance, wind, dt).
-    track : TargetTrack
-        The target's true motion — given to the references only.
+    track : TargetTrack or None
+        The target's true motion — given to the references only; None where it is
+        not known (live).
 
     Returns
     -------
@@ -83,8 +86,10 @@ def make(
     Raises
     ------
     InputError
-        Unknown name.
+        Unknown name, or a reference without the true track.
     """
     if name not in REGISTRY:
         raise InputError(f"unknown strategy {name!r}; choose from {', '.join(REGISTRY)}")
+    if track is None and name in REFERENCES:
+        raise InputError(f"strategy {name!r} is an upper reference: it needs the true track")
     return REGISTRY[name](world, plan_config, sim, track)

@@ -1,0 +1,175 @@
+"""A strategy's reference as each vehicle's orders, and the orders as the firmware's commands.
+
+An :class:`~geotrack.orbit.Orbit` tells every vehicle to loiter on its circle
+(centre, radius, altitude, direction): ArduPlane ``DO_REPOSITION`` with the loiter
+radius and direction, PX4 ``DO_ORBIT``. The planned separation angles cannot be
+commanded this way (each autopilot flies its own loiter); the vehicles keep the
+phases they have. A :class:`~geotrack.closedloop.references.FlightPath` tells
+vehicle ``i`` to fly to its planned position ``lookahead_s`` ahead,
+``path.position(t + lookahead_s)[i]`` (a guided point, re-sent as time goes on,
+where it would loiter at ``loiter_radius_m`` if no newer point came): ArduPlane
+``DO_REPOSITION``, PX4 ``DO_REPOSITION``. ArduPlane is also pointed at the target
+estimate (``DO_SET_ROI_LOCATION``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+
+from geotrack.closedloop.references import FlightPath, Reference
+from geotrack.errors import InputError
+from geotrack.live.commands import (
+    Command,
+    ardupilot_reposition,
+    px4_orbit,
+    px4_reposition,
+    roi_location,
+)
+from geotrack.orbit import Orbit
+
+if TYPE_CHECKING:
+    from geotrack.live.frames import MapFrame
+    from geotrack.live.vehicles import VehicleState
+
+
+@dataclass(frozen=True)
+class Order:
+    """What one vehicle is told to fly: a loiter circle.
+
+    Attributes
+    ----------
+    kind : {"orbit", "point"}
+        The strategy's orbit, or a guided point on its flight path.
+    centre_xy : ndarray (2,)
+        The circle's centre (m, World CRS).
+    radius_m : float
+        Its radius (m).
+    altitude_m : float
+        Its altitude (m AMSL).
+    ccw : bool
+        Counter-clockwise.
+    """
+
+    kind: Literal["orbit", "point"]
+    centre_xy: np.ndarray
+    radius_m: float
+    altitude_m: float
+    ccw: bool = True
+
+    def circle(self) -> Orbit:
+        """The circle as an :class:`~geotrack.orbit.Orbit` of one UAV (for the safety checks)."""
+        return Orbit(self.centre_xy, self.radius_m, self.altitude_m,
+                     direction="ccw" if self.ccw else "cw")  # fmt: skip
+
+    def to_dict(self, frame: MapFrame) -> dict:
+        """JSON-ready: kind, centre (lon, lat and x, y), radius, altitude, direction."""
+        lon, lat = frame.lonlat(*self.centre_xy)
+        return {
+            "kind": self.kind,
+            "lon": round(lon, 7),
+            "lat": round(lat, 7),
+            "x": round(float(self.centre_xy[0]), 2),
+            "y": round(float(self.centre_xy[1]), 2),
+            "radius_m": round(self.radius_m, 2),
+            "altitude_m": round(self.altitude_m, 2),
+            "direction": "ccw" if self.ccw else "cw",
+        }
+
+
+def orders_for(
+    reference: Reference, t_s: float, n_vehicles: int, *, lookahead_s: float,
+    loiter_radius_m: float,
+) -> list[Order]:  # fmt: skip
+    """Each vehicle's order for ``reference`` at mission time ``t_s``.
+
+    Parameters
+    ----------
+    reference : Orbit or FlightPath
+        What the strategy returned.
+    t_s : float
+        Now (mission s).
+    n_vehicles : int
+        Vehicles commanded (a FlightPath must plan for that many UAVs).
+    lookahead_s : float
+        How far ahead on a flight path the guided point lies (s).
+    loiter_radius_m : float
+        Loiter radius around a guided point (m).
+
+    Returns
+    -------
+    list of Order
+        One per vehicle, in the order of the vehicles.
+
+    Examples
+    --------
+    >>> path = FlightPath([0.0, 10.0], [[[0.0, 0.0, 100.0]], [[200.0, 0.0, 100.0]]])
+    >>> order = orders_for(path, 2.0, 1, lookahead_s=5.0, loiter_radius_m=80.0)[0]
+    >>> order.kind, order.centre_xy.tolist(), order.radius_m
+    ('point', [140.0, 0.0], 80.0)
+    """
+    if isinstance(reference, FlightPath):
+        if reference.n_uavs != n_vehicles:
+            raise InputError(
+                f"the strategy planned paths for {reference.n_uavs} UAVs, {n_vehicles} fly"
+            )
+        ahead = reference.position(float(t_s) + float(lookahead_s))
+        return [Order("point", p[:2].copy(), float(loiter_radius_m), float(p[2])) for p in ahead]
+    ccw = reference.direction == "ccw"
+    return [
+        Order(
+            "orbit",
+            np.asarray(reference.centre_xy, float),
+            reference.radius_m,
+            reference.altitude_m,
+            ccw,
+        )  # fmt: skip
+        for _ in range(n_vehicles)
+    ]
+
+
+def commands_for(
+    order: Order, vehicle: VehicleState, frame: MapFrame, *, change_mode: bool,
+    roi_xyz: np.ndarray | None = None,
+) -> list[Command] | None:  # fmt: skip
+    """The firmware's commands for ``order``; None while the vehicle's altitude frame is unknown.
+
+    Parameters
+    ----------
+    order : Order
+        What to fly.
+    vehicle : VehicleState
+        Its firmware and (for the relative frame) its home.
+    frame : MapFrame
+        Coordinates and altitude frame.
+    change_mode : bool
+        ArduPlane: the vehicle is not in GUIDED yet (set the change-mode flag).
+    roi_xyz : ndarray (3,), optional
+        Where the cameras should look (m, World CRS; z AMSL): ArduPlane's ROI.
+
+    Returns
+    -------
+    list of Command or None
+    """
+    lon, lat = frame.lonlat(*order.centre_xy)
+    alt = frame.command_altitude(order.altitude_m, vehicle)
+    if alt is None:
+        return None
+    z, mav_frame = alt
+    if vehicle.firmware == "px4":
+        if order.kind == "orbit":
+            return [px4_orbit(lat, lon, z, radius_m=order.radius_m, ccw=order.ccw)]
+        return [px4_reposition(lat, lon, z, order.radius_m)]
+    commands = [
+        ardupilot_reposition(
+            lat, lon, z, mav_frame, radius_m=order.radius_m, ccw=order.ccw, change_mode=change_mode
+        )  # fmt: skip
+    ]
+    if roi_xyz is not None:
+        roi_alt = frame.command_altitude(float(roi_xyz[2]), vehicle)
+        if roi_alt is not None:
+            r_lon, r_lat = frame.lonlat(roi_xyz[0], roi_xyz[1])
+            commands.append(roi_location(r_lat, r_lon, roi_alt[0], roi_alt[1]))
+    return commands

@@ -1,7 +1,8 @@
 """What the command line prints besides its results' files.
 
 - :func:`warn`: one ``geotrack: warning:`` line on stderr.
-- :func:`to_json` / :func:`echo_json`: the ``--json`` output on stdout.
+- :func:`to_json` / :func:`echo_json`: the ``--json`` output on stdout;
+  :func:`to_json_line`: one event per line.
 - :func:`progress`: a tqdm progress bar on stderr, off when stderr is not a
   terminal (pipes, CI) or with ``--quiet`` (:func:`quiet_option`);
   :func:`activity`: a bar whose clock ticks through one long step;
@@ -44,6 +45,11 @@ def _jsonable(obj: Any) -> Any:
 def to_json(obj: Any) -> str:
     """Indented JSON text of ``obj`` (NumPy values converted; NaN/inf rejected)."""
     return json.dumps(obj, indent=2, allow_nan=False, default=_jsonable)
+
+
+def to_json_line(obj: Any) -> str:
+    """``obj`` as JSON on one line (the ``--json`` events of the live commands)."""
+    return json.dumps(obj, allow_nan=False, default=_jsonable)
 
 
 def echo_json(obj: Any) -> None:
@@ -153,5 +159,6 @@ __all__ = [
     "progress_enabled",
     "quiet_option",
     "to_json",
+    "to_json_line",
     "warn",
 ]

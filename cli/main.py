@@ -53,6 +53,9 @@ SUBCOMMANDS: dict[str, str] = {
     "demo": "geotrack_cli.demo:demo",
     "montecarlo": "geotrack_cli.montecarlo:montecarlo",
     "simulate": "geotrack_cli.simulate:simulate_command",
+    "track": "geotrack_cli.track:track",
+    "sim-vehicle": "geotrack_cli.sim_vehicle:sim_vehicle",
+    "sim-target": "geotrack_cli.sim_target:sim_target",
     "visibility": "geotrack_cli.visibility:visibility",
     "mesh": "geotrack_cli.mesh:mesh",
 }

@@ -7,6 +7,8 @@
 - :func:`out_option`: ``--out`` (a folder, or a file).
 - :func:`json_option`: ``--json`` machine-readable stdout
   (:func:`geotrack_cli.console.echo_json` prints it).
+- :func:`flight_options`: the UAVs' flight model (``--wind``, ``--turn-radius``,
+  ``--climb-rate`` and ``--dt``) of ``simulate``, ``track`` and ``sim-vehicle``.
 
 The other shared options: :mod:`geotrack_cli.map_options` (the map files),
 :mod:`geotrack_cli.planner_options` (planner, sensor, missions),
@@ -19,9 +21,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 import click
-from geotrack_cli.params import finite
+from geotrack_cli.params import finite, parse_coordinates
 
-from geotrack.limits import MAX_RADIUS_M, MIN_RADIUS_M
+from geotrack.limits import MAX_AIRSPEED_MPS, MAX_DT_S, MAX_RADIUS_M, MIN_RADIUS_M
 
 #: Click type of an input file that must exist (a :class:`~pathlib.Path`).
 EXISTING_FILE = click.Path(exists=True, dir_okay=False, path_type=Path)
@@ -65,25 +67,31 @@ def target_option(*, required: bool, help: str) -> Callable:
 
 
 def out_option(
-    default: str | None = None, *, file: bool = False, help: str | None = None
+    default: str | None = None,
+    *,
+    file: bool = False,
+    help: str | None = None,
+    optional: bool = False,
 ) -> Callable:
     """Decorator adding ``--out`` (a :class:`~pathlib.Path`): an output folder, or a file.
 
     Parameters
     ----------
     default : str, optional
-        Default folder; None makes ``--out`` required.
+        Default folder; None makes ``--out`` required (unless ``optional``).
     file : bool
         ``--out`` names a file (``visibility``, ``mesh``), not a folder.
     help : str, optional
         Help text (default: the folder's).
+    optional : bool
+        Without a default, ``--out`` may be left out (``out`` is then None).
     """
     return click.option(
         "--out",
         "out",
         type=click.Path(file_okay=file, dir_okay=not file, path_type=Path),
         default=default,
-        required=default is None,
+        required=default is None and not optional,
         show_default=default is not None,
         help=help or "Output folder (created if missing; its content is replaced as a whole).",
     )
@@ -96,13 +104,63 @@ def json_option(command: Callable) -> Callable:
     )(command)
 
 
+def parse_wind(text: str) -> tuple[float, float]:
+    """``"E,N"`` (m/s) -> ``(east, north)``; :class:`click.BadParameter` when malformed."""
+    try:
+        east, north = parse_coordinates(text, 2, "xy")
+    except ValueError as exc:
+        raise click.BadParameter(f"{exc} (expected E,N in m/s)", param_hint="'--wind'") from None
+    return east, north
+
+
+def flight_options(*, dt: bool = True) -> Callable:
+    """Decorator adding the UAVs' flight model: ``--wind E,N`` (parameter ``wind``, a tuple of
+    m/s), ``--turn-radius`` (``turn_radius``, m), ``--climb-rate`` (``climb_rate``, m/s) and,
+    with ``dt``, ``--dt`` (``dt_s``, s)."""
+    from geotrack.closedloop import SimConfig
+    from geotrack.closedloop.flight import FixedWing
+
+    decorators = [
+        click.option("--wind", default="0,0", show_default=True, metavar="E,N",
+                     callback=lambda ctx, param, value: parse_wind(value),
+                     help="Steady wind (m/s) blowing towards east, north."),
+        click.option("--turn-radius", type=finite(0, MAX_RADIUS_M, min_open=True),
+                     default=FixedWing.min_turn_radius_m, show_default=True, metavar="M",
+                     help="UAV minimum turn radius (m)."),
+        click.option("--climb-rate", type=finite(0, MAX_AIRSPEED_MPS, min_open=True),
+                     default=FixedWing.climb_rate_mps, show_default=True, metavar="MPS",
+                     help="UAV maximum climb rate (m/s)."),
+    ]  # fmt: skip
+    if dt:
+        decorators.append(
+            click.option(
+                "--dt",
+                "dt_s",
+                type=finite(0, MAX_DT_S, min_open=True),
+                default=SimConfig.dt_s,
+                show_default=True,
+                metavar="S",
+                help="Line-of-sight and logging step (s).",
+            )  # fmt: skip
+        )
+
+    def decorate(command: Callable) -> Callable:
+        for add in reversed(decorators):
+            command = add(command)
+        return command
+
+    return decorate
+
+
 __all__ = [
     "EXISTING_FILE",
     "FINITE",
     "POSITIVE",
     "RADIUS",
     "SEED",
+    "flight_options",
     "json_option",
     "out_option",
+    "parse_wind",
     "target_option",
 ]

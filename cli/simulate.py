@@ -15,14 +15,21 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 from geotrack_cli.console import echo_json, frame_counter, progress, progress_enabled, quiet_option
 from geotrack_cli.map_options import MapFiles, world_options
-from geotrack_cli.options import EXISTING_FILE, json_option, out_option, target_option
-from geotrack_cli.params import finite, parse_coordinates
+from geotrack_cli.options import (
+    EXISTING_FILE,
+    flight_options,
+    json_option,
+    out_option,
+    target_option,
+)
+from geotrack_cli.params import finite
 from geotrack_cli.plan import target_xy
 from geotrack_cli.planner_options import plan_options
 
@@ -37,9 +44,13 @@ from geotrack.closedloop.setup import (
     target_motion,
 )
 from geotrack.config import PlanConfig
-from geotrack.limits import MAX_AIRSPEED_MPS, MAX_DT_S, MAX_DURATION_S, MAX_RADIUS_M, MAX_SIM_STEPS
+from geotrack.limits import MAX_AIRSPEED_MPS, MAX_DURATION_S, MAX_SIM_STEPS
 from geotrack.outputs import OutputFolder
 from geotrack.planner.checks import check_resources
+
+if TYPE_CHECKING:
+    from geotrack.io.tracks import TargetTrack
+    from geotrack.world import World
 
 
 def parse_strategies(text: str) -> tuple[str, ...]:
@@ -52,15 +63,6 @@ def parse_strategies(text: str) -> tuple[str, ...]:
             param_hint="'--strategies'",
         )
     return names
-
-
-def parse_wind(text: str) -> tuple[float, float]:
-    """``"E,N"`` (m/s) -> ``(east, north)``; :class:`click.BadParameter` when malformed."""
-    try:
-        east, north = parse_coordinates(text, 2, "xy")
-    except ValueError as exc:
-        raise click.BadParameter(f"{exc} (expected E,N in m/s)", param_hint="'--wind'") from None
-    return east, north
 
 
 def format_summary(sim: Simulation, files: list[Path]) -> str:
@@ -80,33 +82,79 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
     return "\n".join(rows)
 
 
+def motion_options(command: Callable) -> Callable:
+    """Decorator adding the target's motion: ``--roads``, ``--target-track``, ``--track-speed``,
+    ``--target`` and ``--duration`` (``simulate``, ``sim-target``; see :func:`mission_motion`)."""
+    decorators = [
+        click.option("--roads", type=EXISTING_FILE,
+                     help="Road lines (GIS file or OSM highways): drive on them."),
+        click.option("--target-track", type=EXISTING_FILE,
+                     help="Target track: GeoJSON LineString or GPX (timestamps, or "
+                          "--track-speed)."),
+        click.option("--track-speed", type=finite(0, MAX_AIRSPEED_MPS, min_open=True),
+                     metavar="MPS",
+                     help="Constant speed (m/s) along --target-track (ignores its timestamps)."),
+        target_option(required=False,
+                      help="Start of the target [default: open ground nearest the map centre]; "
+                           "once."),
+        click.option("--duration", type=finite(0, MAX_DURATION_S, min_open=True), metavar="S",
+                     help=f"Mission length (s) [default: the track's, else "
+                          f"{DEFAULT_DURATION_S:g}]; at most {MAX_DURATION_S:g} s and "
+                          f"{MAX_SIM_STEPS:,} steps of --dt."),
+    ]  # fmt: skip
+    for add in reversed(decorators):
+        command = add(command)
+    return command
+
+
+def check_motion_options(
+    roads: Path | None, target_track: Path | None, track_speed: float | None, target: str | None
+) -> None:
+    """The usage errors of :func:`motion_options` (exit 2)."""
+    if roads is not None and target_track is not None:
+        raise click.UsageError("give --roads or --target-track, not both")
+    if target is not None and target_track is not None:
+        raise click.UsageError("--target starts generated motion; --target-track has its own start")
+    if track_speed is not None and target_track is None:
+        raise click.UsageError("--track-speed needs --target-track")
+
+
+def mission_motion(
+    world: World,
+    config: PlanConfig,
+    roads: Path | None,
+    target_track: Path | None,
+    track_speed: float | None,
+    target: str | None,
+    duration: float | None,
+) -> tuple[PlanConfig, tuple[float, float], TargetTrack, float]:
+    """The target's motion the options of :func:`motion_options` give.
+
+    Returns
+    -------
+    (PlanConfig, (float, float), TargetTrack, float)
+        The config with its target model (roads or the paper's disc), the start
+        of generated motion (m), the track and the mission length (s).
+    """
+    network = map_road_network(roads, world) if roads is not None else None
+    config = config.replace(target_model="roads" if network is not None else "paper", roads=network)
+    x, y = target_xy(world, target, None) if target is not None else default_start(world)
+    begin = (float(x), float(y))
+    track = target_motion(
+        world,
+        begin,
+        duration or DEFAULT_DURATION_S,
+        config,
+        roads=network,
+        track_file=target_track,
+        track_speed_mps=track_speed,
+    )
+    return config, begin, track, mission_length(duration, track, from_file=target_track is not None)
+
+
 @click.command("simulate")
 @world_options
-@click.option(
-    "--roads", type=EXISTING_FILE, help="Road lines (GIS file or OSM highways): drive on them."
-)
-@click.option(
-    "--target-track",
-    type=EXISTING_FILE,
-    help="Target track: GeoJSON LineString or GPX (timestamps, or --track-speed).",
-)
-@click.option(
-    "--track-speed",
-    type=finite(0, MAX_AIRSPEED_MPS, min_open=True),
-    metavar="MPS",
-    help="Constant speed (m/s) along --target-track (ignores its timestamps).",
-)
-@target_option(
-    required=False,
-    help="Start of the target [default: open ground nearest the map centre]; once.",
-)
-@click.option(
-    "--duration",
-    type=finite(0, MAX_DURATION_S, min_open=True),
-    metavar="S",
-    help=f"Mission length (s) [default: the track's, else {DEFAULT_DURATION_S:g}]; at most "
-    f"{MAX_DURATION_S:g} s and {MAX_SIM_STEPS:,} steps of --dt.",
-)
+@motion_options
 @click.option(
     "--strategies",
     default=",".join(STRATEGIES),
@@ -114,38 +162,7 @@ def format_summary(sim: Simulation, files: list[Path]) -> str:
     help="Comma-separated strategies: centred, paper, global, visibility-volume, horizon, "
     "oracle (an upper reference that knows the target's future; not flyable).",
 )
-@click.option(
-    "--wind",
-    default="0,0",
-    show_default=True,
-    metavar="E,N",
-    help="Steady wind (m/s) blowing towards east, north.",
-)
-@click.option(
-    "--turn-radius",
-    type=finite(0, MAX_RADIUS_M, min_open=True),
-    default=FixedWing.min_turn_radius_m,
-    show_default=True,
-    metavar="M",
-    help="UAV minimum turn radius (m).",
-)
-@click.option(
-    "--climb-rate",
-    type=finite(0, MAX_AIRSPEED_MPS, min_open=True),
-    default=FixedWing.climb_rate_mps,
-    show_default=True,
-    metavar="MPS",
-    help="UAV maximum climb rate (m/s).",
-)
-@click.option(
-    "--dt",
-    "dt_s",
-    type=finite(0, MAX_DT_S, min_open=True),
-    default=SimConfig.dt_s,
-    show_default=True,
-    metavar="S",
-    help="Line-of-sight and logging step (s).",
-)
+@flight_options()
 @click.option(
     "--motion-aware",
     is_flag=True,
@@ -193,7 +210,7 @@ def simulate_command(
     target: str | None,
     duration: float | None,
     strategies: str,
-    wind: str,
+    wind: tuple[float, float],
     turn_radius: float,
     climb_rate: float,
     dt_s: float,
@@ -219,12 +236,7 @@ def simulate_command(
     paired missions on Dask: runs.parquet, metrics.json, summary.md,
     comparison.png, tracks.geojson (with a run property).
     """
-    if roads is not None and target_track is not None:
-        raise click.UsageError("give --roads or --target-track, not both")
-    if target is not None and target_track is not None:
-        raise click.UsageError("--target starts generated motion; --target-track has its own start")
-    if track_speed is not None and target_track is None:
-        raise click.UsageError("--track-speed needs --target-track")
+    check_motion_options(roads, target_track, track_speed, target)
     if n_runs is None and (scheduler or n_workers or resume):
         raise click.UsageError("--scheduler, --workers and --resume need --runs")
     if scheduler is not None and n_workers is not None:
@@ -237,7 +249,7 @@ def simulate_command(
     sim_config = SimConfig(
         duration_s=duration or DEFAULT_DURATION_S,
         dt_s=dt_s,
-        wind_xy=parse_wind(wind),
+        wind_xy=wind,
         motion_aware=motion_aware,
         aircraft=FixedWing(config.airspeed_mps, turn_radius, climb_rate),
     )
@@ -245,21 +257,9 @@ def simulate_command(
     with contextlib.ExitStack() as stack:
         folder = None if n_runs else stack.enter_context(OutputFolder(out, inputs=inputs))
         world, _ = map_files.load()
-        network = map_road_network(roads, world) if roads is not None else None
-        config = config.replace(
-            target_model="roads" if network is not None else "paper", roads=network
+        config, begin, track, length = mission_motion(
+            world, config, roads, target_track, track_speed, target, duration
         )
-        begin = target_xy(world, target, None) if target is not None else default_start(world)
-        track = target_motion(
-            world,
-            begin,
-            duration or DEFAULT_DURATION_S,
-            config,
-            roads=network,
-            track_file=target_track,
-            track_speed_mps=track_speed,
-        )
-        length = mission_length(duration, track, from_file=target_track is not None)
         launch = None if start is None else target_xy(world, start, None)
         sim_config = dataclasses.replace(
             sim_config,
@@ -273,7 +273,7 @@ def simulate_command(
 
             spec = EvaluationSpec(
                 WorldSource.of(world.crs.to_wkt(), **map_files.world_arguments()),
-                tuple(begin),
+                begin,
                 n_runs,
                 seed=config.seed,
                 strategies=names,

@@ -1,5 +1,6 @@
-"""Live tracking over MAVLink: target fixes in, guided commands to ArduPlane / PX4 out, and a
-simulated vehicle and target on the same protocol for rehearsal.
+"""Live tracking over MAVLink: target fixes in, guided commands to ArduPlane and PX4 out.
+
+A simulated vehicle and target speak the same protocol, for rehearsal.
 
 Modules: :mod:`~geotrack.live.clock` (mission time, speed-up, senders' clocks),
 :mod:`~geotrack.live.link` (a MAVLink connection, heartbeat watch),
@@ -7,6 +8,7 @@ Modules: :mod:`~geotrack.live.clock` (mission time, speed-up, senders' clocks),
 command builders), :mod:`~geotrack.live.commander` (COMMAND_ACK, retries),
 :mod:`~geotrack.live.vehicles` (what a vehicle reports: firmware, mode,
 position), :mod:`~geotrack.live.frames` (map coordinates and altitude frames),
+:mod:`~geotrack.live.loiter` (a loiter in either direction, the closed loop's model),
 :mod:`~geotrack.live.orders` (a strategy's reference as each vehicle's orders),
 :mod:`~geotrack.live.safety` (what may be commanded), :mod:`~geotrack.live.targets`
 (target fixes: MAVLink, UDP JSON, a replayed file), :mod:`~geotrack.live.events`

@@ -92,7 +92,8 @@ class ClockAlignment:
     offset_s: float | None = None
 
     def to_mission(self, sent_s: float, received_s: float) -> float:
-        """Mission time (s) of a timestamp ``sent_s`` that arrived at mission time ``received_s``."""
+        """Mission time (s) of a timestamp ``sent_s`` that arrived at mission time
+        ``received_s``."""
         if not (math.isfinite(sent_s) and math.isfinite(received_s)):
             raise InputError(f"timestamp {sent_s!r} is not a finite number of seconds")
         gap = float(received_s) - float(sent_s)

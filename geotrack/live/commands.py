@@ -40,7 +40,7 @@ from geotrack.live.link import mavlink
 
 #: MAV_FRAME of a COMMAND_INT whose z is above mean sea level (MAV_FRAME_GLOBAL_INT, 5).
 FRAME_AMSL = mavlink.MAV_FRAME_GLOBAL_INT
-#: MAV_FRAME of a COMMAND_INT whose z is above the home position (MAV_FRAME_GLOBAL_RELATIVE_ALT_INT).
+#: MAV_FRAME of a COMMAND_INT whose z is above home (MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 6).
 FRAME_RELATIVE = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 #: The firmwares ``track`` commands.
 FIRMWARES = ("ardupilot", "px4")

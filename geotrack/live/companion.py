@@ -41,6 +41,7 @@ import math
 import select
 import shutil
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -65,6 +66,7 @@ from geotrack.live.commands import Command, request_message, return_to_launch
 from geotrack.live.events import EventLog, jsonable
 from geotrack.live.frames import ALT_FRAMES, AltFrame, MapFrame
 from geotrack.live.link import LINK_TIMEOUT_S, HeartbeatWatch, Link, mavlink
+from geotrack.live.loiter import fly_loiter
 from geotrack.live.orders import Order, commands_for, orders_for
 from geotrack.live.record import LiveRecord, live_figures, live_simulation
 from geotrack.live.safety import Control, ControlRule, SafetyCheck
@@ -98,6 +100,10 @@ HEARTBEAT_S = 1.0
 TURN_S = 0.005
 #: Malformed reports warned of one by one before they are only counted.
 MALFORMED_WARNINGS = 3
+#: Integration step (mission s) of the fleet's prediction to the moment a decision acts.
+PREDICT_STEP_S = 0.1
+#: Decisions whose median wall time predicts the next one's.
+LEAD_DECISIONS = 5
 
 
 @dataclass(frozen=True)
@@ -176,6 +182,51 @@ class TrackConfig:
         check_integer("retries", self.retries, low=0, high=20)
 
 
+class Decision:
+    """One strategy decision running in a worker thread (a daemon: Ctrl-C does not wait for it).
+
+    Attributes
+    ----------
+    t_s, lead_s : float
+        Mission time it was asked at, and the lead it plans for (s).
+    fix_wall_s : float
+        When the last fix it knows came in (``time.monotonic``).
+    estimate : TargetEstimate
+        The estimate it decides from.
+    how : str
+        ``"strategy"`` or ``"hold"``.
+    reference, error, wall_s
+        Its result (or the exception it raised) and its wall time (s), once done.
+    """
+
+    def __init__(self, t_s: float, lead_s: float, fix_wall_s: float, estimate: TargetEstimate,
+                 how: str) -> None:  # fmt: skip
+        self.t_s, self.lead_s, self.fix_wall_s = t_s, lead_s, fix_wall_s
+        self.estimate, self.how = estimate, how
+        self.reference: Reference | None = None
+        self.error: BaseException | None = None
+        self.wall_s = math.nan
+        self._thread: threading.Thread | None = None
+
+    def start(self, decide: Callable[[], Reference]) -> None:
+        """Run ``decide()`` in a daemon thread."""
+
+        def work() -> None:
+            began = time.perf_counter()
+            try:
+                self.reference = decide()
+            except BaseException as exc:  # handed to the loop, which decides what it means
+                self.error = exc
+            self.wall_s = time.perf_counter() - began
+
+        self._thread = threading.Thread(target=work, name="geotrack-decision", daemon=True)
+        self._thread.start()
+
+    def done(self) -> bool:
+        """Whether it has finished."""
+        return self._thread is not None and not self._thread.is_alive()
+
+
 @dataclass
 class Slot:
     """One commanded vehicle: its link and what geotrack knows and did with it."""
@@ -191,6 +242,7 @@ class Slot:
     ack: str = "-"
     said: set = field(default_factory=set)
     last_reopen_s: float = -math.inf
+    position_t: float = -math.inf
 
     @property
     def name(self) -> str:
@@ -283,10 +335,14 @@ class Companion:
         self.last_fix_received = math.nan
         self.target_lost = False
         self.source_silent = False
-        self.counts: dict[str, Any] = {"commands": 0, "resent": 0, "results": {},
-                                       "malformed": 0, "link_losses": 0, "other_messages": 0}  # fmt: skip
+        self.counts: dict[str, Any] = dict.fromkeys(
+            ("commands", "resent", "malformed", "link_losses", "other_messages"), 0
+        )
+        self.counts["results"] = {}
         self._last_heartbeat = -math.inf
         self._waiting_said: set = set()
+        self._decision_wall_s: list[float] = []
+        self.decision: Decision | None = None
 
     # ------------------------------------------------------------------ the loop
     def run(self, stop: Callable[[], bool] | None = None) -> RunResult:
@@ -304,16 +360,20 @@ class Companion:
                          speedup=self.clock.speedup, clock_start=self.clock.start_unix,
                          t_opt_s=self.plan_config.t_opt_s, alt_frame=self.config.alt_frame,
                          lost=self.config.lost, max_lost_s=self.config.max_lost_s)  # fmt: skip
+        if self.world.terrain is None and self.config.alt_frame == "amsl":
+            self.events.warn("start", "the map has no DEM (its ground is 0 m): altitudes are "
+                             "commanded above sea level (alt_frame amsl); over real terrain use "
+                             "the relative frame", params=["alt_frame"])  # fmt: skip
         reason = "stopped"
         try:
             while True:
                 if stop is not None and stop():
                     break
                 now, wall = self.clock.now(), time.monotonic()
-                self._turn(now, wall)
                 if self.config.duration_s is not None and now >= self.config.duration_s:
                     reason = "duration"
                     break
+                self._turn(now, wall)
                 if isinstance(self.source, FileSource) and self.source.finished:
                     reason = "track_end"
                     break
@@ -341,9 +401,12 @@ class Companion:
             if slot.sender is not None:
                 for outcome in slot.sender.tick(wall):
                     self._outcome(slot, outcome)
-        if now >= self.next_decision_s:
+        if self.decision is not None:
+            if self.decision.done():
+                self._decided(self.decision)
+        elif now >= self.next_decision_s:
             self._decide(now)
-        elif now >= self.next_point_s:
+        if now >= self.next_point_s:
             self._send_points(now)
 
     def _wait(self) -> None:
@@ -368,9 +431,8 @@ class Companion:
                 return
         kind, src = msg.get_type(), msg.get_srcSystem()
         if kind == "HEARTBEAT" and is_vehicle_heartbeat(msg):
-            if slot.state is None:
-                self._found(slot, msg)
-            if src != slot.state.sysid:
+            state = slot.state if slot.state is not None else self._found(slot, msg)
+            if src != state.sysid:
                 self.counts["other_messages"] += 1
                 return
             if slot.watch.beat(wall) == "restored":
@@ -396,8 +458,8 @@ class Companion:
         else:
             self._update(slot, msg, now)
 
-    def _found(self, slot: Slot, msg: Any) -> None:
-        """The first HEARTBEAT of a vehicle on its link."""
+    def _found(self, slot: Slot, msg: Any) -> VehicleState:
+        """The first HEARTBEAT of a vehicle on its link: its state."""
         state = VehicleState(msg.get_srcSystem(), msg.get_srcComponent())
         slot.state = state
         slot.sender = CommandSender(slot.link, state.sysid, state.compid,
@@ -410,12 +472,14 @@ class Companion:
                          link=slot.link.address)  # fmt: skip
         if state.firmware is None:
             self.events.warn("vehicle", f"{slot.name}: autopilot {msg.autopilot} is neither "
-                             "ArduPilot nor PX4; it is not commanded", vehicle=slot.name)  # fmt: skip
+                             "ArduPilot nor PX4; it is not commanded",
+                             vehicle=slot.name)  # fmt: skip
         if not state.plane:
             self.events.warn("vehicle", f"{slot.name}: MAV_TYPE {msg.type} is not a fixed wing; "
                              "it is not commanded", vehicle=slot.name)  # fmt: skip
         if self.frame.relative(state.firmware):
             self._request_home(slot)
+        return state
 
     def _force_firmware(self, slot: Slot) -> None:
         """Apply ``--firmware`` over the HEARTBEAT's autopilot (a warning when they disagree)."""
@@ -445,9 +509,11 @@ class Companion:
                                  "geotrack): no longer commanded", vehicle=slot.name,
                                  mode=state.mode)  # fmt: skip
         elif change == "position":
+            slot.position_t = now
             xyz = self.frame.position(state)
             if xyz is not None and np.isfinite(xyz).all():
-                self.record.positions[slot.index].append((now, *map(float, xyz)))
+                x, y, z = (float(v) for v in xyz)
+                self.record.positions[slot.index].append((now, x, y, z))
 
     def _read_source(self, now: float, wall: float) -> None:
         for item in self.source.poll():
@@ -465,8 +531,8 @@ class Companion:
 
     def _fix(self, fix: TargetFix, now: float, wall: float) -> None:
         """One target fix: logged; a seen one (or the first) moves the estimate."""
-        try:
-            t = self.align.to_mission(fix.t_s, now)
+        try:  # a UNIX time runs on the wall clock: the mission's is speedup times faster
+            t = self.align.to_mission(self.clock.at(fix.t_s) if fix.unix else fix.t_s, now)
         except InputError as exc:
             self._malformed(str(exc))
             return
@@ -493,7 +559,8 @@ class Companion:
             if slot.watch.update(wall) == "lost":
                 self.counts["link_losses"] += 1
                 self.events.warn("link_lost", f"{slot.name}: link lost (no HEARTBEAT for "
-                                 f"{self.config.link_timeout_s:g} s)", vehicle=slot.name)  # fmt: skip
+                                 f"{self.config.link_timeout_s:g} s)",
+                                 vehicle=slot.name)  # fmt: skip
             if slot.watch.lost and slot.link.reopenable and \
                     wall - slot.last_reopen_s >= self.config.link_timeout_s:  # fmt: skip
                 slot.last_reopen_s = wall
@@ -520,19 +587,42 @@ class Companion:
                                  policy=self.config.lost)  # fmt: skip
 
     # ------------------------------------------------------------------ deciding
-    def _fleet_state(self) -> FlightState | None:
-        """The fleet as the strategies see it (last reports), None while a vehicle is unknown."""
+    def _fleet_state(self, t_s: float) -> FlightState | None:
+        """The fleet at mission time ``t_s``, as the strategies see it; None while a vehicle is
+        unknown.
+
+        Each vehicle's last report, flown forward to ``t_s`` on the order it accepted
+        (:func:`~geotrack.live.loiter.fly_loiter`, the strategy's flight model and wind).
+        """
+        sim = self.sim_config
         xyz, heading, speed = [], [], []
         for slot in self.slots:
             state = slot.state
             pos = None if state is None else self.frame.position(state)
             if state is None or pos is None:
                 return None
-            xyz.append(pos)
-            heading.append(state.heading_rad())
-            speed.append(state.speed_mps())
+            one = FlightState(pos[None], np.array([state.heading_rad()]),
+                              np.array([state.speed_mps()]), np.zeros(1))  # fmt: skip
+            steps = round((t_s - slot.position_t) / PREDICT_STEP_S)
+            if slot.order is not None and steps > 0:
+                o = slot.order
+                one, _ = fly_loiter(one, o.centre_xy, o.radius_m, o.altitude_m, o.ccw,
+                                    steps * PREDICT_STEP_S, sim.aircraft, guidance=sim.guidance,
+                                    wind_xy=sim.wind_xy, dt_s=PREDICT_STEP_S,
+                                    substeps=1)  # fmt: skip
+            xyz.append(one.xyz[0])
+            heading.append(float(one.heading_rad[0]))
+            speed.append(float(one.airspeed_mps[0]))
         n = len(self.slots)
         return FlightState(np.array(xyz), np.array(heading), np.array(speed), np.zeros(n))
+
+    def _lead_s(self) -> float:
+        """Mission seconds a decision is expected to take (its commands act that much later):
+        the median of the last :data:`LEAD_DECISIONS` decisions' wall times, at most ``t_opt``."""
+        if not self._decision_wall_s:
+            return 0.0
+        wall = float(np.median(self._decision_wall_s[-LEAD_DECISIONS:]))
+        return min(wall * self.clock.speedup, float(self.plan_config.t_opt_s))
 
     def _waiting(self, what: str) -> None:
         if what not in self._waiting_said:
@@ -540,48 +630,58 @@ class Companion:
             self.events.emit("waiting", reason=what)
 
     def _decide(self, now: float) -> None:
-        """Ask the strategy (or hold) and send every vehicle its orders."""
+        """Start a decision: the strategy (or the hold orbit) runs in a worker thread, so the
+        loop keeps reading its links (ACKs, heartbeats) while it thinks."""
         if self.estimate is None:
             return self._waiting("the first target fix")
-        state = self._fleet_state()
+        lead = self._lead_s()
+        state = self._fleet_state(now + lead)
         if state is None:
             return self._waiting("every vehicle's position")
         period = float(self.plan_config.t_opt_s)
         self.next_decision_s = max(self.next_decision_s + period,
                                    math.floor(now / period) * period + period)  # fmt: skip
-        fix_wall = self.last_fix_received
-        began = time.perf_counter()
-        if self.target_lost and self.config.lost == "hold":
-            reference: Reference = centred_orbit(self.world, self.estimate.last_xy,
-                                                 self.plan_config)  # fmt: skip
-            how = "hold"
-        else:
-            assert self.orbit is not None  # set with the estimate, by the first fix
-            try:
-                reference = self.strategy.replan(Situation(now, self.estimate, state, self.orbit))
-                how = "strategy"
-            except InputError as exc:
-                self.record.failures += 1
-                self.events.warn("decision", f"the strategy refused to replan ({exc}); the "
-                                 "vehicles keep their orders")  # fmt: skip
-                return
-        plan_s = time.perf_counter() - began
+        hold = self.target_lost and self.config.lost == "hold"
+        assert self.orbit is not None  # set with the estimate, by the first fix
+        job = Decision(now, lead, self.last_fix_received, self.estimate, "hold" if hold else
+                       "strategy")  # fmt: skip
+        situation = Situation(now + lead, self.estimate, state, self.orbit)
+        job.start(lambda: centred_orbit(self.world, job.estimate.last_xy, self.plan_config)
+                  if hold else self.strategy.replan(situation))  # fmt: skip
+        self.decision = job
+
+    def _decided(self, job: Decision) -> None:
+        """A decision is in: send every vehicle its orders."""
+        self.decision = None
+        if isinstance(job.error, InputError):
+            self.record.failures += 1
+            self.events.warn("decision", f"the strategy refused to replan ({job.error}); the "
+                             "vehicles keep their orders")  # fmt: skip
+            return
+        if job.error is not None:
+            raise job.error
+        reference = job.reference
+        assert reference is not None
+        self._decision_wall_s.append(job.wall_s)
         self.reference = reference
         if not isinstance(reference, FlightPath):
             self.orbit = reference
         orders = self._orders(self.clock.now())
         centre = np.mean([o.centre_xy for o in orders], axis=0)
-        self.record.decisions.append((now, plan_s, float(centre[0]), float(centre[1]),
-                                      *map(float, self.estimate.last_xy)))  # fmt: skip
-        self.events.emit("decision", how=how, plan_s=round(plan_s, 4),
+        ox, oy = (float(v) for v in job.estimate.last_xy)
+        self.record.decisions.append(
+            (job.t_s, job.wall_s, float(centre[0]), float(centre[1]), ox, oy)
+        )
+        self.events.emit("decision", how=job.how, plan_s=round(job.wall_s, 4),
+                         lead_s=round(job.lead_s, 3), t_decided=round(job.t_s, 3),
                          reference="path" if isinstance(reference, FlightPath) else "orbit",
-                         target_age_s=round(self.estimate.age_s(now), 3),
-                         observed=self.frame.lonlat(*self.estimate.last_xy),
+                         target_age_s=round(job.estimate.age_s(job.t_s), 3),
+                         observed=self.frame.lonlat(*job.estimate.last_xy),
                          orders=[o.to_dict(self.frame) for o in orders])  # fmt: skip
         first = self._command_all(orders, purpose_roi=True)
-        if first is not None and math.isfinite(fix_wall):
-            self.record.latency_s.append(first - fix_wall)
-        self.next_point_s = (now + 1.0 / self.config.path_rate_hz
+        if first is not None and math.isfinite(job.fix_wall_s):
+            self.record.latency_s.append(first - job.fix_wall_s)
+        self.next_point_s = (self.clock.now() + 1.0 / self.config.path_rate_hz
                              if isinstance(reference, FlightPath) else math.inf)  # fmt: skip
 
     def _orders(self, now: float) -> list[Order]:
@@ -635,7 +735,8 @@ class Companion:
         if commands is None:
             if slot.once("home"):
                 self.events.warn("waiting", f"{slot.name}: no HOME_POSITION yet (needed by the "
-                                 "relative altitude frame): not commanded", vehicle=slot.name)  # fmt: skip
+                                 "relative altitude frame): not commanded",
+                                 vehicle=slot.name)  # fmt: skip
             self._request_home(slot)
             return None
         sent = time.monotonic()
@@ -682,7 +783,8 @@ class Companion:
 
     # ------------------------------------------------------------------ leaving
     def _leave(self, reason: str) -> list[dict]:
-        """Stop deciding; leave each vehicle geotrack flew loitering (or returning); wait for ACKs."""
+        """Stop deciding; leave each vehicle geotrack flew loitering (or returning); wait for
+        the ACKs."""
         left: list[tuple[Slot, dict]] = []
         for slot in self.slots:
             state = slot.state

@@ -80,7 +80,8 @@ class MapFrame:
         return z if math.isfinite(z) else None
 
     def command_altitude(self, z_amsl: float, vehicle: VehicleState) -> tuple[float, int] | None:
-        """The altitude (m) and MAV_FRAME to command ``z_amsl`` in; None while the home is unknown."""
+        """The altitude (m) and MAV_FRAME to command ``z_amsl`` in; None while the home is
+        unknown."""
         if not self.relative(vehicle.firmware):
             return float(z_amsl), FRAME_AMSL
         home = self.home_ground(vehicle)

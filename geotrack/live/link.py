@@ -15,7 +15,9 @@ that are not MAVLink) are counted in :attr:`Link.bad`, socket errors in
 
 from __future__ import annotations
 
+import contextlib
 import os
+import socket
 import time
 from typing import Any
 
@@ -33,6 +35,8 @@ mavlink: Any = mavutil.mavlink
 LINK_TIMEOUT_S = 3.0
 #: Most messages one :meth:`Link.poll` reads (the rest wait for the next).
 MAX_POLL_MESSAGES = 500
+#: Receive buffer asked for on every socket (bytes).
+RECEIVE_BUFFER = 4 << 20
 
 _SCHEMES = ("udpin:", "udpout:", "tcp:", "tcpin:")
 
@@ -59,6 +63,14 @@ def parse_address(address: str) -> tuple[str, int]:
             "tcpin:HOST:PORT or a serial device DEVICE,BAUD)"
         )
     return device, int(baud) if baud else 57600
+
+
+def roomy(sock: object) -> None:
+    """Ask for a large receive buffer on a socket (:data:`RECEIVE_BUFFER` bytes; the system may
+    cap it): a burst of telemetry while the loop is busy must wait, not be dropped."""
+    if isinstance(sock, socket.socket):
+        with contextlib.suppress(OSError):
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER)
 
 
 class Link:
@@ -101,7 +113,7 @@ class Link:
 
     def _open(self) -> Any:
         try:
-            return mavutil.mavlink_connection(
+            conn = mavutil.mavlink_connection(
                 self.device,
                 baud=self.baud,
                 source_system=self.source_system,
@@ -111,6 +123,8 @@ class Link:
             )
         except Exception as exc:  # OSError, serial errors, pymavlink's own
             raise InputError(f"{self.name} {self.given}: cannot open the link ({exc})") from None
+        roomy(getattr(conn, "port", None))
+        return conn
 
     @property
     def mav(self) -> Any:
@@ -121,7 +135,7 @@ class Link:
     def address(self) -> str:
         """The connection string, with the port bound when port 0 was asked for."""
         port = getattr(self.conn, "port", None)
-        if self.device.startswith(("udpin:", "tcpin:")) and hasattr(port, "getsockname"):
+        if self.device.startswith(("udpin:", "tcpin:")) and isinstance(port, socket.socket):
             host, bound = port.getsockname()[:2]
             return f"{self.device.split(':', 1)[0]}:{host}:{bound}"
         return self.given
@@ -145,7 +159,7 @@ class Link:
             Well-formed messages, in arrival order (each logged to the tlog);
             bad frames are counted in :attr:`bad`, socket errors in :attr:`errors`.
         """
-        out = []
+        out: list[Any] = []
         while len(out) < limit:
             try:
                 msg = self.conn.recv_msg()

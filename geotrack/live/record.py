@@ -78,7 +78,8 @@ class LiveRecord:
 
 
 def _series(rows: list, columns: slice) -> tuple[np.ndarray, np.ndarray]:
-    """Times (k,) strictly increasing and values (k, c) of time-stamped rows (later duplicates win)."""
+    """Times (k,) strictly increasing and values (k, c) of time-stamped rows (a later row wins
+    at a repeated time)."""
     a = np.asarray(rows, dtype=float)
     t, idx = np.unique(a[::-1, 0], return_index=True)
     return t, a[::-1][idx][:, columns]

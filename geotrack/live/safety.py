@@ -55,6 +55,7 @@ class SafetyCheck:
         self.world = world
         self.config = config
         self._problems: dict[float, OrbitProblem] = {}
+        self._verdicts: dict[tuple, str | None] = {}
 
     def _problem(self, centre: np.ndarray, altitude_m: float) -> OrbitProblem:
         key = round(float(altitude_m), 2)
@@ -69,13 +70,21 @@ class SafetyCheck:
         ``"crosses a no-fly zone"``, ``"passes 12.3 m from an obstacle (clearance 30 m)"``.
         """
         centre = np.asarray(order.centre_xy, float)
-        prob = self._problem(centre, order.altitude_m)
-        ring = prob.circle(centre, order.radius_m)[0]
+        key = (*np.round(centre, 3).tolist(), round(order.radius_m, 3), round(order.altitude_m, 3))
+        if key not in self._verdicts:
+            if len(self._verdicts) > 256:
+                self._verdicts.clear()
+            self._verdicts[key] = self._refusal(centre, order.radius_m, order.altitude_m)
+        return self._verdicts[key]
+
+    def _refusal(self, centre: np.ndarray, radius_m: float, altitude_m: float) -> str | None:
+        prob = self._problem(centre, altitude_m)
+        ring = prob.circle(centre, radius_m)[0]
         if not self.world.covered(ring[:, 0], ring[:, 1]).all():
             return "leaves the map's coverage (obstacles unknown there)"
-        if prob.feasible(centre, order.radius_m)[0]:
+        if prob.feasible(centre, radius_m)[0]:
             return None
-        reasons = infeasibility_reasons(prob, centre, order.radius_m)
+        reasons = infeasibility_reasons(prob, centre, radius_m)
         return "; ".join(reasons) if reasons else "fails the clearance"
 
 

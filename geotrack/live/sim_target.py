@@ -178,8 +178,9 @@ class SimTarget:
 
     def run(self, stop: Callable[[], bool] | None = None, duration_s: float | None = None) -> None:
         """Stream until the track (or ``duration_s``) ends, ``stop()`` or Ctrl-C (raised)."""
-        end = self.track.duration_s if duration_s is None else min(duration_s,
-                                                                   self.track.duration_s)  # fmt: skip
+        end = self.track.duration_s
+        if duration_s is not None:
+            end = min(duration_s, end)
         period = 1.0 / self.rate_hz
         k = 0
         while not (stop is not None and stop()):

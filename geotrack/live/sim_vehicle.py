@@ -4,8 +4,8 @@ ArduPlane's or PX4's interface that ``geotrack track`` uses.
 The aircraft is the closed loop's (:func:`geotrack.closedloop.flight.fly`: constant
 airspeed, turn rate and climb rate limited, steady wind); every mode flies "go to a
 point and loiter at radius r" the way the autopilots do, with the standoff guidance
-of an :class:`~geotrack.orbit.Orbit` centred on that point (a clockwise loiter is
-flown mirrored, the model itself circling counter-clockwise). The vehicle is
+of an :class:`~geotrack.orbit.Orbit` centred on that point
+(:func:`geotrack.live.loiter.fly_loiter`, either direction). The vehicle is
 integrated in steps of ``STEP_S`` mission seconds on a clock ``speedup`` times the
 wall clock (like SITL's); before its clock's start it waits where it starts.
 
@@ -48,7 +48,7 @@ import numpy as np
 from pymavlink import mavutil
 from pyproj import Transformer
 
-from geotrack.closedloop.flight import FixedWing, FlightState, Guidance, fly
+from geotrack.closedloop.flight import FixedWing, FlightState, Guidance
 from geotrack.crs import LONLAT, estimate_utm_crs
 from geotrack.errors import InputError
 from geotrack.limits import check_number
@@ -56,7 +56,7 @@ from geotrack.live.clock import MissionClock
 from geotrack.live.commands import FIRMWARES, FRAME_AMSL, FRAME_RELATIVE, result_name
 from geotrack.live.events import EventLog
 from geotrack.live.link import Link, mavlink
-from geotrack.orbit import Orbit
+from geotrack.live.loiter import fly_loiter
 
 #: Mission seconds of one integration step (the closed loop's: dt 0.5 s over 5 sub-steps).
 STEP_S = 0.1
@@ -73,7 +73,7 @@ _PX4_MODES: dict[str, tuple[int, int, int]] = dict(mavutil.px4_map)
 def mode_number(firmware: str, mode: str) -> tuple[int, int]:
     """``(base_mode, custom_mode)`` of a mode name (armed).
 
-    >>> mode_number("ardupilot", "GUIDED")[1], mode_number("px4", "LOITER")[1] == (4 << 16 | 3 << 24)
+    >>> mode_number("ardupilot", "GUIDED")[1], mode_number("px4", "LOITER")[1] == 4 << 16 | 3 << 24
     (15, True)
     """
     armed = mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -216,6 +216,7 @@ class SimVehicle:
         self._next_hb = self._next_tel = 0.0
         self.roi: tuple[float, float, float] | None = None
         self.received = 0
+        self._waiting = -math.inf
 
     # ------------------------------------------------------------------ geometry
     def xy(self, lon: float, lat: float) -> np.ndarray:
@@ -239,24 +240,17 @@ class SimVehicle:
 
     def _fly_chunk(self) -> None:
         """Fly ``CHUNK_S`` more on the current loiter, one state every ``STEP_S``."""
-        t0, start = float(self._times[-1]), self._states[-1]
-        lo = self.loiter
-        cx = float(lo.centre_xy[0])
-        mirror = not lo.ccw  # the model circles counter-clockwise: fly a clockwise loiter mirrored
-        wind = np.asarray(self.setup.wind_xy, float)
-        if mirror:
-            start = _mirrored(start, cx)
-            wind = wind * np.array([-1.0, 1.0])
-        orbit = Orbit(lo.centre_xy, lo.radius_m, lo.altitude_m)
-        _, log = fly(start, orbit, CHUNK_S, self.setup.aircraft, guidance=self.setup.guidance,
-                     wind_xy=wind, dt_s=STEP_S, substeps=1, t0_s=t0)  # fmt: skip
-        states = [FlightState(log.xyz[k].copy(), log.heading_rad[k].copy(),
-                              log.airspeed_mps[k].copy(), np.zeros(1))
-                  for k in range(len(log.times_s))]  # fmt: skip
-        if mirror:
-            states = [_mirrored(s, cx) for s in states]
+        t0, lo = float(self._times[-1]), self.loiter
+        _, log = fly_loiter(self._states[-1], lo.centre_xy, lo.radius_m, lo.altitude_m, lo.ccw,
+                            CHUNK_S, self.setup.aircraft, guidance=self.setup.guidance,
+                            wind_xy=self.setup.wind_xy, dt_s=STEP_S, substeps=1,
+                            t0_s=t0)  # fmt: skip
         self._times = np.concatenate([self._times, log.times_s])
-        self._states.extend(states)
+        self._states.extend(
+            FlightState(log.xyz[k].copy(), log.heading_rad[k].copy(), log.airspeed_mps[k].copy(),
+                        np.zeros(1))
+            for k in range(len(log.times_s))
+        )  # fmt: skip
         if len(self._states) > 4096:  # keep memory bounded: the recent past only
             self._times, self._states = self._times[-64:], self._states[-64:]
 
@@ -274,7 +268,8 @@ class SimVehicle:
         """A loiter around where the vehicle is at ``t_s``."""
         s = self.state_at(t_s)
         return Loiter(s.xyz[0, :2].copy(), radius_m or self.setup.loiter_radius_m,
-                      float(s.xyz[0, 2]), self.setup.loiter_ccw if ccw is None else ccw)  # fmt: skip
+                      float(s.xyz[0, 2]),
+                      self.setup.loiter_ccw if ccw is None else ccw)  # fmt: skip
 
     def set_mode(self, t_s: float, mode: str, loiter: Loiter | None = None) -> None:
         """Switch mode; RTL loiters over home, other modes where the vehicle is (or ``loiter``)."""
@@ -310,8 +305,14 @@ class SimVehicle:
                     self._handle(link, msg, t)
         if quiet:
             return
+        if t < 0:  # waiting for the start: say where it is, once a wall second at most
+            if time.monotonic() - self._waiting >= 1.0 / self.setup.telemetry_hz:
+                self._waiting = time.monotonic()
+                self._next_hb = self._next_tel = 0.0
+            else:
+                return
         tf = max(t, 0.0)
-        if tf >= self._next_hb or t < 0:
+        if tf >= self._next_hb:
             self._next_hb = math.floor(tf / HEARTBEAT_S) * HEARTBEAT_S + HEARTBEAT_S
             base, custom = mode_number(self.setup.firmware, self.mode)
             ap = (mavlink.MAV_AUTOPILOT_PX4 if self.setup.firmware == "px4"
@@ -485,14 +486,6 @@ class SimVehicle:
                 select.select(ready, [], [], wait)
             else:
                 time.sleep(wait)
-
-
-def _mirrored(state: FlightState, cx: float) -> FlightState:
-    """The fleet mirrored about the north-south line ``x = cx`` (headings mirrored too)."""
-    xyz = state.xyz.copy()
-    xyz[:, 0] = 2.0 * cx - xyz[:, 0]
-    return FlightState(xyz, np.pi - state.heading_rad, state.airspeed_mps.copy(),
-                       state.distance_m.copy())  # fmt: skip
 
 
 def _wrap(a: float) -> float:

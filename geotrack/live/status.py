@@ -58,7 +58,8 @@ def status_lines(t_s: float, target: str, rows: list[StatusRow]) -> list[str]:
     --------
     >>> row = StatusRow("uav1", "GUIDED", -119.05, 40.85, 1330.0, 151.2, "DO_REPOSITION",
     ...                 "ACCEPTED")
-    >>> print("\\n".join(status_lines(12.0, "seen 0.5 s ago", [row])))  # doctest: +NORMALIZE_WHITESPACE
+    >>> lines = status_lines(12.0, "seen 0.5 s ago", [row])
+    >>> print("\\n".join(lines))  # doctest: +NORMALIZE_WHITESPACE
     t = 12.0 s   target: seen 0.5 s ago
     uav    mode      lon          lat         alt m   range m  last command   ack
     uav1   GUIDED    -119.050000  40.850000   1330.0    151.2  DO_REPOSITION  ACCEPTED
@@ -70,8 +71,9 @@ def status_lines(t_s: float, target: str, rows: list[StatusRow]) -> list[str]:
     ]
     for r in rows:
         lines.append(
-            f"{r.name:<6} {r.mode[:9]:<9} {_num(r.lon_deg, '.6f'):<12} {_num(r.lat_deg, '.6f'):<11} "
-            f"{_num(r.alt_m, '.1f'):>7} {_num(r.range_m, '.1f'):>9}  {r.command:<14} {r.ack}"
+            f"{r.name:<6} {r.mode[:9]:<9} {_num(r.lon_deg, '.6f'):<12} "
+            f"{_num(r.lat_deg, '.6f'):<11} {_num(r.alt_m, '.1f'):>7} "
+            f"{_num(r.range_m, '.1f'):>9}  {r.command:<14} {r.ack}"
         )
     return lines
 

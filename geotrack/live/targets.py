@@ -36,7 +36,7 @@ import numpy as np
 
 from geotrack.errors import InputError
 from geotrack.io.tracks import read_track
-from geotrack.live.link import Link, mavlink, parse_address
+from geotrack.live.link import Link, parse_address, roomy
 
 if TYPE_CHECKING:
     from geotrack.io.tracks import TargetTrack
@@ -54,13 +54,17 @@ class TargetFix:
     Attributes
     ----------
     t_s : float
-        When it was taken, on the sender's clock (s).
+        When it was taken, on the sender's clock (s): UNIX seconds, or (``unix``
+        False) seconds since the sender's boot.
     lon_deg, lat_deg : float
         Where (WGS 84 degrees).
     alt_m : float or None
         Altitude (m AMSL), when the sender gives one.
     seen : bool
         A detection (True), or a report that the target is not seen.
+    unix : bool
+        ``t_s`` is a UNIX time (JSON, a replayed file), else a time since boot
+        (MAVLink's ``timestamp`` / ``time_boot_ms``).
     """
 
     t_s: float
@@ -68,6 +72,7 @@ class TargetFix:
     lat_deg: float
     alt_m: float | None = None
     seen: bool = True
+    unix: bool = True
 
 
 class Malformed(ValueError):
@@ -92,7 +97,7 @@ def parse_fix(data: bytes | str | dict) -> TargetFix:
     Examples
     --------
     >>> parse_fix(b'{"t": 1700000000.5, "lon": -119.05, "lat": 40.85, "seen": false}')
-    TargetFix(t_s=1700000000.5, lon_deg=-119.05, lat_deg=40.85, alt_m=None, seen=False)
+    TargetFix(t_s=1700000000.5, lon_deg=-119.05, lat_deg=40.85, alt_m=None, seen=False, unix=True)
     >>> parse_fix('{"t": 1, "lon": 200, "lat": 0}')
     Traceback (most recent call last):
     ...
@@ -207,6 +212,7 @@ class UdpJsonSource:
             self.sock.close()
             raise InputError(f"--target-source udp:{host}:{port}: cannot listen ({exc})") from None
         self.sock.setblocking(False)
+        roomy(self.sock)
 
     @property
     def address(self) -> str:
@@ -215,7 +221,8 @@ class UdpJsonSource:
         return f"udp:{host}:{port}"
 
     def poll(self) -> list[TargetFix | Malformed]:
-        """Reports that arrived since the last poll, in order (malformed ones as :class:`Malformed`)."""
+        """Reports that arrived since the last poll, in order (a malformed one as
+        :class:`Malformed`)."""
         out: list[TargetFix | Malformed] = []
         while True:
             try:
@@ -279,7 +286,7 @@ class MavlinkTargetSource:
         lon, lat = lon_e7 / 1e7, lat_e7 / 1e7
         if not (-180 <= lon <= 180 and -90 <= lat <= 90):
             return Malformed(f"position {lon:g}, {lat:g} out of range")
-        return TargetFix(t_s, lon, lat, alt_m, True)
+        return TargetFix(t_s, lon, lat, alt_m, True, unix=False)
 
     def poll(self) -> list[TargetFix | Malformed]:
         """Reports since the last poll (read from the own link, if any)."""
@@ -325,7 +332,7 @@ class FileSource:
 
     def poll(self) -> list[TargetFix | Malformed]:
         """The fixes due by now (mission time, stamped with UNIX times of the clock)."""
-        now, out = self.clock.now(), []
+        now, out = self.clock.now(), list[TargetFix | Malformed]()
         while self._next <= min(now, self.track.duration_s):
             x, y = self.track.position(self._next)
             lon, lat = self.world.to_lonlat(float(x), float(y))

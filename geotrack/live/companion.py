@@ -357,6 +357,7 @@ class Companion:
         t0 = self.clock.now()
         self.events.emit("start", strategy=self.config.strategy,
                          vehicles=[s.link.address for s in self.slots],
+                         source=self.source.address,
                          speedup=self.clock.speedup, clock_start=self.clock.start_unix,
                          t_opt_s=self.plan_config.t_opt_s, alt_frame=self.config.alt_frame,
                          lost=self.config.lost, max_lost_s=self.config.max_lost_s)  # fmt: skip
@@ -716,6 +717,8 @@ class Companion:
         if state is None or slot.sender is None or slot.watch.lost:
             return None
         if not self.rule.may_command(state, slot.control):
+            if slot.control.released:  # its take-over was reported when it happened
+                return None
             if slot.once(("mode", state.mode)):
                 hint = "" if self.config.take_control else " (--take-control commands it anyway)"
                 self.events.warn("control", f"{slot.name}: in {state.mode}: not commanded{hint}",

@@ -61,7 +61,7 @@ from geotrack.live.loiter import fly_loiter
 #: Mission seconds of one integration step (the closed loop's: dt 0.5 s over 5 sub-steps).
 STEP_S = 0.1
 #: Mission seconds flown per call of the flight model (its guidance feed-forward restarts there).
-CHUNK_S = 1.0
+CHUNK_S = 10.0
 #: Mission seconds between HEARTBEATs.
 HEARTBEAT_S = 1.0
 #: Standard gravity (m/s²), for the bank angle of a turn.

@@ -263,6 +263,12 @@ class MavlinkTargetSource:
         self.link = link
         self._queue: list[TargetFix | Malformed] = []
 
+    @property
+    def address(self) -> str:
+        """``mavlink[:SYSID][@CONNECTION]`` (the connection as bound)."""
+        ids = "" if self.sysid is None else f":{self.sysid}"
+        return f"mavlink{ids}" + ("" if self.link is None else f"@{self.link.address}")
+
     def take(self, msg: Any) -> bool:
         """Keep ``msg`` if it is a target report (True); others are left to the caller."""
         kind = msg.get_type()
@@ -323,6 +329,7 @@ class FileSource:
                  interval_s: float, speed_mps: float | None = None) -> None:  # fmt: skip
         self.track: TargetTrack = read_track(path, world.crs, speed_mps=speed_mps)
         self.world, self.clock, self.interval_s = world, clock, float(interval_s)
+        self.address = f"file:{path}"
         self._next = 0.0
 
     @property

@@ -112,6 +112,11 @@ class Link:
         self.conn: Any = self._open()
 
     def _open(self) -> Any:
+        if not self.device.startswith(_SCHEMES) and not os.path.exists(self.device):
+            raise InputError(
+                f"{self.name} {self.given!r}: no such serial device (a network link is "
+                "udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or tcpin:HOST:PORT)"
+            )
         try:
             conn = mavutil.mavlink_connection(
                 self.device,
@@ -134,7 +139,7 @@ class Link:
     @property
     def address(self) -> str:
         """The connection string, with the port bound when port 0 was asked for."""
-        port = getattr(self.conn, "port", None)
+        port = getattr(self.conn, "listen", None) or getattr(self.conn, "port", None)
         if self.device.startswith(("udpin:", "tcpin:")) and isinstance(port, socket.socket):
             host, bound = port.getsockname()[:2]
             return f"{self.device.split(':', 1)[0]}:{host}:{bound}"

@@ -1,0 +1,79 @@
+"""The whole live loop against ``simulate``: sim-target -> track -> two sim-vehicles on loopback,
+60 s of mission time at 10x, the demo city, the best flyable strategy; and the run's files.
+
+The vehicles start where ``simulate`` starts its fleet (on the centred orbit at its
+phases) and the target stream flags a fix unseen where the loop's sensor test says
+no UAV sees it, so the live estimate is fed as the simulated one is. The fraction
+of time seen, computed from what the run logged, must match ``simulate`` of the
+same track and strategy within 0.05. The ``.tlog`` is read back with pymavlink.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import DEMO_CITY, DEMO_DEM
+from live_rig import Rig, on_orbit_setups
+from pymavlink import mavutil
+
+from geotrack.closedloop import SimConfig, simulate
+from geotrack.closedloop.config import BEST_FLYABLE
+from geotrack.closedloop.setup import default_start, target_motion
+from geotrack.config import PlanConfig
+from geotrack.live.companion import TrackConfig
+from geotrack.live.events import read_events
+from geotrack.outputs import OutputFolder
+from geotrack.sensor import Sensor
+from geotrack.world import World
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
+SPEEDUP = 10.0
+
+
+def test_the_live_loop_sees_the_target_as_simulate_does_and_logs_the_run(tmp_path) -> None:
+    world = World.from_files(DEMO_CITY, DEMO_DEM)
+    config = PlanConfig(n_uavs=2, radius_m=150.0, altitude_m=120.0, sensor=Sensor(400.0), seed=0)
+    sim = SimConfig(duration_s=60.0)
+    track = target_motion(world, default_start(world), 90.0, config)
+    simulated = simulate(world, track, config, sim, (BEST_FLYABLE,)).metrics()
+    rig = Rig(world, config, sim, on_orbit_setups(world, track, config, sim), track,
+              speedup=SPEEDUP, unseen="flag")  # fmt: skip
+    with OutputFolder(tmp_path / "live", argv=["test"]) as folder:
+        result = rig.run(TrackConfig(duration_s=60.0), out=folder)
+    decided = result.run.figures["decision_time_s"]["median"]
+    if decided * SPEEDUP > config.t_opt_s:
+        pytest.skip(f"the machine is too loaded for a {SPEEDUP:g}x rehearsal: a decision took "
+                    f"{decided:.2f} s, longer than a {config.t_opt_s:g} s period at this speed")  # fmt: skip
+    live = result.metrics["strategies"][BEST_FLYABLE]
+    reference = simulated["strategies"][BEST_FLYABLE]
+    assert abs(live["fraction_seen"] - reference["fraction_seen"]) <= 0.05, (live, reference)
+    assert result.metrics["simulation"]["duration_s"] >= 55.0
+    assert set(live) == set(reference)  # the same metrics as simulate
+
+    out = tmp_path / "live"
+    assert sorted(p.name for p in out.iterdir()) == [
+        "events.jsonl", "manifest.json", "mavlink.tlog", "metrics.json"]  # fmt: skip
+    events = read_events(out / "events.jsonl")
+    assert [e["event"] for e in events] == [e["event"] for e in rig.events]
+    assert json.loads((out / "metrics.json").read_text()) == json.loads(
+        json.dumps(result.metrics))  # fmt: skip
+    # the tlog, read back by pymavlink: every command sent, both vehicles' positions
+    log = mavutil.mavlink_connection(str(out / "mavlink.tlog"))
+    kinds: dict[tuple[int, str], int] = {}
+    stamps = []
+    while (msg := log.recv_match(blocking=False)) is not None:
+        key = (msg.get_srcSystem(), msg.get_type())
+        kinds[key] = kinds.get(key, 0) + 1
+        stamps.append(msg._timestamp)
+    sent = [e for e in events if e["event"] == "command"]
+    assert kinds.get((254, "COMMAND_INT"), 0) + kinds.get((254, "COMMAND_LONG"), 0) >= len(sent)
+    for sysid in (1, 2):  # every position the loop used is in the log, and nothing else
+        assert kinds[(sysid, "GLOBAL_POSITION_INT")] == len(result.run.record.positions[sysid - 1])
+        assert kinds[(sysid, "GLOBAL_POSITION_INT")] >= 60  # at least 1 Hz of mission time
+        assert kinds[(sysid, "COMMAND_ACK")] >= 1 and kinds[(sysid, "HEARTBEAT")] >= 30
+    assert kinds[(254, "HEARTBEAT")] >= 10
+    start = events[0]["wall"]
+    assert start - 1 <= min(stamps) and max(stamps) <= events[-1]["wall"] + 1
+    assert np.all(np.diff(stamps) >= -0.05)  # in the order they passed

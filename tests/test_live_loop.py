@@ -1,5 +1,5 @@
 """``geotrack track``'s loop on loopback: simulated vehicles and a target stream in threads, the
-companion in the test's thread (tests/live_rig.py).
+companion in the test's thread (:class:`geotrack.live.rehearsal.Rehearsal`).
 
 Each test flies a short mission at 20x on a small box city (flat ground, known
 everywhere) with the ``centred`` strategy (instant decisions): the orbit centred
@@ -15,16 +15,19 @@ import dataclasses
 import threading
 import time
 
+import numpy as np
 import pytest
 import shapely
 from conftest import DEFAULT_ORIGIN, box_world
-from live_rig import Rig, on_orbit_setups, straight_track
 from pymavlink import mavutil
 
 from geotrack.closedloop import SimConfig
 from geotrack.config import PlanConfig
+from geotrack.io.tracks import TargetTrack
 from geotrack.live.companion import TrackConfig
 from geotrack.live.link import mavlink
+from geotrack.live.rehearsal import Rehearsal as Rig
+from geotrack.live.rehearsal import vehicles_on_orbit
 from geotrack.live.sim_vehicle import VehicleSetup
 
 pytestmark = pytest.mark.timeout(120)
@@ -43,10 +46,19 @@ def world():
                       (-2000, -2000, -1990, -1990, 5.0), (1990, 1990, 2000, 2000, 5.0)])  # fmt: skip
 
 
+def straight_track(velocity: tuple[float, float], duration_s: float) -> TargetTrack:
+    """A target driving from the map's centre in a straight line (m/s)."""
+    return TargetTrack(np.array([0.0, duration_s]), np.array(
+        [[X0, Y0], [X0 + velocity[0] * duration_s, Y0 + velocity[1] * duration_s]]))  # fmt: skip
+
+
 def rig(world, duration_s: float = 60.0, velocity=(2.0, 1.0), **options) -> Rig:
-    track = straight_track((X0, Y0), velocity, duration_s + 30.0)
-    setups = on_orbit_setups(world, track, CONFIG, SIM, **options.pop("setups", {}))
-    return Rig(world, CONFIG, SIM, setups, track, **options)
+    """A rehearsal at 20x: the vehicles on the centred orbit (``setups`` replaces some)."""
+    track = straight_track(velocity, duration_s + 30.0)
+    setups = vehicles_on_orbit(world, track, CONFIG, SIM)
+    for name, setup in options.pop("setups", {}).items():
+        setups[int(name[3:]) - 1] = setup
+    return Rig(world, CONFIG, SIM, setups, track, speedup=20.0, **options)
 
 
 def test_every_vehicle_is_commanded_onto_the_target_and_acknowledges(world) -> None:
@@ -230,7 +242,7 @@ def test_take_control_and_the_pilots_take_over(world) -> None:
 def test_nothing_is_sent_into_a_no_fly_zone_or_out_of_the_coverage(world) -> None:
     zone = shapely.box(X0 - 50, Y0 + 100, X0 + 50, Y0 + 200)  # across the northern arc
     r = rig(world)
-    r.config = dataclasses.replace(CONFIG, no_fly=(zone,))
+    r.plan_config = dataclasses.replace(CONFIG, no_fly=(zone,))
     r.run(dataclasses.replace(FAST, duration_s=12.0))
     assert not r.of("command", command="DO_REPOSITION")
     reasons = {e["reason"] for e in r.of("safety")}
@@ -277,14 +289,14 @@ def _lonlat(world, x: float, y: float) -> tuple[float, float]:
 
 
 class _fix_sender:
-    """Fixes of a target standing at the map's centre, sent each call of :meth:`tick`."""
+    """Fixes of a target standing at the map's centre, sent at each call of :meth:`tick`."""
 
     def __init__(self, world) -> None:
         import socket
 
-        from live_rig import free_udp_port
-
-        self.port = free_udp_port()
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            probe.bind(("127.0.0.1", 0))
+            self.port = probe.getsockname()[1]
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.lonlat = _lonlat(world, X0, Y0)
         self.last = 0.0

@@ -15,7 +15,6 @@ import json
 import numpy as np
 import pytest
 from conftest import DEMO_CITY, DEMO_DEM
-from live_rig import Rig, on_orbit_setups
 from pymavlink import mavutil
 
 from geotrack.closedloop import SimConfig, simulate
@@ -24,6 +23,7 @@ from geotrack.closedloop.setup import default_start, target_motion
 from geotrack.config import PlanConfig
 from geotrack.live.companion import TrackConfig
 from geotrack.live.events import read_events
+from geotrack.live.rehearsal import Rehearsal, vehicles_on_orbit
 from geotrack.outputs import OutputFolder
 from geotrack.sensor import Sensor
 from geotrack.world import World
@@ -38,8 +38,8 @@ def test_the_live_loop_sees_the_target_as_simulate_does_and_logs_the_run(tmp_pat
     sim = SimConfig(duration_s=60.0)
     track = target_motion(world, default_start(world), 90.0, config)
     simulated = simulate(world, track, config, sim, (BEST_FLYABLE,)).metrics()
-    rig = Rig(world, config, sim, on_orbit_setups(world, track, config, sim), track,
-              speedup=SPEEDUP, unseen="flag")  # fmt: skip
+    rig = Rehearsal(world, config, sim, vehicles_on_orbit(world, track, config, sim), track,
+                    speedup=SPEEDUP, unseen="flag")  # fmt: skip
     with OutputFolder(tmp_path / "live", argv=["test"]) as folder:
         result = rig.run(TrackConfig(duration_s=60.0), out=folder)
     decided = result.run.figures["decision_time_s"]["median"]

@@ -16,5 +16,5 @@ position), :mod:`~geotrack.live.frames` (map coordinates and altitude frames),
 :mod:`~geotrack.live.record` (the run's metrics, as ``simulate``'s),
 :mod:`~geotrack.live.companion` (the loop of ``geotrack track``),
 :mod:`~geotrack.live.sim_vehicle` and :mod:`~geotrack.live.sim_target` (the rehearsal
-vehicle and target).
+vehicle and target), :mod:`~geotrack.live.rehearsal` (the three on one machine, in threads).
 """

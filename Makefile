@@ -1,6 +1,7 @@
 # geotrack: `make demo` and `make test` set everything up from a fresh clone.
 #
 #   make demo       create .venv if needed, install, run the demo
+#   make demo-live  the live loop on loopback: two sim-vehicles, sim-target, track (~1 min)
 #   make test       create .venv if needed, install, run the test suite
 #   make lint       ruff check + ruff format --check + mypy (geotrack/ and cli/)
 #   make notebooks  execute the notebooks and store them with their outputs
@@ -18,10 +19,25 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.geotrack-installed
 PYTEST_ARGS ?= -q --timeout=300
 
-.PHONY: demo test lint notebooks clean distclean system-deps
+.PHONY: demo demo-live test lint notebooks clean distclean system-deps
 
 demo: system-deps $(STAMP)
 	$(BIN)/python -m geotrack_cli demo
+
+# The README's loopback block: the simulators in the background, stopped when track ends.
+LIVE_MAP := --buildings data/demo_city.geojson --dem data/demo_dem.tif
+demo-live: system-deps $(STAMP)
+	@set -e; G="$(BIN)/python -m geotrack_cli"; trap 'kill $$(jobs -p) 2>/dev/null || true' EXIT; \
+	$$G sim-vehicle --link udpin:127.0.0.1:14551 --sysid 1 --start -119.04818,40.85002 \
+	    --alt 1317 --heading 0 --speedup 10 >/dev/null & \
+	$$G sim-vehicle --link udpin:127.0.0.1:14552 --sysid 2 --start -119.05174,40.85002 \
+	    --alt 1317 --heading 180 --speedup 10 >/dev/null & \
+	$$G sim-target $(LIVE_MAP) --to udp:127.0.0.1:14570 --unseen flag --max-range 400 \
+	    --watch udpout:127.0.0.1:14551 --watch udpout:127.0.0.1:14552 --duration 400 \
+	    --speedup 10 >/dev/null & \
+	$$G track $(LIVE_MAP) --vehicle udpout:127.0.0.1:14551 --vehicle udpout:127.0.0.1:14552 \
+	    --target-source udp:127.0.0.1:14570 --max-range 400 --speedup 10 --duration 300 \
+	    --out geotrack-live
 
 test: system-deps lint
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
@@ -59,7 +75,8 @@ system-deps:
 	fi
 
 clean:
-	rm -rf .pytest_cache .ruff_cache .mypy_cache .hypothesis build dist *.egg-info geotrack-demo
+	rm -rf .pytest_cache .ruff_cache .mypy_cache .hypothesis build dist *.egg-info geotrack-demo \
+	    geotrack-live
 	find . -path ./$(VENV) -prune -o -name __pycache__ -type d -exec rm -rf {} +
 
 distclean: clean

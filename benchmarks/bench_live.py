@@ -1,0 +1,81 @@
+"""Benchmark: the live loop against ``simulate`` — command rate, latency, fraction seen.
+
+The test scenario of ``tests/test_live_whole_loop.py``: the demo city, two UAVs
+(150 m, 120 m above the target's ground, 400 m sensor), the target's free walk of
+seed ``--seed`` (run ``i``: seed + i), ``--duration`` mission seconds at
+``--speedup``, the best flyable strategy; the vehicles start where ``simulate``
+starts its fleet and the target stream flags unseen fixes
+(:class:`geotrack.live.rehearsal.Rehearsal`, every socket on loopback). Per run it
+prints the fraction of time seen live and simulated, the decisions, the commands
+per mission second and per wall second, and the loop's latency (the last fix in ->
+the decision's first command out, wall ms: median and p95), then the same over all
+runs, and the load average.
+
+Run: ``.venv/bin/python benchmarks/bench_live.py [--runs 5] [--duration 60] [--speedup 10]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+import numpy as np
+
+from geotrack.closedloop import SimConfig, simulate
+from geotrack.closedloop.config import BEST_FLYABLE
+from geotrack.closedloop.setup import default_start, target_motion
+from geotrack.config import PlanConfig
+from geotrack.live.companion import TrackConfig
+from geotrack.live.rehearsal import Rehearsal, vehicles_on_orbit
+from geotrack.sensor import Sensor
+from geotrack.world import World
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+
+
+def main() -> None:
+    """Fly ``--runs`` rehearsals and print their figures."""
+    args = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    args.add_argument("--runs", type=int, default=5)
+    args.add_argument("--duration", type=float, default=60.0)
+    args.add_argument("--speedup", type=float, default=10.0)
+    args.add_argument("--seed", type=int, default=0)
+    args.add_argument("--strategy", default=BEST_FLYABLE)
+    opts = args.parse_args()
+    world = World.from_files(DATA / "demo_city.geojson", DATA / "demo_dem.tif")
+    sim = SimConfig(duration_s=opts.duration)
+    rows = []
+    print(f"{'run':>3} {'live':>6} {'sim':>6} {'diff':>7} {'decisions':>9} {'cmd/ms':>7} "
+          f"{'cmd/ws':>7} {'lat p50':>8} {'lat p95':>8} {'decide p50':>10}")  # fmt: skip
+    for i in range(opts.runs):
+        config = PlanConfig(n_uavs=2, radius_m=150.0, altitude_m=120.0, sensor=Sensor(400.0),
+                            seed=opts.seed + i)  # fmt: skip
+        track = target_motion(world, default_start(world), opts.duration + 30.0, config)
+        ref = simulate(world, track, config, sim, (opts.strategy,)).metrics()
+        rehearsal = Rehearsal(world, config, sim, vehicles_on_orbit(world, track, config, sim),
+                              track, speedup=opts.speedup, unseen="flag")  # fmt: skip
+        result = rehearsal.run(TrackConfig(strategy=opts.strategy, duration_s=opts.duration))
+        assert result.metrics is not None
+        live = result.metrics["strategies"][opts.strategy]["fraction_seen"]
+        simulated = ref["strategies"][opts.strategy]["fraction_seen"]
+        fig = result.run.figures
+        lat = fig["latency_s"]
+        row = (live, simulated, fig["decisions"], fig["command_rate_per_mission_s"],
+               fig["command_rate_per_wall_s"], lat["median"], lat["p95"],
+               fig["decision_time_s"]["median"])  # fmt: skip
+        rows.append(row)
+        print(f"{i:>3} {live:>6.3f} {simulated:>6.3f} {live - simulated:>+7.3f} {row[2]:>9d} "
+              f"{row[3]:>7.3f} {row[4]:>7.2f} {row[5] * 1e3:>6.0f}ms {row[6] * 1e3:>6.0f}ms "
+              f"{row[7] * 1e3:>8.0f}ms")  # fmt: skip
+    a = np.asarray(rows, dtype=float)
+    diff = a[:, 0] - a[:, 1]
+    print(f"all: live - simulated mean {diff.mean():+.3f} (min {diff.min():+.3f}, max "
+          f"{diff.max():+.3f}); commands {a[:, 3].mean():.3f} per mission s, "
+          f"{a[:, 4].mean():.2f} per wall s; latency median of medians "
+          f"{np.median(a[:, 5]) * 1e3:.0f} ms, worst p95 {a[:, 6].max() * 1e3:.0f} ms")  # fmt: skip
+    print(f"load average {os.getloadavg()[0]:.2f} (1 min), cpus {os.cpu_count()}")
+
+
+if __name__ == "__main__":
+    main()

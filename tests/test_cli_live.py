@@ -41,10 +41,15 @@ class Procs:
         self.threads: list[threading.Thread] = []
 
     def start(self, *args: str, command: list[str] | None = None) -> subprocess.Popen:
-        proc = subprocess.Popen(command or [sys.executable, "-m", "geotrack_cli", *args],
-                                stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True,
-                                start_new_session=True, preexec_fn=default_sigint)  # fmt: skip
+        proc = subprocess.Popen(
+            command or [sys.executable, "-m", "geotrack_cli", *args],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+            preexec_fn=default_sigint,
+        )
         self.procs.append(proc)
         lines: queue.Queue = queue.Queue()
         self.lines[proc.pid] = lines
@@ -99,8 +104,9 @@ def lonlat(x: float, y: float) -> str:
 def city(tmp_path: Path) -> Path:
     # two low blocks, and four sheds at the corners that make the map (its coverage) 4 km wide
     corners = [(x, y, x + 10, y + 10, 5.0) for x in (-2000, 1990) for y in (-2000, 1990)]
-    return write_box_city(tmp_path, [(-400, -400, -360, -360, 20.0), (380, 380, 420, 420, 20.0),
-                                     *corners])  # fmt: skip
+    return write_box_city(
+        tmp_path, [(-400, -400, -360, -360, 20.0), (380, 380, 420, 420, 20.0), *corners]
+    )
 
 
 def test_the_three_commands_on_loopback_and_a_real_ctrl_c(tmp_path: Path, city: Path) -> None:
@@ -108,33 +114,75 @@ def test_the_three_commands_on_loopback_and_a_real_ctrl_c(tmp_path: Path, city: 
     try:
         vehicles = []
         for sysid, (x, heading) in enumerate([(150.0, "0"), (-150.0, "180")], start=1):
-            proc = procs.start("sim-vehicle", "--link", "udpin:127.0.0.1:0", "--sysid",
-                               str(sysid), "--start", lonlat(x, 0.0), "--alt", "120",
-                               "--heading", heading, "--mode", "LOITER", "--speedup", "10")  # fmt: skip
+            proc = procs.start(
+                "sim-vehicle",
+                "--link",
+                "udpin:127.0.0.1:0",
+                "--sysid",
+                str(sysid),
+                "--start",
+                lonlat(x, 0.0),
+                "--alt",
+                "120",
+                "--heading",
+                heading,
+                "--mode",
+                "LOITER",
+                "--speedup",
+                "10",
+            )
             vehicles.append(proc)
         addresses = [procs.line(p).split(" on ")[-1].strip() for p in vehicles]
         assert all(a.startswith("udpin:127.0.0.1:") and not a.endswith(":0") for a in addresses)
         out = tmp_path / "live"
         track = procs.start(
-            "track", "--buildings", str(city), "--strategy", "centred", "--radius", "150",
-            "--altitude", "120", "--speedup", "10", "--json", "--out", str(out),
-            "--target-source", "udp:127.0.0.1:0",
+            "track",
+            "--buildings",
+            str(city),
+            "--strategy",
+            "centred",
+            "--radius",
+            "150",
+            "--altitude",
+            "120",
+            "--speedup",
+            "10",
+            "--json",
+            "--out",
+            str(out),
+            "--target-source",
+            "udp:127.0.0.1:0",
             *[arg for a in addresses for arg in ("--vehicle", "udpout:" + a.split(":", 1)[1])],
-        )  # fmt: skip
+        )
         start = json.loads(procs.line(track))
         while start["event"] != "start":
             start = json.loads(procs.line(track))
         source = start["source"]
         assert source.startswith("udp:127.0.0.1:") and not source.endswith(":0")
-        procs.start("sim-target", "--buildings", str(city), "--to", source, "--target",
-                    lonlat(0.0, 0.0), "--target-speed", "3", "--duration", "3000",
-                    "--speedup", "10")  # fmt: skip
+        procs.start(
+            "sim-target",
+            "--buildings",
+            str(city),
+            "--to",
+            source,
+            "--target",
+            lonlat(0.0, 0.0),
+            "--target-speed",
+            "3",
+            "--duration",
+            "3000",
+            "--speedup",
+            "10",
+        )
         accepted: set[str] = set()
         while len(accepted) < 2:  # both vehicles flying geotrack's orbit
             event = json.loads(procs.line(track, timeout_s=90))
             assert event["event"] != "safety", event
-            if event["event"] == "ack" and event["result"] == "ACCEPTED" and \
-                    event["command"] == "DO_REPOSITION":  # fmt: skip
+            if (
+                event["event"] == "ack"
+                and event["result"] == "ACCEPTED"
+                and event["command"] == "DO_REPOSITION"
+            ):
                 accepted.add(event["vehicle"])
         time.sleep(1.0)
         os.killpg(track.pid, signal.SIGINT)
@@ -145,23 +193,36 @@ def test_the_three_commands_on_loopback_and_a_real_ctrl_c(tmp_path: Path, city: 
     finally:
         procs.reap()
     assert track.returncode == 130
-    assert err == (f"geotrack: interrupted: stopped commanding; uav1 loitering at its last "
-                   f"point, uav2 loitering at its last point; wrote {out}\n")  # fmt: skip
+    assert err == (
+        f"geotrack: interrupted: stopped commanding; uav1 loitering at its last "
+        f"point, uav2 loitering at its last point; wrote {out}\n"
+    )
     events = [json.loads(line) for line in rest.splitlines()]
     stop = [e for e in events if e["event"] == "stop"]
     assert stop and stop[0]["reason"] == "interrupted"
     assert [(e["vehicle"], e["action"], e["result"]) for e in stop[0]["exit"]] == [
-        ("uav1", "loiter", "ACCEPTED"), ("uav2", "loiter", "ACCEPTED")]  # fmt: skip
+        ("uav1", "loiter", "ACCEPTED"),
+        ("uav2", "loiter", "ACCEPTED"),
+    ]
     assert sorted(p.name for p in out.iterdir()) == [
-        "events.jsonl", "manifest.json", "mavlink.tlog", "metrics.json"]  # fmt: skip
+        "events.jsonl",
+        "manifest.json",
+        "mavlink.tlog",
+        "metrics.json",
+    ]
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["stop"] == "interrupted" and "centred" in metrics["strategies"]
     log = mavutil.mavlink_connection(str(out / "mavlink.tlog"))
     seen = set()
     while (msg := log.recv_match(blocking=False)) is not None:
         seen.add((msg.get_srcSystem(), msg.get_type()))
-    assert {(1, "GLOBAL_POSITION_INT"), (2, "GLOBAL_POSITION_INT"), (1, "COMMAND_ACK"),
-            (254, "COMMAND_INT"), (254, "HEARTBEAT")} <= seen  # fmt: skip
+    assert {
+        (1, "GLOBAL_POSITION_INT"),
+        (2, "GLOBAL_POSITION_INT"),
+        (1, "COMMAND_ACK"),
+        (254, "COMMAND_INT"),
+        (254, "HEARTBEAT"),
+    } <= seen
 
 
 def test_bad_connections_and_sources_are_one_line_errors(city: Path) -> None:
@@ -172,25 +233,48 @@ def test_bad_connections_and_sources_are_one_line_errors(city: Path) -> None:
         (["--vehicle", "udpin:127.0.0.1:0", "--strategy", "oracle"], "oracle"),
     ]:
         full = ["track", "--buildings", str(city), "--target-source", "udp:127.0.0.1:0", *args]
-        proc = subprocess.run([sys.executable, "-m", "geotrack_cli", *full], capture_output=True,
-                              text=True, timeout=120)  # fmt: skip
+        proc = subprocess.run(
+            [sys.executable, "-m", "geotrack_cli", *full],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert proc.returncode == 2, proc.stderr
         assert proc.stderr.count("\n") == 1 and message in proc.stderr
 
 
-@pytest.mark.skipif(importlib.util.find_spec("MAVProxy") is None,
-                    reason="MAVProxy is not installed (pip install MAVProxy to run this interop "
-                           "check)")  # fmt: skip
+@pytest.mark.skipif(
+    importlib.util.find_spec("MAVProxy") is None,
+    reason="MAVProxy is not installed (pip install MAVProxy to run this interop check)",
+)
 def test_mavproxy_sees_a_simulated_vehicle(tmp_path: Path) -> None:
     procs = Procs()
     try:
-        vehicle = procs.start("sim-vehicle", "--link", "tcpin:127.0.0.1:0", "--start",
-                              "-119.05,40.85", "--alt", "1330", "--mode", "GUIDED")  # fmt: skip
+        vehicle = procs.start(
+            "sim-vehicle",
+            "--link",
+            "tcpin:127.0.0.1:0",
+            "--start",
+            "-119.05,40.85",
+            "--alt",
+            "1330",
+            "--mode",
+            "GUIDED",
+        )
         address = procs.line(vehicle).split(" on ")[-1].strip()
-        mavproxy = procs.start(command=[sys.executable, "-m", "MAVProxy.mavproxy", "--master",
-                                        "tcp:" + address.split(":", 1)[1], "--daemon",
-                                        "--non-interactive", "--logfile",
-                                        str(tmp_path / "mav.tlog")])  # fmt: skip
+        mavproxy = procs.start(
+            command=[
+                sys.executable,
+                "-m",
+                "MAVProxy.mavproxy",
+                "--master",
+                "tcp:" + address.split(":", 1)[1],
+                "--daemon",
+                "--non-interactive",
+                "--logfile",
+                str(tmp_path / "mav.tlog"),
+            ]
+        )
         lines: list[str] = []
         while not any("Mode GUIDED" in x for x in lines):
             lines.append(procs.line(mavproxy, timeout_s=60))

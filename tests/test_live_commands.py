@@ -45,7 +45,7 @@ def test_ardupilot_reposition_loiter_radius_direction_and_change_mode_flag() -> 
     msg = on_the_wire(
         ardupilot_reposition(
             40.8512345, -119.0498765, 1317.5, 5, radius_m=150.0, ccw=True, change_mode=True
-        )  # fmt: skip
+        )
     )
     assert msg.get_type() == "COMMAND_INT" and msg.command == 192
     assert (msg.target_system, msg.target_component, msg.frame) == (7, 1, 5)
@@ -75,7 +75,12 @@ def test_px4_reposition_sets_exactly_the_change_mode_flag() -> None:
 def test_roi_rtl_and_home_request() -> None:
     roi = on_the_wire(roi_location(40.85, -119.05, 1198.0, 5))
     assert (roi.get_type(), roi.command, roi.param1, roi.x, roi.y) == (
-        "COMMAND_INT", 195, 0.0, 408500000, -1190500000)  # fmt: skip
+        "COMMAND_INT",
+        195,
+        0.0,
+        408500000,
+        -1190500000,
+    )
     rtl = on_the_wire(return_to_launch())
     assert (rtl.get_type(), rtl.command) == ("COMMAND_LONG", 20)
     home = on_the_wire(request_message(242))
@@ -86,13 +91,16 @@ def test_orders_of_an_orbit_and_of_a_flight_path() -> None:
     orbit = Orbit(np.array([100.0, 200.0]), 150.0, 1300.0, np.radians([0.0, 180.0]))
     orders = orders_for(orbit, 3.0, 2, lookahead_s=10.0, loiter_radius_m=80.0)
     assert [(o.kind, o.centre_xy.tolist(), o.radius_m, o.altitude_m, o.ccw) for o in orders] == [
-        ("orbit", [100.0, 200.0], 150.0, 1300.0, True)] * 2  # fmt: skip
+        ("orbit", [100.0, 200.0], 150.0, 1300.0, True)
+    ] * 2
     # two UAVs flying east and north at 20 m/s: 10 s ahead of t = 3 s is t = 13 s
     path = FlightPath([0.0, 20.0], [[[0, 0, 100], [0, 0, 110]], [[400, 0, 100], [0, 400, 110]]])
     ahead = orders_for(path, 3.0, 2, lookahead_s=10.0, loiter_radius_m=80.0)
     assert [o.centre_xy.tolist() for o in ahead] == [[260.0, 0.0], [0.0, 260.0]]
-    assert [(o.kind, o.radius_m, o.altitude_m) for o in ahead] == [("point", 80.0, 100.0),
-                                                                  ("point", 80.0, 110.0)]  # fmt: skip
+    assert [(o.kind, o.radius_m, o.altitude_m) for o in ahead] == [
+        ("point", 80.0, 100.0),
+        ("point", 80.0, 110.0),
+    ]
 
 
 class FlatWorld:
@@ -115,7 +123,11 @@ def test_commands_for_each_firmware_and_altitude_frame() -> None:
     amsl = commands_for(order, ardu, MapFrame(FlatWorld(), "amsl"), change_mode=True, roi_xyz=roi)
     assert [c.name for c in amsl] == ["DO_REPOSITION", "DO_SET_ROI_LOCATION"]
     assert (amsl[0].lon_deg, amsl[0].lat_deg, amsl[0].alt_m, amsl[0].frame) == (
-        -119.05, 40.85, 1320.0, 5)  # fmt: skip
+        -119.05,
+        40.85,
+        1320.0,
+        5,
+    )
     assert amsl[0].params == (-1.0, 1.0, 150.0, 1.0)
     assert (amsl[1].lon_deg, amsl[1].lat_deg, amsl[1].alt_m) == (-119.0501, 40.8502, 1201.5)
     relative = MapFrame(FlatWorld(), "relative")
@@ -127,7 +139,11 @@ def test_commands_for_each_firmware_and_altitude_frame() -> None:
     px4 = VehicleState(2, 1, firmware="px4", mode="LOITER")
     (orbit_cmd,) = commands_for(order, px4, relative, change_mode=True, roi_xyz=roi)
     assert (orbit_cmd.name, orbit_cmd.alt_m, orbit_cmd.frame, orbit_cmd.params[0]) == (
-        "DO_ORBIT", 1320.0, 5, -150.0)  # fmt: skip
+        "DO_ORBIT",
+        1320.0,
+        5,
+        -150.0,
+    )
     point = Order("point", order.centre_xy, 80.0, 1320.0)
     (repo,) = commands_for(point, px4, relative, change_mode=True)
     assert (repo.name, repo.params[1], repo.alt_m) == ("DO_REPOSITION", 1.0, 1320.0)

@@ -12,6 +12,7 @@ take-control rule and the pilot's take-over, the safety checks, Ctrl-C.
 from __future__ import annotations
 
 import dataclasses
+import json
 import threading
 import time
 
@@ -24,32 +25,43 @@ from pymavlink import mavutil
 from geotrack.closedloop import SimConfig
 from geotrack.config import PlanConfig
 from geotrack.io.tracks import TargetTrack
-from geotrack.live.companion import TrackConfig
+from geotrack.live.clock import MissionClock
+from geotrack.live.companion import TrackConfig, run_track
 from geotrack.live.link import mavlink
 from geotrack.live.rehearsal import Rehearsal as Rig
 from geotrack.live.rehearsal import vehicles_on_orbit
 from geotrack.live.sim_vehicle import VehicleSetup
+from geotrack.live.targets import parse_source
 
 pytestmark = pytest.mark.timeout(120)
 
 X0, Y0 = DEFAULT_ORIGIN
 CONFIG = PlanConfig(n_uavs=2, radius_m=150.0, altitude_m=120.0, seed=0)
 SIM = SimConfig(duration_s=600.0)
-FAST = TrackConfig(strategy="centred", ack_timeout_s=0.3, retries=2, link_timeout_s=1.0,
-                   source_timeout_s=0.5)  # fmt: skip
+FAST = TrackConfig(
+    strategy="centred", ack_timeout_s=0.3, retries=2, link_timeout_s=1.0, source_timeout_s=0.5
+)
 
 
 @pytest.fixture(scope="module")
 def world():
     # two low blocks well inside a map of +-2 km: every orbit of the tests clears them
-    return box_world([(-400, -400, -360, -360, 20.0), (380, 380, 420, 420, 20.0),
-                      (-2000, -2000, -1990, -1990, 5.0), (1990, 1990, 2000, 2000, 5.0)])  # fmt: skip
+    return box_world(
+        [
+            (-400, -400, -360, -360, 20.0),
+            (380, 380, 420, 420, 20.0),
+            (-2000, -2000, -1990, -1990, 5.0),
+            (1990, 1990, 2000, 2000, 5.0),
+        ]
+    )
 
 
 def straight_track(velocity: tuple[float, float], duration_s: float) -> TargetTrack:
     """A target driving from the map's centre in a straight line (m/s)."""
-    return TargetTrack(np.array([0.0, duration_s]), np.array(
-        [[X0, Y0], [X0 + velocity[0] * duration_s, Y0 + velocity[1] * duration_s]]))  # fmt: skip
+    return TargetTrack(
+        np.array([0.0, duration_s]),
+        np.array([[X0, Y0], [X0 + velocity[0] * duration_s, Y0 + velocity[1] * duration_s]]),
+    )
 
 
 def rig(world, duration_s: float = 60.0, velocity=(2.0, 1.0), **options) -> Rig:
@@ -87,8 +99,9 @@ def test_every_vehicle_is_commanded_onto_the_target_and_acknowledges(world) -> N
 
 def test_a_vehicle_that_refuses_is_one_warning_and_keeps_its_previous_command(world) -> None:
     def fenced(base: VehicleSetup) -> VehicleSetup:  # its fence: 50 m around a home 1 km away
-        return dataclasses.replace(base, home=(*_lonlat(world, X0 + 1000, Y0), 0.0),
-                                   fence_radius_m=50.0)  # fmt: skip
+        return dataclasses.replace(
+            base, home=(*_lonlat(world, X0 + 1000, Y0), 0.0), fence_radius_m=50.0
+        )
 
     probe = rig(world)
     r = rig(world, setups={"uav2": fenced(probe.setups[1])})
@@ -103,47 +116,54 @@ def test_a_vehicle_that_refuses_is_one_warning_and_keeps_its_previous_command(wo
     assert (lon, lat) == pytest.approx(initial, abs=1e-6)  # still its first loiter
 
 
-def test_a_vehicle_that_never_acknowledges_ends_as_no_ack_after_the_retries(world) -> None:
-    r = rig(world)
-    port = {}
+def test_a_vehicle_that_never_acknowledges_ends_as_no_ack_after_the_retries(
+    world, tmp_path
+) -> None:
+    conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=9, source_component=1)
+    address = f"udpout:127.0.0.1:{conn.port.getsockname()[1]}"
     stop = threading.Event()
 
-    def mute_vehicle(rig_: Rig) -> None:  # a vehicle that reports but never answers
-        conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=9,
-                                          source_component=1)  # fmt: skip
-        port["address"] = f"udpout:127.0.0.1:{conn.port.getsockname()[1]}"
+    def mute_vehicle() -> None:  # a vehicle that reports but never answers
         lon, lat = _lonlat(world, X0 + 150, Y0)
         while not stop.is_set():
             conn.mav.heartbeat_send(1, 3, 0x99, 15, 4)
-            conn.mav.global_position_int_send(0, int(lat * 1e7), int(lon * 1e7), 120000, 0,
-                                              0, 2500, 0, 0)  # fmt: skip
-            conn.recv_msg()  # learns the ground station's address, drops its commands
+            conn.mav.global_position_int_send(
+                0, int(lat * 1e7), int(lon * 1e7), 120000, 0, 0, 2500, 0, 0
+            )
+            while conn.recv_msg() is not None:  # learns the ground station, drops its commands
+                pass
             time.sleep(0.02)
-        conn.close()
 
-    t = threading.Thread(target=mute_vehicle, args=(r,), daemon=True)
-    t.start()
-    while "address" not in port:
-        time.sleep(0.01)
+    # the target replayed from a file: standing at the map's centre for 40 s
+    (lon, lat) = _lonlat(world, X0, Y0)
+    track = tmp_path / "still.geojson"
+    line = {"type": "LineString", "coordinates": [[lon, lat], [lon, lat + 1e-6]]}
+    feature = {"type": "Feature", "geometry": line, "properties": {"times_s": [0.0, 40.0]}}
+    track.write_text(json.dumps(feature))
+    events: list = []
+    thread = threading.Thread(target=mute_vehicle, daemon=True)
+    thread.start()
     try:
-        from geotrack.live.companion import run_track
-        from geotrack.live.clock import MissionClock
-        from geotrack.live.targets import parse_source
-
-        events: list = []
-        one = dataclasses.replace(CONFIG, n_uavs=1)
-        sender = _fix_sender(world)
-        res = run_track(world, one, SIM, dataclasses.replace(FAST, duration_s=20.0),
-                        [port["address"]], parse_source(f"udp:127.0.0.1:{sender.port}"),
-                        MissionClock(20.0), listeners=[events.append], stop=sender.tick)  # fmt: skip
+        result = run_track(
+            world,
+            dataclasses.replace(CONFIG, n_uavs=1),
+            SIM,
+            dataclasses.replace(FAST, duration_s=20.0),
+            [address],
+            parse_source(f"file:{track}"),
+            MissionClock(20.0),
+            listeners=[events.append],
+        )
     finally:
         stop.set()
-        t.join(5)
+        thread.join(5)
+        conn.close()
+    assert result.run.reason == "duration"
     no_ack = [e for e in events if e["event"] == "ack" and e["result"] == "NO_ACK"]
     assert no_ack and all(e["attempts"] == 3 for e in no_ack)  # sent once, then 2 retries
     warned = [e for e in events if e["event"] == "refused"]
-    assert [w["result"] for w in warned] == ["NO_ACK"] * len(warned) and warned
-    assert res.run.figures["counts"]["resent"] >= 2 * len(no_ack)
+    assert warned and [w["result"] for w in warned] == ["NO_ACK"] * len(warned)
+    assert result.run.figures["counts"]["resent"] >= 2 * len(no_ack)
 
 
 def test_a_link_that_drops_is_reported_and_used_again_when_it_returns(world) -> None:
@@ -192,19 +212,20 @@ def test_malformed_frames_and_reports_never_stop_the_loop(world) -> None:
 
 
 def test_a_target_stream_that_stops_makes_the_fleet_hold_on_its_last_position(world) -> None:
-    r = rig(world, target_until_s=8.0)
-    loop = dataclasses.replace(FAST, duration_s=40.0, max_lost_s=10.0, lost="hold")
+    r = rig(world, target_until_s=20.0)
+    loop = dataclasses.replace(FAST, duration_s=50.0, max_lost_s=10.0, lost="hold")
     r.run(loop)
     silent = r.of("source_silent")
     assert len(silent) == 1 and "target source silent" in silent[0]["message"]
     lost = r.of("target_lost")
-    assert len(lost) == 1 and lost[0]["policy"] == "hold" and lost[0]["t"] > 18.0
+    assert len(lost) == 1 and lost[0]["policy"] == "hold" and lost[0]["t"] > 30.0
     holds = r.of("decision", how="hold")
     assert holds and all(d["t"] >= lost[0]["t"] for d in holds)
     last_fix = r.of("fix")[-1]
     for d in holds:  # centred on the last observed position
         assert (d["orders"][0]["lon"], d["orders"][0]["lat"]) == pytest.approx(
-            (last_fix["lon"], last_fix["lat"]), abs=1e-7)  # fmt: skip
+            (last_fix["lon"], last_fix["lat"]), abs=1e-7
+        )
 
 
 def test_take_control_and_the_pilots_take_over(world) -> None:
@@ -224,8 +245,9 @@ def test_take_control_and_the_pilots_take_over(world) -> None:
             time.sleep(0.01)
         time.sleep(0.3)
         address = rig_.vehicles[0].links[0].address.split(":", 1)[1]
-        gcs = mavutil.mavlink_connection(f"udpout:{address}", source_system=255,
-                                         source_component=190)  # fmt: skip
+        gcs = mavutil.mavlink_connection(
+            f"udpout:{address}", source_system=255, source_component=190
+        )
         gcs.mav.command_long_send(1, 1, 176, 0, 1, 0, 0, 0, 0, 0, 0)  # DO_SET_MODE MANUAL
         time.sleep(0.2)
         gcs.close()
@@ -248,12 +270,14 @@ def test_nothing_is_sent_into_a_no_fly_zone_or_out_of_the_coverage(world) -> Non
     reasons = {e["reason"] for e in r.of("safety")}
     assert reasons == {"crosses a no-fly zone"}
     assert len([e for e in r.of("safety") if e.get("level")]) == 2  # once per vehicle
-    small = box_world([(-30, -30, -20, -20, 5.0)], coverage=shapely.box(X0 - 100, Y0 - 100,
-                                                                       X0 + 100, Y0 + 100))  # fmt: skip
+    small = box_world(
+        [(-30, -30, -20, -20, 5.0)], coverage=shapely.box(X0 - 100, Y0 - 100, X0 + 100, Y0 + 100)
+    )
     r2 = rig(small)
     r2.run(dataclasses.replace(FAST, duration_s=8.0))
     assert {e["reason"] for e in r2.of("safety")} == {
-        "leaves the map's coverage (obstacles unknown there)"}  # fmt: skip
+        "leaves the map's coverage (obstacles unknown there)"
+    }
 
 
 @pytest.mark.parametrize("on_exit", ["loiter", "rtl"])
@@ -268,7 +292,9 @@ def test_ctrl_c_leaves_each_vehicle_loitering_or_returning(world, on_exit: str) 
     result = r.run(dataclasses.replace(FAST, on_exit=on_exit), stop=ctrl_c_after_10_s)
     assert result.run.reason == "interrupted"
     assert [(e["vehicle"], e["action"], e["result"]) for e in result.run.exit] == [
-        ("uav1", on_exit, "ACCEPTED"), ("uav2", on_exit, "ACCEPTED")]  # fmt: skip
+        ("uav1", on_exit, "ACCEPTED"),
+        ("uav2", on_exit, "ACCEPTED"),
+    ]
     exits = r.of("command", purpose="exit")
     want = "DO_REPOSITION" if on_exit == "loiter" else "NAV_RETURN_TO_LAUNCH"
     assert [e["command"] for e in exits] == [want, want]
@@ -279,31 +305,11 @@ def test_ctrl_c_leaves_each_vehicle_loitering_or_returning(world, on_exit: str) 
     if on_exit == "loiter":  # at the last point it was sent
         last = r.of("decision")[-1]["orders"][0]
         for v in r.vehicles:
-            assert v.lonlat(*v.loiter.centre_xy) == pytest.approx((last["lon"], last["lat"]),
-                                                                  abs=1e-6)  # fmt: skip
+            assert v.lonlat(*v.loiter.centre_xy) == pytest.approx(
+                (last["lon"], last["lat"]), abs=1e-6
+            )
 
 
 def _lonlat(world, x: float, y: float) -> tuple[float, float]:
     lon, lat = world.to_lonlat(float(x), float(y))
     return float(lon), float(lat)
-
-
-class _fix_sender:
-    """Fixes of a target standing at the map's centre, sent at each call of :meth:`tick`."""
-
-    def __init__(self, world) -> None:
-        import socket
-
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-            probe.bind(("127.0.0.1", 0))
-            self.port = probe.getsockname()[1]
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.lonlat = _lonlat(world, X0, Y0)
-        self.last = 0.0
-
-    def tick(self) -> bool:
-        if time.monotonic() - self.last > 0.05:
-            self.last = time.monotonic()
-            line = f'{{"t": {time.time()}, "lon": {self.lonlat[0]}, "lat": {self.lonlat[1]}}}'
-            self.sock.sendto(line.encode(), ("127.0.0.1", self.port))
-        return False

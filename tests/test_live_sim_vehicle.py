@@ -33,8 +33,9 @@ class Client:
     """A ground station: a raw pymavlink udpout connection to the vehicle."""
 
     def __init__(self, address: str) -> None:
-        self.conn = mavutil.mavlink_connection("udpout:" + address.split(":", 1)[1],
-                                               source_system=255, source_component=190)  # fmt: skip
+        self.conn = mavutil.mavlink_connection(
+            "udpout:" + address.split(":", 1)[1], source_system=255, source_component=190
+        )
         self.seen: list = []
 
     def drain(self, seconds: float) -> list:
@@ -48,13 +49,23 @@ class Client:
         self.seen += got
         return got
 
-    def command(self, kind: str, command: int, params: tuple, lat=40.851, lon=-119.05,
-                alt=1400.0, frame=5, target=1) -> int:  # fmt: skip
+    def command(
+        self,
+        kind: str,
+        command: int,
+        params: tuple,
+        lat=40.851,
+        lon=-119.05,
+        alt=1400.0,
+        frame=5,
+        target=1,
+    ) -> int:
         """Send one command; its COMMAND_ACK's result."""
         mav = self.conn.mav
         if kind == "int":
-            mav.command_int_send(target, 1, frame, command, 0, 0, *params, int(lat * 1e7),
-                                 int(lon * 1e7), alt)  # fmt: skip
+            mav.command_int_send(
+                target, 1, frame, command, 0, 0, *params, int(lat * 1e7), int(lon * 1e7), alt
+            )
         else:
             mav.command_long_send(target, 1, command, 0, *params, lat, lon, alt)
         end = time.monotonic() + 5.0
@@ -90,14 +101,18 @@ def running(setup: VehicleSetup, speedup: float = 20.0) -> Iterator[tuple[SimVeh
 
 @pytest.fixture
 def ardupilot() -> Iterator[tuple[SimVehicle, Client]]:
-    yield from running(VehicleSetup("ardupilot", START, 1400.0, 90.0, mode="LOITER",
-                                    fence_radius_m=2000.0))  # fmt: skip
+    yield from running(
+        VehicleSetup("ardupilot", START, 1400.0, 90.0, mode="LOITER", fence_radius_m=2000.0)
+    )
 
 
 @pytest.fixture
 def px4() -> Iterator[tuple[SimVehicle, Client]]:
-    yield from running(VehicleSetup("px4", START, 1400.0, 90.0, mode="LOITER", sysid=3,
-                                    fence_radius_m=2000.0, mount=False))  # fmt: skip
+    yield from running(
+        VehicleSetup(
+            "px4", START, 1400.0, 90.0, mode="LOITER", sysid=3, fence_radius_m=2000.0, mount=False
+        )
+    )
 
 
 def test_ardupilot_heartbeat_telemetry_and_the_reposition_rules(ardupilot) -> None:
@@ -116,11 +131,17 @@ def test_ardupilot_heartbeat_telemetry_and_the_reposition_rules(ardupilot) -> No
     gs.drain(0.2)
     assert gs.last("HEARTBEAT").custom_mode == 15  # GUIDED
     assert (vehicle.loiter.radius_m, vehicle.loiter.ccw, vehicle.loiter.altitude_m) == (
-        150.0, True, 1400.0)  # fmt: skip
+        150.0,
+        True,
+        1400.0,
+    )
     # in GUIDED a reposition needs no flag; relative frame: + home altitude (0 m here)
     assert gs.command(int_, 192, (-1, 0, 120, 0), frame=6, alt=130.0) == 0
     assert (vehicle.loiter.radius_m, vehicle.loiter.ccw, vehicle.loiter.altitude_m) == (
-        120.0, False, 130.0)  # fmt: skip
+        120.0,
+        False,
+        130.0,
+    )
     assert gs.command(int_, 195, (0, 0, 0, 0)) == mavlink.MAV_RESULT_ACCEPTED  # ROI: a mount
     assert gs.command(int_, 34, (-150, math.nan, 3, 0)) == mavlink.MAV_RESULT_UNSUPPORTED
     assert gs.command(long_, 512, (242, 0, 0, 0)) == mavlink.MAV_RESULT_ACCEPTED
@@ -158,9 +179,13 @@ def test_px4_reposition_orbit_and_geofence(px4) -> None:
     "ccw, wind, tolerance_m",
     # In a 6.7 m/s wind the turn rate (25 m/s / 100 m) saturates where the wind carries the
     # aircraft outward: the circle bulges there by a few metres.
-    [(True, (0.0, 0.0), 0.5), (False, (0.0, 0.0), 0.5), (True, (6.0, -3.0), 10.0),
-     (False, (6.0, -3.0), 10.0)],
-)  # fmt: skip
+    [
+        (True, (0.0, 0.0), 0.5),
+        (False, (0.0, 0.0), 0.5),
+        (True, (6.0, -3.0), 10.0),
+        (False, (6.0, -3.0), 10.0),
+    ],
+)
 def test_a_loiter_is_flown_at_its_radius_in_its_direction(
     ccw: bool, wind: tuple[float, float], tolerance_m: float
 ) -> None:
@@ -170,8 +195,9 @@ def test_a_loiter_is_flown_at_its_radius_in_its_direction(
     vehicle.set_loiter(0.0, Loiter(vehicle.xy(lon, lat), 150.0, 1420.0, ccw))
     times = np.arange(60.0, 120.0, 0.5)
     pts = [vehicle.lonlat(*vehicle.state_at(t).xyz[0, :2]) for t in times]
-    az, _, dist = GEOD.inv(np.full(len(pts), lon), np.full(len(pts), lat),
-                           [p[0] for p in pts], [p[1] for p in pts])  # fmt: skip
+    az, _, dist = GEOD.inv(
+        np.full(len(pts), lon), np.full(len(pts), lat), [p[0] for p in pts], [p[1] for p in pts]
+    )
     assert np.abs(np.asarray(dist) - 150.0).max() < tolerance_m
     turned = np.diff(np.unwrap(np.radians(az)))  # azimuths grow clockwise
     assert (turned < 0).all() if ccw else (turned > 0).all()

@@ -56,8 +56,10 @@ def test_udp_source_reads_lines_and_datagrams_and_keeps_going_after_garbage() ->
     host, port = source.address.split(":")[1:]
     out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
-        out.sendto(b'{"t": 1, "lon": 1, "lat": 2}\n{"t": 2, "lon": 1.5, "lat": 2, "seen": false}\n',
-                   (host, int(port)))  # fmt: skip
+        out.sendto(
+            b'{"t": 1, "lon": 1, "lat": 2}\n{"t": 2, "lon": 1.5, "lat": 2, "seen": false}\n',
+            (host, int(port)),
+        )
         out.sendto(b"\x00\x01garbage", (host, int(port)))
         out.sendto(b'{"t": 3, "lon": 2, "lat": 2}', (host, int(port)))
         got: list = []
@@ -75,8 +77,9 @@ def test_udp_source_reads_lines_and_datagrams_and_keeps_going_after_garbage() ->
 
 def test_follow_target_and_global_position_int_of_a_tracker() -> None:
     rx = Link("udpin:127.0.0.1:0", source_system=254, source_component=191)
-    tx = mavutil.mavlink_connection("udpout:" + rx.address.split(":", 1)[1], source_system=42,
-                                    source_component=1)  # fmt: skip
+    tx = mavutil.mavlink_connection(
+        "udpout:" + rx.address.split(":", 1)[1], source_system=42, source_component=1
+    )
     source = MavlinkTargetSource(42, rx)
     try:
         args = ([0.0] * 3, [0.0] * 3, [1.0, 0, 0, 0], [0.0] * 3, [0.0] * 3, 0)

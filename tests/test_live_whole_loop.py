@@ -38,14 +38,23 @@ def test_the_live_loop_sees_the_target_as_simulate_does_and_logs_the_run(tmp_pat
     sim = SimConfig(duration_s=60.0)
     track = target_motion(world, default_start(world), 90.0, config)
     simulated = simulate(world, track, config, sim, (BEST_FLYABLE,)).metrics()
-    rig = Rehearsal(world, config, sim, vehicles_on_orbit(world, track, config, sim), track,
-                    speedup=SPEEDUP, unseen="flag")  # fmt: skip
+    rig = Rehearsal(
+        world,
+        config,
+        sim,
+        vehicles_on_orbit(world, track, config, sim),
+        track,
+        speedup=SPEEDUP,
+        unseen="flag",
+    )
     with OutputFolder(tmp_path / "live", argv=["test"]) as folder:
         result = rig.run(TrackConfig(duration_s=60.0), out=folder)
     decided = result.run.figures["decision_time_s"]["median"]
     if decided * SPEEDUP > config.t_opt_s:
-        pytest.skip(f"the machine is too loaded for a {SPEEDUP:g}x rehearsal: a decision took "
-                    f"{decided:.2f} s, longer than a {config.t_opt_s:g} s period at this speed")  # fmt: skip
+        pytest.skip(
+            f"the machine is too loaded for a {SPEEDUP:g}x rehearsal: a decision took "
+            f"{decided:.2f} s, longer than a {config.t_opt_s:g} s period at this speed"
+        )
     live = result.metrics["strategies"][BEST_FLYABLE]
     reference = simulated["strategies"][BEST_FLYABLE]
     assert abs(live["fraction_seen"] - reference["fraction_seen"]) <= 0.05, (live, reference)
@@ -54,11 +63,14 @@ def test_the_live_loop_sees_the_target_as_simulate_does_and_logs_the_run(tmp_pat
 
     out = tmp_path / "live"
     assert sorted(p.name for p in out.iterdir()) == [
-        "events.jsonl", "manifest.json", "mavlink.tlog", "metrics.json"]  # fmt: skip
+        "events.jsonl",
+        "manifest.json",
+        "mavlink.tlog",
+        "metrics.json",
+    ]
     events = read_events(out / "events.jsonl")
     assert [e["event"] for e in events] == [e["event"] for e in rig.events]
-    assert json.loads((out / "metrics.json").read_text()) == json.loads(
-        json.dumps(result.metrics))  # fmt: skip
+    assert json.loads((out / "metrics.json").read_text()) == json.loads(json.dumps(result.metrics))
     # the tlog, read back by pymavlink: every command sent, both vehicles' positions
     log = mavutil.mavlink_connection(str(out / "mavlink.tlog"))
     kinds: dict[tuple[int, str], int] = {}

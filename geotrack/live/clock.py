@@ -22,7 +22,7 @@ from geotrack.limits import check_number
 MAX_SPEEDUP = 1000.0
 
 
-@dataclass(frozen=True)
+@dataclass
 class MissionClock:
     """Mission seconds since ``start_unix``, running ``speedup`` times as fast as the wall clock.
 
@@ -63,11 +63,11 @@ class MissionClock:
         """Wall seconds that ``mission_s`` mission seconds take."""
         return float(mission_s) / self.speedup
 
-    def sleep_until(self, mission_s: float, at_most_s: float = math.inf) -> None:
-        """Sleep until mission time ``mission_s``, at most ``at_most_s`` wall seconds."""
-        wait = min(self.unix_of(mission_s) - time.time(), at_most_s)
-        if wait > 0:
-            time.sleep(wait)
+    def start_at(self, unix_s: float) -> None:
+        """Move mission time 0 to UNIX time ``unix_s`` (a rehearsal starts its clock once
+        everything listens; a clock whose start has passed should not be moved)."""
+        check_number("clock_start", unix_s, low=0.0)
+        self.start_unix = float(unix_s)
 
 
 @dataclass

@@ -121,7 +121,10 @@ def live_simulation(
     dt = sim_config.dt_s
     start, end = span
     first = np.ceil(start / dt - 1e-9) * dt
-    times = first + dt * np.arange(int(np.floor((end - first) / dt + 1e-9)) + 1)
+    times = first + dt * np.arange(max(int(np.floor((end - first) / dt + 1e-9)) + 1, 0))
+    if len(times) < 2:
+        raise InputError(f"the run logged too little for metrics: {end - start:.1f} s common to "
+                         "the target's fixes and every vehicle's positions")  # fmt: skip
     ft, fxy = _series(record.fixes, slice(1, 3))
     tgt_xy = np.column_stack([np.interp(times, ft, fxy[:, k]) for k in range(2)])
     tgt = np.column_stack([tgt_xy, world.ground_z(tgt_xy[:, 0], tgt_xy[:, 1])])

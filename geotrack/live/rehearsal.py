@@ -36,8 +36,10 @@ if TYPE_CHECKING:
     from geotrack.outputs import OutputFolder
     from geotrack.world import World
 
-#: Wall seconds between making the rehearsal's clock and its mission time 0.
-START_DELAY_S = 0.3
+#: Wall seconds between the loop listening and mission time 0.
+START_DELAY_S = 0.05
+#: Wall seconds the vehicles may wait for the loop to open before mission time 0.
+OPEN_TIMEOUT_S = 600.0
 #: Source id of the target stream on the vehicles' links.
 TARGET_SYSID = 200
 
@@ -138,7 +140,8 @@ class Rehearsal:
         RuntimeError
             A thread of the rehearsal did not stop.
         """
-        clock = MissionClock(self.speedup, start_unix=time.time() + START_DELAY_S)
+        # the vehicles wait where they start until the loop listens: then the clock starts
+        clock = MissionClock(self.speedup, start_unix=time.time() + OPEN_TIMEOUT_S)
         halt = threading.Event()
         links = [Link("udpin:127.0.0.1:0", source_system=s.sysid, source_component=1)
                  for s in self.setups]  # fmt: skip
@@ -154,6 +157,7 @@ class Rehearsal:
 
         def opened(companion: Companion) -> None:
             self.companion = companion
+            clock.start_at(time.time() + START_DELAY_S)
             host, port = companion.source.address.split(":")[1:]
             sinks.append(JsonSink(host, int(port)))
             target = SimTarget(

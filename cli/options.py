@@ -7,6 +7,8 @@
 - :func:`out_option`: ``--out`` (a folder, or a file).
 - :func:`json_option`: ``--json`` machine-readable stdout
   (:func:`geotrack_cli.console.echo_json` prints it).
+- :func:`clock_options` / :func:`mission_clock`: the live commands' ``--speedup`` and
+  ``--clock-start``.
 - :func:`flight_options`: the UAVs' flight model (``--wind``, ``--turn-radius``,
   ``--climb-rate`` and ``--dt``) of ``simulate``, ``track`` and ``sim-vehicle``.
 
@@ -17,13 +19,18 @@ The other shared options: :mod:`geotrack_cli.map_options` (the map files),
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 from geotrack_cli.params import finite, parse_coordinates
 
 from geotrack.limits import MAX_AIRSPEED_MPS, MAX_DT_S, MAX_RADIUS_M, MIN_RADIUS_M
+
+if TYPE_CHECKING:
+    from geotrack.live.clock import MissionClock
 
 #: Click type of an input file that must exist (a :class:`~pathlib.Path`).
 EXISTING_FILE = click.Path(exists=True, dir_okay=False, path_type=Path)
@@ -113,6 +120,31 @@ def parse_wind(text: str) -> tuple[float, float]:
     return east, north
 
 
+def clock_options(start_help: str) -> Callable:
+    """Decorator adding the live commands' mission clock: ``--speedup F`` (parameter
+    ``speedup``) and ``--clock-start UNIX_S`` (``clock_start``, None: now);
+    :func:`mission_clock` makes the clock."""
+    from geotrack.live.clock import MAX_SPEEDUP
+
+    def decorate(command: Callable) -> Callable:
+        command = click.option("--clock-start", type=finite(0), metavar="UNIX_S",
+                               help=f"UNIX time of mission time 0 ({start_help}) "
+                                    "[default: now].")(command)  # fmt: skip
+        return click.option("--speedup", type=finite(0, MAX_SPEEDUP, min_open=True),
+                            default=1.0, show_default=True, metavar="F",
+                            help="Mission seconds per wall second (a SITL or sim-vehicle run "
+                                 "faster).")(command)  # fmt: skip
+
+    return decorate
+
+
+def mission_clock(speedup: float, clock_start: float | None) -> MissionClock:
+    """The mission clock of :func:`clock_options` (started now when no start is given)."""
+    from geotrack.live.clock import MissionClock
+
+    return MissionClock(speedup, time.time() if clock_start is None else clock_start)
+
+
 def flight_options(*, dt: bool = True) -> Callable:
     """Decorator adding the UAVs' flight model: ``--wind E,N`` (parameter ``wind``, a tuple of
     m/s), ``--turn-radius`` (``turn_radius``, m), ``--climb-rate`` (``climb_rate``, m/s) and,
@@ -158,8 +190,10 @@ __all__ = [
     "POSITIVE",
     "RADIUS",
     "SEED",
+    "clock_options",
     "flight_options",
     "json_option",
+    "mission_clock",
     "out_option",
     "parse_wind",
     "target_option",

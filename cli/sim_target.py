@@ -8,20 +8,18 @@ sees the target (``--unseen``, seeing the UAVs through ``--watch``), then
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 from typing import Any
 
 import click
 from geotrack_cli.console import quiet_option, to_json_line
 from geotrack_cli.map_options import MapFiles, world_options
-from geotrack_cli.options import json_option
+from geotrack_cli.options import clock_options, json_option, mission_clock
 from geotrack_cli.params import finite
 from geotrack_cli.planner_options import plan_options
 from geotrack_cli.simulate import check_motion_options, mission_motion, motion_options
 
 from geotrack.config import PlanConfig
-from geotrack.live.clock import MAX_SPEEDUP, MissionClock
 from geotrack.live.events import EventLog
 from geotrack.live.link import Link
 from geotrack.live.sim_target import UNSEEN, FollowTargetSink, JsonSink, SimTarget
@@ -69,21 +67,8 @@ from geotrack.live.targets import parse_source
     metavar="CONNECTION",
     help="A UAV's MAVLink link, to see where it is (for --unseen flag/drop); repeatable.",
 )
-@click.option(
-    "--speedup",
-    type=finite(0, MAX_SPEEDUP, min_open=True),
-    default=1.0,
-    show_default=True,
-    metavar="F",
-    help="Mission seconds per wall second.",
-)
-@click.option(
-    "--clock-start",
-    type=finite(0),
-    metavar="UNIX_S",
-    help="UNIX time of mission time 0 (the track starts then) [default: now].",
-)
 @plan_options(exclude=("method",))
+@clock_options("the track starts then")
 @json_option
 @quiet_option
 def sim_target(
@@ -109,7 +94,7 @@ def sim_target(
     world, _ = map_files.load()
     config, _, track, length = mission_motion(world, config, roads, target_track, track_speed,
                                               target, duration)  # fmt: skip
-    clock = MissionClock(speedup, time.time() if clock_start is None else clock_start)
+    clock = mission_clock(speedup, clock_start)
     links = [Link(a, source_system=sysid, source_component=1, name="--watch") for a in watch]
     sink: JsonSink | FollowTargetSink
     if udp is not None:

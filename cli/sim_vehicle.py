@@ -7,18 +7,16 @@ line per link it listens on (or, with ``--json``, its events).
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import click
 from geotrack_cli.console import quiet_option, to_json_line
-from geotrack_cli.options import flight_options, json_option
+from geotrack_cli.options import clock_options, flight_options, json_option, mission_clock
 from geotrack_cli.params import LONLAT, finite, parse_coordinates
 
 from geotrack.closedloop.flight import FixedWing
 from geotrack.config import DEFAULT_AIRSPEED_MPS
 from geotrack.limits import MAX_AIRSPEED_MPS, MAX_DURATION_S, MAX_RADIUS_M
-from geotrack.live.clock import MAX_SPEEDUP, MissionClock
 from geotrack.live.commands import FIRMWARES
 from geotrack.live.events import EventLog
 from geotrack.live.link import Link
@@ -145,25 +143,12 @@ def _home(ctx: click.Context, param: click.Parameter, value: str | None) -> tupl
     help="A telemetry dropout (mission s): nothing sent or heard then; repeatable.",
 )
 @click.option(
-    "--speedup",
-    type=finite(0, MAX_SPEEDUP, min_open=True),
-    default=1.0,
-    show_default=True,
-    metavar="F",
-    help="Mission seconds per wall second.",
-)
-@click.option(
-    "--clock-start",
-    type=finite(0),
-    metavar="UNIX_S",
-    help="UNIX time of mission time 0 (it waits where it starts until then) [default: now].",
-)
-@click.option(
     "--duration",
     type=finite(0, MAX_DURATION_S, min_open=True),
     metavar="S",
     help="Mission seconds to fly [default: until Ctrl-C].",
 )
+@clock_options("it waits where it starts until then")
 @json_option
 @quiet_option
 def sim_vehicle(
@@ -187,7 +172,7 @@ def sim_vehicle(
         wind_xy=wind, telemetry_hz=rate, fence_radius_m=fence_radius, mount=not no_mount,
         blackouts=blackouts,
     )  # fmt: skip
-    clock = MissionClock(speedup, time.time() if clock_start is None else clock_start)
+    clock = mission_clock(speedup, clock_start)
     events = EventLog(clock.now)
     opened = [Link(a, source_system=sysid, source_component=1, name="--link") for a in links]
     if as_json:

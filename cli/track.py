@@ -13,14 +13,20 @@ from __future__ import annotations
 
 import contextlib
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import click
 from geotrack_cli.console import quiet_option, to_json_line
 from geotrack_cli.map_options import MapFiles, world_options
-from geotrack_cli.options import EXISTING_FILE, flight_options, json_option, out_option
+from geotrack_cli.options import (
+    EXISTING_FILE,
+    clock_options,
+    flight_options,
+    json_option,
+    mission_clock,
+    out_option,
+)
 from geotrack_cli.params import finite
 from geotrack_cli.planner_options import plan_options
 
@@ -30,7 +36,6 @@ from geotrack.closedloop.flight import FixedWing
 from geotrack.config import PlanConfig
 from geotrack.io.vector import read_polygons
 from geotrack.limits import MAX_DURATION_S
-from geotrack.live.clock import MAX_SPEEDUP, MissionClock
 from geotrack.live.companion import (
     EXIT_ACTIONS,
     FIRMWARE_CHOICES,
@@ -142,20 +147,6 @@ def _ms(seconds: float | None) -> str:
     help="Mission seconds to run [default: until Ctrl-C or a replayed track's end].",
 )
 @click.option(
-    "--speedup",
-    type=finite(0, MAX_SPEEDUP, min_open=True),
-    default=1.0,
-    show_default=True,
-    metavar="F",
-    help="Mission seconds per wall second (a SITL or sim-vehicle run faster).",
-)
-@click.option(
-    "--clock-start",
-    type=finite(0),
-    metavar="UNIX_S",
-    help="UNIX time of mission time 0 (shared by a rehearsal's processes) [default: now].",
-)
-@click.option(
     "--alt-frame",
     type=click.Choice(ALT_FRAMES),
     default="amsl",
@@ -235,6 +226,7 @@ def _ms(seconds: float | None) -> str:
     show_default=True,
     help="Re-sends of a command without an ACK.",
 )
+@clock_options("shared by a rehearsal's processes")
 @flight_options()
 @plan_options(exclude=("method", "n_uavs"))
 @out_option(optional=True, help="Output folder: mavlink.tlog, events.jsonl, metrics.json "
@@ -299,7 +291,7 @@ def track(
         world, _ = map_files.load()
         if no_fly is not None:
             config = config.replace(no_fly=tuple(read_polygons(no_fly, crs=world.crs).geometry))
-        clock = MissionClock(speedup, time.time() if clock_start is None else clock_start)
+        clock = mission_clock(speedup, clock_start)
         try:
             result = run_track(world, config, sim, loop, vehicles, source, clock, out=folder,
                                listeners=[console], on_open=console.open)  # fmt: skip

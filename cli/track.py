@@ -74,8 +74,9 @@ class Console:
         if event.get("level") == "warning":
             self.board.clear()
             click.echo(f"geotrack: warning: {event['message']}", err=True)
-        if self.table and self.companion is not None:
-            self.board.show(self.companion.status(), force=event.get("level") == "warning")
+        warned = event.get("level") == "warning"
+        if self.table and self.companion is not None and (warned or self.board.due()):
+            self.board.show(self.companion.status())
 
     def close(self) -> None:
         """Take the table off the screen."""

@@ -95,12 +95,13 @@ class StatusBoard:
         self._shown = 0
         self._last = -math.inf
 
-    def show(self, lines: list[str], force: bool = False) -> None:
-        """Replace the table on screen with ``lines`` (unless the last redraw is too recent)."""
-        now = time.monotonic()
-        if not force and now - self._last < self.refresh_s:
-            return
-        self._last = now
+    def due(self) -> bool:
+        """Whether the last redraw is ``refresh_s`` old."""
+        return time.monotonic() - self._last >= self.refresh_s
+
+    def show(self, lines: list[str]) -> None:
+        """Replace the table on screen with ``lines``."""
+        self._last = time.monotonic()
         up = f"\x1b[{self._shown}F" if self._shown else ""
         self.write(up + "".join(f"\x1b[2K{line}\n" for line in lines))
         self._shown = len(lines)

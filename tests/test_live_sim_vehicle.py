@@ -205,11 +205,18 @@ def test_a_loiter_is_flown_at_its_radius_in_its_direction(
 
 
 def test_a_blackout_is_silent_both_ways() -> None:
-    setup = VehicleSetup("ardupilot", START, 1400.0, mode="LOITER", blackouts=((2.0, 20.0),))
-    for vehicle, gs in running(setup, speedup=20.0):
-        while vehicle.clock.now() < 3.0:
+    # 30 mission s without traffic from t = 2 s (3 wall s at 10x); looked at from t = 6 to 26 s
+    setup = VehicleSetup("ardupilot", START, 1400.0, mode="LOITER", blackouts=((2.0, 30.0),))
+    for vehicle, gs in running(setup, speedup=10.0):
+        while vehicle.clock.now() < 6.0:
             gs.drain(0.02)
-        assert not gs.drain(0.5)  # 10 mission s of the blackout: nothing
-        while vehicle.clock.now() < 23.0:
+        gs.conn.mav.command_int_send(1, 1, 5, 192, 0, 0, -1, 1, 150, 1, 408510000,
+                                     -1190500000, 1400.0)  # fmt: skip
+        heard = []
+        while vehicle.clock.now() < 26.0:
+            heard += gs.drain(0.05)
+        assert not heard and vehicle.mode == "LOITER"  # nothing sent, the command unheard
+        while vehicle.clock.now() < 33.0:
             time.sleep(0.02)
         assert [m for m in gs.drain(0.3) if m.get_type() == "HEARTBEAT"]
+        assert gs.command("int", 192, (-1, 1, 150, 1)) == mavlink.MAV_RESULT_ACCEPTED

@@ -7,6 +7,7 @@ import math
 import socket
 import time
 
+import numpy as np
 import pytest
 from pymavlink import mavutil
 
@@ -123,3 +124,48 @@ def test_a_senders_clock_is_aligned_by_its_least_delayed_report() -> None:
     mapped = [align.to_mission(clock.at(unix), received) for unix, received in arrivals]
     assert mapped == [2.0, 5.5, 10.5]  # from the 2nd on, all by the 0.5 s delay
     assert math.isclose(align.offset_s, 0.5)
+
+
+def test_sim_target_flags_a_fix_by_the_sensor_test_and_streams_follow_target() -> None:
+    from conftest import DEFAULT_ORIGIN, box_world
+
+    from geotrack.io.tracks import TargetTrack
+    from geotrack.live.sim_target import FollowTargetSink, SimTarget
+    from geotrack.live.vehicles import VehicleState
+    from geotrack.sensor import Sensor
+
+    x0, y0 = DEFAULT_ORIGIN
+    world = box_world([(100, -50, 120, 50, 60.0)])  # a 60 m wall 100 m east of the target
+    track = TargetTrack(np.array([0.0, 100.0]), np.array([[x0, y0], [x0, y0 + 100.0]]))
+    rx = Link("udpin:127.0.0.1:0", source_system=254, source_component=191)
+    tx = Link("udpout:" + rx.address.split(":", 1)[1], source_system=200, source_component=1)
+    sink = FollowTargetSink(tx)
+    target = SimTarget(track, world, MissionClock(1.0), sink, unseen="drop", watch=[tx],
+                       sensor=Sensor(400.0))  # fmt: skip
+
+    def uav_at(dx: float, dy: float, height: float) -> None:
+        lon, lat = world.to_lonlat(x0 + dx, y0 + dy)
+        state = VehicleState(1, 1, firmware="ardupilot", positions=1, lat_deg=float(lat),
+                             lon_deg=float(lon), alt_amsl_m=height)  # fmt: skip
+        target.uavs = {(0, 1): state}
+
+    uav_at(-200.0, 0.0, 100.0)  # 224 m away, clear: seen
+    assert target.fix_at(0.0).seen
+    uav_at(-450.0, 0.0, 100.0)  # 461 m: beyond the 400 m sensor
+    assert not target.fix_at(0.0).seen
+    uav_at(300.0, 0.0, 30.0)  # behind the wall, below its top: blocked
+    assert not target.fix_at(0.0).seen
+    uav_at(0.0, 0.0, 100.0)
+    fix = target.fix_at(50.0)
+    assert fix.seen and (fix.lon_deg, fix.lat_deg) == pytest.approx(world.to_lonlat(x0, y0 + 50))
+    sink.send(fix, 50.0)
+    source = MavlinkTargetSource(200, rx)
+    got: list = []
+    end = time.monotonic() + 5
+    while not got and time.monotonic() < end:
+        got += source.poll()
+        time.sleep(0.01)
+    source.close()
+    sink.close()
+    assert got[0].t_s == 50.0 and got[0].lat_deg == pytest.approx(fix.lat_deg, abs=1e-7)
+    assert got[0].alt_m == pytest.approx(fix.alt_m, abs=1e-3)  # float32 on the wire

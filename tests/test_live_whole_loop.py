@@ -49,11 +49,13 @@ def test_the_live_loop_sees_the_target_as_simulate_does_and_logs_the_run(tmp_pat
     )
     with OutputFolder(tmp_path / "live", argv=["test"]) as folder:
         result = rig.run(TrackConfig(duration_s=60.0), out=folder)
-    decided = result.run.figures["decision_time_s"]["median"]
-    if decided * SPEEDUP > config.t_opt_s:
+    # a loop that cannot keep its pace decides less often than simulate: not the same strategy
+    decisions, due = result.run.figures["decisions"], int(60.0 / config.t_opt_s)
+    if decisions < 2 * due / 3:
+        decided = result.run.figures["decision_time_s"]["median"]
         pytest.skip(
-            f"the machine is too loaded for a {SPEEDUP:g}x rehearsal: a decision took "
-            f"{decided:.2f} s, longer than a {config.t_opt_s:g} s period at this speed"
+            f"the machine is too loaded for a {SPEEDUP:g}x rehearsal: {decisions} of {due} "
+            f"decisions (one took {decided:.2f} s, {decided * SPEEDUP:.1f} s at this speed)"
         )
     live = result.metrics["strategies"][BEST_FLYABLE]
     reference = simulated["strategies"][BEST_FLYABLE]

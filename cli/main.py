@@ -58,6 +58,7 @@ SUBCOMMANDS: dict[str, str] = {
     "sim-target": "geotrack_cli.sim_target:sim_target",
     "visibility": "geotrack_cli.visibility:visibility",
     "mesh": "geotrack_cli.mesh:mesh",
+    "report": "geotrack_cli.report:report",
 }
 
 

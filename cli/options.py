@@ -184,6 +184,17 @@ def flight_options(*, dt: bool = True) -> Callable:
     return decorate
 
 
+def html_option(command: Callable) -> Callable:
+    """Decorator adding the ``--html`` flag (parameter ``html``): also write the report page."""
+    return click.option(
+        "--html",
+        "html",
+        is_flag=True,
+        help="Also write report.html into the output set: one self-contained page (3-D map, "
+        "layers, tables; nothing fetched), as 'geotrack report' writes it.",
+    )(command)
+
+
 __all__ = [
     "EXISTING_FILE",
     "FINITE",
@@ -192,6 +203,7 @@ __all__ = [
     "SEED",
     "clock_options",
     "flight_options",
+    "html_option",
     "json_option",
     "mission_clock",
     "out_option",

@@ -13,7 +13,7 @@ from typing import Any
 
 import click
 from geotrack_cli.console import quiet_option, to_json_line
-from geotrack_cli.map_options import MapFiles, world_options
+from geotrack_cli.map_options import load_world, world_options
 from geotrack_cli.options import clock_options, json_option, mission_clock
 from geotrack_cli.params import finite
 from geotrack_cli.planner_options import plan_options
@@ -24,6 +24,7 @@ from geotrack.live.events import EventLog
 from geotrack.live.link import Link
 from geotrack.live.sim_target import UNSEEN, FollowTargetSink, JsonSink, SimTarget
 from geotrack.live.targets import parse_source
+from geotrack.world.source import WorldSource
 
 
 @click.command("sim-target")
@@ -72,7 +73,7 @@ from geotrack.live.targets import parse_source
 @json_option
 @quiet_option
 def sim_target(
-    map_files: MapFiles, roads: Path | None, target_track: Path | None,
+    map_source: WorldSource, roads: Path | None, target_track: Path | None,
     track_speed: float | None, target: str | None, duration: float | None, to: str, sysid: int,
     rate: float, unseen: Any, watch: tuple[str, ...], speedup: float,
     clock_start: float | None, as_json: bool, **options: Any,
@@ -91,7 +92,7 @@ def sim_target(
         raise click.BadParameter("expected udp:HOST:PORT or mavlink:CONNECTION",
                                  param_hint="'--to'")  # fmt: skip
     udp = parse_source(to) if kind == "udp" else None
-    world, _ = map_files.load()
+    world, _ = load_world(map_source)
     config, _, track, length = mission_motion(world, config, roads, target_track, track_speed,
                                               target, duration)  # fmt: skip
     clock = mission_clock(speedup, clock_start)

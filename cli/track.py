@@ -18,7 +18,7 @@ from typing import Any
 
 import click
 from geotrack_cli.console import quiet_option, to_json_line
-from geotrack_cli.map_options import MapFiles, world_options
+from geotrack_cli.map_options import load_world, world_options
 from geotrack_cli.options import (
     EXISTING_FILE,
     clock_options,
@@ -50,6 +50,7 @@ from geotrack.live.status import StatusBoard
 from geotrack.live.targets import parse_source
 from geotrack.outputs import OutputFolder
 from geotrack.planner.checks import check_resources
+from geotrack.world.source import WorldSource
 
 FLYABLE = tuple(s for s in STRATEGIES if s not in REFERENCES)
 
@@ -235,7 +236,7 @@ def _ms(seconds: float | None) -> str:
 @json_option
 @quiet_option
 def track(
-    map_files: MapFiles,
+    map_source: WorldSource,
     vehicles: tuple[str, ...],
     firmware: str,
     target_source: str,
@@ -287,9 +288,9 @@ def track(
     with contextlib.ExitStack() as stack:
         folder = None
         if out is not None:
-            inputs = {**map_files.inputs, "target_track": source.path or None, "no_fly": no_fly}
+            inputs = {**map_source.file_paths(), "target_track": source.path or None, "no_fly": no_fly}
             folder = stack.enter_context(OutputFolder(out, inputs=inputs))
-        world, _ = map_files.load()
+        world, _ = load_world(map_source)
         if no_fly is not None:
             config = config.replace(no_fly=tuple(read_polygons(no_fly, crs=world.crs).geometry))
         clock = mission_clock(speedup, clock_start)

@@ -1,45 +1,85 @@
 """What a visibility map is made for: an orbit, its line-of-sight parameters, the mapped extent.
 
 The orbit comes from a ``plan.json`` (:meth:`MapOrbit.from_plan`: reprojected
-into the World, checked against its ground) or is given by its centre in
+into the World, checked against its ground; a loiter shape's loop too,
+:mod:`geotrack.planner.shapes`) or is given by its centre in
 lon/lat, radius and altitude (:meth:`MapOrbit.from_centre`: UAVs evenly
-spaced unless their phases are given). :meth:`MapOrbit.raster` computes the
-map with :func:`geotrack.maps.raster.visibility_raster`.
-Several orbits and flown missions: :mod:`geotrack.maps.steps`.
+spaced unless their phases are given), or is a :class:`~geotrack.planner.result.Plan`'s
+(:meth:`MapOrbit.of_plan`). Its map: :meth:`geotrack.maps.steps.MapSteps.of_orbits`
+and :func:`geotrack.maps.visibility.visibility_map`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from affine import Affine
 
 from geotrack.config import PlanConfig, UnknownPolicy
 from geotrack.crs import LONLAT, bbox_in_crs
 from geotrack.errors import InputError
-from geotrack.export.plan_json import orbit_in_world, plan_sensor
+from geotrack.export.plan_json import loop_in_world, plan_sensor
 from geotrack.limits import MAX_ALTITUDE_M, check_number
-from geotrack.maps.raster import Method, Mode, visibility_raster
+from geotrack.maps.raster import HasSeenOptions
 from geotrack.orbit import AltitudeRef, Orbit, altitude_amsl
+from geotrack.planner.shapes import Loop, as_loop
 from geotrack.sensor import Sensor
 
 if TYPE_CHECKING:
+    from geotrack.planner.result import Plan
     from geotrack.world import World
 
 _DEFAULTS = PlanConfig()
 
 
+class MapExtent:
+    """Mixin of what a map is centred on (``target_xy``, ``half_side_m``): :meth:`extent`."""
+
+    target_xy: np.ndarray
+    if TYPE_CHECKING:  # a field (MapSteps) or a property (MapOrbit)
+
+        @property
+        def half_side_m(self) -> float:
+            """Default half-side (m) of the mapped square."""
+
+    def extent(
+        self,
+        world: World,
+        *,
+        area_lonlat: tuple[float, float, float, float] | None = None,
+        around_m: float | None = None,
+    ) -> tuple[float, float, float, float]:
+        """The mapped extent (m, World CRS): a lon/lat box, or a square around the target.
+
+        Parameters
+        ----------
+        world : World
+            Gives the CRS.
+        area_lonlat : (west, south, east, north), optional
+            Box in degrees; its reprojection is enclosed (edges densified).
+        around_m : float, optional
+            Half-side (m) of the square around :attr:`target_xy` used without
+            ``area_lonlat``; default :attr:`half_side_m` (an orbit's radius).
+
+        Returns
+        -------
+        (xmin, ymin, xmax, ymax)
+            Extent (m).
+        """
+        half = self.half_side_m if around_m is None else around_m
+        return map_extent(world, tuple(self.target_xy), half, area_lonlat)
+
+
 @dataclass(frozen=True)
-class MapOrbit:
+class MapOrbit(HasSeenOptions, MapExtent):
     """An orbit to map, with the parameters of its lines of sight.
 
     Attributes
     ----------
-    orbit : Orbit
-        The orbit (m, World CRS; altitude AMSL).
+    orbit : Orbit or Loop
+        The orbit, or a plan's loiter shape (m, World CRS; altitude AMSL).
     target_xy : ndarray (2,)
         Where the map is centred by default (m): the plan's target, or the
         orbit centre.
@@ -54,7 +94,7 @@ class MapOrbit:
         A line of sight leaving the World's coverage: not seen, or as ray cast.
     """
 
-    orbit: Orbit
+    orbit: Orbit | Loop
     target_xy: np.ndarray
     n_theta: int = _DEFAULTS.n_theta
     target_height_m: float = _DEFAULTS.target_height_m
@@ -98,7 +138,7 @@ class MapOrbit:
         InputError
             Malformed values, or a plan made over other ground.
         """
-        orbit, target = orbit_in_world(doc, world, name)
+        orbit, target = loop_in_world(doc, world, name)
         try:
             planned_n = int(doc["n_theta"])
             planned_height = float(doc["target_height_m"])
@@ -113,6 +153,31 @@ class MapOrbit:
             target_height_m=planned_height if target_height_m is None else target_height_m,
             sensor=planned_sensor if sensor is None else sensor,
             unknown=planned_unknown if unknown is None else unknown,
+        )
+
+    @classmethod
+    def of_plan(cls, plan: Plan, *, n_theta: int | None = None) -> MapOrbit:
+        """The orbit of a :class:`~geotrack.planner.result.Plan` with its lines of sight.
+
+        The same orbit and parameters as :meth:`from_plan` of the plan's
+        ``plan.json`` (the plan's World CRS, its ``n_theta``, target height,
+        sensor and coverage policy).
+
+        Parameters
+        ----------
+        plan : Plan
+            The plan (m, its World's CRS).
+        n_theta : int, optional
+            Waypoints of UAV 0 (default the plan's).
+        """
+        cfg = plan.config
+        return cls(
+            plan.orbit,
+            np.asarray(plan.target_xy, float),
+            n_theta=cfg.n_theta if n_theta is None else n_theta,
+            target_height_m=cfg.target_height_m,
+            sensor=cfg.sensor,
+            unknown=cfg.unknown,
         )
 
     @classmethod
@@ -194,98 +259,16 @@ class MapOrbit:
             unknown=_DEFAULTS.unknown if unknown is None else unknown,
         )
 
-    def extent(
-        self,
-        world: World,
-        *,
-        area_lonlat: tuple[float, float, float, float] | None = None,
-        around_m: float | None = None,
-    ) -> tuple[float, float, float, float]:
-        """The mapped extent (m, World CRS): a lon/lat box, or a square around the target.
-
-        Parameters
-        ----------
-        world : World
-            Gives the CRS.
-        area_lonlat : (west, south, east, north), optional
-            Box in degrees; its reprojection is enclosed (edges densified).
-        around_m : float, optional
-            Half-side (m) of the square around :attr:`target_xy` used without
-            ``area_lonlat``; default the orbit radius.
-
-        Returns
-        -------
-        (xmin, ymin, xmax, ymax)
-            Extent (m).
-        """
-        half = self.orbit.radius_m if around_m is None else around_m
-        return map_extent(world, tuple(self.target_xy), half, area_lonlat)
-
-    def raster(
-        self,
-        world: World,
-        extent: Sequence[float],
-        resolution_m: float,
-        *,
-        mode: Mode = "fraction",
-        method: Method = "shadows",
-        progress: bool = False,
-        info: dict | None = None,
-    ) -> tuple[np.ndarray, Affine]:
-        """The visibility map of this orbit (:func:`geotrack.maps.raster.visibility_raster`).
-
-        Parameters
-        ----------
-        world : World
-            The obstacles and the ground.
-        extent : (xmin, ymin, xmax, ymax)
-            Mapped extent (m, World CRS), e.g. :meth:`extent`.
-        resolution_m : float
-            Cell size (m).
-        mode : {"fraction", "count"}
-            Cell value (see :func:`~geotrack.maps.raster.visibility_raster`).
-        method : {"shadows", "rays"}
-            How the cells are computed (the same values).
-        progress : bool
-            Show a progress bar.
-        info : dict, optional
-            Receives the method used, the pairs and the rays cast.
-
-        Returns
-        -------
-        values : ndarray (rows, cols) float32
-            Visibility per cell (NaN inside buildings and off the DEM).
-        transform : Affine
-            Pixel -> World CRS transform.
-        """
-        o = self.orbit
-        return visibility_raster(
-            world,
-            o.centre_xy,
-            o.radius_m,
-            o.altitude_m,
-            area=extent,
-            phases_rad=o.phases_rad,
-            n_theta=self.n_theta,
-            target_height_m=self.target_height_m,
-            resolution_m=resolution_m,
-            mode=mode,
-            sensor=self.sensor,
-            unknown=self.unknown,
-            method=method,
-            progress=progress,
-            info=info,
-        )
+    @property
+    def half_side_m(self) -> float:
+        """Default half-side (m) of the mapped square: the loop's half-length (a circle's
+        radius)."""
+        return as_loop(self.orbit).half_length_m
 
     def tags(self) -> dict[str, object]:
         """GeoTIFF tags describing the orbit and its lines of sight (m, degrees)."""
-        o = self.orbit
         tags: dict[str, object] = {
-            "centre_x": o.centre_xy[0],
-            "centre_y": o.centre_xy[1],
-            "radius_m": o.radius_m,
-            "altitude_m": o.altitude_m,
-            "phases_deg": ",".join(f"{p:.3f}" for p in np.degrees(o.phases_rad)),
+            **as_loop(self.orbit).tags(),
             "n_theta": self.n_theta,
             "target_height_m": self.target_height_m,
         }
@@ -356,3 +339,37 @@ def map_summary(values: np.ndarray) -> dict[str, Any]:
         "mean": float(finite.mean()) if finite.size else None,
         "nodata_fraction": float(1.0 - finite.size / values.size),
     }
+
+
+def map_summary_lines(summary: Mapping[str, Any], steps: Mapping[str, Any]) -> list[str]:
+    """The map's two lines for people (``geotrack visibility`` and its report).
+
+    Parameters
+    ----------
+    summary : mapping
+        ``crs``, ``resolution_m``, ``mode`` and :func:`map_summary`'s keys.
+    steps : mapping
+        ``n_uavs``, ``n_steps`` and ``step`` (``"waypoint"`` | ``"time step"``),
+        as :meth:`geotrack.maps.steps.MapSteps.step_tags` (GeoTIFF tags: text is read too);
+        without them the second line names no steps.
+
+    Returns
+    -------
+    list of str
+        ``map ...`` (cells, resolution, CRS, nodata) and ``seen ...`` (the mean).
+    """
+    rows, cols = summary["shape"]
+    count = summary["mode"] == "count"
+    step = str(steps.get("step", "step"))
+    unit = "UAVs" if count else f"of the {step}s"
+    mean = "n/a" if summary["mean"] is None else f"{summary['mean']:.3f}"
+    fleet = (
+        f"; {int(steps['n_uavs'])} UAV(s), {int(steps['n_steps'])} {step}s"
+        if "n_uavs" in steps and "n_steps" in steps
+        else ""
+    )
+    return [
+        f"map      {cols} x {rows} cells at {summary['resolution_m']:g} m "
+        f"({summary['crs']}), {summary['nodata_fraction']:.1%} nodata (buildings, no DEM)",
+        f"seen     mean {mean} {unit} per ground cell{fleet}",
+    ]

@@ -8,6 +8,8 @@ rays of the others (:mod:`geotrack.maps._shadows.grid` explains why that is exac
 
 from __future__ import annotations
 
+import math
+import threading
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -20,7 +22,7 @@ from geotrack.maps._shadows import cell_kernels as cells_k
 from geotrack.maps._shadows import kernels as kern
 from geotrack.maps._shadows import prism_kernels as prisms_k
 from geotrack.maps._shadows import wedge_kernels as wedges_k
-from geotrack.maps._shadows.geometry import Casters
+from geotrack.maps._shadows.geometry import Solids
 from geotrack.maps._shadows.prisms import Prisms
 from geotrack.maps._shadows.terrain import TerrainBounds
 
@@ -29,38 +31,77 @@ if TYPE_CHECKING:
 
 
 @dataclass
+class CellJob:
+    """What the per-cell path shares: over a DEM, or with targets at several heights, the
+    shadows are compared with each target's own height (:mod:`prism_kernels`,
+    :mod:`wedge_kernels`) into per-cell bits."""
+
+    row_min: NDArray[np.float64]  # (rows,) lowest target of each row, inf = none
+    block_min: NDArray[np.float64]  # (rows, blocks) lowest target of each run of a row
+    block_max: NDArray[np.float64]  # (rows, blocks) highest target of each run of a row
+    tile_min: NDArray[np.float64]  # (tile rows, tile cols) lowest target of each tile
+    valid: NDArray[np.bool_]  # (rows, cols)
+    near: NDArray[np.bool_]  # (rows, cols)
+    kind: NDArray[np.uint8]  # (rows, cols): 0 no target, 1 target, 2 target near a footprint
+    plus: Solids  # P+ of every building, as edges (the wedges)
+    minus: Solids  # P- of every building, as edges
+    sure_base: NDArray[np.float64]  # per P- edge: lowest target it may surely shadow (m)
+    prisms: Prisms  # pieces of the buildings that can meet a segment (minus_base: sure bases)
+    handed: tuple[NDArray, NDArray]  # per P+ / P- edge: casters.*_handed, -inf for the others
+    horizon: TerrainBounds | None
+
+
+@dataclass
 class ShadowJob:
-    """Everything the per-waypoint work of :func:`grid_visibility` shares (read-only)."""
+    """Everything the per-waypoint work of :func:`grid_visibility` shares (read-only).
+
+    Exactly one of ``flat`` (flat ground: every target at height ``zmin``; bit
+    rows, :func:`kernels.burn_flat`) and ``per_cell`` is set.
+    """
 
     world: World
     x: NDArray[np.float64]  # (cols,) cell-centre eastings
     y: NDArray[np.float64]  # (rows,) cell-centre northings
     zt: NDArray[np.float64]  # (rows, cols) target heights, NaN = no target
-    row_min: NDArray[np.float64]  # (rows,) lowest target of each row, inf = none
-    block_min: NDArray[np.float64]  # (rows, blocks) lowest target of each run of a row
-    block_max: NDArray[np.float64]  # (rows, blocks) highest target of each run of a row
-    tile_min: NDArray[np.float64]  # (tile rows, tile cols) lowest target of each tile
     grid: tuple[float, float, float]  # x0, y0 (top-left corner), res
-    valid: NDArray[np.bool_]  # (rows, cols)
-    near: NDArray[np.bool_]  # (rows, cols)
-    kind: NDArray[np.uint8]  # (rows, cols): 0 no target, 1 target, 2 target near a footprint
     no_target: NDArray[np.uint64]  # (rows, ceil(cols / 64)) bit rows: the cells without a target
+    valid_bits: NDArray[np.uint64]  # the same bit rows of the cells with a target
+    near_bits: NDArray[np.uint64]  # the same bit rows of the cells next to a footprint
     cells: NDArray[np.int64]  # flat indices of the valid cells
-    targets: NDArray[np.float64]  # (len(cells), 3)
     pos: NDArray[np.float64]  # (n_theta * n_uavs, 3)
     n_uavs: int
     n_theta: int
     trusted: NDArray[np.bool_]
     reach: NDArray[np.float64]
     zmin: float
-    casters: Casters
-    sure_base: NDArray[np.float64]  # per P- edge: lowest target it may surely shadow (m)
-    prisms: Prisms  # pieces of the buildings that can meet a segment (minus_base: sure bases)
-    handed: tuple[NDArray, NDArray]  # per P+ / P- edge: casters.*_handed, -inf for the others
-    horizon: TerrainBounds | None
-    sight: TargetSight | None  # sensor and coverage rule for ``targets`` (all known)
+    flat: Prisms | None  # every building that can meet a segment, as convex pieces
+    per_cell: CellJob | None
+    sight: TargetSight | None  # sensor and coverage rule for the targets of ``cells``
     fraction: bool
     batch: int
+
+
+class Waypoints:
+    """The waypoints ``0 .. n - 1`` handed out one at a time to the threads that ask first
+    (a thread slowed by other work on the machine takes fewer; the map is the same)."""
+
+    def __init__(self, n: int) -> None:
+        self._next = iter(range(n))
+        self._lock = threading.Lock()
+
+    def take(self) -> int | None:
+        """The next waypoint, or None when all are taken."""
+        with self._lock:
+            return next(self._next, None)
+
+
+def in_range_reach(r2: float, dz: float) -> float:
+    """Horizontal distance (m) beyond which every target ``dz`` m below a UAV (above it when
+    negative) is out of a sensor's range (``r2``: the squared range, m²), with a margin over
+    the float rounding of :func:`~geotrack.sensor.in_range_pair`: 0 when all of them are."""
+    if dz < 0.0:
+        return 0.0  # the UAV is below the targets: none is in view
+    return math.sqrt(max(r2 * (1.0 + 4e-9) - dz * dz, 0.0)) + 1e-6
 
 
 class ShadowWorker:
@@ -70,41 +111,46 @@ class ShadowWorker:
         self.job = job
         rows, cols = job.zt.shape
         n = job.n_uavs
-        self.bits = np.zeros((n, rows, cols), dtype=np.uint8)
-        flat = (rows, cols + 1) if job.horizon is None else (1, 1)
-        self.cover_maybe = np.zeros(flat, dtype=np.int32)
-        self.cover_sure = np.zeros(flat, dtype=np.int32)
+        words = job.no_target.shape
+        most = job.n_theta * (1 if job.fraction else n)  # the largest loss count of a cell
+        # flat ground: bit rows per UAV, bit-sliced loss counters
+        flat = words if job.flat is not None else (0, 0)
+        self.maybe = np.zeros((n, *flat), dtype=np.uint64)
+        self.unseen = np.zeros((n, *flat), dtype=np.uint64)
+        self.flat_settled = np.zeros((n, *flat), dtype=np.uint64)
+        self.flat_settled[:] = ~job.valid_bits if job.flat is not None else 0  # (settle_words)
+        self.planes = np.zeros((int(most).bit_length(), *flat), dtype=np.uint64)
+        # the per-cell path: bits per cell and UAV, row spans to visit
+        cell = job.per_cell
+        self.bits = np.zeros((n, rows, cols) if cell else (n, 0, 0), dtype=np.uint8)
         self.settled = np.empty_like(job.no_target)
         self.span_lo = np.empty(rows, dtype=np.int64)
         self.span_hi = np.empty(rows, dtype=np.int64)
-        self.scratch = job.horizon.scratch() if job.horizon else None
-        self.lost = np.zeros(rows * cols, dtype=np.int64)
+        self.scratch = cell.horizon.scratch() if cell and cell.horizon else None
         self.pair_table = cells_k.pair_table(job.fraction)
+        if cell is not None:
+            any_near = cell.near.any(axis=1)
+            self.near_lo = np.where(any_near, cell.near.argmax(axis=1), cols).astype(np.int64)
+            self.near_hi = np.where(
+                any_near, cols - 1 - cell.near[:, ::-1].argmax(axis=1), -1
+            ).astype(np.int64)
+        self.lost = np.zeros(rows * cols, dtype=np.int64)
         self.pair_cell = np.empty(n * rows * cols, dtype=np.int64)
         self.pair_uav = np.empty(n * rows * cols, dtype=np.int64)
         self.pending: list[tuple[NDArray, NDArray | int]] = []
         self.n_pending = 0
         self.rays = 0
-        near = job.near
-        any_near = near.any(axis=1)
-        self.near_lo = np.where(any_near, near.argmax(axis=1), cols).astype(np.int64)
-        self.near_hi = np.where(any_near, cols - 1 - near[:, ::-1].argmax(axis=1), -1).astype(
-            np.int64
-        )
 
-    def run(self, waypoints: range, bar: tqdm) -> None:
-        """Settle every cell for each waypoint of ``waypoints``."""
-        for k in waypoints:
+    def run(self, waypoints: Waypoints, bar: tqdm) -> None:
+        """Settle every cell for each waypoint this thread takes from ``waypoints``."""
+        while (k := waypoints.take()) is not None:
             self.waypoint(k)
             bar.update(1)
 
     def waypoint(self, k: int) -> None:
         """Burn the shadows of waypoint ``k``'s UAVs, settle the cells, queue the rays."""
         job = self.job
-        c = job.casters
-        x0, y0, res = job.grid
         first = k * job.n_uavs
-        rows, cols = job.zt.shape
         sight = job.sight
         # without elevation limits the sensor is tested on the grid (mark_out_of_range),
         # the coverage per target; otherwise both per target (TargetSight.at)
@@ -113,7 +159,60 @@ class ShadowWorker:
             (sight.coverage_at if on_grid else sight.at)(job.pos[first + i])
             for i in range(job.n_uavs)
         ]  # fmt: skip
-        limited = any(v is not None for v in views)
+        ranged = [
+            on_grid and sight is not None and not sight.surely_in_view(job.pos[first + i])
+            for i in range(job.n_uavs)
+        ]  # fmt: skip
+        if job.flat is not None:
+            self._flat_waypoint(first, views, ranged)
+        else:
+            self._cell_waypoint(first, views, ranged)
+
+    def _flat_waypoint(self, first: int, views: list, ranged: list[bool]) -> None:
+        """:meth:`waypoint` on flat ground: bit rows (:func:`kernels.burn_flat`), settled 64
+        cells at a time (:func:`cell_kernels.settle_words`)."""
+        job = self.job
+        q = job.flat
+        assert q is not None
+        x0, y0, res = job.grid
+        cols = job.zt.shape[1]
+        for i in range(job.n_uavs):
+            j = first + i
+            wx, wy, wz = job.pos[j]
+            settled = self.flat_settled[i]  # the cells without a target (settle_words)
+            view = views[i]
+            if view is not None:
+                cells_k.unseen_words(self.unseen[i], settled, job.cells[np.flatnonzero(~view)],
+                                     cols)  # fmt: skip
+            reach = float(job.reach[j])
+            if ranged[i] and job.sight is not None:
+                r2 = job.sight.rule.sensor.range_squared
+                cells_k.out_of_range_flat(self.unseen[i], settled, job.x, job.y, job.zmin, wx, wy,
+                                          wz, r2)  # fmt: skip
+                reach = min(reach, in_range_reach(r2, wz - job.zmin))
+            if job.trusted[j]:
+                kern.burn_flat(
+                    self.maybe[i], settled, cols, x0, y0, res, wx, wy, wz, q.plus_x, q.plus_y,
+                    q.plus_start, q.plus_top, q.minus_x, q.minus_y, q.minus_start, q.minus_top,
+                    q.minus_base, job.zmin, reach,
+                )  # fmt: skip
+        n = cells_k.settle_words(
+            self.maybe, self.flat_settled, self.unseen, job.valid_bits, job.near_bits,
+            job.trusted[first : first + job.n_uavs], job.fraction, self.planes, self.pair_cell,
+            self.pair_uav, cols,
+        )  # fmt: skip
+        self._queue(n, first, self.pair_uav[:n])
+
+    def _cell_waypoint(self, first: int, views: list, ranged: list[bool]) -> None:
+        """:meth:`waypoint` per cell (over a DEM): shadow bits per cell
+        (:func:`prism_kernels.burn_prisms`, :func:`wedge_kernels.burn_wedges`, the terrain
+        test), then :func:`cell_kernels.settle`."""
+        job = self.job
+        cj = job.per_cell
+        assert cj is not None
+        x0, y0, res = job.grid
+        cols = job.zt.shape[1]
+        sight = job.sight
         if not job.trusted[first : first + job.n_uavs].all():
             self.span_lo[:] = 0
             self.span_hi[:] = cols - 1
@@ -131,78 +230,52 @@ class ShadowWorker:
                     self.bits[i], job.cells[np.flatnonzero(~view)], self.span_lo, self.span_hi,
                     self.settled,
                 )  # fmt: skip
-            if on_grid and sight is not None and not sight.surely_in_view(job.pos[j]):
-                limited |= cells_k.mark_out_of_range(
-                    self.bits[i], self.settled, self.span_lo, self.span_hi, job.kind, job.x,
-                    job.y, job.zt, job.block_min, job.block_max, wx, wy, wz,
+            if ranged[i] and sight is not None:
+                cells_k.mark_out_of_range(
+                    self.bits[i], self.settled, self.span_lo, self.span_hi, cj.kind, job.x,
+                    job.y, job.zt, cj.block_min, cj.block_max, wx, wy, wz,
                     sight.rule.sensor.range_squared,
-                ) > 0  # fmt: skip
-            if job.trusted[j] and job.horizon is None:  # flat ground: one target height
-                for cover, solid, sure in (
-                    (self.cover_maybe, c.plus, False),
-                    (self.cover_sure, c.minus, True),
-                ):
-                    e = solid.concave_edges
-                    kern.burn_intervals(
-                        cover, self.span_lo, self.span_hi, x0, y0, res, wx, wy, wz,
-                        e[:, 0], e[:, 1], e[:, 2], e[:, 3], solid.concave_top,
-                        solid.concave_base, job.zmin, float(job.reach[j]), sure,
-                    )  # fmt: skip
-                    kern.burn_hulls(
-                        cover, self.span_lo, self.span_hi, x0, y0, res, wx, wy, wz,
-                        solid.hull_x, solid.hull_y, solid.hull_start, solid.hull_top,
-                        solid.hull_base, job.zmin, float(job.reach[j]), sure,
-                    )  # fmt: skip
-                if not limited and job.n_uavs == 1:
-                    n = cells_k.settle_flat(
-                        self.cover_maybe, self.cover_sure, self.span_lo, self.span_hi,
-                        job.kind, job.fraction, self.lost, self.pair_cell,
-                    )  # fmt: skip
-                    self._queue(n, first)
-                    return
-                cells_k.cover_to_bits(
-                    self.cover_maybe, self.cover_sure, self.span_lo, self.span_hi, self.bits[i]
-                )
-            elif job.trusted[j]:
-                p, m, q = c.plus, c.minus, job.prisms
+                )  # fmt: skip
+            if job.trusted[j]:
+                p, m, q = cj.plus, cj.minus, cj.prisms
                 prisms_k.burn_prisms(
-                    self.bits[i], self.settled, self.span_lo, self.span_hi, job.zt, job.block_min,
-                    job.block_max, job.tile_min, x0, y0, res, wx, wy, wz, q.plus_x, q.plus_y,
+                    self.bits[i], self.settled, self.span_lo, self.span_hi, job.zt, cj.block_min,
+                    cj.block_max, cj.tile_min, x0, y0, res, wx, wy, wz, q.plus_x, q.plus_y,
                     q.plus_start, q.plus_top, q.minus_x, q.minus_y, q.minus_start, q.minus_top,
                     q.minus_base, job.zmin, float(job.reach[j]),
                 )  # fmt: skip
                 for solid, base, handed, flag, sure in (
-                    (p, p.base, job.handed[0], kern.MAYBE, False),
-                    (m, job.sure_base, job.handed[1], kern.SURE, True),
+                    (p, p.base, cj.handed[0], kern.MAYBE, False),
+                    (m, cj.sure_base, cj.handed[1], kern.SURE, True),
                 ):
                     e = solid.edges
                     wedges_k.burn_wedges(
-                        self.bits[i], self.settled, self.span_lo, self.span_hi, job.zt, job.row_min,
-                        job.block_min, job.block_max, job.tile_min, x0, y0, res, wx, wy, wz,
+                        self.bits[i], self.settled, self.span_lo, self.span_hi, job.zt, cj.row_min,
+                        cj.block_min, cj.block_max, cj.tile_min, x0, y0, res, wx, wy, wz,
                         e[:, 0], e[:, 1],
                         e[:, 2], e[:, 3], solid.top, base, handed, job.zmin,
                         float(job.reach[j]), flag, sure,
                     )  # fmt: skip
-            if job.horizon is not None and self.scratch is not None:
-                job.horizon.mark(
+            if cj.horizon is not None and self.scratch is not None:
+                cj.horizon.mark(
                     job.pos[j], self.bits[i], kern.TERRAIN, self.span_lo, self.span_hi,
                     self.scratch,
                 )  # fmt: skip
         if job.n_uavs == 1:
             n = cells_k.settle_one(
-                self.bits[0], self.span_lo, self.span_hi, job.kind, bool(job.trusted[first]),
+                self.bits[0], self.span_lo, self.span_hi, cj.kind, bool(job.trusted[first]),
                 self.lost, self.pair_cell,
             )  # fmt: skip
             self._queue(n, first)
             return
         if job.n_uavs == 2 and job.trusted[first : first + 2].all():
             n = cells_k.settle_pair(
-                self.bits, self.span_lo, self.span_hi, job.kind, self.pair_table, self.lost,
+                self.bits, self.span_lo, self.span_hi, cj.kind, self.pair_table, self.lost,
                 self.pair_cell, self.pair_uav,
             )  # fmt: skip
         else:
             n = cells_k.settle(
-                self.bits, self.span_lo, self.span_hi, job.valid, job.near, job.trusted[first:
+                self.bits, self.span_lo, self.span_hi, cj.valid, cj.near, job.trusted[first:
                 first + job.n_uavs], job.fraction, self.lost,
                 self.pair_cell, self.pair_uav,
             )  # fmt: skip
@@ -235,3 +308,10 @@ class ShadowWorker:
             np.subtract.at(self.lost, key // job.n_theta, 1)
         else:
             np.subtract.at(self.lost, cell, 1)
+
+    def losses(self) -> NDArray[np.int64]:
+        """Waypoints (or UAV positions, in count mode) lost per cell (flat index), after
+        :meth:`flush`: the per-cell counts and the bit-sliced ones."""
+        lost = self.lost.copy()
+        cells_k.add_counts(self.planes, self.job.zt.shape[1], lost)
+        return lost

@@ -288,7 +288,8 @@ def track(
     with contextlib.ExitStack() as stack:
         folder = None
         if out is not None:
-            inputs = {**map_source.file_paths(), "target_track": source.path or None, "no_fly": no_fly}
+            track_file = source.path or None
+            inputs = {**map_source.file_paths(), "target_track": track_file, "no_fly": no_fly}
             folder = stack.enter_context(OutputFolder(out, inputs=inputs))
         world, _ = load_world(map_source)
         if no_fly is not None:

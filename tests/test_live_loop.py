@@ -217,11 +217,13 @@ def test_a_target_stream_that_stops_makes_the_fleet_hold_on_its_last_position(wo
     r.run(loop)
     silent = r.of("source_silent")
     assert len(silent) == 1 and "target source silent" in silent[0]["message"]
-    lost = r.of("target_lost")
-    assert len(lost) == 1 and lost[0]["policy"] == "hold" and lost[0]["t"] > 30.0
+    last_fix = r.of("fix")[-1]
+    assert 18.0 <= last_fix["t_fix"] <= 20.5  # the stream stopped at 20 s
+    lost = r.of("target_lost")  # max_lost_s after the last fix, not before
+    assert len(lost) == 1 and lost[0]["policy"] == "hold"
+    assert last_fix["t_fix"] + 10.0 < lost[0]["t"] < last_fix["t_fix"] + 15.0  # 0.25 s wall
     holds = r.of("decision", how="hold")
     assert holds and all(d["t"] >= lost[0]["t"] for d in holds)
-    last_fix = r.of("fix")[-1]
     for d in holds:  # centred on the last observed position
         assert (d["orders"][0]["lon"], d["orders"][0]["lat"]) == pytest.approx(
             (last_fix["lon"], last_fix["lat"]), abs=1e-7

@@ -6,7 +6,8 @@ seed ``--seed`` (run ``i``: seed + i), ``--duration`` mission seconds at
 ``--speedup``, the best flyable strategy; the vehicles start where ``simulate``
 starts its fleet and the target stream flags unseen fixes
 (:class:`geotrack.live.rehearsal.Rehearsal`, every socket on loopback). Per run it
-prints the fraction of time seen live and simulated, the decisions, the commands
+prints the fraction of time seen live and simulated, the decisions (of those due: one
+every ``t_opt`` of mission time; fewer when the machine cannot keep the pace), the commands
 per mission second and per wall second, and the loop's latency (the last fix in ->
 the decision's first command out, wall ms: median and p95), then the same over all
 runs, and the load average.
@@ -43,6 +44,7 @@ def main() -> None:
     args.add_argument("--seed", type=int, default=0)
     args.add_argument("--strategy", default=BEST_FLYABLE)
     opts = args.parse_args()
+    print(f"load average at the start {os.getloadavg()[0]:.2f} (1 min), cpus {os.cpu_count()}")
     world = World.from_files(DATA / "demo_city.geojson", DATA / "demo_dem.tif")
     sim = SimConfig(duration_s=opts.duration)
     rows = []
@@ -56,6 +58,7 @@ def main() -> None:
         rehearsal = Rehearsal(world, config, sim, vehicles_on_orbit(world, track, config, sim),
                               track, speedup=opts.speedup, unseen="flag")  # fmt: skip
         result = rehearsal.run(TrackConfig(strategy=opts.strategy, duration_s=opts.duration))
+        due = int(opts.duration / config.t_opt_s)
         assert result.metrics is not None
         live = result.metrics["strategies"][opts.strategy]["fraction_seen"]
         simulated = ref["strategies"][opts.strategy]["fraction_seen"]
@@ -65,7 +68,8 @@ def main() -> None:
                fig["command_rate_per_wall_s"], lat["median"], lat["p95"],
                fig["decision_time_s"]["median"])  # fmt: skip
         rows.append(row)
-        print(f"{i:>3} {live:>6.3f} {simulated:>6.3f} {live - simulated:>+7.3f} {row[2]:>9d} "
+        decided = f"{row[2]}/{due}"
+        print(f"{i:>3} {live:>6.3f} {simulated:>6.3f} {live - simulated:>+7.3f} {decided:>9} "
               f"{row[3]:>7.3f} {row[4]:>7.2f} {row[5] * 1e3:>6.0f}ms {row[6] * 1e3:>6.0f}ms "
               f"{row[7] * 1e3:>8.0f}ms")  # fmt: skip
     a = np.asarray(rows, dtype=float)
@@ -74,7 +78,7 @@ def main() -> None:
           f"{diff.max():+.3f}); commands {a[:, 3].mean():.3f} per mission s, "
           f"{a[:, 4].mean():.2f} per wall s; latency median of medians "
           f"{np.median(a[:, 5]) * 1e3:.0f} ms, worst p95 {a[:, 6].max() * 1e3:.0f} ms")  # fmt: skip
-    print(f"load average {os.getloadavg()[0]:.2f} (1 min), cpus {os.cpu_count()}")
+    print(f"load average at the end {os.getloadavg()[0]:.2f} (1 min)")
 
 
 if __name__ == "__main__":

@@ -10,7 +10,8 @@ prints the fraction of time seen live and simulated, the decisions (of those due
 every ``t_opt`` of mission time; fewer when the machine cannot keep the pace), the commands
 per mission second and per wall second, and the loop's latency (the last fix in ->
 the decision's first command out, wall ms: median and p95), then the same over all
-runs, and the load average.
+runs (live - simulated: the paired mean and its 95 % interval, Student t), and the load
+average.
 
 Run: ``.venv/bin/python benchmarks/bench_live.py [--runs 5] [--duration 60] [--speedup 10]``
 """
@@ -27,6 +28,7 @@ from geotrack.closedloop import SimConfig, simulate
 from geotrack.closedloop.config import BEST_FLYABLE
 from geotrack.closedloop.setup import default_start, target_motion
 from geotrack.config import PlanConfig
+from geotrack.experiments.stats import paired_difference
 from geotrack.live.companion import TrackConfig
 from geotrack.live.rehearsal import Rehearsal, vehicles_on_orbit
 from geotrack.sensor import Sensor
@@ -74,9 +76,10 @@ def main() -> None:
               f"{row[7] * 1e3:>8.0f}ms")  # fmt: skip
     a = np.asarray(rows, dtype=float)
     diff = a[:, 0] - a[:, 1]
-    print(f"all: live - simulated mean {diff.mean():+.3f} (min {diff.min():+.3f}, max "
-          f"{diff.max():+.3f}); commands {a[:, 3].mean():.3f} per mission s, "
-          f"{a[:, 4].mean():.2f} per wall s; latency median of medians "
+    ci = paired_difference(a[:, 0], a[:, 1])
+    print(f"all: live - simulated mean {ci.mean:+.3f} [95 % CI {ci.low:+.3f}, {ci.high:+.3f}] "
+          f"(min {diff.min():+.3f}, max {diff.max():+.3f}); commands {a[:, 3].mean():.3f} per "
+          f"mission s, {a[:, 4].mean():.2f} per wall s; latency median of medians "
           f"{np.median(a[:, 5]) * 1e3:.0f} ms, worst p95 {a[:, 6].max() * 1e3:.0f} ms")  # fmt: skip
     print(f"load average at the end {os.getloadavg()[0]:.2f} (1 min)")
 

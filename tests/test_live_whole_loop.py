@@ -1,5 +1,6 @@
 """The whole live loop against ``simulate``: sim-target -> track -> two sim-vehicles on loopback,
-60 s of mission time at 10x, the demo city, the best flyable strategy; and the run's files.
+60 s of mission time at 10x, the demo city, the best flyable strategy (and ``centred``, whose
+decisions are cheap enough to keep a 10x pace on a loaded machine); and the run's files.
 
 The vehicles start where ``simulate`` starts its fleet (on the centred orbit at its
 phases) and the target stream flags a fix unseen where the loop's sensor test says
@@ -32,12 +33,15 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
 SPEEDUP = 10.0
 
 
-def test_the_live_loop_sees_the_target_as_simulate_does_and_logs_the_run(tmp_path) -> None:
+@pytest.mark.parametrize("strategy", [BEST_FLYABLE, "centred"])
+def test_the_live_loop_sees_the_target_as_simulate_does_and_logs_the_run(
+    tmp_path, strategy: str
+) -> None:
     world = World.from_files(DEMO_CITY, DEMO_DEM)
     config = PlanConfig(n_uavs=2, radius_m=150.0, altitude_m=120.0, sensor=Sensor(400.0), seed=0)
     sim = SimConfig(duration_s=60.0)
     track = target_motion(world, default_start(world), 90.0, config)
-    simulated = simulate(world, track, config, sim, (BEST_FLYABLE,)).metrics()
+    simulated = simulate(world, track, config, sim, (strategy,)).metrics()
     rig = Rehearsal(
         world,
         config,
@@ -48,7 +52,7 @@ def test_the_live_loop_sees_the_target_as_simulate_does_and_logs_the_run(tmp_pat
         unseen="flag",
     )
     with OutputFolder(tmp_path / "live", argv=["test"]) as folder:
-        result = rig.run(TrackConfig(duration_s=60.0), out=folder)
+        result = rig.run(TrackConfig(strategy=strategy, duration_s=60.0), out=folder)
     # a loop that cannot keep its pace decides less often than simulate: not the same strategy
     decisions, due = result.run.figures["decisions"], int(60.0 / config.t_opt_s)
     if decisions < 2 * due / 3:
@@ -57,8 +61,8 @@ def test_the_live_loop_sees_the_target_as_simulate_does_and_logs_the_run(tmp_pat
             f"the machine is too loaded for a {SPEEDUP:g}x rehearsal: {decisions} of {due} "
             f"decisions (one took {decided:.2f} s, {decided * SPEEDUP:.1f} s at this speed)"
         )
-    live = result.metrics["strategies"][BEST_FLYABLE]
-    reference = simulated["strategies"][BEST_FLYABLE]
+    live = result.metrics["strategies"][strategy]
+    reference = simulated["strategies"][strategy]
     assert abs(live["fraction_seen"] - reference["fraction_seen"]) <= 0.05, (live, reference)
     assert result.metrics["simulation"]["duration_s"] >= 55.0
     assert set(live) == set(reference)  # the same metrics as simulate
@@ -76,15 +80,18 @@ def test_the_live_loop_sees_the_target_as_simulate_does_and_logs_the_run(tmp_pat
     # the tlog, read back by pymavlink: every command sent, both vehicles' positions
     log = mavutil.mavlink_connection(str(out / "mavlink.tlog"))
     kinds: dict[tuple[int, str], int] = {}
+    known: dict[int, int] = {}  # positions after the system's first HEARTBEAT (a vehicle then)
     stamps = []
     while (msg := log.recv_match(blocking=False)) is not None:
         key = (msg.get_srcSystem(), msg.get_type())
         kinds[key] = kinds.get(key, 0) + 1
+        if key[1] == "GLOBAL_POSITION_INT" and kinds.get((key[0], "HEARTBEAT")):
+            known[key[0]] = known.get(key[0], 0) + 1
         stamps.append(msg._timestamp)
     sent = [e for e in events if e["event"] == "command"]
     assert kinds.get((254, "COMMAND_INT"), 0) + kinds.get((254, "COMMAND_LONG"), 0) >= len(sent)
-    for sysid in (1, 2):  # every position the loop used is in the log, and nothing else
-        assert kinds[(sysid, "GLOBAL_POSITION_INT")] == len(result.run.record.positions[sysid - 1])
+    for sysid in (1, 2):  # the loop used every position of a known vehicle the log holds
+        assert known[sysid] == len(result.run.record.positions[sysid - 1])
         assert kinds[(sysid, "GLOBAL_POSITION_INT")] >= 60  # at least 1 Hz of mission time
         assert kinds[(sysid, "COMMAND_ACK")] >= 1 and kinds[(sysid, "HEARTBEAT")] >= 30
     assert kinds[(254, "HEARTBEAT")] >= 10

@@ -8,6 +8,10 @@
 - :func:`out_option`: ``--out`` (a folder, or a file).
 - :func:`json_option`: ``--json`` machine-readable stdout
   (:func:`geotrack_cli.console.echo_json` prints it).
+- :func:`clock_options` / :func:`mission_clock`: the live commands' ``--speedup`` and
+  ``--clock-start``.
+- :func:`flight_options`: the UAVs' flight model (``--wind``, ``--turn-radius``,
+  ``--climb-rate`` and ``--dt``) of ``simulate``, ``track`` and ``sim-vehicle``.
 
 The other shared options: :mod:`geotrack_cli.map_options` (the map files),
 :mod:`geotrack_cli.planner_options` (planner, sensor, missions),
@@ -16,13 +20,18 @@ The other shared options: :mod:`geotrack_cli.map_options` (the map files),
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
-from geotrack_cli.params import finite
+from geotrack_cli.params import finite, parse_coordinates
 
-from geotrack.limits import MAX_RADIUS_M, MIN_RADIUS_M
+from geotrack.limits import MAX_AIRSPEED_MPS, MAX_DT_S, MAX_RADIUS_M, MIN_RADIUS_M
+
+if TYPE_CHECKING:
+    from geotrack.live.clock import MissionClock
 
 #: Click type of an input file that must exist (a :class:`~pathlib.Path`).
 EXISTING_FILE = click.Path(exists=True, dir_okay=False, path_type=Path)
@@ -68,25 +77,31 @@ def target_option(*, required: bool, help: str, several: bool = False) -> Callab
 
 
 def out_option(
-    default: str | None = None, *, file: bool = False, help: str | None = None
+    default: str | None = None,
+    *,
+    file: bool = False,
+    help: str | None = None,
+    optional: bool = False,
 ) -> Callable:
     """Decorator adding ``--out`` (a :class:`~pathlib.Path`): an output folder, or a file.
 
     Parameters
     ----------
     default : str, optional
-        Default folder; None makes ``--out`` required.
+        Default folder; None makes ``--out`` required (unless ``optional``).
     file : bool
         ``--out`` names a file (``visibility``, ``mesh``), not a folder.
     help : str, optional
         Help text (default: the folder's).
+    optional : bool
+        Without a default, ``--out`` may be left out (``out`` is then None).
     """
     return click.option(
         "--out",
         "out",
         type=click.Path(file_okay=file, dir_okay=not file, path_type=Path),
         default=default,
-        required=default is None,
+        required=default is None and not optional,
         show_default=default is not None,
         help=help or "Output folder (created if missing; its content is replaced as a whole).",
     )
@@ -97,6 +112,79 @@ def json_option(command: Callable) -> Callable:
     return click.option(
         "--json", "as_json", is_flag=True, help="Print machine-readable JSON on stdout."
     )(command)
+
+
+def parse_wind(text: str) -> tuple[float, float]:
+    """``"E,N"`` (m/s) -> ``(east, north)``; :class:`click.BadParameter` when malformed."""
+    try:
+        east, north = parse_coordinates(text, 2, "xy")
+    except ValueError as exc:
+        raise click.BadParameter(f"{exc} (expected E,N in m/s)", param_hint="'--wind'") from None
+    return east, north
+
+
+def clock_options(start_help: str) -> Callable:
+    """Decorator adding the live commands' mission clock: ``--speedup F`` (parameter
+    ``speedup``) and ``--clock-start UNIX_S`` (``clock_start``, None: now);
+    :func:`mission_clock` makes the clock."""
+    from geotrack.live.clock import MAX_SPEEDUP
+
+    def decorate(command: Callable) -> Callable:
+        command = click.option("--clock-start", type=finite(0), metavar="UNIX_S",
+                               help=f"UNIX time of mission time 0 ({start_help}) "
+                                    "[default: now].")(command)  # fmt: skip
+        return click.option("--speedup", type=finite(0, MAX_SPEEDUP, min_open=True),
+                            default=1.0, show_default=True, metavar="F",
+                            help="Mission seconds per wall second (a SITL or sim-vehicle run "
+                                 "faster).")(command)  # fmt: skip
+
+    return decorate
+
+
+def mission_clock(speedup: float, clock_start: float | None) -> MissionClock:
+    """The mission clock of :func:`clock_options` (started now when no start is given)."""
+    from geotrack.live.clock import MissionClock
+
+    return MissionClock(speedup, time.time() if clock_start is None else clock_start)
+
+
+def flight_options(*, dt: bool = True) -> Callable:
+    """Decorator adding the UAVs' flight model: ``--wind E,N`` (parameter ``wind``, a tuple of
+    m/s), ``--turn-radius`` (``turn_radius``, m), ``--climb-rate`` (``climb_rate``, m/s) and,
+    with ``dt``, ``--dt`` (``dt_s``, s)."""
+    from geotrack.closedloop import SimConfig
+    from geotrack.closedloop.flight import FixedWing
+
+    decorators = [
+        click.option("--wind", default="0,0", show_default=True, metavar="E,N",
+                     callback=lambda ctx, param, value: parse_wind(value),
+                     help="Steady wind (m/s) blowing towards east, north."),
+        click.option("--turn-radius", type=finite(0, MAX_RADIUS_M, min_open=True),
+                     default=FixedWing.min_turn_radius_m, show_default=True, metavar="M",
+                     help="UAV minimum turn radius (m)."),
+        click.option("--climb-rate", type=finite(0, MAX_AIRSPEED_MPS, min_open=True),
+                     default=FixedWing.climb_rate_mps, show_default=True, metavar="MPS",
+                     help="UAV maximum climb rate (m/s)."),
+    ]  # fmt: skip
+    if dt:
+        decorators.append(
+            click.option(
+                "--dt",
+                "dt_s",
+                type=finite(0, MAX_DT_S, min_open=True),
+                default=SimConfig.dt_s,
+                show_default=True,
+                metavar="S",
+                help="Line-of-sight and logging step (s).",
+            )  # fmt: skip
+        )
+
+    def decorate(command: Callable) -> Callable:
+        for add in reversed(decorators):
+            command = add(command)
+        return command
+
+    return decorate
 
 
 def html_option(command: Callable) -> Callable:
@@ -116,8 +204,12 @@ __all__ = [
     "POSITIVE",
     "RADIUS",
     "SEED",
+    "clock_options",
+    "flight_options",
     "html_option",
     "json_option",
+    "mission_clock",
     "out_option",
+    "parse_wind",
     "target_option",
 ]

@@ -32,6 +32,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from geotrack.closedloop.config import REFERENCES
 from geotrack.closedloop.strategies.base import Situation, Strategy
 from geotrack.closedloop.strategies.horizon import Horizon
 from geotrack.closedloop.strategies.oracle_path import OraclePath
@@ -49,8 +50,9 @@ if TYPE_CHECKING:
 __all__ = ["REGISTRY", "Situation", "Strategy", "make"]
 
 #: A strategy's factory: ``(world, plan_config, sim, track) -> Strategy``; only references
-#: (:data:`~geotrack.closedloop.config.REFERENCES`) may look at the true ``track``.
-Factory = Callable[["World", "PlanConfig", "SimConfig", "TargetTrack"], Strategy]
+#: (:data:`~geotrack.closedloop.config.REFERENCES`) may look at the true ``track``, which is
+#: None where no future is known (the live loop).
+Factory = Callable[["World", "PlanConfig", "SimConfig", "TargetTrack | None"], Strategy]
 
 #: Every strategy by name, in the order of :data:`~geotrack.closedloop.config.STRATEGIES`.
 REGISTRY: dict[str, Factory] = {
@@ -61,8 +63,15 @@ REGISTRY: dict[str, Factory] = {
     "horizon": lambda world, config, sim, track: Horizon(world, config, sim),
     "pursuit": lambda world, config, sim, track: Pursuit(world, config, sim),
     "oracle": lambda world, config, sim, track: Horizon(world, config, sim, truth=track),
-    "oracle-path": lambda world, config, sim, track: OraclePath(world, config, sim, track),
+    "oracle-path": lambda world, config, sim, track: OraclePath(world, config, sim, _truth(track)),
 }
+
+
+def _truth(track: TargetTrack | None) -> TargetTrack:
+    """The true track a reference needs (:func:`make` refuses a reference without one)."""
+    if track is None:
+        raise InputError("an upper reference needs the true track")
+    return track
 
 
 def make(
@@ -70,7 +79,7 @@ def make(
     world: World,
     plan_config: PlanConfig,
     sim: SimConfig,
-    track: TargetTrack,
+    track: TargetTrack | None,
 ) -> Strategy:
     """A fresh strategy object for one mission.
 
@@ -84,8 +93,9 @@ def make(
         Planner parameters (``t_opt_s`` is the replanning period, s).
     sim : SimConfig
         Loop parameters (aircraft, guidance, wind, dt).
-    track : TargetTrack
-        The target's true motion — given to the references only.
+    track : TargetTrack or None
+        The target's true motion — given to the references only; None where it is
+        not known (live).
 
     Returns
     -------
@@ -94,8 +104,10 @@ def make(
     Raises
     ------
     InputError
-        Unknown name.
+        Unknown name, or a reference without the true track.
     """
     if name not in REGISTRY:
         raise InputError(f"unknown strategy {name!r}; choose from {', '.join(REGISTRY)}")
+    if track is None and name in REFERENCES:
+        raise InputError(f"strategy {name!r} is an upper reference: it needs the true track")
     return REGISTRY[name](world, plan_config, sim, track)

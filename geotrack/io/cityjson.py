@@ -53,7 +53,6 @@ when there is no DEM.
 
 from __future__ import annotations
 
-import json
 import os
 import re
 from collections import Counter
@@ -63,7 +62,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pyproj import CRS
 
-from geotrack.crs import parse_crs
+from geotrack.crs import check_units, parse_crs
 from geotrack.errors import InputError
 from geotrack.io.cityjson_faces import (
     Faces,
@@ -74,42 +73,21 @@ from geotrack.io.cityjson_faces import (
     triangulate_faces,
 )
 from geotrack.io.cityjson_model import CityModel
+from geotrack.io.cityjson_schema import (
+    BOUNDARY_DEPTH,
+    GROUND_TYPES,
+    OBSTACLE_TYPES,
+    SURFACE_TYPES,
+    TUNNEL_TYPES,
+    VEGETATION_TYPES,
+    check_cityjson,
+    check_feature,
+)
 from geotrack.io.report import LoadReport
+from geotrack.io.schema import load_json, parse_json, where
 
 CITYJSON_SUFFIXES = (".city.json", ".city.jsonl", ".jsonl")
 """File names ending like this are CityJSON (``.json`` files are sniffed)."""
-
-SUPPORTED_VERSIONS = ("1.0", "1.1", "2.0")
-
-OBSTACLE_TYPES = frozenset(
-    {
-        "Building",
-        "BuildingPart",
-        "BuildingInstallation",
-        "BuildingConstructiveElement",
-        "Bridge",
-        "BridgePart",
-        "BridgeInstallation",
-        "BridgeConstructiveElement",
-        "OtherConstruction",
-        "CityFurniture",
-        "GenericCityObject",
-    }
-)
-"""City object types that block a line of sight."""
-
-TUNNEL_TYPES = frozenset(
-    {"Tunnel", "TunnelPart", "TunnelInstallation", "TunnelConstructiveElement"}
-)
-"""Obstacles only when asked for (``include_tunnels=True``)."""
-
-VEGETATION_TYPES = frozenset({"PlantCover", "SolitaryVegetationObject"})
-"""The model's vegetation (returned apart: foliage is not a wall)."""
-
-GROUND_TYPES = frozenset({"TINRelief"})
-"""Terrain in the model: its vertices are ground points."""
-
-SURFACE_TYPES = ("MultiSurface", "CompositeSurface", "Solid", "MultiSolid", "CompositeSolid")
 
 _EPSG = re.compile(r"EPSG(?:/\d+/|::|:)(\d+)", re.IGNORECASE)
 _SNIFF = re.compile(rb'"type"\s*:\s*"CityJSON"')
@@ -130,32 +108,39 @@ def is_cityjson_path(path: str | os.PathLike) -> bool:
 # ----------------------------------------------------------------------------- reading
 
 
-def _load_documents(path: Path) -> tuple[dict, list[dict]]:
-    """(header, documents): one document for CityJSON, one per feature for CityJSONSeq."""
+def _load_documents(path: Path) -> tuple[dict, list[tuple[dict, str]]]:
+    """(header, [(document, where it is)]): one document for CityJSON (``""``), one per
+    feature for CityJSONSeq (``"line N: "``), each checked against the schema
+    (:mod:`geotrack.io.cityjson_schema`)."""
+    name = str(path)
+    if not path.name.lower().endswith(".jsonl"):
+        doc = load_json(path, "a CityJSON file")
+        if not isinstance(doc, dict) or doc.get("type") != "CityJSON":
+            raise InputError(f'{path}: not a CityJSON file (no "type": "CityJSON")')
+        check_cityjson(doc, name)
+        return doc, [(doc, "")]
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: cannot read the file ({exc})") from None
-    try:
-        if not path.name.lower().endswith(".jsonl"):
-            doc = json.loads(text)
-        else:
-            lines = [line for line in text.splitlines() if line.strip()]
-            header = json.loads(lines[0]) if lines else {}
-            if not isinstance(header, dict) or header.get("type") != "CityJSON":
-                raise ValueError("the first line of a CityJSONSeq must be a CityJSON header")
-            if header.get("CityObjects"):
-                raise ValueError("a CityJSONSeq header must have no city objects")
-            features = [json.loads(line) for line in lines[1:]]
-            bad = [f.get("type") for f in features if f.get("type") != "CityJSONFeature"]
-            if bad:
-                raise ValueError(f"line of type {bad[0]!r} where a CityJSONFeature was expected")
-            return header, features
-    except (json.JSONDecodeError, ValueError, AttributeError) as exc:
-        raise InputError(f"{path}: not a CityJSON file ({' '.join(str(exc).split())})") from None
-    if not isinstance(doc, dict) or doc.get("type") != "CityJSON":
-        raise InputError(f'{path}: not a CityJSON file (no "type": "CityJSON")')
-    return doc, [doc]
+    lines = [(n, line) for n, line in enumerate(text.splitlines(), 1) if line.strip()]
+    if not lines:
+        raise InputError(f"{path}: not a CityJSON file (empty)")
+    what = "a CityJSONSeq file"
+    header = parse_json(lines[0][1], path, what, line=lines[0][0])
+    if not isinstance(header, dict) or header.get("type") != "CityJSON":
+        raise InputError(f"{path}: not a CityJSON file (the first line of a CityJSONSeq must be "
+                         "a CityJSON header)")  # fmt: skip
+    check_cityjson(header, name, header=True)
+    if header.get("CityObjects"):
+        raise InputError(f"{path}: line 1: a CityJSONSeq header must have no city objects")
+    features = []
+    for n, line in lines[1:]:
+        feature = parse_json(line, path, what, line=n)
+        check_feature(feature, name, n)
+        assert isinstance(feature, dict)
+        features.append((feature, f"line {n}: "))
+    return header, features
 
 
 def horizontal_crs(crs: CRS) -> CRS:
@@ -186,16 +171,44 @@ def file_crs(header: dict, crs: object | None, path: Path) -> CRS:
     return found
 
 
-def _vertices(doc: dict, transform: dict | None, path: Path) -> NDArray[np.float64]:
-    v = np.asarray(doc.get("vertices", []), dtype=np.float64).reshape(-1, 3)
+def _vertices(doc: dict, transform: dict | None, path: Path, at: str) -> NDArray[np.float64]:
+    """A document's vertices (m): ``transform`` applied, all finite (or refused)."""
+    v = np.asarray(doc["vertices"], dtype=np.float64).reshape(-1, 3)
     if transform:
-        try:
-            v = v * np.asarray(transform["scale"], float) + np.asarray(
-                transform["translate"], float
-            )
-        except (KeyError, ValueError) as exc:
-            raise InputError(f"{path}: bad CityJSON transform ({exc})") from None
+        v = v * np.asarray(transform["scale"], float) + np.asarray(transform["translate"], float)
+    if not np.isfinite(v).all():
+        raise InputError(f"{path}: {at}vertices: not finite once the transform is applied")
     return v
+
+
+def _max_index(boundaries: list, depth: int) -> int:
+    """The largest vertex index of ``boundaries`` nested ``depth`` deep (-1 if none)."""
+    items = boundaries
+    for _ in range(depth - 1):
+        items = [x for sub in items for x in sub]
+    return max(items, default=-1)
+
+
+def _check_indices(
+    geoms: list, oid: str, at: str, n_vertices: int, n_templates: int, path: Path
+) -> None:
+    """Refuse a geometry of object ``oid`` whose indices point past what exists."""
+    for j, g in enumerate(geoms):
+        here = f"{path}: {at}{where(('CityObjects', oid, 'geometry', j))}"
+        if g["type"] == "GeometryInstance":
+            if g["template"] >= n_templates:
+                raise InputError(
+                    f"{here}.template: refers to template {g['template']}, but "
+                    f"geometry-templates has {n_templates}"
+                )
+            top = g["boundaries"][0]
+        else:
+            top = _max_index(g["boundaries"], BOUNDARY_DEPTH[g["type"]])
+        if top >= n_vertices:
+            raise InputError(
+                f"{here}.boundaries: vertex index {top} refers to a vertex that does not exist "
+                f"({n_vertices} vertices)"
+            )
 
 
 def _lod_value(lod: object) -> float:
@@ -206,29 +219,20 @@ def _lod_value(lod: object) -> float:
 
 
 def _surfaces(geom: dict) -> tuple[list, list]:
-    """(surfaces, semantic values) of a surface-type geometry, flattened to faces."""
-    b = geom.get("boundaries") or []
+    """(surfaces, semantic values) of a surface-type geometry, flattened to faces (the
+    schema has checked that ``semantics.values`` has the shape of the surfaces)."""
+    faces = geom["boundaries"]
     values = (geom.get("semantics") or {}).get("values")
-    kind = geom["type"]
-    if kind in ("MultiSurface", "CompositeSurface"):
-        faces, vals = b, values if values is not None else [None] * len(b)
-    elif kind == "Solid":
-        faces = [s for shell in b for s in shell]
-        vals = [v for shell in values for v in shell] if values else [None] * len(faces)
-    else:  # MultiSolid, CompositeSolid
-        faces = [s for solid in b for shell in solid for s in shell]
-        if values:
-            vals = [v for solid in values for shell in solid for v in shell]
-        else:
-            vals = [None] * len(faces)
-    return faces, vals
+    for _ in range(BOUNDARY_DEPTH[geom["type"]] - 3):  # Solid: shells; MultiSolid: solids
+        faces = [s for part in faces for s in part]
+        values = None if values is None else [v for part in values for v in part]
+    return faces, [None] * len(faces) if values is None else values
 
 
-def _is_ground(geom: dict, value) -> bool:
-    surfaces = (geom.get("semantics") or {}).get("surfaces") or []
-    if value is None or not isinstance(value, int) or value >= len(surfaces):
+def _is_ground(geom: dict, value: int | None) -> bool:
+    if value is None:
         return False
-    return surfaces[value].get("type") == "GroundSurface"
+    return geom["semantics"]["surfaces"][value]["type"] == "GroundSurface"
 
 
 def read_cityjson(
@@ -271,19 +275,21 @@ def read_cityjson(
     if not path.is_file():
         raise InputError(f"{path}: file not found")
     header, docs = _load_documents(path)
-    version = str(header.get("version", ""))
-    if not any(version == v or version.startswith(v + ".") for v in SUPPORTED_VERSIONS):
-        raise InputError(
-            f"{path}: CityJSON version {version or '(none)'} is not supported "
-            f"({', '.join(SUPPORTED_VERSIONS)})"
-        )
+    version = header["version"]
     if lod != "highest" and _lod_value(lod) < 0:
         raise InputError(f"lod: expected 'highest' or a number such as 1.2 or 2.2, got {lod!r}")
     horizontal = file_crs(header, crs, path)
     transform = header.get("transform")
-    templates = header.get("geometry-templates") or {}
-    template_geoms = templates.get("templates") or []
-    template_vertices = np.asarray(templates.get("vertices-templates") or [], float).reshape(-1, 3)
+    templates = header.get("geometry-templates") or {"templates": [], "vertices-templates": []}
+    template_geoms = templates["templates"]
+    template_vertices = np.asarray(templates["vertices-templates"], float).reshape(-1, 3)
+    for k, t in enumerate(template_geoms):
+        top = _max_index(t["boundaries"], BOUNDARY_DEPTH[t["type"]])
+        if top >= len(template_vertices):
+            raise InputError(
+                f"{path}: geometry-templates.templates[{k}].boundaries: vertex index {top} refers "
+                f"to a vertex that does not exist ({len(template_vertices)} template vertices)"
+            )
 
     blocks: list[NDArray] = []
     n_vertices = 0
@@ -292,14 +298,13 @@ def read_cityjson(
     faces, veg_faces, tin = Faces(), Faces(), Faces()
     counts: Counter = Counter()
     parents: dict[str, str] = {}
-    for doc in docs:
-        verts = _vertices(doc, transform, path)
+    for doc, at in docs:
+        verts = _vertices(doc, transform, path, at)
         blocks.append(verts)
         offset = n_vertices
         n_vertices += len(verts)
-        objects = doc.get("CityObjects") or {}
-        for oid, obj in objects.items():
-            kind = str(obj.get("type", "?"))
+        for oid, obj in doc["CityObjects"].items():
+            kind = obj["type"]
             if obj.get("parents"):
                 parents[oid] = obj["parents"][0]
             if kind in OBSTACLE_TYPES or (include_tunnels and kind in TUNNEL_TYPES):
@@ -319,6 +324,7 @@ def read_cityjson(
                 why = "no geometry (drawn by its parts)" if obj.get("children") else "no geometry"
                 counts[(kind, why)] += 1
                 continue
+            _check_indices(geoms, oid, at, len(verts), len(template_geoms), path)
             chosen, why = _choose_lod(geoms, template_geoms, lod)
             if not chosen:
                 counts[(kind, why)] += 1
@@ -327,7 +333,7 @@ def read_cityjson(
             before = len(target.face_owner)
             for geom in chosen:
                 if geom["type"] == "GeometryInstance":
-                    base, v_new = _instance(geom, template_geoms, template_vertices, verts, path)
+                    base, v_new = _instance(geom, template_geoms, template_vertices, verts)
                     blocks.append(v_new)
                     _add_geometry(target, base, owner, n_vertices)
                     n_vertices += len(v_new)
@@ -340,9 +346,9 @@ def read_cityjson(
                 table.append({"id": oid, "type": kind, "lod": str(chosen[0].get("lod", ""))})
             counts[(kind, "ground" if table is None else "kept")] += 1
     vertices = np.concatenate(blocks) if blocks else np.zeros((0, 3))
-    for f in (faces, veg_faces, tin):
-        if f.index and (min(f.index) < 0 or max(f.index) >= len(vertices)):
-            raise InputError(f"{path}: a CityJSON boundary refers to a vertex that does not exist")
+    if len(vertices):
+        lo, hi = vertices[:, :2].min(axis=0), vertices[:, :2].max(axis=0)
+        check_units([lo[0], lo[1], hi[0], hi[1]], horizontal, f"{path}: vertices")
 
     tri, tri_face = triangulate_faces(vertices, faces)
     vtri, vtri_face = triangulate_faces(vertices, veg_faces)
@@ -393,32 +399,15 @@ def read_cityjson(
 
 
 def _choose_lod(geoms: list, templates: list, lod: str) -> tuple[list, str]:
-    """The geometries of the wanted LoD, or ``([], why)``."""
+    """The geometries of the wanted LoD, or ``([], why)`` (indices already checked)."""
 
-    def level(g: dict) -> float:
-        if g.get("type") == "GeometryInstance":
-            i = g.get("template")
-            return (
-                _lod_value(templates[i].get("lod"))
-                if isinstance(i, int) and i < len(templates)
-                else -1.0
-            )
-        return _lod_value(g.get("lod"))
+    def own(g: dict) -> dict:
+        return templates[g["template"]] if g["type"] == "GeometryInstance" else g
 
-    def surface(g: dict) -> bool:
-        if g.get("type") == "GeometryInstance":
-            i = g.get("template")
-            return (
-                isinstance(i, int)
-                and i < len(templates)
-                and templates[i]["type"] in (SURFACE_TYPES)
-            )
-        return g.get("type") in SURFACE_TYPES
-
-    usable = [g for g in geoms if surface(g)]
+    usable = [g for g in geoms if own(g)["type"] in SURFACE_TYPES]
     if not usable:
         return [], "no surface geometry (points or lines only)"
-    levels = np.array([level(g) for g in usable])
+    levels = np.array([_lod_value(own(g).get("lod")) for g in usable])
     if lod == "highest" and levels.max() < 1.0:
         return [], "only LoD0 geometry (a footprint without height)"
     want = levels.max() if lod == "highest" else _lod_value(lod)
@@ -428,22 +417,17 @@ def _choose_lod(geoms: list, templates: list, lod: str) -> tuple[list, str]:
     return chosen, ""
 
 
-def _instance(geom: dict, templates: list, tverts: NDArray, verts: NDArray, path: Path):
+def _instance(geom: dict, templates: list, tverts: NDArray, verts: NDArray) -> tuple[dict, NDArray]:
     """(template geometry, its vertices placed by the instance's matrix and reference point)."""
-    try:
-        base = templates[geom["template"]]
-        ref = verts[geom["boundaries"][0]]
-        m = np.asarray(geom.get("transformationMatrix", np.eye(4).ravel()), float).reshape(4, 4)
-    except (KeyError, IndexError, TypeError, ValueError) as exc:
-        raise InputError(f"{path}: bad GeometryInstance ({exc!r})") from None
-    homogeneous = np.column_stack([tverts, np.ones(len(tverts))])
-    placed = homogeneous @ m.T
-    return base, placed[:, :3] / placed[:, 3:4] + ref
+    base = templates[geom["template"]]
+    ref = verts[geom["boundaries"][0]]
+    m = np.asarray(geom.get("transformationMatrix", np.eye(4).ravel()), float).reshape(4, 4)
+    return base, tverts @ m[:3, :3].T + m[:3, 3] + ref  # affine (checked by the schema)
 
 
 def _add_geometry(target: Faces, geom: dict, owner: int, offset: int) -> None:
     surfaces, values = _surfaces(geom)
-    for rings, value in zip(surfaces, values, strict=False):
+    for rings, value in zip(surfaces, values, strict=True):
         target.add_surface(rings, owner, _is_ground(geom, value), offset)
 
 

@@ -29,7 +29,6 @@ vertical ray meets is the ground, and cells where a surface lies more than
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,6 +45,7 @@ from geotrack.errors import InputError
 from geotrack.io.dsm import CellMask, no_target_cells
 from geotrack.io.layers import ObstacleLayer
 from geotrack.io.report import LoadReport
+from geotrack.io.schema import Arr, Invalid, Num, Obj, Path_, Str, load_json, validate
 from geotrack.io.terrain import Terrain, grid_axes
 
 MESH_SUFFIXES = (".obj", ".ply", ".glb", ".gltf")
@@ -59,6 +59,27 @@ AXES = {
     "z": np.eye(3),
     "y": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]),
 }
+
+
+def _sidecar_rule(meta: dict, path: Path_) -> None:
+    if "crs" not in meta and "crs_wkt" not in meta:
+        raise Invalid((*path, "crs"), "missing (expected a string)")
+    if meta.get("frame") != "absolute" and "origin" not in meta:
+        raise Invalid((*path, "origin"), "missing (expected [x, y, z], or frame 'absolute')")
+
+
+#: The parts of a ``<mesh>.json`` sidecar geotrack reads (as :mod:`geotrack.export.world_mesh`
+#: writes it): ``crs`` / ``crs_wkt``, ``frame``, ``origin`` (m), ``axes``.
+SIDECAR = Obj(
+    {
+        "crs": Str(),
+        "crs_wkt": Str(),
+        "frame": Str(["local", "absolute"]),
+        "origin": Arr(Num(), min_items=3, max_items=3),
+        "axes": Str(),
+    },
+    check=_sidecar_rule,
+)
 
 
 @dataclass(frozen=True)
@@ -135,14 +156,13 @@ def georeference(
             f"{path}: mesh has no georeference: no {sidecar.name} sidecar; give its CRS and "
             "origin, or its origin in lon/lat"
         )
-    try:
-        meta = json.loads(sidecar.read_text())
-        frame = parse_crs(meta.get("crs_wkt") or meta["crs"], str(sidecar))
-        placed = np.zeros(3) if meta.get("frame") == "absolute" else np.asarray(meta["origin"])
-        placed = placed.astype(np.float64).reshape(3)
-        axes = str(meta.get("axes", ""))
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise InputError(f"{sidecar}: not a mesh georeference sidecar ({exc!r})") from None
+    meta = load_json(sidecar, "a mesh georeference sidecar")
+    validate(meta, SIDECAR, sidecar)
+    assert isinstance(meta, dict)
+    frame = parse_crs(meta.get("crs_wkt") or meta["crs"], str(sidecar))
+    absolute = meta.get("frame") == "absolute"
+    placed = np.zeros(3) if absolute else np.asarray(meta["origin"], dtype=np.float64)
+    axes = meta.get("axes", "")
     sidecar_up = "y" if "y = up" in axes else "z" if axes else default_up
     return Georeference(
         require_projected(frame, str(sidecar)), placed, up or sidecar_up, f"{sidecar.name}"
@@ -188,7 +208,15 @@ def read_mesh(
     if geometry is None or not hasattr(geometry, "faces") or len(geometry.faces) == 0:
         raise InputError(f"{path}: mesh has no triangles")
     v = np.asarray(geometry.vertices, dtype=np.float64) @ AXES[georef.up].T + georef.origin
-    return v, np.asarray(geometry.faces, dtype=np.int32)
+    faces = np.asarray(geometry.faces, dtype=np.int64)
+    if faces.min() < 0 or faces.max() >= len(v):
+        raise InputError(f"{path}: a mesh face refers to a vertex that does not exist")
+    bad = ~np.isfinite(v[np.unique(faces)]).all(axis=1)
+    if bad.any():
+        raise InputError(
+            f"{path}: {int(bad.sum()):,} mesh vertices of its faces are not finite (NaN or inf)"
+        )
+    return v, faces.astype(np.int32)
 
 
 def mesh_layer(

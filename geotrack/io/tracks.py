@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -15,6 +14,7 @@ from pyproj import CRS, Transformer
 
 from geotrack.crs import LONLAT, parse_crs
 from geotrack.errors import InputError
+from geotrack.io.schema import Arr, Nullable, Num, Obj, Str, Tagged, load_json, validate
 
 
 @dataclass(frozen=True)
@@ -199,19 +199,46 @@ def _read_gpx(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
     return lonlat, _iso_seconds(path, [str(s) for s in stamps])
 
 
+#: The parts of a GeoJSON track file geotrack reads: a LineString (or a Feature or a
+#: FeatureCollection of them; other geometries are passed over), its ``crs`` member (the
+#: 2008 GeoJSON form, written by GDAL) and the ``times_s`` / ``coordTimes`` / ``vehicle``
+#: properties.
+POSITION = Arr(Num(), min_items=2)
+LINE = Obj(
+    {"type": Str(["LineString"]), "coordinates": Arr(POSITION, min_items=2)},
+    required=("type", "coordinates"),
+)
+GEOMETRY = Tagged("type", {"LineString": LINE}, Obj({"type": Str()}, required=("type",)))
+PROPERTIES = Nullable(Obj({"times_s": Arr(Num()), "coordTimes": Arr(Str())}))
+NAMED_CRS = Nullable(Obj({"properties": Obj({"name": Str()}, required=("name",))}))
+FEATURE = Obj(
+    {"type": Str(["Feature"]), "geometry": Nullable(GEOMETRY), "properties": PROPERTIES},
+    required=("type",),
+)
+TRACK_DOCUMENT = Tagged(
+    "type",
+    {
+        "FeatureCollection": Obj(
+            {"type": Str(), "features": Arr(FEATURE), "crs": NAMED_CRS}, required=("features",)
+        ),
+        "Feature": Obj({**FEATURE.fields, "crs": NAMED_CRS}, required=("type",)),
+        "LineString": Obj({**LINE.fields, "crs": NAMED_CRS}, required=LINE.required),
+    },
+    Obj({"type": Str(["FeatureCollection", "Feature", "LineString"])}, required=("type",)),
+)
+
+
 def _read_geojson_line(path: Path) -> tuple[np.ndarray, np.ndarray | None, CRS]:
-    """Vertices (N, 2), times (s) or None, and the CRS of a GeoJSON LineString."""
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: not a readable GeoJSON file ({exc})") from None
-    if not isinstance(doc, dict):
-        raise InputError(f"{path}: not a GeoJSON object")
-    name = (doc.get("crs") or {}).get("properties", {}).get("name")
+    """Vertices (N, 2), times (s) or None, and the CRS of a GeoJSON LineString
+    (the document checked against :data:`TRACK_DOCUMENT` first)."""
+    doc = load_json(path, "a GeoJSON file")
+    validate(doc, TRACK_DOCUMENT, path)
+    assert isinstance(doc, dict)
+    name = ((doc.get("crs") or {}).get("properties") or {}).get("name")
     src_crs = parse_crs(name, str(path)) if name else LONLAT
-    if doc.get("type") == "FeatureCollection":
-        feats = doc.get("features") or []
-    elif doc.get("type") == "Feature":
+    if doc["type"] == "FeatureCollection":
+        feats = doc["features"]
+    elif doc["type"] == "Feature":
         feats = [doc]
     else:
         feats = [{"type": "Feature", "geometry": doc, "properties": {}}]
@@ -220,17 +247,11 @@ def _read_geojson_line(path: Path) -> tuple[np.ndarray, np.ndarray | None, CRS]:
         raise InputError(f"{path}: no LineString feature in the file")
     tagged = [f for f in lines if (f.get("properties") or {}).get("vehicle") == "target"]
     feat = (tagged or lines)[0]
-    try:
-        coords = np.asarray(feat["geometry"]["coordinates"], dtype=float)[:, :2]
-    except (ValueError, IndexError, TypeError):
-        raise InputError(f"{path}: LineString coordinates are not numeric pairs") from None
+    coords = np.array([c[:2] for c in feat["geometry"]["coordinates"]], dtype=float)
     props = feat.get("properties") or {}
     times = None
     if "times_s" in props:
-        try:
-            times = np.asarray(props["times_s"], dtype=float).reshape(-1)
-        except (TypeError, ValueError):
-            raise InputError(f"{path}: times_s is not a list of seconds") from None
+        times = np.asarray(props["times_s"], dtype=float)
     elif "coordTimes" in props:
         times = _iso_seconds(path, props["coordTimes"])
     if times is not None and len(times) != len(coords):

@@ -52,6 +52,7 @@ FLAGS: dict[str, str] = {
     "plan": "--plan",
     "radius_m": "--radius",
     "radius_range_m": "--radius-range",
+    "raster_resolution": "--raster-resolution",
     "resume": "--resume",
     "road_tolerance_m": "--road-tolerance",
     "roads": "--roads",

@@ -45,6 +45,7 @@ from rasterio.enums import Resampling
 from rasterio.transform import Affine
 from scipy import ndimage
 
+from geotrack.errors import InputError, fmt_number
 from geotrack.io.layers import ObstacleLayer, grid_extent
 from geotrack.io.rasters import read_surface
 from geotrack.io.report import LoadReport
@@ -56,6 +57,9 @@ DSM_LOW_M = 1.0
 DSM_GROUND_WINDOW_M = 80.0
 #: Largest rise over run across a ground cell's corner nodes (0.3: about 17 degrees).
 DSM_MAX_SLOPE = 0.3
+#: A DSM is the first surface, never below the ground: one whose median lies more than
+#: this (m) below the DEM is on another vertical datum (or in other units) and is refused.
+DSM_BELOW_DEM_MAX_M = 3.0
 
 
 @dataclass(frozen=True)
@@ -173,6 +177,49 @@ def read_dsm(
         area=area,
         report=report,
     )
+
+
+def check_above_ground(
+    dsm: Terrain, base: NDArray[np.float64], dem_name: str, report: LoadReport
+) -> None:
+    """Refuse a DSM that lies below the DEM; count its nodes more than :data:`DSM_LOW_M` below.
+
+    A first surface is never below the ground: a DSM whose median lies more than
+    :data:`DSM_BELOW_DEM_MAX_M` below the DEM is on another vertical datum (or in
+    other units). Single nodes below it (noise, a different survey) are kept:
+    they are hidden under the DEM's surface; those more than :data:`DSM_LOW_M`
+    below are counted in ``report.warnings``.
+
+    Parameters
+    ----------
+    dsm : Terrain
+        The surface grid.
+    base : ndarray
+        The DEM at the DSM's nodes (:func:`node_ground`).
+    dem_name : str
+        The DEM, for messages.
+    report : LoadReport
+        Receives the count of nodes below the DEM.
+
+    Raises
+    ------
+    InputError
+        The DSM's median lies more than :data:`DSM_BELOW_DEM_MAX_M` below the DEM.
+    """
+    with np.errstate(invalid="ignore"):
+        above = dsm.z - base
+    both = np.isfinite(above)
+    if not both.any():
+        return
+    median = float(np.median(above[both]))
+    if median < -DSM_BELOW_DEM_MAX_M:
+        raise InputError(
+            f"{dsm.source}: the DSM lies {fmt_number(-median, 1)} m below the DEM {dem_name} "
+            "(median over their common cells); a surface model is never below the ground: "
+            "are they on different vertical datums, or in different units?"
+        )
+    below = int((above[both] < -DSM_LOW_M).sum())
+    report.warn(f"DSM {dsm.source}: nodes more than {DSM_LOW_M:g} m below the DEM (kept)", below)
 
 
 def ground_estimate(dsm: Terrain, window_m: float = DSM_GROUND_WINDOW_M) -> NDArray[np.float64]:

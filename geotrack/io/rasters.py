@@ -10,6 +10,7 @@ its size and what fits. :func:`read_dem` is the DEM case.
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +23,7 @@ import rasterio.warp
 import rasterio.windows
 from numpy.typing import NDArray
 from pyproj import CRS
-from rasterio.enums import Resampling
+from rasterio.enums import ColorInterp, Resampling
 from rasterio.transform import Affine
 from scipy import ndimage
 
@@ -35,7 +36,7 @@ from geotrack.crs import (
     parse_crs,
     require_projected,
 )
-from geotrack.errors import InputError
+from geotrack.errors import GeotrackWarning, InputError, fmt_number
 from geotrack.io.report import LoadReport
 from geotrack.io.terrain import Terrain
 from geotrack.limits import memory_budget
@@ -44,6 +45,11 @@ from geotrack.limits import memory_budget
 #: mesh, Open3D's float32 copies and Embree's BVH (measured 290-380 B per cell on DEMs
 #: of 1-4 million cells).
 BYTES_PER_CELL = 320
+
+#: The heights (m) a surface of the Earth's land and buildings can have: from below the
+#: Dead Sea shore (-430 m) to above Everest (8,849 m). Cells beyond them are no-data values
+#: a file does not declare (-9999, -32768, 1e30, the float32 maximum), not heights.
+PLAUSIBLE_HEIGHT_M = (-1000.0, 9000.0)
 
 #: Nodata holes whose cells all lie within this many cells of valid data are
 #: filled by :func:`read_dem`; a larger interior hole is an error.
@@ -82,6 +88,43 @@ def _fill_holes(
     return data
 
 
+def _check_heights_raster(src, name: str, kind: str) -> None:
+    """Refuse a raster that is not one band of heights (an RGB or palette image)."""
+    if src.count != 1:
+        raise InputError(
+            f"{name}: {kind} has {src.count} bands (an image?); a {kind} is one band of heights (m)"
+        )
+    if src.colorinterp[0] == ColorInterp.palette or src.dtypes[0] == "bool":
+        raise InputError(f"{name}: {kind} is a colour image, not a band of heights (m)")
+
+
+def _sorted_bounds(bounds) -> tuple[float, float, float, float]:
+    """``(west, south, east, north)`` of any corners (a south-up raster's come reversed)."""
+    x0, y0, x1, y1 = (float(v) for v in bounds)
+    return min(x0, x1), min(y0, y1), max(x0, x1), max(y0, y1)
+
+
+def _heights(band: np.ma.MaskedArray, name: str, kind: str, declared: bool,
+             report: LoadReport) -> NDArray[np.float64]:  # fmt: skip
+    """Band values as heights (m), NaN where there is none: the declared no-data, NaN,
+    infinities, and (counted as repaired) heights beyond :data:`PLAUSIBLE_HEIGHT_M` —
+    the undeclared no-data values of many files, such as int16's -32768."""
+    data = np.ma.filled(band.astype(np.float64), np.nan)
+    with np.errstate(invalid="ignore"):
+        infinite = np.isinf(data)
+        lo, hi = PLAUSIBLE_HEIGHT_M
+        beyond = np.isfinite(data) & ((data < lo) | (data > hi))
+    for n, what in (
+        (int(infinite.sum()), "infinite"),
+        (int(beyond.sum()), f"beyond {lo:g} .. {hi:g} m"),
+    ):
+        if n:
+            tag = "" if declared else " (no no-data value declared)"
+            report.repair(f"{kind} {name}: cells {what} taken as no-data{tag}", n)
+    data[infinite | beyond] = np.nan
+    return data
+
+
 def surface_bytes(n_cells: int) -> int:
     """Peak memory (bytes) of a raster surface of ``n_cells`` cells in a World.
 
@@ -112,16 +155,22 @@ def _budget_error(name: str, kind: str, shape: tuple[int, int], max_bytes: int) 
 
 
 def _pixel_window(src, bbox, bbox_crs, src_crs: CRS, name: str, kind: str, area: str | None):
-    """The window of ``src`` over ``bbox`` plus one cell of margin (all of it without)."""
+    """The window of ``src`` over ``bbox`` plus one cell of margin (all of it without).
+
+    The box's corners are taken into pixel coordinates through the inverse of the
+    file's geotransform, so north-up, south-up and rotated rasters are alike.
+    """
     if bbox is None:
         return rasterio.windows.Window(0, 0, src.width, src.height)
-    box = rasterio.windows.from_bounds(
-        *bbox_in_crs(bbox, bbox_crs, src_crs), transform=src.transform
+    west, south, east, north = bbox_in_crs(bbox, bbox_crs, src_crs)
+    cols, rows = ~src.transform * (
+        np.array([west, east, east, west]),
+        np.array([south, south, north, north]),
     )
-    c0 = max(int(np.floor(box.col_off)) - 1, 0)
-    r0 = max(int(np.floor(box.row_off)) - 1, 0)
-    c1 = min(int(np.ceil(box.col_off + box.width)) + 1, src.width)
-    r1 = min(int(np.ceil(box.row_off + box.height)) + 1, src.height)
+    c0 = max(int(np.floor(np.min(cols))) - 1, 0)
+    r0 = max(int(np.floor(np.min(rows))) - 1, 0)
+    c1 = min(int(np.ceil(np.max(cols))) + 1, src.width)
+    r1 = min(int(np.ceil(np.max(rows))) + 1, src.height)
     if c1 - c0 < 2 or r1 - r0 < 2:
         where = area or f"the bbox {tuple(round(float(v), 6) for v in bbox)}"
         raise InputError(f"{name}: {kind} does not cover {where}")
@@ -232,6 +281,7 @@ def read_surface(
     except rasterio.errors.RasterioError:
         raise InputError(f"{name}: not a raster GDAL can read") from None
     with src:
+        _check_heights_raster(src, name, kind)
         if src.crs is None and src.transform.is_identity and not src.gcps[0]:
             raise InputError(f"{name}: {kind} is not georeferenced (no CRS, no geotransform)")
         if src.crs is None and file_crs is None:
@@ -241,7 +291,7 @@ def read_surface(
                 params=file_crs_params,
             )
         src_crs = CRS.from_user_input(src.crs) if src.crs is not None else parse_crs(file_crs, name)
-        check_units(tuple(src.bounds), src_crs, name)
+        check_units(_sorted_bounds(src.bounds), src_crs, name)
         window = _pixel_window(src, bbox, bbox_crs, src_crs, name, kind, area)
         window_bounds = rasterio.windows.bounds(window, src.transform)
         if crs is not None:
@@ -253,21 +303,35 @@ def read_surface(
         full = (src.width, src.height)
         if resolution is not None:
             native, _, _ = rasterio.warp.calculate_default_transform(
-                src_crs, dst_crs, width, height, *window_bounds
+                src_crs, dst_crs, width, height, *_sorted_bounds(window_bounds)
             )
             factor = resolution / abs(native.a)
             if factor > 1.0:
                 width = max(int(np.ceil(window.width / factor)), 2)
                 height = max(int(np.ceil(window.height / factor)), 2)
+            elif factor < 1.0 - 1e-6:
+                text = (
+                    f"{name}: raster_resolution {fmt_number(resolution)} m is finer than the "
+                    f"{kind}'s {fmt_number(abs(native.a), 3)} m cells; read at its own cells"
+                )
+                report.note(text)
+                warnings.warn(GeotrackWarning(text, params=("raster_resolution",)), stacklevel=2)
         if surface_bytes(width * height) > max_bytes:
             raise _budget_error(name, kind, (height, width), max_bytes)
         transform = src.window_transform(window) @ Affine.scale(
             window.width / width, window.height / height
         )
-        band = _read_band(src, src_crs, window, transform, (height, width), resampling)
-        data = np.ma.filled(band.astype(np.float64), np.nan)
-        src_bounds = rasterio.transform.array_bounds(height, width, transform)
-    data[~np.isfinite(data)] = np.nan
+        try:
+            band = _read_band(src, src_crs, window, transform, (height, width), resampling)
+        except rasterio.errors.RasterioError as exc:
+            cause = exc.__cause__ or exc.__context__ or exc  # GDAL's own message
+            reason = " ".join(str(cause).split())
+            raise InputError(
+                f"{name}: {kind} cannot be read (truncated or corrupt?): {reason}"
+            ) from None
+        nodata_declared = src.nodata is not None
+        data = _heights(band, name, kind, nodata_declared, report)
+        src_bounds = _sorted_bounds(rasterio.transform.array_bounds(height, width, transform))
     report.sources.append(name)
     if (width, height) != full:
         report.note(f"{kind} {name}: read {width} x {height} cells of {full[0]} x {full[1]}")
@@ -303,7 +367,10 @@ def read_surface(
     if dst_transform.e < 0:
         y, dst = y[::-1], dst[::-1]
     if np.isfinite(dst).sum() < 4:
-        raise InputError(f"{name}: {kind} has fewer than 2 x 2 valid cells")
+        raise InputError(
+            f"{name}: {kind} has fewer than 2 x 2 valid cells (no-data, or heights beyond "
+            f"{PLAUSIBLE_HEIGHT_M[0]:g} .. {PLAUSIBLE_HEIGHT_M[1]:g} m)"
+        )
     return Terrain(x, y, np.ascontiguousarray(dst), dst_crs, source=name)
 
 

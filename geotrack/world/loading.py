@@ -28,6 +28,7 @@ from geotrack.io.cityjson_model import model_ground, model_layers
 from geotrack.io.dsm import (
     DSM_LOW_M,
     CellMask,
+    check_above_ground,
     dsm_layer,
     no_target_cells,
     node_ground,
@@ -365,6 +366,8 @@ def from_files(
         )
         world_crs = surface.crs
         base = node_ground(surface, terrain)
+        if terrain is not None:
+            check_above_ground(surface, base, terrain.source, report)
         mask = no_target_cells(surface, terrain, base)
         no_target.append(mask)
         if gdf is None:  # footprints of what stands on the ground: sampling, roofs, plots

@@ -13,6 +13,7 @@ import re
 #: Library parameter -> the option that sets it.
 FLAGS: dict[str, str] = {
     "airspeed_mps": "--airspeed",
+    "area": "--area",
     "altitude_m": "--altitude",
     "altitude_range_m": "--altitude-range",
     "altitude_step_m": "--altitude-step",
@@ -53,6 +54,7 @@ FLAGS: dict[str, str] = {
     "radius_m": "--radius",
     "radius_range_m": "--radius-range",
     "raster_resolution": "--raster-resolution",
+    "resolution_m": "--resolution",
     "resume": "--resume",
     "road_tolerance_m": "--road-tolerance",
     "roads": "--roads",

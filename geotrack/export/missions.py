@@ -54,7 +54,7 @@ from typing import TYPE_CHECKING, Literal, NamedTuple, get_args
 import numpy as np
 import shapely
 
-from geotrack.errors import InputError
+from geotrack.errors import InputError, fmt_number
 from geotrack.limits import MAX_ALTITUDE_M, check_choice, check_number
 from geotrack.planner.result import Plan
 from geotrack.world.open_ground import open_ground_near
@@ -425,6 +425,15 @@ def plan_missions(plan: Plan, world: World, config: MissionConfig | None = None)
     home_ground = ground if with_dem else 0.0
     steps = config.altitude_step_m * np.arange(plan.n_uavs)
     altitudes_amsl = plan.altitude_m + steps  # z of the World (0 = ground without a DEM)
+    centre_ground = float(np.asarray(world.ground_z(*np.asarray(plan.centre_xy, float)), float))
+    top = float(altitudes_amsl[-1]) - (centre_ground if np.isfinite(centre_ground) else 0.0)
+    if top > MAX_ALTITUDE_M:
+        raise InputError(
+            f"altitude_step_m {fmt_number(config.altitude_step_m)} puts UAV {plan.n_uavs - 1} "
+            f"{fmt_number(top, 0)} m above the ground at the orbit centre, more than "
+            f"{fmt_number(MAX_ALTITUDE_M)} m; give a smaller step",
+            params=("altitude_step_m",),
+        )
     entries = plan.orbit.uav_positions(0.0)[:, :2]
     entry_lonlat = _lonlat(world, entries)
     centre_lonlat = _lonlat(world, np.asarray(plan.centre_xy, float)[None])[0]

@@ -56,6 +56,47 @@ def _local_file(path: str | os.PathLike) -> Path:
     return p
 
 
+def check_basemap(path: str | os.PathLike, crs: object, extent: tuple[float, ...]) -> None:
+    """Refuse a basemap that is not a local georeferenced raster over ``extent``.
+
+    Cheap (the file's header only): called before a long computation whose
+    figure :func:`read_basemap` will draw on it.
+
+    Parameters
+    ----------
+    path : path-like
+        The basemap GeoTIFF.
+    crs : CRS-like
+        The World CRS.
+    extent : (xmin, ymin, xmax, ymax)
+        The figure's area (m, World CRS).
+
+    Raises
+    ------
+    InputError
+        Not a local file, not a raster, no CRS, or no pixel over ``extent``.
+    """
+    import rasterio
+    from rasterio.errors import RasterioIOError
+    from rasterio.warp import transform_bounds
+
+    p = _local_file(path)
+    try:
+        with rasterio.open(p) as src:
+            if src.crs is None:
+                raise InputError(f"{p}: the basemap has no CRS", params=("basemap",))
+            w, s, e, n = transform_bounds(src.crs, crs, *src.bounds, densify_pts=21)
+    except RasterioIOError as exc:
+        raise InputError(f"{p}: not a readable raster ({exc})", params=("basemap",)) from None
+    xmin, ymin, xmax, ymax = (float(v) for v in extent)
+    if not (np.isfinite([w, s, e, n]).all() and w < xmax and e > xmin and s < ymax and n > ymin):
+        raise InputError(
+            f"{p}: the basemap does not overlap the map's area (it lies elsewhere, or its CRS "
+            "is wrong)",
+            params=("basemap",),
+        )
+
+
 def read_basemap(
     path: str | os.PathLike,
     crs: object,

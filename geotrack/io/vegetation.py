@@ -55,7 +55,7 @@ import numpy as np
 import pandas as pd
 import shapely
 
-from geotrack.errors import InputError
+from geotrack.errors import InputError, fmt_number
 from geotrack.io.heights import parse_length_m
 from geotrack.io.layers import ObstacleLayer
 from geotrack.io.report import LoadReport
@@ -232,7 +232,9 @@ def _usable(value: np.ndarray, low: float = 0.0, high: float = 200.0) -> np.ndar
         return np.isfinite(value) & (value > low) & (value <= high)
 
 
-def vegetation_from_features(gdf: gpd.GeoDataFrame, source: str, report: LoadReport) -> Vegetation:
+def vegetation_from_features(
+    gdf: gpd.GeoDataFrame, source: str, report: LoadReport, max_trees: int | None = None
+) -> Vegetation:
     """Trees and canopy areas from point / line / polygon features (projected CRS).
 
     Parameters
@@ -244,10 +246,18 @@ def vegetation_from_features(gdf: gpd.GeoDataFrame, source: str, report: LoadRep
     report : LoadReport
         ``vegetation`` (objects by source and kind), ``vegetation_heights``
         (by rule) and ``skipped``.
+    max_trees : int, optional
+        Most trees (points and the trees of tree rows) to make: more are
+        refused before any is made (the caller's memory budget).
 
     Returns
     -------
     Vegetation
+
+    Raises
+    ------
+    InputError
+        More than ``max_trees`` trees.
     """
     geoms = gdf.geometry.to_numpy()
     kind_col = gdf["kind"].to_numpy() if "kind" in gdf.columns else np.full(len(gdf), None)
@@ -262,11 +272,26 @@ def vegetation_from_features(gdf: gpd.GeoDataFrame, source: str, report: LoadRep
     other = ~(point | line | poly) | shapely.is_empty(geoms)
     report.skip(f"vegetation {source}: not a point, line or polygon", int(other.sum()))
 
-    # Tree rows: one tree per crown diameter along the line (at least one).
+    # The crown of every feature's trees (the rule above), then the trees: a point is one,
+    # a tree row one per crown diameter along its line (at least one).
+    h_ok = _usable(height)
+    feature_h = np.where(h_ok, height, TREE_HEIGHT_M)
+    c_ok = _usable(crown, 0, 50)
+    t_ok = ~c_ok & _usable(trunk, 0, 5)
+    feature_c = np.where(c_ok, crown, np.where(t_ok, CROWN_PER_TRUNK * trunk, TREE_CROWN_M))
+    feature_c = np.clip(feature_c, MIN_CROWN_M, np.maximum(feature_h, MIN_CROWN_M))
     sel = line & ~other
-    row_crown = np.where(_usable(crown[sel], 0, 50), crown[sel], TREE_CROWN_M)
     lengths = shapely.length(geoms[sel])
-    n = np.maximum(np.floor(lengths / row_crown).astype(int), 1)
+    n = np.maximum(np.floor(lengths / feature_c[sel]), 1.0)
+    n_trees = int((point & ~other).sum()) + float(n.sum())
+    if max_trees is not None and n_trees > max_trees:
+        raise InputError(
+            f"{source}: {fmt_number(n_trees)} trees (crowns, tree rows at one crown apart) "
+            f"are more than the {max_trees:,} that fit in the memory budget; read a smaller "
+            "area (bbox) or give the layer fewer trees",
+            params=("vegetation",),
+        )
+    n = n.astype(int)
     owner = np.repeat(np.flatnonzero(sel), n)
     k = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
     frac = (k + 0.5) / np.repeat(n, n)
@@ -274,13 +299,8 @@ def vegetation_from_features(gdf: gpd.GeoDataFrame, source: str, report: LoadRep
 
     tree_idx = np.concatenate([np.flatnonzero(point & ~other), owner])
     tree_geom = np.concatenate([geoms[point & ~other], row_points])
-    h, c, t, b = height[tree_idx], crown[tree_idx], trunk[tree_idx], base[tree_idx]
-    h_ok = _usable(h)
-    tree_h = np.where(h_ok, h, TREE_HEIGHT_M)
-    c_ok = _usable(c, 0, 50)
-    t_ok = ~c_ok & _usable(t, 0, 5)
-    tree_c = np.where(c_ok, c, np.where(t_ok, CROWN_PER_TRUNK * t, TREE_CROWN_M))
-    tree_c = np.clip(tree_c, MIN_CROWN_M, np.maximum(tree_h, MIN_CROWN_M))
+    h_ok, c_ok, t_ok = h_ok[tree_idx], c_ok[tree_idx], t_ok[tree_idx]
+    tree_h, tree_c, b = feature_h[tree_idx], feature_c[tree_idx], base[tree_idx]
     clear = np.where(_usable(b, -1e-9, 200) & (b < tree_h), b, TRUNK_CLEARANCE_M)
     clear = np.minimum(clear, 0.5 * tree_h)
     trees = gpd.GeoDataFrame(
@@ -338,6 +358,7 @@ def read_vegetation(
     bbox: tuple[float, float, float, float] | None = None,
     bbox_crs: object = "EPSG:4326",
     report: LoadReport | None = None,
+    max_trees: int | None = None,
 ) -> Vegetation:
     """Vegetation from a GIS file or an OpenStreetMap file, in the projected ``crs``.
 
@@ -354,6 +375,8 @@ def read_vegetation(
         CRS of ``bbox``.
     report : LoadReport, optional
         ``sources``, ``vegetation``, ``vegetation_heights``, ``skipped``.
+    max_trees : int, optional
+        Most trees to make (:func:`vegetation_from_features`).
 
     Returns
     -------
@@ -362,7 +385,7 @@ def read_vegetation(
     Raises
     ------
     InputError
-        Missing or unreadable file, no CRS, no features.
+        Missing or unreadable file, no CRS, no features, more than ``max_trees`` trees.
     """
     from geotrack.crs import parse_crs, require_projected
     from geotrack.io.vector import _read_source
@@ -389,4 +412,4 @@ def read_vegetation(
                     OSM_VEGETATION.get((key, v)) or k for v, k in zip(values, kinds, strict=True)
                 ]
         features["kind"] = kinds
-    return vegetation_from_features(features, Path(path).name, report)
+    return vegetation_from_features(features, Path(path).name, report, max_trees)

@@ -19,7 +19,7 @@ from affine import Affine
 
 from geotrack.config import PlanConfig, UnknownPolicy
 from geotrack.crs import LONLAT, bbox_in_crs
-from geotrack.errors import InputError
+from geotrack.errors import InputError, fmt_number
 from geotrack.export.plan_json import orbit_in_world, plan_sensor
 from geotrack.limits import MAX_ALTITUDE_M, check_number
 from geotrack.maps.raster import Method, Mode, visibility_raster
@@ -60,6 +60,14 @@ class MapOrbit:
     target_height_m: float = _DEFAULTS.target_height_m
     sensor: Sensor = _DEFAULTS.sensor
     unknown: UnknownPolicy = _DEFAULTS.unknown
+
+    def __post_init__(self) -> None:
+        if self.orbit.n_uavs > self.n_theta:
+            raise InputError(
+                f"n_uavs {self.orbit.n_uavs} is more than the n_theta {self.n_theta} waypoints "
+                "of the orbit (UAVs would share waypoints); give fewer UAVs or more waypoints",
+                params=("n_uavs", "n_theta"),
+            )
 
     @classmethod
     def from_plan(
@@ -341,7 +349,16 @@ def map_extent(
         Extent (m).
     """
     if area_lonlat is not None:
-        return bbox_in_crs(area_lonlat, LONLAT, world.crs)
+        box = bbox_in_crs(area_lonlat, LONLAT, world.crs)
+        xmin, ymin, xmax, ymax = world.bounds
+        if box[2] < xmin or box[0] > xmax or box[3] < ymin or box[1] > ymax:
+            w, s, e, n = bbox_in_crs(world.bounds, world.crs, LONLAT)
+            raise InputError(
+                f"area {','.join(fmt_number(v) for v in area_lonlat)} does not overlap the map "
+                f"(lon {w:.6f} .. {e:.6f}, lat {s:.6f} .. {n:.6f})",
+                params=("area",),
+            )
+        return box
     half = float(half_side_m)
     x, y = (float(v) for v in centre_xy)
     return (x - half, y - half, x + half, y + half)

@@ -53,6 +53,47 @@ MAX_CELLS = 100_000_000
 #: Bytes per cell of a visibility map held in memory (cell centres, ground, footprint
 #: test, targets, values); tiled maps hold one tile at a time.
 BYTES_PER_CELL = 80
+#: Bytes per UAV position (step x UAV) of a map: the positions, their rays in one Embree
+#: call (the rays method) or their per-position shadow state (measured: 60 B by rays and
+#: 190 B by shadows for 810,000 positions of the demo city).
+BYTES_PER_POSITION = 200
+#: Most cell x UAV-position pairs of one map: about an hour of rays on two cores (the
+#: demo city: 3e6 pairs per second).
+MAX_MAP_PAIRS = 10**10
+
+
+def check_map_size(n_cells: int, n_positions: int, held_cells: int | None = None) -> None:
+    """Refuse a map whose work or memory is beyond bounds, before any of it is done.
+
+    Parameters
+    ----------
+    n_cells : int
+        Cells of the map.
+    n_positions : int
+        UAV positions (steps x UAVs).
+    held_cells : int, optional
+        Cells held in memory at once (a tiled map's tile); default ``n_cells``.
+
+    Raises
+    ------
+    InputError
+        More than :data:`MAX_MAP_PAIRS` cell-position pairs, or more memory
+        than the budget (:data:`BYTES_PER_CELL`, :data:`BYTES_PER_POSITION`).
+    """
+    pairs = float(n_cells) * float(n_positions)
+    if pairs > MAX_MAP_PAIRS:
+        raise InputError(
+            f"a map of {n_cells:,} cells seen from {n_positions:,} UAV positions (steps x UAVs) "
+            f"is {pairs:.3g} cell-position pairs, more than {MAX_MAP_PAIRS:.0e} (hours of ray "
+            "casting): use fewer waypoints or UAVs, a coarser resolution or a smaller area"
+        )
+    held = n_cells if held_cells is None else min(held_cells, n_cells)
+    fit = max(memory_budget() - held * BYTES_PER_CELL, 0) // BYTES_PER_POSITION
+    check_memory(
+        held * BYTES_PER_CELL + n_positions * BYTES_PER_POSITION,
+        f"a map of {held:,} cells (at once) from {n_positions:,} UAV positions",
+        f"at most {fit:,} UAV positions (steps x UAVs) fit with these cells",
+    )
 
 
 def visibility_at_points(
@@ -161,6 +202,13 @@ def raster_grid(
         raise InputError(
             f"area at {fmt_number(resolution_m)} m resolution is {rows_f:.4g} x {cols_f:.4g} "
             f"cells (more than {MAX_CELLS:,}); use a coarser resolution or a smaller area"
+        )
+    if rows_f < 2 or cols_f < 2:
+        raise InputError(
+            f"area of {fmt_number(xmax - xmin)} x {fmt_number(ymax - ymin)} m at resolution_m "
+            f"{fmt_number(resolution_m)} is {max(rows_f, 0):.0f} x {max(cols_f, 0):.0f} cells; "
+            "a map needs at least 2 x 2: give a finer resolution or a larger area",
+            params=("resolution_m",),
         )
     rows, cols = int(rows_f), int(cols_f)
     x = xmin + (np.arange(cols) + 0.5) * resolution_m
@@ -297,6 +345,7 @@ def waypoints_raster(
         f"at most {memory_budget() // BYTES_PER_CELL:,} cells fit: use a coarser resolution "
         "or a smaller area",
     )
+    check_map_size(len(x) * len(y), int(np.prod(np.shape(waypoints)[:2])))
     values = grid_values(
         world, x, y, np.asarray(waypoints, dtype=float), target_height_m=target_height_m,
         mode=mode, sensor=sensor, unknown=unknown, method=method, batch=batch, progress=progress,
@@ -387,6 +436,8 @@ __all__ = [
     "CELL_CHUNK",
     "DEFAULT_BATCH_RAYS",
     "MAX_CELLS",
+    "MAX_MAP_PAIRS",
+    "check_map_size",
     "MODE_LABELS",
     "Method",
     "Mode",

@@ -36,12 +36,20 @@ from rasterio.transform import array_bounds
 
 from geotrack.config import PlanConfig, UnknownPolicy
 from geotrack.errors import InputError
-from geotrack.io.basemap import read_basemap
+from geotrack.io.basemap import check_basemap, read_basemap
+from geotrack.limits import check_memory, memory_budget
 from geotrack.maps import tiled as tiled_maps
 from geotrack.maps.files import write_visibility_geotiff
 from geotrack.maps.orbits import MapOrbit, map_extent, map_summary, sensor_tags
 from geotrack.maps.preview import PreviewMarks
-from geotrack.maps.raster import Method, Mode, raster_grid, waypoints_raster
+from geotrack.maps.raster import (
+    BYTES_PER_POSITION,
+    Method,
+    Mode,
+    check_map_size,
+    raster_grid,
+    waypoints_raster,
+)
 from geotrack.maps.tiled import WorldSource, tiled_visibility
 from geotrack.orbit import Orbit
 from geotrack.outputs import Inputs
@@ -80,6 +88,12 @@ def fleet_waypoints(orbits: Sequence[MapOrbit]) -> NDArray[np.float64]:
             "a fleet's map needs the same n_theta for every orbit",
             params=("n_theta",),
         )
+    n_positions = counts[0] * sum(o.orbit.n_uavs for o in orbits)
+    check_memory(
+        n_positions * BYTES_PER_POSITION,
+        f"a map from {n_positions:,} UAV positions (waypoints x UAVs)",
+        f"at most {memory_budget() // BYTES_PER_POSITION:,} positions fit",
+    )
     return np.concatenate([o.orbit.waypoints(o.n_theta) for o in orbits], axis=1)
 
 
@@ -370,6 +384,11 @@ class MapSteps:
             map without ``source``, or anything the map's computation rejects.
         """
         x, y, _ = raster_grid(extent, resolution_m)
+        n_cells, tile = len(x) * len(y), tiled_maps.TILE_CELLS**2
+        held = tile if n_cells > tiled_maps.TILED_MIN_CELLS else None
+        check_map_size(n_cells, int(np.prod(self.waypoints.shape[:2])), held)
+        if basemap is not None:
+            check_basemap(basemap, world.crs, tuple(extent))  # before the (long) map
         if len(x) * len(y) > tiled_maps.TILED_MIN_CELLS:
             if source is None:
                 raise InputError("a city-wide (tiled) map needs the World's files (source)")

@@ -59,13 +59,8 @@ _UNITS = {"": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}
 _SIZE = re.compile(r"^\s*(\d+(?:\.\d*)?|\.\d+)\s*([KMGT]?)(?:I?B)?\s*$", re.IGNORECASE)
 
 
-def memory_budget() -> int:
-    """The memory budget (bytes): ``GEOTRACK_MEMORY_BUDGET`` when set, else 4 GiB.
-
-    Returns
-    -------
-    int
-        Bytes (> 0).
+def configured_budget() -> int:
+    """The memory budget asked for (bytes): ``GEOTRACK_MEMORY_BUDGET`` when set, else 4 GiB.
 
     Raises
     ------
@@ -82,6 +77,64 @@ def memory_budget() -> int:
             f"{MEMORY_BUDGET_ENV}={text!r}: expected a memory size such as 4G, 512M or 1000000000"
         )
     return int(size)
+
+
+def address_space_left() -> int | None:
+    """Bytes this process may still map under its address-space limit (``ulimit -v``,
+    ``RLIMIT_AS``, as on many cluster nodes); None without a limit.
+
+    The libraries geotrack loads reserve far more address space than they use
+    (GDAL, Open3D and Embree's thread pools: about 2 GB mapped for 0.3 GB
+    resident once a map is read), so under such a limit the address space, not
+    the memory, runs out first.
+    """
+    try:
+        import resource
+    except ImportError:  # not a POSIX system
+        return None
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    if soft == resource.RLIM_INFINITY:
+        return None
+    try:
+        with open("/proc/self/statm", encoding="ascii") as f:
+            mapped = int(f.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError):
+        mapped = 0
+    return max(int(soft) - mapped, 0)
+
+
+def memory_budget() -> int:
+    """The memory budget (bytes): :func:`configured_budget`, or the address space left
+    (:func:`address_space_left`) when that is less.
+
+    Returns
+    -------
+    int
+        Bytes (>= 0).
+
+    Raises
+    ------
+    InputError
+        ``GEOTRACK_MEMORY_BUDGET`` is not a size such as ``4G`` or ``500000000``.
+    """
+    budget = configured_budget()
+    left = address_space_left()
+    return budget if left is None else min(budget, left)
+
+
+def budget_note() -> str:
+    """Where the budget of :func:`memory_budget` comes from, for messages: the variable
+    that sets it, or the address-space limit that leaves less."""
+    left = address_space_left()
+    if left is not None and left < configured_budget():
+        import resource
+
+        limit = resource.getrlimit(resource.RLIMIT_AS)[0]
+        return (
+            f"(the address space left under this process's limit, ulimit -v, of "
+            f"{format_bytes(limit)}; the libraries reserve some of it)"
+        )
+    return f"(set {MEMORY_BUDGET_ENV} to change it)"
 
 
 def format_bytes(n: float) -> str:
@@ -118,7 +171,7 @@ def check_memory(
         hint = f"; {fits}" if fits else ""
         raise InputError(
             f"{what} needs about {format_bytes(need_bytes)} of memory, more than the budget of "
-            f"{format_bytes(budget)} (set {MEMORY_BUDGET_ENV} to change it){hint}",
+            f"{format_bytes(budget)} {budget_note()}{hint}",
             params=params,
         )
 

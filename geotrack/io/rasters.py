@@ -39,7 +39,7 @@ from geotrack.crs import (
 from geotrack.errors import GeotrackWarning, InputError, fmt_number
 from geotrack.io.report import LoadReport
 from geotrack.io.terrain import Terrain
-from geotrack.limits import memory_budget
+from geotrack.limits import budget_note, memory_budget
 
 #: Peak memory (bytes) per raster cell of a surface in a World: the float64 grid, its
 #: mesh, Open3D's float32 copies and Embree's BVH (measured 290-380 B per cell on DEMs
@@ -149,7 +149,7 @@ def _budget_error(name: str, kind: str, shape: tuple[int, int], max_bytes: int) 
     return InputError(
         f"{name}: the {kind} window is {cols:,} x {rows:,} cells "
         f"({_size(surface_bytes(rows * cols))} as a surface), more than the memory "
-        f"budget of {_size(max_bytes)}, which fits about {fits:,} cells "
+        f"budget of {_size(max_bytes)} {budget_note()}, which fits about {fits:,} cells "
         f"({side:,} x {side:,}): read a smaller area or at a coarser resolution"
     )
 

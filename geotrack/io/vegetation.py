@@ -55,10 +55,11 @@ import numpy as np
 import pandas as pd
 import shapely
 
-from geotrack.errors import InputError, fmt_number
+from geotrack.errors import InputError
 from geotrack.io.heights import parse_length_m
 from geotrack.io.layers import ObstacleLayer
 from geotrack.io.report import LoadReport
+from geotrack.limits import budget_note
 
 TREE_HEIGHT_M = 10.0
 """Height (m above ground) of a tree without a usable ``height``."""
@@ -286,10 +287,10 @@ def vegetation_from_features(
     n_trees = int((point & ~other).sum()) + float(n.sum())
     if max_trees is not None and n_trees > max_trees:
         raise InputError(
-            f"{source}: {fmt_number(n_trees)} trees (crowns, tree rows at one crown apart) "
-            f"are more than the {max_trees:,} that fit in the memory budget; read a smaller "
-            "area (bbox) or give the layer fewer trees",
-            params=("vegetation",),
+            f"{source}: {int(n_trees):,} trees (points, and tree rows at one crown "
+            f"apart) are more than the {max(max_trees, 0):,} that fit in the memory budget "
+            f"{budget_note()}; read a smaller area (bbox) or fewer trees",
+            params=("bbox",),
         )
     n = n.astype(int)
     owner = np.repeat(np.flatnonzero(sel), n)

@@ -21,6 +21,17 @@ from geotrack.io.report import LoadReport
 from geotrack.io.vegetation import TREE_MESH_SUBDIVISIONS, Vegetation
 from geotrack.world.extrusion import extrude_footprints
 
+#: Peak memory (bytes) of one tree crown in a World: opaque, its icosphere in the scene
+#: (vertices, triangles, Open3D's copies, Embree's BVH; measured 52 kB a tree for 30,000
+#: trees of the demo city); Beer–Lambert, its spheroid and its row of the tree table
+#: (measured 3.5 kB).
+CROWN_BYTES = {"opaque": 56_000, "beer-lambert": 4_000}
+
+
+def crown_bytes(foliage: object) -> int:
+    """Peak memory (bytes) of a crown with ``foliage`` (``"opaque"`` or K): :data:`CROWN_BYTES`."""
+    return CROWN_BYTES["opaque" if foliage == "opaque" else "beer-lambert"]
+
 
 def _unit_sphere() -> tuple[NDArray[np.float64], NDArray[np.int32]]:
     """An icosphere of radius 1 (:data:`TREE_MESH_SUBDIVISIONS`), outward faces."""

@@ -43,7 +43,7 @@ from geotrack.io.report import LoadReport
 from geotrack.io.terrain import Terrain
 from geotrack.io.vector import read_buildings
 from geotrack.io.vegetation import Foliage, Vegetation, parse_foliage, read_vegetation
-from geotrack.world.canopy import Canopy
+from geotrack.world.canopy import Canopy, crown_bytes
 from geotrack.world.coverage import read_coverage
 
 if TYPE_CHECKING:
@@ -132,16 +132,21 @@ def _canopy(
     foliage: Foliage,
     box: dict,
     report: LoadReport,
+    budget: int,
 ) -> Canopy:
     """The vegetation of :meth:`World.from_files`: files (read in ``box``, the
-    ``bbox`` / ``bbox_crs`` keywords) and 3-D model plant covers, placed on ``terrain``."""
+    ``bbox`` / ``bbox_crs`` keywords) and 3-D model plant covers, placed on ``terrain``;
+    no more trees than ``budget`` bytes hold (:func:`geotrack.world.canopy.crown_bytes`)."""
     frame = require_projected(parse_crs(crs))
     flora = Vegetation.empty(frame)
     flora.meshes.extend(plants)
     if plants:
         report.vegetation[f"{Path(model.source).name}: 3-D plant covers"] += len(model.vegetation)
+    max_trees = max(budget, 0) // crown_bytes(parse_foliage(foliage))
     for path in paths:
-        flora = flora.extend(read_vegetation(path, crs=frame, report=report, **box))
+        room = max_trees - len(flora.trees)
+        read = read_vegetation(path, crs=frame, report=report, max_trees=room, **box)
+        flora = flora.extend(read)
     canopy = Canopy.place(flora, terrain, report)
     k = parse_foliage(foliage)
     mode = "opaque" if k == "opaque" else f"K = {k:g} / m"
@@ -365,6 +370,7 @@ def from_files(
             read_dsm(dsm, crs=world_crs, file_crs=crs, max_bytes=budget, **rasters), rasters
         )
         world_crs = surface.crs
+        budget -= surface_bytes(surface.z.size)
         base = node_ground(surface, terrain)
         if terrain is not None:
             check_above_ground(surface, base, terrain.source, report)
@@ -406,7 +412,9 @@ def from_files(
     canopy = None
     if paths or plants:
         where = {"bbox": bbox, "bbox_crs": bbox_crs}
-        canopy = _canopy(paths or (), plants, model, world_crs, terrain, foliage, where, report)
+        canopy = _canopy(
+            paths or (), plants, model, world_crs, terrain, foliage, where, report, budget
+        )
     if isinstance(coverage, str | os.PathLike):
         if world_crs is None:
             raise InputError(f"{coverage}: a coverage file needs a map in a known CRS")

@@ -6,10 +6,12 @@ imported only when used, so ``geotrack --help`` stays fast.
 
 Exit status: 0 on success; 2 on bad input (:class:`geotrack.errors.InputError`
 or a click usage error) with one line ``geotrack: error: <message>`` on
-stderr; 1 on any other error, with a one-line message (the traceback too with
-``--debug`` or ``GEOTRACK_DEBUG=1``); 130 when interrupted, with the one line
-``geotrack: interrupted``. The boundary exits through :class:`SystemExit` even
-when the group is run with ``standalone_mode=False``.
+stderr; 2 also on an error of the machine (a full disk, memory or address space
+exhausted: :func:`environment_error`); 1 on any other error, with a one-line
+message (the traceback too with ``--debug`` or ``GEOTRACK_DEBUG=1``); 130
+when interrupted, with the one line ``geotrack: interrupted``. The boundary
+exits through :class:`SystemExit` even when the group is run with
+``standalone_mode=False``.
 
 While a subcommand runs, warnings and log records speak the same way
 (:func:`quiet_libraries`): a :class:`~geotrack.errors.GeotrackWarning` is one
@@ -35,7 +37,8 @@ from typing import Any, NoReturn
 import click
 from geotrack_cli.messages import cli_message
 
-from geotrack.errors import GeotrackWarning, InputError
+from geotrack.errors import GeotrackWarning, InputError, is_no_space
+from geotrack.limits import budget_note, format_bytes, memory_budget
 
 # click >= 8.2 signals "no arguments: show the help" with this UsageError subclass;
 # it must keep click's own handling (print the help).
@@ -97,6 +100,21 @@ def quiet_libraries(debug: bool) -> Iterator[None]:
             yield
         finally:
             logging.disable(logging.NOTSET)
+
+
+def environment_error(exc: BaseException) -> str | None:
+    """The one line of an error of the machine rather than of geotrack, else None: a full
+    disk (``no space left on <path>``), memory or address space exhausted (an Embree
+    ``Out of Memory`` under ``ulimit -v``)."""
+    if is_no_space(exc):
+        where = getattr(exc, "filename", None)
+        return f"no space left on {where or 'the disk being written'}"
+    if isinstance(exc, MemoryError) or "out of memory" in str(exc).lower():
+        return (
+            f"out of memory; the memory budget is {format_bytes(memory_budget())} "
+            f"{budget_note()}: read a smaller area or at a coarser resolution"
+        )
+    return None
 
 
 def _fail(message: str, code: int) -> NoReturn:
@@ -182,6 +200,9 @@ class GeotrackGroup(click.Group):
         except Exception as exc:
             if debug:
                 traceback.print_exc()
+            said = environment_error(exc)
+            if said is not None:
+                _fail(f"error: {said}", 2)
             hint = "" if debug else " (run with --debug for the traceback)"
             _fail(f"internal error: {type(exc).__name__}: {_one_line(exc)}{hint}", 1)
 

@@ -89,3 +89,49 @@ class InfeasibleError(InputError):
     The message says what would make the problem feasible, e.g. the lowest
     altitude at which an orbit clears the obstacles.
     """
+
+
+class NoSpaceError(InputError):
+    """The disk (or the user's quota) is full: one line ``no space left on <path>``.
+
+    Raised by the output writers (:mod:`geotrack.outputs`) in place of the
+    ``OSError`` (``ENOSPC``, ``EDQUOT``) or the library message (GDAL's
+    ``_tiffWriteProc: No space left on device``) of a write that did not fit;
+    the outputs are then left as they were.
+    """
+
+
+_NO_SPACE_TEXT = ("no space left on device", "disk quota exceeded")
+
+
+def is_no_space(exc: BaseException | None) -> bool:
+    """Whether ``exc`` (or an exception it was raised from) says the disk is full.
+
+    >>> import errno
+    >>> is_no_space(OSError(errno.ENOSPC, "No space left on device"))
+    True
+    >>> is_no_space(RuntimeError("_tiffWriteProc: No space left on device"))
+    True
+    >>> is_no_space(OSError(errno.EACCES, "Permission denied"))
+    False
+    """
+    import errno
+
+    seen = 0
+    while exc is not None and seen < 10:
+        if isinstance(exc, NoSpaceError):
+            return True
+        if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT):
+            return True
+        if any(text in str(exc).lower() for text in _NO_SPACE_TEXT):
+            return True
+        exc = exc.__cause__ or exc.__context__
+        seen += 1
+    return False
+
+
+def no_space_error(exc: BaseException, path: object) -> NoSpaceError:
+    """The :class:`NoSpaceError` of a write to ``path`` that ``exc`` (:func:`is_no_space`) cut."""
+    if isinstance(exc, NoSpaceError):
+        return exc
+    return NoSpaceError(f"no space left on {path}")

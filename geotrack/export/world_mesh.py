@@ -16,10 +16,12 @@ Where to place it: every file gets a sidecar ``<file>.json`` (CRS as EPSG and
 WKT, origin in the CRS and in lon/lat, frame, axes, units, counts); PLY and
 OBJ also carry the CRS and origin in their header comments.
 
-Writers: PLY through :func:`open3d.io.write_triangle_mesh` (binary, double
-vertices). OBJ and GLB are written here: Open3D's OBJ writer keeps six
-significant digits (0.5 m steps at UTM northings) and its GLB writer emits
-16-bit indices with wrong accessor bounds that glTF readers reject.
+Writers: all three are written here. PLY in the layout of Open3D's writer
+(binary, double vertices, 8-bit colours), so that a failed write (a full disk)
+is one Python error rather than a line per vertex from Open3D's RPly; Open3D's
+OBJ writer keeps six significant digits (0.5 m steps at UTM northings) and its
+GLB writer emits 16-bit indices with wrong accessor bounds that glTF readers
+reject.
 """
 
 from __future__ import annotations
@@ -211,19 +213,29 @@ def sidecar_path(path: str | os.PathLike) -> Path:
 
 
 def _write_ply(path: Path, vertices, triangles, colours, comments: list[str]) -> None:
-    import open3d as o3d  # imported here: the other formats (and `--help`) do without it
-
-    mesh = o3d.geometry.TriangleMesh(
-        o3d.utility.Vector3dVector(vertices), o3d.utility.Vector3iVector(triangles)
-    )
-    mesh.vertex_colors = o3d.utility.Vector3dVector(colours)
-    if not o3d.io.write_triangle_mesh(str(path), mesh, write_triangle_uvs=False):
-        raise OSError(f"{path}: Open3D could not write the mesh")
-    data = path.read_bytes()
-    end = data.index(b"end_header\n")
-    header = data[:end].decode("ascii").splitlines(keepends=True)
-    extra = "".join(f"comment {c}\n" for c in comments)
-    path.write_bytes(("".join(header[:2]) + extra + "".join(header[2:])).encode() + data[end:])
+    """A binary little-endian PLY: double vertices, 8-bit colours, uint32 triangles (the
+    layout Open3D writes; written here so that a failed write is one Python error)."""
+    header = [
+        "ply",
+        "format binary_little_endian 1.0",
+        *(f"comment {c}" for c in comments),
+        f"element vertex {len(vertices)}",
+        *(f"property double {axis}" for axis in "xyz"),
+        *(f"property uchar {band}" for band in ("red", "green", "blue")),
+        f"element face {len(triangles)}",
+        "property list uchar uint vertex_indices",
+        "end_header",
+    ]
+    vertex = np.empty(len(vertices), dtype=[("xyz", "<f8", 3), ("rgb", "u1", 3)])
+    vertex["xyz"] = vertices
+    vertex["rgb"] = np.clip(np.round(np.asarray(colours) * 255.0), 0, 255)
+    face = np.empty(len(triangles), dtype=[("n", "u1"), ("v", "<u4", 3)])
+    face["n"] = 3
+    face["v"] = triangles
+    with open(path, "wb") as f:
+        f.write(("\n".join(header) + "\n").encode("ascii"))
+        f.write(vertex.tobytes())
+        f.write(face.tobytes())
 
 
 def _write_obj(path: Path, vertices, triangles, colours, comments: list[str]) -> None:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import rasterio
+import rasterio.io
 from affine import Affine
 from numpy.typing import ArrayLike
 from pyproj import CRS
@@ -115,13 +116,18 @@ def write_geotiff(
         if zlevel is not None:
             profile["zlevel"] = zlevel
     factors = overview_factors(rows, cols) if overviews else []
-    with rasterio.open(path, "w", **profile) as dst:
-        dst.write(data, 1)
-        if description is not None:
-            dst.set_band_description(1, description)
-        if tags:
-            dst.update_tags(**{k: str(v) for k, v in tags.items()})
-        if factors:
-            dst.build_overviews(factors, Resampling.average)
-            dst.update_tags(ns="rio_overview", resampling="average")
+    # Made in memory, then written by Python: a write the disk cannot hold is one OSError
+    # (ENOSPC), never a truncated file GDAL keeps quiet about (libtiff prints to stderr).
+    with rasterio.io.MemoryFile() as memory:
+        with memory.open(**profile) as dst:
+            dst.write(data, 1)
+            if description is not None:
+                dst.set_band_description(1, description)
+            if tags:
+                dst.update_tags(**{k: str(v) for k, v in tags.items()})
+            if factors:
+                dst.build_overviews(factors, Resampling.average)
+                dst.update_tags(ns="rio_overview", resampling="average")
+        with open(path, "wb") as f:
+            f.write(memory.getbuffer())
     return Path(path)

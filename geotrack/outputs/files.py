@@ -8,7 +8,7 @@ import secrets
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 
-from geotrack.errors import InputError
+from geotrack.errors import InputError, is_no_space, no_space_error
 from geotrack.outputs.guard import Inputs, Output, Writer, check_not_inputs
 
 
@@ -60,13 +60,20 @@ class OutputFiles(Output):
         if unknown:
             raise ValueError(f"not declared as outputs: {sorted(map(str, unknown))}")
         temps: list[tuple[Path, Path]] = []
+        writing = self.given[0]
         try:
             for path, write in by_path.items():
+                writing = path
                 tmp = path.with_name(f".{path.stem}-{secrets.token_hex(4)}{path.suffix}")
                 temps.append((tmp, path))
                 write(tmp)
             for tmp, path in temps:
+                writing = path
                 os.replace(tmp, path)
+        except BaseException as exc:
+            if is_no_space(exc):
+                raise no_space_error(exc, writing) from None
+            raise
         finally:
             for tmp, _ in temps:
                 with contextlib.suppress(FileNotFoundError):

@@ -15,8 +15,9 @@ import tempfile
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from datetime import datetime, timezone
 from pathlib import Path
+from types import TracebackType
 
-from geotrack.errors import InputError
+from geotrack.errors import InputError, is_no_space, no_space_error
 from geotrack.outputs.guard import (
     Inputs,
     Output,
@@ -28,6 +29,9 @@ MANIFEST = "manifest.json"
 _AT_FDCWD = -100
 _RENAME_EXCHANGE = 2
 _HASH_BLOCK = 1 << 20
+#: Kept files (checkpoint descriptions) up to this size are saved when a run starts, to
+#: be put back if the run runs out of space.
+_SAVED_BYTES = 1 << 20
 
 
 def geotrack_version() -> str:
@@ -154,9 +158,52 @@ class OutputFolder(Output):
 
     # ------------------------------------------------------------------ checks
     def _prepare(self) -> None:
-        """Under the lock: undo an interrupted swap, then check the present content."""
+        """Under the lock: undo an interrupted swap, check the present content, and note it
+        (:meth:`_restore` puts it back after a write that ran out of space)."""
         self._recover()
         self._check_contents()
+        self._existed = self.path.exists()
+        self._before: dict[str, tuple[int, int]] = {}
+        self._saved: dict[str, bytes] = {}
+        if self._existed:
+            for name in _files(self.path):
+                st = (self.path / name).stat()
+                self._before[name] = (st.st_size, st.st_mtime_ns)
+                if self.keep(name) and st.st_size <= _SAVED_BYTES:
+                    self._saved[name] = (self.path / name).read_bytes()
+
+    def _restore(self) -> None:
+        """Undo what this run wrote into the folder itself (checkpoints): a folder it made is
+        removed, files it added are deleted, small kept files it changed are put back."""
+        if not self._existed:
+            shutil.rmtree(self.path, ignore_errors=True)
+            return
+        for name in _files(self.path):
+            path = self.path / name
+            st = path.stat()
+            if name not in self._before:
+                path.unlink()
+            elif (st.st_size, st.st_mtime_ns) != self._before[name] and name in self._saved:
+                path.write_bytes(self._saved[name])
+        for folder in sorted(self.path.rglob("*"), key=lambda p: -len(p.parts)):
+            if folder.is_dir() and not any(folder.iterdir()):
+                folder.rmdir()
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        """Release the lock; after a write that ran out of space, put the folder back first
+        and say so in one :class:`~geotrack.errors.NoSpaceError`."""
+        full = exc is not None and self._entered and not self._written and is_no_space(exc)
+        if full:
+            with contextlib.suppress(OSError):
+                self._restore()
+        super().__exit__(kind, exc, tb)
+        if full and exc is not None:
+            raise no_space_error(exc, self.given) from None
 
     def _debris(self) -> list[Path]:
         """Staging and old folders left by an interrupted run into this folder."""
@@ -214,18 +261,37 @@ class OutputFolder(Output):
             Whatever a writer raises; the folder is then left as it was.
         """
         self._require_entered()
-        staging = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.staging-", dir=self.path.parent))
+        writing = self.given
+        try:
+            staging = Path(
+                tempfile.mkdtemp(prefix=f".{self.path.name}.staging-", dir=self.path.parent)
+            )
+        except OSError as exc:
+            if is_no_space(exc):
+                raise no_space_error(exc, self.given) from None
+            raise
         try:
             os.chmod(staging, _folder_mode(self.path))
             for name, write in writers.items():
+                writing = self.given / name
                 dest = staging / name
                 dest.parent.mkdir(parents=True, exist_ok=True)
                 write(dest)
+            writing = self.given
             self._carry_over(staging, set(writers))
+            writing = self.given / MANIFEST
             self._write_manifest(staging)
+            writing = self.given
             self._swap(staging)
-        except BaseException:
+        except BaseException as exc:
             shutil.rmtree(staging, ignore_errors=True)
+            if is_no_space(exc):
+                raise no_space_error(exc, writing) from None
+            if isinstance(exc, OSError) and exc.errno in (errno.EBUSY, errno.EXDEV):
+                raise InputError(
+                    f"{self.given}: cannot be replaced by a rename ({exc.strerror}: a mount "
+                    "point?); write into a folder inside it"
+                ) from None
             raise
         self._written = True
         return {name: self.path / name for name in writers}

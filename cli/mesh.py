@@ -15,8 +15,13 @@ from geotrack_cli.console import echo_json, quiet_option
 from geotrack_cli.map_options import MapFiles, world_options
 from geotrack_cli.options import json_option, out_option
 
-from geotrack.export.world_mesh import FORMATS, FRAMES, sidecar_path, write_world_mesh
-from geotrack.outputs import check_not_inputs
+from geotrack.export.world_mesh import (
+    FORMATS,
+    FRAMES,
+    mesh_outputs,
+    sidecar_path,
+    write_world_mesh,
+)
 
 if TYPE_CHECKING:
     from geotrack.export.world_mesh import Frame
@@ -41,7 +46,7 @@ if TYPE_CHECKING:
 def mesh(map_files: MapFiles, out: Path, frame: Frame, as_json: bool) -> None:
     """Export the buildings and terrain as a triangle mesh for a 3-D viewer or GIS."""
     sidecar = sidecar_path(out)
-    check_not_inputs([out, sidecar], map_files.inputs)  # before the (long) load
+    mesh_outputs(out, map_files.inputs).check()  # before the (long) load
     world, _ = map_files.load()
     path = write_world_mesh(world, out, frame=frame, inputs=map_files.inputs)
     summary = {

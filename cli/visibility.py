@@ -30,11 +30,11 @@ from geotrack.crs import crs_label
 from geotrack.errors import InputError
 from geotrack.export.plan_json import read_plan_json
 from geotrack.limits import MAX_ALTITUDE_M, MAX_N_THETA, MAX_TARGET_HEIGHT_M
+from geotrack.maps.files import map_outputs
 from geotrack.maps.orbits import MapOrbit
 from geotrack.maps.raster import Method, Mode
 from geotrack.maps.steps import MapSteps
 from geotrack.maps.tiled import WorldSource
-from geotrack.outputs import check_not_inputs
 from geotrack.sensor import Sensor
 
 
@@ -154,7 +154,8 @@ def parse_phases(text: str | None) -> list[float] | None:
 )
 @out_option(
     file=True,
-    help="Output GeoTIFF (.tif); a .png preview is written beside it. A city-wide map is a "
+    help="Output GeoTIFF (.tif); its preview OUT.png (e.g. map.tif.png) is written beside it. "
+    "A city-wide map is a "
     "COG; its finished tiles wait in OUT.parts/ and are reused by a rerun after an interruption.",
 )
 @click.option(
@@ -218,7 +219,7 @@ def visibility(
     if docs and not map_files.given:  # the map files of the (first) plan, checked
         map_files = MapFiles.of_plan(docs[0], str(plan_files[0]))
     inputs = {**map_files.inputs, "plan": list(plan_files), "tracks": tracks, "basemap": basemap}
-    check_not_inputs([out, out.with_suffix(".png")], inputs)  # before the (long) load
+    map_outputs(out, inputs).check()  # before the (long) load
     world, _ = map_files.load()
     if tracks is not None:
         assert strategy is not None

@@ -150,13 +150,16 @@ def test_single_files_refuse_inputs_and_are_renamed_as_a_set(tmp_path: Path) -> 
     for out in (dem, alias):
         with pytest.raises(InputError, match=rf"{out}: this output would overwrite the input"):
             check_not_inputs([out, out.with_suffix(".png")], {"dem": dem})
-    tif, png = tmp_path / "v.tif", tmp_path / "v.png"
-    with OutputFiles([tif, png]) as files:
+    tif, png = tmp_path / "v.tif", tmp_path / "v.tif.png"
+    ours = {png: lambda p: p.read_bytes().startswith(b"P")}  # a side output geotrack wrote
+    with OutputFiles([tif, png], owned=ours) as files:
         files.write({tif: lambda p: p.write_bytes(b"T1"), png: lambda p: p.write_bytes(b"P1")})
-    with pytest.raises(RuntimeError), OutputFiles([tif, png]) as files:
+    with pytest.raises(RuntimeError), OutputFiles([tif, png], owned=ours) as files:
         files.write({tif: lambda p: p.write_bytes(b"T2"), png: _fail})
     assert (tif.read_bytes(), png.read_bytes()) == (b"T1", b"P1")
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["alias.tif", "dem.tif", "v.png", "v.tif"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "alias.tif", "dem.tif", "v.tif", "v.tif.png"
+    ]  # fmt: skip
 
 
 def _fail(p: Path) -> None:

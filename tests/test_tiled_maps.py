@@ -63,7 +63,7 @@ def test_tiled_map_equals_the_untiled_map(tmp_path: Path, scene, client) -> None
         assert ds.overviews(1)  # COG layout: internal overviews
         assert ds.tags()["orbit"] == "test" and ds.tags()["mode"] == "fraction"
     assert res["mean"] == pytest.approx(float(np.nanmean(expected.astype(np.float64))), rel=1e-9)
-    assert (tmp_path / "city.png").is_file() and not (tmp_path / "city.tif.parts").exists()
+    assert (tmp_path / "city.tif.png").is_file() and not (tmp_path / "city.tif.parts").exists()
 
 
 def test_an_interrupted_map_resumes_from_its_tiles(tmp_path: Path, scene, client) -> None:

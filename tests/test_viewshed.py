@@ -233,8 +233,8 @@ def test_geotiff_round_trip_georeferencing(tmp_path: Path) -> None:
         shapely.union_all([shapely.affinity.translate(b, E0, N0) for b in boxes]), cx, cy
     ).reshape(data.shape)
     np.testing.assert_array_equal(np.isnan(data), inside)
-    assert (tmp_path / "vis.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["vis.png", "vis.tif"]
+    assert (tmp_path / "vis.tif.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["vis.tif", "vis.tif.png"]
 
 
 def test_failed_write_leaves_the_old_file(tmp_path: Path, monkeypatch) -> None:
@@ -399,7 +399,7 @@ def test_cli_plan_map_is_the_library_map(
         np.testing.assert_array_equal(ds.read(1), expected)
         assert ds.transform == transform
         assert float(ds.tags()["altitude_m"]) == p.altitude_m
-    assert (tmp_path / "maps" / "vis.png").is_file()
+    assert (tmp_path / "maps" / "vis.tif.png").is_file()
 
 
 def test_cli_centre_mode_and_count(tmp_path: Path, plan_city: Path, known: Path, planned) -> None:

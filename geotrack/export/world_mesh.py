@@ -36,7 +36,7 @@ import numpy as np
 
 from geotrack.crs import crs_label
 from geotrack.errors import InputError
-from geotrack.outputs import Inputs, output_files, with_world_sources
+from geotrack.outputs import Inputs, OutputFiles, side_path, with_world_sources
 from geotrack.outputs.atomic import write_json
 
 if TYPE_CHECKING:
@@ -201,15 +201,34 @@ def write_world_mesh(
             _write_glb(tmp, vertices @ GLTF_AXES.T, triangles, colours, meta)
 
     sidecar = sidecar_path(target)
-    with output_files([target, sidecar], inputs=with_world_sources(inputs, world)) as files:
+    with mesh_outputs(target, with_world_sources(inputs, world)) as files:
         files.write({target: write_mesh, sidecar: lambda p: write_json(p, meta)})
     return target
 
 
+def mesh_outputs(path: str | os.PathLike, inputs: Inputs | None = None) -> OutputFiles:
+    """The outputs of a mesh file ``path``: it and its sidecar (not entered; its
+    :meth:`~geotrack.outputs.OutputFiles.check` refuses collisions before any work)."""
+    target = Path(path)
+    owned = {sidecar_path(target): lambda p: is_sidecar_of(p, target.name)}
+    return OutputFiles([target, sidecar_path(target)], inputs=inputs, owned=owned)
+
+
 def sidecar_path(path: str | os.PathLike) -> Path:
-    """The ``<file>.json`` georeference sidecar of a mesh file ``path``."""
-    p = Path(path)
-    return p.with_name(p.name + ".json")
+    """The ``<file>.json`` georeference sidecar of a mesh file ``path`` (:func:`side_path`)."""
+    return side_path(path, ".json")
+
+
+def is_sidecar_of(path: str | os.PathLike, name: str) -> bool:
+    """Whether the file at ``path`` is the sidecar geotrack wrote for the mesh file ``name``
+    (:func:`georeference`'s document: ``file`` is ``name``; ``crs_wkt``, ``placement``)."""
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return (
+        isinstance(doc, dict) and doc.get("file") == name and {"crs_wkt", "placement"} <= set(doc)
+    )
 
 
 def _write_ply(path: Path, vertices, triangles, colours, comments: list[str]) -> None:

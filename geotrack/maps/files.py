@@ -16,10 +16,24 @@ from pyproj import CRS
 
 from geotrack.errors import InputError
 from geotrack.io.geotiff import write_geotiff
-from geotrack.maps.preview import MODE_LABELS, Mode, PreviewMarks, write_visibility_png
-from geotrack.outputs import Inputs, Writer, output_files
+from geotrack.maps.preview import (
+    MODE_LABELS,
+    Mode,
+    PreviewMarks,
+    is_preview_of,
+    write_visibility_png,
+)
+from geotrack.outputs import Inputs, OutputFiles, Writer, side_path
 
-__all__ = ["MODE_LABELS", "Mode", "write_visibility_geotiff", "write_visibility_png"]
+__all__ = [
+    "MODE_LABELS",
+    "Mode",
+    "is_preview_of",
+    "map_outputs",
+    "preview_path",
+    "write_visibility_geotiff",
+    "write_visibility_png",
+]
 
 
 def write_visibility_geotiff(
@@ -57,8 +71,9 @@ def write_visibility_geotiff(
     tags : dict or None
         Extra metadata stored as GeoTIFF tags (orbit parameters, ...).
     preview : bool
-        Also write ``path`` with suffix ``.png``: the map with a colour bar
-        (:func:`geotrack.maps.preview.write_visibility_png`).
+        Also write :func:`preview_path` (``v.tif.png``): the map with a colour bar
+        (:func:`geotrack.maps.preview.write_visibility_png`); a file there that is
+        not geotrack's preview of ``path`` is refused, never replaced.
     orbit : ((x, y), radius_m) or None
         Orbit centre and radius (m, CRS) to draw on the preview.
     inputs : mapping of parameter name to path, optional
@@ -90,9 +105,24 @@ def write_visibility_geotiff(
         )
     }
     if preview:
-        writers[target.with_suffix(".png")] = lambda p: write_visibility_png(
-            p, data, transform, mode=mode, orbit=orbit, marks=marks
+        writers[preview_path(target)] = lambda p: write_visibility_png(
+            p, data, transform, mode=mode, orbit=orbit, marks=marks, of=target.name
         )
-    with output_files(list(writers), inputs=inputs) as files:
+    with map_outputs(target, inputs, preview=preview) as files:
         files.write(writers)
     return target
+
+
+def map_outputs(tif: str | os.PathLike, inputs: Inputs | None = None, *,
+                preview: bool = True) -> OutputFiles:  # fmt: skip
+    """The outputs of a map ``tif``: it and its preview (not entered; its
+    :meth:`~geotrack.outputs.OutputFiles.check` refuses collisions before any work)."""
+    target = Path(tif)
+    png = preview_path(target)
+    owned = {png: lambda p: is_preview_of(p, target.name)}
+    return OutputFiles([target, png] if preview else [target], inputs=inputs, owned=owned)
+
+
+def preview_path(tif: str | os.PathLike) -> Path:
+    """The PNG preview of the map ``tif``: ``v.tif`` -> ``v.tif.png`` (:func:`side_path`)."""
+    return side_path(tif, ".png")

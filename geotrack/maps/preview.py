@@ -176,6 +176,7 @@ def write_visibility_png(
     vmax: float | None = None,
     orbit: tuple[ArrayLike, float] | None = None,
     marks: PreviewMarks | None = None,
+    of: str | None = None,
 ) -> Path:
     """Write :func:`visibility_figure` as a PNG (atomic).
 
@@ -185,6 +186,9 @@ def write_visibility_png(
         Output ``.png``.
     values, transform, mode, vmax, orbit, marks
         As :func:`visibility_figure`.
+    of : str, optional
+        Name of the map file this is the preview of, recorded in the PNG's
+        ``Source`` text (:func:`is_preview_of` reads it back).
 
     Returns
     -------
@@ -192,6 +196,36 @@ def write_visibility_png(
         ``path``.
     """
     fig = visibility_figure(values, transform, mode=mode, vmax=vmax, orbit=orbit, marks=marks)
+    metadata = {"Software": "geotrack"} | ({"Source": _source(of)} if of else {})
     with atomic_path(path) as tmp:
-        fig.savefig(tmp)
+        fig.savefig(tmp, metadata=metadata)
     return Path(path)
+
+
+def _source(name: str) -> str:
+    return f"geotrack visibility preview of {name}"
+
+
+def is_preview_of(path: str | os.PathLike, name: str) -> bool:
+    """Whether the PNG at ``path`` is the preview geotrack wrote of the map file ``name``.
+
+    Parameters
+    ----------
+    path : path-like
+        An existing file.
+    name : str
+        The map's file name (``v.tif``).
+
+    Returns
+    -------
+    bool
+        True when its ``Source`` text says so (:func:`write_visibility_png`).
+    """
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as image:
+            text = getattr(image, "text", {})
+    except (OSError, UnidentifiedImageError, ValueError):
+        return False
+    return text.get("Source") == _source(name)

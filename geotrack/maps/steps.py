@@ -39,7 +39,7 @@ from geotrack.errors import InputError
 from geotrack.io.basemap import check_basemap, read_basemap
 from geotrack.limits import check_memory, memory_budget
 from geotrack.maps import tiled as tiled_maps
-from geotrack.maps.files import write_visibility_geotiff
+from geotrack.maps.files import preview_path, write_visibility_geotiff
 from geotrack.maps.orbits import MapOrbit, map_extent, map_summary, sensor_tags
 from geotrack.maps.preview import PreviewMarks
 from geotrack.maps.raster import (
@@ -420,7 +420,7 @@ class MapSteps:
         )  # fmt: skip
         return {
             "tif": str(path),
-            "png": str(Path(path).with_suffix(".png")),
+            "png": str(preview_path(path)),
             **map_summary(values),
             "method": info["method"],
             "pairs": info["pairs"],

@@ -37,6 +37,7 @@ from geotrack.batch.cluster import open_client
 from geotrack.config import UnknownPolicy
 from geotrack.errors import InputError
 from geotrack.io.heights import DEFAULT_HEIGHT_M, STOREY_HEIGHT_M
+from geotrack.maps.files import map_outputs, preview_path
 from geotrack.maps.raster import (
     MODE_LABELS,
     Method,
@@ -260,9 +261,9 @@ def tiled_visibility(
     job = _Job(source, np.asarray(waypoints, float), x, y, float(target_height_m), mode,
                sensor, unknown, method)  # fmt: skip
     target = out.given[0] if isinstance(out, OutputFiles) else Path(out)
-    png = target.with_suffix(".png")
-    declared = out if isinstance(out, OutputFiles) else [target, png]
-    with output_files(declared, inputs=inputs) as files:
+    png = preview_path(target)
+    declared = out if isinstance(out, OutputFiles) else map_outputs(target, inputs)
+    with output_files(declared) as files:
         parts = target.with_name(target.name + ".parts")
         key = job.key()
         stamp = parts / "map.json"
@@ -289,7 +290,12 @@ def tiled_visibility(
             OVERVIEWS="AUTO", RESAMPLING="AVERAGE", BIGTIFF="IF_SAFER",
         )  # fmt: skip
         # the preview from the COG's overviews, then the COG itself moved into place
-        files.write({png: lambda p: _preview(cog, p, mode), target: lambda p: os.replace(cog, p)})
+        files.write(
+            {
+                png: lambda p: _preview(cog, p, mode, target.name),
+                target: lambda p: os.replace(cog, p),
+            }
+        )
         shutil.rmtree(parts)
     cells = len(x) * len(y)
     return {
@@ -353,11 +359,11 @@ def _assemble(
     return stats
 
 
-def _preview(cog: Path, png: Path, mode: Mode) -> None:
+def _preview(cog: Path, png: Path, mode: Mode, of: str) -> None:
     """The PNG preview of a COG map, read from a coarse overview level (at most ~2048 px)."""
     with rasterio.open(cog) as ds:
         factor = max(1, int(np.ceil(max(ds.width, ds.height) / 2048)))
         small = ds.read(1, out_shape=(max(1, ds.height // factor), max(1, ds.width // factor)))
         small_transform = ds.transform * ds.transform.scale(ds.width / small.shape[1],
                                                             ds.height / small.shape[0])  # fmt: skip
-    write_visibility_png(png, small, small_transform, mode=mode)
+    write_visibility_png(png, small, small_transform, mode=mode, of=of)

@@ -37,7 +37,7 @@ folders), :mod:`~geotrack.outputs.folder` (:class:`OutputFolder`, the
 manifest, the swap) and :mod:`~geotrack.outputs.files` (:class:`OutputFiles`).
 """
 
-from geotrack.outputs.files import OutputFiles, output_files
+from geotrack.outputs.files import OutputFiles, output_files, side_path
 from geotrack.outputs.folder import (
     MANIFEST,
     OutputFolder,
@@ -61,6 +61,7 @@ __all__ = [
     "output_folder",
     "read_manifest",
     "sha256_file",
+    "side_path",
     "with_world_sources",
     "write_output_set",
 ]

@@ -152,6 +152,11 @@ class OutputFolder(Output):
     def __enter__(self) -> OutputFolder:
         if self.path.exists() and not self.path.is_dir():
             raise InputError(f"{self.given}: exists and is not a folder")
+        if os.path.ismount(self.path):
+            raise InputError(
+                f"{self.given}: is a mount point; geotrack replaces an output folder as a whole "
+                "(by a rename), which a mount point cannot be: write into a folder inside it"
+            )
         check_folder_not_inputs(self.path, self.given, self.inputs)
         self._open(self._prepare)
         return self

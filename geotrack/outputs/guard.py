@@ -185,6 +185,11 @@ class Output:
             raise
         self._entered = True
 
+    @property
+    def entered(self) -> bool:
+        """Whether the output is entered (checked and locked) and not yet left."""
+        return self._entered
+
     def _require_entered(self) -> None:
         if not self._entered:
             raise RuntimeError(f"{type(self).__name__}.write needs it entered (use 'with')")

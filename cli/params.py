@@ -165,10 +165,14 @@ class Foliage(click.ParamType):
     def convert(
         self, value: Any, param: click.Parameter | None, ctx: click.Context | None
     ) -> str | float:
-        """``"opaque"`` or a finite K > 0 (``beer-lambert``: the library's default K)."""
-        if value == "opaque" or isinstance(value, float):
+        """``"opaque"`` or a finite K > 0 (``beer-lambert``: the library's default K); the
+        names in any case (``--help`` shows them upper-case)."""
+        if isinstance(value, float):
             return value
-        if value == "beer-lambert":
+        name = str(value).strip().lower()
+        if name == "opaque":
+            return name
+        if name == "beer-lambert":
             from geotrack.io.vegetation import DEFAULT_EXTINCTION_PER_M
 
             return DEFAULT_EXTINCTION_PER_M

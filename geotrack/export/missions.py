@@ -333,11 +333,14 @@ def _checked_home(plan: Plan, world: World, lonlat: tuple[float, float]) -> np.n
     on_map = b[0] <= xy[0] <= b[2] and b[1] <= xy[1] <= b[3]
     if not on_map or not np.isfinite(world.ground_z(x, y)).all():
         raise InputError(f"{where} is outside the map", params=("home_lonlat",))
-    if world.inside_building(x, y).any():
-        raise InputError(f"{where} is inside a building", params=("home_lonlat",))
     zones = _no_fly(plan)
-    if zones is not None and shapely.intersects_xy(zones, xy[0], xy[1]):
-        raise InputError(f"{where} is inside a no-fly zone", params=("home_lonlat",))
+    in_zone = zones is not None and bool(shapely.intersects_xy(zones, xy[0], xy[1]))
+    in_building = bool(world.inside_building(x, y).any())
+    if in_zone:
+        also = " (and inside a building)" if in_building else ""
+        raise InputError(f"{where} is inside a no-fly zone{also}", params=("home_lonlat",))
+    if in_building:
+        raise InputError(f"{where} is inside a building", params=("home_lonlat",))
     return xy
 
 

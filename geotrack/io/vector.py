@@ -262,7 +262,34 @@ def _read_in_crs(
         osm_reader=osm_reader,
         count_read=False,
     )
-    return source, _clean(raw.to_crs(target), keep, kind, report, prefix=prefix)
+    return source, _clean(_near(raw, target).to_crs(target), keep, kind, report, prefix=prefix)
+
+
+#: How far (degrees) beyond the area of use of the World CRS a zone or road is kept.
+AREA_OF_USE_MARGIN_DEG = 5.0
+
+
+def _near(gdf: gpd.GeoDataFrame, target: CRS) -> gpd.GeoDataFrame:
+    """``gdf`` cut to the area of use of ``target`` (plus :data:`AREA_OF_USE_MARGIN_DEG`):
+    a polygon over the whole Earth (a coverage known everywhere) has no image in a local
+    projection, its part over the map has."""
+    area = target.area_of_use
+    if area is None or gdf.crs is None or CRS.from_user_input(gdf.crs) == target or not len(gdf):
+        return gdf
+    m = AREA_OF_USE_MARGIN_DEG
+    box = (max(area.west - m, -180.0), max(area.south - m, -90.0),
+           min(area.east + m, 180.0), min(area.north + m, 90.0))  # fmt: skip
+    try:
+        window = bbox_polygon(box, LONLAT, gdf.crs)
+    except InputError:
+        return gdf
+    geoms = gdf.geometry.values
+    outside = ~shapely.within(geoms, window)
+    if not outside.any():
+        return gdf
+    cut = gdf.copy()
+    cut.loc[outside, cut.geometry.name] = shapely.intersection(geoms[outside], window)
+    return cut
 
 
 def read_buildings(

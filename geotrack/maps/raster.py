@@ -206,7 +206,7 @@ def raster_grid(
     if rows_f < 2 or cols_f < 2:
         raise InputError(
             f"area of {fmt_number(xmax - xmin)} x {fmt_number(ymax - ymin)} m at resolution_m "
-            f"{fmt_number(resolution_m)} is {max(rows_f, 0):.0f} x {max(cols_f, 0):.0f} cells; "
+            f"{fmt_number(resolution_m)} is {max(rows_f, 1):.0f} x {max(cols_f, 1):.0f} cells; "
             "a map needs at least 2 x 2: give a finer resolution or a larger area",
             params=("resolution_m",),
         )

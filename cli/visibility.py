@@ -19,23 +19,33 @@ from dataclasses import replace
 from pathlib import Path
 
 import click
-from geotrack_cli.console import echo_json, progress_enabled, quiet_option
-from geotrack_cli.map_options import MapFiles, world_options
-from geotrack_cli.options import EXISTING_FILE, POSITIVE, RADIUS, json_option, out_option
+from geotrack_cli.console import activity, echo_json, progress_enabled, quiet_option
+from geotrack_cli.map_options import load_world, world_options
+from geotrack_cli.options import (
+    EXISTING_FILE,
+    POSITIVE,
+    RADIUS,
+    html_option,
+    json_option,
+    out_option,
+)
 from geotrack_cli.params import BBOX, LONLAT, finite
 from geotrack_cli.planner_options import changed_sensor, sensor_options
 
 from geotrack.config import ALTITUDE_REFS, UNKNOWN_POLICIES, AltitudeRef, UnknownPolicy
 from geotrack.crs import crs_label
 from geotrack.errors import InputError
+from geotrack.export.plan_inputs import PlanInputs
 from geotrack.export.plan_json import read_plan_json
 from geotrack.limits import MAX_ALTITUDE_M, MAX_N_THETA, MAX_TARGET_HEIGHT_M
 from geotrack.maps.files import map_outputs
-from geotrack.maps.orbits import MapOrbit
-from geotrack.maps.raster import Method, Mode
+from geotrack.maps.orbits import MapOrbit, map_summary_lines
+from geotrack.maps.raster import MapGrid, Method, Mode
 from geotrack.maps.steps import MapSteps
-from geotrack.maps.tiled import WorldSource
+from geotrack.maps.visibility import write_visibility_map
+from geotrack.outputs import check_not_inputs
 from geotrack.sensor import Sensor
+from geotrack.world.source import WorldSource
 
 
 def parse_phases(text: str | None) -> list[float] | None:
@@ -163,10 +173,11 @@ def parse_phases(text: str | None) -> list[float] | None:
     type=EXISTING_FILE,
     help="Local GeoTIFF (RGB, RGBA or grey; any CRS) drawn under the .png preview.",
 )
+@html_option
 @json_option
 @quiet_option
 def visibility(
-    map_files: MapFiles,
+    map_source: WorldSource,
     plan_files: tuple[Path, ...],
     tracks: Path | None,
     strategy: str | None,
@@ -189,6 +200,7 @@ def visibility(
     workers: int | None,
     basemap: Path | None,
     out: Path,
+    html: bool,
     as_json: bool,
 ) -> None:
     """Map where on the ground an orbit (or a flown mission) keeps a target in line of sight.
@@ -196,6 +208,7 @@ def visibility(
     Each cell of the float32 GeoTIFF (World CRS, nodata inside buildings)
     holds the fraction of the orbit waypoints at which at least one UAV sees
     a target standing in the cell (--count: the mean number of UAVs seeing it).
+    --html adds OUT.html beside it: the map over the buildings in 3-D.
     """
     if out.suffix.lower() not in (".tif", ".tiff"):
         raise InputError(f"{out}: --out must be a GeoTIFF file name ending in .tif")
@@ -216,11 +229,15 @@ def visibility(
     elif not plan_files and (centre is None or radius is None or altitude is None):
         raise click.UsageError("give --plan FILE, or --centre, --radius and --altitude")
     docs = [read_plan_json(p) for p in plan_files]
-    if docs and not map_files.given:  # the map files of the (first) plan, checked
-        map_files = MapFiles.of_plan(docs[0], str(plan_files[0]))
-    inputs = {**map_files.inputs, "plan": list(plan_files), "tracks": tracks, "basemap": basemap}
+    if docs and not map_source.has_map:  # the map files of the (first) plan, checked
+        name = str(plan_files[0])
+        map_source = PlanInputs.from_document(docs[0], name).world.checked(name)
+    files = map_source.file_paths()
+    inputs = {**files, "plan": list(plan_files), "tracks": tracks, "basemap": basemap}
     map_outputs(out, inputs).check()  # before the (long) load
-    world, _ = map_files.load()
+    if html:
+        check_not_inputs([out.with_suffix(".html")], inputs)
+    world, _ = load_world(map_source)
     if tracks is not None:
         assert strategy is not None
         steps = MapSteps.of_tracks(
@@ -251,27 +268,26 @@ def visibility(
             ]  # fmt: skip
         )
     mode: Mode = "count" if count else "fraction"
-    source = WorldSource.of(world.crs.to_wkt(), **map_files.world_arguments())
     start = time.perf_counter()
-    summary = steps.write_map(
-        world, out, steps.extent(world, area_lonlat=area, around_m=around), resolution,
-        mode=mode, method=method, source=source, scheduler=scheduler, n_workers=workers,
-        inputs=inputs, progress=progress_enabled(), basemap=basemap,
+    grid = MapGrid(steps.extent(world, area_lonlat=area, around_m=around), resolution)
+    summary = write_visibility_map(
+        world, steps, out, grid, mode=mode, method=method, scheduler=scheduler,
+        n_workers=workers, inputs=inputs, progress=progress_enabled(), basemap=basemap,
     )  # fmt: skip
     summary = {"crs": crs_label(world.crs), "resolution_m": resolution, "mode": mode, **summary}
     summary["seconds"] = time.perf_counter() - start
+    if html:
+        from geotrack.report.page import write_report
+
+        with activity(f"writing {out.with_suffix('.html').name}"):
+            summary["html"] = str(write_report(out, world, basemap=basemap, inputs=inputs))
     if as_json:
         echo_json(summary)
         return
-    n_steps, n_uav = steps.waypoints.shape[:2]
-    unit = "UAVs" if count else f"of the {steps.step}s"
-    mean = "n/a" if summary["mean"] is None else f"{summary['mean']:.3f}"
-    shape = summary["shape"]
+    lines = map_summary_lines(summary, steps.step_tags())
     click.echo(
-        f"map      {shape[1]} x {shape[0]} cells at {resolution:g} m "
-        f"({summary['crs']}), {summary['nodata_fraction']:.1%} nodata (buildings, no DEM)\n"
-        f"seen     mean {mean} {unit} per ground cell; {n_uav} UAV(s), {n_steps} {steps.step}s\n"
+        "\n".join(lines) + "\n"
         f"time     {summary['seconds']:.2f} s ({summary['method']}: {summary['rays']:,} rays "
         f"for {summary['pairs']:,} cell-waypoint pairs)\n"
-        f"wrote    {summary['tif']}, {summary['png']}"
+        f"wrote    {summary['tif']}, {summary['png']}" + (f", {summary['html']}" if html else "")
     )

@@ -4,7 +4,9 @@
 the window the World needs (a box in any CRS), at its own or a coarser cell
 size (overviews), reprojected into the World CRS, nodata holes filled; a
 window whose surface would need more than the memory budget is refused with
-its size and what fits. :func:`read_dem` is the DEM case.
+its size and what fits. :func:`read_dem` is the DEM case; a DSM is
+``read_surface(path, kind="DSM")``, whose merged cells take the *maximum*
+(no obstacle is lowered).
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 import os
 import warnings
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import rasterio
@@ -50,6 +53,12 @@ BYTES_PER_CELL = 320
 #: Dead Sea shore (-430 m) to above Everest (8,849 m). Cells beyond them are no-data values
 #: a file does not declare (-9999, -32768, 1e30, the float32 maximum), not heights.
 PLAUSIBLE_HEIGHT_M = (-1000.0, 9000.0)
+
+#: What a height raster is: ground heights (``"DEM"``) or the first surface (``"DSM"``).
+SurfaceKind = Literal["DEM", "DSM"]
+
+#: Resampling of each kind of surface read decimated or reprojected (:func:`read_surface`).
+RESAMPLING: dict[SurfaceKind, Resampling] = {"DEM": Resampling.bilinear, "DSM": Resampling.max}
 
 #: Nodata holes whose cells all lie within this many cells of valid data are
 #: filled by :func:`read_dem`; a larger interior hole is an error.
@@ -198,7 +207,7 @@ def _read_band(
 def read_surface(
     path: str | os.PathLike,
     *,
-    kind: str = "DEM",
+    kind: SurfaceKind = "DEM",
     crs: object | None = None,
     file_crs: object | None = None,
     file_crs_params: tuple[str, ...] = ("file_crs",),
@@ -206,7 +215,7 @@ def read_surface(
     bbox_crs: object = "EPSG:4326",
     resolution: float | None = None,
     max_bytes: int | None = None,
-    resampling: Resampling = Resampling.bilinear,
+    resampling: Resampling | None = None,
     area: str | None = None,
     report: LoadReport | None = None,
 ) -> Terrain:
@@ -245,8 +254,10 @@ def read_surface(
     max_bytes : int, optional
         Memory budget (bytes) of the surface (default
         :func:`geotrack.limits.memory_budget`).
-    resampling : rasterio.enums.Resampling
-        Resampling of a decimated read and of the reprojection.
+    resampling : rasterio.enums.Resampling, optional
+        Resampling of a decimated read and of the reprojection; default
+        :data:`RESAMPLING` of ``kind`` (bilinear for a DEM, the maximum for a
+        DSM: a coarser DSM lowers no obstacle).
     area : str, optional
         What ``bbox`` is, for the message when the raster misses it
         (default ``"the bbox (...)"``).
@@ -271,6 +282,7 @@ def read_surface(
     """
     max_bytes = memory_budget() if max_bytes is None else max_bytes
     report = report if report is not None else LoadReport()
+    resampling = RESAMPLING[kind] if resampling is None else resampling
     name = str(path)
     if not Path(path).is_file():
         raise InputError(f"{name}: no such file")
@@ -431,7 +443,6 @@ def read_dem(
         bbox_crs=bbox_crs,
         resolution=resolution,
         max_bytes=max_bytes,
-        resampling=Resampling.bilinear,
         area=area,
         report=report,
     )

@@ -57,7 +57,7 @@ class OutputFiles(Output):
         paths: Sequence[str | os.PathLike],
         *,
         inputs: Inputs | None = None,
-        owned: Mapping[str | os.PathLike, Callable[[Path], bool]] | None = None,
+        owned: Mapping[Path, Callable[[Path], bool]] | None = None,
     ) -> None:
         self.given = [Path(p) for p in paths]
         self.paths = [p.resolve() for p in self.given]

@@ -6,6 +6,7 @@ in :func:`raster_window` (windowed reads under a memory budget).
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -33,18 +34,18 @@ from geotrack.io.dsm import (
     no_target_cells,
     node_ground,
     obstacle_footprints,
-    read_dsm,
 )
 from geotrack.io.heights import DEFAULT_HEIGHT_M, STOREY_HEIGHT_M
 from geotrack.io.layers import ObstacleLayer
 from geotrack.io.mesh_files import MESH_SUFFIXES, mesh_ground, mesh_layer
-from geotrack.io.rasters import read_dem, surface_bytes
+from geotrack.io.rasters import read_dem, read_surface, surface_bytes
 from geotrack.io.report import LoadReport
 from geotrack.io.terrain import Terrain
 from geotrack.io.vector import read_buildings
 from geotrack.io.vegetation import Foliage, Vegetation, parse_foliage, read_vegetation
 from geotrack.world.canopy import Canopy, crown_bytes
 from geotrack.world.coverage import read_coverage
+from geotrack.world.source import WorldSource
 
 if TYPE_CHECKING:
     from geotrack.world.core import World
@@ -205,7 +206,7 @@ def from_files(
         GeoTIFF of ground heights (m), any CRS (read by :func:`geotrack.io.rasters.read_dem`).
     dsm : path, optional
         GeoTIFF of surface heights (m; roofs and trees baked in), any CRS
-        (read by :func:`geotrack.io.dsm.read_dsm`): an obstacle heightfield in
+        (read by :func:`geotrack.io.rasters.read_surface`): an obstacle heightfield in
         the scene. With ``dem`` the DEM is the ground; without it the DSM
         is the ground too and targets stand only where it is locally flat
         and low (:mod:`geotrack.io.dsm`).
@@ -271,6 +272,7 @@ def from_files(
     Returns
     -------
     World
+        Its ``report`` says what was read, kept, skipped and repaired.
 
     Raises
     ------
@@ -287,6 +289,7 @@ def from_files(
     >>> world.crs.to_epsg(), len(world.buildings)
     (32611, 357)
     """
+    arguments = {k: v for k, v in locals().items() if k != "cls"}  # recorded once it loaded
     meshes = [meshes] if isinstance(meshes, str | os.PathLike) else list(meshes)
     if buildings is not None and str(buildings).lower().endswith(MESH_SUFFIXES):
         meshes, buildings = [buildings, *meshes], None  # a mesh given as the buildings
@@ -367,8 +370,12 @@ def from_files(
             (plants if layer.name == "vegetation" else layers).append(layer)
     if dsm is not None:
         surface = _crop(
-            read_dsm(dsm, crs=world_crs, file_crs=crs, max_bytes=budget, **rasters), rasters
-        )
+            read_surface(
+                dsm, kind="DSM", crs=world_crs, file_crs=crs, file_crs_params=("crs",),
+                max_bytes=budget, **rasters,
+            ),
+            rasters,
+        )  # fmt: skip
         world_crs = surface.crs
         budget -= surface_bytes(surface.z.size)
         base = node_ground(surface, terrain)
@@ -419,7 +426,7 @@ def from_files(
         if world_crs is None:
             raise InputError(f"{coverage}: a coverage file needs a map in a known CRS")
         coverage = read_coverage(coverage, world_crs)
-    return cls.from_geodataframe(
+    world = cls.from_geodataframe(
         gdf,
         terrain,
         crs=world_crs,
@@ -433,3 +440,39 @@ def from_files(
         foliage=foliage,
         coverage=coverage,
     )
+    # recorded after the readers, whose messages name a missing or unreadable file best
+    world.source = WorldSource.of(**arguments)
+    return world
+
+
+def from_source(cls: type[World], source: WorldSource, *, shared: bool = False) -> World:
+    """The World of ``source`` (:attr:`World.source`): :meth:`World.from_files` of its arguments.
+
+    Workers of a batch rebuild the client's World this way (the files as
+    given; :meth:`~geotrack.world.source.WorldSource.checked` re-finds and
+    checks them first).
+
+    Parameters
+    ----------
+    source : WorldSource
+        The record.
+    shared : bool
+        Build it once per process and source, and share it (a Dask worker's
+        World, used by task after task); the cache holds two Worlds.
+
+    Examples
+    --------
+    >>> from geotrack.world import World
+    >>> world = World.from_files("data/demo_city.geojson", "data/demo_dem.tif")
+    >>> again = World.from_source(world.source)
+    >>> again.source == world.source, again.n_triangles == world.n_triangles
+    (True, True)
+    """
+    if shared:
+        return _shared_world(cls, source)  # type: ignore[arg-type]  # classes hash
+    return cls.from_files(**source.arguments())
+
+
+@functools.lru_cache(maxsize=2)
+def _shared_world(cls: type[World], source: WorldSource) -> World:
+    return cls.from_files(**source.arguments())

@@ -102,51 +102,65 @@ def offset_edges(polys: NDArray, distance: float) -> tuple[NDArray, NDArray]:
     return parts[keep], owner[keep]
 
 
-def burn_mask(
-    shape: tuple[int, int], x0: float, y0: float, res: float, polys: NDArray
-) -> NDArray[np.bool_]:
-    """Cells whose centre is inside or on any of ``polys``."""
-    mask = np.zeros(shape, dtype=bool)
+@dataclass
+class PolygonEdges:
+    """The ring edges of polygons, polygon by polygon, and their boxes (for
+    :func:`~geotrack.maps._shadows.cell_kernels.burn_polygons`): polygon ``k`` owns the
+    edges ``start[k] : start[k + 1]`` of ``ex0, ey0 -> ex1, ey1`` (m) and has the box
+    ``box[k] = (xmin, ymin, xmax, ymax)``."""
+
+    ex0: NDArray[np.float64]
+    ey0: NDArray[np.float64]
+    ex1: NDArray[np.float64]
+    ey1: NDArray[np.float64]
+    start: NDArray[np.int64]
+    box: NDArray[np.float64]
+
+
+def polygon_edges(polys: NDArray) -> PolygonEdges:
+    """:class:`PolygonEdges` of ``polys``."""
     if len(polys) == 0:
-        return mask
+        empty = np.empty(0)
+        return PolygonEdges(empty, empty, empty, empty, np.zeros(1, np.int64), np.empty((0, 4)))
     edges, owner = ring_edges(polys, np.arange(len(polys)))
     order = np.argsort(owner, kind="stable")
     edges, owner = edges[order], owner[order]
-    start = np.searchsorted(owner, np.arange(len(polys) + 1))
-    box = shapely.bounds(polys)
+    start = np.searchsorted(owner, np.arange(len(polys) + 1)).astype(np.int64)
     ex0, ey0, ex1, ey1 = (np.ascontiguousarray(edges[:, i]) for i in range(4))
+    return PolygonEdges(ex0, ey0, ex1, ey1, start, shapely.bounds(polys).reshape(-1, 4))
+
+
+def burn_mask(
+    shape: tuple[int, int], x0: float, y0: float, res: float, polys: PolygonEdges
+) -> NDArray[np.bool_]:
+    """Cells whose centre is inside or on any of the polygons ``polys``."""
+    rows, cols = shape
+    mask = np.zeros(shape, dtype=bool)
+    b = polys.box
+    which = np.flatnonzero(
+        (b[:, 2] >= x0) & (b[:, 0] <= x0 + cols * res) & (b[:, 3] >= y0 - rows * res)
+        & (b[:, 1] <= y0)
+    )  # fmt: skip
     cells_k.burn_polygons(
-        mask, x0, y0, res, ex0, ey0, ex1, ey1, start.astype(np.int64), box[:, 1].copy(),
-        box[:, 3].copy(),
+        mask, x0, y0, res, polys.ex0, polys.ey0, polys.ex1, polys.ey1, polys.start, b[:, 1].copy(),
+        b[:, 3].copy(), which,
     )  # fmt: skip
     return mask
 
 
 @dataclass
 class Solids:
-    """One set of prisms (all grown, or all shrunk) in the two forms the kernels take.
+    """One set of prisms (all grown, or all shrunk) as edges, for the wedges over terrain.
 
-    ``edges`` (E, 4) ``[px, py, qx, qy]`` with ``top`` / ``base`` per edge:
-    every ring edge (wedges, :func:`~geotrack.maps._shadows.kernels.burn_wedges`).
-    ``concave_*``: the same for the prisms that are not convex
-    (:func:`~geotrack.maps._shadows.kernels.burn_intervals` on flat ground).
-    ``hull_*``: the convex ones' vertices and heights
-    (:func:`~geotrack.maps._shadows.kernels.burn_hulls`). ``building``: the World
-    building (row of :attr:`World.buildings`) of each edge.
+    ``edges`` (E, 4) ``[px, py, qx, qy]`` with ``top`` / ``base`` per edge: every
+    ring edge (:func:`~geotrack.maps._shadows.wedge_kernels.burn_wedges`).
+    ``building``: the World building (row of :attr:`World.buildings`) of each edge.
     """
 
     edges: NDArray[np.float64]
     top: NDArray[np.float64]
     base: NDArray[np.float64]
     building: NDArray[np.int64]
-    concave_edges: NDArray[np.float64]
-    concave_top: NDArray[np.float64]
-    concave_base: NDArray[np.float64]
-    hull_x: NDArray[np.float64]
-    hull_y: NDArray[np.float64]
-    hull_start: NDArray[np.int64]
-    hull_top: NDArray[np.float64]
-    hull_base: NDArray[np.float64]
 
 
 def solids(parts: NDArray, top: NDArray, base: NDArray, building: NDArray) -> Solids:
@@ -155,34 +169,15 @@ def solids(parts: NDArray, top: NDArray, base: NDArray, building: NDArray) -> So
     parts = shapely.orient_polygons(parts, exterior_cw=False)
     n = len(parts)
     edges, owner = ring_edges(parts, np.arange(n)) if n else (np.empty((0, 4)), np.empty(0, int))
-    # convex: no hole and no clockwise turn between consecutive edges of the exterior
-    nxt = np.roll(np.arange(len(edges)), -1)
-    ring_end = np.r_[owner[1:] != owner[:-1], True] if len(edges) else np.empty(0, bool)
-    first = np.r_[True, owner[1:] != owner[:-1]] if len(edges) else np.empty(0, bool)
-    nxt[ring_end] = np.flatnonzero(first)  # the last edge of each ring turns into its first
-    d = edges[:, 2:] - edges[:, :2]
-    turn = d[:, 0] * d[nxt, 1] - d[:, 1] * d[nxt, 0]
-    convex = np.ones(n, dtype=bool)
-    convex[owner[turn < 0]] = False
-    convex &= shapely.get_num_interior_rings(parts) == 0
-    concave = ~convex[owner]
-    hull_xy, hull_owner = shapely.get_coordinates(
-        shapely.get_exterior_ring(parts[convex]), return_index=True
-    )
-    keep = np.r_[hull_owner[1:] == hull_owner[:-1], False][: len(hull_owner)]  # no closing vertex
-    hull_xy, hull_owner = hull_xy[keep], hull_owner[keep]
-    start = np.searchsorted(hull_owner, np.arange(int(convex.sum()) + 1))
     return Solids(
-        np.ascontiguousarray(edges), top[owner], base[owner], building[owner].astype(np.int64),
-        np.ascontiguousarray(edges[concave]), top[owner[concave]], base[owner[concave]],
-        np.ascontiguousarray(hull_xy[:, 0]), np.ascontiguousarray(hull_xy[:, 1]),
-        start.astype(np.int64), top[convex], base[convex],
-    )  # fmt: skip
+        np.ascontiguousarray(edges), top[owner], base[owner], building[owner].astype(np.int64)
+    )
 
 
 @dataclass
 class Casters:
-    """The grown prisms ``P+`` (may shadow) and the shrunk ones ``P-`` (surely shadow).
+    """Over a DEM: the grown prisms ``P+`` (may shadow) and the shrunk ones ``P-`` (surely
+    shadow), as edges and as pieces.
 
     ``on_terrain`` (one per building): the terrain fills the footprint's column
     below the base (a DEM under the whole footprint, nowhere below the base:
@@ -219,8 +214,8 @@ def terrain_fills_columns(world: World) -> NDArray[np.bool_]:
 
 
 def shadow_casters(world: World, eta: float) -> Casters:
-    """``P+`` (roof raised by ``eta``) and ``P-`` (roof lowered, base raised by ``eta``) of
-    every building (computed once per World and ``eta``)."""
+    """:class:`Casters` of every building, for the per-cell path over a DEM (computed once
+    per World and ``eta``)."""
 
     def make() -> Casters:
         b = world.buildings
@@ -242,13 +237,62 @@ def shadow_casters(world: World, eta: float) -> Casters:
     return cached(world, ("casters", eta), make)
 
 
-def footprints_offset(world: World, distance: float) -> NDArray:
-    """The World's footprints grown or shrunk by ``distance`` (:func:`offset_edges`, cached)."""
+def flat_casters(world: World, eta: float) -> Prisms:
+    """On flat ground: every building as convex pieces of any size (a convex footprint
+    whole), grown into ``P+`` and shrunk into ``P-`` by ``eta``
+    (:func:`~geotrack.maps._shadows.kernels.burn_flat`; computed once per World and ``eta``)."""
+
+    def make() -> Prisms:
+        b = world.buildings
+        top = b["top_m"].to_numpy(dtype=np.float64)
+        base = b["base_m"].to_numpy(dtype=np.float64)
+        return building_prisms(b.geometry.values, top, base, eta, eta + RASTER_PAD_M, None)
+
+    return cached(world, ("flat casters", eta), make)
+
+
+def footprints_offset(world: World, distance: float) -> PolygonEdges:
+    """The edges of the World's footprints grown or shrunk by ``distance`` (:func:`offset_edges`,
+    cached)."""
     return cached(
         world,
         ("offset", distance),
-        lambda: offset_edges(world.buildings.geometry.values, distance)[0],
+        lambda: polygon_edges(offset_edges(world.buildings.geometry.values, distance)[0]),
     )
+
+
+def building_bounds(world: World) -> NDArray[np.float64]:
+    """``(xmin, ymin, xmax, ymax, base, top)`` (m) of every building (N, 6), cached."""
+
+    def make() -> NDArray[np.float64]:
+        b = world.buildings
+        box = shapely.bounds(b.geometry.values).reshape(-1, 4)
+        return np.column_stack([box, b["base_m"].to_numpy(float), b["top_m"].to_numpy(float)])
+
+    return cached(world, ("bounds",), make)
+
+
+def clear_of_obstacles(world: World, pos: NDArray[np.float64], margin: float) -> NDArray[np.bool_]:
+    """Whether each point ``pos`` (N, 3) is more than ``margin`` (m) from every obstacle:
+    :meth:`World.clearance` ``> margin``, asked only for the points that are within
+    ``margin`` of a building's box (its footprint's bounds from its base to its top) or, over
+    a DEM, of any point (the ground plane z = 0 is checked here)."""
+    if world.terrain is not None:
+        return world.clearance(pos) > margin
+    b = building_bounds(world)
+    ask = np.abs(pos[:, 2]) <= margin  # the ground plane
+    for start in range(0, len(pos), 256):  # (positions x buildings) booleans in chunks
+        p = pos[start : start + 256, None, :]
+        near = (
+            (p[..., 0] >= b[:, 0] - margin) & (p[..., 0] <= b[:, 2] + margin)
+            & (p[..., 1] >= b[:, 1] - margin) & (p[..., 1] <= b[:, 3] + margin)
+            & (p[..., 2] >= b[:, 4] - margin) & (p[..., 2] <= b[:, 5] + margin)
+        )  # fmt: skip
+        ask[start : start + 256] |= near.any(axis=1)
+    clear = np.ones(len(pos), dtype=bool)
+    if ask.any():
+        clear[ask] = world.clearance(pos[ask]) > margin
+    return clear
 
 
 #: Per-World results that depend only on the World and a distance (the tiles of a map share them).
@@ -259,7 +303,7 @@ def cached(world: World, key: tuple, make: Callable[[], object]):
     """``make()``, computed once per World and ``key`` (dropped with the World)."""
     store = _WORLD_CACHE.setdefault(world, {})
     if key not in store:
-        if len(store) >= 8:
+        if len(store) >= 16:
             store.clear()
         store[key] = make()
     return store[key]

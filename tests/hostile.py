@@ -168,8 +168,20 @@ class watching:  # noqa: N801 - used as a context manager, like contextlib's
         self.watch.peak = max(self.watch.peak, self.proc.memory_info().rss)
         now = self.proc.children(recursive=True)
         self.watch.left = [
-            " ".join(c.cmdline()[:3]) for c in now if c.pid not in self.watch.children_before
+            " ".join(c.cmdline()[-2:])
+            for c in now
+            if c.pid not in self.watch.children_before and not _is_resource_tracker(c)
         ]
+
+
+def _is_resource_tracker(proc: psutil.Process) -> bool:
+    """Whether ``proc`` is multiprocessing's resource tracker: one helper per interpreter,
+    started with its first worker process and alive as long as the interpreter (not a
+    worker left behind)."""
+    try:
+        return any("multiprocessing.resource_tracker" in part for part in proc.cmdline())
+    except psutil.NoSuchProcess:
+        return False
 
 
 def one_line_or_success(result: object) -> str | None:

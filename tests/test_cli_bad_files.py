@@ -1012,6 +1012,100 @@ def test_a_full_disk_met_anywhere_else_is_one_line(city, tmp_path, monkeypatch) 
     assert line == f"geotrack: error: no space left on {tmp_path / 'cache'}"
 
 
+# ------------------------------------------------------------------ 5, 6: batch runs
+#: A Monte-Carlo of small plans (the machinery is under test), on one local worker.
+MC = ["montecarlo", "--seed", "1", "--set", "n_ground=300", "--set", "n_theta=36",
+      "--workers", "1", "--chunk", "1"]  # fmt: skip
+
+
+def _sim_runs(city: dict[str, Path], n: int, out: Path) -> list[object]:
+    return ["simulate", "--buildings", city["buildings"], "--dem", city["dem"], "--target",
+            TARGET, "--runs", n, "--duration", 8, "--strategies", "centred", "--n-ground", 60,
+            "--n-theta", 12, "--workers", 1, "--out", out]  # fmt: skip
+
+
+def _disk_full_after(monkeypatch, n_written: int) -> list[str]:
+    """Fault injection: every Parquet file after the first ``n_written`` fails as on a full
+    disk (checkpoints and results are written by pandas in this process); the paths tried."""
+    import pandas as pd
+
+    real, tried = pd.DataFrame.to_parquet, []
+
+    def to_parquet(self, path, *args, **kwargs):
+        tried.append(str(path))
+        if len(tried) > n_written:
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        return real(self, path, *args, **kwargs)
+
+    monkeypatch.setattr(pd.DataFrame, "to_parquet", to_parquet)
+    return tried
+
+
+def _fake_mc_checkpoint(out: Path) -> dict[str, str]:
+    """run.json and one part of scenario 0 of ``MC`` run for 3 scenarios (rows made up:
+    nothing planned); the SHA-256 of every file."""
+    import pandas as pd
+
+    from geotrack.experiments.montecarlo import COLUMNS, RunSpec, scenario_checkpoints
+
+    spec = RunSpec(n_scenarios=3, seed=1, config={"n_ground": 300, "n_theta": 36})
+    row = {c: np.nan for c in COLUMNS} | {"index": 0, "method": "paper", "los": "exact",
+                                          "n_uavs": 1, "status": "ok", "error": ""}  # fmt: skip
+    scenario_checkpoints(out).write(spec, {"part": pd.DataFrame([row])})
+    return sha256_of(*files_of(out))
+
+
+@pytest.mark.parametrize("resume", [pytest.param(False, marks=pytest.mark.slow), True])
+def test_a_full_disk_during_a_montecarlo_is_one_line_and_changes_nothing(
+    tmp_path: Path, monkeypatch, resume: bool
+) -> None:
+    out = tmp_path / "mc"
+    before = _fake_mc_checkpoint(out) if resume else {}
+    tried = _disk_full_after(monkeypatch, 1)
+    line = refused(*MC, "--scenarios", 3, *(["--resume"] if resume else []), "--out", out,
+                   inputs=[])  # fmt: skip
+    assert line == f"geotrack: error: no space left on {out}"
+    assert len(tried) == 2 and all("/parts/" in p for p in tried)  # a part written, one cut
+    assert (sha256_of(*files_of(out)) if out.exists() else {}) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == (["mc"] if resume else [])
+
+
+def test_a_full_disk_during_simulate_runs_is_one_line_and_changes_nothing(
+    city: dict[str, Path], tmp_path: Path, monkeypatch
+) -> None:
+    out = tmp_path / "sim"
+    _disk_full_after(monkeypatch, 1)  # a chunk's tracks written, its rows cut
+    line = refused(*_sim_runs(city, 2, out), inputs=[city["buildings"], city["dem"]], out=out)
+    assert line == f"geotrack: error: no space left on {out}"
+
+
+@pytest.mark.slow
+def test_simulate_runs_resumed_over_damaged_parts_computes_them_again(
+    city: dict[str, Path], tmp_path: Path
+) -> None:
+    """A truncated tracks part and a rows part of the wrong schema: each named in one
+    warning line, its run flown again; the table is the uninterrupted run's."""
+    import pandas as pd
+
+    out = tmp_path / "sim"
+    accepted(*_sim_runs(city, 3, out))
+    first = pd.read_parquet(out / "runs.parquet")
+    tracks, rows = out / "parts" / "tracks-0000001.parquet", out / "parts" / "part-0000002.parquet"
+    tracks.write_bytes(tracks.read_bytes()[:200])
+    pd.DataFrame({"run": [2.5], "strategy": ["centred"]}).to_parquet(rows, index=False)
+    result = accepted(*_sim_runs(city, 3, out), "--resume")
+    warnings_ = result.stderr.splitlines()
+    assert len(warnings_) == 2, result.stderr
+    assert any(f"{tracks}: unreadable, corrupted or truncated" in w for w in warnings_)
+    assert any(f"{rows}: wrong schema (missing" in w for w in warnings_)
+    assert all("its chunk of the evaluation is computed again" in w for w in warnings_)
+    from geotrack.experiments.evaluation.spec import TIMING_COLUMNS
+
+    again = pd.read_parquet(out / "runs.parquet")
+    pd.testing.assert_frame_equal(again.drop(columns=list(TIMING_COLUMNS)),
+                                  first.drop(columns=list(TIMING_COLUMNS)))  # fmt: skip
+
+
 # ------------------------------------------------------------------ 6: valid input accepted
 @pytest.mark.parametrize("foliage", ["OPAQUE", "BEER-LAMBERT", "Opaque", "beer-lambert", "0.3"])
 def test_foliage_is_accepted_as_help_shows_it(city, tmp_path: Path, foliage: str) -> None:

@@ -294,3 +294,68 @@ def test_dsm_rasters_are_read_with_every_repair_counted_or_refused_in_one_line(s
     repaired = json.loads(result.stdout)["report"]["repaired"]
     counted = sum(n for reason, n in repaired.items() if "taken as no-data" in reason)
     assert counted == undeclared_odd_cells(spec), repaired
+
+
+#: Columns of a checkpoint part in the property below (an item number and a value).
+PART_COLUMNS = ["item", "value"]
+
+
+@st.composite
+def damaged_parts(draw) -> tuple[str, object]:
+    """How a checkpoint part is damaged: cut at a byte, bytes overwritten, or replaced by a
+    readable table of other columns or types."""
+    how = draw(st.sampled_from(["cut", "overwrite", "table"]))
+    if how == "cut":
+        return how, draw(st.floats(0.0, 0.999))
+    if how == "overwrite":
+        return how, draw(st.lists(st.tuples(st.floats(0.0, 0.999), st.binary(min_size=1,
+                                                                              max_size=8)),
+                                  min_size=1, max_size=4))  # fmt: skip
+    columns = draw(st.lists(st.sampled_from(["item", "value", "other"]), min_size=1,
+                            max_size=3, unique=True))  # fmt: skip
+    kinds = {c: draw(st.sampled_from(["int", "float", "text", "nan"])) for c in columns}
+    return how, kinds
+
+
+@PROFILE
+@given(damaged_parts())
+def test_a_damaged_checkpoint_part_is_used_whole_or_named_never_raised(damage) -> None:
+    import pandas as pd
+
+    from geotrack.batch.checkpoints import PARTS, Checkpoints
+
+    how, what = damage
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        store = Checkpoints(out, "item", {"part": PART_COLUMNS}, "test run")
+        good = pd.DataFrame({"item": [0, 1, 2], "value": [0.5, 1.5, 2.5]})
+        (out / PARTS).mkdir()
+        good.iloc[:1].to_parquet(out / PARTS / "part-0000000.parquet", index=False)
+        part = out / PARTS / "part-0000001.parquet"
+        good.iloc[1:].to_parquet(part, index=False)
+        data = bytearray(part.read_bytes())
+        if how == "cut":
+            data = data[: int(what * len(data))]
+        elif how == "overwrite":
+            for at, chunk in what:
+                i = int(at * len(data))
+                data[i : i + len(chunk)] = chunk
+        else:
+            values = {"int": [1, 2], "float": [1.5, 2.5], "text": ["1", "2"], "nan": [np.nan] * 2}
+            data = bytearray()
+            pd.DataFrame({c: values[k] for c, k in what.items()}).to_parquet(part, index=False)
+        if data:
+            part.write_bytes(bytes(data))
+        elif how != "table":
+            part.write_bytes(b"")
+        before = sha256_of(part)
+        rows = store.read()
+        assert sha256_of(part) == before
+        assert list(rows.columns) == PART_COLUMNS
+        if store.bad:
+            event("named")
+            assert list(store.bad) == [f"{PARTS}/{part.name}"]
+            assert rows["item"].tolist() == [0]  # the good part only: its chunk is redone
+        else:
+            event("used")
+            assert pd.api.types.is_integer_dtype(rows["item"]) and (rows["item"] >= 0).all()

@@ -15,13 +15,14 @@ count). The properties, whatever the input:
 
 Kept fast: small documents, in-process CliRunner calls, small ``max_examples`` (the
 repeatable profile of ``conftest.py``); the longer fuzzing runs of the issue used the
-same strategies with ``HYPOTHESIS_PROFILE=explore`` and more examples.
+same strategies with ``HYPOTHESIS_PROFILE=explore`` and more examples (:data:`SCALE`).
 """
 
 from __future__ import annotations
 
 import functools
 import json
+import os
 import tempfile
 from pathlib import Path
 
@@ -43,12 +44,15 @@ from geotrack.io.mesh_files import georeference
 from geotrack.io.rasters import PLAUSIBLE_HEIGHT_M
 from geotrack.io.tracks import read_track
 
+#: Examples per property: a few dozen in ``make test``; ``GEOTRACK_FUZZ_SCALE=20`` (with
+#: ``HYPOTHESIS_PROFILE=explore``) for a longer fuzzing run of the same strategies.
+SCALE = int(os.environ.get("GEOTRACK_FUZZ_SCALE", "1"))
 PROFILE = settings(
-    max_examples=30,
+    max_examples=30 * SCALE,
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
 )
-CLI_PROFILE = settings(PROFILE, max_examples=12)
+CLI_PROFILE = settings(PROFILE, max_examples=12 * SCALE)
 OBJECTS = [
     ("b1", "Building", [("2.2", box(30, -40, 60, 40, 0, 35))], {}),
     ("b2", "BuildingPart", [("1.2", box(-70, 20, -30, 50, 0, 20))], {"parents": ["b1"]}),

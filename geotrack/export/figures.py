@@ -312,13 +312,8 @@ def plot_profile(plan: Plan, world: World | None = None, ax: Axes | None = None)
         The plan.
     world : World, optional
         Needed for the several-UAV curve.
-    ax : matplotlib Axes, optional
-        Where to draw; a new figure when ``None``.
-
-    Returns
-    -------
-    matplotlib Axes
-        The axes drawn on.
+    ax
+        As :func:`plot_map`, which returns the axes drawn on as this does.
     """
     if ax is None:
         ax = Figure(figsize=(7, 3), layout="constrained").subplots()
@@ -364,14 +359,10 @@ def plot_plan(
 
     Parameters
     ----------
-    plan : Plan
-        The plan.
-    world : World
-        Its World.
+    plan, world, basemap
+        As :func:`plot_map`.
     ax : (Axes, Axes), optional
         The map and profile axes; a new figure when ``None``.
-    basemap : path-like, optional
-        A local GeoTIFF under the map (:func:`plot_map`).
 
     Returns
     -------
@@ -399,16 +390,12 @@ def save_plan_png(
 
     Parameters
     ----------
-    plan : Plan
-        The plan.
-    world : World
-        Its World.
+    plan, world, basemap
+        As :func:`plot_map`.
     path : path-like
         Destination file (normally ``plan.png``).
     dpi : int
         Resolution (dots per inch).
-    basemap : path-like, optional
-        A local GeoTIFF under the map (:func:`plot_map`).
 
     Returns
     -------

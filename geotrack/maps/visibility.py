@@ -40,7 +40,7 @@ from geotrack.maps.files import preview_path, write_visibility_geotiff
 from geotrack.maps.orbits import map_summary
 from geotrack.maps.raster import (
     BYTES_PER_CELL,
-    DEFAULT_BATCH_RAYS,
+    CellOptions,
     MapGrid,
     Method,
     Mode,
@@ -53,6 +53,7 @@ from geotrack.outputs import Inputs
 
 if TYPE_CHECKING:
     from distributed import Client
+    from typing_extensions import Unpack
 
     from geotrack.world import World
 
@@ -61,12 +62,7 @@ def visibility_map(
     world: World,
     steps: MapSteps,
     grid: MapGrid,
-    *,
-    mode: Mode = "fraction",
-    method: Method = "shadows",
-    batch: int = DEFAULT_BATCH_RAYS,
-    progress: bool = False,
-    info: dict | None = None,
+    **options: Unpack[CellOptions],
 ) -> tuple[np.ndarray, Affine]:
     """The visibility map of ``steps`` over ``grid``, in memory.
 
@@ -79,9 +75,10 @@ def visibility_map(
         sensor, coverage policy).
     grid : MapGrid
         The cells (m, World CRS).
-    mode, method, batch, progress, info :
-        As :func:`geotrack.maps.raster.cell_values` (``"fraction"``: fraction
-        of the steps at which at least one UAV sees the cell).
+    **options : CellOptions
+        ``mode``, ``method``, ``batch``, ``progress``, ``info``: as
+        :func:`geotrack.maps.raster.cell_values` (``"fraction"``: fraction of
+        the steps at which at least one UAV sees the cell).
 
     Returns
     -------
@@ -104,9 +101,8 @@ def visibility_map(
     )
     check_map_size(len(x) * len(y), int(np.prod(np.shape(steps.waypoints)[:2])))
     values = cell_values(
-        world, x, y, np.asarray(steps.waypoints, dtype=float), steps.seen, mode=mode,
-        method=method, batch=batch, progress=progress, info=info,
-    )  # fmt: skip
+        world, x, y, np.asarray(steps.waypoints, dtype=float), steps.seen, **options
+    )
     return values, transform
 
 

@@ -363,3 +363,52 @@ def test_a_damaged_checkpoint_part_is_used_whole_or_named_never_raised(damage) -
         else:
             event("used")
             assert pd.api.types.is_integer_dtype(rows["item"]) and (rows["item"] >= 0).all()
+
+
+@functools.cache
+def planned_city() -> tuple[Path, dict]:
+    """A plan of the box city (small: 30 ground samples, 12 waypoints): its folder, plan.json."""
+    from conftest import write_box_city, write_dem
+    from pyproj import Transformer
+
+    folder = Path(tempfile.mkdtemp())
+    boxes = np.array([[40, -30, 50, 30, 25.0], [-60, 20, -40, 40, 15.0]])
+    city = write_box_city(folder, boxes)
+    dem = write_dem(folder, lambda x, y: 10.0 + 0 * x * y, (-300, -300, 300, 300))
+    lon, lat = Transformer.from_crs(DEFAULT_CRS, "EPSG:4326", always_xy=True).transform(
+        *DEFAULT_ORIGIN
+    )
+    result = CliRunner().invoke(cli, ["plan", "--buildings", str(city), "--dem", str(dem),
+                                      "--target", f"{lon},{lat}", "--n-ground", "30",
+                                      "--n-theta", "12", "--out", str(folder / "p")])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    return folder, json.loads((folder / "p" / "plan.json").read_text())
+
+
+#: The parts of plan.json that ``visibility --plan`` and ``replan`` read.
+PLAN_READ = ("target", "crs", "n_uavs", "radius_m", "altitude_m", "phases_deg", "direction",
+             "shape", "n_theta", "target_height_m", "centre", "sensor", "inputs",
+             "format_version")  # fmt: skip
+
+
+@settings(PROFILE, max_examples=8 * SCALE)
+@given(st.data())
+def test_cli_maps_or_refuses_a_hand_edited_plan_json_in_one_line(data) -> None:
+    folder, doc = planned_city()
+    edits = data.draw(mutations({k: doc[k] for k in PLAN_READ if k in doc}))
+    with tempfile.TemporaryDirectory(dir=folder) as tmp:
+        edited = Path(tmp) / "plan.json"
+        edited.write_text(apply(doc, edits))
+        inputs = [edited, *(Path(f["resolved"]) for f in doc["inputs"]["files"].values())]
+        before = sha256_of(*inputs)
+        out = Path(tmp) / "map.tif"
+        with watching() as watch:
+            result = CliRunner().invoke(cli, ["visibility", "--plan", str(edited), "--around",
+                                              "30", "--resolution", "15", "--n-theta", "6",
+                                              "--out", str(out)])  # fmt: skip
+        line = one_line_or_success(result)
+        event("refused" if line else "mapped")
+        if line is not None:
+            assert not out.exists()
+        assert sha256_of(*inputs) == before
+        assert watch.growth < MEMORY_BOUND and not watch.left

@@ -90,6 +90,12 @@ class OrbitChanges(TypedDict, total=False):
     unknown: UnknownPolicy | None
 
 
+def _given(changes: OrbitChanges) -> dict[str, Any]:
+    """The values of ``changes`` that are given (not ``None``): they are applied together
+    with the orbit, so that its checks (UAVs against waypoints) see the values it will have."""
+    return {k: v for k, v in changes.items() if v is not None}
+
+
 @dataclass(frozen=True)
 class MapOrbit(HasSeenOptions, MapExtent):
     """An orbit to map, with the parameters of its lines of sight.
@@ -169,8 +175,9 @@ class MapOrbit(HasSeenOptions, MapExtent):
             planned_unknown = (doc.get("config") or {}).get("unknown", "open")
         except (AttributeError, KeyError, TypeError, ValueError) as exc:
             raise InputError(f"{name}: orbit values are not numbers ({exc})") from None
-        planned = cls(orbit, target, planned_n, planned_height, planned_sensor, planned_unknown)
-        return planned.changed(**changes)
+        planned = {"n_theta": planned_n, "target_height_m": planned_height,
+                   "sensor": planned_sensor, "unknown": planned_unknown}  # fmt: skip
+        return cls(orbit, target, **(planned | _given(changes)))
 
     @classmethod
     def of_plan(cls, plan: Plan, *, n_theta: int | None = None) -> MapOrbit:
@@ -263,7 +270,7 @@ class MapOrbit(HasSeenOptions, MapExtent):
             raise InputError(f"centre {lon},{lat} is outside the DEM", params=("centre",))
         altitude = altitude_amsl(world, centre, altitude_m, altitude_ref)
         orbit = Orbit(centre, radius_m, altitude, np.radians(deg))
-        return cls(orbit, centre).changed(**changes)
+        return cls(orbit, centre, **_given(changes))
 
     def changed(self, **changes: Unpack[OrbitChanges]) -> MapOrbit:
         """This orbit with the line-of-sight values of ``changes`` that are not ``None``.
@@ -274,8 +281,7 @@ class MapOrbit(HasSeenOptions, MapExtent):
         >>> o.changed(n_theta=36, sensor=None).n_theta, o.changed(sensor=None).sensor == o.sensor
         (36, True)
         """
-        kept: dict[str, Any] = {k: v for k, v in changes.items() if v is not None}
-        return replace(self, **kept)
+        return replace(self, **_given(changes))
 
     @property
     def half_side_m(self) -> float:

@@ -79,6 +79,18 @@ def city(tmp_path: Path) -> dict[str, Path]:
     }
 
 
+def plan_args(city: dict[str, Path]) -> list[object]:
+    """``geotrack plan`` of the box city and its DEM around the target."""
+    return ["plan", "--buildings", city["buildings"], "--dem", city["dem"], "--target", TARGET]
+
+
+def map_args(city: dict[str, Path], dem: bool = True) -> list[object]:
+    """``geotrack visibility`` of a 100 m orbit at 80 m over the box city (with its DEM)."""
+    with_dem = ["--dem", city["dem"]] if dem else []
+    return ["visibility", "--buildings", city["buildings"], *with_dem, "--centre", TARGET,
+            "--radius", 100, "--altitude", 80]  # fmt: skip
+
+
 def refused(*args: object, inputs: list[Path], out: Path | None = None, env=None) -> str:
     """The one line of a refused run; inputs unchanged, no output, bounded memory, no child."""
     before = sha256_of(*inputs)
@@ -549,17 +561,7 @@ def test_visibility_refuses_maps_that_are_no_map(
 ) -> None:
     out = tmp_path / "v.tif"
     line = refused(
-        "visibility",
-        "--buildings",
-        city["buildings"],
-        "--dem",
-        city["dem"],
-        "--centre",
-        TARGET,
-        "--radius",
-        100,
-        "--altitude",
-        80,
+        *map_args(city),
         "--resolution",
         10,
         *args,
@@ -586,17 +588,7 @@ def test_a_basemap_far_from_the_data_is_refused(city: dict[str, Path], tmp_path:
     ) as dst:
         dst.write(np.zeros((3, 4, 4), "uint8"))
     line = refused(
-        "visibility",
-        "--buildings",
-        city["buildings"],
-        "--dem",
-        city["dem"],
-        "--centre",
-        TARGET,
-        "--radius",
-        100,
-        "--altitude",
-        80,
+        *map_args(city),
         "--resolution",
         10,
         "--basemap",
@@ -613,13 +605,7 @@ def test_an_altitude_step_beyond_the_altitude_limit_is_refused(
 ) -> None:
     out = tmp_path / "plan"
     line = refused(
-        "plan",
-        "--buildings",
-        city["buildings"],
-        "--dem",
-        city["dem"],
-        "--target",
-        TARGET,
+        *plan_args(city),
         "--uavs",
         3,
         "--altitude-step",
@@ -690,15 +676,7 @@ def test_a_visibility_fleet_beyond_bounds_is_refused_before_its_waypoints(
     city: dict[str, Path], tmp_path: Path, budget: str | None, resolution: int, bound: str
 ) -> None:
     line = refused(
-        "visibility",
-        "--buildings",
-        city["buildings"],
-        "--centre",
-        TARGET,
-        "--radius",
-        100,
-        "--altitude",
-        80,
+        *map_args(city, dem=False),
         "--uavs",
         3600,
         "--n-theta",
@@ -743,13 +721,7 @@ def test_an_address_space_limit_bounds_the_memory_budget() -> None:
 def plan_folder(city: dict[str, Path], tmp_path: Path) -> Path:
     out = tmp_path / "p"
     accepted(
-        "plan",
-        "--buildings",
-        city["buildings"],
-        "--dem",
-        city["dem"],
-        "--target",
-        TARGET,
+        *plan_args(city),
         *FAST,
         "--out",
         out,
@@ -781,15 +753,7 @@ def test_a_file_of_another_output_set_is_never_replaced(plan_folder: Path, city)
     manifest.write_text(json.dumps(doc))
     (plan_folder / "v.tif").write_bytes(b"")
     line = refused(
-        "visibility",
-        "--buildings",
-        city["buildings"],
-        "--centre",
-        TARGET,
-        "--radius",
-        100,
-        "--altitude",
-        80,
+        *map_args(city, dem=False),
         "--resolution",
         10,
         "--out",
@@ -817,15 +781,7 @@ def test_a_user_s_png_where_the_preview_goes_is_never_replaced(city, tmp_path) -
     tif, png = tmp_path / "v.tif", tmp_path / "v.tif.png"
     png.write_bytes(b"not ours")
     args = [
-        "visibility",
-        "--buildings",
-        city["buildings"],
-        "--centre",
-        TARGET,
-        "--radius",
-        100,
-        "--altitude",
-        80,
+        *map_args(city, dem=False),
         "--resolution",
         10,
         "--out",
@@ -885,29 +841,13 @@ def _fill(folder: Path, free: int) -> None:
 
 FULL_DISK = {
     "plan": lambda city, out: [
-        "plan",
-        "--buildings",
-        city["buildings"],
-        "--dem",
-        city["dem"],
-        "--target",
-        TARGET,
+        *plan_args(city),
         *FAST,
         "--out",
         out / "p",
     ],
     "visibility": lambda city, out: [
-        "visibility",
-        "--buildings",
-        city["buildings"],
-        "--dem",
-        city["dem"],
-        "--centre",
-        TARGET,
-        "--radius",
-        100,
-        "--altitude",
-        80,
+        *map_args(city),
         "--resolution",
         2,
         "--out",
@@ -1179,13 +1119,7 @@ def test_a_home_inside_a_no_fly_zone_is_said_to_be(city, tmp_path: Path) -> None
     out = tmp_path / "plan"
     home = lonlat_text(-170.0, -170.0)
     line = refused(
-        "plan",
-        "--buildings",
-        city["buildings"],
-        "--dem",
-        city["dem"],
-        "--target",
-        TARGET,
+        *plan_args(city),
         "--no-fly",
         zone,
         "--home",

@@ -228,9 +228,9 @@ class MapGrid:
 
     Examples
     --------
-    >>> x, y, transform = MapGrid((0.0, 0.0, 4.0, 2.0), 2.0).cells()
+    >>> x, y, transform = MapGrid((0.0, 0.0, 4.0, 4.0), 2.0).cells()
     >>> x.tolist(), y.tolist(), transform.c, transform.f
-    ([1.0, 3.0], [1.0], 0.0, 2.0)
+    ([1.0, 3.0], [3.0, 1.0], 0.0, 4.0)
     """
 
     area: tuple[float, float, float, float]

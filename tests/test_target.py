@@ -202,7 +202,7 @@ def test_bad_track_files(tmp_path):
     with pytest.raises(InputError, match="nope.geojson: no such file"):
         read_track(tmp_path / "nope.geojson", UTM)
     (tmp_path / "bad.geojson").write_text("{not json")
-    with pytest.raises(InputError, match="bad.geojson: not a readable GeoJSON"):
+    with pytest.raises(InputError, match="bad.geojson: not a GeoJSON file: invalid JSON"):
         read_track(tmp_path / "bad.geojson", UTM)
     pt = _write(tmp_path / "pt.geojson", {"type": "Point", "coordinates": ll[0]})
     with pytest.raises(InputError, match="pt.geojson: no LineString"):

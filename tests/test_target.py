@@ -205,10 +205,15 @@ def test_bad_track_files(tmp_path):
     with pytest.raises(InputError, match="bad.geojson: not a GeoJSON file: invalid JSON"):
         read_track(tmp_path / "bad.geojson", UTM)
     pt = _write(tmp_path / "pt.geojson", {"type": "Point", "coordinates": ll[0]})
-    with pytest.raises(InputError, match="pt.geojson: no LineString"):
+    with pytest.raises(
+        InputError,
+        match=r"pt.geojson: type: expected one of .*'LineString', got a string \('Point'\)",
+    ):
         read_track(pt, UTM)
     one = _write(tmp_path / "one.geojson", {"type": "LineString", "coordinates": ll[:1]})
-    with pytest.raises(InputError, match="fewer than two points"):
+    with pytest.raises(
+        InputError, match="one.geojson: coordinates: expected at least 2 items, got 1"
+    ):
         read_track(one, UTM)
     back = _write(tmp_path / "back.geojson", {"type": "Feature", "properties": {"times_s": [5, 5]},
                                                "geometry": line})  # fmt: skip
@@ -225,7 +230,9 @@ def test_bad_track_files(tmp_path):
         read_track(_write(tmp_path / "ok.geojson", line), UTM, speed_mps=-1.0)
     words = {"type": "Feature", "geometry": line, "properties": {"times_s": ["a", "b"]}}
     words = _write(tmp_path / "words.geojson", words)
-    with pytest.raises(InputError, match="words.geojson: times_s is not a list of seconds"):
+    with pytest.raises(
+        InputError, match=r"words.geojson: properties.times_s\[0\]: expected a number, got a string"
+    ):
         read_track(words, UTM)
     still = _write(tmp_path / "still.geojson", {"type": "LineString", "coordinates": [ll[0]] * 3})
     with pytest.raises(InputError, match="still.geojson: every track point is the same"):

@@ -15,9 +15,9 @@ from geotrack_cli.console import echo_json, quiet_option
 from geotrack_cli.map_options import load_world, world_options
 from geotrack_cli.options import json_option, out_option
 
-from geotrack.export.world_mesh import FORMATS, FRAMES, write_world_mesh
+from geotrack.export.world_mesh import FORMATS, FRAMES, mesh_outputs, write_world_mesh
 from geotrack.io.mesh_files import sidecar_path
-from geotrack.outputs import check_not_inputs, listing
+from geotrack.outputs import listing
 from geotrack.world.source import WorldSource
 
 if TYPE_CHECKING:
@@ -44,7 +44,7 @@ def mesh(map_source: WorldSource, out: Path, frame: Frame, as_json: bool) -> Non
     """Export the buildings and terrain as a triangle mesh for a 3-D viewer or GIS."""
     sidecar = sidecar_path(out)
     inputs = map_source.file_paths()
-    check_not_inputs([out, sidecar], inputs)  # before the (long) load
+    mesh_outputs(out, inputs).check()  # before the (long) load
     world, _ = load_world(map_source)
     path = write_world_mesh(world, out, frame=frame, inputs=inputs)
     summary = {

@@ -44,6 +44,7 @@ from geotrack.errors import InputError
 from geotrack.export.plan_inputs import PlanInputs
 from geotrack.export.plan_json import read_plan_documents
 from geotrack.limits import MAX_ALTITUDE_M, MAX_N_THETA, MAX_TARGET_HEIGHT_M
+from geotrack.maps.files import map_outputs
 from geotrack.maps.orbits import MapOrbit, map_summary_lines
 from geotrack.maps.raster import MapGrid, Method, Mode
 from geotrack.maps.steps import MapSteps, read_tracks_inputs
@@ -192,7 +193,8 @@ def timing_parts(summary: dict) -> str:
 )
 @out_option(
     file=True,
-    help="Output GeoTIFF (.tif); a .png preview is written beside it. A city-wide map is a "
+    help="Output GeoTIFF (.tif); its preview OUT.png (e.g. map.tif.png) is written beside it. "
+    "A city-wide map is a "
     "COG; its finished tiles wait in OUT.parts/ and are reused by a rerun after an interruption.",
 )
 @click.option(
@@ -270,9 +272,9 @@ def visibility(
         map_source = recorded.checked(str(tracks))
     files = map_source.file_paths()
     inputs = {**files, "plan": list(plan_files), "tracks": tracks, "basemap": basemap}
-    check_not_inputs(
-        [out, out.with_suffix(".png"), *([out.with_suffix(".html")] if html else [])], inputs
-    )  # before the (long) load
+    map_outputs(out, inputs).check()  # before the (long) load
+    if html:
+        check_not_inputs([out.with_suffix(".html")], inputs)
     timings = {"start-up": seconds_since_start()}
     loading = time.perf_counter()
     world, _ = load_world(map_source)

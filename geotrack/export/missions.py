@@ -72,7 +72,7 @@ import numpy as np
 import shapely
 from numpy.typing import ArrayLike
 
-from geotrack.errors import InputError
+from geotrack.errors import InputError, fmt_number
 from geotrack.export.waypoint_loops import WaypointLoop, waypoint_loop
 from geotrack.limits import MAX_ALTITUDE_M, check_choice, check_number
 from geotrack.orbit import MIN_SEPARATION_M  # UAVs at one altitude closer are warned about
@@ -421,11 +421,14 @@ def _checked_home(plan: Plan, world: World, lonlat: tuple[float, float]) -> np.n
     on_map = b[0] <= xy[0] <= b[2] and b[1] <= xy[1] <= b[3]
     if not on_map or not np.isfinite(world.ground_z(x, y)).all():
         raise InputError(f"{where} is outside the map", params=("home_lonlat",))
-    if world.inside_building(x, y).any():
-        raise InputError(f"{where} is inside a building", params=("home_lonlat",))
     zones = _no_fly(plan)
-    if zones is not None and shapely.intersects_xy(zones, xy[0], xy[1]):
-        raise InputError(f"{where} is inside a no-fly zone", params=("home_lonlat",))
+    in_zone = zones is not None and bool(shapely.intersects_xy(zones, xy[0], xy[1]))
+    in_building = bool(world.inside_building(x, y).any())
+    if in_zone:
+        also = " (and inside a building)" if in_building else ""
+        raise InputError(f"{where} is inside a no-fly zone{also}", params=("home_lonlat",))
+    if in_building:
+        raise InputError(f"{where} is inside a building", params=("home_lonlat",))
     return xy
 
 
@@ -512,6 +515,15 @@ def plan_missions(plan: Plan, world: World, config: MissionConfig | None = None)
     home_ground = ground if with_dem else 0.0
     steps = config.altitude_step_m * np.arange(plan.n_uavs)
     altitudes_amsl = plan.altitude_m + steps  # z of the World (0 = ground without a DEM)
+    centre_ground = float(np.asarray(world.ground_z(*np.asarray(plan.centre_xy, float)), float))
+    top = float(altitudes_amsl[-1]) - (centre_ground if np.isfinite(centre_ground) else 0.0)
+    if top > MAX_ALTITUDE_M:
+        raise InputError(
+            f"altitude_step_m {fmt_number(config.altitude_step_m)} puts UAV {plan.n_uavs - 1} "
+            f"{fmt_number(top, 0)} m above the ground at the orbit centre, more than "
+            f"{fmt_number(MAX_ALTITUDE_M)} m; give a smaller step",
+            params=("altitude_step_m",),
+        )
     entries = plan.loop.uav_positions(0.0)[:, :2]
     entry_lonlat = _lonlat(world, entries)
     centre_lonlat = _lonlat(world, np.asarray(plan.centre_xy, float)[None])[0]

@@ -17,10 +17,12 @@ Where to place it: every file gets a sidecar ``<stem>.georef.json``
 WKT, origin in the CRS and in lon/lat, frame, axes, units, counts); PLY and
 OBJ also carry the CRS and origin in their header comments.
 
-Writers: PLY through :func:`open3d.io.write_triangle_mesh` (binary, double
-vertices). OBJ and GLB are written here: Open3D's OBJ writer keeps six
-significant digits (0.5 m steps at UTM northings) and its GLB writer emits
-16-bit indices with wrong accessor bounds that glTF readers reject.
+Writers: all three are written here. PLY in the layout of Open3D's writer
+(binary, double vertices, 8-bit colours), so that a failed write (a full disk)
+is one Python error rather than a line per vertex from Open3D's RPly; Open3D's
+OBJ writer keeps six significant digits (0.5 m steps at UTM northings) and its
+GLB writer emits 16-bit indices with wrong accessor bounds that glTF readers
+reject.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ import numpy as np
 from geotrack.crs import crs_label
 from geotrack.errors import InputError
 from geotrack.io.mesh_files import sidecar_path
-from geotrack.outputs import Inputs, output_files, with_world_sources
+from geotrack.outputs import Inputs, OutputFiles, with_world_sources
 from geotrack.outputs.atomic import write_json
 
 if TYPE_CHECKING:
@@ -210,25 +212,55 @@ def write_world_mesh(
             _write_glb(tmp, vertices @ GLTF_AXES.T, triangles, colours, meta)
 
     sidecar = sidecar_path(target)
-    with output_files([target, sidecar], inputs=with_world_sources(inputs, world)) as files:
+    with mesh_outputs(target, with_world_sources(inputs, world)) as files:
         files.write({target: write_mesh, sidecar: lambda p: write_json(p, meta)})
     return target
 
 
-def _write_ply(path: Path, vertices, triangles, colours, comments: list[str]) -> None:
-    import open3d as o3d  # imported here: the other formats (and `--help`) do without it
+def mesh_outputs(path: str | os.PathLike, inputs: Inputs | None = None) -> OutputFiles:
+    """The outputs of a mesh file ``path``: it and its sidecar (not entered; its
+    :meth:`~geotrack.outputs.OutputFiles.check` refuses collisions before any work)."""
+    target = Path(path)
+    owned = {sidecar_path(target): lambda p: is_sidecar_of(p, target.name)}
+    return OutputFiles([target, sidecar_path(target)], inputs=inputs, owned=owned)
 
-    mesh = o3d.geometry.TriangleMesh(
-        o3d.utility.Vector3dVector(vertices), o3d.utility.Vector3iVector(triangles)
+
+def is_sidecar_of(path: str | os.PathLike, name: str) -> bool:
+    """Whether the file at ``path`` is the sidecar geotrack wrote for the mesh file ``name``
+    (:func:`georeference`'s document: ``file`` is ``name``; ``crs_wkt``, ``placement``)."""
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return (
+        isinstance(doc, dict) and doc.get("file") == name and {"crs_wkt", "placement"} <= set(doc)
     )
-    mesh.vertex_colors = o3d.utility.Vector3dVector(colours)
-    if not o3d.io.write_triangle_mesh(str(path), mesh, write_triangle_uvs=False):
-        raise OSError(f"{path}: Open3D could not write the mesh")
-    data = path.read_bytes()
-    end = data.index(b"end_header\n")
-    header = data[:end].decode("ascii").splitlines(keepends=True)
-    extra = "".join(f"comment {c}\n" for c in comments)
-    path.write_bytes(("".join(header[:2]) + extra + "".join(header[2:])).encode() + data[end:])
+
+
+def _write_ply(path: Path, vertices, triangles, colours, comments: list[str]) -> None:
+    """A binary little-endian PLY: double vertices, 8-bit colours, uint32 triangles (the
+    layout Open3D writes; written here so that a failed write is one Python error)."""
+    header = [
+        "ply",
+        "format binary_little_endian 1.0",
+        *(f"comment {c}" for c in comments),
+        f"element vertex {len(vertices)}",
+        *(f"property double {axis}" for axis in "xyz"),
+        *(f"property uchar {band}" for band in ("red", "green", "blue")),
+        f"element face {len(triangles)}",
+        "property list uchar uint vertex_indices",
+        "end_header",
+    ]
+    vertex = np.empty(len(vertices), dtype=[("xyz", "<f8", 3), ("rgb", "u1", 3)])
+    vertex["xyz"] = vertices
+    vertex["rgb"] = np.clip(np.round(np.asarray(colours) * 255.0), 0, 255)
+    face = np.empty(len(triangles), dtype=[("n", "u1"), ("v", "<u4", 3)])
+    face["n"] = 3
+    face["v"] = triangles
+    with open(path, "wb") as f:
+        f.write(("\n".join(header) + "\n").encode("ascii"))
+        f.write(vertex.tobytes())
+        f.write(face.tobytes())
 
 
 def _write_obj(path: Path, vertices, triangles, colours, comments: list[str]) -> None:

@@ -19,7 +19,7 @@ import numpy as np
 
 from geotrack.config import PlanConfig, UnknownPolicy
 from geotrack.crs import LONLAT, bbox_in_crs
-from geotrack.errors import InputError
+from geotrack.errors import InputError, fmt_number
 from geotrack.export.plan_json import loop_in_world, plan_sensor
 from geotrack.limits import MAX_ALTITUDE_M, check_number
 from geotrack.maps.raster import HasSeenOptions
@@ -90,6 +90,12 @@ class OrbitChanges(TypedDict, total=False):
     unknown: UnknownPolicy | None
 
 
+def _given(changes: OrbitChanges) -> dict[str, Any]:
+    """The values of ``changes`` that are given (not ``None``): they are applied together
+    with the orbit, so that its checks (UAVs against waypoints) see the values it will have."""
+    return {k: v for k, v in changes.items() if v is not None}
+
+
 @dataclass(frozen=True)
 class MapOrbit(HasSeenOptions, MapExtent):
     """An orbit to map, with the parameters of its lines of sight.
@@ -118,6 +124,14 @@ class MapOrbit(HasSeenOptions, MapExtent):
     target_height_m: float = _DEFAULTS.target_height_m
     sensor: Sensor = _DEFAULTS.sensor
     unknown: UnknownPolicy = _DEFAULTS.unknown
+
+    def __post_init__(self) -> None:
+        if self.orbit.n_uavs > self.n_theta:
+            raise InputError(
+                f"n_uavs {self.orbit.n_uavs} is more than the n_theta {self.n_theta} waypoints "
+                "of the orbit (UAVs would share waypoints); give fewer UAVs or more waypoints",
+                params=("n_uavs", "n_theta"),
+            )
 
     @classmethod
     def from_plan(
@@ -161,8 +175,9 @@ class MapOrbit(HasSeenOptions, MapExtent):
             planned_unknown = (doc.get("config") or {}).get("unknown", "open")
         except (AttributeError, KeyError, TypeError, ValueError) as exc:
             raise InputError(f"{name}: orbit values are not numbers ({exc})") from None
-        planned = cls(orbit, target, planned_n, planned_height, planned_sensor, planned_unknown)
-        return planned.changed(**changes)
+        planned = {"n_theta": planned_n, "target_height_m": planned_height,
+                   "sensor": planned_sensor, "unknown": planned_unknown}  # fmt: skip
+        return cls(orbit, target, **(planned | _given(changes)))
 
     @classmethod
     def of_plan(cls, plan: Plan, *, n_theta: int | None = None) -> MapOrbit:
@@ -255,7 +270,7 @@ class MapOrbit(HasSeenOptions, MapExtent):
             raise InputError(f"centre {lon},{lat} is outside the DEM", params=("centre",))
         altitude = altitude_amsl(world, centre, altitude_m, altitude_ref)
         orbit = Orbit(centre, radius_m, altitude, np.radians(deg))
-        return cls(orbit, centre).changed(**changes)
+        return cls(orbit, centre, **_given(changes))
 
     def changed(self, **changes: Unpack[OrbitChanges]) -> MapOrbit:
         """This orbit with the line-of-sight values of ``changes`` that are not ``None``.
@@ -266,8 +281,7 @@ class MapOrbit(HasSeenOptions, MapExtent):
         >>> o.changed(n_theta=36, sensor=None).n_theta, o.changed(sensor=None).sensor == o.sensor
         (36, True)
         """
-        kept: dict[str, Any] = {k: v for k, v in changes.items() if v is not None}
-        return replace(self, **kept)
+        return replace(self, **_given(changes))
 
     @property
     def half_side_m(self) -> float:
@@ -334,7 +348,16 @@ def map_extent(
         Extent (m).
     """
     if area_lonlat is not None:
-        return bbox_in_crs(area_lonlat, LONLAT, world.crs)
+        box = bbox_in_crs(area_lonlat, LONLAT, world.crs)
+        xmin, ymin, xmax, ymax = world.bounds
+        if box[2] < xmin or box[0] > xmax or box[3] < ymin or box[1] > ymax:
+            w, s, e, n = bbox_in_crs(world.bounds, world.crs, LONLAT)
+            raise InputError(
+                f"area {','.join(fmt_number(v) for v in area_lonlat)} does not overlap the map "
+                f"(lon {w:.6f} .. {e:.6f}, lat {s:.6f} .. {n:.6f})",
+                params=("area",),
+            )
+        return box
     half = float(half_side_m)
     x, y = (float(v) for v in centre_xy)
     return (x - half, y - half, x + half, y + half)

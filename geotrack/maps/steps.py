@@ -38,9 +38,10 @@ from rasterio.transform import array_bounds
 from geotrack.config import PlanConfig, UnknownPolicy
 from geotrack.errors import GeotrackWarning, InputError
 from geotrack.io.basemap import read_basemap
+from geotrack.limits import check_memory, memory_budget
 from geotrack.maps.orbits import MapExtent, MapOrbit, sensor_tags
 from geotrack.maps.preview import PreviewMarks
-from geotrack.maps.raster import HasSeenOptions, SeenOptions
+from geotrack.maps.raster import BYTES_PER_POSITION, HasSeenOptions, SeenOptions
 from geotrack.orbit import Orbit
 from geotrack.planner.result import Plan
 from geotrack.planner.shapes import Loop, as_loop
@@ -80,6 +81,12 @@ def fleet_waypoints(orbits: Sequence[MapOrbit]) -> NDArray[np.float64]:
             "a fleet's map needs the same n_theta for every orbit",
             params=("n_theta",),
         )
+    n_positions = counts[0] * sum(o.orbit.n_uavs for o in orbits)
+    check_memory(
+        n_positions * BYTES_PER_POSITION,
+        f"a map from {n_positions:,} UAV positions (waypoints x UAVs)",
+        f"at most {memory_budget() // BYTES_PER_POSITION:,} positions fit",
+    )
     return np.concatenate([o.orbit.waypoints(o.n_theta) for o in orbits], axis=1)
 
 

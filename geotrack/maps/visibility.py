@@ -29,16 +29,16 @@ from __future__ import annotations
 import json
 import os
 import time
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from affine import Affine
 
 from geotrack.errors import InputError
+from geotrack.io.basemap import check_basemap
 from geotrack.limits import check_memory, memory_budget
 from geotrack.maps import tiled as tiled_maps
-from geotrack.maps.files import write_visibility_geotiff
+from geotrack.maps.files import preview_path, write_visibility_geotiff
 from geotrack.maps.orbits import map_summary
 from geotrack.maps.raster import (
     BYTES_PER_CELL,
@@ -47,6 +47,7 @@ from geotrack.maps.raster import (
     Method,
     Mode,
     cell_values,
+    check_map_size,
 )
 from geotrack.maps.steps import MapSteps
 from geotrack.orbit import Orbit
@@ -100,6 +101,7 @@ def visibility_map(
         f"at most {memory_budget() // BYTES_PER_CELL:,} cells fit: use a coarser resolution "
         "or a smaller area",
     )
+    check_map_size(len(x) * len(y), int(np.prod(np.shape(steps.waypoints)[:2])))
     values = cell_values(
         world, x, y, np.asarray(steps.waypoints, dtype=float), steps.seen, **options
     )
@@ -173,8 +175,13 @@ def write_visibility_map(
     tags = {**steps.tags, **steps.step_tags()}
     if world.source is not None:  # the map's inputs, as plan.json records them
         tags["inputs"] = json.dumps(world.source.inputs_document())
+    tiled = grid.n_cells > tiled_maps.TILED_MIN_CELLS
+    held = tiled_maps.TILE_CELLS**2 if tiled else None
+    check_map_size(grid.n_cells, int(np.prod(np.shape(steps.waypoints)[:2])), held)
+    if basemap is not None:
+        check_basemap(basemap, world.crs, grid.area)  # before the (long) map
     start = time.perf_counter()
-    if grid.n_cells > tiled_maps.TILED_MIN_CELLS:
+    if tiled:
         if world.source is None:
             raise InputError("a city-wide (tiled) map needs a World built from files")
         result = tiled_maps.tiled_map(
@@ -207,7 +214,7 @@ def write_visibility_map(
     )  # fmt: skip
     return {
         "tif": str(path),
-        "png": str(Path(path).with_suffix(".png")),
+        "png": str(preview_path(path)),
         **map_summary(values),
         "method": info["method"],
         "pairs": info["pairs"],

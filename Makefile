@@ -87,13 +87,13 @@ system-deps:
 	fi
 
 # README_OUTPUTS: what the README's (and docs/') example commands write (tests/test_readme.py).
-README_OUTPUTS := city.glb city.georef.json demo-ardupilot demo-auto demo-plan demo-plan-again \
-	demo-report eval-berlin fleet.tif fleet.png fleet.html mc-20 \
-	mc-1000 mc-ext mission.tif mission.png mission.html my-evaluation \
-	my-map.tif my-map.png my-plan nyc nyc-again nyc-seed7 \
-	nyc.tif nyc.png sim sim-roads sim-short sim-track \
-	sim.tif sim.png visibility.tif visibility.png visibility.html berlin \
-	berlin-mesh trees two-targets convoy
+README_OUTPUTS := city.glb city.glb.json demo-ardupilot demo-auto demo-plan demo-plan-again \
+	demo-report eval-berlin fleet.tif fleet.tif.png fleet.html mc-20 \
+	mc-1000 mc-ext mission.tif mission.tif.png mission.html my-evaluation \
+	my-map.tif my-map.tif.png my-plan nyc nyc-again nyc-seed7 \
+	nyc.tif nyc.tif.png sim sim-roads sim-short sim-track \
+	sim.tif sim.tif.png visibility.tif visibility.tif.png visibility.html berlin \
+	berlin-mesh trees two-targets convoy geotrack-live
 
 clean:
 	rm -rf .pytest_cache .ruff_cache .mypy_cache .hypothesis build dist *.egg-info geotrack-demo geotrack-live

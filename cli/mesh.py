@@ -28,7 +28,8 @@ if TYPE_CHECKING:
 @world_options
 @out_option(
     file=True,
-    help=f"Output mesh ({', '.join(FORMATS)}); a <stem>.georef.json sidecar is written beside it.",
+    help=f"Output mesh ({', '.join(FORMATS)}); a <file>.json sidecar (e.g. city.glb.json) "
+    "is written beside it.",
 )
 @click.option(
     "--frame",

@@ -116,7 +116,7 @@ def test_simulate_into_the_folder_of_its_input_is_refused(
 
 
 def test_mesh_whose_sidecar_is_the_input_is_refused(tmp_path: Path) -> None:
-    sidecar = write_box_city(tmp_path, BOXES, name="city.georef.json")
+    sidecar = write_box_city(tmp_path, BOXES, name="city.obj.json")
     before = digests(sidecar)
     line = one_error_line(run("mesh", "--buildings", sidecar, "--out", tmp_path / "city.obj"))
     assert line == (

@@ -38,7 +38,7 @@ def world(tmp_path_factory) -> World:
 
 
 def sidecar(path: Path) -> dict:
-    return json.loads(path.with_name(path.stem + ".georef.json").read_text())
+    return json.loads(path.with_name(path.name + ".json").read_text())
 
 
 @pytest.mark.parametrize("suffix", [".ply", ".obj", ".glb"])
@@ -50,7 +50,7 @@ def test_file_has_the_worlds_triangles(tmp_path: Path, world: World, suffix: str
     assert meta["crs"] == "EPSG:32633" and meta["frame"] == "local"
     assert meta["n_triangles"] == world.n_triangles
     np.testing.assert_array_equal(meta["origin"], world.origin)
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([path.name, "city.georef.json"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([path.name, path.name + ".json"])
     for key, given in world.source.file_paths().items():  # the map it was made of
         digest = hashlib.sha256(Path(given).read_bytes()).hexdigest()
         assert meta["inputs"]["files"][key]["sha256"] == digest
@@ -160,7 +160,7 @@ def test_cli_mesh_writes_the_world(tmp_path: Path) -> None:
     with pytest.MonkeyPatch.context() as mp:  # the one listing of outputs (issue 25)
         mp.chdir(tmp_path)
         text = CliRunner().invoke(cli, ["mesh", "--buildings", str(city), "--out", "out/city.ply"])
-    assert text.output.splitlines()[-1] == "wrote    out/city.ply, out/city.georef.json"
+    assert text.output.splitlines()[-1] == "wrote    out/city.ply, out/city.ply.json"
     bad = CliRunner().invoke(
         cli, ["mesh", "--buildings", str(city), "--out", str(tmp_path / "c.stl")]
     )

@@ -177,16 +177,14 @@ def test_mesh_bad_input(tmp_path):
         World.from_files(meshes=[path], mesh_origin=(500000.0, 4500000.0))
     bad = tmp_path / "bad.glb"
     bad.write_bytes(b"glTF not really")
-    (tmp_path / "bad.georef.json").write_text(
-        json.dumps({"crs": "EPSG:32633", "origin": [0, 0, 0]})
-    )
+    (tmp_path / "bad.glb.json").write_text(json.dumps({"crs": "EPSG:32633", "origin": [0, 0, 0]}))
     with pytest.raises(InputError, match=r"bad\.glb: not a mesh trimesh can read"):
         World.from_files(meshes=[bad])
-    (tmp_path / "box.obj.json").write_text("{broken")  # the name before issue 25, still read
+    (tmp_path / "box.obj.json").write_text("{broken")
     with pytest.raises(InputError, match=r"box\.obj\.json: not a mesh georeference sidecar"):
         World.from_files(meshes=[path])
-    (tmp_path / "box.georef.json").write_text("{}")  # today's name comes first
-    with pytest.raises(InputError, match=r"box\.georef\.json: not a mesh georeference sidecar"):
+    (tmp_path / "box.obj.json").write_text("{}")
+    with pytest.raises(InputError, match=r"box\.obj\.json: crs: missing"):
         World.from_files(meshes=[path])
     with pytest.raises(InputError, match="unknown mesh format"):
         World.from_files(meshes=[tmp_path / "box.obj.json"], mesh_origin=(13.4, 52.5))

@@ -92,20 +92,20 @@ def test_the_first_example_runs_verbatim(title: str, tmp_path: Path) -> None:
 
 def readme_outputs() -> set[str]:
     """Every output a README command or Python example names (``--out X``, ``"my-..."``),
-    with what single files write beside them (``X.png`` of a map, ``X.georef.json`` of a
+    with what single files write beside them (``X.tif.png`` of a map, ``X.glb.json`` of a
     mesh)."""
     text = README.read_text(encoding="utf-8")
     outs = set(re.findall(r"--out ([\w./-]+)", text)) - {"DIR"}
     outs |= set(re.findall(r'"(my-[\w.-]+)"', text))
     outs = {o.rstrip("/") for o in outs}
-    beside = {str(Path(o).with_suffix(".png")) for o in outs if o.endswith(".tif")}
-    beside |= {str(Path(o).with_suffix(".georef.json")) for o in outs if o.endswith(".glb")}
+    beside = {o + ".png" for o in outs if o.endswith(".tif")}
+    beside |= {o + ".json" for o in outs if o.endswith(".glb")}
     return outs | beside
 
 
 def test_the_readme_outputs_are_ignored_by_git_and_removed_by_make_clean() -> None:
     outs = sorted(readme_outputs())
-    assert {"sim", "city.glb", "city.georef.json", "mc-1000", "demo-plan", "my-plan"} <= set(outs)
+    assert {"sim", "city.glb", "city.glb.json", "mc-1000", "demo-plan", "my-plan"} <= set(outs)
     if shutil.which("git") and (REPO_ROOT / ".git").exists():
         check = subprocess.run(["git", "check-ignore", "--no-index", *outs], cwd=REPO_ROOT,
                                capture_output=True, text=True)  # fmt: skip

@@ -12,7 +12,7 @@ float32 viewers keep centimetres. ``frame="absolute"`` writes CRS coordinates
 ``.glb`` is always local and, following glTF's convention (+Y up), its axes
 are ``(east, up, -north)``.
 
-Where to place it: every file gets a sidecar ``<stem>.georef.json``
+Where to place it: every file gets a sidecar ``<file>.json``
 (:func:`geotrack.io.mesh_files.sidecar_path`; CRS as EPSG and
 WKT, origin in the CRS and in lon/lat, frame, axes, units, counts); PLY and
 OBJ also carry the CRS and origin in their header comments.
@@ -161,7 +161,7 @@ def georeference(world: World, path: str | os.PathLike, frame: Frame, n_vertices
 def write_world_mesh(
     world: World, path: str | os.PathLike, *, frame: Frame = "local", inputs: Inputs | None = None
 ) -> Path:
-    """Write the World's mesh to ``.ply`` / ``.obj`` / ``.glb`` and its ``<stem>.georef.json``.
+    """Write the World's mesh to ``.ply`` / ``.obj`` / ``.glb`` and its ``<file>.json``.
 
     Parameters
     ----------
@@ -194,7 +194,7 @@ def write_world_mesh(
     if suffix == ".glb" and frame == "absolute":
         raise InputError(
             f"{target}: glTF stores float32, too coarse for absolute CRS coordinates; "
-            "use the local frame (the origin is in the .georef.json sidecar)"
+            "use the local frame (the origin is in the .json sidecar)"
         )
     vertices, triangles, colours = world_mesh(world, frame=frame)
     meta = georeference(world, target, frame, len(vertices))

@@ -14,7 +14,7 @@ Georeference, in order of precedence:
    east-north-up frame at that point (an azimuthal equidistant projection
    centred there, heights added to ``Z``; Earth curvature, 8 cm at 1 km, is
    ignored);
-3. the ``<stem>.georef.json`` sidecar that ``geotrack mesh`` writes (CRS, origin,
+3. the ``<file>.json`` sidecar that ``geotrack mesh`` writes (CRS, origin,
    frame, axes; :func:`sidecar_path`; ``<file>.json``, its name before issue 25,
    is read too).
 
@@ -48,6 +48,7 @@ from geotrack.io.layers import ObstacleLayer
 from geotrack.io.report import LoadReport
 from geotrack.io.schema import Arr, Invalid, Num, Obj, Path_, Str, load_json, validate
 from geotrack.io.terrain import Terrain, grid_axes
+from geotrack.outputs.files import side_path
 
 MESH_SUFFIXES = (".obj", ".ply", ".glb", ".gltf")
 #: Spacing (m) of the grid on which the ground under a mesh is found (coarser when the
@@ -112,15 +113,16 @@ class Georeference:
 
 
 def sidecar_path(path: str | os.PathLike) -> Path:
-    """The georeference sidecar of a mesh file: ``<stem>.georef.json`` beside it.
+    """The georeference sidecar of a mesh file: ``<file>.json`` beside it
+    (:func:`~geotrack.outputs.side_path`: ``city.obj`` and ``city.glb`` in one folder
+    never share one).
 
     Examples
     --------
     >>> sidecar_path("out/city.glb").as_posix()
-    'out/city.georef.json'
+    'out/city.glb.json'
     """
-    p = Path(path)
-    return p.with_name(f"{p.stem}.georef.json")
+    return side_path(path, ".json")
 
 
 def georeference(
@@ -169,9 +171,6 @@ def georeference(
         enu = CRS.from_proj4(f"+proj=aeqd +lat_0={y} +lon_0={x} +datum=WGS84 +units=m")
         return Georeference(enu, np.array([0.0, 0.0, z]), up or default_up, "east-north-up")
     sidecar = sidecar_path(path)
-    legacy = path.with_name(path.name + ".json")  # the name geotrack wrote before issue 25
-    if not sidecar.is_file() and legacy.is_file():
-        sidecar = legacy
     if not sidecar.is_file():
         raise InputError(
             f"{path}: mesh has no georeference: no {sidecar.name} sidecar; give its CRS and "

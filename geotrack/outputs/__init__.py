@@ -14,7 +14,7 @@ Output folders (:class:`OutputFolder`: ``plan``, ``demo``, ``simulate``,
     was: no staging folder, no new empty folder.
 
 Single files (:class:`OutputFiles`: ``visibility --out x.tif`` and its
-``.png``, ``mesh --out city.glb`` and its ``city.georef.json``)
+``x.tif.png``, ``mesh --out city.glb`` and its ``city.glb.json``)
     Each file is written to a temporary name beside it; the set is renamed
     into place once all are written (one rename per file: an interruption
     between two renames can leave one new file beside one old one, never a

@@ -168,8 +168,11 @@ def world_options(command: Callable) -> Callable:
 
 
 def _lonlat_target(options: dict[str, Any]) -> tuple[float, float] | None:
-    """A command's ``--target`` as (lon, lat) when it is lon/lat text, else None."""
+    """A command's ``--target`` as (lon, lat) when it is one lon/lat text, else None (``plan``'s
+    repeatable ``--target`` given once counts as one; several read the rasters whole)."""
     target = options.get("target")
+    if isinstance(target, tuple) and len(target) == 1:
+        target = target[0]
     if not isinstance(target, str) or options.get("target_crs"):
         return None
     try:

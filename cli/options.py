@@ -23,7 +23,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import click
 from geotrack_cli.params import finite, parse_coordinates
@@ -96,14 +96,16 @@ def out_option(
     optional : bool
         Without a default, ``--out`` may be left out (``out`` is then None).
     """
+    # no ``default=None``: click 8.3+ takes an explicit None as a default, and a required
+    # option with a default is never missing
+    defaults: dict[str, Any] = {} if default is None else {"default": default, "show_default": True}
     return click.option(
         "--out",
         "out",
         type=click.Path(file_okay=file, dir_okay=not file, path_type=Path),
-        default=default,
         required=default is None and not optional,
-        show_default=default is not None,
         help=help or "Output folder (created if missing; its content is replaced as a whole).",
+        **defaults,
     )
 
 

@@ -487,3 +487,12 @@ def test_a_plan_file_with_non_finite_values_is_refused_by_visibility(
     line = refused(city, out, "visibility", *map_args(city), "--plan", bad, "--around", "50",
                    "--resolution", "10", "--out", out)  # fmt: skip
     assert "bad.json" in line or "orbit" in line
+
+
+@pytest.mark.parametrize("command", [["visibility", "--centre", "0,0"], ["mesh"]])
+def test_a_single_file_command_without_out_is_a_usage_error(command: list[str], city) -> None:
+    # click takes an explicit default of None as a default: --out was never "missing"
+    # and the command failed later with an internal error (exit 1)
+    result = run(*command, "--buildings", city["buildings"])
+    assert result.exit_code == 2
+    assert "Missing option '--out'" in result.output

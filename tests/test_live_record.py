@@ -18,7 +18,7 @@ from geotrack.closedloop import SimConfig, simulate
 from geotrack.closedloop.setup import default_start, target_motion
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
-from geotrack.live.record import LiveRecord, live_simulation, percentiles
+from geotrack.live.record import LiveRecord, LoggedDecision, live_simulation, percentiles
 from geotrack.sensor import Sensor
 from geotrack.world import World
 
@@ -46,10 +46,11 @@ def logged(run, every: int, fixes_every: int) -> LiveRecord:
     for k in sorted({*range(0, m, fixes_every), m - 1}):
         x, y = run.target_xyz[k, :2]
         record.fixes.append((float(run.times_s[k]), float(x), float(y), True))
-    for t, plan_s, (cx, cy), (ox, oy) in zip(
-        run.replan_times_s, run.plan_time_s, run.centres_xy, run.observed_xy, strict=True
+    for t, plan_s, ref, (ox, oy) in zip(
+        run.replan_times_s, run.plan_time_s, run.references, run.observed_xy, strict=True
     ):
-        record.decisions.append((float(t), float(plan_s), cx, cy, ox, oy))
+        decision = LoggedDecision(float(t), float(plan_s), ref, (float(ox), float(oy)))
+        record.decisions.append(decision)
     return record
 
 

@@ -68,7 +68,7 @@ from geotrack.live.frames import ALT_FRAMES, AltFrame, MapFrame
 from geotrack.live.link import LINK_TIMEOUT_S, HeartbeatWatch, Link, mavlink
 from geotrack.live.loiter import fly_loiter
 from geotrack.live.orders import Order, commands_for, orders_for
-from geotrack.live.record import LiveRecord, live_figures, live_simulation
+from geotrack.live.record import LiveRecord, LoggedDecision, live_figures, live_simulation
 from geotrack.live.safety import Control, ControlRule, SafetyCheck
 from geotrack.live.status import StatusRow, status_lines
 from geotrack.live.targets import (
@@ -668,12 +668,8 @@ class Companion:
         if not isinstance(reference, FlightPath):
             self.orbit = reference
         orders = self._orders(self.clock.now())
-        centre = np.mean([o.centre_xy for o in orders], axis=0)
         ox, oy = (float(v) for v in job.estimate.last_xy)
-        self.record.decisions.append(
-            (job.t_s, job.wall_s, float(centre[0]), float(centre[1]), ox, oy)
-        )
-        self.record.references.append(reference)
+        self.record.decisions.append(LoggedDecision(job.t_s, job.wall_s, reference, (ox, oy)))
         self.events.emit("decision", how=job.how, plan_s=round(job.wall_s, 4),
                          lead_s=round(job.lead_s, 3), t_decided=round(job.t_s, 3),
                          reference="path" if isinstance(reference, FlightPath) else "orbit",

@@ -35,6 +35,28 @@ if TYPE_CHECKING:
     from geotrack.world import World
 
 
+@dataclass(frozen=True)
+class LoggedDecision:
+    """One decision of the live loop.
+
+    Attributes
+    ----------
+    t_s : float
+        Mission time the strategy decided at (s).
+    wall_s : float
+        The strategy's wall time (s).
+    reference : Reference
+        What it chose: an orbit or a flight path.
+    observed_xy : (float, float)
+        The observed target position it started from (m, World CRS).
+    """
+
+    t_s: float
+    wall_s: float
+    reference: Reference
+    observed_xy: tuple[float, float]
+
+
 @dataclass
 class LiveRecord:
     """The run on the mission clock (s; positions m, World CRS, z AMSL).
@@ -47,12 +69,8 @@ class LiveRecord:
         Each vehicle's reported positions.
     fixes : list of (t, x, y, seen)
         The target's fixes (seen or not).
-    decisions : list of (t, plan_wall_s, cx, cy, ox, oy)
-        Each decision: its time, the strategy's wall time, the reference's centre
-        (an orbit's, or the fleet's next guided points' mean) and the observed
-        target position it started from.
-    references : list of Reference
-        What each decision chose (an orbit or a flight path), as the loop logs it.
+    decisions : list of LoggedDecision
+        Each decision the strategy made, in order.
     latency_s : list of float
         Wall seconds from the last fix in to each decision's first command out.
     failures : int
@@ -62,8 +80,7 @@ class LiveRecord:
     n_vehicles: int
     positions: list[list[tuple[float, float, float, float]]] = field(default_factory=list)
     fixes: list[tuple[float, float, float, bool]] = field(default_factory=list)
-    decisions: list[tuple[float, float, float, float, float, float]] = field(default_factory=list)
-    references: list[Reference] = field(default_factory=list)
+    decisions: list[LoggedDecision] = field(default_factory=list)
     latency_s: list[float] = field(default_factory=list)
     failures: int = 0
 
@@ -143,17 +160,17 @@ def live_simulation(
         distance[i] = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
     draws = np.random.default_rng((plan_config.seed, FOLIAGE_STREAM))
     hits = seen(world, uav, tgt[:, None, :], plan_config.sensor, draws, plan_config.unknown)
-    dec = np.asarray(record.decisions, dtype=float).reshape(-1, 6)
+    dec = record.decisions
     run = StrategyRun(
         strategy=strategy,
         times_s=times,
         target_xyz=tgt,
         uav_xyz=uav,
         seen=hits,
-        replan_times_s=dec[:, 0],
-        plan_time_s=dec[:, 1] if len(dec) else np.zeros(1),
-        references=list(record.references),
-        observed_xy=dec[:, 4:6],
+        replan_times_s=np.array([d.t_s for d in dec], dtype=float),
+        plan_time_s=np.array([d.wall_s for d in dec], dtype=float) if dec else np.zeros(1),
+        references=[d.reference for d in dec],
+        observed_xy=np.array([d.observed_xy for d in dec], dtype=float).reshape(-1, 2),
         distance_m=distance,
         clearance_m=world.clearance(uav.reshape(-1, 3)).reshape(uav.shape[:2]).min(axis=0),
         replan_failures=record.failures,
@@ -213,7 +230,7 @@ def live_figures(record: LiveRecord, counts: dict, mission_s: float, wall_s: flo
         "command_rate_per_mission_s": sent / mission_s if mission_s > 0 else None,
         "command_rate_per_wall_s": sent / wall_s if wall_s > 0 else None,
         "latency_s": percentiles(record.latency_s),
-        "decision_time_s": percentiles([d[1] for d in record.decisions]),
+        "decision_time_s": percentiles([d.wall_s for d in record.decisions]),
         "counts": counts,
         "mission_s": mission_s,
         "wall_s": wall_s,

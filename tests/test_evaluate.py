@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -72,6 +73,18 @@ def client():
     """Two single-threaded worker processes, shared by the tests of this module."""
     with local_cluster(2) as cluster, distributed.Client(cluster) as c:
         yield c
+
+
+def test_a_local_cluster_leaves_the_callers_environment_as_it_was(monkeypatch) -> None:
+    """Dask's nanny writes the workers' pre-spawn variables into the calling process;
+    ``PYTHONWARNINGS=ignore`` there would silence every later subprocess's warnings."""
+    monkeypatch.delenv("PYTHONWARNINGS", raising=False)
+    before = dict(os.environ)
+    with local_cluster(1) as cluster, distributed.Client(cluster) as c:
+        workers_setting = c.submit(lambda: os.environ.get("PYTHONWARNINGS")).result()
+        assert workers_setting == "ignore"  # the workers stay quiet
+        assert dict(os.environ) == before
+    assert dict(os.environ) == before
 
 
 @pytest.fixture(scope="module")

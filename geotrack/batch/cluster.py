@@ -97,7 +97,11 @@ def local_cluster(n_workers: int | None = None) -> LocalCluster:
     env.pop("MALLOC_TRIM_THRESHOLD_", None)
     env["PYTHONWARNINGS"] = "ignore"
     count = worker_count(n_workers)
-    with dask.config.set({"distributed.nanny.pre-spawn-environ": env}), _workers_ignore_sigint():
+    with (
+        dask.config.set({"distributed.nanny.pre-spawn-environ": env}),
+        _workers_ignore_sigint(),
+        _caller_environment_kept(),
+    ):
         return LocalCluster(
             n_workers=count,
             threads_per_worker=1,
@@ -105,6 +109,19 @@ def local_cluster(n_workers: int | None = None) -> LocalCluster:
             dashboard_address=None,
             silence_logs=logging.CRITICAL,
         )
+
+
+@contextlib.contextmanager
+def _caller_environment_kept() -> Iterator[None]:
+    """Give ``os.environ`` back as it was: Dask's nanny writes the workers' pre-spawn
+    variables (``PYTHONWARNINGS=ignore`` among them) into the *calling* process's
+    environment, where every later subprocess would inherit them and be silenced."""
+    before = dict(os.environ)
+    try:
+        yield
+    finally:
+        os.environ.clear()
+        os.environ.update(before)
 
 
 def open_client(

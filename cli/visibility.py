@@ -38,6 +38,7 @@ from geotrack_cli.options import (
 from geotrack_cli.params import BBOX, LONLAT, finite
 from geotrack_cli.planner_options import changed_sensor, sensor_options
 
+from geotrack.closedloop.tracks_file import read_tracks_file
 from geotrack.config import ALTITUDE_REFS, UNKNOWN_POLICIES, AltitudeRef, UnknownPolicy
 from geotrack.crs import crs_label
 from geotrack.errors import InputError
@@ -47,7 +48,7 @@ from geotrack.limits import MAX_ALTITUDE_M, MAX_N_THETA, MAX_TARGET_HEIGHT_M
 from geotrack.maps.files import map_outputs
 from geotrack.maps.orbits import MapOrbit, map_summary_lines
 from geotrack.maps.raster import MapGrid, Method, Mode
-from geotrack.maps.steps import MapSteps, read_tracks_inputs
+from geotrack.maps.steps import MapSteps
 from geotrack.maps.visibility import write_visibility_map
 from geotrack.outputs import check_not_inputs, listing
 from geotrack.sensor import DEFAULT_SENSOR
@@ -265,11 +266,11 @@ def visibility(
     if named and not map_source.has_map:  # the map files of the (first) plan, checked
         name = str(plan_files[0])
         map_source = PlanInputs.from_document(named[0][0], name).world.checked(name)
-    elif tracks is not None and not map_source.has_map:  # the map the mission was flown over
-        recorded = read_tracks_inputs(tracks)
-        if recorded is None:
+    flown = None if tracks is None else read_tracks_file(tracks)
+    if flown is not None and not map_source.has_map:  # the map the mission was flown over
+        if flown.inputs is None:
             raise InputError(f"{tracks}: records no map (give --buildings / --dem ...)")
-        map_source = recorded.checked(str(tracks))
+        map_source = flown.inputs.checked(str(tracks))
     files = map_source.file_paths()
     inputs = {**files, "plan": list(plan_files), "tracks": tracks, "basemap": basemap}
     map_outputs(out, inputs).check()  # before the (long) load
@@ -278,10 +279,10 @@ def visibility(
     timings = {"start-up": seconds_since_start()}
     loading = time.perf_counter()
     world, _ = load_world(map_source)
-    if tracks is not None:
+    if flown is not None:
         assert strategy is not None
         steps = MapSteps.of_tracks(
-            tracks, world, strategy, target_height_m=target_height,
+            flown, world, strategy, target_height_m=target_height,
             sensor=changed_sensor(DEFAULT_SENSOR, sensor_changes), unknown=unknown,
         )  # fmt: skip
     else:

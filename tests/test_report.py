@@ -15,6 +15,7 @@ from conftest import DEFAULT_ORIGIN, DEMO_CITY, DEMO_DEM, box_world
 from geotrack_cli.main import cli
 
 import geotrack
+from geotrack.closedloop.tracks_file import read_tracks_file
 from geotrack.export.plan_outputs import write_outputs
 from geotrack.export.plan_summary import plan_summary_lines
 from geotrack.outputs import read_manifest, sha256_file
@@ -22,7 +23,7 @@ from geotrack.report import page as page_module
 from geotrack.report.data import report_data
 from geotrack.report.folder import read_output_set
 from geotrack.report.page import SIZE_BUDGET_BYTES, render_page, write_report
-from geotrack.report.tracks import animation, read_flights
+from geotrack.report.tracks import animation
 
 DEMO_TARGET = "-119.05,40.85"
 
@@ -122,7 +123,7 @@ def test_lines_of_sight_against_hand_geometry(tmp_path: Path):
     # 2: high behind it (the line passes x = -10 at 58 m, over the roof)
     uavs = np.array([[[x0 - 30, y0, 100.0]], [[x0 + 40, y0, 10.0]], [[x0 + 40, y0, 200.0]]])
     _write_tracks(tmp_path / "tracks.geojson", world, target, uavs)
-    flights = read_flights(tmp_path / "tracks.geojson")
+    flights = read_tracks_file(tmp_path / "tracks.geojson").flights
     anim = animation(flights, 0.0, world=world)
     assert anim["flights"][0]["seen"] == [[1, 0, 1]]
     assert anim["flights"][0]["uavs"][0][2][2] == 200.0

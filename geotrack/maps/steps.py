@@ -22,12 +22,10 @@ and :func:`~geotrack.maps.visibility.write_visibility_map` writes it.
 
 from __future__ import annotations
 
-import json
 import os
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -35,6 +33,7 @@ from affine import Affine
 from numpy.typing import NDArray
 from rasterio.transform import array_bounds
 
+from geotrack.closedloop.tracks_file import TracksFile, read_tracks_file, world_xyz
 from geotrack.config import PlanConfig, UnknownPolicy
 from geotrack.errors import GeotrackWarning, InputError
 from geotrack.io.basemap import read_basemap
@@ -46,7 +45,6 @@ from geotrack.orbit import Orbit
 from geotrack.planner.result import Plan
 from geotrack.planner.shapes import Loop, as_loop
 from geotrack.sensor import Sensor
-from geotrack.world.source import WorldSource
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -98,8 +96,8 @@ def read_uav_tracks(
     Parameters
     ----------
     path : path-like
-        ``tracks.geojson`` written by ``geotrack simulate`` (EPSG:4326
-        LineStrings with properties ``strategy``, ``vehicle``, ``times_s``).
+        ``tracks.geojson`` written by ``geotrack simulate``
+        (:func:`geotrack.closedloop.tracks_file.read_tracks_file`).
     world : World
         Gives the World CRS the positions are converted into.
     strategy : str
@@ -115,96 +113,22 @@ def read_uav_tracks(
     Raises
     ------
     InputError
-        Missing or malformed file, no UAV of ``strategy``, tracks whose times
-        differ, or non-finite coordinates.
+        As :func:`~geotrack.closedloop.tracks_file.read_tracks_file` and
+        :meth:`~geotrack.closedloop.tracks_file.TracksFile.flight`.
     """
-    p = Path(path)
-    name = str(p)
-    if not p.is_file():
-        raise InputError(f"{name}: tracks file not found")
-    try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-        feats = [
-            f
-            for f in doc["features"]
-            if f["properties"]["strategy"] == strategy
-            and str(f["properties"]["vehicle"]).startswith("uav")
-        ]
-        feats.sort(key=lambda f: int(str(f["properties"]["vehicle"])[3:]))
-        tracks = [np.asarray(f["geometry"]["coordinates"], dtype=float) for f in feats]
-        times = [np.asarray(f["properties"]["times_s"], dtype=float) for f in feats]
-    except (UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
-        raise InputError(f"{name}: not a tracks.geojson of 'geotrack simulate' ({exc})") from None
-    if not feats:
-        have = ", ".join(sorted({str(f["properties"].get("strategy")) for f in doc["features"]}))
-        raise InputError(f"{name}: no UAV track of strategy {strategy!r} (has: {have})")
-    if any(t.ndim != 2 or t.shape[1] != 3 for t in tracks):
-        raise InputError(f"{name}: UAV tracks must be 3-D LineStrings (lon, lat, altitude)")
-    if any(len(t) != len(times[0]) or not np.array_equal(t, times[0]) for t in times) or any(
-        len(c) != len(times[0]) for c in tracks
-    ):
-        raise InputError(f"{name}: the UAV tracks of {strategy!r} do not share their times")
-    coords = np.stack(tracks, axis=1)  # (n_steps, n_uavs, 3)
-    if not np.isfinite(coords).all():
-        raise InputError(f"{name}: non-finite coordinates in the tracks of {strategy!r}")
-    x, y = world.to_local(coords[..., 0], coords[..., 1])
-    return times[0], np.stack([np.asarray(x), np.asarray(y), coords[..., 2]], axis=-1)
+    flight = read_tracks_file(path).flight(strategy)
+    return flight.times_s, world_xyz(world, flight.uavs)
 
 
-def read_target_track(
-    path: str | os.PathLike, world: World, strategy: str
-) -> NDArray[np.float64] | None:
-    """The target's track in a strategy's mission (m, World CRS), or None when the file has
-    none (its ``target`` LineString; the file is checked by :func:`read_uav_tracks`)."""
-    doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    for f in doc.get("features", []):
-        props = f.get("properties") or {}
-        if props.get("strategy") == strategy and props.get("vehicle") == "target":
-            lonlat = np.asarray(f["geometry"]["coordinates"], dtype=float).reshape(-1, 3)
-            x, y = world.to_local(lonlat[:, 0], lonlat[:, 1])
-            return np.column_stack([x, y])
-    return None
-
-
-def read_tracks_inputs(path: str | os.PathLike) -> WorldSource | None:
-    """The map a mission was flown over, as its ``tracks.geojson`` records it (``inputs``).
-
-    Returns
-    -------
-    WorldSource or None
-        None for tracks that record no map (written before geotrack recorded it,
-        or of a World not built from files).
-
-    Raises
-    ------
-    InputError
-        An unreadable file, or a record that is not one (the message names the key).
-    """
-    name = str(path)
-    try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{name}: not a tracks.geojson of 'geotrack simulate' ({exc})") from None
-    rec = doc.get("inputs") if isinstance(doc, dict) else None
-    if rec is None:
-        return None
-    if not isinstance(rec, dict) or not all(
-        isinstance(rec.get(k, {}), dict) for k in ("files", "world")
-    ):
-        raise InputError(f"{name}: inputs must be an object with 'files' and 'world' objects")
-    return WorldSource.from_document(rec.get("files", {}), rec.get("world", {}), name)
-
-
-def warn_if_other_map(path: str | os.PathLike, world: World) -> None:
+def warn_if_other_map(tracks: TracksFile, world: World) -> None:
     """One :class:`~geotrack.errors.GeotrackWarning` when ``world`` is not the map the
-    mission of ``path`` was flown over (:meth:`WorldSource.differences`)."""
-    recorded = read_tracks_inputs(path)
-    if recorded is None or world.source is None:
+    missions of ``tracks`` were flown over (:meth:`~geotrack.world.source.WorldSource.differences`)."""
+    if tracks.inputs is None or world.source is None:
         return
-    changed = recorded.differences(world.source)
+    changed = tracks.inputs.differences(world.source)
     if changed:
         warnings.warn(
-            f"{path}: the mission was flown over other map inputs ({'; '.join(changed)}); "
+            f"{tracks.path}: the mission was flown over other map inputs ({'; '.join(changed)}); "
             "give no map options to map it over its own",
             GeotrackWarning,
             stacklevel=2,
@@ -321,7 +245,7 @@ class MapSteps(HasSeenOptions, MapExtent):
     @classmethod
     def of_tracks(
         cls,
-        path: str | os.PathLike,
+        tracks: str | os.PathLike | TracksFile,
         world: World,
         strategy: str,
         *,
@@ -329,7 +253,8 @@ class MapSteps(HasSeenOptions, MapExtent):
         sensor: Sensor | None = None,
         unknown: UnknownPolicy | None = None,
     ) -> MapSteps:
-        """The UAVs of one strategy of a simulated mission (:func:`read_uav_tracks`).
+        """The UAVs of one strategy of a simulated mission (a ``tracks.geojson`` or the
+        :class:`~geotrack.closedloop.tracks_file.TracksFile` read of it).
 
         The map is centred on the mean UAV position; its default half-side
         reaches the furthest one. Target height default: :class:`PlanConfig`'s.
@@ -341,17 +266,19 @@ class MapSteps(HasSeenOptions, MapExtent):
         InputError
             As :func:`read_uav_tracks`.
         """
-        _, waypoints = read_uav_tracks(path, world, strategy)
-        warn_if_other_map(path, world)
-        target = read_target_track(path, world, strategy)
+        if not isinstance(tracks, TracksFile):
+            tracks = read_tracks_file(tracks)
+        flight = tracks.flight(strategy)
+        waypoints = world_xyz(world, flight.uavs)
+        warn_if_other_map(tracks, world)
         seen = SeenOptions(
             _DEFAULTS.target_height_m if target_height_m is None else target_height_m,
             _DEFAULTS.sensor if sensor is None else sensor,
             _DEFAULTS.unknown if unknown is None else unknown,
         )
-        tags = {"tracks": str(path), "strategy": strategy, "steps": len(waypoints)}
+        tags = {"tracks": str(tracks.path), "strategy": strategy, "steps": len(waypoints)}
         return replace(cls.of_waypoints(waypoints, seen, tags, "time step"),
-                       target_track_xy=target)  # fmt: skip
+                       target_track_xy=world_xyz(world, flight.target)[:, :2])  # fmt: skip
 
     def preview_marks(
         self,

@@ -16,11 +16,13 @@ visibility map's lines (:func:`geotrack.maps.orbits.map_summary_lines`).
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from geotrack.closedloop.summary import simulation_summary_lines
+from geotrack.closedloop.tracks_file import Flight, read_tracks_file
 from geotrack.config import PlanConfig
 from geotrack.experiments.demo import DEMO_JSON
 from geotrack.export.plan_summary import plan_summary_lines
@@ -39,7 +41,7 @@ from geotrack.report.plan_layers import (
 )
 from geotrack.report.scene import make_scene
 from geotrack.report.tables import markdown_blocks
-from geotrack.report.tracks import MAX_FRAMES, Flight, animation, read_flights, tracks_extent
+from geotrack.report.tracks import MAX_FRAMES, animation, tracks_extent
 
 if TYPE_CHECKING:
     from geotrack.io.roads import RoadNetwork
@@ -143,14 +145,14 @@ def _plan_part(
     doc = out.json("plan.json")
     orbits = out.json("orbits.geojson")
     data["headline"] = plan_summary_lines(doc)
-    flights: list[Flight] = []
+    flights: Sequence[Flight] = ()
     if out.kind == "demo":
         demo = out.json(DEMO_JSON)
         data["headline"] += ["", *demo.get("story", [])]
         if demo.get("tracking_summary"):
             data["blocks"] = markdown_blocks(demo["tracking_summary"])
         if out.has("tracks.geojson"):
-            flights = read_flights(out.folder / "tracks.geojson")
+            flights = read_tracks_file(out.folder / "tracks.geojson").flights
     if world is None:  # heights over the ground at the target (the orbit's AGL reference)
         cfg = doc.get("config", {})
         agl = cfg.get("altitude_ref", "agl") == "agl"
@@ -193,7 +195,7 @@ def _tracks_part(
     data: dict, out: OutputSet, world: World | None, basemap: str | os.PathLike | None, frames: int
 ) -> None:
     metrics = out.json("metrics.json")
-    flights = read_flights(out.folder / "tracks.geojson")
+    flights = read_tracks_file(out.folder / "tracks.geojson").flights
     if out.kind == "simulation":
         data["headline"] = simulation_summary_lines(metrics)
         config = PlanConfig.from_dict(metrics["plan_config"])

@@ -1,8 +1,9 @@
-"""Flown tracks for the page's player: ``tracks.geojson`` read, decimated, with lines of sight.
+"""Flown tracks for the page's player: ``tracks.geojson``'s flights decimated, with lines of sight.
 
 ``tracks.geojson`` (``geotrack simulate``, one mission or ``--runs``) holds one
 3-D LineString per run, strategy and vehicle (``target``, ``uav0``, ...), with
-one time per vertex (``times_s``). Whatever a strategy flew — an orbit or a
+one time per vertex (``times_s``), read as :class:`~geotrack.closedloop.tracks_file.Flight`
+objects by :func:`geotrack.closedloop.tracks_file.read_tracks_file`. Whatever a strategy flew — an orbit or a
 free-form path — is in those positions. The page plays them back: every
 ``step``-th logged time is kept (at most :data:`MAX_FRAMES` frames a run), and
 at each kept time the line of sight of each UAV to the target is decided by
@@ -13,17 +14,13 @@ at least one half, i.e. clear for opaque obstacles).
 
 from __future__ import annotations
 
-import json
-import os
-from collections import defaultdict
-from dataclasses import dataclass
-from pathlib import Path
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from geotrack.closedloop.tracks_file import Flight, world_xyz
 from geotrack.config import UnknownPolicy
-from geotrack.errors import InputError
 from geotrack.los.sensing import seen_probability
 from geotrack.report.scene import DECIMALS
 from geotrack.sensor import Sensor
@@ -35,73 +32,6 @@ if TYPE_CHECKING:
 MAX_FRAMES = 600
 #: Most runs of an evaluation the page holds (the first ones).
 MAX_RUNS = 5
-
-
-@dataclass(frozen=True)
-class Flight:
-    """One run of one strategy: the target and the UAVs at every logged time.
-
-    Attributes
-    ----------
-    run : int
-        The run (0 for one mission).
-    strategy : str
-        The strategy flown.
-    times_s : ndarray (T,)
-        Logged times (s).
-    target : ndarray (T, 3)
-        Target lon, lat (degrees) and z (m AMSL).
-    uavs : ndarray (T, n, 3)
-        Each UAV's lon, lat, z (m AMSL).
-    """
-
-    run: int
-    strategy: str
-    times_s: np.ndarray
-    target: np.ndarray
-    uavs: np.ndarray
-
-
-def read_flights(path: str | os.PathLike) -> list[Flight]:
-    """Every run and strategy of a ``tracks.geojson`` (its flown tracks; the replans' references
-    are skipped), in run then file order.
-
-    Raises
-    ------
-    InputError
-        Missing or malformed file; vehicles of one run and strategy whose times differ.
-    """
-    p = Path(path)
-    try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-        groups: dict[tuple[int, str], dict[str, tuple[np.ndarray, np.ndarray]]] = defaultdict(dict)
-        for f in doc["features"]:
-            props = f["properties"]
-            if "kind" in props:  # what a replan chose (an orbit or a path), not a flown track
-                continue
-            key = (int(props.get("run", 0)), str(props["strategy"]))
-            coords = np.asarray(f["geometry"]["coordinates"], float).reshape(-1, 3)
-            groups[key][str(props["vehicle"])] = (np.asarray(props["times_s"], float), coords)
-    except (
-        OSError,
-        UnicodeDecodeError,
-        json.JSONDecodeError,
-        KeyError,
-        TypeError,
-        ValueError,
-    ) as exc:
-        raise InputError(f"{p}: not a tracks.geojson of 'geotrack simulate' ({exc})") from None
-    flights = []
-    for (run, strategy), vehicles in sorted(groups.items(), key=lambda kv: kv[0][0]):
-        names = sorted((v for v in vehicles if v.startswith("uav")), key=lambda v: int(v[3:]))
-        if "target" not in vehicles or not names:
-            raise InputError(f"{p}: run {run}, {strategy}: needs the target and at least one UAV")
-        times = vehicles["target"][0]
-        if any(not np.array_equal(vehicles[v][0], times) for v in names):
-            raise InputError(f"{p}: run {run}, {strategy}: the vehicles do not share their times")
-        uavs = np.stack([vehicles[v][1] for v in names], axis=1)
-        flights.append(Flight(run, strategy, times, vehicles["target"][1], uavs))
-    return flights
 
 
 def frame_step(n_times: int, max_frames: int = MAX_FRAMES) -> int:
@@ -128,18 +58,13 @@ def sight_lines(
     tested with :func:`geotrack.los.sensing.seen_probability` (seen at a
     probability of at least 0.5).
     """
-    target = _local(world, flight.target[frames])
-    uavs = _local(world, flight.uavs[frames])
+    target = world_xyz(world, flight.target[frames])
+    uavs = world_xyz(world, flight.uavs[frames])
     return seen_probability(world, uavs, target[:, None, :], sensor, unknown) >= 0.5
 
 
-def _local(world: World, lonlatz: np.ndarray) -> np.ndarray:
-    x, y = world.to_local(lonlatz[..., 0], lonlatz[..., 1])
-    return np.stack([np.asarray(x, float), np.asarray(y, float), lonlatz[..., 2]], axis=-1)
-
-
 def animation(
-    flights: list[Flight],
+    flights: Sequence[Flight],
     datum_m: float,
     *,
     world: World | None = None,
@@ -153,7 +78,7 @@ def animation(
     Parameters
     ----------
     flights : list of Flight
-        :func:`read_flights`.
+        :attr:`geotrack.closedloop.tracks_file.TracksFile.flights`.
     datum_m : float
         Height (m AMSL) of the page's map plane (:class:`geotrack.report.scene.Scene`).
     world : World, optional
@@ -212,7 +137,7 @@ def _rounded(lonlatz: np.ndarray, datum_m: float) -> list[list[float]]:
     return np.column_stack([lonlat, h]).tolist()
 
 
-def tracks_extent(world: World, flights: list[Flight]) -> tuple[float, float, float, float]:
+def tracks_extent(world: World, flights: Sequence[Flight]) -> tuple[float, float, float, float]:
     """Bounding box (m, World CRS) of every position of ``flights``."""
     pts = np.concatenate([np.concatenate([f.target, f.uavs.reshape(-1, 3)]) for f in flights])
     x, y = world.to_local(pts[:, 0], pts[:, 1])

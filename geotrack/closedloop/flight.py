@@ -32,6 +32,7 @@ keeps the nominal airspeed.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, TypedDict
 
 import numpy as np
 from numba import njit
@@ -41,6 +42,9 @@ from geotrack.config import DEFAULT_AIRSPEED_MPS, DEFAULT_TURN_RADIUS_M
 from geotrack.errors import InputError
 from geotrack.limits import MAX_AIRSPEED_MPS, MAX_RADIUS_M, check_number
 from geotrack.orbit import Orbit
+
+if TYPE_CHECKING:
+    from typing_extensions import Unpack
 
 
 @dataclass(frozen=True)
@@ -262,17 +266,67 @@ def phase_errors(rel_xy: np.ndarray, phases_rad: np.ndarray) -> np.ndarray:
     return _wrap(ang - ref)
 
 
+class FlightOptions(TypedDict, total=False):
+    """The keywords of :func:`fly`, :func:`follow` and :func:`fly_reference`, each optional.
+
+    Attributes
+    ----------
+    guidance : Guidance
+        Gains (default ``Guidance()``; path following uses ``k_path``,
+        ``k_heading`` and ``k_altitude``).
+    wind_xy : array (2,)
+        Steady wind (m/s, east, north; default calm).
+    dt_s : float
+        Logging step (s; default 0.5).
+    substeps : int
+        Integration sub-steps per ``dt_s`` (default 5).
+    t0_s : float
+        Time of the fleet's state (s; default 0), from which the log is stamped
+        (and a flight path followed).
+    """
+
+    guidance: Guidance
+    wind_xy: np.ndarray | tuple[float, float]
+    dt_s: float
+    substeps: int
+    t0_s: float
+
+
+@dataclass(frozen=True)
+class _Steps:
+    """A flight's :class:`FlightOptions` with their defaults, the wind checked, and its
+    ``m`` logged steps (``duration_s`` rounded to whole ``dt_s``)."""
+
+    guidance: Guidance
+    wind: np.ndarray
+    dt_s: float
+    substeps: int
+    t0_s: float
+    m: int
+
+    @classmethod
+    def of(cls, options: FlightOptions, duration_s: float, aircraft: FixedWing) -> _Steps:
+        dt_s = options.get("dt_s", 0.5)
+        wind = _check_wind(options.get("wind_xy", (0.0, 0.0)), aircraft)
+        return cls(options.get("guidance", Guidance()), wind, dt_s, options.get("substeps", 5),
+                   options.get("t0_s", 0.0), int(round(duration_s / dt_s)))  # fmt: skip
+
+    @property
+    def h(self) -> float:
+        """The integration sub-step (s)."""
+        return self.dt_s / self.substeps
+
+    def log_times(self) -> np.ndarray:
+        """The logged times (s): every ``dt_s`` after ``t0_s``."""
+        return self.t0_s + self.dt_s * np.arange(1, self.m + 1)
+
+
 def fly(
     state: FlightState,
     orbit: Orbit,
     duration_s: float,
     aircraft: FixedWing,
-    *,
-    guidance: Guidance = Guidance(),
-    wind_xy: np.ndarray | tuple[float, float] = (0.0, 0.0),
-    dt_s: float = 0.5,
-    substeps: int = 5,
-    t0_s: float = 0.0,
+    **options: Unpack[FlightOptions],
 ) -> tuple[FlightState, FlightLog]:
     """Fly the fleet onto ``orbit`` (and hold it) for ``duration_s`` seconds.
 
@@ -290,16 +344,8 @@ def fly(
         Flight time (s), rounded to a whole number of ``dt_s``.
     aircraft : FixedWing
         Limits.
-    guidance : Guidance
-        Gains.
-    wind_xy : array (2,)
-        Steady wind (m/s, east, north).
-    dt_s : float
-        Logging step (s).
-    substeps : int
-        Integration sub-steps per ``dt_s``.
-    t0_s : float
-        Time of ``state`` (s), used to stamp the log.
+    **options : FlightOptions
+        ``guidance``, ``wind_xy``, ``dt_s``, ``substeps``, ``t0_s``.
 
     Returns
     -------
@@ -315,22 +361,20 @@ def fly(
     """
     if orbit.direction != "ccw":
         raise InputError("orbit: the guidance field flies counter-clockwise orbits only")
-    wind = _check_wind(wind_xy, aircraft)
-    m = int(round(duration_s / dt_s))
-    h = dt_s / substeps
+    steps = _Steps.of(options, duration_s, aircraft)
     xyz, psi = state.xyz[None].copy(), state.heading_rad[None].copy()
     v, dist = state.airspeed_mps[None].copy(), state.distance_m[None].copy()
     centre = np.asarray(orbit.centre_xy, float).reshape(1, 1, 2)
     radius, altitude = np.array([orbit.radius_m], float), np.array([orbit.altitude_m], float)
     phases = np.asarray(orbit.phases_rad, float)[None]
     log_xyz, log_psi, log_v = _integrate(
-        xyz, psi, v, dist, centre, radius, altitude, phases, m, aircraft, guidance, wind, h,
-        substeps,
+        xyz, psi, v, dist, centre, radius, altitude, phases, steps.m, aircraft, steps.guidance,
+        steps.wind, steps.h, steps.substeps,
     )  # fmt: skip
     xyz, psi, v, dist = xyz[0], psi[0], v[0], dist[0]
     log_xyz, log_psi, log_v = log_xyz[0], log_psi[0], log_v[0]
-    times = t0_s + dt_s * np.arange(1, m + 1)
-    return FlightState(xyz, psi, v, dist), FlightLog(times, log_xyz, log_psi, log_v)
+    log = FlightLog(steps.log_times(), log_xyz, log_psi, log_v)
+    return FlightState(xyz, psi, v, dist), log
 
 
 def follow(
@@ -338,12 +382,7 @@ def follow(
     path: FlightPath,
     duration_s: float,
     aircraft: FixedWing,
-    *,
-    guidance: Guidance = Guidance(),
-    wind_xy: np.ndarray | tuple[float, float] = (0.0, 0.0),
-    dt_s: float = 0.5,
-    substeps: int = 5,
-    t0_s: float = 0.0,
+    **options: Unpack[FlightOptions],
 ) -> tuple[FlightState, FlightLog]:
     """Fly the fleet along ``path`` for ``duration_s`` seconds: path following.
 
@@ -354,29 +393,15 @@ def follow(
 
     Parameters
     ----------
-    state : FlightState
-        Fleet at ``t0_s`` (not modified).
     path : FlightPath
-        Each UAV's planned positions over time (one column per UAV).
-    duration_s : float
-        Flight time (s), rounded to a whole number of ``dt_s``.
-    aircraft : FixedWing
-        Limits.
-    guidance : Guidance
-        Gains (``k_path``, ``k_heading``, ``k_altitude``).
-    wind_xy : array (2,)
-        Steady wind (m/s, east, north).
-    dt_s : float
-        Logging step (s).
-    substeps : int
-        Integration sub-steps per ``dt_s``.
-    t0_s : float
-        Time of ``state`` (s): the path is followed from there.
+        Each UAV's planned positions over time (one column per UAV), followed from ``t0_s``.
+    state, duration_s, aircraft, **options
+        As :func:`fly`.
 
     Returns
     -------
     FlightState, FlightLog
-        The fleet after the flight and its log (``m = round(duration_s / dt_s)``).
+        As :func:`fly`.
 
     Raises
     ------
@@ -394,27 +419,25 @@ def follow(
     >>> bool(np.abs(log.xyz[-1, 0] - path.position(40.0)[0]).max() < 0.1)
     True
     """
-    wind = _check_wind(wind_xy, aircraft)
-    n = len(state.heading_rad)
+    steps = _Steps.of(options, duration_s, aircraft)
+    n, m = len(state.heading_rad), steps.m
     if path.n_uavs != n:
         raise InputError(f"a flight path for {path.n_uavs} UAV(s) cannot fly a fleet of {n}")
-    m = int(round(duration_s / dt_s))
-    h = dt_s / substeps
-    at = t0_s + h * np.arange(m * substeps)
+    at = steps.t0_s + steps.h * np.arange(m * steps.substeps)
     ref_xyz, ref_vel = path.position(at), planned_velocity(path, at)
     xyz, psi = state.xyz.copy(), state.heading_rad.copy()
     v, dist = state.airspeed_mps.copy(), state.distance_m.copy()
     log_xyz, log_psi, log_v = np.empty((m, n, 3)), np.empty((m, n)), np.empty((m, n))
     prev_cmd = None
     for k in range(m):
-        for j in range(k * substeps, (k + 1) * substeps):
+        for j in range(k * steps.substeps, (k + 1) * steps.substeps):
             xyz, psi, v, prev_cmd, step = _follow_step(
-                xyz, psi, v, prev_cmd, ref_xyz[j], ref_vel[j], aircraft, guidance, wind, h
-            )
+                xyz, psi, v, prev_cmd, ref_xyz[j], ref_vel[j], aircraft, steps.guidance,
+                steps.wind, steps.h,
+            )  # fmt: skip
             dist += step
         log_xyz[k], log_psi[k], log_v[k] = xyz, psi, v
-    times = t0_s + dt_s * np.arange(1, m + 1)
-    return FlightState(xyz, psi, v, dist), FlightLog(times, log_xyz, log_psi, log_v)
+    return FlightState(xyz, psi, v, dist), FlightLog(steps.log_times(), log_xyz, log_psi, log_v)
 
 
 def planned_velocity(path: FlightPath, t_s: np.ndarray) -> np.ndarray:
@@ -452,22 +475,15 @@ def fly_reference(
     reference: Orbit | FlightPath,
     duration_s: float,
     aircraft: FixedWing,
-    *,
-    guidance: Guidance = Guidance(),
-    wind_xy: np.ndarray | tuple[float, float] = (0.0, 0.0),
-    dt_s: float = 0.5,
-    substeps: int = 5,
-    t0_s: float = 0.0,
+    **options: Unpack[FlightOptions],
 ) -> tuple[FlightState, FlightLog]:
     """Fly a strategy's reference: an orbit by :func:`fly`, a flight path by :func:`follow`.
 
     Parameters
     ----------
-    state : FlightState
-        Fleet at ``t0_s`` (not modified).
     reference : Orbit or FlightPath
         What to fly (:data:`geotrack.closedloop.references.Reference`).
-    duration_s, aircraft, guidance, wind_xy, dt_s, substeps, t0_s
+    state, duration_s, aircraft, **options
         As :func:`fly` and :func:`follow`.
 
     Returns
@@ -475,14 +491,8 @@ def fly_reference(
     FlightState, FlightLog
     """
     if isinstance(reference, Orbit):
-        return fly(
-            state, reference, duration_s, aircraft, guidance=guidance, wind_xy=wind_xy,
-            dt_s=dt_s, substeps=substeps, t0_s=t0_s,
-        )  # fmt: skip
-    return follow(
-        state, reference, duration_s, aircraft, guidance=guidance, wind_xy=wind_xy,
-        dt_s=dt_s, substeps=substeps, t0_s=t0_s,
-    )  # fmt: skip
+        return fly(state, reference, duration_s, aircraft, **options)
+    return follow(state, reference, duration_s, aircraft, **options)
 
 
 def rollout(

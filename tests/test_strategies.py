@@ -8,7 +8,7 @@ import pytest
 import shapely
 from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, box_polygons, write_dem
 
-from geotrack.closedloop import STRATEGIES, SimConfig, TargetTrack, free_walk, simulate
+from geotrack.closedloop import REFERENCES, STRATEGIES, SimConfig, TargetTrack, free_walk, simulate
 from geotrack.closedloop.flight import FixedWing, FlightState
 from geotrack.closedloop.loop import centred_orbit
 from geotrack.closedloop.observation import TargetEstimate
@@ -221,3 +221,4 @@ def test_the_registry_makes_every_strategy_the_loop_accepts():
     from geotrack.closedloop import strategies
 
     assert tuple(strategies.REGISTRY) == STRATEGIES
+    assert set(strategies.UPPER_REFERENCES) == REFERENCES  # only they see the true track

@@ -32,7 +32,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from geotrack.closedloop.config import REFERENCES
 from geotrack.closedloop.strategies.base import Situation, Strategy
 from geotrack.closedloop.strategies.horizon import Horizon
 from geotrack.closedloop.strategies.oracle_path import OraclePath
@@ -47,31 +46,30 @@ if TYPE_CHECKING:
     from geotrack.io.tracks import TargetTrack
     from geotrack.world import World
 
-__all__ = ["REGISTRY", "Situation", "Strategy", "make"]
+__all__ = ["FLYABLE", "REGISTRY", "UPPER_REFERENCES", "Situation", "Strategy", "make"]
 
-#: A strategy's factory: ``(world, plan_config, sim, track) -> Strategy``; only references
-#: (:data:`~geotrack.closedloop.config.REFERENCES`) may look at the true ``track``, which is
-#: None where no future is known (the live loop).
-Factory = Callable[["World", "PlanConfig", "SimConfig", "TargetTrack | None"], Strategy]
+#: A flyable strategy's factory: ``(world, plan_config, sim) -> Strategy``.
+Factory = Callable[["World", "PlanConfig", "SimConfig"], Strategy]
+#: An upper reference's factory (:data:`~geotrack.closedloop.config.REFERENCES`): it also
+#: gets the target's true track, which only references may look at.
+ReferenceFactory = Callable[["World", "PlanConfig", "SimConfig", "TargetTrack"], Strategy]
 
-#: Every strategy by name, in the order of :data:`~geotrack.closedloop.config.STRATEGIES`.
-REGISTRY: dict[str, Factory] = {
-    "centred": lambda world, config, sim, track: Centred(world, config),
-    "paper": lambda world, config, sim, track: Planned(world, "paper", config, sim),
-    "global": lambda world, config, sim, track: Planned(world, "global", config, sim),
-    "visibility-volume": lambda world, config, sim, track: VisibilityVolume(world, config, sim),
-    "horizon": lambda world, config, sim, track: Horizon(world, config, sim),
-    "pursuit": lambda world, config, sim, track: Pursuit(world, config, sim),
-    "oracle": lambda world, config, sim, track: Horizon(world, config, sim, truth=track),
-    "oracle-path": lambda world, config, sim, track: OraclePath(world, config, sim, _truth(track)),
+#: The flyable strategies by name, in the order of :data:`~geotrack.closedloop.config.STRATEGIES`.
+FLYABLE: dict[str, Factory] = {
+    "centred": lambda world, config, sim: Centred(world, config),
+    "paper": lambda world, config, sim: Planned(world, "paper", config, sim),
+    "global": lambda world, config, sim: Planned(world, "global", config, sim),
+    "visibility-volume": lambda world, config, sim: VisibilityVolume(world, config, sim),
+    "horizon": lambda world, config, sim: Horizon(world, config, sim),
+    "pursuit": lambda world, config, sim: Pursuit(world, config, sim),
 }
-
-
-def _truth(track: TargetTrack | None) -> TargetTrack:
-    """The true track a reference needs (:func:`make` refuses a reference without one)."""
-    if track is None:
-        raise InputError("an upper reference needs the true track")
-    return track
+#: The upper references by name, in the same order.
+UPPER_REFERENCES: dict[str, ReferenceFactory] = {
+    "oracle": lambda world, config, sim, track: Horizon(world, config, sim, truth=track),
+    "oracle-path": lambda world, config, sim, track: OraclePath(world, config, sim, track),
+}
+#: Every strategy by name, in the order of :data:`~geotrack.closedloop.config.STRATEGIES`.
+REGISTRY: tuple[str, ...] = (*FLYABLE, *UPPER_REFERENCES)
 
 
 def make(
@@ -106,8 +104,10 @@ def make(
     InputError
         Unknown name, or a reference without the true track.
     """
-    if name not in REGISTRY:
+    if name in UPPER_REFERENCES:
+        if track is None:
+            raise InputError(f"strategy {name!r} is an upper reference: it needs the true track")
+        return UPPER_REFERENCES[name](world, plan_config, sim, track)
+    if name not in FLYABLE:
         raise InputError(f"unknown strategy {name!r}; choose from {', '.join(REGISTRY)}")
-    if track is None and name in REFERENCES:
-        raise InputError(f"strategy {name!r} is an upper reference: it needs the true track")
-    return REGISTRY[name](world, plan_config, sim, track)
+    return FLYABLE[name](world, plan_config, sim)

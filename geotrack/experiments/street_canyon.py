@@ -100,15 +100,13 @@ def dense_city(
         Probability that a lot is a tower.
     seed : int
         Seed of the heights and of the towers' places.
-    crs : str
-        Projected CRS of the map.
-    origin : (float, float)
-        Map centre (m, in ``crs``); the default lies in Manhattan's UTM zone.
+    crs, origin
+        As :func:`street_canyon_city`.
 
     Returns
     -------
     GeoDataFrame
-        Box footprints with ``height_m`` (m), in ``crs``.
+        As :func:`street_canyon_city`'s.
 
     Examples
     --------

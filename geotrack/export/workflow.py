@@ -18,7 +18,7 @@ import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypedDict
 
 from geotrack.config import PlanConfig, TargetModel
 from geotrack.crs import transform_xy
@@ -33,6 +33,8 @@ from geotrack.planner.checks import check_resources
 from geotrack.world.source import WorldSource
 
 if TYPE_CHECKING:
+    from typing_extensions import Unpack
+
     from geotrack.planner.fleet_result import FleetPlan, Objective
     from geotrack.planner.result import Plan
     from geotrack.planner.targets import Target as FleetTarget
@@ -41,6 +43,43 @@ if TYPE_CHECKING:
 #: Where the target is: (lon, lat) degrees, (x, y) in ``target_crs``, or a function of
 #: the loaded World giving (x, y) in the World CRS (m).
 Target = tuple[float, float] | Callable[["World"], tuple[float, float]]
+
+
+class PlanOptions(TypedDict, total=False):
+    """The keywords :func:`plan_to_folder` and :func:`fleet_to_folder` share, each optional.
+
+    Attributes
+    ----------
+    roads, no_fly : path-like or None
+        Road lines (the target stays on them) and no-fly polygons.
+    target_model : str or None
+        Law of the target position (default: roads with ``roads``, else paper).
+    mission : MissionConfig or None
+        Home, altitude step and firmware of the missions.
+    off_road : bool
+        Plan on ``roads`` even for a target farther than ``road_tolerance_m`` from
+        them (default False).
+    road_tolerance_m : float
+        Farthest a target may stand from the roads (m; default
+        :data:`~geotrack.io.roads.ROAD_TOLERANCE_M`).
+    basemap : path-like or None
+        Local GeoTIFF drawn under the map of ``plan.png``.
+    inputs : mapping of parameter name to path(s) or None
+        Further input files that no output may replace (``replan``'s plan.json).
+    on_step : callable or None
+        Called with the name of each step as it starts: ``"loading <files>"``,
+        ``"planning"``, ``"writing outputs"``.
+    """
+
+    roads: str | os.PathLike | None
+    no_fly: str | os.PathLike | None
+    target_model: TargetModel | None
+    mission: MissionConfig | None
+    off_road: bool
+    road_tolerance_m: float
+    basemap: str | os.PathLike | None
+    inputs: Inputs | None
+    on_step: Callable[[str], object] | None
 
 
 @dataclass(frozen=True)
@@ -91,15 +130,7 @@ def plan_to_folder(
     config: PlanConfig | None = None,
     *,
     target_crs: str | None = None,
-    roads: str | os.PathLike | None = None,
-    no_fly: str | os.PathLike | None = None,
-    target_model: TargetModel | None = None,
-    mission: MissionConfig | None = None,
-    off_road: bool = False,
-    road_tolerance_m: float = ROAD_TOLERANCE_M,
-    basemap: str | os.PathLike | None = None,
-    inputs: Inputs | None = None,
-    on_step: Callable[[str], object] | None = None,
+    **options: Unpack[PlanOptions],
 ) -> PlanRun:
     """Plan the orbit around ``target`` and write the plan's outputs into ``out``.
 
@@ -118,23 +149,9 @@ def plan_to_folder(
         ``roads`` and ``no_fly`` are set here.
     target_crs : str, optional
         CRS of a pair ``target`` (default lon/lat).
-    roads, no_fly : path-like, optional
-        Road lines (the target stays on them) and no-fly polygons.
-    target_model : str, optional
-        Law of the target position (default: roads with ``roads``, else paper).
-    mission : MissionConfig, optional
-        Home, altitude step and firmware of the missions.
-    off_road : bool
-        Plan on ``roads`` even for a target farther than ``road_tolerance_m`` from them.
-    road_tolerance_m : float
-        Farthest a target may stand from the roads (m).
-    basemap : path-like, optional
-        Local GeoTIFF drawn under the map of ``plan.png``.
-    inputs : mapping of parameter name to path(s), optional
-        Further input files that no output may replace (``replan``'s plan.json).
-    on_step : callable, optional
-        Called with the name of each step as it starts: ``"loading <files>"``,
-        ``"planning"``, ``"writing outputs"``.
+    **options : PlanOptions
+        ``roads``, ``no_fly``, ``target_model``, ``mission``, ``off_road``,
+        ``road_tolerance_m``, ``basemap``, ``inputs``, ``on_step``.
 
     Returns
     -------
@@ -160,20 +177,16 @@ def plan_to_folder(
     from geotrack.export.plan_outputs import write_outputs
     from geotrack.planner import plan as make_plan
 
-    with _planning(
-        world, out, config, roads=roads, no_fly=no_fly, target_model=target_model,
-        road_tolerance_m=road_tolerance_m, off_road=off_road, basemap=basemap, inputs=inputs,
-        on_step=on_step,
-    ) as (folder, setup):  # fmt: skip
+    with _planning(world, out, config, options) as (folder, setup):
         xy = _target_in_world(setup.world, target, target_crs)
         setup.check_near_roads([xy])
         setup.step("planning")
         result = make_plan(setup.world, xy, setup.config, load_s=setup.load_s)
         setup.step("writing outputs")
-        missions = plan_missions(result, setup.world, mission)
+        missions = plan_missions(result, setup.world, options.get("mission"))
         written = write_outputs(
             result, setup.world, folder, missions=missions, plan_inputs=setup.record,
-            basemap=basemap,
+            basemap=options.get("basemap"),
         )  # fmt: skip
     return PlanRun(result, setup.world, missions, setup.record, written)
 
@@ -206,31 +219,27 @@ def _planning(
     world: World | WorldSource,
     out: str | os.PathLike,
     config: PlanConfig | None,
-    *,
-    roads: str | os.PathLike | None,
-    no_fly: str | os.PathLike | None,
-    target_model: TargetModel | None,
-    road_tolerance_m: float,
-    off_road: bool,
-    basemap: str | os.PathLike | None,
-    inputs: Inputs | None,
-    on_step: Callable[[str], object] | None,
+    options: PlanOptions,
     files: Mapping[str, str | os.PathLike | None] | None = None,
-    options: Mapping[str, object] | None = None,
+    recorded: Mapping[str, object] | None = None,
 ) -> Iterator[tuple[OutputFolder, _Setup]]:
     """The steps every planning workflow shares: the config checked, the output folder
     checked and locked, the World loaded, the inputs recorded (with further ``files`` and
-    ``options``), the roads and no-fly zones read into the config."""
+    ``recorded`` options), the roads and no-fly zones read into the config."""
     from geotrack.io.vector import read_polygons, read_roads
 
+    roads, no_fly = options.get("roads"), options.get("no_fly")
+    off_road = options.get("off_road", False)
+    road_tolerance_m = options.get("road_tolerance_m", ROAD_TOLERANCE_M)
     config = PlanConfig() if config is None else config
     check_resources(config)
     source = world if isinstance(world, WorldSource) else world.source
     if source is None:
         raise InputError("planning needs a World built from files (World.source)")
-    step = on_step or (lambda name: None)
-    plan_files = {"roads": roads, "no_fly": no_fly, "basemap": basemap, **(files or {})}
-    guarded: Inputs = {**source.file_paths(), **plan_files, **(inputs or {})}
+    step = options.get("on_step") or (lambda name: None)
+    plan_files = {"roads": roads, "no_fly": no_fly, "basemap": options.get("basemap"),
+                  **(files or {})}  # fmt: skip
+    guarded: Inputs = {**source.file_paths(), **plan_files, **(options.get("inputs") or {})}
     with OutputFolder(out, inputs=guarded) as folder:
         load_s = 0.0
         if isinstance(world, WorldSource):
@@ -244,12 +253,13 @@ def _planning(
         record = PlanInputs.record(
             world.source,
             plan_files,
-            {"off_road": off_road, "road_tolerance_m": road_tolerance_m, **(options or {})},
+            {"off_road": off_road, "road_tolerance_m": road_tolerance_m, **(recorded or {})},
         )
         network = RoadNetwork.from_lines(read_roads(roads, crs=world.crs)) if roads else None
         zones = read_polygons(no_fly, crs=world.crs) if no_fly is not None else None
         config = config.replace(
-            target_model=target_model or ("roads" if network is not None else "paper"),
+            target_model=options.get("target_model")
+            or ("roads" if network is not None else "paper"),
             roads=network,
             no_fly=tuple(zones.geometry) if zones is not None else None,
         )
@@ -315,15 +325,7 @@ def fleet_to_folder(
     objective: Objective = "mean",
     targets_file: str | os.PathLike | None = None,
     targets_record: Sequence[Mapping[str, object]] = (),
-    roads: str | os.PathLike | None = None,
-    no_fly: str | os.PathLike | None = None,
-    target_model: TargetModel | None = None,
-    mission: MissionConfig | None = None,
-    off_road: bool = False,
-    road_tolerance_m: float = ROAD_TOLERANCE_M,
-    basemap: str | os.PathLike | None = None,
-    inputs: Inputs | None = None,
-    on_step: Callable[[str], object] | None = None,
+    **options: Unpack[PlanOptions],
 ) -> FleetRun:
     """Plan for several targets (:func:`geotrack.planner.fleet.plan_fleet`) into ``out``.
 
@@ -342,10 +344,8 @@ def fleet_to_folder(
     from geotrack.planner.fleet import plan_fleet
 
     with _planning(
-        world, out, config, roads=roads, no_fly=no_fly, target_model=target_model,
-        road_tolerance_m=road_tolerance_m, off_road=off_road, basemap=basemap, inputs=inputs,
-        on_step=on_step, files={"targets": targets_file},
-        options={"targets": [dict(t) for t in targets_record], "objective": objective},
+        world, out, config, options, files={"targets": targets_file},
+        recorded={"targets": [dict(t) for t in targets_record], "objective": objective},
     ) as (folder, setup):  # fmt: skip
         located = list(targets(setup.world))
         setup.check_near_roads([(float(t.xy[0]), float(t.xy[1])) for t in located])
@@ -354,10 +354,10 @@ def fleet_to_folder(
             setup.world, located, setup.config, objective=objective, load_s=setup.load_s
         )
         setup.step("writing outputs")
-        missions = fleet_missions(fleet, setup.world, mission)
+        missions = fleet_missions(fleet, setup.world, options.get("mission"))
         written = write_fleet_outputs(
             fleet, setup.world, folder, missions=missions, plan_inputs=setup.record,
-            basemap=basemap,
+            basemap=options.get("basemap"),
         )  # fmt: skip
     return FleetRun(fleet, setup.world, missions, setup.record, written)
 

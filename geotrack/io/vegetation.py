@@ -254,6 +254,8 @@ def vegetation_from_features(
     Returns
     -------
     Vegetation
+        The trees (a point's one, a tree row's one per crown diameter) and the
+        canopy areas of the features, by the rules above; no meshes.
 
     Raises
     ------
@@ -382,6 +384,7 @@ def read_vegetation(
     Returns
     -------
     Vegetation
+        As :func:`vegetation_from_features`.
 
     Raises
     ------

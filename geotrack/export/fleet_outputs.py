@@ -37,21 +37,16 @@ import numpy as np
 
 from geotrack.export.group_colours import group_colour, kml_colour
 from geotrack.export.kml import KML_NS, AltitudeMode, plan_kml
-from geotrack.export.mission_files import qgc_plan, waypoints_text
 from geotrack.export.missions import MissionConfig, Missions, plan_missions
 from geotrack.export.plan_inputs import PlanInputs
 from geotrack.export.plan_json import (
     FORMAT_VERSION,
-    ORBITS_GEOJSON,
-    PLAN_JSON,
-    PLAN_KML,
-    PLAN_PNG,
+    files_record,
     mission_file_name,
     waypoints_file_name,
 )
-from geotrack.export.plan_outputs import mission_writer, orbits_geojson, region_around
-from geotrack.outputs import Inputs, OutputFolder, with_world_sources, write_output_set
-from geotrack.outputs.atomic import write_json, write_text
+from geotrack.export.plan_outputs import orbits_geojson, region_around, write_plan_set
+from geotrack.outputs import Inputs, OutputFolder
 from geotrack.planner.fleet_result import FleetGroup, FleetPlan
 from geotrack.planner.result import Plan
 
@@ -134,15 +129,7 @@ def fleet_document(
             **inputs.document(_plan(fleet.groups[0]), first),
             "plan_config": fleet.config.to_dict(),
         }
-    uavs = range(fleet.n_uavs)
-    doc["files"] = {
-        "plan_json": PLAN_JSON,
-        "orbits_geojson": ORBITS_GEOJSON,
-        "missions": [mission_file_name(u) for u in uavs],
-        "waypoints": [waypoints_file_name(u) for u in uavs],
-        "plot": PLAN_PNG,
-        "kml": PLAN_KML,
-    }
+    doc["files"] = files_record(fleet.n_uavs)
     doc["format_version"] = FORMAT_VERSION
     return doc
 
@@ -303,28 +290,14 @@ def write_fleet_outputs(
     from geotrack.export.fleet_figures import save_fleet_png  # matplotlib only when writing
 
     group_missions = fleet_missions(fleet, world) if missions is None else missions
-    writers = {
-        "plan_json": (
-            PLAN_JSON,
-            lambda p: write_json(
-                p, fleet_document(fleet, missions=group_missions, inputs=plan_inputs)
-            ),
-        ),
-        "orbits_geojson": (ORBITS_GEOJSON, lambda p: write_json(p, fleet_geojson(fleet, world))),
-    }
     places = sorted((u, i, k) for i, g in enumerate(fleet.groups) for k, u in enumerate(g.uavs))
-    for uav, i, k in places:
-        name = mission_file_name(uav)
-        writers[name.removesuffix(".plan")] = (name, mission_writer(qgc_plan, group_missions[i], k))
-    for uav, i, k in places:
-        writers[f"waypoints-uav{uav}"] = (
-            waypoints_file_name(uav),
-            mission_writer(waypoints_text, group_missions[i], k),
-        )
-    writers["plot"] = (PLAN_PNG, lambda p: save_fleet_png(fleet, world, p, basemap=basemap))
-    mode: AltitudeMode = "absolute" if world.terrain is not None else "relativeToGround"
-    writers["kml"] = (
-        PLAN_KML,
-        lambda p: write_text(p, fleet_kml(fleet, world, altitude_mode=mode)),
+    return write_plan_set(
+        out_dir,
+        world,
+        inputs,
+        document=lambda: fleet_document(fleet, missions=group_missions, inputs=plan_inputs),
+        geojson=lambda: fleet_geojson(fleet, world),
+        missions=[(uav, group_missions[i], k) for uav, i, k in places],
+        figure=lambda p: save_fleet_png(fleet, world, p, basemap=basemap),
+        kml=lambda mode: fleet_kml(fleet, world, altitude_mode=mode),
     )
-    return write_output_set(out_dir, writers, inputs=with_world_sources(inputs, world))

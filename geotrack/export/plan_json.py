@@ -88,6 +88,24 @@ def waypoints_file_name(vehicle: int) -> str:
     return f"mission-uav{vehicle}.waypoints"
 
 
+def files_record(n_uavs: int) -> dict[str, str | list[str]]:
+    """``plan.json``'s ``files``: the names of a plan's output set, with ``n_uavs`` UAVs' missions.
+
+    Examples
+    --------
+    >>> files_record(2)["missions"]
+    ['mission-uav0.plan', 'mission-uav1.plan']
+    """
+    return {
+        "plan_json": PLAN_JSON,
+        "orbits_geojson": ORBITS_GEOJSON,
+        "missions": [mission_file_name(k) for k in range(n_uavs)],
+        "waypoints": [waypoints_file_name(k) for k in range(n_uavs)],
+        "plot": PLAN_PNG,
+        "kml": PLAN_KML,
+    }
+
+
 def plan_document(
     plan: Plan, *, missions: Missions | None = None, inputs: PlanInputs | None = None
 ) -> dict:
@@ -137,14 +155,7 @@ def plan_document(
     doc["warnings"] = warnings
     if inputs is not None:
         doc["inputs"] = inputs.document(plan, missions)
-    doc["files"] = {
-        "plan_json": PLAN_JSON,
-        "orbits_geojson": ORBITS_GEOJSON,
-        "missions": [mission_file_name(k) for k in range(plan.n_uavs)],
-        "waypoints": [waypoints_file_name(k) for k in range(plan.n_uavs)],
-        "plot": PLAN_PNG,
-        "kml": PLAN_KML,
-    }
+    doc["files"] = files_record(plan.n_uavs)
     doc["format_version"] = FORMAT_VERSION
     return doc
 

@@ -9,7 +9,7 @@ failed run leaves the folder as it was. The missions (QGroundControl
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -17,7 +17,7 @@ import numpy as np
 import shapely
 
 from geotrack.config import PlanConfig
-from geotrack.export.kml import AltitudeMode, write_plan_kml
+from geotrack.export.kml import AltitudeMode, plan_kml
 from geotrack.export.mission_files import qgc_plan, waypoints_text
 from geotrack.export.missions import Missions, plan_missions
 from geotrack.export.plan_inputs import PlanInputs
@@ -27,11 +27,11 @@ from geotrack.export.plan_json import (
     PLAN_KML,
     PLAN_PNG,
     mission_file_name,
+    plan_document,
     waypoints_file_name,
-    write_plan_json,
 )
 from geotrack.io.roads import as_network
-from geotrack.outputs import Inputs, OutputFolder, with_world_sources, write_output_set
+from geotrack.outputs import Inputs, OutputFolder, Writer, with_world_sources, write_output_set
 from geotrack.outputs.atomic import write_json, write_text
 from geotrack.planner.result import Plan
 
@@ -265,25 +265,65 @@ def write_outputs(
     from geotrack.export.figures import save_plan_png  # matplotlib only when writing outputs
 
     uav_missions = plan_missions(plan, world) if missions is None else missions
-    writers = {
-        "plan_json": (
-            PLAN_JSON,
-            lambda p: write_plan_json(plan, p, missions=uav_missions, inputs=plan_inputs),
-        ),
-        "orbits_geojson": (ORBITS_GEOJSON, lambda p: write_orbits_geojson(plan, world, p)),
+    return write_plan_set(
+        out_dir,
+        world,
+        inputs,
+        document=lambda: plan_document(plan, missions=uav_missions, inputs=plan_inputs),
+        geojson=lambda: orbits_geojson(plan, world),
+        missions=[(k, uav_missions, k) for k in range(plan.n_uavs)],
+        figure=lambda p: save_plan_png(plan, world, p, basemap=basemap),
+        kml=lambda mode: plan_kml(plan, region=target_region(plan, world), altitude_mode=mode),
+    )
+
+
+def write_plan_set(
+    out_dir: str | os.PathLike | OutputFolder,
+    world: World,
+    inputs: Inputs | None,
+    *,
+    document: Callable[[], dict],
+    geojson: Callable[[], dict],
+    missions: Sequence[tuple[int, Missions, int]],
+    figure: Writer,
+    kml: Callable[[AltitudeMode], str],
+) -> dict[str, Path]:
+    """The output set of a plan, for one target (:func:`write_outputs`) or several
+    (:func:`geotrack.export.fleet_outputs.write_fleet_outputs`).
+
+    Parameters
+    ----------
+    out_dir, world, inputs
+        As :func:`write_outputs`.
+    document, geojson : callable
+        ``plan.json``'s and ``orbits.geojson``'s documents.
+    missions : sequence of (int, Missions, int)
+        Per UAV of the set, in order: its number (its files' names), the missions
+        it is in and its index there.
+    figure : callable
+        Writes ``plan.png`` to the path it is given.
+    kml : callable
+        ``plan.kml``'s text for an altitude mode: ``absolute`` (AMSL) with a
+        DEM, ``relativeToGround`` without one (the World's ground is then z = 0).
+
+    Returns
+    -------
+    dict of str to Path
+        As :func:`write_outputs`.
+    """
+    writers: dict[str, tuple[str, Writer]] = {
+        "plan_json": (PLAN_JSON, lambda p: write_json(p, document())),
+        "orbits_geojson": (ORBITS_GEOJSON, lambda p: write_json(p, geojson())),
     }
-    for k in range(plan.n_uavs):
-        name = mission_file_name(k)
+    for uav, uav_missions, k in missions:
+        name = mission_file_name(uav)
         writers[name.removesuffix(".plan")] = (name, mission_writer(qgc_plan, uav_missions, k))
-    for k in range(plan.n_uavs):
-        writers[f"waypoints-uav{k}"] = (
-            waypoints_file_name(k),
+    for uav, uav_missions, k in missions:
+        writers[f"waypoints-uav{uav}"] = (
+            waypoints_file_name(uav),
             mission_writer(waypoints_text, uav_missions, k),
         )
-    writers["plot"] = (PLAN_PNG, lambda p: save_plan_png(plan, world, p, basemap=basemap))
+    writers["plot"] = (PLAN_PNG, figure)
     mode: AltitudeMode = "absolute" if world.terrain is not None else "relativeToGround"
-    writers["kml"] = (
-        PLAN_KML,
-        lambda p: write_plan_kml(plan, p, region=target_region(plan, world), altitude_mode=mode),
-    )
+    writers["kml"] = (PLAN_KML, lambda p: write_text(p, kml(mode)))
     return write_output_set(out_dir, writers, inputs=with_world_sources(inputs, world))

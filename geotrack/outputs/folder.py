@@ -15,7 +15,6 @@ import tempfile
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from datetime import datetime, timezone
 from pathlib import Path
-from types import TracebackType
 
 from geotrack.errors import InputError, is_no_space, no_space_error
 from geotrack.outputs.guard import (
@@ -194,21 +193,14 @@ class OutputFolder(Output):
             if folder.is_dir() and not any(folder.iterdir()):
                 folder.rmdir()
 
-    def __exit__(
-        self,
-        kind: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        """Release the lock; after a write that ran out of space, put the folder back first
-        and say so in one :class:`~geotrack.errors.NoSpaceError`."""
-        full = exc is not None and self._entered and not self._written and is_no_space(exc)
-        if full:
-            with contextlib.suppress(OSError):
-                self._restore()
-        super().__exit__(kind, exc, tb)
-        if full and exc is not None:
-            raise no_space_error(exc, self.given) from None
+    def _undo_failed(self, exc: BaseException) -> BaseException | None:
+        """After a write that ran out of space, put the folder back and say so in one
+        :class:`~geotrack.errors.NoSpaceError`."""
+        if not is_no_space(exc):
+            return None
+        with contextlib.suppress(OSError):
+            self._restore()
+        return no_space_error(exc, self.given)
 
     def _debris(self) -> list[Path]:
         """Staging and old folders left by an interrupted run into this folder."""

@@ -194,13 +194,23 @@ class Output:
         if not self._entered:
             raise RuntimeError(f"{type(self).__name__}.write needs it entered (use 'with')")
 
+    def _undo_failed(self, exc: BaseException) -> BaseException | None:
+        """Under the lock, when ``exc`` leaves an output that wrote nothing: undo what the
+        kind of output can, and return the error to raise instead (None: ``exc`` itself)."""
+        return None
+
     def __exit__(
         self,
         kind: type[BaseException] | None,
         exc: BaseException | None,
         tb: TracebackType | None,
     ) -> None:
+        instead = None
+        if exc is not None and self._entered and not self._written:
+            instead = self._undo_failed(exc)
         self._lock.release()
         self._entered = False
         if not self._written:  # parent folders made for a run that wrote nothing
             remove_empty(self._created)
+        if instead is not None:
+            raise instead from None

@@ -122,7 +122,8 @@ def read_uav_tracks(
 
 def warn_if_other_map(tracks: TracksFile, world: World) -> None:
     """One :class:`~geotrack.errors.GeotrackWarning` when ``world`` is not the map the
-    missions of ``tracks`` were flown over (:meth:`~geotrack.world.source.WorldSource.differences`)."""
+    missions of ``tracks`` were flown over
+    (:meth:`~geotrack.world.source.WorldSource.differences`)."""
     if tracks.inputs is None or world.source is None:
         return
     changed = tracks.inputs.differences(world.source)

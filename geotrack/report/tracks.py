@@ -2,14 +2,14 @@
 
 ``tracks.geojson`` (``geotrack simulate``, one mission or ``--runs``) holds one
 3-D LineString per run, strategy and vehicle (``target``, ``uav0``, ...), with
-one time per vertex (``times_s``), read as :class:`~geotrack.closedloop.tracks_file.Flight`
-objects by :func:`geotrack.closedloop.tracks_file.read_tracks_file`. Whatever a strategy flew — an orbit or a
+one time per vertex (``times_s``). Whatever a strategy flew — an orbit or a
 free-form path — is in those positions. The page plays them back: every
 ``step``-th logged time is kept (at most :data:`MAX_FRAMES` frames a run), and
 at each kept time the line of sight of each UAV to the target is decided by
 the closed loop's own test (:func:`geotrack.los.sensing.seen_probability`,
 with the mission's sensor and coverage policy; seen when its probability is
-at least one half, i.e. clear for opaque obstacles).
+at least one half, i.e. clear for opaque obstacles). The flights are read by
+:func:`geotrack.closedloop.tracks_file.read_tracks_file`.
 """
 
 from __future__ import annotations

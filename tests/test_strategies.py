@@ -20,6 +20,7 @@ from geotrack.closedloop.strategies.visibility_volume import (
     radius_bounds,
 )
 from geotrack.config import PlanConfig
+from geotrack.errors import InputError
 from geotrack.io.roads import RoadNetwork
 from geotrack.orbit import Orbit
 from geotrack.sensor import Sensor
@@ -221,4 +222,6 @@ def test_the_registry_makes_every_strategy_the_loop_accepts():
     from geotrack.closedloop import strategies
 
     assert tuple(strategies.REGISTRY) == STRATEGIES
-    assert set(strategies.UPPER_REFERENCES) == REFERENCES  # only they see the true track
+    for name in REFERENCES:  # only the upper references see the true track, and need it
+        with pytest.raises(InputError, match=f"'{name}' is an upper reference"):
+            strategies.make(name, None, PlanConfig(), SimConfig(), None)

@@ -46,30 +46,36 @@ if TYPE_CHECKING:
     from geotrack.io.tracks import TargetTrack
     from geotrack.world import World
 
-__all__ = ["FLYABLE", "REGISTRY", "UPPER_REFERENCES", "Situation", "Strategy", "make"]
+__all__ = ["REGISTRY", "Situation", "Strategy", "make"]
 
-#: A flyable strategy's factory: ``(world, plan_config, sim) -> Strategy``.
-Factory = Callable[["World", "PlanConfig", "SimConfig"], Strategy]
-#: An upper reference's factory (:data:`~geotrack.closedloop.config.REFERENCES`): it also
-#: gets the target's true track, which only references may look at.
-ReferenceFactory = Callable[["World", "PlanConfig", "SimConfig", "TargetTrack"], Strategy]
+#: A strategy's factory: ``(world, plan_config, sim, track) -> Strategy``; only references
+#: (:data:`~geotrack.closedloop.config.REFERENCES`) may look at the true ``track``, which is
+#: None where no future is known (the live loop).
+Factory = Callable[["World", "PlanConfig", "SimConfig", "TargetTrack | None"], Strategy]
 
-#: The flyable strategies by name, in the order of :data:`~geotrack.closedloop.config.STRATEGIES`.
-FLYABLE: dict[str, Factory] = {
-    "centred": lambda world, config, sim: Centred(world, config),
-    "paper": lambda world, config, sim: Planned(world, "paper", config, sim),
-    "global": lambda world, config, sim: Planned(world, "global", config, sim),
-    "visibility-volume": lambda world, config, sim: VisibilityVolume(world, config, sim),
-    "horizon": lambda world, config, sim: Horizon(world, config, sim),
-    "pursuit": lambda world, config, sim: Pursuit(world, config, sim),
-}
-#: The upper references by name, in the same order.
-UPPER_REFERENCES: dict[str, ReferenceFactory] = {
-    "oracle": lambda world, config, sim, track: Horizon(world, config, sim, truth=track),
-    "oracle-path": lambda world, config, sim, track: OraclePath(world, config, sim, track),
-}
 #: Every strategy by name, in the order of :data:`~geotrack.closedloop.config.STRATEGIES`.
-REGISTRY: tuple[str, ...] = (*FLYABLE, *UPPER_REFERENCES)
+REGISTRY: dict[str, Factory] = {
+    "centred": lambda world, config, sim, track: Centred(world, config),
+    "paper": lambda world, config, sim, track: Planned(world, "paper", config, sim),
+    "global": lambda world, config, sim, track: Planned(world, "global", config, sim),
+    "visibility-volume": lambda world, config, sim, track: VisibilityVolume(world, config, sim),
+    "horizon": lambda world, config, sim, track: Horizon(world, config, sim),
+    "pursuit": lambda world, config, sim, track: Pursuit(world, config, sim),
+    "oracle": lambda world, config, sim, track: Horizon(
+        world, config, sim, truth=_truth("oracle", track)
+    ),
+    "oracle-path": lambda world, config, sim, track: OraclePath(
+        world, config, sim, _truth("oracle-path", track)
+    ),
+}
+
+
+def _truth(name: str, track: TargetTrack | None) -> TargetTrack:
+    """The true track the upper reference ``name`` needs: the one refusal of a reference
+    (:data:`~geotrack.closedloop.config.REFERENCES`) without it."""
+    if track is None:
+        raise InputError(f"strategy {name!r} is an upper reference: it needs the true track")
+    return track
 
 
 def make(
@@ -104,10 +110,6 @@ def make(
     InputError
         Unknown name, or a reference without the true track.
     """
-    if name in UPPER_REFERENCES:
-        if track is None:
-            raise InputError(f"strategy {name!r} is an upper reference: it needs the true track")
-        return UPPER_REFERENCES[name](world, plan_config, sim, track)
-    if name not in FLYABLE:
+    if name not in REGISTRY:
         raise InputError(f"unknown strategy {name!r}; choose from {', '.join(REGISTRY)}")
-    return FLYABLE[name](world, plan_config, sim)
+    return REGISTRY[name](world, plan_config, sim, track)

@@ -8,7 +8,7 @@ import pytest
 import shapely
 from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, box_polygons, write_dem
 
-from geotrack.closedloop import STRATEGIES, SimConfig, TargetTrack, free_walk, simulate
+from geotrack.closedloop import REFERENCES, STRATEGIES, SimConfig, TargetTrack, free_walk, simulate
 from geotrack.closedloop.flight import FixedWing, FlightState
 from geotrack.closedloop.loop import centred_orbit
 from geotrack.closedloop.observation import TargetEstimate
@@ -20,6 +20,7 @@ from geotrack.closedloop.strategies.visibility_volume import (
     radius_bounds,
 )
 from geotrack.config import PlanConfig
+from geotrack.errors import InputError
 from geotrack.io.roads import RoadNetwork
 from geotrack.orbit import Orbit
 from geotrack.sensor import Sensor
@@ -221,3 +222,6 @@ def test_the_registry_makes_every_strategy_the_loop_accepts():
     from geotrack.closedloop import strategies
 
     assert tuple(strategies.REGISTRY) == STRATEGIES
+    for name in REFERENCES:  # only the upper references see the true track, and need it
+        with pytest.raises(InputError, match=f"'{name}' is an upper reference"):
+            strategies.make(name, None, PlanConfig(), SimConfig(), None)

@@ -32,7 +32,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from geotrack.closedloop.config import REFERENCES
 from geotrack.closedloop.strategies.base import Situation, Strategy
 from geotrack.closedloop.strategies.horizon import Horizon
 from geotrack.closedloop.strategies.oracle_path import OraclePath
@@ -62,15 +61,20 @@ REGISTRY: dict[str, Factory] = {
     "visibility-volume": lambda world, config, sim, track: VisibilityVolume(world, config, sim),
     "horizon": lambda world, config, sim, track: Horizon(world, config, sim),
     "pursuit": lambda world, config, sim, track: Pursuit(world, config, sim),
-    "oracle": lambda world, config, sim, track: Horizon(world, config, sim, truth=track),
-    "oracle-path": lambda world, config, sim, track: OraclePath(world, config, sim, _truth(track)),
+    "oracle": lambda world, config, sim, track: Horizon(
+        world, config, sim, truth=_truth("oracle", track)
+    ),
+    "oracle-path": lambda world, config, sim, track: OraclePath(
+        world, config, sim, _truth("oracle-path", track)
+    ),
 }
 
 
-def _truth(track: TargetTrack | None) -> TargetTrack:
-    """The true track a reference needs (:func:`make` refuses a reference without one)."""
+def _truth(name: str, track: TargetTrack | None) -> TargetTrack:
+    """The true track the upper reference ``name`` needs: the one refusal of a reference
+    (:data:`~geotrack.closedloop.config.REFERENCES`) without it."""
     if track is None:
-        raise InputError("an upper reference needs the true track")
+        raise InputError(f"strategy {name!r} is an upper reference: it needs the true track")
     return track
 
 
@@ -108,6 +112,4 @@ def make(
     """
     if name not in REGISTRY:
         raise InputError(f"unknown strategy {name!r}; choose from {', '.join(REGISTRY)}")
-    if track is None and name in REFERENCES:
-        raise InputError(f"strategy {name!r} is an upper reference: it needs the true track")
     return REGISTRY[name](world, plan_config, sim, track)

@@ -10,9 +10,11 @@ lines of sight, bookkeeping included) in mission-seconds per CPU-second.
 
 ``--reference`` flies the same missions a second time, in the same process, on the
 computation the faster paths replaced: every clearance distance
-(:meth:`World.clearance`, then the minimum) instead of :meth:`World.paths_clear`, and the
+(:meth:`World.clearance`, then the minimum) instead of :meth:`World.paths_clear`, the
 flight integrated sub-step by sub-step in numpy (``closedloop.flight._advance``) instead
-of the compiled kernel. It prints the ratio of the medians and checks that every replan
+of the compiled kernel, and every line of sight of the planner's searches ray cast
+(:class:`~geotrack.los.costs.ExactLos` without ``reach_m``) instead of the clear ones
+the samples' horizons settle (:mod:`geotrack.world.horizons`). It prints the ratio of the medians and checks that every replan
 chose the same orbit (centres to the bit) and that the fraction of time seen is the same.
 
 Maps: ``dense`` (``benchmarks/dense_city.py``: 1,228 buildings on 1 km², 134 taller than
@@ -41,6 +43,7 @@ from geotrack.closedloop import loop as closed_loop
 from geotrack.closedloop.loop import run_strategy
 from geotrack.closedloop.setup import default_start, target_motion
 from geotrack.config import PlanConfig
+from geotrack.los.costs import ExactLos
 from geotrack.experiments.street_canyon import street_canyon_city
 from geotrack.sensor import Sensor
 from geotrack.world import World
@@ -88,12 +91,18 @@ def reference_paths() -> Iterator[None]:
         clear = world.clearance(pts.reshape(-1, 3)).reshape(pts.shape[:2]).min(axis=1)
         return clear - np.asarray(margin_m, float) >= clearance_m
 
+    def every_ray(self: ExactLos, *args: object, reach_m: float | None = None, **kw: object) -> None:
+        init(self, *args, **kw)  # type: ignore[arg-type]
+
     saved = World.paths_clear, flight._KERNEL_MAX_UAVS
+    init = ExactLos.__init__
     World.paths_clear, flight._KERNEL_MAX_UAVS = every_distance, 0  # type: ignore[method-assign]
+    ExactLos.__init__ = every_ray  # type: ignore[method-assign]
     try:
         yield
     finally:
         World.paths_clear, flight._KERNEL_MAX_UAVS = saved  # type: ignore[method-assign]
+        ExactLos.__init__ = init  # type: ignore[method-assign]
 
 
 def fly(world: World, strategy: str, runs: int, duration: float) -> dict:

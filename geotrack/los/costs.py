@@ -48,6 +48,7 @@ from geotrack.config import UnknownPolicy
 from geotrack.los.samples import RoofSamples, TargetSamples
 from geotrack.los.seen_rule import SeenRule
 from geotrack.sensor import Sensor
+from geotrack.world.horizons import Horizons
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -123,6 +124,12 @@ class ExactLos:
     unknown : {"blocked", "open"}
         Policy for segments leaving the World's coverage: not seen
         (``"blocked"``), or as ray cast (``"open"``).
+    reach_m : float, optional
+        For a model scored on many UAV positions (a search's): the longest horizontal
+        distance (m) between a UAV and a sample that the samples' horizons
+        (:class:`geotrack.world.horizons.Horizons`, built on the first evaluation)
+        settle without a ray; the same values as without them, sooner. None (default):
+        every segment is cast.
     """
 
     def __init__(
@@ -131,11 +138,14 @@ class ExactLos:
         samples: TargetSamples,
         sensor: Sensor | None = None,
         unknown: UnknownPolicy = "blocked",
+        reach_m: float | None = None,
     ) -> None:
         self.rule = SeenRule(world, Sensor() if sensor is None else sensor, unknown)
         self.samples = samples
         self.n_segments = 0
         self._cache_key: tuple | None = None
+        self.reach_m = reach_m
+        self._horizons: Horizons | None = None
 
     @property
     def cache_key(self) -> tuple:
@@ -167,7 +177,13 @@ class ExactLos:
             ``weights`` = the sample weights (N,); ``blocked`` float (the
             probability) with Beer–Lambert foliage, else bool; ``unknown``.
         """
-        sight = self.rule.pairs(uav_xyz, self.samples.xyz)
+        clear = None
+        world = self.rule.scene
+        if self.reach_m is not None and not world.beer_lambert:
+            if self._horizons is None:
+                self._horizons = Horizons(world, self.samples.xyz, self.reach_m)
+            clear = self._horizons.visibility(np.asarray(uav_xyz, dtype=float)).T
+        sight = self.rule.pairs(uav_xyz, self.samples.xyz, clear)
         blocked = sight.not_seen
         self.n_segments += blocked.size
         return LosEval(blocked, self.samples.weights, sight.unknown)

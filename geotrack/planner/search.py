@@ -9,12 +9,8 @@ from geotrack.los.samples import TargetSamples
 from geotrack.planner.problem import OrbitProblem, Score
 
 COARSE_SAMPLES = 200
-COARSE_SAMPLES = 200
-GRID_CELLS = 3
 GRID_CELLS = 3
 N_STARTS = 1
-N_STARTS = 1
-MIN_STEP_M = 2.0
 MIN_STEP_M = 2.0
 
 
@@ -35,16 +31,17 @@ def global_search(
     do not depend on the radius, so radii compare fairly.
     """
     cfg = prob.config
-    coarse = (
-        ExactLos(prob.world, samples.head(COARSE_SAMPLES), cfg.sensor, cfg.unknown)
-        if isinstance(los, ExactLos)
-        else los
-    )
     r_lo, r_hi = cfg.radius_range_m or (cfg.radius_m, cfg.radius_m)
+    big_r = cfg.search_radius_m if cfg.search_radius_m is not None else cfg.radius_m
+    coarse = los
+    if isinstance(los, ExactLos):
+        head = samples.head(COARSE_SAMPLES)
+        coarse = ExactLos(
+            prob.world, head, cfg.sensor, cfg.unknown, reach_m=_reach_m(prob, head, big_r + r_hi)
+        )
     h_lo, h_hi = prob.altitude_range
     radii = np.unique(np.linspace(r_lo, r_hi, 3))
     altitudes = np.unique(np.linspace(h_lo, h_hi, 3))
-    big_r = cfg.search_radius_m if cfg.search_radius_m is not None else cfg.radius_m
     h = big_r / GRID_CELLS
     g = np.arange(-GRID_CELLS, GRID_CELLS + 1) * h
     gx, gy = np.meshgrid(g, g)
@@ -102,3 +99,14 @@ def pattern_search(
         else:
             step /= 2.0
     return cur.centre, cur.radius, cur.altitude
+
+
+def _reach_m(prob: OrbitProblem, samples: TargetSamples, orbit_reach_m: float) -> float:
+    """The longest horizontal distance (m) from a sample to a UAV the search may score:
+    the samples' spread around the target, plus how far a waypoint may be from it
+    (``orbit_reach_m``: search radius plus the largest radius), plus the pattern search's
+    first step, within the sensor's range (a longer segment is not seen anyway)."""
+    spread = float(np.hypot(*(samples.xyz[:, :2] - prob.target).T).max(initial=0.0))
+    reach = spread + orbit_reach_m * 1.5
+    limit = prob.config.sensor.max_range_m
+    return reach if limit is None else min(reach, float(limit))

@@ -53,9 +53,9 @@ PAD_M = 0.05
 #: Cells (each way) of each pyramid level around a start point.
 RING_CELLS = 8
 #: Azimuth bins of a horizon (over the pseudo-angle ``[0, 4)``).
-N_BINS = 256
+N_BINS = 128
 #: Distance bands of a horizon (even in squared distance up to its reach).
-N_BANDS = 24
+N_BANDS = 8
 #: Rays per Embree call (bounds the memory used).
 _CHUNK_RAYS = 2_000_000
 
@@ -165,53 +165,64 @@ class Horizons:
         m, k = len(self.starts), len(ends)
         if first_non_finite(ends) >= 0 or first_non_finite(self.starts) >= 0:
             return world.visibility(self.starts, ends)  # its InputError
-        out = np.ones((m, k), dtype=bool)
+        out = np.empty((m, k), dtype=bool)
         rows = max(1, _CHUNK_RAYS // max(k, 1))
         for r0 in range(0, m, rows):
             part = slice(r0, min(m, r0 + rows))
-            n = (part.stop - part.start) * k
-            rays = np.empty((n, 6), dtype=np.float32)
-            index = np.empty(n, dtype=np.int64)
-            count = _unsettled_rays(
-                self.starts[part],
-                self.local[part],
-                ends,
-                world.origin,
-                _EPS32,
-                self.slope[part],
-                self.band_m2,
-                rays,
-                index,
-            )
-            self.n_cast += count
-            self.n_settled += n - count
-            if count:
+            settled = out[part]
+            _settled(self.local[part], ends, world.origin, self.slope[part], self.band_m2, settled)
+            index = np.flatnonzero(~settled)
+            self.n_cast += len(index)
+            self.n_settled += settled.size - len(index)
+            if len(index):
+                rays = np.empty((len(index), 6), dtype=np.float32)
+                _pair_rays_at(self.starts[part], ends, index, world.origin, _EPS32, rays)
                 hit = world.scene.test_occlusions(
-                    o3d.core.Tensor.from_numpy(rays[:count]), tnear=0.0, tfar=1.0
+                    o3d.core.Tensor.from_numpy(rays), tnear=0.0, tfar=1.0
                 ).numpy()
-                out[part].reshape(-1)[index[:count]] = ~hit
+                settled.reshape(-1)[index] = ~hit
         return out
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _separates(nx, ny, px, py, qx, qy, rx, ry, x0, y0, x1, y1):  # pragma: no cover - compiled
+    """Whether the axis ``(nx, ny)`` separates triangle ``pqr`` from box ``[x0, x1] x [y0, y1]``
+    (projections apart by more than a micrometre: touching is overlapping)."""
+    a, b, c = nx * px + ny * py, nx * qx + ny * qy, nx * rx + ny * ry
+    t_lo, t_hi = min(a, b, c), max(a, b, c)
+    b_lo = min(nx * x0, nx * x1) + min(ny * y0, ny * y1)
+    b_hi = max(nx * x0, nx * x1) + max(ny * y0, ny * y1)
+    tol = 1e-6 * (abs(nx) + abs(ny))
+    return t_hi < b_lo - tol or b_hi < t_lo - tol
 
 
 @njit(cache=True, nogil=True)
 def _burn_triangles(v, tri, x0, y0, cell, top):  # pragma: no cover - compiled
-    """Raise ``top`` over the cells each triangle's box meets to its highest vertex."""
+    """Raise ``top`` over the cells each triangle's ground projection meets (separating
+    axes: the cell's two and the triangle's three edge normals) to its highest vertex."""
     ny, nx = top.shape
     for t in range(tri.shape[0]):
         a, b, c = tri[t, 0], tri[t, 1], tri[t, 2]
-        lo_x = min(v[a, 0], v[b, 0], v[c, 0])
-        hi_x = max(v[a, 0], v[b, 0], v[c, 0])
-        lo_y = min(v[a, 1], v[b, 1], v[c, 1])
-        hi_y = max(v[a, 1], v[b, 1], v[c, 1])
+        px, py, qx, qy, rx, ry = v[a, 0], v[a, 1], v[b, 0], v[b, 1], v[c, 0], v[c, 1]
         z = max(v[a, 2], v[b, 2], v[c, 2])
-        j0 = max(int(math.floor((lo_x - x0) / cell)), 0)
-        j1 = min(int(math.floor((hi_x - x0) / cell)), nx - 1)
-        i0 = max(int(math.floor((lo_y - y0) / cell)), 0)
-        i1 = min(int(math.floor((hi_y - y0) / cell)), ny - 1)
+        j0 = max(int(math.floor((min(px, qx, rx) - x0) / cell)), 0)
+        j1 = min(int(math.floor((max(px, qx, rx) - x0) / cell)), nx - 1)
+        i0 = max(int(math.floor((min(py, qy, ry) - y0) / cell)), 0)
+        i1 = min(int(math.floor((max(py, qy, ry) - y0) / cell)), ny - 1)
         for i in range(i0, i1 + 1):
             for j in range(j0, j1 + 1):
-                if z > top[i, j]:
-                    top[i, j] = z
+                if z <= top[i, j]:
+                    continue
+                if i1 > i0 or j1 > j0:  # a box of one cell meets it
+                    bx0, by0 = x0 + j * cell, y0 + i * cell
+                    bx1, by1 = bx0 + cell, by0 + cell
+                    if (
+                        _separates(qy - py, px - qx, px, py, qx, qy, rx, ry, bx0, by0, bx1, by1)
+                        or _separates(ry - qy, qx - rx, px, py, qx, qy, rx, ry, bx0, by0, bx1, by1)
+                        or _separates(py - ry, rx - px, px, py, qx, qy, rx, ry, bx0, by0, bx1, by1)
+                    ):
+                        continue
+                top[i, j] = z
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -298,45 +309,52 @@ def _horizons(starts, flat, meta, x0, y0, cell, reach, slope):  # pragma: no cov
                     slope[s, b, band] = slope[s, b, band - 1]
 
 
-@njit(cache=True, nogil=True)
-def _unsettled_rays(starts, local, ends, origin, eps, slope, band_m2, rays, index):  # pragma: no cover
-    """Rays (``rays``, flat pair indices ``index``) of the segments the horizons do not
-    settle as clear; returns their count."""
-    m, k = starts.shape[0], ends.shape[0]
+@njit(cache=True, nogil=True, fastmath=True)
+def _settled(local, ends, origin, slope, band_m2, out):  # pragma: no cover - compiled
+    """``out[s, u]``: whether the horizon of start ``s`` settles the segment to end ``u`` as
+    clear. Fast math is safe here: a bin off by one is covered (every cell's bins are
+    padded by one), and the slope test has :data:`MARGIN_M` of slack."""
+    m, k = local.shape[0], ends.shape[0]
     n_bins, n_bands = slope.shape[1], slope.shape[2]
     scale = n_bins / 4.0
     reach2 = n_bands * band_m2
-    ox, oy, oz = origin[0], origin[1], origin[2]
-    count = 0
+    inv_band = 1.0 / band_m2
     for s in range(m):
-        sx, sy, sz = local[s, 0] + ox, local[s, 1] + oy, local[s, 2] + oz
-        row = slope[s]
+        sx = local[s, 0] + origin[0]
+        sy = local[s, 1] + origin[1]
+        sz = local[s, 2] + origin[2]
+        row = slope[s].ravel()
         for u in range(k):
             dx = ends[u, 0] - sx
             dy = ends[u, 1] - sy
             dz = ends[u, 2] - sz
-            if dz > 0.0:
-                a = abs(dx) + abs(dy)
-                d2 = dx * dx + dy * dy
-                if a > 0.0 and d2 < reach2:
-                    p = dy / a
-                    pa = 2.0 - p if dx < 0.0 else (4.0 + p if dy < 0.0 else p)
-                    t = row[min(int(pa * scale), n_bins - 1), int(d2 / band_m2)]
-                    if t <= 0.0 or dz * dz > t * t * d2:
-                        continue  # clear by the horizon
-            _ray(
-                starts[s, 0],
-                starts[s, 1],
-                starts[s, 2],
-                ends[u, 0],
-                ends[u, 1],
-                ends[u, 2],
-                ox,
-                oy,
-                oz,
-                eps,
-                rays[count],
-            )
-            index[count] = s * k + u
-            count += 1
-    return count
+            a = abs(dx) + abs(dy)
+            d2 = dx * dx + dy * dy
+            p = dy / max(a, 1e-30)
+            pa = 2.0 - p if dx < 0.0 else (4.0 + p if dy < 0.0 else p)
+            b = min(max(int(pa * scale), 0), n_bins - 1)
+            band = min(int(d2 * inv_band), n_bands - 1)
+            t = row[b * n_bands + band]
+            out[s, u] = (dz > 0.0) & (a > 0.0) & (d2 < reach2) & ((t <= 0.0) | (dz * dz > t * t * d2))
+
+
+@njit(cache=True, nogil=True)
+def _pair_rays_at(starts, ends, index, origin, eps, rays):  # pragma: no cover - compiled
+    """The rays of the pairs ``index`` (flat ``s * K + u``) of ``starts`` x ``ends``."""
+    k = ends.shape[0]
+    ox, oy, oz = origin[0], origin[1], origin[2]
+    for n in range(index.shape[0]):
+        s, u = index[n] // k, index[n] % k
+        _ray(
+            starts[s, 0],
+            starts[s, 1],
+            starts[s, 2],
+            ends[u, 0],
+            ends[u, 1],
+            ends[u, 2],
+            ox,
+            oy,
+            oz,
+            eps,
+            rays[n],
+        )

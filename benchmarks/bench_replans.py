@@ -14,15 +14,18 @@ computation the faster paths replaced: every clearance distance
 flight integrated sub-step by sub-step in numpy (``closedloop.flight._advance``) instead
 of the compiled kernel, and every line of sight of the planner's searches ray cast
 (:class:`~geotrack.los.costs.ExactLos` without ``reach_m``) instead of the clear ones
-the samples' horizons settle (:mod:`geotrack.world.horizons`). It prints the ratio of the medians and checks that every replan
-chose the same orbit (centres to the bit) and that the fraction of time seen is the same.
+the samples' horizons settle (:mod:`geotrack.world.horizons`). It prints the ratio of the
+medians and checks that every replan chose the same orbit (centres to the bit) and that
+the fraction of time seen is the same. ``--rays-only`` makes the reference differ in the
+lines of sight only (every ray cast; the other faster paths kept): the gain of the
+horizons alone.
 
 Maps: ``dense`` (``benchmarks/dense_city.py``: 1,228 buildings on 1 km², 134 taller than
 the orbit), ``canyon`` (:func:`geotrack.experiments.street_canyon.street_canyon_city`),
 ``demo`` (``data/demo_city.geojson`` + ``data/demo_dem.tif``).
 
 Run: ``.venv/bin/python benchmarks/bench_replans.py [--maps dense,demo]
-[--strategies horizon,global] [--runs 2] [--duration 300] [--reference]``
+[--strategies horizon,global] [--runs 2] [--duration 300] [--reference [--rays-only]]``
 """
 
 from __future__ import annotations
@@ -43,10 +46,11 @@ from geotrack.closedloop import loop as closed_loop
 from geotrack.closedloop.loop import run_strategy
 from geotrack.closedloop.setup import default_start, target_motion
 from geotrack.config import PlanConfig
-from geotrack.los.costs import ExactLos
 from geotrack.experiments.street_canyon import street_canyon_city
+from geotrack.los.costs import ExactLos
 from geotrack.sensor import Sensor
 from geotrack.world import World
+from geotrack.world.horizons import height_grid
 from geotrack.world.source import WorldSource
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -83,20 +87,22 @@ class Timed:
 
 
 @contextlib.contextmanager
-def reference_paths() -> Iterator[None]:
-    """The computation the faster paths replaced: every clearance distance, numpy flight."""
+def reference_paths(rays_only: bool = False) -> Iterator[None]:
+    """The computation the faster paths replaced: every clearance distance, numpy flight,
+    every line of sight of the searches cast (``rays_only``: only the last)."""
 
     def every_distance(world: World, paths: np.ndarray, clearance_m: float, margin_m) -> np.ndarray:
         pts = np.asarray(paths, float)
         clear = world.clearance(pts.reshape(-1, 3)).reshape(pts.shape[:2]).min(axis=1)
         return clear - np.asarray(margin_m, float) >= clearance_m
 
-    def every_ray(self: ExactLos, *args: object, reach_m: float | None = None, **kw: object) -> None:
+    def every_ray(self: ExactLos, *args: object, reach_m: object = None, **kw: object) -> None:
         init(self, *args, **kw)  # type: ignore[arg-type]
 
     saved = World.paths_clear, flight._KERNEL_MAX_UAVS
     init = ExactLos.__init__
-    World.paths_clear, flight._KERNEL_MAX_UAVS = every_distance, 0  # type: ignore[method-assign]
+    if not rays_only:
+        World.paths_clear, flight._KERNEL_MAX_UAVS = every_distance, 0  # type: ignore[method-assign]
     ExactLos.__init__ = every_ray  # type: ignore[method-assign]
     try:
         yield
@@ -156,6 +162,7 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=2)
     ap.add_argument("--duration", type=float, default=300.0)
     ap.add_argument("--reference", action="store_true", help="also the replaced computation")
+    ap.add_argument("--rays-only", action="store_true", help="the reference casts every ray only")
     args = ap.parse_args()
     print(f"load average at the start: {os.getloadavg()}", flush=True)
     head = "| map | strategy | path | replans | wall p50 | p95 | max | CPU p50 | CPU p95 | seen "
@@ -164,12 +171,15 @@ def main() -> None:
     for name in args.maps.split(","):
         world = world_of(name)
         fly(world, "centred", 1, 10.0)  # load the compiled kernels before timing
+        c0 = time.process_time()
+        height_grid(world)  # once per World (the global search's horizons read it)
+        print(f"{name}: height grid {1000 * (time.process_time() - c0):.0f} ms CPU", flush=True)
         for strategy in args.strategies.split(","):
             fast = fly(world, strategy, args.runs, args.duration)
             print(line(name, strategy, "now", fast), flush=True)
             if not args.reference:
                 continue
-            with reference_paths():
+            with reference_paths(args.rays_only):
                 ref = fly(world, strategy, args.runs, args.duration)
             print(line(name, strategy, "reference", ref), flush=True)
             pairs = zip(fast["centres"], ref["centres"], strict=True)

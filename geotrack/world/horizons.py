@@ -335,7 +335,8 @@ def _settled(local, ends, origin, slope, band_m2, out):  # pragma: no cover - co
             b = min(max(int(pa * scale), 0), n_bins - 1)
             band = min(int(d2 * inv_band), n_bands - 1)
             t = row[b * n_bands + band]
-            out[s, u] = (dz > 0.0) & (a > 0.0) & (d2 < reach2) & ((t <= 0.0) | (dz * dz > t * t * d2))
+            clear = (t <= 0.0) | (dz * dz > t * t * d2)
+            out[s, u] = (dz > 0.0) & (a > 0.0) & (d2 < reach2) & clear
 
 
 @njit(cache=True, nogil=True)

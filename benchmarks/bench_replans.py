@@ -12,20 +12,21 @@ lines of sight, bookkeeping included) in mission-seconds per CPU-second.
 computation the faster paths replaced: every clearance distance
 (:meth:`World.clearance`, then the minimum) instead of :meth:`World.paths_clear`, the
 flight integrated sub-step by sub-step in numpy (``closedloop.flight._advance``) instead
-of the compiled kernel, and every line of sight of the planner's searches ray cast
+of the compiled kernel, every line of sight of the global search ray cast
 (:class:`~geotrack.los.costs.ExactLos` without ``reach_m``) instead of the clear ones
-the samples' horizons settle (:mod:`geotrack.world.horizons`). It prints the ratio of the
-medians and checks that every replan chose the same orbit (centres to the bit) and that
-the fraction of time seen is the same. ``--rays-only`` makes the reference differ in the
-lines of sight only (every ray cast; the other faster paths kept): the gain of the
-horizons alone.
+the samples' horizons settle (:mod:`geotrack.world.horizons`), and its pattern searches
+run one after the other instead of in lock step. It prints the ratio of the medians and
+checks that every replan chose the same orbit (centres to the bit) and that the fraction
+of time seen is the same. ``--planner-only`` makes the reference differ in the global
+search only (every ray cast, the searches one by one; the other faster paths kept): the
+gain of those two alone.
 
 Maps: ``dense`` (``benchmarks/dense_city.py``: 1,228 buildings on 1 km², 134 taller than
 the orbit), ``canyon`` (:func:`geotrack.experiments.street_canyon.street_canyon_city`),
 ``demo`` (``data/demo_city.geojson`` + ``data/demo_dem.tif``).
 
 Run: ``.venv/bin/python benchmarks/bench_replans.py [--maps dense,demo]
-[--strategies horizon,global] [--runs 2] [--duration 300] [--reference [--rays-only]]``
+[--strategies horizon,global] [--runs 2] [--duration 300] [--reference [--planner-only]]``
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ from geotrack.closedloop.setup import default_start, target_motion
 from geotrack.config import PlanConfig
 from geotrack.experiments.street_canyon import street_canyon_city
 from geotrack.los.costs import ExactLos
+from geotrack.planner import search
 from geotrack.sensor import Sensor
 from geotrack.world import World
 from geotrack.world.horizons import height_grid
@@ -87,9 +89,10 @@ class Timed:
 
 
 @contextlib.contextmanager
-def reference_paths(rays_only: bool = False) -> Iterator[None]:
+def reference_paths(planner_only: bool = False) -> Iterator[None]:
     """The computation the faster paths replaced: every clearance distance, numpy flight,
-    every line of sight of the searches cast (``rays_only``: only the last)."""
+    every line of sight of the global search cast and its pattern searches one by one
+    (``planner_only``: only the last two)."""
 
     def every_distance(world: World, paths: np.ndarray, clearance_m: float, margin_m) -> np.ndarray:
         pts = np.asarray(paths, float)
@@ -99,9 +102,13 @@ def reference_paths(rays_only: bool = False) -> Iterator[None]:
     def every_ray(self: ExactLos, *args: object, reach_m: object = None, **kw: object) -> None:
         init(self, *args, **kw)  # type: ignore[arg-type]
 
+    def one_by_one(prob: object, los: object, starts: list, *args: object) -> list:
+        return [lock_step(prob, los, [start], *args)[0] for start in starts]  # type: ignore[arg-type]
+
     saved = World.paths_clear, flight._KERNEL_MAX_UAVS
-    init = ExactLos.__init__
-    if not rays_only:
+    init, lock_step = ExactLos.__init__, search.pattern_searches
+    search.pattern_searches = one_by_one  # type: ignore[assignment]
+    if not planner_only:
         World.paths_clear, flight._KERNEL_MAX_UAVS = every_distance, 0  # type: ignore[method-assign]
     ExactLos.__init__ = every_ray  # type: ignore[method-assign]
     try:
@@ -109,6 +116,7 @@ def reference_paths(rays_only: bool = False) -> Iterator[None]:
     finally:
         World.paths_clear, flight._KERNEL_MAX_UAVS = saved  # type: ignore[method-assign]
         ExactLos.__init__ = init  # type: ignore[method-assign]
+        search.pattern_searches = lock_step
 
 
 def fly(world: World, strategy: str, runs: int, duration: float) -> dict:
@@ -162,7 +170,7 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=2)
     ap.add_argument("--duration", type=float, default=300.0)
     ap.add_argument("--reference", action="store_true", help="also the replaced computation")
-    ap.add_argument("--rays-only", action="store_true", help="the reference casts every ray only")
+    ap.add_argument("--planner-only", action="store_true", help="the reference: global search's")
     args = ap.parse_args()
     print(f"load average at the start: {os.getloadavg()}", flush=True)
     head = "| map | strategy | path | replans | wall p50 | p95 | max | CPU p50 | CPU p95 | seen "
@@ -179,7 +187,7 @@ def main() -> None:
             print(line(name, strategy, "now", fast), flush=True)
             if not args.reference:
                 continue
-            with reference_paths(args.rays_only):
+            with reference_paths(args.planner_only):
                 ref = fly(world, strategy, args.runs, args.duration)
             print(line(name, strategy, "reference", ref), flush=True)
             pairs = zip(fast["centres"], ref["centres"], strict=True)

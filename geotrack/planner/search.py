@@ -57,7 +57,7 @@ def global_search(
         starts.append((paper.centre, paper.radius, paper.altitude))
     if warm_start is not None:
         starts.append((np.asarray(warm_start, dtype=float), float(cfg.radius_m), prob.altitude))
-    finalists = [pattern_search(prob, coarse, *start, h / 2.0, objective, n) for start in starts]
+    finalists = pattern_searches(prob, coarse, starts, h / 2.0, objective, n)
     if paper is not None:
         finalists.append((paper.centre, paper.radius, paper.altitude))
     if not finalists:
@@ -68,37 +68,65 @@ def global_search(
     return best if np.isfinite(best.cost) else None
 
 
-def pattern_search(
+def pattern_searches(
     prob: OrbitProblem,
     los: LosModel,
-    centre: np.ndarray,
-    radius: float,
-    altitude: float,
+    starts: list[tuple[np.ndarray, float, float]],
     step: float,
     objective: str,
     n: int,
-) -> tuple[np.ndarray, float, float]:
-    """Compass search of (centre, radius, altitude): poll ±step (m) on each free axis,
-    halve on failure; radius and altitude stay in their ranges."""
+) -> list[tuple[np.ndarray, float, float]]:
+    """Compass searches of (centre, radius, altitude) from each start, in lock step.
+
+    Each search polls ±step (m) on each free axis, moves to the best poll when it
+    lowers the cost, else halves its step, until the step is below
+    :data:`MIN_STEP_M`; radius and altitude stay in their ranges. The searches are
+    independent (each is what it would be alone: scores are cached per orbit and do not
+    depend on what else is scored); the polls of every search still running are scored
+    together, one line-of-sight call a round instead of one per search.
+
+    Returns
+    -------
+    list of (centre, radius, altitude)
+        Where each search stopped, in the order of ``starts``.
+    """
     cfg = prob.config
-    r_lo, r_hi = cfg.radius_range_m if cfg.radius_range_m is not None else (radius, radius)
     h_lo, h_hi = prob.altitude_range
-    axes = [0, 1] + ([2] if r_hi > r_lo else []) + ([3] if h_hi > h_lo else [])
-    cur = prob.score_many(los, centre, radius, objective, n, 0, altitudes=altitude)[0]
-    while step >= MIN_STEP_M:
+    bounds, polls = [], []
+    for _, radius, _ in starts:
+        r_lo, r_hi = cfg.radius_range_m if cfg.radius_range_m is not None else (radius, radius)
+        axes = [0, 1] + ([2] if r_hi > r_lo else []) + ([3] if h_hi > h_lo else [])
         mv = np.zeros((2 * len(axes), 4))
         for j, axis in enumerate(axes):
-            mv[2 * j : 2 * j + 2, axis] = (step, -step)
-        cs = cur.centre + mv[:, :2]
-        rs = np.clip(cur.radius + mv[:, 2], r_lo, r_hi)
-        hs = np.clip(cur.altitude + mv[:, 3], h_lo, h_hi)
-        polls = prob.score_many(los, cs, rs, objective, n, 0, altitudes=hs)
-        best = min(polls, key=lambda s: s.cost)
-        if best.cost < cur.cost - 1e-12:
-            cur = best
-        else:
-            step /= 2.0
-    return cur.centre, cur.radius, cur.altitude
+            mv[2 * j : 2 * j + 2, axis] = (1.0, -1.0)
+        bounds.append((r_lo, r_hi))
+        polls.append(mv)
+    if not starts:
+        return []
+    c0, r0, a0 = (np.array([s[i] for s in starts], dtype=float) for i in range(3))
+    cur = prob.score_many(los, c0.reshape(-1, 2), r0, objective, n, 0, altitudes=a0)
+    steps = [step] * len(starts)
+    live = [i for i in range(len(starts)) if steps[i] >= MIN_STEP_M]
+    while live:
+        cs, rs, hs = [], [], []
+        for i in live:
+            mv = polls[i] * steps[i]
+            cs.append(cur[i].centre + mv[:, :2])
+            rs.append(np.clip(cur[i].radius + mv[:, 2], *bounds[i]))
+            hs.append(np.clip(cur[i].altitude + mv[:, 3], h_lo, h_hi))
+        scores = prob.score_many(
+            los, np.vstack(cs), np.concatenate(rs), objective, n, 0, altitudes=np.concatenate(hs)
+        )
+        at = 0
+        for i in live:
+            mine, at = scores[at : at + len(polls[i])], at + len(polls[i])
+            best = min(mine, key=lambda s: s.cost)
+            if best.cost < cur[i].cost - 1e-12:
+                cur[i] = best
+            else:
+                steps[i] /= 2.0
+        live = [i for i in live if steps[i] >= MIN_STEP_M]
+    return [(s.centre, s.radius, s.altitude) for s in cur]
 
 
 def _reach_m(prob: OrbitProblem, samples: TargetSamples, orbit_reach_m: float) -> float:

@@ -148,6 +148,22 @@ class Sensor:
             ok &= dz >= 0.0
         return ok
 
+    def in_view_pairs(self, uav_xyz: ArrayLike, targets_xyz: ArrayLike) -> NDArray[np.bool_]:
+        """:meth:`in_view` of every UAV position (K, 3) and target (N, 3) (m), (K, N):
+        compiled, one pass without temporaries, when there are no elevation limits.
+
+        >>> s = Sensor(max_range_m=100.0)
+        >>> s.in_view_pairs([[0, 0, 50], [0, 0, -1]], [[0, 0, 0], [90, 0, 0]]).tolist()
+        [[True, False], [False, False]]
+        """
+        u = np.ascontiguousarray(uav_xyz, dtype=float).reshape(-1, 3)
+        t = np.ascontiguousarray(targets_xyz, dtype=float).reshape(-1, 3)
+        if self.limits_elevation:
+            return self.in_view(u[:, None, :], t[None])
+        ok = np.empty((len(u), len(t)), dtype=bool)
+        _in_range_grid(u, t, self.range_squared, ok)
+        return ok
+
     def all_in_view(self, uav_xyz: ArrayLike, targets_xyz: ArrayLike) -> bool:
         """Whether every pair of ``uav_xyz`` (K, 3) and ``targets_xyz`` (N, 3) is in view,
         from bounds (no per-pair work): True only when it is sure.
@@ -269,6 +285,14 @@ def _in_range_from(ux, uy, uz, targets, r2, out):
     into ``out`` (N,) bool."""
     for k in range(targets.shape[0]):
         out[k] = in_range_pair(ux, uy, uz, targets[k, 0], targets[k, 1], targets[k, 2], r2)
+
+
+@njit(cache=True, nogil=True)
+def _in_range_grid(uavs, targets, r2, out):
+    """:func:`in_range_pair` of every UAV of ``uavs`` (K, 3) and target of ``targets``
+    (N, 3), into ``out`` (K, N) bool."""
+    for i in range(uavs.shape[0]):
+        _in_range_from(uavs[i, 0], uavs[i, 1], uavs[i, 2], targets, r2, out[i])
 
 
 @njit(cache=True, nogil=True)

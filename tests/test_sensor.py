@@ -300,3 +300,16 @@ def test_the_closed_loops_sensing_applies_the_sensor_and_the_coverage() -> None:
     part = box_world([(-300, -300, -299, -299, 1.0)], coverage=known)
     assert seen(part, uavs, target).tolist() == [True, False, False]
     assert seen(part, uavs, target, unknown="open").all()
+
+
+def test_in_view_pairs_equals_in_view() -> None:
+    """The compiled pairs form of the sensor's limits equals the broadcast numpy one (a NaN
+    coordinate included: not in view), with a range limit, without, with elevation limits."""
+    rng = np.random.default_rng(5)
+    uav = rng.uniform(-100, 400, (97, 3))
+    uav[::9, 2] = np.nan
+    targets = rng.uniform(0, 50, (61, 3))
+    for sensor in (Sensor(max_range_m=300.0), Sensor(), Sensor(200.0, min_elevation_deg=20)):
+        want = sensor.in_view(uav[:, None, :], targets[None])
+        assert np.array_equal(sensor.in_view_pairs(uav, targets), want)
+        assert 0 < want.mean() < 1

@@ -160,7 +160,7 @@ class SeenRule:
             if self.unknown == "blocked":
                 seen[unknown] = False
         if not self.sensor.all_in_view(uav, targets):
-            seen[~self.sensor.in_view(uav[:, None, :], targets[None])] = False
+            seen[~self.sensor.in_view_pairs(uav, targets)] = False
         return PairSight(seen, unknown)
 
     # ------------------------------------------------------------------ segments

@@ -111,8 +111,6 @@ def test_more_targets_than_uavs_and_bad_inputs(open_ground) -> None:
     assert set(run.groups) == {(((0, 1, 2), (0,)),)}
     split = run_targets(open_ground, tracks, "split", CONFIG.replace(n_uavs=1), SIM)
     assert set(split.groups) == {(((0, 1, 2), (0,)),)}
-    with pytest.raises(InputError, match="unknown strategy 'paper' for several targets"):
-        run_targets(open_ground, tracks, "paper", CONFIG, SIM)
     with pytest.raises(InputError, match="no target track"):
         run_targets(open_ground, [], "split", CONFIG, SIM)
     with pytest.raises(InputError, match="outside the map"):

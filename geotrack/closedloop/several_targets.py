@@ -9,8 +9,9 @@ targets' mean start (or at ``sim.start_xy``). Each target has its own
 ``dt`` sample where at least one UAV of the fleet sees it (any UAV, not only
 its group's). Every ``t_opt`` seconds the strategy chooses the groups — which
 UAVs watch which targets, on which orbit — and each group flies its orbit
-(:func:`~geotrack.closedloop.flight.fly`, the group's UAVs at its phases)
-until the next replan. Strategies (:data:`TARGET_STRATEGIES`):
+(:func:`~geotrack.closedloop.flight.fly_reference`, the group's UAVs at its
+phases) or its flight path until the next replan. Strategies
+(:data:`TARGET_STRATEGIES`):
 
 - ``"split"``, the baseline: the UAVs divided as evenly as possible among the
   targets (:func:`~geotrack.planner.fleet.split_layout`), each group on the
@@ -26,7 +27,14 @@ until the next replan. Strategies (:data:`TARGET_STRATEGIES`):
   that come together share one, a lost target's widening region draws UAVs:
   the assignment is chosen again each time. A replan refused
   (:class:`~geotrack.errors.InputError`, :class:`~geotrack.errors.InfeasibleError`)
-  keeps the previous groups and is counted.
+  keeps the previous groups and is counted;
+- every single-target strategy of :data:`~geotrack.closedloop.strategies.REGISTRY`
+  (``centred``, ``paper``, ``global``, ``visibility-volume``, ``horizon``,
+  ``pursuit``, the references ``oracle`` and ``oracle-path``) flown by groups:
+  the assignment layer (:mod:`geotrack.closedloop.target_layout`: clusters
+  of targets merged and split with hysteresis, UAV counts, lost targets)
+  chooses the groups, and each group flies that strategy on its cluster
+  (:class:`~geotrack.closedloop.group_strategies.GroupedStrategy`).
 
 Metrics (:class:`TargetsRun`): per target, the fraction of time seen by at
 least one UAV and its longest loss; for the fleet, the mean and the minimum
@@ -44,7 +52,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from geotrack.closedloop.config import SimConfig
-from geotrack.closedloop.flight import FlightState, fly
+from geotrack.closedloop.flight import FlightState, fly_reference
+from geotrack.closedloop.group_strategies import Group, GroupedStrategy
 from geotrack.closedloop.loop import (
     FOLIAGE_STREAM,
     check_mission_memory,
@@ -55,7 +64,9 @@ from geotrack.closedloop.loop import (
 from geotrack.closedloop.loop import target_xyz as track_xyz
 from geotrack.closedloop.metrics import loss_durations
 from geotrack.closedloop.observation import TargetEstimate, motion_samples
+from geotrack.closedloop.strategies import REGISTRY
 from geotrack.closedloop.strategies.planner_orbits import centred_orbit
+from geotrack.closedloop.target_layout import LayoutRule
 from geotrack.config import PlanConfig
 from geotrack.errors import InfeasibleError, InputError
 from geotrack.io.tracks import TargetTrack
@@ -71,12 +82,10 @@ from geotrack.world.open_ground import check_on_map
 if TYPE_CHECKING:
     from geotrack.world import World
 
-#: The closed loop's strategies for several targets: the baseline first.
-TARGET_STRATEGIES = ("split", "assign")
-
-#: A group while flying: its targets, its UAVs (fleet numbers, in the orbit's place order),
-#: its orbit.
-Group = tuple[tuple[int, ...], tuple[int, ...], Orbit]
+#: The closed loop's strategies for several targets: the baseline first, the fleet planner,
+#: then every single-target strategy flown by groups
+#: (:class:`~geotrack.closedloop.group_strategies.GroupedStrategy`).
+TARGET_STRATEGIES: tuple[str, ...] = ("split", "assign", *REGISTRY)
 
 
 @dataclass(frozen=True)
@@ -188,7 +197,8 @@ def split_groups(
     list of (targets, uavs, orbit)
         One group per block of :func:`~geotrack.planner.fleet.split_layout`.
     """
-    groups, orbits = [], []
+    groups: list[tuple[int, ...]] = []
+    orbits: list[Orbit] = []
     for cluster, n in split_layout(len(estimates_xy), int(config.n_uavs)).groups:
         members = tuple(sorted(cluster))
         centre = enclosing_circle([estimates_xy[t] for t in members])[0]
@@ -232,7 +242,7 @@ def assigned_groups(
         else:
             samples = sample_target(world, est.last_xy, cfg, rng)
         targets.append(Target(str(t), est.last_xy, samples=samples))
-    warm = {frozenset(g[0]): g[2].centre_xy for g in previous}
+    warm = {frozenset(g[0]): g[2].centre_xy for g in previous if isinstance(g[2], Orbit)}
     fleet = plan_fleet(
         world, targets, config, objective=objective, uav_xy=uav_xy, warm_starts=warm, cache=cache
     )
@@ -242,7 +252,7 @@ def assigned_groups(
 def fly_groups(
     state: FlightState, groups: Sequence[Group], duration_s: float, sim: SimConfig, t0_s: float
 ) -> tuple[FlightState, np.ndarray, np.ndarray]:
-    """Fly each group's UAVs onto its orbit for ``duration_s`` seconds.
+    """Fly each group's UAVs onto its orbit (or along its flight path) for ``duration_s`` s.
 
     Returns
     -------
@@ -252,11 +262,11 @@ def fly_groups(
     xyz, psi = state.xyz.copy(), state.heading_rad.copy()
     v, dist = state.airspeed_mps.copy(), state.distance_m.copy()
     log_xyz, times = None, None
-    for _, uavs, orbit in groups:
+    for _, uavs, reference in groups:
         idx = np.array(uavs)
         sub = FlightState(xyz[idx], psi[idx], v[idx], dist[idx])
-        after, log = fly(
-            sub, orbit, duration_s, sim.aircraft, guidance=sim.guidance, wind_xy=sim.wind_xy,
+        after, log = fly_reference(
+            sub, reference, duration_s, sim.aircraft, guidance=sim.guidance, wind_xy=sim.wind_xy,
             dt_s=sim.dt_s, substeps=sim.substeps, t0_s=t0_s,
         )  # fmt: skip
         if log_xyz is None:
@@ -277,6 +287,7 @@ def run_targets(
     sim: SimConfig,
     *,
     objective: Objective = "mean",
+    rule: LayoutRule | None = None,
 ) -> TargetsRun:
     """Fly one strategy's closed loop after several targets.
 
@@ -286,15 +297,20 @@ def run_targets(
         The scene.
     tracks : sequence of TargetTrack
         The ``K`` targets' true motions (m, s).
-    strategy : {"split", "assign"}
-        How each replan chooses the groups (:data:`TARGET_STRATEGIES`).
+    strategy : str
+        How each replan chooses the groups, one of :data:`TARGET_STRATEGIES`: ``split``,
+        ``assign``, or a single-target strategy flown by groups (its references get the
+        true tracks).
     plan_config : PlanConfig
         Planner parameters; ``n_uavs`` is the fleet, ``t_opt_s`` (s) the
         replanning period, ``method`` the assignment's group planner.
     sim : SimConfig
         Loop parameters.
     objective : {"mean", "min"}
-        The assignment's objective.
+        The assignment's objective (``assign``).
+    rule : LayoutRule, optional
+        The assignment layer's thresholds (the single-target strategies; default
+        :class:`~geotrack.closedloop.target_layout.LayoutRule`).
 
     Returns
     -------
@@ -327,6 +343,11 @@ def run_targets(
     middle = np.mean([e.last_xy for e in estimates], axis=0)
     state = initial_state(centred_orbit(world, middle, plan_config), sim, middle)
     cache = OrbitCache(world)
+    grouped = (
+        GroupedStrategy(strategy, world, plan_config, sim, tracks, rule)
+        if strategy in REGISTRY
+        else None
+    )
     groups: list[Group] = []
     failures, history, plan_times = 0, [], []
     times, uavs, tgts, logged = [], [], [], []
@@ -334,7 +355,9 @@ def run_targets(
         t_k = k * period
         t0 = time.perf_counter()
         try:
-            if strategy == "split":
+            if grouped is not None:
+                groups = grouped.replan(t_k, estimates, state)
+            elif strategy == "split":
                 xy = np.array([e.last_xy for e in estimates])
                 groups = split_groups(world, xy, plan_config, state.xyz[:, :2])
             else:
@@ -377,6 +400,6 @@ def run_targets(
         seen=np.concatenate(logged),
         groups=tuple(history),
         plan_time_s=np.asarray(plan_times),
-        replan_failures=failures,
+        replan_failures=failures + (0 if grouped is None else grouped.failures),
         dt_s=float(sim.dt_s),
     )

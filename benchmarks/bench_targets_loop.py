@@ -1,4 +1,4 @@
-"""Several targets in the closed loop: ``assign`` against ``split``, paired runs with 95 % CIs.
+"""Several targets in the closed loop: every strategy against ``split``, paired runs, 95 % CIs.
 
 Each run ``i`` (seed ``--seed + i``) draws a start on the open ground of the map's
 coverage (shrunk by the orbit's margin, as ``bench_targets.py``), puts the second target
@@ -6,17 +6,19 @@ coverage (shrunk by the orbit's margin, as ``bench_targets.py``), puts the secon
 (:func:`geotrack.closedloop.setup.target_motion`, seeds ``(seed, 0)`` and ``(seed, 1)``:
 the walks leave in different directions, the targets split; a start no walk can leave, a
 courtyard, is drawn again). Both strategies fly the same tracks from the same fleet
-state (:func:`geotrack.closedloop.several_targets.run_targets`): 3 UAVs by default,
+state (:func:`geotrack.closedloop.several_targets.run_targets`; ``--strategies``: ``split``,
+``assign`` or any single-target strategy flown by groups): 3 UAVs by default,
 ``method="global"``, ``n_ground = --n-ground`` (300), ``n_theta = 36``, the defaults
 otherwise (orbit radius 150 m at 120 m above the ground, target speed 20 m/s, ``t_opt =
 5`` s, no sensor range limit, unknown map blocked, motion-aware regions). Figures per
 run: the mean and the minimum over the targets of the fraction of time seen, the
-fraction of time both are seen, the longest loss per target; the summary gives the
-paired difference assign - split of each
+fraction of time both are seen, the longest loss per target, the regroupings per minute;
+the summary gives each strategy's paired difference against split of each
 (:func:`geotrack.experiments.stats.paired_difference`, Student t 95 % CI).
 
 Run: ``.venv/bin/python benchmarks/bench_targets_loop.py [--maps berlin nyc] [--runs 10]
-[--duration 120] [--uavs 3] [--n-ground 300] [--json out.json]``
+[--duration 240] [--strategies split assign global horizon] [--uavs 3] [--n-ground 300]
+[--json out.json]``
 """
 
 from __future__ import annotations
@@ -76,15 +78,20 @@ def main() -> None:
     parser.add_argument("--maps", nargs="+", default=["berlin", "nyc"], choices=("berlin", "nyc"))
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--duration", type=float, default=120.0, help="mission length (s)")
+    parser.add_argument("--duration", type=float, default=240.0, help="mission length (s)")
+    parser.add_argument(
+        "--strategies", nargs="+", default=["split", "assign", "global", "horizon"],
+        choices=TARGET_STRATEGIES, help="split is always flown (the baseline)",
+    )  # fmt: skip
     parser.add_argument("--uavs", type=int, default=3)
     parser.add_argument("--n-ground", type=int, default=300, help="region samples per plan")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
+    names = ["split", *(s for s in args.strategies if s != "split")]
     cfg0 = PlanConfig(method="global", n_uavs=args.uavs, n_ground=args.n_ground, n_theta=36)
     sim = SimConfig(duration_s=args.duration)
     print(f"# load average {os.getloadavg()[0]:.1f}; N = {args.uavs}, K = 2, "
-          f"{args.duration:g} s, runs {args.runs}")  # fmt: skip
+          f"{args.duration:g} s, runs {args.runs}, strategies {' '.join(names)}")  # fmt: skip
     out: dict = {}
     for name in args.maps:
         files = REAL[name]
@@ -98,34 +105,43 @@ def main() -> None:
             cfg = cfg0.replace(seed=seed)
             pair = tracks(world, cfg, args.duration, seed)
             row = {"run": i, "seed": seed}
-            for s in TARGET_STRATEGIES:
+            for s in names:
                 t0 = time.perf_counter()
                 row[s] = run_targets(world, pair, s, cfg, sim).summary()
                 row[s]["wall_s"] = time.perf_counter() - t0
+                row[s]["regroupings_per_min"] = row[s]["reassignments"] / (args.duration / 60)
             apart = float(
                 np.hypot(*(pair[0].position(args.duration) - pair[1].position(args.duration)))
             )
             row["apart_end_m"] = apart
             rows.append(row)
-            a, b = row["assign"], row["split"]
-            print(
-                f"{name} {i:2d}  apart {apart:5.0f} m  mean {a['mean']:.3f} vs {b['mean']:.3f}  "
-                f"min {a['min']:.3f} vs {b['min']:.3f}  all {a['all_seen']:.3f} vs "
-                f"{b['all_seen']:.3f}  loss {max(a['longest_loss_s']):5.1f} vs "
-                f"{max(b['longest_loss_s']):5.1f} s  reassign {a['reassignments']}  "
-                f"plan {a['plan_time_s']:.2f} s",
-                flush=True,
-            )
-        summary = {}
-        for fig in FIGURES:
-            x = np.array([r["assign"][fig] for r in rows])
-            y = np.array([r["split"][fig] for r in rows])
-            d = paired_difference(x, y)
-            summary[fig] = {"assign": x.mean(), "split": y.mean(), **d.to_dict()}
-            print(
-                f"{name}: {fig:8s} assign {x.mean():.3f}, split {y.mean():.3f}, "
-                f"assign - split {d.mean:+.3f} (95 % CI {d.low:+.3f} .. {d.high:+.3f})"
-            )
+            b = row["split"]
+            print(f"{name} {i:2d}  apart {apart:5.0f} m  split mean {b['mean']:.3f} "
+                  f"min {b['min']:.3f}", flush=True)  # fmt: skip
+            for s in names[1:]:
+                a = row[s]
+                print(
+                    f"    {s:18s} mean {a['mean']:.3f}  min {a['min']:.3f}  all "
+                    f"{a['all_seen']:.3f} (split {b['all_seen']:.3f})  loss "
+                    f"{max(a['longest_loss_s']):5.1f} s (split {max(b['longest_loss_s']):5.1f})  "
+                    f"regroup/min {a['regroupings_per_min']:.2f}  plan {a['plan_time_s']:.2f} s  "
+                    f"wall {a['wall_s']:.0f} s",
+                    flush=True,
+                )
+        summary: dict = {}
+        for s in names[1:]:
+            summary[s] = {}
+            for fig in FIGURES:
+                x = np.array([r[s][fig] for r in rows])
+                y = np.array([r["split"][fig] for r in rows])
+                d = paired_difference(x, y)
+                summary[s][fig] = {s: x.mean(), "split": y.mean(), **d.to_dict()}
+                print(
+                    f"{name}: {s:18s} {fig:8s} {x.mean():.3f}, split {y.mean():.3f}, "
+                    f"difference {d.mean:+.3f} (95 % CI {d.low:+.3f} .. {d.high:+.3f})"
+                )
+            rpm = np.mean([r[s]["regroupings_per_min"] for r in rows])
+            print(f"{name}: {s:18s} regroupings per minute {rpm:.2f}")
         out[name] = {"rows": rows, "summary": summary}
     print(f"# load average now {os.getloadavg()[0]:.1f}")
     if args.json is not None:

@@ -159,44 +159,142 @@ def read_track(path: str | os.PathLike, crs: CRS, *, speed_mps: float | None = N
         lonlat, times, src_crs = *_read_gpx(p), LONLAT
     else:
         lonlat, times, src_crs = _read_geojson_line(p)
+    return _projected_track(str(p), lonlat, times, src_crs, crs, speed_mps)
+
+
+def read_tracks(
+    path: str | os.PathLike, crs: CRS, *, speed_mps: float | None = None
+) -> list[tuple[str, TargetTrack]]:
+    """Read several target tracks, each with an id: GeoJSON LineStrings or GPX tracks.
+
+    GeoJSON: every LineString feature is a target, its id the ``id`` property
+    (or the feature's ``id``); times as :func:`read_track` (``times_s`` or
+    ``coordTimes`` per feature). GPX: every ``<trk>`` is a target, its id its
+    ``<name>``; times from its points' ``<time>``. Either: ``speed_mps``, or no
+    times, drives every track at that constant speed.
+
+    Parameters
+    ----------
+    path : path-like
+        ``.geojson`` / ``.json`` or ``.gpx`` file (lon/lat unless the GeoJSON names a CRS).
+    crs : pyproj.CRS
+        The World CRS the tracks are returned in (m).
+    speed_mps : float, optional
+        Constant speed (m/s) along every track.
+
+    Returns
+    -------
+    list of (str, TargetTrack)
+        The ids and tracks, in the file's order.
+
+    Raises
+    ------
+    InputError
+        One line naming the file and the track: missing or unreadable file, no
+        track, a track without an id, the same id twice, an empty track (fewer
+        than two points), or any error :func:`read_track` reports for one track.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{p}: no such file")
+    if p.suffix.lower() == ".gpx":
+        found = [(name, *pts, LONLAT) for name, *pts in _gpx_tracks(p)]
+    else:
+        feats, src_crs = _geojson_lines(p, TRACKS_DOCUMENT)
+        found = []
+        for k, feat in enumerate(feats):
+            props = feat.get("properties") or {}
+            name = props.get("id", feat.get("id"))
+            if name is None or str(name).strip() == "":
+                raise InputError(f"{p}: LineString {k} has no id (an 'id' property)")
+            found.append((str(name), *_line_vertices(p, feat), src_crs))
+    out: list[tuple[str, TargetTrack]] = []
+    for name, lonlat, times, src_crs in found:
+        if any(name == other for other, _ in out):
+            raise InputError(f"{p}: target id {name!r} given twice")
+        if len(lonlat) < 2:
+            raise InputError(f"{p}: track {name!r} is empty (fewer than two points)")
+        out.append(
+            (name, _projected_track(f"{p}: track {name!r}", lonlat, times, src_crs, crs, speed_mps))
+        )
+    return out
+
+
+def _projected_track(
+    label: str,
+    lonlat: np.ndarray,
+    times: np.ndarray | None,
+    src_crs: CRS,
+    crs: CRS,
+    speed_mps: float | None,
+) -> TargetTrack:
+    """A track's vertices (``src_crs``) as a :class:`TargetTrack` in ``crs``; errors name
+    ``label``."""
     if len(lonlat) < 2:
-        raise InputError(f"{p}: the track has fewer than two points")
+        raise InputError(f"{label}: the track has fewer than two points")
     tr = Transformer.from_crs(src_crs, crs, always_xy=True)
     xy = np.column_stack(tr.transform(lonlat[:, 0], lonlat[:, 1]))
     if not np.all(np.isfinite(xy)):
-        raise InputError(f"{p}: track coordinates cannot be projected into {crs.to_string()}")
+        raise InputError(f"{label}: track coordinates cannot be projected into {crs.to_string()}")
     if speed_mps is not None or times is None:
         if speed_mps is None:
-            raise InputError(f"{p}: the track has no timestamps; give a constant speed")
+            raise InputError(f"{label}: the track has no timestamps; give a constant speed")
         if speed_mps <= 0:
-            raise InputError(f"{p}: track speed must be positive, got {speed_mps}")
+            raise InputError(f"{label}: track speed must be positive, got {speed_mps}")
         if not np.any(np.diff(xy, axis=0)):
-            raise InputError(f"{p}: every track point is the same; a constant speed needs a path")
+            raise InputError(
+                f"{label}: every track point is the same; a constant speed needs a path"
+            )
         return TargetTrack.at_speed(xy, speed_mps)
     times = times - times[0]
     if not np.all(np.diff(times) > 0):
-        raise InputError(f"{p}: track timestamps do not strictly increase")
+        raise InputError(f"{label}: track timestamps do not strictly increase")
     return TargetTrack(times, xy)
 
 
-def _read_gpx(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
-    """Track points (N, 2) lon/lat and their times (s since the epoch) or None."""
+def _gpx_root(path: Path) -> tuple[ET.Element, str]:
+    """The GPX document's root and its namespace prefix (``"{...}"`` or ``""``)."""
     try:
         root = ET.parse(path).getroot()
     except (ET.ParseError, OSError) as exc:
         raise InputError(f"{path}: not a readable GPX file ({exc})") from None
-    ns = root.tag.split("}")[0] + "}" if root.tag.startswith("{") else ""
-    pts = root.findall(f".//{ns}trkpt") or root.findall(f".//{ns}rtept")
-    if not pts:
-        raise InputError(f"{path}: GPX file has no track or route points")
+    return root, root.tag.split("}")[0] + "}" if root.tag.startswith("{") else ""
+
+
+def _gpx_points(path: Path, pts: list[ET.Element], ns: str) -> tuple[np.ndarray, np.ndarray | None]:
+    """GPX points (N, 2) lon/lat and their times (s since the epoch), or None without times."""
     try:
         lonlat = np.array([[float(p.get("lon", "")), float(p.get("lat", ""))] for p in pts])
     except (TypeError, ValueError):
         raise InputError(f"{path}: GPX point without a numeric lat/lon") from None
     stamps = [p.findtext(f"{ns}time") for p in pts]
-    if any(s is None for s in stamps):
-        return lonlat, None
+    if not pts or any(s is None for s in stamps):
+        return lonlat.reshape(-1, 2), None
     return lonlat, _iso_seconds(path, [str(s) for s in stamps])
+
+
+def _read_gpx(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
+    """Track points (N, 2) lon/lat and their times (s since the epoch) or None."""
+    root, ns = _gpx_root(path)
+    pts = root.findall(f".//{ns}trkpt") or root.findall(f".//{ns}rtept")
+    if not pts:
+        raise InputError(f"{path}: GPX file has no track or route points")
+    return _gpx_points(path, pts, ns)
+
+
+def _gpx_tracks(path: Path) -> list[tuple[str, np.ndarray, np.ndarray | None]]:
+    """Each ``<trk>``'s name, points (lon/lat) and times (or None)."""
+    root, ns = _gpx_root(path)
+    trks = root.findall(f".//{ns}trk")
+    if not trks:
+        raise InputError(f"{path}: GPX file has no track (<trk>)")
+    out = []
+    for k, trk in enumerate(trks):
+        name = (trk.findtext(f"{ns}name") or "").strip()
+        if not name:
+            raise InputError(f"{path}: GPX track {k} has no id (a <name>)")
+        out.append((name, *_gpx_points(path, trk.findall(f".//{ns}trkpt"), ns)))
+    return out
 
 
 #: The parts of a GeoJSON track file geotrack reads: a LineString (or a Feature or a
@@ -204,35 +302,46 @@ def _read_gpx(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
 #: 2008 GeoJSON form, written by GDAL) and the ``times_s`` / ``coordTimes`` / ``vehicle``
 #: properties.
 POSITION = Arr(Num(), min_items=2)
-LINE = Obj(
-    {"type": Str(["LineString"]), "coordinates": Arr(POSITION, min_items=2)},
-    required=("type", "coordinates"),
-)
-GEOMETRY = Tagged("type", {"LineString": LINE}, Obj({"type": Str()}, required=("type",)))
 PROPERTIES = Nullable(Obj({"times_s": Arr(Num()), "coordTimes": Arr(Str())}))
 NAMED_CRS = Nullable(Obj({"properties": Obj({"name": Str()}, required=("name",))}))
-FEATURE = Obj(
-    {"type": Str(["Feature"]), "geometry": Nullable(GEOMETRY), "properties": PROPERTIES},
-    required=("type",),
-)
-TRACK_DOCUMENT = Tagged(
-    "type",
-    {
-        "FeatureCollection": Obj(
-            {"type": Str(), "features": Arr(FEATURE), "crs": NAMED_CRS}, required=("features",)
-        ),
-        "Feature": Obj({**FEATURE.fields, "crs": NAMED_CRS}, required=("type",)),
-        "LineString": Obj({**LINE.fields, "crs": NAMED_CRS}, required=LINE.required),
-    },
-    Obj({"type": Str(["FeatureCollection", "Feature", "LineString"])}, required=("type",)),
-)
 
 
-def _read_geojson_line(path: Path) -> tuple[np.ndarray, np.ndarray | None, CRS]:
-    """Vertices (N, 2), times (s) or None, and the CRS of a GeoJSON LineString
-    (the document checked against :data:`TRACK_DOCUMENT` first)."""
+def _track_document(min_points: int) -> Tagged:
+    """The schema of a track file whose LineStrings have at least ``min_points`` positions."""
+    line = Obj(
+        {"type": Str(["LineString"]), "coordinates": Arr(POSITION, min_items=min_points)},
+        required=("type", "coordinates"),
+    )
+    geometry = Tagged("type", {"LineString": line}, Obj({"type": Str()}, required=("type",)))
+    feature = Obj(
+        {"type": Str(["Feature"]), "geometry": Nullable(geometry), "properties": PROPERTIES},
+        required=("type",),
+    )
+    return Tagged(
+        "type",
+        {
+            "FeatureCollection": Obj(
+                {"type": Str(), "features": Arr(feature), "crs": NAMED_CRS},
+                required=("features",),
+            ),
+            "Feature": Obj({**feature.fields, "crs": NAMED_CRS}, required=("type",)),
+            "LineString": Obj({**line.fields, "crs": NAMED_CRS}, required=line.required),
+        },
+        Obj({"type": Str(["FeatureCollection", "Feature", "LineString"])}, required=("type",)),
+    )
+
+
+#: One track (:func:`read_track`): its line has two positions or more.
+TRACK_DOCUMENT = _track_document(2)
+#: Several tracks (:func:`read_tracks`): a shorter line is refused naming its target.
+TRACKS_DOCUMENT = _track_document(0)
+
+
+def _geojson_lines(path: Path, schema: Tagged = TRACK_DOCUMENT) -> tuple[list[dict], CRS]:
+    """The LineString features of a GeoJSON track file (checked against ``schema``) and its
+    CRS."""
     doc = load_json(path, "a GeoJSON file")
-    validate(doc, TRACK_DOCUMENT, path)
+    validate(doc, schema, path)
     assert isinstance(doc, dict)
     name = ((doc.get("crs") or {}).get("properties") or {}).get("name")
     src_crs = parse_crs(name, str(path)) if name else LONLAT
@@ -245,8 +354,11 @@ def _read_geojson_line(path: Path) -> tuple[np.ndarray, np.ndarray | None, CRS]:
     lines = [f for f in feats if (f.get("geometry") or {}).get("type") == "LineString"]
     if not lines:
         raise InputError(f"{path}: no LineString feature in the file")
-    tagged = [f for f in lines if (f.get("properties") or {}).get("vehicle") == "target"]
-    feat = (tagged or lines)[0]
+    return lines, src_crs
+
+
+def _line_vertices(path: Path, feat: dict) -> tuple[np.ndarray, np.ndarray | None]:
+    """A LineString feature's vertices (N, 2) and times (s) or None."""
     coords = np.array([c[:2] for c in feat["geometry"]["coordinates"]], dtype=float)
     props = feat.get("properties") or {}
     times = None
@@ -256,7 +368,15 @@ def _read_geojson_line(path: Path) -> tuple[np.ndarray, np.ndarray | None, CRS]:
         times = _iso_seconds(path, props["coordTimes"])
     if times is not None and len(times) != len(coords):
         raise InputError(f"{path}: {len(times)} timestamps for {len(coords)} vertices")
-    return coords, times, src_crs
+    return coords.reshape(-1, 2), times
+
+
+def _read_geojson_line(path: Path) -> tuple[np.ndarray, np.ndarray | None, CRS]:
+    """Vertices (N, 2), times (s) or None, and the CRS of a GeoJSON LineString: the one
+    tagged ``vehicle: target``, else the first."""
+    lines, src_crs = _geojson_lines(path)
+    tagged = [f for f in lines if (f.get("properties") or {}).get("vehicle") == "target"]
+    return (*_line_vertices(path, (tagged or lines)[0]), src_crs)
 
 
 def _iso_seconds(path: Path, stamps: list[str]) -> np.ndarray:

@@ -197,25 +197,26 @@ def read_tracks(
     p = Path(path)
     if not p.is_file():
         raise InputError(f"{p}: no such file")
+    found: list[tuple[str, np.ndarray, np.ndarray | None, CRS]] = []
     if p.suffix.lower() == ".gpx":
-        found = [(name, *pts, LONLAT) for name, *pts in _gpx_tracks(p)]
+        found = [(name, lonlat, times, LONLAT) for name, lonlat, times in _gpx_tracks(p)]
     else:
         feats, src_crs = _geojson_lines(p, TRACKS_DOCUMENT)
-        found = []
         for k, feat in enumerate(feats):
             props = feat.get("properties") or {}
             name = props.get("id", feat.get("id"))
             if name is None or str(name).strip() == "":
                 raise InputError(f"{p}: LineString {k} has no id (an 'id' property)")
-            found.append((str(name), *_line_vertices(p, feat), src_crs))
+            lonlat, times = _line_vertices(p, feat)
+            found.append((str(name), lonlat, times, src_crs))
     out: list[tuple[str, TargetTrack]] = []
-    for name, lonlat, times, src_crs in found:
+    for name, lonlat, times, line_crs in found:
         if any(name == other for other, _ in out):
             raise InputError(f"{p}: target id {name!r} given twice")
         if len(lonlat) < 2:
             raise InputError(f"{p}: track {name!r} is empty (fewer than two points)")
         out.append(
-            (name, _projected_track(f"{p}: track {name!r}", lonlat, times, src_crs, crs, speed_mps))
+            (name, _projected_track(f"{p}: track {name!r}", lonlat, times, line_crs, crs, speed_mps))
         )
     return out
 

@@ -216,7 +216,10 @@ def read_tracks(
         if len(lonlat) < 2:
             raise InputError(f"{p}: track {name!r} is empty (fewer than two points)")
         out.append(
-            (name, _projected_track(f"{p}: track {name!r}", lonlat, times, line_crs, crs, speed_mps))
+            (
+                name,
+                _projected_track(f"{p}: track {name!r}", lonlat, times, line_crs, crs, speed_mps),
+            )
         )
     return out
 

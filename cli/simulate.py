@@ -167,6 +167,87 @@ def mission_motion(
     return config, begin, track, mission_length(duration, track, from_file=target_track is not None)
 
 
+def parse_target_strategies(text: str) -> tuple[str, ...]:
+    """The strategies after several targets, ``split`` first; :class:`click.BadParameter` if
+    unknown (:func:`geotrack.closedloop.targets_mission.target_strategies`)."""
+    from geotrack.closedloop.targets_mission import target_strategies
+    from geotrack.errors import InputError
+
+    try:
+        return target_strategies([s.strip() for s in text.split(",") if s.strip()])
+    except InputError as exc:
+        raise click.BadParameter(str(exc), param_hint="'--strategies'") from None
+
+
+def check_targets_options(
+    targets_file: Path | None,
+    n_targets: int | None,
+    target_track: Path | None,
+    track_speed: float | None,
+    target: str | None,
+    gif: bool,
+    html: bool,
+    n_runs: int | None,
+) -> None:
+    """The usage errors of ``--targets`` / ``--n-targets`` (exit 2)."""
+    if targets_file is not None and n_targets is not None:
+        raise click.UsageError("give --targets (tracks) or --n-targets (generated), not both")
+    if track_speed is not None and targets_file is None:
+        raise click.UsageError("--track-speed needs --targets (or --target-track)")
+    if target_track is not None:
+        raise click.UsageError("--target-track is one target; --targets takes several tracks")
+    if targets_file is not None and target is not None:
+        raise click.UsageError("--target starts generated motion; --targets has its own starts")
+    if gif or html:
+        raise click.UsageError("--gif and --html show one target; not with several targets")
+    if n_runs is not None:
+        raise click.UsageError("--runs with several targets: not built yet")
+
+
+def _simulate_targets(
+    world: World,
+    folder: OutputFolder,
+    config: PlanConfig,
+    sim_config: SimConfig,
+    names: tuple[str, ...],
+    targets_file: Path | None,
+    n_targets: int | None,
+    roads: Path | None,
+    track_speed: float | None,
+    target: str | None,
+    duration: float | None,
+    start: str | None,
+    as_json: bool,
+) -> None:
+    """One mission after several targets
+    (:func:`~geotrack.closedloop.targets_mission.simulate_targets`), written by
+    :func:`~geotrack.closedloop.targets_outputs.write_targets_outputs`."""
+    from geotrack.closedloop.targets_mission import simulate_targets, targets_motion
+    from geotrack.closedloop.targets_outputs import write_targets_outputs
+
+    network = map_road_network(roads, world) if roads is not None else None
+    config = config.replace(target_model="roads" if network is not None else "paper", roads=network)
+    begin = None if target is None else target_xy(world, target, None)
+    ids, tracks, length = targets_motion(
+        world, config, targets_file=targets_file, n_targets=n_targets, start_xy=begin,
+        roads=network, track_speed_mps=track_speed, duration_s=duration,
+    )  # fmt: skip
+    launch = None if start is None else target_xy(world, start, None)
+    sim_config = dataclasses.replace(
+        sim_config,
+        duration_s=float(length),
+        start_xy=None if launch is None else (float(launch[0]), float(launch[1])),
+    )
+    with activity(f"simulating {len(names)} strategies after {len(ids)} targets"):
+        sim = simulate_targets(world, ids, tracks, config, sim_config, names)
+    files = write_targets_outputs(sim, world, folder)
+    if as_json:
+        echo_json(sim.metrics())
+    else:
+        click.echo(files["summary"].read_text(encoding="utf-8").rstrip())
+        click.echo(f"wrote    {listing(list(files.values()), folder.given)}")
+
+
 @click.command("simulate")
 @world_options
 @motion_options
@@ -183,6 +264,20 @@ def mission_motion(
     "--motion-aware",
     is_flag=True,
     help="Plan on samples half of which lie ahead along the observed motion.",
+)
+@click.option(
+    "--targets",
+    "targets_file",
+    type=EXISTING_FILE,
+    help="Several targets: their tracks (GeoJSON LineStrings or GPX tracks, an 'id' each; "
+    "timestamps or --track-speed). Strategies: split (the baseline, always flown), assign, "
+    "and the single-target ones flown by groups.",
+)
+@click.option(
+    "--n-targets",
+    type=click.IntRange(min=1),
+    help="Several targets: K generated walks that start together (10 m apart from --target) "
+    "and split.",
 )
 @click.option("--gif", is_flag=True, help="Also write animation.gif (one mission only).")
 @click.option(
@@ -232,6 +327,8 @@ def simulate_command(
     climb_rate: float,
     dt_s: float,
     motion_aware: bool,
+    targets_file: Path | None,
+    n_targets: int | None,
     gif: bool,
     start: str | None,
     n_runs: int | None,
@@ -255,14 +352,20 @@ def simulate_command(
     comparison.png, tracks.geojson (with a run property). --html adds
     report.html: the tracks played back over the 3-D map, the tables.
     """
-    check_motion_options(roads, target_track, track_speed, target)
+    several = targets_file is not None or n_targets is not None
+    if several:
+        check_targets_options(
+            targets_file, n_targets, target_track, track_speed, target, gif, html, n_runs
+        )
+    else:
+        check_motion_options(roads, target_track, track_speed, target)
     if n_runs is None and (scheduler or n_workers or resume):
         raise click.UsageError("--scheduler, --workers and --resume need --runs")
     if scheduler is not None and n_workers is not None:
         raise click.UsageError("--workers sizes the local cluster; not with --scheduler")
     if n_runs is not None and gif:
         raise click.UsageError("--gif animates one mission; not with --runs")
-    names = parse_strategies(strategies)
+    names = parse_target_strategies(strategies) if several else parse_strategies(strategies)
     # every option checked before anything is read; the radii searched respect the aircraft's turn
     config = PlanConfig(**options, turn_radius_m=turn_radius)
     check_resources(config)
@@ -280,6 +383,13 @@ def simulate_command(
         config, begin, track, length = mission_motion(
             world, config, roads, target_track, track_speed, target, duration
         )
+        if several and not n_runs:
+            assert folder is not None  # one mission: its folder was entered above
+            _simulate_targets(
+                world, folder, config, sim_config, names, targets_file, n_targets, roads,
+                track_speed, target, duration, start, as_json,
+            )  # fmt: skip
+            return
         launch = None if start is None else target_xy(world, start, None)
         sim_config = dataclasses.replace(
             sim_config,

@@ -157,6 +157,15 @@ class TargetsRun:
         )
 
     @property
+    def observed_xy(self) -> np.ndarray:
+        """(m, K, 2) each target's last observed position at each sample (m): where it was
+        when last seen by any UAV (its start before the first sighting)."""
+        m = len(self.times_s)
+        last = np.where(self.seen_any, np.arange(m)[:, None], 0)
+        last = np.maximum.accumulate(last, axis=0)
+        return np.take_along_axis(self.target_xyz[:, :, :2], last[:, :, None], axis=0)
+
+    @property
     def reassignments(self) -> int:
         """Replans whose groups (targets and UAVs) differ from the previous replan's."""
         return sum(a != b for a, b in zip(self.groups[:-1], self.groups[1:], strict=True))

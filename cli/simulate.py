@@ -187,7 +187,6 @@ def check_targets_options(
     target: str | None,
     gif: bool,
     html: bool,
-    n_runs: int | None,
 ) -> None:
     """The usage errors of ``--targets`` / ``--n-targets`` (exit 2)."""
     if targets_file is not None and n_targets is not None:
@@ -200,8 +199,6 @@ def check_targets_options(
         raise click.UsageError("--target starts generated motion; --targets has its own starts")
     if gif or html:
         raise click.UsageError("--gif and --html show one target; not with several targets")
-    if n_runs is not None:
-        raise click.UsageError("--runs with several targets: not built yet")
 
 
 def _simulate_targets(
@@ -246,6 +243,64 @@ def _simulate_targets(
     else:
         click.echo(files["summary"].read_text(encoding="utf-8").rstrip())
         click.echo(f"wrote    {listing(list(files.values()), folder.given)}")
+
+
+def _evaluate_targets(
+    world: World,
+    map_source: WorldSource,
+    out: Path,
+    config: PlanConfig,
+    sim_config: SimConfig,
+    names: tuple[str, ...],
+    targets_file: Path | None,
+    n_targets: int | None,
+    roads: Path | None,
+    track_speed: float | None,
+    target: str | None,
+    start: str | None,
+    n_runs: int,
+    scheduler: str | None,
+    n_workers: int | None,
+    resume: bool,
+    inputs: dict,
+    as_json: bool,
+) -> None:
+    """The paired evaluation after several targets on Dask
+    (:func:`~geotrack.experiments.evaluation.targets.evaluate_targets`)."""
+    from geotrack.closedloop.targets_mission import targets_motion
+    from geotrack.experiments.evaluation.targets import TargetsEvaluationSpec, evaluate_targets
+
+    network = map_road_network(roads, world) if roads is not None else None
+    config = config.replace(target_model="roads" if network is not None else "paper", roads=network)
+    begin = target_xy(world, target, None) if target is not None else default_start(world)
+    launch = None if start is None else target_xy(world, start, None)
+    if targets_file is not None:  # checked before any run; every run flies these tracks
+        n_targets = len(targets_motion(world, config, targets_file=targets_file,
+                                       track_speed_mps=track_speed)[0])  # fmt: skip
+    assert n_targets is not None
+    spec = TargetsEvaluationSpec(
+        map_source,
+        (float(begin[0]), float(begin[1])),
+        n_targets,
+        n_runs,
+        seed=config.seed,
+        strategies=names,
+        plan_config=config,
+        sim_config=dataclasses.replace(
+            sim_config, start_xy=None if launch is None else (float(launch[0]), float(launch[1]))
+        ),
+        track_file=None if targets_file is None else str(targets_file),
+        track_speed_mps=track_speed,
+    )
+    result = evaluate_targets(
+        spec, out, scheduler=scheduler, n_workers=n_workers, resume=resume, inputs=inputs,
+        progress=progress_enabled(),
+    )  # fmt: skip
+    if as_json:
+        echo_json(result.metrics)
+    else:
+        click.echo(result.paths["summary"].read_text(encoding="utf-8").rstrip())
+        click.echo(f"wrote    {listing(result.paths.values(), out)}")
 
 
 @click.command("simulate")
@@ -354,9 +409,7 @@ def simulate_command(
     """
     several = targets_file is not None or n_targets is not None
     if several:
-        check_targets_options(
-            targets_file, n_targets, target_track, track_speed, target, gif, html, n_runs
-        )
+        check_targets_options(targets_file, n_targets, target_track, track_speed, target, gif, html)
     else:
         check_motion_options(roads, target_track, track_speed, target)
     if n_runs is None and (scheduler or n_workers or resume):
@@ -383,7 +436,14 @@ def simulate_command(
         config, begin, track, length = mission_motion(
             world, config, roads, target_track, track_speed, target, duration
         )
-        if several and not n_runs:
+        if several and n_runs:
+            _evaluate_targets(
+                world, map_source, out, config, sim_config, names, targets_file, n_targets,
+                roads, track_speed, target, start, n_runs, scheduler, n_workers, resume, inputs,
+                as_json,
+            )  # fmt: skip
+            return
+        if several:
             assert folder is not None  # one mission: its folder was entered above
             _simulate_targets(
                 world, folder, config, sim_config, names, targets_file, n_targets, roads,

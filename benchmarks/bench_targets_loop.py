@@ -33,41 +33,28 @@ import numpy as np
 from bench_targets import EDGE_M, REAL, open_point
 
 from geotrack.closedloop.config import SimConfig
-from geotrack.closedloop.setup import target_motion
 from geotrack.closedloop.several_targets import TARGET_STRATEGIES, run_targets
+from geotrack.closedloop.targets_mission import target_walks
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.experiments.stats import paired_difference
 from geotrack.world import World
-from geotrack.world.open_ground import open_ground_near, orbit_margin_m
+from geotrack.world.open_ground import orbit_margin_m
 
-#: The second target's start from the first's (m): together.
-TOGETHER_M = 10.0
 FIGURES = ("mean", "min", "all_seen")
 
 
 def tracks(world: World, config: PlanConfig, duration_s: float, seed: int) -> list:
-    """Two free walks from starts 10 m apart (see the module docstring)."""
+    """Two walks from starts 10 m apart (:func:`~geotrack.closedloop.targets_mission.target_walks`;
+    a start no walk can leave, a courtyard, is drawn again)."""
     rng = np.random.default_rng(seed)
     area = world.coverage.buffer(-(orbit_margin_m(world, config) + EDGE_M))
-    for attempt in range(20):  # a start no walk can leave (a courtyard) is drawn again
+    for attempt in range(20):
         first = open_point(world, area, rng)
         if first is None:
             raise RuntimeError("no open ground in the map's coverage")
-        second = open_ground_near(world, first + (TOGETHER_M, 0.0))
         try:
-            return [
-                target_motion(
-                    world,
-                    start,
-                    duration_s,
-                    config,
-                    np.random.default_rng((seed, t, attempt))
-                    if attempt
-                    else np.random.default_rng((seed, t)),
-                )
-                for t, start in enumerate((first, second))
-            ]
+            return target_walks(world, first, 2, duration_s, config, seed, attempt=attempt)
         except InputError:
             continue
     raise RuntimeError(f"seed {seed}: no start from which both walks leave")
@@ -124,7 +111,9 @@ def main() -> None:
                     f"    {s:18s} mean {a['mean']:.3f}  min {a['min']:.3f}  all "
                     f"{a['all_seen']:.3f} (split {b['all_seen']:.3f})  loss "
                     f"{max(a['longest_loss_s']):5.1f} s (split {max(b['longest_loss_s']):5.1f})  "
-                    f"regroup/min {a['regroupings_per_min']:.2f}  plan {a['plan_time_s']:.2f} s  "
+                    f"regroup/min {a['regroupings_per_min']:.2f}  closest "
+                    f"{a['closest_approach_m']:.0f} m (split {b['closest_approach_m']:.0f})  "
+                    f"plan {a['plan_time_s']:.2f} s  "
                     f"wall {a['wall_s']:.0f} s",
                     flush=True,
                 )

@@ -40,6 +40,8 @@ def test_far_apart_each_group_its_target_50_m_apart_one_orbit(open_ground, strat
     assert set(far.groups) == {(((0,), (1,)), ((1,), (0,)))}
     assert far.reassignments == 0
     assert far.seen[-20:].any(axis=1).all()  # both watched at the end
+    gap = min(np.linalg.norm(p[0] - p[1]) for p in far.uav_xyz)  # two UAVs: one pair
+    assert far.closest_approach_m == pytest.approx(gap)
     near = run_targets(
         open_ground, [still((-25.0, 0.0)), still((25.0, 0.0))], strategy, CONFIG, SIM
     )

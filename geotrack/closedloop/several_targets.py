@@ -157,6 +157,19 @@ class TargetsRun:
         )
 
     @property
+    def closest_approach_m(self) -> float:
+        """Smallest distance (m) between two UAVs over the mission (inf with one UAV).
+
+        Neither ``split`` nor the groups keep the orbits of different groups apart, so
+        this says how close the fleet came (the missions' rule is 50 m).
+        """
+        n = self.uav_xyz.shape[1]
+        if n < 2:
+            return float("inf")
+        i, j = np.triu_indices(n, 1)
+        return float(np.linalg.norm(self.uav_xyz[:, i] - self.uav_xyz[:, j], axis=-1).min())
+
+    @property
     def observed_xy(self) -> np.ndarray:
         """(m, K, 2) each target's last observed position at each sample (m): where it was
         when last seen by any UAV (its start before the first sighting)."""
@@ -180,6 +193,7 @@ class TargetsRun:
             "all_seen": self.all_seen_fraction,
             "longest_loss_s": self.longest_loss_s.tolist(),
             "reassignments": self.reassignments,
+            "closest_approach_m": self.closest_approach_m,
             "replan_failures": self.replan_failures,
             "plan_time_s": float(self.plan_time_s.mean()),
         }

@@ -226,6 +226,7 @@ class TargetsSimulation:
             "all_seen_fraction": run.all_seen_fraction,
             "regroupings": run.reassignments,
             "regroupings_per_min": run.reassignments / minutes,
+            "closest_approach_m": run.closest_approach_m,
             "replan_failures": run.replan_failures,
             "replan_time_s": float(run.plan_time_s.mean()),
             "assignment": [

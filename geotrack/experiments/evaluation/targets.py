@@ -87,6 +87,7 @@ TARGET_COLUMNS = [
     "longest_loss_s",
     "regroupings",
     "regroupings_per_min",
+    "closest_approach_m",
     "replan_failures",
     "replan_time_mean_s",
 ]
@@ -236,6 +237,7 @@ def fly_target_runs(world: World, spec: TargetsEvaluationSpec, runs: Sequence[in
                     "longest_loss_s": run.longest_loss_s.tolist(),
                     "regroupings": run.reassignments,
                     "regroupings_per_min": run.reassignments / (sim.duration_s / 60.0),
+                    "closest_approach_m": run.closest_approach_m,
                     "replan_failures": run.replan_failures,
                     "replan_time_mean_s": float(run.plan_time_s.mean()),
                 }
@@ -293,6 +295,7 @@ def summarise_targets(table: pd.DataFrame, spec: TargetsEvaluationSpec) -> dict:
                 np.stack(g["longest_loss_s"]), axis=0
             ).tolist()
         entry["regroupings_per_min"] = float(g["regroupings_per_min"].mean()) if len(g) else None
+        entry["closest_approach_m_min"] = float(g["closest_approach_m"].min()) if len(g) else None
         doc["strategies"][name] = entry
     doc["evaluation"] = spec.to_dict()
     return cast("dict", jsonable(doc))

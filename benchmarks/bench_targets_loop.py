@@ -17,8 +17,8 @@ the summary gives each strategy's paired difference against split of each
 (:func:`geotrack.experiments.stats.paired_difference`, Student t 95 % CI).
 
 Run: ``.venv/bin/python benchmarks/bench_targets_loop.py [--maps berlin nyc] [--runs 10]
-[--duration 240] [--strategies split assign global horizon] [--uavs 3] [--n-ground 300]
-[--json out.json]``
+[--duration 240] [--strategies split assign global horizon] [--rule MERGE SPLIT HOLD_S]
+[--uavs 3] [--n-ground 300] [--json out.json]``
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ from bench_targets import EDGE_M, REAL, open_point
 
 from geotrack.closedloop.config import SimConfig
 from geotrack.closedloop.several_targets import TARGET_STRATEGIES, run_targets
+from geotrack.closedloop.target_layout import LayoutRule
 from geotrack.closedloop.targets_mission import target_walks
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
@@ -70,15 +71,24 @@ def main() -> None:
         "--strategies", nargs="+", default=["split", "assign", "global", "horizon"],
         choices=TARGET_STRATEGIES, help="split is always flown (the baseline)",
     )  # fmt: skip
+    parser.add_argument(
+        "--rule", nargs=3, type=float, metavar=("MERGE", "SPLIT", "HOLD_S"),
+        help="the assignment layer's LayoutRule (merge and split radii in orbit radii, hold "
+        "time s) [default: LayoutRule()]",
+    )  # fmt: skip
     parser.add_argument("--uavs", type=int, default=3)
     parser.add_argument("--n-ground", type=int, default=300, help="region samples per plan")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     names = ["split", *(s for s in args.strategies if s != "split")]
+    rule = (
+        None if args.rule is None else LayoutRule(args.rule[0], args.rule[1], hold_s=args.rule[2])
+    )
     cfg0 = PlanConfig(method="global", n_uavs=args.uavs, n_ground=args.n_ground, n_theta=36)
     sim = SimConfig(duration_s=args.duration)
     print(f"# load average {os.getloadavg()[0]:.1f}; N = {args.uavs}, K = 2, "
-          f"{args.duration:g} s, runs {args.runs}, strategies {' '.join(names)}")  # fmt: skip
+          f"{args.duration:g} s, runs {args.runs}, strategies {' '.join(names)}, "
+          f"rule {rule or LayoutRule()}")  # fmt: skip
     out: dict = {}
     for name in args.maps:
         files = REAL[name]
@@ -94,7 +104,7 @@ def main() -> None:
             row = {"run": i, "seed": seed}
             for s in names:
                 t0 = time.perf_counter()
-                row[s] = run_targets(world, pair, s, cfg, sim).summary()
+                row[s] = run_targets(world, pair, s, cfg, sim, rule=rule).summary()
                 row[s]["wall_s"] = time.perf_counter() - t0
                 row[s]["regroupings_per_min"] = row[s]["reassignments"] / (args.duration / 60)
             apart = float(

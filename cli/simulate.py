@@ -201,33 +201,39 @@ def check_targets_options(
         raise click.UsageError("--gif and --html show one target; not with several targets")
 
 
-def _simulate_targets(
+def _several_targets(
     world: World,
-    folder: OutputFolder,
+    map_source: WorldSource,
+    out: Path,
+    folder: OutputFolder | None,
     config: PlanConfig,
     sim_config: SimConfig,
     names: tuple[str, ...],
-    targets_file: Path | None,
-    n_targets: int | None,
-    roads: Path | None,
-    track_speed: float | None,
-    target: str | None,
-    duration: float | None,
-    start: str | None,
+    motion: dict[str, Any],
+    runs: dict[str, Any],
     as_json: bool,
 ) -> None:
-    """One mission after several targets
-    (:func:`~geotrack.closedloop.targets_mission.simulate_targets`), written by
-    :func:`~geotrack.closedloop.targets_outputs.write_targets_outputs`."""
+    """Several targets: one mission into ``folder``
+    (:func:`~geotrack.closedloop.targets_mission.simulate_targets`, written by
+    :func:`~geotrack.closedloop.targets_outputs.write_targets_outputs`) or, with
+    ``runs["n_runs"]``, the paired evaluation on Dask
+    (:func:`~geotrack.experiments.evaluation.targets.evaluate_targets`).
+
+    ``motion``: ``targets_file``, ``n_targets``, ``roads``, ``track_speed``, ``target``,
+    ``duration``, ``start``; ``runs``: ``n_runs``, ``scheduler``, ``n_workers``, ``resume``,
+    ``inputs``.
+    """
     from geotrack.closedloop.targets_mission import simulate_targets, targets_motion
     from geotrack.closedloop.targets_outputs import write_targets_outputs
 
+    roads, target, start = motion["roads"], motion["target"], motion["start"]
     network = map_road_network(roads, world) if roads is not None else None
     config = config.replace(target_model="roads" if network is not None else "paper", roads=network)
     begin = None if target is None else target_xy(world, target, None)
     ids, tracks, length = targets_motion(
-        world, config, targets_file=targets_file, n_targets=n_targets, start_xy=begin,
-        roads=network, track_speed_mps=track_speed, duration_s=duration,
+        world, config, targets_file=motion["targets_file"], n_targets=motion["n_targets"],
+        start_xy=begin, roads=network, track_speed_mps=motion["track_speed"],
+        duration_s=motion["duration"],
     )  # fmt: skip
     launch = None if start is None else target_xy(world, start, None)
     sim_config = dataclasses.replace(
@@ -235,72 +241,34 @@ def _simulate_targets(
         duration_s=float(length),
         start_xy=None if launch is None else (float(launch[0]), float(launch[1])),
     )
-    with activity(f"simulating {len(names)} strategies after {len(ids)} targets"):
-        sim = simulate_targets(world, ids, tracks, config, sim_config, names)
-    files = write_targets_outputs(sim, world, folder)
-    if as_json:
-        echo_json(sim.metrics())
+    if runs["n_runs"]:
+        from geotrack.experiments.evaluation.targets import (
+            TargetsEvaluationSpec,
+            evaluate_targets,
+        )
+
+        first = tracks[0].position(0.0)
+        spec = TargetsEvaluationSpec(
+            map_source, (float(first[0]), float(first[1])), len(ids), runs["n_runs"],
+            seed=config.seed, strategies=names, plan_config=config, sim_config=sim_config,
+            track_file=None if motion["targets_file"] is None else str(motion["targets_file"]),
+            track_speed_mps=motion["track_speed"],
+        )  # fmt: skip
+        result = evaluate_targets(
+            spec, out, scheduler=runs["scheduler"], n_workers=runs["n_workers"],
+            resume=runs["resume"], inputs=runs["inputs"], progress=progress_enabled(),
+        )  # fmt: skip
+        metrics, paths = result.metrics, result.paths
     else:
-        click.echo(files["summary"].read_text(encoding="utf-8").rstrip())
-        click.echo(f"wrote    {listing(list(files.values()), folder.given)}")
-
-
-def _evaluate_targets(
-    world: World,
-    map_source: WorldSource,
-    out: Path,
-    config: PlanConfig,
-    sim_config: SimConfig,
-    names: tuple[str, ...],
-    targets_file: Path | None,
-    n_targets: int | None,
-    roads: Path | None,
-    track_speed: float | None,
-    target: str | None,
-    start: str | None,
-    n_runs: int,
-    scheduler: str | None,
-    n_workers: int | None,
-    resume: bool,
-    inputs: dict,
-    as_json: bool,
-) -> None:
-    """The paired evaluation after several targets on Dask
-    (:func:`~geotrack.experiments.evaluation.targets.evaluate_targets`)."""
-    from geotrack.closedloop.targets_mission import targets_motion
-    from geotrack.experiments.evaluation.targets import TargetsEvaluationSpec, evaluate_targets
-
-    network = map_road_network(roads, world) if roads is not None else None
-    config = config.replace(target_model="roads" if network is not None else "paper", roads=network)
-    begin = target_xy(world, target, None) if target is not None else default_start(world)
-    launch = None if start is None else target_xy(world, start, None)
-    if targets_file is not None:  # checked before any run; every run flies these tracks
-        n_targets = len(targets_motion(world, config, targets_file=targets_file,
-                                       track_speed_mps=track_speed)[0])  # fmt: skip
-    assert n_targets is not None
-    spec = TargetsEvaluationSpec(
-        map_source,
-        (float(begin[0]), float(begin[1])),
-        n_targets,
-        n_runs,
-        seed=config.seed,
-        strategies=names,
-        plan_config=config,
-        sim_config=dataclasses.replace(
-            sim_config, start_xy=None if launch is None else (float(launch[0]), float(launch[1]))
-        ),
-        track_file=None if targets_file is None else str(targets_file),
-        track_speed_mps=track_speed,
-    )
-    result = evaluate_targets(
-        spec, out, scheduler=scheduler, n_workers=n_workers, resume=resume, inputs=inputs,
-        progress=progress_enabled(),
-    )  # fmt: skip
+        assert folder is not None  # one mission: its folder was entered by the caller
+        with activity(f"simulating {len(names)} strategies after {len(ids)} targets"):
+            sim = simulate_targets(world, ids, tracks, config, sim_config, names)
+        metrics, paths = sim.metrics(), write_targets_outputs(sim, world, folder)
     if as_json:
-        echo_json(result.metrics)
+        echo_json(metrics)
     else:
-        click.echo(result.paths["summary"].read_text(encoding="utf-8").rstrip())
-        click.echo(f"wrote    {listing(result.paths.values(), out)}")
+        click.echo(paths["summary"].read_text(encoding="utf-8").rstrip())
+        click.echo(f"wrote    {listing(list(paths.values()), out)}")
 
 
 @click.command("simulate")
@@ -430,26 +398,26 @@ def simulate_command(
         aircraft=FixedWing(config.airspeed_mps, turn_radius, climb_rate),
     )
     inputs = {**map_source.file_paths(), "roads": roads, "target_track": target_track}
+    if targets_file is not None:
+        inputs["targets"] = targets_file
     with contextlib.ExitStack() as stack:
         folder = None if n_runs else stack.enter_context(OutputFolder(out, inputs=inputs))
         world, _ = load_world(map_source)
+        if several:
+            motion = {
+                "targets_file": targets_file, "n_targets": n_targets, "roads": roads,
+                "track_speed": track_speed, "target": target, "duration": duration,
+                "start": start,
+            }  # fmt: skip
+            runs = {"n_runs": n_runs, "scheduler": scheduler, "n_workers": n_workers,
+                    "resume": resume, "inputs": inputs}  # fmt: skip
+            _several_targets(
+                world, map_source, out, folder, config, sim_config, names, motion, runs, as_json
+            )
+            return
         config, begin, track, length = mission_motion(
             world, config, roads, target_track, track_speed, target, duration
         )
-        if several and n_runs:
-            _evaluate_targets(
-                world, map_source, out, config, sim_config, names, targets_file, n_targets,
-                roads, track_speed, target, start, n_runs, scheduler, n_workers, resume, inputs,
-                as_json,
-            )  # fmt: skip
-            return
-        if several:
-            assert folder is not None  # one mission: its folder was entered above
-            _simulate_targets(
-                world, folder, config, sim_config, names, targets_file, n_targets, roads,
-                track_speed, target, duration, start, as_json,
-            )  # fmt: skip
-            return
         launch = None if start is None else target_xy(world, start, None)
         sim_config = dataclasses.replace(
             sim_config,

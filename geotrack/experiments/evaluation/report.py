@@ -90,22 +90,8 @@ def summarise(table: pd.DataFrame, spec: EvaluationSpec) -> dict:
         when all three were flown), ``warnings`` (:func:`clearance_summary`),
         ``evaluation`` (the spec).
     """
-    ok = table[table["status"] == "ok"]
-    per_run = ok.groupby("run")["strategy"].nunique()
-    complete = sorted(per_run.index[per_run == len(spec.strategies)].astype(int))
-    good = ok[ok["run"].isin(complete)]
+    good, doc = complete_runs(table, len(spec.strategies), spec.n_runs)
     wide = good.pivot(index="run", columns="strategy", values="fraction_seen")
-    doc: dict = {
-        "ci_method": CI_METHOD,
-        "level": LEVEL,
-        "n_runs": spec.n_runs,
-        "n_complete": len(complete),
-        "failed": [
-            {"run": int(r.run), "strategy": r.strategy, "error": r.error}
-            for r in table[table["status"] != "ok"].itertuples()
-        ],
-        "strategies": {},
-    }
     for name in spec.strategies:
         g = good[good["strategy"] == name]
         entry: dict = {
@@ -132,9 +118,32 @@ def summarise(table: pd.DataFrame, spec: EvaluationSpec) -> dict:
     doc["gap_closed"] = gap_shares(means)
     if "oracle" in doc["gap_closed"].get("horizon", {}):
         doc["horizon_gap_closed"] = doc["gap_closed"]["horizon"]["oracle"]
-    doc["warnings"] = clearance_summary(ok, spec.plan_config.clearance_m)
+    doc["warnings"] = clearance_summary(
+        table[table["status"] == "ok"], spec.plan_config.clearance_m
+    )
     doc["evaluation"] = spec.to_dict()
     return cast("dict", jsonable(doc))
+
+
+def complete_runs(table: pd.DataFrame, n_strategies: int, n_runs: int) -> tuple[pd.DataFrame, dict]:
+    """The rows of the complete runs (every strategy flown without failure) and the start of
+    ``metrics.json``: ``ci_method``, ``level``, ``n_runs``, ``n_complete``, ``failed`` (run,
+    strategy, error of each failed row), an empty ``strategies``."""
+    ok = table[table["status"] == "ok"]
+    per_run = ok.groupby("run")["strategy"].nunique()
+    complete = sorted(per_run.index[per_run == n_strategies].astype(int))
+    doc: dict = {
+        "ci_method": CI_METHOD,
+        "level": LEVEL,
+        "n_runs": n_runs,
+        "n_complete": len(complete),
+        "failed": [
+            {"run": int(r.run), "strategy": r.strategy, "error": r.error}
+            for r in table[table["status"] != "ok"].itertuples()
+        ],
+        "strategies": {},
+    }
+    return ok[ok["run"].isin(complete)], doc
 
 
 def gap_shares(means: dict[str, float]) -> dict[str, dict[str, float | None]]:

@@ -204,17 +204,24 @@ class EvaluationSpec:
     def resume_conflict(self, recorded: object, name: str) -> InputError | None:
         """Why the evaluation recorded in ``name`` (its ``run.json``, parsed) may not be
         continued by this spec, or None when it may: everything but ``n_runs`` must agree."""
-        if isinstance(recorded, dict):
-            a, b = dict(self.to_dict()), dict(recorded)
-            a.pop("n_runs", None)
-            b.pop("n_runs", None)
-            if a == b:
-                return None
-        return InputError(
-            f"{name}: the recorded evaluation differs from this one; resume needs the "
-            "same map, target, strategies, seed and parameters, or another out_dir",
-            params=("out_dir",),
-        )
+        return resume_conflict(self.to_dict(), recorded, name, "target")
+
+
+def resume_conflict(spec: dict, recorded: object, name: str, targets: str) -> InputError | None:
+    """None when ``recorded`` (a ``run.json``, parsed) equals ``spec`` (a spec's
+    ``to_dict()``) but for ``n_runs``; else the error naming ``name`` (``targets``: what
+    the message calls the target motion)."""
+    if isinstance(recorded, dict):
+        a, b = dict(spec), dict(recorded)
+        a.pop("n_runs", None)
+        b.pop("n_runs", None)
+        if a == b:
+            return None
+    return InputError(
+        f"{name}: the recorded evaluation differs from this one; resume needs the "
+        f"same map, {targets}, strategies, seed and parameters, or another out_dir",
+        params=("out_dir",),
+    )
 
 
 def jsonable(obj: object) -> object:

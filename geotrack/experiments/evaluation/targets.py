@@ -46,8 +46,15 @@ from geotrack.closedloop.several_targets import run_targets
 from geotrack.closedloop.targets_mission import read_target_tracks, target_strategies, target_walks
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
-from geotrack.experiments.evaluation.spec import GeneratedWorld, jsonable, load_world, source_dict
-from geotrack.experiments.stats import CI_METHOD, mean_interval, paired_difference
+from geotrack.experiments.evaluation.report import LEVEL, complete_runs
+from geotrack.experiments.evaluation.spec import (
+    GeneratedWorld,
+    jsonable,
+    load_world,
+    resume_conflict,
+    source_dict,
+)
+from geotrack.experiments.stats import mean_interval, paired_difference
 from geotrack.io.roads import RoadNetwork
 from geotrack.outputs import Inputs, OutputFolder, Writer, output_folder
 from geotrack.outputs.atomic import write_json, write_text
@@ -92,7 +99,6 @@ TARGET_COLUMNS = [
     "replan_time_mean_s",
 ]
 FILES = {"runs": "runs.parquet", "metrics": "metrics.json", "summary": "summary.md"}
-LEVEL = 0.95
 
 
 @dataclass(frozen=True)
@@ -171,17 +177,7 @@ class TargetsEvaluationSpec:
 
     def resume_conflict(self, recorded: object, name: str) -> InputError | None:
         """None when ``recorded`` (``run.json``) differs from this spec in ``n_runs`` only."""
-        if isinstance(recorded, dict):
-            a, b = dict(self.to_dict()), dict(recorded)
-            a.pop("n_runs", None)
-            b.pop("n_runs", None)
-            if a == b:
-                return None
-        return InputError(
-            f"{name}: the recorded evaluation differs from this one; resume needs the same "
-            "map, targets, strategies, seed and parameters, or another out_dir",
-            params=("out_dir",),
-        )
+        return resume_conflict(self.to_dict(), recorded, name, "targets")
 
 
 def run_walks(world: World, spec: TargetsEvaluationSpec, seed: int, config: PlanConfig) -> list:
@@ -262,22 +258,8 @@ def summarise_targets(table: pd.DataFrame, spec: TargetsEvaluationSpec) -> dict:
         per-target mean fraction seen and longest loss (by target number), the mean
         regroupings per minute; ``evaluation`` (the spec).
     """
-    ok = table[table["status"] == "ok"]
-    per_run = ok.groupby("run")["strategy"].nunique()
-    complete = sorted(per_run.index[per_run == len(spec.strategies)].astype(int))
-    good = ok[ok["run"].isin(complete)]
-    doc: dict = {
-        "ci_method": CI_METHOD,
-        "level": LEVEL,
-        "n_runs": spec.n_runs,
-        "n_complete": len(complete),
-        "failed": [
-            {"run": int(r.run), "strategy": r.strategy, "error": r.error}
-            for r in table[table["status"] != "ok"].itertuples()
-        ],
-        "apart_end_m_median": float(good["apart_end_m"].median()) if len(good) else None,
-        "strategies": {},
-    }
+    good, doc = complete_runs(table, len(spec.strategies), spec.n_runs)
+    doc["apart_end_m_median"] = float(good["apart_end_m"].median()) if len(good) else None
     for name in spec.strategies:
         g = good[good["strategy"] == name].sort_values("run")
         entry: dict = {"reference": name in REFERENCES}

@@ -16,7 +16,9 @@ next segment (``age + t_opt`` seconds on). The group's situation:
 - the cluster's estimate (:func:`cluster_estimate`): a target's own
   :class:`~geotrack.closedloop.observation.TargetEstimate`, or for targets
   sharing an orbit one estimate at the centre of the smallest circle
-  enclosing their last observed positions, moving at their mean observed
+  enclosing their last observed positions (or the open ground nearest it:
+  :func:`~geotrack.planner.targets.cluster_anchor`, as the fleet planner
+  anchors a shared orbit), moving at their mean observed
   velocity, last seen when the stalest of them was (its region grows with
   that age);
 - the group's UAVs' flight state (its UAVs in the group's order);
@@ -50,7 +52,7 @@ from geotrack.errors import InputError
 from geotrack.io.tracks import TargetTrack
 from geotrack.orbit import Orbit
 from geotrack.planner.layouts import Cluster
-from geotrack.planner.targets import enclosing_circle
+from geotrack.planner.targets import cluster_anchor
 
 if TYPE_CHECKING:
     from geotrack.world import World
@@ -60,22 +62,24 @@ if TYPE_CHECKING:
 Group = tuple[tuple[int, ...], tuple[int, ...], Reference]
 
 
-def cluster_estimate(estimates: Sequence[TargetEstimate], members: Cluster) -> TargetEstimate:
-    """One estimate for the targets of a cluster (module docstring).
+def cluster_estimate(
+    estimates: Sequence[TargetEstimate], members: Cluster, centre_xy: np.ndarray
+) -> TargetEstimate:
+    """One estimate for the targets of a cluster, at ``centre_xy`` (module docstring).
 
     >>> a = TargetEstimate(np.array([0.0, 2.0]), np.array([[0.0, 0.0], [20.0, 0.0]]))
     >>> b = TargetEstimate(np.array([1.0]), np.array([[20.0, 40.0]]))
-    >>> e = cluster_estimate([a, b], frozenset({0, 1}))
+    >>> e = cluster_estimate([a, b], frozenset({0, 1}), np.array([20.0, 20.0]))
     >>> e.last_xy.tolist(), e.last_t_s, e.velocity_mps.tolist()
     ([20.0, 20.0], 1.0, [5.0, 0.0])
-    >>> cluster_estimate([a, b], frozenset({0})) is a
+    >>> cluster_estimate([a, b], frozenset({0}), np.zeros(2)) is a
     True
     """
     ordered = sorted(members)
     if len(ordered) == 1:
         return estimates[ordered[0]]
     own = [estimates[t] for t in ordered]
-    centre = enclosing_circle([e.last_xy for e in own])[0]
+    centre = np.asarray(centre_xy, float)
     t = min(e.last_t_s for e in own)
     velocity = np.mean([e.velocity_mps for e in own], axis=0)
     return TargetEstimate(np.array([t - 1.0, t]), np.stack([centre - velocity, centre]))
@@ -193,13 +197,20 @@ class GroupedStrategy:
             xy, ages, self.layout, n, float(self.config.radius_m), self.rule, t_s
         )
         keys = list(self.layout.layout.groups)
-        seeds = {}
+        seeds, situations = {}, {}
         for key in keys:
             members, count = key
+            centre = (
+                estimates[min(members)].last_xy
+                if len(members) == 1
+                else cluster_anchor(
+                    self.world, [estimates[t].last_xy for t in sorted(members)], self.config
+                )
+            )
+            situations[key] = cluster_estimate(estimates, members, centre)
             seeds[key] = centred_orbit(
-                self.world, cluster_estimate(estimates, members).last_xy,
-                self.config.replace(n_uavs=count),
-            )  # fmt: skip
+                self.world, situations[key].last_xy, self.config.replace(n_uavs=count)
+            )
         kept = {key: g[0] for key, g in self.groups.items()}
         numbers = match_groups(self.layout.layout, kept, [seeds[k] for k in keys], state.xyz[:, :2])
         groups, out = {}, []
@@ -209,9 +220,7 @@ class GroupedStrategy:
                 _, chooser, reference, orbit = self.groups[key]
             else:
                 chooser, reference, orbit = self._strategy(*key), seeds[key], seeds[key]
-            now = Situation(
-                t_s, cluster_estimate(estimates, members), sub_state(state, uavs), orbit, reference
-            )
+            now = Situation(t_s, situations[key], sub_state(state, uavs), orbit, reference)
             try:
                 reference = chooser.replan(now)
             except InputError:

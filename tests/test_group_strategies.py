@@ -57,6 +57,12 @@ def test_targets_that_split_and_merge_are_regrouped(open_ground, strategy) -> No
     check_against_geometry(run)
     assert run.groups[0] == (((0, 1), (0, 1)),)
     assert [g[0] for g in run.groups[-1]] == [(0,), (1,)]
+    # the estimate at each sample: the target where it was last seen (its start before that)
+    last = [0, 0]
+    for i, row in enumerate(run.seen_any):
+        last = [i if row[t] else last[t] for t in range(2)]
+        want = [run.target_xyz[last[t], t, :2] for t in range(2)]
+        np.testing.assert_array_equal(run.observed_xy[i], want)
     # the reverse: 650 m apart, meeting after 25 s
     meet = [moving((-325.0, 0.0), (-5.0, 0.0), 25.0), moving((325.0, 0.0), (5.0, 0.0), 25.0)]
     run = run_targets(open_ground, meet, strategy, CONFIG, SIM)

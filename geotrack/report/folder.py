@@ -105,7 +105,15 @@ def read_output_set(path: str | os.PathLike) -> OutputSet:
         )
     if MANIFEST not in names:
         raise InputError(f"{p}: has no {MANIFEST}: not a folder geotrack wrote")
-    return OutputSet(p, kind)
+    out = OutputSet(p, kind)
+    if kind in ("simulation", "evaluation"):
+        doc = out.json("metrics.json")
+        if "several-targets" in (doc.get("kind"), (doc.get("evaluation") or {}).get("kind")):
+            raise InputError(
+                f"{p}: a simulation after several targets: its report is not built (read its "
+                "summary.md and metrics.json)"
+            )
+    return out
 
 
 def recorded_world(out: OutputSet) -> World | None:

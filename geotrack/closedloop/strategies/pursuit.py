@@ -82,6 +82,7 @@ if TYPE_CHECKING:
     from geotrack.closedloop.config import SimConfig
     from geotrack.closedloop.strategies.base import Situation
     from geotrack.config import PlanConfig
+    from geotrack.io.tracks import TargetTrack
     from geotrack.world import World
 
 #: Largest fan radius (m) without a sensor range.
@@ -267,12 +268,16 @@ class Pursuit:
         Aircraft, guidance and wind.
     config : PursuitConfig
         Strategy parameters.
+    truth : TargetTrack, optional
+        The target's true motion as the only particle (a diagnostic of the search alone,
+        ``benchmarks/diag_pursuit.py``: not a strategy a user can fly).
     """
 
     world: World
     plan_config: PlanConfig
     sim: SimConfig
     config: PursuitConfig = field(default_factory=PursuitConfig)
+    truth: TargetTrack | None = None
 
     def __post_init__(self) -> None:
         pc, c = self.plan_config, self.config
@@ -288,7 +293,7 @@ class Pursuit:
         self.per_period = per
         self.airspace = Airspace(self.world, pc)
         spread = HorizonConfig(n_particles=c.n_particles, turn_sd=c.turn_sd, speed_sd=c.speed_sd)
-        self.predictor = Horizon(self.world, pc, self.sim, config=spread)  # its predictor only
+        self.predictor = Horizon(self.world, pc, self.sim, self.truth, spread)  # its predictor only
         ac = self.sim.aircraft
         self.speeds = (
             np.array([ac.airspeed_mps])

@@ -147,6 +147,12 @@ class PursuitConfig:
         Radii of the orbit candidates, from the turn radius to the configured bound.
     turn_sd, speed_sd : float
         Heading diffusion (rad/sqrt(s)) and relative speed spread of the particles.
+    miss_trust : float
+        How far a missed sighting rules a particle out: while the target is lost, each
+        particle's weight is multiplied by ``1 - miss_trust * p`` for the seen probability
+        ``p`` of every UAV's flown position at every score step since the last observation.
+    memory_s : float
+        Only the last ``memory_s`` seconds (s) of flown positions count in that rule.
     """
 
     horizon_s: float = 30.0
@@ -171,6 +177,8 @@ class PursuitConfig:
     n_orbit_radii: int = 2
     turn_sd: float = 0.35
     speed_sd: float = 0.25
+    miss_trust: float = 0.9
+    memory_s: float = 30.0
 
 
 @dataclass
@@ -303,6 +311,9 @@ class Pursuit:
         self.wind = np.asarray(self.sim.wind_xy, float)
         self.penalty = self.n_steps * self.dt_s + 1.0  # more than any path can be seen (s)
         self.previous: list[tuple] | None = None
+        #: The last path returned, and (times, positions) of those already flown.
+        self.path: FlightPath | None = None
+        self.flown: list[tuple[np.ndarray, np.ndarray]] = []
         rng = pc.sensor.max_range_m
         top = UNLIMITED_FAN_M if rng is None else math.sqrt(max(rng**2 - 1.0, 1.0))
         self.radii = top * ((np.arange(c.n_radii) + 0.5) / c.n_radii) ** FAN_POWER
@@ -326,13 +337,34 @@ class Pursuit:
 
     # ------------------------------------------------------------------ what is seen
     def _sight(self, now: Situation, altitude: float) -> _Sight:
-        """The particles over the horizon and their fans (new ones in one seen_probability call)."""
+        """The particles over the horizon and their fans (new ones in one seen_probability call),
+        weighted by the sightings the fleet missed since the last observation (:meth:`_missed`)."""
+        past_t, past_xy = self._flown_since(now.estimate.last_t_s)
         times = now.t_s + self.dt_s * np.arange(1, self.n_steps + 1)
-        xyz, w = self.predictor.predicted(now, times)
+        xyz, w = self.predictor.predicted(now, np.concatenate([past_t, times]))
         particles = np.ascontiguousarray(xyz[..., :2])
         cells = np.floor(particles.reshape(-1, 2) / self.config.fan_cell_m + 0.5).astype(np.int64)
         fan_of = self.fans.of(self, cells, altitude).reshape(particles.shape[:2])
-        return _Sight(self.fans.fans, self.radii, particles, fan_of, w)
+        p = len(past_t)
+        future = _Sight(self.fans.fans, self.radii, particles[:, p:], fan_of[:, p:], w[p:])
+        if p:
+            past = _Sight(self.fans.fans, self.radii, particles[:, :p], fan_of[:, :p], w[:p])
+            future.weights = _missed(past, past_xy, self.config.miss_trust) * future.weights
+            total = future.weights.sum(axis=1, keepdims=True)
+            future.weights = np.divide(
+                future.weights, total, out=np.zeros_like(future.weights), where=total > 0
+            )
+        return future
+
+    def _flown_since(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Times (P,) after ``t_s`` and the fleet's planned positions (P, n, 2) then, over
+        the last ``memory_s`` seconds of the paths already flown (followed within metres)."""
+        if not self.flown:
+            return np.zeros(0), np.zeros((0, 0, 2))
+        t = np.concatenate([f[0] for f in self.flown])
+        xy = np.concatenate([f[1] for f in self.flown])
+        keep = (t > t_s + 1e-9) & (t > t[-1] - self.config.memory_s)
+        return t[keep], xy[keep]
 
     def _blocked(self, pos: np.ndarray, altitude: float) -> np.ndarray:
         """Samples (M,) of ``pos`` (M, n, 2) in cells that are not free."""
@@ -458,6 +490,7 @@ class Pursuit:
         pc, state, c = self.plan_config, now.state, self.config
         n = len(state.heading_rad)
         altitude = centred_orbit(self.world, now.estimate.last_xy, pc).altitude_m
+        self._remember(now.t_s)
         sight = self._sight(now, altitude)
         xy0, psi0 = state.xyz[:, :2], state.heading_rad
         orbit_keys, orbit_tracks = self._orbits(now, altitude, sight)
@@ -502,7 +535,18 @@ class Pursuit:
         out[1:, :, :2] = np.stack(chosen, axis=1)
         out[..., 2] = altitude
         times = now.t_s + self.dt_s * np.arange(len(out), dtype=np.float64)
-        return FlightPath(times, out)
+        self.path = FlightPath(times, out)
+        return self.path
+
+    def _remember(self, t_s: float) -> None:
+        """Keep the previous path's positions up to ``t_s`` (what the fleet flew since then)."""
+        if self.path is None:
+            return
+        t = self.path.times_s
+        done = (t > t_s - self.per_period * self.dt_s + 1e-9) & (t <= t_s + 1e-9)
+        self.flown.append((t[done], self.path.xyz[done, :, :2]))
+        horizon = self.config.memory_s + self.per_period * self.dt_s
+        self.flown = [f for f in self.flown if len(f[0]) and f[0][-1] > t_s - horizon]
 
     def _incumbent(self, tags: list[tuple], uav: int) -> int | None:
         """Index in ``tags`` of UAV ``uav``'s previous choice (its continued path is the
@@ -533,6 +577,27 @@ class Pursuit:
                 )
             )
         return out
+
+
+def _missed(past: _Sight, uav_xy: np.ndarray, trust: float) -> np.ndarray:
+    """Likelihood (S,) of each particle given that the fleet at ``uav_xy`` (P, n, 2) did not
+    see the target at the past score steps of ``past``: ``prod (1 - trust p)`` over the UAVs
+    and steps, scaled to a largest value of 1 (all ones when every particle is ruled out).
+
+    Examples
+    --------
+    One particle right under a UAV whose fan sees everything, one out of range:
+
+    >>> fans, radii = np.ones((1, 4, 2), np.float32), np.array([10.0, 20.0])
+    >>> parts = np.array([[[0.0, 0.0]], [[500.0, 0.0]]])
+    >>> past = _Sight(fans, radii, parts, np.zeros((2, 1), np.int64), np.full((1, 2), 0.5))
+    >>> _missed(past, np.zeros((1, 1, 2)), 0.9).round(3).tolist()
+    [0.1, 1.0]
+    """
+    p = past.seen(np.ascontiguousarray(np.swapaxes(uav_xy, 0, 1)), 0)  # (n, P, S)
+    like = np.prod(1.0 - trust * p.astype(np.float64), axis=(0, 1))
+    top = float(like.max()) if len(like) else 0.0
+    return like / top if top > 1e-12 else np.ones_like(like)
 
 
 @njit(cache=True, nogil=True, inline="always", error_model="numpy")

@@ -90,7 +90,11 @@ def main() -> None:
             for label in FLOWN:
                 v = np.array([r[label] for r in runs])
                 d = paired_difference(v[:, 0], base).to_dict() if label != "pursuit" else None
-                diff = "–" if d is None else f"{d['mean']:+.3f} [{d['ci_low']:+.3f}, {d['ci_high']:+.3f}]"
+                diff = (
+                    "–"
+                    if d is None
+                    else f"{d['mean']:+.3f} [{d['ci_low']:+.3f}, {d['ci_high']:+.3f}]"
+                )
                 print(
                     f"| {name} | {label} | {v[:, 0].mean():.3f} | {v[:, 1].mean():.2f} "
                     f"| {v[:, 2].mean():.1f} | {diff} |",

@@ -13,7 +13,11 @@ from geotrack.closedloop import SimConfig, TargetTrack, simulate, write_outputs
 from geotrack.closedloop.flight import FixedWing, FlightState, follow, planned_velocity
 from geotrack.closedloop.lattice import LatticeConfig, best_path, primitives
 from geotrack.closedloop.references import FlightPath
+from geotrack.closedloop.observation import TargetEstimate
+from geotrack.closedloop.strategies.base import Situation
 from geotrack.closedloop.strategies.oracle_path import OraclePath
+from geotrack.closedloop.strategies.planner_orbits import centred_orbit
+from geotrack.closedloop.strategies.pursuit import Pursuit, PursuitConfig, _missed
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.sensor import Sensor
@@ -291,8 +295,10 @@ def test_pursuit_never_violates_the_kinematic_limits(pursuit_mission):
 
 
 def test_pursuit_flies_its_planned_paths(pursuit_mission):
-    """Each replan's FlightPath starts where the UAVs are; the flown track stays within 3 m of
-    the path of the replan in force (the path follower, flyable primitives)."""
+    """Each replan's FlightPath starts where the UAVs are; the flown track stays within 8 m of
+    the path of the replan in force (the path follower, flyable primitives; an orbit candidate's
+    rollout changes airspeed for phase keeping faster than the follower catches up, as for
+    oracle-path's lattice paths in the corridor test)."""
     _, sim = pursuit_mission
     run = sim.runs["pursuit"]
     assert all(isinstance(r, FlightPath) for r in run.references)
@@ -303,7 +309,7 @@ def test_pursuit_flies_its_planned_paths(pursuit_mission):
         np.testing.assert_allclose(ref.xyz[0, :, :2], run.uav_xyz[run.times_s == t0][0, :, :2])
         planned = ref.position(run.times_s[at])[..., :2]
         err = np.linalg.norm(run.uav_xyz[at, :, :2] - planned, axis=2)
-        assert err.max() < 3.0, k
+        assert err.max() < 8.0, (k, err.max())
 
 
 def test_references_round_trip_through_the_outputs(pursuit_mission, tmp_path):
@@ -336,3 +342,39 @@ def test_references_round_trip_through_the_outputs(pursuit_mission, tmp_path):
                 np.testing.assert_allclose(world.to_local(lon, lat), ref.centre_xy, atol=1e-3)
     geo = gpd.read_file(files["tracks"])  # GDAL reads it: one layer of 3-D lines
     assert set(geo.geom_type) == {"LineString"}
+
+
+def test_pursuit_rules_out_the_particles_its_fleet_would_have_seen():
+    """Negative information, by hand: in the 40 m corridor the target was last seen at x = 0
+    heading north (into the wall: the particles turn away east or west); for 10 s the UAV was
+    over the centre line at x = +300 m, 120 m up, with a 300 m sensor: it sees the street within
+    sqrt(300^2 - 118.5^2) = 275.6 m, so east of x = +24.4 m, and nothing west of it. Particles
+    that never went east of x = +20 m keep the largest weight (1); those that went east of
+    +60 m (within 240 m of the UAV, on the street) are ruled out (below 0.2); all stay in the
+    street."""
+    world = _corridor(False)
+    cfg = PlanConfig(
+        n_uavs=1, unknown="open", target_speed_mps=12.0, sensor=Sensor(max_range_m=300.0)
+    )
+    pursuit = Pursuit(world, cfg, SimConfig(), PursuitConfig(n_particles=64, miss_trust=0.9))
+    t = pursuit.dt_s * np.arange(1, 9)
+    uav = ORIGIN + [300.0, 0.0]
+    pursuit.flown = [(t, np.tile(uav, (len(t), 1, 1)))]
+    estimate = TargetEstimate(np.array([-1.0, 0.0]), np.array([ORIGIN - [0.0, 12.0], ORIGIN]))
+    state = FlightState(np.array([[*uav, 120.0]]), np.zeros(1), np.full(1, 25.0), np.zeros(1))
+    now = Situation(float(t[-1]), estimate, state, centred_orbit(world, ORIGIN, cfg), None)
+    past_t, past_xy = pursuit._flown_since(estimate.last_t_s)
+    np.testing.assert_allclose(past_t, t)
+    future = now.t_s + pursuit.dt_s * np.arange(1, pursuit.n_steps + 1)
+    xyz, w0 = pursuit.predictor.predicted(now, np.concatenate([past_t, future]))  # as _sight
+    p = len(past_t)
+    assert (np.abs(xyz[..., 1] - ORIGIN[1]) < 20.0).all()
+    east = (xyz[:, :p, 0] - ORIGIN[0]).max(axis=1)
+    like = _missed(pursuit._particles(xyz[:, :p, :2], 120.0, w0[:p]), past_xy, 0.9)
+    assert (east < 20.0).sum() >= 10 and (east > 60.0).sum() >= 5
+    np.testing.assert_array_equal(like[east < 20.0], 1.0)
+    assert (like[east > 60.0] < 0.2).all()
+    # the replan's particle weights: the prior's times that likelihood, normalised per step
+    posterior = w0[p:] * like
+    posterior /= posterior.sum(axis=1, keepdims=True)
+    np.testing.assert_allclose(pursuit._sight(now, 120.0).weights, posterior, atol=1e-12)

@@ -62,11 +62,12 @@ the UAVs' current positions), flown by path following.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
+from scipy.interpolate import CubicSpline
 
 from geotrack.closedloop.airspace import Airspace
 from geotrack.closedloop.config import SEEN_AGAIN_WEIGHT
@@ -112,6 +113,9 @@ class PursuitConfig:
         Airspeeds per segment, evenly spaced from the slowest to the fastest.
     turn_margin : float
         The largest planned turn rate, as a fraction of ``v / r_min``.
+    speed_margin : float
+        The planned airspeeds span ``[v_min (1 + speed_margin), v_max (1 - speed_margin)]``,
+        leaving the path follower room to catch up along the path.
     beam_width : int
         Partial paths kept at each depth.
     n_particles : int
@@ -160,6 +164,7 @@ class PursuitConfig:
     turn_fractions: tuple[float, ...] = (-1.0, -0.6, -0.25, 0.0, 0.25, 0.6, 1.0)
     n_airspeeds: int = 3
     turn_margin: float = 0.9
+    speed_margin: float = 0.05
     beam_width: int = 16
     n_particles: int = 32
     dt_s: float = 1.25
@@ -306,13 +311,19 @@ class Pursuit:
         self.speeds = (
             np.array([ac.airspeed_mps])
             if c.n_airspeeds == 1
-            else np.linspace(ac.v_min, ac.v_max, c.n_airspeeds)
+            else np.linspace(
+                ac.v_min * (1 + c.speed_margin), ac.v_max * (1 - c.speed_margin), c.n_airspeeds
+            )
+        )
+        #: The aircraft of the orbit candidates' rollouts: the planned airspeeds' range.
+        self.margined = replace(
+            ac, min_airspeed_mps=float(self.speeds[0]), max_airspeed_mps=float(self.speeds[-1])
         )
         self.wind = np.asarray(self.sim.wind_xy, float)
         self.penalty = self.n_steps * self.dt_s + 1.0  # more than any path can be seen (s)
         self.previous: list[tuple] | None = None
-        #: The last path returned, and (times, positions) of those already flown.
-        self.path: FlightPath | None = None
+        #: The last paths chosen (times, positions every score step), and those already flown.
+        self.planned: tuple[np.ndarray, np.ndarray] | None = None
         self.flown: list[tuple[np.ndarray, np.ndarray]] = []
         rng = pc.sensor.max_range_m
         top = UNLIMITED_FAN_M if rng is None else math.sqrt(max(rng**2 - 1.0, 1.0))
@@ -328,11 +339,13 @@ class Pursuit:
         air = arc_offsets(psi[:, None], speed[:, None], turn[:, None], t[None, :])
         return xy[:, None, :] + air + self.wind * t[None, :, None]
 
-    def _fly(self, xy: np.ndarray, psi: float, plan: _Plan) -> np.ndarray:
-        """A UAV's positions (T, 2) every score step along ``plan`` from ``xy``, ``psi``."""
-        h = self.dt_s
-        heading = psi + np.concatenate([[0.0], np.cumsum(plan.turn * h)[:-1]])
-        step = arc_offsets(heading, plan.speed, plan.turn, np.full(len(heading), h)) + self.wind * h
+    def _fly(self, xy: np.ndarray, psi: float, plan: _Plan, sub: int = 1) -> np.ndarray:
+        """A UAV's positions (T sub, 2) every ``1 / sub`` score step along ``plan`` from ``xy``,
+        ``psi`` (the exact arcs)."""
+        h = self.dt_s / sub
+        turn, speed = np.repeat(plan.turn, sub), np.repeat(plan.speed, sub)
+        heading = psi + np.concatenate([[0.0], np.cumsum(turn * h)[:-1]])
+        step = arc_offsets(heading, speed, turn, np.full(len(heading), h)) + self.wind * h
         return np.asarray(xy, float) + np.cumsum(step, axis=0)
 
     # ------------------------------------------------------------------ what is seen
@@ -342,19 +355,23 @@ class Pursuit:
         past_t, past_xy = self._flown_since(now.estimate.last_t_s)
         times = now.t_s + self.dt_s * np.arange(1, self.n_steps + 1)
         xyz, w = self.predictor.predicted(now, np.concatenate([past_t, times]))
-        particles = np.ascontiguousarray(xyz[..., :2])
-        cells = np.floor(particles.reshape(-1, 2) / self.config.fan_cell_m + 0.5).astype(np.int64)
-        fan_of = self.fans.of(self, cells, altitude).reshape(particles.shape[:2])
         p = len(past_t)
-        future = _Sight(self.fans.fans, self.radii, particles[:, p:], fan_of[:, p:], w[p:])
+        future = self._particles(xyz[:, p:, :2], altitude, w[p:])
         if p:
-            past = _Sight(self.fans.fans, self.radii, particles[:, :p], fan_of[:, :p], w[:p])
+            past = self._particles(xyz[:, :p, :2], altitude, w[:p])
             future.weights = _missed(past, past_xy, self.config.miss_trust) * future.weights
             total = future.weights.sum(axis=1, keepdims=True)
             future.weights = np.divide(
                 future.weights, total, out=np.zeros_like(future.weights), where=total > 0
             )
         return future
+
+    def _particles(self, xy: np.ndarray, altitude: float, weights: np.ndarray) -> _Sight:
+        """Particles ``xy`` (S, T, 2) with ``weights`` (T, S) and their fans at ``altitude``."""
+        particles = np.ascontiguousarray(xy)
+        cells = np.floor(particles.reshape(-1, 2) / self.config.fan_cell_m + 0.5).astype(np.int64)
+        fan_of = self.fans.of(self, cells, altitude).reshape(particles.shape[:2])
+        return _Sight(self.fans.fans, self.radii, particles, fan_of, weights)
 
     def _flown_since(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Times (P,) after ``t_s`` and the fleet's planned positions (P, n, 2) then, over
@@ -467,7 +484,7 @@ class Pursuit:
         phases = np.tile(2 * np.pi * np.arange(n) / n, (len(keys), 1))
         tracks = rollout(
             now.state, np.asarray(centres), np.asarray(rad), np.full(len(keys), altitude), phases,
-            period, self.sim.aircraft, guidance=self.sim.guidance, wind_xy=self.sim.wind_xy,
+            period, self.margined, guidance=self.sim.guidance, wind_xy=self.sim.wind_xy,
             dt_s=self.dt_s, substeps=ROLLOUT_SUBSTEPS,
         )  # fmt: skip
         return keys, tracks[..., :2]
@@ -530,21 +547,29 @@ class Pursuit:
                 chosen.append(path)
             seen[i] = sight.seen(path[None], 0)[0]
         self.previous = choices
-        out = np.empty((self.n_steps + 1, n, 3))
+        times = now.t_s + self.dt_s * np.arange(self.n_steps + 1, dtype=np.float64)
+        self.planned = (times[1:], np.stack(chosen, axis=1))
+        # flown: every loop dt or finer, the chosen arcs exactly (orbits: a cubic spline through
+        # their rollouts' samples, whose turns the follower's one-sample slope would make abrupt)
+        sub = max(1, math.ceil(self.dt_s / self.sim.dt_s - 1e-9))
+        fine = now.t_s + self.dt_s / sub * np.arange(self.n_steps * sub + 1, dtype=np.float64)
+        out = np.empty((len(fine), n, 3))
         out[0, :, :2] = xy0
-        out[1:, :, :2] = np.stack(chosen, axis=1)
+        for i, (kind, what) in enumerate(choices):
+            if kind == "path":
+                out[1:, i, :2] = self._fly(xy0[i], float(psi0[i]), what, sub)
+            else:
+                out[1:, i, :2] = CubicSpline(times, np.vstack([xy0[i][None], chosen[i]]))(fine[1:])
         out[..., 2] = altitude
-        times = now.t_s + self.dt_s * np.arange(len(out), dtype=np.float64)
-        self.path = FlightPath(times, out)
-        return self.path
+        return FlightPath(fine, out)
 
     def _remember(self, t_s: float) -> None:
-        """Keep the previous path's positions up to ``t_s`` (what the fleet flew since then)."""
-        if self.path is None:
+        """Keep the previous paths' positions up to ``t_s`` (what the fleet flew since then)."""
+        if self.planned is None:
             return
-        t = self.path.times_s
+        t, xy = self.planned
         done = (t > t_s - self.per_period * self.dt_s + 1e-9) & (t <= t_s + 1e-9)
-        self.flown.append((t[done], self.path.xyz[done, :, :2]))
+        self.flown.append((t[done], xy[done]))
         horizon = self.config.memory_s + self.per_period * self.dt_s
         self.flown = [f for f in self.flown if len(f[0]) and f[0][-1] > t_s - horizon]
 

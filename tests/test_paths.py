@@ -12,8 +12,8 @@ from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, box_polygons
 from geotrack.closedloop import SimConfig, TargetTrack, simulate, write_outputs
 from geotrack.closedloop.flight import FixedWing, FlightState, follow, planned_velocity
 from geotrack.closedloop.lattice import LatticeConfig, best_path, primitives
-from geotrack.closedloop.references import FlightPath
 from geotrack.closedloop.observation import TargetEstimate
+from geotrack.closedloop.references import FlightPath
 from geotrack.closedloop.strategies.base import Situation
 from geotrack.closedloop.strategies.oracle_path import OraclePath
 from geotrack.closedloop.strategies.planner_orbits import centred_orbit

@@ -296,9 +296,9 @@ def test_pursuit_never_violates_the_kinematic_limits(pursuit_mission):
 
 def test_pursuit_flies_its_planned_paths(pursuit_mission):
     """Each replan's FlightPath starts where the UAVs are; the flown track stays within 8 m of
-    the path of the replan in force (the path follower, flyable primitives; an orbit candidate's
-    rollout changes airspeed for phase keeping faster than the follower catches up, as for
-    oracle-path's lattice paths in the corridor test)."""
+    the path of the replan in force (the path follower, flyable primitives; a path planned at
+    v_max, or an orbit candidate's rollout that changes airspeed for phase keeping, leaves the
+    follower no speed to catch up with: the bound of oracle-path's paths in the corridor)."""
     _, sim = pursuit_mission
     run = sim.runs["pursuit"]
     assert all(isinstance(r, FlightPath) for r in run.references)

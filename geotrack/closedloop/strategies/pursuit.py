@@ -62,7 +62,7 @@ the UAVs' current positions), flown by path following.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -113,9 +113,6 @@ class PursuitConfig:
         Airspeeds per segment, evenly spaced from the slowest to the fastest.
     turn_margin : float
         The largest planned turn rate, as a fraction of ``v / r_min``.
-    speed_margin : float
-        The planned airspeeds span ``[v_min (1 + speed_margin), v_max (1 - speed_margin)]``,
-        leaving the path follower room to catch up along the path.
     beam_width : int
         Partial paths kept at each depth.
     n_particles : int
@@ -164,7 +161,6 @@ class PursuitConfig:
     turn_fractions: tuple[float, ...] = (-1.0, -0.6, -0.25, 0.0, 0.25, 0.6, 1.0)
     n_airspeeds: int = 3
     turn_margin: float = 0.9
-    speed_margin: float = 0.05
     beam_width: int = 16
     n_particles: int = 32
     dt_s: float = 1.25
@@ -311,13 +307,7 @@ class Pursuit:
         self.speeds = (
             np.array([ac.airspeed_mps])
             if c.n_airspeeds == 1
-            else np.linspace(
-                ac.v_min * (1 + c.speed_margin), ac.v_max * (1 - c.speed_margin), c.n_airspeeds
-            )
-        )
-        #: The aircraft of the orbit candidates' rollouts: the planned airspeeds' range.
-        self.margined = replace(
-            ac, min_airspeed_mps=float(self.speeds[0]), max_airspeed_mps=float(self.speeds[-1])
+            else np.linspace(ac.v_min, ac.v_max, c.n_airspeeds)
         )
         self.wind = np.asarray(self.sim.wind_xy, float)
         self.penalty = self.n_steps * self.dt_s + 1.0  # more than any path can be seen (s)
@@ -484,7 +474,7 @@ class Pursuit:
         phases = np.tile(2 * np.pi * np.arange(n) / n, (len(keys), 1))
         tracks = rollout(
             now.state, np.asarray(centres), np.asarray(rad), np.full(len(keys), altitude), phases,
-            period, self.margined, guidance=self.sim.guidance, wind_xy=self.sim.wind_xy,
+            period, self.sim.aircraft, guidance=self.sim.guidance, wind_xy=self.sim.wind_xy,
             dt_s=self.dt_s, substeps=ROLLOUT_SUBSTEPS,
         )  # fmt: skip
         return keys, tracks[..., :2]

@@ -67,7 +67,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
-from scipy.interpolate import CubicSpline
 
 from geotrack.closedloop.airspace import Airspace
 from geotrack.closedloop.config import SEEN_AGAIN_WEIGHT
@@ -329,13 +328,11 @@ class Pursuit:
         air = arc_offsets(psi[:, None], speed[:, None], turn[:, None], t[None, :])
         return xy[:, None, :] + air + self.wind * t[None, :, None]
 
-    def _fly(self, xy: np.ndarray, psi: float, plan: _Plan, sub: int = 1) -> np.ndarray:
-        """A UAV's positions (T sub, 2) every ``1 / sub`` score step along ``plan`` from ``xy``,
-        ``psi`` (the exact arcs)."""
-        h = self.dt_s / sub
-        turn, speed = np.repeat(plan.turn, sub), np.repeat(plan.speed, sub)
-        heading = psi + np.concatenate([[0.0], np.cumsum(turn * h)[:-1]])
-        step = arc_offsets(heading, speed, turn, np.full(len(heading), h)) + self.wind * h
+    def _fly(self, xy: np.ndarray, psi: float, plan: _Plan) -> np.ndarray:
+        """A UAV's positions (T, 2) every score step along ``plan`` from ``xy``, ``psi``."""
+        h = self.dt_s
+        heading = psi + np.concatenate([[0.0], np.cumsum(plan.turn * h)[:-1]])
+        step = arc_offsets(heading, plan.speed, plan.turn, np.full(len(heading), h)) + self.wind * h
         return np.asarray(xy, float) + np.cumsum(step, axis=0)
 
     # ------------------------------------------------------------------ what is seen
@@ -537,21 +534,13 @@ class Pursuit:
                 chosen.append(path)
             seen[i] = sight.seen(path[None], 0)[0]
         self.previous = choices
-        times = now.t_s + self.dt_s * np.arange(self.n_steps + 1, dtype=np.float64)
-        self.planned = (times[1:], np.stack(chosen, axis=1))
-        # flown: every loop dt or finer, the chosen arcs exactly (orbits: a cubic spline through
-        # their rollouts' samples, whose turns the follower's one-sample slope would make abrupt)
-        sub = max(1, math.ceil(self.dt_s / self.sim.dt_s - 1e-9))
-        fine = now.t_s + self.dt_s / sub * np.arange(self.n_steps * sub + 1, dtype=np.float64)
-        out = np.empty((len(fine), n, 3))
+        out = np.empty((self.n_steps + 1, n, 3))
         out[0, :, :2] = xy0
-        for i, (kind, what) in enumerate(choices):
-            if kind == "path":
-                out[1:, i, :2] = self._fly(xy0[i], float(psi0[i]), what, sub)
-            else:
-                out[1:, i, :2] = CubicSpline(times, np.vstack([xy0[i][None], chosen[i]]))(fine[1:])
+        out[1:, :, :2] = np.stack(chosen, axis=1)
         out[..., 2] = altitude
-        return FlightPath(fine, out)
+        times = now.t_s + self.dt_s * np.arange(len(out), dtype=np.float64)
+        self.planned = (times[1:], out[1:, :, :2])
+        return FlightPath(times, out)
 
     def _remember(self, t_s: float) -> None:
         """Keep the previous paths' positions up to ``t_s`` (what the fleet flew since then)."""

@@ -55,8 +55,11 @@ turns at most at ``v / r_min``, :func:`geotrack.closedloop.flight.follow`).
   can add nothing keeps the target in view).
 
 The chosen paths are returned as one :class:`~geotrack.closedloop.references.FlightPath`
-(positions every loop ``dt`` at the altitude of the ``centred`` orbit, from
-the UAVs' current positions), flown by path following.
+(positions every loop ``dt`` at the altitude of the ``centred`` orbit rounded
+up to a multiple of :data:`ALTITUDE_STEP_M`, from the UAVs' current positions),
+flown by path following. The fans and the free-cell grid are cached per altitude:
+over terrain the ``centred`` altitude follows the ground under the target and
+changes at every replan, which would compute both anew each time.
 """
 
 from __future__ import annotations
@@ -91,6 +94,8 @@ UNLIMITED_FAN_M = 500.0
 ROLLOUT_SUBSTEPS = 1
 #: Fans kept at most (a mission that meets more starts its cache again).
 MAX_FANS = 50_000
+#: The flight altitude is the ``centred`` orbit's, rounded up to a multiple of this (m).
+ALTITUDE_STEP_M = 5.0
 #: The fans' radii grow as ``((j + 0.5) / n_radii) ** FAN_POWER`` (denser near the particle).
 FAN_POWER = 1.6
 
@@ -489,11 +494,11 @@ class Pursuit:
         -------
         FlightPath
             Positions every score step from ``now.t_s`` (the UAVs' current positions) to
-            the horizon's end, at the ``centred`` orbit's altitude (m AMSL).
+            the horizon's end, at :func:`flight_altitude` (m AMSL).
         """
         pc, state, c = self.plan_config, now.state, self.config
         n = len(state.heading_rad)
-        altitude = centred_orbit(self.world, now.estimate.last_xy, pc).altitude_m
+        altitude = flight_altitude(centred_orbit(self.world, now.estimate.last_xy, pc).altitude_m)
         self._remember(now.t_s)
         sight = self._sight(now, altitude)
         xy0, psi0 = state.xyz[:, :2], state.heading_rad
@@ -602,6 +607,29 @@ def _missed(past: _Sight, uav_xy: np.ndarray, trust: float) -> np.ndarray:
     like = np.prod(1.0 - trust * p.astype(np.float64), axis=(0, 1))
     top = float(like.max()) if len(like) else 0.0
     return like / top if top > 1e-12 else np.ones_like(like)
+
+
+def flight_altitude(centred_altitude_m: float) -> float:
+    """The altitude pursuit flies at: ``centred_altitude_m`` rounded up to a multiple
+    of :data:`ALTITUDE_STEP_M` (never lower, so the planner's clearance holds).
+
+    Parameters
+    ----------
+    centred_altitude_m : float
+        The ``centred`` orbit's altitude (m AMSL).
+
+    Returns
+    -------
+    float
+        Altitude (m AMSL).
+
+    Examples
+    --------
+    >>> flight_altitude(120.0), flight_altitude(121.3), flight_altitude(-3.0)
+    (120.0, 125.0, 0.0)
+    """
+    steps = math.ceil(centred_altitude_m / ALTITUDE_STEP_M - 1e-9)
+    return float(ALTITUDE_STEP_M * steps)
 
 
 @njit(cache=True, nogil=True, inline="always", error_model="numpy")

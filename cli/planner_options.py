@@ -7,8 +7,8 @@
   (``sensor_changes``) to apply to a :class:`~geotrack.sensor.Sensor`
   (:func:`changed_sensor`).
 - :func:`shape_options`: ``--shape``, ``--turn-radius``, ``--max-half-length``
-  (the loiter shape, ``geotrack plan`` only: the closed loop flies circles and
-  has its own ``--turn-radius``); PlanConfig fields.
+  (the loiter shape: ``geotrack plan``; ``geotrack simulate`` without ``--turn-radius``,
+  which its flight model has); PlanConfig fields.
 - :func:`mission_options`: ``--home/--altitude-step/--firmware``; the
   command receives a :class:`~geotrack.export.missions.MissionConfig`.
 """
@@ -213,9 +213,14 @@ def plan_options(*, exclude: tuple[str, ...] = (), **defaults: Any) -> Callable:
     return decorate
 
 
-def shape_options(command: Callable) -> Callable:
+def shape_options(command: Callable | None = None, *, turn_radius: bool = True) -> Callable:
     """Decorator adding the loiter-shape options (PlanConfig fields ``shape``,
-    ``turn_radius_m`` and ``max_half_length_m``, passed on with the planner options)."""
+    ``turn_radius_m`` and ``max_half_length_m``, passed on with the planner options).
+
+    ``@shape_options(turn_radius=False)`` leaves ``--turn-radius`` out, for a command whose
+    flight model already has it (``simulate``)."""
+    if command is None:
+        return functools.partial(shape_options, turn_radius=turn_radius)
     from geotrack.config import SHAPE_CHOICES, PlanConfig
 
     d = PlanConfig()
@@ -234,6 +239,8 @@ def shape_options(command: Callable) -> Callable:
                      help="Farthest a shape's points may lie from its centre (m) "
                           "[default: 2 x the largest --radius]."),
     ]  # fmt: skip
+    if not turn_radius:
+        del decorators[1]
     for add in reversed(decorators):
         command = add(command)
     return command

@@ -40,7 +40,7 @@ from geotrack_cli.options import (
 )
 from geotrack_cli.params import finite
 from geotrack_cli.plan import target_xy
-from geotrack_cli.planner_options import plan_options
+from geotrack_cli.planner_options import plan_options, shape_options
 
 from geotrack.closedloop import (
     DEFAULT_STRATEGIES,
@@ -50,6 +50,7 @@ from geotrack.closedloop import (
     simulate,
     write_outputs,
 )
+from geotrack.closedloop.config import shape_ignored_message
 from geotrack.closedloop.flight import FixedWing
 from geotrack.closedloop.setup import (
     DEFAULT_DURATION_S,
@@ -215,6 +216,7 @@ def mission_motion(
     help="With --runs: continue the evaluation in --out, skipping checkpointed runs.",
 )
 @plan_options(exclude=("method",))
+@shape_options(turn_radius=False)
 @out_option("geotrack-simulate")
 @html_option
 @json_option
@@ -253,7 +255,9 @@ def simulate_command(
     vertex), comparison.png (and animation.gif with --gif). With --runs N, N
     paired missions on Dask: runs.parquet, metrics.json, summary.md,
     comparison.png, tracks.geojson (with a run property). --html adds
-    report.html: the tracks played back over the 3-D map, the tables.
+    report.html: the tracks played back over the 3-D map, the tables. --shape
+    (docs/shapes.md): centred, paper and global plan that loiter shape at every
+    replan and fly it by path following; the other strategies ignore it (one warning).
     """
     check_motion_options(roads, target_track, track_speed, target)
     if n_runs is None and (scheduler or n_workers or resume):
@@ -266,6 +270,9 @@ def simulate_command(
     # every option checked before anything is read; the radii searched respect the aircraft's turn
     config = PlanConfig(**options, turn_radius_m=turn_radius)
     check_resources(config)
+    ignored = shape_ignored_message(names, config.shape)
+    if ignored is not None:  # the strategies that do not plan orbits fly what they choose
+        warn(ignored)
     sim_config = SimConfig(
         duration_s=duration or DEFAULT_DURATION_S,
         dt_s=dt_s,

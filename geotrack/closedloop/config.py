@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from collections.abc import Sequence
 from typing import Literal, get_args
 
 from geotrack.closedloop.flight import FixedWing, Guidance
@@ -35,6 +36,45 @@ REFERENCES: frozenset[str] = frozenset({"oracle", "oracle-path"})
 #: What ``simulate`` flies unless told: every strategy but ``oracle-path``, whose dynamic
 #: programme over the whole mission is much slower (ask for it by name).
 DEFAULT_STRATEGIES: tuple[Strategy, ...] = tuple(s for s in STRATEGIES if s != "oracle-path")
+#: Strategies that fly the planner's loiter shape (``PlanConfig.shape``); the others choose
+#: their own references and ignore it (:func:`shape_ignored_message`).
+SHAPE_STRATEGIES: frozenset[str] = frozenset({"centred", "paper", "global"})
+
+
+def shape_ignored_message(strategies: Sequence[str], shape: str) -> str | None:
+    """The warning when a loiter shape is asked for strategies that do not plan orbits.
+
+    Parameters
+    ----------
+    strategies : sequence of str
+        The strategies to fly.
+    shape : str
+        ``PlanConfig.shape``.
+
+    Returns
+    -------
+    str or None
+        One line naming the strategies that ignore ``shape``; None when the shape is the
+        circle or every strategy flies it.
+
+    Examples
+    --------
+    >>> print(shape_ignored_message(("global", "horizon", "pursuit"), "auto"))
+    ... # doctest: +NORMALIZE_WHITESPACE
+    shape 'auto' applies to centred, paper and global only: horizon, pursuit fly their own
+    references
+    >>> shape_ignored_message(("centred", "global"), "racetrack") is None
+    True
+    """
+    ignore = [s for s in strategies if s not in SHAPE_STRATEGIES]
+    if shape == "circle" or not ignore:
+        return None
+    return (
+        f"shape {shape!r} applies to centred, paper and global only: {', '.join(ignore)} fly "
+        "their own references"
+    )
+
+
 #: The best flyable strategy (paired evaluation, benchmarks/README.md): the default of every
 #: command that tracks with one strategy (the demo's story, the live loop).
 BEST_FLYABLE: Strategy = "horizon"

@@ -23,6 +23,9 @@ Strategies, all on the same target track:
   (no optimisation — the paper's initial orbit);
 - ``"paper"``: Kim & Kim's step 1 line search and step 2 phases;
 - ``"global"``: the planner's global optimiser;
+- with a loiter shape (``PlanConfig.shape``) these three plan that shape at every replan and
+  fly it by path following
+  (:mod:`~geotrack.closedloop.strategies.planner_orbits`, docs/shapes.md);
 - ``"visibility-volume"``, ``"horizon"``, ``"pursuit"`` and the ``"oracle"``
   and ``"oracle-path"`` references: :mod:`geotrack.closedloop.strategies`.
 """
@@ -315,8 +318,10 @@ def simulate(
     InputError
         No or unknown strategies, logs over the memory budget
         (:func:`check_mission_memory`), a turn radius larger than the orbit, a
-        loiter shape other than the circle (``plan_config.shape``), or a track
-        that leaves the map (bounds, DEM) during the mission.
+        loiter shape (``plan_config.shape``, flown by ``centred``, ``paper`` and
+        ``global``; the other strategies ignore it) planned for a tighter turn
+        (``plan_config.turn_radius_m``) than the aircraft's, or a track that
+        leaves the map (bounds, DEM) during the mission.
     """
     if not strategies:
         raise InputError("no strategy to simulate")
@@ -324,11 +329,11 @@ def simulate(
     if bad:
         raise InputError(f"unknown strategy {bad[0]!r}; choose from {', '.join(STRATEGIES)}")
     check_mission_memory(sim, plan_config.n_uavs, len(strategies))
-    if plan_config.shape != "circle":  # the loop's strategies fly orbits (docs/shapes.md)
-        raise InputError(
-            f"shape {plan_config.shape!r}: the closed loop's strategies fly circles; plan "
-            "loiter shapes with geotrack plan",
-            params=("shape",),
+    if plan_config.shape != "circle" and plan_config.turn_radius_m < sim.aircraft.min_turn_radius_m:
+        raise InputError(  # the shapes are planned for turn_radius_m (docs/shapes.md)
+            f"shape {plan_config.shape!r}: planned for a turn radius of "
+            f"{plan_config.turn_radius_m:g} m, below the UAVs' {sim.aircraft.min_turn_radius_m:g} m",
+            params=("turn_radius_m",),
         )
     r_min = min(plan_config.radius_range_m or (plan_config.radius_m,))
     if sim.aircraft.min_turn_radius_m > r_min:

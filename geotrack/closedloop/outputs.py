@@ -12,7 +12,7 @@ import numpy as np
 
 from geotrack.closedloop.metrics import Simulation
 from geotrack.closedloop.plots import plot_comparison, save_animation
-from geotrack.closedloop.references import Reference
+from geotrack.closedloop.references import LoopPath, Reference
 from geotrack.orbit import Orbit
 from geotrack.outputs import Inputs, OutputFolder, with_world_sources, write_output_set
 from geotrack.outputs.atomic import write_json
@@ -94,7 +94,9 @@ def reference_features(
         ``phases_deg`` and ``direction``. A flight path: one LineString per
         UAV ``i`` through its planned positions, ``vehicle``
         ``"planned-uav<i>"``, ``kind`` ``"path"``, ``replan_t_s`` and
-        ``times_s``; a path a later replan returns again is written once.
+        ``times_s`` (a loiter shape's :class:`LoopPath` also ``shape``:
+        :meth:`~geotrack.planner.shapes.Loop.shape_fields`); a path a later replan
+        returns again is written once.
     """
     feats: list[dict] = []
     previous: Reference | None = None
@@ -115,6 +117,8 @@ def reference_features(
             feats.append(_line(world, ref.outline(ORBIT_VERTICES), props))
         elif ref is not previous:
             times = [round(float(x), 3) for x in ref.times_s]
+            if isinstance(ref, LoopPath):
+                base["shape"] = ref.loop.shape_fields()
             for i in range(ref.n_uavs):
                 props = {**base, "vehicle": f"planned-uav{i}", "kind": "path", "times_s": times}
                 feats.append(_line(world, ref.xyz[:, i], props))

@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from geotrack.errors import InputError
 from geotrack.orbit import Orbit
+from geotrack.planner.shapes import Loop
 
 
 @dataclass(frozen=True)
@@ -88,6 +89,25 @@ class FlightPath:
         flat = self.xyz.reshape(len(self.times_s), -1)
         cols = [np.interp(t, self.times_s, flat[:, j]) for j in range(flat.shape[1])]
         return np.stack(cols, axis=-1).reshape(*t.shape, self.n_uavs, 3)
+
+
+@dataclass(frozen=True)
+class LoopPath(FlightPath):
+    """A flight path that flies a loiter shape: the fleet on ``loop``, phased by arc length.
+
+    Flown like any :class:`FlightPath` (path following); ``loop`` says which shape it is
+    (``tracks.geojson`` records it). Built by
+    :func:`geotrack.closedloop.strategies.planner_orbits.loop_path`.
+
+    Parameters
+    ----------
+    times_s, xyz
+        As :class:`FlightPath`: the fleet's positions along the loop.
+    loop : Loop
+        The loiter shape (:mod:`geotrack.planner.shapes`), its phases the fleet's.
+    """
+
+    loop: Loop
 
 
 #: What a strategy returns at each replan.

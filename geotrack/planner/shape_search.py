@@ -119,16 +119,23 @@ class ShapeBounds:
             x[4] = min(max(x[4], 2.0 * x[3]), h)
         return x
 
-    def starts(self, kind: str, circle: Score) -> np.ndarray:
-        """The coarse grid of ``kind``: two centres, :data:`N_ORIENTATIONS` orientations and
-        two sizes each, ``(G, 5)`` projected parameters."""
+    def coarse_sizes(self, kind: str, radius_m: float) -> list[tuple[float, float]]:
+        """The two sizes ``(p, q)`` (m) of ``kind`` the coarse grid tries for a circle of
+        ``radius_m``: the first keeps the circle's radius as the semi-minor axis (ellipse) or
+        turns at the limit with straights of ``H - r_turn`` (racetrack) and lobes touching
+        (figure eight); the second reaches the half-length limit ``H``."""
         r, h = self.turn_radius_m, self.half_length_m
-        rc = min(max(float(circle.radius), r), h)
-        sizes = {
+        rc = min(max(radius_m, r), h)
+        return {
             "ellipse": [(min(h, rc * rc / r), rc), (h, math.sqrt(r * h))],
             "racetrack": [(r, h - r), (r, 2.0 * (h - r))],
             "figure-eight": [(r, 2.0 * r), (r, h)],
         }[kind]
+
+    def starts(self, kind: str, circle: Score) -> np.ndarray:
+        """The coarse grid of ``kind``: two centres, :data:`N_ORIENTATIONS` orientations and
+        two sizes each, ``(G, 5)`` projected parameters."""
+        sizes = self.coarse_sizes(kind, float(circle.radius))
         centres = [np.asarray(circle.centre, dtype=float), self.target]
         if np.allclose(centres[0], centres[1]):
             centres = centres[:1]

@@ -56,7 +56,7 @@ Factory = Callable[["World", "PlanConfig", "SimConfig", "TargetTrack | None"], S
 
 #: Every strategy by name, in the order of :data:`~geotrack.closedloop.config.STRATEGIES`.
 REGISTRY: dict[str, Factory] = {
-    "centred": lambda world, config, sim, track: Centred(world, config),
+    "centred": lambda world, config, sim, track: Centred(world, config, sim),
     "paper": lambda world, config, sim, track: Planned(world, "paper", config, sim),
     "global": lambda world, config, sim, track: Planned(world, "global", config, sim),
     "visibility-volume": lambda world, config, sim, track: VisibilityVolume(world, config, sim),

@@ -318,11 +318,11 @@ def test_a_shape_reads_back_from_its_plan_fields(kind):
     np.testing.assert_allclose(doc["shape"]["phases_m"], [0.0, 200.0 / 360.0 * loop.length_m])
 
 
-def test_the_closed_loop_refuses_a_loiter_shape(tower_city):
-    from geotrack.closedloop import SimConfig, simulate
+def test_the_closed_loop_refuses_a_shape_planned_tighter_than_its_aircraft(tower_city):
+    from geotrack.closedloop import FixedWing, SimConfig, simulate
     from geotrack.io.tracks import TargetTrack
 
     track = TargetTrack(np.array([0.0, 10.0]), np.array([[E0, N0], [E0 + 1.0, N0]]))
-    with pytest.raises(InputError, match="fly circles"):
-        simulate(tower_city, track, PlanConfig(**PLANNED, shape="auto"), SimConfig(duration_s=10.0),
-                 ("centred",))  # fmt: skip
+    sim = SimConfig(duration_s=10.0, aircraft=FixedWing(min_turn_radius_m=120.0))
+    with pytest.raises(InputError, match="turn radius of 100 m, below the UAVs' 120 m"):
+        simulate(tower_city, track, PlanConfig(**PLANNED, shape="auto"), sim, ("centred",))

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import Literal, get_args
 
 from geotrack.closedloop.flight import FixedWing, Guidance
@@ -61,8 +61,8 @@ def shape_ignored_message(strategies: Sequence[str], shape: str) -> str | None:
     --------
     >>> print(shape_ignored_message(("global", "horizon", "pursuit"), "auto"))
     ... # doctest: +NORMALIZE_WHITESPACE
-    shape 'auto' applies to centred, paper and global only: horizon, pursuit fly their own
-    references
+    shape 'auto' applies to centred, paper and global only, not to horizon, pursuit (they
+    choose their own references)
     >>> shape_ignored_message(("centred", "global"), "racetrack") is None
     True
     """
@@ -70,8 +70,8 @@ def shape_ignored_message(strategies: Sequence[str], shape: str) -> str | None:
     if shape == "circle" or not ignore:
         return None
     return (
-        f"shape {shape!r} applies to centred, paper and global only: {', '.join(ignore)} fly "
-        "their own references"
+        f"shape {shape!r} applies to centred, paper and global only, not to "
+        f"{', '.join(ignore)} (they choose their own references)"
     )
 
 

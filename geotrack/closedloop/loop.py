@@ -329,10 +329,11 @@ def simulate(
     if bad:
         raise InputError(f"unknown strategy {bad[0]!r}; choose from {', '.join(STRATEGIES)}")
     check_mission_memory(sim, plan_config.n_uavs, len(strategies))
-    if plan_config.shape != "circle" and plan_config.turn_radius_m < sim.aircraft.min_turn_radius_m:
+    r_turn = sim.aircraft.min_turn_radius_m
+    if plan_config.shape != "circle" and plan_config.turn_radius_m < r_turn:
         raise InputError(  # the shapes are planned for turn_radius_m (docs/shapes.md)
             f"shape {plan_config.shape!r}: planned for a turn radius of "
-            f"{plan_config.turn_radius_m:g} m, below the UAVs' {sim.aircraft.min_turn_radius_m:g} m",
+            f"{plan_config.turn_radius_m:g} m, below the UAVs' {r_turn:g} m",
             params=("turn_radius_m",),
         )
     r_min = min(plan_config.radius_range_m or (plan_config.radius_m,))

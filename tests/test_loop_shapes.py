@@ -21,8 +21,14 @@ from geotrack.closedloop.flight import FixedWing, FlightState, follow
 from geotrack.closedloop.observation import TargetEstimate
 from geotrack.closedloop.references import LoopPath
 from geotrack.closedloop.strategies.base import Situation
-from geotrack.closedloop.strategies.planner_orbits import centred_loop, entry_angle, loop_path
+from geotrack.closedloop.strategies.planner_orbits import (
+    centred_loop,
+    entry_angle,
+    loop_flight,
+    loop_path,
+)
 from geotrack.config import PlanConfig
+from geotrack.errors import InputError
 from geotrack.orbit import Orbit
 from geotrack.planner.shapes import Racetrack
 from geotrack.sensor import Sensor
@@ -76,6 +82,29 @@ def test_a_racetrack_flown_in_calm_air_stays_on_it_two_uavs_half_a_lap_apart(rho
     mirror = np.linalg.norm(log.xyz[:, 0, :2] + log.xyz[:, 1, :2] - 2 * centre, axis=1)
     assert mirror.max() <= 0.5
     np.testing.assert_allclose(log.xyz[..., 2], 120.0, atol=1e-6)
+
+
+def test_in_wind_loops_turn_wider_and_are_flown_within_a_metre_and_a_half():
+    """In a 3.6 m/s wind a loop is planned with turns of r_min (V / (V - w))^2 = 136.5 m over
+    the ground (the tailwind's airspeed V - w turns at most (V - w) / r_min); a racetrack of
+    those turns, flown in that wind, stays within 1.5 m of the stadium (at 100 m turns it
+    drifts 38 m off in the same wind); a wind over (v_max - v_min) / 2 is refused."""
+    sim = SimConfig(wind_xy=(3.0, -2.0), aircraft=AIRCRAFT)
+    speed, rho = loop_flight(sim, 100.0)
+    w = np.hypot(3.0, -2.0)
+    assert speed == 25.0 and rho == pytest.approx(100.0 * (25.0 / (25.0 - w)) ** 2)
+    loop = Racetrack(np.zeros(2), 120.0, ORIENTATION, np.array([0.0, np.pi]), arc_radius_m=rho,
+                     straight_m=300.0)  # fmt: skip
+    xy, heading, _ = loop.along(np.array([0.0, loop.length_m / 2]))
+    state = FlightState(np.column_stack([xy, [120.0, 120.0]]), heading, np.full(2, 25.0),
+                        np.zeros(2))  # fmt: skip
+    laps = 3 * loop.length_m / speed
+    path = loop_path(loop, _situation(state), PlanConfig(n_uavs=2, t_opt_s=laps), sim)
+    _, log = follow(state, path, laps, AIRCRAFT, wind_xy=sim.wind_xy)
+    assert _stadium_distance(log.xyz[..., :2], np.zeros(2), rho, 300.0).max() <= 1.5
+    assert log.airspeed_mps.min() >= AIRCRAFT.v_min and log.airspeed_mps.max() <= AIRCRAFT.v_max
+    with pytest.raises(InputError, match="winds up to 5 m/s"):
+        loop_flight(SimConfig(wind_xy=(5.5, 0.0), aircraft=AIRCRAFT), 100.0)
 
 
 def test_the_fleet_joins_a_loop_at_the_slots_nearest_it():
@@ -173,10 +202,14 @@ def test_shaped_missions_in_wind_keep_the_turn_rate_and_airspeed_limits(shaped_m
     run = centred.runs["centred"]
     assert all(isinstance(r, LoopPath) and r.loop.kind == "racetrack" for r in run.references)
     assert len({tuple(r.loop.centre_xy.round(3)) for r in run.references}) > 5
+    wide = loop_flight(centred.sim_config, 100.0)[1]  # 136.5 m in this wind
+    assert all(r.loop.min_radius_of_curvature_m >= wide * (1 - 1e-9) for r in run.references)
     _check_limits(run, centred.sim_config.aircraft, 0.25)
     g = shaped.runs["global"]
     assert g.replan_failures == 0
     assert all(isinstance(r, (LoopPath, Orbit)) for r in g.references)
+    loops = [r.loop for r in g.references if isinstance(r, LoopPath)]
+    assert loops and all(lp.min_radius_of_curvature_m >= wide * (1 - 1e-9) for lp in loops)
     _check_limits(g, shaped.sim_config.aircraft, 0.25)
 
 

@@ -45,7 +45,7 @@ from geotrack.closedloop.metrics import Simulation, StrategyRun
 from geotrack.closedloop.observation import TargetEstimate
 from geotrack.closedloop.references import Reference
 from geotrack.closedloop.strategies.base import Situation
-from geotrack.closedloop.strategies.planner_orbits import centred_orbit
+from geotrack.closedloop.strategies.planner_orbits import centred_orbit, shape_config
 from geotrack.config import PlanConfig
 from geotrack.crs import crs_label
 from geotrack.errors import InputError
@@ -320,8 +320,9 @@ def simulate(
         (:func:`check_mission_memory`), a turn radius larger than the orbit, a
         loiter shape (``plan_config.shape``, flown by ``centred``, ``paper`` and
         ``global``; the other strategies ignore it) planned for a tighter turn
-        (``plan_config.turn_radius_m``) than the aircraft's, or a track that
-        leaves the map (bounds, DEM) during the mission.
+        (``plan_config.turn_radius_m``) than the aircraft's or in a wind it cannot
+        be flown in (:func:`~geotrack.closedloop.strategies.planner_orbits.shape_config`),
+        or a track that leaves the map (bounds, DEM) during the mission.
     """
     if not strategies:
         raise InputError("no strategy to simulate")
@@ -336,6 +337,7 @@ def simulate(
             f"{plan_config.turn_radius_m:g} m, below the UAVs' {r_turn:g} m",
             params=("turn_radius_m",),
         )
+    shape_config(plan_config, sim)  # loops flyable in the wind, before any flight
     r_min = min(plan_config.radius_range_m or (plan_config.radius_m,))
     if sim.aircraft.min_turn_radius_m > r_min:
         raise InputError(

@@ -14,6 +14,14 @@ for one replanning period and one more lap (so a refused replan keeps flying it)
 whose loop is the circle (``auto`` keeps it when no shape sees more) returns the
 :class:`~geotrack.orbit.Orbit`, flown by the standoff guidance as before.
 
+A loop is flown at one ground speed, so that the UAVs keep their arc-length separation
+(:func:`loop_flight`): the nominal airspeed, or the nearest ground speed the airspeed range
+can hold in the wind. In a wind of ``w`` m/s, a UAV at ground speed ``V_g`` with the wind
+behind it flies at airspeed ``V_g - w``, and a ground track of curvature ``k`` asks it for
+a turn rate ``k V_g^2 / (V_g - w)``, at most ``(V_g - w) / r_min``: loops are then planned
+with turns no tighter than ``r_min (V_g / (V_g - w))^2`` over the ground (136 m for
+``r_min`` = 100 m, 25 m/s and a 3.6 m/s wind), so that they are flyable as planned.
+
 Where the fleet joins a new loop (:func:`entry_angle`) is the analogue of the circle's
 consensus phase: the loop angle of UAV 0 at which the fleet's slots (each UAV at its phase)
 lie nearest to the UAVs, counting each UAV's distance to its slot plus ``turn_radius_m``
@@ -30,6 +38,7 @@ import numpy as np
 
 from geotrack.closedloop.observation import motion_samples
 from geotrack.closedloop.references import LoopPath
+from geotrack.errors import InputError
 from geotrack.orbit import Orbit, altitude_amsl
 from geotrack.planner import plan
 from geotrack.planner.shape_search import ShapeBounds
@@ -166,6 +175,54 @@ def entry_angle(
     return float(theta[int(np.argmin(cost.sum(axis=1)))])
 
 
+def loop_flight(sim: SimConfig, turn_radius_m: float) -> tuple[float, float]:
+    """The ground speed loops are flown at and their tightest turn over the ground, in the wind.
+
+    Parameters
+    ----------
+    sim : SimConfig
+        ``aircraft`` (nominal airspeed ``V``, range ``[v_min, v_max]``, ``r_min``) and
+        ``wind_xy`` (m/s).
+    turn_radius_m : float
+        The planner's turn radius (m): the loops' turns are never tighter than it.
+
+    Returns
+    -------
+    speed_mps : float
+        ``V`` clipped to ``[v_min + w, v_max - w]`` (m/s): airspeeds within the range hold it
+        into and with the wind ``w``.
+    turn_radius_m : float
+        ``max(turn_radius_m, r_min (V_g / (V_g - w))^2)`` (m, module docstring).
+
+    Raises
+    ------
+    InputError
+        A wind faster than ``(v_max - v_min) / 2``: no ground speed can be held all round
+        a loop.
+
+    Examples
+    --------
+    >>> from geotrack.closedloop.config import SimConfig
+    >>> loop_flight(SimConfig(), 100.0)  # no wind: 25 m/s, the aircraft's 100 m
+    (25.0, 100.0)
+    >>> speed, r = loop_flight(SimConfig(wind_xy=(4.0, 0.0)), 100.0)
+    >>> speed, round(r, 1)  # 100 m x (25 / 21)^2
+    (25.0, 141.7)
+    """
+    ac = sim.aircraft
+    w = float(np.hypot(*sim.wind_xy))
+    if w > 0.5 * (ac.v_max - ac.v_min):
+        raise InputError(
+            f"wind {w:.1f} m/s: a loiter shape is flown at one ground speed (the UAVs keep their "
+            f"distances along it), which airspeeds of {ac.v_min:g}-{ac.v_max:g} m/s hold in "
+            f"winds up to {0.5 * (ac.v_max - ac.v_min):g} m/s",
+            params=("wind_xy",),
+        )
+    speed = min(max(float(ac.airspeed_mps), ac.v_min + w), ac.v_max - w)
+    ground = ac.min_turn_radius_m * (speed / (speed - w)) ** 2
+    return speed, max(float(turn_radius_m), ground)
+
+
 def loop_path(loop: Loop, now: Situation, config: PlanConfig, sim: SimConfig) -> LoopPath:
     """The fleet flying ``loop`` from ``now.t_s`` for ``t_opt`` and one more lap.
 
@@ -178,20 +235,45 @@ def loop_path(loop: Loop, now: Situation, config: PlanConfig, sim: SimConfig) ->
     config : PlanConfig
         ``t_opt_s`` (s) and ``turn_radius_m`` (m).
     sim : SimConfig
-        ``aircraft.airspeed_mps`` (the speed along the loop, m/s), ``wind_xy``, ``dt_s``
-        (the path's time step, s).
+        The aircraft and ``wind_xy`` (the speed along the loop: :func:`loop_flight`),
+        ``dt_s`` (the path's time step, s).
 
     Returns
     -------
     LoopPath
         Every UAV at its phase, UAV 0 from :func:`entry_angle`, moving along the loop at
-        the nominal airspeed (:meth:`Loop.to_path`).
+        the ground speed of :func:`loop_flight` (:meth:`Loop.to_path`).
     """
-    speed = float(sim.aircraft.airspeed_mps)
+    speed = loop_flight(sim, float(config.turn_radius_m))[0]
     theta0 = entry_angle(loop, now.state, float(config.turn_radius_m), sim.wind_xy)
     duration = float(config.t_opt_s) + loop.length_m / speed
     times, xyz = loop.to_path(now.t_s, duration, speed, sim.dt_s, theta0)
     return LoopPath(times, xyz, loop)
+
+
+def shape_config(config: PlanConfig, sim: SimConfig) -> PlanConfig:
+    """``config`` with loops planned flyable in the wind: ``turn_radius_m`` of
+    :func:`loop_flight` (unchanged for the circle, flown by the standoff guidance).
+
+    Raises
+    ------
+    InputError
+        The wind of :func:`loop_flight`, or a circle's radius below that turn radius.
+    """
+    if config.shape == "circle":
+        return config
+    r_turn = loop_flight(sim, float(config.turn_radius_m))[1]
+    if r_turn == config.turn_radius_m:
+        return config
+    try:
+        return config.replace(turn_radius_m=r_turn)
+    except InputError as exc:
+        w = float(np.hypot(*sim.wind_xy))
+        raise InputError(
+            f"in a wind of {w:.1f} m/s the loops' turns over the ground must be at least "
+            f"{r_turn:.0f} m: {exc}",
+            params=("wind_xy", *exc.params),
+        ) from None
 
 
 class Centred:
@@ -222,8 +304,9 @@ class Centred:
         estimate = now.estimate
         if self.config.shape in ("circle", "auto"):
             return centred_orbit(self.world, estimate.last_xy, self.config)
-        loop = centred_loop(self.world, estimate.last_xy, estimate.velocity_mps, self.config)
-        return loop_path(loop, now, self.config, self.sim)
+        config = shape_config(self.config, self.sim)
+        loop = centred_loop(self.world, estimate.last_xy, estimate.velocity_mps, config)
+        return loop_path(loop, now, config, self.sim)
 
 
 class Planned:
@@ -254,7 +337,7 @@ class Planned:
         obs_xy, velocity = estimate.last_xy, estimate.velocity_mps
         horizon = estimate.region_horizon_s(now.t_s, config.t_opt_s, sim.max_lost_s)
         age = horizon - config.t_opt_s
-        cfg = config.replace(method=self.method, t_opt_s=horizon)
+        cfg = shape_config(config, sim).replace(method=self.method, t_opt_s=horizon)
         samples = None
         if sim.motion_aware:
             rng = np.random.default_rng((config.seed, round(now.t_s / sim.dt_s)))

@@ -31,6 +31,7 @@ from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.orbit import Orbit
 from geotrack.planner.shapes import Racetrack
+from geotrack.report.tracks import read_flights
 from geotrack.sensor import Sensor
 from geotrack.world import World
 
@@ -215,7 +216,8 @@ def test_shaped_missions_in_wind_keep_the_turn_rate_and_airspeed_limits(shaped_m
 
 def test_loop_paths_round_trip_through_tracks_geojson(shaped_mission, tmp_path):
     """tracks.geojson writes each LoopPath as the per-UAV path features (kind "path") with
-    the loop's shape fields: read back, they are the reference's positions and loop."""
+    the loop's shape fields: read back, they are the reference's positions and loop; the
+    report's reader still finds the flown tracks."""
     world, centred, _ = shaped_mission
     files = write_outputs(centred, world, tmp_path / "out")
     doc = json.loads(files["tracks"].read_text())
@@ -231,6 +233,8 @@ def test_loop_paths_round_trip_through_tracks_geojson(shaped_mission, tmp_path):
             xyz = np.asarray(f["geometry"]["coordinates"])
             x, y = world.to_local(xyz[:, 0], xyz[:, 1])
             np.testing.assert_allclose(np.column_stack([x, y]), ref.xyz[:, i, :2], atol=1e-3)
+    (flight,) = read_flights(files["tracks"])  # the report reads the flown tracks past them
+    assert flight.strategy == "centred" and flight.uavs.shape == run.uav_xyz.shape
 
 
 def test_cli_flies_a_shape_and_warns_once_for_the_strategies_that_ignore_it(tmp_path):

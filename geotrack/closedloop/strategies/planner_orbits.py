@@ -88,10 +88,8 @@ def centred_loop(
 
     Parameters
     ----------
-    world : World
-        Gives the ground height at the target (for ``altitude_ref == "agl"``).
-    target_xy : array (2,)
-        Observed target position (m, World CRS).
+    world, target_xy
+        As :func:`centred_orbit`: the scene, the observed target position (m).
     velocity_mps : array (2,)
         Observed target velocity (m/s): the major axis lies along it (east when zero).
     config : PlanConfig

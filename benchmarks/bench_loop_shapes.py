@@ -8,12 +8,14 @@ one with ``--shape`` (default ``auto``: the best of the circle, ellipse, racetra
 figure eight at every replan; docs/shapes.md). 2 UAVs, the sensor range ``--range`` (m),
 ``--duration`` seconds, no wind, the settings of ``bench_tracking.py``
 (:func:`bench_tracking.mission_setup`), on one shared Dask ``LocalCluster`` of ``--workers``
-processes. Printed per map: the mean fraction of time seen of each with its 95 % CI, the
-paired difference shape - circle with its 95 % CI, the replan times (median / p95 / max over
-every replan of every run) and the wall time with the load average before and after.
+processes; ``--turn-radius 150`` plans the loops no tighter than the 150 m circle (the
+aircraft still turns at 100 m), to tell the shape from its size. Printed per map: the mean
+fraction of time seen of each with its 95 % CI, the paired difference shape - circle with
+its 95 % CI, the replan times (median / p95 / max over every replan of every run) and the
+wall time with the load average before and after.
 
 Run: ``.venv/bin/python benchmarks/bench_loop_shapes.py [--runs 6] [--duration 120]
-[--maps demo,nyc,berlin] [--shape auto] [--out bench-loop-shapes]``
+[--maps demo,nyc,berlin] [--shape auto] [--turn-radius M] [--out bench-loop-shapes]``
 """
 
 from __future__ import annotations
@@ -43,6 +45,9 @@ def specs(name: str, args: argparse.Namespace) -> dict[str, EvaluationSpec]:
     """The circle's and the shape's evaluation of one map: the same runs, strategy, sensor."""
     src, world, config = mission_setup(name, None if args.range == "none" else float(args.range))
     sim = SimConfig(duration_s=args.duration, aircraft=FixedWing(config.airspeed_mps))
+    shaped = config.replace(shape=args.shape)
+    if args.turn_radius is not None:  # the loops no tighter than this; the aircraft's stays
+        shaped = shaped.replace(turn_radius_m=args.turn_radius)
     return {
         shape: EvaluationSpec(
             src,
@@ -50,10 +55,10 @@ def specs(name: str, args: argparse.Namespace) -> dict[str, EvaluationSpec]:
             args.runs,
             seed=0,
             strategies=(args.strategy,),
-            plan_config=config.replace(shape=shape),
+            plan_config=cfg,
             sim_config=sim,
         )
-        for shape in ("circle", args.shape)
+        for shape, cfg in (("circle", config), (args.shape, shaped))
     }
 
 
@@ -63,7 +68,12 @@ def measure(client: object, name: str, args: argparse.Namespace) -> dict:
     t0 = time.perf_counter()
     tables = {}
     for shape, spec in specs(name, args).items():
-        r = evaluate(spec, Path(args.out) / f"{name}-{shape}", client=client, resume=args.resume)
+        folder = (
+            f"{name}-{shape}"
+            if shape == "circle" or args.turn_radius is None
+            else (f"{name}-{shape}-turn{args.turn_radius:g}")
+        )
+        r = evaluate(spec, Path(args.out) / folder, client=client, resume=args.resume)
         ok = r.table[r.table["status"] == "ok"].set_index("run").sort_index()
         tables[shape] = ok
         times = np.concatenate([np.asarray(t, float) for t in ok["replan_times_s"]])
@@ -116,6 +126,11 @@ def main() -> None:
     ap.add_argument("--shape", default="auto", choices=[s for s in SHAPE_CHOICES if s != "circle"])
     ap.add_argument("--strategy", default="global", choices=["centred", "paper", "global"])
     ap.add_argument("--range", default="400", help="sensor range (m), 'none' = unlimited")
+    ap.add_argument(
+        "--turn-radius",
+        type=float,
+        help="plan the loops no tighter than this (m; the aircraft's stays 100 m) [default: 100]",
+    )
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="bench-loop-shapes", help="folder of the evaluations")
     ap.add_argument("--resume", action="store_true", help="reuse finished evaluations' parts")

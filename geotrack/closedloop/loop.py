@@ -23,6 +23,9 @@ Strategies, all on the same target track:
   (no optimisation — the paper's initial orbit);
 - ``"paper"``: Kim & Kim's step 1 line search and step 2 phases;
 - ``"global"``: the planner's global optimiser;
+- with a loiter shape (``PlanConfig.shape``) these three plan that shape at every replan and
+  fly it by path following
+  (:mod:`~geotrack.closedloop.strategies.planner_orbits`, docs/shapes.md);
 - ``"visibility-volume"``, ``"horizon"``, ``"pursuit"`` and the ``"oracle"``
   and ``"oracle-path"`` references: :mod:`geotrack.closedloop.strategies`.
 """
@@ -42,7 +45,7 @@ from geotrack.closedloop.metrics import Simulation, StrategyRun
 from geotrack.closedloop.observation import TargetEstimate
 from geotrack.closedloop.references import Reference
 from geotrack.closedloop.strategies.base import Situation
-from geotrack.closedloop.strategies.planner_orbits import centred_orbit
+from geotrack.closedloop.strategies.planner_orbits import centred_orbit, shape_config
 from geotrack.config import PlanConfig
 from geotrack.crs import crs_label
 from geotrack.errors import InputError
@@ -315,8 +318,11 @@ def simulate(
     InputError
         No or unknown strategies, logs over the memory budget
         (:func:`check_mission_memory`), a turn radius larger than the orbit, a
-        loiter shape other than the circle (``plan_config.shape``), or a track
-        that leaves the map (bounds, DEM) during the mission.
+        loiter shape (``plan_config.shape``, flown by ``centred``, ``paper`` and
+        ``global``; the other strategies ignore it) planned for a tighter turn
+        (``plan_config.turn_radius_m``) than the aircraft's or in a wind it cannot
+        be flown in (:func:`~geotrack.closedloop.strategies.planner_orbits.shape_config`),
+        or a track that leaves the map (bounds, DEM) during the mission.
     """
     if not strategies:
         raise InputError("no strategy to simulate")
@@ -324,12 +330,14 @@ def simulate(
     if bad:
         raise InputError(f"unknown strategy {bad[0]!r}; choose from {', '.join(STRATEGIES)}")
     check_mission_memory(sim, plan_config.n_uavs, len(strategies))
-    if plan_config.shape != "circle":  # the loop's strategies fly orbits (docs/shapes.md)
-        raise InputError(
-            f"shape {plan_config.shape!r}: the closed loop's strategies fly circles; plan "
-            "loiter shapes with geotrack plan",
-            params=("shape",),
+    r_turn = sim.aircraft.min_turn_radius_m
+    if plan_config.shape != "circle" and plan_config.turn_radius_m < r_turn:
+        raise InputError(  # the shapes are planned for turn_radius_m (docs/shapes.md)
+            f"shape {plan_config.shape!r}: planned for a turn radius of "
+            f"{plan_config.turn_radius_m:g} m, below the UAVs' {r_turn:g} m",
+            params=("turn_radius_m",),
         )
+    shape_config(plan_config, sim)  # loops flyable in the wind, before any flight
     r_min = min(plan_config.radius_range_m or (plan_config.radius_m,))
     if sim.aircraft.min_turn_radius_m > r_min:
         raise InputError(

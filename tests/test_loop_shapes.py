@@ -27,11 +27,11 @@ from geotrack.closedloop.strategies.planner_orbits import (
     loop_flight,
     loop_path,
 )
+from geotrack.closedloop.tracks_file import read_tracks_file
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.orbit import Orbit
 from geotrack.planner.shapes import Racetrack
-from geotrack.report.tracks import read_flights
 from geotrack.sensor import Sensor
 from geotrack.world import World
 
@@ -233,7 +233,7 @@ def test_loop_paths_round_trip_through_tracks_geojson(shaped_mission, tmp_path):
             xyz = np.asarray(f["geometry"]["coordinates"])
             x, y = world.to_local(xyz[:, 0], xyz[:, 1])
             np.testing.assert_allclose(np.column_stack([x, y]), ref.xyz[:, i, :2], atol=1e-3)
-    (flight,) = read_flights(files["tracks"])  # the report reads the flown tracks past them
+    (flight,) = read_tracks_file(files["tracks"]).flights  # the flown tracks, past the loops
     assert flight.strategy == "centred" and flight.uavs.shape == run.uav_xyz.shape
 
 

@@ -394,6 +394,11 @@ def simulate_command(
     # every option checked before anything is read; the radii searched respect the aircraft's turn
     config = PlanConfig(**options, turn_radius_m=turn_radius)
     check_resources(config)
+    if several and config.shape != "circle":
+        raise click.UsageError(
+            f"--shape {config.shape}: loiter shapes are flown for one target; with several "
+            "targets the groups fly circles"
+        )
     ignored = shape_ignored_message(names, config.shape)
     if ignored is not None:  # the strategies that do not plan orbits fly what they choose
         warn(ignored)

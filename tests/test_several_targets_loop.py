@@ -115,3 +115,5 @@ def test_more_targets_than_uavs_and_bad_inputs(open_ground) -> None:
         run_targets(open_ground, [], "split", CONFIG, SIM)
     with pytest.raises(InputError, match="outside the map"):
         run_targets(open_ground, [still((9000.0, 0.0))], "split", CONFIG, SIM)
+    with pytest.raises(InputError, match="loiter shapes are flown for one target"):
+        run_targets(open_ground, tracks, "split", CONFIG.replace(shape="racetrack"), SIM)

@@ -118,6 +118,10 @@ def test_conflicting_options(city, tmp_path: Path) -> None:
     r = run("simulate", *city, "--targets", path, "--strategies", "split,nope", *FAST,
             "--out", tmp_path / "o")  # fmt: skip
     assert "unknown strategy 'nope' for several targets" in one_error_line(r)
+    r = run("simulate", *city, "--n-targets", "2", "--shape", "racetrack", *FAST,
+            "--out", tmp_path / "o")  # fmt: skip
+    line = one_error_line(r)  # refused before any warning about the strategies it ignores
+    assert "--shape racetrack: loiter shapes are flown for one target" in line, line
 
 
 def test_two_tracks_fly_and_the_outputs_name_each_target(city, tmp_path: Path) -> None:

@@ -355,7 +355,9 @@ def run_targets(
         raise InputError("no target track to simulate")
     if plan_config.shape != "circle":
         raise InputError(
-            f"shape {plan_config.shape!r}: the closed loop flies circles", params=("shape",)
+            f"shape {plan_config.shape!r}: loiter shapes are flown for one target; with "
+            "several targets the groups fly circles",
+            params=("shape",),
         )
     period, n = float(plan_config.t_opt_s), int(plan_config.n_uavs)
     per_seg, n_steps = replan_steps(plan_config, sim), mission_steps(sim)

@@ -48,10 +48,10 @@ from geotrack.config import UnknownPolicy
 from geotrack.los.samples import RoofSamples, TargetSamples
 from geotrack.los.seen_rule import SeenRule
 from geotrack.sensor import Sensor
-from geotrack.world.horizons import Horizons
 
 if TYPE_CHECKING:
     from geotrack.world import World
+    from geotrack.world.horizons import Horizons
 
 #: Upper bound on the values gathered per chunk by the ``cost`` methods.
 CHUNK = 5_000_000
@@ -181,6 +181,8 @@ class ExactLos:
         world = self.rule.scene
         if self.reach_m is not None and not world.beer_lambert:
             if self._horizons is None:
+                from geotrack.world.horizons import Horizons  # Open3D: not for `plan --help`
+
                 self._horizons = Horizons(world, self.samples.xyz, self.reach_m)
             clear = self._horizons.visibility(np.asarray(uav_xyz, dtype=float)).T
         sight = self.rule.pairs(uav_xyz, self.samples.xyz, clear)

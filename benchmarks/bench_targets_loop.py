@@ -122,7 +122,9 @@ def main() -> None:
                     f"{a['all_seen']:.3f} (split {b['all_seen']:.3f})  loss "
                     f"{max(a['longest_loss_s']):5.1f} s (split {max(b['longest_loss_s']):5.1f})  "
                     f"regroup/min {a['regroupings_per_min']:.2f}  closest "
-                    f"{a['closest_approach_m']:.0f} m (split {b['closest_approach_m']:.0f})  "
+                    f"{a['closest_approach_m']:.1f} m (split {b['closest_approach_m']:.1f}), "
+                    f"horizontal {a['closest_horizontal_m']:.1f} m "
+                    f"(split {b['closest_horizontal_m']:.1f})  "
                     f"plan {a['plan_time_s']:.2f} s  "
                     f"wall {a['wall_s']:.0f} s",
                     flush=True,
@@ -139,6 +141,9 @@ def main() -> None:
                     f"{name}: {s:18s} {fig:8s} {x.mean():.3f}, split {y.mean():.3f}, "
                     f"difference {d.mean:+.3f} (95 % CI {d.low:+.3f} .. {d.high:+.3f})"
                 )
+            for key in ("closest_approach_m", "closest_horizontal_m"):
+                near = [min(r[s][key] for r in rows), min(r["split"][key] for r in rows)]
+                print(f"{name}: {s:18s} {key} over the runs {near[0]:.1f}, split {near[1]:.1f}")
             rpm = np.mean([r[s]["regroupings_per_min"] for r in rows])
             print(f"{name}: {s:18s} regroupings per minute {rpm:.2f}")
         out[name] = {"rows": rows, "summary": summary}

@@ -170,6 +170,17 @@ class TargetsRun:
         return float(np.linalg.norm(self.uav_xyz[:, i] - self.uav_xyz[:, j], axis=-1).min())
 
     @property
+    def closest_horizontal_m(self) -> float:
+        """Smallest horizontal distance (m) between two UAVs over the mission (inf with one
+        UAV): below :attr:`closest_approach_m` only by the height between them."""
+        n = self.uav_xyz.shape[1]
+        if n < 2:
+            return float("inf")
+        i, j = np.triu_indices(n, 1)
+        gap = self.uav_xyz[:, i, :2] - self.uav_xyz[:, j, :2]
+        return float(np.linalg.norm(gap, axis=-1).min())
+
+    @property
     def observed_xy(self) -> np.ndarray:
         """(m, K, 2) each target's last observed position at each sample (m): where it was
         when last seen by any UAV (its start before the first sighting)."""
@@ -194,6 +205,7 @@ class TargetsRun:
             "longest_loss_s": self.longest_loss_s.tolist(),
             "reassignments": self.reassignments,
             "closest_approach_m": self.closest_approach_m,
+            "closest_horizontal_m": self.closest_horizontal_m,
             "replan_failures": self.replan_failures,
             "plan_time_s": float(self.plan_time_s.mean()),
         }

@@ -14,7 +14,9 @@ import pytest
 from conftest import box_world
 from test_several_targets_loop import CONFIG, SIM, check_against_geometry, moving, still
 
+from geotrack.closedloop.config import SimConfig
 from geotrack.closedloop.group_strategies import GroupedStrategy
+from geotrack.closedloop.layers import LAYER_SPACING_M
 from geotrack.closedloop.several_targets import run_targets
 from geotrack.closedloop.target_layout import LayoutRule, clusters, next_layout
 from geotrack.errors import InputError
@@ -116,3 +118,52 @@ def test_references_need_tracks_and_unknown_names(open_ground) -> None:
         GroupedStrategy("oracle", open_ground, CONFIG, SIM, None)
     with pytest.raises(InputError, match="unknown strategy 'nope'"):
         run_targets(open_ground, [still((0.0, 0.0))], "nope", CONFIG, SIM)
+
+
+def test_groups_whose_orbits_cross_fly_layers_apart(open_ground) -> None:
+    # two still targets 200 m apart: one UAV each on its 150 m orbit, and the two circles
+    # cross (200 < 2 x 150); pursuit's free paths bring the UAVs within a few metres
+    # horizontally, so only the height between the layers keeps them apart
+    targets = [still((-100.0, 0.0)), still((100.0, 0.0))]
+    run = run_targets(open_ground, targets, "pursuit", CONFIG, SimConfig(duration_s=90.0, dt_s=SIM.dt_s))
+    check_against_geometry(run)
+    assert set(run.groups) == {(((0,), (1,)), ((1,), (0,)))}
+    z = run.uav_xyz[:, :, 2]
+    # the ground is at 0 m: UAV 1 (target 0's) keeps the mission altitude, UAV 0 one layer down
+    layer = np.array([CONFIG.altitude_m - LAYER_SPACING_M, CONFIG.altitude_m])
+    settled = run.times_s >= 10.0  # the 20 m descent, at most 5 m/s, then k_altitude 0.5 /s
+    tracking = float(np.abs(z[settled] - layer).max())
+    assert tracking < 0.5
+    horizontal = np.linalg.norm(run.uav_xyz[:, 0, :2] - run.uav_xyz[:, 1, :2], axis=-1)
+    assert horizontal.min() < LAYER_SPACING_M / 2
+    distance = np.linalg.norm(run.uav_xyz[:, 0] - run.uav_xyz[:, 1], axis=-1)
+    assert distance.min() >= LAYER_SPACING_M - tracking
+    assert run.closest_approach_m == pytest.approx(distance.min())
+    assert run.closest_horizontal_m == pytest.approx(horizontal.min())
+    # before the descent ends they are far apart: the fleet starts on one orbit, 180 deg apart
+    assert horizontal[~settled].min() > 2 * LAYER_SPACING_M
+
+
+@pytest.mark.parametrize("strategy", ["centred", "horizon"])
+def test_one_group_flies_the_mission_altitude(open_ground, strategy) -> None:
+    # one shared orbit throughout: every UAV at the mission altitude (ground 0 m), always
+    near = run_targets(
+        open_ground, [still((-25.0, 0.0)), still((25.0, 0.0))], strategy, CONFIG, SIM
+    )
+    assert set(near.groups) == {(((0, 1), (0, 1)),)}
+    np.testing.assert_array_equal(near.uav_xyz[:, :, 2], CONFIG.altitude_m)
+
+
+@pytest.mark.parametrize("strategy", ["split", "centred"])
+def test_targets_that_split_move_one_uav_one_layer_down(open_ground, strategy) -> None:
+    # together, then apart: of the two UAVs exactly one leaves the mission altitude, once,
+    # though split rematches the UAVs to the orbits at every replan
+    apart = [moving((-5.0, 0.0), (-325.0, 0.0), 40.0), moving((5.0, 0.0), (325.0, 0.0), 40.0)]
+    run = run_targets(open_ground, apart, strategy, CONFIG, SIM)
+    end = np.sort(run.uav_xyz[-1, :, 2])
+    np.testing.assert_allclose(end, [CONFIG.altitude_m - LAYER_SPACING_M, CONFIG.altitude_m])
+    climb = np.diff(run.uav_xyz[:, :, 2], axis=0)
+    assert (climb < 0).any(axis=0).sum() == 1  # one UAV ever descends
+    assert not (climb > 0).any()  # and none climbs back
+    # within the climb-rate limit
+    assert np.abs(climb).max() <= SIM.aircraft.climb_rate_mps * SIM.dt_s + 1e-9

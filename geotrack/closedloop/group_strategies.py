@@ -42,6 +42,7 @@ import numpy as np
 from geotrack.closedloop import strategies
 from geotrack.closedloop.config import REFERENCES, SimConfig
 from geotrack.closedloop.flight import FlightState
+from geotrack.closedloop.layers import assign_layers, layer_config
 from geotrack.closedloop.observation import TargetEstimate
 from geotrack.closedloop.references import Reference
 from geotrack.closedloop.strategies.base import Situation, Strategy
@@ -148,15 +149,17 @@ class GroupedStrategy:
         self.tracks = tracks
         self.rule = rule or LayoutRule()
         self.layout: LayoutState | None = None
-        #: (cluster, count) -> (UAVs, strategy object, what it flies, the last orbit flown)
-        self.groups: dict[tuple[Cluster, int], tuple[tuple[int, ...], Strategy, Reference, Orbit]]
-        self.groups = {}
+        #: (cluster, count) -> (UAVs, layer, strategy object, what it flies, the last orbit flown)
+        self.groups: dict[
+            tuple[Cluster, int], tuple[tuple[int, ...], int, Strategy, Reference, Orbit]
+        ] = {}
+        #: The layer (:mod:`~geotrack.closedloop.layers`) each UAV of the fleet flies.
+        self.uav_layers = [0] * int(plan_config.n_uavs)
         #: Replans of a group that its strategy refused (the group kept what it flew).
         self.failures = 0
 
-    def _strategy(self, members: Cluster, n: int) -> Strategy:
+    def _strategy(self, members: Cluster, cfg: PlanConfig) -> Strategy:
         truth = None if self.tracks is None else cluster_track(self.tracks, members)
-        cfg = self.config.replace(n_uavs=n)
         return strategies.make(self.name, self.world, cfg, self.sim, truth)
 
     def replan(
@@ -197,9 +200,8 @@ class GroupedStrategy:
             xy, ages, self.layout, n, float(self.config.radius_m), self.rule, t_s
         )
         keys = list(self.layout.layout.groups)
-        seeds, situations = {}, {}
-        for key in keys:
-            members, count = key
+        situations = {}
+        for members, count in keys:
             centre = (
                 estimates[min(members)].last_xy
                 if len(members) == 1
@@ -207,19 +209,27 @@ class GroupedStrategy:
                     self.world, [estimates[t].last_xy for t in sorted(members)], self.config
                 )
             )
-            situations[key] = cluster_estimate(estimates, members, centre)
-            seeds[key] = centred_orbit(
-                self.world, situations[key].last_xy, self.config.replace(n_uavs=count)
-            )
+            situations[(members, count)] = cluster_estimate(estimates, members, centre)
+        places = [
+            centred_orbit(self.world, situations[key].last_xy, self.config.replace(n_uavs=key[1]))
+            for key in keys
+        ]
         kept = {key: g[0] for key, g in self.groups.items()}
-        numbers = match_groups(self.layout.layout, kept, [seeds[k] for k in keys], state.xyz[:, :2])
+        numbers = match_groups(self.layout.layout, kept, places, state.xyz[:, :2])
+        layers = assign_layers(self.uav_layers, numbers)
+        configs = {
+            key: layer_config(self.config.replace(n_uavs=key[1]), layer)
+            for key, layer in zip(keys, layers, strict=True)
+        }
+        seeds = {key: centred_orbit(self.world, situations[key].last_xy, configs[key]) for key in keys}
         groups, out = {}, []
-        for key, uavs in zip(keys, numbers, strict=True):
+        for key, uavs, layer in zip(keys, numbers, layers, strict=True):
             members = key[0]
-            if key in self.groups:
-                _, chooser, reference, orbit = self.groups[key]
+            if key in self.groups and self.groups[key][1] == layer:
+                _, _, chooser, reference, orbit = self.groups[key]
             else:
-                chooser, reference, orbit = self._strategy(*key), seeds[key], seeds[key]
+                chooser = self._strategy(members, configs[key])
+                reference = orbit = seeds[key]
             now = Situation(t_s, situations[key], sub_state(state, uavs), orbit, reference)
             try:
                 reference = chooser.replan(now)
@@ -229,7 +239,9 @@ class GroupedStrategy:
                 self.failures += 1
             if isinstance(reference, Orbit):
                 orbit = reference
-            groups[key] = (uavs, chooser, reference, orbit)
+            groups[key] = (uavs, layer, chooser, reference, orbit)
             out.append((tuple(sorted(members)), uavs, reference))
+            for u in uavs:
+                self.uav_layers[u] = layer
         self.groups = groups
         return out

@@ -54,6 +54,7 @@ import numpy as np
 from geotrack.closedloop.config import SimConfig
 from geotrack.closedloop.flight import FlightState, fly_reference
 from geotrack.closedloop.group_strategies import Group, GroupedStrategy
+from geotrack.closedloop.layers import assign_layers, lowered
 from geotrack.closedloop.loop import (
     FOLIAGE_STREAM,
     check_mission_memory,
@@ -75,7 +76,7 @@ from geotrack.los.sensing import seen
 from geotrack.orbit import Orbit, altitude_amsl
 from geotrack.planner.fleet import match_uavs, plan_fleet, split_layout
 from geotrack.planner.fleet_result import Objective
-from geotrack.planner.problem import OrbitCache
+from geotrack.planner.problem import OrbitCache, OrbitProblem
 from geotrack.planner.targets import Target, enclosing_circle
 from geotrack.world.open_ground import check_on_map
 
@@ -284,6 +285,42 @@ def assigned_groups(
     return [(g.targets, g.uavs, g.orbit) for g in fleet.groups]
 
 
+def layered_groups(
+    groups: Sequence[Group], uav_layers: list[int], clear: OrbitProblem | None = None
+) -> list[Group]:
+    """``split``'s and ``assign``'s groups, each on its layer (:mod:`~geotrack.closedloop.layers`).
+
+    Parameters
+    ----------
+    groups : sequence of (targets, uavs, orbit)
+        The groups planned at the mission altitude.
+    uav_layers : list of int (N,)
+        The layer each UAV flies now; updated in place to the new layers.
+    clear : OrbitProblem, optional
+        When given, every lowered orbit must pass its feasibility check (clearance,
+        known ground, no-fly zones) at its layer's altitude.
+
+    Raises
+    ------
+    InfeasibleError
+        A lowered orbit fails ``clear`` (``uav_layers`` unchanged).
+    """
+    layers = assign_layers(uav_layers, [g[1] for g in groups])
+    out = []
+    for (targets, uavs, orbit), layer in zip(groups, layers, strict=True):
+        assert isinstance(orbit, Orbit)  # split and assign fly orbits
+        low = lowered(orbit, layer)
+        if clear is not None and layer and not clear.feasible(
+            low.centre_xy, low.radius_m, low.altitude_m
+        )[0]:
+            raise InfeasibleError(f"the orbit of targets {targets} is not clear at layer {layer}")
+        out.append((targets, uavs, low))
+    for (_, uavs, _), layer in zip(groups, layers, strict=True):
+        for u in uavs:
+            uav_layers[u] = layer
+    return out
+
+
 def fly_groups(
     state: FlightState, groups: Sequence[Group], duration_s: float, sim: SimConfig, t0_s: float
 ) -> tuple[FlightState, np.ndarray, np.ndarray]:
@@ -386,6 +423,10 @@ def run_targets(
         else None
     )
     groups: list[Group] = []
+    uav_layers = [0] * n
+    clear = OrbitProblem(
+        world, plan_config, np.zeros(2), float(world.z_range[1]), plan_config.seed, cache
+    )
     failures, history, plan_times = 0, [], []
     times, uavs, tgts, logged = [], [], [], []
     for k in range(-(-n_steps // per_seg)):
@@ -396,12 +437,14 @@ def run_targets(
                 groups = grouped.replan(t_k, estimates, state)
             elif strategy == "split":
                 xy = np.array([e.last_xy for e in estimates])
-                groups = split_groups(world, xy, plan_config, state.xyz[:, :2])
+                planned = split_groups(world, xy, plan_config, state.xyz[:, :2])
+                groups = layered_groups(planned, uav_layers)
             else:
-                groups = assigned_groups(
+                planned = assigned_groups(
                     world, estimates, plan_config, sim, t_k, state.xyz[:, :2], groups, cache,
                     objective,
                 )  # fmt: skip
+                groups = layered_groups(planned, uav_layers, clear)
         except (InputError, InfeasibleError):
             if k == 0:
                 raise

@@ -125,7 +125,8 @@ def test_groups_whose_orbits_cross_fly_layers_apart(open_ground) -> None:
     # cross (200 < 2 x 150); pursuit's free paths bring the UAVs within a few metres
     # horizontally, so only the height between the layers keeps them apart
     targets = [still((-100.0, 0.0)), still((100.0, 0.0))]
-    run = run_targets(open_ground, targets, "pursuit", CONFIG, SimConfig(duration_s=90.0, dt_s=SIM.dt_s))
+    sim = SimConfig(duration_s=90.0, dt_s=SIM.dt_s)
+    run = run_targets(open_ground, targets, "pursuit", CONFIG, sim)
     check_against_geometry(run)
     assert set(run.groups) == {(((0,), (1,)), ((1,), (0,)))}
     z = run.uav_xyz[:, :, 2]

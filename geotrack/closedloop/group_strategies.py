@@ -25,9 +25,13 @@ next segment (``age + t_opt`` seconds on). The group's situation:
 - what the group flew since the last replan (a new group: the centred orbit
   of its cluster, which is also what the strategy warm-starts from).
 
-A group keeps its strategy object (and so the strategy's own memory: an
-incumbent, a path being followed) while its cluster and UAV count are
-unchanged; a changed group gets a fresh one. The references (``oracle``,
+Each group flies its own layer (:mod:`~geotrack.closedloop.layers`: with
+several groups, :data:`~geotrack.closedloop.layers.LAYER_SPACING_M` apart
+below the mission altitude, assigned to move the fewest UAVs), and its
+strategy is made for that layer's altitude, so it plans and checks clearance
+where it flies. A group keeps its strategy object (and so the strategy's own
+memory: an incumbent, a path being followed) while its cluster, UAV count and
+layer are unchanged; a changed group gets a fresh one. The references (``oracle``,
 ``oracle-path``) get the true track of their cluster (:func:`cluster_track`:
 a target's own, or the mean of its targets' positions).
 """
@@ -221,7 +225,9 @@ class GroupedStrategy:
             key: layer_config(self.config.replace(n_uavs=key[1]), layer)
             for key, layer in zip(keys, layers, strict=True)
         }
-        seeds = {key: centred_orbit(self.world, situations[key].last_xy, configs[key]) for key in keys}
+        seeds = {
+            key: centred_orbit(self.world, situations[key].last_xy, configs[key]) for key in keys
+        }
         groups, out = {}, []
         for key, uavs, layer in zip(keys, numbers, layers, strict=True):
             members = key[0]

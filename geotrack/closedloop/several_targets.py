@@ -40,6 +40,12 @@ Metrics (:class:`TargetsRun`): per target, the fraction of time seen by at
 least one UAV and its longest loss; for the fleet, the mean and the minimum
 over the targets of that fraction and the fraction of time every target is
 seen.
+
+Separation: with several groups each flies its own layer,
+:data:`~geotrack.closedloop.layers.LAYER_SPACING_M` apart below the mission
+altitude (:func:`layered_groups` for ``split`` and ``assign``, whose orbits
+are planned at the mission altitude and lowered; ``assign``'s lowered orbits
+must pass the planner's feasibility check, or the replan is refused).
 """
 
 from __future__ import annotations
@@ -161,8 +167,9 @@ class TargetsRun:
     def closest_approach_m(self) -> float:
         """Smallest distance (m) between two UAVs over the mission (inf with one UAV).
 
-        Neither ``split`` nor the groups keep the orbits of different groups apart, so
-        this says how close the fleet came (the missions' rule is 50 m).
+        Groups are kept apart vertically (:mod:`~geotrack.closedloop.layers`), not
+        laterally, so this says how close the fleet came in 3-D (the planner's lateral
+        rule is 50 m); :attr:`closest_horizontal_m` how close their tracks came.
         """
         n = self.uav_xyz.shape[1]
         if n < 2:
@@ -306,13 +313,15 @@ def layered_groups(
         A lowered orbit fails ``clear`` (``uav_layers`` unchanged).
     """
     layers = assign_layers(uav_layers, [g[1] for g in groups])
-    out = []
+    out: list[Group] = []
     for (targets, uavs, orbit), layer in zip(groups, layers, strict=True):
         assert isinstance(orbit, Orbit)  # split and assign fly orbits
         low = lowered(orbit, layer)
-        if clear is not None and layer and not clear.feasible(
-            low.centre_xy, low.radius_m, low.altitude_m
-        )[0]:
+        if (
+            clear is not None
+            and layer
+            and not clear.feasible(low.centre_xy, low.radius_m, low.altitude_m)[0]
+        ):
             raise InfeasibleError(f"the orbit of targets {targets} is not clear at layer {layer}")
         out.append((targets, uavs, low))
     for (_, uavs, _), layer in zip(groups, layers, strict=True):
@@ -424,9 +433,10 @@ def run_targets(
     )
     groups: list[Group] = []
     uav_layers = [0] * n
-    clear = OrbitProblem(
-        world, plan_config, np.zeros(2), float(world.z_range[1]), plan_config.seed, cache
-    )
+    clear = None  # assign's lowered orbits are checked as the planner checks its own
+    if strategy == "assign":
+        top = float(world.z_range[1])
+        clear = OrbitProblem(world, plan_config, np.zeros(2), top, plan_config.seed, cache)
     failures, history, plan_times = 0, [], []
     times, uavs, tgts, logged = [], [], [], []
     for k in range(-(-n_steps // per_seg)):

@@ -40,6 +40,12 @@ Metrics (:class:`TargetsRun`): per target, the fraction of time seen by at
 least one UAV and its longest loss; for the fleet, the mean and the minimum
 over the targets of that fraction and the fraction of time every target is
 seen.
+
+Separation: with several groups each flies its own layer,
+:data:`~geotrack.closedloop.layers.LAYER_SPACING_M` apart below the mission
+altitude (:func:`layered_groups` for ``split`` and ``assign``, whose orbits
+are planned at the mission altitude and lowered; ``assign``'s lowered orbits
+must pass the planner's feasibility check, or the replan is refused).
 """
 
 from __future__ import annotations
@@ -54,6 +60,7 @@ import numpy as np
 from geotrack.closedloop.config import SimConfig
 from geotrack.closedloop.flight import FlightState, fly_reference
 from geotrack.closedloop.group_strategies import Group, GroupedStrategy
+from geotrack.closedloop.layers import assign_layers, lowered
 from geotrack.closedloop.loop import (
     FOLIAGE_STREAM,
     check_mission_memory,
@@ -75,7 +82,7 @@ from geotrack.los.sensing import seen
 from geotrack.orbit import Orbit, altitude_amsl
 from geotrack.planner.fleet import match_uavs, plan_fleet, split_layout
 from geotrack.planner.fleet_result import Objective
-from geotrack.planner.problem import OrbitCache
+from geotrack.planner.problem import OrbitCache, OrbitProblem
 from geotrack.planner.targets import Target, enclosing_circle
 from geotrack.world.open_ground import check_on_map
 
@@ -160,14 +167,26 @@ class TargetsRun:
     def closest_approach_m(self) -> float:
         """Smallest distance (m) between two UAVs over the mission (inf with one UAV).
 
-        Neither ``split`` nor the groups keep the orbits of different groups apart, so
-        this says how close the fleet came (the missions' rule is 50 m).
+        Groups are kept apart vertically (:mod:`~geotrack.closedloop.layers`), not
+        laterally, so this says how close the fleet came in 3-D (the planner's lateral
+        rule is 50 m); :attr:`closest_horizontal_m` how close their tracks came.
         """
         n = self.uav_xyz.shape[1]
         if n < 2:
             return float("inf")
         i, j = np.triu_indices(n, 1)
         return float(np.linalg.norm(self.uav_xyz[:, i] - self.uav_xyz[:, j], axis=-1).min())
+
+    @property
+    def closest_horizontal_m(self) -> float:
+        """Smallest horizontal distance (m) between two UAVs over the mission (inf with one
+        UAV): below :attr:`closest_approach_m` only by the height between them."""
+        n = self.uav_xyz.shape[1]
+        if n < 2:
+            return float("inf")
+        i, j = np.triu_indices(n, 1)
+        gap = self.uav_xyz[:, i, :2] - self.uav_xyz[:, j, :2]
+        return float(np.linalg.norm(gap, axis=-1).min())
 
     @property
     def observed_xy(self) -> np.ndarray:
@@ -194,6 +213,7 @@ class TargetsRun:
             "longest_loss_s": self.longest_loss_s.tolist(),
             "reassignments": self.reassignments,
             "closest_approach_m": self.closest_approach_m,
+            "closest_horizontal_m": self.closest_horizontal_m,
             "replan_failures": self.replan_failures,
             "plan_time_s": float(self.plan_time_s.mean()),
         }
@@ -270,6 +290,44 @@ def assigned_groups(
         world, targets, config, objective=objective, uav_xy=uav_xy, warm_starts=warm, cache=cache
     )
     return [(g.targets, g.uavs, g.orbit) for g in fleet.groups]
+
+
+def layered_groups(
+    groups: Sequence[Group], uav_layers: list[int], clear: OrbitProblem | None = None
+) -> list[Group]:
+    """``split``'s and ``assign``'s groups, each on its layer (:mod:`~geotrack.closedloop.layers`).
+
+    Parameters
+    ----------
+    groups : sequence of (targets, uavs, orbit)
+        The groups planned at the mission altitude.
+    uav_layers : list of int (N,)
+        The layer each UAV flies now; updated in place to the new layers.
+    clear : OrbitProblem, optional
+        When given, every lowered orbit must pass its feasibility check (clearance,
+        known ground, no-fly zones) at its layer's altitude.
+
+    Raises
+    ------
+    InfeasibleError
+        A lowered orbit fails ``clear`` (``uav_layers`` unchanged).
+    """
+    layers = assign_layers(uav_layers, [g[1] for g in groups])
+    out: list[Group] = []
+    for (targets, uavs, orbit), layer in zip(groups, layers, strict=True):
+        assert isinstance(orbit, Orbit)  # split and assign fly orbits
+        low = lowered(orbit, layer)
+        if (
+            clear is not None
+            and layer
+            and not clear.feasible(low.centre_xy, low.radius_m, low.altitude_m)[0]
+        ):
+            raise InfeasibleError(f"the orbit of targets {targets} is not clear at layer {layer}")
+        out.append((targets, uavs, low))
+    for (_, uavs, _), layer in zip(groups, layers, strict=True):
+        for u in uavs:
+            uav_layers[u] = layer
+    return out
 
 
 def fly_groups(
@@ -374,6 +432,11 @@ def run_targets(
         else None
     )
     groups: list[Group] = []
+    uav_layers = [0] * n
+    clear = None  # assign's lowered orbits are checked as the planner checks its own
+    if strategy == "assign":
+        top = float(world.z_range[1])
+        clear = OrbitProblem(world, plan_config, np.zeros(2), top, plan_config.seed, cache)
     failures, history, plan_times = 0, [], []
     times, uavs, tgts, logged = [], [], [], []
     for k in range(-(-n_steps // per_seg)):
@@ -384,12 +447,14 @@ def run_targets(
                 groups = grouped.replan(t_k, estimates, state)
             elif strategy == "split":
                 xy = np.array([e.last_xy for e in estimates])
-                groups = split_groups(world, xy, plan_config, state.xyz[:, :2])
+                planned = split_groups(world, xy, plan_config, state.xyz[:, :2])
+                groups = layered_groups(planned, uav_layers)
             else:
-                groups = assigned_groups(
+                planned = assigned_groups(
                     world, estimates, plan_config, sim, t_k, state.xyz[:, :2], groups, cache,
                     objective,
                 )  # fmt: skip
+                groups = layered_groups(planned, uav_layers, clear)
         except (InputError, InfeasibleError):
             if k == 0:
                 raise

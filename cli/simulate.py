@@ -50,7 +50,7 @@ from geotrack.closedloop import (
     simulate,
     write_outputs,
 )
-from geotrack.closedloop.config import shape_ignored_message
+from geotrack.closedloop.config import check_targets_shape, shape_ignored_message
 from geotrack.closedloop.flight import FixedWing
 from geotrack.closedloop.setup import (
     DEFAULT_DURATION_S,
@@ -394,11 +394,8 @@ def simulate_command(
     # every option checked before anything is read; the radii searched respect the aircraft's turn
     config = PlanConfig(**options, turn_radius_m=turn_radius)
     check_resources(config)
-    if several and config.shape != "circle":
-        raise click.UsageError(
-            f"--shape {config.shape}: loiter shapes are flown for one target; with several "
-            "targets the groups fly circles"
-        )
+    if several:
+        check_targets_shape(config.shape)
     ignored = shape_ignored_message(names, config.shape)
     if ignored is not None:  # the strategies that do not plan orbits fly what they choose
         warn(ignored)

@@ -41,6 +41,38 @@ DEFAULT_STRATEGIES: tuple[Strategy, ...] = tuple(s for s in STRATEGIES if s != "
 SHAPE_STRATEGIES: frozenset[str] = frozenset({"centred", "paper", "global"})
 
 
+def check_targets_shape(shape: str) -> None:
+    """Refuse a loiter shape other than the circle for several targets (their groups fly
+    circles; the shapes are flown for one target).
+
+    Parameters
+    ----------
+    shape : str
+        ``PlanConfig.shape``.
+
+    Raises
+    ------
+    InputError
+        ``shape`` is not ``"circle"``.
+
+    Examples
+    --------
+    >>> check_targets_shape("circle")
+    >>> try:  # doctest: +NORMALIZE_WHITESPACE
+    ...     check_targets_shape("racetrack")
+    ... except InputError as exc:
+    ...     print(exc)
+    shape racetrack: loiter shapes are flown for one target; with several targets the
+    groups fly circles
+    """
+    if shape != "circle":
+        raise InputError(
+            f"shape {shape}: loiter shapes are flown for one target; with several targets "
+            "the groups fly circles",
+            params=("shape",),
+        )
+
+
 def shape_ignored_message(strategies: Sequence[str], shape: str) -> str | None:
     """The warning when a loiter shape is asked for strategies that do not plan orbits.
 

@@ -57,7 +57,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from geotrack.closedloop.config import SimConfig
+from geotrack.closedloop.config import SimConfig, check_targets_shape
 from geotrack.closedloop.flight import FlightState, fly_reference
 from geotrack.closedloop.group_strategies import Group, GroupedStrategy
 from geotrack.closedloop.layers import assign_layers, lowered
@@ -411,12 +411,7 @@ def run_targets(
         )
     if not tracks:
         raise InputError("no target track to simulate")
-    if plan_config.shape != "circle":
-        raise InputError(
-            f"shape {plan_config.shape!r}: loiter shapes are flown for one target; with "
-            "several targets the groups fly circles",
-            params=("shape",),
-        )
+    check_targets_shape(plan_config.shape)
     period, n = float(plan_config.t_opt_s), int(plan_config.n_uavs)
     per_seg, n_steps = replan_steps(plan_config, sim), mission_steps(sim)
     check_mission_memory(sim, n * len(tracks), 1)

@@ -18,8 +18,9 @@ higher. A layer change is flown by the loop's flight model, the climb rate
 clipped to ``aircraft.climb_rate_mps``.
 
 Within a group nothing changes: UAVs on one orbit keep their phase
-separation, and the UAVs of one flight path (``pursuit``, ``oracle-path``)
-fly one altitude and are kept apart by the path itself.
+separation, but the UAVs of a group flying paths (``pursuit``, ``oracle-path``)
+share one altitude and nothing keeps them apart (``pursuit``'s came within
+0.4 m in NYC, benchmarks/README.md).
 """
 
 from __future__ import annotations
@@ -112,4 +113,4 @@ def lowered(orbit: Orbit, layer: int) -> Orbit:
     >>> lowered(Orbit.initial((0.0, 0.0), 150.0, 120.0, 2, 36), 1).altitude_m
     100.0
     """
-    return replace(orbit, altitude_m=float(orbit.altitude_m) - LAYER_SPACING_M * int(layer))
+    return replace(orbit, altitude_m=layer_altitude_m(orbit.altitude_m, layer))

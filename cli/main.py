@@ -221,8 +221,9 @@ class GeotrackGroup(click.Group):
 def cli(debug: bool) -> None:
     """geotrack: UAV orbits that keep a moving ground target in line of sight.
 
-    Plans circular orbits over real cities and terrain with Kim & Kim's method
-    and exact ray-cast line of sight. Run 'geotrack COMMAND --help' for a
-    command's options.
+    Plans orbits (circles or loiter shapes) over real cities and terrain with
+    Kim & Kim's method and exact ray-cast line of sight, and flies them, or
+    free-form paths, against a moving target in a closed loop. Run 'geotrack
+    COMMAND --help' for a command's options.
     """
     # ``--debug`` is read from the context by GeotrackGroup.invoke.

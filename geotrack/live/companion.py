@@ -63,7 +63,7 @@ from geotrack.limits import MAX_DURATION_S, check_integer, check_number
 from geotrack.live.clock import ClockAlignment, MissionClock
 from geotrack.live.commander import ACK_TIMEOUT_S, RETRIES, CommandSender, Outcome
 from geotrack.live.commands import Command, request_message, return_to_launch
-from geotrack.live.events import EventLog, jsonable
+from geotrack.live.events import EventLog
 from geotrack.live.frames import ALT_FRAMES, AltFrame, MapFrame
 from geotrack.live.link import LINK_TIMEOUT_S, HeartbeatWatch, Link, mavlink
 from geotrack.live.loiter import fly_loiter
@@ -82,6 +82,7 @@ from geotrack.live.targets import (
 from geotrack.live.tlog import TlogWriter
 from geotrack.live.vehicles import VehicleState, is_vehicle_heartbeat
 from geotrack.orbit import Orbit
+from geotrack.outputs.atomic import jsonable
 
 if TYPE_CHECKING:
     from geotrack.outputs import OutputFolder

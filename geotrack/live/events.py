@@ -12,34 +12,16 @@ a status table, or ``--json`` lines) receive each event as it is logged.
 from __future__ import annotations
 
 import json
-import math
 import os
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from geotrack.outputs.atomic import jsonable
 
 #: A console or test listener: called with each event.
 Listener = Callable[[dict], None]
-
-
-def jsonable(obj: Any) -> Any:
-    """``obj`` with NumPy values as Python ones and non-finite floats as None."""
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
 
 
 class EventLog:
@@ -73,7 +55,7 @@ class EventLog:
         warning : bool
             The operator must hear of it (``"level": "warning"``).
         **fields
-            The event's data (JSON-ready after :func:`jsonable`).
+            The event's data (JSON-ready after :func:`~geotrack.outputs.atomic.jsonable`).
         """
         event: dict[str, Any] = {"t": round(self.now(), 3), "wall": round(time.time(), 3),
                                  "event": kind}  # fmt: skip

@@ -26,10 +26,10 @@ from geotrack.batch.checkpoints import RUN_JSON, is_checkpoint, is_scratch
 from geotrack.closedloop.config import REFERENCES
 from geotrack.closedloop.metrics import CLEARANCE_WHY
 from geotrack.closedloop.plots import COLOURS
-from geotrack.experiments.evaluation.spec import BASELINE, EvaluationSpec, jsonable, load_world
+from geotrack.experiments.evaluation.spec import BASELINE, EvaluationSpec, load_world
 from geotrack.experiments.stats import CI_METHOD, mean_interval, paired_difference
 from geotrack.outputs import OutputFolder, Writer, output_folder
-from geotrack.outputs.atomic import write_json, write_text
+from geotrack.outputs.atomic import jsonable, write_json, write_text
 
 if TYPE_CHECKING:
     import os

@@ -5,14 +5,13 @@ An :class:`EvaluationSpec` fixes everything a result depends on: the map (a
 :class:`GeneratedWorld`; rebuilt once per worker — Open3D scenes do not
 pickle), the target's start, the planner and loop parameters, the strategies
 and the run seed. :data:`COLUMNS` and :data:`TRACK_COLUMNS` are the columns
-of ``runs.parquet`` and of the logged tracks; :func:`jsonable` the strict
-JSON form of the records (``run.json``, ``metrics.json``).
+of ``runs.parquet`` and of the logged tracks; the records (``run.json``,
+``metrics.json``) take the strict JSON form of :func:`geotrack.outputs.atomic.jsonable`.
 """
 
 from __future__ import annotations
 
 import hashlib
-import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, cast
 
@@ -23,6 +22,7 @@ from geotrack.closedloop.loop import check_mission_memory
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.io.roads import RoadNetwork
+from geotrack.outputs.atomic import jsonable
 from geotrack.world.source import WorldSource
 
 if TYPE_CHECKING:
@@ -222,16 +222,3 @@ def resume_conflict(spec: dict, recorded: object, name: str, targets: str) -> In
         f"same map, {targets}, strategies, seed and parameters, or another out_dir",
         params=("out_dir",),
     )
-
-
-def jsonable(obj: object) -> object:
-    """Tuples as lists, numpy scalars as Python numbers, NaN as None (strict JSON)."""
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj

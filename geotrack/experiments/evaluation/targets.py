@@ -49,7 +49,6 @@ from geotrack.errors import InputError
 from geotrack.experiments.evaluation.report import LEVEL, complete_runs
 from geotrack.experiments.evaluation.spec import (
     GeneratedWorld,
-    jsonable,
     load_world,
     resume_conflict,
     source_dict,
@@ -57,7 +56,7 @@ from geotrack.experiments.evaluation.spec import (
 from geotrack.experiments.stats import mean_interval, paired_difference
 from geotrack.io.roads import RoadNetwork
 from geotrack.outputs import Inputs, OutputFolder, Writer, output_folder
-from geotrack.outputs.atomic import write_json, write_text
+from geotrack.outputs.atomic import jsonable, write_json, write_text
 from geotrack.planner.fleet_result import Objective
 from geotrack.world.source import WorldSource
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, cast
+from typing import TYPE_CHECKING, Protocol, cast
 
 import numpy as np
 
@@ -33,14 +33,13 @@ if TYPE_CHECKING:
 
 #: The strategy every other is compared with (paired differences).
 BASELINE = "centred"
+#: The first columns of every paired evaluation's ``runs.parquet`` (one target or
+#: several): the run, its seed, the strategy flown, whether it is a reference, and
+#: ``status`` ``"ok"`` or ``"failed"`` with the loop's message in ``error``.
+RUN_COLUMNS = ["run", "seed", "strategy", "reference", "status", "error"]
 #: Columns of ``runs.parquet``.
 COLUMNS = [
-    "run",
-    "seed",
-    "strategy",
-    "reference",
-    "status",
-    "error",
+    *RUN_COLUMNS,
     "track_digest",
     "track_length_m",
     "fraction_seen",
@@ -164,10 +163,7 @@ class EvaluationSpec:
     track_speed_mps: float | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "strategies", tuple(self.strategies))
-        object.__setattr__(self, "start_xy", tuple(float(v) for v in self.start_xy))
-        if self.n_runs < 1:
-            raise InputError(f"n_runs must be >= 1, got {self.n_runs}", params=("n_runs",))
+        settle_runs(self, tuple(self.strategies))
         bad = [s for s in self.strategies if s not in STRATEGIES]
         if bad or not self.strategies or len(set(self.strategies)) != len(self.strategies):
             raise InputError(
@@ -205,6 +201,31 @@ class EvaluationSpec:
         """Why the evaluation recorded in ``name`` (its ``run.json``, parsed) may not be
         continued by this spec, or None when it may: everything but ``n_runs`` must agree."""
         return resume_conflict(self.to_dict(), recorded, name, "target")
+
+
+class _Runs(Protocol):
+    """What :func:`settle_runs` reads of a spec."""
+
+    @property
+    def start_xy(self) -> tuple[float, float]: ...
+
+    @property
+    def n_runs(self) -> int: ...
+
+
+def settle_runs(spec: _Runs, strategies: tuple[str, ...]) -> None:
+    """The first checks of every paired evaluation's spec, in place (from a frozen
+    dataclass's ``__post_init__``): ``strategies`` set, ``start_xy`` made floats (m).
+
+    Raises
+    ------
+    InputError
+        ``n_runs < 1``.
+    """
+    object.__setattr__(spec, "strategies", strategies)
+    object.__setattr__(spec, "start_xy", tuple(float(v) for v in spec.start_xy))
+    if spec.n_runs < 1:
+        raise InputError(f"n_runs must be >= 1, got {spec.n_runs}", params=("n_runs",))
 
 
 def resume_conflict(spec: dict, recorded: object, name: str, targets: str) -> InputError | None:

@@ -48,9 +48,11 @@ from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.experiments.evaluation.report import LEVEL, complete_runs
 from geotrack.experiments.evaluation.spec import (
+    RUN_COLUMNS,
     GeneratedWorld,
     load_world,
     resume_conflict,
+    settle_runs,
     source_dict,
 )
 from geotrack.experiments.stats import mean_interval, paired_difference
@@ -79,12 +81,7 @@ FIGURES = {
 }
 #: Columns of ``runs.parquet`` (per-target values as lists in target order).
 TARGET_COLUMNS = [
-    "run",
-    "seed",
-    "strategy",
-    "reference",
-    "status",
-    "error",
+    *RUN_COLUMNS,
     "apart_end_m",
     "mean_fraction_seen",
     "min_fraction_seen",
@@ -144,10 +141,7 @@ class TargetsEvaluationSpec:
     track_speed_mps: float | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "strategies", target_strategies(self.strategies))
-        object.__setattr__(self, "start_xy", tuple(float(v) for v in self.start_xy))
-        if self.n_runs < 1:
-            raise InputError(f"n_runs must be >= 1, got {self.n_runs}", params=("n_runs",))
+        settle_runs(self, target_strategies(self.strategies))
         if self.n_targets < 1:
             raise InputError(f"n_targets must be >= 1, got {self.n_targets}")
         check_mission_memory(self.sim_config, self.plan_config.n_uavs * self.n_targets, 1)

@@ -393,8 +393,7 @@ def plot_plan(
         The figure drawn on.
     """
     if ax is None:
-        fig = Figure(figsize=(7.5, 10), layout="constrained")
-        ax = fig.subplots(2, 1, gridspec_kw={"height_ratios": [3, 1]})
+        ax = map_over_panel()
     map_ax, profile_ax = ax
     plot_map(plan, world, map_ax, basemap=basemap)
     plot_profile(plan, world, profile_ax)
@@ -427,6 +426,19 @@ def save_plan_png(
     """
     fig = plot_plan(plan, world, basemap=basemap)
     assert isinstance(fig, Figure)  # a new figure: no axes were given
+    return write_png(fig, path, dpi)
+
+
+def map_over_panel() -> tuple[Axes, Axes]:
+    """The axes of a new plan figure (7.5 x 10 inches): the map above, over three quarters
+    of the height, and one panel below (the profile, or a several-target plan's bars)."""
+    fig = Figure(figsize=(7.5, 10), layout="constrained")
+    map_ax, panel_ax = fig.subplots(2, 1, gridspec_kw={"height_ratios": [3, 1]})
+    return map_ax, panel_ax
+
+
+def write_png(fig: Figure, path: str | os.PathLike, dpi: int) -> Path:
+    """Write ``fig`` to ``path`` as a PNG of ``dpi`` dots per inch, atomically; return the path."""
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi, format="png")
     return Path(path)

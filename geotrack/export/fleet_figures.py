@@ -22,12 +22,13 @@ from geotrack.export.figures import (
     draw_basemap,
     footprint_paths,
     frame_map,
+    map_over_panel,
     wrapped_notes,
+    write_png,
 )
 from geotrack.export.group_colours import group_colour
 from geotrack.io.basemap import read_basemap
 from geotrack.orbit import circle_xyz
-from geotrack.outputs.atomic import atomic_path
 from geotrack.planner.fleet import seen_shares
 from geotrack.planner.fleet_result import FleetPlan
 from geotrack.planner.targets import target_samples
@@ -156,10 +157,9 @@ def save_fleet_png(
 ) -> Path:
     """Draw the map (:func:`plot_fleet_map`) over the fractions (:func:`plot_fleet_fractions`)
     and write the PNG to ``path`` atomically."""
-    fig = Figure(figsize=(7.5, 10), layout="constrained")
-    map_ax, bars_ax = fig.subplots(2, 1, gridspec_kw={"height_ratios": [3, 1]})
+    map_ax, bars_ax = map_over_panel()
     plot_fleet_map(fleet, world, map_ax, basemap=basemap)
     plot_fleet_fractions(fleet, bars_ax)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=dpi, format="png")
-    return Path(path)
+    fig = map_ax.figure
+    assert isinstance(fig, Figure)
+    return write_png(fig, path, dpi)

@@ -13,9 +13,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from scipy import stats
+
+from geotrack.outputs.atomic import jsonable
 
 #: What the intervals are, as written into metrics.json and summary.md.
 CI_METHOD = "Student t on the per-run values (paired differences for differences), two-sided"
@@ -47,18 +50,10 @@ class Interval:
     level: float
 
     def to_dict(self) -> dict:
-        """JSON-ready form (NaN as None)."""
-        return {
-            k: (None if isinstance(v, float) and math.isnan(v) else v)
-            for k, v in (
-                ("mean", self.mean),
-                ("ci_low", self.low),
-                ("ci_high", self.high),
-                ("n", self.n),
-                ("sd", self.sd),
-                ("level", self.level),
-            )
-        }
+        """JSON-ready form (NaN as None: :func:`~geotrack.outputs.atomic.jsonable`)."""
+        doc = {"mean": self.mean, "ci_low": self.low, "ci_high": self.high, "n": self.n,
+               "sd": self.sd, "level": self.level}  # fmt: skip
+        return cast("dict", jsonable(doc))
 
     @property
     def above_zero(self) -> bool:

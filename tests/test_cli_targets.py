@@ -81,6 +81,12 @@ def test_two_targets_plan_json_missions_geojson_kml(city: dict[str, Path]) -> No
     names = [n.text for n in kml.findall(".//k:Placemark/k:name", ns)]
     assert {f"target {t['id']}" for t in doc["targets"]} <= set(names)
     assert (out / "plan.png").stat().st_size > 0
+    # the one listing of outputs, as for one target: the folder once, then the names in it
+    wrote = [line for line in result.stdout.splitlines() if line.startswith("wrote")]
+    head, names = wrote[0].split("/: ")
+    assert len(wrote) == 1 and head == f"wrote    {out.resolve().as_posix()}"
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert sorted(names.split(", ")) == sorted(f["name"] for f in manifest["files"])
     # the combination map: every group's orbit
     tif = city["dir"] / "map.tif"
     result = run("visibility", "--plan", out / "plan.json", "--out", tif, "--resolution", "20")

@@ -115,8 +115,7 @@ class PlanRun:
     def summary(self) -> str:
         """The lines ``geotrack plan`` prints: ``plan.json``'s summary (the report's headline
         too, :func:`~geotrack.export.plan_summary.plan_summary_lines`), then the files written."""
-        files = listing(self.files.values(), self.files["plan_json"].parent)
-        return "\n".join([*plan_summary_lines(self.document()), f"wrote    {files}"])
+        return "\n".join([*plan_summary_lines(self.document()), _wrote(self.files)])
 
     def document(self) -> dict:
         """``plan.json`` as written."""
@@ -312,8 +311,7 @@ class FleetRun:
     def summary(self) -> str:
         """The lines ``geotrack plan`` prints for several targets
         (:func:`~geotrack.export.plan_summary.fleet_summary_lines`), then the files written."""
-        files = ", ".join(str(f) for f in self.files.values())
-        return "\n".join([*fleet_summary_lines(self.document()), f"wrote    {files}"])
+        return "\n".join([*fleet_summary_lines(self.document()), _wrote(self.files)])
 
 
 def fleet_to_folder(
@@ -360,6 +358,12 @@ def fleet_to_folder(
             basemap=options.get("basemap"),
         )  # fmt: skip
     return FleetRun(fleet, setup.world, missions, setup.record, written)
+
+
+def _wrote(files: Mapping[str, Path]) -> str:
+    """The last line of a plan's summary: the output folder once, then the files written
+    into it (:func:`geotrack.outputs.listing`, the one way every command lists them)."""
+    return f"wrote    {listing(files.values(), files['plan_json'].parent)}"
 
 
 def _target_in_world(world: World, target: Target, target_crs: str | None) -> tuple[float, float]:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import os
 import warnings
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal, TypedDict
 
 import numpy as np
 import rasterio
@@ -43,6 +43,9 @@ from geotrack.errors import GeotrackWarning, InputError, fmt_number
 from geotrack.io.report import LoadReport
 from geotrack.io.terrain import Terrain
 from geotrack.limits import budget_note, memory_budget
+
+if TYPE_CHECKING:
+    from typing_extensions import Unpack
 
 #: Peak memory (bytes) per raster cell of a surface in a World: the float64 grid, its
 #: mesh, Open3D's float32 copies and Embree's BVH (measured 290-380 B per cell on DEMs
@@ -204,6 +207,39 @@ def _read_band(
         return vrt.read(1, masked=True)
 
 
+class RasterRead(TypedDict, total=False):
+    """How much of a height raster is read, and how: the keywords :func:`read_surface` and
+    :func:`read_dem` share, each optional.
+
+    Attributes
+    ----------
+    bbox : (west, south, east, north) or None
+        Read only the cells over this box (in ``bbox_crs``) plus one cell of
+        margin. Default: the whole raster.
+    bbox_crs : CRS-like
+        CRS of ``bbox`` (default lon/lat degrees).
+    resolution : float or None
+        Cell size (m) wanted when it is coarser than the file's: the window is
+        read decimated (GDAL then reads the file's overviews when it has them).
+        Finer values are ignored.
+    max_bytes : int or None
+        Memory budget (bytes) of the surface (default
+        :func:`geotrack.limits.memory_budget`).
+    area : str or None
+        What ``bbox`` is, for the message when the raster misses it
+        (default ``"the bbox (...)"``).
+    report : LoadReport or None
+        Receives the file name and notes (window, reprojection, filled cells).
+    """
+
+    bbox: tuple[float, float, float, float] | None
+    bbox_crs: object
+    resolution: float | None
+    max_bytes: int | None
+    area: str | None
+    report: LoadReport | None
+
+
 def read_surface(
     path: str | os.PathLike,
     *,
@@ -211,13 +247,8 @@ def read_surface(
     crs: object | None = None,
     file_crs: object | None = None,
     file_crs_params: tuple[str, ...] = ("file_crs",),
-    bbox: tuple[float, float, float, float] | None = None,
-    bbox_crs: object = "EPSG:4326",
-    resolution: float | None = None,
-    max_bytes: int | None = None,
     resampling: Resampling | None = None,
-    area: str | None = None,
-    report: LoadReport | None = None,
+    **read: Unpack[RasterRead],
 ) -> Terrain:
     """Read a single-band height raster (a DEM or a DSM) into a :class:`Terrain`.
 
@@ -243,26 +274,12 @@ def read_surface(
         it). A file with neither is refused: its CRS is never guessed.
     file_crs_params : tuple of str
         The parameters that say ``file_crs`` to the caller, named in that refusal.
-    bbox : (west, south, east, north), optional
-        Read only the cells over this box (in ``bbox_crs``) plus one cell of
-        margin. Default: the whole raster.
-    bbox_crs : CRS-like
-        CRS of ``bbox`` (default lon/lat degrees).
-    resolution : float, optional
-        Cell size (m) wanted when it is coarser than the file's: the window is
-        read decimated with ``resampling``. Finer values are ignored.
-    max_bytes : int, optional
-        Memory budget (bytes) of the surface (default
-        :func:`geotrack.limits.memory_budget`).
     resampling : rasterio.enums.Resampling, optional
         Resampling of a decimated read and of the reprojection; default
         :data:`RESAMPLING` of ``kind`` (bilinear for a DEM, the maximum for a
         DSM: a coarser DSM lowers no obstacle).
-    area : str, optional
-        What ``bbox`` is, for the message when the raster misses it
-        (default ``"the bbox (...)"``).
-    report : LoadReport, optional
-        Receives the file name and notes (window, reprojection, filled cells).
+    **read : RasterRead
+        ``bbox``, ``bbox_crs``, ``resolution``, ``max_bytes``, ``area``, ``report``.
 
     Returns
     -------
@@ -280,7 +297,11 @@ def read_surface(
         memory budget, a hole too large to fill, a ``bbox`` outside the raster,
         or fewer than 2 x 2 valid cells.
     """
+    bbox, bbox_crs = read.get("bbox"), read.get("bbox_crs", "EPSG:4326")
+    resolution, area = read.get("resolution"), read.get("area")
+    max_bytes = read.get("max_bytes")
     max_bytes = memory_budget() if max_bytes is None else max_bytes
+    report = read.get("report")
     report = report if report is not None else LoadReport()
     resampling = RESAMPLING[kind] if resampling is None else resampling
     name = str(path)
@@ -391,12 +412,7 @@ def read_dem(
     *,
     crs: object | None = None,
     dem_crs: object | None = None,
-    bbox: tuple[float, float, float, float] | None = None,
-    bbox_crs: object = "EPSG:4326",
-    resolution: float | None = None,
-    max_bytes: int | None = None,
-    area: str | None = None,
-    report: LoadReport | None = None,
+    **read: Unpack[RasterRead],
 ) -> Terrain:
     """Read a single-band GeoTIFF DEM (ground heights) into a :class:`Terrain`.
 
@@ -411,18 +427,8 @@ def read_dem(
         Target CRS (projected, metres); default the UTM zone of the window.
     dem_crs : CRS-like, optional
         The CRS of a file that declares none; without it such a file is refused.
-    bbox : (west, south, east, north), optional
-        Read only the cells over this box (in ``bbox_crs``) plus one cell.
-    bbox_crs : CRS-like
-        CRS of ``bbox`` (default lon/lat degrees).
-    resolution : float, optional
-        Coarser cell size (m) to read at (overviews when the file has them).
-    max_bytes : int, optional
-        Memory budget (bytes), default :func:`geotrack.limits.memory_budget`.
-    area : str, optional
-        What ``bbox`` is, for messages.
-    report : LoadReport, optional
-        Receives the file name and notes.
+    **read : RasterRead
+        ``bbox``, ``bbox_crs``, ``resolution``, ``max_bytes``, ``area``, ``report``.
 
     Returns
     -------
@@ -434,15 +440,5 @@ def read_dem(
         As :func:`read_surface`.
     """
     return read_surface(
-        path,
-        kind="DEM",
-        crs=crs,
-        file_crs=dem_crs,
-        file_crs_params=("dem_crs", "crs"),
-        bbox=bbox,
-        bbox_crs=bbox_crs,
-        resolution=resolution,
-        max_bytes=max_bytes,
-        area=area,
-        report=report,
+        path, kind="DEM", crs=crs, file_crs=dem_crs, file_crs_params=("dem_crs", "crs"), **read
     )

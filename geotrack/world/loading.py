@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import functools
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import geopandas as gpd
 import numpy as np
@@ -40,7 +40,7 @@ from geotrack.io.dsm import (
 from geotrack.io.heights import DEFAULT_HEIGHT_M, STOREY_HEIGHT_M
 from geotrack.io.layers import ObstacleLayer
 from geotrack.io.mesh_files import MESH_SUFFIXES, mesh_ground, mesh_layer
-from geotrack.io.rasters import read_dem, read_surface, surface_bytes
+from geotrack.io.rasters import RasterRead, read_dem, read_surface, surface_bytes
 from geotrack.io.report import LoadReport
 from geotrack.io.terrain import Terrain
 from geotrack.io.vector import read_buildings
@@ -114,7 +114,7 @@ def raster_window(
     return None, bbox_crs, "the whole raster"
 
 
-def _crop(grid: Terrain, rasters: Mapping) -> Terrain:
+def _crop(grid: Terrain, rasters: RasterRead) -> Terrain:
     """``grid`` cropped to the raster window of :meth:`World.from_files` (noted when the
     window did not hold the whole file; a window holding it leaves it, and says nothing)."""
     window = rasters["bbox"]
@@ -122,8 +122,10 @@ def _crop(grid: Terrain, rasters: Mapping) -> Terrain:
         return grid
     rows, cols = grid.z.shape
     grid = grid.crop(*bbox_in_crs(window, rasters["bbox_crs"], grid.crs))
-    if grid.z.shape != (rows, cols) or not _window_holds_file(window, rasters["bbox_crs"], grid):
-        rasters["report"].note(
+    report = rasters.get("report")
+    holds = grid.z.shape == (rows, cols) and _window_holds_file(window, rasters["bbox_crs"], grid)
+    if not holds and report is not None:
+        report.note(
             f"{grid.source}: cropped to {rasters['area']}, {grid.z.shape[1]} x "
             f"{grid.z.shape[0]} of its {cols} x {rows} nodes"
         )
@@ -364,7 +366,7 @@ def from_files(
         hull = shapely.union_all([layer.extent for layer in mesh_layers])
         placed, what = gpd.GeoDataFrame(geometry=[hull], crs=world_crs), "meshes"
     window, window_crs, why = raster_window(bbox, bbox_crs, placed, around, raster_margin_m, what)
-    rasters: dict[str, Any] = {
+    rasters: RasterRead = {
         "bbox": window,
         "bbox_crs": window_crs,
         "resolution": raster_resolution,
@@ -376,7 +378,7 @@ def from_files(
     if dem is not None:
         dem_file_crs = dem_crs if dem_crs is not None else crs
         terrain = _crop(
-            read_dem(dem, crs=world_crs, dem_crs=dem_file_crs, max_bytes=budget, **rasters),
+            read_dem(dem, crs=world_crs, dem_crs=dem_file_crs, **(rasters | {"max_bytes": budget})),
             rasters,
         )
         world_crs = terrain.crs
@@ -392,7 +394,7 @@ def from_files(
         surface = _crop(
             read_surface(
                 dsm, kind="DSM", crs=world_crs, file_crs=crs, file_crs_params=("crs",),
-                max_bytes=budget, **rasters,
+                **(rasters | {"max_bytes": budget}),
             ),
             rasters,
         )  # fmt: skip

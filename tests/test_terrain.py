@@ -156,6 +156,13 @@ def test_read_dem_same_crs_keeps_the_grid(tmp_path):
     assert report.sources == [str(path)]
 
 
+def test_read_dem_refuses_a_misspelt_keyword(tmp_path):
+    """The keywords shared through RasterRead are checked like named ones."""
+    path, _ = plane_dem(tmp_path / "plane.tif", UTM33, x0=500000.0, y_top=5000000.0)
+    with pytest.raises(TypeError, match="resoluton"):
+        read_dem(path, crs="EPSG:32633", resoluton=20.0)  # type: ignore[call-arg]
+
+
 def test_read_dem_custom_tm_without_epsg_is_reprojected(tmp_path):
     assert CUSTOM_TM.to_epsg() is None
     path, _ = plane_dem(tmp_path / "tm.tif", CUSTOM_TM.to_wkt(), shape=(60, 60))

@@ -297,6 +297,9 @@ def read_surface(
         memory budget, a hole too large to fill, a ``bbox`` outside the raster,
         or fewer than 2 x 2 valid cells.
     """
+    unknown = sorted(set(read) - RasterRead.__optional_keys__)
+    if unknown:  # as for a named keyword: a misspelt one is an error, never ignored
+        raise TypeError(f"read_surface() got unexpected keyword arguments {', '.join(unknown)}")
     bbox, bbox_crs = read.get("bbox"), read.get("bbox_crs", "EPSG:4326")
     resolution, area = read.get("resolution"), read.get("area")
     max_bytes = read.get("max_bytes")

@@ -5,16 +5,15 @@ An :class:`EvaluationSpec` fixes everything a result depends on: the map (a
 :class:`GeneratedWorld`; rebuilt once per worker — Open3D scenes do not
 pickle), the target's start, the planner and loop parameters, the strategies
 and the run seed. :data:`COLUMNS` and :data:`TRACK_COLUMNS` are the columns
-of ``runs.parquet`` and of the logged tracks; :func:`jsonable` the strict
-JSON form of the records (``run.json``, ``metrics.json``).
+of ``runs.parquet`` and of the logged tracks; the records (``run.json``,
+``metrics.json``) take the strict JSON form of :func:`geotrack.outputs.atomic.jsonable`.
 """
 
 from __future__ import annotations
 
 import hashlib
-import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, cast
+from typing import TYPE_CHECKING, Protocol, cast
 
 import numpy as np
 
@@ -23,6 +22,7 @@ from geotrack.closedloop.loop import check_mission_memory
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.io.roads import RoadNetwork
+from geotrack.outputs.atomic import jsonable
 from geotrack.world.source import WorldSource
 
 if TYPE_CHECKING:
@@ -33,14 +33,13 @@ if TYPE_CHECKING:
 
 #: The strategy every other is compared with (paired differences).
 BASELINE = "centred"
+#: The first columns of every paired evaluation's ``runs.parquet`` (one target or
+#: several): the run, its seed, the strategy flown, whether it is a reference, and
+#: ``status`` ``"ok"`` or ``"failed"`` with the loop's message in ``error``.
+RUN_COLUMNS = ["run", "seed", "strategy", "reference", "status", "error"]
 #: Columns of ``runs.parquet``.
 COLUMNS = [
-    "run",
-    "seed",
-    "strategy",
-    "reference",
-    "status",
-    "error",
+    *RUN_COLUMNS,
     "track_digest",
     "track_length_m",
     "fraction_seen",
@@ -164,10 +163,7 @@ class EvaluationSpec:
     track_speed_mps: float | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "strategies", tuple(self.strategies))
-        object.__setattr__(self, "start_xy", tuple(float(v) for v in self.start_xy))
-        if self.n_runs < 1:
-            raise InputError(f"n_runs must be >= 1, got {self.n_runs}", params=("n_runs",))
+        settle_runs(self, tuple(self.strategies))
         bad = [s for s in self.strategies if s not in STRATEGIES]
         if bad or not self.strategies or len(set(self.strategies)) != len(self.strategies):
             raise InputError(
@@ -207,6 +203,31 @@ class EvaluationSpec:
         return resume_conflict(self.to_dict(), recorded, name, "target")
 
 
+class _Runs(Protocol):
+    """What :func:`settle_runs` reads of a spec."""
+
+    @property
+    def start_xy(self) -> tuple[float, float]: ...
+
+    @property
+    def n_runs(self) -> int: ...
+
+
+def settle_runs(spec: _Runs, strategies: tuple[str, ...]) -> None:
+    """The first checks of every paired evaluation's spec, in place (from a frozen
+    dataclass's ``__post_init__``): ``strategies`` set, ``start_xy`` made floats (m).
+
+    Raises
+    ------
+    InputError
+        ``n_runs < 1``.
+    """
+    object.__setattr__(spec, "strategies", strategies)
+    object.__setattr__(spec, "start_xy", tuple(float(v) for v in spec.start_xy))
+    if spec.n_runs < 1:
+        raise InputError(f"n_runs must be >= 1, got {spec.n_runs}", params=("n_runs",))
+
+
 def resume_conflict(spec: dict, recorded: object, name: str, targets: str) -> InputError | None:
     """None when ``recorded`` (a ``run.json``, parsed) equals ``spec`` (a spec's
     ``to_dict()``) but for ``n_runs``; else the error naming ``name`` (``targets``: what
@@ -222,16 +243,3 @@ def resume_conflict(spec: dict, recorded: object, name: str, targets: str) -> In
         f"same map, {targets}, strategies, seed and parameters, or another out_dir",
         params=("out_dir",),
     )
-
-
-def jsonable(obj: object) -> object:
-    """Tuples as lists, numpy scalars as Python numbers, NaN as None (strict JSON)."""
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj

@@ -48,16 +48,17 @@ from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.experiments.evaluation.report import LEVEL, complete_runs
 from geotrack.experiments.evaluation.spec import (
+    RUN_COLUMNS,
     GeneratedWorld,
-    jsonable,
     load_world,
     resume_conflict,
+    settle_runs,
     source_dict,
 )
 from geotrack.experiments.stats import mean_interval, paired_difference
 from geotrack.io.roads import RoadNetwork
 from geotrack.outputs import Inputs, OutputFolder, Writer, output_folder
-from geotrack.outputs.atomic import write_json, write_text
+from geotrack.outputs.atomic import jsonable, write_json, write_text
 from geotrack.planner.fleet_result import Objective
 from geotrack.world.source import WorldSource
 
@@ -80,12 +81,7 @@ FIGURES = {
 }
 #: Columns of ``runs.parquet`` (per-target values as lists in target order).
 TARGET_COLUMNS = [
-    "run",
-    "seed",
-    "strategy",
-    "reference",
-    "status",
-    "error",
+    *RUN_COLUMNS,
     "apart_end_m",
     "mean_fraction_seen",
     "min_fraction_seen",
@@ -145,10 +141,7 @@ class TargetsEvaluationSpec:
     track_speed_mps: float | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "strategies", target_strategies(self.strategies))
-        object.__setattr__(self, "start_xy", tuple(float(v) for v in self.start_xy))
-        if self.n_runs < 1:
-            raise InputError(f"n_runs must be >= 1, got {self.n_runs}", params=("n_runs",))
+        settle_runs(self, target_strategies(self.strategies))
         if self.n_targets < 1:
             raise InputError(f"n_targets must be >= 1, got {self.n_targets}")
         check_mission_memory(self.sim_config, self.plan_config.n_uavs * self.n_targets, 1)

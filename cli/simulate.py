@@ -187,7 +187,6 @@ def check_targets_options(
     track_speed: float | None,
     target: str | None,
     gif: bool,
-    html: bool,
 ) -> None:
     """The usage errors of ``--targets`` / ``--n-targets`` (exit 2)."""
     if targets_file is not None and n_targets is not None:
@@ -198,8 +197,10 @@ def check_targets_options(
         raise click.UsageError("--target-track is one target; --targets takes several tracks")
     if targets_file is not None and target is not None:
         raise click.UsageError("--target starts generated motion; --targets has its own starts")
-    if gif or html:
-        raise click.UsageError("--gif and --html show one target; not with several targets")
+    if gif:
+        raise click.UsageError(
+            "--gif animates one target; with several targets --html plays them back (report.html)"
+        )
 
 
 def _several_targets(
@@ -212,8 +213,7 @@ def _several_targets(
     names: tuple[str, ...],
     motion: dict[str, Any],
     runs: dict[str, Any],
-    as_json: bool,
-) -> None:
+) -> tuple[dict, dict[str, Path]]:
     """Several targets: one mission into ``folder``
     (:func:`~geotrack.closedloop.targets_mission.simulate_targets`, written by
     :func:`~geotrack.closedloop.targets_outputs.write_targets_outputs`) or, with
@@ -222,7 +222,7 @@ def _several_targets(
 
     ``motion``: ``targets_file``, ``n_targets``, ``roads``, ``track_speed``, ``target``,
     ``duration``, ``start``; ``runs``: ``n_runs``, ``scheduler``, ``n_workers``, ``resume``,
-    ``inputs``.
+    ``inputs``. Returns ``metrics.json`` and the files written.
     """
     from geotrack.closedloop.targets_mission import simulate_targets, targets_motion
     from geotrack.closedloop.targets_outputs import write_targets_outputs
@@ -265,11 +265,7 @@ def _several_targets(
         with activity(f"simulating {len(names)} strategies after {len(ids)} targets"):
             sim = simulate_targets(world, ids, tracks, config, sim_config, names)
         metrics, paths = sim.metrics(), write_targets_outputs(sim, world, folder)
-    if as_json:
-        echo_json(metrics)
-    else:
-        click.echo(paths["summary"].read_text(encoding="utf-8").rstrip())
-        click.echo(f"wrote    {listing(list(paths.values()), out)}")
+    return metrics, paths
 
 
 @click.command("simulate")
@@ -381,7 +377,7 @@ def simulate_command(
     """
     several = targets_file is not None or n_targets is not None
     if several:
-        check_targets_options(targets_file, n_targets, target_track, track_speed, target, gif, html)
+        check_targets_options(targets_file, n_targets, target_track, track_speed, target, gif)
     else:
         check_motion_options(roads, target_track, track_speed, target)
     if n_runs is None and (scheduler or n_workers or resume):
@@ -420,9 +416,17 @@ def simulate_command(
             }  # fmt: skip
             runs = {"n_runs": n_runs, "scheduler": scheduler, "n_workers": n_workers,
                     "resume": resume, "inputs": inputs}  # fmt: skip
-            _several_targets(
-                world, map_source, out, folder, config, sim_config, names, motion, runs, as_json
+            metrics, paths = _several_targets(
+                world, map_source, out, folder, config, sim_config, names, motion, runs
             )
+            stack.close()  # the mission's set written as a whole before its page joins it
+            if html:
+                paths["report"] = _write_report(out, world)
+            if as_json:
+                echo_json(metrics)
+            else:
+                click.echo(paths["summary"].read_text(encoding="utf-8").rstrip())
+                click.echo(f"wrote    {listing(list(paths.values()), out)}")
             return
         config, begin, track, length = mission_motion(
             world, config, roads, target_track, track_speed, target, duration

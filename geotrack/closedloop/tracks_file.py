@@ -4,6 +4,8 @@
 the paired evaluation (:func:`geotrack.experiments.evaluation.report.tracks_geojson`)
 write one 3-D LineString (lon, lat in degrees, z in m AMSL) per run, strategy
 and vehicle (``target``, ``uav0``, ...) with one time per vertex (``times_s``);
+after several targets (:func:`geotrack.closedloop.targets_outputs.targets_tracks_geojson`)
+each target's ``target`` and ``estimate`` carry its id (``target``);
 the simulation adds what each replan chose (features with a ``kind``) and both
 record the map the missions were flown over (``inputs``). :func:`read_tracks_file`
 reads and checks all of it once, for the map of a flown mission
@@ -42,9 +44,15 @@ class Flight:
     times_s : ndarray (T,)
         Logged times (s).
     target : ndarray (T, 3)
-        Target lon, lat (degrees) and z (m AMSL).
+        Target lon, lat (degrees) and z (m AMSL); after several targets, the first one's.
     uavs : ndarray (T, n, 3)
         Each UAV's lon, lat, z (m AMSL), UAVs in vehicle order.
+    target_ids : tuple of str
+        After several targets, their ids in file order (empty for one target).
+    targets : ndarray (T, K, 3) or None
+        After several targets, each one's true track (lon, lat, z AMSL), in ``target_ids`` order.
+    estimates : ndarray (T, K, 3) or None
+        After several targets, each one's estimate (the last observed position), when written.
     """
 
     run: int
@@ -52,6 +60,9 @@ class Flight:
     times_s: np.ndarray
     target: np.ndarray
     uavs: np.ndarray
+    target_ids: tuple[str, ...] = ()
+    targets: np.ndarray | None = None
+    estimates: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -121,7 +132,10 @@ def read_tracks_file(path: str | os.PathLike) -> TracksFile:
                 continue
             key = (int(props.get("run", 0)), str(props["strategy"]))
             coords = np.asarray(f["geometry"]["coordinates"], float)
-            groups[key][str(props["vehicle"])] = (np.asarray(props["times_s"], float), coords)
+            vehicle = str(props["vehicle"])
+            if "target" in props:  # several targets: each one's track and estimate, by its id
+                vehicle = f"{vehicle}:{props['target']}"
+            groups[key][vehicle] = (np.asarray(props["times_s"], float), coords)
         uav_names = {key: _uav_names(vehicles) for key, vehicles in groups.items()}
         record = doc.get("inputs")
     except (
@@ -137,17 +151,25 @@ def read_tracks_file(path: str | os.PathLike) -> TracksFile:
     flights = []
     for (run, strategy), vehicles in sorted(groups.items(), key=lambda kv: kv[0][0]):
         names, where = uav_names[(run, strategy)], f"{p}: run {run}, {strategy}"
-        if "target" not in vehicles or not names:
+        ids = tuple(v.partition(":")[2] for v in vehicles if v.startswith("target:"))
+        first = f"target:{ids[0]}" if ids else "target"
+        if first not in vehicles or not names:
             raise InputError(f"{where}: needs the target and at least one UAV")
-        times = vehicles["target"][0]
+        times = vehicles[first][0]
         if any(c.ndim != 2 or c.shape[1] != 3 for _, c in vehicles.values()):
             raise InputError(f"{where}: tracks must be 3-D LineStrings (lon, lat, altitude)")
         if any(not np.array_equal(t, times) or len(c) != len(t) for t, c in vehicles.values()):
             raise InputError(f"{where}: the vehicles do not share their times")
-        target, uavs = vehicles["target"][1], np.stack([vehicles[v][1] for v in names], axis=1)
-        if not (np.isfinite(target).all() and np.isfinite(uavs).all()):
+        if not all(np.isfinite(c).all() for _, c in vehicles.values()):
             raise InputError(f"{where}: non-finite coordinates")
-        flights.append(Flight(run, strategy, times, target, uavs))
+        uavs = np.stack([vehicles[v][1] for v in names], axis=1)
+        targets = estimates = None
+        if ids:
+            targets = np.stack([vehicles[f"target:{i}"][1] for i in ids], axis=1)
+            if all(f"estimate:{i}" in vehicles for i in ids):
+                estimates = np.stack([vehicles[f"estimate:{i}"][1] for i in ids], axis=1)
+        target = vehicles[first][1]
+        flights.append(Flight(run, strategy, times, target, uavs, ids, targets, estimates))
     return TracksFile(p, tuple(flights), tuple(references), _inputs(record, str(p)))
 
 

@@ -28,7 +28,7 @@ from geotrack.experiments.demo import DEMO_JSON
 from geotrack.export.plan_summary import plan_summary_lines
 from geotrack.maps.orbits import map_summary, map_summary_lines
 from geotrack.outputs import geotrack_version
-from geotrack.report.folder import OutputSet
+from geotrack.report.folder import OutputSet, several_targets
 from geotrack.report.images import png_data_uri
 from geotrack.report.plan_layers import (
     orbit_lines,
@@ -40,7 +40,7 @@ from geotrack.report.plan_layers import (
     visibility_overlay,
 )
 from geotrack.report.scene import make_scene
-from geotrack.report.tables import markdown_blocks
+from geotrack.report.tables import markdown_blocks, per_target_blocks
 from geotrack.report.tracks import MAX_FRAMES, animation, tracks_extent
 
 if TYPE_CHECKING:
@@ -195,19 +195,33 @@ def _tracks_part(
     data: dict, out: OutputSet, world: World | None, basemap: str | os.PathLike | None, frames: int
 ) -> None:
     metrics = out.json("metrics.json")
-    flights = read_tracks_file(out.folder / "tracks.geojson").flights
-    if out.kind == "simulation":
+    several = several_targets(metrics)
+    if out.kind == "simulation" and not several:
         data["headline"] = simulation_summary_lines(metrics)
         config = PlanConfig.from_dict(metrics["plan_config"])
-    else:
+    else:  # the summary.md the command printed
         data["blocks"] = markdown_blocks((out.folder / "summary.md").read_text(encoding="utf-8"))
-        config = PlanConfig.from_dict(
-            {k: v for k, v in metrics["evaluation"]["plan_config"].items() if k != "roads_sha256"}
-        )
+        recorded = metrics["plan_config"] if out.kind == "simulation" else (
+            metrics["evaluation"]["plan_config"])  # fmt: skip
+        config = PlanConfig.from_dict({k: v for k, v in recorded.items() if k != "roads_sha256"})
+    if several and out.kind == "evaluation":
+        data["blocks"] += per_target_blocks(metrics)
     _images(data, out, ("comparison.png",))
+    if not out.has("tracks.geojson"):  # a several-target evaluation writes none
+        data["notes"] = [
+            "no tracks: a paired evaluation after several targets writes none (its runs' "
+            "figures are the tables); one mission (simulate without --runs) is played back"
+        ]
+        return
+    flights = read_tracks_file(out.folder / "tracks.geojson").flights
+    assignments = (
+        {name: m["assignment"] for name, m in metrics["strategies"].items() if "assignment" in m}
+        if several
+        else None
+    )
     if world is None:  # heights over the lowest target position (the ground, nearly)
-        datum = float(np.floor(min(float(f.target[:, 2].min()) for f in flights)))
-        data["tracks"] = animation(flights, datum, max_frames=frames)
+        datum = float(np.floor(min(float(_targets_z(f).min()) for f in flights)))
+        data["tracks"] = animation(flights, datum, max_frames=frames, assignments=assignments)
         return
     scene = make_scene(world, _grown(tracks_extent(world, flights)), basemap=basemap)
     data["map"] = scene.to_dict(world)
@@ -218,7 +232,13 @@ def _tracks_part(
         sensor=config.sensor,
         unknown=config.unknown,
         max_frames=frames,
+        assignments=assignments,
     )
+
+
+def _targets_z(flight: Flight) -> np.ndarray:
+    """The heights (m AMSL) of a flight's target, or of all its targets."""
+    return flight.target[:, 2] if flight.targets is None else flight.targets[..., 2]
 
 
 def _visibility_part(

@@ -105,15 +105,17 @@ def read_output_set(path: str | os.PathLike) -> OutputSet:
         )
     if MANIFEST not in names:
         raise InputError(f"{p}: has no {MANIFEST}: not a folder geotrack wrote")
-    out = OutputSet(p, kind)
-    if kind in ("simulation", "evaluation"):
-        doc = out.json("metrics.json")
-        if "several-targets" in (doc.get("kind"), (doc.get("evaluation") or {}).get("kind")):
-            raise InputError(
-                f"{p}: a simulation after several targets: its report is not built (read its "
-                "summary.md and metrics.json)"
-            )
-    return out
+    return OutputSet(p, kind)
+
+
+def several_targets(metrics: dict) -> bool:
+    """Whether a ``metrics.json`` of ``simulate`` (one mission or ``--runs``) is after several
+    targets (``--targets`` / ``--n-targets``).
+
+    >>> several_targets({"kind": "several-targets"}), several_targets({"strategies": {}})
+    (True, False)
+    """
+    return "several-targets" in (metrics.get("kind"), (metrics.get("evaluation") or {}).get("kind"))
 
 
 def recorded_world(out: OutputSet) -> World | None:
@@ -122,8 +124,9 @@ def recorded_world(out: OutputSet) -> World | None:
     ``plan.json`` ``inputs`` (files re-opened and checked,
     :meth:`geotrack.export.plan_inputs.PlanInputs.checked_files`) or the
     evaluation's ``metrics.json`` ``evaluation.world`` (the files as given).
-    A single mission, a visibility map and a Monte-Carlo (random maps)
-    record none.
+    A single mission, a visibility map, a Monte-Carlo (random maps) and an
+    evaluation without tracks (after several targets: nothing to draw over a
+    map) record none.
 
     Raises
     ------
@@ -141,6 +144,8 @@ def recorded_world(out: OutputSet) -> World | None:
         name = str(out.folder / "plan.json")
         return World.from_source(PlanInputs.from_document(doc, name).world.checked(name))
     if out.kind == "evaluation":
+        if not out.has("tracks.geojson"):  # a several-target evaluation: tables only
+            return None
         recorded = out.json("metrics.json").get("evaluation", {}).get("world", {})
         if "generated" in recorded or not recorded:
             return None

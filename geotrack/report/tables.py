@@ -51,3 +51,47 @@ def markdown_blocks(text: str) -> list[dict]:
             blocks.append({"text": line})
     close_table()
     return blocks
+
+
+def per_target_blocks(metrics: dict) -> list[dict]:
+    """The per-target table of a paired evaluation after several targets (its ``summary.md``
+    has the fleet's figures only): each strategy's mean over the complete runs of each
+    target's fraction seen and longest loss, targets by number (run ``i``'s ``k``-th track).
+
+    Parameters
+    ----------
+    metrics : dict
+        Its ``metrics.json`` (:func:`geotrack.experiments.evaluation.targets.summarise_targets`).
+
+    Returns
+    -------
+    list of dict
+        A heading, the table and a note, as :func:`markdown_blocks`' blocks.
+
+    Examples
+    --------
+    >>> m = {"evaluation": {"n_targets": 2}, "strategies": {"split": {
+    ...      "per_target_fraction_seen": [0.5, 0.25], "per_target_longest_loss_s": [3.0, 7.5]}}}
+    >>> per_target_blocks(m)[1]["rows"]
+    [['split', '0.500', '3.0 s', '0.250', '7.5 s']]
+    """
+    k = int(metrics["evaluation"]["n_targets"])
+    columns = ["strategy"]
+    for t in range(k):
+        columns += [f"target {t}: seen", f"target {t}: longest loss"]
+    rows = []
+    for name, e in metrics["strategies"].items():
+        seen, loss = e.get("per_target_fraction_seen"), e.get("per_target_longest_loss_s")
+        cells = [name]
+        for t in range(k):
+            cells += ["-", "-"] if seen is None or loss is None else [
+                f"{seen[t]:.3f}", f"{loss[t]:.1f} s"]  # fmt: skip
+        rows.append(cells)
+    return [
+        {"heading": "Per target (means over the complete runs)"},
+        {"columns": columns, "rows": rows},
+        {
+            "text": "Fraction of each run's mission the target is seen by at least one UAV, and "
+            "its longest loss; target k is the k-th track of every run."
+        },
+    ]

@@ -4,7 +4,10 @@
  * glyphs, sprites or tiles, and no layer draws text, so nothing is fetched. Heights
  * (fill-extrusion base/height) are metres over the page's datum (the lowest ground of the
  * map). 3-D lines (orbits, tracks, lines of sight) are thin ribbons extruded between the
- * heights of their ends. window.geotrackReport exposes the map and the player (tests).
+ * heights of their ends. After several targets a flight has every target's track and
+ * estimate and the groups of every replan (each UAV and target drawn in its group's colour
+ * at that time, regroupings marked on the timeline). window.geotrackReport exposes the map
+ * and the player (tests).
  */
 (function () {
   "use strict";
@@ -96,7 +99,7 @@
     var pts = [];
     if (raster) pts = pts.concat(raster.coordinates);
     if (plan) plan.orbits.forEach(function (o) { pts = pts.concat(o.coords); });
-    if (tracks) tracks.flights.forEach(function (f) { pts = pts.concat(f.target); f.uavs.forEach(function (u) { pts = pts.concat(u); }); });
+    if (tracks) tracks.flights.forEach(function (f) { (f.targets || [f.target]).forEach(function (t) { pts = pts.concat(t); }); f.uavs.forEach(function (u) { pts = pts.concat(u); }); });
     var lons = pts.map(function (p) { return p[0]; }), lats = pts.map(function (p) { return p[1]; });
     bounds = [[Math.min.apply(null, lons), Math.min.apply(null, lats)], [Math.max.apply(null, lons), Math.max.apply(null, lats)]];
   }
@@ -140,32 +143,40 @@
   if (plan) {
     var orbitFeatures = [], orbitFlat = [];
     plan.orbits.forEach(function (o) {
-      var colour = o.kind === "orbit" ? UAV_COLOURS[o.uav % UAV_COLOURS.length] : "#555555";
+      var colour = o.colour || (o.kind === "orbit" ? UAV_COLOURS[o.uav % UAV_COLOURS.length] : "#555555");
       var props = { colour: colour, kind: o.kind };
       orbitFeatures = orbitFeatures.concat(ribbons(o.coords, o.kind === "orbit" ? 2.5 : 1.2, props));
       orbitFlat.push({ type: "Feature", geometry: { type: "LineString", coordinates: flat(o.coords) }, properties: props });
     });
     sources.orbits = { type: "geojson", data: fc(orbitFeatures) };
     sources["orbits-ground"] = { type: "geojson", data: fc(orbitFlat) };
-    sources["plan-points"] = { type: "geojson", data: fc(plan.points.map(function (p) { return point(p.coords, { kind: p.kind, uav: p.uav }); })) };
+    sources["plan-points"] = { type: "geojson", data: fc(plan.points.map(function (p) { return point(p.coords, { kind: p.kind, uav: p.uav, ring: p.colour || "#000" }); })) };
     layers.push({ id: "orbits-ground", type: "line", source: "orbits-ground", paint: { "line-color": ["get", "colour"], "line-width": 1.2, "line-opacity": 0.6, "line-dasharray": [2, 2] } });
     layers.push({ id: "orbits", type: "fill-extrusion", source: "orbits", paint: extrude(["get", "colour"], 0.95) });
     layers.push({ id: "plan-points", type: "circle", source: "plan-points", paint: {
       "circle-radius": ["match", ["get", "kind"], "target", 6, "centre", 4, 4],
       "circle-color": ["match", ["get", "kind"], "target", "#000000", "centre", "#ffffff", "#ffcc00"],
-      "circle-stroke-width": 1.5, "circle-stroke-color": "#000" } });
+      "circle-stroke-width": 1.5, "circle-stroke-color": ["get", "ring"] } });
     group("Orbits and UAV starts", ["orbits-ground", "orbits", "plan-points"]);
   }
+  var severalTargets = !!(tracks && tracks.flights.length && tracks.flights[0].targets);
   if (tracks && tracks.flights.length) {
     ["trail-ground", "trail", "uav-boxes", "uav-markers", "target-box", "target-marker", "sight"].forEach(function (id) {
       sources[id] = { type: "geojson", data: fc([]) };
     });
+    if (severalTargets) {
+      sources["target-tracks"] = { type: "geojson", data: fc([]) };
+      sources["target-estimates"] = { type: "geojson", data: fc([]) };
+      layers.push({ id: "target-tracks", type: "line", source: "target-tracks", paint: { "line-color": ["get", "colour"], "line-width": 3, "line-opacity": 0.9 } });
+      layers.push({ id: "target-estimates", type: "line", source: "target-estimates", paint: { "line-color": ["get", "colour"], "line-width": 1.5, "line-dasharray": [2, 1.5] } });
+      group("Targets' tracks (solid) and estimates (dashed)", ["target-tracks", "target-estimates"]);
+    }
     layers.push({ id: "trail-ground", type: "line", source: "trail-ground", paint: { "line-color": ["get", "colour"], "line-width": 1, "line-opacity": 0.5 } });
     layers.push({ id: "trail", type: "fill-extrusion", source: "trail", paint: extrude(["get", "colour"], 0.9) });
     layers.push({ id: "sight", type: "fill-extrusion", source: "sight", paint: extrude(["get", "colour"], 0.9) });
     layers.push({ id: "target-box", type: "fill-extrusion", source: "target-box", paint: extrude("#111111", 1) });
     layers.push({ id: "uav-boxes", type: "fill-extrusion", source: "uav-boxes", paint: extrude(["get", "colour"], 1) });
-    layers.push({ id: "target-marker", type: "circle", source: "target-marker", paint: { "circle-radius": 6, "circle-color": "#111", "circle-stroke-width": 2, "circle-stroke-color": "#fff" } });
+    layers.push({ id: "target-marker", type: "circle", source: "target-marker", paint: { "circle-radius": 6, "circle-color": "#111", "circle-stroke-width": 2, "circle-stroke-color": ["coalesce", ["get", "colour"], "#fff"] } });
     layers.push({ id: "uav-markers", type: "circle", source: "uav-markers", paint: { "circle-radius": 5, "circle-color": ["get", "colour"], "circle-stroke-width": 1.5, "circle-stroke-color": "#fff" } });
     group("Flown tracks", ["trail-ground", "trail"]);
     group("UAVs and target", ["uav-boxes", "uav-markers", "target-box", "target-marker"]);
@@ -234,6 +245,11 @@
   if (tracks && tracks.flights.length) {
     swatchLegend("Lines of sight", [["seen", SEEN], ["blocked (or out of range)", BLOCKED]].concat(
       tracks.flights[0].seen ? [] : [["not decided: no map", UNKNOWN]]));
+    if (severalTargets) {
+      legends.appendChild(el("div", { class: "legend" }, "Each group (its UAVs, their trails, its targets' rings and tracks) in its colour: " +
+        "the groups of the replan in effect, in the order of their first target, coloured as plan.png and orbits.geojson colour a plan's groups. " +
+        "Lines of sight: each UAV's to its group's targets, and to any other target it sees (a target counts as seen when any UAV sees it)."));
+    }
   }
   if (D.map) {
     var note = el("div", { class: "legend" }, "Heights over " + D.map.datum_m.toFixed(1) + " m AMSL (the lowest ground shown).");
@@ -242,11 +258,66 @@
 
   // ------------------------------------------------------------------ player
   function flightColour(f, uav) { return tracks.strategies.length > 1 ? (COLOURS[f.strategy] || UAV_COLOURS[uav % UAV_COLOURS.length]) : UAV_COLOURS[uav % UAV_COLOURS.length]; }
+  function replanAt(f, i) {  // the groups in effect at frame i (the last replan at or before it)
+    var at = null, t = f.times[i];
+    (f.replans || []).forEach(function (r) { if (r.t <= t + 1e-9) at = r; });
+    return at;
+  }
+  function groupOf(r, kind, index) {  // the group of UAV / target `index` in replan r
+    if (!r) return null;
+    for (var g = 0; g < r.groups.length; g++) if (r.groups[g][kind].indexOf(index) >= 0) return r.groups[g];
+    return null;
+  }
+  function memberColour(f, i, kind, index) {
+    var g = groupOf(replanAt(f, i), kind, index);
+    return g ? g.colour : (kind === "uavs" ? flightColour(f, index) : "#111111");
+  }
+  function trailOf(coords, upto, colourAt) {  // ground lines of coords[0..upto], one per colour run
+    var out = [], start = 0;  // a segment takes the colour of its first point's frame
+    for (var j = 1; j <= upto; j++) {
+      if (j === upto || colourAt(j) !== colourAt(start)) {
+        out.push({ type: "Feature", geometry: { type: "LineString", coordinates: flat(coords.slice(start, j + 1)) }, properties: { colour: colourAt(start) } });
+        start = j;
+      }
+    }
+    return out;
+  }
+  function showTargets(f, i) {
+    var tracksDrawn = [], estimatesDrawn = [], boxes = [], dots = [];
+    f.targets.forEach(function (tr, t) {
+      var colourAt = function (j) { return memberColour(f, j, "targets", t); };
+      tracksDrawn = tracksDrawn.concat(trailOf(tr, i, colourAt));
+      if (f.estimates) estimatesDrawn = estimatesDrawn.concat(trailOf(f.estimates[t], i, colourAt));
+      var p = tr[i];
+      boxes.push(box(p, 4, Math.max(0, p[2] - 1.5), p[2] + 1.5));
+      dots.push(point(p, { target: f.target_ids[t], lon: p[0], lat: p[1], colour: colourAt(i) }));
+    });
+    map.getSource("target-tracks").setData(fc(tracksDrawn));
+    map.getSource("target-estimates").setData(fc(estimatesDrawn));
+    map.getSource("target-box").setData(fc(boxes));
+    map.getSource("target-marker").setData(fc(dots));
+  }
+  function groupStates(f, i) {  // per group: its colour, targets, UAVs and which target is seen
+    var r = replanAt(f, i), box = document.getElementById("fleet");
+    box.textContent = "";
+    (r ? r.groups : []).forEach(function (g) {
+      var row = el("div", { class: "group" }), s = el("span", { class: "swatch" });
+      s.style.background = g.colour;
+      row.appendChild(s);
+      var seen = g.targets.map(function (t) {  // seen by any UAV, as the metrics count it
+        var by = f.uavs.map(function (u, k) { return k; }).filter(function (k) { return f.seen && f.seen[k][t][i]; });
+        return f.target_ids[t] + (f.seen ? (by.length ? " seen by UAV " + by.join(", ") : " not seen") : "");
+      });
+      row.appendChild(document.createTextNode("UAV " + g.uavs.join(", ") + " on " + seen.join("; ")));
+      box.appendChild(row);
+    });
+  }
   function showFrame(i) {
     var f = api.flight;
     if (!f) return;
     i = Math.max(0, Math.min(f.times.length - 1, i | 0));
     api.frame = i;
+    if (f.targets) return showSeveral(f, i);
     var tgt = f.target[i], uavBoxes = [], uavDots = [], sight = [], trail = [], trailGround = [];
     f.uavs.forEach(function (u, k) {
       var p = u[i], colour = flightColour(f, k);
@@ -278,12 +349,60 @@
     });
     document.getElementById("fleet").textContent = states.join("; ");
   }
+  function showSeveral(f, i) {  // several targets: each UAV and target in its group's colour
+    var uavBoxes = [], uavDots = [], sight = [], trail = [], trailGround = [];
+    var groups = replanAt(f, i);
+    f.uavs.forEach(function (u, k) {
+      var p = u[i], colourAt = function (j) { return memberColour(f, j, "uavs", k); }, colour = colourAt(i);
+      uavBoxes.push(box(p, 7, p[2] - 3.5, p[2] + 3.5, { colour: colour }));
+      uavDots.push(point(p, { uav: k, lon: p[0], lat: p[1], h: p[2], colour: colour }));
+      var g = groupOf(groups, "uavs", k);
+      f.targets.forEach(function (tr, t) {  // to its group's targets, and to any other it sees
+        var tgt = tr[i], seen = f.seen ? f.seen[k][t][i] : null;
+        if ((!g || g.targets.indexOf(t) < 0) && !seen) return;
+        var sc = seen === null ? UNKNOWN : (seen ? SEEN : BLOCKED), n = 24, pieces = [];
+        for (var j = 0; j <= n; j++) {
+          var s = j / n;
+          pieces.push([tgt[0] + (p[0] - tgt[0]) * s, tgt[1] + (p[1] - tgt[1]) * s, tgt[2] + (p[2] - tgt[2]) * s]);
+        }
+        sight = sight.concat(ribbons(pieces, 1.0, { colour: sc, uav: k, target: f.target_ids[t], seen: seen }));
+      });
+      var upto = u.slice(0, i + 1);
+      trail = trail.concat(ribbons(upto, 1.2, {}, function (j) { return { colour: colourAt(j - 1) }; }));
+      trailGround = trailGround.concat(trailOf(u, i, colourAt));
+    });
+    map.getSource("uav-boxes").setData(fc(uavBoxes));
+    map.getSource("uav-markers").setData(fc(uavDots));
+    map.getSource("sight").setData(fc(sight));
+    map.getSource("trail").setData(fc(trail));
+    map.getSource("trail-ground").setData(fc(trailGround));
+    showTargets(f, i);
+    slider.value = String(i);
+    document.getElementById("clock").textContent = "t = " + f.times[i].toFixed(1) + " s of " + f.times[f.times.length - 1].toFixed(0) + " s";
+    groupStates(f, i);
+  }
+  function markRegroupings(f) {  // the replans whose groups changed, as ticks under the slider
+    var strip = document.getElementById("regroupings"), t0 = f.times[0], span = f.times[f.times.length - 1] - t0;
+    strip.textContent = "";
+    var changes = (f.replans || []).filter(function (r) { return r.regrouped; });
+    strip.hidden = !f.replans;
+    if (!f.replans) return;
+    var bar = el("div", { class: "ticks" });
+    changes.forEach(function (r) {
+      var tick = el("span", { class: "tick", title: "regrouped at t = " + r.t.toFixed(1) + " s", "data-t": String(r.t) });
+      tick.style.left = (span > 0 ? 100 * (r.t - t0) / span : 0) + "%";
+      bar.appendChild(tick);
+    });
+    strip.appendChild(bar);
+    strip.appendChild(el("div", {}, changes.length ? "regroupings at t = " + changes.map(function (r) { return r.t.toFixed(0); }).join(", ") + " s" : "no regrouping"));
+  }
   var slider = document.getElementById("time"), playing = null;
   api.setFrame = showFrame;
   api.times = function () { return api.flight ? api.flight.times.slice() : []; };
   function chooseFlight(index) {
     api.flight = tracks.flights[index];
     slider.max = String(api.flight.times.length - 1);
+    if (api.flight.targets) markRegroupings(api.flight);
     showFrame(Math.min(api.frame, api.flight.times.length - 1));
   }
   if (tracks && tracks.flights.length) {

@@ -41,6 +41,7 @@ from geotrack.world.source import WorldSource
 
 if TYPE_CHECKING:
     from geotrack.planner.targets import Target as FleetTarget
+    from geotrack.planner.result import Plan
     from geotrack.world import World
 
 
@@ -145,14 +146,18 @@ def run_plan(
             inputs={"PLAN_JSON": plan_file, **(extra_inputs or {})}, on_step=step, **options,
         )  # fmt: skip
     if html:
-        from geotrack.report.page import write_report
-
-        with activity("writing report.html"):
-            run.files["report"] = write_report(
-                out, run.world, plan=run.plan, basemap=options.get("basemap")
-            )
+        _write_page(run, out, run.plan, options.get("basemap"))
     _print_run(run, as_json, echo)
     return run
+
+
+def _write_page(run: PlanRun | FleetRun, out: Path, plan: Plan | None, basemap: Path | None) -> None:
+    """``report.html`` into the plan's folder, listed with its files
+    (:func:`geotrack.report.page.write_report`)."""
+    from geotrack.report.page import write_report
+
+    with activity("writing report.html"):
+        run.files["report"] = write_report(out, run.world, plan=plan, basemap=basemap)
 
 
 def _print_run(run: PlanRun | FleetRun, as_json: bool, echo: bool = True) -> None:
@@ -192,6 +197,7 @@ def run_fleet_plan(
     targets_file: Path | None = None,
     target_crs: str | None = None,
     as_json: bool = False,
+    html: bool = False,
     **options: Any,
 ) -> FleetRun:
     """Plan for several targets into ``out`` (:func:`geotrack.export.workflow.fleet_to_folder`),
@@ -202,6 +208,8 @@ def run_fleet_plan(
     targets : tuple of str or TargetPoints
         ``--target`` texts as typed (each target named by its text), or the
         targets of ``--targets FILE`` (``targets_file``).
+    html : bool
+        Also write ``report.html`` (:func:`geotrack.report.page.write_report`).
     **options
         ``objective`` and :func:`run_plan`'s options of the workflow.
     """
@@ -234,6 +242,8 @@ def run_fleet_plan(
             map_source, located, out, config, targets_file=targets_file, targets_record=given,
             on_step=step, **options,
         )  # fmt: skip
+    if html:
+        _write_page(run, out, None, options.get("basemap"))
     _print_run(run, as_json)
     return run
 
@@ -355,10 +365,8 @@ def plan(
             extra_inputs={"targets": targets_file}, **workflow,
         )  # fmt: skip
         return
-    if html:
-        raise click.UsageError("--html: the report of a plan for several targets is not made yet")
     run_fleet_plan(
         map_source, out, options, target if points is None else points,
-        targets_file=targets_file, target_crs=target_crs, as_json=as_json,
+        targets_file=targets_file, target_crs=target_crs, as_json=as_json, html=html,
         objective=objective, **workflow,
     )  # fmt: skip

@@ -25,7 +25,9 @@ from geotrack.closedloop.summary import simulation_summary_lines
 from geotrack.closedloop.tracks_file import Flight, read_tracks_file
 from geotrack.config import PlanConfig
 from geotrack.experiments.demo import DEMO_JSON
-from geotrack.export.plan_summary import plan_summary_lines
+from geotrack.export.group_colours import group_colour
+from geotrack.export.plan_json import is_fleet_document
+from geotrack.export.plan_summary import fleet_summary_lines, plan_summary_lines
 from geotrack.maps.orbits import map_summary, map_summary_lines
 from geotrack.outputs import geotrack_version
 from geotrack.report.folder import OutputSet, several_targets
@@ -143,6 +145,9 @@ def _plan_part(
     frames: int,
 ) -> None:
     doc = out.json("plan.json")
+    if is_fleet_document(doc):
+        _fleet_plan_part(data, out, doc, world, basemap)
+        return
     orbits = out.json("orbits.geojson")
     data["headline"] = plan_summary_lines(doc)
     flights: Sequence[Flight] = ()
@@ -154,9 +159,7 @@ def _plan_part(
         if out.has("tracks.geojson"):
             flights = read_tracks_file(out.folder / "tracks.geojson").flights
     if world is None:  # heights over the ground at the target (the orbit's AGL reference)
-        cfg = doc.get("config", {})
-        agl = cfg.get("altitude_ref", "agl") == "agl"
-        datum = float(doc["altitude_m"]) - float(cfg.get("altitude_m", 0.0)) if agl else 0.0
+        datum = _ground_datum(doc)
         data["plan"] = {"orbits": orbit_lines(orbits, datum), "points": plan_points(orbits, datum)}
         data["tracks"] = animation(flights, datum, max_frames=frames) if flights else None
         return
@@ -189,6 +192,62 @@ def _plan_part(
         data["tracks"] = animation(
             flights, datum, world=world, sensor=cfg.sensor, unknown=cfg.unknown, max_frames=frames
         )
+
+
+def _ground_datum(doc: dict) -> float:
+    """Without a World: the ground at a (single-target) plan's target, from its AGL altitude."""
+    cfg = doc.get("config", {})
+    agl = cfg.get("altitude_ref", "agl") == "agl"
+    return float(doc["altitude_m"]) - float(cfg.get("altitude_m", 0.0)) if agl else 0.0
+
+
+def _fleet_plan_part(
+    data: dict, out: OutputSet, doc: dict, world: World | None, basemap: str | os.PathLike | None
+) -> None:
+    """A plan for several targets: every group's orbits in its colour, each target's samples
+    coloured by the share of its group's orbit that sees them, all the orbits' visibility map.
+
+    Each target's samples are its region's draw (:func:`geotrack.report.plan_layers.plan_samples`
+    at the target: the planner's draw, :func:`geotrack.planner.targets.target_samples`); their
+    weighted share is ``plan.json`` ``targets[t].visibility.optimised``.
+    """
+    orbits = out.json("orbits.geojson")
+    data["headline"] = fleet_summary_lines(doc)
+    groups = [g["plan"] for g in doc["groups"]]
+    if world is None:
+        datum = _ground_datum(groups[0])
+        data["plan"] = {"orbits": orbit_lines(orbits, datum), "points": plan_points(orbits, datum)}
+        return
+    boxes = [
+        (g["centre"]["x"], g["centre"]["y"], float(g["radius_m"]) + MARGIN_M) for g in doc["groups"]
+    ] + [(t["x"], t["y"], MARGIN_M) for t in doc["targets"]]
+    extent = (
+        min(x - r for x, _, r in boxes),
+        min(y - r for _, y, r in boxes),
+        max(x + r for x, _, r in boxes),
+        max(y + r for _, y, r in boxes),
+    )
+    scene = make_scene(world, extent, basemap=basemap or _recorded_basemap(doc))
+    config = PlanConfig.from_dict((doc.get("inputs") or {}).get("plan_config") or doc["config"])
+    roads = _recorded_roads(doc, world, str(out.folder / "plan.json"))
+    layers, targets = [], []
+    for t in doc["targets"]:
+        drawn = plan_samples({"target": t}, world, config, roads)
+        shares = sample_shares(world, groups[t["group"]], drawn.xyz, drawn.weights)
+        layers += samples_layer(world, drawn.xyz, shares)
+        colour = group_colour(int(t["group"]))
+        mean = float(np.dot(drawn.weights, shares))
+        targets.append({"id": t["id"], "group": t["group"], "colour": colour, "mean": mean})
+    weights = np.array([float(t.get("weight", 1.0)) for t in doc["targets"]])
+    data["map"] = scene.to_dict(world)
+    data["plan"] = {
+        "orbits": orbit_lines(orbits, scene.datum_m),
+        "points": plan_points(orbits, scene.datum_m),
+        "samples": layers,
+        "samples_mean": float(np.dot(weights, [t["mean"] for t in targets]) / weights.sum()),
+        "targets": targets,
+        "visibility": plan_map(world, doc),
+    }
 
 
 def _tracks_part(

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from geotrack.config import PlanConfig
+from geotrack.export.plan_json import is_fleet_document, plan_documents
 from geotrack.los.costs import ExactLos
 from geotrack.los.samples import TargetSamples, sample_target
 from geotrack.maps.orbits import MapOrbit
@@ -52,7 +53,8 @@ def orbit_lines(orbits: dict, datum_m: float) -> list[dict]:
     Returns
     -------
     list of dict
-        ``{kind: "orbit" | "initial_orbit", uav, coords: [[lon, lat, h], ...]}``.
+        ``{kind: "orbit" | "initial_orbit", uav, coords: [[lon, lat, h], ...]}``, with
+        ``colour`` (its group's) for a plan of several targets.
     """
     lines = []
     for f in orbits["features"]:
@@ -61,13 +63,22 @@ def orbit_lines(orbits: dict, datum_m: float) -> list[dict]:
             continue
         c = np.asarray(f["geometry"]["coordinates"], float)
         coords = np.column_stack([np.round(c[:, :2], DECIMALS), np.round(c[:, 2] - datum_m, 1)])
-        lines.append({"kind": kind, "uav": f["properties"]["uav"], "coords": coords.tolist()})
+        lines.append(
+            {"kind": kind, "uav": f["properties"]["uav"], "coords": coords.tolist()}
+            | _group_colour(f)
+        )
     return lines
+
+
+def _group_colour(feature: dict) -> dict:
+    """``{"colour": ...}`` of a several-target plan's feature (its group's), else nothing."""
+    colour = feature["properties"].get("colour")
+    return {} if colour is None else {"colour": colour}
 
 
 def plan_points(orbits: dict, datum_m: float) -> list[dict]:
     """The target, the orbit centre and each UAV's start: ``{kind, uav, coords}``, ``h`` over
-    the datum."""
+    the datum (with ``colour``, its group's, for a plan of several targets)."""
     points = []
     for f in orbits["features"]:
         kind = f["properties"]["kind"]
@@ -75,7 +86,9 @@ def plan_points(orbits: dict, datum_m: float) -> list[dict]:
             c = [float(v) for v in f["geometry"]["coordinates"]]
             h = round(c[2] - datum_m, 1) if len(c) > 2 else 0.0
             coords = [round(c[0], DECIMALS), round(c[1], DECIMALS), h]
-            points.append({"kind": kind, "uav": f["properties"]["uav"], "coords": coords})
+            points.append(
+                {"kind": kind, "uav": f["properties"]["uav"], "coords": coords} | _group_colour(f)
+            )
     return points
 
 
@@ -143,17 +156,25 @@ def samples_layer(world: World, samples_xyz: np.ndarray, shares: np.ndarray) -> 
 def plan_map(world: World, doc: dict) -> dict:
     """The plan's visibility map over the square of the orbit's radius around the target.
 
+    A plan of several targets: every group's orbit flown together (a cell is seen
+    when any UAV sees it, :meth:`geotrack.maps.steps.MapSteps.of_orbits`), over
+    the squares of all of them.
+
     Returns
     -------
     dict
         The image (:func:`geotrack.report.images.overlay`), ``legend``
         (``label``, ``min``, ``max``, ``colours``), ``resolution_m`` and ``mean``.
     """
-    orbit = MapOrbit.from_plan(doc, world)
-    extent = orbit.extent(world)
+    docs = plan_documents(doc) if is_fleet_document(doc) else [doc]
+    orbits = [MapOrbit.from_plan(one, world) for one in docs]
+    boxes = np.array([orbit.extent(world) for orbit in orbits])
+    xmin, ymin = boxes[:, :2].min(axis=0)
+    xmax, ymax = boxes[:, 2:].max(axis=0)
+    extent = (float(xmin), float(ymin), float(xmax), float(ymax))
     side = max(extent[2] - extent[0], extent[3] - extent[1])
     resolution = max(1.0, float(np.ceil(side / MAP_CELLS)))
-    steps = MapSteps.of_orbits([orbit])
+    steps = MapSteps.of_orbits(orbits)
     values, transform = visibility_map(world, steps, MapGrid(extent, resolution), method="rays")
     return visibility_overlay(world, values, transform, "fraction", resolution)
 

@@ -239,8 +239,14 @@
     var lg = raster.legend;
     gradientLegend("Visibility map: " + lg.label + " (" + raster.resolution_m + " m cells)", lg.colours, lg.min.toFixed(0), lg.max.toFixed(lg.max < 10 ? 1 : 0));
   }
-  if (plan && plan.samples) {
+  if (plan && plan.samples && !plan.targets) {
     gradientLegend("Target samples: share of the orbit seen (weighted mean " + (100 * plan.samples_mean).toFixed(1) + " %)", [BLOCKED, "#fee08b", SEEN], "0", "1");
+  }
+  if (plan && plan.samples && plan.targets) {  // several targets: each one's share of its group's orbit
+    gradientLegend("Target samples: share of their group's orbit seen (weighted mean over the targets " + (100 * plan.samples_mean).toFixed(1) + " %)", [BLOCKED, "#fee08b", SEEN], "0", "1");
+    swatchLegend("Groups: each target's fraction seen", plan.targets.map(function (t) {
+      return [" " + t.id + " (group " + t.group + "): " + (100 * t.mean).toFixed(1) + " %", t.colour];
+    }));
   }
   if (tracks && tracks.flights.length) {
     swatchLegend("Lines of sight", [["seen", SEEN], ["blocked (or out of range)", BLOCKED]].concat(

@@ -60,7 +60,13 @@ def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[object]:
 @pytest.fixture(scope="module")
 def page(browser: object, demo_report: Path) -> Iterator[tuple[object, dict]]:
     """The demo's report, loaded, with what it requested and logged."""
-    url = (demo_report / "report.html").as_uri()
+    yield from opened(browser, demo_report / "report.html")
+
+
+def opened(browser: object, path: Path) -> Iterator[tuple[object, dict]]:
+    """The page at ``path`` loaded from disk (anything else refused), with what it requested
+    and logged; closed when the generator is."""
+    url = path.as_uri()
     log: dict = {"requests": [], "refused": [], "console": [], "errors": []}
     pg = browser.new_page()  # type: ignore[attr-defined]
 

@@ -154,7 +154,8 @@ def test_two_tracks_fly_and_the_outputs_name_each_target(city, tmp_path: Path) -
     assert len(uavs) == 6 and all(set(sum(f["properties"]["targets"], [])) <= {"west", "south"}
                                   for f in uavs)  # fmt: skip
     assert (out / "summary.md").read_text().count("| split |") == 1
-    assert "several targets: its report is not built" in one_error_line(run("report", out))
+    r = run("report", out)  # the page of several targets (tests/test_report_targets.py)
+    assert r.exit_code == 0, r.output
 
 
 def test_generated_walks_on_the_bundled_data(tmp_path: Path) -> None:

@@ -40,8 +40,8 @@ from geotrack.planner.fleet_result import OBJECTIVES, Objective
 from geotrack.world.source import WorldSource
 
 if TYPE_CHECKING:
-    from geotrack.planner.targets import Target as FleetTarget
     from geotrack.planner.result import Plan
+    from geotrack.planner.targets import Target as FleetTarget
     from geotrack.world import World
 
 
@@ -151,7 +151,9 @@ def run_plan(
     return run
 
 
-def _write_page(run: PlanRun | FleetRun, out: Path, plan: Plan | None, basemap: Path | None) -> None:
+def _write_page(
+    run: PlanRun | FleetRun, out: Path, plan: Plan | None, basemap: Path | None
+) -> None:
     """``report.html`` into the plan's folder, listed with its files
     (:func:`geotrack.report.page.write_report`)."""
     from geotrack.report.page import write_report

@@ -77,8 +77,10 @@ def test_each_targets_track_and_estimate_are_the_files(mission: Path):
     for flight in data["tracks"]["flights"]:
         assert flight["step"] == 1 and flight["target_ids"] == ids
         for k, target in enumerate(ids):
-            for vehicle, drawn in (("target", flight["targets"][k]), ("estimate",
-                                                                      flight["estimates"][k])):
+            for vehicle, drawn in (
+                ("target", flight["targets"][k]),
+                ("estimate", flight["estimates"][k]),
+            ):
                 times, coords = file[(flight["strategy"], vehicle, target)]
                 assert flight["times"] == times
                 got = np.asarray(drawn)

@@ -43,7 +43,7 @@ from geotrack.report.plan_layers import (
 )
 from geotrack.report.scene import make_scene
 from geotrack.report.tables import markdown_blocks, per_target_blocks
-from geotrack.report.tracks import MAX_FRAMES, animation, tracks_extent
+from geotrack.report.tracks import MAX_FRAMES, animation, target_positions, tracks_extent
 
 if TYPE_CHECKING:
     from geotrack.io.roads import RoadNetwork
@@ -279,7 +279,7 @@ def _tracks_part(
         else None
     )
     if world is None:  # heights over the lowest target position (the ground, nearly)
-        datum = float(np.floor(min(float(_targets_z(f).min()) for f in flights)))
+        datum = float(np.floor(min(float(target_positions(f)[:, 2].min()) for f in flights)))
         data["tracks"] = animation(flights, datum, max_frames=frames, assignments=assignments)
         return
     scene = make_scene(world, _grown(tracks_extent(world, flights)), basemap=basemap)
@@ -293,11 +293,6 @@ def _tracks_part(
         max_frames=frames,
         assignments=assignments,
     )
-
-
-def _targets_z(flight: Flight) -> np.ndarray:
-    """The heights (m AMSL) of a flight's target, or of all its targets."""
-    return flight.target[:, 2] if flight.targets is None else flight.targets[..., 2]
 
 
 def _visibility_part(

@@ -218,14 +218,15 @@ def _rounded(lonlatz: np.ndarray, datum_m: float) -> list[list[float]]:
     return np.column_stack([lonlat, h]).tolist()
 
 
+def target_positions(flight: Flight) -> np.ndarray:
+    """Every logged position (lon, lat, z AMSL) of a flight's target, or of all its targets."""
+    return flight.target if flight.targets is None else flight.targets.reshape(-1, 3)
+
+
 def tracks_extent(world: World, flights: Sequence[Flight]) -> tuple[float, float, float, float]:
     """Bounding box (m, World CRS) of every position of ``flights``."""
     pts = np.concatenate(
-        [
-            np.concatenate([f.target if f.targets is None else f.targets.reshape(-1, 3),
-                            f.uavs.reshape(-1, 3)])  # fmt: skip
-            for f in flights
-        ]
+        [np.concatenate([target_positions(f), f.uavs.reshape(-1, 3)]) for f in flights]
     )
     x, y = world.to_local(pts[:, 0], pts[:, 1])
     return (float(np.min(x)), float(np.min(y)), float(np.max(x)), float(np.max(y)))

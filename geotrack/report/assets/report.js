@@ -179,7 +179,7 @@
     layers.push({ id: "target-marker", type: "circle", source: "target-marker", paint: { "circle-radius": 6, "circle-color": "#111", "circle-stroke-width": 2, "circle-stroke-color": ["coalesce", ["get", "colour"], "#fff"] } });
     layers.push({ id: "uav-markers", type: "circle", source: "uav-markers", paint: { "circle-radius": 5, "circle-color": ["get", "colour"], "circle-stroke-width": 1.5, "circle-stroke-color": "#fff" } });
     group("Flown tracks", ["trail-ground", "trail"]);
-    group("UAVs and target", ["uav-boxes", "uav-markers", "target-box", "target-marker"]);
+    group(severalTargets ? "UAVs and targets" : "UAVs and target", ["uav-boxes", "uav-markers", "target-box", "target-marker"]);
     group("Lines of sight (seen / blocked)", ["sight"]);
   }
 

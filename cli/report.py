@@ -37,8 +37,8 @@ def report(path: Path, map_source: WorldSource, basemap: Path | None) -> None:
     """Write report.html into an output set: one page that opens from disk, offline.
 
     DIR is the --out folder of 'geotrack plan', 'simulate' (one mission or
-    --runs), 'montecarlo' or 'demo', or the .tif of 'geotrack visibility'
-    (its page is written beside it, MAP.html). The page shows the buildings
+    --runs; one target or several), 'montecarlo' or 'demo', or the .tif of
+    'geotrack visibility' (its page is written beside it, MAP.html). The page shows the buildings
     in 3-D, the ground, the orbits, samples and visibility map, the flown
     tracks played back with their lines of sight, and the tables and figures
     of the set, with the headline numbers the command printed. The map is the

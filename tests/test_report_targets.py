@@ -24,6 +24,8 @@ from test_report_browser import _idle, browser, opened  # noqa: F401 (browser: a
 
 from geotrack.export.group_colours import GROUP_COLOURS
 from geotrack.outputs import read_manifest
+from geotrack.report.data import report_data
+from geotrack.report.folder import read_output_set
 
 MAP = ["--buildings", DEMO_CITY, "--dem", DEMO_DEM]
 FAST = ["--n-ground", "60", "--n-theta", "24", "--max-range", "400"]
@@ -186,6 +188,11 @@ def test_plan_for_several_targets_html(tmp_path: Path):
     assert {k: drawn_colours[k] for k in colours} == colours
     assert len(set(colours.values())) == len(doc["groups"])
     assert data["plan"]["visibility"]["legend"]["max"] == 1.0
+    bare = report_data(read_output_set(out))  # without the map: the orbits and points only
+    assert bare["headline"] == data["headline"] and "samples" not in bare["plan"]
+    assert {(o["kind"], o["uav"]): o["colour"] for o in bare["plan"]["orbits"]}.items() >= {
+        k: v for k, v in colours.items() if k[0] == "orbit"
+    }.items()
 
 
 @pytest.mark.slow

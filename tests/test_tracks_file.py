@@ -56,3 +56,27 @@ def test_malformed_flights_are_refused(tmp_path: Path, uav: dict, message: str) 
     path = _write(tmp_path / "t.geojson", [target, _line(props, uav.get("coords", good))])
     with pytest.raises(InputError, match=message):
         read_tracks_file(path)
+
+
+def test_several_targets_are_read_by_id_in_file_order(tmp_path: Path) -> None:
+    times = [0.0, 1.0]
+    track = {"b": [[10.0, 50.0, 1.0], [10.1, 50.0, 2.0]], "a": [[11.0, 50.0, 3.0]] * 2}
+    feats = []
+    for name, coords in track.items():  # b first: the file's order is kept
+        for vehicle, shift in (("target", 0.0), ("estimate", 0.5)):
+            moved = [[x + shift, y, z] for x, y, z in coords]
+            feats.append(_line({"strategy": "split", "vehicle": vehicle, "target": name,
+                                "times_s": times}, moved))  # fmt: skip
+    feats.append(_line({"strategy": "split", "vehicle": "uav0", "times_s": times,
+                        "targets": [["a", "b"]]}, track["a"]))  # fmt: skip
+    (flight,) = read_tracks_file(_write(tmp_path / "tracks.geojson", feats)).flights
+    assert flight.target_ids == ("b", "a")
+    assert flight.targets is not None and flight.estimates is not None
+    assert flight.targets.shape == flight.estimates.shape == (2, 2, 3)
+    assert flight.targets[:, 1].tolist() == track["a"] and flight.target.tolist() == track["b"]
+    assert flight.estimates[0, 0].tolist() == [10.5, 50.0, 1.0]
+    single = read_tracks_file(_write(tmp_path / "one.geojson", [
+        _line({"strategy": "split", "vehicle": v, "times_s": times}, track["a"])
+        for v in ("target", "uav0")
+    ])).flights[0]  # fmt: skip
+    assert single.target_ids == () and single.targets is None and single.estimates is None

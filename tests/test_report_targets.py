@@ -167,7 +167,7 @@ def test_plan_for_several_targets_html(tmp_path: Path):
             "--uavs", "3", *FAST, "--out", out, "--html")  # fmt: skip
     assert r.exit_code == 0, r.output
     printed = r.output.strip().splitlines()
-    assert printed[-1].endswith("/report.html")
+    assert printed[-1].startswith("wrote") and printed[-1].endswith("report.html")
     data = page_data(out / "report.html")
     assert data["headline"] == printed[:-1]  # the console's lines
     doc = json.loads((out / "plan.json").read_text())

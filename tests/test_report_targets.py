@@ -263,3 +263,32 @@ def test_in_the_browser_every_target_is_where_the_file_puts_it(
         assert {u["uav"]: u["colour"] for u in uavs} == {
             k: _colour_of(groups, ids, k, "uavs") for k in range(3)
         }
+
+
+
+def test_a_mission_map_of_several_targets_draws_every_targets_track(mission: Path):
+    """`visibility --tracks` after several targets: the preview draws each target's track
+    (read from tracks.geojson by hand), not only the first one's."""
+    import rasterio.transform
+
+    from geotrack.maps.preview import visibility_figure
+    from geotrack.maps.steps import MapSteps
+    from geotrack.world import World
+
+    world = World.from_files(DEMO_CITY, dem=DEMO_DEM)
+    steps = MapSteps.of_tracks(mission / "tracks.geojson", world, "horizon")
+    ids = [t["id"] for t in json.loads((mission / "metrics.json").read_text())["targets"]]
+    file = _file_tracks(mission / "tracks.geojson")
+    for k, tid in enumerate(ids):
+        lonlat = file[("horizon", "target", tid)][1]
+        x, y = world.to_local(lonlat[:, 0], lonlat[:, 1])
+        np.testing.assert_allclose(steps.target_track_xy[:, k], np.column_stack([x, y]), atol=1e-6)
+    x0, y0 = steps.target_track_xy[0, 0]
+    transform = rasterio.transform.from_origin(x0 - 200, y0 + 200, 20.0, 20.0)
+    marks = steps.preview_marks(world, (20, 20), transform)
+    assert marks is not None
+    np.testing.assert_allclose(marks.target_xy, [x0, y0], atol=1e-9)
+    ax = visibility_figure(np.zeros((20, 20)), transform, marks=marks).axes[0]
+    drawn = [ln for ln in ax.get_lines() if ln.get_color() == "k"]
+    assert len(drawn) == len(ids) == 2
+    assert drawn[0].get_label() == "target tracks"

@@ -55,8 +55,9 @@ class PreviewMarks:
     outline_xy : ndarray (V, 2) or None
         A loiter shape's outline (m), drawn as the orbit is (a circle is drawn from
         its centre and radius instead).
-    target_track_xy : ndarray (T, 2) or None
-        A flown mission's target track (m); ``target_xy`` is then its start.
+    target_track_xy : ndarray (T, 2) or (T, K, 2) or None
+        A flown mission's target track, or each of its K targets' (m);
+        ``target_xy`` is then the (first) target's start.
     uav_tracks_xy : ndarray (n_steps, n_uavs, 2) or None
         A flown mission's UAV tracks (m); ``uav_xy`` are then their starts.
     """
@@ -173,8 +174,11 @@ def visibility_figure(
             ax.plot(paths[:, i, 0], paths[:, i, 1], color="red", lw=0.7, alpha=0.8, zorder=3,
                     label="UAV tracks" if i == 0 else None)  # fmt: skip
     if marks is not None and marks.target_track_xy is not None:
-        path = np.asarray(marks.target_track_xy, float) - origin
-        ax.plot(path[:, 0], path[:, 1], color="k", lw=1.2, zorder=3, label="target track")
+        path = np.asarray(marks.target_track_xy, float).reshape(len(marks.target_track_xy), -1, 2)
+        label = "target track" if path.shape[1] == 1 else "target tracks"
+        for k in range(path.shape[1]):
+            ax.plot(path[:, k, 0] - origin[0], path[:, k, 1] - origin[1], color="k", lw=1.2,
+                    zorder=3, label=label if k == 0 else None)  # fmt: skip
     if marks is not None:
         uav = np.asarray(marks.uav_xy, float).reshape(-1, 2) - origin
         ax.scatter(

@@ -156,8 +156,9 @@ class MapSteps(HasSeenOptions, MapExtent):
         The (first) orbit or loiter shape, drawn on the preview; None for a flown mission.
     step : str
         What a step is, for messages: ``"waypoint"`` or ``"time step"``.
-    target_track_xy : ndarray (T, 2) or None
-        A flown mission's target track (m, World CRS), drawn on the preview.
+    target_track_xy : ndarray (T, 2) or (T, K, 2) or None
+        A flown mission's target track, or each of its K targets' (m, World CRS),
+        drawn on the preview.
     """
 
     waypoints: np.ndarray
@@ -278,8 +279,9 @@ class MapSteps(HasSeenOptions, MapExtent):
             _DEFAULTS.unknown if unknown is None else unknown,
         )
         tags = {"tracks": str(tracks.path), "strategy": strategy, "steps": len(waypoints)}
+        targets = flight.target if flight.targets is None else flight.targets
         return replace(cls.of_waypoints(waypoints, seen, tags, "time step"),
-                       target_track_xy=world_xyz(world, flight.target)[:, :2])  # fmt: skip
+                       target_track_xy=world_xyz(world, targets)[..., :2])  # fmt: skip
 
     def preview_marks(
         self,
@@ -325,7 +327,7 @@ class MapSteps(HasSeenOptions, MapExtent):
         if self.orbit is None:  # a flown mission
             assert self.target_track_xy is not None
             track = np.asarray(self.target_track_xy, float)
-            return PreviewMarks(track[0], starts, ground, under, None, track,
+            return PreviewMarks(track[0].reshape(-1, 2)[0], starts, ground, under, None, track,
                                 np.asarray(self.waypoints[:, :, :2], float))  # fmt: skip
         return PreviewMarks(
             target_xy=np.asarray(self.target_xy, float),

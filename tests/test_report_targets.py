@@ -265,7 +265,6 @@ def test_in_the_browser_every_target_is_where_the_file_puts_it(
         }
 
 
-
 def test_a_mission_map_of_several_targets_draws_every_targets_track(mission: Path):
     """`visibility --tracks` after several targets: the preview draws each target's track
     (read from tracks.geojson by hand), not only the first one's."""

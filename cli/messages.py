@@ -44,6 +44,7 @@ FLAGS: dict[str, str] = {
     "min_turn_radius_m": "--turn-radius",
     "n_ground": "--n-ground",
     "n_scenarios": "--scenarios",
+    "n_targets": "--n-targets",
     "n_theta": "--n-theta",
     "n_uavs": "--uavs",
     "n_workers": "--workers",

@@ -11,6 +11,7 @@ from geotrack_cli.options import html_option, json_option, out_option
 from geotrack_cli.planner_options import sensor_options
 
 from geotrack.config import LOS_MODES, METHODS, LosMode, Method
+from geotrack.planner.fleet_result import OBJECTIVES, Objective
 
 
 def _csv(ctx: click.Context, param: click.Parameter, value: str) -> tuple[str, ...]:
@@ -67,6 +68,21 @@ def _settings(ctx: click.Context, param: click.Parameter, values: tuple[str, ...
     default=1,
     show_default=True,
     help="UAVs sharing the orbit.",
+)
+@click.option(
+    "--n-targets",
+    "n_targets",
+    type=int,
+    default=1,
+    show_default=True,
+    help="Targets per scenario: the scenario's own and K - 1 more 30-400 m from it on open "
+    "ground; K > 1 plans each scenario with the assignment planner against split.",
+)
+@click.option(
+    "--objective",
+    type=click.Choice(OBJECTIVES),
+    help="With --n-targets > 1: maximise the mean or the minimum of the fraction of each "
+    "target's region seen [default: mean].",
 )
 @click.option(
     "--methods",
@@ -128,6 +144,8 @@ def montecarlo(
     n_scenarios: int,
     seed: int,
     n_uavs: int,
+    n_targets: int,
+    objective: Objective | None,
     methods: tuple[str, ...],
     los: tuple[str, ...],
     terrain: bool,
@@ -162,6 +180,8 @@ def montecarlo(
         los=cast("tuple[LosMode, ...]", los),
         terrain=terrain,
         config=tuple({**settings, **sensor_changes}.items()),
+        n_targets=n_targets,
+        objective=objective or OBJECTIVES[0],
     )
     result = run_montecarlo(
         spec,

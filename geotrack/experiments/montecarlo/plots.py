@@ -20,6 +20,10 @@ def paper_line_label() -> str:
     return f"Kim & Kim (published): {float(PAPER['cost_change_pct']):.2f} % change of the mean cost"
 
 
+#: A histogram: file name, column, axis label, logarithmic axis.
+Histogram = tuple[str, str, str, bool]
+
+
 def plot_results(table: pd.DataFrame) -> dict[str, Figure]:
     """Histograms of the per-scenario cost change and of the planning time per group.
 
@@ -37,12 +41,34 @@ def plot_results(table: pd.DataFrame) -> dict[str, Figure]:
     dict of str to Figure
         ``improvement.png`` and ``time.png`` (file name -> figure).
     """
-    ok = table[table["status"] == "ok"]
-    groups = list(ok.groupby(["method", "los"], sort=False))
     specs = (
         ("improvement.png", "cost_change_pct", "cost change (%)", False),
         ("time.png", "plan_time_s", "planning time (s)", True),
     )
+    paper = {"cost_change_pct": (float(PAPER["cost_change_pct"]), paper_line_label())}
+    return histograms(table, specs, paper)
+
+
+def plot_targets(table: pd.DataFrame) -> dict[str, Figure]:
+    """A ``K``-target run's histograms: per-scenario planner - split of the mean fraction
+    seen over the targets (``improvement.png``, a line at 0) and the planning time
+    (``time.png``, logarithmic)."""
+    specs = (
+        ("improvement.png", "gain_mean", "planner - split, mean fraction seen", False),
+        ("time.png", "plan_time_s", "planning time (s)", True),
+    )
+    return histograms(table, specs, {"gain_mean": (0.0, "planner = split")})
+
+
+def histograms(
+    table: pd.DataFrame,
+    specs: tuple[Histogram, ...],
+    lines: dict[str, tuple[float, str]],
+) -> dict[str, Figure]:
+    """One histogram per spec of the ``ok`` rows, a step line per method x LOS mode;
+    ``lines`` (column -> (x, label)) marks a reference value on a column's axis."""
+    ok = table[table["status"] == "ok"]
+    groups = list(ok.groupby(["method", "los"], sort=False))
     figures = {}
     for name, column, xlabel, log in specs:
         fig = Figure(figsize=(6.4, 4.0), layout="constrained")
@@ -61,9 +87,9 @@ def plot_results(table: pd.DataFrame) -> dict[str, Figure]:
         ax.set_xlabel(xlabel)
         ax.set_ylabel("scenarios")
         ax.set_title(f"{xlabel} of {table['index'].nunique()} scenarios", fontsize=10)
-        if column == "cost_change_pct":  # the paper's one figure: not the `paper` method's
-            paper_change = float(PAPER["cost_change_pct"])
-            ax.axvline(paper_change, color="k", linestyle="--", label=paper_line_label())
+        if column in lines:  # e.g. the paper's one figure: not the `paper` method's
+            x, label = lines[column]
+            ax.axvline(x, color="k", linestyle="--", label=label)
         ax.legend()
         figures[name] = fig
     return figures

@@ -20,9 +20,15 @@ from geotrack.batch.checkpoints import (
     is_scratch,
 )
 from geotrack.batch.runner import Batch, BatchOptions, run_batch
-from geotrack.experiments.montecarlo.plots import plot_results
+from geotrack.experiments.montecarlo.plots import plot_results, plot_targets
 from geotrack.experiments.montecarlo.spec import COLUMNS, SORT_COLUMNS, RunSpec
 from geotrack.experiments.montecarlo.summary import json_safe, summarise, summary_markdown
+from geotrack.experiments.montecarlo.targets import (
+    run_targets_chunk,
+    summarise_targets,
+    target_columns,
+    targets_markdown,
+)
 from geotrack.experiments.montecarlo.worker import run_chunk
 from geotrack.outputs import OutputFolder, Writer, output_folder
 from geotrack.outputs.atomic import write_json, write_text
@@ -40,7 +46,8 @@ class MonteCarloResult:
     Attributes
     ----------
     table : DataFrame
-        One row per scenario x method x LOS mode (columns :data:`COLUMNS`).
+        One row per scenario x method x LOS mode (columns :data:`COLUMNS`; with
+        several targets, :func:`~geotrack.experiments.montecarlo.targets.target_columns`).
     summary : dict
         The content of ``summary.json``.
     paths : dict of str to Path
@@ -71,7 +78,9 @@ def run_montecarlo(
     Parameters
     ----------
     spec : RunSpec
-        What to compute.
+        What to compute: with ``n_targets > 1`` each scenario's targets are
+        planned by the assignment planner against ``split``
+        (:mod:`~geotrack.experiments.montecarlo.targets`).
     out_dir : path
         Output folder (``run.json``, ``parts/``, the tables, summaries, PNGs,
         ``manifest.json``). The checkpoints are written into it as chunks
@@ -98,35 +107,47 @@ def run_montecarlo(
         ``resume``), or the scheduler is unreachable.
     """
     t0 = time.perf_counter()
+    several = spec.n_targets > 1
+    columns = run_columns(spec)
     with OutputFolder(out_dir, keep=is_checkpoint, scratch=is_scratch, argv=argv) as folder:
-        checkpoints = scenario_checkpoints(folder.path)
+        checkpoints = scenario_checkpoints(folder.path, columns)
         batch = Batch(
-            spec, spec.n_scenarios, run_chunk, lambda part: {"part": part}, checkpoints,
-            unit="scenario", postfix=_mean_cost_change(),
+            spec, spec.n_scenarios, run_targets_chunk if several else run_chunk,
+            lambda part: {"part": part}, checkpoints, unit="scenario",
+            postfix=_running_mean("gain_mean", "mean planner - split {:+.3f}") if several
+            else _running_mean("cost_change_pct", "mean cost change {:+.2f} %"),
         )  # fmt: skip
         run = run_batch(batch, folder, **options)
-        table = final_table(checkpoints.read(), "index", spec.n_scenarios, COLUMNS, SORT_COLUMNS)
+        table = final_table(checkpoints.read(), "index", spec.n_scenarios, columns, SORT_COLUMNS)
         wall = time.perf_counter() - t0
-        summary = cast("dict[str, Any]", json_safe(summarise(table, spec)))
+        summary = (summarise_targets if several else summarise)(table, spec)
+        summary = cast("dict[str, Any]", json_safe(summary))
         summary["wall_s"] = wall
         summary["machine"] = run.machine
         paths = write_results(table, summary, spec, folder)
     return MonteCarloResult(table, summary, paths, wall, run.n_computed)
 
 
-def scenario_checkpoints(out: Path) -> Checkpoints:
-    """The checkpoints of a Monte-Carlo in ``out``: ``parts/part-*`` rows of :data:`COLUMNS`."""
-    return Checkpoints(out, "index", {"part": COLUMNS}, "Monte-Carlo run")
+def run_columns(spec: RunSpec) -> list[str]:
+    """The columns of ``spec``'s table: :data:`COLUMNS`, or with several targets
+    :func:`~geotrack.experiments.montecarlo.targets.target_columns`."""
+    return target_columns(spec.n_targets) if spec.n_targets > 1 else COLUMNS
 
 
-def _mean_cost_change() -> Callable[[Mapping[str, pd.DataFrame]], str | None]:
-    """The progress bar's text: the mean cost change of the scenarios planned so far."""
-    changes: list[float] = []
+def scenario_checkpoints(out: Path, columns: Sequence[str] = COLUMNS) -> Checkpoints:
+    """The checkpoints of a Monte-Carlo in ``out``: ``parts/part-*`` rows of ``columns``
+    (:func:`run_columns`)."""
+    return Checkpoints(out, "index", {"part": list(columns)}, "Monte-Carlo run")
+
+
+def _running_mean(column: str, fmt: str) -> Callable[[Mapping[str, pd.DataFrame]], str | None]:
+    """The progress bar's text: the mean of ``column`` over the scenarios planned so far."""
+    values: list[float] = []
 
     def text(tables: Mapping[str, pd.DataFrame]) -> str | None:
         part = tables["part"]
-        changes.extend(part.loc[part["status"] == "ok", "cost_change_pct"])
-        return f"mean cost change {np.mean(changes):+.2f} %" if changes else None
+        values.extend(part.loc[part["status"] == "ok", column])
+        return fmt.format(np.mean(values)) if values else None
 
     return text
 
@@ -161,7 +182,9 @@ def write_results(
         ``scenarios_parquet``, ``scenarios_csv``, ``summary_json``,
         ``summary_md``, ``improvement_png``, ``time_png``.
     """
-    md = summary_markdown(summary, wall_s=summary.get("wall_s"), machine=summary.get("machine", ""))
+    several = spec.n_targets > 1
+    markdown = targets_markdown if several else summary_markdown
+    md = markdown(summary, wall_s=summary.get("wall_s"), machine=summary.get("machine", ""))
     writers: dict[str, Writer] = {
         "scenarios.parquet": lambda p: table.to_parquet(p, index=False),
         "scenarios.csv": lambda p: table.to_csv(p, index=False),
@@ -169,7 +192,7 @@ def write_results(
         "summary.md": lambda p: write_text(p, md),
         RUN_JSON: lambda p: write_json(p, spec.to_dict()),
     }
-    for name, fig in plot_results(table).items():
+    for name, fig in (plot_targets if several else plot_results)(table).items():
         writers[name] = functools.partial(fig.savefig, dpi=110)
     with output_folder(out_dir, keep=is_checkpoint, scratch=is_scratch) as folder:
         paths = folder.write(writers)

@@ -6,7 +6,8 @@ from dataclasses import asdict, dataclass, fields, replace
 
 from geotrack.config import LOS_MODES, METHODS, LosMode, Method, PlanConfig
 from geotrack.errors import InputError
-from geotrack.limits import check_integer
+from geotrack.limits import check_choice, check_integer
+from geotrack.planner.fleet_result import OBJECTIVES, Objective
 from geotrack.sensor import Sensor
 
 #: The paper's Monte-Carlo (Kim & Kim, 1,000 random maps, centre update of
@@ -69,6 +70,28 @@ SETTABLE = (
 ) | SENSOR_FIELDS
 
 
+#: Distances (m) of a K-target scenario's further targets from its own, and their least
+#: spacing (the lower bound): :func:`geotrack.experiments.scenarios.scenario_targets`.
+TARGET_DISTANCE_M = (30.0, 400.0)
+
+
+def max_scenario_targets(distance_m: tuple[float, float] = TARGET_DISTANCE_M) -> int:
+    """Most targets a random scenario can hold at ``distance_m`` (m): a packing bound.
+
+    Targets at least ``lo`` apart own disjoint discs of radius ``lo / 2``; with
+    every target within ``hi`` of the first, the discs lie in the disc of
+    radius ``hi + lo / 2``, so there are at most ``((2 hi + lo) / lo)^2`` of
+    them, whatever the buildings. A run asking for more is refused before any
+    work; below it, a scenario whose buildings leave no room for its draw is
+    a failed row.
+
+    >>> max_scenario_targets((30.0, 400.0))
+    765
+    """
+    lo, hi = distance_m
+    return int(((2.0 * hi + lo) / lo) ** 2)
+
+
 @dataclass(frozen=True)
 class RunSpec:
     """What a Monte-Carlo run computes (everything that changes its results).
@@ -92,6 +115,16 @@ class RunSpec:
         paper-like config (e.g. ``{"n_ground": 300}``), and the
         :class:`~geotrack.sensor.Sensor` fields of its sensor (e.g.
         ``{"max_range_m": 400.0}``); the scalar fields of :data:`SETTABLE` only.
+    n_targets : int
+        ``K`` targets per scenario. 1: the paper's Monte-Carlo (one target,
+        :func:`geotrack.planner.plan`; ``run.json`` and the rows as without
+        this field). More: the scenario's target and ``K - 1`` more at
+        :data:`TARGET_DISTANCE_M`, planned by
+        :func:`geotrack.planner.fleet.plan_fleet` against the ``split``
+        baseline (:mod:`geotrack.experiments.montecarlo.targets`); at most
+        :func:`max_scenario_targets`.
+    objective : {"mean", "min"}
+        The fleet's objective (``K > 1`` only).
 
     Raises
     ------
@@ -99,7 +132,9 @@ class RunSpec:
         A field out of its domain, or ``config`` values the planner refuses
         (checked with :class:`~geotrack.config.PlanConfig`, the
         :class:`~geotrack.sensor.Sensor` and the memory budget for every
-        method and LOS model), before any scenario runs.
+        method and LOS model, with ``K`` targets' samples), an objective
+        other than the mean for one target, a loiter shape for several,
+        before any scenario runs.
     """
 
     n_scenarios: int
@@ -109,6 +144,8 @@ class RunSpec:
     los: tuple[LosMode, ...] = ("exact",)
     terrain: bool = False
     config: tuple[tuple[str, object], ...] = ()
+    n_targets: int = 1
+    objective: Objective = "mean"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "methods", tuple(self.methods))
@@ -122,6 +159,27 @@ class RunSpec:
             )
         for name, least in (("n_scenarios", 1), ("seed", 0), ("n_uavs", 1)):
             check_integer(name, getattr(self, name), low=least)
+        check_integer("n_targets", self.n_targets, low=1)
+        most = max_scenario_targets()
+        if self.n_targets > most:
+            lo, hi = TARGET_DISTANCE_M
+            raise InputError(
+                f"n_targets {self.n_targets}: a random scenario holds at most {most} targets "
+                f"{lo:g}-{hi:g} m from its own and {lo:g} m apart",
+                params=("n_targets",),
+            )
+        check_choice("objective", self.objective, OBJECTIVES)
+        if self.n_targets == 1 and self.objective != "mean":
+            raise InputError(
+                f"objective {self.objective}: an objective over the targets needs n_targets > 1",
+                params=("objective", "n_targets"),
+            )
+        if self.n_targets > 1 and dict(self.config).get("shape", "circle") != "circle":
+            raise InputError(
+                f"config: shape {dict(self.config)['shape']!r}: several targets are planned "
+                "on circles",
+                params=("config", "n_targets"),
+            )
         for name, values, allowed in (
             ("methods", self.methods, METHODS),
             ("los", self.los, LOS_MODES),
@@ -145,7 +203,8 @@ class RunSpec:
         try:
             base = PlanConfig(sensor=Sensor())  # a scenario's: scenarios.PAPER_SENSOR
             config = self.plan_config(base, method=method, los=los, n_uavs=self.n_uavs)
-            check_resources(config)
+            # several targets: plan_fleet's check, the union of every target's samples
+            check_resources(config.replace(n_ground=int(config.n_ground) * self.n_targets))
         except InputError as exc:
             named = ("n_uavs",) if "n_uavs" in exc.params else ()
             raise InputError(f"config: {exc}", params=("config", *named)) from None
@@ -164,7 +223,21 @@ class RunSpec:
         return base.replace(**given, sensor=sensor, **fixed)
 
     def to_dict(self) -> dict:
-        """JSON-ready form (``run.json``)."""
+        """JSON-ready form (``run.json``); one target's has no ``n_targets`` nor
+        ``objective`` (the paper's run, as before several targets).
+
+        >>> sorted(RunSpec(n_scenarios=2).to_dict())
+        ['config', 'los', 'methods', 'n_scenarios', 'n_uavs', 'seed', 'terrain']
+        >>> RunSpec(n_scenarios=2, n_targets=3).to_dict()["n_targets"]
+        3
+        """
+        d = self._fields()
+        if self.n_targets == 1:
+            del d["n_targets"], d["objective"]
+        return d
+
+    def _fields(self) -> dict:
+        """Every field, JSON-ready."""
         d = asdict(self)
         d["methods"] = list(self.methods)
         d["los"] = list(self.los)
@@ -188,7 +261,7 @@ class RunSpec:
             old = RunSpec(**recorded)  # type: ignore[arg-type]
         except (ValueError, TypeError) as exc:
             return InputError(f"{name}: not a Monte-Carlo run description ({exc})")
-        new, was = self.to_dict(), old.to_dict()
+        new, was = self._fields(), old._fields()
         changed = [k for k in new if k != "n_scenarios" and new[k] != was[k]]
         if not changed:
             return None

@@ -21,10 +21,14 @@ seen (``--objective``). For each case it prints the planner's and the split
 baseline's per-target fractions and objective, the layout chosen, and the
 time of :func:`geotrack.planner.fleet.plan_fleet` against the time of the
 single-target plan of the same ``N`` UAVs around the first target
-(:func:`geotrack.plan`, same config, interleaved in this process). The summary
+(:func:`geotrack.plan`, same config, interleaved in this process), in wall
+time and in this process's CPU time (``time.process_time``: all its threads,
+not the time other processes took from it, so a ratio that holds on a loaded
+machine; the first plan in a World is run once before, untimed, so neither
+timed call pays the JIT caches and imports). The summary
 gives the paired difference planner - split (mean, Student t 95 % CI,
 :func:`geotrack.experiments.stats.paired_difference`), the number of cases where the
-planner is below split, and the median and largest time ratio.
+planner is below split, and the median and largest time ratios (wall and CPU).
 
 Run: ``.venv/bin/python benchmarks/bench_targets.py [--real 5] [--scenarios 20]
 [--targets 2] [--uavs 3] [--objective mean] [--json out.json]``
@@ -124,14 +128,17 @@ def main() -> None:
     rows = []
     header = (
         "case         d(m)  planner  split   gain  layout                    fleet s  one s  ratio"
+        "  cpu ratio"
     )
     print(header)
+    warm = random_scenario(0, 10_000)  # the JIT caches and imports, before any timed call
+    plan(warm.world(), warm.target_xy, warm.config.replace(method="global", n_ground=100))
     for name, world, targets, cfg in cases(args):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         single = plan(world, targets[0], cfg)
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         fleet = plan_fleet(world, targets, cfg, objective=args.objective)
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.process_time()
         layout = " ".join(
             "{" + ",".join(str(t) for t in g.targets) + f"}}x{g.n_uavs}" for g in fleet.groups
         )
@@ -147,6 +154,8 @@ def main() -> None:
             "search": fleet.search,
             "fleet_s": t2 - t1,
             "single_s": t1 - t0,
+            "fleet_cpu_s": c2 - c1,
+            "single_cpu_s": c1 - c0,
             "single_visibility": single.visibility_optimised,
             "notes": fleet.notes,
         }
@@ -154,12 +163,14 @@ def main() -> None:
         print(
             f"{name:<12} {spread:5.0f}  {row['planner']:.3f}   {row['split']:.3f}  "
             f"{row['planner'] - row['split']:+.3f}  {layout:<24} {row['fleet_s']:7.2f} "
-            f"{row['single_s']:6.2f}  {row['fleet_s'] / row['single_s']:5.2f}",
+            f"{row['single_s']:6.2f}  {row['fleet_s'] / row['single_s']:5.2f}"
+            f"  {row['fleet_cpu_s'] / row['single_cpu_s']:9.2f}",
             flush=True,
         )
     planner = np.array([r["planner"] for r in rows])
     split = np.array([r["split"] for r in rows])
     ratio = np.array([r["fleet_s"] / r["single_s"] for r in rows])
+    cpu = np.array([r["fleet_cpu_s"] / r["single_cpu_s"] for r in rows])
     diff = paired_difference(planner, split)
     below = int((planner < split - 1e-12).sum())
     print(
@@ -167,7 +178,9 @@ def main() -> None:
         f"planner - split {diff.mean:+.3f} (95 % CI {diff.low:+.3f} .. {diff.high:+.3f}); "
         f"smallest gain {(planner - split).min():+.3f}; below split in {below} case(s)\n"
         f"time fleet / single-target plan: median {np.median(ratio):.2f}, "
-        f"largest {ratio.max():.2f}; load average now {os.getloadavg()[0]:.1f}"
+        f"largest {ratio.max():.2f} (cases above 3: {int((ratio > 3).sum())}); CPU time: median "
+        f"{np.median(cpu):.2f}, largest {cpu.max():.2f} (above 3: {int((cpu > 3).sum())}); "
+        f"load average now {os.getloadavg()[0]:.1f}"
     )
     if args.json is not None:
         args.json.write_text(json.dumps({"rows": rows, "difference": diff.to_dict()}, indent=1))

@@ -167,9 +167,17 @@ def montecarlo(
     and .csv, OUT/summary.json and .md (the paper's numbers beside
     geotrack's) and OUT/improvement.png, OUT/time.png; prints summary.md (or
     summary.json with --json). --html adds report.html (the tables and plots).
+
+    With --n-targets K > 1 every scenario has K targets, planned for the
+    --uavs UAVs by the assignment planner (--objective) and by the split
+    baseline; the table has each target's fraction seen, their mean and
+    minimum, planner - split, and the summary the paired 95 % CIs.
     """
     if scheduler is not None and n_workers is not None:
         raise click.UsageError("--workers sizes the local cluster; not with --scheduler")
+    if objective is not None and n_targets == 1:
+        raise click.UsageError("--objective is the fleet's objective over several targets; "
+                               "give --n-targets > 1")  # fmt: skip
     from geotrack.experiments.montecarlo import RunSpec, run_montecarlo  # deferred: Dask, Open3D
 
     spec = RunSpec(

@@ -171,7 +171,8 @@ class RunSpec:
         check_choice("objective", self.objective, OBJECTIVES)
         if self.n_targets == 1 and self.objective != "mean":
             raise InputError(
-                f"objective {self.objective}: an objective over the targets needs n_targets > 1",
+                f"objective {self.objective}: a fleet's objective, for several targets "
+                "(n_targets > 1)",
                 params=("objective", "n_targets"),
             )
         if self.n_targets > 1 and dict(self.config).get("shape", "circle") != "circle":

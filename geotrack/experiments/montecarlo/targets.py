@@ -139,7 +139,7 @@ def scenario_rows(scenario: Scenario, targets: np.ndarray, spec: RunSpec) -> lis
             row = {**_head(scenario, spec, method, los), "world_time_s": world_s}
             row["spread_m"] = spread
             try:
-                fleet = plan_fleet(world, targets, config, objective=spec.objective)
+                fleet = plan_fleet(world, list(targets), config, objective=spec.objective)
             except InputError as exc:
                 rows.append({**row, "status": "failed", "error": str(exc)})
                 continue

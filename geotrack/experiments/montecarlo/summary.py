@@ -93,9 +93,6 @@ def summary_markdown(summary: dict, *, wall_s: float | None = None, machine: str
     paper = summary["paper"]
     groups = summary["groups"]
 
-    def num(v: float, fmt: str) -> str:
-        return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, fmt)
-
     if run["n_uavs"] == 1:  # eq. 23 is eq. 11: one pair of rows, as the paper's
         kinds = [("eq11", "mean cost (eq. 11)")]
     else:  # the paper's Monte-Carlo has one UAV: its column has no fleet figures
@@ -132,17 +129,14 @@ def summary_markdown(summary: dict, *, wall_s: float | None = None, machine: str
         f"# Monte-Carlo: {run['n_scenarios']} random scenarios",
         "",
         f"seed {run['seed']}, {run['n_uavs']} UAV(s), terrain: "
-        f"{'yes' if run['terrain'] else 'no'}"
-        + "".join(f", {k} = {v}" for k, v in run.get("config", {}).items())
-        + (f"; {machine}" if machine else "")
-        + (f"; wall time {wall_s:.1f} s" if wall_s is not None else ""),
+        f"{'yes' if run['terrain'] else 'no'}" + run_settings(run, machine, wall_s),
         "",
         "| " + " | ".join(head) + " |",
         "|" + "---|" * len(head),
     ]
     for label, key, fmt in rows:
-        cells = [label, num(paper.get(key, math.nan), fmt)]
-        cells += [num(g[key], fmt) for g in groups]
+        cells = [label, format_value(paper.get(key, math.nan), fmt)]
+        cells += [format_value(g[key], fmt) for g in groups]
         lines.append("| " + " | ".join(cells) + " |")
     lines += [
         "",
@@ -160,6 +154,28 @@ def summary_markdown(summary: dict, *, wall_s: float | None = None, machine: str
         "",
     ]
     return "\n".join(lines)
+
+
+def format_value(v: float | None, fmt: str) -> str:
+    """A summary's number as text, ``n/a`` for a missing one (None or NaN).
+
+    >>> format_value(0.25, "+.3f"), format_value(None, ".1f")
+    ('+0.250', 'n/a')
+    """
+    return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, fmt)
+
+
+def run_settings(run: dict, machine: str, wall_s: float | None) -> str:
+    """The end of a summary's header: the ``--set`` values, where it ran, its wall time.
+
+    >>> run_settings({"config": {"n_ground": 300}}, "2 workers", 12.04)
+    ', n_ground = 300; 2 workers; wall time 12.0 s'
+    """
+    return (
+        "".join(f", {k} = {v}" for k, v in run.get("config", {}).items())
+        + (f"; {machine}" if machine else "")
+        + (f"; wall time {wall_s:.1f} s" if wall_s is not None else "")
+    )
 
 
 def json_safe(obj: object) -> object:

@@ -27,6 +27,7 @@ import pandas as pd
 
 from geotrack.errors import InputError
 from geotrack.experiments.montecarlo.spec import TARGET_DISTANCE_M, RunSpec
+from geotrack.experiments.montecarlo.summary import format_value, run_settings
 from geotrack.experiments.scenarios import Scenario, random_scenario, scenario_targets
 from geotrack.experiments.stats import CI_METHOD, paired_difference
 from geotrack.planner.fleet_result import FleetPlan, objective_value
@@ -236,28 +237,26 @@ def targets_markdown(summary: dict, *, wall_s: float | None = None, machine: str
     NaN as None): one column per method x LOS mode."""
     run = summary["run"]
 
-    def num(v: float | None, fmt: str) -> str:
-        return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, fmt)
-
     def ci(d: dict) -> str:
         if d["mean"] is None:
             return "n/a"
-        return f"{d['mean']:+.3f} ({num(d['ci_low'], '+.3f')} .. {num(d['ci_high'], '+.3f')})"
+        low, high = (format_value(d[k], "+.3f") for k in ("ci_low", "ci_high"))
+        return f"{d['mean']:+.3f} ({low} .. {high})"
 
     rows = [
         ("scenarios", lambda g: str(g["n_scenarios"])),
         ("failed", lambda g: str(g["n_failed"])),
-        ("mean over targets, planner", lambda g: num(g["planner_mean"], ".3f")),
-        ("mean over targets, split", lambda g: num(g["split_mean"], ".3f")),
+        ("mean over targets, planner", lambda g: format_value(g["planner_mean"], ".3f")),
+        ("mean over targets, split", lambda g: format_value(g["split_mean"], ".3f")),
         ("planner - split, mean (95 % CI)", lambda g: ci(g["gain_mean"])),
         ("scenarios below split (mean)", lambda g: str(g["below_split_mean"])),
-        ("minimum over targets, planner", lambda g: num(g["planner_min"], ".3f")),
-        ("minimum over targets, split", lambda g: num(g["split_min"], ".3f")),
+        ("minimum over targets, planner", lambda g: format_value(g["planner_min"], ".3f")),
+        ("minimum over targets, split", lambda g: format_value(g["split_min"], ".3f")),
         ("planner - split, minimum (95 % CI)", lambda g: ci(g["gain_min"])),
         ("scenarios below split (minimum)", lambda g: str(g["below_split_min"])),
         ("split with an infeasible orbit", lambda g: str(g["split_infeasible"])),
-        ("planning time, mean (s)", lambda g: num(g["time_mean_s"], ".3f")),
-        ("planning time, max (s)", lambda g: num(g["time_max_s"], ".3f")),
+        ("planning time, mean (s)", lambda g: format_value(g["time_mean_s"], ".3f")),
+        ("planning time, max (s)", lambda g: format_value(g["time_max_s"], ".3f")),
     ]
     groups = summary["groups"]
     head = ["", *(f"geotrack {g['method']} / {g['los']}" for g in groups)]
@@ -267,9 +266,7 @@ def targets_markdown(summary: dict, *, wall_s: float | None = None, machine: str
         "",
         f"seed {run['seed']}, {run['n_uavs']} UAV(s), objective {run['objective']}, targets "
         f"{lo:g}-{hi:g} m from the scenario's own, terrain: {'yes' if run['terrain'] else 'no'}"
-        + "".join(f", {k} = {v}" for k, v in run.get("config", {}).items())
-        + (f"; {machine}" if machine else "")
-        + (f"; wall time {wall_s:.1f} s" if wall_s is not None else ""),
+        + run_settings(run, machine, wall_s),
         "",
         "| " + " | ".join(head) + " |",
         "|" + "---|" * len(head),

@@ -205,3 +205,20 @@ def test_cli_bad_inputs_exit_2(tmp_path, args, message):
     res = CliRunner().invoke(cli, ["montecarlo", "--scenarios", "2", *args, "--out", str(out)])
     assert message in one_error_line(res)
     assert not out.exists()
+
+
+def test_a_map_without_room_for_the_targets_is_a_failed_row(monkeypatch):
+    from geotrack.experiments.montecarlo import targets as module
+
+    def no_room(scenario, n_targets, distance_m):
+        raise InputError(f"scenario: no room for {n_targets} targets outside the buildings")
+
+    monkeypatch.setattr(module, "scenario_targets", no_room)
+    spec = RunSpec(n_scenarios=2, n_targets=3, methods=("paper", "global"), config=SMALL)
+    table = run_targets_chunk(spec, [0, 1])
+    assert list(table.columns) == target_columns(3)
+    assert list(table["status"]) == ["failed"] * 4
+    assert table["error"].str.contains("no room for 3 targets").all()
+    summary = summarise_targets(table, spec)
+    assert [g["n_failed"] for g in summary["groups"]] == [2, 2]
+    assert summary["groups"][0]["gain_mean"]["n"] == 0

@@ -89,7 +89,7 @@ system-deps:
 # README_OUTPUTS: what the README's (and docs/') example commands write (tests/test_readme.py).
 README_OUTPUTS := city.glb city.glb.json demo-ardupilot demo-auto demo-plan demo-plan-again \
 	demo-report eval-berlin fleet.tif fleet.tif.png fleet.html mc-20 \
-	mc-1000 mc-ext mission.tif mission.tif.png mission.html my-evaluation \
+	mc-1000 mc-ext mc-k2 mc-k3 mission.tif mission.tif.png mission.html my-evaluation \
 	my-map.tif my-map.tif.png my-plan nyc nyc-again nyc-seed7 \
 	nyc.tif nyc.tif.png sim sim-roads sim-shapes sim-short sim-track sim-two \
 	sim.tif sim.tif.png visibility.tif visibility.tif.png visibility.html berlin \

@@ -196,11 +196,13 @@ def test_cli_runs_k_targets(cluster, tmp_path):
         (["--n-targets", "0"], "--n-targets must be an integer >= 1, got 0"),
         (["--n-targets", str(max_scenario_targets() + 1)], "holds at most 765 targets"),
         (["--objective", "min"], "--objective is the fleet's objective over several targets"),
+        (["--n-targets", "700"], "--n-targets 700 x n_ground 1000 samples in all"),  # memory
         (["--n-targets", "2", "--set", "shape=racetrack"], "several targets are planned on"),
         (["--n-targets", "two"], "--n-targets"),
     ],
 )
-def test_cli_bad_inputs_exit_2(tmp_path, args, message):
+def test_cli_bad_inputs_exit_2(tmp_path, monkeypatch, args, message):
+    monkeypatch.setenv("GEOTRACK_MEMORY_BUDGET", "4G")  # the default, whatever the environment
     out = tmp_path / "mc"
     res = CliRunner().invoke(cli, ["montecarlo", "--scenarios", "2", *args, "--out", str(out)])
     assert message in one_error_line(res)

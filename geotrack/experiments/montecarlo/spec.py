@@ -204,11 +204,17 @@ class RunSpec:
         try:
             base = PlanConfig(sensor=Sensor())  # a scenario's: scenarios.PAPER_SENSOR
             config = self.plan_config(base, method=method, los=los, n_uavs=self.n_uavs)
-            # several targets: plan_fleet's check, the union of every target's samples
-            check_resources(config.replace(n_ground=int(config.n_ground) * self.n_targets))
         except InputError as exc:
             named = ("n_uavs",) if "n_uavs" in exc.params else ()
             raise InputError(f"config: {exc}", params=("config", *named)) from None
+        k = self.n_targets
+        try:  # several targets: plan_fleet's check, the union of every target's samples
+            check_resources(config.replace(n_ground=int(config.n_ground) * k))
+        except InputError as exc:
+            named = ("n_uavs",) if "n_uavs" in exc.params else ()
+            many = ("n_targets",) if k > 1 else ()
+            what = f"n_targets {k} x n_ground {config.n_ground} samples in all: " if k > 1 else ""
+            raise InputError(f"config: {what}{exc}", params=("config", *named, *many)) from None
 
     def plan_config(self, base: PlanConfig, **fixed: object) -> PlanConfig:
         """``base`` with :attr:`config` applied (the sensor's fields to its sensor) and ``fixed``.

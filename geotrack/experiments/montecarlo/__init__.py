@@ -19,6 +19,8 @@ the paper's) and ``improvement.png`` / ``time.png``.
 Modules: :mod:`~geotrack.experiments.montecarlo.spec` (:class:`RunSpec`, columns, the
 paper's figures), :mod:`~geotrack.experiments.montecarlo.worker` (one Dask task),
 :mod:`~geotrack.experiments.montecarlo.summary` (``summary.json`` / ``.md``),
+:mod:`~geotrack.experiments.montecarlo.targets` (``RunSpec.n_targets > 1``: ``K``
+targets per scenario, the assignment planner against ``split``, its rows and summary),
 :mod:`~geotrack.experiments.montecarlo.plots` and
 :mod:`~geotrack.experiments.montecarlo.run` (:func:`run_montecarlo`: the batch runner
 :func:`geotrack.batch.runner.run_batch`, checkpoints validated when read by

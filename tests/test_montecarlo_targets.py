@@ -97,10 +97,11 @@ def open_ground():
 
 
 @pytest.mark.parametrize(
-    "apart_m, layout",
-    [(800.0, "{0}x1 {1}x1"), (50.0, "{0,1}x2")],  # far apart: one UAV each; 50 m: one orbit
+    "apart_m, layout, split_separated",
+    # far apart: one UAV each; 50 m: one orbit (split's two 150 m circles 50 m apart cross)
+    [(800.0, "{0}x1 {1}x1", True), (50.0, "{0,1}x2", False)],
 )
-def test_hand_solvable_scenarios(open_ground, apart_m, layout):
+def test_hand_solvable_scenarios(open_ground, apart_m, layout, split_separated):
     spec = RunSpec(n_scenarios=1, n_uavs=2, n_targets=2, methods=("paper", "global"),
                    config={"n_ground": 100, "n_theta": 24})  # fmt: skip
     centre = open_ground.target_xy
@@ -113,10 +114,12 @@ def test_hand_solvable_scenarios(open_ground, apart_m, layout):
         for col in ("planner_t0", "planner_t1", "split_t0", "split_t1", "planner_min"):
             assert r[col] == pytest.approx(1.0, abs=1e-12)
         assert r["gain_mean"] == pytest.approx(0.0, abs=1e-12)
+        assert r["split_separated"] is split_separated and r["split_feasible"] is True
     table = pd.DataFrame(rows).reindex(columns=target_columns(2))
     (paper, glob) = summarise_targets(table, spec)["groups"]
     assert paper["gain_mean"]["mean"] == pytest.approx(0.0, abs=1e-12)
     assert paper["layouts"] == {layout: 1} and paper["below_split_mean"] == 0
+    assert paper["split_unseparated"] == (0 if split_separated else 1)
 
 
 def test_k_target_rows_are_the_scenarios_targets(reference):

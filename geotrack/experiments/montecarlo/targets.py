@@ -31,6 +31,7 @@ from geotrack.experiments.montecarlo.summary import format_value, run_settings
 from geotrack.experiments.scenarios import Scenario, random_scenario, scenario_targets
 from geotrack.experiments.stats import CI_METHOD, paired_difference
 from geotrack.planner.fleet_result import FleetPlan, objective_value
+from geotrack.planner.separation import conflicts
 
 #: What the planner and split figures are, as ``summary.json`` and ``summary.md`` say.
 TARGETS_NOTE = (
@@ -50,7 +51,9 @@ def target_columns(n_targets: int) -> list[str]:
     ``gain_*``: planner - split; ``spread_m``: the farthest target from the
     first (m); ``layout``: the planner's groups (``{targets}xUAVs``);
     ``search``: exact or local; ``split_feasible``: every split orbit clears
-    the obstacles; ``plan_time_s``: :func:`~geotrack.planner.fleet.plan_fleet`'s
+    the obstacles; ``split_separated``: no two split orbits share airspace
+    (closer than the planner's separation: split is not separated, the
+    planner's groups are); ``plan_time_s``: :func:`~geotrack.planner.fleet.plan_fleet`'s
     time (s, split included).
 
     >>> target_columns(2)[9:13]
@@ -78,6 +81,7 @@ def target_columns(n_targets: int) -> list[str]:
         "search",
         "n_group_plans",
         "split_feasible",
+        "split_separated",
         "plan_time_s",
         "world_time_s",
     ]
@@ -177,6 +181,10 @@ def _fleet_row(fleet: FleetPlan) -> dict:
     row["search"] = str(fleet.search["method"])
     row["n_group_plans"] = int(fleet.search["group_plans"])
     row["split_feasible"] = all(g.feasible for g in fleet.split)
+    split = [g.orbit for g in fleet.split]
+    row["split_separated"] = not any(
+        conflicts(o, split[:i], fleet.separation_m) for i, o in enumerate(split)
+    )
     row["plan_time_s"] = float(fleet.timing_s["plan"])
     return row
 
@@ -199,7 +207,8 @@ def summarise_targets(table: pd.DataFrame, spec: RunSpec) -> dict:
         scenarios of the per-scenario mean and minimum over targets (planner,
         split; 0..1), the paired differences planner - split of both (mean,
         95 % CI, n, sd), the scenarios where the planner is below split (by
-        more than 1e-9), those with an infeasible split orbit, the layouts
+        more than 1e-9), those with an infeasible split orbit and those whose
+        split orbits share airspace (not flyable as such), the layouts
         chosen (count per layout) and the plan time mean / sd / min / max (s).
     """
     groups = []
@@ -217,6 +226,7 @@ def summarise_targets(table: pd.DataFrame, spec: RunSpec) -> dict:
                 entry[f"gain_{agg}"] = paired_difference(planner, split).to_dict()
                 entry[f"below_split_{agg}"] = int((planner < split - 1e-9).sum())
             entry["split_infeasible"] = int((~ok["split_feasible"].astype(bool)).sum())
+            entry["split_unseparated"] = int((~ok["split_separated"].astype(bool)).sum())
             entry["layouts"] = {str(k): int(v) for k, v in ok["layout"].value_counts().items()}
             entry["time_mean_s"] = float(t.mean()) if len(t) else math.nan
             entry["time_sd_s"] = float(t.std(ddof=1)) if len(t) > 1 else math.nan
@@ -255,6 +265,7 @@ def targets_markdown(summary: dict, *, wall_s: float | None = None, machine: str
         ("planner - split, minimum (95 % CI)", lambda g: ci(g["gain_min"])),
         ("scenarios below split (minimum)", lambda g: str(g["below_split_min"])),
         ("split with an infeasible orbit", lambda g: str(g["split_infeasible"])),
+        ("split with orbits closer than the separation", lambda g: str(g["split_unseparated"])),
         ("planning time, mean (s)", lambda g: format_value(g["time_mean_s"], ".3f")),
         ("planning time, max (s)", lambda g: format_value(g["time_max_s"], ".3f")),
     ]

@@ -184,13 +184,15 @@ def test_cli_runs_k_targets(cluster, tmp_path):
     res = CliRunner().invoke(
         cli,
         ["montecarlo", "--scenarios", "1", "--seed", "3", "--uavs", "2", "--n-targets", "2",
-         "--objective", "min", "--set", "n_ground=100", "--set", "n_theta=24", "--json",
+         "--objective", "min", "--set", "n_ground=100", "--set", "n_theta=24", "--json", "--html",
          "--scheduler", cluster.scheduler_address, "--out", str(out)],
     )  # fmt: skip
     assert res.exit_code == 0, res.output
     summary = json.loads(res.stdout)
     assert summary["run"]["n_targets"] == 2 and summary["run"]["objective"] == "min"
     assert pd.read_parquet(out / "scenarios.parquet")["objective"].tolist() == ["min"]
+    page = (out / "report.html").read_text(encoding="utf-8")  # the report reads the K-target set
+    assert "planner - split, mean (95 % CI)" in page and "improvement.png" in page
 
 
 @pytest.mark.parametrize(

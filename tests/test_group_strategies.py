@@ -139,7 +139,14 @@ def test_groups_whose_orbits_cross_fly_layers_apart(open_ground) -> None:
     assert horizontal.min() < LAYER_SPACING_M / 2
     distance = np.linalg.norm(run.uav_xyz[:, 0] - run.uav_xyz[:, 1], axis=-1)
     assert distance.min() >= LAYER_SPACING_M - tracking
-    assert run.closest_approach_m == pytest.approx(distance.min())
+    # the tracks linear between samples: brute force on 20 sub-samples of every step
+    fine = np.linspace(0.0, run.times_s[-1], 20 * (len(run.times_s) - 1) + 1)
+    dense = [
+        np.stack([np.interp(fine, run.times_s, run.uav_xyz[:, u, c]) for c in range(3)], -1)
+        for u in (0, 1)
+    ]
+    brute = np.linalg.norm(dense[0] - dense[1], axis=-1).min()
+    assert brute - 0.05 <= run.closest_approach_m <= min(brute, distance.min()) + 1e-9
     assert run.closest_horizontal_m == pytest.approx(horizontal.min())
     # before the descent ends they are far apart: the fleet starts on one orbit, 180 deg apart
     assert horizontal[~settled].min() > 2 * LAYER_SPACING_M

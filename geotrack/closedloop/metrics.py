@@ -8,6 +8,7 @@ import numpy as np
 
 from geotrack.closedloop.config import SimConfig
 from geotrack.closedloop.references import Reference
+from geotrack.closedloop.spacing import MIN_SEPARATION_M, closest_approach, time_below
 from geotrack.config import PlanConfig
 from geotrack.io.tracks import TargetTrack
 from geotrack.orbit import Orbit
@@ -98,7 +99,11 @@ class StrategyRun:
             UAV), ``replan_time_s`` (mean wall time per replan, s),
             ``replan_time_p50_s``, ``replan_time_p95_s``, ``replan_time_max_s``,
             ``n_replans``, ``replan_failures``, ``mean_range_m`` (mean UAV-target
-            distance, m).
+            distance, m), ``closest_approach_m`` (the smallest 3-D distance between two
+            UAVs, m, the logged tracks linear between samples; None with one UAV),
+            ``closest_approach_t_s`` (when, s), ``time_below_separation_s`` (s with two
+            UAVs closer than ``min_separation_m``,
+            :data:`~geotrack.closedloop.spacing.MIN_SEPARATION_M`).
         """
         losses = loss_durations(self.seen_any, dt_s)
         again = reacquire_times(self.seen_any, dt_s)
@@ -122,7 +127,42 @@ class StrategyRun:
             "mean_range_m": float(
                 np.linalg.norm(self.uav_xyz - self.target_xyz[:, None, :], axis=2).mean()
             ),
+            **separation_metrics(self.times_s, self.uav_xyz),
         }
+
+
+def separation_metrics(times_s: np.ndarray, uav_xyz: np.ndarray) -> dict:
+    """How close the fleet's UAVs came (:mod:`~geotrack.closedloop.spacing`), JSON-ready.
+
+    Parameters
+    ----------
+    times_s : ndarray (m,)
+        Sample times (s).
+    uav_xyz : ndarray (m, n, 3)
+        Logged positions (m).
+
+    Returns
+    -------
+    dict
+        ``closest_approach_m`` (m; None with one UAV), ``closest_approach_t_s`` (s; None
+        with one UAV), ``time_below_separation_s`` (s), ``min_separation_m`` (m).
+
+    Examples
+    --------
+    >>> t = np.array([0.0, 1.0])
+    >>> xyz = np.array([[[0.0, 0, 100], [30.0, 5, 100]], [[30.0, 0, 100], [0.0, 5, 100]]])
+    >>> m = separation_metrics(t, xyz)
+    >>> m["closest_approach_m"], m["closest_approach_t_s"], round(m["time_below_separation_s"], 4)
+    (5.0, 0.5, 0.6455)
+    """
+    near = closest_approach(times_s, uav_xyz)
+    two = bool(near.uavs)
+    return {
+        "closest_approach_m": near.distance_m if two else None,
+        "closest_approach_t_s": near.time_s if two else None,
+        "time_below_separation_s": time_below(times_s, uav_xyz),
+        "min_separation_m": MIN_SEPARATION_M,
+    }
 
 
 @dataclass

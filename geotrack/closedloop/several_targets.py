@@ -71,6 +71,7 @@ from geotrack.closedloop.loop import (
 from geotrack.closedloop.loop import target_xyz as track_xyz
 from geotrack.closedloop.metrics import loss_durations
 from geotrack.closedloop.observation import TargetEstimate, motion_samples
+from geotrack.closedloop.spacing import closest_approach, time_below
 from geotrack.closedloop.strategies import REGISTRY
 from geotrack.closedloop.strategies.planner_orbits import centred_orbit
 from geotrack.closedloop.target_layout import LayoutRule
@@ -165,17 +166,20 @@ class TargetsRun:
 
     @property
     def closest_approach_m(self) -> float:
-        """Smallest distance (m) between two UAVs over the mission (inf with one UAV).
+        """Smallest distance (m) between two UAVs over the mission (inf with one UAV), the
+        tracks linear between samples (:func:`~geotrack.closedloop.spacing.closest_approach`).
 
-        Groups are kept apart vertically (:mod:`~geotrack.closedloop.layers`), not
-        laterally, so this says how close the fleet came in 3-D (the planner's lateral
-        rule is 50 m); :attr:`closest_horizontal_m` how close their tracks came.
+        Groups are kept apart vertically (:mod:`~geotrack.closedloop.layers`), the UAVs of
+        a group by their strategy (:mod:`~geotrack.closedloop.spacing`), so this says how
+        close the fleet came in 3-D; :attr:`closest_horizontal_m` how close their tracks came.
         """
-        n = self.uav_xyz.shape[1]
-        if n < 2:
-            return float("inf")
-        i, j = np.triu_indices(n, 1)
-        return float(np.linalg.norm(self.uav_xyz[:, i] - self.uav_xyz[:, j], axis=-1).min())
+        return closest_approach(self.times_s, self.uav_xyz).distance_m
+
+    @property
+    def time_below_separation_s(self) -> float:
+        """Time (s) two UAVs were closer than
+        :data:`~geotrack.closedloop.spacing.MIN_SEPARATION_M` (:func:`~geotrack.closedloop.spacing.time_below`)."""
+        return time_below(self.times_s, self.uav_xyz)
 
     @property
     def closest_horizontal_m(self) -> float:
@@ -214,6 +218,7 @@ class TargetsRun:
             "reassignments": self.reassignments,
             "closest_approach_m": self.closest_approach_m,
             "closest_horizontal_m": self.closest_horizontal_m,
+            "time_below_separation_s": self.time_below_separation_s,
             "replan_failures": self.replan_failures,
             "plan_time_s": float(self.plan_time_s.mean()),
         }

@@ -227,6 +227,7 @@ class TargetsSimulation:
             "regroupings": run.reassignments,
             "regroupings_per_min": run.reassignments / minutes,
             "closest_approach_m": run.closest_approach_m,
+            "time_below_separation_s": run.time_below_separation_s,
             "replan_failures": run.replan_failures,
             "replan_time_s": float(run.plan_time_s.mean()),
             "assignment": [

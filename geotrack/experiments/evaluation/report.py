@@ -51,6 +51,7 @@ MEAN_METRICS = (
     "mean_range_m",
     "distance_flown_m",
     "replan_failures",
+    "time_below_separation_s",
 )
 #: File names of the results.
 FILES = {
@@ -82,7 +83,8 @@ def summarise(table: pd.DataFrame, spec: EvaluationSpec) -> dict:
         that failed: run, strategy, error), ``strategies`` (per strategy:
         ``reference``, ``fraction_seen`` (mean, CI, sd, n), ``vs_centred``
         (paired difference and CI; absent for ``centred``), the means of
-        :data:`MEAN_METRICS`, ``replan_time_s`` (mean, p50, p95, max over
+        :data:`MEAN_METRICS`, ``closest_approach_m`` (the smallest over the runs of the
+        closest two UAVs came, m; None with one UAV), ``replan_time_s`` (mean, p50, p95, max over
         every replan), ``gap_closed`` (per flyable strategy other than centred and
         per reference flown: the share of the centred -> reference gap in mean
         fraction seen that the strategy closes, :func:`gap_shares`),
@@ -103,6 +105,8 @@ def summarise(table: pd.DataFrame, spec: EvaluationSpec) -> dict:
             entry["vs_centred"] = d.to_dict()
         for col in MEAN_METRICS:
             entry[col] = float(g[col].mean()) if len(g) else None
+        closest = pd.to_numeric(g["closest_approach_m"], errors="coerce").dropna()
+        entry["closest_approach_m"] = float(closest.min()) if len(closest) else None
         times = np.concatenate([np.zeros(0), *(np.asarray(t, float) for t in g["replan_times_s"])])
         entry["replan_time_s"] = {
             k: (float(f(times)) if len(times) else None)
@@ -262,8 +266,8 @@ def summary_markdown(metrics: dict) -> str:
         "",
         f"| strategy | fraction of time seen ({level} % CI) | paired difference vs centred "
         f"({level} % CI) | longest loss (s) | losses > 30 s | re-acquire mean / worst (s) "
-        "| mean range (m) | replan p50 / p95 (ms) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| mean range (m) | closest UAVs (m) | below separation (s) | replan p50 / p95 (ms) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, s in metrics["strategies"].items():
         label = f"{name} (upper reference, not flyable)" if s["reference"] else name
@@ -274,7 +278,8 @@ def summary_markdown(metrics: dict) -> str:
             f"| {label} | {ci(s['fraction_seen'])} | {ci(s.get('vs_centred'), signed=True)} "
             f"| {num(s['longest_loss_s'], '.1f')} | {num(s['n_losses_over_30s'], '.2f')} "
             f"| {num(s['reacquire_mean_s'], '.1f')} / {num(s['reacquire_worst_s'], '.1f')} "
-            f"| {num(s['mean_range_m'], '.0f')} | {p50} / {p95} |"
+            f"| {num(s['mean_range_m'], '.0f')} | {num(s.get('closest_approach_m'), '.1f')} "
+            f"| {num(s.get('time_below_separation_s'), '.1f')} | {p50} / {p95} |"
         )
     lines += ["", f"Intervals: {metrics['ci_method']}, {level} %."]
     for name, shares in metrics.get("gap_closed", {}).items():

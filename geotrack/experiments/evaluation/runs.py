@@ -120,6 +120,8 @@ def _run_row(run: StrategyRun, dt_s: float) -> dict:
         "mean_range_m": m["mean_range_m"],
         "distance_flown_m": float(np.sum(m["distance_flown_m"])),
         "min_clearance_m": float(np.min(m["min_clearance_m"])),
+        "closest_approach_m": m["closest_approach_m"],
+        "time_below_separation_s": m["time_below_separation_s"],
         "n_replans": m["n_replans"],
         "replan_failures": m["replan_failures"],
         "replan_time_mean_s": m["replan_time_s"],

@@ -53,6 +53,8 @@ COLUMNS = [
     "mean_range_m",
     "distance_flown_m",
     "min_clearance_m",
+    "closest_approach_m",
+    "time_below_separation_s",
     "n_replans",
     "replan_failures",
     "replan_time_mean_s",

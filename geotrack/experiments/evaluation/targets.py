@@ -95,6 +95,7 @@ TARGET_COLUMNS = [
     "regroupings",
     "regroupings_per_min",
     "closest_approach_m",
+    "time_below_separation_s",
     "replan_failures",
     "replan_time_mean_s",
 ]
@@ -234,6 +235,7 @@ def fly_target_runs(world: World, spec: TargetsEvaluationSpec, runs: Sequence[in
                     "regroupings": run.reassignments,
                     "regroupings_per_min": run.reassignments / (sim.duration_s / 60.0),
                     "closest_approach_m": run.closest_approach_m,
+                    "time_below_separation_s": run.time_below_separation_s,
                     "replan_failures": run.replan_failures,
                     "replan_time_mean_s": float(run.plan_time_s.mean()),
                 }
@@ -278,6 +280,9 @@ def summarise_targets(table: pd.DataFrame, spec: TargetsEvaluationSpec) -> dict:
             ).tolist()
         entry["regroupings_per_min"] = float(g["regroupings_per_min"].mean()) if len(g) else None
         entry["closest_approach_m_min"] = float(g["closest_approach_m"].min()) if len(g) else None
+        entry["time_below_separation_s_mean"] = (
+            float(g["time_below_separation_s"].mean()) if len(g) else None
+        )
         doc["strategies"][name] = entry
     doc["evaluation"] = spec.to_dict()
     return cast("dict", jsonable(doc))
@@ -292,8 +297,8 @@ def targets_summary_markdown(metrics: dict) -> str:
         f"{metrics['n_runs']} runs complete",
         "",
         "| strategy | mean seen | vs split (95 % CI) | min seen | vs split (95 % CI) | "
-        "all seen | regroupings/min |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        "all seen | regroupings/min | closest (m) | below separation (s) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
 
     def vs(d: dict | None) -> str:
@@ -306,13 +311,17 @@ def targets_summary_markdown(metrics: dict) -> str:
     def mean(d: dict) -> str:
         return "-" if d.get("mean") is None else f"{d['mean']:.3f}"
 
+    def num(v: float | None, fmt: str) -> str:
+        return "-" if v is None or not np.isfinite(v) else format(v, fmt)
+
     for name, e in metrics["strategies"].items():
         label = f"{name} (reference)" if e["reference"] else name
         rpm = e["regroupings_per_min"]
         lines.append(
             f"| {label} | {mean(e['mean'])} | {vs(e.get('mean_vs_split'))} | {mean(e['min'])} | "
             f"{vs(e.get('min_vs_split'))} | {mean(e['all_seen'])} | "
-            f"{'-' if rpm is None else f'{rpm:.2f}'} |"
+            f"{'-' if rpm is None else f'{rpm:.2f}'} | {num(e.get('closest_approach_m_min'), '.1f')} | "
+            f"{num(e.get('time_below_separation_s_mean'), '.1f')} |"
         )
     lines += ["", f"Confidence intervals: {metrics['ci_method']}."]
     return "\n".join(lines) + "\n"

@@ -178,7 +178,7 @@ class TargetsRun:
     @property
     def time_below_separation_s(self) -> float:
         """Time (s) two UAVs were closer than
-        :data:`~geotrack.closedloop.spacing.MIN_SEPARATION_M` (:func:`~geotrack.closedloop.spacing.time_below`)."""
+        :data:`~geotrack.closedloop.spacing.MIN_SEPARATION_M` (:func:`.spacing.time_below`)."""
         return time_below(self.times_s, self.uav_xyz)
 
     @property

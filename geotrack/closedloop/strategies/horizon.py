@@ -26,8 +26,11 @@ Candidates (:meth:`Horizon.candidates`):
 Candidates whose first orbit the planner would refuse
 (:meth:`geotrack.planner.problem.OrbitProblem.feasible`: clearance, DEM,
 no-fly zones) are
-dropped. Near-ties (within ``HorizonConfig.tie_s`` of the best score) go to
-the candidate whose UAVs stay nearest the target (mean predicted range): on
+dropped. A candidate whose rollout brings two UAVs within
+:data:`~geotrack.closedloop.spacing.PLANNED_SEPARATION_M` of each other loses,
+per step, more than any candidate can be seen (:meth:`Horizon.score`,
+:mod:`~geotrack.closedloop.spacing`). Near-ties (within ``HorizonConfig.tie_s``
+of the best score) go to the candidate whose UAVs stay nearest the target (mean predicted range): on
 open maps, where every candidate sees the target, this keeps the fleet close
 to a fast target. Hysteresis: the policy chosen at the previous replan (at the
 start: ``stay``) is kept unless the best scores more than
@@ -56,6 +59,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from geotrack.closedloop.flight import rollout
+from geotrack.closedloop.spacing import fleet_conflicts
 from geotrack.closedloop.strategies.planner_orbits import centred_orbit
 from geotrack.closedloop.strategies.visibility_volume import radius_bounds
 from geotrack.io.roads import RoadNetwork
@@ -427,6 +431,13 @@ class Horizon:
             ``dt * sum_t sum_s w[t, s] * [some UAV sees particle s at t]`` (s).
         range_m : ndarray (M,)
             Mean UAV-to-particle distance (m), weighted alike.
+
+        Notes
+        -----
+        Separation (:mod:`~geotrack.closedloop.spacing`): ``seen_s`` is lowered, for every
+        step at which two UAVs of the candidate's rollout come within
+        :data:`~geotrack.closedloop.spacing.PLANNED_SEPARATION_M`, by more than any candidate
+        can be seen (the horizon plus 1 s).
         """
         uav = rollout(
             now.state,
@@ -446,8 +457,10 @@ class Horizon:
         p = seen_probability(self.world, uav, tgt, cfg.sensor, cfg.unknown)  # (M, T, n, S)
         vis = 1.0 - np.prod(1.0 - p, axis=2)  # some UAV sees it, (M, T, S)
         dist = np.linalg.norm(uav - tgt, axis=-1).mean(axis=2)  # (M, T, S)
+        start = np.broadcast_to(now.state.xyz, (len(uav), 1, *now.state.xyz.shape))
+        crowded = fleet_conflicts(np.concatenate([start, uav[:, :, :, 0]], axis=1))
         return (
-            np.einsum("mts,ts->m", vis, w) * self.dt_s,
+            np.einsum("mts,ts->m", vis, w) * self.dt_s - (uav.shape[1] * self.dt_s + 1.0) * crowded,
             np.einsum("mts,ts->m", dist, w) / max(float(w.sum()), 1e-12),
         )
 

@@ -34,6 +34,11 @@ track flown, with the one seen rule.
   *lower bound* of the omniscient fleet optimum over the lattice (a joint
   programme could only do better), itself, discretisation aside, a lower
   bound of the optimum over all flyable paths.
+- Separation (:mod:`~geotrack.closedloop.spacing`): for UAV ``i`` the cells within
+  :data:`~geotrack.closedloop.spacing.PLANNED_SEPARATION_M` plus half a cell's diagonal
+  of an earlier UAV's path at lattice time ``k`` cost at ``k`` as much as a cell that is
+  not free (:meth:`OraclePath._kept_apart`), so no path comes that close to an earlier
+  one when another can help it.
 - The path of a UAV runs through its nodes' cell centres; between nodes it
   follows the exact arc of the primitive, corrected linearly onto the next
   node, sampled every ``dt``.
@@ -62,6 +67,7 @@ from geotrack.closedloop.lattice import (
     primitives,
 )
 from geotrack.closedloop.references import FlightPath
+from geotrack.closedloop.spacing import PLANNED_SEPARATION_M, near_cells
 from geotrack.closedloop.strategies.planner_orbits import centred_orbit
 from geotrack.errors import InputError
 from geotrack.limits import check_memory, format_bytes, memory_budget
@@ -195,7 +201,8 @@ class OraclePath:
         for u in range(len(state.heading_rad)):
             ij = np.rint((state.xyz[u, :2] - origin) / cell).astype(np.int64)
             h0 = int(np.rint(state.heading_rad[u] / (2 * np.pi / lat.n_headings))) % lat.n_headings
-            best = best_path(reward, weight, wi, wj, free, prims, (int(ij[0]), int(ij[1]), h0))
+            own = self._kept_apart(reward, weight, xyz[:, :u, :2], origin, wi, wj, cell)
+            best = best_path(own, weight, wi, wj, free, prims, (int(ij[0]), int(ij[1]), h0))
             seen = self._seen_along(best, prims, reward, wi, wj)
             missed *= 1.0 - seen
             weight = (missed + SEEN_AGAIN_WEIGHT).astype(np.float32)
@@ -203,6 +210,37 @@ class OraclePath:
         xyz[..., 2] = altitude
         self.expected_fraction = float(np.mean(1.0 - missed))
         return FlightPath(times, xyz)
+
+    @staticmethod
+    def _kept_apart(
+        reward: np.ndarray,
+        weight: np.ndarray,
+        earlier_xy: np.ndarray,
+        origin: np.ndarray,
+        wi: np.ndarray,
+        wj: np.ndarray,
+        cell: float,
+    ) -> np.ndarray:
+        """``reward`` (K, W, W) with the cells too close to the earlier UAVs' paths
+        ``earlier_xy`` (K, u, 2) at each time set to cost ``K + 1`` once weighted (as a
+        cell that is not free, :func:`~geotrack.closedloop.lattice.best_path`); ``reward``
+        itself when ``u = 0``."""
+        if earlier_xy.shape[1] == 0:
+            return reward
+        out = reward.copy()
+        w = reward.shape[1]
+        radius = PLANNED_SEPARATION_M + cell / math.sqrt(2.0)
+        idx = cell * np.arange(w)
+        chunk = max(1, CHUNK_PAIRS // (w * w))
+        for k0 in range(0, len(reward), chunk):
+            ks = np.arange(k0, min(k0 + chunk, len(reward)))
+            centres = np.empty((len(ks), w, w, 2))
+            centres[..., 0] = (origin[0] + cell * wi[ks])[:, None, None] + idx[:, None]
+            centres[..., 1] = (origin[1] + cell * wj[ks])[:, None, None] + idx[None, :]
+            near = near_cells(centres, earlier_xy[ks], radius)
+            cost = (-(len(reward) + 1) / np.maximum(weight[ks], 1e-30)).astype(np.float32)
+            out[ks] = np.where(near, cost[:, None, None], out[ks])
+        return out
 
     def _check_memory(self, n_steps: int, w: int, s: int) -> None:
         """Refuse a lattice whose programme exceeds the memory budget, before any work."""

@@ -53,6 +53,10 @@ turns at most at ``v / r_min``, :func:`geotrack.closedloop.flight.follow`).
   replan, else its previous path continued), plus
   :data:`~geotrack.closedloop.config.SEEN_AGAIN_WEIGHT` (a tie-break: a UAV that
   can add nothing keeps the target in view).
+- **Separation** (:mod:`~geotrack.closedloop.spacing`): a step of a UAV's candidate path
+  within :data:`~geotrack.closedloop.spacing.PLANNED_SEPARATION_M` of an earlier UAV's new
+  path at the same time costs as much as a blocked sample, in the beam search and in the
+  final choice.
 
 The chosen paths are returned as one :class:`~geotrack.closedloop.references.FlightPath`
 (positions every loop ``dt`` at the altitude of the ``centred`` orbit rounded
@@ -76,6 +80,7 @@ from geotrack.closedloop.config import SEEN_AGAIN_WEIGHT
 from geotrack.closedloop.flight import rollout
 from geotrack.closedloop.lattice import arc_offsets
 from geotrack.closedloop.references import FlightPath
+from geotrack.closedloop.spacing import conflicts
 from geotrack.closedloop.strategies.horizon import Horizon, HorizonConfig
 from geotrack.closedloop.strategies.planner_orbits import centred_orbit
 from geotrack.closedloop.strategies.visibility_volume import radius_bounds
@@ -402,11 +407,22 @@ class Pursuit:
         ) * self.dt_s  # fmt: skip
 
     # ------------------------------------------------------------------ search
+    def _crowded(self, start_xy: np.ndarray, pos: np.ndarray, ahead: np.ndarray) -> np.ndarray:
+        """Steps (M,) of positions ``pos`` (M, n, 2) after ``start_xy`` (M, 2) too close to
+        the earlier UAVs' new paths ``ahead`` (n + 1, k, 2) (:func:`.spacing.conflicts`)."""
+        return conflicts(np.concatenate([start_xy[:, None], pos], axis=1), ahead)
+
     def _beam(
-        self, xy0: np.ndarray, psi0: float, altitude: float, sight: _Sight, weight: np.ndarray
+        self,
+        xy0: np.ndarray,
+        psi0: float,
+        altitude: float,
+        sight: _Sight,
+        weight: np.ndarray,
+        ahead: np.ndarray,
     ) -> _Plan:
         """The beam search's best plan of one UAV from ``xy0``, ``psi0``; ``weight`` (T, S):
-        the particles' weights for it."""
+        the particles' weights for it; ``ahead`` (T + 1, k, 2): the earlier UAVs' new paths."""
         c, ac = self.config, self.sim.aircraft
         frac = np.asarray(c.turn_fractions)
         f, v = (g.ravel() for g in np.meshgrid(frac, self.speeds, indexing="ij"))
@@ -421,6 +437,7 @@ class Pursuit:
             pos = self._positions(xy[parent], psi[parent], turn, speed, n)  # (M, n, 2)
             gain = self._score(pos, k, sight, weight)
             score_c = score[parent] + gain - self.penalty * self._blocked(pos, altitude)
+            score_c -= self.penalty * self._crowded(xy[parent], pos, ahead[k : k + n + 1])
             end_xy, end_psi = pos[:, -1], psi[parent] + turn * n * self.dt_s
             rank = score_c + self._terminal(end_xy, end_psi, sight, weight)
             chosen = self._diverse_best(rank, end_xy, end_psi)
@@ -447,9 +464,14 @@ class Pursuit:
         altitude: float,
         sight: _Sight,
         weight: np.ndarray,
+        start_xy: np.ndarray,
+        ahead: np.ndarray,
     ) -> np.ndarray:
-        """Score plus terminal value (M,) of whole paths (M, T, 2) ending at ``psi_end`` (M,)."""
+        """Score plus terminal value (M,) of whole paths (M, T, 2) from ``start_xy`` (2,) ending
+        at ``psi_end`` (M,); ``ahead`` (T + 1, k, 2): the earlier UAVs' new paths."""
         score = self._score(paths, 0, sight, weight) - self.penalty * self._blocked(paths, altitude)
+        start = np.broadcast_to(np.asarray(start_xy, float), (len(paths), 2))
+        score = score - self.penalty * self._crowded(start, paths, ahead)
         return score + self._terminal(paths[:, -1], psi_end, sight, weight)
 
     def _orbits(self, now: Situation, altitude: float, sight: _Sight) -> tuple[list, np.ndarray]:
@@ -517,14 +539,21 @@ class Pursuit:
                 if j != i and p is not None:
                     others = others * (1.0 - p)
             weight = sight.weights * (others + SEEN_AGAIN_WEIGHT)
-            plans = [self._beam(xy0[i], float(psi0[i]), altitude, sight, weight)]
+            ahead = np.zeros((self.n_steps + 1, 0, 2))  # the earlier UAVs' new paths, kept apart
+            if i:
+                ahead = np.concatenate([xy0[None, :i], np.stack(chosen[:i], axis=1)])
+            plans = [self._beam(xy0[i], float(psi0[i]), altitude, sight, weight, ahead)]
             if kept is not None:
                 plans.append(kept[i])
             paths = [self._fly(xy0[i], float(psi0[i]), p) for p in plans]
             ends = [float(psi0[i]) + float(p.turn.sum()) * self.dt_s for p in plans]
             totals = np.concatenate([
-                self._totals(np.stack(paths), np.asarray(ends), altitude, sight, weight),
-                self._totals(orbit_tracks[:, :, i], orbit_psi[:, i], altitude, sight, weight),
+                self._totals(
+                    np.stack(paths), np.asarray(ends), altitude, sight, weight, xy0[i], ahead
+                ),
+                self._totals(
+                    orbit_tracks[:, :, i], orbit_psi[:, i], altitude, sight, weight, xy0[i], ahead
+                ),
             ])  # fmt: skip
             tags = [("path", p) for p in plans] + [("orbit", key) for key in orbit_keys]
             best = int(np.argmax(totals))

@@ -320,7 +320,8 @@ def targets_summary_markdown(metrics: dict) -> str:
         lines.append(
             f"| {label} | {mean(e['mean'])} | {vs(e.get('mean_vs_split'))} | {mean(e['min'])} | "
             f"{vs(e.get('min_vs_split'))} | {mean(e['all_seen'])} | "
-            f"{'-' if rpm is None else f'{rpm:.2f}'} | {num(e.get('closest_approach_m_min'), '.1f')} | "
+            f"{'-' if rpm is None else f'{rpm:.2f}'} | "
+            f"{num(e.get('closest_approach_m_min'), '.1f')} | "
             f"{num(e.get('time_below_separation_s_mean'), '.1f')} |"
         )
     lines += ["", f"Confidence intervals: {metrics['ci_method']}."]

@@ -27,6 +27,7 @@ import shapely
 from hypothesis import settings
 from rasterio.transform import Affine
 
+from geotrack.closedloop.flight import FixedWing
 from geotrack.io.geotiff import write_geotiff
 from geotrack.maps.raster import MapGrid, SeenOptions
 from geotrack.maps.steps import MapSteps
@@ -124,6 +125,26 @@ def in_range_by_numpy(uav: np.ndarray, targets: np.ndarray, r2: float) -> np.nda
     dx, dy, dz = (np.asarray(uav, float) - targets).T
     ok = dz >= 0.0
     return ok if r2 < 0 else ok & (dx * dx + dy * dy + dz * dz <= r2)
+
+
+def assert_flyable(
+    uav_xyz: np.ndarray, aircraft: FixedWing, dt_s: float, wind_xy: Sequence[float] = (0.0, 0.0)
+) -> float:
+    """Assert that logged tracks (m, n, 3), one exact arc per ``dt_s`` step (``substeps=1``),
+    keep the aircraft's limits: speed, climb and turn radius recomputed from the positions
+    alone, in the air mass (the wind taken out). Returns the tightest turn radius (m)."""
+    ac = aircraft
+    air = np.diff(uav_xyz, axis=0) - np.array([*wind_xy, 0.0]) * dt_s
+    horiz = np.linalg.norm(air[..., :2], axis=2)
+    assert (horiz / dt_s).max() <= ac.v_max + 1e-9
+    x = ac.v_max * dt_s / (2 * ac.min_turn_radius_m)
+    assert (horiz / dt_s).min() >= ac.v_min * np.sin(x) / x - 1e-9
+    assert (np.abs(air[..., 2]) / dt_s).max() <= ac.climb_rate_mps + 1e-9
+    heading = np.arctan2(air[..., 1], air[..., 0])
+    turn = np.abs((np.diff(heading, axis=0) + np.pi) % (2 * np.pi) - np.pi)
+    radius = 0.5 * (horiz[1:] + horiz[:-1]) / np.maximum(turn, 1e-12)
+    assert radius.min() >= ac.min_turn_radius_m * (1 - 1e-3)
+    return float(radius.min())
 
 
 def box_world(
@@ -280,11 +301,11 @@ def one_error_line(result: object, code: int = 2) -> str:
     Asserts the exit status ``code``, exactly one line on stderr, that it is an
     error line and that no traceback was printed.
     """
-    assert result.exit_code == code, result.output  # type: ignore[attr-defined]
-    lines = result.stderr.splitlines()  # type: ignore[attr-defined]
-    assert len(lines) == 1, result.stderr  # type: ignore[attr-defined]
+    assert result.exit_code == code, result.output
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1, result.stderr
     assert lines[0].startswith("geotrack: error: "), lines[0]
-    assert "Traceback" not in result.output  # type: ignore[attr-defined]
+    assert "Traceback" not in result.output
     return lines[0]
 
 

@@ -7,7 +7,7 @@ import json
 import geopandas as gpd
 import numpy as np
 import pytest
-from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, box_polygons
+from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, assert_flyable, box_polygons
 
 from geotrack.closedloop import SimConfig, TargetTrack, simulate, write_outputs
 from geotrack.closedloop.flight import FixedWing, FlightState, follow, planned_velocity
@@ -280,18 +280,9 @@ def test_pursuit_never_violates_the_kinematic_limits(pursuit_mission):
     """One exact arc per logged step (substeps=1): speed, climb and turn radius recomputed
     from the logged positions alone, in the air mass (the wind taken out)."""
     _, sim = pursuit_mission
-    run, ac, dt = sim.runs["pursuit"], sim.sim_config.aircraft, 0.25
-    air = np.diff(run.uav_xyz, axis=0) - np.array([2.0, -1.0, 0.0]) * dt
-    horiz = np.linalg.norm(air[..., :2], axis=2)
-    assert (horiz / dt).max() <= ac.v_max + 1e-9
-    x = ac.v_max * dt / (2 * ac.min_turn_radius_m)
-    assert (horiz / dt).min() >= ac.v_min * np.sin(x) / x - 1e-9
-    assert (np.abs(air[..., 2]) / dt).max() <= ac.climb_rate_mps + 1e-9
-    heading = np.arctan2(air[..., 1], air[..., 0])
-    radius = 0.5 * (horiz[1:] + horiz[:-1]) / np.maximum(np.abs(_wrap(np.diff(heading, axis=0))),
-                                                        1e-12)  # fmt: skip
-    assert radius.min() >= ac.min_turn_radius_m * (1 - 1e-3)
-    assert radius.min() <= 1.5 * ac.min_turn_radius_m  # it does turn hard
+    run = sim.runs["pursuit"]
+    radius = assert_flyable(run.uav_xyz, sim.sim_config.aircraft, 0.25, (2.0, -1.0))
+    assert radius <= 1.5 * sim.sim_config.aircraft.min_turn_radius_m  # it does turn hard
 
 
 def test_pursuit_flies_its_planned_paths(pursuit_mission):

@@ -251,7 +251,9 @@ def test_several_targets_uavs_of_one_group_kept_apart(open_ground, strategy):
     """Two targets 10 m apart that split after 20 s: both UAVs in one group first (one
     target's strategy flies them), one each after. The UAVs of one group (at every sample,
     from the logged groups) keep the separation within the tracking tolerance, and so does
-    the fleet (the groups on their layers); the summary says so too."""
+    the fleet (the groups on their layers); the summary says so too. (This case keeps the
+    separation without the rule as well: the rule's effect is shown on one fleet above; a
+    group flies the same strategy object on its own UAVs.)"""
     apart = [
         TargetTrack(np.array([0.0, 20.0, 60.0, 1000.0]), ORIGIN + np.array(p, float))
         for p in ([[-5, 0], [-5, 0], [-325, 0], [-325, 0]], [[5, 0], [5, 0], [325, 0], [325, 0]])

@@ -94,12 +94,17 @@ def segment_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     >>> segment_distances(a, b).round(6).tolist()
     [10.0]
     """
-    r = np.asarray(a, float) - np.asarray(b, float)
+    return _closest_in_steps(np.asarray(a, float) - np.asarray(b, float))[1]
+
+
+def _closest_in_steps(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For a relative position ``r`` (..., L, d) linear over each step: where in each step
+    (fraction 0..1) it is shortest, and its length then (m), both (..., L - 1)."""
     r0, dr = r[..., :-1, :], np.diff(r, axis=-2)
     dd = (dr * dr).sum(axis=-1)
     s = np.divide(-(r0 * dr).sum(axis=-1), dd, out=np.zeros_like(dd), where=dd > 0)
-    closest = r0 + np.clip(s, 0.0, 1.0)[..., None] * dr
-    return np.asarray(np.linalg.norm(closest, axis=-1))
+    s = np.clip(s, 0.0, 1.0)
+    return s, np.asarray(np.linalg.norm(r0 + s[..., None] * dr, axis=-1))
 
 
 def pair_distances(xyz: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -156,13 +161,11 @@ def closest_approach(times_s: np.ndarray, xyz: np.ndarray) -> Approach:
         d = np.linalg.norm(a - b, axis=-1)[:, 0]
         p = int(np.argmin(d))
         return Approach(float(d[p]), float(np.asarray(times_s)[0]), (int(i[p]), int(j[p])))
-    seg = segment_distances(a, b)  # (P, m - 1)
-    p, k = np.unravel_index(int(np.argmin(seg)), seg.shape)
-    r0, dr = a[p, k] - b[p, k], (a[p, k + 1] - b[p, k + 1]) - (a[p, k] - b[p, k])
-    dd = float(dr @ dr)
-    s = 0.0 if dd == 0 else float(np.clip(-(r0 @ dr) / dd, 0.0, 1.0))
+    where, seg = _closest_in_steps(a - b)  # (P, m - 1)
+    p, k = (int(x) for x in np.unravel_index(int(np.argmin(seg)), seg.shape))
     t = np.asarray(times_s, float)
-    return Approach(float(seg[p, k]), float(t[k] + s * (t[k + 1] - t[k])), (int(i[p]), int(j[p])))
+    at = t[k] + float(where[p, k]) * (t[k + 1] - t[k])
+    return Approach(float(seg[p, k]), float(at), (int(i[p]), int(j[p])))
 
 
 def time_below(times_s: np.ndarray, xyz: np.ndarray, min_m: float = MIN_SEPARATION_M) -> float:

@@ -17,10 +17,11 @@ regrouping moves only the UAVs that must move), ties to the larger group
 higher. A layer change is flown by the loop's flight model, the climb rate
 clipped to ``aircraft.climb_rate_mps``.
 
-Within a group nothing changes: UAVs on one orbit keep their phase
-separation, but the UAVs of a group flying paths (``pursuit``, ``oracle-path``)
-share one altitude and nothing keeps them apart (``pursuit``'s came within
-0.4 m in NYC, benchmarks/README.md).
+Within a group the group's strategy keeps its UAVs apart
+(:mod:`~geotrack.closedloop.spacing`, whose minimum separation is
+:data:`LAYER_SPACING_M`): UAVs on one orbit keep their phase separation; the
+UAVs of a group flying paths (``pursuit``, ``oracle-path``) share one altitude
+and are planned clear of each other.
 """
 
 from __future__ import annotations

@@ -271,3 +271,21 @@ def test_several_targets_uavs_of_one_group_kept_apart(open_ground, strategy):
     assert dense_closest(run.times_s, run.uav_xyz) >= floor
     assert run.summary()["closest_approach_m"] >= floor
     assert run.summary()["time_below_separation_s"] == 0.0
+
+
+@pytest.mark.parametrize("strategy", ["centred", "paper", "global", "visibility-volume"])
+def test_orbit_strategies_space_their_uavs_on_the_circle(open_ground, strategy):
+    """The orbit strategies' rule is their phases: every orbit they choose puts its UAVs at
+    least the planned separation apart along the circle (the chord ``2 r sin(dphi / 2)``
+    between any two phases), and the fleet, starting on the first orbit and holding its
+    phases while the orbits follow a walking target, keeps it on the logged tracks."""
+    track = TargetTrack.at_speed(ORIGIN + np.array([[0.0, 0.0], [0.0, 300.0]]), 5.0)
+    cfg = FLEET.replace(n_ground=60, n_theta=24)
+    run = simulate(open_ground, track, cfg, SimConfig(duration_s=40.0), (strategy,)).runs[strategy]
+    for orbit in run.references:
+        assert isinstance(orbit, Orbit)
+        gap = np.abs(orbit.phases_rad[:, None] - orbit.phases_rad[None, :])[
+            np.triu_indices(len(orbit.phases_rad), 1)
+        ]
+        assert (2 * orbit.radius_m * np.abs(np.sin(gap / 2)) >= PLANNED_SEPARATION_M).all()
+    assert dense_closest(run.times_s, run.uav_xyz) >= PLANNED_SEPARATION_M

@@ -16,9 +16,9 @@ UAVs' trajectories :data:`PLANNED_SEPARATION_M` apart, time-aligned:
   :data:`PLANNED_SEPARATION_M` plus half a cell's diagonal of an earlier UAV's path at
   each lattice time cost as much as cells that are not free (:func:`near_cells`);
 - ``centred``, ``paper``, ``global`` and ``visibility-volume`` fly one orbit with
-  evenly spaced phases, ``2 r sin(pi / n)`` apart on the circle (at least 141 m for two
-  UAVs on the 100 m radius, 50 m for seven); only the flight between two orbits can
-  bring them closer, which the metric reports.
+  evenly spaced phases, ``2 r sin(pi / n)`` apart on the circle (200 m for two UAVs on
+  a 100 m circle, 87 m for seven); only the flight between two orbits can bring them
+  closer, which the metric reports (nothing checks it).
 
 A step's distance is that of the two UAVs moving linearly between its samples
 (:func:`segment_distances`, exact for the logged tracks' interpolation), so a crossing

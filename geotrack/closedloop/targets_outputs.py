@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -67,12 +68,13 @@ def targets_summary_md(metrics: dict) -> str:
     >>> m = {"targets": [{"id": "a"}, {"id": "b"}], "n_uavs": 3, "simulation": {"duration_s": 60},
     ...      "strategies": {"split": {"mean_fraction_seen": 0.5, "min_fraction_seen": 0.4,
     ...      "all_seen_fraction": 0.3, "fraction_seen": {"a": 0.6, "b": 0.4},
-    ...      "longest_loss_s": {"a": 5.0, "b": 9.5}, "regroupings_per_min": 1.0}}}
+    ...      "longest_loss_s": {"a": 5.0, "b": 9.5}, "regroupings_per_min": 1.0,
+    ...      "closest_approach_m": 21.04}}}
     >>> print(targets_summary_md(m).splitlines()[4])
-    | split | 0.500 | 0.400 | 0.300 | 1.00 | 0.600 / 5.0 s | 0.400 / 9.5 s |
+    | split | 0.500 | 0.400 | 0.300 | 1.00 | 21.0 m | 0.600 / 5.0 s | 0.400 / 9.5 s |
     """
     ids = [t["id"] for t in metrics["targets"]]
-    head = ["strategy", "mean seen", "min seen", "all seen", "regroupings/min"]
+    head = ["strategy", "mean seen", "min seen", "all seen", "regroupings/min", "closest UAVs"]
     head += [f"{i}: seen / longest loss" for i in ids]
     lines = [
         f"# Several targets: {len(ids)} targets, {metrics['n_uavs']} UAVs, "
@@ -88,15 +90,22 @@ def targets_summary_md(metrics: dict) -> str:
             f"{m['min_fraction_seen']:.3f}",
             f"{m['all_seen_fraction']:.3f}",
             f"{m['regroupings_per_min']:.2f}",
+            _metres(m.get("closest_approach_m")),
         ]
         cells += [f"{m['fraction_seen'][i]:.3f} / {m['longest_loss_s'][i]:.1f} s" for i in ids]
         lines.append("| " + " | ".join(cells) + " |")
     lines += [
         "",
-        "Fraction of the mission each target is seen by at least one UAV; one mission "
+        "Fraction of the mission each target is seen by at least one UAV; closest UAVs: the "
+        "smallest 3-D distance between two UAVs (docs/strategies.md); one mission "
         "decides nothing (paired runs with confidence intervals: --runs).",
     ]
     return "\n".join(lines) + "\n"
+
+
+def _metres(value: float | None) -> str:
+    """A distance (m) for the table; ``-`` without one (one UAV, or an older metrics.json)."""
+    return "-" if value is None or not math.isfinite(value) else f"{value:.1f} m"
 
 
 def write_targets_outputs(

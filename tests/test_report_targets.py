@@ -104,8 +104,8 @@ def test_per_target_figures_are_the_metrics_file(mission: Path):
         assert float(row[1]) == pytest.approx(m["mean_fraction_seen"], abs=5e-4)
         assert float(row[2]) == pytest.approx(m["min_fraction_seen"], abs=5e-4)
         assert float(row[3]) == pytest.approx(m["all_seen_fraction"], abs=5e-4)
-        for k, target in enumerate(ids):
-            seen, loss = row[5 + k].split(" / ")
+        for target in ids:
+            seen, loss = row[table["columns"].index(f"{target}: seen / longest loss")].split(" / ")
             assert float(seen) == pytest.approx(m["fraction_seen"][target], abs=5e-4)
             assert float(loss.removesuffix(" s")) == pytest.approx(
                 m["longest_loss_s"][target], abs=0.05

@@ -12,15 +12,24 @@ Per strategy it prints the mean fraction of time seen, the losses per minute *se
 re-acquiring takes), and per map the paired differences to pursuit with 95 % CIs.
 The runs are spread over ``--workers`` processes.
 
+``--variants LABEL=JSON ...`` flies, instead of pursuit-truth and oracle-path, pursuit
+with :class:`~geotrack.closedloop.strategies.pursuit.PursuitConfig` fields overridden
+(JSON lists as tuples), each paired against pursuit's defaults: an A/B of a change on
+the same target tracks. ``--seed0`` shifts the runs' seeds (run ``i``: seed
+``seed0 + i``), so that a change chosen on some seeds is measured on others.
+
 Run: ``.venv/bin/python benchmarks/diag_pursuit.py [--maps dense,nyc] [--runs 4]
-[--duration 120] [--range 400] [--workers 2]``
+[--duration 120] [--range 400] [--workers 2] [--seed0 0]
+[--variants 'long={"horizon_s": 45}' ...]``
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
 from unittest import mock
 
 import numpy as np
@@ -30,7 +39,7 @@ from geotrack.closedloop import FixedWing, SimConfig, strategies
 from geotrack.closedloop.loop import simulate
 from geotrack.closedloop.metrics import loss_durations
 from geotrack.closedloop.setup import default_start, target_motion
-from geotrack.closedloop.strategies.pursuit import Pursuit
+from geotrack.closedloop.strategies.pursuit import Pursuit, PursuitConfig
 from geotrack.experiments.stats import paired_difference
 from geotrack.io.roads import RoadNetwork
 
@@ -38,9 +47,12 @@ from geotrack.io.roads import RoadNetwork
 FLOWN = ("horizon", "pursuit", "pursuit-truth", "oracle-path")
 
 
-def one_run(job: tuple[str, float | None, int, float]) -> dict[str, tuple[float, float, float]]:
-    """Fraction seen, losses per seen minute and mean loss (s) of every strategy in one run."""
-    name, max_range, i, duration = job
+def one_run(
+    job: tuple[str, float | None, int, float, dict[str, dict]],
+) -> dict[str, tuple[float, float, float]]:
+    """Fraction seen, losses per seen minute and mean loss (s) of every strategy in one run
+    (with ``variants``, label -> PursuitConfig overrides: horizon, pursuit and those)."""
+    name, max_range, i, duration, variants = job
     _, world, config = mission_setup(name, max_range)
     cfg = config.replace(seed=i)
     sim = SimConfig(duration_s=duration, aircraft=FixedWing(cfg.airspeed_mps))
@@ -53,10 +65,16 @@ def one_run(job: tuple[str, float | None, int, float]) -> dict[str, tuple[float,
         roads=cfg.roads if isinstance(cfg.roads, RoadNetwork) else None,
     )
     out = {}
-    for label in FLOWN:
-        strategy = "pursuit" if label == "pursuit-truth" else label
-        truth = {"pursuit": lambda w, c, s, t: Pursuit(w, c, s, truth=t)}
-        with mock.patch.dict(strategies.REGISTRY, truth if label == "pursuit-truth" else {}):
+    for label in flown(variants):
+        strategy = label if label in FLOWN else "pursuit"
+        if label == "pursuit-truth":
+            factory = {"pursuit": lambda w, c, s, t: Pursuit(w, c, s, truth=t)}
+        elif label in variants:
+            pc = variant_config(variants[label])
+            factory = {"pursuit": lambda w, c, s, t, pc=pc: Pursuit(w, c, s, config=pc)}
+        else:
+            factory = {}
+        with mock.patch.dict(strategies.REGISTRY, factory):
             run = simulate(world, track, cfg, sim, (strategy,)).runs[strategy]
         seen = run.seen_any
         losses = loss_durations(seen, sim.dt_s)
@@ -69,6 +87,17 @@ def one_run(job: tuple[str, float | None, int, float]) -> dict[str, tuple[float,
     return out
 
 
+def flown(variants: dict[str, dict]) -> tuple[str, ...]:
+    """The labels flown: :data:`FLOWN`, or horizon, pursuit and the variants."""
+    return ("horizon", "pursuit", *variants) if variants else FLOWN
+
+
+def variant_config(overrides: dict) -> PursuitConfig:
+    """PursuitConfig with ``overrides`` (field -> value; lists become tuples)."""
+    fields = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
+    return replace(PursuitConfig(), **fields)
+
+
 def main() -> None:
     """Fly the runs and print the table."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -77,17 +106,22 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=120.0)
     ap.add_argument("--range", default="400", help="sensor range (m), 'none' = unlimited")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seed0", type=int, default=0, help="run i flies seed seed0 + i")
+    ap.add_argument("--variants", nargs="*", default=[], help="LABEL=JSON PursuitConfig fields")
     args = ap.parse_args()
+    variants = {v.split("=", 1)[0]: json.loads(v.split("=", 1)[1]) for v in args.variants}
     max_range = None if args.range == "none" else float(args.range)
     print(f"load {os.getloadavg()[0]:.1f}")
     print("| map | strategy | fraction seen | losses / seen min | mean loss (s) | − pursuit |")
     print("|---|---|---|---|---|---|")
     with ProcessPoolExecutor(args.workers) as pool:
         for name in args.maps.split(","):
-            jobs = [(name, max_range, i, args.duration) for i in range(args.runs)]
+            jobs = [
+                (name, max_range, args.seed0 + i, args.duration, variants) for i in range(args.runs)
+            ]
             runs = list(pool.map(one_run, jobs))
             base = np.array([r["pursuit"][0] for r in runs])
-            for label in FLOWN:
+            for label in flown(variants):
                 v = np.array([r[label] for r in runs])
                 d = paired_difference(v[:, 0], base).to_dict() if label != "pursuit" else None
                 diff = (

@@ -184,9 +184,6 @@ class PursuitConfig:
     speed_sd: float = 0.25
     miss_trust: float = 0.9
     memory_s: float = 30.0
-    fleet_passes: int = 1
-    beyond_s: float = 0.0
-    beyond_turns: tuple[float, ...] = (-1.0, 0.0, 1.0)
 
 
 @dataclass
@@ -213,9 +210,6 @@ class _Sight:
         The fan of each particle at each score time.
     weights : ndarray (T, S)
         The particles' weights at the score times.
-    beyond : _Sight or None
-        The same particles at the times after the horizon that the terminal value looks at
-        (``PursuitConfig.beyond_s``), or None.
     """
 
     fans: np.ndarray
@@ -223,7 +217,6 @@ class _Sight:
     particles: np.ndarray
     fan_of: np.ndarray
     weights: np.ndarray
-    beyond: _Sight | None = None
 
     def seen(self, pos: np.ndarray, t0: int) -> np.ndarray:
         """Probabilities (M, n, S) that positions ``pos`` (M, n, 2) at score times
@@ -330,25 +323,15 @@ class Pursuit:
         top = UNLIMITED_FAN_M if rng is None else math.sqrt(max(rng**2 - 1.0, 1.0))
         self.radii = top * ((np.arange(c.n_radii) + 0.5) / c.n_radii) ** FAN_POWER
         self.fans = _FanCache(c.n_azimuths, self.radii)
-        #: Steps (s) and count of the times after the horizon the terminal value looks at.
-        self.beyond_step_s = 2 * self.dt_s
-        self.n_beyond = round(c.beyond_s / self.beyond_step_s)
 
     # ------------------------------------------------------------------ geometry
     def _positions(
-        self,
-        xy: np.ndarray,
-        psi: np.ndarray,
-        turn: np.ndarray,
-        speed: np.ndarray,
-        n: int,
-        step_s: float | None = None,
+        self, xy: np.ndarray, psi: np.ndarray, turn: np.ndarray, speed: np.ndarray, n: int
     ) -> np.ndarray:
-        """Positions (M, n, 2) every ``step_s`` (default: every score step) of one arc from
-        ``xy`` (M, 2), ``psi`` (M,)."""
-        t = (self.dt_s if step_s is None else step_s) * np.arange(1, n + 1)
+        """Positions (M, n, 2) every score step of one arc from ``xy`` (M, 2), ``psi`` (M,)."""
+        t = self.dt_s * np.arange(1, n + 1)
         air = arc_offsets(psi[:, None], speed[:, None], turn[:, None], t[None, :])
-        return np.ascontiguousarray(xy[:, None, :] + air + self.wind * t[None, :, None])
+        return xy[:, None, :] + air + self.wind * t[None, :, None]
 
     def _fly(self, xy: np.ndarray, psi: float, plan: _Plan) -> np.ndarray:
         """A UAV's positions (T, 2) every score step along ``plan`` from ``xy``, ``psi``."""
@@ -363,18 +346,16 @@ class Pursuit:
         weighted by the sightings the fleet missed since the last observation (:meth:`_missed`)."""
         past_t, past_xy = self._flown_since(now.estimate.last_t_s)
         times = now.t_s + self.dt_s * np.arange(1, self.n_steps + 1)
-        after = times[-1] + self.beyond_step_s * np.arange(1, self.n_beyond + 1)
-        xyz, w = self.predictor.predicted(now, np.concatenate([past_t, times, after]))
-        p, q = len(past_t), len(past_t) + len(times)
-        future = self._particles(xyz[:, p:q, :2], altitude, w[p:q])
-        if self.n_beyond:
-            future.beyond = self._particles(xyz[:, q:, :2], altitude, w[q:])
+        xyz, w = self.predictor.predicted(now, np.concatenate([past_t, times]))
+        p = len(past_t)
+        future = self._particles(xyz[:, p:, :2], altitude, w[p:])
         if p:
             past = self._particles(xyz[:, :p, :2], altitude, w[:p])
-            like = _missed(past, past_xy, self.config.miss_trust)
-            for part in (future, future.beyond):
-                if part is not None:
-                    part.weights = _normalised(like * part.weights)
+            future.weights = _missed(past, past_xy, self.config.miss_trust) * future.weights
+            total = future.weights.sum(axis=1, keepdims=True)
+            future.weights = np.divide(
+                future.weights, total, out=np.zeros_like(future.weights), where=total > 0
+            )
         return future
 
     def _particles(self, xy: np.ndarray, altitude: float, weights: np.ndarray) -> _Sight:
@@ -399,54 +380,18 @@ class Pursuit:
         return (~self.airspace.free_on_grid(pos, altitude)).sum(axis=-1)
 
     def _terminal(
-        self,
-        xy: np.ndarray,
-        psi: np.ndarray,
-        sight: _Sight,
-        weight: np.ndarray,
-        whole: bool = False,
+        self, xy: np.ndarray, psi: np.ndarray, sight: _Sight, weight: np.ndarray
     ) -> np.ndarray:
         """Terminal values (M,) of paths ending at ``xy`` (M, 2), ``psi`` (M,) (module docstring);
-        ``weight`` (T, S): the particles' weights for this UAV; ``whole``: paths over the whole
-        horizon, which also get :meth:`_beyond`."""
+        ``weight`` (T, S): the particles' weights for this UAV."""
         c, ac = self.config, self.sim.aircraft
         w_end = (weight[-1] / max(float(sight.weights[-1].sum()), 1e-12)).astype(np.float64)
         wrapped = np.mod(psi + np.pi, 2 * np.pi) - np.pi
-        value = _terminal_values(
+        return _terminal_values(
             np.ascontiguousarray(xy, dtype=np.float64), wrapped.astype(np.float64),
             sight.particles, sight.fan_of, sight.fans, sight.radii, w_end,
             ac.min_turn_radius_m, ac.airspeed_mps, c.terminal_s, c.reach_weight,
         )  # fmt: skip
-        if whole and sight.beyond is not None:
-            value = value + self._beyond(xy, psi, sight, weight)
-        return value
-
-    def _beyond(
-        self, xy: np.ndarray, psi: np.ndarray, sight: _Sight, weight: np.ndarray
-    ) -> np.ndarray:
-        """Expected time seen (M,) (s) after the horizon from ends ``xy`` (M, 2), ``psi`` (M,):
-        the best of the arcs at the turn rates ``beyond_turns`` (fractions of the largest) and
-        the nominal airspeed, against ``sight.beyond``; a particle's weight scaled as this UAV's
-        ``weight`` scales it at the horizon's end (what the others see then)."""
-        c, ac = self.config, self.sim.aircraft
-        beyond = sight.beyond
-        assert beyond is not None
-        scale = np.divide(
-            weight[-1], sight.weights[-1], out=np.zeros(weight.shape[1]),
-            where=sight.weights[-1] > 0,
-        )  # fmt: skip
-        frac = np.asarray(c.beyond_turns)
-        m, k = len(psi), len(frac)
-        v = np.full(m * k, ac.airspeed_mps)
-        turn = np.tile(frac * c.turn_margin * ac.airspeed_mps / ac.min_turn_radius_m, m)
-        pos = self._positions(
-            np.repeat(xy, k, 0), np.repeat(psi, k), turn, v, self.n_beyond, self.beyond_step_s
-        )
-        seen = _gains(
-            pos, 0, beyond.particles, beyond.fan_of, beyond.fans, beyond.radii,
-            np.ascontiguousarray(beyond.weights * scale[None], dtype=np.float64),
-        )  # fmt: skip
-        return seen.reshape(m, k).max(axis=1) * self.beyond_step_s
 
     def _score(self, pos: np.ndarray, t0: int, sight: _Sight, weight: np.ndarray) -> np.ndarray:
         """Expected seen time (M,) (s) of positions (M, n, 2) at score steps ``t0 ..``."""
@@ -469,7 +414,7 @@ class Pursuit:
         score = np.zeros(1)
         turns, speeds = np.zeros((1, 0)), np.zeros((1, 0))
         k = 0
-        for depth, n in enumerate(self.segments):
+        for n in self.segments:
             parent = np.repeat(np.arange(len(psi)), len(f))
             speed = np.tile(v, len(psi))
             turn = np.tile(f * c.turn_margin * v / ac.min_turn_radius_m, len(psi))
@@ -477,8 +422,7 @@ class Pursuit:
             gain = self._score(pos, k, sight, weight)
             score_c = score[parent] + gain - self.penalty * self._blocked(pos, altitude)
             end_xy, end_psi = pos[:, -1], psi[parent] + turn * n * self.dt_s
-            last = depth == len(self.segments) - 1
-            rank = score_c + self._terminal(end_xy, end_psi, sight, weight, whole=last)
+            rank = score_c + self._terminal(end_xy, end_psi, sight, weight)
             chosen = self._diverse_best(rank, end_xy, end_psi)
             xy, psi, score = end_xy[chosen], end_psi[chosen], score_c[chosen]
             turns = np.column_stack([turns[parent[chosen]], np.repeat(turn[chosen, None], n, 1)])
@@ -506,7 +450,7 @@ class Pursuit:
     ) -> np.ndarray:
         """Score plus terminal value (M,) of whole paths (M, T, 2) ending at ``psi_end`` (M,)."""
         score = self._score(paths, 0, sight, weight) - self.penalty * self._blocked(paths, altitude)
-        return score + self._terminal(paths[:, -1], psi_end, sight, weight, whole=True)
+        return score + self._terminal(paths[:, -1], psi_end, sight, weight)
 
     def _orbits(self, now: Situation, altitude: float, sight: _Sight) -> tuple[list, np.ndarray]:
         """The orbit candidates (module docstring): keys and the fleet's tracks (M, T, n, 2)."""
@@ -567,8 +511,7 @@ class Pursuit:
             chosen = [self._fly(xy0[i], float(psi0[i]), kept[i]) for i in range(n)]
         seen = [sight.seen(p[None], 0)[0] for p in chosen] + [None] * (n - len(chosen))
         choices: list[tuple] = []
-        order = list(range(n)) + list(range(n - 1 if c.fleet_passes > 1 else 0))
-        for i in order:
+        for i in range(n):
             others = np.ones_like(sight.weights)
             for j, p in enumerate(seen):
                 if j != i and p is not None:
@@ -577,8 +520,6 @@ class Pursuit:
             plans = [self._beam(xy0[i], float(psi0[i]), altitude, sight, weight)]
             if kept is not None:
                 plans.append(kept[i])
-            if i < len(choices) and choices[i][0] == "path":
-                plans.append(choices[i][1])  # this replan's first choice (an orbit is a candidate)
             paths = [self._fly(xy0[i], float(psi0[i]), p) for p in plans]
             ends = [float(psi0[i]) + float(p.turn.sum()) * self.dt_s for p in plans]
             totals = np.concatenate([
@@ -590,10 +531,7 @@ class Pursuit:
             incumbent = self._incumbent(tags, i)
             if incumbent is not None and totals[incumbent] + c.margin_s >= totals[best]:
                 best = incumbent
-            if i < len(choices):
-                choices[i] = tags[best]
-            else:
-                choices.append(tags[best])
+            choices.append(tags[best])
             path = paths[best] if best < len(paths) else orbit_tracks[best - len(paths), :, i]
             if i < len(chosen):
                 chosen[i] = path
@@ -669,18 +607,6 @@ def _missed(past: _Sight, uav_xy: np.ndarray, trust: float) -> np.ndarray:
     like = np.prod(1.0 - trust * p.astype(np.float64), axis=(0, 1))
     top = float(like.max()) if len(like) else 0.0
     return like / top if top > 1e-12 else np.ones_like(like)
-
-
-def _normalised(weights: np.ndarray) -> np.ndarray:
-    """``weights`` (T, S) scaled to sum to 1 at each time (rows of zeros stay zero).
-
-    Examples
-    --------
-    >>> _normalised(np.array([[1.0, 3.0], [0.0, 0.0]])).tolist()
-    [[0.25, 0.75], [0.0, 0.0]]
-    """
-    total = weights.sum(axis=1, keepdims=True)
-    return np.divide(weights, total, out=np.zeros_like(weights), where=total > 0)
 
 
 def flight_altitude(centred_altitude_m: float) -> float:

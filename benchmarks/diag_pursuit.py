@@ -28,20 +28,25 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
+from pathlib import Path
 from unittest import mock
 
 import numpy as np
-from bench_tracking import mission_setup
 
-from geotrack.closedloop import FixedWing, SimConfig, strategies
-from geotrack.closedloop.loop import simulate
-from geotrack.closedloop.metrics import loss_durations
-from geotrack.closedloop.setup import default_start, target_motion
-from geotrack.closedloop.strategies.pursuit import Pursuit, PursuitConfig
-from geotrack.experiments.stats import paired_difference
-from geotrack.io.roads import RoadNetwork
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_tracking import mission_setup  # noqa: E402
+
+from geotrack.closedloop import FixedWing, SimConfig, strategies  # noqa: E402
+from geotrack.closedloop.loop import simulate  # noqa: E402
+from geotrack.closedloop.metrics import loss_durations  # noqa: E402
+from geotrack.closedloop.setup import default_start, target_motion  # noqa: E402
+from geotrack.closedloop.strategies.pursuit import Pursuit, PursuitConfig  # noqa: E402
+from geotrack.experiments.stats import paired_difference  # noqa: E402
+from geotrack.io.roads import RoadNetwork  # noqa: E402
 
 #: The strategies flown, with pursuit-truth flown as ``pursuit`` with the true track.
 FLOWN = ("horizon", "pursuit", "pursuit-truth", "oracle-path")

@@ -35,7 +35,7 @@ from geotrack.planner.checks import (
 from geotrack.planner.paper import paper_step1
 from geotrack.planner.problem import CIRCLE_SPACING_M, OrbitCache, OrbitProblem, Score
 from geotrack.planner.result import Plan
-from geotrack.planner.search import global_search
+from geotrack.planner.search import coarse_model, global_search
 from geotrack.planner.shape_search import choose_loop, loop_parameters
 
 if TYPE_CHECKING:
@@ -153,10 +153,12 @@ def plan(
     # the fleet's score: joint with exact lines of sight (global), else eq. 23
     objective = "joint" if config.method == "global" and config.los == "exact" else "eq23"
 
-    paper, info = paper_step1(prob, los, r0)
     if config.method == "global":
-        best = global_search(prob, los, samples, paper, objective, n, warm_start)
+        coarse = coarse_model(prob, los, samples)
+        paper, info = paper_step1(prob, coarse, r0)  # a start and a finalist: coarse is enough
+        best = global_search(prob, los, coarse, paper, objective, n, warm_start)
     else:
+        paper, info = paper_step1(prob, los, r0)
         if paper is None:
             raise infeasible_error(prob, r0, z0)
         ev = prob.evaluate(los, paper.centre, paper.radius)[0]

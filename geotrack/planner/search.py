@@ -11,13 +11,29 @@ from geotrack.planner.problem import OrbitProblem, Score
 COARSE_SAMPLES = 200
 GRID_CELLS = 3
 N_STARTS = 1
-MIN_STEP_M = 2.0
+#: The pattern searches stop when their step (m) falls below this (2 m before issue 27:
+#: the last halving moved the plans' visibility by < 0.1 point, benchmarks/README.md).
+MIN_STEP_M = 4.0
+
+
+def coarse_model(prob: OrbitProblem, los: LosModel, samples: TargetSamples) -> LosModel:
+    """The global search's coarse model: exact lines of sight to the first
+    :data:`COARSE_SAMPLES` samples, the clear ones settled by their horizons; ``los``
+    itself when it is not exact."""
+    if not isinstance(los, ExactLos):
+        return los
+    cfg = prob.config
+    r_hi = cfg.radius_range_m[1] if cfg.radius_range_m else cfg.radius_m
+    big_r = cfg.search_radius_m if cfg.search_radius_m is not None else cfg.radius_m
+    head = samples.head(COARSE_SAMPLES)
+    reach = _reach_m(prob, head, big_r + r_hi)
+    return ExactLos(prob.world, head, cfg.sensor, cfg.unknown, reach_m=reach)
 
 
 def global_search(
     prob: OrbitProblem,
     los: LosModel,
-    samples: TargetSamples,
+    coarse: LosModel,
     paper: Score | None,
     objective: str,
     n: int,
@@ -25,7 +41,9 @@ def global_search(
 ) -> Score | None:
     """Coarse grid + pattern search; finalists re-scored on the full samples.
 
-    The grid spans the centres of the search disc, and 3 radii (altitudes)
+    ``coarse`` (:func:`coarse_model`) scores the grid and the pattern searches, ``los``
+    the finalists; ``paper`` (step 1 on ``coarse``, or None) is a start and a finalist,
+    ``warm_start`` (a centre, m) one more start. The grid spans the centres of the search disc, and 3 radii (altitudes)
     across ``radius_range_m`` (``altitude_range``) when they are free.
     Scores are in waypoint units (``K`` x the mean blocked fraction), which
     do not depend on the radius, so radii compare fairly.
@@ -33,12 +51,6 @@ def global_search(
     cfg = prob.config
     r_lo, r_hi = cfg.radius_range_m or (cfg.radius_m, cfg.radius_m)
     big_r = cfg.search_radius_m if cfg.search_radius_m is not None else cfg.radius_m
-    coarse = los
-    if isinstance(los, ExactLos):
-        head = samples.head(COARSE_SAMPLES)
-        coarse = ExactLos(
-            prob.world, head, cfg.sensor, cfg.unknown, reach_m=_reach_m(prob, head, big_r + r_hi)
-        )
     h_lo, h_hi = prob.altitude_range
     radii = np.unique(np.linspace(r_lo, r_hi, 3))
     altitudes = np.unique(np.linspace(h_lo, h_hi, 3))

@@ -20,12 +20,12 @@ candidate orbit is scored on the same target samples, seeded by
   previous centre (``warm_start``) and from the paper's step 1 run on those coarse
   samples; the finalists are re-scored on the full sample set, that step-1 centre among
   them, so the result is never worse on the full samples than that orbit, nor than the
-  centred orbit (the paper's own plan, its step 1 on every sample, may end elsewhere). With exact lines of sight the global method minimises the
-  *joint* cost (a sample counts as seen when at least one UAV sees it); with
-  the approximate model, whose per-waypoint re-sampling makes per-sample
-  agreement between UAVs meaningless, it minimises eq. 23. With a variable
-  radius the objective is the mean blocked fraction (eq. 11 divided by
-  ``2 pi r``), so a smaller circle is not favoured by its length alone.
+  centred orbit (the paper's own plan, its step 1 on every sample, may end elsewhere).
+  With exact lines of sight the global method minimises the *joint* cost (a sample counts
+  as seen when at least one UAV sees it); with the approximate model, whose per-waypoint
+  re-sampling makes per-sample agreement between UAVs meaningless, it minimises eq. 23.
+  With a variable radius the objective is the mean blocked fraction (eq. 11 divided by ``2
+  pi r``), so a smaller circle is not favoured by its length alone.
 
 Phases (step 2, both methods): exhaustive over the waypoint grid for two UAVs
 (every shift at once from the ``K x N`` blocked matrix), and for ``n >= 3``

@@ -43,8 +43,9 @@ def global_search(
 
     ``coarse`` (:func:`coarse_model`) scores the grid and the pattern searches, ``los``
     the finalists; ``paper`` (step 1 on ``coarse``, or None) is a start and a finalist,
-    ``warm_start`` (a centre, m) one more start. The grid spans the centres of the search disc, and 3 radii (altitudes)
-    across ``radius_range_m`` (``altitude_range``) when they are free.
+    ``warm_start`` (a centre, m) one more start. The grid spans the centres of the
+    search disc, and 3 radii (altitudes) across ``radius_range_m`` (``altitude_range``)
+    when they are free.
     Scores are in waypoint units (``K`` x the mean blocked fraction), which
     do not depend on the radius, so radii compare fairly.
     """

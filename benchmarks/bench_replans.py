@@ -119,8 +119,9 @@ def reference_paths(planner_only: bool = False) -> Iterator[None]:
         search.pattern_searches = lock_step
 
 
-def fly(world: World, strategy: str, runs: int, duration: float) -> dict:
-    """Fly ``runs`` missions of ``strategy``: replan times, orbits chosen, fraction seen."""
+def fly(world: World, strategy: str, runs: int, duration: float, first: int = 0) -> dict:
+    """Fly ``runs`` missions of ``strategy`` (seeds ``first``, ``first + 1``...): replan
+    times, orbits chosen, fraction seen."""
     wall: list[float] = []
     cpu: list[float] = []
     made = closed_loop.strategies.make
@@ -131,7 +132,7 @@ def fly(world: World, strategy: str, runs: int, duration: float) -> dict:
     centres, seen, mission_cpu = [], [], []
     closed_loop.strategies.make = timed_make  # type: ignore[assignment]
     try:
-        for i in range(runs):
+        for i in range(first, first + runs):
             cfg = PlanConfig(n_uavs=2, sensor=Sensor(max_range_m=400.0), seed=i)
             sim = SimConfig(duration_s=duration, aircraft=FixedWing(cfg.airspeed_mps))
             rng = np.random.default_rng(i)

@@ -429,7 +429,8 @@ class JointCost:
             self.b = self.b.astype(float)
         self.w = np.asarray(weights, dtype=float)
         self.k = len(self.b)
-        self._fb = np.fft.rfft(self.b, axis=0)
+        # the same values as rfft(b) of the booleans (cast to float64 either way), sooner
+        self._fb = np.fft.rfft(self.b.astype(float, copy=False), axis=0)
 
     def blocked_all(self, shifts: np.ndarray) -> np.ndarray:
         """Samples blocked for every UAV at each waypoint, (K, N), for one shift vector."""

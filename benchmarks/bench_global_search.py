@@ -16,7 +16,8 @@ of the missions' CPU (mission-seconds per CPU-second of both).
 global plans of 1 and 2 UAVs, now and before (alternating), their mean joint cost
 optimised (m; eq. 11 for one UAV), its improvement on the centred orbit's as
 ``bench_plan.py`` reports it, the paired difference of the visibility (now - before, 95 %
-CI) and the ratio of the plans' CPU times.
+CI), the ratio of the plans' CPU times, and in how many scenarios the global plan's joint
+cost is above that of the ``paper`` method's plan (its step 1 on every sample).
 
 Run: ``.venv/bin/python benchmarks/bench_global_search.py [--maps demo,canyon]
 [--runs 10] [--duration 120] [--scenarios N]``
@@ -86,6 +87,8 @@ def static_plans(n_scenarios: int) -> None:
                 joint = p.extra["cost_joint"]
                 row = (joint["initial"], joint["optimised"], p.visibility_optimised, cpu)
                 got.setdefault((label, n), []).append(row)
+            paper = plan(world, sc.target_xy, cfg.replace(n_uavs=n, method="paper"))
+            got.setdefault(("paper", n), []).append((paper.extra["cost_joint"]["optimised"],))
     print(f"\n{n_scenarios} scenarios of bench_plan.py, load {os.getloadavg()}")
     print("| UAVs | search | joint cost optimised (mean, m) | improvement | CPU p50 (ms) |")
     print("|---|---|---|---|---|")
@@ -98,6 +101,10 @@ def static_plans(n_scenarios: int) -> None:
         now, before = np.array(got[("now", n)]), np.array(got[("before", n)])
         d = paired_difference(now[:, 2], before[:, 2])
         worse = int(np.sum(now[:, 1] > before[:, 1] + 1e-9))
+        paper = np.array(got[("paper", n)])[:, 0]
+        print(f"{n} UAV(s): joint cost above the paper method's plan in "
+              f"{int(np.sum(now[:, 1] > paper + 1e-9))} (now) and "
+              f"{int(np.sum(before[:, 1] > paper + 1e-9))} (before) of {n_scenarios}")  # fmt: skip
         print(f"{n} UAV(s): visibility now - before {d.mean:+.5f}, 95 % CI [{d.low:+.5f}, "
               f"{d.high:+.5f}]; cost worse in {worse} of {n_scenarios}; CPU now / before "
               f"(medians) {np.median(now[:, 3]) / np.median(before[:, 3]):.3f}")  # fmt: skip

@@ -30,7 +30,7 @@ coarse grid (the circle's centre and the target, :data:`N_ORIENTATIONS`
 orientations, two sizes each) on the first
 :data:`~geotrack.planner.search.COARSE_SAMPLES` samples, a compass search of
 the five parameters from the :data:`N_STARTS` best, steps halved on failure
-down to :data:`~geotrack.planner.search.MIN_STEP_M` (the orientation's step
+down to :data:`MIN_STEP_M` (the orientation's step
 measured at the loop's far end), and the finalists re-scored on the full
 samples. ``auto`` then keeps, of the best of each shape and the plan's circle,
 the one that sees most of the target region (the joint visibility with exact
@@ -50,9 +50,12 @@ from geotrack.los.costs import ExactLos, JointCost, LosEval, LosModel
 from geotrack.los.samples import TargetSamples
 from geotrack.planner.phases import RESTARTS
 from geotrack.planner.problem import CIRCLE_SPACING_M, OrbitProblem, Score
-from geotrack.planner.search import COARSE_SAMPLES, MIN_STEP_M
+from geotrack.planner.search import COARSE_SAMPLES
 from geotrack.planner.shapes import LOOP_CLASSES, Loop
 
+#: The compass search stops when every move (m) is below this (the circle's search stops at
+#: 4 m since issue 27; the shapes' was not re-measured and keeps 2 m).
+MIN_STEP_M = 2.0
 #: Orientations of the coarse grid (evenly spaced over a half turn).
 N_ORIENTATIONS = 8
 #: Best coarse candidates the compass search starts from.

@@ -102,8 +102,9 @@ def static_plans(n_scenarios: int) -> None:
         d = paired_difference(now[:, 2], before[:, 2])
         worse = int(np.sum(now[:, 1] > before[:, 1] + 1e-9))
         paper = np.array(got[("paper", n)])[:, 0]
+        above = now[:, 1] - paper
         print(f"{n} UAV(s): joint cost above the paper method's plan in "
-              f"{int(np.sum(now[:, 1] > paper + 1e-9))} (now) and "
+              f"{int(np.sum(above > 1e-9))} (now, by at most {max(above.max(), 0.0):.2f} m) and "
               f"{int(np.sum(before[:, 1] > paper + 1e-9))} (before) of {n_scenarios}")  # fmt: skip
         print(f"{n} UAV(s): visibility now - before {d.mean:+.5f}, 95 % CI [{d.low:+.5f}, "
               f"{d.high:+.5f}]; cost worse in {worse} of {n_scenarios}; CPU now / before "

@@ -36,6 +36,13 @@ so the recorded ``paper`` and ``global`` missions no longer apply; the
 ``centred`` mission (which started there before too), the target and the
 parameters recorded then are compared.
 
+Issue 27 changed the global search on purpose (the paper's step 1 on the coarse samples,
+pattern steps down to 4 m; paired evaluation in benchmarks/README.md):
+:func:`without_issue27` removes what the global plans' orbit decides (centre, phases,
+optimised costs, profile, visibility, missions, maps, step-1 and search counts) and the
+global Monte-Carlo rows' centre shift and optimised visibility; their initial orbit and
+everything else must still match.
+
 Issue 25 named UAV 0's QGroundControl mission like every other UAV's
 (``mission-uav0.plan``, was ``mission.plan``): :func:`renamed_files` maps the
 recorded name.
@@ -126,12 +133,42 @@ def without_issue11(kind: str, recorded: dict, n_uavs: int = 1) -> dict:
     return out
 
 
+#: What the global search's orbit decides in a plan fixture (issue 27, module docstring).
+ISSUE27_FILES = ("kml", "missions", "orbits_geojson", "visibility")
+ISSUE27_PLAN_KEYS = (
+    "centre", "centre_shift_m", "e_worst_deg", "line_search_steps", "n_evaluations",
+    "n_segments", "profile", "phases_deg", "vehicles",
+)  # fmt: skip
+#: Monte-Carlo columns (rows and summary groups) the global search's orbit decides.
+ISSUE27_COLUMNS = ("centre_shift_m", "visibility_optimised", "phases_deg")
+
+
+def without_issue27(kind: str, recorded: dict) -> dict:
+    """A recorded fixture without the values issue 27 changed on purpose (module
+    docstring): the global method's orbit and what follows from it."""
+    out = json.loads(json.dumps(recorded))
+    if kind == "plan" and out["plan_json"]["method"] == "global":
+        for key in ISSUE27_FILES:
+            out.pop(key, None)
+        doc = out["plan_json"]
+        for key in ISSUE27_PLAN_KEYS:
+            doc.pop(key, None)
+        for key in ("cost", "cost_eq23", "cost_joint", "visibility"):
+            doc[key].pop("optimised", None)
+    if kind == "montecarlo":
+        for row in out["rows"] + out["groups"]:
+            if row["method"] == "global":
+                for key in [k for k in row if k.startswith(ISSUE27_COLUMNS)]:
+                    del row[key]
+    return out
+
+
 @pytest.mark.parametrize("name", sorted(golden.PLANS))
 def test_plans_are_unchanged(outputs: dict, recorded: dict, name: str) -> None:
     new = outputs["plans"][name]
     old = renamed_files(recorded["plans"][name])
     old["plan_json"], objective = renamed_plan(old["plan_json"])
-    old = without_issue11("plan", old)
+    old = without_issue27("plan", without_issue11("plan", old))
     assert_contains(new, old, name)
     doc = new["plan_json"]
     fleet = objective if doc["n_uavs"] > 1 else None
@@ -144,7 +181,9 @@ def test_plans_are_unchanged(outputs: dict, recorded: dict, name: str) -> None:
 def test_montecarlo_is_unchanged(outputs: dict, recorded: dict, name: str) -> None:
     old = recorded["montecarlo"][name]
     old = {"rows": renamed_rows(old["rows"]), "groups": renamed_rows(old["groups"])}
-    old = without_issue11("montecarlo", old, golden.MC_SPECS[name]["n_uavs"])
+    old = without_issue27(
+        "montecarlo", without_issue11("montecarlo", old, golden.MC_SPECS[name]["n_uavs"])
+    )
     assert_contains(outputs["montecarlo"][name], old, name)
 
 

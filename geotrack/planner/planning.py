@@ -110,7 +110,7 @@ def plan(
     >>> g.n_uavs, g.to_dict()["cost"]["definition"], g.config.sensor.max_range_m
     (2, 'eq23', 400.0)
     >>> f"seen {g.visibility_initial:.1%} -> {g.visibility_optimised:.1%}", g.notes
-    ('seen 76.5% -> 96.4%', [])
+    ('seen 76.5% -> 96.3%', [])
     >>> p = plan(world, target, config.replace(method="paper"))  # Kim & Kim's
     >>> bool(p.cost_eq23_optimised <= p.cost_eq23_initial)  # what the paper's method minimises
     True

@@ -3,9 +3,9 @@
 The closed loop's ``global`` strategy flies the paired evaluation's mission (run ``i``:
 seed ``i``, the free walk from the map's default start, 2 UAVs, sensor range 400 m,
 ``--duration`` s, a replan every 5 s; :func:`bench_replans.fly`) twice per run, in this
-process, the two in alternating order: with the search now (the paper's step 1 on the
-coarse samples, pattern steps down to :data:`geotrack.planner.search.MIN_STEP_M`) and
-with the search before (step 1 on every sample, steps down to 2 m). It prints per map
+process, the two in alternating order: with the search now (pattern steps down to
+:data:`geotrack.planner.search.MIN_STEP_M`) and with the search before (steps down to
+2 m); both take the paper's step 1 on every sample as a start and a finalist. It prints per map
 the fraction of time seen of both, their paired difference (now - before) with its 95 %
 CI (:func:`geotrack.experiments.stats.paired_difference`), the CPU time of a replan
 (median, p95; process CPU, every thread) and the ratio now / before of the medians and
@@ -37,7 +37,7 @@ import numpy as np
 
 from geotrack.experiments.scenarios import random_scenario
 from geotrack.experiments.stats import paired_difference
-from geotrack.planner import plan, planning, search
+from geotrack.planner import plan, search
 from geotrack.world.horizons import height_grid
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -49,25 +49,13 @@ MIN_STEP_BEFORE_M = 2.0
 
 @contextlib.contextmanager
 def search_before() -> Iterator[None]:
-    """The global search before issue 27: the paper's step 1 on every sample (the model the
-    finalists are scored with), the pattern searches down to 2 m steps."""
-    saved = planning.coarse_model, planning.paper_step1, search.MIN_STEP_M
-    full: list = []
-
-    def remember(prob: object, los: object, samples: object) -> object:
-        full[:] = [los]
-        return saved[0](prob, los, samples)  # type: ignore[arg-type]
-
-    def on_every_sample(prob: object, _coarse: object, radius: float) -> object:
-        return saved[1](prob, full[0], radius)  # type: ignore[arg-type]
-
-    planning.coarse_model = remember  # type: ignore[assignment]
-    planning.paper_step1 = on_every_sample  # type: ignore[assignment]
+    """The global search before issue 27: the pattern searches down to 2 m steps."""
+    saved = search.MIN_STEP_M
     search.MIN_STEP_M = MIN_STEP_BEFORE_M
     try:
         yield
     finally:
-        planning.coarse_model, planning.paper_step1, search.MIN_STEP_M = saved
+        search.MIN_STEP_M = saved
 
 
 def static_plans(n_scenarios: int) -> None:

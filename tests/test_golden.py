@@ -36,8 +36,8 @@ so the recorded ``paper`` and ``global`` missions no longer apply; the
 ``centred`` mission (which started there before too), the target and the
 parameters recorded then are compared.
 
-Issue 27 changed the global search on purpose (the paper's step 1 on the coarse samples,
-pattern steps down to 4 m; paired evaluation in benchmarks/README.md):
+Issue 27 changed the global search on purpose (pattern steps down to 4 m, not 2 m; paired
+evaluation in benchmarks/README.md):
 :func:`without_issue27` removes what the global plans' orbit decides (centre, phases,
 optimised costs, profile, visibility, missions, maps, step-1 and search counts) and the
 global Monte-Carlo rows' centre shift and optimised visibility; their initial orbit and

@@ -203,30 +203,20 @@ def test_paper_step2_is_the_brute_force_eq23_optimum():
 
 # ---------------------------------------------------------------------- global
 @pytest.mark.parametrize("n", [1, 2])
-def test_global_never_worse_than_paper_step1_on_its_coarse_samples(n):
-    # global's finalists include the centre of the paper's step 1 run on the coarse
-    # samples (the first COARSE_SAMPLES): that centre, found here by the paper's own plan
-    # on those samples, scored on every sample with its best phases, is never better
+def test_global_never_worse_than_paper(n):
     from geotrack.experiments.scenarios import random_scenario
-    from geotrack.planner.search import COARSE_SAMPLES
 
     for i in range(2):
         sc = random_scenario(7, i)
         w = sc.world()
         cfg = sc.config.replace(n_ground=300, n_uavs=n)
+        paper = plan(w, sc.target_xy, cfg)
         glob = plan(w, sc.target_xy, cfg.replace(method="global"))
-        head = TargetSamples(
-            glob.samples_xyz[:COARSE_SAMPLES], np.full(COARSE_SAMPLES, 1.0 / COARSE_SAMPLES), "x"
+        np.testing.assert_array_equal(paper.samples_xyz, glob.samples_xyz)
+        assert (
+            glob.extra["cost_joint"]["optimised"] <= paper.extra["cost_joint"]["optimised"] + 1e-9
         )
-        step1 = plan(w, sc.target_xy, cfg.replace(n_uavs=1), samples=head).extra
-        angle = math.radians(step1["e_worst_deg"])
-        move = step1["line_search_steps"] * step1["step_m"]
-        centre = glob.target_xy + move * np.array([math.cos(angle), math.sin(angle)])
-        full = ExactLos(w, TargetSamples(glob.samples_xyz, glob.sample_weights, "x"), cfg.sensor)
-        prob = OrbitProblem(w, cfg, glob.target_xy, glob.altitude_m, cfg.seed)
-        other = prob.score_many(full, centre, cfg.radius_m, "joint", n)[0].cost
-        per_waypoint = 2.0 * np.pi * cfg.radius_m / cfg.n_theta
-        assert glob.extra["cost_joint"]["optimised"] <= other * per_waypoint + 1e-9
+        assert glob.visibility_optimised >= paper.visibility_optimised - 1e-12
         assert glob.extra["cost_joint"]["optimised"] <= glob.extra["cost_joint"]["initial"] + 1e-9
 
 

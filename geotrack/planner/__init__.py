@@ -17,10 +17,9 @@ candidate orbit is scored on the same target samples, seeded by
   on the first :data:`~geotrack.planner.search.COARSE_SAMPLES` samples with the phases optimised
   jointly; compass pattern search (steps down to
   :data:`~geotrack.planner.search.MIN_STEP_M`) from the best grid points, from the
-  previous centre (``warm_start``) and from the paper's step 1 run on those coarse
-  samples; the finalists are re-scored on the full sample set, that step-1 centre among
-  them, so the result is never worse on the full samples than that orbit, nor than the
-  centred orbit (the paper's own plan, its step 1 on every sample, may end elsewhere).
+  previous centre (``warm_start``) and from the paper's result; the finalists are
+  re-scored on the full sample set, the paper's centre among them, so the result is
+  never worse than the paper's on the same samples.
   With exact lines of sight the global method minimises the *joint* cost (a sample counts
   as seen when at least one UAV sees it); with the approximate model, whose per-waypoint
   re-sampling makes per-sample agreement between UAVs meaningless, it minimises eq. 23.

@@ -153,12 +153,11 @@ def plan(
     # the fleet's score: joint with exact lines of sight (global), else eq. 23
     objective = "joint" if config.method == "global" and config.los == "exact" else "eq23"
 
+    paper, info = paper_step1(prob, los, r0)  # on every sample: global is never worse than it
     if config.method == "global":
         coarse = coarse_model(prob, los, samples)
-        paper, info = paper_step1(prob, coarse, r0)  # a start and a finalist: coarse is enough
         best = global_search(prob, los, coarse, paper, objective, n, warm_start)
     else:
-        paper, info = paper_step1(prob, los, r0)
         if paper is None:
             raise infeasible_error(prob, r0, z0)
         ev = prob.evaluate(los, paper.centre, paper.radius)[0]

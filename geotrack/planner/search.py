@@ -42,7 +42,8 @@ def global_search(
     """Coarse grid + pattern search; finalists re-scored on the full samples.
 
     ``coarse`` (:func:`coarse_model`) scores the grid and the pattern searches, ``los``
-    the finalists; ``paper`` (step 1 on ``coarse``, or None) is a start and a finalist,
+    the finalists; ``paper`` (the paper's step 1 on every sample, or None) is a start and
+    a finalist,
     ``warm_start`` (a centre, m) one more start. The grid spans the centres of the
     search disc, and 3 radii (altitudes) across ``radius_range_m`` (``altitude_range``)
     when they are free.

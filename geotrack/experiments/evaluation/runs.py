@@ -91,25 +91,42 @@ def fly_runs(
             "track_length_m": track.length_m,
         }
         for name in spec.strategies:
-            row = {**base, "strategy": name, "reference": name in REFERENCES}
             try:
                 run = simulate(world, track, cfg, sim, (name,), progress=progress).runs[name]
             except InputError as exc:
-                rows.append({**row, "status": "failed", "error": str(exc)})
+                rows.append(strategy_row(base, name, exc))
                 continue
-            rows.append({**row, **_run_row(run, sim.dt_s)})
+            rows.append(strategy_row(base, name, _run_row(run, sim.dt_s)))
             tracks.append(_track_rows(int(i), run))
     table = pd.DataFrame(rows).reindex(columns=COLUMNS)
     logged = pd.concat(tracks, ignore_index=True) if tracks else pd.DataFrame(columns=TRACK_COLUMNS)
     return table, logged
 
 
+def strategy_row(base: dict, strategy: str, result: dict | InputError) -> dict:
+    """One row of a paired evaluation's table: the run's columns ``base``, the strategy,
+    whether it is an upper reference, and its result columns with ``status == "ok"``, or,
+    when the loop refused it (an :class:`InputError`), ``status == "failed"`` and the
+    message in ``error``.
+
+    Examples
+    --------
+    >>> strategy_row({"run": 0}, "oracle", InputError("no plan"))["status"]
+    'failed'
+    >>> row = strategy_row({"run": 0}, "centred", {"fraction_seen": 0.5})
+    >>> row["strategy"], row["reference"], row["status"], row["fraction_seen"]
+    ('centred', False, 'ok', 0.5)
+    """
+    row = {**base, "strategy": strategy, "reference": strategy in REFERENCES}
+    if isinstance(result, InputError):
+        return {**row, "status": "failed", "error": str(result)}
+    return {**row, "status": "ok", "error": "", **result}
+
+
 def _run_row(run: StrategyRun, dt_s: float) -> dict:
     """The result columns of one flown strategy."""
     m = run.metrics(dt_s)
     return {
-        "status": "ok",
-        "error": "",
         "fraction_seen": m["fraction_seen"],
         "longest_loss_s": m["longest_loss_s"],
         "n_losses": m["n_losses"],

@@ -47,6 +47,7 @@ from geotrack.closedloop.targets_mission import read_target_tracks, target_strat
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.experiments.evaluation.report import LEVEL, complete_runs
+from geotrack.experiments.evaluation.runs import strategy_row
 from geotrack.experiments.evaluation.spec import (
     RUN_COLUMNS,
     GeneratedWorld,
@@ -207,32 +208,27 @@ def fly_target_runs(world: World, spec: TargetsEvaluationSpec, runs: Sequence[in
         tracks = run_walks(world, spec, seed, cfg)
         end = np.array([t.position(sim.duration_s) for t in tracks])
         apart = float(np.max(np.hypot(*(end[:, None] - end[None]).transpose(2, 0, 1))))
+        base = {"run": int(i), "seed": seed, "apart_end_m": apart}
         for name in spec.strategies:
-            row: dict = {"run": int(i), "seed": seed, "strategy": name,
-                         "reference": name in REFERENCES, "apart_end_m": apart}  # fmt: skip
             try:
                 run = run_targets(world, tracks, name, cfg, sim, objective=spec.objective)
             except InputError as exc:
-                rows.append({**row, "status": "failed", "error": str(exc)})
+                rows.append(strategy_row(base, name, exc))
                 continue
-            rows.append(
-                {
-                    **row,
-                    "status": "ok",
-                    "error": "",
-                    "mean_fraction_seen": run.mean_fraction,
-                    "min_fraction_seen": run.min_fraction,
-                    "all_seen_fraction": run.all_seen_fraction,
-                    "fraction_seen": run.fractions.tolist(),
-                    "longest_loss_s": run.longest_loss_s.tolist(),
-                    "regroupings": run.reassignments,
-                    "regroupings_per_min": run.reassignments / (sim.duration_s / 60.0),
-                    "closest_approach_m": run.closest_approach_m,
-                    "time_below_separation_s": run.time_below_separation_s,
-                    "replan_failures": run.replan_failures,
-                    "replan_time_mean_s": float(run.plan_time_s.mean()),
-                }
-            )
+            result = {
+                "mean_fraction_seen": run.mean_fraction,
+                "min_fraction_seen": run.min_fraction,
+                "all_seen_fraction": run.all_seen_fraction,
+                "fraction_seen": run.fractions.tolist(),
+                "longest_loss_s": run.longest_loss_s.tolist(),
+                "regroupings": run.reassignments,
+                "regroupings_per_min": run.reassignments / (sim.duration_s / 60.0),
+                "closest_approach_m": run.closest_approach_m,
+                "time_below_separation_s": run.time_below_separation_s,
+                "replan_failures": run.replan_failures,
+                "replan_time_mean_s": float(run.plan_time_s.mean()),
+            }
+            rows.append(strategy_row(base, name, result))
     return pd.DataFrame(rows).reindex(columns=TARGET_COLUMNS)
 
 

@@ -180,6 +180,9 @@ class PursuitConfig:
         The branches' weighted centres at least this far apart (m), or no split.
     split_min_share : float
         Each branch at least this share of the particles' weight, or no split.
+    split_contrast : float
+        The centres' distance at least this many times the sum of the branches' RMS radii
+        (weighted), or no split (0: any; a Gaussian cloud cut in two gives about 1).
     """
 
     horizon_s: float = 30.0
@@ -210,6 +213,7 @@ class PursuitConfig:
     split_at_s: float = 30.0
     split_min_m: float = 60.0
     split_min_share: float = 0.2
+    split_contrast: float = 0.0
 
 
 @dataclass
@@ -608,7 +612,9 @@ class Pursuit:
             return None
         k = min(max(round(c.split_at_s / self.dt_s) - 1, 0), self.n_steps - 1)
         w = sight.weights[k]
-        found = branches(sight.particles[:, k], w, c.split_min_m, c.split_min_share)
+        found = branches(
+            sight.particles[:, k], w, c.split_min_m, c.split_min_share, c.split_contrast
+        )
         if found is None:
             return None
         label, centres = found
@@ -678,7 +684,11 @@ def _missed(past: _Sight, uav_xy: np.ndarray, trust: float) -> np.ndarray:
 
 
 def branches(
-    xy: np.ndarray, weights: np.ndarray, min_separation_m: float, min_share: float
+    xy: np.ndarray,
+    weights: np.ndarray,
+    min_separation_m: float,
+    min_share: float,
+    contrast: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """Two branches of particles: weighted 2-means of positions ``xy`` (S, 2) (m).
 
@@ -695,6 +705,9 @@ def branches(
         The branches' weighted centres at least this far apart (m).
     min_share : float
         Each branch at least this share of the total weight.
+    contrast : float
+        The centres' distance at least this many times the sum of the branches' weighted
+        RMS distances of their particles from their centres.
 
     Returns
     -------
@@ -731,9 +744,15 @@ def branches(
             wb = w * (label == b)
             if wb.sum() > 0:
                 centres[b] = wb @ xy / wb.sum()
-    share = np.array([w[label == b].sum() for b in range(2)]) / total
-    if share.min() < min_share or np.linalg.norm(centres[0] - centres[1]) < min_separation_m:
+    mass = np.array([w[label == b].sum() for b in range(2)])
+    apart = float(np.linalg.norm(centres[0] - centres[1]))
+    if mass.min() < min_share * total or apart < min_separation_m:
         return None
+    if contrast > 0:
+        sq = np.sum((xy - centres[label]) ** 2, axis=1)
+        rms = np.sqrt([(w * sq)[label == b].sum() / mass[b] for b in range(2)])
+        if apart < contrast * float(rms.sum()):
+            return None
     return label, centres
 
 

@@ -180,6 +180,9 @@ class PursuitConfig:
         The branches' weighted centres at least this far apart (m), or no split.
     split_min_share : float
         Each branch at least this share of the particles' weight, or no split.
+    split_by_plan : bool
+        Give each UAV the branch nearer where its previous path, continued, puts it at
+        ``split_at_s`` (the first replan: where it is), not where it is now.
     split_contrast : float
         The centres' distance at least this many times the sum of the branches' RMS radii
         (weighted), or no split (0: any; a Gaussian cloud cut in two gives about 1).
@@ -214,6 +217,7 @@ class PursuitConfig:
     split_min_m: float = 60.0
     split_min_share: float = 0.2
     split_contrast: float = 0.0
+    split_by_plan: bool = False
 
 
 @dataclass
@@ -553,7 +557,7 @@ class Pursuit:
         d = orbit_tracks[:, -1] - orbit_tracks[:, -2]
         orbit_psi = np.arctan2(d[..., 1], d[..., 0])  # (M, n): heading of the last step
         kept = self._continued()
-        split = self._split(sight, xy0)
+        split = self._split(sight, xy0, psi0, kept)
         chosen: list[np.ndarray] = []
         if kept is not None:
             chosen = [self._fly(xy0[i], float(psi0[i]), kept[i]) for i in range(n)]
@@ -604,13 +608,25 @@ class Pursuit:
         self.planned = (times[1:], out[1:, :, :2])
         return FlightPath(times, out)
 
-    def _split(self, sight: _Sight, uav_xy: np.ndarray) -> np.ndarray | None:
+    def _split(
+        self,
+        sight: _Sight,
+        uav_xy: np.ndarray,
+        psi: np.ndarray | None = None,
+        kept: list[_Plan] | None = None,
+    ) -> np.ndarray | None:
         """Each UAV's factors (n, S) of the particles' weights under the branch split (module
-        docstring), or None when it is off, there is one UAV or the particles do not split."""
+        docstring), or None when it is off, there is one UAV or the particles do not split;
+        ``uav_xy`` (n, 2), ``psi`` (n,): where the UAVs are and their headings (rad),
+        ``kept``: their previous plans, continued."""
         c = self.config
         if c.split_other == 1.0 or len(uav_xy) < 2:
             return None
         k = min(max(round(c.split_at_s / self.dt_s) - 1, 0), self.n_steps - 1)
+        if c.split_by_plan and kept is not None and psi is not None:
+            uav_xy = np.array(
+                [self._fly(uav_xy[i], float(psi[i]), p)[k] for i, p in enumerate(kept)]
+            )
         w = sight.weights[k]
         found = branches(
             sight.particles[:, k], w, c.split_min_m, c.split_min_share, c.split_contrast

@@ -183,6 +183,9 @@ class PursuitConfig:
     split_by_plan : bool
         Give each UAV the branch nearer where its previous path, continued, puts it at
         ``split_at_s`` (the first replan: where it is), not where it is now.
+    split_by_heading : bool
+        Split the particles by their direction of travel since the first score step (unit
+        vectors times 100 m, so ``split_min_m`` 60 m is 35 degrees), not their positions.
     split_contrast : float
         The centres' distance at least this many times the sum of the branches' RMS radii
         (weighted), or no split (0: any; a Gaussian cloud cut in two gives about 1).
@@ -218,6 +221,7 @@ class PursuitConfig:
     split_min_share: float = 0.2
     split_contrast: float = 0.0
     split_by_plan: bool = False
+    split_by_heading: bool = False
 
 
 @dataclass
@@ -628,12 +632,21 @@ class Pursuit:
                 [self._fly(uav_xy[i], float(psi[i]), p)[k] for i, p in enumerate(kept)]
             )
         w = sight.weights[k]
-        found = branches(
-            sight.particles[:, k], w, c.split_min_m, c.split_min_share, c.split_contrast
-        )
+        xy = sight.particles[:, k]
+        if c.split_by_heading:
+            d = xy - sight.particles[:, 0]
+            xy = 100.0 * d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+        found = branches(xy, w, c.split_min_m, c.split_min_share, c.split_contrast)
         if found is None:
             return None
         label, centres = found
+        if c.split_by_heading:
+            centres = np.array(
+                [
+                    (w * (label == b)) @ sight.particles[:, k] / (w * (label == b)).sum()
+                    for b in (0, 1)
+                ]
+            )
         mine = assign_branches(uav_xy, centres)
         return np.where(label[None, :] == mine[:, None], 1.0, c.split_other)
 

@@ -17,13 +17,7 @@ from geotrack.closedloop.references import FlightPath
 from geotrack.closedloop.strategies.base import Situation
 from geotrack.closedloop.strategies.oracle_path import OraclePath
 from geotrack.closedloop.strategies.planner_orbits import centred_orbit
-from geotrack.closedloop.strategies.pursuit import (
-    Pursuit,
-    PursuitConfig,
-    _missed,
-    assign_branches,
-    branches,
-)
+from geotrack.closedloop.strategies.pursuit import Pursuit, PursuitConfig, _missed
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.sensor import Sensor
@@ -375,73 +369,3 @@ def test_pursuit_rules_out_the_particles_its_fleet_would_have_seen():
     posterior = w0[p:] * like
     posterior /= posterior.sum(axis=1, keepdims=True)
     np.testing.assert_allclose(pursuit._sight(now, 120.0).weights, posterior, atol=1e-12)
-
-
-def _t_junction() -> World:
-    """The corridor's east-west street (40 m wide, 60 m walls) with a 40 m street from the
-    south meeting it at x = 0: a T junction."""
-    walls = [[-1500, 20, 1500, 220], [-1500, -1500, -20, -20], [20, -1500, 1500, -20]]
-    return _world(np.array([[*w, 60.0] for w in walls], float))
-
-
-def _situation(world: World, cfg: PlanConfig, last: np.ndarray, speed: float, uav: np.ndarray):
-    """The target last seen at ``last`` (now) heading north at ``speed``; the UAVs at
-    ``uav`` (n, 2), 120 m up, heading north."""
-    estimate = TargetEstimate(np.array([-1.0, 0.0]), np.array([last - [0.0, speed], last]))
-    n = len(uav)
-    state = FlightState(
-        np.column_stack([uav, np.full(n, 120.0)]), np.full(n, np.pi / 2), np.full(n, 25.0),
-        np.zeros(n),
-    )  # fmt: skip
-    return Situation(0.0, estimate, state, centred_orbit(world, last, cfg), None)
-
-
-def test_the_branch_split_gives_each_uav_one_street_of_a_t_junction():
-    """The target 60 m south of the junction heading north at 12 m/s: 30 s on, the
-    particles have turned east or west at the north wall (or back). Those more than 50 m
-    east and those more than 50 m west of the junction are in different branches; the UAV
-    250 m east is given the eastern one (its weights 1 there, ``split_other`` in the west),
-    the UAV 250 m west the western one."""
-    world = _t_junction()
-    cfg = PlanConfig(
-        n_uavs=2, unknown="open", target_speed_mps=12.0, sensor=Sensor(max_range_m=300.0)
-    )
-    pursuit = Pursuit(world, cfg, SimConfig(), PursuitConfig(split_other=0.3))
-    uav = ORIGIN + np.array([[250.0, -150.0], [-250.0, -150.0]])
-    now = _situation(world, cfg, ORIGIN + [0.0, -60.0], 12.0, uav)
-    sight = pursuit._sight(now, 120.0)
-    x = sight.particles[:, -1, 0] - ORIGIN[0]  # split_at_s 30 s: the horizon's end
-    east, west = x > 50.0, x < -50.0
-    assert east.sum() >= 4 and west.sum() >= 4
-    label, _ = branches(sight.particles[:, -1], sight.weights[-1], 60.0, 0.2)
-    assert len(set(label[east])) == 1 and len(set(label[west])) == 1
-    assert label[east][0] != label[west][0]
-    factors = pursuit._split(sight, uav)
-    np.testing.assert_array_equal(factors[0, east], 1.0)
-    np.testing.assert_array_equal(factors[0, west], 0.3)
-    np.testing.assert_array_equal(factors[1, east], 0.3)
-    np.testing.assert_array_equal(factors[1, west], 1.0)
-
-
-def test_both_uavs_nearer_one_branch_still_take_both():
-    """By hand: both UAVs nearer the centre at x = 0 than the one at x = 200 m; moving UAV 0
-    (at x = -300 m) to the far one costs 500 - 300 = 200 m, moving UAV 1 (at (-100, 150) m)
-    sqrt(300^2 + 150^2) - sqrt(100^2 + 150^2) = 155.1 m: UAV 1 is moved."""
-    centres = np.array([[0.0, 0.0], [200.0, 0.0]])
-    uav = np.array([[-300.0, 0.0], [-100.0, 150.0]])
-    assert assign_branches(uav, centres).tolist() == [0, 1]
-
-
-def test_without_a_split_the_replan_is_todays():
-    """A target standing still: every particle on it, no two branches; the replan with the
-    split on is the replan without it, to the bit."""
-    world = _t_junction()
-    cfg = PlanConfig(
-        n_uavs=2, unknown="open", target_speed_mps=12.0, sensor=Sensor(max_range_m=300.0)
-    )
-    uav = ORIGIN + np.array([[250.0, -150.0], [-250.0, -150.0]])
-    now = _situation(world, cfg, ORIGIN + [0.0, -60.0], 0.0, uav)
-    split = Pursuit(world, cfg, SimConfig(), PursuitConfig(split_other=0.3))
-    assert split._split(split._sight(now, 120.0), uav) is None
-    plain = Pursuit(world, cfg, SimConfig()).replan(now)
-    np.testing.assert_array_equal(split.replan(now).xyz, plain.xyz)

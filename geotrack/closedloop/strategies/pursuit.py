@@ -53,13 +53,6 @@ turns at most at ``v / r_min``, :func:`geotrack.closedloop.flight.follow`).
   replan, else its previous path continued), plus
   :data:`~geotrack.closedloop.config.SEEN_AGAIN_WEIGHT` (a tie-break: a UAV that
   can add nothing keeps the target in view).
-- **Branch split** (off by default: ``split_other`` = 1): the particles at
-  ``split_at_s`` into the horizon are split into two branches by weighted 2-means
-  (:func:`branches`); if the branches' centres are ``split_min_m`` apart and each holds
-  ``split_min_share`` of the weight, each UAV is given one (:func:`assign_branches`: the
-  nearer, both branches taken) and weighs the other's particles by ``split_other``,
-  so that the fleet covers both streets the target may take instead of both
-  chasing the mean; otherwise (one branch) the weights are left as they are.
 - **Separation** (:mod:`~geotrack.closedloop.spacing`): a step of a UAV's candidate path
   within :data:`~geotrack.closedloop.spacing.PLANNED_SEPARATION_M` of an earlier UAV's new
   path at the same time costs as much as a blocked sample, in the beam search and in the
@@ -170,25 +163,6 @@ class PursuitConfig:
         ``p`` of every UAV's flown position at every score step since the last observation.
     memory_s : float
         Only the last ``memory_s`` seconds (s) of flown positions count in that rule.
-    split_other : float
-        Branch split (module docstring): the weight of the particles of the other UAVs'
-        branch, for each UAV (1: no split).
-    split_at_s : float
-        Time (s) into the horizon at which the particles are split into two branches
-        (clipped to the horizon's end).
-    split_min_m : float
-        The branches' weighted centres at least this far apart (m), or no split.
-    split_min_share : float
-        Each branch at least this share of the particles' weight, or no split.
-    split_by_plan : bool
-        Give each UAV the branch nearer where its previous path, continued, puts it at
-        ``split_at_s`` (the first replan: where it is), not where it is now.
-    split_by_heading : bool
-        Split the particles by their direction of travel since the first score step (unit
-        vectors times 100 m, so ``split_min_m`` 60 m is 35 degrees), not their positions.
-    split_contrast : float
-        The centres' distance at least this many times the sum of the branches' RMS radii
-        (weighted), or no split (0: any; a Gaussian cloud cut in two gives about 1).
     """
 
     horizon_s: float = 30.0
@@ -215,13 +189,6 @@ class PursuitConfig:
     speed_sd: float = 0.25
     miss_trust: float = 0.9
     memory_s: float = 30.0
-    split_other: float = 1.0
-    split_at_s: float = 30.0
-    split_min_m: float = 60.0
-    split_min_share: float = 0.2
-    split_contrast: float = 0.0
-    split_by_plan: bool = False
-    split_by_heading: bool = False
 
 
 @dataclass
@@ -561,7 +528,6 @@ class Pursuit:
         d = orbit_tracks[:, -1] - orbit_tracks[:, -2]
         orbit_psi = np.arctan2(d[..., 1], d[..., 0])  # (M, n): heading of the last step
         kept = self._continued()
-        split = self._split(sight, xy0, psi0, kept)
         chosen: list[np.ndarray] = []
         if kept is not None:
             chosen = [self._fly(xy0[i], float(psi0[i]), kept[i]) for i in range(n)]
@@ -573,8 +539,6 @@ class Pursuit:
                 if j != i and p is not None:
                     others = others * (1.0 - p)
             weight = sight.weights * (others + SEEN_AGAIN_WEIGHT)
-            if split is not None:
-                weight = weight * split[i]
             ahead = np.zeros((self.n_steps + 1, 0, 2))  # the earlier UAVs' new paths, kept apart
             if i:
                 ahead = np.concatenate([xy0[None, :i], np.stack(chosen[:i], axis=1)])
@@ -611,44 +575,6 @@ class Pursuit:
         times = now.t_s + self.dt_s * np.arange(len(out), dtype=np.float64)
         self.planned = (times[1:], out[1:, :, :2])
         return FlightPath(times, out)
-
-    def _split(
-        self,
-        sight: _Sight,
-        uav_xy: np.ndarray,
-        psi: np.ndarray | None = None,
-        kept: list[_Plan] | None = None,
-    ) -> np.ndarray | None:
-        """Each UAV's factors (n, S) of the particles' weights under the branch split (module
-        docstring), or None when it is off, there is one UAV or the particles do not split;
-        ``uav_xy`` (n, 2), ``psi`` (n,): where the UAVs are and their headings (rad),
-        ``kept``: their previous plans, continued."""
-        c = self.config
-        if c.split_other == 1.0 or len(uav_xy) < 2:
-            return None
-        k = min(max(round(c.split_at_s / self.dt_s) - 1, 0), self.n_steps - 1)
-        if c.split_by_plan and kept is not None and psi is not None:
-            uav_xy = np.array(
-                [self._fly(uav_xy[i], float(psi[i]), p)[k] for i, p in enumerate(kept)]
-            )
-        w = sight.weights[k]
-        xy = sight.particles[:, k]
-        if c.split_by_heading:
-            d = xy - sight.particles[:, 0]
-            xy = 100.0 * d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
-        found = branches(xy, w, c.split_min_m, c.split_min_share, c.split_contrast)
-        if found is None:
-            return None
-        label, centres = found
-        if c.split_by_heading:
-            centres = np.array(
-                [
-                    (w * (label == b)) @ sight.particles[:, k] / (w * (label == b)).sum()
-                    for b in (0, 1)
-                ]
-            )
-        mine = assign_branches(uav_xy, centres)
-        return np.where(label[None, :] == mine[:, None], 1.0, c.split_other)
 
     def _remember(self, t_s: float) -> None:
         """Keep the previous paths' positions up to ``t_s`` (what the fleet flew since then)."""
@@ -710,108 +636,6 @@ def _missed(past: _Sight, uav_xy: np.ndarray, trust: float) -> np.ndarray:
     like = np.prod(1.0 - trust * p.astype(np.float64), axis=(0, 1))
     top = float(like.max()) if len(like) else 0.0
     return like / top if top > 1e-12 else np.ones_like(like)
-
-
-def branches(
-    xy: np.ndarray,
-    weights: np.ndarray,
-    min_separation_m: float,
-    min_share: float,
-    contrast: float = 0.0,
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """Two branches of particles: weighted 2-means of positions ``xy`` (S, 2) (m).
-
-    Started from the particle farthest from the weighted mean and the particle farthest
-    from that one; iterated until the labels stop changing (at most 50 times).
-
-    Parameters
-    ----------
-    xy : ndarray (S, 2)
-        Particle positions (m).
-    weights : ndarray (S,)
-        Their weights (any scale).
-    min_separation_m : float
-        The branches' weighted centres at least this far apart (m).
-    min_share : float
-        Each branch at least this share of the total weight.
-    contrast : float
-        The centres' distance at least this many times the sum of the branches' weighted
-        RMS distances of their particles from their centres.
-
-    Returns
-    -------
-    (ndarray (S,) of int, ndarray (2, 2)) or None
-        Each particle's branch (0 or 1) and the branches' weighted centres (m); None when
-        the particles do not split so.
-
-    Examples
-    --------
-    Three particles going west, two east, one with no weight:
-
-    >>> xy = np.array([[-100.0, 0], [-90, 5], [-110, -5], [100, 0], [95, 0], [0, 0]])
-    >>> label, centres = branches(xy, np.array([1, 1, 1, 1, 1, 0.0]), 60.0, 0.2)
-    >>> label.tolist(), centres.round(1).tolist()
-    ([1, 1, 1, 0, 0, 0], [[97.5, 0.0], [-100.0, 0.0]])
-    >>> branches(xy[:3], np.ones(3), 60.0, 0.2) is None  # all within metres
-    True
-    """
-    w = np.asarray(weights, float)
-    total = float(w.sum())
-    if len(xy) < 2 or total <= 0:
-        return None
-    mean = w @ xy / total
-    first = int(np.argmax(np.where(w > 0, np.linalg.norm(xy - mean, axis=1), -1.0)))
-    second = int(np.argmax(np.where(w > 0, np.linalg.norm(xy - xy[first], axis=1), -1.0)))
-    centres = xy[[first, second]].astype(float)
-    label = np.full(len(xy), -1)
-    for _ in range(50):
-        new = np.argmin(np.linalg.norm(xy[:, None, :] - centres[None], axis=2), axis=1)
-        if (new == label).all():
-            break
-        label = new
-        for b in range(2):
-            wb = w * (label == b)
-            if wb.sum() > 0:
-                centres[b] = wb @ xy / wb.sum()
-    mass = np.array([w[label == b].sum() for b in range(2)])
-    apart = float(np.linalg.norm(centres[0] - centres[1]))
-    if mass.min() < min_share * total or apart < min_separation_m:
-        return None
-    if contrast > 0:
-        sq = np.sum((xy - centres[label]) ** 2, axis=1)
-        rms = np.sqrt([(w * sq)[label == b].sum() / mass[b] for b in range(2)])
-        if apart < contrast * float(rms.sum()):
-            return None
-    return label, centres
-
-
-def assign_branches(uav_xy: np.ndarray, centres: np.ndarray) -> np.ndarray:
-    """Each UAV's branch (n,): the one whose centre is nearer, both branches taken (if all
-    are nearer the same one, the UAV that loses least by it goes to the other).
-
-    Parameters
-    ----------
-    uav_xy : ndarray (n, 2)
-        The UAVs' positions (m), n >= 2.
-    centres : ndarray (2, 2)
-        The branches' centres (m).
-
-    Returns
-    -------
-    ndarray (n,) of int
-
-    Examples
-    --------
-    >>> assign_branches(np.array([[0.0, 0], [10, 0]]), np.array([[500.0, 0], [-500, 0]]))
-    array([1, 0])
-    """
-    d = np.linalg.norm(np.asarray(uav_xy, float)[:, None, :] - centres[None], axis=2)  # (n, 2)
-    mine = np.argmin(d, axis=1)
-    if (mine == mine[0]).all():
-        b = int(mine[0])
-        mover = int(np.argmin(d[:, 1 - b] - d[:, b]))
-        mine[mover] = 1 - b
-    return mine
 
 
 def flight_altitude(centred_altitude_m: float) -> float:

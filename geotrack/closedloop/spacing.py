@@ -174,10 +174,8 @@ def time_below(times_s: np.ndarray, xyz: np.ndarray, min_m: float = MIN_SEPARATI
 
     Parameters
     ----------
-    times_s : ndarray (m,)
-        Sample times (s).
-    xyz : ndarray (m, n, 3)
-        Logged positions (m).
+    times_s, xyz : ndarray
+        The sample times (s) and logged positions (m), as :func:`closest_approach`'s.
     min_m : float
         The separation (m).
 

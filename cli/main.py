@@ -202,6 +202,13 @@ class GeotrackGroup(click.Group):
         except BrokenPipeError:
             raise  # stdout closed early (| head): click exits quietly
         except Exception as exc:
+            if _interrupted(exc):
+                # Ctrl-C inside an extension's import (pybind11 raises ImportError from
+                # it): the half-initialised Open3D's exit handlers would print its memory
+                # statistics on stdout and make the status 1, so leave without them
+                click.echo("geotrack: interrupted", err=True)
+                sys.stdout.flush()
+                os._exit(130)
             if debug:
                 traceback.print_exc()
             said = environment_error(exc)
@@ -209,6 +216,33 @@ class GeotrackGroup(click.Group):
                 _fail(f"error: {said}", 2)
             hint = "" if debug else " (run with --debug for the traceback)"
             _fail(f"internal error: {type(exc).__name__}: {_one_line(exc)}{hint}", 1)
+
+
+def _interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` was caused by a Ctrl-C: a KeyboardInterrupt in its chain of causes.
+
+    A Ctrl-C while a pybind11 extension initialises (``import open3d``) comes out as
+    ``ImportError: initialization failed`` raised *from* the KeyboardInterrupt.
+
+    Examples
+    --------
+    >>> try:
+    ...     try:
+    ...         raise KeyboardInterrupt
+    ...     except KeyboardInterrupt as stop:
+    ...         raise ImportError("initialization failed") from stop
+    ... except ImportError as exc:
+    ...     _interrupted(exc), _interrupted(ImportError("no module"))
+    (True, False)
+    """
+    seen: set[int] = set()
+    link: BaseException | None = exc
+    while link is not None and id(link) not in seen:
+        if isinstance(link, KeyboardInterrupt):
+            return True
+        seen.add(id(link))
+        link = link.__cause__ or link.__context__
+    return False
 
 
 @click.group(cls=GeotrackGroup, context_settings={"help_option_names": ["-h", "--help"]})

@@ -96,3 +96,21 @@ def test_ctrl_c_during_a_simulation_prints_one_line_and_writes_nothing(tmp_path:
     assert code == 130 and err == "geotrack: interrupted\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["city.geojson"]
     assert city.read_bytes() == before
+
+
+def test_ctrl_c_inside_an_extensions_import_is_an_interruption() -> None:
+    """A Ctrl-C while Open3D's pybind11 module initialises comes out as ``ImportError:
+    initialization failed`` raised from the KeyboardInterrupt; it is an interruption (one
+    line, 130), not an internal error, and Open3D's exit handlers do not change the status."""
+    code = (
+        "from geotrack_cli.main import cli\n"
+        "@cli.command('boom')\n"
+        "def boom():\n"
+        "    try:\n"
+        "        raise KeyboardInterrupt\n"
+        "    except KeyboardInterrupt as stop:\n"
+        "        raise ImportError('initialization failed') from stop\n"
+        "cli(['boom'], prog_name='geotrack')\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert (done.returncode, done.stderr, done.stdout) == (130, "geotrack: interrupted\n", "")

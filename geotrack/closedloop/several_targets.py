@@ -71,7 +71,7 @@ from geotrack.closedloop.loop import (
 from geotrack.closedloop.loop import target_xyz as track_xyz
 from geotrack.closedloop.metrics import loss_durations
 from geotrack.closedloop.observation import TargetEstimate, motion_samples
-from geotrack.closedloop.spacing import closest_approach, time_below
+from geotrack.closedloop.spacing import closest_approach, pair_distances, time_below
 from geotrack.closedloop.strategies import REGISTRY
 from geotrack.closedloop.strategies.planner_orbits import centred_orbit
 from geotrack.closedloop.target_layout import LayoutRule
@@ -185,12 +185,9 @@ class TargetsRun:
     def closest_horizontal_m(self) -> float:
         """Smallest horizontal distance (m) between two UAVs over the mission (inf with one
         UAV): below :attr:`closest_approach_m` only by the height between them."""
-        n = self.uav_xyz.shape[1]
-        if n < 2:
+        if self.uav_xyz.shape[1] < 2:
             return float("inf")
-        i, j = np.triu_indices(n, 1)
-        gap = self.uav_xyz[:, i, :2] - self.uav_xyz[:, j, :2]
-        return float(np.linalg.norm(gap, axis=-1).min())
+        return float(pair_distances(self.uav_xyz[..., :2])[0].min())
 
     @property
     def observed_xy(self) -> np.ndarray:

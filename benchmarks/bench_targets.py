@@ -139,9 +139,6 @@ def main() -> None:
         t1, c1 = time.perf_counter(), time.process_time()
         fleet = plan_fleet(world, targets, cfg, objective=args.objective)
         t2, c2 = time.perf_counter(), time.process_time()
-        layout = " ".join(
-            "{" + ",".join(str(t) for t in g.targets) + f"}}x{g.n_uavs}" for g in fleet.groups
-        )
         spread = float(np.hypot(*(targets[1:] - targets[0]).T).max()) if len(targets) > 1 else 0.0
         row = {
             "case": name,
@@ -150,7 +147,7 @@ def main() -> None:
             "split": fleet.split_value,
             "planner_targets": fleet.fractions.tolist(),
             "split_targets": fleet.split_fractions.tolist(),
-            "layout": layout,
+            "layout": fleet.layout,
             "search": fleet.search,
             "fleet_s": t2 - t1,
             "single_s": t1 - t0,
@@ -162,7 +159,7 @@ def main() -> None:
         rows.append(row)
         print(
             f"{name:<12} {spread:5.0f}  {row['planner']:.3f}   {row['split']:.3f}  "
-            f"{row['planner'] - row['split']:+.3f}  {layout:<24} {row['fleet_s']:7.2f} "
+            f"{row['planner'] - row['split']:+.3f}  {fleet.layout:<24} {row['fleet_s']:7.2f} "
             f"{row['single_s']:6.2f}  {row['fleet_s'] / row['single_s']:5.2f}"
             f"  {row['fleet_cpu_s'] / row['single_cpu_s']:9.2f}",
             flush=True,

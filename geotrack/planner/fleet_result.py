@@ -179,6 +179,14 @@ class FleetPlan:
         """The objective of the ``split`` baseline."""
         return objective_value(self.split_fractions, self.weights, self.objective)
 
+    @property
+    def layout(self) -> str:
+        """The assignment in one line: each group's targets (by number) and its UAV count,
+        e.g. ``"{0,1}x2 {2}x1"`` (the Monte-Carlo table's and the benchmarks' ``layout``)."""
+        return " ".join(
+            "{" + ",".join(str(t) for t in g.targets) + f"}}x{g.n_uavs}" for g in self.groups
+        )
+
     def group_of(self, target: int) -> int:
         """Index of the group watching target ``target``."""
         return next(i for i, g in enumerate(self.groups) if target in g.targets)

@@ -175,9 +175,7 @@ def _fleet_row(fleet: FleetPlan) -> dict:
             row[f"{who}_{agg}"] = objective_value(fractions, weights, agg)
     for agg in ("mean", "min"):
         row[f"gain_{agg}"] = row[f"planner_{agg}"] - row[f"split_{agg}"]
-    row["layout"] = " ".join(
-        "{" + ",".join(str(t) for t in g.targets) + f"}}x{g.n_uavs}" for g in fleet.groups
-    )
+    row["layout"] = fleet.layout
     row["search"] = str(fleet.search["method"])
     row["n_group_plans"] = int(fleet.search["group_plans"])
     row["split_feasible"] = all(g.feasible for g in fleet.split)

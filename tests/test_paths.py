@@ -255,6 +255,28 @@ def test_a_lattice_over_the_memory_budget_is_refused_with_what_fits(monkeypatch)
         oracle.plan(start)
 
 
+def test_two_uavs_count_the_second_reward_table_in_the_memory_check(monkeypatch):
+    """With two UAVs the programme keeps one more reward table (the second UAV's, with the
+    cells near the first one's path priced as blocked): 4 bytes a cell and sub-sample more
+    per step, so fewer steps fit than for one UAV (89 above)."""
+    world = _corridor(False)
+    track = TargetTrack.at_speed(ORIGIN + np.array([[-600.0, 0.0], [1200.0, 0.0]]), 25.0)
+    cfg = PlanConfig(n_uavs=2, unknown="open", sensor=Sensor())
+    sim = SimConfig(duration_s=600.0)
+    oracle = OraclePath(world, cfg, sim, track)
+    start = FlightState(np.array([[*(ORIGIN + [-600.0, 0.0]), 120.0],
+                                  [*(ORIGIN + [-600.0, 60.0]), 120.0]]), np.zeros(2),
+                        np.full(2, 25.0), np.zeros(2))  # fmt: skip
+    cells, headings = 121 * 121, 32
+    sub = round(oracle.config.lattice.step_s / sim.dt_s)
+    per_step = cells * headings * 2 + 2 * sub * cells * 4  # back pointers, two reward tables
+    fits = 100 * 2**20 // per_step
+    monkeypatch.setenv("GEOTRACK_MEMORY_BUDGET", "100M")
+    with pytest.raises(InputError, match=rf"121 x 121 cells .* at most about {fits} steps"):
+        oracle.plan(start)
+    assert fits < 89
+
+
 # ---------------------------------------------------------------------- pursuit and the outputs
 def _blocks() -> World:
     boxes = np.array(

@@ -181,7 +181,7 @@ class OraclePath:
         cell = float(lat.cell_m)
         half = math.ceil(self.window_m() / cell)
         w = 2 * half + 1
-        self._check_memory(n_steps, w, s)
+        self._check_memory(n_steps, w, s, len(state.heading_rad))
         pc = self.plan_config
         tgt_xy = self.truth.position(times)
         tgt = np.column_stack(
@@ -242,11 +242,18 @@ class OraclePath:
             out[ks] = np.where(near, cost[:, None, None], out[ks])
         return out
 
-    def _check_memory(self, n_steps: int, w: int, s: int) -> None:
-        """Refuse a lattice whose programme exceeds the memory budget, before any work."""
+    def _check_memory(self, n_steps: int, w: int, s: int, n_uavs: int) -> None:
+        """Refuse a lattice whose programme exceeds the memory budget, before any work;
+        with several UAVs, one more reward table (float32, the sub-samples' windows): the
+        copy :meth:`_kept_apart` makes for the UAVs after the first."""
         lat = self.config.lattice
-        need = lattice_bytes(n_steps, w, lat.n_headings, s)
-        per_step = lattice_bytes(1, w, lat.n_headings, s) - lattice_bytes(0, w, lat.n_headings, s)
+        copy = (n_uavs > 1) * (n_steps * s + 1) * w * w * 4
+        need = lattice_bytes(n_steps, w, lat.n_headings, s) + copy
+        per_step = (
+            lattice_bytes(1, w, lat.n_headings, s)
+            - lattice_bytes(0, w, lat.n_headings, s)
+            + (n_uavs > 1) * s * w * w * 4
+        )
         fits = int(memory_budget() // max(per_step, 1))
         check_memory(
             need,

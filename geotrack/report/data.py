@@ -174,7 +174,7 @@ def _plan_part(
     if plan is not None:
         xyz, weights = plan.samples_xyz, plan.sample_weights
     else:
-        config = PlanConfig.from_dict((doc.get("inputs") or {}).get("plan_config") or doc["config"])
+        config = _recorded_config(doc)
         roads = _recorded_roads(doc, world, str(out.folder / "plan.json"))
         drawn = plan_samples(doc, world, config, roads)
         xyz, weights = drawn.xyz, drawn.weights
@@ -228,7 +228,7 @@ def _fleet_plan_part(
         max(y + r for _, y, r in boxes),
     )
     scene = make_scene(world, extent, basemap=basemap or _recorded_basemap(doc))
-    config = PlanConfig.from_dict((doc.get("inputs") or {}).get("plan_config") or doc["config"])
+    config = _recorded_config(doc)
     roads = _recorded_roads(doc, world, str(out.folder / "plan.json"))
     layers, targets = [], []
     for t in doc["targets"]:
@@ -335,6 +335,12 @@ def _grown(extent: tuple[float, float, float, float]) -> tuple[float, float, flo
 
 def _union(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float, float]:
     return (min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3]))
+
+
+def _recorded_config(doc: dict) -> PlanConfig:
+    """The configuration a plan was made with: its recorded inputs' (every option), else
+    ``plan.json`` ``config``."""
+    return PlanConfig.from_dict((doc.get("inputs") or {}).get("plan_config") or doc["config"])
 
 
 def _recorded_basemap(doc: dict) -> str | None:

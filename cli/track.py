@@ -28,7 +28,7 @@ from geotrack_cli.options import (
     out_option,
 )
 from geotrack_cli.params import finite
-from geotrack_cli.planner_options import plan_options
+from geotrack_cli.planner_options import plan_options, shape_options
 
 from geotrack.closedloop import SimConfig
 from geotrack.closedloop.config import BEST_FLYABLE, REFERENCES, STRATEGIES
@@ -231,6 +231,7 @@ def _ms(seconds: float | None) -> str:
 @clock_options("shared by a rehearsal's processes")
 @flight_options()
 @plan_options(exclude=("method", "n_uavs"))
+@shape_options(turn_radius=False)
 @out_option(optional=True, help="Output folder: mavlink.tlog, events.jsonl, metrics.json "
                                 "(written when the run ends, Ctrl-C included).")  # fmt: skip
 @json_option
@@ -272,8 +273,13 @@ def track(
     MAV_CMD_DO_REPOSITION to a point ahead). Nothing unsafe is sent (outside the
     map's coverage, in a no-fly zone, below the clearance). Ctrl-C leaves each
     vehicle loitering at its last point (--on-exit rtl: returning to launch).
+    --shape (docs/shapes.md): centred, paper and global plan that loiter shape at
+    every decision and fly it as a flight path; the other strategies ignore it
+    (one warning). A decision slower than --t-opt is a warning: the vehicles keep
+    their orders until it is in, and the decision times it runs past are skipped.
     """
-    config = PlanConfig(n_uavs=len(vehicles), **options)
+    # as in simulate: the radii searched and the loops' turns respect the aircraft's turn radius
+    config = PlanConfig(n_uavs=len(vehicles), **options, turn_radius_m=turn_radius)
     check_resources(config)
     loop = TrackConfig(
         strategy=strategy, duration_s=duration, firmware=firmware, alt_frame=alt_frame,

@@ -14,7 +14,14 @@ or Ctrl-C, and writes the run (``mavlink.tlog``, ``events.jsonl``,
   the estimate) for a reference and sends each vehicle its orders
   (:mod:`~geotrack.live.orders`) through the safety checks
   (:mod:`~geotrack.live.safety`); a flight path's guided points are re-sent
-  every ``1 / path_rate_hz`` mission seconds in between;
+  every ``1 / path_rate_hz`` mission seconds in between (a loiter shape,
+  ``PlanConfig.shape``, is such a path: a
+  :class:`~geotrack.closedloop.references.LoopPath`);
+- a decision still running when the next is due (slower than ``t_opt``) is
+  ``late`` (the first a warning): the vehicles keep flying their orders, the
+  next decision starts as soon as it is in, and the decision times it ran past
+  are ``skipped`` (an event listing them; both counted in the figures and on
+  the status table);
 - follows each command to its COMMAND_ACK (:mod:`~geotrack.live.commander`): a
   refusal is one warning (once per vehicle, command and result) and the vehicle
   keeps its previous command;
@@ -51,12 +58,19 @@ from typing import TYPE_CHECKING, Any, Literal, get_args
 import numpy as np
 
 from geotrack.closedloop import strategies
-from geotrack.closedloop.config import BEST_FLYABLE, REFERENCES, STRATEGIES, SimConfig
+from geotrack.closedloop.config import (
+    BEST_FLYABLE,
+    REFERENCES,
+    SHAPE_STRATEGIES,
+    STRATEGIES,
+    SimConfig,
+    shape_ignored_message,
+)
 from geotrack.closedloop.flight import FlightState
 from geotrack.closedloop.observation import TargetEstimate
-from geotrack.closedloop.references import FlightPath, Reference
+from geotrack.closedloop.references import FlightPath, LoopPath, Reference
 from geotrack.closedloop.strategies.base import Situation
-from geotrack.closedloop.strategies.planner_orbits import centred_orbit
+from geotrack.closedloop.strategies.planner_orbits import centred_orbit, shape_config
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.limits import MAX_DURATION_S, check_integer, check_number
@@ -198,6 +212,10 @@ class Decision:
         ``"strategy"`` or ``"hold"``.
     reference, error, wall_s
         Its result (or the exception it raised) and its wall time (s), once done.
+    began_wall : float
+        When it started (``time.monotonic``).
+    overran : bool
+        Still running when the next decision was due.
     """
 
     def __init__(self, t_s: float, lead_s: float, fix_wall_s: float, estimate: TargetEstimate,
@@ -207,10 +225,14 @@ class Decision:
         self.reference: Reference | None = None
         self.error: BaseException | None = None
         self.wall_s = math.nan
+        self.began_wall = math.nan
+        self.overran = False
         self._thread: threading.Thread | None = None
 
     def start(self, decide: Callable[[], Reference]) -> None:
         """Run ``decide()`` in a daemon thread."""
+
+        self.began_wall = time.monotonic()
 
         def work() -> None:
             began = time.perf_counter()
@@ -323,6 +345,8 @@ class Companion:
         self.rule = ControlRule(config.take_control)
         self.slots = [Slot(i, link, HeartbeatWatch(config.link_timeout_s))
                       for i, link in enumerate(links)]  # fmt: skip
+        if config.strategy in SHAPE_STRATEGIES:  # a wind no loop holds: refused up front, as
+            shape_config(plan_config, sim_config)  # simulate's first replan refuses it
         self.strategy = strategies.make(config.strategy, world, plan_config, sim_config, None)
         self.loiter_radius_m = config.loiter_radius_m or sim_config.aircraft.min_turn_radius_m
         self.record = LiveRecord(len(links))
@@ -337,8 +361,9 @@ class Companion:
         self.target_lost = False
         self.source_silent = False
         self.counts: dict[str, Any] = dict.fromkeys(
-            ("commands", "resent", "malformed", "link_losses", "other_messages"), 0
-        )
+            ("commands", "resent", "malformed", "link_losses", "other_messages",
+             "late_decisions", "skipped_decisions"), 0
+        )  # fmt: skip
         self.counts["results"] = {}
         self._last_heartbeat = -math.inf
         self._waiting_said: set = set()
@@ -362,6 +387,9 @@ class Companion:
                          speedup=self.clock.speedup, clock_start=self.clock.start_unix,
                          t_opt_s=self.plan_config.t_opt_s, alt_frame=self.config.alt_frame,
                          lost=self.config.lost, max_lost_s=self.config.max_lost_s)  # fmt: skip
+        ignored = shape_ignored_message((self.config.strategy,), self.plan_config.shape)
+        if ignored is not None:  # the strategy flies what it chooses, as in simulate
+            self.events.warn("shape", ignored, params=["shape"])
         if self.world.terrain is None and self.config.alt_frame == "amsl":
             self.events.warn("start", "the map has no DEM (its ground is 0 m): altitudes are "
                              "commanded above sea level (alt_frame amsl); over real terrain use "
@@ -406,6 +434,8 @@ class Companion:
         if self.decision is not None:
             if self.decision.done():
                 self._decided(self.decision)
+            elif now >= self.next_decision_s and not self.decision.overran:
+                self._overran(self.decision, now)
         elif now >= self.next_decision_s:
             self._decide(now)
         if now >= self.next_point_s:
@@ -641,13 +671,16 @@ class Companion:
         if state is None:
             return self._waiting("every vehicle's position")
         period = float(self.plan_config.t_opt_s)
-        self.next_decision_s = max(self.next_decision_s + period,
-                                   math.floor(now / period) * period + period)  # fmt: skip
+        due = self.next_decision_s
+        self.next_decision_s = max(due + period, math.floor(now / period) * period + period)
+        if self.record.decisions or self.record.failures:  # the times passed since, skipped
+            passed = round((self.next_decision_s - due) / period)
+            self._skipped([due + k * period for k in range(1, passed)], now)
         hold = self.target_lost and self.config.lost == "hold"
         assert self.orbit is not None  # set with the estimate, by the first fix
         job = Decision(now, lead, self.last_fix_received, self.estimate, "hold" if hold else
                        "strategy")  # fmt: skip
-        situation = Situation(now + lead, self.estimate, state, self.orbit)
+        situation = Situation(now + lead, self.estimate, state, self.orbit, self.reference)
         job.start(lambda: centred_orbit(self.world, job.estimate.last_xy, self.plan_config)
                   if hold else self.strategy.replan(situation))  # fmt: skip
         self.decision = job
@@ -673,7 +706,7 @@ class Companion:
         self.record.decisions.append(LoggedDecision(job.t_s, job.wall_s, reference, (ox, oy)))
         self.events.emit("decision", how=job.how, plan_s=round(job.wall_s, 4),
                          lead_s=round(job.lead_s, 3), t_decided=round(job.t_s, 3),
-                         reference="path" if isinstance(reference, FlightPath) else "orbit",
+                         **self._described(reference),
                          target_age_s=round(job.estimate.age_s(job.t_s), 3),
                          observed=self.frame.lonlat(*job.estimate.last_xy),
                          orders=[o.to_dict(self.frame) for o in orders])  # fmt: skip
@@ -682,6 +715,37 @@ class Companion:
             self.record.latency_s.append(first - job.fix_wall_s)
         self.next_point_s = (self.clock.now() + 1.0 / self.config.path_rate_hz
                              if isinstance(reference, FlightPath) else math.inf)  # fmt: skip
+
+    def _described(self, reference: Reference) -> dict:
+        """A decision event's ``reference`` (``orbit``, ``path`` or ``loop``) and, for a loop,
+        ``loop``: its centre (lon, lat) and ``plan.json``'s ``shape`` fields."""
+        if isinstance(reference, LoopPath):
+            lon, lat = self.frame.lonlat(*reference.loop.centre_xy)
+            loop = {"lon": round(lon, 7), "lat": round(lat, 7), **reference.loop.shape_fields()}
+            return {"reference": "loop", "loop": loop}
+        return {"reference": "path" if isinstance(reference, FlightPath) else "orbit"}
+
+    def _overran(self, job: Decision, now: float) -> None:
+        """A decision still running when the next is due: said (the first time a warning)."""
+        job.overran = True
+        self.counts["late_decisions"] += 1
+        period = float(self.plan_config.t_opt_s)
+        message = (f"the decision of t = {job.t_s:.1f} s is still running "
+                   f"({time.monotonic() - job.began_wall:.1f} wall s) at t = {now:.1f} s, when the "
+                   f"next was due (t_opt {period:g} s): the vehicles keep their orders until it "
+                   "is in, and the decision times it runs past are skipped")  # fmt: skip
+        self.events.emit("late", message=message, warning=self.counts["late_decisions"] == 1,
+                         t_decided=round(job.t_s, 3))  # fmt: skip
+
+    def _skipped(self, due_s: list[float], now: float) -> None:
+        """Decision times that passed while the previous decision ran: logged and counted."""
+        if not due_s:
+            return
+        self.counts["skipped_decisions"] += len(due_s)
+        times = ", ".join(f"{t:g}" for t in due_s)
+        self.events.emit("skipped", message=f"decision times {times} s skipped (the previous "
+                         f"decision ran past them); deciding at t = {now:.1f} s",
+                         due_s=[round(t, 3) for t in due_s])  # fmt: skip
 
     def _orders(self, now: float) -> list[Order]:
         assert self.reference is not None
@@ -840,7 +904,10 @@ class Companion:
                                   math.nan if st is None else st.lat_deg,
                                   math.nan if pos is None else float(pos[2]),
                                   rng, slot.command, slot.ack))  # fmt: skip
-        return status_lines(now, target, rows)
+        late, skipped = self.counts["late_decisions"], self.counts["skipped_decisions"]
+        decisions = f"{len(self.record.decisions)} decisions" + (
+            f", {late} late, {skipped} skipped" if late or skipped else "")  # fmt: skip
+        return status_lines(now, target, rows, decisions)
 
 
 def link_options(tlog: TlogWriter | None) -> dict:

@@ -51,8 +51,9 @@ def _num(value: float, fmt: str) -> str:
     return "-" if not math.isfinite(value) else format(value, fmt)
 
 
-def status_lines(t_s: float, target: str, rows: list[StatusRow]) -> list[str]:
-    """The table as lines: a header with the mission time and the target's state, one row per UAV.
+def status_lines(t_s: float, target: str, rows: list[StatusRow], decisions: str = "") -> list[str]:
+    """The table as lines: a header with the mission time, the target's state and ``decisions``
+    (e.g. ``"3 decisions, 1 late, 2 skipped"``), one row per UAV.
 
     Examples
     --------
@@ -65,7 +66,7 @@ def status_lines(t_s: float, target: str, rows: list[StatusRow]) -> list[str]:
     uav1   GUIDED    -119.050000  40.850000   1330.0    151.2  DO_REPOSITION  ACCEPTED
     """
     lines = [
-        f"t = {t_s:.1f} s   target: {target}",
+        f"t = {t_s:.1f} s   target: {target}" + (f"   {decisions}" if decisions else ""),
         f"{'uav':<6} {'mode':<9} {'lon':<12} {'lat':<11} {'alt m':>7} {'range m':>9}  "
         f"{'last command':<14} ack",
     ]

@@ -750,7 +750,8 @@ class Companion:
     def _orders(self, now: float) -> list[Order]:
         assert self.reference is not None
         return orders_for(self.reference, now, len(self.slots), lookahead_s=self.config.lookahead_s,
-                          loiter_radius_m=self.loiter_radius_m)  # fmt: skip
+                          loiter_radius_m=self.loiter_radius_m,
+                          loop_lead_s=0.5 / self.config.path_rate_hz)  # fmt: skip
 
     def _send_points(self, now: float) -> None:
         """Re-send the guided points ahead on the current flight path."""
@@ -840,7 +841,7 @@ class Companion:
                                  "command", vehicle=slot.name, command=job.command.name,
                                  result=outcome.result)  # fmt: skip
             return
-        if job.purpose in ("orbit", "point", "exit"):
+        if job.purpose in ("orbit", "point", "loop", "exit"):
             slot.control.taken = True
             slot.order = job.meta.get("order", slot.order)
         # accepted again: a later refusal of this command is worth a new warning

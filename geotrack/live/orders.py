@@ -8,18 +8,28 @@ phases they have. A :class:`~geotrack.closedloop.references.FlightPath` tells
 vehicle ``i`` to fly to its planned position ``lookahead_s`` ahead,
 ``path.position(t + lookahead_s)[i]`` (a guided point, re-sent as time goes on,
 where it would loiter at ``loiter_radius_m`` if no newer point came): ArduPlane
-``DO_REPOSITION``, PX4 ``DO_REPOSITION``. ArduPlane is also pointed at the target
-estimate (``DO_SET_ROI_LOCATION``).
+``DO_REPOSITION``, PX4 ``DO_REPOSITION``. A
+:class:`~geotrack.closedloop.references.LoopPath` (a loiter shape) tells vehicle
+``i`` to loiter on the circle of radius ``loiter_radius_m`` tangent to the loop at
+its planned position a moment ahead, on the side the loop turns to there (on a
+straight, its next turn's), turning that way (:func:`tangent_circle`): on a turn of
+the loop's radius that circle is the turn itself, on a straight it slides along the
+straight as the orders are re-sent, and the autopilot's own loiter keeps the
+vehicle on the loop (a point ``lookahead_s`` ahead would be pursued with the loiter
+guidance's offset, tens of metres outside a loop with turns at the turn radius):
+ArduPlane ``DO_REPOSITION`` with the radius and direction, PX4 ``DO_ORBIT``.
+ArduPlane is also pointed at the target estimate (``DO_SET_ROI_LOCATION``).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from geotrack.closedloop.references import FlightPath, Reference
+from geotrack.closedloop.references import FlightPath, LoopPath, Reference
 from geotrack.errors import InputError
 from geotrack.live.commands import (
     Command,
@@ -32,6 +42,7 @@ from geotrack.orbit import Orbit
 
 if TYPE_CHECKING:
     from geotrack.live.frames import MapFrame
+    from geotrack.planner.shapes import Loop
     from geotrack.live.vehicles import VehicleState
 
 
@@ -41,8 +52,9 @@ class Order:
 
     Attributes
     ----------
-    kind : {"orbit", "point"}
-        The strategy's orbit, or a guided point on its flight path.
+    kind : {"orbit", "point", "loop"}
+        The strategy's orbit, a guided point on its flight path, or the circle tangent to
+        its loiter shape (:func:`tangent_circle`).
     centre_xy : ndarray (2,)
         The circle's centre (m, World CRS).
     radius_m : float
@@ -53,7 +65,7 @@ class Order:
         Counter-clockwise.
     """
 
-    kind: Literal["orbit", "point"]
+    kind: Literal["orbit", "point", "loop"]
     centre_xy: np.ndarray
     radius_m: float
     altitude_m: float
@@ -79,9 +91,64 @@ class Order:
         }
 
 
+#: Spacing (m) of the loop points searched for a vehicle's place on a loiter shape.
+LOOP_STEP_M = 1.0
+
+
+def tangent_circle(loop: Loop, xy: np.ndarray, course_rad: float,
+                   radius_m: float) -> tuple[np.ndarray, bool]:  # fmt: skip
+    """The circle of ``radius_m`` tangent to ``loop`` where a vehicle at ``xy`` flies it.
+
+    The vehicle's place on the loop is the loop point (every :data:`LOOP_STEP_M` m) of
+    the least distance plus ``radius_m`` x the turn from ``course_rad`` to the loop's
+    direction there (so the two branches where a figure eight crosses itself are told
+    apart); the circle lies on the side the loop turns to there (on a straight: its
+    next turn's side), through that point, and is flown in that direction.
+
+    Parameters
+    ----------
+    loop : Loop
+        The loiter shape.
+    xy : ndarray (2,)
+        The vehicle's planned position on it (m).
+    course_rad : float
+        Its planned direction of travel (rad, counter-clockwise from east).
+    radius_m : float
+        The circle's radius (m).
+
+    Returns
+    -------
+    centre_xy : ndarray (2,)
+        The circle's centre (m).
+    ccw : bool
+        Flown counter-clockwise (the loop turns left there).
+
+    Examples
+    --------
+    On the straight of a racetrack (turns of 100 m, straights of 200 m), flying east
+    along its southern side, the circle of 100 m is the one the next turn lies on:
+
+    >>> from geotrack.planner.shapes import Racetrack
+    >>> loop = Racetrack(np.zeros(2), 100.0, 0.0, np.zeros(1), arc_radius_m=100.0, straight_m=200.0)
+    >>> centre, ccw = tangent_circle(loop, np.array([30.0, -100.0]), 0.0, 100.0)
+    >>> np.round(centre, 6).tolist(), ccw
+    ([30.0, 0.0], True)
+    """
+    n = max(8, math.ceil(loop.length_m / LOOP_STEP_M))
+    s = loop.length_m * np.arange(n) / n
+    points, heading, curvature = loop.along(s)
+    turn = np.abs(np.angle(np.exp(1j * (heading - course_rad))))
+    j = int(np.argmin(np.hypot(*(points - xy).T) + radius_m * turn))
+    ahead = np.roll(curvature, -j)
+    turning = np.flatnonzero(np.abs(ahead) > 1e-12)
+    side = 1.0 if not len(turning) else float(np.sign(ahead[turning[0]]))
+    left = np.array([-math.sin(heading[j]), math.cos(heading[j])])
+    return np.asarray(xy, float) + side * radius_m * left, side > 0
+
+
 def orders_for(
     reference: Reference, t_s: float, n_vehicles: int, *, lookahead_s: float,
-    loiter_radius_m: float,
+    loiter_radius_m: float, loop_lead_s: float = 0.0,
 ) -> list[Order]:  # fmt: skip
     """Each vehicle's order for ``reference`` at mission time ``t_s``.
 
@@ -96,7 +163,9 @@ def orders_for(
     lookahead_s : float
         How far ahead on a flight path the guided point lies (s).
     loiter_radius_m : float
-        Loiter radius around a guided point (m).
+        Loiter radius around a guided point, and of a loiter shape's tangent circle (m).
+    loop_lead_s : float
+        How far ahead on a loiter shape's path the tangent circle touches it (s).
 
     Returns
     -------
@@ -115,6 +184,8 @@ def orders_for(
             raise InputError(
                 f"the strategy planned paths for {reference.n_uavs} UAVs, {n_vehicles} fly"
             )
+        if isinstance(reference, LoopPath):
+            return _loop_orders(reference, float(t_s) + float(loop_lead_s), loiter_radius_m)
         ahead = reference.position(float(t_s) + float(lookahead_s))
         return [Order("point", p[:2].copy(), float(loiter_radius_m), float(p[2])) for p in ahead]
     ccw = reference.direction == "ccw"
@@ -128,6 +199,18 @@ def orders_for(
         )  # fmt: skip
         for _ in range(n_vehicles)
     ]
+
+
+def _loop_orders(path: LoopPath, t_s: float, radius_m: float) -> list[Order]:
+    """Each vehicle's circle tangent to the loop at its planned position at ``t_s``, its course
+    that of the path there (its positions 0.1 s either side)."""
+    here, before, after = path.position(np.array([t_s, t_s - 0.1, t_s + 0.1]))
+    orders = []
+    for p, a, b in zip(here, before, after, strict=True):
+        course = math.atan2(b[1] - a[1], b[0] - a[0])
+        centre, ccw = tangent_circle(path.loop, p[:2], course, float(radius_m))
+        orders.append(Order("loop", centre, float(radius_m), float(p[2]), ccw))
+    return orders
 
 
 def commands_for(
@@ -159,7 +242,7 @@ def commands_for(
         return None
     z, mav_frame = alt
     if vehicle.firmware == "px4":
-        if order.kind == "orbit":
+        if order.kind in ("orbit", "loop"):
             return [px4_orbit(lat, lon, z, radius_m=order.radius_m, ccw=order.ccw)]
         return [px4_reposition(lat, lon, z, order.radius_m)]
     commands = [

@@ -749,9 +749,29 @@ class Companion:
 
     def _orders(self, now: float) -> list[Order]:
         assert self.reference is not None
+        flying = None
+        if isinstance(self.reference, LoopPath):  # a loop is joined where each vehicle is
+            flying = [self._flying(slot, now) for slot in self.slots]
         return orders_for(self.reference, now, len(self.slots), lookahead_s=self.config.lookahead_s,
                           loiter_radius_m=self.loiter_radius_m,
-                          loop_lead_s=0.5 / self.config.path_rate_hz)  # fmt: skip
+                          loop_lead_s=0.5 / self.config.path_rate_hz, flying=flying)  # fmt: skip
+
+    def _flying(self, slot: Slot, now: float) -> tuple[float, float, float, float] | None:
+        """A vehicle's position at ``now`` (its last report, flown on at its ground velocity),
+        course and ground speed: ``(x, y, course_rad, speed_mps)``; None while unknown."""
+        state = slot.state
+        pos = None if state is None else self.frame.position(state)
+        if state is None or pos is None or not np.isfinite(pos[:2]).all():
+            return None
+        vn, ve, _ = state.velocity_ned_mps
+        speed, course = math.hypot(ve, vn), math.atan2(vn, ve)
+        if speed < 1.0:  # no ground velocity reported: its heading and airspeed
+            speed, course = state.speed_mps(), state.heading_rad()
+        if not (math.isfinite(speed) and math.isfinite(course)):
+            return None
+        ahead = max(now - slot.position_t, 0.0) * speed
+        return (float(pos[0]) + ahead * math.cos(course), float(pos[1]) + ahead * math.sin(course),
+                course, speed)  # fmt: skip
 
     def _send_points(self, now: float) -> None:
         """Re-send the guided points ahead on the current flight path."""

@@ -9,21 +9,25 @@ vehicle ``i`` to fly to its planned position ``lookahead_s`` ahead,
 ``path.position(t + lookahead_s)[i]`` (a guided point, re-sent as time goes on,
 where it would loiter at ``loiter_radius_m`` if no newer point came): ArduPlane
 ``DO_REPOSITION``, PX4 ``DO_REPOSITION``. A
-:class:`~geotrack.closedloop.references.LoopPath` (a loiter shape) tells vehicle
-``i`` to loiter on the circle of radius ``loiter_radius_m`` tangent to the loop at
-its planned position a moment ahead, on the side the loop turns to there (on a
-straight, its next turn's), turning that way (:func:`tangent_circle`): on a turn of
-the loop's radius that circle is the turn itself, on a straight it slides along the
-straight as the orders are re-sent, and the autopilot's own loiter keeps the
-vehicle on the loop (a point ``lookahead_s`` ahead would be pursued with the loiter
-guidance's offset, tens of metres outside a loop with turns at the turn radius):
-ArduPlane ``DO_REPOSITION`` with the radius and direction, PX4 ``DO_ORBIT``.
+:class:`~geotrack.closedloop.references.LoopPath` (a loiter shape) tells each
+vehicle to loiter on the circle of radius ``loiter_radius_m`` tangent to the loop
+where the vehicle will be on it a moment ahead (its reported position and ground
+velocity; its planned position while unknown), on the side the loop turns to there
+(on a straight, its next turn's), turning that way (:func:`tangent_circle`): on a
+turn of the loop's radius that circle is the turn itself, on a straight it slides
+along the straight as the orders are re-sent, and the autopilot's own loiter keeps
+the vehicle on the loop (a point ``lookahead_s`` ahead would be pursued with the
+loiter guidance's offset, tens of metres outside a loop with turns at the turn
+radius). As on an orbit, the vehicles keep the distances along the loop they have
+(no autopilot command holds a planned phase). ArduPlane ``DO_REPOSITION`` with the
+radius and direction, PX4 ``DO_ORBIT``.
 ArduPlane is also pointed at the target estimate (``DO_SET_ROI_LOCATION``).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
@@ -97,7 +101,7 @@ LOOP_STEP_M = 1.0
 
 def tangent_circle(loop: Loop, xy: np.ndarray, course_rad: float,
                    radius_m: float) -> tuple[np.ndarray, bool]:  # fmt: skip
-    """The circle of ``radius_m`` tangent to ``loop`` where a vehicle at ``xy`` flies it.
+    """The circle of ``radius_m`` tangent to ``loop`` where a vehicle at ``xy`` joins it.
 
     The vehicle's place on the loop is the loop point (every :data:`LOOP_STEP_M` m) of
     the least distance plus ``radius_m`` x the turn from ``course_rad`` to the loop's
@@ -110,9 +114,9 @@ def tangent_circle(loop: Loop, xy: np.ndarray, course_rad: float,
     loop : Loop
         The loiter shape.
     xy : ndarray (2,)
-        The vehicle's planned position on it (m).
+        The vehicle's position (m).
     course_rad : float
-        Its planned direction of travel (rad, counter-clockwise from east).
+        Its direction of travel (rad, counter-clockwise from east).
     radius_m : float
         The circle's radius (m).
 
@@ -130,8 +134,8 @@ def tangent_circle(loop: Loop, xy: np.ndarray, course_rad: float,
 
     >>> from geotrack.planner.shapes import Racetrack
     >>> loop = Racetrack(np.zeros(2), 100.0, 0.0, np.zeros(1), arc_radius_m=100.0, straight_m=200.0)
-    >>> centre, ccw = tangent_circle(loop, np.array([30.0, -100.0]), 0.0, 100.0)
-    >>> np.round(centre, 6).tolist(), ccw
+    >>> centre, ccw = tangent_circle(loop, np.array([30.0, -110.0]), 0.0, 100.0)
+    >>> np.round(centre).tolist(), ccw
     ([30.0, 0.0], True)
     """
     n = max(8, math.ceil(loop.length_m / LOOP_STEP_M))
@@ -143,12 +147,13 @@ def tangent_circle(loop: Loop, xy: np.ndarray, course_rad: float,
     turning = np.flatnonzero(np.abs(ahead) > 1e-12)
     side = 1.0 if not len(turning) else float(np.sign(ahead[turning[0]]))
     left = np.array([-math.sin(heading[j]), math.cos(heading[j])])
-    return np.asarray(xy, float) + side * radius_m * left, side > 0
+    return points[j] + side * radius_m * left, side > 0
 
 
 def orders_for(
     reference: Reference, t_s: float, n_vehicles: int, *, lookahead_s: float,
     loiter_radius_m: float, loop_lead_s: float = 0.0,
+    flying: Sequence[tuple[float, float, float, float] | None] | None = None,
 ) -> list[Order]:  # fmt: skip
     """Each vehicle's order for ``reference`` at mission time ``t_s``.
 
@@ -165,7 +170,11 @@ def orders_for(
     loiter_radius_m : float
         Loiter radius around a guided point, and of a loiter shape's tangent circle (m).
     loop_lead_s : float
-        How far ahead on a loiter shape's path the tangent circle touches it (s).
+        How far ahead of each vehicle a loiter shape's tangent circle touches the loop (s).
+    flying : sequence of (x, y, course_rad, speed_mps) or None, optional
+        Each vehicle's position (m), course over the ground (rad, counter-clockwise from
+        east) and ground speed (m/s) at ``t_s``, None where unknown (a loiter shape's
+        tangent circle is then taken at the vehicle's planned position).
 
     Returns
     -------
@@ -185,7 +194,8 @@ def orders_for(
                 f"the strategy planned paths for {reference.n_uavs} UAVs, {n_vehicles} fly"
             )
         if isinstance(reference, LoopPath):
-            return _loop_orders(reference, float(t_s) + float(loop_lead_s), loiter_radius_m)
+            return _loop_orders(reference, float(t_s), float(loop_lead_s), loiter_radius_m,
+                                flying or [None] * n_vehicles)  # fmt: skip
         ahead = reference.position(float(t_s) + float(lookahead_s))
         return [Order("point", p[:2].copy(), float(loiter_radius_m), float(p[2])) for p in ahead]
     ccw = reference.direction == "ccw"
@@ -201,15 +211,21 @@ def orders_for(
     ]
 
 
-def _loop_orders(path: LoopPath, t_s: float, radius_m: float) -> list[Order]:
-    """Each vehicle's circle tangent to the loop at its planned position at ``t_s``, its course
-    that of the path there (its positions 0.1 s either side)."""
-    here, before, after = path.position(np.array([t_s, t_s - 0.1, t_s + 0.1]))
+def _loop_orders(path: LoopPath, t_s: float, lead_s: float, radius_m: float,
+                 flying: Sequence[tuple[float, float, float, float] | None]) -> list[Order]:  # fmt: skip
+    """Each vehicle's circle tangent to the loop ``lead_s`` ahead of it: where its course takes
+    it, or (unknown) its planned position then, the path's course there (0.1 s either side)."""
+    t = t_s + lead_s
+    here, before, after = path.position(np.array([t, t - 0.1, t + 0.1]))
     orders = []
-    for p, a, b in zip(here, before, after, strict=True):
-        course = math.atan2(b[1] - a[1], b[0] - a[0])
-        centre, ccw = tangent_circle(path.loop, p[:2], course, float(radius_m))
-        orders.append(Order("loop", centre, float(radius_m), float(p[2]), ccw))
+    for i, now in enumerate(flying):
+        if now is None:
+            xy, course = here[i, :2], math.atan2(*(after[i, 1::-1] - before[i, 1::-1]))
+        else:
+            x, y, course, speed = now
+            xy = np.array([x, y]) + lead_s * speed * np.array([math.cos(course), math.sin(course)])
+        centre, ccw = tangent_circle(path.loop, xy, course, float(radius_m))
+        orders.append(Order("loop", centre, float(radius_m), float(path.loop.altitude_m), ccw))
     return orders
 
 

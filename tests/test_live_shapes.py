@@ -47,8 +47,9 @@ FOLLOW_M = 30.0
 @pytest.fixture(scope="module")
 def world():
     # low blocks far from the target: the stadium (400 x 200 m) and its circles clear them
-    return box_world([(-600, -600, -560, -560, 20.0), (580, 580, 620, 620, 20.0),
-                      (-2000, -2000, -1990, -1990, 5.0), (1990, 1990, 2000, 2000, 5.0)])  # fmt: skip
+    boxes = [(-600, -600, -560, -560, 20.0), (580, 580, 620, 620, 20.0),
+             (-2000, -2000, -1990, -1990, 5.0), (1990, 1990, 2000, 2000, 5.0)]  # fmt: skip
+    return box_world(boxes)
 
 
 def rehearsal(world, duration_s: float) -> Rehearsal:
@@ -63,7 +64,8 @@ def stadium(world, loop: dict) -> tuple[np.ndarray, np.ndarray, float, float]:
     x, y = world.to_local(loop["lon"], loop["lat"])
     phi = math.radians(loop["orientation_deg"])
     centre = np.array([float(np.asarray(x).item()), float(np.asarray(y).item())])
-    return centre, np.array([math.cos(phi), math.sin(phi)]), loop["arc_radius_m"], loop["straight_m"]
+    axis = np.array([math.cos(phi), math.sin(phi)])
+    return centre, axis, loop["arc_radius_m"], loop["straight_m"]
 
 
 def distance_to_core(xy: np.ndarray, centre, axis, straight: float) -> np.ndarray:

@@ -46,8 +46,8 @@ from geotrack.orbit import Orbit
 
 if TYPE_CHECKING:
     from geotrack.live.frames import MapFrame
-    from geotrack.planner.shapes import Loop
     from geotrack.live.vehicles import VehicleState
+    from geotrack.planner.shapes import Loop
 
 
 @dataclass(frozen=True)
@@ -93,6 +93,10 @@ class Order:
             "altitude_m": round(self.altitude_m, 2),
             "direction": "ccw" if self.ccw else "cw",
         }
+
+
+#: A vehicle's position (m), course over the ground (rad) and ground speed (m/s).
+Flying = tuple[float, float, float, float]
 
 
 #: Spacing (m) of the loop points searched for a vehicle's place on a loiter shape.
@@ -153,7 +157,7 @@ def tangent_circle(loop: Loop, xy: np.ndarray, course_rad: float,
 def orders_for(
     reference: Reference, t_s: float, n_vehicles: int, *, lookahead_s: float,
     loiter_radius_m: float, loop_lead_s: float = 0.0,
-    flying: Sequence[tuple[float, float, float, float] | None] | None = None,
+    flying: Sequence[Flying | None] | None = None,
 ) -> list[Order]:  # fmt: skip
     """Each vehicle's order for ``reference`` at mission time ``t_s``.
 
@@ -212,7 +216,7 @@ def orders_for(
 
 
 def _loop_orders(path: LoopPath, t_s: float, lead_s: float, radius_m: float,
-                 flying: Sequence[tuple[float, float, float, float] | None]) -> list[Order]:  # fmt: skip
+                 flying: Sequence[Flying | None]) -> list[Order]:  # fmt: skip
     """Each vehicle's circle tangent to the loop ``lead_s`` ahead of it: where its course takes
     it, or (unknown) its planned position then, the path's course there (0.1 s either side)."""
     t = t_s + lead_s

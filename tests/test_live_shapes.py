@@ -26,10 +26,15 @@ from conftest import DEFAULT_ORIGIN, box_world, write_box_city
 from geotrack_cli.main import cli
 
 from geotrack.closedloop import SimConfig
+from geotrack.closedloop.references import LoopPath
 from geotrack.config import PlanConfig
 from geotrack.io.tracks import TargetTrack
 from geotrack.live.companion import TrackConfig
+from geotrack.live.frames import MapFrame
+from geotrack.live.orders import commands_for, orders_for, tangent_circle
 from geotrack.live.rehearsal import Rehearsal, vehicles_on_orbit
+from geotrack.live.vehicles import VehicleState
+from geotrack.planner.shapes import FigureEight
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -73,6 +78,42 @@ def distance_to_core(xy: np.ndarray, centre, axis, straight: float) -> np.ndarra
     start = centre - 0.5 * straight * axis
     along = np.clip((xy - start) @ axis, 0.0, straight)
     return np.hypot(*np.moveaxis(xy - (start + along[..., None] * axis), -1, 0))
+
+
+def test_tangent_circles_of_a_figure_eight_by_hand(world) -> None:
+    # lobes of 100 m centred at (+-200, 0): the eastern one flown counter-clockwise, the western
+    # one clockwise; the straights cross at the centre at +-30 deg from the major axis
+    eight = FigureEight(np.zeros(2), 120.0, 0.0, np.zeros(1), lobe_radius_m=100.0,
+                        major_radius_m=300.0)  # fmt: skip
+    c, s = math.cos(math.radians(30.0)), math.sin(math.radians(30.0))
+    cases = [  # (where, course), circle centre, counter-clockwise
+        (((300.0, 0.0), math.pi / 2), (200.0, 0.0), True),  # on the lobes: the lobes themselves
+        (((-300.0, 0.0), math.pi / 2), (-200.0, 0.0), False),
+        # at the crossing, told apart by the course: the next lobe's side, 100 m off the straight
+        (((0.0, 0.0), math.pi + math.radians(30.0)), (-100.0 * s, 100.0 * c), False),
+        (((0.0, 0.0), -math.radians(30.0)), (100.0 * s, 100.0 * c), True),
+    ]
+    for (xy, course), centre, ccw in cases:
+        got, turn = tangent_circle(eight, np.array(xy), course, 100.0)
+        assert np.hypot(*(got - centre)) < 1.0 and turn == ccw, (xy, got, turn)
+    # orders: at each vehicle's own place (its report), else at its planned one
+    path = LoopPath(*eight.to_path(0.0, 60.0, 25.0, 0.5, np.pi / 2), loop=eight)  # at the crossing
+    flying = [(300.0, 0.0, math.pi / 2, 25.0)]
+    (mine,) = orders_for(path, 0.0, 1, lookahead_s=10.0, loiter_radius_m=100.0, flying=flying)
+    assert (mine.kind, mine.radius_m, mine.altitude_m, mine.ccw) == ("loop", 100.0, 120.0, True)
+    assert np.hypot(*(mine.centre_xy - (200.0, 0.0))) < 1.0
+    (planned,) = orders_for(path, 0.0, 1, lookahead_s=10.0, loiter_radius_m=100.0)
+    course = math.atan2(*path.position(0.1)[0, 1::-1] - path.position(0.0)[0, 1::-1])
+    want, ccw = tangent_circle(eight, np.zeros(2), course, 100.0)
+    assert np.allclose(planned.centre_xy, want) and planned.ccw == ccw
+    # the firmware's commands: ArduPlane's loiter radius and direction, PX4's orbit
+    frame = MapFrame(world, "amsl")
+    ardu = VehicleState(1, 1, firmware="ardupilot", mode="GUIDED")
+    cw = dataclasses.replace(mine, ccw=False)
+    (repo,) = commands_for(cw, ardu, frame, change_mode=False)
+    assert (repo.name, repo.params[2], repo.params[3]) == ("DO_REPOSITION", 100.0, 0.0)
+    (orbit,) = commands_for(mine, VehicleState(2, 1, firmware="px4"), frame, change_mode=True)
+    assert (orbit.name, orbit.params[0]) == ("DO_ORBIT", -100.0)
 
 
 def test_a_racetrack_is_flown_along_the_stadium_by_tangent_circles(world) -> None:

@@ -194,7 +194,8 @@ def _ms(seconds: float | None) -> str:
     default=TrackConfig.lookahead_s,
     show_default=True,
     metavar="S",
-    help="A flight path's guided point: this far ahead on it (mission s).",
+    help="A flight path's guided point: this far ahead on it (mission s; a loiter shape's "
+    "circle touches it half a --path-rate period ahead of each vehicle).",
 )
 @click.option(
     "--path-rate",
@@ -203,7 +204,8 @@ def _ms(seconds: float | None) -> str:
     default=TrackConfig.path_rate_hz,
     show_default=True,
     metavar="HZ",
-    help="Guided points sent per mission second on a flight path.",
+    help="Guided points (a loiter shape: tangent circles) sent per mission second on a "
+    "flight path.",
 )
 @click.option(
     "--no-fly",

@@ -81,7 +81,7 @@ from geotrack.live.events import EventLog
 from geotrack.live.frames import ALT_FRAMES, AltFrame, MapFrame
 from geotrack.live.link import LINK_TIMEOUT_S, HeartbeatWatch, Link, mavlink
 from geotrack.live.loiter import fly_loiter
-from geotrack.live.orders import Order, commands_for, orders_for
+from geotrack.live.orders import Flying, Order, commands_for, orders_for
 from geotrack.live.record import LiveRecord, LoggedDecision, live_figures, live_simulation
 from geotrack.live.safety import Control, ControlRule, SafetyCheck
 from geotrack.live.status import StatusRow, status_lines
@@ -144,9 +144,10 @@ class TrackConfig:
     on_exit : {"loiter", "rtl"}
         What the vehicles are left doing at the end.
     lookahead_s : float
-        How far ahead on a flight path the guided point is (mission s).
+        How far ahead on a flight path the guided point is (mission s; a loiter shape's
+        tangent circle touches it ``0.5 / path_rate_hz`` ahead of each vehicle).
     path_rate_hz : float
-        Guided points sent per mission second on a flight path.
+        Guided points (tangent circles) sent per mission second on a flight path.
     loiter_radius_m : float or None
         Loiter radius around a guided point (m); None: the aircraft's turn radius.
     roi : bool
@@ -756,7 +757,7 @@ class Companion:
                           loiter_radius_m=self.loiter_radius_m,
                           loop_lead_s=0.5 / self.config.path_rate_hz, flying=flying)  # fmt: skip
 
-    def _flying(self, slot: Slot, now: float) -> tuple[float, float, float, float] | None:
+    def _flying(self, slot: Slot, now: float) -> Flying | None:
         """A vehicle's position at ``now`` (its last report, flown on at its ground velocity),
         course and ground speed: ``(x, y, course_rad, speed_mps)``; None while unknown."""
         state = slot.state

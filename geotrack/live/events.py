@@ -4,9 +4,10 @@ Every event has ``t`` (mission s), ``wall`` (UNIX s) and ``event`` (its kind:
 ``start``, ``shape``, ``vehicle``, ``link_lost``, ``link_restored``, ``fix``,
 ``malformed``, ``decision``, ``late``, ``skipped``, ``command``, ``ack``,
 ``refused``, ``safety``, ``control``, ``target_lost``, ``target_found``,
-``source_silent``, ``source_back``, ``statustext``, ``stop``, ``metrics``); the ones the operator must hear of carry
-``"level": "warning"`` and a one-line ``message``. Listeners (the console:
-a status table, or ``--json`` lines) receive each event as it is logged.
+``source_silent``, ``source_back``, ``statustext``, ``stop``, ``metrics``); the
+ones the operator must hear of carry ``"level": "warning"`` and a one-line
+``message``. Listeners (the console: a status table, or ``--json`` lines)
+receive each event as it is logged.
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ starts its fleet and the target stream flags unseen fixes
 prints the fraction of time seen live and simulated, the decisions (of those due: one
 every ``t_opt`` of mission time; fewer when the machine cannot keep the pace; of them
 late, and the decision times skipped, when a decision takes longer than ``t_opt``), the
-link losses, the commands
+link losses, the longest wall gap between two turns of the loop, the commands
 per mission second and per wall second, and the loop's latency (the last fix in ->
 the decision's first command out, wall ms: median and p95), then the same over all
 runs (live - simulated: the paired mean and its 95 % interval, Student t), and the load
@@ -57,7 +57,7 @@ def main() -> None:
     rows = []
     print(f"{'run':>3} {'live':>6} {'sim':>6} {'diff':>7} {'decisions':>9} {'cmd/ms':>7} "
           f"{'cmd/ws':>7} {'lat p50':>8} {'lat p95':>8} {'decide p50':>10} "
-          f"{'late/skipped':>12} {'link lost':>9}")  # fmt: skip
+          f"{'late/skipped':>12} {'link lost':>9} {'turn max':>8}")  # fmt: skip
     for i in range(opts.runs):
         config = PlanConfig(n_uavs=2, radius_m=150.0, altitude_m=120.0, sensor=Sensor(400.0),
                             seed=opts.seed + i, shape=opts.shape)  # fmt: skip
@@ -80,7 +80,8 @@ def main() -> None:
         late = f"{counts['late_decisions']}/{counts['skipped_decisions']}"
         print(f"{i:>3} {live:>6.3f} {simulated:>6.3f} {live - simulated:>+7.3f} {decided:>9} "
               f"{row[3]:>7.3f} {row[4]:>7.2f} {row[5] * 1e3:>6.0f}ms {row[6] * 1e3:>6.0f}ms "
-              f"{row[7] * 1e3:>8.0f}ms {late:>12} {counts['link_losses']:>9}")  # fmt: skip
+              f"{row[7] * 1e3:>8.0f}ms {late:>12} {counts['link_losses']:>9} "
+              f"{counts['longest_turn_s'] * 1e3:>6.0f}ms")  # fmt: skip
     a = np.asarray(rows, dtype=float)
     diff = a[:, 0] - a[:, 1]
     ci = paired_difference(a[:, 0], a[:, 1])

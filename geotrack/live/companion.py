@@ -366,6 +366,8 @@ class Companion:
              "late_decisions", "skipped_decisions"), 0
         )  # fmt: skip
         self.counts["results"] = {}
+        self.counts["longest_turn_s"] = 0.0  # the longest wall gap between two turns of the loop
+        self._last_turn = math.nan
         self._last_heartbeat = -math.inf
         self._waiting_said: set = set()
         self._decision_wall_s: list[float] = []
@@ -380,7 +382,7 @@ class Companion:
         stop : callable, optional
             Polled every turn; True ends the run (reason ``"stopped"``).
         """
-        wall0 = time.monotonic()
+        wall0 = self._last_turn = time.monotonic()
         t0 = self.clock.now()
         self.events.emit("start", strategy=self.config.strategy,
                          vehicles=[s.link.address for s in self.slots],
@@ -401,6 +403,9 @@ class Companion:
                 if stop is not None and stop():
                     break
                 now, wall = self.clock.now(), time.monotonic()
+                self.counts["longest_turn_s"] = max(self.counts["longest_turn_s"],
+                                                    wall - self._last_turn)  # fmt: skip
+                self._last_turn = wall
                 if self.config.duration_s is not None and now >= self.config.duration_s:
                     reason = "duration"
                     break

@@ -59,9 +59,9 @@ def status_lines(t_s: float, target: str, rows: list[StatusRow], decisions: str 
     --------
     >>> row = StatusRow("uav1", "GUIDED", -119.05, 40.85, 1330.0, 151.2, "DO_REPOSITION",
     ...                 "ACCEPTED")
-    >>> lines = status_lines(12.0, "seen 0.5 s ago", [row])
+    >>> lines = status_lines(12.0, "seen 0.5 s ago", [row], "3 decisions, 1 late, 2 skipped")
     >>> print("\\n".join(lines))  # doctest: +NORMALIZE_WHITESPACE
-    t = 12.0 s   target: seen 0.5 s ago
+    t = 12.0 s   target: seen 0.5 s ago   3 decisions, 1 late, 2 skipped
     uav    mode      lon          lat         alt m   range m  last command   ack
     uav1   GUIDED    -119.050000  40.850000   1330.0    151.2  DO_REPOSITION  ACCEPTED
     """

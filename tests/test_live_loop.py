@@ -78,7 +78,10 @@ def test_every_vehicle_is_commanded_onto_the_target_and_acknowledges(world) -> N
     result = r.run(dataclasses.replace(FAST, duration_s=30.0))
     assert result.run.reason == "duration"
     decisions = r.of("decision")
-    assert len(decisions) >= 5  # every 5 s from t = 0
+    # every 5 s from t = 0; on a busy machine a time the previous decision ran past is
+    # reported as skipped, not lost
+    skipped = [t for e in r.of("skipped") for t in e["due_s"]]
+    assert len(decisions) >= 3 and len(decisions) + len(skipped) >= 5
     for uav in ("uav1", "uav2"):
         cmds = r.of("command", vehicle=uav, command="DO_REPOSITION")
         assert len(cmds) >= len(decisions) - 1

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -39,6 +40,7 @@ from geotrack.planner.search import coarse_model, global_search
 from geotrack.planner.shape_search import choose_loop, loop_parameters
 
 if TYPE_CHECKING:
+    from geotrack.planner.shapes import Loop
     from geotrack.world import World
 
 #: Smallest drop of the fleet's cost (waypoint units) that makes a move of the centre worth it.
@@ -55,6 +57,7 @@ def plan(
     load_s: float = 0.0,
     samples: TargetSamples | None = None,
     warm_start: np.ndarray | None = None,
+    warm_loops: Mapping[str, Loop] | None = None,
     cache: OrbitCache | None = None,
 ) -> Plan:
     """Plan the orbit of ``config.n_uavs`` UAVs around a target.
@@ -75,6 +78,12 @@ def plan(
         samples must be in random order: the global coarse stage uses a prefix).
     warm_start : array-like (2,), optional
         A previous orbit centre (m): one more start of the global pattern search.
+    warm_loops : mapping of str to Loop, optional
+        A previous plan's best loop of each loiter shape (its
+        :attr:`~geotrack.planner.result.Plan.shape_candidates`): each shape's search starts
+        from it instead of its coarse grid while it is feasible
+        (:meth:`~geotrack.planner.shape_search.ShapeProblem.search`; the closed loop's
+        replans).
     cache : OrbitCache, optional
         Feasibility and exact evaluations shared with other plans in ``world``
         (the same plan, sooner: :class:`~geotrack.planner.problem.OrbitCache`).
@@ -168,7 +177,9 @@ def plan(
     best, dropped = keep_centre_without_gain(prob, los, best, objective, n)
     shapes, chosen, shape_info = None, None, dict[str, object]()
     if config.shape != "circle":
-        shapes, chosen, shape_info = choose_loop(prob, los, exact, samples, best, objective, n)
+        shapes, chosen, shape_info = choose_loop(
+            prob, los, exact, samples, best, objective, n, warm_loops
+        )
         if shape_info["chosen"] is None:
             raise shape_infeasible_error(prob, best.altitude)
 
@@ -279,6 +290,7 @@ def plan(
         unknown_initial=ex_init.unknown_fraction,
         unknown_optimised=ex_best.unknown_fraction,
         shape=None if loop is None else loop.replace(phases_rad=phases),
+        shape_candidates={} if shapes is None else {k: s.loop for k, s in shapes.found.items()},
     )
 
 

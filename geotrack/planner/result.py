@@ -81,6 +81,11 @@ class Plan:
         sight leaves the World's coverage (``plan.json`` ``visibility.unknown``),
         on the initial and the optimised orbit; they count as not seen under
         ``config.unknown == "blocked"``.
+    shape : Loop or None
+        The loiter shape flown (phases by UAV), None for the circle.
+    shape_candidates : dict of str to Loop
+        The best loop of each shape the loiter-shape search searched (UAV 0 alone on
+        it; not in ``plan.json``): a later plan's warm starts (``plan(warm_loops=...)``).
     """
 
     config: PlanConfig
@@ -110,6 +115,7 @@ class Plan:
     unknown_initial: float = 0.0
     unknown_optimised: float = 0.0
     shape: Loop | None = None
+    shape_candidates: dict[str, Loop] = field(default_factory=dict)
 
     @property
     def n_uavs(self) -> int:

@@ -16,17 +16,24 @@ N_STARTS = 1
 MIN_STEP_M = 4.0
 
 
-def coarse_model(prob: OrbitProblem, los: LosModel, samples: TargetSamples) -> LosModel:
+def coarse_model(
+    prob: OrbitProblem, los: LosModel, samples: TargetSamples, orbit_reach_m: float | None = None
+) -> LosModel:
     """The global search's coarse model: exact lines of sight to the first
     :data:`COARSE_SAMPLES` samples, the clear ones settled by their horizons; ``los``
-    itself when it is not exact."""
+    itself when it is not exact.
+
+    ``orbit_reach_m`` (m): how far from the target a scored waypoint may lie (default: the
+    search radius plus the largest radius; the loiter shapes' search passes its own)."""
     if not isinstance(los, ExactLos):
         return los
     cfg = prob.config
-    r_hi = cfg.radius_range_m[1] if cfg.radius_range_m else cfg.radius_m
-    big_r = cfg.search_radius_m if cfg.search_radius_m is not None else cfg.radius_m
+    if orbit_reach_m is None:
+        r_hi = cfg.radius_range_m[1] if cfg.radius_range_m else cfg.radius_m
+        big_r = cfg.search_radius_m if cfg.search_radius_m is not None else cfg.radius_m
+        orbit_reach_m = big_r + r_hi
     head = samples.head(COARSE_SAMPLES)
-    reach = _reach_m(prob, head, big_r + r_hi)
+    reach = _reach_m(prob, head, orbit_reach_m)
     return ExactLos(prob.world, head, cfg.sensor, cfg.unknown, reach_m=reach)
 
 

@@ -41,6 +41,7 @@ than the circle on the plan's samples.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,7 +51,7 @@ from geotrack.los.costs import ExactLos, JointCost, LosEval, LosModel
 from geotrack.los.samples import TargetSamples
 from geotrack.planner.phases import RESTARTS
 from geotrack.planner.problem import CIRCLE_SPACING_M, OrbitProblem, Score
-from geotrack.planner.search import COARSE_SAMPLES
+from geotrack.planner.search import coarse_model
 from geotrack.planner.shapes import LOOP_CLASSES, Loop
 
 #: The compass search stops when every move (m) is below this (the circle's search stops at
@@ -62,6 +63,9 @@ N_ORIENTATIONS = 8
 N_STARTS = 2
 #: Visibility differences (0..1) smaller than this are a tie (the circle wins).
 TIE_TOL = 1e-12
+#: A warm-started compass search (the closed loop's replans) starts with the steps of
+#: :meth:`ShapeBounds.steps` divided by this: the previous replan's loop is near its optimum.
+WARM_STEP_DIVISOR = 4.0
 
 
 @dataclass
@@ -176,12 +180,22 @@ class ShapeProblem:
         self.bounds = ShapeBounds(
             prob.target, float(disc), float(cfg.turn_radius_m), float(cfg.shape_half_length_m)
         )
+        self._loops: dict[tuple, Loop] = {}
+        #: The best loop of each shape :func:`choose_loop` searched, scored (UAV 0 alone on it).
+        self.found: dict[str, LoopScore] = {}
         self._feasible: dict[tuple, bool] = {}
         self._evals: dict[tuple, LosEval] = {}
         self._scores: dict[tuple, LoopScore] = {}
 
     def loop(self, kind: str, x: np.ndarray) -> Loop:
-        """The loop of parameters ``x`` (already projected), UAV 0 alone on it."""
+        """The loop of parameters ``x`` (already projected), UAV 0 alone on it (cached: an
+        ellipse's arc-length table is built once)."""
+        key = self.key(kind, x)
+        if key not in self._loops:
+            self._loops[key] = self._make_loop(kind, x)
+        return self._loops[key]
+
+    def _make_loop(self, kind: str, x: np.ndarray) -> Loop:
         cls = LOOP_CLASSES[kind]
         p, q = float(x[3]), float(x[4])
         if kind == "ellipse":
@@ -259,11 +273,12 @@ class ShapeProblem:
     def search(
         self,
         los: LosModel,
-        samples: TargetSamples,
+        coarse: LosModel,
         kind: str,
         circle: Score,
         objective: str,
         n: int,
+        warm: Loop | None = None,
     ) -> LoopScore | None:
         """The best loop of ``kind`` on the full samples; None when none is feasible.
 
@@ -271,9 +286,8 @@ class ShapeProblem:
         ----------
         los : LosModel
             The plan's line-of-sight model (the finalists are scored with it).
-        samples : TargetSamples
-            The plan's samples (the coarse stage uses their first
-            :data:`~geotrack.planner.search.COARSE_SAMPLES` with exact lines of sight).
+        coarse : LosModel
+            The coarse stage's model (:meth:`coarse_model`).
         kind : str
             A shape other than the circle.
         circle : Score
@@ -282,20 +296,32 @@ class ShapeProblem:
             The fleet's score (one UAV: eq. 11).
         n : int
             Number of UAVs.
+        warm : Loop, optional
+            A loop of ``kind`` found before (the closed loop's previous replan): when it is
+            still feasible (brought into the bounds), the search is one compass search from
+            it with steps :data:`WARM_STEP_DIVISOR` times smaller, no coarse grid, and the
+            finalists are the warm loop and where that search stopped.
         """
         if not self.bounds.fits(kind):
             return None
-        cfg = self.prob.config
-        coarse = (
-            ExactLos(self.prob.world, samples.head(COARSE_SAMPLES), cfg.sensor, cfg.unknown)
-            if isinstance(los, ExactLos)
-            else los
-        )
+        if warm is not None:
+            x = self.bounds.project(kind, loop_parameters(warm))
+            if self.feasible(kind, x[None])[0]:
+                step = self.bounds.steps(kind) / WARM_STEP_DIVISOR
+                stop = self.pattern_search(coarse, kind, x, objective, n, step)
+                return self.best_of(los, kind, [x, stop], objective, n)
         grid = self.bounds.starts(kind, circle)
         scores = self.score_many(coarse, kind, grid, objective, n, 0)
         order = [i for i in np.argsort([s.cost for s in scores]) if np.isfinite(scores[i].cost)]
         finalists = [grid[i] for i in order[:N_STARTS]]
         finalists += [self.pattern_search(coarse, kind, x, objective, n) for x in finalists]
+        return self.best_of(los, kind, finalists, objective, n)
+
+    def best_of(
+        self, los: LosModel, kind: str, finalists: list[np.ndarray], objective: str, n: int
+    ) -> LoopScore | None:
+        """The finalist of least cost on ``los`` (the full samples); None when there is none
+        or none is feasible."""
         if not finalists:
             return None
         final = self.score_many(los, kind, np.array(finalists), objective, n)
@@ -303,14 +329,21 @@ class ShapeProblem:
         return best if np.isfinite(best.cost) else None
 
     def pattern_search(
-        self, los: LosModel, kind: str, x0: np.ndarray, objective: str, n: int
+        self,
+        los: LosModel,
+        kind: str,
+        x0: np.ndarray,
+        objective: str,
+        n: int,
+        step: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Compass search of the five parameters from ``x0``: poll ± each step, move to the
-        best poll that lowers the cost, halve every step on failure; stop once the centre's,
-        the sizes' and the far end's moves are all below ``MIN_STEP_M``."""
+        """Compass search of the five parameters from ``x0``: poll ± each step (default
+        :meth:`ShapeBounds.steps`), move to the best poll that lowers the cost, halve every
+        step on failure; stop once the centre's, the sizes' and the far end's moves are all
+        below ``MIN_STEP_M``."""
         x = np.asarray(x0, dtype=float)
         cur = self.score_many(los, kind, x, objective, n, 0)[0]
-        step = self.bounds.steps(kind)
+        step = self.bounds.steps(kind) if step is None else np.asarray(step, dtype=float)
         reach = self.bounds.half_length_m
         while max(step[0], step[3], step[2] * reach) >= MIN_STEP_M:
             moves = np.zeros((10, 5))
@@ -343,6 +376,7 @@ def choose_loop(
     circle: Score,
     objective: str,
     n: int,
+    warm: Mapping[str, Loop] | None = None,
 ) -> tuple[ShapeProblem, LoopScore | None, dict]:
     """The plan's loop: the best of ``config.shape``, or for ``auto`` of every shape and the
     circle (module docstring).
@@ -361,11 +395,16 @@ def choose_loop(
         The fleet's score.
     n : int
         Number of UAVs.
+    warm : mapping of str to Loop, optional
+        Loops found before, by shape (the closed loop's previous replan,
+        :attr:`ShapeProblem.found`): each a warm start of its shape's search
+        (:meth:`ShapeProblem.search`).
 
     Returns
     -------
     shapes : ShapeProblem
-        The loops' problem (its caches hold the chosen loop's evaluations).
+        The loops' problem (its caches hold the chosen loop's evaluations;
+        :attr:`~ShapeProblem.found` the best loop of each shape searched).
     chosen : LoopScore or None
         The loop (phases as waypoint shifts), or None: the circle stays (``auto``),
         or no loop of the shape asked for is feasible (``info["chosen"]`` None).
@@ -381,12 +420,14 @@ def choose_loop(
     ex_circle = prob.evaluate(exact, circle.centre, circle.radius, circle.altitude)[0]
     seen: dict[str, float | None] = {"circle": visibility_of(ex_circle, circle.shifts)}
     best: dict[str, LoopScore] = {}
+    b = shapes.bounds  # every waypoint of a loop lies within disc + half-length of the target
+    coarse = coarse_model(prob, los, samples, b.disc_m + b.half_length_m)
     for kind in kinds:
-        found = shapes.search(los, samples, kind, circle, objective, n)
+        found = shapes.search(los, coarse, kind, circle, objective, n, (warm or {}).get(kind))
         if found is None:
             seen[kind] = None
             continue
-        best[kind] = found
+        best[kind] = shapes.found[kind] = found
         x = loop_parameters(found.loop)
         seen[kind] = visibility_of(shapes.evaluate(exact, kind, x[None])[0], found.shifts)
     info = {

@@ -327,10 +327,13 @@ class Planned:
         self.method = method
         self.config = config
         self.sim = sim
+        #: The last plan's best loop of each shape (its ``shape_candidates``).
+        self.warm_loops: dict[str, Loop] = {}
 
     def replan(self, now: Situation) -> Orbit | LoopPath:
         """The planned orbit (or loop, module docstring) from ``now.t_s`` (s) on,
-        warm-started at the centre of the orbit or loop flown."""
+        warm-started at the centre of the orbit or loop flown, and each loiter shape's
+        search at the last plan's best loop of that shape."""
         config, sim, estimate = self.config, self.sim, now.estimate
         obs_xy, velocity = estimate.last_xy, estimate.velocity_mps
         horizon = estimate.region_horizon_s(now.t_s, config.t_opt_s, sim.max_lost_s)
@@ -342,7 +345,10 @@ class Planned:
             samples = motion_samples(self.world, obs_xy, velocity, age, cfg, rng)
         flown = now.reference
         warm = flown.loop.centre_xy if isinstance(flown, LoopPath) else now.orbit.centre_xy
-        result = plan(self.world, obs_xy, cfg, samples=samples, warm_start=warm)
+        result = plan(
+            self.world, obs_xy, cfg, samples=samples, warm_start=warm, warm_loops=self.warm_loops
+        )
+        self.warm_loops = result.shape_candidates
         if result.shape is None:  # the circle
             return result.orbit
         return loop_path(result.shape, now, config, sim)

@@ -49,7 +49,7 @@ from geotrack.closedloop.setup import default_start, target_motion  # noqa: E402
 from geotrack.closedloop.strategies import planner_orbits  # noqa: E402
 from geotrack.config import SHAPE_CHOICES  # noqa: E402
 from geotrack.experiments.stats import mean_interval, paired_difference  # noqa: E402
-from geotrack.planner import planning  # noqa: E402
+from geotrack.planner import planning, shapes  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The commit before the loiter-shape replans were sped up (issue 21 part 3).
@@ -75,12 +75,13 @@ def baseline_module(commit: str, path: str, name: str) -> types.ModuleType:
 @contextlib.contextmanager
 def baseline_replan(commit: str) -> Iterator[None]:
     """The closed loop's planner replans as at ``commit``: its loiter-shape search
-    (``choose_loop``) and its ``paper`` / ``global`` replan."""
+    (``choose_loop``), its ``paper`` / ``global`` replan, and every ellipse building its own
+    arc-length table (the shared tables came with the speed-up)."""
     old_search = baseline_module(commit, "geotrack/planner/shape_search.py", "_base_shape_search")
     old_orbits = baseline_module(
         commit, "geotrack/closedloop/strategies/planner_orbits.py", "_base_planner_orbits"
     )
-    saved = planning.choose_loop, planner_orbits.Planned.replan
+    saved = planning.choose_loop, planner_orbits.Planned.replan, shapes._ellipse_table
 
     def choose_loop(*args: object, **_: object) -> tuple:  # no warm loops then
         shapes, chosen, info = old_search.choose_loop(*args[:7])
@@ -89,10 +90,11 @@ def baseline_replan(commit: str) -> Iterator[None]:
 
     planning.choose_loop = choose_loop  # type: ignore[assignment]
     planner_orbits.Planned.replan = old_orbits.Planned.replan  # type: ignore[method-assign]
+    shapes._ellipse_table = shapes._ellipse_table.__wrapped__  # type: ignore[attr-defined]
     try:
         yield
     finally:
-        planning.choose_loop, planner_orbits.Planned.replan = saved  # type: ignore[method-assign]
+        planning.choose_loop, planner_orbits.Planned.replan, shapes._ellipse_table = saved  # type: ignore[method-assign]
 
 
 @contextlib.contextmanager

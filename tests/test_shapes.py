@@ -256,6 +256,63 @@ def test_auto_is_never_worse_than_the_circle_on_the_same_samples(tower_city, n_u
         assert p.visibility_optimised == pytest.approx(brute_visibility(p, tower_city), abs=1e-9)
 
 
+def one_uav_visibility(loop, samples: TargetSamples, world, n_theta: int, sensor) -> float:
+    """Share of the samples UAV 0 alone sees, averaged over its ``n_theta`` waypoints."""
+    wp = loop.replace(phases_rad=np.zeros(1)).waypoints(n_theta)[:, 0]
+    ev = ExactLos(world, samples, sensor).evaluate(wp)
+    return float(1.0 - (ev.blocked @ samples.weights).mean())
+
+
+MOVED = (E0 + 25.0, N0 - 15.0)  # where the target is at the next replan
+
+
+@pytest.mark.parametrize("n_uavs,method", [(1, "paper"), (2, "global")])
+def test_a_warm_started_auto_replan_is_never_worse_than_the_circle_or_its_warm_loops(
+    tower_city, n_uavs, method
+):
+    cfg = PlanConfig(**PLANNED, n_uavs=n_uavs, method=method, sensor=geotrack.Sensor(350.0))
+    first = geotrack.plan(tower_city, (E0, N0), cfg.replace(shape="auto"))
+    warm = first.shape_candidates
+    assert sorted(warm) == ["ellipse", "figure-eight", "racetrack"]
+    circle = geotrack.plan(tower_city, MOVED, cfg)
+    cold = geotrack.plan(tower_city, MOVED, cfg.replace(shape="auto"))
+    auto = geotrack.plan(tower_city, MOVED, cfg.replace(shape="auto"), warm_loops=warm)
+    np.testing.assert_array_equal(auto.samples_xyz, circle.samples_xyz)
+    assert auto.extra["n_evaluations"] < cold.extra["n_evaluations"]  # the warm searches ran
+    seen = auto.extra["shape_search"]["visibility"]
+    assert seen["circle"] == pytest.approx(circle.visibility_optimised, abs=1e-12)
+    assert auto.visibility_optimised >= circle.visibility_optimised - 1e-12
+    assert auto.visibility_optimised == pytest.approx(brute_visibility(auto, tower_city), abs=1e-9)
+    if n_uavs == 1:  # no phases: each shape's loop sees at least what its warm loop sees
+        samples = TargetSamples(auto.samples_xyz, auto.sample_weights, "plan")
+        for kind, loop in warm.items():
+            assert np.hypot(*(loop.centre_xy - MOVED)) <= cfg.radius_m  # within the bounds
+            was = one_uav_visibility(loop, samples, tower_city, cfg.n_theta, cfg.sensor)
+            assert seen[kind] >= was - 1e-9
+
+
+@pytest.mark.parametrize("shape", ["ellipse", "racetrack", "figure-eight"])
+def test_a_warm_started_shape_is_flyable_and_clear_everywhere(tower_city, shape):
+    cfg = PlanConfig(**PLANNED, shape=shape, n_uavs=2)
+    warm = geotrack.plan(tower_city, (E0, N0), cfg).shape_candidates
+    loop = geotrack.plan(tower_city, MOVED, cfg, warm_loops=warm).loop
+    assert loop.kind == shape
+    assert loop.min_radius_of_curvature_m >= cfg.turn_radius_m * (1 - 1e-9)
+    assert loop.half_length_m <= cfg.shape_half_length_m * (1 + 1e-9)
+    assert np.hypot(*(loop.centre_xy - MOVED)) <= cfg.radius_m + 1e-6
+    assert dense_clearance(tower_city, loop) >= cfg.clearance_m
+
+
+def test_an_infeasible_warm_loop_is_searched_for_from_scratch(tower_city):
+    cfg = PlanConfig(**PLANNED, shape="racetrack")
+    over = Racetrack(np.array([E0, N0]), 160.0, 0.0, arc_radius_m=100.0, straight_m=200.0)
+    assert dense_clearance(tower_city, over) < cfg.clearance_m  # its north straight: the tower
+    cold = geotrack.plan(tower_city, (E0, N0), cfg)
+    warm = geotrack.plan(tower_city, (E0, N0), cfg, warm_loops={"racetrack": over})
+    assert loop_parameters(warm.loop).tolist() == loop_parameters(cold.loop).tolist()
+    assert warm.extra["n_evaluations"] == cold.extra["n_evaluations"]
+
+
 def test_a_shape_asked_for_is_kept_even_when_worse_and_the_plan_says_so(tower_city):
     cfg = PlanConfig(**PLANNED, shape="figure-eight", max_half_length_m=200.0)
     p = geotrack.plan(tower_city, (E0, N0), cfg)

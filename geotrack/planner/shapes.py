@@ -42,7 +42,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field, replace
-from functools import cached_property
+from functools import cached_property, lru_cache
 from typing import ClassVar
 
 import numpy as np
@@ -54,6 +54,8 @@ from geotrack.orbit import MIN_RING_POINTS, Orbit
 
 #: Intervals of the table that maps an ellipse's arc length to its parameter.
 ELLIPSE_TABLE = 8192
+#: Arc-length tables kept (by semi-axes; 131 kB each).
+ELLIPSE_TABLES_KEPT = 64
 #: Relative tolerance of the flyability check (rounding of the optimiser's bounds).
 CURVATURE_TOL = 1e-9
 
@@ -407,6 +409,34 @@ class _Placed(Loop):
     phases_rad: np.ndarray = field(default_factory=lambda: np.zeros(1))
 
 
+def _ellipse_speed(a: float, b: float, t: np.ndarray) -> np.ndarray:
+    """``ds / dt`` (m/rad) of the ellipse of semi-axes ``a``, ``b`` (m) at parameters ``t``."""
+    return np.hypot(a * np.sin(t), b * np.cos(t))
+
+
+def _ellipse_simpson(a: float, b: float, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
+    """Arc length (m) of that ellipse from ``t0`` to ``t1`` by Simpson's rule (short spans)."""
+    mid = 0.5 * (t0 + t1)
+    return (
+        (t1 - t0)
+        / 6.0
+        * (_ellipse_speed(a, b, t0) + 4.0 * _ellipse_speed(a, b, mid) + _ellipse_speed(a, b, t1))
+    )
+
+
+@lru_cache(maxsize=ELLIPSE_TABLES_KEPT)
+def _ellipse_table(a: float, b: float) -> tuple[np.ndarray, np.ndarray]:
+    """Parameter ``t`` (rad) and arc length ``s(t)`` (m) of the ellipse of semi-axes ``a``,
+    ``b`` (m) on :data:`ELLIPSE_TABLE` intervals (Simpson's rule on each: the speed is smooth
+    and periodic); read-only, kept for the last :data:`ELLIPSE_TABLES_KEPT` semi-axes (a
+    search moves a loop's centre and orientation more often than its sizes)."""
+    t = np.linspace(0.0, 2.0 * np.pi, ELLIPSE_TABLE + 1)
+    s = np.concatenate([[0.0], np.cumsum(_ellipse_simpson(a, b, t[:-1], t[1:]))])
+    for v in (t, s):
+        v.setflags(write=False)
+    return t, s
+
+
 @dataclass(frozen=True, kw_only=True)
 class Ellipse(_Placed):
     """An ellipse of semi-axes ``semi_major_m >= semi_minor_m`` (m).
@@ -436,19 +466,17 @@ class Ellipse(_Placed):
 
     def _speed(self, t: np.ndarray) -> np.ndarray:
         """``ds / dt`` (m/rad) at parameters ``t``."""
-        return np.hypot(self.semi_major_m * np.sin(t), self.semi_minor_m * np.cos(t))
+        return _ellipse_speed(self.semi_major_m, self.semi_minor_m, t)
 
     def _simpson(self, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
         """Arc length (m) from ``t0`` to ``t1`` by Simpson's rule (short, smooth spans)."""
-        mid = 0.5 * (t0 + t1)
-        return (t1 - t0) / 6.0 * (self._speed(t0) + 4.0 * self._speed(mid) + self._speed(t1))
+        return _ellipse_simpson(self.semi_major_m, self.semi_minor_m, t0, t1)
 
     @cached_property
     def _table(self) -> tuple[np.ndarray, np.ndarray]:
         """Parameter ``t`` (rad) and arc length ``s(t)`` (m) on :data:`ELLIPSE_TABLE` intervals
-        (Simpson's rule on each: the speed is smooth and periodic)."""
-        t = np.linspace(0.0, 2.0 * np.pi, ELLIPSE_TABLE + 1)
-        return t, np.concatenate([[0.0], np.cumsum(self._simpson(t[:-1], t[1:]))])
+        (:func:`_ellipse_table`, shared by the ellipses of the same semi-axes)."""
+        return _ellipse_table(self.semi_major_m, self.semi_minor_m)
 
     def _parameter(self, s: np.ndarray) -> np.ndarray:
         """The parameter ``t`` of arc length ``s``: the table's interpolation refined by two

@@ -35,7 +35,18 @@ measured at the loop's far end), and the finalists re-scored on the full
 samples. ``auto`` then keeps, of the best of each shape and the plan's circle,
 the one that sees most of the target region (the joint visibility with exact
 lines of sight, each with its own phases), the circle on a tie: never worse
-than the circle on the plan's samples.
+than the circle on the plan's samples. Every shape's coarse stage shares one model
+(:func:`~geotrack.planner.search.coarse_model`: the clear lines of sight settled by
+the samples' horizons, the same values as casting them all).
+
+Warm starts (``plan(warm_loops=...)``, the closed loop's replans: the previous
+replan's best loop of each shape, :attr:`ShapeProblem.found`): a shape whose warm
+loop, brought into the new bounds, is still feasible is searched by one compass
+search from it, with steps :data:`WARM_STEP_DIVISOR` times smaller and no coarse
+grid, and its finalists are the warm loop and where that search stopped (so it is
+never worse than the warm loop on the full samples); an infeasible warm loop is
+searched for from scratch. ``auto`` still compares every shape with the plan's
+circle as above.
 """
 
 from __future__ import annotations

@@ -42,11 +42,11 @@ the samples' horizons, the same values as casting them all).
 Warm starts (``plan(warm_loops=...)``, the closed loop's replans: the previous
 replan's best loop of each shape, :attr:`ShapeProblem.found`): a shape whose warm
 loop, brought into the new bounds, is still feasible is searched by one compass
-search from it, with steps :data:`WARM_STEP_DIVISOR` times smaller, down to
-:data:`WARM_MIN_STEP_M`, and no coarse grid, and its finalists are the warm loop
-and where that search stopped (so it is never worse than the warm loop on the full
-samples); an infeasible warm loop is searched for from scratch. ``auto`` still
-compares every shape with the plan's circle as above.
+search from it, with steps :data:`WARM_STEP_DIVISOR` times smaller and no coarse
+grid, and its finalists are the warm loop and where that search stopped (so it is
+never worse than the warm loop on the full samples); an infeasible warm loop is
+searched for from scratch. ``auto`` still compares every shape with the plan's
+circle as above.
 """
 
 from __future__ import annotations
@@ -77,9 +77,6 @@ TIE_TOL = 1e-12
 #: A warm-started compass search (the closed loop's replans) starts with the steps of
 #: :meth:`ShapeBounds.steps` divided by this: the previous replan's loop is near its optimum.
 WARM_STEP_DIVISOR = 4.0
-#: ... and stops when every move (m) is below this, the circle's
-#: :data:`~geotrack.planner.search.MIN_STEP_M` (the next replan refines it again).
-WARM_MIN_STEP_M = 4.0
 
 
 @dataclass
@@ -313,9 +310,8 @@ class ShapeProblem:
         warm : Loop, optional
             A loop of ``kind`` found before (the closed loop's previous replan): when it is
             still feasible (brought into the bounds), the search is one compass search from
-            it with steps :data:`WARM_STEP_DIVISOR` times smaller down to
-            :data:`WARM_MIN_STEP_M`, no coarse grid, and the finalists are the warm loop and
-            where that search stopped.
+            it with steps :data:`WARM_STEP_DIVISOR` times smaller, no coarse grid, and the
+            finalists are the warm loop and where that search stopped.
         """
         if not self.bounds.fits(kind):
             return None
@@ -323,7 +319,7 @@ class ShapeProblem:
             x = self.bounds.project(kind, loop_parameters(warm))
             if self.feasible(kind, x[None])[0]:
                 step = self.bounds.steps(kind) / WARM_STEP_DIVISOR
-                stop = self.pattern_search(coarse, kind, x, objective, n, step, WARM_MIN_STEP_M)
+                stop = self.pattern_search(coarse, kind, x, objective, n, step)
                 return self.best_of(los, kind, [x, stop], objective, n)
         grid = self.bounds.starts(kind, circle)
         scores = self.score_many(coarse, kind, grid, objective, n, 0)
@@ -351,17 +347,16 @@ class ShapeProblem:
         objective: str,
         n: int,
         step: np.ndarray | None = None,
-        min_step_m: float = MIN_STEP_M,
     ) -> np.ndarray:
         """Compass search of the five parameters from ``x0``: poll ± each step (default
         :meth:`ShapeBounds.steps`), move to the best poll that lowers the cost, halve every
         step on failure; stop once the centre's, the sizes' and the far end's moves are all
-        below ``min_step_m``."""
+        below ``MIN_STEP_M``."""
         x = np.asarray(x0, dtype=float)
         cur = self.score_many(los, kind, x, objective, n, 0)[0]
         step = self.bounds.steps(kind) if step is None else np.asarray(step, dtype=float)
         reach = self.bounds.half_length_m
-        while max(step[0], step[3], step[2] * reach) >= min_step_m:
+        while max(step[0], step[3], step[2] * reach) >= MIN_STEP_M:
             moves = np.zeros((10, 5))
             moves[np.arange(10), np.repeat(np.arange(5), 2)] = np.tile([1.0, -1.0], 5) * np.repeat(
                 step, 2

@@ -20,8 +20,12 @@ on the same runs, compared by ``--compare BEFORE/bench-dir NOW/bench-dir`` (each
 ``bench_loop_shapes.py --out`` folder), run by run (the same target tracks, checked by
 their digests), with the paired 95 % CI.
 
+``--static`` times the static plans instead (``geotrack plan --shape``, both methods, at
+the map's default start; before and now twice each, the second timed) and checks that
+they are the same plans.
+
 Run: ``.venv/bin/python benchmarks/bench_shape_replan.py [--maps demo,berlin]
-[--duration 120] [--seed 0] [--shape auto] [--baseline a074fe1]``
+[--duration 120] [--seed 0] [--shape auto] [--baseline a074fe1] [--static]``
 or ``.venv/bin/python benchmarks/bench_shape_replan.py --compare BEFORE NOW``
 """
 
@@ -204,6 +208,32 @@ def row(name: str, r: dict) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
+def static(name: str, args: argparse.Namespace) -> list[str]:
+    """One static plan (``geotrack plan --shape``) per method at the map's default start,
+    before and now, twice each alternately (the second timed): wall, CPU, and whether the
+    plans agree (the shape chosen and its visibility)."""
+    _, world, config = mission_setup(name, None if args.range == "none" else float(args.range))
+    target = default_start(world)
+    lines = []
+    for method in ("paper", "global"):
+        cfg = config.replace(shape=args.shape, method=method, seed=args.seed)
+        got: dict[str, tuple] = {}
+        for arm in ("before", "now", "before", "now"):
+            with baseline_replan(args.baseline) if arm == "before" else contextlib.nullcontext():
+                w0, c0 = time.perf_counter(), time.process_time()
+                p = planning.plan(world, target, cfg)
+                got[arm] = (time.perf_counter() - w0, time.process_time() - c0, p)
+        (wb, cb, pb), (wn, cn, pn) = got["before"], got["now"]
+        same = flown_visibility(pb) == flown_visibility(pn)
+        lines.append(
+            f"| {name} | {method} | {1000 * wb:.0f} / {1000 * cb:.0f} | {1000 * wn:.0f} / "
+            f"{1000 * cn:.0f} | {flown_visibility(pn)[0]} {flown_visibility(pn)[1]:.4f} | "
+            f"{'yes' if same else 'NO'} | {os.getloadavg()[0]:.1f} |"
+        )
+        print(lines[-1], flush=True)
+    return lines
+
+
 def compare(before: Path, now: Path, shape: str) -> None:
     """The fraction of time seen of ``shape`` in two ``bench_loop_shapes.py`` folders, paired
     by run (the same target tracks): before, now, now - before with 95 % CIs."""
@@ -241,9 +271,17 @@ def main() -> None:
     ap.add_argument("--range", default="400", help="sensor range (m), 'none' = unlimited")
     ap.add_argument("--baseline", default=BASELINE, help="the commit before the speed-up")
     ap.add_argument("--compare", nargs=2, type=Path, metavar=("BEFORE", "NOW"))
+    ap.add_argument("--static", action="store_true", help="time static plans instead")
     args = ap.parse_args()
     if args.compare:
         compare(*args.compare, args.shape)
+        return
+    if args.static:
+        head = "| map | method | before wall / CPU (ms) | now wall / CPU (ms) | chosen, visibility"
+        lines = [head + " | same plan | load |", "|---|---|---|---|---|---|---|"]
+        for name in args.maps.split(","):
+            lines += static(name, args)
+        print("\n".join(lines))
         return
     head = ["map", "replans", "wall before p50/p95 (ms)", "wall now p50/p95 (ms)"]
     head += ["CPU before p50/p95 (ms)", "CPU now p50/p95 (ms)", "median speed-up"]

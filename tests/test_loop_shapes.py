@@ -214,6 +214,30 @@ def test_shaped_missions_in_wind_keep_the_turn_rate_and_airspeed_limits(shaped_m
     _check_limits(g, shaped.sim_config.aircraft, 0.25)
 
 
+def test_each_replan_warm_starts_the_shapes_at_the_last_replans_loops(monkeypatch):
+    """global auto hands every replan the previous plan's best loop of each shape."""
+    from geotrack.closedloop.strategies import planner_orbits
+
+    calls = []
+    inner = planner_orbits.plan
+
+    def recorded(*args, **kwargs):
+        p = inner(*args, **kwargs)
+        calls.append((kwargs.get("warm_loops"), p.shape_candidates))
+        return p
+
+    monkeypatch.setattr(planner_orbits, "plan", recorded)
+    track = TargetTrack.at_speed(ORIGIN + np.array([[-100.0, -10.0], [100.0, -10.0]]), 12.0)
+    cfg = PlanConfig(n_uavs=2, target_speed_mps=12.0, sensor=Sensor(max_range_m=300.0),
+                     n_ground=100, n_theta=24, altitude_m=120.0, shape="auto")  # fmt: skip
+    simulate(_blocks(), track, cfg, SimConfig(duration_s=15.0, dt_s=0.25), ("global",))
+    assert len(calls) == 3
+    assert calls[0][0] == {}  # the first replan searches from scratch
+    for (_, before), (warm, _) in zip(calls[:-1], calls[1:], strict=True):
+        assert sorted(before) == ["ellipse", "figure-eight", "racetrack"]
+        assert warm is before
+
+
 def test_loop_paths_round_trip_through_tracks_geojson(shaped_mission, tmp_path):
     """tracks.geojson writes each LoopPath as the per-UAV path features (kind "path") with
     the loop's shape fields: read back, they are the reference's positions and loop; the

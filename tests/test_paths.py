@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
+from unittest import mock
 
 import geopandas as gpd
 import numpy as np
@@ -15,7 +17,8 @@ from geotrack.closedloop.lattice import LatticeConfig, best_path, primitives
 from geotrack.closedloop.observation import TargetEstimate
 from geotrack.closedloop.references import FlightPath
 from geotrack.closedloop.strategies.base import Situation
-from geotrack.closedloop.strategies.oracle_path import OraclePath
+from geotrack.closedloop.strategies import REGISTRY
+from geotrack.closedloop.strategies.oracle_path import OraclePath, OraclePathConfig
 from geotrack.closedloop.strategies.planner_orbits import centred_orbit
 from geotrack.closedloop.strategies.pursuit import Pursuit, PursuitConfig, _missed
 from geotrack.config import PlanConfig
@@ -240,6 +243,55 @@ def test_oracle_path_in_a_corridor_city_sees_the_target_all_the_time(with_tower)
     # the flown track follows the planned one
     err = np.linalg.norm(flown.uav_xyz - path.position(flown.times_s), axis=2)
     assert err.max() < 8.0
+
+
+def _corridor_mission(duration_s: float = 60.0):
+    world = _corridor(False)
+    track = TargetTrack.at_speed(ORIGIN + np.array([[-600.0, 0.0], [1200.0, 0.0]]), 25.0)
+    cfg = PlanConfig(n_uavs=1, unknown="open", clearance_m=30.0, sensor=Sensor(max_range_m=300.0))
+    sim = SimConfig(duration_s=duration_s, start_xy=tuple(ORIGIN + [-600.0, 0.0]))
+    start = FlightState(np.array([[*(ORIGIN + [-600.0, 0.0]), 120.0]]), np.zeros(1),
+                        np.full(1, 25.0), np.zeros(1))  # fmt: skip
+    return world, track, cfg, sim, start
+
+
+def test_a_receding_plan_is_the_whole_mission_plan_of_a_mission_ending_with_its_window():
+    """Planned at t = 10 s over 20 s, from the tables built at t = 0 for 60 s, the paths are
+    those a fresh reference computes for a 30 s mission from the same state at 10 s (its own
+    tables, windows and origin: the slicing of the shared tables is checked against them)."""
+    world, track, cfg, sim, start = _corridor_mission()
+    receding = OraclePath(world, cfg, sim, track, OraclePathConfig(receding_s=20.0))
+    receding.plan(start, 0.0, 20.0)
+    at10 = FlightState(np.array([[*(ORIGIN + [-350.0, 10.0]), 120.0]]), np.full(1, 0.2),
+                       np.full(1, 25.0), np.zeros(1))  # fmt: skip
+    got = receding.plan(at10, 10.0, 20.0)
+    fresh = OraclePath(world, cfg, replace(sim, duration_s=30.0), track).plan(at10, 10.0)
+    np.testing.assert_array_equal(got.times_s, fresh.times_s)
+    np.testing.assert_allclose(got.xyz, fresh.xyz, atol=1e-9)
+    assert got.times_s[0] == 10.0 and got.times_s[-1] == 30.0
+
+
+def test_receding_oracle_path_flown_by_the_loop_sees_the_corridor_target_all_the_time():
+    """The corridor above (every point of the street within 40.5 m of its centre line sees
+    the target): re-planned every t_opt over 10 s of the true future, the paths still see
+    it all the time, and each replan's path lasts 10 s from the replan (or reaches past the
+    mission's end). Flown again with one
+    exact arc per logged step, the tracks keep the aircraft's limits."""
+    world, track, cfg, sim, _ = _corridor_mission()
+    pc = OraclePathConfig(receding_s=10.0)
+    factory = {"oracle-path": lambda w, c, s, t: OraclePath(w, c, s, t, pc)}
+    with mock.patch.dict(REGISTRY, factory):
+        run = simulate(world, track, cfg, sim, ("oracle-path",)).runs["oracle-path"]
+        one_arc = replace(sim, substeps=1)
+        exact = simulate(world, track, cfg, one_arc, ("oracle-path",)).runs["oracle-path"]
+    assert run.seen.all()
+    assert np.abs(run.uav_xyz[:, 0, 1] - ORIGIN[1]).max() <= 40.5
+    assert len(run.references) == round(sim.duration_s / cfg.t_opt_s)
+    for t0, ref in zip(run.replan_times_s, run.references, strict=True):
+        end = ref.times_s[-1]
+        assert ref.times_s[0] == t0
+        assert end == pytest.approx(t0 + 10.0) or sim.duration_s <= end < t0 + 10.0
+    assert_flyable(exact.uav_xyz, sim.aircraft, sim.dt_s)
 
 
 def test_a_lattice_over_the_memory_budget_is_refused_with_what_fits(monkeypatch):

@@ -42,6 +42,13 @@ track flown, with the one seen rule.
 - The path of a UAV runs through its nodes' cell centres; between nodes it
   follows the exact arc of the primitive, corrected linearly onto the next
   node, sampled every ``dt``.
+- Receding (``OraclePathConfig.receding_s``, a diagnostic, not the reference): at every
+  replan the fleet's paths over only the next ``receding_s`` seconds of the true future,
+  planned by the same programme from the fleet's state then (its cell and heading bin),
+  with no value beyond the window; the loop flies each until the next replan. What a
+  receding-horizon search would see with a perfect prediction over its horizon
+  (``benchmarks/diag_receding.py``). The free cells and rewards are computed once, at
+  the first replan, for the rest of the mission.
 
 Cost: ``(N + 1) W^2 n_headings`` back pointers (2 bytes) for ``N`` steps and a
 window of ``W = 2 ceil(window_m / cell_m) + 1`` cells, checked against the
@@ -70,7 +77,7 @@ from geotrack.closedloop.references import FlightPath
 from geotrack.closedloop.spacing import PLANNED_SEPARATION_M, near_cells
 from geotrack.closedloop.strategies.planner_orbits import centred_orbit
 from geotrack.errors import InputError
-from geotrack.limits import check_memory, format_bytes, memory_budget
+from geotrack.limits import check_memory, check_number, format_bytes, memory_budget
 from geotrack.los.sensing import seen_probability
 
 if TYPE_CHECKING:
@@ -88,6 +95,23 @@ CHUNK_PAIRS = 1_000_000
 
 
 @dataclass(frozen=True)
+class _Tables:
+    """What every plan of a mission shares: the lattice times (s) from the first plan on,
+    the sub-samples per step and the primitives, the grid's origin (m), each time's window
+    (first cell), the free cells, the reward table (K, W, W) and the altitude (m)."""
+
+    times: np.ndarray
+    substeps: int
+    prims: Primitives
+    origin: np.ndarray
+    wi: np.ndarray
+    wj: np.ndarray
+    free: np.ndarray
+    reward: np.ndarray
+    altitude: float
+
+
+@dataclass(frozen=True)
 class OraclePathConfig:
     """Parameters of the ``oracle-path`` reference.
 
@@ -98,10 +122,22 @@ class OraclePathConfig:
     window_m : float or None
         Half-side (m) of each step's window around the target; ``None``: the
         sensor's range, or :data:`UNLIMITED_WINDOW_M` without one.
+    receding_s : float or None
+        ``None``: plan the whole mission once. Otherwise a diagnostic (module
+        docstring, "Receding"): at every replan, plan only the next ``receding_s``
+        seconds of the true future (s, rounded up to whole lattice steps), from the
+        fleet's state then.
     """
 
     lattice: LatticeConfig = field(default_factory=LatticeConfig)
     window_m: float | None = None
+    receding_s: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.receding_s is not None:
+            check_number(
+                "receding_s", self.receding_s, low=0.0, low_open=True, where="oracle-path: "
+            )
 
 
 @dataclass
@@ -130,12 +166,17 @@ class OraclePath:
 
     def __post_init__(self) -> None:
         self.path: FlightPath | None = None
-        #: The programme's expected fraction of the lattice's times the fleet sees the target.
+        #: The programme's expected fraction of the lattice's times the fleet sees the target
+        #: (of the last plan's times, with ``receding_s``).
         self.expected_fraction: float | None = None
+        self._tables: _Tables | None = None
 
     def replan(self, now: Situation) -> FlightPath:
-        """The mission's paths (planned at the first replan, from the fleet's state then)."""
-        if self.path is None:
+        """The mission's paths (planned at the first replan, from the fleet's state then);
+        with ``receding_s``, the next ``receding_s`` seconds' paths, planned now."""
+        if self.config.receding_s is not None:
+            self.path = self.plan(now.state, now.t_s, self.config.receding_s)
+        elif self.path is None:
             self.path = self.plan(now.state, now.t_s)
         return self.path
 
@@ -146,8 +187,15 @@ class OraclePath:
         rng = self.plan_config.sensor.max_range_m
         return UNLIMITED_WINDOW_M if rng is None else float(rng)
 
-    def plan(self, state: FlightState, t0_s: float = 0.0) -> FlightPath:
-        """Every UAV's best path from ``state`` at ``t0_s`` to the end of the mission.
+    def plan(
+        self, state: FlightState, t0_s: float = 0.0, until_s: float | None = None
+    ) -> FlightPath:
+        """Every UAV's best path from ``state`` at ``t0_s`` to the end of the mission
+        (or over the next ``until_s`` seconds, rounded up to whole lattice steps).
+
+        The free cells and the reward table are computed at the first call, from its
+        ``t0_s`` to the end of the mission, and reused by the later calls (a later
+        ``t0_s`` must be on that call's grid of ``dt``).
 
         Parameters
         ----------
@@ -155,6 +203,8 @@ class OraclePath:
             The fleet (positions, headings).
         t0_s : float
             Now (s).
+        until_s : float or None
+            How far ahead to plan (s); ``None``: to the end of the mission.
 
         Returns
         -------
@@ -168,6 +218,38 @@ class OraclePath:
             budget, or a UAV starting outside the first window.
         """
         lat, dt = self.config.lattice, float(self.sim.dt_s)
+        tables = self._tables or self._build_tables(t0_s, len(state.heading_rad))
+        self._tables = tables
+        s, prims = tables.substeps, tables.prims
+        k0 = round((t0_s - float(tables.times[0])) / dt)
+        left = (len(tables.times) - 1 - k0) // s
+        want = left if until_s is None else math.ceil(until_s / lat.step_s - 1e-9)
+        n_steps = max(1, min(want, left))
+        ks = slice(k0, k0 + n_steps * s + 1)
+        times, reward = tables.times[ks], tables.reward[ks]
+        wi, wj = tables.wi[ks], tables.wj[ks]
+        origin, cell = tables.origin, float(lat.cell_m)
+        weight = np.ones(len(times), np.float32)
+        xyz = np.empty((len(times), len(state.heading_rad), 3))
+        missed = np.ones(len(times))
+        for u in range(len(state.heading_rad)):
+            ij = np.rint((state.xyz[u, :2] - origin) / cell).astype(np.int64)
+            h0 = int(np.rint(state.heading_rad[u] / (2 * np.pi / lat.n_headings))) % lat.n_headings
+            own = self._kept_apart(reward, weight, xyz[:, :u, :2], origin, wi, wj, cell)
+            best = best_path(own, weight, wi, wj, tables.free, prims, (int(ij[0]), int(ij[1]), h0))
+            seen = self._seen_along(best, prims, reward, wi, wj)
+            missed *= 1.0 - seen
+            weight = (missed + SEEN_AGAIN_WEIGHT).astype(np.float32)
+            xyz[:, u, :2] = self._positions(best, prims, origin, cell)
+        xyz[..., 2] = tables.altitude
+        self.expected_fraction = float(np.mean(1.0 - missed))
+        return FlightPath(times, xyz)
+
+    def _build_tables(self, t0_s: float, n_uavs: int) -> _Tables:
+        """The free cells and the reward table from ``t0_s`` to the end of the mission
+        (one lattice step more with ``receding_s``, so that a replan just before the end
+        still has a step), after the memory check."""
+        lat, dt = self.config.lattice, float(self.sim.dt_s)
         s = round(lat.step_s / dt)
         if s < 1 or abs(s * dt - lat.step_s) > 1e-9 * lat.step_s:
             raise InputError(
@@ -177,11 +259,15 @@ class OraclePath:
             )
         prims = primitives(self.sim.aircraft, lat, s)
         n_steps = max(1, math.ceil((self.sim.duration_s - t0_s) / lat.step_s - 1e-9))
+        receding = self.config.receding_s
+        if receding is not None:
+            n_steps += 1
         times = t0_s + dt * np.arange(n_steps * s + 1, dtype=float)
         cell = float(lat.cell_m)
         half = math.ceil(self.window_m() / cell)
         w = 2 * half + 1
-        self._check_memory(n_steps, w, s, len(state.heading_rad))
+        planned = n_steps if receding is None else min(n_steps, math.ceil(receding / lat.step_s))
+        self._check_memory(planned, w, s, n_uavs, n_steps)
         pc = self.plan_config
         tgt_xy = self.truth.position(times)
         tgt = np.column_stack(
@@ -195,21 +281,7 @@ class OraclePath:
         shape = (int(wi.max()) + w + pad, int(wj.max()) + w + pad)
         free = self._free(origin, shape, wi, wj, w, altitude, cell)
         reward = self._reward(origin, wi, wj, w, altitude, cell, tgt)
-        weight = np.ones(len(times), np.float32)
-        xyz = np.empty((len(times), len(state.heading_rad), 3))
-        missed = np.ones(len(times))
-        for u in range(len(state.heading_rad)):
-            ij = np.rint((state.xyz[u, :2] - origin) / cell).astype(np.int64)
-            h0 = int(np.rint(state.heading_rad[u] / (2 * np.pi / lat.n_headings))) % lat.n_headings
-            own = self._kept_apart(reward, weight, xyz[:, :u, :2], origin, wi, wj, cell)
-            best = best_path(own, weight, wi, wj, free, prims, (int(ij[0]), int(ij[1]), h0))
-            seen = self._seen_along(best, prims, reward, wi, wj)
-            missed *= 1.0 - seen
-            weight = (missed + SEEN_AGAIN_WEIGHT).astype(np.float32)
-            xyz[:, u, :2] = self._positions(best, prims, origin, cell)
-        xyz[..., 2] = altitude
-        self.expected_fraction = float(np.mean(1.0 - missed))
-        return FlightPath(times, xyz)
+        return _Tables(times, s, prims, origin, wi, wj, free, reward, altitude)
 
     @staticmethod
     def _kept_apart(
@@ -242,13 +314,15 @@ class OraclePath:
             out[ks] = np.where(near, cost[:, None, None], out[ks])
         return out
 
-    def _check_memory(self, n_steps: int, w: int, s: int, n_uavs: int) -> None:
-        """Refuse a lattice whose programme exceeds the memory budget, before any work;
-        with several UAVs, one more reward table (float32, the sub-samples' windows): the
-        copy :meth:`_kept_apart` makes for the UAVs after the first."""
+    def _check_memory(self, n_steps: int, w: int, s: int, n_uavs: int, table_steps: int) -> None:
+        """Refuse a lattice whose programme over ``n_steps`` steps exceeds the memory budget,
+        before any work; with several UAVs, one more reward table (float32, the sub-samples'
+        windows): the copy :meth:`_kept_apart` makes for the UAVs after the first; with
+        ``receding_s``, the reward table's ``table_steps - n_steps`` steps beyond a plan."""
         lat = self.config.lattice
         copy = (n_uavs > 1) * (n_steps * s + 1) * w * w * 4
-        need = lattice_bytes(n_steps, w, lat.n_headings, s) + copy
+        beyond = (table_steps - n_steps) * s * w * w * 4
+        need = lattice_bytes(n_steps, w, lat.n_headings, s) + copy + beyond
         per_step = (
             lattice_bytes(1, w, lat.n_headings, s)
             - lattice_bytes(0, w, lat.n_headings, s)

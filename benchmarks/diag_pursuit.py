@@ -12,6 +12,12 @@ Per strategy it prints the mean fraction of time seen, the losses per minute *se
 re-acquiring takes), and per map the paired differences to pursuit with 95 % CIs.
 The runs are spread over ``--workers`` processes.
 
+``--receding 30,60,120`` flies as well ``oracle-path`` re-planned every ``t_opt`` over only the
+next H seconds of the true future, from the fleet's state then
+(``OraclePathConfig(receding_s=H)``, labelled ``oracle-path-Hs``; a diagnostic, not flyable):
+what a receding-horizon search over H seconds would see with a perfect prediction. Those
+rows also give their paired difference to pursuit-truth.
+
 ``--variants LABEL=JSON ...`` flies, instead of pursuit-truth and oracle-path, pursuit
 with :class:`~geotrack.closedloop.strategies.pursuit.PursuitConfig` fields overridden
 (JSON lists as tuples), each paired against pursuit's defaults: an A/B of a change on
@@ -20,7 +26,7 @@ the same target tracks. ``--seed0`` shifts the runs' seeds (run ``i``: seed
 
 Run: ``.venv/bin/python benchmarks/diag_pursuit.py [--maps dense,nyc] [--runs 4]
 [--duration 120] [--range 400] [--workers 2] [--seed0 0]
-[--variants 'long={"horizon_s": 45}' ...]``
+[--receding 30,60,120] [--variants 'long={"horizon_s": 45}' ...]``
 """
 
 from __future__ import annotations
@@ -44,6 +50,10 @@ from geotrack.closedloop import FixedWing, SimConfig, strategies  # noqa: E402
 from geotrack.closedloop.loop import simulate  # noqa: E402
 from geotrack.closedloop.metrics import loss_durations  # noqa: E402
 from geotrack.closedloop.setup import default_start, target_motion  # noqa: E402
+from geotrack.closedloop.strategies.oracle_path import (  # noqa: E402
+    OraclePath,
+    OraclePathConfig,
+)
 from geotrack.closedloop.strategies.pursuit import Pursuit, PursuitConfig  # noqa: E402
 from geotrack.experiments.stats import paired_difference  # noqa: E402
 from geotrack.io.roads import RoadNetwork  # noqa: E402
@@ -53,11 +63,12 @@ FLOWN = ("horizon", "pursuit", "pursuit-truth", "oracle-path")
 
 
 def one_run(
-    job: tuple[str, float | None, int, float, dict[str, dict]],
+    job: tuple[str, float | None, int, float, dict[str, dict], tuple[float, ...]],
 ) -> dict[str, tuple[float, float, float]]:
     """Fraction seen, losses per seen minute and mean loss (s) of every strategy in one run
-    (with ``variants``, label -> PursuitConfig overrides: horizon, pursuit and those)."""
-    name, max_range, i, duration, variants = job
+    (with ``variants``, label -> PursuitConfig overrides: horizon, pursuit and those; with
+    ``receding``, oracle-path over those receding windows (s) too)."""
+    name, max_range, i, duration, variants, receding = job
     _, world, config = mission_setup(name, max_range)
     cfg = config.replace(seed=i)
     sim = SimConfig(duration_s=duration, aircraft=FixedWing(cfg.airspeed_mps))
@@ -70,9 +81,15 @@ def one_run(
         roads=cfg.roads if isinstance(cfg.roads, RoadNetwork) else None,
     )
     out = {}
-    for label in flown(variants):
-        strategy = label if label in FLOWN else "pursuit"
-        if label == "pursuit-truth":
+    windows = {receding_label(h): h for h in receding}
+    for label in flown(variants, receding):
+        # pursuit-truth and the variants are pursuit, the receding windows oracle-path
+        strategy = "oracle-path" if label in windows else label
+        strategy = strategy if strategy in ("horizon", "oracle-path") else "pursuit"
+        if label in windows:
+            oc = OraclePathConfig(receding_s=windows[label])
+            factory = {"oracle-path": lambda w, c, s, t, oc=oc: OraclePath(w, c, s, t, oc)}
+        elif label == "pursuit-truth":
             factory = {"pursuit": lambda w, c, s, t: Pursuit(w, c, s, truth=t)}
         elif label in variants:
             pc = variant_config(variants[label])
@@ -92,9 +109,17 @@ def one_run(
     return out
 
 
-def flown(variants: dict[str, dict]) -> tuple[str, ...]:
-    """The labels flown: :data:`FLOWN`, or horizon, pursuit and the variants."""
-    return ("horizon", "pursuit", *variants) if variants else FLOWN
+def flown(variants: dict[str, dict], receding: tuple[float, ...] = ()) -> tuple[str, ...]:
+    """The labels flown: :data:`FLOWN` with the receding windows before oracle-path, or
+    horizon, pursuit and the variants."""
+    if variants:
+        return ("horizon", "pursuit", *variants)
+    return (*FLOWN[:-1], *(receding_label(h) for h in receding), FLOWN[-1])
+
+
+def receding_label(window_s: float) -> str:
+    """The label of oracle-path re-planned over ``window_s`` seconds."""
+    return f"oracle-path-{window_s:g}s"
 
 
 def variant_config(overrides: dict) -> PursuitConfig:
@@ -113,33 +138,44 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed0", type=int, default=0, help="run i flies seed seed0 + i")
     ap.add_argument("--variants", nargs="*", default=[], help="LABEL=JSON PursuitConfig fields")
+    ap.add_argument("--receding", default="", help="oracle-path's receding windows (s), e.g. 30,60")
     args = ap.parse_args()
+    receding = tuple(float(h) for h in args.receding.split(",") if h)
     variants = {v.split("=", 1)[0]: json.loads(v.split("=", 1)[1]) for v in args.variants}
     max_range = None if args.range == "none" else float(args.range)
     print(f"load {os.getloadavg()[0]:.1f}")
-    print("| map | strategy | fraction seen | losses / seen min | mean loss (s) | − pursuit |")
-    print("|---|---|---|---|---|---|")
+    print(
+        "| map | strategy | fraction seen | losses / seen min | mean loss (s) | − pursuit "
+        "| − pursuit-truth |"
+    )
+    print("|---|---|---|---|---|---|---|")
     with ProcessPoolExecutor(args.workers) as pool:
         for name in args.maps.split(","):
             jobs = [
-                (name, max_range, args.seed0 + i, args.duration, variants) for i in range(args.runs)
+                (name, max_range, args.seed0 + i, args.duration, variants, receding)
+                for i in range(args.runs)
             ]
             runs = list(pool.map(one_run, jobs))
-            base = np.array([r["pursuit"][0] for r in runs])
-            for label in flown(variants):
+            for label in flown(variants, receding):
                 v = np.array([r[label] for r in runs])
-                d = paired_difference(v[:, 0], base).to_dict() if label != "pursuit" else None
-                diff = (
-                    "–"
-                    if d is None
-                    else f"{d['mean']:+.3f} [{d['ci_low']:+.3f}, {d['ci_high']:+.3f}]"
-                )
                 print(
                     f"| {name} | {label} | {v[:, 0].mean():.3f} | {v[:, 1].mean():.2f} "
-                    f"| {v[:, 2].mean():.1f} | {diff} |",
+                    f"| {v[:, 2].mean():.1f} | {paired(runs, label, 'pursuit')} "
+                    f"| {paired(runs, label, 'pursuit-truth')} |",
                     flush=True,
                 )
     print(f"load {os.getloadavg()[0]:.1f}")
+
+
+def paired(runs: list[dict[str, tuple[float, float, float]]], label: str, base: str) -> str:
+    """``label`` − ``base`` in fraction seen, mean [95 % CI] over the paired runs ("–" for
+    ``base`` itself or when it was not flown)."""
+    if label == base or base not in runs[0]:
+        return "–"
+    d = paired_difference(
+        np.array([r[label][0] for r in runs]), np.array([r[base][0] for r in runs])
+    ).to_dict()
+    return f"{d['mean']:+.3f} [{d['ci_low']:+.3f}, {d['ci_high']:+.3f}]"
 
 
 if __name__ == "__main__":

@@ -15,8 +15,10 @@ The runs are spread over ``--workers`` processes.
 ``--receding 30,60,120`` flies as well ``oracle-path`` re-planned every ``t_opt`` over only the
 next H seconds of the true future, from the fleet's state then
 (``OraclePathConfig(receding_s=H)``, labelled ``oracle-path-Hs``; a diagnostic, not flyable):
-what a receding-horizon search over H seconds would see with a perfect prediction. Those
-rows also give their paired difference to pursuit-truth.
+what a receding-horizon search over H seconds would see with a perfect prediction; ``Hc``:
+the same, each replan keeping the previous paths up to their next lattice node and planning
+on from it (``receding_commit``, labelled ``oracle-path-Hs-commit``). Those rows also give
+their paired difference to pursuit-truth.
 
 ``--variants LABEL=JSON ...`` flies, instead of pursuit-truth and oracle-path, pursuit
 with :class:`~geotrack.closedloop.strategies.pursuit.PursuitConfig` fields overridden
@@ -26,7 +28,7 @@ the same target tracks. ``--seed0`` shifts the runs' seeds (run ``i``: seed
 
 Run: ``.venv/bin/python benchmarks/diag_pursuit.py [--maps dense,nyc] [--runs 4]
 [--duration 120] [--range 400] [--workers 2] [--seed0 0]
-[--receding 30,60,120] [--variants 'long={"horizon_s": 45}' ...]``
+[--receding 30,60,120c] [--variants 'long={"horizon_s": 45}' ...]``
 """
 
 from __future__ import annotations
@@ -63,11 +65,11 @@ FLOWN = ("horizon", "pursuit", "pursuit-truth", "oracle-path")
 
 
 def one_run(
-    job: tuple[str, float | None, int, float, dict[str, dict], tuple[float, ...]],
+    job: tuple[str, float | None, int, float, dict[str, dict], tuple[str, ...]],
 ) -> dict[str, tuple[float, float, float]]:
     """Fraction seen, losses per seen minute and mean loss (s) of every strategy in one run
     (with ``variants``, label -> PursuitConfig overrides: horizon, pursuit and those; with
-    ``receding``, oracle-path over those receding windows (s) too)."""
+    ``receding``, oracle-path over those receding windows too, :func:`receding_configs`)."""
     name, max_range, i, duration, variants, receding = job
     _, world, config = mission_setup(name, max_range)
     cfg = config.replace(seed=i)
@@ -81,13 +83,13 @@ def one_run(
         roads=cfg.roads if isinstance(cfg.roads, RoadNetwork) else None,
     )
     out = {}
-    windows = {receding_label(h): h for h in receding}
+    windows = receding_configs(receding)
     for label in flown(variants, receding):
         # pursuit-truth and the variants are pursuit, the receding windows oracle-path
         strategy = "oracle-path" if label in windows else label
         strategy = strategy if strategy in ("horizon", "oracle-path") else "pursuit"
         if label in windows:
-            oc = OraclePathConfig(receding_s=windows[label])
+            oc = windows[label]
             factory = {"oracle-path": lambda w, c, s, t, oc=oc: OraclePath(w, c, s, t, oc)}
         elif label == "pursuit-truth":
             factory = {"pursuit": lambda w, c, s, t: Pursuit(w, c, s, truth=t)}
@@ -109,17 +111,24 @@ def one_run(
     return out
 
 
-def flown(variants: dict[str, dict], receding: tuple[float, ...] = ()) -> tuple[str, ...]:
+def flown(variants: dict[str, dict], receding: tuple[str, ...] = ()) -> tuple[str, ...]:
     """The labels flown: :data:`FLOWN` with the receding windows before oracle-path, or
     horizon, pursuit and the variants."""
     if variants:
         return ("horizon", "pursuit", *variants)
-    return (*FLOWN[:-1], *(receding_label(h) for h in receding), FLOWN[-1])
+    return (*FLOWN[:-1], *receding_configs(receding), FLOWN[-1])
 
 
-def receding_label(window_s: float) -> str:
-    """The label of oracle-path re-planned over ``window_s`` seconds."""
-    return f"oracle-path-{window_s:g}s"
+def receding_configs(specs: tuple[str, ...]) -> dict[str, OraclePathConfig]:
+    """Label -> OraclePathConfig of each receding window: ``"60"`` re-planned over 60 s
+    from the fleet's state, ``"60c"`` from the previous paths' next node."""
+    out = {}
+    for spec in specs:
+        commit = spec.endswith("c")
+        h = float(spec.rstrip("c"))
+        label = f"oracle-path-{h:g}s" + ("-commit" if commit else "")
+        out[label] = OraclePathConfig(receding_s=h, receding_commit=commit)
+    return out
 
 
 def variant_config(overrides: dict) -> PursuitConfig:
@@ -140,7 +149,7 @@ def main() -> None:
     ap.add_argument("--variants", nargs="*", default=[], help="LABEL=JSON PursuitConfig fields")
     ap.add_argument("--receding", default="", help="oracle-path's receding windows (s), e.g. 30,60")
     args = ap.parse_args()
-    receding = tuple(float(h) for h in args.receding.split(",") if h)
+    receding = tuple(h for h in args.receding.split(",") if h)
     variants = {v.split("=", 1)[0]: json.loads(v.split("=", 1)[1]) for v in args.variants}
     max_range = None if args.range == "none" else float(args.range)
     print(f"load {os.getloadavg()[0]:.1f}")

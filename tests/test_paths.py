@@ -16,13 +16,14 @@ from geotrack.closedloop.flight import FixedWing, FlightState, follow, planned_v
 from geotrack.closedloop.lattice import LatticeConfig, best_path, primitives
 from geotrack.closedloop.observation import TargetEstimate
 from geotrack.closedloop.references import FlightPath
-from geotrack.closedloop.strategies.base import Situation
 from geotrack.closedloop.strategies import REGISTRY
+from geotrack.closedloop.strategies.base import Situation
 from geotrack.closedloop.strategies.oracle_path import OraclePath, OraclePathConfig
 from geotrack.closedloop.strategies.planner_orbits import centred_orbit
 from geotrack.closedloop.strategies.pursuit import Pursuit, PursuitConfig, _missed
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
+from geotrack.los.sensing import seen_probability
 from geotrack.sensor import Sensor
 from geotrack.world import World
 
@@ -269,6 +270,59 @@ def test_a_receding_plan_is_the_whole_mission_plan_of_a_mission_ending_with_its_
     np.testing.assert_array_equal(got.times_s, fresh.times_s)
     np.testing.assert_allclose(got.xyz, fresh.xyz, atol=1e-9)
     assert got.times_s[0] == 10.0 and got.times_s[-1] == 30.0
+
+
+def test_a_committed_receding_plan_keeps_the_previous_paths_to_their_next_node():
+    """With ``receding_commit`` the plan at t = 5 s keeps the paths planned at 0 s up to their
+    next lattice node (2 s steps: 6 s), the same positions, and plans on from that node: its
+    position at 6 s is the node's cell centre, whatever the fleet's state at 5 s."""
+    world, track, cfg, sim, start = _corridor_mission()
+    oc = OraclePathConfig(receding_s=20.0, receding_commit=True)
+    oracle = OraclePath(world, cfg, sim, track, oc)
+    first = oracle.plan(start, 0.0, 20.0)
+    elsewhere = FlightState(np.array([[*(ORIGIN + [-470.0, 30.0]), 120.0]]), np.full(1, 1.0),
+                            np.full(1, 25.0), np.zeros(1))  # fmt: skip
+    got = oracle.plan(elsewhere, 5.0, 20.0)
+    assert got.times_s[0] == 5.0 and got.times_s[-1] == pytest.approx(26.0)
+    before = got.times_s <= 6.0
+    np.testing.assert_allclose(got.xyz[before], first.position(got.times_s[before]), atol=1e-9)
+    np.testing.assert_allclose(got.position(6.0), first.position(6.0), atol=1e-9)
+    # a node: the centre of a 10 m cell (the grid's cells lie on multiples of 10 m)
+    np.testing.assert_allclose(np.remainder(got.position(6.0)[0, :2] + 5.0, 10.0), 5.0)
+    # from the fleet's state instead, the plan starts at the cell of that state at 5 s
+    fresh = OraclePath(world, cfg, sim, track, OraclePathConfig(receding_s=20.0))
+    fresh.plan(start, 0.0, 20.0)
+    np.testing.assert_allclose(fresh.plan(elsewhere, 5.0, 20.0).xyz[0, 0, :2], ORIGIN + [-470, 30])
+
+
+def _flown_receding(commit: bool, **sim_fields: object):
+    """The corridor mission flown by oracle-path re-planned over 10 s, and the reference in
+    force at each logged time (T, 1, 3)."""
+    world, track, cfg, sim, _ = _corridor_mission()
+    sim = replace(sim, **sim_fields)
+    pc = OraclePathConfig(receding_s=10.0, receding_commit=commit)
+    factory = {"oracle-path": lambda w, c, s, t: OraclePath(w, c, s, t, pc)}
+    with mock.patch.dict(REGISTRY, factory):
+        run = simulate(world, track, cfg, sim, ("oracle-path",)).runs["oracle-path"]
+    at = np.searchsorted(run.replan_times_s, run.times_s, side="right") - 1
+    planned = np.stack(
+        [run.references[j].position(t) for j, t in zip(at, run.times_s, strict=True)]
+    )
+    return world, track, cfg, sim, run, planned
+
+
+def test_committed_receding_paths_see_the_corridor_target_all_the_time():
+    """Committed to the previous paths' next node, the references in force run through
+    cell centres inside the visible strip (above), so they see the target at every logged
+    time (exact rays); the flown track stays within 8 m of them (oracle-path's follow bound)
+    and, with one exact arc per step, keeps the aircraft's limits."""
+    world, track, cfg, sim, run, planned = _flown_receding(True)
+    tx = track.position(run.times_s)
+    tgt = np.column_stack([tx, world.ground_z(tx[:, 0], tx[:, 1]) + cfg.target_height_m])
+    assert (seen_probability(world, planned, tgt[:, None], cfg.sensor, cfg.unknown) == 1).all()
+    assert np.linalg.norm(run.uav_xyz - planned, axis=2).max() < 8.0
+    exact = _flown_receding(True, substeps=1)[4]
+    assert_flyable(exact.uav_xyz, sim.aircraft, sim.dt_s)
 
 
 def test_receding_oracle_path_flown_by_the_loop_sees_the_corridor_target_all_the_time():

@@ -127,11 +127,16 @@ class OraclePathConfig:
         docstring, "Receding"): at every replan, plan only the next ``receding_s``
         seconds of the true future (s, rounded up to whole lattice steps), from the
         fleet's state then.
+    receding_commit : bool
+        With ``receding_s``: each replan keeps the previous paths up to their next lattice
+        node and plans on from that node (its cell and heading bin) instead of from the
+        fleet's state rounded onto the lattice.
     """
 
     lattice: LatticeConfig = field(default_factory=LatticeConfig)
     window_m: float | None = None
     receding_s: float | None = None
+    receding_commit: bool = False
 
     def __post_init__(self) -> None:
         if self.receding_s is not None:
@@ -170,6 +175,8 @@ class OraclePath:
         #: (of the last plan's times, with ``receding_s``).
         self.expected_fraction: float | None = None
         self._tables: _Tables | None = None
+        #: The last plan: its first lattice time, every UAV's lattice path, positions (K, n, 2).
+        self._last: tuple[int, list[LatticePath], np.ndarray] | None = None
 
     def replan(self, now: Situation) -> FlightPath:
         """The mission's paths (planned at the first replan, from the fleet's state then);
@@ -221,7 +228,10 @@ class OraclePath:
         tables = self._tables or self._build_tables(t0_s, len(state.heading_rad))
         self._tables = tables
         s, prims = tables.substeps, tables.prims
-        k0 = round((t0_s - float(tables.times[0])) / dt)
+        k_now = round((t0_s - float(tables.times[0])) / dt)
+        k0, starts, prefix = k_now, None, np.zeros((0, len(state.heading_rad), 2))
+        if self.config.receding_commit and self._last is not None:
+            k0, starts, prefix = self._committed(k_now, s, len(tables.times))
         left = (len(tables.times) - 1 - k0) // s
         want = left if until_s is None else math.ceil(until_s / lat.step_s - 1e-9)
         n_steps = max(1, min(want, left))
@@ -232,18 +242,39 @@ class OraclePath:
         weight = np.ones(len(times), np.float32)
         xyz = np.empty((len(times), len(state.heading_rad), 3))
         missed = np.ones(len(times))
+        paths = []
         for u in range(len(state.heading_rad)):
             ij = np.rint((state.xyz[u, :2] - origin) / cell).astype(np.int64)
             h0 = int(np.rint(state.heading_rad[u] / (2 * np.pi / lat.n_headings))) % lat.n_headings
+            start = (int(ij[0]), int(ij[1]), h0) if starts is None else starts[u]
             own = self._kept_apart(reward, weight, xyz[:, :u, :2], origin, wi, wj, cell)
-            best = best_path(own, weight, wi, wj, tables.free, prims, (int(ij[0]), int(ij[1]), h0))
+            best = best_path(own, weight, wi, wj, tables.free, prims, start)
             seen = self._seen_along(best, prims, reward, wi, wj)
             missed *= 1.0 - seen
             weight = (missed + SEEN_AGAIN_WEIGHT).astype(np.float32)
             xyz[:, u, :2] = self._positions(best, prims, origin, cell)
-        xyz[..., 2] = tables.altitude
+            paths.append(best)
+        self._last = (k0, paths, xyz[..., :2].copy())
         self.expected_fraction = float(np.mean(1.0 - missed))
-        return FlightPath(times, xyz)
+        xyz = np.concatenate([np.concatenate([prefix, np.zeros((*prefix.shape[:2], 1))], 2), xyz])
+        xyz[..., 2] = tables.altitude
+        return FlightPath(tables.times[k_now : k0 + len(times)], xyz)
+
+    def _committed(
+        self, k_now: int, s: int, k_n: int
+    ) -> tuple[int, list[tuple[int, int, int]] | None, np.ndarray]:
+        """``receding_commit``: the previous plan's first node at or after lattice time
+        ``k_now`` (its lattice time, every UAV's cell and heading bin there) and the previous
+        positions (m) from ``k_now`` up to it; ``k_now``, None and no positions when that
+        node is beyond the previous plan or leaves no step before ``k_n``."""
+        assert self._last is not None
+        k_start, paths, xy = self._last
+        n = -(-(k_now - k_start) // s)
+        k0 = k_start + n * s
+        if n >= len(paths[0].cells) or (k_n - 1 - k0) // s < 1:
+            return k_now, None, np.zeros((0, xy.shape[1], 2))
+        starts = [(int(p.cells[n, 0]), int(p.cells[n, 1]), int(p.headings[n])) for p in paths]
+        return k0, starts, xy[k_now - k_start : k0 - k_start]
 
     def _build_tables(self, t0_s: float, n_uavs: int) -> _Tables:
         """The free cells and the reward table from ``t0_s`` to the end of the mission

@@ -190,6 +190,8 @@ def paired(runs: list[dict[str, tuple[float, float, float]]], label: str, base: 
     d = paired_difference(
         np.array([r[label][0] for r in runs]), np.array([r[base][0] for r in runs])
     ).to_dict()
+    if d["ci_low"] is None:  # one run: no interval
+        return f"{d['mean']:+.3f}"
     return f"{d['mean']:+.3f} [{d['ci_low']:+.3f}, {d['ci_high']:+.3f}]"
 
 

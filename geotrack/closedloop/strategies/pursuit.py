@@ -63,11 +63,13 @@ turns at most at ``v / r_min``, :func:`geotrack.closedloop.flight.follow`).
   (:mod:`geotrack.closedloop.lattice`, the programme of ``oracle-path``) over the whole
   horizon, with the lattice's sub-samples at the score steps: the reward of a cell at a
   score step is the particles' weighted probability of being seen from its centre (the
-  fans), on a window of half-side the fans' largest radius around the particles' weighted
-  mean; the terminal value of each end state is added before the best is taken; the
-  cells near an earlier UAV's new path cost as blocked ones. The path (translated from
-  its start cell's centre onto the UAV) is one more candidate, scored like the others.
-  A UAV outside the first window gets no lattice path. The lattice ignores the wind.
+  fans), on a window of half-side ``lattice_window_m`` (default the fans' largest radius)
+  around the particles' weighted mean; a cell is free when the airspace's grid is free at
+  :data:`LATTICE_FREE_POINTS` squared points over it; the terminal value of each end state
+  is added before the best is taken; the cells near an earlier UAV's new path cost as
+  blocked ones. The path (from the centre of the UAV's cell, its heading rounded to a
+  bin) is one more candidate, scored like the others. A UAV outside the first window
+  gets no lattice path. The lattice ignores the wind.
 
 The chosen paths are returned as one :class:`~geotrack.closedloop.references.FlightPath`
 (positions every loop ``dt`` at the altitude of the ``centred`` orbit rounded
@@ -121,6 +123,8 @@ ROLLOUT_SUBSTEPS = 1
 MAX_FANS = 50_000
 #: The flight altitude is the ``centred`` orbit's, rounded up to a multiple of this (m).
 ALTITUDE_STEP_M = 5.0
+#: A lattice cell is free when this many x this many points spread over it are free.
+LATTICE_FREE_POINTS = 5
 #: The fans' radii grow as ``((j + 0.5) / n_radii) ** FAN_POWER`` (denser near the particle).
 FAN_POWER = 1.6
 
@@ -186,6 +190,8 @@ class PursuitConfig:
     lattice : LatticeConfig or None
         The lattice of the lattice candidate (module docstring); ``None``: none. Its
         ``step_s`` must be a whole number of score steps that divides the horizon's.
+    lattice_window_m : float or None
+        Half-side (m) of the lattice's windows; ``None``: the fans' largest radius.
     """
 
     horizon_s: float = 30.0
@@ -213,6 +219,7 @@ class PursuitConfig:
     miss_trust: float = 0.9
     memory_s: float = 30.0
     lattice: LatticeConfig | None = None
+    lattice_window_m: float | None = None
 
 
 @dataclass
@@ -525,7 +532,8 @@ class Pursuit:
         lat, prims = self.config.lattice, self.lattice_prims
         assert lat is not None and prims is not None
         cell = float(lat.cell_m)
-        half = math.ceil(float(self.radii[-1]) / cell)
+        reach = self.config.lattice_window_m
+        half = math.ceil((float(self.radii[-1]) if reach is None else reach) / cell)
         w = 2 * half + 1
         total = np.maximum(sight.weights.sum(axis=1, keepdims=True), 1e-12)
         mean = np.einsum("ts,stx->tx", sight.weights / total, sight.particles)  # (T, 2)
@@ -537,7 +545,9 @@ class Pursuit:
         gi, gj = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij")
         origin = cell * base.astype(float)
         grid = np.stack([origin[0] + cell * gi, origin[1] + cell * gj], axis=-1)
-        free = self.airspace.free_on_grid(grid, altitude)
+        sub = (np.arange(LATTICE_FREE_POINTS) + 0.5) / LATTICE_FREE_POINTS - 0.5
+        inner = cell * np.stack(np.meshgrid(sub, sub, indexing="ij"), axis=-1).reshape(-1, 2)
+        free = self.airspace.free_on_grid(grid[:, :, None] + inner, altitude).all(axis=-1)
         li, lj = np.meshgrid(np.arange(w), np.arange(w), indexing="ij")
         pos = np.empty((w * w, self.n_steps, 2))
         pos[..., 0] = origin[0] + cell * (wi[1:][None, :] + li.reshape(-1, 1))
@@ -582,7 +592,7 @@ class Pursuit:
         except InputError:
             return None
         xy = path_positions(best, prims, table.origin, cell)
-        return xy[1:] + (np.asarray(xy0, float) - xy[0]), float(best.headings[-1] * dpsi)
+        return xy[1:], float(best.headings[-1] * dpsi)
 
     def _totals(
         self,

@@ -11,17 +11,13 @@ numba functions loaded from the cache) is reported apart from the others. The
 script prints the median, p95 and max of both per map and strategy, and the load
 average.
 
-``--pursuit JSON`` flies pursuit with those PursuitConfig fields overridden (as
-``diag_pursuit.py --variants``).
-
 Run: ``.venv/bin/python benchmarks/bench_replan.py [--maps dense,nyc] [--runs 2]
-[--duration 120] [--strategies horizon,pursuit] [--pursuit '{"horizon_s": 45}']``
+[--duration 120] [--strategies horizon,pursuit]``
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -32,12 +28,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_tracking import mission_setup  # noqa: E402
-from diag_pursuit import variant_config  # noqa: E402
 
 from geotrack.closedloop import FixedWing, SimConfig, simulate  # noqa: E402
 from geotrack.closedloop import strategies as registry  # noqa: E402
 from geotrack.closedloop.setup import default_start, target_motion  # noqa: E402
-from geotrack.closedloop.strategies.pursuit import Pursuit  # noqa: E402
 
 
 class Timed:
@@ -54,19 +48,12 @@ class Timed:
         return out
 
 
-def times(
-    name: str, strategy: str, runs: int, duration: float, pursuit: dict | None = None
-) -> np.ndarray:
-    """Replan times (replans, 2): wall and CPU (s), first replans of each mission first;
-    ``pursuit``: PursuitConfig overrides of the pursuit strategy."""
+def times(name: str, strategy: str, runs: int, duration: float) -> np.ndarray:
+    """Replan times (replans, 2): wall and CPU (s), first replans of each mission first."""
     _, world, base = mission_setup(name, 400.0)
     network = base.roads
     sim = SimConfig(duration_s=duration, aircraft=FixedWing(base.airspeed_mps))
     factory = registry.REGISTRY[strategy]
-    if strategy == "pursuit" and pursuit:
-        pc = variant_config(pursuit)
-        factory = lambda w, c, s, t: Pursuit(w, c, s, config=pc)  # noqa: E731
-    saved = registry.REGISTRY[strategy]
     first, rest = [], []
     for i in range(runs):
         log: list = []
@@ -78,7 +65,7 @@ def times(
         try:
             simulate(world, track, cfg, sim, (strategy,))
         finally:
-            registry.REGISTRY[strategy] = saved
+            registry.REGISTRY[strategy] = factory
         first.append(log[0])
         rest += log[1:]
     return np.asarray(first), np.asarray(rest)
@@ -91,16 +78,14 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=2)
     ap.add_argument("--duration", type=float, default=120.0)
     ap.add_argument("--strategies", default="horizon,pursuit")
-    ap.add_argument("--pursuit", default="", help="JSON PursuitConfig fields of pursuit")
     args = ap.parse_args()
-    pursuit = json.loads(args.pursuit) if args.pursuit else None
     print(f"load {os.getloadavg()[0]:.1f} at the start")
     print("| map | strategy | replans | wall p50 / p95 / max (ms) | CPU p50 / p95 / max (ms) "
           "| first replan wall / CPU (ms, median) |")  # fmt: skip
     print("|---|---|---|---|---|---|")
     for name in args.maps.split(","):
         for strategy in args.strategies.split(","):
-            first, rest = times(name, strategy, args.runs, args.duration, pursuit)
+            first, rest = times(name, strategy, args.runs, args.duration)
             ms = 1000 * rest
             p = [np.percentile(ms[:, k], [50, 95, 100]) for k in (0, 1)]
             f = 1000 * np.median(first, axis=0)

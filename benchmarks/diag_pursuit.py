@@ -23,10 +23,8 @@ their paired difference to pursuit-truth.
 ``--variants LABEL=JSON ...`` flies, instead of pursuit-truth and oracle-path, pursuit
 with :class:`~geotrack.closedloop.strategies.pursuit.PursuitConfig` fields overridden
 (JSON lists as tuples), each paired against pursuit's defaults: an A/B of a change on
-the same target tracks (``'lat={"lattice": {"cell_m": 25, "n_headings": 16, "step_s": 5,
-"n_airspeeds": 1}, "horizon_s": 60}'``: pursuit with the lattice candidate). ``--seed0``
-shifts the runs' seeds (run ``i``: seed ``seed0 + i``), so that a change chosen on some seeds
-is measured on others.
+the same target tracks. ``--seed0`` shifts the runs' seeds (run ``i``: seed
+``seed0 + i``), so that a change chosen on some seeds is measured on others.
 
 Run: ``.venv/bin/python benchmarks/diag_pursuit.py [--maps dense,nyc] [--runs 4]
 [--duration 120] [--range 400] [--workers 2] [--seed0 0]
@@ -51,7 +49,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_tracking import mission_setup  # noqa: E402
 
 from geotrack.closedloop import FixedWing, SimConfig, strategies  # noqa: E402
-from geotrack.closedloop.lattice import LatticeConfig  # noqa: E402
 from geotrack.closedloop.loop import simulate  # noqa: E402
 from geotrack.closedloop.metrics import loss_durations  # noqa: E402
 from geotrack.closedloop.setup import default_start, target_motion  # noqa: E402
@@ -135,11 +132,8 @@ def receding_configs(specs: tuple[str, ...]) -> dict[str, OraclePathConfig]:
 
 
 def variant_config(overrides: dict) -> PursuitConfig:
-    """PursuitConfig with ``overrides`` (field -> value; lists become tuples, the ``lattice``
-    object a :class:`~geotrack.closedloop.lattice.LatticeConfig`)."""
+    """PursuitConfig with ``overrides`` (field -> value; lists become tuples)."""
     fields = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
-    if isinstance(fields.get("lattice"), dict):
-        fields["lattice"] = LatticeConfig(**fields["lattice"])
     return replace(PursuitConfig(), **fields)
 
 

@@ -132,17 +132,14 @@ def assert_flyable(
 ) -> float:
     """Assert that logged tracks (m, n, 3), one exact arc per ``dt_s`` step (``substeps=1``),
     keep the aircraft's limits: speed, climb and turn radius recomputed from the positions
-    alone, in the air mass (the wind taken out), within the rounding of the logged
-    coordinates (a few units in the last place of the largest, per step). Returns the
-    tightest turn radius (m)."""
+    alone, in the air mass (the wind taken out). Returns the tightest turn radius (m)."""
     ac = aircraft
-    eps = 1e-9 + 8 * float(np.spacing(np.abs(uav_xyz).max())) / dt_s  # m/s
     air = np.diff(uav_xyz, axis=0) - np.array([*wind_xy, 0.0]) * dt_s
     horiz = np.linalg.norm(air[..., :2], axis=2)
-    assert (horiz / dt_s).max() <= ac.v_max + eps
+    assert (horiz / dt_s).max() <= ac.v_max + 1e-9
     x = ac.v_max * dt_s / (2 * ac.min_turn_radius_m)
-    assert (horiz / dt_s).min() >= ac.v_min * np.sin(x) / x - eps
-    assert (np.abs(air[..., 2]) / dt_s).max() <= ac.climb_rate_mps + eps
+    assert (horiz / dt_s).min() >= ac.v_min * np.sin(x) / x - 1e-9
+    assert (np.abs(air[..., 2]) / dt_s).max() <= ac.climb_rate_mps + 1e-9
     heading = np.arctan2(air[..., 1], air[..., 0])
     turn = np.abs((np.diff(heading, axis=0) + np.pi) % (2 * np.pi) - np.pi)
     radius = 0.5 * (horiz[1:] + horiz[:-1]) / np.maximum(turn, 1e-12)

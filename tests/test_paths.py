@@ -139,9 +139,8 @@ def test_primitives_are_the_vehicles_own_arcs_snapped_to_cells():
     assert prims.oi[0, h0[0]].tolist() == [1, 2, 4, 5] and prims.oj[0, h0[0]].tolist() == [0] * 4
 
 
-def _brute_force(reward, weight, wi, wj, free, prims, start, n_steps, terminal=None):
-    """The best value over every sequence of primitives, by enumeration (plain Python), plus
-    ``terminal[h, i, j]`` of the end state (in the last window) when given."""
+def _brute_force(reward, weight, wi, wj, free, prims, start, n_steps):
+    """The best value over every sequence of primitives, by enumeration (plain Python)."""
     s = prims.oi.shape[2]
     w = reward.shape[1]
     best = -np.inf
@@ -149,9 +148,6 @@ def _brute_force(reward, weight, wi, wj, free, prims, start, n_steps, terminal=N
     def walk(n, i, j, h, value):
         nonlocal best
         if n == n_steps:
-            if terminal is not None:
-                k = n_steps * s
-                value += float(terminal[h, i - wi[k], j - wj[k]])
             best = max(best, value)
             return
         for a in range(prims.count[h]):
@@ -205,13 +201,6 @@ def test_the_programme_equals_brute_force_on_a_tiny_lattice(seed):
     assert again - blocked * (k_n + 1) == pytest.approx(got.value, rel=1e-5)
     assert seed == 2 or blocked == 0
     assert tuple(got.cells[0]) == start[:2] and got.headings[0] == start[2]
-    # a terminal value per end state changes the best path as enumeration says
-    terminal = rng.uniform(-3.0, 3.0, (8, w, w)).astype(np.float32)
-    ended = best_path(reward, weight, wi, wj, free, prims, start, terminal)
-    want = _brute_force(reward, weight, wi, wj, free, prims, start, n_steps, terminal)
-    assert ended.value == pytest.approx(want, rel=1e-5)
-    end = ended.cells[-1] - [wi[-1], wj[-1]]
-    assert ended.value - terminal[ended.headings[-1], end[0], end[1]] <= got.value + 1e-4
 
 
 def _corridor(with_tower: bool) -> World:
@@ -508,64 +497,3 @@ def test_pursuit_rules_out_the_particles_its_fleet_would_have_seen():
     posterior = w0[p:] * like
     posterior /= posterior.sum(axis=1, keepdims=True)
     np.testing.assert_allclose(pursuit._sight(now, 120.0).weights, posterior, atol=1e-12)
-
-
-LATTICE = LatticeConfig(cell_m=25.0, n_headings=16, step_s=5.0, n_airspeeds=1)
-
-
-def test_pursuit_lattice_path_sees_the_corridor_target_all_the_time():
-    """The corridor (a UAV within 40.5 m of the centre line sees the target, above): pursuit's
-    lattice candidate, with the target's true future as its particle, from a UAV over the
-    target flying with it, is a path along the street that sees it at every score step of
-    the 60 s horizon (exact rays) and leaves the street's strip nowhere."""
-    world, track, cfg, sim, start = _corridor_mission()
-    pc = PursuitConfig(horizon_s=60.0, lattice=LATTICE)
-    pursuit = Pursuit(world, cfg, sim, pc, truth=track)
-    now = Situation(0.0, TargetEstimate.start(ORIGIN + [-600.0, 0.0]), start,
-                    centred_orbit(world, ORIGIN, cfg), None)  # fmt: skip
-    sight = pursuit._sight(now, 120.0)
-    table = pursuit._lattice_table(sight, 120.0)
-    ahead = np.zeros((pursuit.n_steps + 1, 0, 2))
-    found = pursuit._lattice_path(table, start.xyz[0, :2], 0.0, sight, sight.weights, ahead)
-    assert found is not None
-    xy, _ = found
-    assert len(xy) == pursuit.n_steps == 48
-    t = pursuit.dt_s * np.arange(1, pursuit.n_steps + 1)
-    tx = track.position(t)
-    tgt = np.column_stack([tx, world.ground_z(tx[:, 0], tx[:, 1]) + cfg.target_height_m])
-    uav = np.column_stack([xy, np.full(len(xy), 120.0)])
-    assert (seen_probability(world, uav, tgt, cfg.sensor, cfg.unknown) == 1).all()
-    assert np.abs(xy[:, 1] - ORIGIN[1]).max() <= 40.5
-    # a UAV 1 km away is outside the first window: no lattice candidate
-    far = pursuit._lattice_path(table, start.xyz[0, :2] + [0.0, 1000.0], 0.0, sight,
-                                sight.weights, ahead)  # fmt: skip
-    assert far is None
-
-
-def test_pursuit_with_its_lattice_candidate_flies_within_the_limits(pursuit_mission):
-    """Over the blocks of ``pursuit_mission`` (light wind), pursuit with the lattice candidate:
-    the candidate is chosen at some replans, and the logged tracks (one exact arc per step)
-    keep the aircraft's limits."""
-    world, base = pursuit_mission
-    cfg, sim = base.plan_config, base.sim_config
-    choices: list[str] = []
-
-    class Recording(Pursuit):
-        def replan(self, now):
-            out = super().replan(now)
-            choices.extend(kind for kind, _ in self.previous)
-            return out
-
-    def factory(w, c, s, t):
-        return Recording(w, c, s, PursuitConfig(horizon_s=60.0, lattice=LATTICE))
-
-    with mock.patch.dict(REGISTRY, {"pursuit": factory}):
-        run = simulate(world, base.track, cfg, sim, ("pursuit",)).runs["pursuit"]
-    assert "lattice" in choices
-    assert_flyable(run.uav_xyz, sim.aircraft, sim.dt_s, sim.wind_xy)
-
-
-def test_a_lattice_step_that_is_not_whole_score_steps_is_refused():
-    world, _, cfg, sim, _ = _corridor_mission()
-    with pytest.raises(InputError, match="lattice step 4 s"):
-        Pursuit(world, cfg, sim, PursuitConfig(lattice=replace(LATTICE, step_s=4.0)))

@@ -36,12 +36,8 @@ import numpy as np
 from numba import njit
 
 from geotrack.closedloop.flight import FixedWing
-from geotrack.closedloop.spacing import PLANNED_SEPARATION_M, near_cells
 from geotrack.errors import InputError
 from geotrack.limits import check_integer, check_number
-
-#: Cells of the windows handled at once when pricing the cells near earlier UAVs.
-CHUNK_CELLS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -231,7 +227,7 @@ class LatticePath:
         Primitive taken at each node (index into its heading bin's row).
     value : float
         Reward collected (sum of ``q[k] P[k, c]`` over the sub-samples, minus ``K + 1`` per
-        sub-sample in a cell that is not free, plus the terminal value of its end state).
+        sub-sample in a cell that is not free).
     """
 
     cells: np.ndarray
@@ -255,7 +251,6 @@ def best_path(
     free: np.ndarray,
     prims: Primitives,
     start: tuple[int, int, int],
-    terminal: np.ndarray | None = None,
 ) -> LatticePath:
     """The path of most reward from ``start`` over ``N = (K - 1) / S`` lattice steps.
 
@@ -273,9 +268,6 @@ def best_path(
         The motion primitives (``S`` sub-samples).
     start : (int, int, int)
         Start cell ``(i, j)`` (in the window of time 0) and heading bin.
-    terminal : ndarray (n_headings, W, W) of float32, optional
-        A value added to the reward of the paths ending in each state (heading bin, cell
-        of the last window).
 
     Returns
     -------
@@ -302,8 +294,6 @@ def best_path(
     )  # fmt: skip
     if not np.isfinite(last).any():
         raise InputError("oracle-path: no path over the lattice stays in its windows")
-    if terminal is not None:
-        last = last + terminal
     best = np.unravel_index(int(np.argmax(last)), last.shape)
     value = float(last[best])
     cells = np.empty((n_steps + 1, 2), np.int64)
@@ -398,87 +388,3 @@ def _forward(reward, weight, wi, wj, free, di, dj, dh, oi, oj, count, n_steps, l
                             back[n + 1, th, li + ti0, lj + tj0] = code
         cur, nxt = nxt, cur
     return cur
-
-
-def path_positions(
-    path: LatticePath, prims: Primitives, origin: np.ndarray, cell_m: float
-) -> np.ndarray:
-    """A lattice path's positions (K, 2) (m) at its lattice times: nodes at cell centres, the
-    primitives' exact arcs between them, corrected linearly onto the next node.
-
-    Parameters
-    ----------
-    path : LatticePath
-        The path.
-    prims : Primitives
-        Its primitives.
-    origin : ndarray (2,)
-        Position (m) of the centre of grid cell (0, 0).
-    cell_m : float
-        Cell side (m).
-
-    Returns
-    -------
-    ndarray (N S + 1, 2)
-    """
-    nodes = origin + cell_m * path.cells.astype(float)  # (N + 1, 2)
-    arc = prims.arc[path.headings[:-1], path.actions]  # (N, S, 2)
-    s = arc.shape[1]
-    frac = (np.arange(1, s + 1) / s)[None, :, None]
-    miss = nodes[1:] - nodes[:-1] - arc[:, -1]  # where the arc ends vs the next node
-    between = nodes[:-1, None] + arc + frac * miss[:, None]
-    return np.concatenate([nodes[:1], between.reshape(-1, 2)])
-
-
-def kept_apart(
-    reward: np.ndarray,
-    weight: np.ndarray,
-    earlier_xy: np.ndarray,
-    origin: np.ndarray,
-    window_i0: np.ndarray,
-    window_j0: np.ndarray,
-    cell_m: float,
-) -> np.ndarray:
-    """``reward`` (K, W, W) with the cells too close to the earlier UAVs' paths priced as
-    cells that are not free (:mod:`~geotrack.closedloop.spacing`).
-
-    A cell whose centre is within :data:`~geotrack.closedloop.spacing.PLANNED_SEPARATION_M`
-    plus half a cell's diagonal of an earlier UAV's position at time ``k`` costs ``K + 1``
-    at ``k`` once weighted by ``weight[k]`` (as a cell that is not free, :func:`best_path`).
-
-    Parameters
-    ----------
-    reward : ndarray (K, W, W) of float32
-        The rewards (:func:`best_path`).
-    weight : ndarray (K,)
-        Their weights.
-    earlier_xy : ndarray (K, u, 2)
-        The earlier UAVs' positions (m) at the lattice times.
-    origin : ndarray (2,)
-        Position (m) of the centre of grid cell (0, 0).
-    window_i0, window_j0 : ndarray (K,) of int64
-        Grid cell of each window's first row and column.
-    cell_m : float
-        Cell side (m).
-
-    Returns
-    -------
-    ndarray (K, W, W) of float32
-        A copy; ``reward`` itself when ``u = 0``.
-    """
-    if earlier_xy.shape[1] == 0:
-        return reward
-    out = reward.copy()
-    w = reward.shape[1]
-    radius = PLANNED_SEPARATION_M + cell_m / math.sqrt(2.0)
-    idx = cell_m * np.arange(w)
-    chunk = max(1, CHUNK_CELLS // (w * w))
-    for k0 in range(0, len(reward), chunk):
-        ks = np.arange(k0, min(k0 + chunk, len(reward)))
-        centres = np.empty((len(ks), w, w, 2))
-        centres[..., 0] = (origin[0] + cell_m * window_i0[ks])[:, None, None] + idx[:, None]
-        centres[..., 1] = (origin[1] + cell_m * window_j0[ks])[:, None, None] + idx[None, :]
-        near = near_cells(centres, earlier_xy[ks], radius)
-        cost = (-(len(reward) + 1) / np.maximum(weight[ks], 1e-30)).astype(np.float32)
-        out[ks] = np.where(near, cost[:, None, None], out[ks])
-    return out

@@ -37,8 +37,8 @@ track flown, with the one seen rule.
 - Separation (:mod:`~geotrack.closedloop.spacing`): for UAV ``i`` the cells within
   :data:`~geotrack.closedloop.spacing.PLANNED_SEPARATION_M` plus half a cell's diagonal
   of an earlier UAV's path at lattice time ``k`` cost at ``k`` as much as a cell that is
-  not free (:func:`~geotrack.closedloop.lattice.kept_apart`), so no path comes that
-  close to an earlier one when another can help it.
+  not free (:meth:`OraclePath._kept_apart`), so no path comes that close to an earlier
+  one when another can help it.
 - The path of a UAV runs through its nodes' cell centres; between nodes it
   follows the exact arc of the primitive, corrected linearly onto the next
   node, sampled every ``dt``.
@@ -70,12 +70,11 @@ from geotrack.closedloop.lattice import (
     LatticePath,
     Primitives,
     best_path,
-    kept_apart,
     lattice_bytes,
-    path_positions,
     primitives,
 )
 from geotrack.closedloop.references import FlightPath
+from geotrack.closedloop.spacing import PLANNED_SEPARATION_M, near_cells
 from geotrack.closedloop.strategies.planner_orbits import centred_orbit
 from geotrack.errors import InputError
 from geotrack.limits import check_memory, check_number, format_bytes, memory_budget
@@ -248,12 +247,12 @@ class OraclePath:
             ij = np.rint((state.xyz[u, :2] - origin) / cell).astype(np.int64)
             h0 = int(np.rint(state.heading_rad[u] / (2 * np.pi / lat.n_headings))) % lat.n_headings
             start = (int(ij[0]), int(ij[1]), h0) if starts is None else starts[u]
-            own = kept_apart(reward, weight, xyz[:, :u, :2], origin, wi, wj, cell)
+            own = self._kept_apart(reward, weight, xyz[:, :u, :2], origin, wi, wj, cell)
             best = best_path(own, weight, wi, wj, tables.free, prims, start)
             seen = self._seen_along(best, prims, reward, wi, wj)
             missed *= 1.0 - seen
             weight = (missed + SEEN_AGAIN_WEIGHT).astype(np.float32)
-            xyz[:, u, :2] = path_positions(best, prims, origin, cell)
+            xyz[:, u, :2] = self._positions(best, prims, origin, cell)
             paths.append(best)
         self._last = (k0, paths, xyz[..., :2].copy())
         self.expected_fraction = float(np.mean(1.0 - missed))
@@ -315,12 +314,42 @@ class OraclePath:
         reward = self._reward(origin, wi, wj, w, altitude, cell, tgt)
         return _Tables(times, s, prims, origin, wi, wj, free, reward, altitude)
 
+    @staticmethod
+    def _kept_apart(
+        reward: np.ndarray,
+        weight: np.ndarray,
+        earlier_xy: np.ndarray,
+        origin: np.ndarray,
+        wi: np.ndarray,
+        wj: np.ndarray,
+        cell: float,
+    ) -> np.ndarray:
+        """``reward`` (K, W, W) with the cells too close to the earlier UAVs' paths
+        ``earlier_xy`` (K, u, 2) at each time set to cost ``K + 1`` once weighted (as a
+        cell that is not free, :func:`~geotrack.closedloop.lattice.best_path`); ``reward``
+        itself when ``u = 0``."""
+        if earlier_xy.shape[1] == 0:
+            return reward
+        out = reward.copy()
+        w = reward.shape[1]
+        radius = PLANNED_SEPARATION_M + cell / math.sqrt(2.0)
+        idx = cell * np.arange(w)
+        chunk = max(1, CHUNK_PAIRS // (w * w))
+        for k0 in range(0, len(reward), chunk):
+            ks = np.arange(k0, min(k0 + chunk, len(reward)))
+            centres = np.empty((len(ks), w, w, 2))
+            centres[..., 0] = (origin[0] + cell * wi[ks])[:, None, None] + idx[:, None]
+            centres[..., 1] = (origin[1] + cell * wj[ks])[:, None, None] + idx[None, :]
+            near = near_cells(centres, earlier_xy[ks], radius)
+            cost = (-(len(reward) + 1) / np.maximum(weight[ks], 1e-30)).astype(np.float32)
+            out[ks] = np.where(near, cost[:, None, None], out[ks])
+        return out
+
     def _check_memory(self, n_steps: int, w: int, s: int, n_uavs: int, table_steps: int) -> None:
         """Refuse a lattice whose programme over ``n_steps`` steps exceeds the memory budget,
         before any work; with several UAVs, one more reward table (float32, the sub-samples'
-        windows): the copy :func:`~geotrack.closedloop.lattice.kept_apart` makes for the UAVs
-        after the first; with ``receding_s``, the reward table's ``table_steps - n_steps``
-        steps beyond a plan."""
+        windows): the copy :meth:`_kept_apart` makes for the UAVs after the first; with
+        ``receding_s``, the reward table's ``table_steps - n_steps`` steps beyond a plan."""
         lat = self.config.lattice
         copy = (n_uavs > 1) * (n_steps * s + 1) * w * w * 4
         beyond = (table_steps - n_steps) * s * w * w * 4
@@ -400,3 +429,16 @@ class OraclePath:
         p = np.zeros(len(cells))
         p[inside] = reward[k[inside], li[inside], lj[inside]]
         return p
+
+    @staticmethod
+    def _positions(
+        path: LatticePath, prims: Primitives, origin: np.ndarray, cell: float
+    ) -> np.ndarray:
+        """Positions (K, 2) (m): nodes at cell centres, the primitives' arcs between them."""
+        nodes = origin + cell * path.cells.astype(float)  # (N + 1, 2)
+        arc = prims.arc[path.headings[:-1], path.actions]  # (N, S, 2)
+        s = arc.shape[1]
+        frac = (np.arange(1, s + 1) / s)[None, :, None]
+        miss = nodes[1:] - nodes[:-1] - arc[:, -1]  # where the arc ends vs the next node
+        between = nodes[:-1, None] + arc + frac * miss[:, None]
+        return np.concatenate([nodes[:1], between.reshape(-1, 2)])

@@ -58,20 +58,6 @@ turns at most at ``v / r_min``, :func:`geotrack.closedloop.flight.follow`).
   path at the same time costs as much as a blocked sample, in the beam search and in the
   final choice.
 
-- **Lattice** (``PursuitConfig.lattice``, off by default): beside the beam search's path,
-  the best path over a state lattice of the vehicle's motion primitives
-  (:mod:`geotrack.closedloop.lattice`, the programme of ``oracle-path``) over the whole
-  horizon, with the lattice's sub-samples at the score steps: the reward of a cell at a
-  score step is the particles' weighted probability of being seen from its centre (the
-  fans), on a window of half-side ``lattice_window_m`` (default the fans' largest radius)
-  around the particles' weighted mean; a sub-sample in a cell costs the blocked samples'
-  penalty times the share of :data:`LATTICE_FREE_POINTS` squared points over the cell that
-  are not free (the airspace's grid); the terminal value of each end state
-  is added before the best is taken; the cells near an earlier UAV's new path cost as
-  blocked ones. The path (from the centre of the UAV's cell, its heading rounded to a
-  bin) is one more candidate, scored like the others. A UAV outside the first window
-  gets no lattice path. The lattice ignores the wind.
-
 The chosen paths are returned as one :class:`~geotrack.closedloop.references.FlightPath`
 (positions every loop ``dt`` at the altitude of the ``centred`` orbit rounded
 up to a multiple of :data:`ALTITUDE_STEP_M`, from the UAVs' current positions),
@@ -92,21 +78,12 @@ from numba import njit
 from geotrack.closedloop.airspace import Airspace
 from geotrack.closedloop.config import SEEN_AGAIN_WEIGHT
 from geotrack.closedloop.flight import rollout
-from geotrack.closedloop.lattice import (
-    LatticeConfig,
-    Primitives,
-    arc_offsets,
-    best_path,
-    kept_apart,
-    path_positions,
-    primitives,
-)
+from geotrack.closedloop.lattice import arc_offsets
 from geotrack.closedloop.references import FlightPath
 from geotrack.closedloop.spacing import conflicts
 from geotrack.closedloop.strategies.horizon import Horizon, HorizonConfig
 from geotrack.closedloop.strategies.planner_orbits import centred_orbit
 from geotrack.closedloop.strategies.visibility_volume import radius_bounds
-from geotrack.errors import InputError
 from geotrack.los.sensing import seen_probability
 
 if TYPE_CHECKING:
@@ -124,8 +101,6 @@ ROLLOUT_SUBSTEPS = 1
 MAX_FANS = 50_000
 #: The flight altitude is the ``centred`` orbit's, rounded up to a multiple of this (m).
 ALTITUDE_STEP_M = 5.0
-#: The blocked share of a lattice cell is taken at this many x this many points over it.
-LATTICE_FREE_POINTS = 5
 #: The fans' radii grow as ``((j + 0.5) / n_radii) ** FAN_POWER`` (denser near the particle).
 FAN_POWER = 1.6
 
@@ -188,11 +163,6 @@ class PursuitConfig:
         ``p`` of every UAV's flown position at every score step since the last observation.
     memory_s : float
         Only the last ``memory_s`` seconds (s) of flown positions count in that rule.
-    lattice : LatticeConfig or None
-        The lattice of the lattice candidate (module docstring); ``None``: none. Its
-        ``step_s`` must be a whole number of score steps that divides the horizon's.
-    lattice_window_m : float or None
-        Half-side (m) of the lattice's windows; ``None``: the fans' largest radius.
     """
 
     horizon_s: float = 30.0
@@ -219,8 +189,6 @@ class PursuitConfig:
     speed_sd: float = 0.25
     miss_trust: float = 0.9
     memory_s: float = 30.0
-    lattice: LatticeConfig | None = None
-    lattice_window_m: float | None = None
 
 
 @dataclass
@@ -262,35 +230,6 @@ class _Sight:
             np.ascontiguousarray(pos, dtype=np.float64), t0, self.particles, self.fan_of,
             self.fans, self.radii,
         )  # fmt: skip
-
-
-@dataclass
-class _LatticeTable:
-    """The lattice candidate's grid at one replan (``PursuitConfig.lattice``).
-
-    Attributes
-    ----------
-    origin : ndarray (2,)
-        Position (m) of the centre of grid cell (0, 0).
-    wi, wj : ndarray (T + 1,) of int64
-        Grid cell of each lattice time's window's first row and column (time 0: now).
-    free : ndarray (I, J) of bool
-        Free cells of the grid.
-    pos : ndarray (W * W, T, 2)
-        The windows' cell centres (m) at the score steps.
-    seen : ndarray (W * W, T, S) of float32
-        Their probabilities of seeing each particle.
-    cost : ndarray (T, W, W) of float32
-        The blocked samples' cost of each window cell at the score steps (score steps).
-    """
-
-    origin: np.ndarray
-    wi: np.ndarray
-    wj: np.ndarray
-    free: np.ndarray
-    pos: np.ndarray
-    seen: np.ndarray
-    cost: np.ndarray
 
 
 class _FanCache:
@@ -389,18 +328,6 @@ class Pursuit:
         top = UNLIMITED_FAN_M if rng is None else math.sqrt(max(rng**2 - 1.0, 1.0))
         self.radii = top * ((np.arange(c.n_radii) + 0.5) / c.n_radii) ** FAN_POWER
         self.fans = _FanCache(c.n_azimuths, self.radii)
-        self.lattice_prims = None if c.lattice is None else self._lattice_primitives(c.lattice)
-
-    def _lattice_primitives(self, lat: LatticeConfig) -> Primitives:
-        """The lattice candidate's primitives, sub-sampled at the score steps."""
-        s = round(lat.step_s / self.dt_s)
-        if s < 1 or abs(s * self.dt_s - lat.step_s) > 1e-9 * lat.step_s or self.n_steps % s:
-            raise InputError(
-                f"pursuit: the lattice step {lat.step_s:g} s must be a whole number of score "
-                f"steps of {self.dt_s:g} s that divides the horizon's {self.n_steps}",
-                params=("lattice",),
-            )
-        return primitives(self.sim.aircraft, lat, s)
 
     # ------------------------------------------------------------------ geometry
     def _positions(
@@ -530,77 +457,6 @@ class Pursuit:
         _, first = np.unique(key[order], return_index=True)
         return order[np.sort(first)][: c.beam_width]
 
-    def _lattice_table(self, sight: _Sight, altitude: float) -> _LatticeTable:
-        """The lattice candidate's windows, free cells and seen probabilities (module
-        docstring), shared by the fleet's UAVs."""
-        lat, prims = self.config.lattice, self.lattice_prims
-        assert lat is not None and prims is not None
-        cell = float(lat.cell_m)
-        reach = self.config.lattice_window_m
-        half = math.ceil((float(self.radii[-1]) if reach is None else reach) / cell)
-        w = 2 * half + 1
-        total = np.maximum(sight.weights.sum(axis=1, keepdims=True), 1e-12)
-        mean = np.einsum("ts,stx->tx", sight.weights / total, sight.particles)  # (T, 2)
-        centre = np.rint(np.vstack([mean[:1], mean]) / cell).astype(np.int64)  # (T + 1, 2)
-        pad = prims.reach + 1
-        base = centre.min(axis=0) - half - pad  # grid cell (0, 0), in cells from (0, 0) m
-        wi, wj = centre[:, 0] - half - base[0], centre[:, 1] - half - base[1]
-        shape = (int(wi.max()) + w + pad, int(wj.max()) + w + pad)
-        gi, gj = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij")
-        origin = cell * base.astype(float)
-        grid = np.stack([origin[0] + cell * gi, origin[1] + cell * gj], axis=-1)
-        sub = (np.arange(LATTICE_FREE_POINTS) + 0.5) / LATTICE_FREE_POINTS - 0.5
-        inner = cell * np.stack(np.meshgrid(sub, sub, indexing="ij"), axis=-1).reshape(-1, 2)
-        blocked = 1.0 - self.airspace.free_on_grid(grid[:, :, None] + inner, altitude).mean(-1)
-        li, lj = np.meshgrid(np.arange(w), np.arange(w), indexing="ij")
-        pos = np.empty((w * w, self.n_steps, 2))
-        pos[..., 0] = origin[0] + cell * (wi[1:][None, :] + li.reshape(-1, 1))
-        pos[..., 1] = origin[1] + cell * (wj[1:][None, :] + lj.reshape(-1, 1))
-        cost = blocked[wi[1:, None, None] + li, wj[1:, None, None] + lj] * self.penalty / self.dt_s
-        free = np.ones(shape, bool)
-        return _LatticeTable(origin, wi, wj, free, pos, sight.seen(pos, 0), cost.astype(np.float32))
-
-    def _lattice_path(
-        self,
-        table: _LatticeTable,
-        xy0: np.ndarray,
-        psi0: float,
-        sight: _Sight,
-        weight: np.ndarray,
-        ahead: np.ndarray,
-    ) -> tuple[np.ndarray, float] | None:
-        """The lattice programme's best path of one UAV from ``xy0``, ``psi0``: positions
-        (T, 2) at the score steps and the end heading (rad); None outside the first window
-        or without a path in the windows. ``weight`` (T, S): the particles' weights for it;
-        ``ahead`` (T + 1, k, 2): the earlier UAVs' new paths."""
-        lat, prims = self.config.lattice, self.lattice_prims
-        assert lat is not None and prims is not None
-        cell, w = float(lat.cell_m), round(math.sqrt(len(table.pos)))
-        start = np.rint((np.asarray(xy0, float) - table.origin) / cell).astype(np.int64)
-        if not (0 <= start[0] - table.wi[0] < w and 0 <= start[1] - table.wj[0] < w):
-            return None
-        seen = np.einsum("mts,ts->tm", table.seen, weight.astype(np.float32))
-        seen = seen.reshape(-1, w, w) - table.cost
-        reward = np.concatenate([np.zeros((1, w, w), np.float32), seen])
-        ones = np.ones(len(reward), np.float32)
-        reward = kept_apart(reward, ones, ahead, table.origin, table.wi, table.wj, cell)
-        dpsi = 2 * np.pi / lat.n_headings
-        heads = dpsi * np.arange(lat.n_headings)
-        end_xy = np.broadcast_to(table.pos[:, -1], (lat.n_headings, w * w, 2)).reshape(-1, 2)
-        end_psi = np.repeat(heads, w * w)
-        terminal = self._terminal(end_xy, end_psi, sight, weight) / self.dt_s
-        h0 = int(np.rint(psi0 / dpsi)) % lat.n_headings
-        try:
-            best = best_path(
-                reward, ones, table.wi, table.wj, table.free, prims,
-                (int(start[0]), int(start[1]), h0),
-                terminal.reshape(lat.n_headings, w, w).astype(np.float32),
-            )  # fmt: skip
-        except InputError:
-            return None
-        xy = path_positions(best, prims, table.origin, cell)
-        return xy[1:], float(best.headings[-1] * dpsi)
-
     def _totals(
         self,
         paths: np.ndarray,
@@ -672,7 +528,6 @@ class Pursuit:
         d = orbit_tracks[:, -1] - orbit_tracks[:, -2]
         orbit_psi = np.arctan2(d[..., 1], d[..., 0])  # (M, n): heading of the last step
         kept = self._continued()
-        table = None if self.lattice_prims is None else self._lattice_table(sight, altitude)
         chosen: list[np.ndarray] = []
         if kept is not None:
             chosen = [self._fly(xy0[i], float(psi0[i]), kept[i]) for i in range(n)]
@@ -692,13 +547,6 @@ class Pursuit:
                 plans.append(kept[i])
             paths = [self._fly(xy0[i], float(psi0[i]), p) for p in plans]
             ends = [float(psi0[i]) + float(p.turn.sum()) * self.dt_s for p in plans]
-            tags: list[tuple] = [("path", p) for p in plans]
-            if table is not None:
-                found = self._lattice_path(table, xy0[i], float(psi0[i]), sight, weight, ahead)
-                if found is not None:
-                    paths.append(found[0])
-                    ends.append(found[1])
-                    tags.append(("lattice", None))
             totals = np.concatenate([
                 self._totals(
                     np.stack(paths), np.asarray(ends), altitude, sight, weight, xy0[i], ahead
@@ -707,7 +555,7 @@ class Pursuit:
                     orbit_tracks[:, :, i], orbit_psi[:, i], altitude, sight, weight, xy0[i], ahead
                 ),
             ])  # fmt: skip
-            tags += [("orbit", key) for key in orbit_keys]
+            tags = [("path", p) for p in plans] + [("orbit", key) for key in orbit_keys]
             best = int(np.argmax(totals))
             incumbent = self._incumbent(tags, i)
             if incumbent is not None and totals[incumbent] + c.margin_s >= totals[best]:

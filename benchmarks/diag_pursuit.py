@@ -8,8 +8,10 @@ positions as its only particle (``Pursuit(truth=track)``: not a strategy a user 
 pursuit lacks; if not, the search and its scoring are.
 
 Per strategy it prints the mean fraction of time seen, the losses per minute *seen*
-(how often a seen target is lost: "keeping") and the mean loss length (s: how long
-re-acquiring takes), and per map the paired differences to pursuit with 95 % CIs.
+(how often a seen target is lost: "keeping"), the mean loss length (s: how long
+re-acquiring takes), the median and p95 wall time of the replans (ms, the loop's
+``plan_time_s``, every mission's first replan left out: it builds the fans and grids),
+and per map the paired differences to pursuit with 95 % CIs.
 The runs are spread over ``--workers`` processes.
 
 ``--receding 30,60,120`` flies as well ``oracle-path`` re-planned every ``t_opt`` over only the
@@ -23,12 +25,14 @@ their paired difference to pursuit-truth.
 ``--variants LABEL=JSON ...`` flies, instead of pursuit-truth and oracle-path, pursuit
 with :class:`~geotrack.closedloop.strategies.pursuit.PursuitConfig` fields overridden
 (JSON lists as tuples), each paired against pursuit's defaults: an A/B of a change on
-the same target tracks. ``--seed0`` shifts the runs' seeds (run ``i``: seed
+the same target tracks; with ``--truth`` those variants fly with the target's true future
+as their only particle instead, each paired against pursuit-truth: an A/B of the search
+alone. ``--seed0`` shifts the runs' seeds (run ``i``: seed
 ``seed0 + i``), so that a change chosen on some seeds is measured on others.
 
 Run: ``.venv/bin/python benchmarks/diag_pursuit.py [--maps dense,nyc] [--runs 4]
 [--duration 120] [--range 400] [--workers 2] [--seed0 0]
-[--receding 30,60,120c] [--variants 'long={"horizon_s": 45}' ...]``
+[--receding 30,60,120c] [--variants 'long={"horizon_s": 45}' ...] [--truth]``
 """
 
 from __future__ import annotations
@@ -64,13 +68,18 @@ from geotrack.io.roads import RoadNetwork  # noqa: E402
 FLOWN = ("horizon", "pursuit", "pursuit-truth", "oracle-path")
 
 
-def one_run(
-    job: tuple[str, float | None, int, float, dict[str, dict], tuple[str, ...]],
-) -> dict[str, tuple[float, float, float]]:
-    """Fraction seen, losses per seen minute and mean loss (s) of every strategy in one run
-    (with ``variants``, label -> PursuitConfig overrides: horizon, pursuit and those; with
-    ``receding``, oracle-path over those receding windows too, :func:`receding_configs`)."""
-    name, max_range, i, duration, variants, receding = job
+Job = tuple[str, float | None, int, float, dict[str, dict], tuple[str, ...], bool]
+#: One strategy's figures in one run: fraction seen, losses per seen minute, mean loss
+#: (s) and the wall times of its replans but the first (s).
+Figures = tuple[float, float, float, np.ndarray]
+
+
+def one_run(job: Job) -> dict[str, Figures]:
+    """:data:`Figures` of every strategy in one run (with ``variants``, label ->
+    PursuitConfig overrides: horizon, pursuit and those, or with ``truth`` pursuit-truth and
+    those flown on the true future; with ``receding``, oracle-path over those receding
+    windows too, :func:`receding_configs`)."""
+    name, max_range, i, duration, variants, receding, truth = job
     _, world, config = mission_setup(name, max_range)
     cfg = config.replace(seed=i)
     sim = SimConfig(duration_s=duration, aircraft=FixedWing(cfg.airspeed_mps))
@@ -84,7 +93,7 @@ def one_run(
     )
     out = {}
     windows = receding_configs(receding)
-    for label in flown(variants, receding):
+    for label in flown(variants, receding, truth):
         # pursuit-truth and the variants are pursuit, the receding windows oracle-path
         strategy = "oracle-path" if label in windows else label
         strategy = strategy if strategy in ("horizon", "oracle-path") else "pursuit"
@@ -95,7 +104,11 @@ def one_run(
             factory = {"pursuit": lambda w, c, s, t: Pursuit(w, c, s, truth=t)}
         elif label in variants:
             pc = variant_config(variants[label])
-            factory = {"pursuit": lambda w, c, s, t, pc=pc: Pursuit(w, c, s, config=pc)}
+            factory = {
+                "pursuit": lambda w, c, s, t, pc=pc: Pursuit(
+                    w, c, s, config=pc, truth=t if truth else None
+                )
+            }
         else:
             factory = {}
         with mock.patch.dict(strategies.REGISTRY, factory):
@@ -107,15 +120,18 @@ def one_run(
             float(seen.mean()),
             len(losses) / seen_min,
             float(np.mean(losses)) if len(losses) else 0.0,
+            np.asarray(run.plan_time_s[1:], float),
         )
     return out
 
 
-def flown(variants: dict[str, dict], receding: tuple[str, ...] = ()) -> tuple[str, ...]:
+def flown(
+    variants: dict[str, dict], receding: tuple[str, ...] = (), truth: bool = False
+) -> tuple[str, ...]:
     """The labels flown: :data:`FLOWN` with the receding windows before oracle-path, or
-    horizon, pursuit and the variants."""
+    horizon, pursuit and the variants, or (``truth``) pursuit-truth and the variants."""
     if variants:
-        return ("horizon", "pursuit", *variants)
+        return ("pursuit-truth", *variants) if truth else ("horizon", "pursuit", *variants)
     return (*FLOWN[:-1], *receding_configs(receding), FLOWN[-1])
 
 
@@ -147,6 +163,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed0", type=int, default=0, help="run i flies seed seed0 + i")
     ap.add_argument("--variants", nargs="*", default=[], help="LABEL=JSON PursuitConfig fields")
+    ap.add_argument("--truth", action="store_true", help="the variants fly on the true future")
     ap.add_argument("--receding", default="", help="oracle-path's receding windows (s), e.g. 30,60")
     args = ap.parse_args()
     receding = tuple(h for h in args.receding.split(",") if h)
@@ -154,29 +171,32 @@ def main() -> None:
     max_range = None if args.range == "none" else float(args.range)
     print(f"load {os.getloadavg()[0]:.1f}")
     print(
-        "| map | strategy | fraction seen | losses / seen min | mean loss (s) | − pursuit "
-        "| − pursuit-truth |"
+        "| map | strategy | fraction seen | losses / seen min | mean loss (s) "
+        "| replan p50 / p95 (ms) | − pursuit | − pursuit-truth |"
     )
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     with ProcessPoolExecutor(args.workers) as pool:
         for name in args.maps.split(","):
             jobs = [
-                (name, max_range, args.seed0 + i, args.duration, variants, receding)
+                (name, max_range, args.seed0 + i, args.duration, variants, receding, args.truth)
                 for i in range(args.runs)
             ]
             runs = list(pool.map(one_run, jobs))
-            for label in flown(variants, receding):
-                v = np.array([r[label] for r in runs])
+            for label in flown(variants, receding, args.truth):
+                v = np.array([r[label][:3] for r in runs])
+                ms = 1000 * np.concatenate([r[label][3] for r in runs])
+                p50, p95 = np.percentile(ms, [50, 95]) if len(ms) else (np.nan, np.nan)
                 print(
                     f"| {name} | {label} | {v[:, 0].mean():.3f} | {v[:, 1].mean():.2f} "
-                    f"| {v[:, 2].mean():.1f} | {paired(runs, label, 'pursuit')} "
+                    f"| {v[:, 2].mean():.1f} | {p50:.0f} / {p95:.0f} "
+                    f"| {paired(runs, label, 'pursuit')} "
                     f"| {paired(runs, label, 'pursuit-truth')} |",
                     flush=True,
                 )
     print(f"load {os.getloadavg()[0]:.1f}")
 
 
-def paired(runs: list[dict[str, tuple[float, float, float]]], label: str, base: str) -> str:
+def paired(runs: list[dict[str, Figures]], label: str, base: str) -> str:
     """``label`` − ``base`` in fraction seen, mean [95 % CI] over the paired runs ("–" for
     ``base`` itself or when it was not flown)."""
     if label == base or base not in runs[0]:

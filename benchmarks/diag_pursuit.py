@@ -27,12 +27,15 @@ with :class:`~geotrack.closedloop.strategies.pursuit.PursuitConfig` fields overr
 (JSON lists as tuples), each paired against pursuit's defaults: an A/B of a change on
 the same target tracks; with ``--truth`` those variants fly with the target's true future
 as their only particle instead, each paired against pursuit-truth: an A/B of the search
-alone. ``--seed0`` shifts the runs' seeds (run ``i``: seed
+alone; ``--grid-margin M`` flies the variants with the airspace grid's margin
+(:data:`~geotrack.closedloop.airspace.GRID_MARGIN_M`, m) set to M (0: a cell free when its
+centre clears, ``oracle-path``'s rule). ``--seed0`` shifts the runs' seeds (run ``i``: seed
 ``seed0 + i``), so that a change chosen on some seeds is measured on others.
 
 Run: ``.venv/bin/python benchmarks/diag_pursuit.py [--maps dense,nyc] [--runs 4]
 [--duration 120] [--range 400] [--workers 2] [--seed0 0]
-[--receding 30,60,120c] [--variants 'long={"horizon_s": 45}' ...] [--truth]``
+[--receding 30,60,120c] [--variants 'long={"horizon_s": 45}' ...] [--truth]
+[--grid-margin 0]``
 """
 
 from __future__ import annotations
@@ -52,7 +55,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_tracking import mission_setup  # noqa: E402
 
-from geotrack.closedloop import FixedWing, SimConfig, strategies  # noqa: E402
+from geotrack.closedloop import FixedWing, SimConfig, airspace, strategies  # noqa: E402
 from geotrack.closedloop.loop import simulate  # noqa: E402
 from geotrack.closedloop.metrics import loss_durations  # noqa: E402
 from geotrack.closedloop.setup import default_start, target_motion  # noqa: E402
@@ -68,7 +71,7 @@ from geotrack.io.roads import RoadNetwork  # noqa: E402
 FLOWN = ("horizon", "pursuit", "pursuit-truth", "oracle-path")
 
 
-Job = tuple[str, float | None, int, float, dict[str, dict], tuple[str, ...], bool]
+Job = tuple[str, float | None, int, float, dict[str, dict], tuple[str, ...], bool, float | None]
 #: One strategy's figures in one run: fraction seen, losses per seen minute, mean loss
 #: (s) and the wall times of its replans but the first (s).
 Figures = tuple[float, float, float, np.ndarray]
@@ -79,7 +82,7 @@ def one_run(job: Job) -> dict[str, Figures]:
     PursuitConfig overrides: horizon, pursuit and those, or with ``truth`` pursuit-truth and
     those flown on the true future; with ``receding``, oracle-path over those receding
     windows too, :func:`receding_configs`)."""
-    name, max_range, i, duration, variants, receding, truth = job
+    name, max_range, i, duration, variants, receding, truth, margin = job
     _, world, config = mission_setup(name, max_range)
     cfg = config.replace(seed=i)
     sim = SimConfig(duration_s=duration, aircraft=FixedWing(cfg.airspeed_mps))
@@ -111,7 +114,11 @@ def one_run(job: Job) -> dict[str, Figures]:
             }
         else:
             factory = {}
-        with mock.patch.dict(strategies.REGISTRY, factory):
+        grid = airspace.GRID_MARGIN_M if margin is None or label not in variants else margin
+        with (
+            mock.patch.dict(strategies.REGISTRY, factory),
+            mock.patch.object(airspace, "GRID_MARGIN_M", grid),
+        ):
             run = simulate(world, track, cfg, sim, (strategy,)).runs[strategy]
         seen = run.seen_any
         losses = loss_durations(seen, sim.dt_s)
@@ -164,6 +171,9 @@ def main() -> None:
     ap.add_argument("--seed0", type=int, default=0, help="run i flies seed seed0 + i")
     ap.add_argument("--variants", nargs="*", default=[], help="LABEL=JSON PursuitConfig fields")
     ap.add_argument("--truth", action="store_true", help="the variants fly on the true future")
+    ap.add_argument(
+        "--grid-margin", type=float, default=None, help="the variants' airspace grid margin (m)"
+    )
     ap.add_argument("--receding", default="", help="oracle-path's receding windows (s), e.g. 30,60")
     args = ap.parse_args()
     receding = tuple(h for h in args.receding.split(",") if h)
@@ -178,11 +188,20 @@ def main() -> None:
     with ProcessPoolExecutor(args.workers) as pool:
         for name in args.maps.split(","):
             jobs = [
-                (name, max_range, args.seed0 + i, args.duration, variants, receding, args.truth)
+                (
+                    name,
+                    max_range,
+                    args.seed0 + i,
+                    args.duration,
+                    variants,
+                    receding,
+                    args.truth,
+                    args.grid_margin,
+                )
                 for i in range(args.runs)
             ]
             runs = list(pool.map(one_run, jobs))
-            for label in flown(variants, receding, args.truth):
+            for label in flown(variants, receding, args.truth, args.grid_margin):
                 v = np.array([r[label][:3] for r in runs])
                 ms = 1000 * np.concatenate([r[label][3] for r in runs])
                 p50, p95 = np.percentile(ms, [50, 95]) if len(ms) else (np.nan, np.nan)

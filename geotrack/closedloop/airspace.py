@@ -6,6 +6,7 @@ the paths may leave the map's coverage (a line of sight from there is not seen u
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -20,6 +21,9 @@ if TYPE_CHECKING:
 
 #: Cell side (m) of the cached grid of :meth:`Airspace.free_on_grid`.
 GRID_CELL_M = 5.0
+#: Margin (m) on top of the clearance at that grid's cell centres: half a cell's diagonal,
+#: so that every point of a free cell is free.
+GRID_MARGIN_M = GRID_CELL_M / math.sqrt(2.0)
 #: Cells per side of one cached tile of that grid.
 TILE_CELLS = 64
 
@@ -88,9 +92,9 @@ class Airspace:
         """Whether each point (..., 2) at ``altitude_m`` lies in a free cell of a cached grid.
 
         The grid's cells (:data:`GRID_CELL_M`) are checked by :meth:`free` at their
-        centres with half their diagonal as margin, so every point of a free cell is
-        free; tiles of :data:`TILE_CELLS` x :data:`TILE_CELLS` cells are computed when a
-        point first falls in them, per altitude, and kept for the mission.
+        centres with half their diagonal as margin (:data:`GRID_MARGIN_M`), so every point
+        of a free cell is free; tiles of :data:`TILE_CELLS` x :data:`TILE_CELLS` cells are
+        computed when a point first falls in them, per altitude, and kept for the mission.
 
         Parameters
         ----------
@@ -128,4 +132,4 @@ class Airspace:
         idx = np.arange(TILE_CELLS)
         gi, gj = np.meshgrid(ti * TILE_CELLS + idx, tj * TILE_CELLS + idx, indexing="ij")
         centres = np.stack([gi * GRID_CELL_M, gj * GRID_CELL_M, np.full(gi.shape, altitude_m)], -1)
-        return self.free(centres, GRID_CELL_M / np.sqrt(2.0))
+        return self.free(centres, GRID_MARGIN_M)

@@ -201,7 +201,7 @@ def main() -> None:
                 for i in range(args.runs)
             ]
             runs = list(pool.map(one_run, jobs))
-            for label in flown(variants, receding, args.truth, args.grid_margin):
+            for label in flown(variants, receding, args.truth):
                 v = np.array([r[label][:3] for r in runs])
                 ms = 1000 * np.concatenate([r[label][3] for r in runs])
                 p50, p95 = np.percentile(ms, [50, 95]) if len(ms) else (np.nan, np.nan)

@@ -43,6 +43,7 @@ from geotrack.live.commands import (
     roi_location,
 )
 from geotrack.orbit import Orbit
+from geotrack.planner.shapes import join_cost
 
 if TYPE_CHECKING:
     from geotrack.live.frames import MapFrame
@@ -108,10 +109,10 @@ def tangent_circle(loop: Loop, xy: np.ndarray, course_rad: float,
     """The circle of ``radius_m`` tangent to ``loop`` where a vehicle at ``xy`` joins it.
 
     The vehicle's place on the loop is the loop point (every :data:`LOOP_STEP_M` m) of
-    the least distance plus ``radius_m`` x the turn from ``course_rad`` to the loop's
-    direction there (so the two branches where a figure eight crosses itself are told
-    apart); the circle lies on the side the loop turns to there (on a straight: its
-    next turn's side), through that point, and is flown in that direction.
+    the least :func:`~geotrack.planner.shapes.join_cost` (distance plus ``radius_m`` x the
+    turn from ``course_rad`` to the loop's direction there); the circle lies on the side
+    the loop turns to there (on a straight: its next turn's side), through that point,
+    and is flown in that direction.
 
     Parameters
     ----------
@@ -145,8 +146,7 @@ def tangent_circle(loop: Loop, xy: np.ndarray, course_rad: float,
     n = max(8, math.ceil(loop.length_m / LOOP_STEP_M))
     s = loop.length_m * np.arange(n) / n
     points, heading, curvature = loop.along(s)
-    turn = np.abs(np.angle(np.exp(1j * (heading - course_rad))))
-    j = int(np.argmin(np.hypot(*(points - xy).T) + radius_m * turn))
+    j = int(np.argmin(join_cost(points, heading, xy, course_rad, radius_m)))
     ahead = np.roll(curvature, -j)
     turning = np.flatnonzero(np.abs(ahead) > 1e-12)
     side = 1.0 if not len(turning) else float(np.sign(ahead[turning[0]]))

@@ -731,6 +731,47 @@ LOOP_CLASSES: dict[str, type[Loop]] = {
 }
 
 
+def join_cost(
+    points_xy: np.ndarray, heading_rad: np.ndarray, xy: ArrayLike, course_rad: ArrayLike,
+    turn_radius_m: float,
+) -> np.ndarray:  # fmt: skip
+    """What joining a loop at its points costs a vehicle: distance (m) plus a turn's length.
+
+    The distance from the vehicle at ``xy`` to each point, plus ``turn_radius_m`` times the
+    turn (rad, at most pi) from the vehicle's course to the loop's heading there, so that
+    the two branches where a figure eight crosses itself are told apart. Arrays broadcast
+    (the points' last axis is x, y).
+
+    Parameters
+    ----------
+    points_xy : ndarray (..., 2)
+        Points on the loop (m).
+    heading_rad : ndarray (...)
+        The loop's direction of travel at those points (rad, counter-clockwise from east).
+    xy : array_like (..., 2)
+        The vehicle's position (m).
+    course_rad : array_like (...)
+        Its course over the ground (rad, counter-clockwise from east).
+    turn_radius_m : float
+        Its turn radius (m): a turn of ``a`` rad costs ``turn_radius_m * a`` m.
+
+    Returns
+    -------
+    ndarray (...)
+        The cost (m) at each point.
+
+    Examples
+    --------
+    A point 30 m away reached by a quarter turn at 100 m costs 30 + 50 pi m:
+
+    >>> round(float(join_cost(np.array([30.0, 0.0]), np.pi / 2, [0.0, 0.0], 0.0, 100.0)), 3)
+    187.08
+    """
+    turn = np.abs(np.angle(np.exp(1j * (np.asarray(heading_rad) - np.asarray(course_rad)))))
+    gap = np.asarray(points_xy) - np.asarray(xy, dtype=float)
+    return np.hypot(gap[..., 0], gap[..., 1]) + turn_radius_m * turn
+
+
 def as_loop(path: Orbit | Loop) -> Loop:
     """``path`` as a :class:`Loop`: an :class:`~geotrack.orbit.Orbit` becomes its
     :class:`Circle`."""

@@ -42,7 +42,7 @@ from geotrack.errors import InputError
 from geotrack.orbit import Orbit, altitude_amsl
 from geotrack.planner import plan
 from geotrack.planner.shape_search import ShapeBounds
-from geotrack.planner.shapes import LOOP_CLASSES, Loop
+from geotrack.planner.shapes import LOOP_CLASSES, Loop, join_cost
 
 if TYPE_CHECKING:
     from geotrack.closedloop.config import SimConfig
@@ -168,8 +168,7 @@ def entry_angle(
         [np.cos(state.heading_rad), np.sin(state.heading_rad)]
     ) + np.asarray(wind_xy, float)
     course = np.arctan2(ground[:, 1], ground[:, 0])
-    turn = np.abs(np.angle(np.exp(1j * (heading - course))))
-    cost = np.hypot(*np.moveaxis(xy - state.xyz[:, :2], -1, 0)) + turn_radius_m * turn
+    cost = join_cost(xy, heading, state.xyz[:, :2], course, turn_radius_m)
     return float(theta[int(np.argmin(cost.sum(axis=1)))])
 
 

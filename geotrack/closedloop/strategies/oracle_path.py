@@ -47,7 +47,7 @@ track flown, with the one seen rule.
   planned by the same programme from the fleet's state then (its cell and heading bin),
   with no value beyond the window; the loop flies each until the next replan. What a
   receding-horizon search would see with a perfect prediction over its horizon
-  (``benchmarks/diag_receding.py``). The free cells and rewards are computed once, at
+  (``benchmarks/diag_pursuit.py --receding``). The free cells and rewards are computed once, at
   the first replan, for the rest of the mission.
 
 Cost: ``(N + 1) W^2 n_headings`` back pointers (2 bytes) for ``N`` steps and a

@@ -161,8 +161,9 @@ def test_the_simulate_table_names_its_sensor() -> None:
 def _run(name: str, clearance: list[float]) -> StrategyRun:
     z = np.zeros(0)
     return StrategyRun(
-        name, z, z, z, z, z, z, z, z, np.zeros(len(clearance)), np.asarray(clearance)
-    )
+        name, z, z, z, z, z, z, z, z, np.zeros(len(clearance)), np.asarray(clearance),
+        np.zeros(len(clearance)),
+    )  # fmt: skip
 
 
 def test_flying_closer_than_the_clearance_is_a_warning() -> None:

@@ -41,7 +41,7 @@ import numpy as np
 from geotrack.closedloop import strategies
 from geotrack.closedloop.config import STRATEGIES, SimConfig
 from geotrack.closedloop.flight import FlightState, fly_reference
-from geotrack.closedloop.metrics import Simulation, StrategyRun
+from geotrack.closedloop.metrics import Simulation, StrategyRun, clearance_figures
 from geotrack.closedloop.observation import TargetEstimate
 from geotrack.closedloop.references import Reference
 from geotrack.closedloop.strategies.base import Situation
@@ -183,7 +183,7 @@ def run_strategy(
         if progress is not None:
             progress(seg_s)
     uav_xyz = np.concatenate(uavs)
-    m, n, _ = uav_xyz.shape
+    lowest, below = clearance_figures(world, uav_xyz, plan_config.clearance_m, sim.dt_s)
     return StrategyRun(
         strategy=strategy,
         times_s=np.concatenate(times),
@@ -195,7 +195,8 @@ def run_strategy(
         references=refs,
         observed_xy=np.asarray(obs),
         distance_m=state.distance_m,
-        clearance_m=world.clearance(uav_xyz.reshape(-1, 3)).reshape(m, n).min(axis=0),
+        clearance_m=lowest,
+        below_clearance_s=below,
         replan_failures=failures,
     )
 

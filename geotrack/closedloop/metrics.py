@@ -12,6 +12,7 @@ from geotrack.closedloop.spacing import MIN_SEPARATION_M, closest_approach, time
 from geotrack.config import PlanConfig
 from geotrack.io.tracks import TargetTrack
 from geotrack.orbit import Orbit
+from geotrack.world import World
 
 #: A sighting must last this long (s) to end a loss in the re-acquisition metrics.
 REACQUIRE_HOLD_S = 2.0
@@ -49,6 +50,9 @@ class StrategyRun:
     clearance_m : ndarray (n,)
         Smallest clearance of each UAV's logged positions over buildings and
         terrain (m, :meth:`World.clearance`; transitions between orbits included).
+    below_clearance_s : ndarray (n,)
+        Time (s) each UAV's logged positions were closer to buildings or terrain than the
+        planned clearance (:func:`clearance_figures`).
     replan_failures : int
         Replans the planner refused (the previous orbit was kept).
     """
@@ -64,6 +68,7 @@ class StrategyRun:
     observed_xy: np.ndarray
     distance_m: np.ndarray
     clearance_m: np.ndarray
+    below_clearance_s: np.ndarray
     replan_failures: int = 0
 
     @property
@@ -96,7 +101,8 @@ class StrategyRun:
             ``n_losses_over_30s`` (losses longer than :data:`LONG_LOSS_S`),
             ``reacquire_mean_s`` and ``reacquire_worst_s`` (:func:`reacquire_times`;
             0 without a loss), ``distance_flown_m`` and ``min_clearance_m`` (m, per
-            UAV), ``replan_time_s`` (mean wall time per replan, s),
+            UAV), ``time_below_clearance_s`` (s per UAV closer to an obstacle than the
+            planned clearance), ``replan_time_s`` (mean wall time per replan, s),
             ``replan_time_p50_s``, ``replan_time_p95_s``, ``replan_time_max_s``,
             ``n_replans``, ``replan_failures``, ``mean_range_m`` (mean UAV-target
             distance, m), ``closest_approach_m`` (the smallest 3-D distance between two
@@ -118,6 +124,7 @@ class StrategyRun:
             "per_uav_fraction_seen": [float(f) for f in self.seen.mean(axis=0)],
             "distance_flown_m": [float(d) for d in self.distance_m],
             "min_clearance_m": [float(c) for c in self.clearance_m],
+            "time_below_clearance_s": [float(c) for c in self.below_clearance_s],
             "replan_time_s": float(self.plan_time_s.mean()),
             "replan_time_p50_s": float(np.percentile(self.plan_time_s, 50)),
             "replan_time_p95_s": float(np.percentile(self.plan_time_s, 95)),
@@ -129,6 +136,44 @@ class StrategyRun:
             ),
             **separation_metrics(self.times_s, self.uav_xyz),
         }
+
+
+def clearance_figures(
+    world: World, uav_xyz: np.ndarray, clearance_m: float, dt_s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each UAV's smallest clearance and time below the planned clearance, from its log.
+
+    Parameters
+    ----------
+    world : World
+        The scene (:meth:`World.clearance`: distance to buildings and terrain, m).
+    uav_xyz : ndarray (m, n, 3)
+        Logged positions (m), one sample every ``dt_s``.
+    clearance_m : float
+        The planned clearance (m, ``PlanConfig.clearance_m``).
+    dt_s : float
+        Time each sample stands for (s).
+
+    Returns
+    -------
+    (ndarray (n,), ndarray (n,))
+        The smallest clearance (m) and the time below ``clearance_m`` (s) of each UAV.
+
+    Examples
+    --------
+    A UAV at 40 m then 20 m, 25 m over flat ground, one sample a second:
+
+    >>> import geopandas as gpd, shapely
+    >>> flat = World.from_geodataframe(gpd.GeoDataFrame({"height_m": [1.0]},
+    ...     geometry=[shapely.box(0, 0, 1, 1)], crs="EPSG:32633"))
+    >>> xyz = np.array([[[500.0, 500, 40]], [[500.0, 500, 20]], [[500.0, 500, 25]]])
+    >>> low, below = clearance_figures(flat, xyz, 30.0, 1.0)
+    >>> low.round(6).tolist(), below.tolist()
+    ([20.0], [2.0])
+    """
+    m, n, _ = uav_xyz.shape
+    each = world.clearance(uav_xyz.reshape(-1, 3)).reshape(m, n)
+    return each.min(axis=0), (each < clearance_m).sum(axis=0) * float(dt_s)
 
 
 def separation_metrics(times_s: np.ndarray, uav_xyz: np.ndarray) -> dict:

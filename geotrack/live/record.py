@@ -23,7 +23,7 @@ import numpy as np
 
 from geotrack.closedloop.config import SimConfig
 from geotrack.closedloop.loop import FOLIAGE_STREAM
-from geotrack.closedloop.metrics import Simulation, StrategyRun
+from geotrack.closedloop.metrics import Simulation, StrategyRun, clearance_figures
 from geotrack.config import PlanConfig
 from geotrack.crs import crs_label
 from geotrack.errors import InputError
@@ -161,6 +161,7 @@ def live_simulation(
     draws = np.random.default_rng((plan_config.seed, FOLIAGE_STREAM))
     hits = seen(world, uav, tgt[:, None, :], plan_config.sensor, draws, plan_config.unknown)
     dec = record.decisions
+    lowest, below = clearance_figures(world, uav, plan_config.clearance_m, dt)
     run = StrategyRun(
         strategy=strategy,
         times_s=times,
@@ -172,7 +173,8 @@ def live_simulation(
         references=[d.reference for d in dec],
         observed_xy=np.array([d.observed_xy for d in dec], dtype=float).reshape(-1, 2),
         distance_m=distance,
-        clearance_m=world.clearance(uav.reshape(-1, 3)).reshape(uav.shape[:2]).min(axis=0),
+        clearance_m=lowest,
+        below_clearance_s=below,
         replan_failures=record.failures,
     )
     track = TargetTrack(ft - ft[0], fxy)

@@ -137,6 +137,7 @@ def _run_row(run: StrategyRun, dt_s: float) -> dict:
         "mean_range_m": m["mean_range_m"],
         "distance_flown_m": float(np.sum(m["distance_flown_m"])),
         "min_clearance_m": float(np.min(m["min_clearance_m"])),
+        "time_below_clearance_s": float(np.sum(m["time_below_clearance_s"])),
         "closest_approach_m": m["closest_approach_m"],
         "time_below_separation_s": m["time_below_separation_s"],
         "n_replans": m["n_replans"],

@@ -52,6 +52,7 @@ COLUMNS = [
     "mean_range_m",
     "distance_flown_m",
     "min_clearance_m",
+    "time_below_clearance_s",
     "closest_approach_m",
     "time_below_separation_s",
     "n_replans",

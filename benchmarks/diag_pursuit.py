@@ -11,7 +11,8 @@ Per strategy it prints the mean fraction of time seen, the losses per minute *se
 (how often a seen target is lost: "keeping"), the mean loss length (s: how long
 re-acquiring takes), the median and p95 wall time of the replans (ms, the loop's
 ``plan_time_s``, every mission's first replan left out: it builds the fans and grids),
-and per map the paired differences to pursuit with 95 % CIs.
+the share of the UAVs' flown time closer to an obstacle than the planned clearance
+(``time_below_clearance_s``), and per map the paired differences to pursuit with 95 % CIs.
 The runs are spread over ``--workers`` processes.
 
 ``--receding 30,60,120`` flies as well ``oracle-path`` re-planned every ``t_opt`` over only the
@@ -73,8 +74,9 @@ FLOWN = ("horizon", "pursuit", "pursuit-truth", "oracle-path")
 
 Job = tuple[str, float | None, int, float, dict[str, dict], tuple[str, ...], bool, float | None]
 #: One strategy's figures in one run: fraction seen, losses per seen minute, mean loss
-#: (s) and the wall times of its replans but the first (s).
-Figures = tuple[float, float, float, np.ndarray]
+#: (s), the wall times of its replans but the first (s), and the share of the UAVs' flown
+#: time closer to an obstacle than the planned clearance (``time_below_clearance_s``).
+Figures = tuple[float, float, float, np.ndarray, float]
 
 
 def one_run(job: Job) -> dict[str, Figures]:
@@ -128,6 +130,7 @@ def one_run(job: Job) -> dict[str, Figures]:
             len(losses) / seen_min,
             float(np.mean(losses)) if len(losses) else 0.0,
             np.asarray(run.plan_time_s[1:], float),
+            float(run.below_clearance_s.sum()) / (len(run.below_clearance_s) * duration),
         )
     return out
 
@@ -182,9 +185,10 @@ def main() -> None:
     print(f"load {os.getloadavg()[0]:.1f}")
     print(
         "| map | strategy | fraction seen | losses / seen min | mean loss (s) "
-        "| replan p50 / p95 (ms) | − pursuit | − pursuit-truth |"
+        "| replan p50 / p95 (ms) | below clearance (% of UAV time) | − pursuit "
+        "| − pursuit-truth |"
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     with ProcessPoolExecutor(args.workers) as pool:
         for name in args.maps.split(","):
             jobs = [
@@ -208,6 +212,7 @@ def main() -> None:
                 print(
                     f"| {name} | {label} | {v[:, 0].mean():.3f} | {v[:, 1].mean():.2f} "
                     f"| {v[:, 2].mean():.1f} | {p50:.0f} / {p95:.0f} "
+                    f"| {100 * np.mean([r[label][4] for r in runs]):.1f} "
                     f"| {paired(runs, label, 'pursuit')} "
                     f"| {paired(runs, label, 'pursuit-truth')} |",
                     flush=True,

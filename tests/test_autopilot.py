@@ -263,6 +263,29 @@ def demo_city() -> World:
     return World.from_files(DEMO_CITY)
 
 
+@pytest.mark.parametrize("zone_m", [0.0, 30.0, 120.0, 350.0])
+def test_open_ground_near_is_the_nearest_open_point_of_the_whole_grid(
+    dense: World, zone_m: float
+) -> None:
+    # brute force: every candidate of the polar grid tested at once, the nearest open one
+    # taken (ties: the first in angle order); zones push the answer into the later bands
+    from geotrack.world.open_ground import SEARCH_BANDS_M, open_ground, open_ground_near
+
+    for k, xy in enumerate([(5.0, 5.0), (-150.0, 130.0), (100.0, -220.0)]):
+        centre = np.array([E0, N0]) + xy
+        avoid = shapely.Point(*centre).buffer(zone_m) if zone_m else None
+        r, a = np.meshgrid(np.arange(0.0, 400.0, 1.0), np.radians(np.arange(0, 360, 5)))
+        cand = centre + np.column_stack([(r * np.cos(a)).ravel(), (r * np.sin(a)).ravel()])
+        ok = open_ground(dense, cand)
+        if avoid is not None:
+            ok &= ~shapely.intersects_xy(avoid, cand[:, 0], cand[:, 1])
+        want = cand[np.flatnonzero(ok)[np.argmin(r.ravel()[ok])]]
+        got = open_ground_near(dense, centre, 400.0, avoid=avoid)
+        np.testing.assert_array_equal(got, want)
+        if zone_m > SEARCH_BANDS_M[-1]:
+            assert np.hypot(*(got - centre)) > SEARCH_BANDS_M[-1]  # the last band was reached
+
+
 @settings(
     max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )

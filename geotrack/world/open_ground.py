@@ -25,6 +25,10 @@ if TYPE_CHECKING:
     from geotrack.world import World
 
 
+#: Outer radii (m) of the bands of rings :func:`open_ground_near` tests in turn.
+SEARCH_BANDS_M = (50.0, 200.0)
+
+
 def open_ground_near(
     world: World,
     xy: np.ndarray,
@@ -36,7 +40,8 @@ def open_ground_near(
 ) -> np.ndarray:
     """The nearest point (m) to ``xy`` on open ground: outside buildings and on the map.
 
-    Candidates lie on a polar grid (1 m rings, 5 degrees) around ``xy``.
+    Candidates lie on a polar grid (1 m rings, 5 degrees) around ``xy``, tested band by
+    band of rings (:data:`SEARCH_BANDS_M`) until one holds an open point.
 
     Parameters
     ----------
@@ -66,17 +71,21 @@ def open_ground_near(
         When no open ground lies within ``max_search_m``.
     """
     xy = np.asarray(xy, dtype=float)
-    r, a = np.meshgrid(np.arange(0.0, max_search_m, 1.0), np.radians(np.arange(0, 360, 5)))
-    cand = xy + np.column_stack([(r * np.cos(a)).ravel(), (r * np.sin(a)).ravel()])
-    ok = open_ground(world, cand, in_coverage=in_coverage)
     keep_out = _keep_out(world, xy, max_search_m + standoff_m, avoid, standoff_m)
-    if keep_out is not None:
-        ok &= ~shapely.intersects_xy(keep_out, cand[:, 0], cand[:, 1])
-    if not ok.any():
-        raise InputError(
-            f"no open ground within {max_search_m:.0f} m of ({xy[0]:.1f}, {xy[1]:.1f})"
-        )
-    return cand[np.flatnonzero(ok)[np.argmin(r.ravel()[ok])]]
+    rings = np.arange(0.0, max_search_m, 1.0)
+    # the rings in growing bands, nearest first: the first band with an open point holds the
+    # nearest one (every nearer candidate was in it or an earlier band)
+    for band in np.split(rings, np.searchsorted(rings, SEARCH_BANDS_M)):
+        if not len(band):
+            continue
+        r, a = np.meshgrid(band, np.radians(np.arange(0, 360, 5)))
+        cand = xy + np.column_stack([(r * np.cos(a)).ravel(), (r * np.sin(a)).ravel()])
+        ok = open_ground(world, cand, in_coverage=in_coverage)
+        if keep_out is not None:
+            ok &= ~shapely.intersects_xy(keep_out, cand[:, 0], cand[:, 1])
+        if ok.any():
+            return cand[np.flatnonzero(ok)[np.argmin(r.ravel()[ok])]]
+    raise InputError(f"no open ground within {max_search_m:.0f} m of ({xy[0]:.1f}, {xy[1]:.1f})")
 
 
 def _keep_out(

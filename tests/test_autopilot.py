@@ -271,7 +271,7 @@ def test_open_ground_near_is_the_nearest_open_point_of_the_whole_grid(
     # taken (ties: the first in angle order); zones push the answer into the later bands
     from geotrack.world.open_ground import SEARCH_BANDS_M, open_ground, open_ground_near
 
-    for k, xy in enumerate([(5.0, 5.0), (-150.0, 130.0), (100.0, -220.0)]):
+    for xy in [(5.0, 5.0), (-150.0, 130.0), (100.0, -220.0)]:
         centre = np.array([E0, N0]) + xy
         avoid = shapely.Point(*centre).buffer(zone_m) if zone_m else None
         r, a = np.meshgrid(np.arange(0.0, 400.0, 1.0), np.radians(np.arange(0, 360, 5)))

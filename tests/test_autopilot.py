@@ -33,6 +33,7 @@ from geotrack.export import plan_outputs as export
 from geotrack.export.mission_files import qgc_plan, waypoints_text
 from geotrack.export.missions import MissionConfig, plan_missions
 from geotrack.world import World
+from geotrack.world.open_ground import SEARCH_BANDS_M, open_ground, open_ground_near
 
 E0, N0 = DEFAULT_ORIGIN
 TO_LONLAT = Transformer.from_crs("EPSG:32633", "EPSG:4326", always_xy=True)
@@ -269,8 +270,6 @@ def test_open_ground_near_is_the_nearest_open_point_of_the_whole_grid(
 ) -> None:
     # brute force: every candidate of the polar grid tested at once, the nearest open one
     # taken (ties: the first in angle order); zones push the answer into the later bands
-    from geotrack.world.open_ground import SEARCH_BANDS_M, open_ground, open_ground_near
-
     for xy in [(5.0, 5.0), (-150.0, 130.0), (100.0, -220.0)]:
         centre = np.array([E0, N0]) + xy
         avoid = shapely.Point(*centre).buffer(zone_m) if zone_m else None

@@ -183,6 +183,16 @@ def test_flying_closer_than_the_clearance_is_a_warning() -> None:
     (said,) = sim.metrics()["warnings"]
     came = float(re.search(r"came ([0-9.]+) m", said).group(1))
     assert 11.0 <= came <= 12.0 + 0.1  # the wall, 12 m out; the target's drift moves the orbit
+    # the time below the clearance, counted again from the logged track by hand: the
+    # distance to the tower (x 132..142, y -5..5, 60 m tall) or to the flat ground
+    run = sim.runs["centred"]
+    rel = run.uav_xyz[:, 0] - [*DEFAULT_ORIGIN, 0.0]
+    flat = np.linalg.norm(rel[:, :2] - np.clip(rel[:, :2], [132.0, -5.0], [142.0, 5.0]), axis=1)
+    near = np.minimum(np.hypot(flat, np.maximum(rel[:, 2] - 60.0, 0.0)), rel[:, 2])
+    want = sim.sim_config.dt_s * int((near < 30.0).sum())
+    got = sim.metrics()["strategies"]["centred"]["time_below_clearance_s"][0]
+    assert got == pytest.approx(want)
+    assert 0 < want < 10.0
 
 
 def test_the_visibility_nodata_wording() -> None:

@@ -52,6 +52,7 @@ MEAN_METRICS = (
     "distance_flown_m",
     "replan_failures",
     "time_below_separation_s",
+    "time_below_clearance_s",
 )
 #: File names of the results.
 FILES = {
@@ -266,8 +267,9 @@ def summary_markdown(metrics: dict) -> str:
         "",
         f"| strategy | fraction of time seen ({level} % CI) | paired difference vs centred "
         f"({level} % CI) | longest loss (s) | losses > 30 s | re-acquire mean / worst (s) "
-        "| mean range (m) | closest UAVs (m) | below separation (s) | replan p50 / p95 (ms) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| mean range (m) | closest UAVs (m) | below separation (s) | below clearance (UAV s) "
+        "| replan p50 / p95 (ms) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, s in metrics["strategies"].items():
         label = f"{name} (upper reference, not flyable)" if s["reference"] else name
@@ -279,7 +281,8 @@ def summary_markdown(metrics: dict) -> str:
             f"| {num(s['longest_loss_s'], '.1f')} | {num(s['n_losses_over_30s'], '.2f')} "
             f"| {num(s['reacquire_mean_s'], '.1f')} / {num(s['reacquire_worst_s'], '.1f')} "
             f"| {num(s['mean_range_m'], '.0f')} | {num(s.get('closest_approach_m'), '.1f')} "
-            f"| {num(s.get('time_below_separation_s'), '.1f')} | {p50} / {p95} |"
+            f"| {num(s.get('time_below_separation_s'), '.1f')} "
+            f"| {num(s.get('time_below_clearance_s'), '.1f')} | {p50} / {p95} |"
         )
     lines += ["", f"Intervals: {metrics['ci_method']}, {level} %."]
     for name, shares in metrics.get("gap_closed", {}).items():

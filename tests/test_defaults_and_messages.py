@@ -158,20 +158,23 @@ def test_the_simulate_table_names_its_sensor() -> None:
     assert simulation_summary_lines(metrics)[-1].startswith("sensor   range 250 m, elevation 0-90°")
 
 
-def _run(name: str, clearance: list[float]) -> StrategyRun:
+def _run(name: str, clearance: list[float], below: list[float]) -> StrategyRun:
     z = np.zeros(0)
     return StrategyRun(
         name, z, z, z, z, z, z, z, z, np.zeros(len(clearance)), np.asarray(clearance),
-        np.zeros(len(clearance)),
+        np.asarray(below),
     )  # fmt: skip
 
 
 def test_flying_closer_than_the_clearance_is_a_warning() -> None:
-    runs = {"centred": _run("centred", [31.0, 28.96]), "horizon": _run("horizon", [30.0, 40.0])}
+    runs = {
+        "centred": _run("centred", [31.0, 28.96], [0.0, 2.5]),
+        "horizon": _run("horizon", [30.0, 40.0], [0.0, 0.0]),
+    }
     (line,) = clearance_warnings(runs, 30.0)
     assert line.startswith(
         "closed loop: strategy centred: UAV 1 came 28.96 m from an obstacle, under the planned "
-        "clearance of 30 m"
+        "clearance of 30 m for 2.5 s ("
     )
     # a mission: a 60 m tower whose wall stands 12 m outside the centred orbit's circle
     # (radius 120 m, 40 m above the ground): the centred UAV passes 12 m from it

@@ -261,7 +261,8 @@ def clearance_warnings(runs: dict[str, StrategyRun], clearance_m: float) -> list
     Parameters
     ----------
     runs : dict of str to StrategyRun
-        The logged missions (their ``clearance_m``: each UAV's smallest clearance, m).
+        The logged missions (their ``clearance_m``: each UAV's smallest clearance, m;
+        ``below_clearance_s``: its time under ``clearance_m``, s).
     clearance_m : float
         The planned clearance (m, ``PlanConfig.clearance_m``).
 
@@ -269,7 +270,7 @@ def clearance_warnings(runs: dict[str, StrategyRun], clearance_m: float) -> list
     -------
     list of str
         E.g. ``"closed loop: strategy horizon: UAV 1 came 28.96 m from an obstacle, under
-        the planned clearance of 30 m (...)"``; empty when every UAV kept it.
+        the planned clearance of 30 m for 1.5 s (...)"``; empty when every UAV kept it.
     """
     out = []
     for name, run in runs.items():
@@ -278,7 +279,8 @@ def clearance_warnings(runs: dict[str, StrategyRun], clearance_m: float) -> list
         uav = int(np.argmin(run.clearance_m))
         out.append(
             f"closed loop: strategy {name}: UAV {uav} came {float(run.clearance_m[uav]):.2f} m "
-            f"from an obstacle, under the planned clearance of {clearance_m:g} m {CLEARANCE_WHY}"
+            f"from an obstacle, under the planned clearance of {clearance_m:g} m for "
+            f"{float(run.below_clearance_s[uav]):.1f} s {CLEARANCE_WHY}"
         )
     return out
 

@@ -1,0 +1,146 @@
+"""Diagnostic: where does pursuit's flown time below the clearance come from?
+
+Flies ``pursuit`` (2 UAVs, 400 m sensor, run ``i``: seed ``seed0 + i``, the missions of
+``diag_pursuit.py``), records every replan's reference (the :class:`FlightPath` or the
+orbit rollout it chose, and whether that choice had samples in cells the airspace grid
+calls not free), and classifies every logged UAV sample closer to an obstacle than the
+planned clearance (``World.clearance`` < ``clearance_m``, as ``time_below_clearance_s``):
+
+- ``start``: in the first replanning period, and the fleet's start position was already
+  below the clearance;
+- ``forced``: the plan flown at that time had blocked samples (no free candidate was left:
+  the penalty makes it the least bad);
+- ``between samples (path)`` / ``between samples (orbit)``: the planned position at that
+  time (the reference, interpolated between score steps) is below the clearance although
+  every score-step sample of the plan was in a free cell: the chord / arc between two
+  samples cut a corner, for a beam path or an orbit candidate's rollout;
+- ``follower``: the planned position clears but the flown one does not (path following
+  deviates; the vertical part included: ``climb`` when the flown altitude is below the
+  planned one by more than 1 m).
+
+Prints the seconds of UAV time of each class and the share of all UAV time, per map.
+``--variants`` takes :class:`PursuitConfig` field overrides as ``diag_pursuit.py``.
+
+Run: ``.venv/bin/python benchmarks/diag_clearance.py [--maps dense,nyc] [--runs 4]
+[--duration 120] [--seed0 0] [--variant '{"airspace_cell_m": 2.5}']``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections import Counter
+from pathlib import Path
+from unittest import mock
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_tracking import mission_setup  # noqa: E402
+from diag_pursuit import variant_config  # noqa: E402
+
+from geotrack.closedloop import FixedWing, SimConfig, strategies  # noqa: E402
+from geotrack.closedloop.loop import simulate  # noqa: E402
+from geotrack.closedloop.setup import default_start, target_motion  # noqa: E402
+from geotrack.closedloop.strategies.pursuit import Pursuit  # noqa: E402
+from geotrack.io.roads import RoadNetwork  # noqa: E402
+
+CLASSES = (
+    "start",
+    "forced",
+    "between samples (path)",
+    "between samples (orbit)",
+    "follower",
+    "climb",
+)
+
+
+class Recording(Pursuit):
+    """Pursuit that logs each replan: (time, reference, kinds chosen, blocked samples)."""
+
+    log: list
+
+    def replan(self, now):  # type: ignore[no-untyped-def]
+        """Pursuit's replan, logged with what each UAV chose and its blocked samples."""
+        path = super().replan(now)
+        alt = float(path.xyz[0, 0, 2])
+        xy = np.ascontiguousarray(np.swapaxes(path.xyz[1:, :, :2], 0, 1))  # (n, T, 2)
+        blocked = self._blocked(xy, alt)
+        kinds = [kind for kind, _ in self.previous]
+        self.log.append((now.t_s, path, kinds, blocked, now.state.xyz.copy()))
+        return path
+
+
+def classify(world, run, log, clearance_m: float, period: float) -> Counter:  # type: ignore[no-untyped-def]
+    """Seconds (per class) of the logged samples below ``clearance_m``."""
+    t, xyz = run.times_s, run.uav_xyz
+    dt = float(t[1] - t[0])
+    each = world.clearance(xyz.reshape(-1, 3)).reshape(xyz.shape[:2])
+    out: Counter = Counter()
+    starts = np.array([entry[0] for entry in log])
+    start_low = world.clearance(log[0][4]) < clearance_m
+    for k, u in zip(*np.nonzero(each < clearance_m), strict=True):
+        r = int(np.searchsorted(starts, t[k] - 1e-9, side="right")) - 1
+        r = max(r, 0)
+        t_r, path, kinds, blocked, _ = log[r]
+        planned = path.position(t[k])[u]
+        if r == 0 and t[k] <= period and start_low[u]:
+            out["start"] += dt
+        elif blocked[u] > 0:
+            out["forced"] += dt
+        elif world.clearance(planned[None])[0] < clearance_m:
+            out[f"between samples ({kinds[u]})"] += dt
+        elif xyz[k, u, 2] < planned[2] - 1.0:
+            out["climb"] += dt
+        else:
+            out["follower"] += dt
+    return out
+
+
+def main() -> None:
+    """Fly the runs and print the classes."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--maps", default="dense,nyc")
+    ap.add_argument("--runs", type=int, default=4)
+    ap.add_argument("--duration", type=float, default=120.0)
+    ap.add_argument("--seed0", type=int, default=0)
+    ap.add_argument("--variant", default="{}", help="JSON PursuitConfig fields")
+    args = ap.parse_args()
+    pc = variant_config(json.loads(args.variant))
+    print(f"load {os.getloadavg()[0]:.1f}")
+    print("| map | UAV time (s) | below (s) | " + " | ".join(CLASSES) + " |")
+    print("|---" * (len(CLASSES) + 3) + "|")
+    for name in args.maps.split(","):
+        total, below = 0.0, Counter()
+        for i in range(args.seed0, args.seed0 + args.runs):
+            _, world, config = mission_setup(name, 400.0)
+            cfg = config.replace(seed=i)
+            sim = SimConfig(duration_s=args.duration, aircraft=FixedWing(cfg.airspeed_mps))
+            roads = cfg.roads if isinstance(cfg.roads, RoadNetwork) else None
+            track = target_motion(
+                world, default_start(world), args.duration, cfg, np.random.default_rng(i),
+                roads=roads,
+            )  # fmt: skip
+            log: list = []
+
+            def make(w, c, s, t, log=log):  # type: ignore[no-untyped-def]
+                p = Recording(w, c, s, config=pc)
+                p.log = log
+                return p
+
+            with mock.patch.dict(strategies.REGISTRY, {"pursuit": make}):
+                run = simulate(world, track, cfg, sim, ("pursuit",)).runs["pursuit"]
+            total += run.uav_xyz.shape[0] * run.uav_xyz.shape[1] * sim.dt_s
+            below += classify(world, run, log, cfg.clearance_m, float(cfg.t_opt_s))
+        cells = " | ".join(
+            f"{below[c]:.1f} ({100 * below[c] / total:.2f} %)" for c in CLASSES
+        )
+        print(f"| {name} | {total:.0f} | {sum(below.values()):.1f} | {cells} |", flush=True)
+    print(f"load {os.getloadavg()[0]:.1f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -6,9 +6,9 @@ orbit rollout it chose, and whether that choice had samples in cells the airspac
 calls not free), and classifies every logged UAV sample closer to an obstacle than the
 planned clearance (``World.clearance`` < ``clearance_m``, as ``time_below_clearance_s``):
 
-- ``start``: in the first replanning period, and the fleet's start position was already
-  below the clearance;
-- ``forced``: the plan flown at that time had blocked samples (no free candidate was left:
+- ``start``: the UAV started below the clearance and has not been above it since;
+- ``forced``: the planned position at that time is below the clearance on a chord of the
+  plan with a score-step sample in a cell that is not free (no free candidate was left:
   the penalty makes it the least bad);
 - ``between samples (path)`` / ``between samples (orbit)``: the planned position at that
   time (the reference, interpolated between score steps) is below the clearance although
@@ -59,44 +59,47 @@ CLASSES = (
 
 
 class Recording(Pursuit):
-    """Pursuit that logs each replan: (time, reference, kinds chosen, blocked samples)."""
+    """Pursuit that logs each replan: (time, reference, kinds chosen, free score samples
+    (T, n) of the reference, the fleet's positions)."""
 
     log: list
 
     def replan(self, now):  # type: ignore[no-untyped-def]
-        """Pursuit's replan, logged with what each UAV chose and its blocked samples."""
+        """Pursuit's replan, logged with what each UAV chose and which samples are free."""
         path = super().replan(now)
         alt = float(path.xyz[0, 0, 2])
-        xy = np.ascontiguousarray(np.swapaxes(path.xyz[1:, :, :2], 0, 1))  # (n, T, 2)
-        blocked = self._blocked(xy, alt)
+        free = self.airspace.free_on_grid(path.xyz[:, :, :2], alt)
+        free[0] = True  # the fleet's own positions: not a planned sample
         kinds = [kind for kind, _ in self.previous]
-        self.log.append((now.t_s, path, kinds, blocked, now.state.xyz.copy()))
+        self.log.append((now.t_s, path, kinds, free, now.state.xyz.copy()))
         return path
 
 
-def classify(world, run, log, clearance_m: float, period: float) -> Counter:  # type: ignore[no-untyped-def]
-    """Seconds (per class) of the logged samples below ``clearance_m``."""
+def classify(world, run, log, clearance_m: float) -> Counter:  # type: ignore[no-untyped-def]
+    """Seconds (per class, module docstring) of the logged samples below ``clearance_m``."""
     t, xyz = run.times_s, run.uav_xyz
     dt = float(t[1] - t[0])
     each = world.clearance(xyz.reshape(-1, 3)).reshape(xyz.shape[:2])
     out: Counter = Counter()
     starts = np.array([entry[0] for entry in log])
     start_low = world.clearance(log[0][4]) < clearance_m
-    for k, u in zip(*np.nonzero(each < clearance_m), strict=True):
-        r = int(np.searchsorted(starts, t[k] - 1e-9, side="right")) - 1
-        r = max(r, 0)
-        t_r, path, kinds, blocked, _ = log[r]
-        planned = path.position(t[k])[u]
-        if r == 0 and t[k] <= period and start_low[u]:
-            out["start"] += dt
-        elif blocked[u] > 0:
-            out["forced"] += dt
-        elif world.clearance(planned[None])[0] < clearance_m:
-            out[f"between samples ({kinds[u]})"] += dt
-        elif xyz[k, u, 2] < planned[2] - 1.0:
-            out["climb"] += dt
-        else:
-            out["follower"] += dt
+    escaped = ~start_low
+    for k in range(len(t)):
+        escaped |= each[k] >= clearance_m
+        for u in np.nonzero(each[k] < clearance_m)[0]:
+            r = max(int(np.searchsorted(starts, t[k] + 1e-9, side="right")) - 1, 0)
+            _, path, kinds, free, _ = log[r]
+            planned = path.position(t[k])[u]
+            j = min(int(np.searchsorted(path.times_s, t[k] - 1e-9)), len(path.times_s) - 1)
+            if not escaped[u]:
+                out["start"] += dt
+            elif world.clearance(planned[None])[0] < clearance_m:
+                ends_free = bool(free[j, u] and free[max(j - 1, 0), u])
+                out[f"between samples ({kinds[u]})" if ends_free else "forced"] += dt
+            elif xyz[k, u, 2] < planned[2] - 1.0:
+                out["climb"] += dt
+            else:
+                out["follower"] += dt
     return out
 
 
@@ -134,7 +137,7 @@ def main() -> None:
             with mock.patch.dict(strategies.REGISTRY, {"pursuit": make}):
                 run = simulate(world, track, cfg, sim, ("pursuit",)).runs["pursuit"]
             total += run.uav_xyz.shape[0] * run.uav_xyz.shape[1] * sim.dt_s
-            below += classify(world, run, log, cfg.clearance_m, float(cfg.t_opt_s))
+            below += classify(world, run, log, cfg.clearance_m)
         cells = " | ".join(
             f"{below[c]:.1f} ({100 * below[c] / total:.2f} %)" for c in CLASSES
         )

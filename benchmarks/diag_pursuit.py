@@ -29,7 +29,7 @@ with :class:`~geotrack.closedloop.strategies.pursuit.PursuitConfig` fields overr
 the same target tracks; with ``--truth`` those variants fly with the target's true future
 as their only particle instead, each paired against pursuit-truth: an A/B of the search
 alone; ``--grid-margin M`` flies the variants with the airspace grid's margin
-(:data:`~geotrack.closedloop.airspace.GRID_MARGIN_M`, m) set to M (0: a cell free when its
+(:func:`~geotrack.closedloop.airspace.grid_margin`, m) set to M (0: a cell free when its
 centre clears, ``oracle-path``'s rule). ``--seed0`` shifts the runs' seeds (run ``i``: seed
 ``seed0 + i``), so that a change chosen on some seeds is measured on others.
 
@@ -116,10 +116,12 @@ def one_run(job: Job) -> dict[str, Figures]:
             }
         else:
             factory = {}
-        grid = airspace.GRID_MARGIN_M if margin is None or label not in variants else margin
+        grid = airspace.grid_margin
+        if margin is not None and label in variants:
+            grid = fixed_margin(margin)
         with (
             mock.patch.dict(strategies.REGISTRY, factory),
-            mock.patch.object(airspace, "GRID_MARGIN_M", grid),
+            mock.patch.object(airspace, "grid_margin", grid),
         ):
             run = simulate(world, track, cfg, sim, (strategy,)).runs[strategy]
         seen = run.seen_any
@@ -155,6 +157,12 @@ def receding_configs(specs: tuple[str, ...]) -> dict[str, OraclePathConfig]:
         label = f"oracle-path-{h:g}s" + ("-commit" if commit else "")
         out[label] = OraclePathConfig(receding_s=h, receding_commit=commit)
     return out
+
+
+def fixed_margin(margin_m: float):  # type: ignore[no-untyped-def]
+    """A stand-in for :func:`~geotrack.closedloop.airspace.grid_margin` that gives
+    ``margin_m`` (m) whatever the cell and spacing."""
+    return lambda cell_m, spacing_m=0.0: float(margin_m)
 
 
 def variant_config(overrides: dict) -> PursuitConfig:

@@ -29,6 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_tracking import mission_setup  # noqa: E402
+from diag_pursuit import fixed_margin  # noqa: E402
 
 from geotrack.closedloop import FixedWing, SimConfig, airspace, strategies  # noqa: E402
 from geotrack.closedloop.loop import simulate  # noqa: E402
@@ -40,8 +41,8 @@ from geotrack.io.roads import RoadNetwork  # noqa: E402
 from geotrack.los.sensing import seen_probability  # noqa: E402
 
 #: Per replan and plan (pursuit's, the lattice's): fan seen time (s), exact seen time (s),
-#: blocked samples, terminal value (fleet sum).
-COLUMNS = ("fans (s)", "rays (s)", "blocked samples", "terminal value")
+#: blocked chords (:meth:`Pursuit._blocked`), terminal value (fleet sum).
+COLUMNS = ("fans (s)", "rays (s)", "blocked chords", "terminal value")
 
 
 class BothPlans:
@@ -73,7 +74,7 @@ class BothPlans:
             row += [
                 float((1 - np.prod(1 - fans, axis=0)).sum() * p.dt_s),
                 float((1 - np.prod(1 - rays, axis=1)).sum() * p.dt_s),
-                float(p._blocked(xy, alt).sum()),
+                float(p._blocked(plan.position(now.t_s)[:, :2], xy, alt).sum()),
                 float(end.sum()),
             ]
         self.log.append(row)
@@ -86,14 +87,15 @@ def main() -> None:
     ap.add_argument("--map", default="dense")
     ap.add_argument("--runs", type=int, default=4)
     ap.add_argument("--duration", type=float, default=120.0)
-    ap.add_argument("--grid-margin", type=float, default=airspace.GRID_MARGIN_M)
+    ap.add_argument("--grid-margin", type=float, default=None)
     args = ap.parse_args()
     print(f"load {os.getloadavg()[0]:.1f}")
     log: list = []
     factory = {"oracle-path": lambda w, c, s, t: BothPlans(w, c, s, t, log)}
+    margin = airspace.grid_margin if args.grid_margin is None else fixed_margin(args.grid_margin)
     with (
         mock.patch.dict(strategies.REGISTRY, factory),
-        mock.patch.object(airspace, "GRID_MARGIN_M", args.grid_margin),
+        mock.patch.object(airspace, "grid_margin", margin),
     ):
         for i in range(args.runs):
             _, world, config = mission_setup(args.map, 400.0)

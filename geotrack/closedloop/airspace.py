@@ -19,13 +19,36 @@ if TYPE_CHECKING:
     from geotrack.world import World
 
 
-#: Cell side (m) of the cached grid of :meth:`Airspace.free_on_grid`.
+#: Default cell side (m) of the cached grid of :meth:`Airspace.free_on_grid`.
 GRID_CELL_M = 5.0
-#: Margin (m) on top of the clearance at that grid's cell centres: half a cell's diagonal,
-#: so that every point of a free cell is free.
-GRID_MARGIN_M = GRID_CELL_M / math.sqrt(2.0)
 #: Cells per side of one cached tile of that grid.
 TILE_CELLS = 64
+
+
+def grid_margin(cell_m: float, spacing_m: float = 0.0) -> float:
+    """Margin (m) on top of the clearance at the grid's cell centres: half a cell's diagonal,
+    so that every point of a free cell is free, plus half ``spacing_m``, so that every point
+    within ``spacing_m / 2`` of a free cell is free too (the points between samples taken
+    ``spacing_m`` apart along a line, each in a free cell).
+
+    Parameters
+    ----------
+    cell_m : float
+        Cell side (m).
+    spacing_m : float
+        Largest distance (m) between the checked samples of a line.
+
+    Returns
+    -------
+    float
+        Margin (m).
+
+    Examples
+    --------
+    >>> round(grid_margin(5.0), 3), round(grid_margin(2.5, 2.5), 3)
+    (3.536, 3.018)
+    """
+    return float(cell_m) / math.sqrt(2.0) + 0.5 * float(spacing_m)
 
 
 class Airspace:
@@ -37,11 +60,25 @@ class Airspace:
         The scene.
     config : PlanConfig
         ``clearance_m`` (m) and ``no_fly``.
+    cell_m : float
+        Cell side (m) of the grid of :meth:`free_on_grid`.
+    spacing_m : float
+        Largest spacing (m) of the samples of a line that :meth:`free_on_grid` will check
+        (:func:`grid_margin`: the grid's cells are free only when every point within
+        ``spacing_m / 2`` of them is).
     """
 
-    def __init__(self, world: World, config: PlanConfig) -> None:
+    def __init__(
+        self,
+        world: World,
+        config: PlanConfig,
+        cell_m: float = GRID_CELL_M,
+        spacing_m: float = 0.0,
+    ) -> None:
         self.world = world
         self.clearance_m = float(config.clearance_m)
+        self.cell_m = float(cell_m)
+        self.margin_m = grid_margin(self.cell_m, float(spacing_m))
         zero = np.zeros(2)
         self._problem = OrbitProblem(world, config, zero, float(world.z_range[1]), config.seed)
         self._tiles: dict[tuple[float, int, int], np.ndarray] = {}
@@ -91,9 +128,9 @@ class Airspace:
     def free_on_grid(self, xy: np.ndarray, altitude_m: float) -> np.ndarray:
         """Whether each point (..., 2) at ``altitude_m`` lies in a free cell of a cached grid.
 
-        The grid's cells (:data:`GRID_CELL_M`) are checked by :meth:`free` at their
-        centres with half their diagonal as margin (:data:`GRID_MARGIN_M`), so every point
-        of a free cell is free; tiles of :data:`TILE_CELLS` x :data:`TILE_CELLS` cells are
+        The grid's cells (``cell_m``) are checked by :meth:`free` at their centres with
+        :func:`grid_margin` as margin (``margin_m``), so every point of a free cell, and
+        within ``spacing_m / 2`` of it, is free; tiles of :data:`TILE_CELLS` x :data:`TILE_CELLS` cells are
         computed when a point first falls in them, per altitude, and kept for the mission.
 
         Parameters
@@ -108,7 +145,7 @@ class Airspace:
         ndarray of bool, ``xy.shape[:-1]``
         """
         pts = np.asarray(xy, dtype=float).reshape(-1, 2)
-        cells = np.floor(pts / GRID_CELL_M + 0.5).astype(np.int64)
+        cells = np.floor(pts / self.cell_m + 0.5).astype(np.int64)
         tiles = np.floor_divide(cells, TILE_CELLS)
         flat = tiles[:, 0] * (1 << 32) + tiles[:, 1]  # one integer per tile
         order = np.argsort(flat, kind="stable")
@@ -131,5 +168,6 @@ class Airspace:
         """Free cells (TILE_CELLS, TILE_CELLS) of one tile at ``altitude_m``."""
         idx = np.arange(TILE_CELLS)
         gi, gj = np.meshgrid(ti * TILE_CELLS + idx, tj * TILE_CELLS + idx, indexing="ij")
-        centres = np.stack([gi * GRID_CELL_M, gj * GRID_CELL_M, np.full(gi.shape, altitude_m)], -1)
-        return self.free(centres, GRID_MARGIN_M)
+        cell = self.cell_m
+        centres = np.stack([gi * cell, gj * cell, np.full(gi.shape, altitude_m)], -1)
+        return self.free(centres, self.margin_m)

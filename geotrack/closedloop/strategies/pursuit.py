@@ -163,6 +163,17 @@ class PursuitConfig:
         ``p`` of every UAV's flown position at every score step since the last observation.
     memory_s : float
         Only the last ``memory_s`` seconds (s) of flown positions count in that rule.
+    airspace_cell_m : float
+        Cell side (m) of the airspace grid
+        (:meth:`~geotrack.closedloop.airspace.Airspace.free_on_grid`).
+    check_spacing_m : float
+        Largest spacing (m) of the airspace checks along each chord between two score
+        steps (the flown reference is linear between them; the grid's margin grows by
+        half of it, :func:`~geotrack.closedloop.airspace.grid_margin`); 0: only the score
+        steps are checked.
+    early_block_factor : float
+        A blocked chord costs this many times more than one a score step later: 1 counts
+        the blocked chords, 2 makes the path that stays free the longest win.
     """
 
     horizon_s: float = 30.0
@@ -189,6 +200,9 @@ class PursuitConfig:
     speed_sd: float = 0.25
     miss_trust: float = 0.9
     memory_s: float = 30.0
+    airspace_cell_m: float = 5.0
+    check_spacing_m: float = 0.0
+    early_block_factor: float = 1.0
 
 
 @dataclass
@@ -309,7 +323,9 @@ class Pursuit:
         self.segments = [per // 2] * fine + [per] * coarse
         self.n_steps = sum(self.segments)
         self.per_period = per
-        self.airspace = Airspace(self.world, pc)
+        self.airspace = Airspace(self.world, pc, c.airspace_cell_m, c.check_spacing_m)
+        #: Cost (in penalties) of a blocked chord ending at each score step.
+        self.block_cost = c.early_block_factor ** np.arange(self.n_steps - 1, -1, -1.0)
         spread = HorizonConfig(n_particles=c.n_particles, turn_sd=c.turn_sd, speed_sd=c.speed_sd)
         self.predictor = Horizon(self.world, pc, self.sim, self.truth, spread)  # its predictor only
         ac = self.sim.aircraft
@@ -380,9 +396,24 @@ class Pursuit:
         keep = (t > t_s + 1e-9) & (t > t[-1] - self.config.memory_s)
         return t[keep], xy[keep]
 
-    def _blocked(self, pos: np.ndarray, altitude: float) -> np.ndarray:
-        """Samples (M,) of ``pos`` (M, n, 2) in cells that are not free."""
-        return (~self.airspace.free_on_grid(pos, altitude)).sum(axis=-1)
+    def _blocked(self, start_xy: np.ndarray, pos: np.ndarray, altitude: float) -> np.ndarray:
+        """Which chords (M, n) of the polylines from ``start_xy`` (M, 2) through ``pos``
+        (M, n, 2) leave the free airspace: a score sample, or one of the points every
+        ``check_spacing_m`` along the chord to it, in a cell that is not free."""
+        spacing = self.config.check_spacing_m
+        if spacing <= 0:
+            return ~self.airspace.free_on_grid(pos, altitude)
+        prev = np.concatenate([np.asarray(start_xy, float)[:, None], pos[:, :-1]], axis=1)
+        chord = pos - prev
+        longest = float(np.sqrt((chord**2).sum(axis=-1)).max()) if chord.size else 0.0
+        q = max(1, math.ceil(longest / spacing - 1e-9))
+        f = np.arange(1, q + 1) / q
+        pts = prev[:, :, None, :] + chord[:, :, None, :] * f[None, None, :, None]
+        return ~self.airspace.free_on_grid(pts, altitude).all(axis=-1)
+
+    def _block_penalty(self, blocked: np.ndarray, t0: int) -> np.ndarray:
+        """Cost (M,) (s) of the blocked chords (M, n) ending at score steps ``t0 ..``."""
+        return self.penalty * (blocked @ self.block_cost[t0 : t0 + blocked.shape[1]])
 
     def _terminal(
         self, xy: np.ndarray, psi: np.ndarray, sight: _Sight, weight: np.ndarray
@@ -436,7 +467,8 @@ class Pursuit:
             turn = np.tile(f * c.turn_margin * v / ac.min_turn_radius_m, len(psi))
             pos = self._positions(xy[parent], psi[parent], turn, speed, n)  # (M, n, 2)
             gain = self._score(pos, k, sight, weight)
-            score_c = score[parent] + gain - self.penalty * self._blocked(pos, altitude)
+            blocked = self._blocked(xy[parent], pos, altitude)
+            score_c = score[parent] + gain - self._block_penalty(blocked, k)
             score_c -= self.penalty * self._crowded(xy[parent], pos, ahead[k : k + n + 1])
             end_xy, end_psi = pos[:, -1], psi[parent] + turn * n * self.dt_s
             rank = score_c + self._terminal(end_xy, end_psi, sight, weight)
@@ -469,8 +501,9 @@ class Pursuit:
     ) -> np.ndarray:
         """Score plus terminal value (M,) of whole paths (M, T, 2) from ``start_xy`` (2,) ending
         at ``psi_end`` (M,); ``ahead`` (T + 1, k, 2): the earlier UAVs' new paths."""
-        score = self._score(paths, 0, sight, weight) - self.penalty * self._blocked(paths, altitude)
         start = np.broadcast_to(np.asarray(start_xy, float), (len(paths), 2))
+        blocked = self._blocked(start, paths, altitude)
+        score = self._score(paths, 0, sight, weight) - self._block_penalty(blocked, 0)
         score = score - self.penalty * self._crowded(start, paths, ahead)
         return score + self._terminal(paths[:, -1], psi_end, sight, weight)
 

@@ -174,6 +174,11 @@ class PursuitConfig:
     early_block_factor : float
         A blocked chord costs this many times more than one a score step later: 1 counts
         the blocked chords, 2 makes the path that stays free the longest win.
+    escape : bool
+        Rank each path (partial ones in the beam too) as if the blocked samples of its
+        *escape* counted: the better of the two full circles at the largest planned turn
+        rate, left and right, at the nominal airspeed, from where it ends (score steps
+        only) — so that the beam keeps the paths from which the UAV can still stay free.
     """
 
     horizon_s: float = 30.0
@@ -203,6 +208,7 @@ class PursuitConfig:
     airspace_cell_m: float = 5.0
     check_spacing_m: float = 0.0
     early_block_factor: float = 1.0
+    escape: bool = False
 
 
 @dataclass
@@ -325,7 +331,11 @@ class Pursuit:
         self.per_period = per
         self.airspace = Airspace(self.world, pc, c.airspace_cell_m, c.check_spacing_m)
         #: Cost (in penalties) of a blocked chord ending at each score step.
-        self.block_cost = c.early_block_factor ** np.arange(self.n_steps - 1, -1, -1.0)
+        self.block_cost = self._block_weights(0, self.n_steps)
+        ac = self.sim.aircraft
+        #: The escape circles' turn rate (rad/s) and score steps (a full turn).
+        self.escape_turn = c.turn_margin * ac.airspeed_mps / ac.min_turn_radius_m
+        self.escape_steps = math.ceil(2 * np.pi / (self.escape_turn * self.dt_s))
         spread = HorizonConfig(n_particles=c.n_particles, turn_sd=c.turn_sd, speed_sd=c.speed_sd)
         self.predictor = Horizon(self.world, pc, self.sim, self.truth, spread)  # its predictor only
         ac = self.sim.aircraft
@@ -411,6 +421,24 @@ class Pursuit:
         pts = prev[:, :, None, :] + chord[:, :, None, :] * f[None, None, :, None]
         return ~self.airspace.free_on_grid(pts, altitude).all(axis=-1)
 
+    def _block_weights(self, t0: int, n: int) -> np.ndarray:
+        """Cost (in penalties) of a blocked chord ending at each of score steps ``t0 ..
+        t0 + n - 1`` (past the horizon too): ``early_block_factor ** (T - 1 - k)``."""
+        return self.config.early_block_factor ** (self.n_steps - 1.0 - t0 - np.arange(n))
+
+    def _escape(self, xy: np.ndarray, psi: np.ndarray, altitude: float, t0: int) -> np.ndarray:
+        """Cost (M,) (s) of the better escape circle (PursuitConfig.escape) from ``xy`` (M, 2),
+        ``psi`` (M,) at score step ``t0 - 1``; zeros without the escape rule."""
+        if not self.config.escape:
+            return np.zeros(len(xy))
+        m, n = len(xy), self.escape_steps
+        turn = np.concatenate([np.full(m, self.escape_turn), np.full(m, -self.escape_turn)])
+        speed = np.full(2 * m, self.sim.aircraft.airspeed_mps)
+        pos = self._positions(np.tile(xy, (2, 1)), np.tile(psi, 2), turn, speed, n)
+        blocked = ~self.airspace.free_on_grid(pos, altitude)
+        cost = (blocked @ self._block_weights(t0, n)).reshape(2, m).min(axis=0)
+        return self.penalty * cost
+
     def _block_penalty(self, blocked: np.ndarray, t0: int) -> np.ndarray:
         """Cost (M,) (s) of the blocked chords (M, n) ending at score steps ``t0 ..``."""
         return self.penalty * (blocked @ self.block_cost[t0 : t0 + blocked.shape[1]])
@@ -472,6 +500,7 @@ class Pursuit:
             score_c -= self.penalty * self._crowded(xy[parent], pos, ahead[k : k + n + 1])
             end_xy, end_psi = pos[:, -1], psi[parent] + turn * n * self.dt_s
             rank = score_c + self._terminal(end_xy, end_psi, sight, weight)
+            rank -= self._escape(end_xy, end_psi, altitude, k + n)
             chosen = self._diverse_best(rank, end_xy, end_psi)
             xy, psi, score = end_xy[chosen], end_psi[chosen], score_c[chosen]
             turns = np.column_stack([turns[parent[chosen]], np.repeat(turn[chosen, None], n, 1)])
@@ -505,6 +534,7 @@ class Pursuit:
         blocked = self._blocked(start, paths, altitude)
         score = self._score(paths, 0, sight, weight) - self._block_penalty(blocked, 0)
         score = score - self.penalty * self._crowded(start, paths, ahead)
+        score -= self._escape(paths[:, -1], psi_end, altitude, self.n_steps)
         return score + self._terminal(paths[:, -1], psi_end, sight, weight)
 
     def _orbits(self, now: Situation, altitude: float, sight: _Sight) -> tuple[list, np.ndarray]:

@@ -1,0 +1,119 @@
+"""Pursuit's airspace: the free-cell grid is conservative, and no planned chord crosses a wall."""
+
+from __future__ import annotations
+
+import math
+
+import geopandas as gpd
+import numpy as np
+import pytest
+from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, box_polygons
+
+from geotrack.closedloop import SimConfig
+from geotrack.closedloop.airspace import Airspace, grid_margin
+from geotrack.closedloop.flight import FlightState
+from geotrack.closedloop.observation import TargetEstimate
+from geotrack.closedloop.strategies.base import Situation
+from geotrack.closedloop.strategies.planner_orbits import centred_orbit
+from geotrack.closedloop.strategies.pursuit import Pursuit, PursuitConfig
+from geotrack.config import PlanConfig
+from geotrack.world import World
+
+ORIGIN = np.array(DEFAULT_ORIGIN)
+#: Boxes (xmin, ymin, xmax, ymax, height), local metres: some above the test altitude.
+BOXES = np.array(
+    [
+        [-60.0, -40.0, -20.0, 30.0, 90.0],
+        [10.0, 5.0, 35.0, 50.0, 45.0],
+        [40.0, -70.0, 52.0, -10.0, 120.0],
+        [-10.0, -90.0, 20.0, -60.0, 70.0],
+    ]
+)
+#: A wall 1 m thick from y = -400 to 400 m, 300 m tall, at x = 0 (local metres).
+WALL = np.array([[-0.5, -400.0, 0.5, 400.0, 300.0]])
+#: The airspace rules under test.
+SAFE = PursuitConfig(airspace_cell_m=2.5, check_spacing_m=2.5, early_block_factor=2.0, escape=True)
+
+
+def _world(boxes: np.ndarray) -> World:
+    gdf = gpd.GeoDataFrame(
+        {"height_m": boxes[:, 4]}, geometry=box_polygons(boxes[:, :4]), crs=DEFAULT_CRS
+    )
+    return World.from_geodataframe(gdf)
+
+
+def _box_clearance(xyz: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """Closed form: the distance (m) from local points (N, 3) to the nearest box solid (from
+    the ground up) or to the ground plane z = 0."""
+    lo = np.column_stack([boxes[:, :2], np.zeros(len(boxes))])
+    hi = np.column_stack([boxes[:, 2:4], boxes[:, 4]])
+    gap = np.maximum(np.maximum(lo[None] - xyz[:, None], 0.0), xyz[:, None] - hi[None])
+    return np.minimum(np.linalg.norm(gap, axis=2).min(axis=1), xyz[:, 2])
+
+
+@pytest.mark.parametrize(("cell", "spacing"), [(5.0, 0.0), (2.5, 2.5), (2.0, 1.0)])
+def test_every_point_near_a_free_cell_is_free_and_little_free_air_is_lost(cell, spacing):
+    """Random points at 60 m among boxes (some taller), clearance 20 m: each point the grid
+    calls free, moved anywhere within ``spacing / 2``, clears every box by 20 m (closed-form
+    box distances) and is free by :meth:`Airspace.free`; each point clearing by 20 m plus the
+    margin plus half a cell's diagonal is on a free cell (the grid throws no more away)."""
+    world = _world(BOXES)
+    air = Airspace(world, PlanConfig(clearance_m=20.0), cell_m=cell, spacing_m=spacing)
+    rng = np.random.default_rng(3)
+    local = rng.uniform(-130.0, 130.0, (20_000, 2))
+    on_grid = air.free_on_grid(ORIGIN + local, 60.0)
+    angle = rng.uniform(0.0, 2 * np.pi, len(local))
+    moved = local + (0.5 * spacing * np.sqrt(rng.uniform(0.0, 1.0, len(local))))[:, None] * (
+        np.column_stack([np.cos(angle), np.sin(angle)])
+    )
+    xyz = np.column_stack([moved, np.full(len(local), 60.0)])
+    exact = _box_clearance(xyz, BOXES)
+    assert (exact[on_grid] >= 20.0 - 1e-6).all()
+    world_xyz = xyz + np.array([*ORIGIN, 0.0])
+    assert air.free(world_xyz[on_grid]).all()
+    sure = _box_clearance(np.column_stack([local, np.full(len(local), 60.0)]), BOXES)
+    wide = sure >= 20.0 + grid_margin(cell, spacing) + cell / math.sqrt(2.0) + 1e-6
+    assert on_grid[wide].all()
+    tight = on_grid & (exact < 20.0 + 2 * grid_margin(cell, spacing) + cell)
+    assert tight.sum() > 100  # the grid does come close to the boxes: the test can fail
+    assert (~on_grid).sum() > 1000 and wide.sum() > 1000
+
+
+def _wall_pursuit(config: PursuitConfig) -> Pursuit:
+    cfg = PlanConfig(n_uavs=1, clearance_m=5.0, altitude_m=100.0)
+    return Pursuit(_world(WALL), cfg, SimConfig(), config)
+
+
+def test_a_chord_across_a_thin_wall_is_blocked_though_both_score_samples_are_free():
+    """Score samples 31.2 m apart, 15.1 m either side of a 1 m wall, clearance 5 m: each
+    sample clears by 15 m, so score-step checks alone pass the chord through the wall; the
+    chord checks (every 2.5 m on 2.5 m cells) block it, and a chord parallel to the wall, 9 m
+    from it (beyond the 5 m clearance plus the 3.02 m margin and the 1.77 m half-diagonal),
+    is free."""
+    across = np.array([[[15.6, 0.0]]]) + ORIGIN
+    start = np.array([[-15.6, 0.0]]) + ORIGIN
+    parallel_start, parallel = np.array([[-9.5, -15.6]]) + ORIGIN, np.array([[[-9.5, 15.6]]]) + ORIGIN
+    coarse = _wall_pursuit(PursuitConfig())
+    assert not coarse._blocked(start, across, 100.0).any()
+    fine = _wall_pursuit(PursuitConfig(airspace_cell_m=2.5, check_spacing_m=2.5))
+    assert fine._blocked(start, across, 100.0).all()
+    assert not fine._blocked(parallel_start, parallel, 100.0).any()
+
+
+def test_pursuit_never_plans_through_a_thin_wall():
+    """The UAV flies east at 25 m/s, 130 m west of a 1 m wall, 300 m tall and 800 m long; the
+    target was last seen 150 m east of it (the other side). The planned path, read every
+    0.05 s, never comes within the 5 m clearance of the wall (closed form): it turns north and
+    goes round the wall's end. (With score-step checks only and no escape rule it flies
+    straight through the wall.)"""
+    p = _wall_pursuit(SAFE)
+    target = ORIGIN + [150.0, 0.0]
+    estimate = TargetEstimate.start(target)
+    orbit = centred_orbit(p.world, target, p.plan_config)
+    state = FlightState(
+        np.array([[ORIGIN[0] - 130.0, ORIGIN[1], 100.0]]), np.zeros(1), np.full(1, 25.0), np.zeros(1)
+    )
+    path = p.replan(Situation(0.0, estimate, state, orbit))
+    t = np.arange(0.0, path.times_s[-1], 0.05)
+    local = path.position(t)[:, 0] - np.array([*ORIGIN, 0.0])
+    assert _box_clearance(local, WALL).min() >= 5.0

@@ -138,9 +138,7 @@ def main() -> None:
                 run = simulate(world, track, cfg, sim, ("pursuit",)).runs["pursuit"]
             total += run.uav_xyz.shape[0] * run.uav_xyz.shape[1] * sim.dt_s
             below += classify(world, run, log, cfg.clearance_m)
-        cells = " | ".join(
-            f"{below[c]:.1f} ({100 * below[c] / total:.2f} %)" for c in CLASSES
-        )
+        cells = " | ".join(f"{below[c]:.1f} ({100 * below[c] / total:.2f} %)" for c in CLASSES)
         print(f"| {name} | {total:.0f} | {sum(below.values()):.1f} | {cells} |", flush=True)
     print(f"load {os.getloadavg()[0]:.1f}")
 

@@ -32,7 +32,7 @@ BOXES = np.array(
 #: A wall 1 m thick from y = -400 to 400 m, 300 m tall, at x = 0 (local metres).
 WALL = np.array([[-0.5, -400.0, 0.5, 400.0, 300.0]])
 #: The airspace rules under test.
-SAFE = PursuitConfig(airspace_cell_m=2.5, check_spacing_m=2.5, early_block_factor=2.0, escape=True)
+SAFE = PursuitConfig(airspace_cell_m=2.5, check_spacing_m=2.0, early_block_factor=2.0, escape_s=28.0)
 
 
 def _world(boxes: np.ndarray) -> World:
@@ -51,32 +51,48 @@ def _box_clearance(xyz: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     return np.minimum(np.linalg.norm(gap, axis=2).min(axis=1), xyz[:, 2])
 
 
-@pytest.mark.parametrize(("cell", "spacing"), [(5.0, 0.0), (2.5, 2.5), (2.0, 1.0)])
-def test_every_point_near_a_free_cell_is_free_and_little_free_air_is_lost(cell, spacing):
-    """Random points at 60 m among boxes (some taller), clearance 20 m: each point the grid
-    calls free, moved anywhere within ``spacing / 2``, clears every box by 20 m (closed-form
-    box distances) and is free by :meth:`Airspace.free`; each point clearing by 20 m plus the
-    margin plus half a cell's diagonal is on a free cell (the grid throws no more away)."""
+@pytest.mark.parametrize("cell", [5.0, 2.5, 2.0])
+def test_the_grid_bound_holds_at_every_point_and_loses_at_most_a_cell_diagonal(cell):
+    """Random points at 60 m among boxes (some taller): the grid's clearance bound is never
+    above the closed-form distance to the boxes and the ground, nor (outside the boxes) more
+    than a cell's diagonal below it; a point the grid calls free (clearance 20 m) is free by
+    :meth:`Airspace.free` and clears the boxes by 20 m."""
     world = _world(BOXES)
-    air = Airspace(world, PlanConfig(clearance_m=20.0), cell_m=cell, spacing_m=spacing)
+    air = Airspace(world, PlanConfig(clearance_m=20.0), cell_m=cell)
     rng = np.random.default_rng(3)
     local = rng.uniform(-130.0, 130.0, (20_000, 2))
+    bound = air.clearance_on_grid(ORIGIN + local, 60.0)
+    exact = _box_clearance(np.column_stack([local, np.full(len(local), 60.0)]), BOXES)
+    assert (bound <= exact).all()
+    outside = exact > 0  # inside a box the World's clearance is negative, the closed form 0
+    assert (bound[outside] >= exact[outside] - 2 * grid_margin(cell) - 1e-3).all()
+    assert np.median(exact - bound) > 0.2 * grid_margin(cell)  # not exact: a real bound
     on_grid = air.free_on_grid(ORIGIN + local, 60.0)
-    angle = rng.uniform(0.0, 2 * np.pi, len(local))
-    moved = local + (0.5 * spacing * np.sqrt(rng.uniform(0.0, 1.0, len(local))))[:, None] * (
-        np.column_stack([np.cos(angle), np.sin(angle)])
-    )
-    xyz = np.column_stack([moved, np.full(len(local), 60.0)])
-    exact = _box_clearance(xyz, BOXES)
-    assert (exact[on_grid] >= 20.0 - 1e-6).all()
-    world_xyz = xyz + np.array([*ORIGIN, 0.0])
-    assert air.free(world_xyz[on_grid]).all()
-    sure = _box_clearance(np.column_stack([local, np.full(len(local), 60.0)]), BOXES)
-    wide = sure >= 20.0 + grid_margin(cell, spacing) + cell / math.sqrt(2.0) + 1e-6
-    assert on_grid[wide].all()
-    tight = on_grid & (exact < 20.0 + 2 * grid_margin(cell, spacing) + cell)
-    assert tight.sum() > 100  # the grid does come close to the boxes: the test can fail
-    assert (~on_grid).sum() > 1000 and wide.sum() > 1000
+    np.testing.assert_array_equal(on_grid, bound >= 20.0)
+    assert (exact[on_grid] >= 20.0).all()
+    assert air.free(np.column_stack([ORIGIN + local, np.full(len(local), 60.0)])[on_grid]).all()
+    assert 1000 < on_grid.sum() < len(local) - 1000
+
+
+def test_a_chord_the_pursuit_calls_free_clears_the_boxes_everywhere():
+    """Random chords of 5-40 m among the boxes, clearance 20 m, 2.5 m cells, pieces of 2 m:
+    every chord :meth:`Pursuit._blocked` passes clears the boxes by 20 m at each of 200
+    points along it (closed form); many chords pass within 5 m of that limit."""
+    world = _world(BOXES)
+    cfg = PlanConfig(n_uavs=1, clearance_m=20.0, altitude_m=60.0)
+    p = Pursuit(world, cfg, SimConfig(), PursuitConfig(airspace_cell_m=2.5, check_spacing_m=2.0))
+    rng = np.random.default_rng(5)
+    a = rng.uniform(-130.0, 130.0, (5000, 2))
+    angle, length = rng.uniform(0.0, 2 * np.pi, 5000), rng.uniform(5.0, 40.0, 5000)
+    b = a + length[:, None] * np.column_stack([np.cos(angle), np.sin(angle)])
+    blocked = p._blocked(ORIGIN + a, (ORIGIN + b)[:, None], 60.0)[:, 0]
+    f = np.linspace(0.0, 1.0, 200)
+    along = a[:, None] + (b - a)[:, None] * f[None, :, None]
+    xyz = np.concatenate([along, np.full((*along.shape[:2], 1), 60.0)], axis=-1)
+    low = _box_clearance(xyz.reshape(-1, 3), BOXES).reshape(along.shape[:2]).min(axis=1)
+    assert (low[~blocked] >= 20.0).all()
+    assert ((low[~blocked] < 25.0)).sum() > 100
+    assert blocked.sum() > 500
 
 
 def _wall_pursuit(config: PursuitConfig) -> Pursuit:
@@ -87,15 +103,16 @@ def _wall_pursuit(config: PursuitConfig) -> Pursuit:
 def test_a_chord_across_a_thin_wall_is_blocked_though_both_score_samples_are_free():
     """Score samples 31.2 m apart, 15.1 m either side of a 1 m wall, clearance 5 m: each
     sample clears by 15 m, so score-step checks alone pass the chord through the wall; the
-    chord checks (every 2.5 m on 2.5 m cells) block it, and a chord parallel to the wall, 9 m
-    from it (beyond the 5 m clearance plus the 3.02 m margin and the 1.77 m half-diagonal),
-    is free."""
+    chord checks (2.5 m cells, pieces of 2 m) block it, and a chord parallel to the wall, 9 m
+    from it (the 5 m clearance plus the cells' 1.77 m margin and half a piece, 1 m), is
+    free."""
     across = np.array([[[15.6, 0.0]]]) + ORIGIN
     start = np.array([[-15.6, 0.0]]) + ORIGIN
-    parallel_start, parallel = np.array([[-9.5, -15.6]]) + ORIGIN, np.array([[[-9.5, 15.6]]]) + ORIGIN
+    parallel_start = np.array([[-9.5, -15.6]]) + ORIGIN
+    parallel = np.array([[[-9.5, 15.6]]]) + ORIGIN
     coarse = _wall_pursuit(PursuitConfig())
     assert not coarse._blocked(start, across, 100.0).any()
-    fine = _wall_pursuit(PursuitConfig(airspace_cell_m=2.5, check_spacing_m=2.5))
+    fine = _wall_pursuit(PursuitConfig(airspace_cell_m=2.5, check_spacing_m=2.0))
     assert fine._blocked(start, across, 100.0).all()
     assert not fine._blocked(parallel_start, parallel, 100.0).any()
 
@@ -110,9 +127,8 @@ def test_pursuit_never_plans_through_a_thin_wall():
     target = ORIGIN + [150.0, 0.0]
     estimate = TargetEstimate.start(target)
     orbit = centred_orbit(p.world, target, p.plan_config)
-    state = FlightState(
-        np.array([[ORIGIN[0] - 130.0, ORIGIN[1], 100.0]]), np.zeros(1), np.full(1, 25.0), np.zeros(1)
-    )
+    west = np.array([[ORIGIN[0] - 130.0, ORIGIN[1], 100.0]])
+    state = FlightState(west, np.zeros(1), np.full(1, 25.0), np.zeros(1))
     path = p.replan(Situation(0.0, estimate, state, orbit))
     t = np.arange(0.0, path.times_s[-1], 0.05)
     local = path.position(t)[:, 0] - np.array([*ORIGIN, 0.0])

@@ -19,24 +19,23 @@ if TYPE_CHECKING:
     from geotrack.world import World
 
 
-#: Default cell side (m) of the cached grid of :meth:`Airspace.free_on_grid`.
+#: Default cell side (m) of the cached grid of :meth:`Airspace.clearance_on_grid`.
 GRID_CELL_M = 5.0
 #: Cells per side of one cached tile of that grid.
 TILE_CELLS = 64
+#: The grid's clearances are exact up to ``clearance_m`` plus this (m) above the scene's
+#: highest point; higher up, the height above that point stands for them (a lower bound).
+GRID_EXACT_ABOVE_M = 60.0
 
 
-def grid_margin(cell_m: float, spacing_m: float = 0.0) -> float:
-    """Margin (m) on top of the clearance at the grid's cell centres: half a cell's diagonal,
-    so that every point of a free cell is free, plus half ``spacing_m``, so that every point
-    within ``spacing_m / 2`` of a free cell is free too (the points between samples taken
-    ``spacing_m`` apart along a line, each in a free cell).
+def grid_margin(cell_m: float) -> float:
+    """How much (m) the clearance at a point may be below the clearance at its grid cell's
+    centre: half a cell's diagonal (clearance is 1-Lipschitz).
 
     Parameters
     ----------
     cell_m : float
         Cell side (m).
-    spacing_m : float
-        Largest distance (m) between the checked samples of a line.
 
     Returns
     -------
@@ -45,10 +44,10 @@ def grid_margin(cell_m: float, spacing_m: float = 0.0) -> float:
 
     Examples
     --------
-    >>> round(grid_margin(5.0), 3), round(grid_margin(2.5, 2.5), 3)
-    (3.536, 3.018)
+    >>> round(grid_margin(5.0), 3), round(grid_margin(2.5), 3)
+    (3.536, 1.768)
     """
-    return float(cell_m) / math.sqrt(2.0) + 0.5 * float(spacing_m)
+    return float(cell_m) / math.sqrt(2.0)
 
 
 class Airspace:
@@ -61,24 +60,14 @@ class Airspace:
     config : PlanConfig
         ``clearance_m`` (m) and ``no_fly``.
     cell_m : float
-        Cell side (m) of the grid of :meth:`free_on_grid`.
-    spacing_m : float
-        Largest spacing (m) of the samples of a line that :meth:`free_on_grid` will check
-        (:func:`grid_margin`: the grid's cells are free only when every point within
-        ``spacing_m / 2`` of them is).
+        Cell side (m) of the grid of :meth:`clearance_on_grid`.
     """
 
-    def __init__(
-        self,
-        world: World,
-        config: PlanConfig,
-        cell_m: float = GRID_CELL_M,
-        spacing_m: float = 0.0,
-    ) -> None:
+    def __init__(self, world: World, config: PlanConfig, cell_m: float = GRID_CELL_M) -> None:
         self.world = world
         self.clearance_m = float(config.clearance_m)
         self.cell_m = float(cell_m)
-        self.margin_m = grid_margin(self.cell_m, float(spacing_m))
+        self.margin_m = grid_margin(self.cell_m)
         zero = np.zeros(2)
         self._problem = OrbitProblem(world, config, zero, float(world.z_range[1]), config.seed)
         self._tiles: dict[tuple[float, int, int], np.ndarray] = {}
@@ -114,24 +103,42 @@ class Airspace:
         ...                    [500_020.0, 4_500_020.0, 190.0]])).tolist()
         [False, True, True]
         """
+        need = self.clearance_m + float(margin_m)
+        return self.clearance_bound(xyz, need) >= need
+
+    def clearance_bound(self, xyz: np.ndarray, exact_below_m: float) -> np.ndarray:
+        """A lower bound (m) of each point's clearance, exact where it matters.
+
+        Parameters
+        ----------
+        xyz : ndarray (..., 3)
+            Positions (m, World CRS; z AMSL).
+        exact_below_m : float
+            Points less than this (m) above the scene's highest point get their exact
+            ``world.clearance``; higher ones their height above that point (less than
+            their clearance), without a distance query.
+
+        Returns
+        -------
+        ndarray of float, ``xyz.shape[:-1]``
+            The bound (m); ``-inf`` off known ground (no DEM below) and in no-fly zones.
+        """
         pts = np.asarray(xyz, dtype=float)
         flat = pts.reshape(-1, 1, 3)
-        need = self.clearance_m + float(margin_m)
-        ok = self._problem.over_dem(flat)
-        exact = ok & (flat[:, 0, 2] - self.world.z_range[1] - BOUND_TOL_M < need)
+        high = flat[:, 0, 2] - self.world.z_range[1] - BOUND_TOL_M
+        out = np.where(self._problem.over_dem(flat), high, -np.inf)
+        exact = np.isfinite(out) & (high < exact_below_m)
         if exact.any():
-            ok[exact] = self._problem.min_clearance(flat[exact]) >= need
+            out[exact] = self._problem.min_clearance(flat[exact])
         if self._problem.no_fly is not None:
-            ok &= ~shapely.intersects_xy(self._problem.no_fly, flat[:, 0, 0], flat[:, 0, 1])
-        return ok.reshape(pts.shape[:-1])
+            inside = shapely.intersects_xy(self._problem.no_fly, flat[:, 0, 0], flat[:, 0, 1])
+            out[inside] = -np.inf
+        return out.reshape(pts.shape[:-1])
 
     def free_on_grid(self, xy: np.ndarray, altitude_m: float) -> np.ndarray:
-        """Whether each point (..., 2) at ``altitude_m`` lies in a free cell of a cached grid.
-
-        The grid's cells (``cell_m``) are checked by :meth:`free` at their centres with
-        :func:`grid_margin` as margin (``margin_m``), so every point of a free cell, and
-        within ``spacing_m / 2`` of it, is free; tiles of :data:`TILE_CELLS` x :data:`TILE_CELLS` cells are
-        computed when a point first falls in them, per altitude, and kept for the mission.
+        """Whether each point (..., 2) at ``altitude_m`` lies in a free cell of the cached grid
+        (:meth:`clearance_on_grid` at least ``clearance_m``): every point of a free cell is
+        free.
 
         Parameters
         ----------
@@ -144,17 +151,58 @@ class Airspace:
         -------
         ndarray of bool, ``xy.shape[:-1]``
         """
+        return self.clearance_on_grid(xy, altitude_m) >= self.clearance_m
+
+    def clearance_on_grid(self, xy: np.ndarray, altitude_m: float) -> np.ndarray:
+        """A lower bound (m) of the clearance at each point (..., 2) at ``altitude_m``, from a
+        cached grid: its cell centre's :meth:`clearance_bound` minus half a cell's diagonal
+        (:func:`grid_margin`), so it holds for every point of the cell.
+
+        The cells (``cell_m``) are computed exactly up to :data:`GRID_EXACT_ABOVE_M` above the
+        clearance, in tiles of :data:`TILE_CELLS` x :data:`TILE_CELLS` cells when a point first
+        falls in them, per altitude, and kept for the mission (float32, rounded down).
+
+        Parameters
+        ----------
+        xy : ndarray (..., 2)
+            Positions (m, World CRS).
+        altitude_m : float
+            Their altitude (m AMSL).
+
+        Returns
+        -------
+        ndarray of float, ``xy.shape[:-1]``
+            Clearance bound (m); ``-inf`` off known ground and in no-fly zones.
+
+        Examples
+        --------
+        A 40 m tower 150 m tall, 2.5 m cells: 60 m north of it at 120 m, the clearance is
+        20 m at most and at least 20 m minus the 1.77 m margin:
+
+        >>> import geopandas as gpd, shapely
+        >>> from geotrack.config import PlanConfig
+        >>> from geotrack.world import World
+        >>> tower = gpd.GeoDataFrame({"height_m": [150.0]},
+        ...     geometry=[shapely.box(500_000, 4_500_000, 500_040, 4_500_040)], crs="EPSG:32633")
+        >>> air = Airspace(World.from_geodataframe(tower), PlanConfig(clearance_m=30.0), 2.5)
+        >>> bound = air.clearance_on_grid(np.array([500_020.0, 4_500_060.0]), 120.0)
+        >>> bool(20.0 - 1.77 <= bound <= 20.0)
+        True
+        """
         pts = np.asarray(xy, dtype=float).reshape(-1, 2)
         cells = np.floor(pts / self.cell_m + 0.5).astype(np.int64)
         tiles = np.floor_divide(cells, TILE_CELLS)
         flat = tiles[:, 0] * (1 << 32) + tiles[:, 1]  # one integer per tile
-        order = np.argsort(flat, kind="stable")
-        keys, starts = np.unique(flat[order], return_index=True)
-        ends = np.append(starts[1:], len(order))
-        out = np.empty(len(pts), bool)
+        out = np.empty(len(pts))
         alt = round(float(altitude_m), 1)
-        for a, b in zip(starts.tolist(), ends.tolist(), strict=True):
-            at = order[a:b]
+        first = flat[0] if len(flat) else 0
+        if len(flat) and (flat == first).all():  # one tile: no sort
+            groups = [np.arange(len(flat))]
+        else:
+            order = np.argsort(flat, kind="stable")
+            _, starts = np.unique(flat[order], return_index=True)
+            groups = np.split(order, starts[1:])
+        for at in groups:
             ti, tj = int(tiles[at[0], 0]), int(tiles[at[0], 1])
             grid = self._tiles.get((alt, ti, tj))
             if grid is None:
@@ -165,9 +213,13 @@ class Airspace:
         return out.reshape(np.shape(xy)[:-1])
 
     def _tile(self, altitude_m: float, ti: int, tj: int) -> np.ndarray:
-        """Free cells (TILE_CELLS, TILE_CELLS) of one tile at ``altitude_m``."""
+        """Clearance bounds (TILE_CELLS, TILE_CELLS) of one tile's cells at ``altitude_m``
+        (:meth:`clearance_on_grid`), float32 rounded down."""
         idx = np.arange(TILE_CELLS)
         gi, gj = np.meshgrid(ti * TILE_CELLS + idx, tj * TILE_CELLS + idx, indexing="ij")
         cell = self.cell_m
         centres = np.stack([gi * cell, gj * cell, np.full(gi.shape, altitude_m)], -1)
-        return self.free(centres, self.margin_m)
+        bound = self.clearance_bound(centres, self.clearance_m + GRID_EXACT_ABOVE_M)
+        low = bound - self.margin_m
+        rounded = low.astype(np.float32)
+        return np.where(rounded > low, np.nextafter(rounded, np.float32(-np.inf)), rounded)

@@ -167,18 +167,18 @@ class PursuitConfig:
         Cell side (m) of the airspace grid
         (:meth:`~geotrack.closedloop.airspace.Airspace.free_on_grid`).
     check_spacing_m : float
-        Largest spacing (m) of the airspace checks along each chord between two score
-        steps (the flown reference is linear between them; the grid's margin grows by
-        half of it, :func:`~geotrack.closedloop.airspace.grid_margin`); 0: only the score
-        steps are checked.
+        The chords between score steps (the flown reference is linear between them) are
+        checked whole (:meth:`Pursuit._blocked`), those near an obstacle in pieces of at
+        most this (m); 0: only the score steps are checked.
     early_block_factor : float
         A blocked chord costs this many times more than one a score step later: 1 counts
         the blocked chords, 2 makes the path that stays free the longest win.
-    escape : bool
+    escape_s : float
         Rank each path (partial ones in the beam too) as if the blocked samples of its
-        *escape* counted: the better of the two full circles at the largest planned turn
-        rate, left and right, at the nominal airspeed, from where it ends (score steps
-        only) — so that the beam keeps the paths from which the UAV can still stay free.
+        *escape* counted: the better of the two arcs of ``escape_s`` seconds at the largest
+        planned turn rate, left and right, at the nominal airspeed, from where it ends
+        (checked as the paths, :meth:`Pursuit._blocked`), so that the beam keeps the paths from which the UAV can still
+        stay free; 0: no escape.
     """
 
     horizon_s: float = 30.0
@@ -208,7 +208,7 @@ class PursuitConfig:
     airspace_cell_m: float = 5.0
     check_spacing_m: float = 0.0
     early_block_factor: float = 1.0
-    escape: bool = False
+    escape_s: float = 0.0
 
 
 @dataclass
@@ -329,13 +329,13 @@ class Pursuit:
         self.segments = [per // 2] * fine + [per] * coarse
         self.n_steps = sum(self.segments)
         self.per_period = per
-        self.airspace = Airspace(self.world, pc, c.airspace_cell_m, c.check_spacing_m)
+        self.airspace = Airspace(self.world, pc, c.airspace_cell_m)
         #: Cost (in penalties) of a blocked chord ending at each score step.
         self.block_cost = self._block_weights(0, self.n_steps)
         ac = self.sim.aircraft
-        #: The escape circles' turn rate (rad/s) and score steps (a full turn).
+        #: The escape arcs' turn rate (rad/s) and score steps.
         self.escape_turn = c.turn_margin * ac.airspeed_mps / ac.min_turn_radius_m
-        self.escape_steps = math.ceil(2 * np.pi / (self.escape_turn * self.dt_s))
+        self.escape_steps = math.ceil(c.escape_s / self.dt_s - 1e-9)
         spread = HorizonConfig(n_particles=c.n_particles, turn_sd=c.turn_sd, speed_sd=c.speed_sd)
         self.predictor = Horizon(self.world, pc, self.sim, self.truth, spread)  # its predictor only
         ac = self.sim.aircraft
@@ -408,18 +408,30 @@ class Pursuit:
 
     def _blocked(self, start_xy: np.ndarray, pos: np.ndarray, altitude: float) -> np.ndarray:
         """Which chords (M, n) of the polylines from ``start_xy`` (M, 2) through ``pos``
-        (M, n, 2) leave the free airspace: a score sample, or one of the points every
-        ``check_spacing_m`` along the chord to it, in a cell that is not free."""
-        spacing = self.config.check_spacing_m
+        (M, n, 2) may come closer to an obstacle than the clearance.
+
+        With ``check_spacing_m`` > 0, a chord is free when the lower bound of the clearance
+        along it (:func:`chord_clearance`, from the grid's bounds at its ends,
+        :meth:`~geotrack.closedloop.airspace.Airspace.clearance_on_grid`) is at least the
+        clearance; the chords that bound does not settle are cut into pieces of at most
+        ``check_spacing_m`` and are free when every piece is. Without, a chord is blocked
+        when its end is in a cell that is not free (the chord itself is not checked).
+        """
+        air, spacing = self.airspace, self.config.check_spacing_m
         if spacing <= 0:
-            return ~self.airspace.free_on_grid(pos, altitude)
-        prev = np.concatenate([np.asarray(start_xy, float)[:, None], pos[:, :-1]], axis=1)
-        chord = pos - prev
-        longest = float(np.sqrt((chord**2).sum(axis=-1)).max()) if chord.size else 0.0
-        q = max(1, math.ceil(longest / spacing - 1e-9))
-        f = np.arange(1, q + 1) / q
-        pts = prev[:, :, None, :] + chord[:, :, None, :] * f[None, None, :, None]
-        return ~self.airspace.free_on_grid(pts, altitude).all(axis=-1)
+            return ~air.free_on_grid(pos, altitude)
+        pts = np.concatenate([np.asarray(start_xy, float)[:, None], pos], axis=1)
+        bound = air.clearance_on_grid(pts, altitude)
+        length = np.sqrt((np.diff(pts, axis=1) ** 2).sum(axis=-1))
+        blocked = chord_clearance(bound[:, :-1], bound[:, 1:], length) < air.clearance_m
+        if blocked.any():
+            a, b, span = pts[:, :-1][blocked], pts[:, 1:][blocked], length[blocked]
+            q = max(1, math.ceil(float(span.max()) / spacing - 1e-9))
+            f = np.arange(q + 1) / q
+            piece = air.clearance_on_grid(a[:, None] + (b - a)[:, None] * f[None, :, None], altitude)
+            low = chord_clearance(piece[:, :-1], piece[:, 1:], span[:, None] / q)
+            blocked[blocked] = (low < air.clearance_m).any(axis=1)
+        return blocked
 
     def _block_weights(self, t0: int, n: int) -> np.ndarray:
         """Cost (in penalties) of a blocked chord ending at each of score steps ``t0 ..
@@ -427,15 +439,15 @@ class Pursuit:
         return self.config.early_block_factor ** (self.n_steps - 1.0 - t0 - np.arange(n))
 
     def _escape(self, xy: np.ndarray, psi: np.ndarray, altitude: float, t0: int) -> np.ndarray:
-        """Cost (M,) (s) of the better escape circle (PursuitConfig.escape) from ``xy`` (M, 2),
+        """Cost (M,) (s) of the better escape arc (PursuitConfig.escape_s) from ``xy`` (M, 2),
         ``psi`` (M,) at score step ``t0 - 1``; zeros without the escape rule."""
-        if not self.config.escape:
+        if self.escape_steps == 0:
             return np.zeros(len(xy))
         m, n = len(xy), self.escape_steps
         turn = np.concatenate([np.full(m, self.escape_turn), np.full(m, -self.escape_turn)])
         speed = np.full(2 * m, self.sim.aircraft.airspeed_mps)
         pos = self._positions(np.tile(xy, (2, 1)), np.tile(psi, 2), turn, speed, n)
-        blocked = ~self.airspace.free_on_grid(pos, altitude)
+        blocked = self._blocked(np.tile(xy, (2, 1)), pos, altitude)
         cost = (blocked @ self._block_weights(t0, n)).reshape(2, m).min(axis=0)
         return self.penalty * cost
 
@@ -699,6 +711,33 @@ def _missed(past: _Sight, uav_xy: np.ndarray, trust: float) -> np.ndarray:
     like = np.prod(1.0 - trust * p.astype(np.float64), axis=(0, 1))
     top = float(like.max()) if len(like) else 0.0
     return like / top if top > 1e-12 else np.ones_like(like)
+
+
+def chord_clearance(start_m: np.ndarray, end_m: np.ndarray, length_m: np.ndarray) -> np.ndarray:
+    """A lower bound (m) of the clearance along straight chords, from lower bounds at their
+    ends: clearance is 1-Lipschitz, so at distance ``s`` along a chord of length ``L`` it is
+    at least ``max(a - s, b - (L - s))``, whose least value is ``(a + b - L) / 2`` (no more
+    than ``a`` or ``b`` when the two lines meet on the chord; the smaller of ``a`` and ``b``
+    bounds it otherwise).
+
+    Parameters
+    ----------
+    start_m, end_m : ndarray
+        Clearance bounds (m) at the chords' ends.
+    length_m : ndarray
+        The chords' lengths (m), broadcast with them.
+
+    Returns
+    -------
+    ndarray
+        Clearance bound (m) over each whole chord.
+
+    Examples
+    --------
+    >>> chord_clearance(np.array([40.0, 40.0, 10.0]), np.array([40.0, 20.0, 90.0]), 30.0)
+    array([25., 15., 10.])
+    """
+    return np.minimum(np.minimum(start_m, end_m), 0.5 * (start_m + end_m - length_m))
 
 
 def flight_altitude(centred_altitude_m: float) -> float:

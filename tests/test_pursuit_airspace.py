@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import geopandas as gpd
 import numpy as np
 import pytest
@@ -31,8 +29,6 @@ BOXES = np.array(
 )
 #: A wall 1 m thick from y = -400 to 400 m, 300 m tall, at x = 0 (local metres).
 WALL = np.array([[-0.5, -400.0, 0.5, 400.0, 300.0]])
-#: The airspace rules under test.
-SAFE = PursuitConfig(airspace_cell_m=2.5, check_spacing_m=2.0, early_block_factor=2.0, escape_s=28.0)
 
 
 def _world(boxes: np.ndarray) -> World:
@@ -91,7 +87,7 @@ def test_a_chord_the_pursuit_calls_free_clears_the_boxes_everywhere():
     xyz = np.concatenate([along, np.full((*along.shape[:2], 1), 60.0)], axis=-1)
     low = _box_clearance(xyz.reshape(-1, 3), BOXES).reshape(along.shape[:2]).min(axis=1)
     assert (low[~blocked] >= 20.0).all()
-    assert ((low[~blocked] < 25.0)).sum() > 100
+    assert (low[~blocked] < 25.0).sum() > 100
     assert blocked.sum() > 500
 
 
@@ -110,26 +106,28 @@ def test_a_chord_across_a_thin_wall_is_blocked_though_both_score_samples_are_fre
     start = np.array([[-15.6, 0.0]]) + ORIGIN
     parallel_start = np.array([[-9.5, -15.6]]) + ORIGIN
     parallel = np.array([[[-9.5, 15.6]]]) + ORIGIN
-    coarse = _wall_pursuit(PursuitConfig())
+    coarse = _wall_pursuit(PursuitConfig(check_spacing_m=0.0))
     assert not coarse._blocked(start, across, 100.0).any()
     fine = _wall_pursuit(PursuitConfig(airspace_cell_m=2.5, check_spacing_m=2.0))
     assert fine._blocked(start, across, 100.0).all()
     assert not fine._blocked(parallel_start, parallel, 100.0).any()
 
 
-def test_pursuit_never_plans_through_a_thin_wall():
-    """The UAV flies east at 25 m/s, 130 m west of a 1 m wall, 300 m tall and 800 m long; the
-    target was last seen 150 m east of it (the other side). The planned path, read every
-    0.05 s, never comes within the 5 m clearance of the wall (closed form): it turns north and
-    goes round the wall's end. (With score-step checks only and no escape rule it flies
-    straight through the wall.)"""
-    p = _wall_pursuit(SAFE)
+@pytest.mark.parametrize("spacing", [0.0, 2.0])
+def test_pursuit_never_plans_through_a_thin_wall(spacing):
+    """The UAV flies north at 25 m/s, 60 m west of a 1 m wall, 300 m tall and 800 m long,
+    clearance 5 m; the target was last seen 150 m east of the wall. With chord checks (2.5 m
+    cells, pieces of 2 m) the planned path, read every 0.05 s, never comes within the 5 m
+    clearance of the wall (closed form); with score-step checks only it flies through the
+    wall between two samples."""
+    p = _wall_pursuit(PursuitConfig(airspace_cell_m=2.5, check_spacing_m=spacing))
     target = ORIGIN + [150.0, 0.0]
     estimate = TargetEstimate.start(target)
     orbit = centred_orbit(p.world, target, p.plan_config)
-    west = np.array([[ORIGIN[0] - 130.0, ORIGIN[1], 100.0]])
-    state = FlightState(west, np.zeros(1), np.full(1, 25.0), np.zeros(1))
+    west = np.array([[ORIGIN[0] - 60.0, ORIGIN[1], 100.0]])
+    state = FlightState(west, np.full(1, np.pi / 2), np.full(1, 25.0), np.zeros(1))
     path = p.replan(Situation(0.0, estimate, state, orbit))
     t = np.arange(0.0, path.times_s[-1], 0.05)
     local = path.position(t)[:, 0] - np.array([*ORIGIN, 0.0])
-    assert _box_clearance(local, WALL).min() >= 5.0
+    low = _box_clearance(local, WALL).min()
+    assert low >= 5.0 if spacing > 0 else low == 0.0

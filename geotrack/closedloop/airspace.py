@@ -70,7 +70,7 @@ class Airspace:
         self.margin_m = grid_margin(self.cell_m)
         zero = np.zeros(2)
         self._problem = OrbitProblem(world, config, zero, float(world.z_range[1]), config.seed)
-        self._tiles: dict[tuple[float, int, int], np.ndarray] = {}
+        self._grids: dict[float, _TileGrid] = {}
 
     def free(self, xyz: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
         """Which points (..., 3) a UAV may occupy.
@@ -192,24 +192,16 @@ class Airspace:
         pts = np.asarray(xy, dtype=float).reshape(-1, 2)
         cells = np.floor(pts / self.cell_m + 0.5).astype(np.int64)
         tiles = np.floor_divide(cells, TILE_CELLS)
-        flat = tiles[:, 0] * (1 << 32) + tiles[:, 1]  # one integer per tile
-        out = np.empty(len(pts))
         alt = round(float(altitude_m), 1)
-        first = flat[0] if len(flat) else 0
-        if len(flat) and (flat == first).all():  # one tile: no sort
-            groups = [np.arange(len(flat))]
-        else:
-            order = np.argsort(flat, kind="stable")
-            _, starts = np.unique(flat[order], return_index=True)
-            groups = np.split(order, starts[1:])
-        for at in groups:
-            ti, tj = int(tiles[at[0], 0]), int(tiles[at[0], 1])
-            grid = self._tiles.get((alt, ti, tj))
-            if grid is None:
-                grid = self._tile(alt, ti, tj)
-                self._tiles[(alt, ti, tj)] = grid
-            local = cells[at] - np.array([ti, tj]) * TILE_CELLS
-            out[at] = grid[local[:, 0], local[:, 1]]
+        grid = self._grids.setdefault(alt, _TileGrid())
+        at = grid.find(tiles)
+        missing = at < 0
+        if missing.any():
+            for ti, tj in np.unique(tiles[missing], axis=0).tolist():
+                grid.add(ti, tj, self._tile(alt, ti, tj))
+            at = grid.find(tiles)
+        local = cells - tiles * TILE_CELLS
+        out = grid.tiles[at, local[:, 0], local[:, 1]].astype(float)
         return out.reshape(np.shape(xy)[:-1])
 
     def _tile(self, altitude_m: float, ti: int, tj: int) -> np.ndarray:
@@ -223,3 +215,43 @@ class Airspace:
         low = bound - self.margin_m
         rounded = low.astype(np.float32)
         return np.where(rounded > low, np.nextafter(rounded, np.float32(-np.inf)), rounded)
+
+
+class _TileGrid:
+    """The computed tiles of one altitude: an index (tile rows x columns over the tiles'
+    bounding box, -1 where none is computed yet) into a stack of tiles."""
+
+    def __init__(self) -> None:
+        self.origin = np.zeros(2, np.int64)
+        self.index = np.full((0, 0), -1, np.int64)
+        self.tiles = np.zeros((0, TILE_CELLS, TILE_CELLS), np.float32)
+        self.count = 0
+
+    def find(self, tiles: np.ndarray) -> np.ndarray:
+        """Stack positions (N,) of tiles (N, 2) (-1: not computed)."""
+        rel = tiles - self.origin
+        inside = (rel >= 0).all(axis=1) & (rel < np.array(self.index.shape)).all(axis=1)
+        out = np.full(len(tiles), -1, np.int64)
+        out[inside] = self.index[rel[inside, 0], rel[inside, 1]]
+        return out
+
+    def add(self, ti: int, tj: int, tile: np.ndarray) -> None:
+        """Keep ``tile`` as tile (ti, tj), growing the index and the stack as needed."""
+        here = np.array([ti, tj], np.int64)
+        lo, hi = here, here + 1
+        if self.index.size:
+            lo, hi = np.minimum(self.origin, lo), np.maximum(self.origin + self.index.shape, hi)
+        if self.index.size == 0 or (lo != self.origin).any() or (hi - lo != self.index.shape).any():
+            index = np.full(tuple(hi - lo), -1, np.int64)
+            if self.index.size:
+                o = self.origin - lo
+                rows, cols = self.index.shape
+                index[o[0] : o[0] + rows, o[1] : o[1] + cols] = self.index
+            self.origin, self.index = lo, index
+        if self.count == len(self.tiles):
+            grown = np.zeros((max(8, 2 * len(self.tiles)), TILE_CELLS, TILE_CELLS), np.float32)
+            grown[: self.count] = self.tiles[: self.count]
+            self.tiles = grown
+        self.tiles[self.count] = tile
+        self.index[ti - self.origin[0], tj - self.origin[1]] = self.count
+        self.count += 1

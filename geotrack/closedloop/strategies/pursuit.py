@@ -168,17 +168,8 @@ class PursuitConfig:
         (:meth:`~geotrack.closedloop.airspace.Airspace.free_on_grid`).
     check_spacing_m : float
         The chords between score steps (the flown reference is linear between them) are
-        checked whole (:meth:`Pursuit._blocked`), those near an obstacle in pieces of at
-        most this (m); 0: only the score steps are checked.
-    early_block_factor : float
-        A blocked chord costs this many times more than one a score step later: 1 counts
-        the blocked chords, 2 makes the path that stays free the longest win.
-    escape_s : float
-        Rank each path (partial ones in the beam too) as if the blocked samples of its
-        *escape* counted: the better of the two arcs of ``escape_s`` seconds at the largest
-        planned turn rate, left and right, at the nominal airspeed, from where it ends
-        (checked as the paths, :meth:`Pursuit._blocked`), so that the beam keeps the paths from which the UAV can still
-        stay free; 0: no escape.
+        checked whole (:meth:`Pursuit._blocked`), those near an obstacle halved down to
+        pieces of this (m) at most; 0: only the score steps are checked.
     """
 
     horizon_s: float = 30.0
@@ -207,8 +198,6 @@ class PursuitConfig:
     memory_s: float = 30.0
     airspace_cell_m: float = 5.0
     check_spacing_m: float = 0.0
-    early_block_factor: float = 1.0
-    escape_s: float = 0.0
 
 
 @dataclass
@@ -330,12 +319,6 @@ class Pursuit:
         self.n_steps = sum(self.segments)
         self.per_period = per
         self.airspace = Airspace(self.world, pc, c.airspace_cell_m)
-        #: Cost (in penalties) of a blocked chord ending at each score step.
-        self.block_cost = self._block_weights(0, self.n_steps)
-        ac = self.sim.aircraft
-        #: The escape arcs' turn rate (rad/s) and score steps.
-        self.escape_turn = c.turn_margin * ac.airspeed_mps / ac.min_turn_radius_m
-        self.escape_steps = math.ceil(c.escape_s / self.dt_s - 1e-9)
         spread = HorizonConfig(n_particles=c.n_particles, turn_sd=c.turn_sd, speed_sd=c.speed_sd)
         self.predictor = Horizon(self.world, pc, self.sim, self.truth, spread)  # its predictor only
         ac = self.sim.aircraft
@@ -410,50 +393,39 @@ class Pursuit:
         """Which chords (M, n) of the polylines from ``start_xy`` (M, 2) through ``pos``
         (M, n, 2) may come closer to an obstacle than the clearance.
 
-        With ``check_spacing_m`` > 0, a chord is free when the lower bound of the clearance
-        along it (:func:`chord_clearance`, from the grid's bounds at its ends,
-        :meth:`~geotrack.closedloop.airspace.Airspace.clearance_on_grid`) is at least the
-        clearance; the chords that bound does not settle are cut into pieces of at most
-        ``check_spacing_m`` and are free when every piece is. Without, a chord is blocked
-        when its end is in a cell that is not free (the chord itself is not checked).
+        With ``check_spacing_m`` > 0, a chord is blocked when an end's clearance bound on the
+        grid (:meth:`~geotrack.closedloop.airspace.Airspace.clearance_on_grid`) is below the
+        clearance, free when the bound along it (:func:`chord_clearance`) is not; a chord
+        that bound does not settle is halved (its midpoint's bound looked up) until its
+        pieces settle, and is blocked when a piece of ``check_spacing_m`` or less still does
+        not. Without, a chord is blocked when its end is in a cell that is not free (the
+        chord itself is not checked).
         """
         air, spacing = self.airspace, self.config.check_spacing_m
         if spacing <= 0:
             return ~air.free_on_grid(pos, altitude)
+        need = air.clearance_m
         pts = np.concatenate([np.asarray(start_xy, float)[:, None], pos], axis=1)
         bound = air.clearance_on_grid(pts, altitude)
-        length = np.sqrt((np.diff(pts, axis=1) ** 2).sum(axis=-1))
-        blocked = chord_clearance(bound[:, :-1], bound[:, 1:], length) < air.clearance_m
-        if blocked.any():
-            a, b, span = pts[:, :-1][blocked], pts[:, 1:][blocked], length[blocked]
-            q = max(1, math.ceil(float(span.max()) / spacing - 1e-9))
-            f = np.arange(q + 1) / q
-            piece = air.clearance_on_grid(a[:, None] + (b - a)[:, None] * f[None, :, None], altitude)
-            low = chord_clearance(piece[:, :-1], piece[:, 1:], span[:, None] / q)
-            blocked[blocked] = (low < air.clearance_m).any(axis=1)
-        return blocked
-
-    def _block_weights(self, t0: int, n: int) -> np.ndarray:
-        """Cost (in penalties) of a blocked chord ending at each of score steps ``t0 ..
-        t0 + n - 1`` (past the horizon too): ``early_block_factor ** (T - 1 - k)``."""
-        return self.config.early_block_factor ** (self.n_steps - 1.0 - t0 - np.arange(n))
-
-    def _escape(self, xy: np.ndarray, psi: np.ndarray, altitude: float, t0: int) -> np.ndarray:
-        """Cost (M,) (s) of the better escape arc (PursuitConfig.escape_s) from ``xy`` (M, 2),
-        ``psi`` (M,) at score step ``t0 - 1``; zeros without the escape rule."""
-        if self.escape_steps == 0:
-            return np.zeros(len(xy))
-        m, n = len(xy), self.escape_steps
-        turn = np.concatenate([np.full(m, self.escape_turn), np.full(m, -self.escape_turn)])
-        speed = np.full(2 * m, self.sim.aircraft.airspeed_mps)
-        pos = self._positions(np.tile(xy, (2, 1)), np.tile(psi, 2), turn, speed, n)
-        blocked = self._blocked(np.tile(xy, (2, 1)), pos, altitude)
-        cost = (blocked @ self._block_weights(t0, n)).reshape(2, m).min(axis=0)
-        return self.penalty * cost
-
-    def _block_penalty(self, blocked: np.ndarray, t0: int) -> np.ndarray:
-        """Cost (M,) (s) of the blocked chords (M, n) ending at score steps ``t0 ..``."""
-        return self.penalty * (blocked @ self.block_cost[t0 : t0 + blocked.shape[1]])
+        a, b = pts[:, :-1].reshape(-1, 2), pts[:, 1:].reshape(-1, 2)
+        ba, bb = bound[:, :-1].ravel(), bound[:, 1:].ravel()
+        length = np.sqrt(((b - a) ** 2).sum(axis=-1))
+        blocked = np.minimum(ba, bb) < need
+        keep = ~blocked & (chord_clearance(ba, bb, length) < need)
+        which = np.nonzero(keep)[0]
+        a, b, ba, bb, length = a[keep], b[keep], ba[keep], bb[keep], length[keep]
+        while len(which):  # the pieces not settled yet
+            small = length <= spacing
+            blocked[which[small]] = True
+            which, a, b, ba, bb, length = (x[~small] for x in (which, a, b, ba, bb, length))
+            mid = 0.5 * (a + b)
+            bm = air.clearance_on_grid(mid, altitude)
+            blocked[which[bm < need]] = True
+            which, ba, bb = np.tile(which, 2), np.concatenate([ba, bm]), np.concatenate([bm, bb])
+            a, b, length = np.vstack([a, mid]), np.vstack([mid, b]), np.tile(length / 2, 2)
+            keep = ~blocked[which] & (chord_clearance(ba, bb, length) < need)
+            which, a, b, ba, bb, length = (x[keep] for x in (which, a, b, ba, bb, length))
+        return blocked.reshape(pos.shape[:2])
 
     def _terminal(
         self, xy: np.ndarray, psi: np.ndarray, sight: _Sight, weight: np.ndarray
@@ -507,12 +479,11 @@ class Pursuit:
             turn = np.tile(f * c.turn_margin * v / ac.min_turn_radius_m, len(psi))
             pos = self._positions(xy[parent], psi[parent], turn, speed, n)  # (M, n, 2)
             gain = self._score(pos, k, sight, weight)
-            blocked = self._blocked(xy[parent], pos, altitude)
-            score_c = score[parent] + gain - self._block_penalty(blocked, k)
+            blocked = self._blocked(xy[parent], pos, altitude).sum(axis=1)
+            score_c = score[parent] + gain - self.penalty * blocked
             score_c -= self.penalty * self._crowded(xy[parent], pos, ahead[k : k + n + 1])
             end_xy, end_psi = pos[:, -1], psi[parent] + turn * n * self.dt_s
             rank = score_c + self._terminal(end_xy, end_psi, sight, weight)
-            rank -= self._escape(end_xy, end_psi, altitude, k + n)
             chosen = self._diverse_best(rank, end_xy, end_psi)
             xy, psi, score = end_xy[chosen], end_psi[chosen], score_c[chosen]
             turns = np.column_stack([turns[parent[chosen]], np.repeat(turn[chosen, None], n, 1)])
@@ -543,10 +514,9 @@ class Pursuit:
         """Score plus terminal value (M,) of whole paths (M, T, 2) from ``start_xy`` (2,) ending
         at ``psi_end`` (M,); ``ahead`` (T + 1, k, 2): the earlier UAVs' new paths."""
         start = np.broadcast_to(np.asarray(start_xy, float), (len(paths), 2))
-        blocked = self._blocked(start, paths, altitude)
-        score = self._score(paths, 0, sight, weight) - self._block_penalty(blocked, 0)
+        blocked = self._blocked(start, paths, altitude).sum(axis=1)
+        score = self._score(paths, 0, sight, weight) - self.penalty * blocked
         score = score - self.penalty * self._crowded(start, paths, ahead)
-        score -= self._escape(paths[:, -1], psi_end, altitude, self.n_steps)
         return score + self._terminal(paths[:, -1], psi_end, sight, weight)
 
     def _orbits(self, now: Situation, altitude: float, sight: _Sight) -> tuple[list, np.ndarray]:

@@ -45,8 +45,13 @@ turns at most at ``v / r_min``, :func:`geotrack.closedloop.flight.follow`).
   ``margin_s`` more.
 - **Airspace**: a sample in a cell that is not free
   (:meth:`~geotrack.closedloop.airspace.Airspace.free_on_grid`: the planner's
-  clearance over buildings and terrain, known ground, no-fly zones) costs more
-  than any path can be seen, so no path goes there when another can help it.
+  clearance over buildings and terrain, known ground, no-fly zones; ``airspace_cell_m``
+  cells, each free when its centre clears by half its diagonal more) costs more
+  than any path can be seen, so no path goes there when another can help it. The
+  flown reference is linear between the score steps (about 31 m apart), and by default
+  only the steps are checked; with ``check_spacing_m`` > 0 every chord between them is
+  (:meth:`Pursuit._blocked`: from the grid's clearance bounds at its ends, 1-Lipschitz
+  between, :func:`chord_clearance`, halved where that does not settle it).
 - **Fleet**: the UAVs plan one after the other, each for the expected time
   seen that the others miss: the particles' weights are multiplied by
   ``1 - p_j`` for every other UAV ``j`` (its new path if planned already this

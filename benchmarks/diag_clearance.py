@@ -8,12 +8,13 @@ planned clearance (``World.clearance`` < ``clearance_m``, as ``time_below_cleara
 
 - ``start``: the UAV started below the clearance and has not been above it since;
 - ``forced``: the planned position at that time is below the clearance on a chord of the
-  plan with a score-step sample in a cell that is not free (no free candidate was left:
-  the penalty makes it the least bad);
+  plan that pursuit's own check (:meth:`Pursuit._blocked`: by default the chord's end
+  sample in a cell that is not free; with ``check_spacing_m`` the whole chord) calls
+  blocked: no free candidate was left, the penalty makes it the least bad;
 - ``between samples (path)`` / ``between samples (orbit)``: the planned position at that
-  time (the reference, interpolated between score steps) is below the clearance although
-  every score-step sample of the plan was in a free cell: the chord / arc between two
-  samples cut a corner, for a beam path or an orbit candidate's rollout;
+  time (the reference, linear between score steps) is below the clearance on a chord that
+  check passed: the chord between two free samples cut a corner, for a beam path or an
+  orbit candidate's rollout;
 - ``follower``: the planned position clears but the flown one does not (path following
   deviates; the vertical part included: ``climb`` when the flown altitude is below the
   planned one by more than 1 m).
@@ -59,17 +60,19 @@ CLASSES = (
 
 
 class Recording(Pursuit):
-    """Pursuit that logs each replan: (time, reference, kinds chosen, free score samples
-    (T, n) of the reference, the fleet's positions)."""
+    """Pursuit that logs each replan: (time, reference, kinds chosen, whether pursuit's own
+    check (:meth:`Pursuit._blocked`) passes the chord ending at each sample (T + 1, n), the
+    fleet's positions)."""
 
     log: list
 
     def replan(self, now):  # type: ignore[no-untyped-def]
-        """Pursuit's replan, logged with what each UAV chose and which samples are free."""
+        """Pursuit's replan, logged with what each UAV chose and which chords are free."""
         path = super().replan(now)
         alt = float(path.xyz[0, 0, 2])
-        free = self.airspace.free_on_grid(path.xyz[:, :, :2], alt)
-        free[0] = True  # the fleet's own positions: not a planned sample
+        xy = np.ascontiguousarray(np.swapaxes(path.xyz[:, :, :2], 0, 1))  # (n, T + 1, 2)
+        free = np.ones(path.xyz.shape[:2], bool)  # the fleet's own positions: free
+        free[1:] = ~self._blocked(xy[:, 0], xy[:, 1:], alt).T  # the chord ending there
         kinds = [kind for kind, _ in self.previous]
         self.log.append((now.t_s, path, kinds, free, now.state.xyz.copy()))
         return path
@@ -94,8 +97,7 @@ def classify(world, run, log, clearance_m: float) -> Counter:  # type: ignore[no
             if not escaped[u]:
                 out["start"] += dt
             elif world.clearance(planned[None])[0] < clearance_m:
-                ends_free = bool(free[j, u] and free[max(j - 1, 0), u])
-                out[f"between samples ({kinds[u]})" if ends_free else "forced"] += dt
+                out[f"between samples ({kinds[u]})" if free[j, u] else "forced"] += dt
             elif xyz[k, u, 2] < planned[2] - 1.0:
                 out["climb"] += dt
             else:

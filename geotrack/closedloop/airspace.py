@@ -136,21 +136,9 @@ class Airspace:
         return out.reshape(pts.shape[:-1])
 
     def free_on_grid(self, xy: np.ndarray, altitude_m: float) -> np.ndarray:
-        """Whether each point (..., 2) at ``altitude_m`` lies in a free cell of the cached grid
-        (:meth:`clearance_on_grid` at least ``clearance_m``): every point of a free cell is
-        free.
-
-        Parameters
-        ----------
-        xy : ndarray (..., 2)
-            Positions (m, World CRS).
-        altitude_m : float
-            Their altitude (m AMSL).
-
-        Returns
-        -------
-        ndarray of bool, ``xy.shape[:-1]``
-        """
+        """Whether each point (..., 2, m) at ``altitude_m`` (m AMSL) lies in a free cell of the
+        cached grid (:meth:`clearance_on_grid`, same arguments, at least ``clearance_m``):
+        every point of a free cell is free. Returns bool, ``xy.shape[:-1]``."""
         return self.clearance_on_grid(xy, altitude_m) >= self.clearance_m
 
     def clearance_on_grid(self, xy: np.ndarray, altitude_m: float) -> np.ndarray:

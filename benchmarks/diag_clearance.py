@@ -8,13 +8,14 @@ planned clearance (``World.clearance`` < ``clearance_m``, as ``time_below_cleara
 
 - ``start``: the UAV started below the clearance and has not been above it since;
 - ``forced``: the planned position at that time is below the clearance on a chord of the
-  plan that pursuit's own check (:meth:`Pursuit._blocked`: by default the chord's end
-  sample in a cell that is not free; with ``check_spacing_m`` the whole chord) calls
-  blocked: no free candidate was left, the penalty makes it the least bad;
+  plan that pursuit's own check (:meth:`Pursuit._blocked`: by default a sample in a cell
+  that is not free; with ``check_spacing_m`` the whole chord) calls blocked, or that
+  follows one it calls blocked: no free candidate was left, the penalty makes it the
+  least bad;
 - ``between samples (path)`` / ``between samples (orbit)``: the planned position at that
-  time (the reference, linear between score steps) is below the clearance on a chord that
-  check passed: the chord between two free samples cut a corner, for a beam path or an
-  orbit candidate's rollout;
+  time (the reference, linear between score steps) is below the clearance on a chord
+  between two free samples that the check passed (and the chord before it): the chord cut
+  a corner, for a beam path or an orbit candidate's rollout;
 - ``follower``: the planned position clears but the flown one does not (path following
   deviates; the vertical part included: ``climb`` when the flown altitude is below the
   planned one by more than 1 m).
@@ -97,7 +98,8 @@ def classify(world, run, log, clearance_m: float) -> Counter:  # type: ignore[no
             if not escaped[u]:
                 out["start"] += dt
             elif world.clearance(planned[None])[0] < clearance_m:
-                out[f"between samples ({kinds[u]})" if free[j, u] else "forced"] += dt
+                ends_free = bool(free[j, u] and free[max(j - 1, 0), u])
+                out[f"between samples ({kinds[u]})" if ends_free else "forced"] += dt
             elif xyz[k, u, 2] < planned[2] - 1.0:
                 out["climb"] += dt
             else:

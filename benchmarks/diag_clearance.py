@@ -91,7 +91,8 @@ def classify(world, run, log, clearance_m: float) -> Counter:  # type: ignore[no
     for k in range(len(t)):
         escaped |= each[k] >= clearance_m
         for u in np.nonzero(each[k] < clearance_m)[0]:
-            r = max(int(np.searchsorted(starts, t[k] + 1e-9, side="right")) - 1, 0)
+            # the reference flown up to t: at a replan's own time, the one before it
+            r = max(int(np.searchsorted(starts, t[k] - 1e-9, side="right")) - 1, 0)
             _, path, kinds, free, _ = log[r]
             planned = path.position(t[k])[u]
             j = min(int(np.searchsorted(path.times_s, t[k] - 1e-9)), len(path.times_s) - 1)

@@ -45,8 +45,13 @@ turns at most at ``v / r_min``, :func:`geotrack.closedloop.flight.follow`).
   ``margin_s`` more.
 - **Airspace**: a sample in a cell that is not free
   (:meth:`~geotrack.closedloop.airspace.Airspace.free_on_grid`: the planner's
-  clearance over buildings and terrain, known ground, no-fly zones) costs more
-  than any path can be seen, so no path goes there when another can help it.
+  clearance over buildings and terrain, known ground, no-fly zones; ``airspace_cell_m``
+  cells, each free when its centre clears by half its diagonal more) costs more
+  than any path can be seen, so no path goes there when another can help it. The
+  flown reference is linear between the score steps (about 31 m apart), and by default
+  only the steps are checked; with ``check_spacing_m`` > 0 every chord between them is
+  (:meth:`Pursuit._blocked`: from the grid's clearance bounds at its ends, 1-Lipschitz
+  between, :func:`chord_clearance`, halved where that does not settle it).
 - **Fleet**: the UAVs plan one after the other, each for the expected time
   seen that the others miss: the particles' weights are multiplied by
   ``1 - p_j`` for every other UAV ``j`` (its new path if planned already this
@@ -163,6 +168,13 @@ class PursuitConfig:
         ``p`` of every UAV's flown position at every score step since the last observation.
     memory_s : float
         Only the last ``memory_s`` seconds (s) of flown positions count in that rule.
+    airspace_cell_m : float
+        Cell side (m) of the airspace grid
+        (:meth:`~geotrack.closedloop.airspace.Airspace.free_on_grid`).
+    check_spacing_m : float
+        The chords between score steps (the flown reference is linear between them) are
+        checked whole (:meth:`Pursuit._blocked`), those near an obstacle halved down to
+        pieces of this (m) at most; 0: only the score steps are checked.
     """
 
     horizon_s: float = 30.0
@@ -189,6 +201,8 @@ class PursuitConfig:
     speed_sd: float = 0.25
     miss_trust: float = 0.9
     memory_s: float = 30.0
+    airspace_cell_m: float = 5.0
+    check_spacing_m: float = 0.0
 
 
 @dataclass
@@ -309,7 +323,7 @@ class Pursuit:
         self.segments = [per // 2] * fine + [per] * coarse
         self.n_steps = sum(self.segments)
         self.per_period = per
-        self.airspace = Airspace(self.world, pc)
+        self.airspace = Airspace(self.world, pc, c.airspace_cell_m)
         spread = HorizonConfig(n_particles=c.n_particles, turn_sd=c.turn_sd, speed_sd=c.speed_sd)
         self.predictor = Horizon(self.world, pc, self.sim, self.truth, spread)  # its predictor only
         ac = self.sim.aircraft
@@ -380,9 +394,43 @@ class Pursuit:
         keep = (t > t_s + 1e-9) & (t > t[-1] - self.config.memory_s)
         return t[keep], xy[keep]
 
-    def _blocked(self, pos: np.ndarray, altitude: float) -> np.ndarray:
-        """Samples (M,) of ``pos`` (M, n, 2) in cells that are not free."""
-        return (~self.airspace.free_on_grid(pos, altitude)).sum(axis=-1)
+    def _blocked(self, start_xy: np.ndarray, pos: np.ndarray, altitude: float) -> np.ndarray:
+        """Which chords (M, n) of the polylines from ``start_xy`` (M, 2) through ``pos``
+        (M, n, 2) may come closer to an obstacle than the clearance.
+
+        With ``check_spacing_m`` > 0, a chord is blocked when an end's clearance bound on the
+        grid (:meth:`~geotrack.closedloop.airspace.Airspace.clearance_on_grid`) is below the
+        clearance, free when the bound along it (:func:`chord_clearance`) is not; a chord
+        that bound does not settle is halved (its midpoint's bound looked up) until its
+        pieces settle, and is blocked when a piece of ``check_spacing_m`` or less still does
+        not. Without, a chord is blocked when its end is in a cell that is not free (the
+        chord itself is not checked).
+        """
+        air, spacing = self.airspace, self.config.check_spacing_m
+        if spacing <= 0:
+            return ~air.free_on_grid(pos, altitude)
+        need = air.clearance_m
+        pts = np.concatenate([np.asarray(start_xy, float)[:, None], pos], axis=1)
+        bound = air.clearance_on_grid(pts, altitude)
+        a, b = pts[:, :-1].reshape(-1, 2), pts[:, 1:].reshape(-1, 2)
+        ba, bb = bound[:, :-1].ravel(), bound[:, 1:].ravel()
+        length = np.sqrt(((b - a) ** 2).sum(axis=-1))
+        blocked = np.minimum(ba, bb) < need
+        keep = ~blocked & (chord_clearance(ba, bb, length) < need)
+        which = np.nonzero(keep)[0]
+        a, b, ba, bb, length = a[keep], b[keep], ba[keep], bb[keep], length[keep]
+        while len(which):  # the pieces not settled yet
+            small = length <= spacing
+            blocked[which[small]] = True
+            which, a, b, ba, bb, length = (x[~small] for x in (which, a, b, ba, bb, length))
+            mid = 0.5 * (a + b)
+            bm = air.clearance_on_grid(mid, altitude)
+            blocked[which[bm < need]] = True
+            which, ba, bb = np.tile(which, 2), np.concatenate([ba, bm]), np.concatenate([bm, bb])
+            a, b, length = np.vstack([a, mid]), np.vstack([mid, b]), np.tile(length / 2, 2)
+            keep = ~blocked[which] & (chord_clearance(ba, bb, length) < need)
+            which, a, b, ba, bb, length = (x[keep] for x in (which, a, b, ba, bb, length))
+        return blocked.reshape(pos.shape[:2])
 
     def _terminal(
         self, xy: np.ndarray, psi: np.ndarray, sight: _Sight, weight: np.ndarray
@@ -436,7 +484,8 @@ class Pursuit:
             turn = np.tile(f * c.turn_margin * v / ac.min_turn_radius_m, len(psi))
             pos = self._positions(xy[parent], psi[parent], turn, speed, n)  # (M, n, 2)
             gain = self._score(pos, k, sight, weight)
-            score_c = score[parent] + gain - self.penalty * self._blocked(pos, altitude)
+            blocked = self._blocked(xy[parent], pos, altitude).sum(axis=1)
+            score_c = score[parent] + gain - self.penalty * blocked
             score_c -= self.penalty * self._crowded(xy[parent], pos, ahead[k : k + n + 1])
             end_xy, end_psi = pos[:, -1], psi[parent] + turn * n * self.dt_s
             rank = score_c + self._terminal(end_xy, end_psi, sight, weight)
@@ -469,8 +518,9 @@ class Pursuit:
     ) -> np.ndarray:
         """Score plus terminal value (M,) of whole paths (M, T, 2) from ``start_xy`` (2,) ending
         at ``psi_end`` (M,); ``ahead`` (T + 1, k, 2): the earlier UAVs' new paths."""
-        score = self._score(paths, 0, sight, weight) - self.penalty * self._blocked(paths, altitude)
         start = np.broadcast_to(np.asarray(start_xy, float), (len(paths), 2))
+        blocked = self._blocked(start, paths, altitude).sum(axis=1)
+        score = self._score(paths, 0, sight, weight) - self.penalty * blocked
         score = score - self.penalty * self._crowded(start, paths, ahead)
         return score + self._terminal(paths[:, -1], psi_end, sight, weight)
 
@@ -636,6 +686,33 @@ def _missed(past: _Sight, uav_xy: np.ndarray, trust: float) -> np.ndarray:
     like = np.prod(1.0 - trust * p.astype(np.float64), axis=(0, 1))
     top = float(like.max()) if len(like) else 0.0
     return like / top if top > 1e-12 else np.ones_like(like)
+
+
+def chord_clearance(start_m: np.ndarray, end_m: np.ndarray, length_m: np.ndarray) -> np.ndarray:
+    """A lower bound (m) of the clearance along straight chords, from lower bounds at their
+    ends: clearance is 1-Lipschitz, so at distance ``s`` along a chord of length ``L`` it is
+    at least ``max(a - s, b - (L - s))``, whose least value is ``(a + b - L) / 2`` (no more
+    than ``a`` or ``b`` when the two lines meet on the chord; the smaller of ``a`` and ``b``
+    bounds it otherwise).
+
+    Parameters
+    ----------
+    start_m, end_m : ndarray
+        Clearance bounds (m) at the chords' ends.
+    length_m : ndarray
+        The chords' lengths (m), broadcast with them.
+
+    Returns
+    -------
+    ndarray
+        Clearance bound (m) over each whole chord.
+
+    Examples
+    --------
+    >>> chord_clearance(np.array([40.0, 40.0, 10.0]), np.array([40.0, 20.0, 90.0]), 30.0)
+    array([25., 15., 10.])
+    """
+    return np.minimum(np.minimum(start_m, end_m), 0.5 * (start_m + end_m - length_m))
 
 
 def flight_altitude(centred_altitude_m: float) -> float:

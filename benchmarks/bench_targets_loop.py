@@ -26,11 +26,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
-from bench_targets import EDGE_M, REAL, open_point
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_targets import EDGE_M, REAL, open_point  # noqa: E402
 
 from geotrack.closedloop.config import SimConfig
 from geotrack.closedloop.several_targets import TARGET_STRATEGIES, run_targets

@@ -120,28 +120,42 @@ def test_following_a_path_for_another_fleet_is_an_input_error():
 def test_primitives_are_the_vehicles_own_arcs_snapped_to_cells():
     ac = FixedWing(airspeed_mps=25.0, min_turn_radius_m=100.0)
     prims = primitives(ac, LatticeConfig(cell_m=10.0, n_headings=32, step_s=2.0), 4)
+    assert prims.divisions == 3
     dpsi = 2 * np.pi / 32
+    frac = (np.arange(1, 5) / 4)[:, None]
     for h in range(32):
         for a in range(prims.count[h]):
             k = prims.dh[h, a]
             cells = np.column_stack([prims.oi[h, a], prims.oj[h, a]])
-            speed = np.hypot(prims.di[h, a], prims.dj[h, a]) * 10.0 / 2.0
+            subs = np.column_stack([prims.fi[h, a], prims.fj[h, a]])
+            end = np.array([prims.di[h, a], prims.dj[h, a]])
+            speed = np.hypot(*end) * 10.0 / 2.0
             assert 20.0 - 1e-9 <= speed <= 30.0 + 1e-9
             # the turn is within v / r_min for the fastest airspeed that could fly it
             assert abs(k) * dpsi <= 30.0 * 2.0 / 100.0 + 1e-9
-            # every sub-sample is the cell nearest the exact arc (hand formula of a circle)
+            # the arc ends in the cell nearest its end (hand formula of a circle); what is
+            # flown is the arc corrected linearly onto that cell's centre
             arc = prims.arc[h, a]
-            np.testing.assert_array_equal(cells, np.rint(arc / 10.0))
+            np.testing.assert_array_equal(end, np.rint(arc[-1] / 10.0))
             assert np.allclose(np.hypot(*arc[-1]), speed * 2.0, atol=10.0)
-    # heading 0, straight at 25 m/s: 12.5 m per 0.5 s, so cells 1, 2 (25 m -> 2.5 rounds to 2),
-    # 4 (37.5 -> 3.75) and 5
+            flown = arc + frac * (10.0 * end - arc[-1])
+            np.testing.assert_allclose(prims.flown[h, a], flown, atol=1e-9)
+            # every flown sub-sample lies in its sub-cell (10 / 3 m) and in its cell (10 m),
+            # the sub-cell inside the cell (the cell's centre is the sub-cell 3 i + 1)
+            assert (np.abs(flown - 10.0 / 3.0 * subs) <= 5.0 / 3.0 + 1e-9).all()
+            assert (np.abs(flown - 10.0 * cells) <= 5.0 + 1e-9).all()
+            assert ((3 * cells - 1 <= subs) & (subs <= 3 * cells + 1)).all()
+            np.testing.assert_array_equal(cells[-1], end)
+    # heading 0, straight at 25 m/s: 12.5 m per 0.5 s, so cells 1, 3 (25 m, on the boundary of
+    # cells 2 and 3: its sub-cell 7.5 -> 8, 25 .. 28.3 m, is in cell 3), 4 (37.5 -> 3.75), 5
     h0 = [a for a in range(prims.count[0]) if prims.dh[0, a] == 0 and prims.di[0, a] == 5]
-    assert prims.oi[0, h0[0]].tolist() == [1, 2, 4, 5] and prims.oj[0, h0[0]].tolist() == [0] * 4
+    assert prims.oi[0, h0[0]].tolist() == [1, 3, 4, 5] and prims.oj[0, h0[0]].tolist() == [0] * 4
+    assert prims.fi[0, h0[0]].tolist() == [4, 8, 11, 15]
 
 
 def _brute_force(reward, weight, wi, wj, free, prims, start, n_steps):
     """The best value over every sequence of primitives, by enumeration (plain Python)."""
-    s = prims.oi.shape[2]
+    s, d = prims.oi.shape[2], prims.divisions
     w = reward.shape[1]
     best = -np.inf
 
@@ -154,10 +168,12 @@ def _brute_force(reward, weight, wi, wj, free, prims, start, n_steps):
             total, ok = value, True
             for f in range(s):
                 ci, cj = i + prims.oi[h, a, f], j + prims.oj[h, a, f]
-                if not (0 <= ci < free.shape[0] and 0 <= cj < free.shape[1]):
+                # the sub-cell of the free check (d per cell side, the centre's is d i + d // 2)
+                gi, gj = d * i + d // 2 + prims.fi[h, a, f], d * j + d // 2 + prims.fj[h, a, f]
+                if not (0 <= gi < free.shape[0] and 0 <= gj < free.shape[1]):
                     ok = False
                     break
-                if not free[ci, cj]:  # blocked: costs more than all the rewards, earns none
+                if not free[gi, gj]:  # blocked: costs more than all the rewards, earns none
                     total -= len(reward) + 1
                     continue
                 k = n * s + f + 1
@@ -184,17 +200,17 @@ def test_the_programme_equals_brute_force_on_a_tiny_lattice(seed):
     weight = rng.uniform(0.2, 1.0, k_n).astype(np.float32)
     wi = 30 + np.cumsum(rng.integers(-1, 2, k_n))
     wj = 30 + np.cumsum(rng.integers(-1, 2, k_n))
-    free = rng.random((90, 90)) < (0.9 if seed < 2 else 0.3)  # mostly blocked: penalties
+    # 3 x 3 sub-cells of the free check per cell; mostly blocked with seed 2: penalties
+    free = rng.random((3 * 90, 3 * 90)) < (0.95 if seed < 2 else 0.6)
     start = (int(wi[0]) + 15, int(wj[0]) + 15, int(rng.integers(8)))
-    free[start[0], start[1]] = True
     got = best_path(reward, weight, wi, wj, free, prims, start)
     want = _brute_force(reward, weight, wi, wj, free, prims, start, n_steps)
     assert got.value == pytest.approx(want, rel=1e-5)
     # the path it returns collects what it says, by the same plain-Python sum
-    cells = got.sub_cells(prims)
+    cells, subs = got.sub_cells(prims), got.sub_free_cells(prims)
     k = np.arange(1, k_n)
     li, lj = cells[:, 0] - wi[k], cells[:, 1] - wj[k]
-    blocked = ~free[cells[:, 0], cells[:, 1]]
+    blocked = ~free[subs[:, 0], subs[:, 1]]
     inside = (li >= 0) & (li < w) & (lj >= 0) & (lj < w) & ~blocked
     again = (weight[k] * np.where(inside, reward[k, li.clip(0, w - 1), lj.clip(0, w - 1)], 0)).sum()
     blocked = blocked.sum()

@@ -7,24 +7,38 @@ motion primitives are the vehicle's own: for each of ``n_airspeeds`` airspeeds
 bins the vehicle can turn in a step (``|k| * 2 pi / n_headings <= v step_s /
 r_min``), flown as one exact constant-rate arc from the cell's centre
 (:func:`arc_offsets`). A primitive ends in the cell nearest the arc's end, with
-the new heading bin; its ``S`` sub-samples (the loop's ``dt``) are the cells
-nearest the arc at ``dt, 2 dt, ..., step_s``. Primitives whose end cell makes
+the new heading bin. What is flown is the arc corrected linearly onto that end
+cell's centre (``flown``: the arc plus ``t / step_s`` times the end's miss);
+its ``S`` sub-samples (the loop's ``dt``: ``dt, 2 dt, ..., step_s``) are the
+points of it the path passes every ``dt``. Primitives whose end cell makes
 the step slower or faster than the allowed airspeeds are left out (cells round
 the arc's length). The primitives depend on the heading bin only, so they are
 one table for the whole lattice (:func:`primitives`).
+
+The free check is finer than the cells: each cell is split into ``d x d``
+sub-cells (``d = free_divisions``, odd, so that a sub-cell lies in one cell and
+the cell's centre is a sub-cell's centre), and a sub-sample is *free* when the
+sub-cell containing its flown point is (``free`` is given per sub-cell; the
+strategy calls a sub-cell free when its centre clears the obstacles by the
+clearance plus half the sub-cell's diagonal, so that every point of it clears
+them by the clearance: :mod:`geotrack.closedloop.strategies.oracle_path`). So
+every point a path passes every ``dt`` lies in air that was checked, not only
+the cell centres; the reward of a sub-sample is that of the cell containing its
+flown point.
 
 :func:`best_path` is the dynamic programme: from a start state, over ``N``
 steps, the sequence of primitives that collects the most reward, where the
 reward of a sub-sample at lattice time ``k`` in cell ``c`` is ``q[k] P[k, c]``
 and ``P`` is given on a square window of cells per time (``window_i0``,
 ``window_j0``, side ``W``): the states of step ``n`` are the cells of the
-window at ``k = n S``, and a sub-sample in a cell that is not free (``free``)
-costs more than any path can collect, so the programme passes through no such
-cell when it can help it (a start too close to an obstacle leaves it by the
-fewest such sub-samples). It is exact over the lattice (forward Bellman recursion, every
-state's best predecessor kept), in one compiled pass (numba):
-``O(N W^2 n_headings n_primitives S)`` time, ``O(N W^2 n_headings)`` memory
-for the back pointers (:func:`lattice_bytes`).
+window at ``k = n S``, and a sub-sample that is not free costs more than any
+path can collect, so the programme flies through no such point when it can help
+it (a start too close to an obstacle leaves it by the fewest such sub-samples).
+It is exact over the lattice (forward Bellman recursion, every state's best
+predecessor kept), in one compiled pass (numba): ``O(N W^2 n_headings
+n_primitives S)`` time (one table look-up per sub-sample: the step's rewards
+and free sub-cells are one table at the sub-cells' resolution),
+``O(N W^2 n_headings)`` memory for the back pointers (:func:`lattice_bytes`).
 """
 
 from __future__ import annotations
@@ -55,18 +69,33 @@ class LatticeConfig:
     n_airspeeds : int
         Airspeeds of the primitives, evenly spaced from the slowest to the fastest
         allowed (one: the nominal airspeed).
+    free_divisions : int
+        Sub-cells per cell side of the free check (odd; module docstring): 3, sub-cells
+        of ``cell_m / 3``.
     """
 
     cell_m: float = 10.0
     n_headings: int = 32
     step_s: float = 2.0
     n_airspeeds: int = 3
+    free_divisions: int = 3
 
     def __post_init__(self) -> None:
         check_number("cell_m", self.cell_m, low=0.5, high=1000.0, where="lattice: ")
         check_integer("n_headings", self.n_headings, low=4, high=360)
         check_number("step_s", self.step_s, low=0.0, low_open=True, high=60.0, where="lattice: ")
         check_integer("n_airspeeds", self.n_airspeeds, low=1, high=9)
+        check_integer("free_divisions", self.free_divisions, low=1, high=15)
+        if self.free_divisions % 2 == 0:
+            raise InputError(
+                f"lattice: free_divisions must be odd, not {self.free_divisions}",
+                params=("free_divisions",),
+            )
+
+    @property
+    def sub_cell_m(self) -> float:
+        """Side (m) of the free check's sub-cells."""
+        return float(self.cell_m) / self.free_divisions
 
     def airspeeds(self, aircraft: FixedWing) -> np.ndarray:
         """The primitives' airspeeds (m/s)."""
@@ -81,6 +110,7 @@ class LatticeConfig:
             "n_headings": int(self.n_headings),
             "step_s": float(self.step_s),
             "n_airspeeds": int(self.n_airspeeds),
+            "free_divisions": int(self.free_divisions),
         }
 
 
@@ -95,11 +125,18 @@ class Primitives:
     dh : ndarray (H, A) of int64
         Heading change (bins).
     oi, oj : ndarray (H, A, S) of int64
-        Cell offsets of the sub-samples ``1 .. S`` (the last is ``di, dj``).
+        Offsets of the cells containing the flown sub-samples ``1 .. S`` (the last is
+        ``di, dj``).
+    fi, fj : ndarray (H, A, S) of int64
+        Offsets of the sub-cells containing them, from the start cell's central sub-cell.
     arc : ndarray (H, A, S, 2)
         The exact arc's offsets (m) at the sub-samples, from the cell's centre.
+    flown : ndarray (H, A, S, 2)
+        The flown offsets (m): the arc corrected linearly onto the end cell's centre.
     count : ndarray (H,) of int64
         Primitives of each heading bin (the first ``count[h]`` of row ``h``).
+    divisions : int
+        Sub-cells per cell side of the free check.
     """
 
     di: np.ndarray
@@ -107,8 +144,12 @@ class Primitives:
     dh: np.ndarray
     oi: np.ndarray
     oj: np.ndarray
+    fi: np.ndarray
+    fj: np.ndarray
     arc: np.ndarray
+    flown: np.ndarray
     count: np.ndarray
+    divisions: int
 
     @property
     def reach(self) -> int:
@@ -162,8 +203,8 @@ def primitives(aircraft: FixedWing, config: LatticeConfig, substeps: int) -> Pri
     Returns
     -------
     Primitives
-        Distinct primitives per heading bin (two airspeeds that end in the same
-        cells with the same heading are one primitive).
+        Distinct primitives per heading bin (two airspeeds whose flown sub-samples lie in
+        the same sub-cells, with the same heading change, are one primitive).
 
     Raises
     ------
@@ -171,8 +212,10 @@ def primitives(aircraft: FixedWing, config: LatticeConfig, substeps: int) -> Pri
         A heading bin without any primitive (cells too coarse for the step).
     """
     h_n, step, cell = config.n_headings, float(config.step_s), float(config.cell_m)
+    d = config.free_divisions
     dpsi = 2.0 * np.pi / h_n
     tau = step * np.arange(1, substeps + 1) / substeps
+    frac = (np.arange(1, substeps + 1) / substeps)[:, None]
     rows: list[list[tuple]] = []
     for h in range(h_n):
         seen: dict[tuple, tuple] = {}
@@ -180,12 +223,15 @@ def primitives(aircraft: FixedWing, config: LatticeConfig, substeps: int) -> Pri
             k_max = int(math.floor(v * step / aircraft.min_turn_radius_m / dpsi + 1e-9))
             for k in range(-k_max, k_max + 1):
                 arc = arc_offsets(np.array(h * dpsi), np.array(v), np.array(k * dpsi / step), tau)
-                cells = np.rint(arc / cell).astype(np.int64)  # (S, 2)
-                speed = np.hypot(*cells[-1]) * cell / step
+                end = np.rint(arc[-1] / cell).astype(np.int64)
+                speed = np.hypot(*end) * cell / step
                 if not aircraft.v_min - 1e-9 <= speed <= aircraft.v_max + 1e-9:
                     continue
-                key = (k, *cells.ravel().tolist())
-                seen.setdefault(key, (k, cells, arc))
+                flown = arc + frac * (cell * end - arc[-1])
+                subs = np.rint(flown / (cell / d)).astype(np.int64)  # (S, 2)
+                cells = np.floor_divide(subs + d // 2, d)  # the cell holding each sub-cell
+                key = (k, *subs.ravel().tolist())
+                seen.setdefault(key, (k, cells, subs, arc, flown))
         if not seen:
             raise InputError(
                 f"lattice: no motion primitive at heading bin {h} with {cell:g} m cells and "
@@ -195,16 +241,17 @@ def primitives(aircraft: FixedWing, config: LatticeConfig, substeps: int) -> Pri
         rows.append(list(seen.values()))
     a_n = max(len(r) for r in rows)
     di, dj, dh = (np.zeros((h_n, a_n), np.int64) for _ in range(3))
-    oi, oj = np.zeros((h_n, a_n, substeps), np.int64), np.zeros((h_n, a_n, substeps), np.int64)
-    arcs = np.zeros((h_n, a_n, substeps, 2))
+    oi, oj, fi, fj = (np.zeros((h_n, a_n, substeps), np.int64) for _ in range(4))
+    arcs, flowns = np.zeros((h_n, a_n, substeps, 2)), np.zeros((h_n, a_n, substeps, 2))
     for h, row in enumerate(rows):
-        for a, (k, cells, arc) in enumerate(row):
+        for a, (k, cells, subs, arc, flown) in enumerate(row):
             dh[h, a] = k
             oi[h, a], oj[h, a] = cells[:, 0], cells[:, 1]
+            fi[h, a], fj[h, a] = subs[:, 0], subs[:, 1]
             di[h, a], dj[h, a] = cells[-1]
-            arcs[h, a] = arc
+            arcs[h, a], flowns[h, a] = arc, flown
     count = np.array([len(r) for r in rows], np.int64)
-    return Primitives(di, dj, dh, oi, oj, arcs, count)
+    return Primitives(di, dj, dh, oi, oj, fi, fj, arcs, flowns, count, d)
 
 
 def lattice_bytes(n_steps: int, window: int, n_headings: int, substeps: int) -> int:
@@ -227,7 +274,7 @@ class LatticePath:
         Primitive taken at each node (index into its heading bin's row).
     value : float
         Reward collected (sum of ``q[k] P[k, c]`` over the sub-samples, minus ``K + 1`` per
-        sub-sample in a cell that is not free).
+        sub-sample that is not free).
     """
 
     cells: np.ndarray
@@ -240,6 +287,13 @@ class LatticePath:
         h, a = self.headings[:-1], self.actions
         sub_i = self.cells[:-1, 0, None] + prims.oi[h, a]
         sub_j = self.cells[:-1, 1, None] + prims.oj[h, a]
+        return np.stack([sub_i.ravel(), sub_j.ravel()], axis=-1)
+
+    def sub_free_cells(self, prims: Primitives) -> np.ndarray:
+        """Sub-cells (N S, 2) of the free check holding the sub-samples at ``1 .. N S``."""
+        h, a, d = self.headings[:-1], self.actions, prims.divisions
+        sub_i = d * self.cells[:-1, 0, None] + d // 2 + prims.fi[h, a]
+        sub_j = d * self.cells[:-1, 1, None] + d // 2 + prims.fj[h, a]
         return np.stack([sub_i.ravel(), sub_j.ravel()], axis=-1)
 
 
@@ -262,8 +316,10 @@ def best_path(
         ``q[k]``: the weight of the rewards at time ``k``.
     window_i0, window_j0 : ndarray (K,) of int64
         Grid cell of each window's first row and column.
-    free : ndarray (I, J) of bool
-        Cells a path may pass through (grid of the cell indices).
+    free : ndarray (d I, d J) of bool
+        Sub-cells a path's sub-samples may lie in (``d = prims.divisions``; sub-cell
+        ``(d i + d // 2, d j + d // 2)`` is the centre of cell ``(i, j)`` of the grid of
+        the cell indices).
     prims : Primitives
         The motion primitives (``S`` sub-samples).
     start : (int, int, int)
@@ -290,7 +346,8 @@ def best_path(
     back = np.full((n_steps + 1, prims.di.shape[0], w, w), -1, codes)
     last = _forward(
         reward, weight, window_i0, window_j0, free, prims.di, prims.dj, prims.dh, prims.oi,
-        prims.oj, prims.count, n_steps, li, lj, int(h0), back,
+        prims.oj, prims.fi, prims.fj, prims.count, prims.divisions, n_steps, li, lj, int(h0),
+        back,
     )  # fmt: skip
     if not np.isfinite(last).any():
         raise InputError("oracle-path: no path over the lattice stays in its windows")
@@ -312,13 +369,14 @@ def best_path(
 
 
 @njit(cache=True, nogil=True)
-def _step_rewards(reward, weight, wi, wj, free, k0, s, pad, out):
-    """Rewards ``q[k] P[k]`` of step ``k0 / s``'s sub-samples on its window grown by ``pad``.
+def _step_rewards(reward, weight, wi, wj, free, k0, s, pad, d, out):
+    """Rewards ``q[k] P[k]`` of step ``k0 / s``'s sub-samples per sub-cell of its window grown
+    by ``pad`` cells.
 
     ``out[f, ei, ej]`` is the weighted reward of sub-sample ``f`` (time ``k0 + f + 1``) in
-    grid cell ``(wi[k0] - pad + ei, wj[k0] - pad + ej)``: ``-(K + 1)`` (more than any path
-    can collect) where that cell is not free, ``-inf`` off the grid,
-    0 outside the time's window.
+    sub-cell ``(d (wi[k0] - pad) + ei, d (wj[k0] - pad) + ej)`` of ``free``: ``-(K + 1)``
+    (more than any path can collect) where that sub-cell is not free, ``-inf`` off the
+    grid, otherwise the reward of the cell holding it (0 outside the time's window).
     """
     w = reward.shape[1]
     penalty = -np.float32(reward.shape[0] + 1)
@@ -327,13 +385,15 @@ def _step_rewards(reward, weight, wi, wj, free, k0, s, pad, out):
     for f in range(s):
         k = k0 + f + 1
         for ei in range(e):
-            ci = wi[k0] - pad + ei
+            ci = wi[k0] - pad + ei // d
+            gi = d * (wi[k0] - pad) + ei
             for ej in range(e):
-                cj = wj[k0] - pad + ej
-                if ci < 0 or ci >= fi or cj < 0 or cj >= fj:
+                cj = wj[k0] - pad + ej // d
+                gj = d * (wj[k0] - pad) + ej
+                if gi < 0 or gi >= fi or gj < 0 or gj >= fj:
                     out[f, ei, ej] = -np.inf
                     continue
-                if not free[ci, cj]:
+                if not free[gi, gj]:
                     out[f, ei, ej] = penalty
                     continue
                 pi, pj = ci - wi[k], cj - wj[k]
@@ -344,11 +404,15 @@ def _step_rewards(reward, weight, wi, wj, free, k0, s, pad, out):
 
 
 @njit(cache=True, nogil=True)
-def _forward(reward, weight, wi, wj, free, di, dj, dh, oi, oj, count, n_steps, li0, lj0, h0, back):
+def _forward(
+    reward, weight, wi, wj, free, di, dj, dh, oi, oj, fi, fj, count, d, n_steps, li0, lj0, h0,
+    back,
+):  # fmt: skip
     """Forward Bellman recursion over the lattice; fills the back pointers ``ph * A + a``.
 
     Values and back pointers are laid out (heading, row, column), and the loops run over
-    the cells of one primitive innermost, so that every array is read along its rows.
+    the cells of one primitive innermost, so that every array is read along its rows; a
+    sub-sample's reward is read from the step's table of sub-cells (``_step_rewards``).
     """
     w = reward.shape[1]
     h_n, a_n = di.shape
@@ -358,13 +422,15 @@ def _forward(reward, weight, wi, wj, free, di, dj, dh, oi, oj, count, n_steps, l
         for a in range(count[h]):
             for f in range(s):
                 pad = max(pad, abs(oi[h, a, f]), abs(oj[h, a, f]))
-    sub = np.empty((s, w + 2 * pad, w + 2 * pad), np.float32)
+    # the sub-cell of each sub-sample in the step's table, from the start cell's row d li
+    ri, rj = fi + d * pad + d // 2, fj + d * pad + d // 2
+    sub = np.empty((s, d * (w + 2 * pad), d * (w + 2 * pad)), np.float32)
     cur = np.full((h_n, w, w), -np.inf, np.float32)
     nxt = np.full((h_n, w, w), -np.inf, np.float32)
     cur[h0, li0, lj0] = 0.0
     for n in range(n_steps):
         k0 = n * s
-        _step_rewards(reward, weight, wi, wj, free, k0, s, pad, sub)
+        _step_rewards(reward, weight, wi, wj, free, k0, s, pad, d, sub)
         nxt[:] = -np.inf
         si, sj = wi[k0] - wi[k0 + s], wj[k0] - wj[k0 + s]  # this window in the next one's frame
         for h in range(h_n):
@@ -381,7 +447,7 @@ def _forward(reward, weight, wi, wj, free, di, dj, dh, oi, oj, count, n_steps, l
                             continue
                         r = np.float32(0.0)
                         for f in range(s):
-                            r += sub[f, li + pad + oi[h, a, f], lj + pad + oj[h, a, f]]
+                            r += sub[f, d * li + ri[h, a, f], d * lj + rj[h, a, f]]
                         c = v0 + r
                         if c > nxt[th, li + ti0, lj + tj0]:
                             nxt[th, li + ti0, lj + tj0] = c

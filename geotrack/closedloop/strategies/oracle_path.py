@@ -20,11 +20,22 @@ track flown, with the one seen rule.
   range, :data:`UNLIMITED_WINDOW_M` without one) in batched Embree calls. The
   UAV's states at each step are the cells of that step's window: the paths
   stay within ``window_m`` of the target along each axis.
-- A cell is free when its centre clears the obstacles by the planner's
-  ``clearance_m``, over known ground and outside the no-fly zones
-  (:class:`~geotrack.closedloop.airspace.Airspace`); the paths pass through no
-  other cell (a fleet starting too close to an obstacle leaves it by the fewest
-  sub-samples in cells that are not free, :func:`~geotrack.closedloop.lattice.best_path`).
+- The free check is on sub-cells of ``cell_m / free_divisions`` (default 3: 3.33 m
+  sub-cells of the 10 m cells): a sub-cell is free when its centre clears the
+  obstacles by the planner's ``clearance_m`` plus half the sub-cell's diagonal
+  (2.36 m by default; clearance is 1-Lipschitz, so every point of a free sub-cell
+  clears them by ``clearance_m``), over known ground and outside the no-fly zones
+  (:meth:`~geotrack.closedloop.airspace.Airspace.free` with that margin). Every
+  point the path passes every ``dt`` (the flown sub-samples of the primitives, below)
+  must lie in a free sub-cell (a fleet starting too close to an obstacle leaves it by
+  the fewest sub-samples that are not, :func:`~geotrack.closedloop.lattice.best_path`),
+  so the reference plans only air a flyable strategy may plan (``pursuit``'s airspace
+  grid asks the same of its samples: every point of a free cell clears). Checking
+  only the cell centres instead let the flown arcs, up to half a cell's diagonal
+  (7.07 m) and the correction onto the next node away from the centres checked, pass
+  closer than the clearance (``benchmarks/diag_oracle_clearance.py``); a margin of
+  half the 10 m cell's diagonal at the centres would have closed streets narrower
+  than ``2 (clearance_m + 7.07 m)`` to the whole cell, the sub-cells only by 2.36 m.
 - Several UAVs, sequentially: UAV 0's path maximises its expected time seen;
   UAV ``i`` then maximises the expected time seen that the earlier ones miss,
   ``sum_k P_i[k, c] (prod_{j < i} (1 - p_j[k]) + e)`` (``e``:
@@ -41,13 +52,14 @@ track flown, with the one seen rule.
   one when another can help it.
 - The path of a UAV runs through its nodes' cell centres; between nodes it
   follows the exact arc of the primitive, corrected linearly onto the next
-  node, sampled every ``dt``.
+  node, sampled every ``dt`` (the primitives' ``flown`` offsets: the points whose
+  sub-cells were checked, and whose cells' rewards were summed).
 - Receding (``OraclePathConfig.receding_s``, a diagnostic, not the reference): at every
   replan the fleet's paths over only the next ``receding_s`` seconds of the true future,
   planned by the same programme from the fleet's state then (its cell and heading bin),
   with no value beyond the window; the loop flies each until the next replan. What a
   receding-horizon search would see with a perfect prediction over its horizon
-  (``benchmarks/diag_pursuit.py --receding``). The free cells and rewards are computed once, at
+  (``benchmarks/diag_pursuit.py --receding``). The free sub-cells and rewards are computed once, at
   the first replan, for the rest of the mission.
 
 Cost: ``(N + 1) W^2 n_headings`` back pointers (2 bytes) for ``N`` steps and a
@@ -98,7 +110,7 @@ CHUNK_PAIRS = 1_000_000
 class _Tables:
     """What every plan of a mission shares: the lattice times (s) from the first plan on,
     the sub-samples per step and the primitives, the grid's origin (m), each time's window
-    (first cell), the free cells, the reward table (K, W, W) and the altitude (m)."""
+    (first cell), the free sub-cells, the reward table (K, W, W) and the altitude (m)."""
 
     times: np.ndarray
     substeps: int
@@ -379,16 +391,25 @@ class OraclePath:
         altitude: float,
         cell: float,
     ) -> np.ndarray:
-        """Free cells (I, J) of the grid: the union of the windows checked, the rest not free."""
+        """Free sub-cells (d I, d J) of the grid (module docstring): those of the union of
+        the windows checked with half a sub-cell's diagonal as margin, the rest not free."""
+        d = self.config.lattice.free_divisions
         used = np.zeros(shape, bool)
         for i, j in set(zip(wi.tolist(), wj.tolist(), strict=True)):
             used[i : i + w, j : j + w] = True
-        ii, jj = np.nonzero(used)
+        used = np.repeat(np.repeat(used, d, axis=0), d, axis=1)
+        gi, gj = np.nonzero(used)
+        sub = cell / d
+        # sub-cell d i + d // 2 is the centre of cell i
         pts = np.column_stack(
-            [origin[0] + cell * ii, origin[1] + cell * jj, np.full(len(ii), altitude)]
+            [
+                origin[0] + sub * (gi - d // 2),
+                origin[1] + sub * (gj - d // 2),
+                np.full(len(gi), altitude),
+            ]
         )
-        free = np.zeros(shape, bool)
-        free[ii, jj] = Airspace(self.world, self.plan_config).free(pts)
+        free = np.zeros(used.shape, bool)
+        free[gi, gj] = Airspace(self.world, self.plan_config).free(pts, sub / math.sqrt(2.0))
         return free
 
     def _reward(
@@ -434,11 +455,7 @@ class OraclePath:
     def _positions(
         path: LatticePath, prims: Primitives, origin: np.ndarray, cell: float
     ) -> np.ndarray:
-        """Positions (K, 2) (m): nodes at cell centres, the primitives' arcs between them."""
+        """Positions (K, 2) (m): nodes at cell centres, the primitives' flown arcs between."""
         nodes = origin + cell * path.cells.astype(float)  # (N + 1, 2)
-        arc = prims.arc[path.headings[:-1], path.actions]  # (N, S, 2)
-        s = arc.shape[1]
-        frac = (np.arange(1, s + 1) / s)[None, :, None]
-        miss = nodes[1:] - nodes[:-1] - arc[:, -1]  # where the arc ends vs the next node
-        between = nodes[:-1, None] + arc + frac * miss[:, None]
+        between = nodes[:-1, None] + prims.flown[path.headings[:-1], path.actions]  # (N, S, 2)
         return np.concatenate([nodes[:1], between.reshape(-1, 2)])

@@ -5,20 +5,23 @@ range ``--range``), flies ``oracle-path`` alone and splits every logged UAV samp
 to an obstacle than ``clearance_m`` (:meth:`World.clearance`, as ``time_below_clearance_s``)
 by its cause:
 
-- ``cell``: the planned position is below the clearance and so is the centre of the
-  lattice cell the programme scored for that time (a cell that is not free, taken
-  because the start is too close to an obstacle, or the free rule itself);
-- ``between``: the planned position is below the clearance, its lattice cell's centre is
-  not (the flown arc passes closer to an obstacle than the centre that was checked);
+- ``start``: the planned position is below the clearance, in the first replanning period
+  (``t_opt_s``: a UAV starting too close to an obstacle, or heading at one faster than
+  it can turn away, leaves it by the fewest sub-samples that are not free);
+- ``planned``: the planned position is below the clearance, later (the path passes
+  closer to an obstacle than the air its free rule checked: with the cell-centre rule,
+  the flown arcs between the centres);
 - ``follow``: the planned position clears, the flown one does not (path following).
 
 Per run it prints one JSON line (map, seed, fraction seen, wall time of the mission (s),
-the shares of the UAVs' logged samples below the clearance: flown, planned, and the three
+the shares of the UAVs' logged samples below the clearance: flown, and the three
 causes), then per map the means. ``--json FILE`` writes the lines to FILE as well, so that
-two versions of the code are paired on the same seeds.
+two versions of the code are paired on the same seeds; ``--against FILE`` (lines of
+another version) prints per map the paired difference in fraction seen (this version −
+that one) with its 95 % CI, and that version's means.
 
 Run: ``.venv/bin/python benchmarks/diag_oracle_clearance.py [--maps dense,nyc] [--runs 4]
-[--duration 120] [--range 400] [--seed0 0] [--json out.jsonl]``
+[--duration 120] [--range 400] [--seed0 0] [--json out.jsonl] [--against old.jsonl]``
 """
 
 from __future__ import annotations
@@ -41,10 +44,11 @@ from geotrack.closedloop import FixedWing, SimConfig, strategies  # noqa: E402
 from geotrack.closedloop.loop import simulate  # noqa: E402
 from geotrack.closedloop.setup import default_start, target_motion  # noqa: E402
 from geotrack.closedloop.strategies.oracle_path import OraclePath  # noqa: E402
+from geotrack.experiments.stats import paired_difference  # noqa: E402
 from geotrack.io.roads import RoadNetwork  # noqa: E402
 
 #: The shares printed per run (of the UAVs' logged samples), in order.
-SHARES = ("flown", "planned", "cell", "between", "follow")
+SHARES = ("flown", "start", "planned", "follow")
 
 
 def one_run(name: str, max_range: float | None, seed: int, duration: float) -> dict:
@@ -67,28 +71,16 @@ def one_run(name: str, max_range: float | None, seed: int, duration: float) -> d
         run = simulate(world, track, cfg, sim, ("oracle-path",)).runs["oracle-path"]
     wall = time.perf_counter() - t0
     (oracle,) = made
-    tables = oracle._tables
-    assert tables is not None and oracle._last is not None and oracle.path is not None
+    assert oracle.path is not None
     c = float(cfg.clearance_m)
     flown = world.clearance(run.uav_xyz.reshape(-1, 3)).reshape(run.uav_xyz.shape[:2]) < c
     planned_xyz = oracle.path.position(run.times_s)
     planned = world.clearance(planned_xyz.reshape(-1, 3)).reshape(flown.shape) < c
-    # the lattice cell each UAV's plan scores at each logged time (the logged times are the
-    # lattice times: the plan starts at the first replan, t = 0)
-    k = np.clip(np.rint((run.times_s - tables.times[0]) / sim.dt_s).astype(int), 0, None)
-    _, paths, _ = oracle._last
-    centre_below = np.zeros_like(flown)
-    for u, path in enumerate(paths):
-        cells = np.concatenate([path.cells[:1], path.sub_cells(tables.prims)])
-        ku = np.minimum(k, len(cells) - 1)
-        xy = tables.origin + oracle.config.lattice.cell_m * cells[ku]
-        xyz = np.column_stack([xy, np.full(len(xy), tables.altitude)])
-        centre_below[:, u] = world.clearance(xyz) < c
+    start = (run.times_s < cfg.t_opt_s)[:, None]
     shares = {
         "flown": flown.mean(),
-        "planned": planned.mean(),
-        "cell": (flown & planned & centre_below).mean(),
-        "between": (flown & planned & ~centre_below).mean(),
+        "start": (flown & start).mean(),
+        "planned": (flown & planned & ~start).mean(),
         "follow": (flown & ~planned).mean(),
     }
     return {
@@ -110,8 +102,14 @@ def main() -> None:
     ap.add_argument("--range", default="400", help="sensor range (m), 'none' = unlimited")
     ap.add_argument("--seed0", type=int, default=0, help="run i flies seed seed0 + i")
     ap.add_argument("--json", type=Path, default=None, help="also write the lines here")
+    ap.add_argument("--against", type=Path, default=None, help="lines of another version")
     args = ap.parse_args()
     max_range = None if args.range == "none" else float(args.range)
+    other = {}
+    if args.against is not None:
+        for line in args.against.read_text().splitlines():
+            row = json.loads(line)
+            other[(row["map"], row["seed"])] = row
     print(f"load {os.getloadavg()[0]:.1f}")
     lines = []
     for name in args.maps.split(","):
@@ -129,7 +127,23 @@ def main() -> None:
             f"{np.median([r['wall_s'] for r in rows]):.1f} s (median); below clearance, "
             "% of UAV samples: " + ", ".join(f"{key} {v:.2f}" for key, v in means.items())
         )
+        if other:
+            print(against(rows, [other[(name, r["seed"])] for r in rows]))
     print(f"load {os.getloadavg()[0]:.1f}")
+
+
+def against(rows: list[dict], base: list[dict]) -> str:
+    """The paired difference in fraction seen of ``rows`` − ``base`` (the same map and seeds)
+    with its 95 % CI, and ``base``'s means."""
+    d = paired_difference(np.array([r["seen"] for r in rows]), np.array([b["seen"] for b in base]))
+    means = {key: 100 * np.mean([b[key] for b in base]) for key in SHARES}
+    return (
+        f"  against: seen {np.mean([b['seen'] for b in base]):.3f}, wall "
+        f"{np.median([b['wall_s'] for b in base]):.1f} s (median); below clearance, % of UAV "
+        "samples: "
+        + ", ".join(f"{key} {v:.2f}" for key, v in means.items())
+        + f"; this − against: {d.mean:+.4f} [{d.low:+.4f}, {d.high:+.4f}] (paired, 95 % CI)"
+    )
 
 
 if __name__ == "__main__":

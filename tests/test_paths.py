@@ -262,6 +262,50 @@ def test_oracle_path_in_a_corridor_city_sees_the_target_all_the_time(with_tower)
     assert err.max() < 8.0
 
 
+def test_every_flown_sub_sample_the_programme_may_take_clears_a_wall():
+    """By hand: a 200 m wall (taller than the 120 m orbit) whose south face is at y = 40 m, so
+    a UAV at 120 m clears it by 40 - y (m) south of it. From every cell of a strip along the
+    wall and with every primitive the programme may take there (every sub-sample in a free
+    sub-cell of the reference's own table), every point flown every dt clears the wall by
+    the 30 m clearance. The cell-centre rule (the cells nearest the arc's sub-samples free
+    when their centres clear) does not: a turn of two heading bins at 30 m/s from heading
+    168.75 degrees (nearly west) along the row of centres at y = 10 m (clearing the wall by
+    exactly 30 m) bows 2.94 m north of it (the arc's sagitta over 60 m at radius 153 m),
+    so within 27.06 m of the wall."""
+    wall = _world(np.array([[-1500, 40, 1500, 240, 200.0]]))
+    track = TargetTrack.at_speed(ORIGIN + np.array([[-300.0, 0.0], [300.0, 0.0]]), 25.0)
+    cfg = PlanConfig(n_uavs=1, unknown="open", clearance_m=30.0, sensor=Sensor(max_range_m=150.0))
+    sim = SimConfig(duration_s=10.0, start_xy=tuple(ORIGIN + [-300.0, -40.0]))
+    oracle = OraclePath(wall, cfg, sim, track)
+    start = FlightState(np.array([[*(ORIGIN + [-300.0, -40.0]), 120.0]]), np.zeros(1),
+                        np.full(1, 25.0), np.zeros(1))  # fmt: skip
+    oracle.plan(start)
+    tables = oracle._tables
+    assert tables is not None and tables.altitude == 120.0
+    prims, d, free = tables.prims, tables.prims.divisions, tables.free
+    i0 = round((ORIGIN[0] - 100.0 - tables.origin[0]) / 10.0)  # cells of x = -100 .. +100 m
+    j0 = round((ORIGIN[1] - tables.origin[1]) / 10.0)  # the cell row whose centre is y = 0
+    cells = np.array([(i, j) for i in range(i0, i0 + 21) for j in range(j0 - 4, j0 + 2)])
+    centre_y = 10.0 * (cells[:, 1] - j0)
+    taken, closest, centre_rule_closest = 0, np.inf, np.inf
+    for h in range(prims.di.shape[0]):
+        for a in range(prims.count[h]):
+            subs = d * cells[:, None] + d // 2 + np.stack([prims.fi[h, a], prims.fj[h, a]], -1)
+            ok = free[subs[..., 0], subs[..., 1]].all(axis=1)
+            flown_y = centre_y[:, None] + prims.flown[h, a, :, 1]  # (cells, S)
+            clear = 40.0 - flown_y.max(axis=1)
+            taken += ok.sum()
+            closest = min(closest, clear[ok].min(initial=np.inf))
+            # the rows the cell-centre rule checked: the cells nearest the exact arc
+            rows = cells[:, 1, None] + np.rint(prims.arc[h, a, :, 1] / 10.0) - j0
+            by_centres = (40.0 - 10.0 * rows >= 30.0).all(axis=1)
+            centre_rule_closest = min(centre_rule_closest, clear[by_centres].min(initial=np.inf))
+    assert taken > 1000 and 30.0 <= closest < 35.0
+    radius = 30.0 * 2.0 / (2 * 2 * np.pi / 32)  # v step / (2 bins)
+    sagitta = radius * (1 - np.cos(2 * np.pi / 32))  # half the turn: one bin
+    assert centre_rule_closest == pytest.approx(30.0 - sagitta, abs=1e-6)
+
+
 def _corridor_mission(duration_s: float = 60.0):
     world = _corridor(False)
     track = TargetTrack.at_speed(ORIGIN + np.array([[-600.0, 0.0], [1200.0, 0.0]]), 25.0)

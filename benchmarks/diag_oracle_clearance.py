@@ -20,8 +20,13 @@ two versions of the code are paired on the same seeds; ``--against FILE`` (lines
 another version) prints per map the paired difference in fraction seen (this version −
 that one) with its 95 % CI, and that version's means.
 
+``--divisions D`` flies the lattice with ``D`` sub-cells per cell side in its free check
+(``LatticeConfig.free_divisions``; 1: each 10 m cell checked at its centre with half its
+diagonal, 7.07 m, as margin).
+
 Run: ``.venv/bin/python benchmarks/diag_oracle_clearance.py [--maps dense,nyc] [--runs 4]
-[--duration 120] [--range 400] [--seed0 0] [--json out.jsonl] [--against old.jsonl]``
+[--duration 120] [--range 400] [--seed0 0] [--json out.jsonl] [--against old.jsonl]
+[--divisions 3]``
 """
 
 from __future__ import annotations
@@ -41,9 +46,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_tracking import mission_setup  # noqa: E402
 
 from geotrack.closedloop import FixedWing, SimConfig, strategies  # noqa: E402
+from geotrack.closedloop.lattice import LatticeConfig  # noqa: E402
 from geotrack.closedloop.loop import simulate  # noqa: E402
 from geotrack.closedloop.setup import default_start, target_motion  # noqa: E402
-from geotrack.closedloop.strategies.oracle_path import OraclePath  # noqa: E402
+from geotrack.closedloop.strategies.oracle_path import OraclePath, OraclePathConfig  # noqa: E402
 from geotrack.experiments.stats import paired_difference  # noqa: E402
 from geotrack.io.roads import RoadNetwork  # noqa: E402
 
@@ -51,10 +57,12 @@ from geotrack.io.roads import RoadNetwork  # noqa: E402
 SHARES = ("flown", "start", "planned", "follow")
 
 
-def one_run(name: str, max_range: float | None, seed: int, duration: float) -> dict:
-    """The figures of one oracle-path mission (module docstring)."""
-    _, world, config = mission_setup(name, max_range)
-    cfg = config.replace(seed=seed)
+def one_run(
+    name: str, max_range: float | None, seed: int, duration: float, config: OraclePathConfig
+) -> dict:
+    """The figures of one oracle-path mission with ``config`` (module docstring)."""
+    _, world, base = mission_setup(name, max_range)
+    cfg = base.replace(seed=seed)
     sim = SimConfig(duration_s=duration, aircraft=FixedWing(cfg.airspeed_mps))
     roads = cfg.roads if isinstance(cfg.roads, RoadNetwork) else None
     track = target_motion(
@@ -63,7 +71,7 @@ def one_run(name: str, max_range: float | None, seed: int, duration: float) -> d
     made: list[OraclePath] = []
 
     def factory(w, c, s, t):  # noqa: ANN001, ANN202 - the registry's signature
-        made.append(OraclePath(w, c, s, t))
+        made.append(OraclePath(w, c, s, t, config))
         return made[-1]
 
     t0 = time.perf_counter()
@@ -103,7 +111,11 @@ def main() -> None:
     ap.add_argument("--seed0", type=int, default=0, help="run i flies seed seed0 + i")
     ap.add_argument("--json", type=Path, default=None, help="also write the lines here")
     ap.add_argument("--against", type=Path, default=None, help="lines of another version")
+    ap.add_argument("--divisions", type=int, default=None, help="free-check sub-cells per cell")
     args = ap.parse_args()
+    config = OraclePathConfig()
+    if args.divisions is not None:
+        config = OraclePathConfig(LatticeConfig(free_divisions=args.divisions))
     max_range = None if args.range == "none" else float(args.range)
     other = {}
     if args.against is not None:
@@ -115,7 +127,7 @@ def main() -> None:
     for name in args.maps.split(","):
         rows = []
         for i in range(args.runs):
-            row = one_run(name, max_range, args.seed0 + i, args.duration)
+            row = one_run(name, max_range, args.seed0 + i, args.duration, config)
             rows.append(row)
             lines.append(json.dumps(row))
             print(lines[-1], flush=True)

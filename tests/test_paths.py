@@ -120,7 +120,7 @@ def test_following_a_path_for_another_fleet_is_an_input_error():
 def test_primitives_are_the_vehicles_own_arcs_snapped_to_cells():
     ac = FixedWing(airspeed_mps=25.0, min_turn_radius_m=100.0)
     prims = primitives(ac, LatticeConfig(cell_m=10.0, n_headings=32, step_s=2.0), 4)
-    assert prims.divisions == 3
+    assert prims.divisions == 5
     dpsi = 2 * np.pi / 32
     frac = (np.arange(1, 5) / 4)[:, None]
     for h in range(32):
@@ -140,17 +140,18 @@ def test_primitives_are_the_vehicles_own_arcs_snapped_to_cells():
             assert np.allclose(np.hypot(*arc[-1]), speed * 2.0, atol=10.0)
             flown = arc + frac * (10.0 * end - arc[-1])
             np.testing.assert_allclose(prims.flown[h, a], flown, atol=1e-9)
-            # every flown sub-sample lies in its sub-cell (10 / 3 m) and in its cell (10 m),
-            # the sub-cell inside the cell (the cell's centre is the sub-cell 3 i + 1)
-            assert (np.abs(flown - 10.0 / 3.0 * subs) <= 5.0 / 3.0 + 1e-9).all()
+            # every flown sub-sample lies in its sub-cell (2 m) and in its cell (10 m), the
+            # sub-cell inside the cell (the cell's centre is the sub-cell 5 i + 2)
+            assert (np.abs(flown - 2.0 * subs) <= 1.0 + 1e-9).all()
             assert (np.abs(flown - 10.0 * cells) <= 5.0 + 1e-9).all()
-            assert ((3 * cells - 1 <= subs) & (subs <= 3 * cells + 1)).all()
+            assert ((5 * cells - 2 <= subs) & (subs <= 5 * cells + 2)).all()
             np.testing.assert_array_equal(cells[-1], end)
-    # heading 0, straight at 25 m/s: 12.5 m per 0.5 s, so cells 1, 3 (25 m, on the boundary of
-    # cells 2 and 3: its sub-cell 7.5 -> 8, 25 .. 28.3 m, is in cell 3), 4 (37.5 -> 3.75), 5
+    # heading 0, straight at 25 m/s: 12.5 m per 0.5 s, so sub-cells 6 (12.5 / 2 = 6.25), 12
+    # (12.5 rounds to even: 23 .. 25 m, in cell 2: 25 m is on the boundary of cells 2 and 3),
+    # 19 (18.75) and 25, in cells 1, 2, 4, 5
     h0 = [a for a in range(prims.count[0]) if prims.dh[0, a] == 0 and prims.di[0, a] == 5]
-    assert prims.oi[0, h0[0]].tolist() == [1, 3, 4, 5] and prims.oj[0, h0[0]].tolist() == [0] * 4
-    assert prims.fi[0, h0[0]].tolist() == [4, 8, 11, 15]
+    assert prims.oi[0, h0[0]].tolist() == [1, 2, 4, 5] and prims.oj[0, h0[0]].tolist() == [0] * 4
+    assert prims.fi[0, h0[0]].tolist() == [6, 12, 19, 25]
 
 
 def _brute_force(reward, weight, wi, wj, free, prims, start, n_steps):
@@ -200,8 +201,9 @@ def test_the_programme_equals_brute_force_on_a_tiny_lattice(seed):
     weight = rng.uniform(0.2, 1.0, k_n).astype(np.float32)
     wi = 30 + np.cumsum(rng.integers(-1, 2, k_n))
     wj = 30 + np.cumsum(rng.integers(-1, 2, k_n))
-    # 3 x 3 sub-cells of the free check per cell; mostly blocked with seed 2: penalties
-    free = rng.random((3 * 90, 3 * 90)) < (0.95 if seed < 2 else 0.6)
+    # d x d sub-cells of the free check per cell; mostly blocked with seed 2: penalties
+    d = prims.divisions
+    free = rng.random((d * 90, d * 90)) < (0.95 if seed < 2 else 0.6)
     start = (int(wi[0]) + 15, int(wj[0]) + 15, int(rng.integers(8)))
     got = best_path(reward, weight, wi, wj, free, prims, start)
     want = _brute_force(reward, weight, wi, wj, free, prims, start, n_steps)

@@ -70,15 +70,15 @@ class LatticeConfig:
         Airspeeds of the primitives, evenly spaced from the slowest to the fastest
         allowed (one: the nominal airspeed).
     free_divisions : int
-        Sub-cells per cell side of the free check (odd; module docstring): 3, sub-cells
-        of ``cell_m / 3``.
+        Sub-cells per cell side of the free check (odd; module docstring): 5, sub-cells
+        of ``cell_m / 5``.
     """
 
     cell_m: float = 10.0
     n_headings: int = 32
     step_s: float = 2.0
     n_airspeeds: int = 3
-    free_divisions: int = 3
+    free_divisions: int = 5
 
     def __post_init__(self) -> None:
         check_number("cell_m", self.cell_m, low=0.5, high=1000.0, where="lattice: ")

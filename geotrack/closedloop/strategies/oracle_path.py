@@ -20,10 +20,10 @@ track flown, with the one seen rule.
   range, :data:`UNLIMITED_WINDOW_M` without one) in batched Embree calls. The
   UAV's states at each step are the cells of that step's window: the paths
   stay within ``window_m`` of the target along each axis.
-- The free check is on sub-cells of ``cell_m / free_divisions`` (default 3: 3.33 m
+- The free check is on sub-cells of ``cell_m / free_divisions`` (default 5: 2 m
   sub-cells of the 10 m cells): a sub-cell is free when its centre clears the
   obstacles by the planner's ``clearance_m`` plus half the sub-cell's diagonal
-  (2.36 m by default; clearance is 1-Lipschitz, so every point of a free sub-cell
+  (1.41 m by default; clearance is 1-Lipschitz, so every point of a free sub-cell
   clears them by ``clearance_m``), over known ground and outside the no-fly zones
   (:meth:`~geotrack.closedloop.airspace.Airspace.free` with that margin). Every
   point the path passes every ``dt`` (the flown sub-samples of the primitives, below)
@@ -33,9 +33,11 @@ track flown, with the one seen rule.
   grid asks the same of its samples: every point of a free cell clears). Checking
   only the cell centres instead let the flown arcs, up to half a cell's diagonal
   (7.07 m) and the correction onto the next node away from the centres checked, pass
-  closer than the clearance (``benchmarks/diag_oracle_clearance.py``); a margin of
-  half the 10 m cell's diagonal at the centres would have closed streets narrower
-  than ``2 (clearance_m + 7.07 m)`` to the whole cell, the sub-cells only by 2.36 m.
+  closer than the clearance (``benchmarks/diag_oracle_clearance.py``). The margin is
+  the price of checking points of a grid: half the 10 m cell's diagonal at the cell
+  centres (``free_divisions=1``) closes the dense city's 18 m streets and cuts its
+  figure by a third; finer sub-cells give the air back (docs/strategies.md, "The free
+  check": 3.33 m sub-cells see less than 2 m ones, 1.43 m ones about as much).
 - Several UAVs, sequentially: UAV 0's path maximises its expected time seen;
   UAV ``i`` then maximises the expected time seen that the earlier ones miss,
   ``sum_k P_i[k, c] (prod_{j < i} (1 - p_j[k]) + e)`` (``e``:

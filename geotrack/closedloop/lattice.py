@@ -254,10 +254,20 @@ def primitives(aircraft: FixedWing, config: LatticeConfig, substeps: int) -> Pri
     return Primitives(di, dj, dh, oi, oj, fi, fj, arcs, flowns, count, d)
 
 
-def lattice_bytes(n_steps: int, window: int, n_headings: int, substeps: int) -> int:
-    """Peak memory (bytes) of one :func:`best_path`: back pointers, two value layers, rewards."""
+def lattice_bytes(
+    n_steps: int, window: int, n_headings: int, substeps: int, divisions: int = 1, reach: int = 0
+) -> int:
+    """Peak memory (bytes) of one :func:`best_path`: back pointers, two value layers, rewards,
+    and one step's table of sub-cells (``divisions`` per cell side, the window grown by the
+    primitives' ``reach`` in cells)."""
     states = window * window * n_headings
-    return (n_steps + 1) * states * 2 + 2 * states * 4 + (n_steps * substeps + 1) * window**2 * 4
+    step_table = substeps * (divisions * (window + 2 * reach)) ** 2 * 4
+    return (
+        (n_steps + 1) * states * 2
+        + 2 * states * 4
+        + (n_steps * substeps + 1) * window**2 * 4
+        + step_table
+    )
 
 
 @dataclass(frozen=True)

@@ -7,8 +7,7 @@ finer one (``--cell``, ``--headings``; 7 m and 48 by default), each through
 the closed loop (path following, the one seen rule). The script prints both
 mean fractions of time seen with 95 % CIs, their paired difference (finer -
 default) with its CI, the programme's wall time per mission and its memory
-(the back pointers and one step's table of sub-cells,
-:func:`geotrack.closedloop.lattice.lattice_bytes`).
+(the back pointers, :func:`geotrack.closedloop.lattice.lattice_bytes`).
 
 The finer lattice is flown by giving the strategy registry an ``oracle-path``
 factory with that lattice for the second pass (this process only).
@@ -34,7 +33,7 @@ from bench_tracking import mission_setup  # noqa: E402
 
 from geotrack.closedloop import FixedWing, SimConfig, simulate  # noqa: E402
 from geotrack.closedloop import strategies as registry  # noqa: E402
-from geotrack.closedloop.lattice import LatticeConfig, lattice_bytes, primitives  # noqa: E402
+from geotrack.closedloop.lattice import LatticeConfig, lattice_bytes  # noqa: E402
 from geotrack.closedloop.setup import default_start, target_motion  # noqa: E402
 from geotrack.closedloop.strategies.oracle_path import OraclePath, OraclePathConfig  # noqa: E402
 from geotrack.experiments.stats import mean_interval, paired_difference  # noqa: E402
@@ -80,9 +79,7 @@ def main() -> None:
             m = mean_interval(np.asarray(v))
             w = 2 * math.ceil(400.0 / lat.cell_m) + 1
             steps = math.ceil(args.duration / lat.step_s)
-            sub = round(lat.step_s / 0.5)
-            reach = primitives(FixedWing(), lat, sub).reach
-            mem = lattice_bytes(steps, w, lat.n_headings, sub, lat.free_divisions, reach)
+            mem = lattice_bytes(steps, w, lat.n_headings, round(lat.step_s / 0.5))
             print(
                 f"{name} {label} ({lat.cell_m:g} m, {lat.n_headings} headings): "
                 f"{m.mean:.3f} [{m.low:.3f}, {m.high:.3f}], "

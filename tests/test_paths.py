@@ -201,9 +201,13 @@ def test_the_programme_equals_brute_force_on_a_tiny_lattice(seed):
     weight = rng.uniform(0.2, 1.0, k_n).astype(np.float32)
     wi = 30 + np.cumsum(rng.integers(-1, 2, k_n))
     wj = 30 + np.cumsum(rng.integers(-1, 2, k_n))
-    # d x d sub-cells of the free check per cell; mostly blocked with seed 2: penalties
+    # d x d sub-cells of the free check per cell, mostly blocked with seed 2 (penalties);
+    # cells with every sub-cell free, none, and some (each looked up)
     d = prims.divisions
     free = rng.random((d * 90, d * 90)) < (0.95 if seed < 2 else 0.6)
+    whole = rng.choice(3, size=(90, 90), p=[0.2, 0.4, 0.4] if seed < 2 else [0.4, 0.2, 0.4])
+    whole = np.repeat(np.repeat(whole, d, axis=0), d, axis=1)
+    free = np.where(whole == 0, False, np.where(whole == 1, True, free))
     start = (int(wi[0]) + 15, int(wj[0]) + 15, int(rng.integers(8)))
     got = best_path(reward, weight, wi, wj, free, prims, start)
     want = _brute_force(reward, weight, wi, wj, free, prims, start, n_steps)

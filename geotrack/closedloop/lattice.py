@@ -36,8 +36,9 @@ path can collect, so the programme flies through no such point when it can help
 it (a start too close to an obstacle leaves it by the fewest such sub-samples).
 It is exact over the lattice (forward Bellman recursion, every state's best
 predecessor kept), in one compiled pass (numba): ``O(N W^2 n_headings
-n_primitives S)`` time (one table look-up per sub-sample: the step's rewards
-and free sub-cells are one table at the sub-cells' resolution),
+n_primitives S)`` time (one look-up of the step's reward table per sub-sample,
+and of its sub-cell only in the cells of which some sub-cells are free and some
+not: next to the obstacles),
 ``O(N W^2 n_headings)`` memory for the back pointers (:func:`lattice_bytes`).
 """
 
@@ -254,20 +255,10 @@ def primitives(aircraft: FixedWing, config: LatticeConfig, substeps: int) -> Pri
     return Primitives(di, dj, dh, oi, oj, fi, fj, arcs, flowns, count, d)
 
 
-def lattice_bytes(
-    n_steps: int, window: int, n_headings: int, substeps: int, divisions: int = 1, reach: int = 0
-) -> int:
-    """Peak memory (bytes) of one :func:`best_path`: back pointers, two value layers, rewards,
-    and one step's table of sub-cells (``divisions`` per cell side, the window grown by the
-    primitives' ``reach`` in cells)."""
+def lattice_bytes(n_steps: int, window: int, n_headings: int, substeps: int) -> int:
+    """Peak memory (bytes) of one :func:`best_path`: back pointers, two value layers, rewards."""
     states = window * window * n_headings
-    step_table = substeps * (divisions * (window + 2 * reach)) ** 2 * 4
-    return (
-        (n_steps + 1) * states * 2
-        + 2 * states * 4
-        + (n_steps * substeps + 1) * window**2 * 4
-        + step_table
-    )
+    return (n_steps + 1) * states * 2 + 2 * states * 4 + (n_steps * substeps + 1) * window**2 * 4
 
 
 @dataclass(frozen=True)
@@ -354,10 +345,13 @@ def best_path(
     a_n = prims.di.shape[1]
     codes = np.int16 if prims.di.shape[0] * a_n <= np.iinfo(np.int16).max else np.int32
     back = np.full((n_steps + 1, prims.di.shape[0], w, w), -1, codes)
+    d = prims.divisions
+    # per cell: 0 no sub-cell free, 1 every one, 2 some (their sub-cells are looked up)
+    free_in = free.reshape(free.shape[0] // d, d, free.shape[1] // d, d).sum(axis=(1, 3))
+    cell_state = np.where(free_in == d * d, 1, np.where(free_in == 0, 0, 2)).astype(np.int8)
     last = _forward(
-        reward, weight, window_i0, window_j0, free, prims.di, prims.dj, prims.dh, prims.oi,
-        prims.oj, prims.fi, prims.fj, prims.count, prims.divisions, n_steps, li, lj, int(h0),
-        back,
+        reward, weight, window_i0, window_j0, free, cell_state, prims.di, prims.dj, prims.dh,
+        prims.oi, prims.oj, prims.fi, prims.fj, prims.count, d, n_steps, li, lj, int(h0), back,
     )  # fmt: skip
     if not np.isfinite(last).any():
         raise InputError("oracle-path: no path over the lattice stays in its windows")
@@ -379,31 +373,31 @@ def best_path(
 
 
 @njit(cache=True, nogil=True)
-def _step_rewards(reward, weight, wi, wj, free, k0, s, pad, d, out):
-    """Rewards ``q[k] P[k]`` of step ``k0 / s``'s sub-samples per sub-cell of its window grown
-    by ``pad`` cells.
+def _step_rewards(reward, weight, wi, wj, cell_state, k0, s, pad, out, mixed):
+    """Rewards ``q[k] P[k]`` of step ``k0 / s``'s sub-samples on its window grown by ``pad``.
 
     ``out[f, ei, ej]`` is the weighted reward of sub-sample ``f`` (time ``k0 + f + 1``) in
-    sub-cell ``(d (wi[k0] - pad) + ei, d (wj[k0] - pad) + ej)`` of ``free``: ``-(K + 1)``
-    (more than any path can collect) where that sub-cell is not free, ``-inf`` off the
-    grid, otherwise the reward of the cell holding it (0 outside the time's window).
+    grid cell ``(wi[k0] - pad + ei, wj[k0] - pad + ej)``: ``-(K + 1)`` (more than any path
+    can collect) where no sub-cell of that cell is free, ``-inf`` off the grid, 0 outside
+    the time's window; ``mixed[ei, ej]``: only some of the cell's sub-cells are free (the
+    sub-sample's own is looked up).
     """
     w = reward.shape[1]
     penalty = -np.float32(reward.shape[0] + 1)
-    fi, fj = free.shape
+    ci_n, cj_n = cell_state.shape
     e = out.shape[1]
-    for f in range(s):
-        k = k0 + f + 1
-        for ei in range(e):
-            ci = wi[k0] - pad + ei // d
-            gi = d * (wi[k0] - pad) + ei
-            for ej in range(e):
-                cj = wj[k0] - pad + ej // d
-                gj = d * (wj[k0] - pad) + ej
-                if gi < 0 or gi >= fi or gj < 0 or gj >= fj:
+    for ei in range(e):
+        ci = wi[k0] - pad + ei
+        for ej in range(e):
+            cj = wj[k0] - pad + ej
+            on = 0 <= ci < ci_n and 0 <= cj < cj_n
+            mixed[ei, ej] = on and cell_state[ci, cj] == 2
+            for f in range(s):
+                k = k0 + f + 1
+                if not on:
                     out[f, ei, ej] = -np.inf
                     continue
-                if not free[gi, gj]:
+                if cell_state[ci, cj] == 0:
                     out[f, ei, ej] = penalty
                     continue
                 pi, pj = ci - wi[k], cj - wj[k]
@@ -415,32 +409,35 @@ def _step_rewards(reward, weight, wi, wj, free, k0, s, pad, d, out):
 
 @njit(cache=True, nogil=True)
 def _forward(
-    reward, weight, wi, wj, free, di, dj, dh, oi, oj, fi, fj, count, d, n_steps, li0, lj0, h0,
-    back,
+    reward, weight, wi, wj, free, cell_state, di, dj, dh, oi, oj, fi, fj, count, d, n_steps, li0,
+    lj0, h0, back,
 ):  # fmt: skip
     """Forward Bellman recursion over the lattice; fills the back pointers ``ph * A + a``.
 
     Values and back pointers are laid out (heading, row, column), and the loops run over
     the cells of one primitive innermost, so that every array is read along its rows; a
-    sub-sample's reward is read from the step's table of sub-cells (``_step_rewards``).
+    sub-sample's sub-cell is looked up in ``free`` only in a cell of which some sub-cells
+    are free and some not (``cell_state`` 2).
     """
     w = reward.shape[1]
     h_n, a_n = di.shape
     s = oi.shape[2]
+    penalty = -np.float32(reward.shape[0] + 1)
     pad = 0
     for h in range(h_n):
         for a in range(count[h]):
             for f in range(s):
                 pad = max(pad, abs(oi[h, a, f]), abs(oj[h, a, f]))
-    # the sub-cell of each sub-sample in the step's table, from the start cell's row d li
-    ri, rj = fi + d * pad + d // 2, fj + d * pad + d // 2
-    sub = np.empty((s, d * (w + 2 * pad), d * (w + 2 * pad)), np.float32)
+    sub = np.empty((s, w + 2 * pad, w + 2 * pad), np.float32)
+    mixed = np.empty((w + 2 * pad, w + 2 * pad), np.bool_)
     cur = np.full((h_n, w, w), -np.inf, np.float32)
     nxt = np.full((h_n, w, w), -np.inf, np.float32)
     cur[h0, li0, lj0] = 0.0
     for n in range(n_steps):
         k0 = n * s
-        _step_rewards(reward, weight, wi, wj, free, k0, s, pad, d, sub)
+        _step_rewards(reward, weight, wi, wj, cell_state, k0, s, pad, sub, mixed)
+        # the sub-cell of the centre of this window's first cell
+        gi0, gj0 = d * wi[k0] + d // 2, d * wj[k0] + d // 2
         nxt[:] = -np.inf
         si, sj = wi[k0] - wi[k0 + s], wj[k0] - wj[k0 + s]  # this window in the next one's frame
         for h in range(h_n):
@@ -457,7 +454,14 @@ def _forward(
                             continue
                         r = np.float32(0.0)
                         for f in range(s):
-                            r += sub[f, d * li + ri[h, a, f], d * lj + rj[h, a, f]]
+                            ei, ej = li + pad + oi[h, a, f], lj + pad + oj[h, a, f]
+                            v = sub[f, ei, ej]
+                            if mixed[ei, ej]:
+                                gi = gi0 + d * li + fi[h, a, f]
+                                gj = gj0 + d * lj + fj[h, a, f]
+                                if not free[gi, gj]:
+                                    v = penalty
+                            r += v
                         c = v0 + r
                         if c > nxt[th, li + ti0, lj + tj0]:
                             nxt[th, li + ti0, lj + tj0] = c

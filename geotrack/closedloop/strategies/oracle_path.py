@@ -312,7 +312,7 @@ class OraclePath:
         half = math.ceil(self.window_m() / cell)
         w = 2 * half + 1
         planned = n_steps if receding is None else min(n_steps, math.ceil(receding / lat.step_s))
-        self._check_memory(planned, w, s, n_uavs, n_steps, prims.reach)
+        self._check_memory(planned, w, s, n_uavs, n_steps)
         pc = self.plan_config
         tgt_xy = self.truth.position(times)
         tgt = np.column_stack(
@@ -359,9 +359,7 @@ class OraclePath:
             out[ks] = np.where(near, cost[:, None, None], out[ks])
         return out
 
-    def _check_memory(
-        self, n_steps: int, w: int, s: int, n_uavs: int, table_steps: int, reach: int
-    ) -> None:
+    def _check_memory(self, n_steps: int, w: int, s: int, n_uavs: int, table_steps: int) -> None:
         """Refuse a lattice whose programme over ``n_steps`` steps exceeds the memory budget,
         before any work; with several UAVs, one more reward table (float32, the sub-samples'
         windows): the copy :meth:`_kept_apart` makes for the UAVs after the first; with
@@ -369,9 +367,7 @@ class OraclePath:
         lat = self.config.lattice
         copy = (n_uavs > 1) * (n_steps * s + 1) * w * w * 4
         beyond = (table_steps - n_steps) * s * w * w * 4
-        need = (
-            lattice_bytes(n_steps, w, lat.n_headings, s, lat.free_divisions, reach) + copy + beyond
-        )
+        need = lattice_bytes(n_steps, w, lat.n_headings, s) + copy + beyond
         per_step = (
             lattice_bytes(1, w, lat.n_headings, s)
             - lattice_bytes(0, w, lat.n_headings, s)

@@ -36,9 +36,9 @@ path can collect, so the programme flies through no such point when it can help
 it (a start too close to an obstacle leaves it by the fewest such sub-samples).
 It is exact over the lattice (forward Bellman recursion, every state's best
 predecessor kept), in one compiled pass (numba): ``O(N W^2 n_headings
-n_primitives S)`` time (one look-up of the step's reward table per sub-sample,
-and of its sub-cell only in the cells of which some sub-cells are free and some
-not: next to the obstacles),
+n_primitives S)`` time (one look-up per sub-sample: each step's rewards and free
+sub-cells are one table per place of a sub-cell in its cell, ``d^2 S (W + 2
+reach)^2`` float32, read along its rows),
 ``O(N W^2 n_headings)`` memory for the back pointers (:func:`lattice_bytes`).
 """
 
@@ -345,13 +345,10 @@ def best_path(
     a_n = prims.di.shape[1]
     codes = np.int16 if prims.di.shape[0] * a_n <= np.iinfo(np.int16).max else np.int32
     back = np.full((n_steps + 1, prims.di.shape[0], w, w), -1, codes)
-    d = prims.divisions
-    # per cell: 0 no sub-cell free, 1 every one, 2 some (their sub-cells are looked up)
-    free_in = free.reshape(free.shape[0] // d, d, free.shape[1] // d, d).sum(axis=(1, 3))
-    cell_state = np.where(free_in == d * d, 1, np.where(free_in == 0, 0, 2)).astype(np.int8)
     last = _forward(
-        reward, weight, window_i0, window_j0, free, cell_state, prims.di, prims.dj, prims.dh,
-        prims.oi, prims.oj, prims.fi, prims.fj, prims.count, d, n_steps, li, lj, int(h0), back,
+        reward, weight, window_i0, window_j0, free, prims.di, prims.dj, prims.dh, prims.oi,
+        prims.oj, prims.fi, prims.fj, prims.count, prims.divisions, n_steps, li, lj, int(h0),
+        back,
     )  # fmt: skip
     if not np.isfinite(last).any():
         raise InputError("oracle-path: no path over the lattice stays in its windows")
@@ -373,71 +370,73 @@ def best_path(
 
 
 @njit(cache=True, nogil=True)
-def _step_rewards(reward, weight, wi, wj, cell_state, k0, s, pad, out, mixed):
-    """Rewards ``q[k] P[k]`` of step ``k0 / s``'s sub-samples on its window grown by ``pad``.
+def _step_rewards(reward, weight, wi, wj, free, k0, s, pad, out):
+    """Rewards ``q[k] P[k]`` of step ``k0 / s``'s sub-samples on its window grown by ``pad``,
+    per place of the sub-sample's sub-cell in its cell.
 
-    ``out[f, ei, ej]`` is the weighted reward of sub-sample ``f`` (time ``k0 + f + 1``) in
-    grid cell ``(wi[k0] - pad + ei, wj[k0] - pad + ej)``: ``-(K + 1)`` (more than any path
-    can collect) where no sub-cell of that cell is free, ``-inf`` off the grid, 0 outside
-    the time's window; ``mixed[ei, ej]``: only some of the cell's sub-cells are free (the
-    sub-sample's own is looked up).
+    ``out[pi, pj, f, ei, ej]`` is the weighted reward of sub-sample ``f`` (time ``k0 + f +
+    1``) in sub-cell ``(pi, pj)`` (of ``d x d``) of grid cell ``(wi[k0] - pad + ei, wj[k0] -
+    pad + ej)``: ``-(K + 1)`` (more than any path can collect) where that sub-cell is not
+    free, ``-inf`` off the grid, 0 outside the time's window, otherwise the cell's reward.
     """
     w = reward.shape[1]
     penalty = -np.float32(reward.shape[0] + 1)
-    ci_n, cj_n = cell_state.shape
-    e = out.shape[1]
-    for ei in range(e):
-        ci = wi[k0] - pad + ei
-        for ej in range(e):
-            cj = wj[k0] - pad + ej
-            on = 0 <= ci < ci_n and 0 <= cj < cj_n
-            mixed[ei, ej] = on and cell_state[ci, cj] == 2
-            for f in range(s):
-                k = k0 + f + 1
-                if not on:
-                    out[f, ei, ej] = -np.inf
-                    continue
-                if cell_state[ci, cj] == 0:
-                    out[f, ei, ej] = penalty
-                    continue
+    d = out.shape[0]
+    fi, fj = free.shape
+    e = out.shape[3]
+    for f in range(s):
+        k = k0 + f + 1
+        for ei in range(e):
+            ci = wi[k0] - pad + ei
+            for ej in range(e):
+                cj = wj[k0] - pad + ej
                 pi, pj = ci - wi[k], cj - wj[k]
-                if 0 <= pi < w and 0 <= pj < w:
-                    out[f, ei, ej] = weight[k] * reward[k, pi, pj]
-                else:
-                    out[f, ei, ej] = 0.0
+                inside = 0 <= pi < w and 0 <= pj < w
+                value = weight[k] * reward[k, pi, pj] if inside else np.float32(0.0)
+                for qi in range(d):
+                    gi = d * ci + qi
+                    for qj in range(d):
+                        gj = d * cj + qj
+                        if gi < 0 or gi >= fi or gj < 0 or gj >= fj:
+                            out[qi, qj, f, ei, ej] = -np.inf
+                        elif not free[gi, gj]:
+                            out[qi, qj, f, ei, ej] = penalty
+                        else:
+                            out[qi, qj, f, ei, ej] = value
 
 
 @njit(cache=True, nogil=True)
 def _forward(
-    reward, weight, wi, wj, free, cell_state, di, dj, dh, oi, oj, fi, fj, count, d, n_steps, li0,
-    lj0, h0, back,
+    reward, weight, wi, wj, free, di, dj, dh, oi, oj, fi, fj, count, d, n_steps, li0, lj0, h0,
+    back,
 ):  # fmt: skip
     """Forward Bellman recursion over the lattice; fills the back pointers ``ph * A + a``.
 
     Values and back pointers are laid out (heading, row, column), and the loops run over
     the cells of one primitive innermost, so that every array is read along its rows; a
-    sub-sample's sub-cell is looked up in ``free`` only in a cell of which some sub-cells
-    are free and some not (``cell_state`` 2).
+    sub-sample's reward is read from the step's table of its sub-cell's place in its cell
+    (``_step_rewards``), fixed per primitive and sub-sample.
     """
     w = reward.shape[1]
     h_n, a_n = di.shape
     s = oi.shape[2]
-    penalty = -np.float32(reward.shape[0] + 1)
     pad = 0
     for h in range(h_n):
         for a in range(count[h]):
             for f in range(s):
                 pad = max(pad, abs(oi[h, a, f]), abs(oj[h, a, f]))
-    sub = np.empty((s, w + 2 * pad, w + 2 * pad), np.float32)
-    mixed = np.empty((w + 2 * pad, w + 2 * pad), np.bool_)
+    # the place (of d x d) of each sub-sample's sub-cell in its cell
+    qi, qj = fi + d // 2 - d * oi, fj + d // 2 - d * oj
+    e = w + 2 * pad
+    sub = np.empty((d, d, s, e, e), np.float32)
+    flat = sub.reshape(-1)
+    base = np.empty(s, np.int64)  # each sub-sample's place in ``flat`` from cell (0, 0)
     cur = np.full((h_n, w, w), -np.inf, np.float32)
     nxt = np.full((h_n, w, w), -np.inf, np.float32)
     cur[h0, li0, lj0] = 0.0
     for n in range(n_steps):
         k0 = n * s
-        _step_rewards(reward, weight, wi, wj, cell_state, k0, s, pad, sub, mixed)
-        # the sub-cell of the centre of this window's first cell
-        gi0, gj0 = d * wi[k0] + d // 2, d * wj[k0] + d // 2
+        _step_rewards(reward, weight, wi, wj, free, k0, s, pad, sub)
         nxt[:] = -np.inf
         si, sj = wi[k0] - wi[k0 + s], wj[k0] - wj[k0 + s]  # this window in the next one's frame
         for h in range(h_n):
@@ -447,21 +446,18 @@ def _forward(
                 lo_i, hi_i = max(0, -ti0), min(w, w - ti0)
                 lo_j, hi_j = max(0, -tj0), min(w, w - tj0)
                 code = h * a_n + a
+                for f in range(s):
+                    plane = (qi[h, a, f] * d + qj[h, a, f]) * s + f
+                    base[f] = (plane * e + pad + oi[h, a, f]) * e + pad + oj[h, a, f]
                 for li in range(lo_i, hi_i):
+                    row = li * e
                     for lj in range(lo_j, hi_j):
                         v0 = cur[h, li, lj]
                         if v0 == -np.inf:
                             continue
                         r = np.float32(0.0)
                         for f in range(s):
-                            ei, ej = li + pad + oi[h, a, f], lj + pad + oj[h, a, f]
-                            v = sub[f, ei, ej]
-                            if mixed[ei, ej]:
-                                gi = gi0 + d * li + fi[h, a, f]
-                                gj = gj0 + d * lj + fj[h, a, f]
-                                if not free[gi, gj]:
-                                    v = penalty
-                            r += v
+                            r += flat[base[f] + row + lj]
                         c = v0 + r
                         if c > nxt[th, li + ti0, lj + tj0]:
                             nxt[th, li + ti0, lj + tj0] = c

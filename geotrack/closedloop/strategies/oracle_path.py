@@ -394,24 +394,42 @@ class OraclePath:
         cell: float,
     ) -> np.ndarray:
         """Free sub-cells (d I, d J) of the grid (module docstring): those of the union of
-        the windows checked with half a sub-cell's diagonal as margin, the rest not free."""
+        the windows checked with half a sub-cell's diagonal as margin, the rest not free.
+
+        A sub-cell's centre is within ``rho = (cell - sub) / sqrt 2`` of its cell's centre,
+        and clearance is 1-Lipschitz: where a cell's centre clears by the margin plus
+        ``rho`` every sub-cell does, where it misses the margin minus ``rho`` none does, so
+        only the sub-cells of the cells in between are checked one by one (known ground
+        and the no-fly zones are checked at every sub-cell's centre)."""
         d = self.config.lattice.free_divisions
         used = np.zeros(shape, bool)
         for i, j in set(zip(wi.tolist(), wj.tolist(), strict=True)):
             used[i : i + w, j : j + w] = True
-        used = np.repeat(np.repeat(used, d, axis=0), d, axis=1)
-        gi, gj = np.nonzero(used)
+        ci, cj = np.nonzero(used)
         sub = cell / d
-        # sub-cell d i + d // 2 is the centre of cell i
-        pts = np.column_stack(
-            [
-                origin[0] + sub * (gi - d // 2),
-                origin[1] + sub * (gj - d // 2),
-                np.full(len(gi), altitude),
-            ]
+        margin, rho = sub / math.sqrt(2.0), (cell - sub) / math.sqrt(2.0)
+        airspace = Airspace(self.world, self.plan_config)
+        centres = np.column_stack(
+            [origin[0] + cell * ci, origin[1] + cell * cj, np.full(len(ci), altitude)]
         )
-        free = np.zeros(used.shape, bool)
-        free[gi, gj] = Airspace(self.world, self.plan_config).free(pts, sub / math.sqrt(2.0))
+        ground = airspace.free(centres, -math.inf)  # known ground, no no-fly zone: clearance
+        clear = ground & airspace.free(centres, margin + rho)  # every sub-cell clears
+        none = ground & ~airspace.free(centres, margin - rho)  # no sub-cell clears
+        # every sub-cell of the used cells: (cells, d * d), sub-cell d i + d // 2 the centre
+        q = np.arange(d) - d // 2
+        gi = (
+            (d * ci[:, None, None] + d // 2 + q[None, :, None]).repeat(d, axis=2).reshape(-1, d * d)
+        )
+        gj = (
+            (d * cj[:, None, None] + d // 2 + q[None, None, :]).repeat(d, axis=1).reshape(-1, d * d)
+        )
+        pts = np.stack([origin[0] + sub * (gi - d // 2), origin[1] + sub * (gj - d // 2)], axis=-1)
+        pts = np.concatenate([pts, np.full((*pts.shape[:2], 1), altitude)], axis=-1)
+        ok = airspace.free(pts, -math.inf) & ~none[:, None]
+        each = ~(clear | none)
+        ok[each] &= airspace.free(pts[each], margin)
+        free = np.zeros((d * shape[0], d * shape[1]), bool)
+        free[gi, gj] = ok
         return free
 
     def _reward(

@@ -270,7 +270,8 @@ def test_oracle_path_in_a_corridor_city_sees_the_target_all_the_time(with_tower)
 
 def test_every_flown_sub_sample_the_programme_may_take_clears_a_wall():
     """By hand: a 200 m wall (taller than the 120 m orbit) whose south face is at y = 40 m, so
-    a UAV at 120 m clears it by 40 - y (m) south of it. From every cell of a strip along the
+    a UAV at 120 m clears it by 40 - y (m) south of it: the free 2 m sub-cells are those
+    whose centre clears it by 30 m plus half their diagonal. From every cell of a strip along the
     wall and with every primitive the programme may take there (every sub-sample in a free
     sub-cell of the reference's own table), every point flown every dt clears the wall by
     the 30 m clearance. The cell-centre rule (the cells nearest the arc's sub-samples free
@@ -289,10 +290,17 @@ def test_every_flown_sub_sample_the_programme_may_take_clears_a_wall():
     tables = oracle._tables
     assert tables is not None and tables.altitude == 120.0
     prims, d, free = tables.prims, tables.prims.divisions, tables.free
+    assert d == 5
     i0 = round((ORIGIN[0] - 100.0 - tables.origin[0]) / 10.0)  # cells of x = -100 .. +100 m
     j0 = round((ORIGIN[1] - tables.origin[1]) / 10.0)  # the cell row whose centre is y = 0
     cells = np.array([(i, j) for i in range(i0, i0 + 21) for j in range(j0 - 4, j0 + 2)])
     centre_y = 10.0 * (cells[:, 1] - j0)
+    # the free sub-cells (2 m) are those whose centre clears the wall by 30 m + sqrt 2 m
+    q = np.arange(d) - d // 2
+    sub_y = (centre_y[:, None] + 2.0 * q[None, :]).ravel()
+    gj = (d * cells[:, 1, None] + d // 2 + q[None, :]).ravel()
+    gi = np.repeat(d * cells[:, 0] + d // 2, d)
+    np.testing.assert_array_equal(free[gi, gj], 40.0 - sub_y >= 30.0 + np.sqrt(2.0))
     taken, closest, centre_rule_closest = 0, np.inf, np.inf
     for h in range(prims.di.shape[0]):
         for a in range(prims.count[h]):

@@ -44,6 +44,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_tracking import mission_setup  # noqa: E402
+from diag_pursuit import mission_arguments  # noqa: E402
 
 from geotrack.closedloop import FixedWing, SimConfig, strategies  # noqa: E402
 from geotrack.closedloop.lattice import LatticeConfig  # noqa: E402
@@ -104,11 +105,7 @@ def one_run(
 def main() -> None:
     """Fly the runs, print one JSON line each and the means per map."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--maps", default="dense,nyc")
-    ap.add_argument("--runs", type=int, default=4)
-    ap.add_argument("--duration", type=float, default=120.0)
-    ap.add_argument("--range", default="400", help="sensor range (m), 'none' = unlimited")
-    ap.add_argument("--seed0", type=int, default=0, help="run i flies seed seed0 + i")
+    mission_arguments(ap)
     ap.add_argument("--json", type=Path, default=None, help="also write the lines here")
     ap.add_argument("--against", type=Path, default=None, help="lines of another version")
     ap.add_argument("--divisions", type=int, default=None, help="free-check sub-cells per cell")

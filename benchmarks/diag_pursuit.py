@@ -163,15 +163,20 @@ def variant_config(overrides: dict) -> PursuitConfig:
     return replace(PursuitConfig(), **fields)
 
 
-def main() -> None:
-    """Fly the runs and print the table."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def mission_arguments(ap: argparse.ArgumentParser) -> None:
+    """The missions' options: ``--maps``, ``--runs``, ``--duration``, ``--range``, ``--seed0``."""
     ap.add_argument("--maps", default="dense,nyc")
     ap.add_argument("--runs", type=int, default=4)
     ap.add_argument("--duration", type=float, default=120.0)
     ap.add_argument("--range", default="400", help="sensor range (m), 'none' = unlimited")
-    ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed0", type=int, default=0, help="run i flies seed seed0 + i")
+
+
+def main() -> None:
+    """Fly the runs and print the table."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    mission_arguments(ap)
+    ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--variants", nargs="*", default=[], help="LABEL=JSON PursuitConfig fields")
     ap.add_argument("--truth", action="store_true", help="the variants fly on the true future")
     ap.add_argument(

@@ -229,7 +229,7 @@ def primitives(aircraft: FixedWing, config: LatticeConfig, substeps: int) -> Pri
                 if not aircraft.v_min - 1e-9 <= speed <= aircraft.v_max + 1e-9:
                     continue
                 flown = arc + frac * (cell * end - arc[-1])
-                subs = np.rint(flown / (cell / d)).astype(np.int64)  # (S, 2)
+                subs = np.rint(flown / config.sub_cell_m).astype(np.int64)  # (S, 2)
                 cells = np.floor_divide(subs + d // 2, d)  # the cell holding each sub-cell
                 key = (k, *subs.ravel().tolist())
                 seen.setdefault(key, (k, cells, subs, arc, flown))
@@ -374,8 +374,8 @@ def _step_rewards(reward, weight, wi, wj, free, k0, s, pad, out):
     """Rewards ``q[k] P[k]`` of step ``k0 / s``'s sub-samples on its window grown by ``pad``,
     per place of the sub-sample's sub-cell in its cell.
 
-    ``out[pi, pj, f, ei, ej]`` is the weighted reward of sub-sample ``f`` (time ``k0 + f +
-    1``) in sub-cell ``(pi, pj)`` (of ``d x d``) of grid cell ``(wi[k0] - pad + ei, wj[k0] -
+    ``out[qi, qj, f, ei, ej]`` is the weighted reward of sub-sample ``f`` (time ``k0 + f +
+    1``) in sub-cell ``(qi, qj)`` (of ``d x d``) of grid cell ``(wi[k0] - pad + ei, wj[k0] -
     pad + ej)``: ``-(K + 1)`` (more than any path can collect) where that sub-cell is not
     free, ``-inf`` off the grid, 0 outside the time's window, otherwise the cell's reward.
     """

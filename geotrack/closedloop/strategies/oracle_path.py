@@ -401,12 +401,11 @@ class OraclePath:
         ``rho`` every sub-cell does, where it misses the margin minus ``rho`` none does, so
         only the sub-cells of the cells in between are checked one by one (known ground
         and the no-fly zones are checked at every sub-cell's centre)."""
-        d = self.config.lattice.free_divisions
+        d, sub = self.config.lattice.free_divisions, self.config.lattice.sub_cell_m
         used = np.zeros(shape, bool)
         for i, j in set(zip(wi.tolist(), wj.tolist(), strict=True)):
             used[i : i + w, j : j + w] = True
         ci, cj = np.nonzero(used)
-        sub = cell / d
         margin, rho = sub / math.sqrt(2.0), (cell - sub) / math.sqrt(2.0)
         airspace = Airspace(self.world, self.plan_config)
         centres = np.column_stack(

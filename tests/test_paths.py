@@ -120,28 +120,43 @@ def test_following_a_path_for_another_fleet_is_an_input_error():
 def test_primitives_are_the_vehicles_own_arcs_snapped_to_cells():
     ac = FixedWing(airspeed_mps=25.0, min_turn_radius_m=100.0)
     prims = primitives(ac, LatticeConfig(cell_m=10.0, n_headings=32, step_s=2.0), 4)
+    assert prims.divisions == 5
     dpsi = 2 * np.pi / 32
+    frac = (np.arange(1, 5) / 4)[:, None]
     for h in range(32):
         for a in range(prims.count[h]):
             k = prims.dh[h, a]
             cells = np.column_stack([prims.oi[h, a], prims.oj[h, a]])
-            speed = np.hypot(prims.di[h, a], prims.dj[h, a]) * 10.0 / 2.0
+            subs = np.column_stack([prims.fi[h, a], prims.fj[h, a]])
+            end = np.array([prims.di[h, a], prims.dj[h, a]])
+            speed = np.hypot(*end) * 10.0 / 2.0
             assert 20.0 - 1e-9 <= speed <= 30.0 + 1e-9
             # the turn is within v / r_min for the fastest airspeed that could fly it
             assert abs(k) * dpsi <= 30.0 * 2.0 / 100.0 + 1e-9
-            # every sub-sample is the cell nearest the exact arc (hand formula of a circle)
+            # the arc ends in the cell nearest its end (hand formula of a circle); what is
+            # flown is the arc corrected linearly onto that cell's centre
             arc = prims.arc[h, a]
-            np.testing.assert_array_equal(cells, np.rint(arc / 10.0))
+            np.testing.assert_array_equal(end, np.rint(arc[-1] / 10.0))
             assert np.allclose(np.hypot(*arc[-1]), speed * 2.0, atol=10.0)
-    # heading 0, straight at 25 m/s: 12.5 m per 0.5 s, so cells 1, 2 (25 m -> 2.5 rounds to 2),
-    # 4 (37.5 -> 3.75) and 5
+            flown = arc + frac * (10.0 * end - arc[-1])
+            np.testing.assert_allclose(prims.flown[h, a], flown, atol=1e-9)
+            # every flown sub-sample lies in its sub-cell (2 m) and in its cell (10 m), the
+            # sub-cell inside the cell (the cell's centre is the sub-cell 5 i + 2)
+            assert (np.abs(flown - 2.0 * subs) <= 1.0 + 1e-9).all()
+            assert (np.abs(flown - 10.0 * cells) <= 5.0 + 1e-9).all()
+            assert ((5 * cells - 2 <= subs) & (subs <= 5 * cells + 2)).all()
+            np.testing.assert_array_equal(cells[-1], end)
+    # heading 0, straight at 25 m/s: 12.5 m per 0.5 s, so sub-cells 6 (12.5 / 2 = 6.25), 12
+    # (12.5 rounds to even: 23 .. 25 m, in cell 2: 25 m is on the boundary of cells 2 and 3),
+    # 19 (18.75) and 25, in cells 1, 2, 4, 5
     h0 = [a for a in range(prims.count[0]) if prims.dh[0, a] == 0 and prims.di[0, a] == 5]
     assert prims.oi[0, h0[0]].tolist() == [1, 2, 4, 5] and prims.oj[0, h0[0]].tolist() == [0] * 4
+    assert prims.fi[0, h0[0]].tolist() == [6, 12, 19, 25]
 
 
 def _brute_force(reward, weight, wi, wj, free, prims, start, n_steps):
     """The best value over every sequence of primitives, by enumeration (plain Python)."""
-    s = prims.oi.shape[2]
+    s, d = prims.oi.shape[2], prims.divisions
     w = reward.shape[1]
     best = -np.inf
 
@@ -154,10 +169,12 @@ def _brute_force(reward, weight, wi, wj, free, prims, start, n_steps):
             total, ok = value, True
             for f in range(s):
                 ci, cj = i + prims.oi[h, a, f], j + prims.oj[h, a, f]
-                if not (0 <= ci < free.shape[0] and 0 <= cj < free.shape[1]):
+                # the sub-cell of the free check (d per cell side, the centre's is d i + d // 2)
+                gi, gj = d * i + d // 2 + prims.fi[h, a, f], d * j + d // 2 + prims.fj[h, a, f]
+                if not (0 <= gi < free.shape[0] and 0 <= gj < free.shape[1]):
                     ok = False
                     break
-                if not free[ci, cj]:  # blocked: costs more than all the rewards, earns none
+                if not free[gi, gj]:  # blocked: costs more than all the rewards, earns none
                     total -= len(reward) + 1
                     continue
                 k = n * s + f + 1
@@ -184,17 +201,22 @@ def test_the_programme_equals_brute_force_on_a_tiny_lattice(seed):
     weight = rng.uniform(0.2, 1.0, k_n).astype(np.float32)
     wi = 30 + np.cumsum(rng.integers(-1, 2, k_n))
     wj = 30 + np.cumsum(rng.integers(-1, 2, k_n))
-    free = rng.random((90, 90)) < (0.9 if seed < 2 else 0.3)  # mostly blocked: penalties
+    # d x d sub-cells of the free check per cell, mostly blocked with seed 2 (penalties);
+    # cells with every sub-cell free, none, and some (each looked up)
+    d = prims.divisions
+    free = rng.random((d * 90, d * 90)) < (0.95 if seed < 2 else 0.6)
+    whole = rng.choice(3, size=(90, 90), p=[0.2, 0.4, 0.4] if seed < 2 else [0.4, 0.2, 0.4])
+    whole = np.repeat(np.repeat(whole, d, axis=0), d, axis=1)
+    free = np.where(whole == 0, False, np.where(whole == 1, True, free))
     start = (int(wi[0]) + 15, int(wj[0]) + 15, int(rng.integers(8)))
-    free[start[0], start[1]] = True
     got = best_path(reward, weight, wi, wj, free, prims, start)
     want = _brute_force(reward, weight, wi, wj, free, prims, start, n_steps)
     assert got.value == pytest.approx(want, rel=1e-5)
     # the path it returns collects what it says, by the same plain-Python sum
-    cells = got.sub_cells(prims)
+    cells, subs = got.sub_cells(prims), got.sub_free_cells(prims)
     k = np.arange(1, k_n)
     li, lj = cells[:, 0] - wi[k], cells[:, 1] - wj[k]
-    blocked = ~free[cells[:, 0], cells[:, 1]]
+    blocked = ~free[subs[:, 0], subs[:, 1]]
     inside = (li >= 0) & (li < w) & (lj >= 0) & (lj < w) & ~blocked
     again = (weight[k] * np.where(inside, reward[k, li.clip(0, w - 1), lj.clip(0, w - 1)], 0)).sum()
     blocked = blocked.sum()
@@ -244,6 +266,58 @@ def test_oracle_path_in_a_corridor_city_sees_the_target_all_the_time(with_tower)
     # the flown track follows the planned one
     err = np.linalg.norm(flown.uav_xyz - path.position(flown.times_s), axis=2)
     assert err.max() < 8.0
+
+
+def test_every_flown_sub_sample_the_programme_may_take_clears_a_wall():
+    """By hand: a 200 m wall (taller than the 120 m orbit) whose south face is at y = 40 m, so
+    a UAV at 120 m clears it by 40 - y (m) south of it: the free 2 m sub-cells are those
+    whose centre clears it by 30 m plus half their diagonal. From every cell of a strip along the
+    wall and with every primitive the programme may take there (every sub-sample in a free
+    sub-cell of the reference's own table), every point flown every dt clears the wall by
+    the 30 m clearance. The cell-centre rule (the cells nearest the arc's sub-samples free
+    when their centres clear) does not: a turn of two heading bins at 30 m/s from heading
+    168.75 degrees (nearly west) along the row of centres at y = 10 m (clearing the wall by
+    exactly 30 m) bows 2.94 m north of it (the arc's sagitta over 60 m at radius 153 m),
+    so within 27.06 m of the wall."""
+    wall = _world(np.array([[-1500, 40, 1500, 240, 200.0]]))
+    track = TargetTrack.at_speed(ORIGIN + np.array([[-300.0, 0.0], [300.0, 0.0]]), 25.0)
+    cfg = PlanConfig(n_uavs=1, unknown="open", clearance_m=30.0, sensor=Sensor(max_range_m=150.0))
+    sim = SimConfig(duration_s=10.0, start_xy=tuple(ORIGIN + [-300.0, -40.0]))
+    oracle = OraclePath(wall, cfg, sim, track)
+    start = FlightState(np.array([[*(ORIGIN + [-300.0, -40.0]), 120.0]]), np.zeros(1),
+                        np.full(1, 25.0), np.zeros(1))  # fmt: skip
+    oracle.plan(start)
+    tables = oracle._tables
+    assert tables is not None and tables.altitude == 120.0
+    prims, d, free = tables.prims, tables.prims.divisions, tables.free
+    assert d == 5
+    i0 = round((ORIGIN[0] - 100.0 - tables.origin[0]) / 10.0)  # cells of x = -100 .. +100 m
+    j0 = round((ORIGIN[1] - tables.origin[1]) / 10.0)  # the cell row whose centre is y = 0
+    cells = np.array([(i, j) for i in range(i0, i0 + 21) for j in range(j0 - 4, j0 + 2)])
+    centre_y = 10.0 * (cells[:, 1] - j0)
+    # the free sub-cells (2 m) are those whose centre clears the wall by 30 m + sqrt 2 m
+    q = np.arange(d) - d // 2
+    sub_y = (centre_y[:, None] + 2.0 * q[None, :]).ravel()
+    gj = (d * cells[:, 1, None] + d // 2 + q[None, :]).ravel()
+    gi = np.repeat(d * cells[:, 0] + d // 2, d)
+    np.testing.assert_array_equal(free[gi, gj], 40.0 - sub_y >= 30.0 + np.sqrt(2.0))
+    taken, closest, centre_rule_closest = 0, np.inf, np.inf
+    for h in range(prims.di.shape[0]):
+        for a in range(prims.count[h]):
+            subs = d * cells[:, None] + d // 2 + np.stack([prims.fi[h, a], prims.fj[h, a]], -1)
+            ok = free[subs[..., 0], subs[..., 1]].all(axis=1)
+            flown_y = centre_y[:, None] + prims.flown[h, a, :, 1]  # (cells, S)
+            clear = 40.0 - flown_y.max(axis=1)
+            taken += ok.sum()
+            closest = min(closest, clear[ok].min(initial=np.inf))
+            # the rows the cell-centre rule checked: the cells nearest the exact arc
+            rows = cells[:, 1, None] + np.rint(prims.arc[h, a, :, 1] / 10.0) - j0
+            by_centres = (40.0 - 10.0 * rows >= 30.0).all(axis=1)
+            centre_rule_closest = min(centre_rule_closest, clear[by_centres].min(initial=np.inf))
+    assert taken > 1000 and 30.0 <= closest < 35.0
+    radius = 30.0 * 2.0 / (2 * 2 * np.pi / 32)  # v step / (2 bins)
+    sagitta = radius * (1 - np.cos(2 * np.pi / 32))  # half the turn: one bin
+    assert centre_rule_closest == pytest.approx(30.0 - sagitta, abs=1e-6)
 
 
 def _corridor_mission(duration_s: float = 60.0):

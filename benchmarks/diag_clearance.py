@@ -1,7 +1,7 @@
 """Diagnostic: where does pursuit's flown time below the clearance come from?
 
-Flies ``pursuit`` (2 UAVs, 400 m sensor, run ``i``: seed ``seed0 + i``, the missions of
-``diag_pursuit.py``), records every replan's reference (the :class:`FlightPath` or the
+Flies ``pursuit`` (2 UAVs, the sensor range ``--range``, default 400 m; run ``i``: seed
+``seed0 + i``, the missions of ``diag_pursuit.py``), records every replan's reference (the :class:`FlightPath` or the
 orbit rollout it chose, and whether that choice had samples in cells the airspace grid
 calls not free), and classifies every logged UAV sample closer to an obstacle than the
 planned clearance (``World.clearance`` < ``clearance_m``, as ``time_below_clearance_s``):
@@ -42,7 +42,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_tracking import mission_setup  # noqa: E402
-from diag_pursuit import variant_config  # noqa: E402
+from diag_pursuit import mission_arguments, variant_config  # noqa: E402
 
 from geotrack.closedloop import FixedWing, SimConfig, strategies  # noqa: E402
 from geotrack.closedloop.loop import simulate  # noqa: E402
@@ -111,12 +111,10 @@ def classify(world, run, log, clearance_m: float) -> Counter:  # type: ignore[no
 def main() -> None:
     """Fly the runs and print the classes."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--maps", default="dense,nyc")
-    ap.add_argument("--runs", type=int, default=4)
-    ap.add_argument("--duration", type=float, default=120.0)
-    ap.add_argument("--seed0", type=int, default=0)
+    mission_arguments(ap)
     ap.add_argument("--variant", default="{}", help="JSON PursuitConfig fields")
     args = ap.parse_args()
+    max_range = None if args.range == "none" else float(args.range)
     pc = variant_config(json.loads(args.variant))
     print(f"load {os.getloadavg()[0]:.1f}")
     print("| map | UAV time (s) | below (s) | " + " | ".join(CLASSES) + " |")
@@ -124,7 +122,7 @@ def main() -> None:
     for name in args.maps.split(","):
         total, below = 0.0, Counter()
         for i in range(args.seed0, args.seed0 + args.runs):
-            _, world, config = mission_setup(name, 400.0)
+            _, world, config = mission_setup(name, max_range)
             cfg = config.replace(seed=i)
             sim = SimConfig(duration_s=args.duration, aircraft=FixedWing(cfg.airspeed_mps))
             roads = cfg.roads if isinstance(cfg.roads, RoadNetwork) else None

@@ -2,8 +2,8 @@
 
 Flies ``pursuit`` (2 UAVs, the sensor range ``--range``, default 400 m; run ``i``: seed
 ``seed0 + i``, the missions of ``diag_pursuit.py``), records every replan's reference
-(the :class:`FlightPath` or the orbit rollout it chose, and whether that choice had samples in cells the airspace grid
-calls not free), and classifies every logged UAV sample closer to an obstacle than the
+(the :class:`FlightPath` or the orbit rollout it chose, and whether that choice had
+samples in cells the airspace grid calls not free), and classifies every logged UAV sample closer to an obstacle than the
 planned clearance (``World.clearance`` < ``clearance_m``, as ``time_below_clearance_s``):
 
 - ``start``: the UAV started below the clearance and has not been above it since;

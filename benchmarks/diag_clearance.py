@@ -1,10 +1,11 @@
 """Diagnostic: where does pursuit's flown time below the clearance come from?
 
 Flies ``pursuit`` (2 UAVs, the sensor range ``--range``, default 400 m; run ``i``: seed
-``seed0 + i``, the missions of ``diag_pursuit.py``), records every replan's reference
-(the :class:`FlightPath` or the orbit rollout it chose, and whether that choice had
-samples in cells the airspace grid calls not free), and classifies every logged UAV sample closer to an obstacle than the
-planned clearance (``World.clearance`` < ``clearance_m``, as ``time_below_clearance_s``):
+``seed0 + i``, the missions of ``diag_pursuit.py``), records every replan's reference (the
+:class:`FlightPath` or the orbit rollout it chose, and whether that choice had samples in
+cells the airspace grid calls not free), and classifies every logged UAV sample closer to
+an obstacle than the planned clearance (``World.clearance`` < ``clearance_m``, as
+``time_below_clearance_s``):
 
 - ``start``: the UAV started below the clearance and has not been above it since;
 - ``forced``: the planned position at that time is below the clearance on a chord of the

@@ -9,6 +9,7 @@ from unittest import mock
 import geopandas as gpd
 import numpy as np
 import pytest
+import shapely
 from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, assert_flyable, box_polygons
 
 from geotrack.closedloop import SimConfig, TargetTrack, simulate, write_outputs
@@ -318,6 +319,35 @@ def test_every_flown_sub_sample_the_programme_may_take_clears_a_wall():
     radius = 30.0 * 2.0 / (2 * 2 * np.pi / 32)  # v step / (2 bins)
     sagitta = radius * (1 - np.cos(2 * np.pi / 32))  # half the turn: one bin
     assert centre_rule_closest == pytest.approx(30.0 - sagitta, abs=1e-6)
+
+
+def test_the_free_sub_cells_leave_out_a_no_fly_zone_crossing_clear_cells():
+    """By hand: the wall of the test above and a no-fly zone (x -51 .. -19 m, y -43 .. -27 m
+    from the origin) whose edges cross cells whose centres clear everything by far (the
+    shortcut that settles a whole cell from its centre): a 2 m sub-cell is free exactly
+    when its centre clears the wall by 30 m + sqrt 2 m and lies outside the zone."""
+    wall = _world(np.array([[-1500, 40, 1500, 240, 200.0]]))
+    zone = shapely.box(*(ORIGIN + [-51.0, -43.0]), *(ORIGIN + [-19.0, -27.0]))
+    track = TargetTrack.at_speed(ORIGIN + np.array([[-300.0, 0.0], [300.0, 0.0]]), 25.0)
+    cfg = PlanConfig(n_uavs=1, unknown="open", clearance_m=30.0, no_fly=(zone,),
+                     sensor=Sensor(max_range_m=150.0))  # fmt: skip
+    sim = SimConfig(duration_s=10.0, start_xy=tuple(ORIGIN + [-300.0, -40.0]))
+    oracle = OraclePath(wall, cfg, sim, track)
+    start = FlightState(np.array([[*(ORIGIN + [-300.0, -40.0]), 120.0]]), np.zeros(1),
+                        np.full(1, 25.0), np.zeros(1))  # fmt: skip
+    oracle.plan(start)
+    tables = oracle._tables
+    assert tables is not None and tables.altitude == 120.0
+    d, free = tables.prims.divisions, tables.free
+    i0 = round((ORIGIN[0] - 100.0 - tables.origin[0]) / 10.0)  # cells of x = -100 .. +100 m
+    j0 = round((ORIGIN[1] - tables.origin[1]) / 10.0)  # the cell row whose centre is y = 0
+    gi, gj = np.meshgrid(np.arange(d * i0, d * (i0 + 21)), np.arange(d * (j0 - 6), d * (j0 + 2)),
+                         indexing="ij")  # fmt: skip
+    x = 2.0 * (gi - d // 2) + tables.origin[0] - ORIGIN[0]  # sub-cell centres (m from ORIGIN)
+    y = 2.0 * (gj - d // 2) + tables.origin[1] - ORIGIN[1]
+    inside = (x >= -51.0) & (x <= -19.0) & (y >= -43.0) & (y <= -27.0)
+    assert inside.sum() == 16 * 8  # x -50 .. -20, y -42 .. -28 (2 m apart)
+    np.testing.assert_array_equal(free[gi, gj], (40.0 - y >= 30.0 + np.sqrt(2.0)) & ~inside)
 
 
 def _corridor_mission(duration_s: float = 60.0):

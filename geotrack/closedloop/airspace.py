@@ -102,9 +102,18 @@ class Airspace:
         >>> air.free(np.array([[500_020.0, 4_500_060.0, 120.0], [500_020.0, 4_500_080.0, 120.0],
         ...                    [500_020.0, 4_500_020.0, 190.0]])).tolist()
         [False, True, True]
+
+        With ``margin_m = -inf``, only known ground and the no-fly zones are asked:
+
+        >>> zone = shapely.box(500_100, 4_500_100, 500_200, 4_500_200)
+        >>> air = Airspace(World.from_geodataframe(tower), PlanConfig(no_fly=(zone,)))
+        >>> air.free(np.array([[500_150.0, 4_500_150.0, 120.0], [500_020.0, 4_500_020.0, 1.0]]),
+        ...          -np.inf).tolist()
+        [False, True]
         """
         need = self.clearance_m + float(margin_m)
-        return self.clearance_bound(xyz, need) >= need
+        bound = self.clearance_bound(xyz, need)
+        return np.isfinite(bound) & (bound >= need)  # never off known ground nor in a zone
 
     def clearance_bound(self, xyz: np.ndarray, exact_below_m: float) -> np.ndarray:
         """A lower bound (m) of each point's clearance, exact where it matters.

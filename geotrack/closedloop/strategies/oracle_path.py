@@ -411,7 +411,7 @@ class OraclePath:
         centres = np.column_stack(
             [origin[0] + cell * ci, origin[1] + cell * cj, np.full(len(ci), altitude)]
         )
-        ground = airspace.free(centres, -math.inf)  # known ground, no no-fly zone: clearance
+        ground = airspace.free(centres, -math.inf)  # known ground, outside the no-fly zones
         clear = ground & airspace.free(centres, margin + rho)  # every sub-cell clears
         none = ground & ~airspace.free(centres, margin - rho)  # no sub-cell clears
         # every sub-cell of the used cells: (cells, d * d), sub-cell d i + d // 2 the centre

@@ -269,6 +269,26 @@ def test_oracle_path_in_a_corridor_city_sees_the_target_all_the_time(with_tower)
     assert err.max() < 8.0
 
 
+def _wall_tables(no_fly: tuple = ()):
+    """oracle-path's tables beside a 200 m wall whose south face is at y = 40 m (clearance
+    30 m, 120 m orbit, the target along y = 0), and the cell column of x = -100 m and the
+    cell row of y = 0 (from the origin) in their grid."""
+    wall = _world(np.array([[-1500, 40, 1500, 240, 200.0]]))
+    track = TargetTrack.at_speed(ORIGIN + np.array([[-300.0, 0.0], [300.0, 0.0]]), 25.0)
+    cfg = PlanConfig(n_uavs=1, unknown="open", clearance_m=30.0, no_fly=no_fly or None,
+                     sensor=Sensor(max_range_m=150.0))  # fmt: skip
+    sim = SimConfig(duration_s=10.0, start_xy=tuple(ORIGIN + [-300.0, -40.0]))
+    oracle = OraclePath(wall, cfg, sim, track)
+    start = FlightState(np.array([[*(ORIGIN + [-300.0, -40.0]), 120.0]]), np.zeros(1),
+                        np.full(1, 25.0), np.zeros(1))  # fmt: skip
+    oracle.plan(start)
+    tables = oracle._tables
+    assert tables is not None and tables.altitude == 120.0
+    i0 = round((ORIGIN[0] - 100.0 - tables.origin[0]) / 10.0)  # cells of x = -100 .. +100 m
+    j0 = round((ORIGIN[1] - tables.origin[1]) / 10.0)  # the cell row whose centre is y = 0
+    return tables, i0, j0
+
+
 def test_every_flown_sub_sample_the_programme_may_take_clears_a_wall():
     """By hand: a 200 m wall (taller than the 120 m orbit) whose south face is at y = 40 m, so
     a UAV at 120 m clears it by 40 - y (m) south of it: the free 2 m sub-cells are those
@@ -280,20 +300,9 @@ def test_every_flown_sub_sample_the_programme_may_take_clears_a_wall():
     168.75 degrees (nearly west) along the row of centres at y = 10 m (clearing the wall by
     exactly 30 m) bows 2.94 m north of it (the arc's sagitta over 60 m at radius 153 m),
     so within 27.06 m of the wall."""
-    wall = _world(np.array([[-1500, 40, 1500, 240, 200.0]]))
-    track = TargetTrack.at_speed(ORIGIN + np.array([[-300.0, 0.0], [300.0, 0.0]]), 25.0)
-    cfg = PlanConfig(n_uavs=1, unknown="open", clearance_m=30.0, sensor=Sensor(max_range_m=150.0))
-    sim = SimConfig(duration_s=10.0, start_xy=tuple(ORIGIN + [-300.0, -40.0]))
-    oracle = OraclePath(wall, cfg, sim, track)
-    start = FlightState(np.array([[*(ORIGIN + [-300.0, -40.0]), 120.0]]), np.zeros(1),
-                        np.full(1, 25.0), np.zeros(1))  # fmt: skip
-    oracle.plan(start)
-    tables = oracle._tables
-    assert tables is not None and tables.altitude == 120.0
+    tables, i0, j0 = _wall_tables()
     prims, d, free = tables.prims, tables.prims.divisions, tables.free
     assert d == 5
-    i0 = round((ORIGIN[0] - 100.0 - tables.origin[0]) / 10.0)  # cells of x = -100 .. +100 m
-    j0 = round((ORIGIN[1] - tables.origin[1]) / 10.0)  # the cell row whose centre is y = 0
     cells = np.array([(i, j) for i in range(i0, i0 + 21) for j in range(j0 - 4, j0 + 2)])
     centre_y = 10.0 * (cells[:, 1] - j0)
     # the free sub-cells (2 m) are those whose centre clears the wall by 30 m + sqrt 2 m
@@ -326,21 +335,9 @@ def test_the_free_sub_cells_leave_out_a_no_fly_zone_crossing_clear_cells():
     from the origin) whose edges cross cells whose centres clear everything by far (the
     shortcut that settles a whole cell from its centre): a 2 m sub-cell is free exactly
     when its centre clears the wall by 30 m + sqrt 2 m and lies outside the zone."""
-    wall = _world(np.array([[-1500, 40, 1500, 240, 200.0]]))
     zone = shapely.box(*(ORIGIN + [-51.0, -43.0]), *(ORIGIN + [-19.0, -27.0]))
-    track = TargetTrack.at_speed(ORIGIN + np.array([[-300.0, 0.0], [300.0, 0.0]]), 25.0)
-    cfg = PlanConfig(n_uavs=1, unknown="open", clearance_m=30.0, no_fly=(zone,),
-                     sensor=Sensor(max_range_m=150.0))  # fmt: skip
-    sim = SimConfig(duration_s=10.0, start_xy=tuple(ORIGIN + [-300.0, -40.0]))
-    oracle = OraclePath(wall, cfg, sim, track)
-    start = FlightState(np.array([[*(ORIGIN + [-300.0, -40.0]), 120.0]]), np.zeros(1),
-                        np.full(1, 25.0), np.zeros(1))  # fmt: skip
-    oracle.plan(start)
-    tables = oracle._tables
-    assert tables is not None and tables.altitude == 120.0
+    tables, i0, j0 = _wall_tables((zone,))
     d, free = tables.prims.divisions, tables.free
-    i0 = round((ORIGIN[0] - 100.0 - tables.origin[0]) / 10.0)  # cells of x = -100 .. +100 m
-    j0 = round((ORIGIN[1] - tables.origin[1]) / 10.0)  # the cell row whose centre is y = 0
     gi, gj = np.meshgrid(np.arange(d * i0, d * (i0 + 21)), np.arange(d * (j0 - 6), d * (j0 + 2)),
                          indexing="ij")  # fmt: skip
     x = 2.0 * (gi - d // 2) + tables.origin[0] - ORIGIN[0]  # sub-cell centres (m from ORIGIN)

@@ -177,12 +177,13 @@ def test_flying_closer_than_the_clearance_is_a_warning() -> None:
         "clearance of 30 m for 2.5 s ("
     )
     # a mission: a 60 m tower whose wall stands 12 m outside the centred orbit's circle
-    # (radius 120 m, 40 m above the ground): the centred UAV passes 12 m from it
+    # (radius 120 m, 40 m above the ground): the centred UAV passes 12 m from it (the fleet
+    # starts turned away from it, so 40 s: one lap of 30 s and more)
     world = box_world([(132.0, -5.0, 142.0, 5.0, 60.0), (-400, -400, -399, -399, 1.0)])
     cfg = PlanConfig(radius_m=120.0, altitude_m=40.0, n_ground=50, n_theta=12, clearance_m=30.0)
     start = np.array(DEFAULT_ORIGIN, dtype=float)
-    track = free_walk(world, start, 10.0, 0.01, np.random.default_rng(0), margin_m=0.0)
-    sim = simulate(world, track, cfg, SimConfig(duration_s=10.0), ("centred",))
+    track = free_walk(world, start, 40.0, 0.01, np.random.default_rng(0), margin_m=0.0)
+    sim = simulate(world, track, cfg, SimConfig(duration_s=40.0), ("centred",))
     (said,) = sim.metrics()["warnings"]
     came = float(re.search(r"came ([0-9.]+) m", said).group(1))
     assert 11.0 <= came <= 12.0 + 0.1  # the wall, 12 m out; the target's drift moves the orbit
@@ -195,7 +196,7 @@ def test_flying_closer_than_the_clearance_is_a_warning() -> None:
     want = sim.sim_config.dt_s * int((near < 30.0).sum())
     got = sim.metrics()["strategies"]["centred"]["time_below_clearance_s"][0]
     assert got == pytest.approx(want)
-    assert 0 < want < 10.0
+    assert 0 < want < 40.0
 
 
 def test_the_visibility_nodata_wording() -> None:

@@ -30,6 +30,7 @@ from geotrack.closedloop import (
     simulate,
     write_outputs,
 )
+from geotrack.closedloop.loop import initial_state
 from geotrack.closedloop.metrics import loss_durations, reacquire_times
 from geotrack.closedloop.observation import TargetEstimate, motion_samples
 from geotrack.closedloop.outputs import tracks_geojson
@@ -38,6 +39,7 @@ from geotrack.closedloop.strategies.planner_orbits import centred_orbit
 from geotrack.config import PlanConfig
 from geotrack.errors import InputError
 from geotrack.io.roads import RoadNetwork
+from geotrack.live.rehearsal import vehicles_on_orbit
 from geotrack.sensor import Sensor
 from geotrack.world import World
 from geotrack.world.open_ground import open_ground_near
@@ -109,6 +111,50 @@ def test_estimate_and_centred_orbit(box_world):
     orbit = centred_orbit(box_world, ORIGIN, PlanConfig(n_uavs=3, altitude_m=90.0))
     np.testing.assert_allclose(np.degrees(orbit.phases_rad), [0.0, 120.0, 240.0])
     assert orbit.altitude_m == 90.0 and np.all(orbit.centre_xy == ORIGIN)
+
+
+def test_the_fleet_starts_on_the_orbit_clear_of_obstacles() -> None:
+    """A tower under the centred orbit at UAV 0's usual start (angle 0): the fleet starts at
+    the angle nearest 0 where every UAV clears it for the first t_opt seconds along the
+    orbit, the phases kept; simulate and the live rehearsal start there; with no obstacle
+    near, at angle 0 as before."""
+    tower = np.array([[130.0, -15.0, 170.0, 15.0, 100.0], [-400.0, -400.0, -399.0, -399.0, 1.0]])
+    world = _box_world(tower)
+    config = PlanConfig(n_uavs=2, radius_m=150.0, altitude_m=80.0, clearance_m=30.0, **FAST)
+    sim = SimConfig(duration_s=5.0)
+    orbit = centred_orbit(world, ORIGIN, config)
+    state = initial_state(world, orbit, sim, ORIGIN, config.clearance_m, config.t_opt_s)
+    rel = state.xyz[:, :2] - ORIGIN
+    angle = np.arctan2(rel[:, 1], rel[:, 0])  # of each UAV, rad in (-pi, pi]
+    np.testing.assert_allclose(abs(angle[1] - angle[0]), np.pi, atol=1e-9)  # phases kept
+
+    def closest(theta0: np.ndarray) -> np.ndarray:
+        """Each start angle's closest approach (m): both UAVs, 5 s counter-clockwise at
+        25 m/s on the 150 m circle, every 0.5 s, by hand."""
+        t = np.arange(0.0, 5.01, 0.5)
+        ang = theta0[:, None, None] + np.array([0.0, np.pi])[None, :, None] + 25.0 / 150.0 * t
+        xyz = np.stack([ORIGIN[0] + 150.0 * np.cos(ang), ORIGIN[1] + 150.0 * np.sin(ang),
+                        np.full(ang.shape, 80.0)], axis=-1)  # fmt: skip
+        return world.clearance(xyz.reshape(-1, 3)).reshape(len(theta0), -1).min(axis=1)
+
+    assert closest(angle[:1])[0] >= 30.0
+    # brute force: every angle nearer 0 (either way, 1 degree steps) comes closer
+    steps = np.radians(np.arange(-180, 180))
+    nearer = steps[np.abs(steps) < abs(angle[0]) - 1e-9]
+    assert len(nearer) > 10  # the tower really moved the start
+    assert np.all(closest(nearer) < 30.0)
+    # simulate's first logged positions and the rehearsal's vehicles are that start
+    track = TargetTrack(np.array([0.0, 5.0]), np.stack([ORIGIN, ORIGIN]))
+    run = simulate(world, track, config, sim, ("centred",)).runs["centred"]
+    np.testing.assert_allclose(run.uav_xyz[0], state.xyz, atol=1e-6)
+    assert run.below_clearance_s.max() == 0.0
+    setups = vehicles_on_orbit(world, track, config, sim)
+    to_world = Transformer.from_crs("EPSG:4326", world.crs, always_xy=True)
+    starts = np.array([to_world.transform(*s.start_lonlat) for s in setups])
+    np.testing.assert_allclose(starts, state.xyz[:, :2], atol=0.01)
+    # nothing near the orbit: UAV 0 at angle 0, as before
+    free = initial_state(_box_world(tower[1:]), orbit, sim, ORIGIN, config.clearance_m, 5.0)
+    np.testing.assert_allclose(free.xyz, orbit.uav_positions(0.0))
 
 
 def test_motion_samples_lean_along_the_observed_velocity(tmp_path):

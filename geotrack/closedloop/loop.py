@@ -1,7 +1,9 @@
 """Closed-loop tracking of a moving target: replanning, flight, line of sight, metrics.
 
 The fleet starts on the initial orbit (centred on the target's start, the
-configured radius and altitude, UAVs equally spaced) at its phases, or at a
+configured radius and altitude, UAVs equally spaced) at its phases, turned where
+needed so that no UAV comes closer than the clearance to an obstacle on it in the
+first ``t_opt`` seconds (:func:`start_on_orbit`), or at a
 launch point (:attr:`SimConfig.start_xy`). Every ``t_opt`` seconds each
 strategy replans from its
 :class:`~geotrack.closedloop.observation.TargetEstimate`: the target's latest
@@ -56,6 +58,7 @@ from geotrack.orbit import Orbit
 from geotrack.world.open_ground import check_on_map
 
 if TYPE_CHECKING:
+    from geotrack.closedloop.flight import FixedWing
     from geotrack.world import World
 
 #: Key of the random stream of the foliage draws, ``default_rng((seed, FOLIAGE_STREAM, segment))``.
@@ -132,7 +135,7 @@ def run_strategy(
     n_seg = -(-n_steps // per_seg)
     estimate = TargetEstimate.start(track.position(0.0))
     orbit = centred_orbit(world, estimate.last_xy, plan_config)
-    state = initial_state(orbit, sim, estimate.last_xy)
+    state = initial_state(world, orbit, sim, estimate.last_xy, plan_config.clearance_m, period)
     chooser = strategies.make(strategy, world, plan_config, sim, track)
     reference: Reference = orbit
     failures = 0
@@ -201,11 +204,89 @@ def run_strategy(
     )
 
 
-def initial_state(orbit: Orbit, sim: SimConfig, target_xy: np.ndarray) -> FlightState:
-    """Where the fleet starts: on ``orbit`` at its phases, or at the launch point.
+#: Candidate orbit angles of UAV 0 (one per degree) :func:`start_on_orbit` compares ...
+START_CANDIDATES = 360
+#: ... and the step (s) of its check of the orbit ahead of each UAV.
+START_STEP_S = 0.5
+
+
+def start_on_orbit(
+    world: World, orbit: Orbit, aircraft: FixedWing, clearance_m: float, ahead_s: float = 0.0
+) -> FlightState:
+    """The fleet on ``orbit`` at its phases, turned so that every UAV starts clear of obstacles.
+
+    Each candidate start (UAV 0's orbit angle, in steps of 1 degree) is flown
+    along the orbit for ``ahead_s`` seconds, sampled every
+    :data:`START_STEP_S`: how long does every UAV stay at least ``clearance_m``
+    from the nearest obstacle (a UAV that starts heading into a wall cannot
+    turn away in time)? UAV 0 starts at the angle nearest 0 (either way) among
+    those that stay clear longest, so at angle 0 when it stays clear for the
+    whole ``ahead_s``. The phases between the UAVs are kept.
 
     Parameters
     ----------
+    world : World
+        Gives the clearance (:meth:`World.clearance`, m).
+    orbit : Orbit
+        The initial orbit.
+    aircraft : FixedWing
+        Gives the (nominal) airspeed (m/s).
+    clearance_m : float
+        The planned clearance (m).
+    ahead_s : float
+        Seconds of the orbit ahead of each UAV that must clear too (s; 0: only
+        the start points).
+
+    Returns
+    -------
+    FlightState
+        :meth:`FlightState.on_orbit` at the chosen angle of UAV 0.
+
+    Examples
+    --------
+    A 60 m tower under the orbit's east side, flown at 80 m: at angle 0 the UAV is 20 m
+    above its roof. At 17 degrees it is sqrt((150 sin 17 - 20)^2 + 20^2) = 31.1 m from
+    the roof's edge (at 16 degrees 29.2 m).
+
+    >>> import geopandas as gpd, shapely
+    >>> from geotrack.closedloop.config import SimConfig
+    >>> from geotrack.world import World
+    >>> tower = gpd.GeoDataFrame({"height_m": [60.0]}, geometry=[shapely.box(140, -20, 180, 20)],
+    ...                          crs="EPSG:32633")
+    >>> world = World.from_geodataframe(tower)
+    >>> orbit = Orbit.initial(np.zeros(2), 150.0, 80.0, 1, 36)
+    >>> state = start_on_orbit(world, orbit, SimConfig().aircraft, 30.0)
+    >>> x, y, _ = state.xyz[0]
+    >>> round(abs(np.degrees(np.arctan2(y, x)))), round(float(world.clearance(state.xyz)[0]), 1)
+    (17, 31.1)
+    """
+    theta = 2 * np.pi * np.arange(START_CANDIDATES) / START_CANDIDATES
+    rate = orbit.sense * aircraft.airspeed_mps / orbit.radius_m  # rad/s along the orbit
+    ahead = rate * START_STEP_S * np.arange(int(ahead_s // START_STEP_S) + 1)
+    xyz = orbit.uav_positions((theta[:, None] + ahead[None, :]).ravel())
+    distance = world.clearance(xyz.reshape(-1, 3)).reshape(START_CANDIDATES, len(ahead), -1)
+    ok = distance.min(axis=2) >= clearance_m  # (candidate, sample): every UAV clear
+    clear_for = np.where(ok.all(axis=1), len(ahead), np.argmin(ok, axis=1))  # leading samples
+    longest = np.flatnonzero(clear_for == clear_for.max())
+    away = np.minimum(theta[longest], 2 * np.pi - theta[longest])  # from angle 0, either way
+    best = int(longest[np.argmin(away)])
+    return FlightState.on_orbit(orbit, aircraft, float(theta[best]))
+
+
+def initial_state(
+    world: World,
+    orbit: Orbit,
+    sim: SimConfig,
+    target_xy: np.ndarray,
+    clearance_m: float,
+    ahead_s: float = 0.0,
+) -> FlightState:
+    """Where the fleet starts: on ``orbit`` clear of obstacles, or at the launch point.
+
+    Parameters
+    ----------
+    world : World
+        Gives the clearance of the start on the orbit.
     orbit : Orbit
         The initial orbit (centred on the target's start).
     sim : SimConfig
@@ -213,15 +294,23 @@ def initial_state(orbit: Orbit, sim: SimConfig, target_xy: np.ndarray) -> Flight
         ``aircraft`` gives the airspeed.
     target_xy : array (2,)
         The target's start (m): UAVs launched elsewhere head for it.
+    clearance_m : float
+        The planned clearance (m) of a start on the orbit.
+    ahead_s : float
+        Seconds of the orbit ahead of each UAV that start must clear too (s;
+        the loop passes its replanning period ``t_opt``).
 
     Returns
     -------
     FlightState
-        On the orbit (UAV 0 at angle 0, tangent, counter-clockwise), or every
-        UAV at the launch point at the orbit altitude, heading for the target.
+        On the orbit at its phases (:func:`start_on_orbit`: UAV 0 at angle 0
+        unless a UAV would come closer than ``clearance_m`` to an obstacle in
+        its first ``ahead_s`` seconds along the orbit; tangent,
+        counter-clockwise), or every UAV at the launch point at the
+        orbit altitude, heading for the target.
     """
     if sim.start_xy is None:
-        return FlightState.on_orbit(orbit, sim.aircraft)
+        return start_on_orbit(world, orbit, sim.aircraft, clearance_m, ahead_s)
     n = len(orbit.phases_rad)
     start = np.asarray(sim.start_xy, float)
     to = np.asarray(target_xy, float) - start

@@ -421,7 +421,8 @@ def run_targets(
         check_on_map(world, track, f"target track {k}", sim.dt_s * np.arange(n_steps + 1))
     estimates = [TargetEstimate.start(track.position(0.0)) for track in tracks]
     middle = np.mean([e.last_xy for e in estimates], axis=0)
-    state = initial_state(centred_orbit(world, middle, plan_config), sim, middle)
+    start = centred_orbit(world, middle, plan_config)
+    state = initial_state(world, start, sim, middle, plan_config.clearance_m, period)
     cache = OrbitCache(world)
     grouped = (
         GroupedStrategy(strategy, world, plan_config, sim, tracks, rule)

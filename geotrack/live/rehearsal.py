@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from geotrack.closedloop.config import SimConfig
-from geotrack.closedloop.flight import FlightState
+from geotrack.closedloop.loop import start_on_orbit
 from geotrack.closedloop.strategies.planner_orbits import centred_orbit
 from geotrack.config import PlanConfig
 from geotrack.live.clock import MissionClock
@@ -47,7 +47,8 @@ TARGET_SYSID = 200
 def vehicles_on_orbit(world: World, track: TargetTrack, plan_config: PlanConfig,
                       sim_config: SimConfig) -> list[VehicleSetup]:  # fmt: skip
     """ArduPlane vehicles where ``simulate`` starts its fleet: on the orbit centred on the
-    target's start, at its phases, flying it (GUIDED, loitering on it counter-clockwise).
+    target's start, at its phases, clear of obstacles (:func:`start_on_orbit`), flying it
+    (GUIDED, loitering on it counter-clockwise).
 
     Parameters
     ----------
@@ -66,7 +67,9 @@ def vehicles_on_orbit(world: World, track: TargetTrack, plan_config: PlanConfig,
         Vehicle ``i`` has system id ``i + 1``.
     """
     orbit = centred_orbit(world, track.position(0.0), plan_config)
-    state = FlightState.on_orbit(orbit, sim_config.aircraft)
+    state = start_on_orbit(
+        world, orbit, sim_config.aircraft, plan_config.clearance_m, plan_config.t_opt_s
+    )
     clon, clat = world.to_lonlat(*orbit.centre_xy)
     setups = []
     for i in range(plan_config.n_uavs):

@@ -17,7 +17,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.geotrack-installed
-PYTEST_ARGS ?= -q --timeout=300 -n auto --dist loadfile
+PYTEST_ARGS ?= -q --timeout=300 -n auto --dist worksteal
 
 .PHONY: demo demo-live test lint notebooks clean distclean system-deps
 

@@ -9,11 +9,16 @@ import shapely
 from conftest import DEFAULT_CRS, DEFAULT_ORIGIN, box_polygons, write_dem
 
 from geotrack.closedloop import REFERENCES, STRATEGIES, SimConfig, TargetTrack, free_walk, simulate
-from geotrack.closedloop.flight import FixedWing, FlightState
+from geotrack.closedloop.flight import FixedWing, FlightState, rollout
 from geotrack.closedloop.loop import centred_orbit
 from geotrack.closedloop.observation import TargetEstimate
 from geotrack.closedloop.strategies import Situation
-from geotrack.closedloop.strategies.horizon import Horizon, predict_free, predict_roads
+from geotrack.closedloop.strategies.horizon import (
+    Candidates,
+    Horizon,
+    predict_free,
+    predict_roads,
+)
 from geotrack.closedloop.strategies.visibility_volume import (
     VisibilityVolume,
     inscribed_radius,
@@ -112,6 +117,39 @@ def test_horizon_moves_when_the_move_pays(tmp_path):
     m = sim.metrics()["strategies"]
     assert m["horizon"]["fraction_seen"] >= m["centred"]["fraction_seen"]
     assert sim.runs["horizon"].centres_xy[-1, 0] - ORIGIN[0] > 300.0
+
+
+def test_horizon_scores_every_rollout_sample_too_close_to_an_obstacle():
+    """One UAV flying east at 120 m towards a 300 m wall (x 200..240, y -300..300), a 1 m
+    sensor (nothing is seen: a candidate's score is its penalty alone). Flying onto an orbit
+    beyond the wall crosses it; turning onto one far west keeps the 30 m clearance. Each
+    candidate loses the horizon plus 1 s per rollout sample closer than 30 m, counted here
+    with the distance to the box by hand."""
+    wall = (200.0, -300.0, 240.0, 300.0, 300.0)
+    world = _world(np.array([wall, (-900.0, -900.0, -899.0, -899.0, 1.0)]))
+    cfg = PlanConfig(n_uavs=1, altitude_m=120.0, sensor=Sensor(max_range_m=1.0), **FAST)
+    strategy = Horizon(world, cfg, SimConfig())
+    start = FlightState(np.array([[*ORIGIN, 120.0]]), np.zeros(1), np.full(1, 25.0), np.zeros(1))
+    k = strategy.n_seg
+    centres = ORIGIN + np.array([[600.0, 0.0], [-600.0, 0.0]])  # beyond the wall; far west
+    cand = Candidates(
+        [("east",), ("west",)], centres[:, None].repeat(k, axis=1), np.full(2, 150.0),
+        np.full(2, 120.0), np.zeros((2, 1)),
+    )  # fmt: skip
+    times = strategy.times(0.0)
+    far = np.tile([*(ORIGIN + 5000.0), 0.0], (1, len(times), 1))  # one particle, never in range
+    orbit = Orbit(ORIGIN, 150.0, 120.0, np.zeros(1))
+    now = Situation(0.0, TargetEstimate.start(ORIGIN), start, orbit)
+    seen, _ = strategy.score(now, cand, far, np.ones((len(times), 1)))
+    uav = rollout(start, cand.centres_xy, cand.radii_m, cand.altitudes_m, cand.phases_rad,
+                  strategy.period_s, strategy.sim.aircraft, guidance=strategy.sim.guidance,
+                  dt_s=strategy.dt_s, substeps=strategy.substeps)[:, :, 0]  # fmt: skip
+    rel = uav - [*ORIGIN, 0.0]
+    lo, hi = np.array([wall[0], wall[1], 0.0]), np.array([wall[2], wall[3], wall[4]])
+    to_box = np.linalg.norm(rel - np.clip(rel, lo, hi), axis=-1)
+    close = (np.minimum(to_box, rel[..., 2]) < 30.0).sum(axis=1)  # the box or the ground
+    assert close[0] > 0 and close[1] == 0
+    np.testing.assert_allclose(seen, -(len(times) * strategy.dt_s + 1.0) * close)
 
 
 def test_oracle_never_below_centred_in_a_street_canyon():

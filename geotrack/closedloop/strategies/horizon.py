@@ -27,7 +27,8 @@ Candidates whose first orbit the planner would refuse
 (:meth:`geotrack.planner.problem.OrbitProblem.feasible`: clearance, DEM,
 no-fly zones) are
 dropped. A candidate whose rollout brings two UAVs within
-:data:`~geotrack.closedloop.spacing.PLANNED_SEPARATION_M` of each other loses,
+:data:`~geotrack.closedloop.spacing.PLANNED_SEPARATION_M` of each other, or a UAV
+closer than the clearance to an obstacle (on the way onto its orbits too), loses,
 per step, more than any candidate can be seen (:meth:`Horizon.score`,
 :mod:`~geotrack.closedloop.spacing`). Near-ties (within ``HorizonConfig.tie_s``
 of the best score) go to the candidate whose UAVs stay nearest the target (mean predicted range): on
@@ -437,7 +438,10 @@ class Horizon:
         Separation (:mod:`~geotrack.closedloop.spacing`): ``seen_s`` is lowered, for every
         step at which two UAVs of the candidate's rollout come within
         :data:`~geotrack.closedloop.spacing.PLANNED_SEPARATION_M`, by more than any candidate
-        can be seen (the horizon plus 1 s).
+        can be seen (the horizon plus 1 s). Clearance: likewise for every rollout sample
+        at which some UAV is closer than ``PlanConfig.clearance_m`` to an obstacle
+        (:meth:`World.clearance`): the flight onto a candidate's orbit, not only the orbit
+        the planner checks, must keep the clearance.
         """
         uav = rollout(
             now.state,
@@ -459,8 +463,11 @@ class Horizon:
         dist = np.linalg.norm(uav - tgt, axis=-1).mean(axis=2)  # (M, T, S)
         start = np.broadcast_to(now.state.xyz, (len(uav), 1, *now.state.xyz.shape))
         crowded = fleet_conflicts(np.concatenate([start, uav[:, :, :, 0]], axis=1))
+        near = self.world.clearance(uav.reshape(-1, 3)).reshape(uav.shape[:3]) < cfg.clearance_m
+        blocked = near.any(axis=2).sum(axis=1)  # rollout samples with a UAV too close
+        penalty = uav.shape[1] * self.dt_s + 1.0  # more than any candidate can be seen (s)
         return (
-            np.einsum("mts,ts->m", vis, w) * self.dt_s - (uav.shape[1] * self.dt_s + 1.0) * crowded,
+            np.einsum("mts,ts->m", vis, w) * self.dt_s - penalty * (crowded + blocked),
             np.einsum("mts,ts->m", dist, w) / max(float(w.sum()), 1e-12),
         )
 

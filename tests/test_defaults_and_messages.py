@@ -260,4 +260,9 @@ def test_the_evaluation_sums_up_its_clearance_warnings() -> None:
         "closed loop: in 2 of 3 runs a UAV came closer to an obstacle than the planned "
         "clearance of 30 m (closest 28.34 m, strategy centred, run 1)"
     )
+    assert line.endswith("(orbits are checked when planned, the centred one is not, and the "
+                         "flight onto and between them is not)")  # fmt: skip
+    # the reason is the closest strategy's: horizon checks the flight it plans
+    (line,) = clearance_summary(rows.assign(min_clearance_m=[31, 31, 31, 20.0, 31, 31]), 30.0)
+    assert "strategy horizon, run 1) (its planned flight is checked at its samples" in line
     assert clearance_summary(rows, 28.0) == []

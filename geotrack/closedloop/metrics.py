@@ -280,16 +280,44 @@ def clearance_warnings(runs: dict[str, StrategyRun], clearance_m: float) -> list
         out.append(
             f"closed loop: strategy {name}: UAV {uav} came {float(run.clearance_m[uav]):.2f} m "
             f"from an obstacle, under the planned clearance of {clearance_m:g} m for "
-            f"{float(run.below_clearance_s[uav]):.1f} s {CLEARANCE_WHY}"
+            f"{float(run.below_clearance_s[uav]):.1f} s {clearance_why(name)}"
         )
     return out
 
 
-#: Why a UAV of the closed loop may fly closer to an obstacle than the planned clearance.
-CLEARANCE_WHY = (
-    "(orbits are checked when planned, the centred one is not, and the flight onto and "
-    "between them is not)"
-)
+#: Strategies that check the flight they plan for clearance, not only their orbits.
+PLANNED_FLIGHT_CHECKED = frozenset({"horizon", "oracle", "pursuit", "oracle-path"})
+
+
+def clearance_why(strategy: str) -> str:
+    """Why a UAV of ``strategy`` may fly closer to an obstacle than the planned clearance.
+
+    Parameters
+    ----------
+    strategy : str
+        A closed-loop strategy's name.
+
+    Returns
+    -------
+    str
+        The reason, in parentheses, for the end of a clearance warning.
+
+    Examples
+    --------
+    >>> clearance_why("centred")[:60]
+    '(orbits are checked when planned, the centred one is not, an'
+    >>> clearance_why("horizon")[:60]
+    '(its planned flight is checked at its samples, not between t'
+    """
+    if strategy in PLANNED_FLIGHT_CHECKED:
+        return (
+            "(its planned flight is checked at its samples, not between them or as flown; "
+            "where no plan kept the clearance it flew the least blocked)"
+        )
+    return (
+        "(orbits are checked when planned, the centred one is not, and the flight onto and "
+        "between them is not)"
+    )
 
 
 def loss_durations(seen_any: np.ndarray, dt_s: float) -> np.ndarray:

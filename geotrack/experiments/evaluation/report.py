@@ -24,7 +24,7 @@ import pandas as pd
 
 from geotrack.batch.checkpoints import RUN_JSON, is_checkpoint, is_scratch
 from geotrack.closedloop.config import REFERENCES
-from geotrack.closedloop.metrics import CLEARANCE_WHY
+from geotrack.closedloop.metrics import clearance_why
 from geotrack.closedloop.plots import COLOURS
 from geotrack.experiments.evaluation.spec import BASELINE, EvaluationSpec, load_world
 from geotrack.experiments.stats import CI_METHOD, mean_interval, paired_difference
@@ -210,7 +210,7 @@ def clearance_summary(rows: pd.DataFrame, clearance_m: float) -> list[str]:
         f"closed loop: in {close['run'].nunique()} of {rows['run'].nunique()} runs a UAV came "
         f"closer to an obstacle than the planned clearance of {clearance_m:g} m (closest "
         f"{float(worst['min_clearance_m']):.2f} m, strategy {worst['strategy']}, run "
-        f"{int(worst['run'])}) {CLEARANCE_WHY}"
+        f"{int(worst['run'])}) {clearance_why(str(worst['strategy']))}"
     ]
 
 

@@ -18,7 +18,9 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import DEFAULT_ORIGIN, write_box_city
+from click.testing import CliRunner
+from conftest import DEFAULT_ORIGIN, one_error_line, write_box_city
+from geotrack_cli.main import cli
 from pymavlink import mavutil
 from pyproj import Transformer
 
@@ -233,14 +235,8 @@ def test_bad_connections_and_sources_are_one_line_errors(city: Path) -> None:
         (["--vehicle", "udpin:127.0.0.1:0", "--strategy", "oracle"], "oracle"),
     ]:
         full = ["track", "--buildings", str(city), "--target-source", "udp:127.0.0.1:0", *args]
-        proc = subprocess.run(
-            [sys.executable, "-m", "geotrack_cli", *full],
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
-        assert proc.returncode == 2, proc.stderr
-        assert proc.stderr.count("\n") == 1 and message in proc.stderr
+        # in process (CliRunner: the same error boundary as the installed command)
+        assert message in one_error_line(CliRunner().invoke(cli, full))
 
 
 @pytest.mark.skipif(

@@ -1,7 +1,8 @@
 """Progress bars: on a terminal (a pseudo-terminal here), never in a pipe, never with --quiet.
 
 The commands run as subprocesses with stderr attached to a pty (what a user's
-terminal is) or to a pipe (what CI and ``2> file`` are). tqdm draws its bars
+terminal is), or in process through CliRunner, whose stderr is a pipe (what CI and
+``2> file`` are). tqdm draws its bars
 with carriage returns and a ``|`` frame; their labels name the step
 (``loading``, ``planning``, ``simulating <strategy>``, ``visibility``).
 """
@@ -21,7 +22,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from click.testing import CliRunner
 from conftest import write_box_city, write_coverage
+from geotrack_cli.main import cli
 
 GEOTRACK = str(Path(sys.executable).with_name("geotrack"))
 BOXES = np.array([[40, -5, 60, 5, 20.0], [-300, -300, -280, -280, 10.0], [250, 250, 270, 270, 8.0]])
@@ -55,8 +58,9 @@ def run_on_pty(args: list[str]) -> tuple[int, str]:
 
 
 def run_in_pipe(args: list[str]) -> tuple[int, str]:
-    proc = subprocess.run([GEOTRACK, *args], capture_output=True, text=True, timeout=300)
-    return proc.returncode, proc.stderr
+    """Run ``geotrack ARGS`` in process (CliRunner: stderr is a pipe, not a terminal)."""
+    result = CliRunner().invoke(cli, args)
+    return result.exit_code, result.stderr
 
 
 @pytest.fixture(scope="module")

@@ -123,7 +123,7 @@ def test_the_fleet_starts_on_the_orbit_clear_of_obstacles() -> None:
     config = PlanConfig(n_uavs=2, radius_m=150.0, altitude_m=80.0, clearance_m=30.0, **FAST)
     sim = SimConfig(duration_s=5.0)
     orbit = centred_orbit(world, ORIGIN, config)
-    state = initial_state(world, orbit, sim, ORIGIN, config.clearance_m, config.t_opt_s)
+    state = initial_state(world, orbit, sim, ORIGIN, config)
     rel = state.xyz[:, :2] - ORIGIN
     angle = np.arctan2(rel[:, 1], rel[:, 0])  # of each UAV, rad in (-pi, pi]
     np.testing.assert_allclose(abs(angle[1] - angle[0]), np.pi, atol=1e-9)  # phases kept
@@ -153,7 +153,7 @@ def test_the_fleet_starts_on_the_orbit_clear_of_obstacles() -> None:
     starts = np.array([to_world.transform(*s.start_lonlat) for s in setups])
     np.testing.assert_allclose(starts, state.xyz[:, :2], atol=0.01)
     # nothing near the orbit: UAV 0 at angle 0, as before
-    free = initial_state(_box_world(tower[1:]), orbit, sim, ORIGIN, config.clearance_m, 5.0)
+    free = initial_state(_box_world(tower[1:]), orbit, sim, ORIGIN, config)
     np.testing.assert_allclose(free.xyz, orbit.uav_positions(0.0))
 
 

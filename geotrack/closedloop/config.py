@@ -39,6 +39,9 @@ DEFAULT_STRATEGIES: tuple[Strategy, ...] = tuple(s for s in STRATEGIES if s != "
 #: Strategies that fly the planner's loiter shape (``PlanConfig.shape``); the others choose
 #: their own references and ignore it (:func:`shape_ignored_message`).
 SHAPE_STRATEGIES: frozenset[str] = frozenset({"centred", "paper", "global"})
+#: Strategies that check the flight they plan for clearance, not only their orbits
+#: (:func:`geotrack.closedloop.metrics.clearance_why`).
+PLANNED_FLIGHT_CHECKED: frozenset[str] = frozenset({"horizon", "oracle", "pursuit", "oracle-path"})
 
 
 def check_targets_shape(shape: str) -> None:

@@ -135,7 +135,7 @@ def run_strategy(
     n_seg = -(-n_steps // per_seg)
     estimate = TargetEstimate.start(track.position(0.0))
     orbit = centred_orbit(world, estimate.last_xy, plan_config)
-    state = initial_state(world, orbit, sim, estimate.last_xy, plan_config.clearance_m, period)
+    state = initial_state(world, orbit, sim, estimate.last_xy, plan_config)
     chooser = strategies.make(strategy, world, plan_config, sim, track)
     reference: Reference = orbit
     failures = 0
@@ -274,12 +274,7 @@ def start_on_orbit(
 
 
 def initial_state(
-    world: World,
-    orbit: Orbit,
-    sim: SimConfig,
-    target_xy: np.ndarray,
-    clearance_m: float,
-    ahead_s: float = 0.0,
+    world: World, orbit: Orbit, sim: SimConfig, target_xy: np.ndarray, plan_config: PlanConfig
 ) -> FlightState:
     """Where the fleet starts: on ``orbit`` clear of obstacles, or at the launch point.
 
@@ -294,23 +289,23 @@ def initial_state(
         ``aircraft`` gives the airspeed.
     target_xy : array (2,)
         The target's start (m): UAVs launched elsewhere head for it.
-    clearance_m : float
-        The planned clearance (m) of a start on the orbit.
-    ahead_s : float
-        Seconds of the orbit ahead of each UAV that start must clear too (s;
-        the loop passes its replanning period ``t_opt``).
+    plan_config : PlanConfig
+        ``clearance_m`` (m) and ``t_opt_s`` (s): a start on the orbit keeps that
+        clearance along it for the first replanning period.
 
     Returns
     -------
     FlightState
         On the orbit at its phases (:func:`start_on_orbit`: UAV 0 at angle 0
         unless a UAV would come closer than ``clearance_m`` to an obstacle in
-        its first ``ahead_s`` seconds along the orbit; tangent,
+        its first ``t_opt_s`` seconds along the orbit; tangent,
         counter-clockwise), or every UAV at the launch point at the
         orbit altitude, heading for the target.
     """
     if sim.start_xy is None:
-        return start_on_orbit(world, orbit, sim.aircraft, clearance_m, ahead_s)
+        return start_on_orbit(
+            world, orbit, sim.aircraft, plan_config.clearance_m, plan_config.t_opt_s
+        )
     n = len(orbit.phases_rad)
     start = np.asarray(sim.start_xy, float)
     to = np.asarray(target_xy, float) - start

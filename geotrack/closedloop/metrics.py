@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from geotrack.closedloop.config import SimConfig
+from geotrack.closedloop.config import PLANNED_FLIGHT_CHECKED, SimConfig
 from geotrack.closedloop.references import Reference
 from geotrack.closedloop.spacing import MIN_SEPARATION_M, closest_approach, time_below
 from geotrack.config import PlanConfig
@@ -283,10 +283,6 @@ def clearance_warnings(runs: dict[str, StrategyRun], clearance_m: float) -> list
             f"{float(run.below_clearance_s[uav]):.1f} s {clearance_why(name)}"
         )
     return out
-
-
-#: Strategies that check the flight they plan for clearance, not only their orbits.
-PLANNED_FLIGHT_CHECKED = frozenset({"horizon", "oracle", "pursuit", "oracle-path"})
 
 
 def clearance_why(strategy: str) -> str:

@@ -422,7 +422,7 @@ def run_targets(
     estimates = [TargetEstimate.start(track.position(0.0)) for track in tracks]
     middle = np.mean([e.last_xy for e in estimates], axis=0)
     start = centred_orbit(world, middle, plan_config)
-    state = initial_state(world, start, sim, middle, plan_config.clearance_m, period)
+    state = initial_state(world, start, sim, middle, plan_config)
     cache = OrbitCache(world)
     grouped = (
         GroupedStrategy(strategy, world, plan_config, sim, tracks, rule)
